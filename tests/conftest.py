@@ -32,16 +32,38 @@ MARKERS = {
 
 def pytest_addoption(parser: pytest.Parser) -> None:
     group = parser.getgroup("dea-bench device tests")
-    group.addoption("--bench", metavar="FILE", default=None,
-                    help="run the device tests (test_*_with_device.py) against this bench file")
-    group.addoption("--energize", action="store_true", default=False,
-                    help="also run the device tests that put HV on the output (needs --bench)")
-    group.addoption("--move-stage", action="store_true", default=False,
-                    help="also run the device tests that move the pressure-head stage (needs --bench)")
-    group.addoption("--hv-test-v", type=float, default=100.0, metavar="VOLTS",
-                    help=f"HV of the --energize test, V (default 100, at most {MAX_HV_TEST_V:g})")
-    group.addoption("--hv-tolerance-v", type=float, default=10.0, metavar="VOLTS",
-                    help="how far the voltage monitor may read from the setpoint, V (default 10)")
+    group.addoption(
+        "--bench",
+        metavar="FILE",
+        default=None,
+        help="run the device tests (test_*_with_device.py) against this bench file",
+    )
+    group.addoption(
+        "--energize",
+        action="store_true",
+        default=False,
+        help="also run the device tests that put HV on the output (needs --bench)",
+    )
+    group.addoption(
+        "--move-stage",
+        action="store_true",
+        default=False,
+        help="also run the device tests that move the pressure-head stage (needs --bench)",
+    )
+    group.addoption(
+        "--hv-test-v",
+        type=float,
+        default=100.0,
+        metavar="VOLTS",
+        help=f"HV of the --energize test, V (default 100, at most {MAX_HV_TEST_V:g})",
+    )
+    group.addoption(
+        "--hv-tolerance-v",
+        type=float,
+        default=10.0,
+        metavar="VOLTS",
+        help="how far the voltage monitor may read from the setpoint, V (default 10)",
+    )
 
 
 def pytest_configure(config: pytest.Config) -> None:

@@ -44,7 +44,10 @@ def test_the_example_bench_files_load(name):
 
 
 def test_units_are_parsed_to_si(tmp_path):
-    config = load_bench(write(tmp_path, """
+    config = load_bench(
+        write(
+            tmp_path,
+            """
 [amplifier]
 max_output_v = "2.5kV"
 slew_rate_v_per_s = "2kV/s"
@@ -54,7 +57,9 @@ metres_per_step = "0.5um"
 max_pressure_pa = "1.5kPa"
 settle_time_s = "2min"
 [simulation]
-"""))
+""",
+        )
+    )
     amp, head = config.amplifier, config.pressure_head
     assert (amp.max_output_v, amp.slew_rate_v_per_s) == (2500.0, 2000.0)
     assert amp.current_limit_a == pytest.approx(200e-6)
@@ -81,7 +86,10 @@ def test_a_gain_too_low_for_the_generator_range_is_refused(tmp_path):
 
 
 def test_every_problem_is_listed_at_once(tmp_path):
-    problems = problems_of(write(tmp_path, """
+    problems = problems_of(
+        write(
+            tmp_path,
+            """
 [amplifier]
 max_output_v = "3 kPa"
 gain_v_per_v = -5
@@ -91,7 +99,9 @@ mode = "hydraulic"
 [transducer]
 unit = "furlong"
 [simulation]
-"""))
+""",
+        )
+    )
     text = "\n".join(problems)
     assert "amplifier.max_output_v = '3 kPa'" in text
     assert "amplifier.gain_v_per_v = -5" in text
@@ -114,8 +124,12 @@ def test_a_real_bench_needs_every_address(tmp_path):
 
 
 def test_a_manual_head_needs_no_address_but_cannot_be_simulated(tmp_path):
-    config = load_bench(write(tmp_path, '[function_generator]\naddress = "TCPIP0::1.2.3.4::5025::SOCKET"\n'
-                                        '[pressure_head]\nmode = "manual"\n'))
+    config = load_bench(
+        write(
+            tmp_path,
+            '[function_generator]\naddress = "TCPIP0::1.2.3.4::5025::SOCKET"\n[pressure_head]\nmode = "manual"\n',
+        )
+    )
     assert config.pressure_head.mode == "manual"
     problems = problems_of(write(tmp_path, '[pressure_head]\nmode = "manual"\n[simulation]\n'))
     assert any("pressure_head.mode" in p for p in problems)
@@ -127,8 +141,13 @@ def test_a_monitor_needs_a_meter(tmp_path):
 
 
 def test_pressure_and_travel_ranges_must_be_ordered(tmp_path):
-    problems = problems_of(write(tmp_path, "[pressure_head]\nmin_pressure_pa = 500\nmax_pressure_pa = 100\n"
-                                           "min_position_steps = 10\nmax_position_steps = 5\n[simulation]\n"))
+    problems = problems_of(
+        write(
+            tmp_path,
+            "[pressure_head]\nmin_pressure_pa = 500\nmax_pressure_pa = 100\n"
+            "min_position_steps = 10\nmax_position_steps = 5\n[simulation]\n",
+        )
+    )
     assert any("pressure_head.max_pressure_pa = 100" in p for p in problems)
     assert any("pressure_head.max_position_steps = 5" in p for p in problems)
 
@@ -234,13 +253,18 @@ def test_bench_make_safe_order_and_guarding():
 
 
 def test_a_real_bench_that_cannot_be_reached_fails_clearly(tmp_path):
-    config = load_bench(write(tmp_path, """
+    config = load_bench(
+        write(
+            tmp_path,
+            """
 [function_generator]
 address = "TCPIP0::127.0.0.1::1::SOCKET"
 timeout_s = 0.1
 [pressure_head]
 mode = "manual"
-"""))
+""",
+        )
+    )
     with pytest.raises(InstrumentError, match="function generator"):
         open_bench(config, VirtualClock(), ask=lambda prompt: "yes")
 
@@ -251,12 +275,14 @@ def test_max_output_is_finite_everywhere():
 
 def with_short_timeouts(config: BenchConfig) -> BenchConfig:
     short = {"timeout_s": 0.1}
-    return config.model_copy(update={
-        "function_generator": config.function_generator.model_copy(update=short),
-        "meter": config.meter.model_copy(update=short),
-        "pressure_head": config.pressure_head.model_copy(update=short),
-        "transducer": config.transducer.model_copy(update=short),
-    })
+    return config.model_copy(
+        update={
+            "function_generator": config.function_generator.model_copy(update=short),
+            "meter": config.meter.model_copy(update=short),
+            "pressure_head": config.pressure_head.model_copy(update=short),
+            "transducer": config.transducer.model_copy(update=short),
+        }
+    )
 
 
 @pytest.mark.parametrize(
@@ -265,7 +291,12 @@ def with_short_timeouts(config: BenchConfig) -> BenchConfig:
         ("garbled", "meter", lambda b: b.amplifier.measured_voltage_v(), r"meter: garbled reply to 'MEASure"),
         ("garbled", "transducer", lambda b: b.transducer.read_pressure_pa(), r"transducer: garbled reply to 'A'"),
         ("garbled", "pressure_head", lambda b: b.pressure_head.stage.poll(), r"stage: garbled reply to '/1 get pos'"),
-        ("garbled", "function_generator", lambda b: b.generator.output_enabled(), r"garbled reply to 'OUTPut1:STATe\?'"),
+        (
+            "garbled",
+            "function_generator",
+            lambda b: b.generator.output_enabled(),
+            r"garbled reply to 'OUTPut1:STATe\?'",
+        ),
         ("timeout", "transducer", lambda b: b.transducer.read_pressure_pa(), r"transducer: no reply to 'A'"),
         ("timeout", "meter", lambda b: b.amplifier.measured_current_a(), r"meter: no reply to 'MEASure"),
         ("serial_disconnect", "pressure_head", lambda b: b.pressure_head.stage.poll(), r"pressure-head stage"),

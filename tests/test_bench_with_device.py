@@ -49,8 +49,13 @@ def scpi_query(bench: Bench, command: str) -> str:
     return bench.generator._transport.query(command)
 
 
-def wait_until(clock: Clock, read: Callable[[], float], done: Callable[[float], bool],
-               timeout_s: float, poll_s: float = MONITOR_POLL_S) -> float:
+def wait_until(
+    clock: Clock,
+    read: Callable[[], float],
+    done: Callable[[float], bool],
+    timeout_s: float,
+    poll_s: float = MONITOR_POLL_S,
+) -> float:
     """Poll `read()` until `done(value)` or `timeout_s` of clock time; return the last value."""
     deadline_s = clock.now() + timeout_s
     while True:
@@ -121,7 +126,8 @@ def test_monitors_read_near_zero_with_hv_off(bench: Bench, hv_tolerance_v: float
         limit_a = bench.amplifier.settings.current_limit_a
         assert math.isfinite(current_a)
         assert abs(current_a) <= IDLE_CURRENT_FRACTION * limit_a, (
-            f"current monitor reads {current_a * 1e6:.1f} uA with HV off (limit {limit_a * 1e6:.0f} uA)")
+            f"current monitor reads {current_a * 1e6:.1f} uA with HV off (limit {limit_a * 1e6:.0f} uA)"
+        )
 
 
 def test_transducer_reads_plausible_pressure(bench: Bench) -> None:
@@ -226,10 +232,12 @@ def test_low_voltage_tracks_monitor_and_make_safe_discharges(
             amplifier.set_voltage_v(point_v)
             bench_clock.sleep((point_v - previous_v) / amplifier.settings.slew_rate_v_per_s)
             previous_v = point_v
-        settled_v = wait_until(bench_clock, read_monitor(bench),
-                               lambda v: abs(v - hv_test_v) <= hv_tolerance_v, SETTLE_TIMEOUT_S)
+        settled_v = wait_until(
+            bench_clock, read_monitor(bench), lambda v: abs(v - hv_test_v) <= hv_tolerance_v, SETTLE_TIMEOUT_S
+        )
         assert abs(settled_v - hv_test_v) <= hv_tolerance_v, (
-            f"monitor reads {settled_v:.1f} V {SETTLE_TIMEOUT_S} s after a ramp to {hv_test_v:g} V")
+            f"monitor reads {settled_v:.1f} V {SETTLE_TIMEOUT_S} s after a ramp to {hv_test_v:g} V"
+        )
         end_s = bench_clock.now() + HOLD_S
         while bench_clock.now() < end_s:
             readings_v.append(read_monitor(bench)())
@@ -243,8 +251,7 @@ def test_low_voltage_tracks_monitor_and_make_safe_discharges(
     worst_v = max(readings_v, key=lambda v: abs(v - hv_test_v))
     assert abs(worst_v - hv_test_v) <= hv_tolerance_v, f"monitor read {worst_v:.1f} V at {hv_test_v:g} V"
     assert all(abs(i) < amplifier.settings.current_limit_a for i in currents_a)
-    after_v = wait_until(bench_clock, read_monitor(bench), lambda v: abs(v) <= hv_tolerance_v,
-                         DISCHARGE_TIMEOUT_S)
+    after_v = wait_until(bench_clock, read_monitor(bench), lambda v: abs(v) <= hv_tolerance_v, DISCHARGE_TIMEOUT_S)
     assert abs(after_v) <= hv_tolerance_v, f"monitor still reads {after_v:.1f} V after make_safe"
     assert_safe_state(bench)
 

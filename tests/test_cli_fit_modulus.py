@@ -43,10 +43,15 @@ def test_fit_from_strain_column_with_unit_suffixes(tmp_path, capsys):
 def test_fit_from_electrode_widths_matches_the_strain_fit(tmp_path, capsys):
     voltage_v, thickness_m, strain = _points()
     by_strain = tmp_path / "strain.csv"
-    by_strain.write_text("voltage_v,thickness_m,thickness_strain\n" + "".join(f"{v},{t},{s}\n" for v, t, s in zip(voltage_v, thickness_m, strain)))
+    by_strain.write_text(
+        "voltage_v,thickness_m,thickness_strain\n"
+        + "".join(f"{v},{t},{s}\n" for v, t, s in zip(voltage_v, thickness_m, strain))
+    )
     by_widths = tmp_path / "widths.csv"
     area_stretch = 1 / (1 - strain)  # volume conserved: l1 l2 grows as t shrinks
-    rows = [f"{v},{t * 1e3},20,30,{20 * a**0.3},{30 * a**0.7}\n" for v, t, a in zip(voltage_v, thickness_m, area_stretch)]
+    rows = [
+        f"{v},{t * 1e3},20,30,{20 * a**0.3},{30 * a**0.7}\n" for v, t, a in zip(voltage_v, thickness_m, area_stretch)
+    ]
     by_widths.write_text("voltage_v,thickness_mm,l1_off_mm,l2_off_mm,l1_on_mm,l2_on_mm\n" + "".join(rows))
     _, out_strain, _ = _run(capsys, ["fit-modulus", str(by_strain), "--json"])
     code, out_widths, _ = _run(capsys, ["fit-modulus", str(by_widths), "--json"])

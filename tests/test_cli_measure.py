@@ -102,9 +102,15 @@ def test_unreadable_file_exits_2_with_one_line(tmp_path: Path, frames, capsys, c
     assert str(bad) in captured.err and captured.err.count("\n") == 1
 
 
-@pytest.mark.parametrize("argv", [["--pipe-radius", "16kPa"], ["--pipe-radius=-3mm"],
-                                  ["--pipe-radius", "16mm", "--metres-per-pixel", "0"],
-                                  ["--pipe-radius", "16mm", "--profile", "-2"]])
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["--pipe-radius", "16kPa"],
+        ["--pipe-radius=-3mm"],
+        ["--pipe-radius", "16mm", "--metres-per-pixel", "0"],
+        ["--pipe-radius", "16mm", "--profile", "-2"],
+    ],
+)
 def test_bad_values_exit_2(frames, capsys, argv) -> None:
     assert main(["measure", str(frames["dome"]), *argv]) == 2
     assert "error" in capsys.readouterr().err

@@ -31,7 +31,22 @@ def test_json_has_the_documented_keys_and_the_library_numbers(capsys):
 
 
 def test_json_profile_arrays_and_bare_si_numbers(capsys):
-    argv = ["predict", "--radius", "0.016", "--thickness", "1e-4", "--modulus", "8e5", "--pressure", "1370", "--profile", "7", "--json", "--model", "paper"]
+    argv = [
+        "predict",
+        "--radius",
+        "0.016",
+        "--thickness",
+        "1e-4",
+        "--modulus",
+        "8e5",
+        "--pressure",
+        "1370",
+        "--profile",
+        "7",
+        "--json",
+        "--model",
+        "paper",
+    ]
     code, out, _ = _run(capsys, argv)
     data = json.loads(out)
     assert code == 0

@@ -83,7 +83,11 @@ def test_check_lists_every_problem_and_exits_2(tmp_path: Path, capsys: pytest.Ca
 
 def test_check_names_file_field_and_value_of_a_bad_protocol(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     path = tmp_path / "bad.toml"
-    path.write_text(QUICK.format(steps='["0kV"]').replace('"0.8MPa"', '"0.8 furlongs"').replace("frames_per_step = 1", "frames_per_step = -1"))
+    path.write_text(
+        QUICK.format(steps='["0kV"]')
+        .replace('"0.8MPa"', '"0.8 furlongs"')
+        .replace("frames_per_step = 1", "frames_per_step = -1")
+    )
     assert main(["check", str(path)]) == 2
     err = capsys.readouterr().err
     assert f"{path}: specimen.modulus = '0.8 furlongs'" in err and "frames_per_step = -1" in err
@@ -103,13 +107,23 @@ def test_run_completes_and_report_plots_it(tmp_path: Path, capsys: pytest.Captur
     assert main(["report", str(out_dir)]) == 0
     out = capsys.readouterr().out
     assert "max |error|" in out
-    assert {"apex_vs_voltage.png", "error_vs_voltage.png", "profiles.png", "summary.txt"} <= {p.name for p in out_dir.iterdir()}
+    assert {"apex_vs_voltage.png", "error_vs_voltage.png", "profiles.png", "summary.txt"} <= {
+        p.name for p in out_dir.iterdir()
+    }
 
 
 def test_a_refused_run_energizes_nothing_and_exits_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out_dir = tmp_path / "run"
-    code = main(["run", str(quick(tmp_path, '["0kV", "2kV"]')), "--bench", str(bench(tmp_path, max_v="1kV")),
-                 "--out", str(out_dir)])
+    code = main(
+        [
+            "run",
+            str(quick(tmp_path, '["0kV", "2kV"]')),
+            "--bench",
+            str(bench(tmp_path, max_v="1kV")),
+            "--out",
+            str(out_dir),
+        ]
+    )
     assert code == 2
     assert "REFUSED by the pre-flight, nothing energized" in capsys.readouterr().err
     assert not out_dir.exists()
@@ -133,8 +147,21 @@ def test_sigterm_to_a_running_command_aborts_it_safely(tmp_path: Path) -> None:
     out_dir = tmp_path / "run"
     protocol = quick(tmp_path, '["0kV", "0.5kV", "1kV", "1.5kV", "2kV", "1.5kV", "1kV", "0.5kV", "0kV"]')
     proc = subprocess.Popen(
-        [sys.executable, "-m", "dea_bench", "run", str(protocol), "--bench", str(bench(tmp_path)), "--out", str(out_dir)],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path,
+        [
+            sys.executable,
+            "-m",
+            "dea_bench",
+            "run",
+            str(protocol),
+            "--bench",
+            str(bench(tmp_path)),
+            "--out",
+            str(out_dir),
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        cwd=tmp_path,
     )
     try:
         deadline = time.monotonic() + 60
@@ -164,8 +191,7 @@ def test_a_real_bench_always_runs_on_real_time(tmp_path: Path) -> None:
     simulated = load_bench(None)
     assert isinstance(choose_clock(simulated, realtime=False), VirtualClock)
     assert isinstance(choose_clock(simulated, realtime=True), RealClock)
-    real = BenchConfig(function_generator={"address": "TCPIP0::192.0.2.1::INSTR"},
-                       pressure_head={"mode": "manual"})
+    real = BenchConfig(function_generator={"address": "TCPIP0::192.0.2.1::INSTR"}, pressure_head={"mode": "manual"})
     assert real.simulation is None
     assert isinstance(choose_clock(real, realtime=False), RealClock)
 
@@ -175,9 +201,19 @@ def test_live_lines_plain_when_piped_and_rich_on_a_terminal() -> None:
 
     from dea_bench.live import PlainLive, RichLive, make_live
 
-    row = {"step": 3, "case": 0, "voltage_set_v": 1500.0, "voltage_monitor_v": 1498.0, "current_a": 2e-7,
-           "pressure_set_pa": 1370.0, "pressure_measured_pa": 1368.0, "apex_predicted_mm": 7.808,
-           "apex_measured_mm": 7.81, "error_mm": 0.002, "step_status": "ok"}
+    row = {
+        "step": 3,
+        "case": 0,
+        "voltage_set_v": 1500.0,
+        "voltage_monitor_v": 1498.0,
+        "current_a": 2e-7,
+        "pressure_set_pa": 1370.0,
+        "pressure_measured_pa": 1368.0,
+        "apex_predicted_mm": 7.808,
+        "apex_measured_mm": 7.81,
+        "error_mm": 0.002,
+        "step_status": "ok",
+    }
     assert type(make_live(io.StringIO())) is PlainLive
 
     class Tty(io.StringIO):

@@ -269,8 +269,7 @@ def test_make_safe_turns_output_off_first_then_zero_and_is_idempotent():
 
 def test_make_safe_still_zeroes_after_output_off_failed():
     transport = ScriptedTransport(
-        [("OUTPut1:STATe OFF", InstrumentTimeout("no reply")), (f"{LEVEL} 0", None), ("OUTPut1:STATe?", "0")]
-        + SAFE
+        [("OUTPut1:STATe OFF", InstrumentTimeout("no reply")), (f"{LEVEL} 0", None), ("OUTPut1:STATe?", "0")] + SAFE
     )
     generator = AFG3000(transport)
     with pytest.raises(InstrumentError, match="make_safe incomplete.*no reply"):

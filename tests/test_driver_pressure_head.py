@@ -51,8 +51,19 @@ def test_parse_zaber_reply_fields():
     assert not rejected.ok and rejected.data == "BADDATA"
 
 
-@pytest.mark.parametrize("reply", ["", "OK", "@01 0 OK", "@0x 0 OK IDLE -- 0", "@01 0 MAYBE IDLE -- 0",
-                                   "@01 0 OK SLEEPY -- 0", "@01 0 OK IDLE ?? 0", "#01 0 OK IDLE -- 0"])
+@pytest.mark.parametrize(
+    "reply",
+    [
+        "",
+        "OK",
+        "@01 0 OK",
+        "@0x 0 OK IDLE -- 0",
+        "@01 0 MAYBE IDLE -- 0",
+        "@01 0 OK SLEEPY -- 0",
+        "@01 0 OK IDLE ?? 0",
+        "#01 0 OK IDLE -- 0",
+    ],
+)
 def test_parse_zaber_reply_refuses_garbage_quoting_it(reply):
     with pytest.raises(InstrumentError, match="get pos") as info:
         parse_zaber_reply(reply, "/1 get pos")
@@ -207,9 +218,7 @@ def test_a_stall_before_moving_is_refused():
 
 def test_an_interrupted_move_is_an_error():
     target = expected_steps(800.0)
-    ph, _ = head(
-        [("/1 get pos", idle(1000)), (f"/1 move abs {target}", busy(1000)), ("/1 get pos", idle(5000, "NI"))]
-    )
+    ph, _ = head([("/1 get pos", idle(1000)), (f"/1 move abs {target}", busy(1000)), ("/1 get pos", idle(5000, "NI"))])
     with pytest.raises(InstrumentError, match="NI"):
         ph.set_pressure_pa(800.0, VirtualClock())
     assert ph.commanded_pressure_pa is None
@@ -253,8 +262,13 @@ def test_pressure_beyond_the_travel_sends_nothing():
 
 
 def test_head_make_safe_only_stops_even_after_a_timeout():
-    ph, transport = head([("/1 get pos", InstrumentTimeout("stage: no reply")), ("/1 stop", idle(1000, "NI")),
-                          ("/1 stop", idle(1000, "NI"))])
+    ph, transport = head(
+        [
+            ("/1 get pos", InstrumentTimeout("stage: no reply")),
+            ("/1 stop", idle(1000, "NI")),
+            ("/1 stop", idle(1000, "NI")),
+        ]
+    )
     with pytest.raises(InstrumentTimeout):
         ph.set_pressure_pa(100.0, VirtualClock())
     ph.make_safe()

@@ -29,16 +29,20 @@ def bench_config(faults: list[dict] | None = None, **sim_fields) -> BenchConfig:
     def timeout_s(name: str) -> float:
         return FAULT_TIMEOUT_S if name in faulty else TIMEOUT_S
 
-    return BenchConfig.model_validate({
-        "function_generator": {"timeout_s": timeout_s("function_generator")},
-        "amplifier": {"voltage_monitor": {"channel": 101, "volts_per_kv": 2.0},
-                      "current_monitor": {"channel": 102, "volts_per_ua": 0.05}},
-        "meter": {"timeout_s": timeout_s("meter")},
-        "pressure_head": {"timeout_s": timeout_s("pressure_head"), "poll_interval_s": 0.5},
-        "transducer": {"timeout_s": timeout_s("transducer"), "unit": "kPa"},
-        "camera": {"width": 640, "height": 480},
-        "simulation": {"faults": faults or [], "camera": {"metres_per_pixel": 60e-6}, **sim_fields},
-    })
+    return BenchConfig.model_validate(
+        {
+            "function_generator": {"timeout_s": timeout_s("function_generator")},
+            "amplifier": {
+                "voltage_monitor": {"channel": 101, "volts_per_kv": 2.0},
+                "current_monitor": {"channel": 102, "volts_per_ua": 0.05},
+            },
+            "meter": {"timeout_s": timeout_s("meter")},
+            "pressure_head": {"timeout_s": timeout_s("pressure_head"), "poll_interval_s": 0.5},
+            "transducer": {"timeout_s": timeout_s("transducer"), "unit": "kPa"},
+            "camera": {"width": 640, "height": 480},
+            "simulation": {"faults": faults or [], "camera": {"metres_per_pixel": 60e-6}, **sim_fields},
+        }
+    )
 
 
 @pytest.fixture()
@@ -88,8 +92,9 @@ def test_the_50_ohm_trap_doubles_the_amplifier_input(bench: Bench, clock: Virtua
     and the driver refuses to switch on until the load reads high-Z again."""
     plant, gain = bench.plant, bench.config.amplifier.gain_v_per_v
     rm = pyvisa.ResourceManager("@py")
-    other = rm.open_resource(bench.sim.addresses["function_generator"], read_termination="\n",
-                             write_termination="\n", timeout=2000)
+    other = rm.open_resource(
+        bench.sim.addresses["function_generator"], read_termination="\n", write_termination="\n", timeout=2000
+    )
     try:
         level_v = 2.0
         other.query(f"*RST;:SOUR1:FUNC DC;:SOUR1:VOLT:OFFS {level_v};:OUTP1 ON;*OPC?")
@@ -115,8 +120,9 @@ def test_pressure_head_and_transducer(bench: Bench, clock: VirtualClock) -> None
     commanded_pa = bench.pressure_head.set_pressure_pa(PRESSURE_PA, clock)  # homes first (WR)
     assert commanded_pa == pytest.approx(PRESSURE_PA, abs=0.01)
     assert plant.pressure_pa == pytest.approx(commanded_pa)
-    assert bench.transducer.read_pressure_pa() == pytest.approx(plant.pressure_pa,
-                                                                abs=6 * plant.settings.sim.pressure_noise_pa)
+    assert bench.transducer.read_pressure_pa() == pytest.approx(
+        plant.pressure_pa, abs=6 * plant.settings.sim.pressure_noise_pa
+    )
 
 
 def test_camera_frames_measure_the_true_apex(bench: Bench, clock: VirtualClock) -> None:
@@ -130,12 +136,16 @@ def test_camera_frames_measure_the_true_apex(bench: Bench, clock: VirtualClock) 
 
 # ---- faults: each ends in a clear error at the driver ---------------------------------------
 
-@pytest.mark.parametrize("instrument, call, error", [
-    ("function_generator", lambda b, c: b.generator.level_v(), InstrumentTimeout),
-    ("meter", lambda b, c: b.amplifier.measured_voltage_v(), InstrumentTimeout),
-    ("pressure_head", lambda b, c: b.pressure_head.set_pressure_pa(PRESSURE_PA, c), InstrumentTimeout),
-    ("transducer", lambda b, c: b.transducer.read_pressure_pa(), InstrumentTimeout),
-])
+
+@pytest.mark.parametrize(
+    "instrument, call, error",
+    [
+        ("function_generator", lambda b, c: b.generator.level_v(), InstrumentTimeout),
+        ("meter", lambda b, c: b.amplifier.measured_voltage_v(), InstrumentTimeout),
+        ("pressure_head", lambda b, c: b.pressure_head.set_pressure_pa(PRESSURE_PA, c), InstrumentTimeout),
+        ("transducer", lambda b, c: b.transducer.read_pressure_pa(), InstrumentTimeout),
+    ],
+)
 def test_timeout_fault(clock: VirtualClock, instrument: str, call, error: type) -> None:
     faults = [{"kind": "timeout", "after_s": 1.0, "instrument": instrument}]
     for bench in opened(bench_config(faults), clock):
@@ -144,12 +154,15 @@ def test_timeout_fault(clock: VirtualClock, instrument: str, call, error: type) 
             call(bench, clock)
 
 
-@pytest.mark.parametrize("instrument, call", [
-    ("function_generator", lambda b, c: b.generator.level_v()),
-    ("meter", lambda b, c: b.amplifier.measured_current_a()),
-    ("pressure_head", lambda b, c: b.pressure_head.set_pressure_pa(PRESSURE_PA, c)),
-    ("transducer", lambda b, c: b.transducer.read_pressure_pa()),
-])
+@pytest.mark.parametrize(
+    "instrument, call",
+    [
+        ("function_generator", lambda b, c: b.generator.level_v()),
+        ("meter", lambda b, c: b.amplifier.measured_current_a()),
+        ("pressure_head", lambda b, c: b.pressure_head.set_pressure_pa(PRESSURE_PA, c)),
+        ("transducer", lambda b, c: b.transducer.read_pressure_pa()),
+    ],
+)
 def test_garbled_fault(clock: VirtualClock, instrument: str, call) -> None:
     faults = [{"kind": "garbled", "after_s": 1.0, "instrument": instrument}]
     for bench in opened(bench_config(faults), clock):
@@ -158,10 +171,13 @@ def test_garbled_fault(clock: VirtualClock, instrument: str, call) -> None:
             call(bench, clock)
 
 
-@pytest.mark.parametrize("instrument, call", [
-    ("pressure_head", lambda b, c: b.pressure_head.set_pressure_pa(PRESSURE_PA, c)),
-    ("transducer", lambda b, c: b.transducer.read_pressure_pa()),
-])
+@pytest.mark.parametrize(
+    "instrument, call",
+    [
+        ("pressure_head", lambda b, c: b.pressure_head.set_pressure_pa(PRESSURE_PA, c)),
+        ("transducer", lambda b, c: b.transducer.read_pressure_pa()),
+    ],
+)
 def test_serial_disconnect_fault(clock: VirtualClock, instrument: str, call) -> None:
     faults = [{"kind": "serial_disconnect", "after_s": 1.0, "instrument": instrument}]
     for bench in opened(bench_config(faults), clock):

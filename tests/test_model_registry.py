@@ -22,7 +22,13 @@ def test_model_names_and_default():
 
 def test_scalars_in_give_python_scalars_out():
     result = predict(WORKED, 1370.0, 3000.0, model="ritz-maxwell")
-    for key in ("apex_deflection_m", "pole_thickness_strain", "field_nominal_v_per_m", "field_true_v_per_m", "pole_stretch"):
+    for key in (
+        "apex_deflection_m",
+        "pole_thickness_strain",
+        "field_nominal_v_per_m",
+        "field_true_v_per_m",
+        "pole_stretch",
+    ):
         assert type(getattr(result, key)) is float
     assert type(result.status) is str
     assert result.to_json()["status"] == result.status
@@ -35,7 +41,9 @@ def test_arrays_broadcast_and_keep_their_shape(model):
     result = predict(WORKED, pressures, voltages, model=model)
     assert result.apex_deflection_m.shape == (3, 5)
     assert result.status.shape == (3, 5)
-    assert result.apex_deflection_m[2, 4] == pytest.approx(predict(WORKED, 2000.0, 3000.0, model=model).apex_deflection_m, rel=1e-14)
+    assert result.apex_deflection_m[2, 4] == pytest.approx(
+        predict(WORKED, 2000.0, 3000.0, model=model).apex_deflection_m, rel=1e-14
+    )
     one = predict(WORKED, [1370.0], 0.0, model=model)
     assert one.apex_deflection_m.shape == (1,) and one.status.shape == (1,)
     if model == "paper":
@@ -68,7 +76,8 @@ def test_bad_loads_name_the_argument_and_value(pressure, voltage, match):
 
 
 @pytest.mark.parametrize(
-    ("field", "value"), [("radius_m", 0.0), ("thickness_m", -1e-4), ("youngs_modulus_pa", math.nan), ("radius_m", math.inf)]
+    ("field", "value"),
+    [("radius_m", 0.0), ("thickness_m", -1e-4), ("youngs_modulus_pa", math.nan), ("radius_m", math.inf)],
 )
 def test_bad_membranes_name_the_field(field, value):
     kwargs = {"radius_m": 0.016, "thickness_m": 1e-4, "youngs_modulus_pa": 0.8e6, field: value}

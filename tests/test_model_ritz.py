@@ -66,7 +66,9 @@ def test_printed_c1_is_not_reproduced():
     i2_printed = membrane_energy_integral(0.5, 0.799, -0.148)
     assert i2_printed > i2_min * 1.001
     step = 1e-4
-    slope = (membrane_energy_integral(0.5, 0.799, -0.148 + step) - membrane_energy_integral(0.5, 0.799, -0.148 - step)) / (2 * step)
+    slope = (
+        membrane_energy_integral(0.5, 0.799, -0.148 + step) - membrane_energy_integral(0.5, 0.799, -0.148 - step)
+    ) / (2 * step)
     assert abs(slope) > 1e-3
 
 
@@ -129,7 +131,9 @@ def test_worked_example_gives_what_eq22_really_gives_not_the_printed_value():
     assert 0.657 * WORKED.radius_m * load ** (1 / 3) == pytest.approx(6.83e-3, abs=0.005e-3)
     # the printed 7.71 mm would need t of about 69 um at E = 0.80 MPa
     c = ritz_coefficients(0.5)
-    needed_t = WORKED_PRESSURE_PA * WORKED.radius_m / WORKED.youngs_modulus_pa * (c.eq22 * WORKED.radius_m / 7.71e-3) ** 3
+    needed_t = (
+        WORKED_PRESSURE_PA * WORKED.radius_m / WORKED.youngs_modulus_pa * (c.eq22 * WORKED.radius_m / 7.71e-3) ** 3
+    )
     assert needed_t == pytest.approx(69e-6, abs=1e-6)
 
 
@@ -185,7 +189,12 @@ def test_sign_change_of_the_linear_coefficient_at_p_to_zero_is_continuous_and_fi
     linear_at_0, _ = cubic_coefficients(WORKED, 0.0, 0.0)
     c = ritz_coefficients(0.5)
     # the voltage where the linear coefficient vanishes (flat-plate electrostatic buckling)
-    v_buckle = math.sqrt(c.alpha * WORKED.youngs_modulus_pa * WORKED.thickness_m**4 / (c.maxwell_j * WORKED.permittivity_f_per_m * WORKED.radius_m**2))
+    v_buckle = math.sqrt(
+        c.alpha
+        * WORKED.youngs_modulus_pa
+        * WORKED.thickness_m**4
+        / (c.maxwell_j * WORKED.permittivity_f_per_m * WORKED.radius_m**2)
+    )
     assert linear_at_0 > 0 and 1.0 < v_buckle < 1000.0
     voltages = np.linspace(0, 3 * v_buckle, 30001)
     with warnings.catch_warnings():
@@ -271,7 +280,10 @@ def test_validity_flags_for_large_strain_small_deflection_and_the_unloaded_state
     assert flat.apex_deflection_m == 0.0 and flat.status == OK and flat.pole_thickness_strain == 0.0
 
 
-@pytest.mark.parametrize(("pressure", "voltage", "name"), [(1e300, 0.0, "pressure_pa"), (0.0, 1e200, "voltage_v"), ([1.0, 1e250], 0.0, "pressure_pa")])
+@pytest.mark.parametrize(
+    ("pressure", "voltage", "name"),
+    [(1e300, 0.0, "pressure_pa"), (0.0, 1e200, "voltage_v"), ([1.0, 1e250], 0.0, "pressure_pa")],
+)
 def test_absurd_loads_are_refused_by_name(pressure, voltage, name):
     for model in ("paper", "ritz-maxwell"):
         with pytest.raises(ModelInputError, match=name):

@@ -64,7 +64,7 @@ def test_wrinkling_boundary_separates_taut_from_wrinkled() -> None:
 
 def test_high_voltage_leaves_no_taut_branch_at_all() -> None:
     # above Phi^2 = 3/4^(4/3) no equibiaxial pole has tension: no state at any pressure
-    assert stability.MAX_PHI2 == pytest.approx((1 - 4 ** -1) / 4 ** (1 / 3))
+    assert stability.MAX_PHI2 == pytest.approx((1 - 4**-1) / 4 ** (1 / 3))
     assert nh.tension_free_stretch(stability.MAX_PHI2 * 1.001) != nh.tension_free_stretch(0.1)
     assert stability.limit_pressure_group(stability.MAX_PHI2 * 1.001) == 0.0
     assert stability.limit_point(stability.MAX_PHI2) is None

@@ -51,7 +51,9 @@ def test_noisy_fits_cover_the_true_modulus_as_often_as_their_standard_error_says
     assert np.std(estimates) == pytest.approx(np.mean(errors), rel=0.15)
 
 
-@pytest.mark.parametrize(("slope_e17", "thickness_um", "printed_mpa"), [(1.98, 80, "1.22"), (2.60, 100, "0.93"), (1.78, 120, "1.35")])
+@pytest.mark.parametrize(
+    ("slope_e17", "thickness_um", "printed_mpa"), [(1.98, 80, "1.22"), (2.60, 100, "0.93"), (1.78, 120, "1.35")]
+)
 def test_paper_slopes_give_these_moduli(slope_e17, thickness_um, printed_mpa):
     slope = slope_e17 * 1e-17
     thickness = np.full_like(VOLTAGES_V, thickness_um * 1e-6)

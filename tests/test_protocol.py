@@ -30,7 +30,9 @@ def write(tmp_path: Path, text: str, name: str = "p.toml") -> Path:
 
 
 def test_units_are_parsed_to_si(tmp_path: Path) -> None:
-    protocol = load_protocol(write(tmp_path, BASE.format(voltage='steps = ["0kV", "1.5kV", "2500V"]\nramp_rate = "1kV/s"\ndwell = "500ms"')))
+    protocol = load_protocol(
+        write(tmp_path, BASE.format(voltage='steps = ["0kV", "1.5kV", "2500V"]\nramp_rate = "1kV/s"\ndwell = "500ms"'))
+    )
     steps = protocol.steps()
     assert [s.voltage_v for s in steps] == [0.0, 1500.0, 2500.0]
     assert {s.radius_m for s in steps} == {0.016}
@@ -58,13 +60,16 @@ def test_tenth_kv_steps_are_exact(tmp_path: Path) -> None:
 
 
 def test_cases_override_radius_and_pressure(tmp_path: Path) -> None:
-    text = BASE.format(voltage='steps = ["0V", "1kV"]') + """
+    text = (
+        BASE.format(voltage='steps = ["0V", "1kV"]')
+        + """
 [[cases]]
 radius = "9mm"
 [[cases]]
 pressure = "1.17kPa"
 label = "low head"
 """
+    )
     protocol = load_protocol(write(tmp_path, text))
     cases = protocol.cases()
     assert [c.radius_m for c in cases] == pytest.approx([0.009, 0.016])
@@ -115,7 +120,7 @@ snap_through_margin = 1.5
         ('start = "0kV"\nstop = "1kV"\nstep = "0.3kV"', "evenly"),
         ('start = "2kV"\nstop = "1kV"\nstep = "0.5kV"', "must not exceed"),
         ('steps = ["-1kV"]', ">= 0 V"),
-        ('steps = []', "at least one"),
+        ("steps = []", "at least one"),
         ('steps = ["nan V"]', "steps"),
     ],
 )
@@ -155,7 +160,9 @@ def test_a_bad_material_file_names_both_files(tmp_path: Path) -> None:
 
 
 def test_modulus_and_material_are_exclusive(tmp_path: Path) -> None:
-    text = BASE.format(voltage='steps = ["0V"]').replace('modulus = "0.8MPa"', 'modulus = "0.8MPa"\nmaterial = "x.toml"')
+    text = BASE.format(voltage='steps = ["0V"]').replace(
+        'modulus = "0.8MPa"', 'modulus = "0.8MPa"\nmaterial = "x.toml"'
+    )
     with pytest.raises(ConfigError, match="exactly one of modulus"):
         load_protocol(write(tmp_path, text))
 
@@ -178,7 +185,10 @@ def test_the_shipped_protocols_express_the_papers_experiments() -> None:
 
 
 def test_estimated_duration_counts_ramps_dwells_and_settling(tmp_path: Path) -> None:
-    text = BASE.format(voltage='steps = ["0V", "1kV"]\nramp_rate = "500V/s"\ndwell = "3s"') + '[settling]\nsettle = "10s"\n'
+    text = (
+        BASE.format(voltage='steps = ["0V", "1kV"]\nramp_rate = "500V/s"\ndwell = "3s"')
+        + '[settling]\nsettle = "10s"\n'
+    )
     protocol = load_protocol(write(tmp_path, text))
     # settle 10 + dwell 3 + ramp 2 + dwell 3 + ramp down 2
     assert protocol.estimated_duration_s() == pytest.approx(20.0)

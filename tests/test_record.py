@@ -19,8 +19,13 @@ from dea_bench.record import STEP_COLUMNS, Recorder, default_run_dir, read_event
 
 
 def make(tmp_path: Path) -> Recorder:
-    return Recorder(tmp_path / "run", protocol_path=tmp_path / "p.toml", protocol_text="name = 'p'\n",
-                    bench_path=None, bench_text=None)
+    return Recorder(
+        tmp_path / "run",
+        protocol_path=tmp_path / "p.toml",
+        protocol_text="name = 'p'\n",
+        bench_path=None,
+        bench_text=None,
+    )
 
 
 def test_run_json_goes_running_then_final(tmp_path: Path) -> None:
@@ -30,7 +35,9 @@ def test_run_json_goes_running_then_final(tmp_path: Path) -> None:
     assert info["status"] == "running" and info["end_time"] is None
     assert info["protocol"]["content"] == "name = 'p'\n"
     assert info["bench"]["path"] == "built-in simulated bench"
-    assert {"python", "numpy", "scipy", "opencv-python-headless", "pyvisa", "pyserial", "dea-bench"} <= set(info["software"])
+    assert {"python", "numpy", "scipy", "opencv-python-headless", "pyvisa", "pyserial", "dea-bench"} <= set(
+        info["software"]
+    )
     recorder.finish("aborted", "leak", detail="pressure fell")
     info = read_run(recorder.run_dir)
     assert (info["status"], info["reason"], info["detail"]) == ("aborted", "leak", "pressure fell")
@@ -41,8 +48,18 @@ def test_run_json_goes_running_then_final(tmp_path: Path) -> None:
 def test_steps_csv_has_unit_columns_and_empty_cells_for_missing_values(tmp_path: Path) -> None:
     recorder = make(tmp_path)
     recorder.start()
-    recorder.step({"time_s": 1.5, "step": 0, "voltage_set_v": 1000.0, "apex_measured_mm": 7.25,
-                   "current_a": None, "error_rel": float("nan"), "model": "neo-hookean", "step_status": "ok"})
+    recorder.step(
+        {
+            "time_s": 1.5,
+            "step": 0,
+            "voltage_set_v": 1000.0,
+            "apex_measured_mm": 7.25,
+            "current_a": None,
+            "error_rel": float("nan"),
+            "model": "neo-hookean",
+            "step_status": "ok",
+        }
+    )
     recorder.step({"time_s": 2.5, "step": 1, "voltage_set_v": 1100.0, "apex_measured_mm": 7.5})
     with pytest.raises(KeyError, match="voltage_kv"):
         recorder.step({"voltage_kv": 1.0})
@@ -134,7 +151,10 @@ def test_sigkill_of_a_real_dry_run_keeps_the_steps_it_showed(tmp_path: Path) -> 
     run_dir = tmp_path / "run"
     proc = subprocess.Popen(
         [sys.executable, "-m", "dea_bench", "run", str(repo / "protocols/default-sweep.toml"), "--out", str(run_dir)],
-        stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True, cwd=tmp_path,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.DEVNULL,
+        text=True,
+        cwd=tmp_path,
     )
     shown = []
     try:

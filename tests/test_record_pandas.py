@@ -20,8 +20,18 @@ def test_steps_csv_reads_with_pandas_as_written(tmp_path: Path) -> None:
     steps = pandas.read_csv(out / "steps.csv")
 
     assert len(steps) == 2
-    for column in ("time_s", "voltage_set_v", "voltage_monitor_v", "current_a", "pressure_set_pa",
-                   "apex_predicted_mm", "apex_measured_mm", "error_mm", "model", "step_status"):
+    for column in (
+        "time_s",
+        "voltage_set_v",
+        "voltage_monitor_v",
+        "current_a",
+        "pressure_set_pa",
+        "apex_predicted_mm",
+        "apex_measured_mm",
+        "error_mm",
+        "model",
+        "step_status",
+    ):
         assert column in steps.columns
     # Numbers come back as numbers (no unit text in the cells), in the order of the steps.
     assert steps["voltage_set_v"].tolist() == [0.0, 1000.0]

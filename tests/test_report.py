@@ -18,23 +18,45 @@ MPP = 40e-6
 
 def recorded_run(tmp_path: Path, errors_mm: list[float], statuses: list[str] | None = None) -> Path:
     recorder = Recorder(tmp_path / "run", protocol_path=None, protocol_text="", bench_path=None, bench_text=None)
-    recorder.start(protocol_name="synthetic", model="ritz-maxwell", steps_planned=len(errors_mm),
-                   specimen={"thickness_m": 100e-6, "youngs_modulus_pa": 0.8e6, "poisson_ratio": 0.5,
-                             "permittivity_rel": 2.72})
+    recorder.start(
+        protocol_name="synthetic",
+        model="ritz-maxwell",
+        steps_planned=len(errors_mm),
+        specimen={"thickness_m": 100e-6, "youngs_modulus_pa": 0.8e6, "poisson_ratio": 0.5, "permittivity_rel": 2.72},
+    )
     rho = np.linspace(0.0, 1.0, 80)
     for i, error_mm in enumerate(errors_mm):
         predicted_mm = 6.8 + 0.05 * i
         measured_mm = predicted_mm + error_mm
-        image = render_side_view(rho * RADIUS_M, measured_mm * 1e-3 * (1 - rho**2), pipe_radius_m=RADIUS_M,
-                                 metres_per_pixel=MPP, size_px=(1280, 960), rng=np.random.default_rng(i))
+        image = render_side_view(
+            rho * RADIUS_M,
+            measured_mm * 1e-3 * (1 - rho**2),
+            pipe_radius_m=RADIUS_M,
+            metres_per_pixel=MPP,
+            size_px=(1280, 960),
+            rng=np.random.default_rng(i),
+        )
         recorder.save_frame(image, f"step-{i:04d}")
-        recorder.step({
-            "time_s": float(i), "step": i, "case": 0, "voltage_set_v": 500.0 * i, "pressure_set_pa": 1370.0,
-            "radius_m": RADIUS_M, "apex_predicted_mm": predicted_mm, "apex_measured_mm": measured_mm,
-            "apex_uncertainty_mm": 0.005, "error_mm": error_mm, "error_rel": error_mm / predicted_mm,
-            "model": "ritz-maxwell", "prediction_status": "ok", "vision_quality": "ok",
-            "step_status": (statuses or ["ok"] * len(errors_mm))[i], "frame": f"frames/step-{i:04d}.png",
-        })
+        recorder.step(
+            {
+                "time_s": float(i),
+                "step": i,
+                "case": 0,
+                "voltage_set_v": 500.0 * i,
+                "pressure_set_pa": 1370.0,
+                "radius_m": RADIUS_M,
+                "apex_predicted_mm": predicted_mm,
+                "apex_measured_mm": measured_mm,
+                "apex_uncertainty_mm": 0.005,
+                "error_mm": error_mm,
+                "error_rel": error_mm / predicted_mm,
+                "model": "ritz-maxwell",
+                "prediction_status": "ok",
+                "vision_quality": "ok",
+                "step_status": (statuses or ["ok"] * len(errors_mm))[i],
+                "frame": f"frames/step-{i:04d}.png",
+            }
+        )
     recorder.finish("completed", "completed")
     return recorder.run_dir
 
@@ -57,8 +79,19 @@ def test_report_writes_plots_and_a_summary_from_the_rows(tmp_path: Path) -> None
 
 def test_summary_when_the_model_stays_valid_or_nothing_was_compared() -> None:
     info = {"protocol_name": "x", "status": "aborted", "reason": "leak", "detail": "pressure fell", "steps_planned": 3}
-    rows = [{"step": "0", "case": "0", "voltage_set_v": "0.0", "pressure_set_pa": "1370.0", "error_mm": "",
-             "error_rel": "", "prediction_status": "ok", "step_status": "warn:vision_no_rim", "vision_quality": "no_rim"}]
+    rows = [
+        {
+            "step": "0",
+            "case": "0",
+            "voltage_set_v": "0.0",
+            "pressure_set_pa": "1370.0",
+            "error_mm": "",
+            "error_rel": "",
+            "prediction_status": "ok",
+            "step_status": "warn:vision_no_rim",
+            "vision_quality": "no_rim",
+        }
+    ]
     text = summarize(info, rows)
     assert "aborted (leak): pressure fell" in text and "1 of 3" in text
     assert "no step was compared" in text and "0:no_rim" in text

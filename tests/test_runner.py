@@ -29,7 +29,9 @@ FAKE_PLIM_PA = 5000.0
 
 
 def fake_apex_m(radius_m: float, pressure_pa: Any, voltage_v: Any) -> Any:
-    return radius_m * 0.5 * (np.asarray(pressure_pa) / 1370.0) ** (1 / 3) * (1 + 0.02 * (np.asarray(voltage_v) / 1e3) ** 2)
+    return (
+        radius_m * 0.5 * (np.asarray(pressure_pa) / 1370.0) ** (1 / 3) * (1 + 0.02 * (np.asarray(voltage_v) / 1e3) ** 2)
+    )
 
 
 def fake_predict(membrane: Any, pressure_pa: Any, voltage_v: Any = 0.0, *, model: str | None = None, **_: Any) -> Any:
@@ -176,7 +178,9 @@ class Camera:
     def measure(self, images: list[np.ndarray], *, pipe_radius_m: float) -> Any:
         apexes = [self.truth[id(im)] for im in images]
         if any(a is None for a in apexes):
-            return SimpleNamespace(apex_deflection_m=None, apex_uncertainty_m=None, quality="no_dome", metres_per_pixel=None)
+            return SimpleNamespace(
+                apex_deflection_m=None, apex_uncertainty_m=None, quality="no_dome", metres_per_pixel=None
+            )
         return SimpleNamespace(
             apex_deflection_m=float(np.median(apexes)), apex_uncertainty_m=5e-6, quality="ok", metres_per_pixel=5e-5
         )
@@ -238,13 +242,17 @@ def setup(tmp_path: Path):  # type: ignore[no-untyped-def]
         protocol = load_protocol(path)
         clock = VirtualClock()
         bench = FakeBench(clock, transducer=transducer)
-        recorder = Recorder(tmp_path / "run", protocol_path=path, protocol_text=protocol.text, bench_path=None, bench_text=None)
+        recorder = Recorder(
+            tmp_path / "run", protocol_path=path, protocol_text=protocol.text, bench_path=None, bench_text=None
+        )
         return protocol, bench, recorder, clock
 
     return make
 
 
-def run(protocol: Any, bench: FakeBench, recorder: Recorder, clock: VirtualClock, stop: threading.Event | None = None) -> Any:
+def run(
+    protocol: Any, bench: FakeBench, recorder: Recorder, clock: VirtualClock, stop: threading.Event | None = None
+) -> Any:
     return run_protocol(
         protocol, bench, recorder, clock, stop or threading.Event(), api=FAKE_API, measure=bench.camera.measure
     )
@@ -318,7 +326,9 @@ def test_a_fault_at_1kv_aborts_with_hv_off_at_once(setup, fault: str, reason: st
     assert (Path(recorder.run_dir) / "frames" / "abort.png").exists()
     events = read_events(recorder.run_dir)
     assert any(e["kind"] == "abort" and e["reason"] == reason for e in events)
-    assert all(float(r["voltage_set_v"]) < 1000.0 or r["step_status"].startswith("abort") for r in read_steps(recorder.run_dir))
+    assert all(
+        float(r["voltage_set_v"]) < 1000.0 or r["step_status"].startswith("abort") for r in read_steps(recorder.run_dir)
+    )
 
 
 def test_leak_aborts(setup) -> None:  # type: ignore[no-untyped-def]
@@ -331,7 +341,9 @@ def test_leak_aborts(setup) -> None:  # type: ignore[no-untyped-def]
 
 
 def test_deviation_warns_then_aborts(setup) -> None:  # type: ignore[no-untyped-def]
-    protocol, bench, recorder, clock = setup('[tolerances]\nwarn_rel = 0.05\nwarn_abs = "0.1mm"\nabort_rel = 0.5\nabort_abs = "2mm"\n')
+    protocol, bench, recorder, clock = setup(
+        '[tolerances]\nwarn_rel = 0.05\nwarn_abs = "0.1mm"\nabort_rel = 0.5\nabort_abs = "2mm"\n'
+    )
     bench.plant.apex_factor = 1.1  # 10 % high: warn, not abort
     result = run(protocol, bench, recorder, clock)
     assert result.status == "completed"
@@ -398,7 +410,11 @@ def test_an_exception_in_a_step_fails_with_its_traceback(setup) -> None:  # type
     assert_safe(bench)
     events = read_events(recorder.run_dir)
     (error,) = [e for e in events if e["kind"] == "exception"]
-    assert error["error"] == "ZeroDivisionError" and "Traceback" in error["traceback"] and "set_voltage_v" in error["traceback"]
+    assert (
+        error["error"] == "ZeroDivisionError"
+        and "Traceback" in error["traceback"]
+        and "set_voltage_v" in error["traceback"]
+    )
 
 
 def test_a_make_safe_that_raises_does_not_stop_the_others(setup) -> None:  # type: ignore[no-untyped-def]
@@ -443,8 +459,16 @@ def test_cases_with_another_radius_change_the_pipe_with_hv_off(setup) -> None:  
         bench.plant.radius_m = membrane.radius_m
 
     bench.plant.radius_m = 0.009
-    result = run_protocol(protocol, bench, recorder, clock, threading.Event(), api=FAKE_API,
-                          measure=bench.camera.measure, change_specimen=change)
+    result = run_protocol(
+        protocol,
+        bench,
+        recorder,
+        clock,
+        threading.Event(),
+        api=FAKE_API,
+        measure=bench.camera.measure,
+        change_specimen=change,
+    )
     assert result.status == "completed"
     assert seen == [(0.016, False, 0.0)]  # at 0 V with the output off
     rows = read_steps(recorder.run_dir)

@@ -76,25 +76,33 @@ def api() -> ModelApi:
 class Run:
     """One run on a freshly opened simulated bench, with its record folder."""
 
-    def __init__(self, tmp_path: Path, api: ModelApi, *, faults: str = "", simulation: str = "",
-                 protocol_extra: str = "") -> None:
+    def __init__(
+        self, tmp_path: Path, api: ModelApi, *, faults: str = "", simulation: str = "", protocol_extra: str = ""
+    ) -> None:
         (tmp_path / "p.toml").write_text(PROTOCOL + protocol_extra)
         (tmp_path / "bench.toml").write_text(BENCH.format(simulation=simulation, faults=faults))
         self.protocol = load_protocol(tmp_path / "p.toml")
         self.clock = VirtualClock()
-        self.bench = open_bench(load_bench(tmp_path / "bench.toml"), self.clock,
-                                self.protocol.membrane(self.protocol.cases()[0].radius_m))
+        self.bench = open_bench(
+            load_bench(tmp_path / "bench.toml"), self.clock, self.protocol.membrane(self.protocol.cases()[0].radius_m)
+        )
         self.plant = self.bench.plant
         self.api = api
         self.run_dir = tmp_path / "run"
-        self.recorder = Recorder(self.run_dir, protocol_path=tmp_path / "p.toml", protocol_text=self.protocol.text,
-                                 bench_path=tmp_path / "bench.toml", bench_text=BENCH)
+        self.recorder = Recorder(
+            self.run_dir,
+            protocol_path=tmp_path / "p.toml",
+            protocol_text=self.protocol.text,
+            bench_path=tmp_path / "bench.toml",
+            bench_text=BENCH,
+        )
         self.stop = threading.Event()
 
     def go(self, measure: Any = None) -> Any:
         try:
-            self.result = run_protocol(self.protocol, self.bench, self.recorder, self.clock, self.stop,
-                                       api=self.api, measure=measure)
+            self.result = run_protocol(
+                self.protocol, self.bench, self.recorder, self.clock, self.stop, api=self.api, measure=measure
+            )
         finally:
             self.assert_hv_off()
             self.bench.close()
@@ -181,8 +189,12 @@ def test_deviation_aborts(tmp_path: Path, api: ModelApi) -> None:
     predicted_m = float(api.predict(specimen, 1370.0, 0.0, model="neo-hookean").apex_deflection_m)
     error_rel = truth_m / predicted_m - 1.0
     assert error_rel > 0.05  # the softer membrane does deflect more
-    run = Run(tmp_path, api, simulation="modulus_factor = 0.6",
-              protocol_extra=f'[tolerances]\nabort_rel = {error_rel / 2}\nabort_abs = "0.1mm"\n')
+    run = Run(
+        tmp_path,
+        api,
+        simulation="modulus_factor = 0.6",
+        protocol_extra=f'[tolerances]\nabort_rel = {error_rel / 2}\nabort_abs = "0.1mm"\n',
+    )
     assert run.go().exit_code == 3
     run.assert_record("aborted", "deviation")
     (row,) = read_steps(run.run_dir)

@@ -76,20 +76,36 @@ def test_tilt_rotates_the_rim_about_the_axis() -> None:
 
 def test_noise_blur_jpeg_clutter_and_lighting_change_the_frame_reproducibly() -> None:
     r, d = cap(8e-3)
-    kwargs = dict(pipe_radius_m=RADIUS_M, metres_per_pixel=MPP, lighting="gradient", background="texture",
-                  clutter=5, jpeg_quality=70)
+    kwargs = dict(
+        pipe_radius_m=RADIUS_M,
+        metres_per_pixel=MPP,
+        lighting="gradient",
+        background="texture",
+        clutter=5,
+        jpeg_quality=70,
+    )
     a = render_side_view(r, d, rng=np.random.default_rng(4), **kwargs)
     b = render_side_view(r, d, rng=np.random.default_rng(4), **kwargs)
     c = render_side_view(r, d, rng=np.random.default_rng(5), **kwargs)
     assert np.array_equal(a, b) and not np.array_equal(a, c)
-    noisy = render_side_view(r, d, pipe_radius_m=RADIUS_M, metres_per_pixel=MPP, noise_std=5.0, blur_px=0.0,
-                             highlight=0.0, rng=np.random.default_rng(1))
+    noisy = render_side_view(
+        r,
+        d,
+        pipe_radius_m=RADIUS_M,
+        metres_per_pixel=MPP,
+        noise_std=5.0,
+        blur_px=0.0,
+        highlight=0.0,
+        rng=np.random.default_rng(1),
+    )
     flat_patch = noisy[20:120, 20:120].astype(float)
     assert flat_patch.std() == pytest.approx(5.0, rel=0.1)
 
 
-@pytest.mark.parametrize("bad", [dict(metres_per_pixel=0.0), dict(metres_per_pixel=math.nan),
-                                 dict(pipe_radius_m=-1.0), dict(lighting="disco")])
+@pytest.mark.parametrize(
+    "bad",
+    [dict(metres_per_pixel=0.0), dict(metres_per_pixel=math.nan), dict(pipe_radius_m=-1.0), dict(lighting="disco")],
+)
 def test_bad_arguments_are_refused(bad: dict) -> None:
     r, d = cap(8e-3)
     options = dict(pipe_radius_m=RADIUS_M, metres_per_pixel=MPP)

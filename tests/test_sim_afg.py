@@ -23,8 +23,9 @@ def sim() -> Iterator[SimulatedBench]:
 @pytest.fixture()
 def afg(sim: SimulatedBench) -> Iterator[pyvisa.resources.MessageBasedResource]:
     rm = pyvisa.ResourceManager("@py")
-    resource = rm.open_resource(sim.addresses["function_generator"], read_termination="\n",
-                                write_termination="\n", timeout=2000)
+    resource = rm.open_resource(
+        sim.addresses["function_generator"], read_termination="\n", write_termination="\n", timeout=2000
+    )
     yield resource
     resource.close()
     rm.close()
@@ -83,10 +84,18 @@ def test_offset_outside_the_hardware_limits_is_refused(afg) -> None:
     assert float(afg.query("SOURce1:VOLTage:LEVel:IMMediate:OFFSet?")) == 0.0
 
 
-@pytest.mark.parametrize("message, code", [
-    ("SOUR1:VOLT:OFFS NaN", -224), ("SOUR3:VOLT:OFFS 1", -114), ("SOUR1:FUNC:SHAP TRIANGLE", -224),
-    ("OUTP1:STAT MAYBE", -224), ("OUTP1:IMP 0.5", -222), ("OUTP1:IMP", -109), ("SOUR1:VOLT:AMPLITUDEX 1", -113),
-])
+@pytest.mark.parametrize(
+    "message, code",
+    [
+        ("SOUR1:VOLT:OFFS NaN", -224),
+        ("SOUR3:VOLT:OFFS 1", -114),
+        ("SOUR1:FUNC:SHAP TRIANGLE", -224),
+        ("OUTP1:STAT MAYBE", -224),
+        ("OUTP1:IMP 0.5", -222),
+        ("OUTP1:IMP", -109),
+        ("SOUR1:VOLT:AMPLITUDEX 1", -113),
+    ],
+)
 def test_refusals(afg, message: str, code: int) -> None:
     afg.write(message)
     assert error(afg) == code

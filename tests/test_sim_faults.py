@@ -23,10 +23,10 @@ SMALL_CAMERA = SimpleNamespace(width=320, height=240)
 
 
 def start(faults: list[dict], serial_mode: str = "socket", **sim_fields) -> SimulatedBench:
-    sim = SimulationConfig(faults=[FaultSpec(**f) for f in faults],
-                           camera={"metres_per_pixel": 2e-4}, **sim_fields)
-    return start_simulated_bench(SimpleNamespace(simulation=sim, camera=SMALL_CAMERA), VirtualClock(),
-                                 serial_mode=serial_mode)
+    sim = SimulationConfig(faults=[FaultSpec(**f) for f in faults], camera={"metres_per_pixel": 2e-4}, **sim_fields)
+    return start_simulated_bench(
+        SimpleNamespace(simulation=sim, camera=SMALL_CAMERA), VirtualClock(), serial_mode=serial_mode
+    )
 
 
 def pressurise(sim: SimulatedBench, steps: int = 600_000) -> None:
@@ -172,17 +172,20 @@ def test_serial_disconnect_after_s_on_the_transducer() -> None:
                 port.read_until(b"\r")
 
 
-@pytest.mark.parametrize("fault, message", [
-    ({"kind": "leak", "leak_rate_pa_per_s": 1.0}, "exactly one trigger"),
-    ({"kind": "rupture", "after_s": 1.0, "at_voltage": "1kV"}, "exactly one trigger"),
-    ({"kind": "timeout", "after_commands": 3}, "needs an instrument"),
-    ({"kind": "garbled", "after_s": 1.0, "instrument": "camera"}, "not allowed"),
-    ({"kind": "serial_disconnect", "after_s": 1.0, "instrument": "meter"}, "not allowed"),
-    ({"kind": "leak", "after_s": 1.0}, "needs leak_rate_pa_per_s"),
-    ({"kind": "breakdown", "at_voltage": "-1kV"}, "at_voltage"),
-    ({"kind": "melt", "after_s": 1.0}, "melt"),
-    ({"kind": "rupture", "after_s": 1.0, "when": "now"}, "when"),
-])
+@pytest.mark.parametrize(
+    "fault, message",
+    [
+        ({"kind": "leak", "leak_rate_pa_per_s": 1.0}, "exactly one trigger"),
+        ({"kind": "rupture", "after_s": 1.0, "at_voltage": "1kV"}, "exactly one trigger"),
+        ({"kind": "timeout", "after_commands": 3}, "needs an instrument"),
+        ({"kind": "garbled", "after_s": 1.0, "instrument": "camera"}, "not allowed"),
+        ({"kind": "serial_disconnect", "after_s": 1.0, "instrument": "meter"}, "not allowed"),
+        ({"kind": "leak", "after_s": 1.0}, "needs leak_rate_pa_per_s"),
+        ({"kind": "breakdown", "at_voltage": "-1kV"}, "at_voltage"),
+        ({"kind": "melt", "after_s": 1.0}, "melt"),
+        ({"kind": "rupture", "after_s": 1.0, "when": "now"}, "when"),
+    ],
+)
 def test_fault_table_errors_name_the_field_and_value(fault: dict, message: str) -> None:
     with pytest.raises(ConfigError) as info:
         load_model("bench.toml", SimulationConfig, data={"faults": [fault]})

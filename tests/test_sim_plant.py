@@ -129,8 +129,7 @@ def test_no_equilibrium_snaps_then_breaks_down(monkeypatch: pytest.MonkeyPatch) 
     real = plant_module.true_state
     snap_v = 1500.0
 
-    def fake_truth(membrane: Membrane, pressure_pa: float, voltage_v: float,
-                   profile_points: int = 0) -> MembraneState:
+    def fake_truth(membrane: Membrane, pressure_pa: float, voltage_v: float, profile_points: int = 0) -> MembraneState:
         if voltage_v < snap_v:
             return real(membrane, pressure_pa, voltage_v, profile_points)
         return MembraneState(math.nan, "beyond_snap_through", 1.0)
@@ -190,8 +189,9 @@ def test_profile_is_the_model_profile_scaled_to_the_exact_apex() -> None:
     plant.set_generator((2000.0 + step_v) / gain, True, math.inf)
     plant.clock.sleep(1.0)
     radius_m, deflection_m = plant.profile()
-    model = predict(plant.settings.membrane, plant.pressure_pa, plant.hv_output_v,
-                    profile_points=plant_module.PROFILE_POINTS)
+    model = predict(
+        plant.settings.membrane, plant.pressure_pa, plant.hv_output_v, profile_points=plant_module.PROFILE_POINTS
+    )
     assert float(np.max(deflection_m)) == pytest.approx(model.apex_deflection_m, rel=1e-9)
     grid_m = np.linspace(0.0, SPECIMEN.radius_m, 200)
     ours = np.interp(grid_m, radius_m, deflection_m)

@@ -38,10 +38,16 @@ def make_device() -> tuple[ScpiDevice, dict[str, object]]:
 
     device = ScpiDevice("ACME,SIM,1,1.0", reset=reset)
     device.add("[SOURce#:]VOLTage[:LEVel]:OFFSet", write=set_offset, query=get_offset)
-    device.add("[SOURce#:]VOLTage:LIMit:HIGH", write=lambda s, p: state.__setitem__("high", p[0]),
-               query=lambda s, p: str(state.get("high", "")))
-    device.add("[SOURce#:]VOLTage:LIMit:LOW", write=lambda s, p: state.__setitem__("low", p[0]),
-               query=lambda s, p: str(state.get("low", "")))
+    device.add(
+        "[SOURce#:]VOLTage:LIMit:HIGH",
+        write=lambda s, p: state.__setitem__("high", p[0]),
+        query=lambda s, p: str(state.get("high", "")),
+    )
+    device.add(
+        "[SOURce#:]VOLTage:LIMit:LOW",
+        write=lambda s, p: state.__setitem__("low", p[0]),
+        query=lambda s, p: str(state.get("low", "")),
+    )
     return device, state
 
 
@@ -51,10 +57,17 @@ def pop_error(device: ScpiDevice) -> int:
     return int(reply.split(",")[0])
 
 
-@pytest.mark.parametrize("header", [
-    "SOURce1:VOLTage:LEVel:OFFSet", "SOUR1:VOLT:LEV:OFFS", "sour1:volt:offs", "SOURCE1:VOLTAGE:OFFSET",
-    ":VOLT:OFFS", "Source:Voltage:Level:Offset",
-])
+@pytest.mark.parametrize(
+    "header",
+    [
+        "SOURce1:VOLTage:LEVel:OFFSet",
+        "SOUR1:VOLT:LEV:OFFS",
+        "sour1:volt:offs",
+        "SOURCE1:VOLTAGE:OFFSET",
+        ":VOLT:OFFS",
+        "Source:Voltage:Level:Offset",
+    ],
+)
 def test_long_short_any_case_optional_nodes_and_default_suffix(header: str) -> None:
     device, state = make_device()
     assert device.handle_line(f"{header} 1.25") is None
@@ -90,10 +103,19 @@ def test_a_header_after_a_semicolon_is_relative_to_the_previous_path() -> None:
     assert (state["high"], state["low"]) == ("2", "-1")
 
 
-@pytest.mark.parametrize("message, code", [
-    ("VOLT:OFFS", -109), ("VOLT:OFFS 1,2", -108), ("VOLT:OFFS 9", -222), ("VOLT:OFFS NaN", -224),
-    ("VOLT:OFFS abc", -104), ("VOLT:OFFS 'open", -102), ("*IDN? 1", -108), ("*BOGUS", -113),
-])
+@pytest.mark.parametrize(
+    "message, code",
+    [
+        ("VOLT:OFFS", -109),
+        ("VOLT:OFFS 1,2", -108),
+        ("VOLT:OFFS 9", -222),
+        ("VOLT:OFFS NaN", -224),
+        ("VOLT:OFFS abc", -104),
+        ("VOLT:OFFS 'open", -102),
+        ("*IDN? 1", -108),
+        ("*BOGUS", -113),
+    ],
+)
 def test_errors_are_queued_with_the_standard_codes(message: str, code: int) -> None:
     device, state = make_device()
     device.handle_line(message)

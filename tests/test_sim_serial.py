@@ -65,8 +65,10 @@ def test_zaber_before_homing_counts_from_power_up_and_stalls_at_the_end(serial_m
     """Unhomed, the controller reads 0 wherever the stage is: a long move runs into the end."""
     travel = SimulationConfig().stage_travel_steps
     config = SimpleNamespace(simulation=SimulationConfig(start_steps=travel // 2))  # powered up mid-travel
-    with start_simulated_bench(config, VirtualClock(), serial_mode=serial_mode) as sim, \
-            open_port(sim.addresses["pressure_head"], 115200) as port:
+    with (
+        start_simulated_bench(config, VirtualClock(), serial_mode=serial_mode) as sim,
+        open_port(sim.addresses["pressure_head"], 115200) as port,
+    ):
         clock, plant = sim.plant.clock, sim.plant
         assert ask_zaber(port, "/1 get pos") == "@01 0 OK IDLE WR 0"
         assert ask_zaber(port, f"/1 move abs {travel}").startswith("@01 0 OK BUSY WR")
@@ -75,10 +77,16 @@ def test_zaber_before_homing_counts_from_power_up_and_stalls_at_the_end(serial_m
         assert ask_zaber(port, "/1 get pos") == f"@01 0 OK IDLE FS {travel // 2}"
 
 
-@pytest.mark.parametrize("command, reason", [
-    ("/1 move abs -5", "BADDATA"), ("/1 move abs 99999999", "BADDATA"), ("/1 move abs x", "BADDATA"),
-    ("/1 get speedish", "BADCOMMAND"), ("/1 fly", "BADCOMMAND"),
-])
+@pytest.mark.parametrize(
+    "command, reason",
+    [
+        ("/1 move abs -5", "BADDATA"),
+        ("/1 move abs 99999999", "BADDATA"),
+        ("/1 move abs x", "BADDATA"),
+        ("/1 get speedish", "BADCOMMAND"),
+        ("/1 fly", "BADCOMMAND"),
+    ],
+)
 def test_zaber_rejections(sim: SimulatedBench, command: str, reason: str) -> None:
     with open_port(sim.addresses["pressure_head"], 115200) as port:
         assert ask_zaber(port, command) == f"@01 0 RJ IDLE WR {reason}"

@@ -29,7 +29,9 @@ def test_sim_serve_answers_real_clients_and_exits_cleanly(tmp_path: Path, stop_s
     bench_file.write_text(BENCH_TOML)
     process = subprocess.Popen(
         [sys.executable, "-m", "dea_bench", "sim", "serve", "--bench", str(bench_file)],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
         env={**os.environ, "PYTHONUNBUFFERED": "1"},
     )
     try:
@@ -41,8 +43,9 @@ def test_sim_serve_answers_real_clients_and_exits_cleanly(tmp_path: Path, stop_s
         addresses = json.loads(line)
         assert set(addresses) == {"function_generator", "meter", "pressure_head", "transducer"}
         rm = pyvisa.ResourceManager("@py")
-        afg = rm.open_resource(addresses["function_generator"], read_termination="\n",
-                               write_termination="\n", timeout=2000)
+        afg = rm.open_resource(
+            addresses["function_generator"], read_termination="\n", write_termination="\n", timeout=2000
+        )
         assert afg.query("*IDN?").startswith("TEKTRONIX,AFG3022C,")
         afg.close()
         with serial.serial_for_url(addresses["pressure_head"], baudrate=115200, timeout=2.0) as stage:

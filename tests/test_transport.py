@@ -199,8 +199,14 @@ def zaber_server():
 
 
 def serial_to(server: LineServer, timeout_s: float = 1.0) -> SerialTransport:
-    return open_serial(f"socket://127.0.0.1:{server.port}", name="pressure-head stage", baudrate=115200,
-                       timeout_s=timeout_s, write_termination="\n", read_termination="\r\n")
+    return open_serial(
+        f"socket://127.0.0.1:{server.port}",
+        name="pressure-head stage",
+        baudrate=115200,
+        timeout_s=timeout_s,
+        write_termination="\n",
+        read_termination="\r\n",
+    )
 
 
 def test_serial_round_trip_over_socket_url(zaber_server):
@@ -307,8 +313,14 @@ def test_serial_round_trip_over_a_pty_like_a_real_port():
 
     responder = threading.Thread(target=answer_once, daemon=True)
     responder.start()
-    transport = open_serial(os.ttyname(slave), name="transducer", baudrate=19200, timeout_s=1.0,
-                            write_termination="\r", read_termination="\r")
+    transport = open_serial(
+        os.ttyname(slave),
+        name="transducer",
+        baudrate=19200,
+        timeout_s=1.0,
+        write_termination="\r",
+        read_termination="\r",
+    )
     try:
         assert transport.query("A") == "A +1.3700 +22.0"
     finally:

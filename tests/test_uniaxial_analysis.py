@@ -20,8 +20,9 @@ from dea_bench.uniaxial.analysis import (
 EPS_R = 2.72
 
 
-def _points(slope_by_sample: dict[str, tuple[float, float]], voltages_v: np.ndarray,
-            noise: float = 0.0, seed: int = 0) -> list[StudyPoint]:
+def _points(
+    slope_by_sample: dict[str, tuple[float, float]], voltages_v: np.ndarray, noise: float = 0.0, seed: int = 0
+) -> list[StudyPoint]:
     """Points on s = slope V^2/t^2 per sample (slope, thickness), strain noise optional."""
     rng = np.random.default_rng(seed)
     points = []
@@ -44,8 +45,9 @@ def test_strain_from_widths_is_eq2_with_volume_conserved() -> None:
     assert t_off * w1_off * w2_off == pytest.approx(t0 * l1 * l2)
     t_on = loaded_thickness_m(t0, l1, l2, w1_off * grow, w2_off * grow)
     assert (t_off - t_on) / t_off == pytest.approx(strain)
-    expected_sigma = (1 - strain) * math.sqrt((0.01 / w1_off) ** 2 + (0.02 / w2_off) ** 2
-                                              + (0.01 / (w1_off * grow)) ** 2 + (0.02 / (w2_off * grow)) ** 2)
+    expected_sigma = (1 - strain) * math.sqrt(
+        (0.01 / w1_off) ** 2 + (0.02 / w2_off) ** 2 + (0.01 / (w1_off * grow)) ** 2 + (0.02 / (w2_off * grow)) ** 2
+    )
     assert sigma == pytest.approx(expected_sigma)
     with pytest.raises(ModelInputError):
         loaded_thickness_m(t0, l1, 0.0, w1_off, w2_off)
@@ -81,8 +83,9 @@ def test_outlier_is_flagged_listed_and_left_out() -> None:
     points = _points({"a": (slope, 100e-6), "b": (slope, 100e-6)}, np.linspace(0, 3000, 9), noise=2e-4, seed=2)
     clean = analyse_study(points, EPS_R)
     bad = points[5]
-    points[5] = StudyPoint(bad.step, bad.sample, bad.thickness_m, bad.thickness_off_m, bad.voltage_v,
-                           bad.thickness_strain + 0.02, "ok")
+    points[5] = StudyPoint(
+        bad.step, bad.sample, bad.thickness_m, bad.thickness_off_m, bad.voltage_v, bad.thickness_strain + 0.02, "ok"
+    )
     flagged = analyse_study(points, EPS_R)
     assert flagged.outliers == [5]
     assert flagged.n_points_used == len(points) - 1
@@ -118,10 +121,26 @@ def test_between_sample_spread_sets_the_uncertainty() -> None:
 
 
 def test_points_from_csv_rows() -> None:
-    rows = [{"step": "4", "sample": "a", "thickness_um": "100.0", "thickness_off_um": "97.5",
-             "voltage_set_v": "2000.0", "thickness_strain": "0.012", "quality": "ok"},
-            {"step": "5", "sample": "a", "thickness_um": "100.0", "thickness_off_um": "97.5",
-             "voltage_set_v": "2500.0", "thickness_strain": "", "quality": "clipped"}]
+    rows = [
+        {
+            "step": "4",
+            "sample": "a",
+            "thickness_um": "100.0",
+            "thickness_off_um": "97.5",
+            "voltage_set_v": "2000.0",
+            "thickness_strain": "0.012",
+            "quality": "ok",
+        },
+        {
+            "step": "5",
+            "sample": "a",
+            "thickness_um": "100.0",
+            "thickness_off_um": "97.5",
+            "voltage_set_v": "2500.0",
+            "thickness_strain": "",
+            "quality": "clipped",
+        },
+    ]
     points = points_from_rows(rows)
     assert points[0].thickness_off_m == pytest.approx(97.5e-6)
     assert points[0].v2_over_t2_v2_per_m2 == pytest.approx((2000.0 / 97.5e-6) ** 2)

@@ -43,7 +43,9 @@ def test_paper_protocol_is_the_papers_study() -> None:
 
 def test_steps_expand_counts_repeats_and_off_reference(tmp_path: Path) -> None:
     text = MINIMAL.replace('thickness = "100um"', 'thickness = "100um"\nid = "s"\ncount = 2\nrepeats = 2')
-    protocol = load_uniaxial(_write(tmp_path, text.replace('name = "mini"', 'name = "mini"\noff_reference = "sweep-start"')))
+    protocol = load_uniaxial(
+        _write(tmp_path, text.replace('name = "mini"', 'name = "mini"\noff_reference = "sweep-start"'))
+    )
     steps = protocol.steps()
     assert [s.sample.sample_id for s in steps[::3]] == ["s-1", "s-1", "s-2", "s-2"]
     assert [s.repeat for s in steps[:6]] == [0, 0, 0, 1, 1, 1]
@@ -76,7 +78,10 @@ def test_kind_is_required_and_must_be_uniaxial(tmp_path: Path) -> None:
 
 
 def test_duplicate_ids_and_zero_only_voltages_are_refused(tmp_path: Path) -> None:
-    text = MINIMAL.replace('thickness = "100um"', 'thickness = "100um"\nid = "a"') + '\n[[samples]]\nthickness = "80um"\nid = "a"\n'
+    text = (
+        MINIMAL.replace('thickness = "100um"', 'thickness = "100um"\nid = "a"')
+        + '\n[[samples]]\nthickness = "80um"\nid = "a"\n'
+    )
     with pytest.raises(ConfigError, match="repeated: a"):
         load_uniaxial(_write(tmp_path, text))
     with pytest.raises(ConfigError, match="above 0 V"):

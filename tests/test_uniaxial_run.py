@@ -89,15 +89,28 @@ class FakeBench:
         return []
 
 
-def _run(tmp_path: Path, study: str = STUDY, *, modulus_pa: float = 0.9e6, stop: threading.Event | None = None,
-         camera_fails_after: int | None = None) -> tuple[UniaxialRunResult, FakeBench, Path]:
+def _run(
+    tmp_path: Path,
+    study: str = STUDY,
+    *,
+    modulus_pa: float = 0.9e6,
+    stop: threading.Event | None = None,
+    camera_fails_after: int | None = None,
+) -> tuple[UniaxialRunResult, FakeBench, Path]:
     protocol_path = tmp_path / "study.toml"
     protocol_path.write_text(study, encoding="utf-8")
     protocol = load_uniaxial(protocol_path)
     clock = VirtualClock()
     amplifier = FakeAmplifier()
-    config = UniaxialSimConfig(youngs_modulus_pa=modulus_pa, modulus_scatter_rel=0.03, size_px=(360, 320),
-                               metres_per_pixel=45e-6, noise_std=3.0, lighting="gradient", seed=12)
+    config = UniaxialSimConfig(
+        youngs_modulus_pa=modulus_pa,
+        modulus_scatter_rel=0.03,
+        size_px=(360, 320),
+        metres_per_pixel=45e-6,
+        noise_std=3.0,
+        lighting="gradient",
+        seed=12,
+    )
     plant = UniaxialPlant(config, amplifier.output_v)
     grabs = {"n": 0}
 
@@ -108,11 +121,24 @@ def _run(tmp_path: Path, study: str = STUDY, *, modulus_pa: float = 0.9e6, stop:
 
     bench = FakeBench(amplifier, SimulatedUniaxialCamera(plant, clock, before_grab))
     run_dir = tmp_path / "run"
-    recorder = Recorder(run_dir, protocol_path=protocol_path, protocol_text=protocol.text, bench_path=None,
-                        bench_text=None, columns=COLUMNS)
-    result = run_uniaxial(protocol, bench, recorder, clock, stop or threading.Event(),
-                          operator=SimulatedOperator(plant), simulated=True,
-                          material_paths=[run_dir / "material.toml", protocol.material_path])
+    recorder = Recorder(
+        run_dir,
+        protocol_path=protocol_path,
+        protocol_text=protocol.text,
+        bench_path=None,
+        bench_text=None,
+        columns=COLUMNS,
+    )
+    result = run_uniaxial(
+        protocol,
+        bench,
+        recorder,
+        clock,
+        stop or threading.Event(),
+        operator=SimulatedOperator(plant),
+        simulated=True,
+        material_paths=[run_dir / "material.toml", protocol.material_path],
+    )
     return result, bench, run_dir
 
 
@@ -146,8 +172,11 @@ def test_study_recovers_e_within_its_uncertainty_and_writes_the_material(tmp_pat
 
     # A balloon protocol names the material file instead of a typed modulus.
     balloon = tmp_path / "balloon.toml"
-    balloon.write_text('name = "b"\npressure = "1.37kPa"\n[specimen]\nradius = "16mm"\nthickness = "100um"\n'
-                       'material = "pdms.toml"\n[voltage]\nsteps = ["0kV", "1kV"]\n', encoding="utf-8")
+    balloon.write_text(
+        'name = "b"\npressure = "1.37kPa"\n[specimen]\nradius = "16mm"\nthickness = "100um"\n'
+        'material = "pdms.toml"\n[voltage]\nsteps = ["0kV", "1kV"]\n',
+        encoding="utf-8",
+    )
     protocol = load_protocol(balloon)
     assert protocol.youngs_modulus_pa == fit.youngs_modulus_pa
     assert protocol.youngs_modulus_uncertainty_pa == fit.uncertainty_pa
@@ -157,15 +186,16 @@ def test_study_recovers_e_within_its_uncertainty_and_writes_the_material(tmp_pat
     assert f"E = {fit.youngs_modulus_pa / 1e6:.4f} MPa" in report.summary
 
 
-@pytest.mark.parametrize(("steps", "peak_before_v"), [('["0kV", "1kV", "2kV", "2.5kV", "3kV"]', 2500.0),
-                                                   ('["3kV"]', 0.0)])
+@pytest.mark.parametrize(
+    ("steps", "peak_before_v"), [('["0kV", "1kV", "2kV", "2.5kV", "3kV"]', 2500.0), ('["3kV"]', 0.0)]
+)
 def test_field_over_the_limit_on_the_thinned_strip_aborts_before_the_ramp(
     tmp_path: Path, steps: str, peak_before_v: float
 ) -> None:
     # 3 kV on 80 um is 37.5 V/um nominal: allowed by the plan; the 5 g load thins the strip
     # to ~77 um (38.9 V/um), measured at run time: refused there, with the HV at 0, even
     # when 3 kV is the strip's first step.
-    study = STUDY.replace('[voltage]', '[safety]\nmax_field = "38V/um"\n[voltage]')
+    study = STUDY.replace("[voltage]", '[safety]\nmax_field = "38V/um"\n[voltage]')
     study = study.replace('["0kV", "1kV", "2kV", "2.5kV", "3kV"]', steps)
     outcome, bench, run_dir = _run(tmp_path, study)
     assert outcome.result.status == "aborted" and outcome.result.reason == "max_field"
@@ -195,11 +225,18 @@ def test_camera_loss_aborts_after_the_retries(tmp_path: Path) -> None:
 def test_recorder_without_the_uniaxial_columns_is_refused(tmp_path: Path) -> None:
     protocol_path = tmp_path / "study.toml"
     protocol_path.write_text(STUDY, encoding="utf-8")
-    recorder = Recorder(tmp_path / "run", protocol_path=protocol_path, protocol_text="", bench_path=None,
-                        bench_text=None)
+    recorder = Recorder(
+        tmp_path / "run", protocol_path=protocol_path, protocol_text="", bench_path=None, bench_text=None
+    )
     with pytest.raises(ValueError, match="columns"):
-        run_uniaxial(load_uniaxial(protocol_path), None, recorder, VirtualClock(), threading.Event(),
-                     operator=SimulatedOperator(UniaxialPlant(UniaxialSimConfig(), lambda: 0.0)))
+        run_uniaxial(
+            load_uniaxial(protocol_path),
+            None,
+            recorder,
+            VirtualClock(),
+            threading.Event(),
+            operator=SimulatedOperator(UniaxialPlant(UniaxialSimConfig(), lambda: 0.0)),
+        )
 
 
 TINY = """

@@ -96,14 +96,15 @@ def _foreign_frame(
     k = 8
     width, height = 640, 480
     rng = np.random.default_rng(3)
-    texture = cv2.resize(rng.uniform(*texture_range, (12, 16)).astype(np.float32), (width * k, height * k),
-                         interpolation=cv2.INTER_CUBIC)
+    texture = cv2.resize(
+        rng.uniform(*texture_range, (12, 16)).astype(np.float32), (width * k, height * k), interpolation=cv2.INTER_CUBIC
+    )
     big = np.clip(texture, 0, 255).astype(np.uint8)
     big_axes = (int(round(half_axes[0] * k)), int(round(half_axes[1] * k)))
     centre_big = (int(round(centre * k)), int(round((rim_row + depth) * k)))
     dome = np.zeros_like(big)
     cv2.ellipse(dome, centre_big, big_axes, 0, 0, 360, 255, -1)
-    dome[int(round(rim_row * k)):, :] = 0  # only the cap above the rim
+    dome[int(round(rim_row * k)) :, :] = 0  # only the cap above the rim
     big[dome > 0] = 25
     pipe_half = int(round(half_axes[0] * 1.3 * k))
     rim_big = int(round(rim_row * k))
@@ -228,8 +229,9 @@ def test_measure_frames_of_only_bad_frames_reports_their_flag() -> None:
     assert m.quality == "no_rim" and m.rejected == 3 and m.apex_deflection_m is None
 
 
-@pytest.mark.parametrize("bad", [dict(pipe_radius_m=0.0), dict(pipe_radius_m=math.nan),
-                                 dict(pipe_radius_m=1e-2, metres_per_pixel=-1.0)])
+@pytest.mark.parametrize(
+    "bad", [dict(pipe_radius_m=0.0), dict(pipe_radius_m=math.nan), dict(pipe_radius_m=1e-2, metres_per_pixel=-1.0)]
+)
 def test_bad_arguments_are_refused(bad: dict) -> None:
     with pytest.raises(ValueError):
         measure_frame(np.zeros((480, 640), np.uint8), **bad)

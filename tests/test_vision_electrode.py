@@ -24,8 +24,15 @@ def test_widths_are_sub_pixel_and_within_their_uncertainty(lighting: str, blur_p
     rng = np.random.default_rng(7)
     for _ in range(3):
         left, top, right, bottom = _truth(rng)
-        image = render_strip((left, top, right, bottom), (left - 40, right + 40), size_px=SIZE_PX,
-                             lighting=lighting, blur_px=blur_px, noise_std=noise_std, rng=rng)
+        image = render_strip(
+            (left, top, right, bottom),
+            (left - 40, right + 40),
+            size_px=SIZE_PX,
+            lighting=lighting,
+            blur_px=blur_px,
+            noise_std=noise_std,
+            rng=rng,
+        )
         m = measure_electrode(image)
         assert m.quality == "ok", m.detail
         assert abs(m.width_px - (right - left)) < 0.1
@@ -70,8 +77,15 @@ def test_electrode_off_the_frame_is_clipped() -> None:
 def test_faint_noisy_edge_is_weak() -> None:
     rng = np.random.default_rng(4)
     # Contrast still above the detection floor, but noise far above what sub-pixel needs.
-    image = render_strip((100.0, 80.0, 300.0, 260.0), (60, 340), size_px=SIZE_PX, rng=rng,
-                         electrode_level=150.0, noise_std=60.0, blur_px=3.0)
+    image = render_strip(
+        (100.0, 80.0, 300.0, 260.0),
+        (60, 340),
+        size_px=SIZE_PX,
+        rng=rng,
+        electrode_level=150.0,
+        noise_std=60.0,
+        blur_px=3.0,
+    )
     m = measure_electrode(image)
     assert m.quality in ("weak_edge", "no_electrode")
     assert m.quality != "ok"

@@ -403,14 +403,19 @@ def _connect(
     meter = None
     if config.meter is not None:
         mc = config.meter
-        meter = ScpiMeter(open_visa(addresses["meter"] or "", name="meter", visa_library=mc.visa_library,
-                                    timeout_s=mc.timeout_s))
+        meter = ScpiMeter(
+            open_visa(addresses["meter"] or "", name="meter", visa_library=mc.visa_library, timeout_s=mc.timeout_s)
+        )
         opened.add("meter", meter)
         meter.identify()
     fg = config.function_generator
     generator = AFG3000(
-        open_visa(addresses["function_generator"] or "", name="function generator",
-                  visa_library=fg.visa_library, timeout_s=fg.timeout_s),
+        open_visa(
+            addresses["function_generator"] or "",
+            name="function generator",
+            visa_library=fg.visa_library,
+            timeout_s=fg.timeout_s,
+        ),
         channel=fg.channel,
     )
     opened.add("function generator", generator, has_energy=True)
@@ -423,9 +428,16 @@ def _connect(
     if config.transducer is not None:
         tc = config.transducer
         transducer = PressureTransducer(
-            open_serial(addresses["transducer"] or "", name="transducer", baudrate=tc.baudrate,
-                        timeout_s=tc.timeout_s, write_termination="\r", read_termination="\r"),
-            unit=tc.unit, unit_id=tc.unit_id,
+            open_serial(
+                addresses["transducer"] or "",
+                name="transducer",
+                baudrate=tc.baudrate,
+                timeout_s=tc.timeout_s,
+                write_termination="\r",
+                read_termination="\r",
+            ),
+            unit=tc.unit,
+            unit_id=tc.unit_id,
         )
         opened.add("transducer", transducer)
     if sim is not None:
@@ -452,8 +464,14 @@ def _open_pressure_head(
     if config.mode == "manual":
         return ManualPressureHead(ask, config.settings())
     # Zaber ASCII: commands end with LF, replies with CR LF.
-    transport = open_serial(address or "", name="pressure-head stage", baudrate=config.baudrate,
-                            timeout_s=config.timeout_s, write_termination="\n", read_termination="\r\n")
+    transport = open_serial(
+        address or "",
+        name="pressure-head stage",
+        baudrate=config.baudrate,
+        timeout_s=config.timeout_s,
+        write_termination="\n",
+        read_termination="\r\n",
+    )
     stage = ZaberStage(transport, device=config.device, metres_per_step=config.metres_per_step)
     return PressureHead(stage, config.settings())
 

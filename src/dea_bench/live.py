@@ -10,8 +10,7 @@ import sys
 from typing import Any, TextIO
 
 HEADER = (
-    f"{'step':>4} {'case':>4} {'V set':>8} {'V mon':>8} {'I':>9} {'p':>9} "
-    f"{'pred':>8} {'meas':>8} {'error':>8}  status"
+    f"{'step':>4} {'case':>4} {'V set':>8} {'V mon':>8} {'I':>9} {'p':>9} {'pred':>8} {'meas':>8} {'error':>8}  status"
 )
 
 
@@ -127,8 +126,9 @@ class RichLive(PlainLive):
         self.done += 1
         self._print(format_step(row))
         if self.task is not None:
-            self.progress.update(self.task, completed=self.done,
-                                 left=f"~{self.time_left_s(now_s):.0f} s left (bench time)")
+            self.progress.update(
+                self.task, completed=self.done, left=f"~{self.time_left_s(now_s):.0f} s left (bench time)"
+            )
 
     def stop(self, status: str, reason: str, detail: str) -> None:
         super().stop(status, reason, detail)

@@ -84,9 +84,7 @@ def _describe(step: Step) -> str:
     )
 
 
-def predict_case(
-    protocol: Protocol, steps: list[Step], model: str, api: ModelApi
-) -> Any:
+def predict_case(protocol: Protocol, steps: list[Step], model: str, api: ModelApi) -> Any:
     """Return one vectorised Prediction for `steps` (all of one case) with `model`."""
     membrane = protocol.membrane(steps[0].radius_m)
     voltages_v = np.array([s.voltage_v for s in steps], dtype=float)
@@ -151,8 +149,15 @@ def check_steps(protocol: Protocol, bench_config: Any = None, api: ModelApi | No
     return checks
 
 
-def _limit_problems(where: str, step: Step, safety: Any, max_output_v: float | None, snap_v: float | None,
-                    limit_pa: float | None, field_v_per_m: float | None) -> list[str]:
+def _limit_problems(
+    where: str,
+    step: Step,
+    safety: Any,
+    max_output_v: float | None,
+    snap_v: float | None,
+    limit_pa: float | None,
+    field_v_per_m: float | None,
+) -> list[str]:
     """Return the step's problems against the bench's output, the margins and breakdown."""
     problems = []
     if max_output_v is not None and not (step.voltage_v <= max_output_v):

@@ -45,7 +45,7 @@ class SpecimenSpec(BaseModel):
     @model_validator(mode="after")
     def _modulus_or_material(self) -> SpecimenSpec:
         if (self.modulus is None) == (self.material is None):
-            raise ValueError("give exactly one of modulus (e.g. \"0.8MPa\") or material (a material file)")
+            raise ValueError('give exactly one of modulus (e.g. "0.8MPa") or material (a material file)')
         return self
 
 
@@ -107,9 +107,7 @@ class VoltageSpec(BaseModel):
             raise ValueError(f"start {self.start} V must not exceed stop {self.stop} V")
         count = (self.stop - self.start) / self.step
         if abs(count - round(count)) > 1e-6:
-            raise ValueError(
-                f"step {self.step} V does not divide stop - start = {self.stop - self.start} V evenly"
-            )
+            raise ValueError(f"step {self.step} V does not divide stop - start = {self.stop - self.start} V evenly")
         return self
 
     def levels_v(self) -> list[float]:
@@ -360,9 +358,7 @@ class Protocol:
             "modulus_source": self.modulus_source,
             "poisson_ratio": specimen.poisson_ratio,
             "permittivity_rel": specimen.permittivity_rel,
-            "cases": [
-                {"radius_m": c.radius_m, "pressure_pa": c.pressure_pa, "label": c.label} for c in self.cases()
-            ],
+            "cases": [{"radius_m": c.radius_m, "pressure_pa": c.pressure_pa, "label": c.label} for c in self.cases()],
         }
 
 

@@ -144,8 +144,9 @@ class Recorder:
     def start(self, **fields: Any) -> None:
         """Open the files and write run.json with status "running" plus `fields`."""
         self._info.update(fields)
-        self._info.update(status="running", reason="", start_time=utc_now(), end_time=None,
-                          software=software_versions())
+        self._info.update(
+            status="running", reason="", start_time=utc_now(), end_time=None, software=software_versions()
+        )
         self._steps = open(self.run_dir / "steps.csv", "w", encoding="utf-8", newline="")
         self._writer = csv.DictWriter(self._steps, fieldnames=self.columns, extrasaction="raise")
         self._writer.writeheader()

@@ -66,13 +66,15 @@ def summarize(info: dict[str, Any], rows: list[dict[str, str]]) -> str:
     else:
         lines.append("no step was compared (no valid prediction with a good measurement)")
     invalid = [
-        r for r in rows
+        r
+        for r in rows
         if r.get("prediction_status") not in ("ok", "") or r.get("step_status", "").endswith("deviation")
     ]
     if invalid:
         first = invalid[0]
         why = (
-            f"prediction {first['prediction_status']!r}" if first.get("prediction_status") not in ("ok", "")
+            f"prediction {first['prediction_status']!r}"
+            if first.get("prediction_status") not in ("ok", "")
             else f"error beyond tolerance ({first['step_status']})"
         )
         lines.append(
@@ -130,8 +132,11 @@ def _predicted_profile(info: dict[str, Any], row: dict[str, str]) -> tuple[np.nd
             permittivity_rel=float(specimen.get("permittivity_rel", 2.72)),
         )
         prediction = predict(
-            membrane, _num(row, "pressure_set_pa"), _num(row, "voltage_set_v"),
-            model=row.get("model") or info.get("model"), profile_points=PROFILE_POINTS,
+            membrane,
+            _num(row, "pressure_set_pa"),
+            _num(row, "voltage_set_v"),
+            model=row.get("model") or info.get("model"),
+            profile_points=PROFILE_POINTS,
         )
     except Exception as exc:  # a report must still be drawn without the model
         log.warning("no predicted profile for step %s: %s", row["step"], exc)
@@ -165,8 +170,9 @@ def make_report(run_dir: Path, profile_steps: int = 3) -> Report:
     return Report(summary=summary, plots=plots)
 
 
-def _plot_apex(plt: Any, run_dir: Path, info: dict[str, Any], rows: list[dict[str, str]], cases: list[str],
-               title: str) -> Path:
+def _plot_apex(
+    plt: Any, run_dir: Path, info: dict[str, Any], rows: list[dict[str, str]], cases: list[str], title: str
+) -> Path:
     """Measured (with error bars) and predicted apex against voltage, one colour per case."""
     colours = plt.get_cmap("tab10")
     fig, ax = plt.subplots(figsize=(6.4, 4.4))
@@ -174,8 +180,15 @@ def _plot_apex(plt: Any, run_dir: Path, info: dict[str, Any], rows: list[dict[st
         part = [r for r in rows if r["case"] == case]
         kv = _column(part, "voltage_set_v") / 1e3
         label = _case_label(part[0])
-        ax.errorbar(kv, _column(part, "apex_measured_mm"), yerr=_column(part, "apex_uncertainty_mm"),
-                    fmt="o", ms=4, color=colours(k), label=f"measured, {label}")
+        ax.errorbar(
+            kv,
+            _column(part, "apex_measured_mm"),
+            yerr=_column(part, "apex_uncertainty_mm"),
+            fmt="o",
+            ms=4,
+            color=colours(k),
+            label=f"measured, {label}",
+        )
         ax.plot(kv, _column(part, "apex_predicted_mm"), "-", color=colours(k), label=f"predicted ({info.get('model')})")
     ax.set(xlabel="voltage (kV)", ylabel="apex deflection (mm)", title=title)
     ax.grid(alpha=0.3)
@@ -189,8 +202,14 @@ def _plot_error(plt: Any, run_dir: Path, rows: list[dict[str, str]], cases: list
     fig, ax = plt.subplots(figsize=(6.4, 4.4))
     for k, case in enumerate(cases):
         part = [r for r in rows if r["case"] == case]
-        ax.plot(_column(part, "voltage_set_v") / 1e3, _column(part, "error_mm"), "o-", ms=4, color=colours(k),
-                label=_case_label(part[0]))
+        ax.plot(
+            _column(part, "voltage_set_v") / 1e3,
+            _column(part, "error_mm"),
+            "o-",
+            ms=4,
+            color=colours(k),
+            label=_case_label(part[0]),
+        )
     ax.axhline(0.0, color="k", lw=0.8)
     ax.set(xlabel="voltage (kV)", ylabel="measured - predicted apex (mm)", title=title)
     ax.grid(alpha=0.3)
@@ -207,13 +226,25 @@ def _plot_profiles(plt: Any, run_dir: Path, info: dict[str, Any], chosen: list[d
         measured = _measured_profile(run_dir, row)
         if measured is not None:
             r_mm, d_mm = np.abs(measured[0]) * 1e3, measured[1] * 1e3  # axisymmetric: draw both sides
-            ax.plot(np.concatenate([-r_mm, r_mm]), np.concatenate([d_mm, d_mm]), ".", ms=3, color=colours(k),
-                    label=f"measured, {label}")
+            ax.plot(
+                np.concatenate([-r_mm, r_mm]),
+                np.concatenate([d_mm, d_mm]),
+                ".",
+                ms=3,
+                color=colours(k),
+                label=f"measured, {label}",
+            )
         predicted = _predicted_profile(info, row)
         if predicted is not None:
             r_mm, d_mm = predicted[0] * 1e3, predicted[1] * 1e3
-            ax.plot(np.concatenate([-r_mm[::-1], r_mm]), np.concatenate([d_mm[::-1], d_mm]), "-",
-                    color=colours(k), lw=1, label="predicted")
+            ax.plot(
+                np.concatenate([-r_mm[::-1], r_mm]),
+                np.concatenate([d_mm[::-1], d_mm]),
+                "-",
+                color=colours(k),
+                lw=1,
+                label="predicted",
+            )
     ax.set(xlabel="r (mm)", ylabel="deflection (mm)", title=f"profiles: {title}")
     ax.set_ylim(bottom=-0.2)
     ax.grid(alpha=0.3)

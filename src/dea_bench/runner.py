@@ -242,8 +242,12 @@ class RunLoop:
     def _execute(self) -> None:
         cases = {case.index: case for case in self.protocol.cases()}
         if self.live is not None:
-            self.live.start(len(self.checks), self.protocol.estimated_duration_s(), self.clock.now(),
-                            self.protocol.planned_step_times_s())
+            self.live.start(
+                len(self.checks),
+                self.protocol.estimated_duration_s(),
+                self.clock.now(),
+                self.protocol.planned_step_times_s(),
+            )
         current_case = None
         for check in self.checks:
             step = check.step
@@ -335,8 +339,13 @@ class RunLoop:
                 return fn(*args)
             except InstrumentError as exc:  # InstrumentTimeout included
                 last = exc
-                self._event("instrument_retry", level="warning", instrument=what, attempt=attempt + 1,
-                            error=f"{type(exc).__name__}: {exc}")
+                self._event(
+                    "instrument_retry",
+                    level="warning",
+                    instrument=what,
+                    attempt=attempt + 1,
+                    error=f"{type(exc).__name__}: {exc}",
+                )
         assert last is not None
         if reason == "timeout" and not isinstance(last, InstrumentTimeout):
             reason = "instrument_error"
@@ -472,8 +481,9 @@ class RunLoop:
                 self.clock.sleep(self.safety.poll_interval)
         self._wait(settling.settle)
         self.pressure_target_pa = step.pressure_pa
-        self._event("pressure_settled", pressure_set_pa=step.pressure_pa,
-                    pressure_measured_pa=self.readings.get("pressure_pa"))
+        self._event(
+            "pressure_settled", pressure_set_pa=step.pressure_pa, pressure_measured_pa=self.readings.get("pressure_pa")
+        )
 
     # ---- measuring --------------------------------------------------------------
     def _grab(self) -> Any:

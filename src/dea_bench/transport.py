@@ -71,9 +71,7 @@ class BaseTransport:
         except InstrumentError:
             raise
         except TimeoutError:
-            raise InstrumentTimeout(
-                f"{self.name}: timed out after {self.timeout_s} s sending {message!r}"
-            ) from None
+            raise InstrumentTimeout(f"{self.name}: timed out after {self.timeout_s} s sending {message!r}") from None
         except OSError as exc:
             raise InstrumentError(f"{self.name}: link failed sending {message!r}: {exc}") from exc
 
@@ -86,9 +84,7 @@ class BaseTransport:
         except InstrumentError:
             raise
         except TimeoutError:
-            raise InstrumentTimeout(
-                f"{self.name}: no reply to {command!r} within {self.timeout_s} s"
-            ) from None
+            raise InstrumentTimeout(f"{self.name}: no reply to {command!r} within {self.timeout_s} s") from None
         except OSError as exc:
             raise InstrumentError(f"{self.name}: link failed reading the reply to {command!r}: {exc}") from exc
         log.debug("%s -> %r", self.name, reply)

@@ -59,8 +59,16 @@ def reference_grid() -> list[dict[str, Any]]:
         volts = [*base_volts, *(v_c * (1.0 - k) for k in FOLD_APPROACH)]
         full = predict(membrane, np.full(len(volts), pressure), np.array(volts), model="neo-hookean-full")
         for v, apex, status in zip(volts, full.apex_deflection_m, full.status):
-            points.append({"radius_m": radius_m, "pressure_pa": pressure, "voltage_v": v,
-                           "apex_m": float(apex), "status": str(status), "v_c": v_c})
+            points.append(
+                {
+                    "radius_m": radius_m,
+                    "pressure_pa": pressure,
+                    "voltage_v": v,
+                    "apex_m": float(apex),
+                    "status": str(status),
+                    "v_c": v_c,
+                }
+            )
     return points
 
 
@@ -74,8 +82,12 @@ def errors(name: str, points: list[dict[str, Any]]) -> np.ndarray:
         chosen = [p for p in points if p["radius_m"] == radius_m and p["status"] == "ok"]
         if not chosen:
             continue
-        r = _call(name, _membrane(radius_m), np.array([p["pressure_pa"] for p in chosen]),
-                  np.array([p["voltage_v"] for p in chosen]))
+        r = _call(
+            name,
+            _membrane(radius_m),
+            np.array([p["pressure_pa"] for p in chosen]),
+            np.array([p["voltage_v"] for p in chosen]),
+        )
         ref = np.array([p["apex_m"] for p in chosen])
         out.extend(np.abs(np.asarray(r.apex_deflection_m) / ref - 1.0))
     return np.nan_to_num(np.array(out), nan=np.inf)
@@ -125,13 +137,15 @@ def run() -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
     rows = []
     for name in MODELS:
         err = errors(name, points)
-        rows.append({
-            "model": name if name != "auto" else f"auto ({AUTO_TOLERANCE:.0%})",
-            "seconds_per_eval": time_scalar(name),
-            "seconds_per_eval_vectorised": time_vectorised(name),
-            "max_rel_error": float(np.max(err)),
-            "median_rel_error": float(np.median(err)),
-        })
+        rows.append(
+            {
+                "model": name if name != "auto" else f"auto ({AUTO_TOLERANCE:.0%})",
+                "seconds_per_eval": time_scalar(name),
+                "seconds_per_eval_vectorised": time_vectorised(name),
+                "max_rel_error": float(np.max(err)),
+                "median_rel_error": float(np.median(err)),
+            }
+        )
     return rows, points
 
 
@@ -147,8 +161,14 @@ def _plot(rows: list[dict[str, Any]], path: Path) -> None:
         color = f"C{index}"
         error = max(row["max_rel_error"], floor)
         ax.scatter(row["seconds_per_eval"], error, marker="o", color=color, label=f"{row['model']} (scalar)")
-        ax.scatter(row["seconds_per_eval_vectorised"], error, marker="s", facecolors="none",
-                   edgecolors=color, label=f"{row['model']} (vectorised)")
+        ax.scatter(
+            row["seconds_per_eval_vectorised"],
+            error,
+            marker="s",
+            facecolors="none",
+            edgecolors=color,
+            label=f"{row['model']} (vectorised)",
+        )
     ax.legend(fontsize=7, loc="center right")
     ax.set_xscale("log")
     ax.set_yscale("log")
@@ -202,16 +222,36 @@ def main(json_output: bool, out_dir: Path) -> int:
         print(json.dumps(rows, indent=2))
         return 0
     header = ["model", "s/eval (scalar)", "s/eval (vectorised)", "max rel error", "median rel error"]
-    body = [[r["model"], f"{r['seconds_per_eval']:.3g}", f"{r['seconds_per_eval_vectorised']:.3g}",
-             f"{r['max_rel_error']:.3g}", f"{r['median_rel_error']:.3g}"] for r in rows]
+    body = [
+        [
+            r["model"],
+            f"{r['seconds_per_eval']:.3g}",
+            f"{r['seconds_per_eval_vectorised']:.3g}",
+            f"{r['max_rel_error']:.3g}",
+            f"{r['median_rel_error']:.3g}",
+        ]
+        for r in rows
+    ]
     n_ref = sum(p["status"] == "ok" for p in points)
     near = sum(p["status"] == "ok" and p["voltage_v"] > 0.98 * p["v_c"] for p in points)
-    _print_table(f"Balloon models against the full neo-Hookean solve ({n_ref} taut states, "
-                 f"{near} within 2 % of V_c)", header, body)
+    _print_table(
+        f"Balloon models against the full neo-Hookean solve ({n_ref} taut states, {near} within 2 % of V_c)",
+        header,
+        body,
+    )
     for line in _targets(rows):
         print(line)
-    cases_header = ["a mm", "p kPa", "V kV", "paper", "ritz-maxwell", "hencky", "neo-hookean",
-                    "neo-hookean-full", "V_c kV"]
+    cases_header = [
+        "a mm",
+        "p kPa",
+        "V kV",
+        "paper",
+        "ritz-maxwell",
+        "hencky",
+        "neo-hookean",
+        "neo-hookean-full",
+        "V_c kV",
+    ]
     _print_table("Paper cases: apex deflection (mm)", cases_header, _cases_table(points))
     print(f"plot: {out_dir / PLOT_NAME}")
     return 0

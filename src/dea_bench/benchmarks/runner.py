@@ -49,8 +49,15 @@ def dry_run(protocol: Protocol, folder: Path) -> dict[str, Any]:
     bench0 = clock.now()
     try:
         # force: a simulated bench only; the pre-flight's verdict is reported beside the figures.
-        result = run_protocol(protocol, bench, _recorder(folder, protocol), clock, threading.Event(),
-                              live=PlainLive(io.StringIO()), force=True)
+        result = run_protocol(
+            protocol,
+            bench,
+            _recorder(folder, protocol),
+            clock,
+            threading.Event(),
+            live=PlainLive(io.StringIO()),
+            force=True,
+        )
     finally:
         bench.close()
     wall_s = time.perf_counter() - wall0
@@ -126,18 +133,27 @@ def main(json_output: bool, out_dir: Path) -> int:
     if json_output:
         print(json.dumps(figures, indent=2))
         return 0
-    refused = f"refused by the pre-flight ({figures['preflight_problems']} problems), run with force" \
-        if figures["preflight_problems"] else "passes the pre-flight"
+    refused = (
+        f"refused by the pre-flight ({figures['preflight_problems']} problems), run with force"
+        if figures["preflight_problems"]
+        else "passes the pre-flight"
+    )
     print(f"runner benchmark: {figures['protocol']} ({refused}) on the built-in simulated bench, virtual clock")
-    print(f"  steps measured              {figures['steps']} / {figures['steps_planned']} "
-          f"({figures['status']}: {figures['reason']})")
+    print(
+        f"  steps measured              {figures['steps']} / {figures['steps_planned']} "
+        f"({figures['status']}: {figures['reason']})"
+    )
     print(f"  wall time                   {figures['wall_s']:.2f} s (bench opening {figures['open_s']:.2f} s)")
     print(f"  bench time represented      {figures['bench_s']:.1f} s")
     print(f"  speedup                     {figures['speedup']:.1f}x")
     print(f"  per-step overhead           {figures['per_step_wall_s'] * 1e3:.0f} ms wall per step")
     print(f"fault to HV zero: breakdown at {FAULT_AT_V / 1e3:g} kV (run ended: {figures['fault_reason']})")
-    print(f"  fault -> generator output off  {figures['fault_to_off_bench_s'] * 1e3:.1f} ms bench, "
-          f"{figures['fault_to_off_wall_s'] * 1e3:.1f} ms wall")
-    print(f"  fault -> true HV < {ZERO_BELOW_V:g} V         {figures['fault_to_zero_s'] * 1e3:.1f} ms bench "
-          "(amplifier slew included)")
+    print(
+        f"  fault -> generator output off  {figures['fault_to_off_bench_s'] * 1e3:.1f} ms bench, "
+        f"{figures['fault_to_off_wall_s'] * 1e3:.1f} ms wall"
+    )
+    print(
+        f"  fault -> true HV < {ZERO_BELOW_V:g} V         {figures['fault_to_zero_s'] * 1e3:.1f} ms bench "
+        "(amplifier slew included)"
+    )
     return 0

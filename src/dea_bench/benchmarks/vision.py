@@ -146,13 +146,15 @@ def run() -> list[dict[str, Any]]:
     for size_px in RESOLUTIONS:
         fps_cpu, fps_wall = _speed(size_px, rng)
         stats = _errors(size_px, _DEFAULT_FRAMES, default, rng)
-        rows.append({
-            "resolution": f"{size_px[0]}x{size_px[1]}",
-            "condition": f"default (noise {DEFAULT_NOISE_STD:g}, blur {DEFAULT_BLUR_PX:g} px)",
-            "frames_per_second": fps_cpu,
-            "frames_per_second_wall": fps_wall,
-            **stats,
-        })
+        rows.append(
+            {
+                "resolution": f"{size_px[0]}x{size_px[1]}",
+                "condition": f"default (noise {DEFAULT_NOISE_STD:g}, blur {DEFAULT_BLUR_PX:g} px)",
+                "frames_per_second": fps_cpu,
+                "frames_per_second_wall": fps_wall,
+                **stats,
+            }
+        )
     for condition in CONDITIONS:
         settings = {**default, **condition.render}
         stats = _errors(RESOLUTIONS[0], _CONDITION_FRAMES, settings, rng)

@@ -61,8 +61,10 @@ def _check(args: argparse.Namespace) -> int:
     protocol = load_protocol(args.protocol)
     config = load_bench(args.bench)
     checks, problems = preflight(protocol, config)
-    print(f"protocol {protocol.name}: {len(checks)} steps, model {protocol.model}, "
-          f"about {protocol.estimated_duration_s():.0f} s of bench time")
+    print(
+        f"protocol {protocol.name}: {len(checks)} steps, model {protocol.model}, "
+        f"about {protocol.estimated_duration_s():.0f} s of bench time"
+    )
     print(format_table(checks))
     if problems:
         print_refused(problems)

@@ -105,7 +105,13 @@ def read_uniaxial_csv(path: Path) -> tuple[dict[str, list[float]], str]:
             except ValueError:
                 number = math.nan
             if not _plausible(quantity, number):
-                need = "a number >= 0" if quantity == "voltage" else "a finite number" if quantity == "thickness_strain" else "a number > 0"
+                need = (
+                    "a number >= 0"
+                    if quantity == "voltage"
+                    else "a finite number"
+                    if quantity == "thickness_strain"
+                    else "a number > 0"
+                )
                 problems.append(f"{path}: row {line}, column {header[index].strip()} = {cell!r}: expected {need}")
             values[quantity].append(number)
         if len(problems) >= _MAX_PROBLEMS:
@@ -117,7 +123,11 @@ def read_uniaxial_csv(path: Path) -> tuple[dict[str, list[float]], str]:
     if "thickness_strain" in values:
         return {k: values[k] for k in ("voltage", "thickness", "thickness_strain")}, "thickness_strain"
     strain = thickness_strain_from_widths(*(values[w] for w in _WIDTHS))
-    return {"voltage": values["voltage"], "thickness": values["thickness"], "thickness_strain": list(strain)}, "electrode widths (Eq. 2)"
+    return {
+        "voltage": values["voltage"],
+        "thickness": values["thickness"],
+        "thickness_strain": list(strain),
+    }, "electrode widths (Eq. 2)"
 
 
 def _csv_rows(text: str):

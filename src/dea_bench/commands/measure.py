@@ -40,8 +40,11 @@ def _run(args: argparse.Namespace) -> int:
     images = [_read(path) for path in args.images]  # every file is checked before any output
     results = [
         measure_frame(
-            image, pipe_radius_m=pipe_radius_m, metres_per_pixel=metres_per_pixel,
-            reference=reference, profile_points=args.profile,
+            image,
+            pipe_radius_m=pipe_radius_m,
+            metres_per_pixel=metres_per_pixel,
+            reference=reference,
+            profile_points=args.profile,
         )
         for image in images
     ]

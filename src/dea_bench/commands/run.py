@@ -43,9 +43,7 @@ def choose_clock(config: BenchConfig, realtime: bool) -> Clock:
     return VirtualClock()
 
 
-def run_recorder(
-    run_dir: Path, protocol_path: Any, protocol_text: str, bench_path: Any, **kwargs: Any
-) -> Recorder:
+def run_recorder(run_dir: Path, protocol_path: Any, protocol_text: str, bench_path: Any, **kwargs: Any) -> Recorder:
     """Return the run folder's Recorder, with the protocol and bench files' paths and text."""
     bench_file = Path(bench_path) if bench_path else None
     return Recorder(
@@ -111,8 +109,14 @@ def execute(
             # The folder only once the bench is open: a bench that cannot open leaves none.
             recorder = run_recorder(run_dir, protocol_path, protocol.text, bench_path)
             result = run_protocol(
-                protocol, holder.bench, recorder, clock, stop_event,
-                live=make_live(stream), change_specimen=holder.change_specimen, checks=checks,
+                protocol,
+                holder.bench,
+                recorder,
+                clock,
+                stop_event,
+                live=make_live(stream),
+                change_specimen=holder.change_specimen,
+                checks=checks,
             )
         finally:
             if holder is not None:

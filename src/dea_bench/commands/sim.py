@@ -24,10 +24,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser("sim", help="the simulated bench")
     actions = parser.add_subparsers(dest="sim_command", required=True)
     serve = actions.add_parser("serve", help="serve the simulated instruments on 127.0.0.1")
-    serve.add_argument("--bench", type=Path, default=None,
-                       help="bench file (default: the built-in simulated bench)")
-    serve.add_argument("--serial", choices=("socket", "pty"), default="socket",
-                       help="serve the stage and transducer on TCP (socket://) or on ptys")
+    serve.add_argument("--bench", type=Path, default=None, help="bench file (default: the built-in simulated bench)")
+    serve.add_argument(
+        "--serial",
+        choices=("socket", "pty"),
+        default="socket",
+        help="serve the stage and transducer on TCP (socket://) or on ptys",
+    )
     serve.set_defaults(handler=_serve)
 
 

@@ -43,6 +43,7 @@ LEVEL_TOLERANCE_V = 1e-3
 # The error queue of an AFG3000 holds at most 32 entries; more reads mean a garbled queue.
 ERROR_QUEUE_MAX = 32
 
+
 class AFG3000:
     """One channel of a Tektronix AFG3000 (e.g. AFG3022C) used as a DC level, in volts."""
 
@@ -91,9 +92,7 @@ class AFG3000:
         high-Z, a read-back differs, or the error queue holds anything.
         """
         if not (0.0 < limit_high_v <= MAX_LEVEL_HIGH_Z_V):
-            raise LimitError(
-                f"{self.name}: limit_high_v {limit_high_v!r} V is outside (0, {MAX_LEVEL_HIGH_Z_V}] V"
-            )
+            raise LimitError(f"{self.name}: limit_high_v {limit_high_v!r} V is outside (0, {MAX_LEVEL_HIGH_Z_V}] V")
         self.configured = False
         self.limit_high_v = None
         ch = self.channel
@@ -159,9 +158,7 @@ class AFG3000:
             if code == 0:
                 return errors
             errors.append((code, message))
-        raise InstrumentError(
-            f"{self.name}: error queue did not empty after {ERROR_QUEUE_MAX + 1} reads: {errors!r}"
-        )
+        raise InstrumentError(f"{self.name}: error queue did not empty after {ERROR_QUEUE_MAX + 1} reads: {errors!r}")
 
     def _raise_errors(self, after: str) -> None:
         errors = self.read_errors()
@@ -179,9 +176,7 @@ class AFG3000:
                 "(again after any *RST); nothing sent"
             )
         if not (0.0 <= level_v <= self.limit_high_v):
-            raise LimitError(
-                f"{self.name}: level {level_v!r} V is outside [0, {self.limit_high_v}] V; nothing sent"
-            )
+            raise LimitError(f"{self.name}: level {level_v!r} V is outside [0, {self.limit_high_v}] V; nothing sent")
         command = self._offset_command(level_v)
         self._transport.write(command)
         self._raise_errors(command)

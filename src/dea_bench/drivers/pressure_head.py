@@ -222,8 +222,7 @@ class HeadSettings:
                 raise LimitError(f"pressure head {name} must be positive, got {value!r}")
         if not (self.min_pressure_pa <= self.max_pressure_pa):
             raise LimitError(
-                f"pressure head min_pressure_pa {self.min_pressure_pa!r} > "
-                f"max_pressure_pa {self.max_pressure_pa!r}"
+                f"pressure head min_pressure_pa {self.min_pressure_pa!r} > max_pressure_pa {self.max_pressure_pa!r}"
             )
         if not (self.min_position_steps <= self.max_position_steps):
             raise LimitError("pressure head min_position_steps > max_position_steps")
@@ -373,9 +372,7 @@ class ManualPressureHead:
 class PressureTransducer:
     """An Alicat-style gauge (poll with the unit id, CR-terminated); readings in Pa."""
 
-    def __init__(
-        self, transport: Transport, unit: str = "kPa", unit_id: str = "A", name: str = "transducer"
-    ) -> None:
+    def __init__(self, transport: Transport, unit: str = "kPa", unit_id: str = "A", name: str = "transducer") -> None:
         if unit not in TRANSDUCER_UNITS_PA:
             raise ConfigError(f"transducer unit {unit!r} is not one of {', '.join(TRANSDUCER_UNITS_PA)}")
         if not (len(unit_id) == 1 and unit_id.isalpha() and unit_id.isupper()):

@@ -50,9 +50,7 @@ def parse_idn(reply: str, command: str = "*IDN?") -> Identity:
     """Split an `*IDN?` reply "MAKER,MODEL,SERIAL,FIRMWARE" into an Identity."""
     fields = [field.strip() for field in reply.strip().split(",")]
     if len(fields) != 4 or not fields[0] or not fields[1]:
-        raise InstrumentError(
-            f"garbled reply to {command!r}: {reply!r} is not 'MANUFACTURER,MODEL,SERIAL,FIRMWARE'"
-        )
+        raise InstrumentError(f"garbled reply to {command!r}: {reply!r} is not 'MANUFACTURER,MODEL,SERIAL,FIRMWARE'")
     return Identity(*fields)
 
 

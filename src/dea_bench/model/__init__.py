@@ -14,8 +14,13 @@ from dea_bench.model.registry import DEFAULT_MODEL, MODEL_NAMES, predict
 from dea_bench.model.result import Prediction
 
 __all__ = [
-    "DEFAULT_MODEL", "MODEL_NAMES", "Membrane", "Prediction", "predict",
-    "snap_through_voltage", "limit_pressure",
+    "DEFAULT_MODEL",
+    "MODEL_NAMES",
+    "Membrane",
+    "Prediction",
+    "predict",
+    "snap_through_voltage",
+    "limit_pressure",
 ]
 
 _LAZY = {"snap_through_voltage": "dea_bench.model.stability", "limit_pressure": "dea_bench.model.stability"}

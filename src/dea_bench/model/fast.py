@@ -222,7 +222,9 @@ def load_table(path: Path = TABLE_PATH) -> Table:
 
     phi2_cap = float(d["phi2_cap"])
     return Table(
-        p_top=float(d["p_top"]), p_star=float(d["p_star"]), phi2_cap=phi2_cap,
+        p_top=float(d["p_top"]),
+        p_star=float(d["p_star"]),
+        phi2_cap=phi2_cap,
         region_a=FineGrid.resample(bicubic("xa", "qa", "fa"), bicubic("xa", "qa", "ga")),
         region_b=FineGrid.resample(bicubic("xb", "wb", "fb"), bicubic("xb", "wb", "gb")),
         # Phi^2_c = xA^2 h(xA) with h smooth (Phi^2_c is linear in P_lim(0) - P)
@@ -248,8 +250,9 @@ def predict_neo_hookean_fast(
     """
     scale_p, scale_phi2 = group_scales(membrane)
     if np.size(pressure_pa) == 1 and np.size(voltage_v) == 1 and not profile_points:
-        return _predict_scalar(membrane, float(np.ravel(pressure_pa)[0]), float(np.ravel(voltage_v)[0]),
-                               scale_p, scale_phi2)
+        return _predict_scalar(
+            membrane, float(np.ravel(pressure_pa)[0]), float(np.ravel(voltage_v)[0]), scale_p, scale_phi2
+        )
     pressure = np.asarray(pressure_pa, dtype=np.float64).ravel()
     voltage = np.asarray(voltage_v, dtype=np.float64).ravel()
     if pressure.shape != voltage.shape:
@@ -264,16 +267,26 @@ def predict_neo_hookean_fast(
     with np.errstate(invalid="ignore"):  # NaN fold above p_lim(0) stays NaN
         v_c = np.sqrt(fold / scale_phi2)
     return assemble(
-        "neo-hookean", membrane, voltage, apex * membrane.radius_m, stretch, status, v_c,
-        limit / scale_p, radius_m=radius_m, deflection_m=deflection_m,
+        "neo-hookean",
+        membrane,
+        voltage,
+        apex * membrane.radius_m,
+        stretch,
+        status,
+        v_c,
+        limit / scale_p,
+        radius_m=radius_m,
+        deflection_m=deflection_m,
     )
 
 
-def _predict_scalar(membrane: Membrane, pressure_pa: float, voltage_v: float, scale_p: float,
-                    scale_phi2: float) -> Prediction:
+def _predict_scalar(
+    membrane: Membrane, pressure_pa: float, voltage_v: float, scale_p: float, scale_phi2: float
+) -> Prediction:
     """The microsecond path: one input, plain floats, the same fields as `assemble`."""
     apex, stretch, status, fold, limit = load_table().evaluate_scalar(
-        pressure_pa * scale_p, voltage_v * voltage_v * scale_phi2)
+        pressure_pa * scale_p, voltage_v * voltage_v * scale_phi2
+    )
     v_c = math.sqrt(fold / scale_phi2) if fold == fold else math.nan  # NaN above p_lim(0)
     limit_pa = limit / scale_p
     warnings: tuple[str, ...] = ()
@@ -282,9 +295,13 @@ def _predict_scalar(membrane: Membrane, pressure_pa: float, voltage_v: float, sc
         if status in (BEYOND_SNAP_THROUGH, BEYOND_LIMIT_PRESSURE):
             apex = stretch = math.nan
     return Prediction(
-        model="neo-hookean", apex_deflection_m=apex * membrane.radius_m,
+        model="neo-hookean",
+        apex_deflection_m=apex * membrane.radius_m,
         **pole_fields(voltage_v, membrane.thickness_m, stretch * stretch),
-        status=status, pole_stretch=stretch, snap_through_voltage_v=v_c, limit_pressure_pa=limit_pa,
+        status=status,
+        pole_stretch=stretch,
+        snap_through_voltage_v=v_c,
+        limit_pressure_pa=limit_pa,
         warnings=warnings,
     )
 

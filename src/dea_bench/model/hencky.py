@@ -66,8 +66,7 @@ def universal() -> Universal:
 
     slack.terminal = True
     y0 = [1.0 - x0**2 / 8.0 - x0**4 / 96.0, -x0 / 4.0 - x0**3 / 24.0, 0.5 * x0**2 + x0**4 / 32.0]
-    sol = solve_ivp(rhs, (x0, 10.0), y0, method="DOP853", rtol=1e-12, atol=1e-14,
-                    events=slack, dense_output=True)
+    sol = solve_ivp(rhs, (x0, 10.0), y0, method="DOP853", rtol=1e-12, atol=1e-14, events=slack, dense_output=True)
     return Universal(solution=sol, x_end=float(sol.t_events[0][0]))
 
 
@@ -131,13 +130,17 @@ def voltage_table(nu: float) -> VoltageTable:
 
 
 def apex_hencky_m(
-    membrane: Membrane, pressure_pa: Any, voltage_v: Any,
+    membrane: Membrane,
+    pressure_pa: Any,
+    voltage_v: Any,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Return d0 (m), the pole elastic strain, the clamp hoop tension (N/m) and m group."""
     e_t = membrane.youngs_modulus_pa * membrane.thickness_m
     q = np.asarray(pressure_pa, dtype=np.float64) * membrane.radius_m / e_t
-    maxwell = membrane.permittivity_f_per_m * np.square(np.asarray(voltage_v, dtype=np.float64)) / (
-        membrane.thickness_m * e_t
+    maxwell = (
+        membrane.permittivity_f_per_m
+        * np.square(np.asarray(voltage_v, dtype=np.float64))
+        / (membrane.thickness_m * e_t)
     )
     q, maxwell = np.broadcast_arrays(q, maxwell)
     q13 = np.cbrt(q)
@@ -216,4 +219,3 @@ def _profile(membrane: Membrane, pressure_pa: float, m: float, points: int) -> t
     hoop = s0 * (f + rho * x1 * fp) + m
     strain_hoop = q13 * q13 * (hoop - nu * radial)
     return a * rho * (1.0 + strain_hoop), deflection
-

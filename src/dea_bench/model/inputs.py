@@ -84,8 +84,7 @@ def validate_loads(pressure_pa: Any, voltage_v: Any) -> LoadInputs:
         p_b, v_b = np.broadcast_arrays(np.asarray(pressure), np.asarray(voltage))
     except ValueError as exc:
         raise ModelInputError(
-            f"pressure_pa of shape {np.shape(pressure)} and voltage_v of shape "
-            f"{np.shape(voltage)} do not broadcast"
+            f"pressure_pa of shape {np.shape(pressure)} and voltage_v of shape {np.shape(voltage)} do not broadcast"
         ) from exc
     return LoadInputs(p_b.ravel().copy(), v_b.ravel().copy(), p_b.shape, False)
 

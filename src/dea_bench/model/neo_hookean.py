@@ -198,8 +198,14 @@ def integrate_branch(
         y0 = np.concatenate([y0, [math.pi * s * radius0**2, 0.0]])
     with np.errstate(all="ignore"):  # a diverging trial l0 is caught by the events
         sol = solve_ivp(
-            _rhs_factory(phi2, quadrature), (radius0, R_MAX), y0, method="DOP853",
-            rtol=rtol, atol=ATOL, events=_events(phi2), dense_output=dense,
+            _rhs_factory(phi2, quadrature),
+            (radius0, R_MAX),
+            y0,
+            method="DOP853",
+            rtol=rtol,
+            atol=ATOL,
+            events=_events(phi2),
+            dense_output=dense,
         )
     if sol.status != 1 or len(sol.t_events[0]) == 0:
         return None
@@ -212,9 +218,17 @@ def integrate_branch(
         energy = float(end[4]) / scale**2
         volume = float(end[5]) / scale**3
     return BranchState(
-        l0=l0, phi2=phi2, pressure=scale, apex=-float(end[3]) / scale, clamp_stretch=l1_end,
-        hoop_clamp=float(w2c), meridian_clamp=float(w1c), pole_tension=float(pole_tension(l0, phi2)),
-        energy=energy, volume=volume, solution=sol if dense else None,
+        l0=l0,
+        phi2=phi2,
+        pressure=scale,
+        apex=-float(end[3]) / scale,
+        clamp_stretch=l1_end,
+        hoop_clamp=float(w2c),
+        meridian_clamp=float(w1c),
+        pole_tension=float(pole_tension(l0, phi2)),
+        energy=energy,
+        volume=volume,
+        solution=sol if dense else None,
     )
 
 
@@ -241,7 +255,11 @@ def lower_stretch(pressure: float, phi2: float, *, rtol: float = RTOL) -> float:
 
 
 def solve_pole_stretch(
-    pressure: float, phi2: float, upper_l0: float, *, rtol: float = RTOL,
+    pressure: float,
+    phi2: float,
+    upper_l0: float,
+    *,
+    rtol: float = RTOL,
     start_fraction: float = START_FRACTION,
 ) -> float:
     """Return l0 on the stable branch with P(l0; Phi^2) = pressure (0 < P < P_lim).
@@ -359,9 +377,17 @@ def predict_neo_hookean(
         "hoop_tension_clamp_n_per_m": hoop_n.reshape(shape),
     }
     return assemble(
-        "neo-hookean-full", membrane, voltage, apex.reshape(shape), l0.reshape(shape),
-        status.reshape(shape), v_c.reshape(shape), p_lim.reshape(shape),
-        radius_m=radius_m, deflection_m=deflection_m, extra=extra,
+        "neo-hookean-full",
+        membrane,
+        voltage,
+        apex.reshape(shape),
+        l0.reshape(shape),
+        status.reshape(shape),
+        v_c.reshape(shape),
+        p_lim.reshape(shape),
+        radius_m=radius_m,
+        deflection_m=deflection_m,
+        extra=extra,
     )
 
 

@@ -47,8 +47,14 @@ ModelFunction = Callable[..., Prediction]
 _loaded: dict[str, ModelFunction] = {}
 
 _PER_ELEMENT = (
-    "apex_deflection_m", "pole_thickness_strain", "field_nominal_v_per_m", "field_true_v_per_m",
-    "status", "pole_stretch", "snap_through_voltage_v", "limit_pressure_pa",
+    "apex_deflection_m",
+    "pole_thickness_strain",
+    "field_nominal_v_per_m",
+    "field_true_v_per_m",
+    "status",
+    "pole_stretch",
+    "snap_through_voltage_v",
+    "limit_pressure_pa",
 )
 
 
@@ -111,9 +117,7 @@ def _shape_result(result: Prediction, size: int, shape: tuple[int, ...], scalar:
     return replace(result, extra=extra, **changes)
 
 
-def _reshape(
-    value: Any, size: int, shape: tuple[int, ...], scalar: bool, promote: type | tuple = (float, str)
-) -> Any:
+def _reshape(value: Any, size: int, shape: tuple[int, ...], scalar: bool, promote: type | tuple = (float, str)) -> Any:
     """Return a per-element value in the caller's shape (a Python scalar for scalars)."""
     if isinstance(value, np.ndarray):
         if value.size != size:

@@ -51,9 +51,18 @@ class Prediction:
         """Return a JSON-ready dict (arrays as lists, NaN as None)."""
         out: dict[str, Any] = {}
         for key in (
-            "model", "reason", "apex_deflection_m", "pole_thickness_strain", "pole_stretch",
-            "field_nominal_v_per_m", "field_true_v_per_m", "status", "snap_through_voltage_v",
-            "limit_pressure_pa", "radius_m", "deflection_m",
+            "model",
+            "reason",
+            "apex_deflection_m",
+            "pole_thickness_strain",
+            "pole_stretch",
+            "field_nominal_v_per_m",
+            "field_true_v_per_m",
+            "status",
+            "snap_through_voltage_v",
+            "limit_pressure_pa",
+            "radius_m",
+            "deflection_m",
         ):
             value = getattr(self, key)
             if value is None:

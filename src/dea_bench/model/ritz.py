@@ -205,7 +205,13 @@ def predict_paper(
     eq21_m = apex_ritz_maxwell_m(membrane, pressure, 0.0 * voltage)
     flags = [(voltage > 0.0, PAPER_VOLTAGE_WARNING)]
     return _prediction(
-        "paper", membrane, pressure, voltage, apex_m, profile_points, flags,
+        "paper",
+        membrane,
+        pressure,
+        voltage,
+        apex_m,
+        profile_points,
+        flags,
         extra={"apex_deflection_eq21_m": eq21_m},
     )
 
@@ -233,7 +239,9 @@ def _as_loads(membrane: Membrane, pressure_pa: np.ndarray, voltage_v: np.ndarray
     ):
         largest = values if scalar else float(np.max(values))
         if not (largest <= limit):
-            raise ModelInputError(f"{name} = {largest!r} is beyond any physical range for this membrane (limit {limit:.3g})")
+            raise ModelInputError(
+                f"{name} = {largest!r} is beyond any physical range for this membrane (limit {limit:.3g})"
+            )
     if scalar:
         return pressure, voltage
     pressure, voltage = np.broadcast_arrays(pressure, voltage)
@@ -293,16 +301,26 @@ def _validity_flags(thickness_m: float, pressure_pa: Load, apex_m: Load, pole_st
         smallest_apex_m = float(np.min(apex_m[bending])) if bending.any() else 0.0
     flags = []
     if _any(too_strained):
-        flags.append((too_strained, (
-            f"pole strain up to {largest_strain:.3g} exceeds the linear model's "
-            f"small-strain range ({MAX_POLE_STRAIN:g}); use a large-strain model"
-        )))
+        flags.append(
+            (
+                too_strained,
+                (
+                    f"pole strain up to {largest_strain:.3g} exceeds the linear model's "
+                    f"small-strain range ({MAX_POLE_STRAIN:g}); use a large-strain model"
+                ),
+            )
+        )
     if _any(bending):
-        flags.append((bending, (
-            f"apex deflection down to {smallest_apex_m / thickness_m:.3g} t is below "
-            f"{MIN_APEX_TO_THICKNESS:g} t: bending is not negligible and the membrane shape "
-            "does not hold"
-        )))
+        flags.append(
+            (
+                bending,
+                (
+                    f"apex deflection down to {smallest_apex_m / thickness_m:.3g} t is below "
+                    f"{MIN_APEX_TO_THICKNESS:g} t: bending is not negligible and the membrane shape "
+                    "does not hold"
+                ),
+            )
+        )
     return flags
 
 

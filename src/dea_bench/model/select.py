@@ -35,8 +35,11 @@ def error_bounds(cheap: Prediction, reference: Prediction) -> np.ndarray:
     ref_m = np.asarray(reference.apex_deflection_m, dtype=np.float64)
     valid = (np.asarray(cheap.status) == OK) & (np.asarray(reference.status) == OK)
     with np.errstate(divide="ignore", invalid="ignore"):  # d0 = 0 at p = 0 handled below
-        relative = np.where(ref_m > 0.0, np.abs(model_m / np.where(ref_m > 0.0, ref_m, 1.0) - 1.0),
-                            np.where(model_m == ref_m, 0.0, np.inf))
+        relative = np.where(
+            ref_m > 0.0,
+            np.abs(model_m / np.where(ref_m > 0.0, ref_m, 1.0) - 1.0),
+            np.where(model_m == ref_m, 0.0, np.inf),
+        )
     return np.where(valid, relative + ERROR_BOUND, np.inf)
 
 

@@ -148,8 +148,7 @@ def limit_pressure(membrane: Membrane, voltage_v: Any) -> Any:
     """Return the limit pressure p_lim(V), Pa (0 where no taut state exists at any p)."""
     scale_p, scale_phi2 = nh.group_scales(membrane)
     voltages = np.asarray(voltage_v, dtype=np.float64)
-    out = np.array([limit_pressure_group(float(v) ** 2 * scale_phi2) / scale_p
-                    for v in voltages.ravel()])
+    out = np.array([limit_pressure_group(float(v) ** 2 * scale_phi2) / scale_p for v in voltages.ravel()])
     return float(out[0]) if voltages.ndim == 0 else out.reshape(voltages.shape)
 
 
@@ -207,8 +206,13 @@ class Equilibrium:
 
 
 def equilibrium(
-    pressure: float, phi2: float, *, rtol: float = nh.RTOL, start_fraction: float = nh.START_FRACTION,
-    dense: bool = False, quadrature: bool = False,
+    pressure: float,
+    phi2: float,
+    *,
+    rtol: float = nh.RTOL,
+    start_fraction: float = nh.START_FRACTION,
+    dense: bool = False,
+    quadrature: bool = False,
 ) -> Equilibrium:
     """Solve the clamped neo-Hookean balloon at (P, Phi^2) with its status.
 
@@ -229,6 +233,7 @@ def equilibrium(
     low = unloaded_stretch(pressure, rtol)
     l0 = low
     if phi2 > 0.0:
+
         def residual(stretch: float) -> float:
             p = nh.branch_pressure(stretch, phi2, rtol=rtol, start_fraction=start_fraction)
             return p - pressure if math.isfinite(p) else -pressure  # NaN guard: no state is below
@@ -237,8 +242,7 @@ def equilibrium(
         if not top > 0.0:  # within round-off of the fold: no bracket, so no state claimed
             return Equilibrium(BEYOND_SNAP_THROUGH, None, fold, limit)
         l0 = brentq(residual, low, fold.l0, xtol=nh.ROOT_XTOL, maxiter=200)
-    state = nh.integrate_branch(l0, phi2, rtol=rtol, start_fraction=start_fraction, dense=dense,
-                                quadrature=quadrature)
+    state = nh.integrate_branch(l0, phi2, rtol=rtol, start_fraction=start_fraction, dense=dense, quadrature=quadrature)
     if state is None:  # cannot happen on a bracketed root; refuse rather than guess
         return Equilibrium(BEYOND_SNAP_THROUGH, None, fold, limit)
     return Equilibrium(WRINKLED if state.hoop_clamp <= 0.0 else OK, state, fold, limit)

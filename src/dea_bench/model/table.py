@@ -67,6 +67,7 @@ def state_at(pressure: float, phi2: float, low_l0: float, fold_l0: float) -> nh.
 
 def crossover() -> stability.LimitPoint:
     """Return the fold state where the hoop tension at the clamp is zero (P*, Phi^2*)."""
+
     def hoop(phi2: float) -> float:
         return stability.limit_point(phi2).hoop_clamp
 
@@ -90,14 +91,27 @@ def build() -> dict[str, np.ndarray]:
     b = _region_b(star, start)
     curve_phi2, curve_p = _fold_curve(top.pressure, star.pressure, a, b)
     return {
-        "p_top": np.array(top.pressure), "p_star": np.array(star.pressure), "phi2_star": np.array(star.phi2),
+        "p_top": np.array(top.pressure),
+        "p_star": np.array(star.pressure),
+        "phi2_star": np.array(star.phi2),
         "phi2_cap": np.array(stability.PHI2_CAP),
-        "xa": a["xa"], "qa": a["qa"], "fa": a["fa"], "ga": a["ga"], "fold_a": a["fold_a"],
-        "xb": b["xb"], "wb": b["wb"], "fb": b["fb"], "gb": b["gb"], "fold_b": b["fold_b"],
+        "xa": a["xa"],
+        "qa": a["qa"],
+        "fa": a["fa"],
+        "ga": a["ga"],
+        "fold_a": a["fold_a"],
+        "xb": b["xb"],
+        "wb": b["wb"],
+        "fb": b["fb"],
+        "gb": b["gb"],
+        "fold_b": b["fold_b"],
         "wrinkle_b": b["wrinkle_b"],
-        "xa_fold": a["xa_fold"], "fold_a_fine": a["fold_a_fine"], "xb_fold": b["xb_fold"],
+        "xa_fold": a["xa_fold"],
+        "fold_a_fine": a["fold_a_fine"],
+        "xb_fold": b["xb_fold"],
         "fold_b_fine": b["fold_b_fine"],
-        "curve_phi2": curve_phi2, "curve_p": curve_p,
+        "curve_phi2": curve_phi2,
+        "curve_p": curve_p,
         "build_seconds": np.array(time.perf_counter() - start),
     }
 
@@ -140,8 +154,7 @@ def _region_a(top: stability.LimitPoint, star: stability.LimitPoint, start: floa
             fa[i, j] = apex / pressure**THIRD
             ga[i, j] = (l0 - 1.0) / pressure ** (2 * THIRD)
         log.info("row A %d/%d P = %.6g done (%.0f s)", i + 1, ROWS_A, pressure, time.perf_counter() - start)
-    return {"xa": xa, "qa": qa, "fa": fa, "ga": ga, "fold_a": fold_a, "xa_fold": xa_fold,
-            "fold_a_fine": fold_a_fine}
+    return {"xa": xa, "qa": qa, "fa": fa, "ga": ga, "fold_a": fold_a, "xa_fold": xa_fold, "fold_a_fine": fold_a_fine}
 
 
 def _region_b(star: stability.LimitPoint, start: float) -> dict[str, np.ndarray]:
@@ -174,6 +187,7 @@ def _region_b(star: stability.LimitPoint, start: float) -> dict[str, np.ndarray]
         if i == ROWS_B - 1:
             phi2_wr = star.phi2
         else:
+
             def hoop(phi2: float) -> float:
                 return state_at(pressure, phi2, low, fold.l0).hoop_clamp
 
@@ -191,12 +205,21 @@ def _region_b(star: stability.LimitPoint, start: float) -> dict[str, np.ndarray]
             fb[i, j] = apex / pressure**THIRD
             gb[i, j] = (l0 - 1.0) / pressure ** (2 * THIRD)
         log.info("row B %d/%d P = %.6g done (%.0f s)", i + 1, ROWS_B, pressure, time.perf_counter() - start)
-    return {"xb": xb, "wb": wb, "fb": fb, "gb": gb, "fold_b": fold_b, "wrinkle_b": wrinkle_b,
-            "xb_fold": xb_fold, "fold_b_fine": fold_b_fine}
+    return {
+        "xb": xb,
+        "wb": wb,
+        "fb": fb,
+        "gb": gb,
+        "fold_b": fold_b,
+        "wrinkle_b": wrinkle_b,
+        "xb_fold": xb_fold,
+        "fold_b_fine": fold_b_fine,
+    }
 
 
-def _fold_curve(p_top: float, p_star: float, a: dict[str, np.ndarray],
-                b: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+def _fold_curve(
+    p_top: float, p_star: float, a: dict[str, np.ndarray], b: dict[str, np.ndarray]
+) -> tuple[np.ndarray, np.ndarray]:
     """Return the fold curve as (Phi^2, P) pairs for P_lim(Phi^2), sorted by Phi^2."""
     xa_fold, fold_a_fine, xb_fold, fold_b_fine = a["xa_fold"], a["fold_a_fine"], b["xb_fold"], b["fold_b_fine"]
     p_a = p_top - (p_top - p_star) * xa_fold * xa_fold

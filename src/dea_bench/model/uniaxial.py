@@ -100,7 +100,11 @@ def fit_youngs_modulus(
     non-finite values, a non-positive thickness or a slope <= 0.
     """
     columns = {}
-    for name, values in (("voltage_v", voltage_v), ("thickness_m", thickness_m), ("thickness_strain", thickness_strain)):
+    for name, values in (
+        ("voltage_v", voltage_v),
+        ("thickness_m", thickness_m),
+        ("thickness_strain", thickness_strain),
+    ):
         array = np.atleast_1d(np.asarray(values, dtype=np.float64))
         if array.ndim != 1:
             raise ModelInputError(f"{name} must be one-dimensional, got shape {array.shape}")

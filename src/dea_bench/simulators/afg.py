@@ -30,12 +30,36 @@ MAX_OPEN_CIRCUIT_V = 10.0  # +-10 V into high-Z, i.e. +-5 V into a matched 50 oh
 _VOLT_UNITS = {"V": 1.0, "MV": 1e-3}
 _OHM_UNITS = {"OHM": 1.0, "KOHM": 1e3}
 SHAPES = {
-    "SINUSOID": "SIN", "SIN": "SIN", "SQUARE": "SQU", "SQU": "SQU", "PULSE": "PULS",
-    "PULS": "PULS", "RAMP": "RAMP", "PRNOISE": "PRN", "PRN": "PRN", "DC": "DC",
-    "SINC": "SINC", "GAUSSIAN": "GAUS", "GAUS": "GAUS", "LORENTZ": "LOR", "LOR": "LOR",
-    "ERISE": "ERIS", "ERIS": "ERIS", "EDECAY": "EDEC", "EDEC": "EDEC", "HAVERSINE": "HAV",
-    "HAV": "HAV", "USER": "USER1", "USER1": "USER1", "USER2": "USER2", "USER3": "USER3",
-    "USER4": "USER4", "EMEMORY": "EMEM", "EMEM": "EMEM", "EFILE": "EFIL", "EFIL": "EFIL",
+    "SINUSOID": "SIN",
+    "SIN": "SIN",
+    "SQUARE": "SQU",
+    "SQU": "SQU",
+    "PULSE": "PULS",
+    "PULS": "PULS",
+    "RAMP": "RAMP",
+    "PRNOISE": "PRN",
+    "PRN": "PRN",
+    "DC": "DC",
+    "SINC": "SINC",
+    "GAUSSIAN": "GAUS",
+    "GAUS": "GAUS",
+    "LORENTZ": "LOR",
+    "LOR": "LOR",
+    "ERISE": "ERIS",
+    "ERIS": "ERIS",
+    "EDECAY": "EDEC",
+    "EDEC": "EDEC",
+    "HAVERSINE": "HAV",
+    "HAV": "HAV",
+    "USER": "USER1",
+    "USER1": "USER1",
+    "USER2": "USER2",
+    "USER3": "USER3",
+    "USER4": "USER4",
+    "EMEMORY": "EMEM",
+    "EMEM": "EMEM",
+    "EFILE": "EFIL",
+    "EFIL": "EFIL",
 }
 RST_AMPLITUDE_VPP = 1.0  # after *RST the shape is a 1 Vpp sine
 
@@ -61,23 +85,32 @@ class ChannelState:
 class SimulatedAFG3000:
     """The AFG3022C behind a SCPI parser; `drive_channel` is wired to the plant's amplifier."""
 
-    def __init__(self, plant: Plant | None, *, drive_channel: int = 1,
-                 serial: str = "C012345", firmware: str = "3.1.2") -> None:
+    def __init__(
+        self, plant: Plant | None, *, drive_channel: int = 1, serial: str = "C012345", firmware: str = "3.1.2"
+    ) -> None:
         self._plant = plant
         self.drive_channel = drive_channel
         self.channels = {n: ChannelState() for n in CHANNELS}
-        self.scpi = ScpiDevice(f"TEKTRONIX,AFG3022C,{serial},SCPI:99.0 FV:{firmware}",
-                               reset=self.reset)
+        self.scpi = ScpiDevice(f"TEKTRONIX,AFG3022C,{serial},SCPI:99.0 FV:{firmware}", reset=self.reset)
         add = self.scpi.add
         add("OUTPut#:IMPedance", write=self._set_impedance, query=self._get_impedance)
         add("OUTPut#[:STATe]", write=self._set_state, query=self._get_state)
         add("[SOURce#:]FUNCtion[:SHAPe]", write=self._set_shape, query=self._get_shape)
-        add("[SOURce#:]VOLTage:LIMit:HIGH", write=self._set_limit_high,
-            query=lambda s, p: self._query_value(s, p, "limit_high_v"))
-        add("[SOURce#:]VOLTage:LIMit:LOW", write=self._set_limit_low,
-            query=lambda s, p: self._query_value(s, p, "limit_low_v"))
-        add("[SOURce#:]VOLTage[:LEVel][:IMMediate]:OFFSet", write=self._set_offset,
-            query=lambda s, p: self._query_value(s, p, "offset_v"))
+        add(
+            "[SOURce#:]VOLTage:LIMit:HIGH",
+            write=self._set_limit_high,
+            query=lambda s, p: self._query_value(s, p, "limit_high_v"),
+        )
+        add(
+            "[SOURce#:]VOLTage:LIMit:LOW",
+            write=self._set_limit_low,
+            query=lambda s, p: self._query_value(s, p, "limit_low_v"),
+        )
+        add(
+            "[SOURce#:]VOLTage[:LEVel][:IMMediate]:OFFSet",
+            write=self._set_offset,
+            query=lambda s, p: self._query_value(s, p, "offset_v"),
+        )
 
     def handle_line(self, line: str) -> str | None:
         """Execute one SCPI message line; return the reply line or None."""
@@ -106,8 +139,7 @@ class SimulatedAFG3000:
     def _set_impedance(self, suffixes: list[int], params: list[str]) -> None:
         ch = self._channel(suffixes)
         expect_count(params, 1)
-        ohms = parse_number(params[0], minimum=1.0, maximum=10_000.0, infinity=math.inf,
-                            units=_OHM_UNITS)
+        ohms = parse_number(params[0], minimum=1.0, maximum=10_000.0, infinity=math.inf, units=_OHM_UNITS)
         ch.load_ohm = ohms
         # The same programmed values may not fit the new setting: the level is clamped.
         span = ch.level_range_v()

@@ -53,8 +53,10 @@ class SimulatedBench:
                 return
             self._stopped = True
         # Stop the servers side by side: each waits for its accept loop's next poll.
-        stoppers = [threading.Thread(target=self._stop_one, args=(name, server), daemon=True)
-                    for name, server in self.servers.items()]
+        stoppers = [
+            threading.Thread(target=self._stop_one, args=(name, server), daemon=True)
+            for name, server in self.servers.items()
+        ]
         for thread in stoppers:
             thread.start()
         for thread in stoppers:
@@ -107,18 +109,20 @@ def start_simulated_bench(
     """Start the plant and every simulated instrument; serial devices on TCP or a pty."""
     plant = Plant(PlantSettings.from_bench(config, specimen), clock)
     generator_section = getattr(config, "function_generator", None)
-    generator = SimulatedAFG3000(plant, drive_channel=int(_section_value(
-        generator_section, ("channel",), 1)))
+    generator = SimulatedAFG3000(plant, drive_channel=int(_section_value(generator_section, ("channel",), 1)))
     meter = SimulatedDaq(plant, monitor_wiring(config))
     head_section = getattr(config, "pressure_head", None)
     stage = SimulatedZaberStage(plant, device=int(_section_value(head_section, ("device",), 1)))
     transducer_section = getattr(config, "transducer", None)
     transducer = SimulatedPressureTransducer(
-        plant, unit=str(_section_value(transducer_section, ("unit",), "kPa")),
-        unit_id=str(_section_value(transducer_section, ("unit_id",), "A")))
+        plant,
+        unit=str(_section_value(transducer_section, ("unit",), "kPa")),
+        unit_id=str(_section_value(transducer_section, ("unit_id",), "A")),
+    )
     camera_section = getattr(config, "camera", None)
     camera = SimulatedCamera(
-        plant, clock,
+        plant,
+        clock,
         width_px=int(_section_value(camera_section, ("width", "width_px"), 1280)),
         height_px=int(_section_value(camera_section, ("height", "height_px"), 960)),
     )
@@ -126,17 +130,13 @@ def start_simulated_bench(
     servers: dict[str, TcpLineServer | PtyLineServer] = {}
     try:
         for name, device in (("function_generator", generator), ("meter", meter)):
-            servers[name] = TcpLineServer(device, name=name, out_terminator=b"\n",
-                                          gate=faults.gate(name)).start()
-        for name, device, terminator in (("pressure_head", stage, b"\r\n"),
-                                         ("transducer", transducer, b"\r")):
+            servers[name] = TcpLineServer(device, name=name, out_terminator=b"\n", gate=faults.gate(name)).start()
+        for name, device, terminator in (("pressure_head", stage, b"\r\n"), ("transducer", transducer, b"\r")):
             server: TcpLineServer | PtyLineServer
             if serial_mode == "pty":
-                server = PtyLineServer(device, name=name, out_terminator=terminator,
-                                       gate=faults.gate(name))
+                server = PtyLineServer(device, name=name, out_terminator=terminator, gate=faults.gate(name))
             else:
-                server = TcpLineServer(device, name=name, out_terminator=terminator,
-                                       gate=faults.gate(name))
+                server = TcpLineServer(device, name=name, out_terminator=terminator, gate=faults.gate(name))
             servers[name] = server.start()
             faults.register_server(name, server)
     except BaseException:
@@ -152,5 +152,13 @@ def start_simulated_bench(
         else:
             addresses[name] = f"socket://127.0.0.1:{server.port}"
     log.info("simulated bench up: %s", addresses)
-    return SimulatedBench(plant=plant, camera=camera, addresses=addresses, generator=generator,
-                          meter=meter, stage=stage, transducer=transducer, servers=servers)
+    return SimulatedBench(
+        plant=plant,
+        camera=camera,
+        addresses=addresses,
+        generator=generator,
+        meter=meter,
+        stage=stage,
+        transducer=transducer,
+        servers=servers,
+    )

@@ -65,10 +65,16 @@ class SimulatedCamera:
         with plant.lock:
             rng = np.random.default_rng(plant.rng.integers(0, 2**63 - 1))
         image = render_side_view(
-            radius_m, deflection_m,
-            pipe_radius_m=self.pipe_radius_m, metres_per_pixel=self.metres_per_pixel,
-            size_px=self.size_px, tilt_rad=self.scene.tilt_rad, noise_std=self.scene.noise_std,
-            blur_px=self.scene.blur_px, lighting=self.scene.lighting, rng=rng,
+            radius_m,
+            deflection_m,
+            pipe_radius_m=self.pipe_radius_m,
+            metres_per_pixel=self.metres_per_pixel,
+            size_px=self.size_px,
+            tilt_rad=self.scene.tilt_rad,
+            noise_std=self.scene.noise_std,
+            blur_px=self.scene.blur_px,
+            lighting=self.scene.lighting,
+            rng=rng,
         )
         frame = Frame(image=image, timestamp_s=self._clock.now(), index=self._index)
         self._index += 1

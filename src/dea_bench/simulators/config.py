@@ -13,9 +13,7 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator, model_valida
 
 from dea_bench.units import Current, Duration, Length, Speed, Voltage, VoltageRate
 
-FaultKind = Literal[
-    "breakdown", "leak", "rupture", "timeout", "garbled", "camera_loss", "serial_disconnect"
-]
+FaultKind = Literal["breakdown", "leak", "rupture", "timeout", "garbled", "camera_loss", "serial_disconnect"]
 InstrumentName = Literal["function_generator", "meter", "pressure_head", "transducer", "camera"]
 
 TRIGGERS = ("at_voltage", "after_s", "after_commands")
@@ -67,9 +65,7 @@ class FaultSpec(BaseModel):
         given = {name: getattr(self, name) for name in TRIGGERS if getattr(self, name) is not None}
         if len(given) != 1:
             shown = ", ".join(f"{k}={v!r}" for k, v in given.items()) or "none"
-            raise ValueError(
-                f"fault {self.kind!r} needs exactly one trigger of {', '.join(TRIGGERS)}; got {shown}"
-            )
+            raise ValueError(f"fault {self.kind!r} needs exactly one trigger of {', '.join(TRIGGERS)}; got {shown}")
         if self.after_commands is not None and self.instrument is None:
             raise ValueError(
                 f"fault {self.kind!r}: after_commands={self.after_commands} needs an instrument "
@@ -154,8 +150,13 @@ class SimulationConfig(BaseModel):
     camera: CameraSceneConfig = Field(default_factory=CameraSceneConfig)
     faults: list[FaultSpec] = Field(default_factory=list)
 
-    @field_validator("modulus_factor", "thickness_factor", "specimen_youngs_modulus_pa",
-                     "pressure_noise_pa", "leakage_resistance_ohm")
+    @field_validator(
+        "modulus_factor",
+        "thickness_factor",
+        "specimen_youngs_modulus_pa",
+        "pressure_noise_pa",
+        "leakage_resistance_ohm",
+    )
     @classmethod
     def _finite(cls, value: float, info) -> float:  # type: ignore[no-untyped-def]
         if not math.isfinite(value):

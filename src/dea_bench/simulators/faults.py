@@ -73,8 +73,7 @@ class FaultInjector:
             count = self._commands.get(instrument, 0) + 1
             self._commands[instrument] = count
             for spec in list(self._armed):
-                if (spec.after_commands is not None and spec.instrument == instrument
-                        and count > spec.after_commands):
+                if spec.after_commands is not None and spec.instrument == instrument and count > spec.after_commands:
                     self._fire(spec)
 
     def _fire(self, spec: FaultSpec) -> None:

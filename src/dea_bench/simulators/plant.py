@@ -58,8 +58,7 @@ class MembraneState:
         return self.status not in _NO_EQUILIBRIUM
 
 
-def true_state(membrane: Membrane, pressure_pa: float, voltage_v: float,
-               profile_points: int = 0) -> MembraneState:
+def true_state(membrane: Membrane, pressure_pa: float, voltage_v: float, profile_points: int = 0) -> MembraneState:
     """Return the true membrane state from the project's most accurate model (the default);
     with `profile_points` > 0 also its profile from the axis to the clamp."""
     prediction = predict(membrane, pressure_pa, voltage_v, profile_points=profile_points)
@@ -68,8 +67,7 @@ def true_state(membrane: Membrane, pressure_pa: float, voltage_v: float,
     status = str(prediction.status)
     if status in _NO_EQUILIBRIUM or not math.isfinite(apex_m):
         # No state exists: the plant makes the membrane fail, the numbers are not used.
-        return MembraneState(math.nan, status if status in _NO_EQUILIBRIUM else
-                             "beyond_snap_through", 1.0)
+        return MembraneState(math.nan, status if status in _NO_EQUILIBRIUM else "beyond_snap_through", 1.0)
     strain = float(prediction.pole_thickness_strain)
     area_stretch = 1.0 / (1.0 - strain) if 0.0 <= strain < 1.0 else 1.0
     radius_m = deflection_m = None
@@ -101,8 +99,7 @@ class PlantSettings:
         sim = getattr(config, "simulation", None) or SimulationConfig()
         amplifier = getattr(config, "amplifier", None)
         head = getattr(config, "pressure_head", None)
-        base = specimen or Membrane(sim.specimen_radius_m, sim.specimen_thickness_m,
-                                    sim.specimen_youngs_modulus_pa)
+        base = specimen or Membrane(sim.specimen_radius_m, sim.specimen_thickness_m, sim.specimen_youngs_modulus_pa)
         membrane = Membrane(
             radius_m=base.radius_m,
             thickness_m=base.thickness_m * sim.thickness_factor,
@@ -121,18 +118,16 @@ class PlantSettings:
         return cls(
             membrane=membrane,
             sim=sim,
-            gain_v_per_v=pick(sim.amplifier_gain_v_per_v, amplifier, "gain_v_per_v",
-                              defaults.gain_v_per_v),
+            gain_v_per_v=pick(sim.amplifier_gain_v_per_v, amplifier, "gain_v_per_v", defaults.gain_v_per_v),
             rating_v=sim.amplifier_rating_v,
-            slew_rate_v_per_s=pick(sim.amplifier_slew_rate_v_per_s, amplifier,
-                                   "slew_rate_v_per_s", defaults.slew_rate_v_per_s),
-            current_limit_a=pick(sim.amplifier_current_limit_a, amplifier, "current_limit_a",
-                                 defaults.current_limit_a),
+            slew_rate_v_per_s=pick(
+                sim.amplifier_slew_rate_v_per_s, amplifier, "slew_rate_v_per_s", defaults.slew_rate_v_per_s
+            ),
+            current_limit_a=pick(sim.amplifier_current_limit_a, amplifier, "current_limit_a", defaults.current_limit_a),
             leakage_resistance_ohm=sim.leakage_resistance_ohm,
             metres_per_step=pick(None, head, "metres_per_step", defaults.metres_per_step),
             head_zero_steps=int(pick(None, head, "head_zero_steps", defaults.head_zero_steps)),
-            water_density_kg_m3=pick(None, head, "water_density_kg_m3",
-                                     defaults.water_density_kg_m3),
+            water_density_kg_m3=pick(None, head, "water_density_kg_m3", defaults.water_density_kg_m3),
             gravity_m_s2=pick(None, head, "gravity_m_s2", defaults.gravity_m_s2),
         )
 
@@ -231,8 +226,7 @@ class Plant:
         self._step_amplifier(dt_s)
         self._step_stage(dt_s)
         if self._leak_rate_pa_per_s > 0 and self._head_pa() - self._leak_loss_pa > 0:
-            self._leak_loss_pa = min(self._head_pa(), self._leak_loss_pa
-                                     + self._leak_rate_pa_per_s * dt_s)
+            self._leak_loss_pa = min(self._head_pa(), self._leak_loss_pa + self._leak_rate_pa_per_s * dt_s)
 
     # ---- generator and amplifier ------------------------------------------------------
     def set_generator(self, level_v: float, output_on: bool, load_ohm: float) -> None:
@@ -357,8 +351,10 @@ class Plant:
             return
         state = self._truth_now()
         if not state.exists:
-            self._log(f"membrane snaps through ({state.status}) at {self._v_out:.0f} V, "
-                      f"{self.pressure_at_membrane_pa():.0f} Pa")
+            self._log(
+                f"membrane snaps through ({state.status}) at {self._v_out:.0f} V, "
+                f"{self.pressure_at_membrane_pa():.0f} Pa"
+            )
             self._membrane_state = "snapped"
             follow = "breakdown" if self._v_out > 0 else "rupture"
             self._pending.append((self._t_s + SNAP_TO_BREAKDOWN_S, follow))

@@ -58,8 +58,7 @@ def _parse_pattern(pattern: str) -> tuple[_Node, ...]:
     for match in re.finditer(r"(\[)?:?([A-Za-z]+)(#)?:?(\])?", pattern):
         word = match.group(2)
         short = "".join(ch for ch in word if ch.isupper() or ch.isdigit()) or word
-        nodes.append(_Node(word.upper(), short.upper(), match.group(1) is not None,
-                           match.group(3) is not None))
+        nodes.append(_Node(word.upper(), short.upper(), match.group(1) is not None, match.group(3) is not None))
     return tuple(nodes)
 
 

@@ -122,8 +122,10 @@ class TcpLineServer:
         self._server = _Server(("127.0.0.1", port), _Handler)
         self.port: int = self._server.server_address[1]
         self._thread = threading.Thread(
-            target=self._server.serve_forever, kwargs={"poll_interval": _POLL_S},
-            name=f"sim-{name}", daemon=True,
+            target=self._server.serve_forever,
+            kwargs={"poll_interval": _POLL_S},
+            name=f"sim-{name}",
+            daemon=True,
         )
         self._started = False
 

@@ -11,8 +11,14 @@ from __future__ import annotations
 from dea_bench.simulators.plant import Plant
 
 PA_PER_UNIT = {
-    "Pa": 1.0, "hPa": 100.0, "kPa": 1e3, "mbar": 100.0, "bar": 1e5,
-    "psi": 6894.757293168, "cmH2O": 98.0665, "inH2O": 249.08891,
+    "Pa": 1.0,
+    "hPa": 100.0,
+    "kPa": 1e3,
+    "mbar": 100.0,
+    "bar": 1e5,
+    "psi": 6894.757293168,
+    "cmH2O": 98.0665,
+    "inH2O": 249.08891,
 }
 
 

@@ -61,8 +61,14 @@ class UniaxialSimConfig:
     seed: int = 0
 
     def __post_init__(self) -> None:
-        positive = ("youngs_modulus_pa", "permittivity_rel", "electrode_width_m", "electrode_height_m",
-                    "strip_width_m", "metres_per_pixel")
+        positive = (
+            "youngs_modulus_pa",
+            "permittivity_rel",
+            "electrode_width_m",
+            "electrode_height_m",
+            "strip_width_m",
+            "metres_per_pixel",
+        )
         for name in positive:
             value = getattr(self, name)
             if not (0.0 < value < math.inf):
@@ -125,8 +131,13 @@ class UniaxialPlant:
         modulus_pa = c.youngs_modulus_pa * (1.0 + c.modulus_deviation)
         modulus_pa *= 1.0 + c.modulus_scatter_rel * self._rng.standard_normal()
         offset = tuple(float(v) for v in self._rng.uniform(-10.0, 10.0, size=2))
-        self.sample = _Sample(sample_id, nominal_thickness_m, max(thickness_m, 0.1 * nominal_thickness_m),
-                              max(modulus_pa, 0.05 * c.youngs_modulus_pa), offset_px=offset)  # type: ignore[arg-type]
+        self.sample = _Sample(
+            sample_id,
+            nominal_thickness_m,
+            max(thickness_m, 0.1 * nominal_thickness_m),
+            max(modulus_pa, 0.05 * c.youngs_modulus_pa),
+            offset_px=offset,
+        )  # type: ignore[arg-type]
         self.loaded = False
         log.info("simulated strip %s mounted: t = %.2f um, E = %.4g Pa", sample_id, thickness_m * 1e6, modulus_pa)
 
@@ -164,8 +175,11 @@ class UniaxialPlant:
         """Return the true thickness strain at the present voltage (Eq. 1, true loaded thickness)."""
         sample = self._mounted()
         voltage_v = max(0.0, float(self.voltage_source()))
-        strain = float(uniaxial_thickness_strain(voltage_v, self.loaded_thickness_m(), sample.youngs_modulus_pa,
-                                            self.config.permittivity_rel))
+        strain = float(
+            uniaxial_thickness_strain(
+                voltage_v, self.loaded_thickness_m(), sample.youngs_modulus_pa, self.config.permittivity_rel
+            )
+        )
         return min(strain, MAX_THICKNESS_STRAIN)
 
     def electrode_size_m(self) -> tuple[float, float]:
@@ -212,8 +226,10 @@ def render_strip(
     # the pixels integrate it, as in a real camera (a blur applied to the rendered pixels
     # would not be, and would bias sub-pixel edges by ~0.015 px with the sub-pixel phase).
     strip_x = _blurred_coverage(strip_px[0], strip_px[1], cols, blur_px)
-    electrode = np.outer(_blurred_coverage(electrode_px[1], electrode_px[3], rows, blur_px),
-                         _blurred_coverage(electrode_px[0], electrode_px[2], cols, blur_px))
+    electrode = np.outer(
+        _blurred_coverage(electrode_px[1], electrode_px[3], rows, blur_px),
+        _blurred_coverage(electrode_px[0], electrode_px[2], cols, blur_px),
+    )
     image = background_level + (strip_level - background_level) * strip_x[np.newaxis, :] * np.ones((height, 1))
     image = image + (electrode_level - strip_level) * electrode
     if lighting == "gradient":
@@ -278,9 +294,16 @@ class SimulatedUniaxialCamera:
         centre_x = 0.5 * (left + right)
         half_strip = self.plant.strip_width_m() / c.metres_per_pixel / 2.0
         image = render_strip(
-            (left, top, right, bottom), (centre_x - half_strip, centre_x + half_strip), size_px=c.size_px,
-            background_level=c.background_level, strip_level=c.strip_level, electrode_level=c.electrode_level,
-            lighting=c.lighting, blur_px=c.blur_px, noise_std=c.noise_std, rng=self._rng,
+            (left, top, right, bottom),
+            (centre_x - half_strip, centre_x + half_strip),
+            size_px=c.size_px,
+            background_level=c.background_level,
+            strip_level=c.strip_level,
+            electrode_level=c.electrode_level,
+            lighting=c.lighting,
+            blur_px=c.blur_px,
+            noise_std=c.noise_std,
+            rng=self._rng,
         )
         frame = Frame(image=image, timestamp_s=self.clock.now(), index=self._index)
         self._index += 1

@@ -42,8 +42,12 @@ def loaded_thickness_m(
 
 
 def step_strain(
-    width1_off: float, width2_off: float, width1_on: float, width2_on: float,
-    width1_sigma: float = 0.0, width2_sigma: float = 0.0,
+    width1_off: float,
+    width2_off: float,
+    width1_on: float,
+    width2_on: float,
+    width1_sigma: float = 0.0,
+    width2_sigma: float = 0.0,
 ) -> tuple[float, float]:
     """Return (s_t by Eq. 2, its 1-sigma error) from the widths off and on (any one unit).
 
@@ -52,8 +56,12 @@ def step_strain(
     """
     strain = float(thickness_strain_from_widths(width1_off, width2_off, width1_on, width2_on))
     ratio = 1.0 - strain
-    relative = [(width1_sigma / width1_off), (width2_sigma / width2_off),
-                (width1_sigma / width1_on), (width2_sigma / width2_on)]
+    relative = [
+        (width1_sigma / width1_off),
+        (width2_sigma / width2_off),
+        (width1_sigma / width1_on),
+        (width2_sigma / width2_on),
+    ]
     return strain, ratio * math.sqrt(sum(r * r for r in relative))
 
 
@@ -113,16 +121,18 @@ def points_from_rows(rows: Iterable[Mapping[str, object]]) -> list[StudyPoint]:
     """Return the study points of steps.csv rows (strings or numbers; empty = missing)."""
     points = []
     for row in rows:
-        points.append(StudyPoint(
-            step=int(float(row["step"])),  # type: ignore[arg-type]
-            sample=str(row["sample"]),
-            thickness_m=_floats(row, "thickness_um") * 1e-6,
-            thickness_off_m=_floats(row, "thickness_off_um") * 1e-6,
-            voltage_v=_floats(row, "voltage_set_v"),
-            thickness_strain=_floats(row, "thickness_strain"),
-            quality=str(row.get("quality") or ""),
-            strain_uncertainty=_floats(row, "thickness_strain_uncertainty"),
-        ))
+        points.append(
+            StudyPoint(
+                step=int(float(row["step"])),  # type: ignore[arg-type]
+                sample=str(row["sample"]),
+                thickness_m=_floats(row, "thickness_um") * 1e-6,
+                thickness_off_m=_floats(row, "thickness_off_um") * 1e-6,
+                voltage_v=_floats(row, "voltage_set_v"),
+                thickness_strain=_floats(row, "thickness_strain"),
+                quality=str(row.get("quality") or ""),
+                strain_uncertainty=_floats(row, "thickness_strain_uncertainty"),
+            )
+        )
     return points
 
 
@@ -130,16 +140,19 @@ def _fit(points: Sequence[StudyPoint], permittivity_rel: float) -> ModulusFit | 
     """Fit E to `points`, or None when they cannot give a slope (too few, or flat)."""
     try:
         return fit_youngs_modulus(
-            [p.voltage_v for p in points], [p.thickness_off_m for p in points],
-            [p.thickness_strain for p in points], permittivity_rel=permittivity_rel,
+            [p.voltage_v for p in points],
+            [p.thickness_off_m for p in points],
+            [p.thickness_strain for p in points],
+            permittivity_rel=permittivity_rel,
         )
     except ModelInputError as exc:
         log.info("no fit for %d points: %s", len(points), exc)
         return None
 
 
-def _flag_outliers(points: Sequence[StudyPoint], usable: list[int], fallback_slope: float,
-                   outlier_sigma: float) -> tuple[list[int], float]:
+def _flag_outliers(
+    points: Sequence[StudyPoint], usable: list[int], fallback_slope: float, outlier_sigma: float
+) -> tuple[list[int], float]:
     """Return (indices of the outliers, the last residual scale), flagged one at a time, worst first.
 
     Each point is compared with its own sample's least-squares line (so a strip stiffer
@@ -160,8 +173,9 @@ def _flag_outliers(points: Sequence[StudyPoint], usable: list[int], fallback_slo
             strain = np.array([points[i].thickness_strain for i in kept if points[i].sample == sample])
             sxx = float(np.dot(x, x))
             slopes[sample] = float(np.dot(x, strain)) / sxx if sxx > 0 else fallback_slope
-        residuals = np.array([points[i].thickness_strain - slopes[points[i].sample] * points[i].v2_over_t2_v2_per_m2
-                              for i in kept])
+        residuals = np.array(
+            [points[i].thickness_strain - slopes[points[i].sample] * points[i].v2_over_t2_v2_per_m2 for i in kept]
+        )
         # The scale is the spread of the others: the candidate (the largest residual)
         # left out, so an outlier cannot hide itself by inflating the scale.
         candidate = int(np.argmax(np.abs(residuals)))
@@ -177,9 +191,7 @@ def _flag_outliers(points: Sequence[StudyPoint], usable: list[int], fallback_slo
     return sorted(outliers), scale
 
 
-def analyse_study(
-    points: Sequence[StudyPoint], permittivity_rel: float = 2.72, outlier_sigma: float = 4.0
-) -> StudyFit:
+def analyse_study(points: Sequence[StudyPoint], permittivity_rel: float = 2.72, outlier_sigma: float = 4.0) -> StudyFit:
     """Fit E to the study: flag outliers about each sample's line, fit overall, per thickness, per sample.
 
     Raises ModelInputError when the usable points cannot give a positive slope.
@@ -189,7 +201,9 @@ def analyse_study(
     for i, point in enumerate(points):
         if point.quality != "ok":
             excluded[i] = f"vision quality {point.quality or 'missing'}"
-        elif not (math.isfinite(point.thickness_strain) and point.thickness_off_m > 0 and math.isfinite(point.voltage_v)):
+        elif not (
+            math.isfinite(point.thickness_strain) and point.thickness_off_m > 0 and math.isfinite(point.voltage_v)
+        ):
             excluded[i] = "no strain or thickness"
         else:
             usable.append(i)
@@ -203,8 +217,12 @@ def analyse_study(
     if overall is None:
         raise ModelInputError("no fit is left once the outliers are flagged")
     for i in outliers:
-        log.warning("uniaxial point %d (sample %s, %.0f V) flagged as an outlier", points[i].step,
-                    points[i].sample, points[i].voltage_v)
+        log.warning(
+            "uniaxial point %d (sample %s, %.0f V) flagged as an outlier",
+            points[i].step,
+            points[i].sample,
+            points[i].voltage_v,
+        )
 
     per_thickness = {}
     for thickness in sorted({p.thickness_m for p in kept}):

@@ -154,5 +154,7 @@ class SourceSummary:
         """Return the one-line source the balloon side shows."""
         thicknesses = "/".join(f"{t * 1e6:g}" for t in self.thicknesses_m)
         kind = "SIMULATED uniaxial study" if self.simulated else "uniaxial study"
-        return (f"{kind} {self.study}, {self.date}, run {self.run_dir}, {thicknesses} um, "
-                f"{self.n_samples} samples, {self.n_points} points, Eq. 1 slope through the origin")
+        return (
+            f"{kind} {self.study}, {self.date}, run {self.run_dir}, {thicknesses} um, "
+            f"{self.n_samples} samples, {self.n_points} points, Eq. 1 slope through the origin"
+        )

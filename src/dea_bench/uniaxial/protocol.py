@@ -195,8 +195,17 @@ class UniaxialProtocol:
             for repeat in range(sample.repeats):
                 for k, voltage_v in enumerate(voltages_v):
                     measure_off = self.spec.off_reference == "each-step" or k == 0
-                    steps.append(UniaxialStep(len(steps), sample, repeat, voltage_v, self.spec.voltage.dwell,
-                                              self.spec.frames_per_step, measure_off))
+                    steps.append(
+                        UniaxialStep(
+                            len(steps),
+                            sample,
+                            repeat,
+                            voltage_v,
+                            self.spec.voltage.dwell,
+                            self.spec.frames_per_step,
+                            measure_off,
+                        )
+                    )
         return steps
 
     def max_field_problems(self, max_output_v: float | None = None) -> list[str]:
@@ -218,8 +227,9 @@ class UniaxialProtocol:
         if max_output_v is not None:
             peak_v = max(self.spec.voltage.sequence_v())
             if not (peak_v <= max_output_v):
-                problems.append(f"{self.path}: voltage: {peak_v:.0f} V is over the amplifier's max_output_v "
-                                f"{max_output_v:.0f} V")
+                problems.append(
+                    f"{self.path}: voltage: {peak_v:.0f} V is over the amplifier's max_output_v {max_output_v:.0f} V"
+                )
         return problems
 
     def estimated_duration_s(self) -> float:
@@ -244,7 +254,9 @@ class UniaxialProtocol:
             "kind": KIND,
             "material_name": self.spec.material_name,
             "permittivity_rel": self.spec.permittivity_rel,
-            "samples": [{"id": s.sample_id, "thickness_m": s.thickness_m, "repeats": s.repeats} for s in self.samples()],
+            "samples": [
+                {"id": s.sample_id, "thickness_m": s.thickness_m, "repeats": s.repeats} for s in self.samples()
+            ],
             "load": {"mass_kg": load.mass, "prestretch": load.prestretch, "reference": load.reference},
             "off_reference": self.spec.off_reference,
             "material_file": str(self.material_path),

@@ -31,19 +31,25 @@ def summary_text(name: str, fit: StudyFit | None, points: list[StudyPoint], prob
     lines = [f"uniaxial study {name}: {len(points)} steps recorded"]
     if fit is None:
         return "\n".join(lines + [f"no fit: {problem}"])
-    lines.append(f"E = {fit.youngs_modulus_pa / 1e6:.4f} MPa +- {fit.uncertainty_pa / 1e6:.4f} MPa "
-                 f"(fit SE {fit.overall.standard_error_pa / 1e6:.4f} MPa"
-                 + (f", between-sample SEM {fit.between_sample_sem_pa / 1e6:.4f} MPa" if fit.between_sample_sem_pa
-                    else "") + f"; {fit.n_points_used} points)")
+    lines.append(
+        f"E = {fit.youngs_modulus_pa / 1e6:.4f} MPa +- {fit.uncertainty_pa / 1e6:.4f} MPa "
+        f"(fit SE {fit.overall.standard_error_pa / 1e6:.4f} MPa"
+        + (f", between-sample SEM {fit.between_sample_sem_pa / 1e6:.4f} MPa" if fit.between_sample_sem_pa else "")
+        + f"; {fit.n_points_used} points)"
+    )
     for thickness_m, f in fit.per_thickness.items():
-        lines.append(f"  t = {thickness_m * 1e6:g} um: slope {f.slope_m2_per_v2:.3e} m^2/V^2, "
-                     f"E = {f.youngs_modulus_pa / 1e6:.4f} +- {f.standard_error_pa / 1e6:.4f} MPa ({f.n_points} points)")
+        lines.append(
+            f"  t = {thickness_m * 1e6:g} um: slope {f.slope_m2_per_v2:.3e} m^2/V^2, "
+            f"E = {f.youngs_modulus_pa / 1e6:.4f} +- {f.standard_error_pa / 1e6:.4f} MPa ({f.n_points} points)"
+        )
     for sample, f in fit.per_sample.items():
         lines.append(f"  sample {sample}: E = {f.youngs_modulus_pa / 1e6:.4f} +- {f.standard_error_pa / 1e6:.4f} MPa")
     for i in fit.outliers:
         p = points[i]
-        lines.append(f"  OUTLIER step {p.step} (sample {p.sample}, {p.voltage_v:.0f} V, s_t = {p.thickness_strain:.5f}): "
-                     "flagged, left out of the fits")
+        lines.append(
+            f"  OUTLIER step {p.step} (sample {p.sample}, {p.voltage_v:.0f} V, s_t = {p.thickness_strain:.5f}): "
+            "flagged, left out of the fits"
+        )
     for i, why in fit.excluded.items():
         lines.append(f"  excluded step {points[i].step} (sample {points[i].sample}): {why}")
     return "\n".join(lines)
@@ -64,17 +70,34 @@ def plot_fig2(points: list[StudyPoint], fit: StudyFit | None, path: Path, title:
         colour = _COLOURS[k % len(_COLOURS)]
         chosen = [(i, p) for i, p in enumerate(points) if p.thickness_m == thickness_m and i not in excluded]
         kept = [p for i, p in chosen if i not in outliers]
-        ax.plot([p.v2_over_t2_v2_per_m2 for p in kept], [p.thickness_strain for p in kept], "x", color=colour,
-                label=f"{thickness_m * 1e6:g} um")
+        ax.plot(
+            [p.v2_over_t2_v2_per_m2 for p in kept],
+            [p.thickness_strain for p in kept],
+            "x",
+            color=colour,
+            label=f"{thickness_m * 1e6:g} um",
+        )
         flagged = [p for i, p in chosen if i in outliers]
         if flagged:
-            ax.plot([p.v2_over_t2_v2_per_m2 for p in flagged], [p.thickness_strain for p in flagged], "o",
-                    mfc="none", color=colour, ms=9, label=f"{thickness_m * 1e6:g} um outliers (not fitted)")
+            ax.plot(
+                [p.v2_over_t2_v2_per_m2 for p in flagged],
+                [p.thickness_strain for p in flagged],
+                "o",
+                mfc="none",
+                color=colour,
+                ms=9,
+                label=f"{thickness_m * 1e6:g} um outliers (not fitted)",
+            )
         line = fit.per_thickness.get(thickness_m) if fit is not None else None
         if line is not None and kept:
             x_max = max(p.v2_over_t2_v2_per_m2 for p in kept)
-            ax.plot([0.0, x_max], [0.0, line.slope_m2_per_v2 * x_max], "-", color=colour,
-                    label=f"fit: E = {line.youngs_modulus_pa / 1e6:.3f} MPa")
+            ax.plot(
+                [0.0, x_max],
+                [0.0, line.slope_m2_per_v2 * x_max],
+                "-",
+                color=colour,
+                label=f"fit: E = {line.youngs_modulus_pa / 1e6:.3f} MPa",
+            )
     ax.set_xlabel("V$^2$/t$^2$ (V$^2$/m$^2$)")
     ax.set_ylabel("thickness strain s$_t$")
     heading = title or "uniaxial study"

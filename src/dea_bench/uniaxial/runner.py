@@ -90,8 +90,10 @@ class PromptOperator:
 
     def mount(self, sample_id: str, nominal_thickness_m: float) -> None:
         """Ask for the strip to be mounted, unloaded, electrode in view."""
-        self.ask(f"HV is off. Mount strip {sample_id} ({nominal_thickness_m * 1e6:g} um) WITHOUT its weight, "
-                 "electrode in view, then press Enter: ")
+        self.ask(
+            f"HV is off. Mount strip {sample_id} ({nominal_thickness_m * 1e6:g} um) WITHOUT its weight, "
+            "electrode in view, then press Enter: "
+        )
 
     def hang_load(self, mass_kg: float | None, prestretch: float | None) -> None:
         """Ask for the weight."""
@@ -117,12 +119,31 @@ class UniaxialRunResult:
 class _UniaxialRun(RunLoop):
     """The balloon runner's safety and record, with the uniaxial step loop."""
 
-    def __init__(self, protocol: UniaxialProtocol, bench: Any, recorder: Recorder, clock: Clock,
-                 stop_event: threading.Event, live: Any, operator: Operator,
-                 measure: Callable[[list[Any]], ElectrodeMeasurement], simulated: bool,
-                 material_paths: list[Any]) -> None:
-        super().__init__(protocol, bench, recorder, clock, stop_event, live, None, None,  # type: ignore[arg-type]
-                         protocol.steps(), measure)
+    def __init__(
+        self,
+        protocol: UniaxialProtocol,
+        bench: Any,
+        recorder: Recorder,
+        clock: Clock,
+        stop_event: threading.Event,
+        live: Any,
+        operator: Operator,
+        measure: Callable[[list[Any]], ElectrodeMeasurement],
+        simulated: bool,
+        material_paths: list[Any],
+    ) -> None:
+        super().__init__(
+            protocol,
+            bench,
+            recorder,
+            clock,
+            stop_event,
+            live,
+            None,
+            None,  # type: ignore[arg-type]
+            protocol.steps(),
+            measure,
+        )
         self.uniaxial = protocol
         self.operator = operator
         self.simulated = simulated
@@ -177,8 +198,13 @@ class _UniaxialRun(RunLoop):
             self.unloaded = self._measure_state(self.uniaxial.spec.frames_per_step)
             self.recorder.save_frame(self.last_image, f"{sample.sample_id}-unloaded")  # type: ignore[arg-type]
             if not self.unloaded.ok:
-                self._event("unloaded_not_measured", level="warning", sample=sample.sample_id,
-                            quality=self.unloaded.quality, detail="t_off falls back to the nominal thickness")
+                self._event(
+                    "unloaded_not_measured",
+                    level="warning",
+                    sample=sample.sample_id,
+                    quality=self.unloaded.quality,
+                    detail="t_off falls back to the nominal thickness",
+                )
         self.operator.hang_load(load.mass, load.prestretch)
         self._event("load_hung", sample=sample.sample_id, mass_kg=load.mass, prestretch=load.prestretch)
         self._wait(self.uniaxial.spec.voltage.dwell)
@@ -201,8 +227,9 @@ class _UniaxialRun(RunLoop):
         off, unloaded = self.off, self.unloaded
         assert self.sample is not None
         if off is not None and off.ok and unloaded is not None and unloaded.ok:
-            return loaded_thickness_m(self.sample.thickness_m, unloaded.width_px, unloaded.height_px,
-                                      off.width_px, off.height_px)
+            return loaded_thickness_m(
+                self.sample.thickness_m, unloaded.width_px, unloaded.height_px, off.width_px, off.height_px
+            )
         return self.sample.thickness_m
 
     def _check_field(self, step: UniaxialStep) -> None:
@@ -210,8 +237,11 @@ class _UniaxialRun(RunLoop):
         limit = self.uniaxial.spec.safety.max_field
         field = step.voltage_v / self.thickness_off_m
         if not (field <= limit):
-            self._abort("max_field", f"{step.voltage_v:.0f} V on {self.thickness_off_m * 1e6:.1f} um is "
-                                     f"{field / 1e6:.1f} V/um, over max_field {limit / 1e6:.1f} V/um")
+            self._abort(
+                "max_field",
+                f"{step.voltage_v:.0f} V on {self.thickness_off_m * 1e6:.1f} um is "
+                f"{field / 1e6:.1f} V/um, over max_field {limit / 1e6:.1f} V/um",
+            )
 
     def _record(self, step: UniaxialStep, on: ElectrodeMeasurement) -> None:
         """Compute t_off, s_t and V^2/t^2 from the measurements and write the row."""
@@ -273,8 +303,12 @@ class _UniaxialRun(RunLoop):
         for path in self.material_targets:
             self.material_paths.append(str(write_material(path, material, _HEADER)))
         self.recorder.update(analysis=fit_json(fit), material_files=self.material_paths)
-        self._event("material_written", paths=self.material_paths, youngs_modulus_pa=fit.youngs_modulus_pa,
-                    uncertainty_pa=fit.uncertainty_pa)
+        self._event(
+            "material_written",
+            paths=self.material_paths,
+            youngs_modulus_pa=fit.youngs_modulus_pa,
+            uncertainty_pa=fit.uncertainty_pa,
+        )
 
 
 _HEADER = "Written by dea-bench from a uniaxial study (Eq. 2 widths, Eq. 1 fit); see [material.study]."
@@ -285,25 +319,53 @@ def material_record(protocol: UniaxialProtocol, fit: StudyFit, run_dir: str, sim
     date = dt.datetime.now(dt.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
     thicknesses = sorted(fit.per_thickness)
     samples = list(fit.per_sample)
-    basis = "loaded t_off from the unloaded electrode (Eq. 2)" if protocol.spec.load.reference == "unloaded" \
+    basis = (
+        "loaded t_off from the unloaded electrode (Eq. 2)"
+        if protocol.spec.load.reference == "unloaded"
         else "nominal t0"
-    fits = [StudyFitRecord(thickness=None, youngs_modulus=fit.overall.youngs_modulus_pa,
-                           standard_error=fit.overall.standard_error_pa,
-                           slope_m2_per_v2=fit.overall.slope_m2_per_v2, n_points=fit.overall.n_points)]
-    fits += [StudyFitRecord(thickness=t, youngs_modulus=f.youngs_modulus_pa, standard_error=f.standard_error_pa,
-                            slope_m2_per_v2=f.slope_m2_per_v2, n_points=f.n_points)
-             for t, f in fit.per_thickness.items()]
+    )
+    fits = [
+        StudyFitRecord(
+            thickness=None,
+            youngs_modulus=fit.overall.youngs_modulus_pa,
+            standard_error=fit.overall.standard_error_pa,
+            slope_m2_per_v2=fit.overall.slope_m2_per_v2,
+            n_points=fit.overall.n_points,
+        )
+    ]
+    fits += [
+        StudyFitRecord(
+            thickness=t,
+            youngs_modulus=f.youngs_modulus_pa,
+            standard_error=f.standard_error_pa,
+            slope_m2_per_v2=f.slope_m2_per_v2,
+            n_points=f.n_points,
+        )
+        for t, f in fit.per_thickness.items()
+    ]
     study = StudyRecord(
-        name=protocol.name, date=date, run_dir=run_dir, simulated=simulated, thicknesses=thicknesses,
-        samples=samples, n_points=fit.n_points_used, n_outliers=len(fit.outliers), n_excluded=len(fit.excluded),
-        thickness_basis=basis, fit="least squares of s_t on V^2/t^2 through the origin; E = eps_r eps0 / slope",
-        between_sample_sem=fit.between_sample_sem_pa, fits=fits,
+        name=protocol.name,
+        date=date,
+        run_dir=run_dir,
+        simulated=simulated,
+        thicknesses=thicknesses,
+        samples=samples,
+        n_points=fit.n_points_used,
+        n_outliers=len(fit.outliers),
+        n_excluded=len(fit.excluded),
+        thickness_basis=basis,
+        fit="least squares of s_t on V^2/t^2 through the origin; E = eps_r eps0 / slope",
+        between_sample_sem=fit.between_sample_sem_pa,
+        fits=fits,
     )
     source = SourceSummary(protocol.name, date, run_dir, thicknesses, len(samples), fit.n_points_used, simulated)
     return MaterialRecord(
-        name=protocol.spec.material_name, youngs_modulus=fit.youngs_modulus_pa,
-        youngs_modulus_uncertainty=fit.uncertainty_pa, permittivity_rel=protocol.spec.permittivity_rel,
-        source=source.text(), study=study,
+        name=protocol.spec.material_name,
+        youngs_modulus=fit.youngs_modulus_pa,
+        youngs_modulus_uncertainty=fit.uncertainty_pa,
+        permittivity_rel=protocol.spec.permittivity_rel,
+        source=source.text(),
+        study=study,
     )
 
 
@@ -361,15 +423,24 @@ def simulated_rig(bench: Any, clock: Clock) -> tuple[Any, Operator]:
     bench file's [simulation] gives the truth's modulus, deviations, noise and seed.
     """
     from dea_bench.errors import InstrumentError
-    from dea_bench.simulators.uniaxial import SimulatedOperator, SimulatedUniaxialCamera, UniaxialPlant, UniaxialSimConfig
+    from dea_bench.simulators.uniaxial import (
+        SimulatedOperator,
+        SimulatedUniaxialCamera,
+        UniaxialPlant,
+        UniaxialSimConfig,
+    )
 
     plant = bench.plant
     sim = bench.config.simulation
     scene = sim.camera
     config = UniaxialSimConfig(
-        youngs_modulus_pa=sim.specimen_youngs_modulus_pa, modulus_deviation=sim.modulus_factor - 1.0,
-        thickness_deviation=sim.thickness_factor - 1.0, noise_std=scene.noise_std, blur_px=scene.blur_px,
-        lighting="uniform" if scene.lighting == "uniform" else "gradient", seed=sim.seed,
+        youngs_modulus_pa=sim.specimen_youngs_modulus_pa,
+        modulus_deviation=sim.modulus_factor - 1.0,
+        thickness_deviation=sim.thickness_factor - 1.0,
+        noise_std=scene.noise_std,
+        blur_px=scene.blur_px,
+        lighting="uniform" if scene.lighting == "uniform" else "gradient",
+        seed=sim.seed,
     )
     strip = UniaxialPlant(config, lambda: float(plant.hv_output_v))
 
@@ -421,15 +492,26 @@ def execute_uniaxial(
             else:
                 operator = PromptOperator()
             paths = [run_dir / "material.toml"] + ([] if simulated else [protocol.material_path])
-            outcome = run_uniaxial(protocol, bench, recorder, clock, stop_event, operator=operator,
-                                   live=make_live(stream), simulated=simulated, material_paths=paths)
+            outcome = run_uniaxial(
+                protocol,
+                bench,
+                recorder,
+                clock,
+                stop_event,
+                operator=operator,
+                live=make_live(stream),
+                simulated=simulated,
+                material_paths=paths,
+            )
         finally:
             if bench is not None:
                 bench.close()
     if outcome.fit is not None:
         fit = outcome.fit
-        print(f"E = {fit.youngs_modulus_pa / 1e6:.4f} MPa +- {fit.uncertainty_pa / 1e6:.4f} MPa "
-              f"({fit.n_points_used} points, {len(fit.outliers)} outliers flagged, {len(fit.excluded)} excluded)")
+        print(
+            f"E = {fit.youngs_modulus_pa / 1e6:.4f} MPa +- {fit.uncertainty_pa / 1e6:.4f} MPa "
+            f"({fit.n_points_used} points, {len(fit.outliers)} outliers flagged, {len(fit.excluded)} excluded)"
+        )
         for path in outcome.material_paths:
             print(f"material: {path}")
     return outcome.result, run_dir
@@ -446,17 +528,23 @@ def check_uniaxial(protocol_path: Any, bench_path: Any) -> int:
     steps = protocol.steps()
     samples = protocol.samples()
     voltages = protocol.spec.voltage.sequence_v()
-    print(f"uniaxial study {protocol.name}: {len(samples)} strips, {len(steps)} steps "
-          f"({len(voltages)} voltages {min(voltages) / 1e3:g}-{max(voltages) / 1e3:g} kV), "
-          f"about {protocol.estimated_duration_s():.0f} s of bench time plus the operator's mounting")
+    print(
+        f"uniaxial study {protocol.name}: {len(samples)} strips, {len(steps)} steps "
+        f"({len(voltages)} voltages {min(voltages) / 1e3:g}-{max(voltages) / 1e3:g} kV), "
+        f"about {protocol.estimated_duration_s():.0f} s of bench time plus the operator's mounting"
+    )
     for sample in samples:
         field = max(voltages) / sample.thickness_m
-        print(f"  {sample.sample_id}: t0 = {sample.thickness_m * 1e6:g} um, {sample.repeats} sweep(s), "
-              f"peak nominal field {field / 1e6:.1f} V/um")
+        print(
+            f"  {sample.sample_id}: t0 = {sample.thickness_m * 1e6:g} um, {sample.repeats} sweep(s), "
+            f"peak nominal field {field / 1e6:.1f} V/um"
+        )
     problems = preflight_problems(protocol, config)
     if problems:
         print_refused(problems)
         return 2
-    print(f"\npre-flight ok: every step is within max_field {protocol.spec.safety.max_field / 1e6:g} V/um "
-          "and the amplifier's range")
+    print(
+        f"\npre-flight ok: every step is within max_field {protocol.spec.safety.max_field / 1e6:g} V/um "
+        "and the amplifier's range"
+    )
     return 0

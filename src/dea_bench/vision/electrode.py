@@ -166,8 +166,15 @@ def _fit_window(x: np.ndarray, y: np.ndarray, position: float) -> tuple[np.ndarr
             # model uses |sigma|, and an edge fitted outside the window is refused.
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", OptimizeWarning)
-                params, cov = curve_fit(_edge_model, x, y, p0=[level, 0.0, step, position, sigma_start],
-                                        method="lm", maxfev=400, absolute_sigma=True)
+                params, cov = curve_fit(
+                    _edge_model,
+                    x,
+                    y,
+                    p0=[level, 0.0, step, position, sigma_start],
+                    method="lm",
+                    maxfev=400,
+                    absolute_sigma=True,
+                )
         except (RuntimeError, ValueError):
             continue
         if not (x[0] + 1.0 <= params[3] <= x[-1]):
@@ -224,14 +231,21 @@ def measure_electrode(
     coarse = (2.0 * x0, 2.0 * (x0 + bw), 2.0 * y0, 2.0 * (y0 + bh))
     if x0 == 0 or y0 == 0 or x0 + bw >= sw or y0 + bh >= sh:
         return ElectrodeMeasurement(
-            coarse[1] - coarse[0], coarse[3] - coarse[2], float("nan"), float("nan"), *coarse, contrast,
-            "clipped", "the electrode touches the frame border",
+            coarse[1] - coarse[0],
+            coarse[3] - coarse[2],
+            float("nan"),
+            float("nan"),
+            *coarse,
+            contrast,
+            "clipped",
+            "the electrode touches the frame border",
         )
     return _fit_rectangle(gray, coarse, contrast, max_edge_uncertainty_px)
 
 
-def _fit_rectangle(gray: np.ndarray, coarse: tuple[float, float, float, float], contrast: float,
-                   max_edge_uncertainty_px: float) -> ElectrodeMeasurement:
+def _fit_rectangle(
+    gray: np.ndarray, coarse: tuple[float, float, float, float], contrast: float, max_edge_uncertainty_px: float
+) -> ElectrodeMeasurement:
     """Fit each side of the coarse rectangle (left, right, top, bottom, px) on the full image."""
     width0, height0 = coarse[1] - coarse[0], coarse[3] - coarse[2]
     # Profiles across the middle 70 %: away from the corners, where the other sides' blur is.
@@ -253,8 +267,17 @@ def _fit_rectangle(gray: np.ndarray, coarse: tuple[float, float, float, float], 
     elif not (worst <= max_edge_uncertainty_px):
         quality, detail = "weak_edge", f"an edge is uncertain by {worst:.3g} px > {max_edge_uncertainty_px} px"
     return ElectrodeMeasurement(
-        right - left, bottom - top, float(np.hypot(sig_l, sig_r)), float(np.hypot(sig_t, sig_b)),
-        left, right, top, bottom, contrast, quality, detail,
+        right - left,
+        bottom - top,
+        float(np.hypot(sig_l, sig_r)),
+        float(np.hypot(sig_t, sig_b)),
+        left,
+        right,
+        top,
+        bottom,
+        contrast,
+        quality,
+        detail,
     )
 
 
@@ -278,9 +301,21 @@ def measure_electrode_frames(images: Sequence[np.ndarray]) -> ElectrodeMeasureme
 
     width, width_sigma = combine([m.width_px for m in good], [m.width_uncertainty_px for m in good])
     height, height_sigma = combine([m.height_px for m in good], [m.height_uncertainty_px for m in good])
-    median = {name: float(np.median([getattr(m, name) for m in good])) for name in ("left_px", "right_px", "top_px", "bottom_px", "contrast")}
+    median = {
+        name: float(np.median([getattr(m, name) for m in good]))
+        for name in ("left_px", "right_px", "top_px", "bottom_px", "contrast")
+    }
     detail = f"{n} of {len(measurements)} frames ok"
     return ElectrodeMeasurement(
-        width, height, width_sigma, height_sigma, median["left_px"], median["right_px"], median["top_px"],
-        median["bottom_px"], median["contrast"], "ok", detail,
+        width,
+        height,
+        width_sigma,
+        height_sigma,
+        median["left_px"],
+        median["right_px"],
+        median["top_px"],
+        median["bottom_px"],
+        median["contrast"],
+        "ok",
+        detail,
     )

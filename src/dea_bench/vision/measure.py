@@ -91,9 +91,20 @@ class ProfileMeasurement:
         """Return a JSON-ready dict (arrays as lists; None stays None)."""
         out: dict[str, Any] = {}
         for key in (
-            "quality", "apex_deflection_m", "apex_uncertainty_m", "apex_px", "apex_uncertainty_px",
-            "metres_per_pixel", "scale_source", "tilt_rad", "rim_row_px", "apex_col_px",
-            "footprint_px", "frames", "rejected", "detail",
+            "quality",
+            "apex_deflection_m",
+            "apex_uncertainty_m",
+            "apex_px",
+            "apex_uncertainty_px",
+            "metres_per_pixel",
+            "scale_source",
+            "tilt_rad",
+            "rim_row_px",
+            "apex_col_px",
+            "footprint_px",
+            "frames",
+            "rejected",
+            "detail",
         ):
             out[key] = _plain(getattr(self, key))
         if self.radius_m is not None and self.deflection_m is not None:
@@ -387,8 +398,11 @@ def measure_frames(
             return ProfileMeasurement("bad_reference", frames=len(images), detail=detail)
     singles = [
         measure_frame(
-            image, pipe_radius_m=pipe_radius_m, metres_per_pixel=metres_per_pixel,
-            reference=reference, profile_points=profile_points,
+            image,
+            pipe_radius_m=pipe_radius_m,
+            metres_per_pixel=metres_per_pixel,
+            reference=reference,
+            profile_points=profile_points,
         )
         for image in images
     ]
