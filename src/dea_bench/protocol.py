@@ -19,7 +19,8 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator, model_valida
 from dea_bench.errors import ConfigError
 from dea_bench.fileio import load_model, read_toml
 from dea_bench.model.membrane import Membrane
-from dea_bench.units import Current, Duration, Field as ElectricField, Length, Pressure, Voltage, VoltageRate
+from dea_bench.units import Current, Duration, Length, Pressure, Voltage, VoltageRate
+from dea_bench.units import Field as ElectricField
 
 _STRICT = ConfigDict(extra="forbid", frozen=True)
 

@@ -66,12 +66,12 @@ def software_versions() -> dict[str, str]:
 
 def utc_now() -> str:
     """Return the wall-clock time now, ISO 8601 in UTC."""
-    return dt.datetime.now(dt.timezone.utc).isoformat(timespec="milliseconds")
+    return dt.datetime.now(dt.UTC).isoformat(timespec="milliseconds")
 
 
 def default_run_dir(base: Path, protocol_name: str) -> Path:
     """Return base/<UTC timestamp>-<protocol name>, made unique if it exists."""
-    stamp = dt.datetime.now(dt.timezone.utc).strftime("%Y%m%dT%H%M%SZ")
+    stamp = dt.datetime.now(dt.UTC).strftime("%Y%m%dT%H%M%SZ")
     candidate = base / f"{stamp}-{protocol_name}"
     n = 1
     while candidate.exists():

@@ -59,7 +59,8 @@ def summarize(info: dict[str, Any], rows: list[dict[str, str]]) -> str:
         i_max = int(np.nanargmax(np.abs(error_mm)))
         lines.append(
             f"apex error over {int(compared.sum())} compared steps: max |error| {abs(error_mm[i_max]):.3f} mm "
-            f"({abs(error_rel[i_max]):.1%}) at step {rows[i_max]['step']}, {_num(rows[i_max], 'voltage_set_v') / 1e3:g} kV; "
+            f"({abs(error_rel[i_max]):.1%}) at step {rows[i_max]['step']}, "
+            f"{_num(rows[i_max], 'voltage_set_v') / 1e3:g} kV; "
             f"mean |error| {np.nanmean(np.abs(error_mm)):.3f} mm ({np.nanmean(np.abs(error_rel)):.1%}); "
             f"mean error {np.nanmean(error_mm):+.3f} mm"
         )

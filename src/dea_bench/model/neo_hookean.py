@@ -81,7 +81,7 @@ def tension_free_stretch(phi2: float) -> float:
     peak = 4.0 ** (1.0 / 6.0)
     if phi2 >= (1.0 - peak**-6) / peak**2:
         return math.nan
-    return brentq(lambda l: (1.0 - l**-6) / l**2 - phi2, 1.0, peak, xtol=1e-15)
+    return brentq(lambda stretch: (1.0 - stretch**-6) / stretch**2 - phi2, 1.0, peak, xtol=1e-15)
 
 
 @dataclass(frozen=True)

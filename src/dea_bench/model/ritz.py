@@ -51,7 +51,7 @@ Validity flags (engineering thresholds, documented, not fitted to any figure):
 from __future__ import annotations
 
 import math
-from typing import Any, Union
+from typing import Any
 
 import numpy as np
 
@@ -71,7 +71,7 @@ MAX_LOAD_GROUP = 1e30
 # use the two-term series instead of forms that would divide by |P|^(3/2) -> 0.
 _SERIES_RATIO = 1e24
 
-Load = Union[float, np.ndarray]  # one load point as Python floats (fast path) or arrays
+Load = float | np.ndarray  # one load point as Python floats (fast path) or arrays
 
 
 def largest_cubic_root(linear: np.ndarray, constant: np.ndarray) -> np.ndarray:

@@ -52,7 +52,7 @@ def _upper_l0(phi2: float) -> float:
     top = UPPER_L0
     if nh.pole_tension(top, phi2) > 0.0:
         return top
-    return brentq(lambda l: nh.pole_tension(l, phi2), peak, top, xtol=1e-14)
+    return brentq(lambda stretch: nh.pole_tension(stretch, phi2), peak, top, xtol=1e-14)
 
 
 @functools.lru_cache(maxsize=4096)

@@ -188,8 +188,8 @@ def _region_b(star: stability.LimitPoint, start: float) -> dict[str, np.ndarray]
             phi2_wr = star.phi2
         else:
 
-            def hoop(phi2: float) -> float:
-                return state_at(pressure, phi2, low, fold.l0).hoop_clamp
+            def hoop(phi2: float, pressure: float = pressure, low: float = low, pole: float = fold.l0) -> float:
+                return state_at(pressure, phi2, low, pole).hoop_clamp
 
             phi2_wr = brentq(hoop, 0.0, fold.phi2 * (1.0 - 1e-9), xtol=1e-14)
         wrinkle_b[i] = phi2_wr / pressure ** (2 * THIRD)

@@ -23,7 +23,8 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from dea_bench.fileio import load_model, read_toml
 from dea_bench.protocol import DEFAULT_BREAKDOWN_FIELD_V_PER_M, VoltageSpec
-from dea_bench.units import Current, Duration, Field as ElectricField, Length, Mass, Voltage
+from dea_bench.units import Current, Duration, Length, Mass, Voltage
+from dea_bench.units import Field as ElectricField
 
 _STRICT = ConfigDict(extra="forbid", frozen=True)
 

@@ -316,7 +316,7 @@ _HEADER = "Written by dea-bench from a uniaxial study (Eq. 2 widths, Eq. 1 fit);
 
 def material_record(protocol: UniaxialProtocol, fit: StudyFit, run_dir: str, simulated: bool) -> MaterialRecord:
     """Return the material file's content for the study's fit."""
-    date = dt.datetime.now(dt.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
+    date = dt.datetime.now(dt.UTC).strftime("%Y-%m-%dT%H:%M:%SZ")
     thicknesses = sorted(fit.per_thickness)
     samples = list(fit.per_sample)
     basis = (

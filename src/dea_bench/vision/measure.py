@@ -21,8 +21,9 @@ from __future__ import annotations
 
 import logging
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, replace
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -210,7 +211,7 @@ def _with_scale(
     pipe_radius_m: float,
     metres_per_pixel: float | None,
     reference: Reference | None,
-    bore: "_BoreLookup",
+    bore: _BoreLookup,
     profile_points: int,
 ) -> ProfileMeasurement:
     """Attach the scale, the apex in metres, its uncertainty and the profile."""
@@ -259,7 +260,7 @@ def _flat(
     pipe_radius_m: float,
     metres_per_pixel: float | None,
     reference: Reference | None,
-    bore: "_BoreLookup",
+    bore: _BoreLookup,
 ) -> ProfileMeasurement:
     """A flat membrane: apex 0 m, uncertain by the detection limit when the scale is known."""
     mpp, source = metres_per_pixel, "given"
