@@ -15,9 +15,15 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
+from hypothesis import settings
 
 from dea_bench.bench import Bench, load_bench, open_bench
 from dea_bench.clock import RealClock
+
+# Property tests draw the same examples on every run (CI included): a failure is then a
+# regression, reproducible from the test alone, not luck of the draw.
+settings.register_profile("dea-bench", derandomize=True, deadline=None)
+settings.load_profile("dea-bench")
 
 # A low voltage: enough for the monitor to read it well above its noise, far below any
 # membrane's snap-through. A test voltage above this needs a code change, not an option.

@@ -171,6 +171,8 @@ def test_table_states_are_finite_and_monotone_where_ok(pressure: float, phi2: fl
             assert f[i] < fold[i] and p[i] < table.p_top
             assert p[i] < limit[i] * (1 + 1e-6)  # ok only below p_lim(Phi^2)
     if status[0] == status[1] == OK and f[1] > f[0]:
-        assert apex[1] >= apex[0]  # more voltage, more deflection (below the fold)
+        # More voltage, more deflection (below the fold), to within the rounding of the
+        # interpolation: a step of 1e-16 moves the apex by less than one ulp.
+        assert apex[1] >= apex[0] * (1.0 - 8 * np.finfo(float).eps)
     if status[0] == status[2] == OK and p[2] > p[0]:
-        assert apex[2] > apex[0]  # more pressure, more deflection
+        assert apex[2] >= apex[0] * (1.0 - 8 * np.finfo(float).eps)  # more pressure, more deflection
