@@ -4,7 +4,7 @@ from pathlib import Path
 
 import pytest
 
-from dea_bench.bench import Bench, BenchConfig, load_bench, open_bench
+from dea_bench.bench import Bench, BenchConfig, HvOffUnverified, load_bench, open_bench
 from dea_bench.clock import VirtualClock
 from dea_bench.errors import ConfigError, InstrumentError
 from dea_bench.simulators.config import FaultSpec, SimulationConfig
@@ -229,20 +229,49 @@ class _Device:
         self.log.append(f"close {self.name}")
 
 
+class _Generator(_Device):
+    def __init__(self, log: list, reads_on: bool = False) -> None:
+        super().__init__(log, "generator")
+        self.reads_on = reads_on
+
+    def output_enabled(self) -> bool:
+        return self.reads_on
+
+
+class _Amplifier(_Device):
+    def __init__(self, log: list, generator: _Generator, fail: bool) -> None:
+        super().__init__(log, "amplifier", fail)
+        self.generator = generator
+        self.settings = load_bench(None).amplifier.settings()
+
+    def measured_voltage_v(self) -> float:
+        return 0.0
+
+
+def _fake_bench(log: list, *, generator_reads_on: bool = False) -> Bench:
+    generator = _Generator(log, reads_on=generator_reads_on)
+    return Bench(
+        config=load_bench(None),
+        generator=generator,  # type: ignore[arg-type]
+        amplifier=_Amplifier(log, generator, fail=True),  # type: ignore[arg-type]
+        meter=None,
+        pressure_head=_Device(log, "pressure head", fail=True),  # type: ignore[arg-type]
+        transducer=None,
+        camera=_Device(log, "camera"),  # type: ignore[arg-type]
+        clock=VirtualClock(),
+    )
+
+
 def test_bench_make_safe_order_and_guarding():
     log: list = []
-    bench = Bench(
-        config=load_bench(None),
-        generator=_Device(log, "generator"),
-        amplifier=_Device(log, "amplifier", fail=True),
-        meter=None,
-        pressure_head=_Device(log, "pressure head", fail=True),
-        transducer=None,
-        camera=_Device(log, "camera"),
-    )
+    bench = _fake_bench(log)
     failures = bench.make_safe()
     assert log == ["amplifier", "generator", "pressure head", "camera"]
-    assert [str(f) for f in failures] == ["amplifier failed", "pressure head failed"]
+    # The amplifier's make_safe raised, but the generator reads off and the monitor 0 V:
+    # HV off is verified by what is read back, and the error is kept as evidence.
+    assert [str(f) for f in failures] == ["pressure head failed"]
+    assert bench.last_hv_off is not None and bench.last_hv_off.verified
+    assert "amplifier failed" in bench.last_hv_off.attempts[0].errors[0]
     log.clear()
     with bench:
         pass
@@ -250,6 +279,15 @@ def test_bench_make_safe_order_and_guarding():
     assert log[4:] == ["close generator", "close pressure head", "close camera"]
     bench.close()
     assert len(log) == 7  # closing twice does nothing
+
+
+def test_bench_make_safe_reports_hv_off_unverified_and_still_reaches_the_others():
+    log: list = []
+    bench = _fake_bench(log, generator_reads_on=True)  # no interlock: no second path
+    failures = bench.make_safe()
+    assert log == ["amplifier", "generator", "pressure head", "camera"]
+    assert isinstance(failures[0], HvOffUnverified) and "NOT verified" in str(failures[0])
+    assert bench.last_hv_off is not None and not bench.last_hv_off.verified
 
 
 def test_a_real_bench_that_cannot_be_reached_fails_clearly(tmp_path):

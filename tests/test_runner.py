@@ -18,6 +18,7 @@ import pytest
 
 from dea_bench.clock import VirtualClock
 from dea_bench.errors import ConfigError, InstrumentError, InstrumentTimeout
+from dea_bench.hv_off import HvOffResult, remove_hv
 from dea_bench.preflight import ModelApi
 from dea_bench.protocol import load_protocol
 from dea_bench.record import Recorder, read_events, read_run, read_steps
@@ -145,6 +146,9 @@ class PressureHead:
         clock.sleep(1.0)
         self.plant.pressure_pa = p
 
+    def check(self) -> None:
+        pass
+
     def make_safe(self) -> None:
         self.safe_calls += 1
 
@@ -194,7 +198,9 @@ class FakeBench:
         self.plant = Plant(clock)
         self.log: list = []
         self.amplifier = Amplifier(self.plant, self.log)
-        self.generator = SimpleNamespace(make_safe=lambda: None)
+        self.generator = SimpleNamespace(make_safe=lambda: None, output_enabled=lambda: self.plant.enabled)
+        self.amplifier.generator = self.generator
+        self.last_hv_off: HvOffResult | None = None
         self.pressure_head = PressureHead(self.plant)
         self.transducer = Transducer(self.plant) if transducer else None
         self.camera = Camera(self.plant)
@@ -203,8 +209,13 @@ class FakeBench:
         )
         self.fail_make_safe: set[str] = set()
 
+    def remove_hv(self) -> HvOffResult:
+        self.last_hv_off = remove_hv(self.amplifier, None, self.plant.clock, threshold_v=30.0, timeout_s=2.0)
+        return self.last_hv_off
+
     def make_safe(self) -> list[Exception]:
         failures = []
+        self.remove_hv()
         for name in ("amplifier", "generator", "pressure_head", "camera"):
             try:
                 if name in self.fail_make_safe:

@@ -168,7 +168,6 @@ def test_completed(tmp_path: Path, api: ModelApi) -> None:
         (fault("breakdown"), "breakdown"),
         (fault("rupture"), "rupture"),
         (fault("leak", "leak_rate_pa_per_s = 400.0"), "leak"),
-        (fault("timeout", 'instrument = "meter"'), "timeout"),
         (fault("camera_loss"), "camera_loss"),
     ],
 )

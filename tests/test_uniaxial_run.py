@@ -5,12 +5,14 @@ from __future__ import annotations
 import json
 import threading
 from pathlib import Path
+from types import SimpleNamespace
 from typing import Any
 
 import pytest
 
 from dea_bench.clock import VirtualClock
 from dea_bench.errors import InstrumentError, LimitError
+from dea_bench.hv_off import HvOffResult, remove_hv
 from dea_bench.protocol import load_protocol
 from dea_bench.record import Recorder, read_events, read_run, read_steps
 from dea_bench.simulators.uniaxial import SimulatedOperator, SimulatedUniaxialCamera, UniaxialPlant, UniaxialSimConfig
@@ -46,6 +48,7 @@ class FakeAmplifier:
         self.max_output_v = max_output_v
         self.setpoint_v: float | None = 0.0
         self.enabled = False
+        self.generator = SimpleNamespace(output_enabled=lambda: self.enabled)
         self.peak_v = 0.0
         self.largest_jump_v = 0.0
 
@@ -77,15 +80,21 @@ class FakeAmplifier:
 
 
 class FakeBench:
-    def __init__(self, amplifier: FakeAmplifier, camera: Any) -> None:
+    def __init__(self, amplifier: FakeAmplifier, camera: Any, clock: VirtualClock) -> None:
         self.amplifier = amplifier
         self.camera = camera
+        self.clock = clock
         self.config = None
         self.made_safe = 0
+        self.last_hv_off: HvOffResult | None = None
+
+    def remove_hv(self) -> HvOffResult:
+        self.last_hv_off = remove_hv(self.amplifier, None, self.clock, threshold_v=30.0, timeout_s=2.0)
+        return self.last_hv_off
 
     def make_safe(self) -> list[Exception]:
         self.made_safe += 1
-        self.amplifier.make_safe()
+        self.remove_hv()
         return []
 
 
@@ -119,7 +128,7 @@ def _run(
         if camera_fails_after is not None and grabs["n"] > camera_fails_after:
             raise InstrumentError("camera unplugged")
 
-    bench = FakeBench(amplifier, SimulatedUniaxialCamera(plant, clock, before_grab))
+    bench = FakeBench(amplifier, SimulatedUniaxialCamera(plant, clock, before_grab), clock)
     run_dir = tmp_path / "run"
     recorder = Recorder(
         run_dir,

@@ -17,10 +17,12 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator
 
+from dea_bench.bounded import call_bounded
 from dea_bench.clock import Clock
 from dea_bench.drivers.camera import Camera, open_camera
 from dea_bench.drivers.function_generator import AFG3000, MAX_LEVEL_HIGH_Z_V
 from dea_bench.drivers.hv_amplifier import AmplifierSettings, HVAmplifier, Monitor
+from dea_bench.drivers.interlock import RelayInterlock
 from dea_bench.drivers.meter import ScpiMeter
 from dea_bench.drivers.pressure_head import (
     TRANSDUCER_UNITS_PA,
@@ -30,8 +32,9 @@ from dea_bench.drivers.pressure_head import (
     PressureTransducer,
     ZaberStage,
 )
-from dea_bench.errors import ConfigError
+from dea_bench.errors import ConfigError, InstrumentError
 from dea_bench.fileio import load_model
+from dea_bench.hv_off import HvOffResult, remove_hv
 from dea_bench.model.membrane import Membrane
 from dea_bench.simulators.config import SimulationConfig
 from dea_bench.transport import open_serial, open_visa
@@ -41,6 +44,9 @@ log = logging.getLogger(__name__)
 
 # The paper drives its membranes at 0-3 kV; more needs an explicit opt-in in the file.
 DEFAULT_MAX_OUTPUT_V = 3000.0
+# A camera driver that blocks (a USB camera gone, a stream that hangs) must not hold up
+# the shutdown; the instruments on a transport are bounded by its timeout instead.
+CAMERA_CALL_TIMEOUT_S = 2.0
 
 
 class _Section(BaseModel):
@@ -78,6 +84,8 @@ class AmplifierConfig(_Section):
     max_output_v: Voltage = Field(default=DEFAULT_MAX_OUTPUT_V, validate_default=True)
     slew_rate_v_per_s: VoltageRate = Field(default=1.0e4, gt=0)
     current_limit_a: Current = Field(default=1.0e-3, gt=0)
+    hv_off_threshold_v: Voltage = Field(default=30.0, gt=0, le=1000)
+    hv_off_timeout_s: Duration = Field(default=2.0, gt=0, le=60)
     voltage_monitor: VoltageMonitorConfig | None = None
     current_monitor: CurrentMonitorConfig | None = None
 
@@ -107,6 +115,8 @@ class AmplifierConfig(_Section):
             max_output_v=self.max_output_v,
             slew_rate_v_per_s=self.slew_rate_v_per_s,
             current_limit_a=self.current_limit_a,
+            hv_off_threshold_v=self.hv_off_threshold_v,
+            hv_off_timeout_s=self.hv_off_timeout_s,
             voltage_monitor=Monitor(vmon.channel, vmon.volts_per_kv) if vmon else None,
             current_monitor=Monitor(imon.channel, imon.volts_per_ua) if imon else None,
         )
@@ -118,6 +128,19 @@ class MeterConfig(_Section):
     address: str | None = None
     visa_library: str = "@py"
     timeout_s: Duration = Field(default=2.0, gt=0, le=60)
+
+
+class InterlockConfig(_Section):
+    """`[interlock]`: a relay in the amplifier's HV-enable loop, the second way to remove HV.
+
+    On its own instrument session (not the generator's), so it works when the generator
+    does not answer. Closed = HV permitted; the bench opens it whenever HV must be off.
+    """
+
+    address: str | None = None
+    channel: int = Field(default=201, ge=1, le=9999)
+    visa_library: str = "@py"
+    timeout_s: Duration = Field(default=1.0, gt=0, le=60)
 
 
 class PressureHeadConfig(_Section):
@@ -208,6 +231,7 @@ class BenchConfig(_Section):
     function_generator: FunctionGeneratorConfig = Field(default_factory=FunctionGeneratorConfig)
     amplifier: AmplifierConfig = Field(default_factory=AmplifierConfig)
     meter: MeterConfig | None = None
+    interlock: InterlockConfig | None = None
     pressure_head: PressureHeadConfig = Field(default_factory=PressureHeadConfig)
     transducer: TransducerConfig | None = None
     camera: CameraConfig = Field(default_factory=CameraConfig)
@@ -232,6 +256,8 @@ class BenchConfig(_Section):
         required = [("function_generator.address", self.function_generator.address)]
         if self.meter is not None:
             required.append(("meter.address", self.meter.address))
+        if self.interlock is not None:
+            required.append(("interlock.address", self.interlock.address))
         if self.pressure_head.mode == "stage":
             required.append(("pressure_head.address", self.pressure_head.address))
         if self.transducer is not None:
@@ -243,11 +269,12 @@ class BenchConfig(_Section):
 
 
 def simulated_bench_config() -> BenchConfig:
-    """The built-in simulated bench: every default, both monitors, a meter and a transducer."""
+    """The built-in simulated bench: every default, both monitors, a meter, an interlock, a transducer."""
     return BenchConfig(
         description="built-in simulated bench",
         amplifier=AmplifierConfig(voltage_monitor=VoltageMonitorConfig(), current_monitor=CurrentMonitorConfig()),
         meter=MeterConfig(),
+        interlock=InterlockConfig(),
         transducer=TransducerConfig(),
         simulation=SimulationConfig(),
     )
@@ -267,6 +294,14 @@ def load_bench(path: Path | None) -> BenchConfig:
     return config
 
 
+class HvOffUnverified(InstrumentError):
+    """Neither path verified the HV off: the operator must switch the amplifier off by hand."""
+
+    def __init__(self, result: HvOffResult) -> None:
+        super().__init__(result.summary())
+        self.result = result
+
+
 @dataclass
 class Bench:
     """Every instrument of one open bench. Use as a context manager: exit makes safe, then closes."""
@@ -278,23 +313,51 @@ class Bench:
     pressure_head: PressureHead | ManualPressureHead
     transducer: PressureTransducer | None
     camera: Camera
+    clock: Clock
+    interlock: RelayInterlock | None = None
     plant: Any = None
     sim: Any = None
+    last_hv_off: HvOffResult | None = field(default=None, repr=False)
     _closed: bool = field(default=False, repr=False)
 
+    def remove_hv(self) -> HvOffResult:
+        """Remove the HV now (generator, then interlock if needed) and verify it; never raises.
+
+        The result is kept as `last_hv_off`. See `dea_bench.hv_off`.
+        """
+        settings = self.amplifier.settings
+        self.last_hv_off = remove_hv(
+            self.amplifier,
+            self.interlock,
+            self.clock,
+            threshold_v=settings.hv_off_threshold_v,
+            timeout_s=settings.hv_off_timeout_s,
+        )
+        return self.last_hv_off
+
     def make_safe(self) -> list[Exception]:
-        """HV off and zero first, then stop the stage, then the camera; return what failed.
+        """HV off (verified) first, then the interlock open, the stage stopped, the camera; return what failed.
 
         Every step is attempted whatever the others did; failures are logged and
-        returned, never raised, so the caller decides (the runner raises ShutdownError).
+        returned, never raised, so the caller decides. HV off that no path verified is
+        returned as HvOffUnverified (also kept as `last_hv_off`).
         """
         steps: list[tuple[str, Callable[[], None]]] = [
-            ("amplifier", self.amplifier.make_safe),
+            ("HV", self._remove_hv_or_raise),
             ("function generator", self.generator.make_safe),
+        ]
+        if self.interlock is not None:
+            steps.append(("interlock", self.interlock.make_safe))
+        steps += [
             ("pressure head", self.pressure_head.make_safe),
-            ("camera", self.camera.make_safe),
+            ("camera", lambda: call_bounded(self.camera.make_safe, CAMERA_CALL_TIMEOUT_S, "camera make_safe")),
         ]
         return _run_guarded(steps, "make_safe")
+
+    def _remove_hv_or_raise(self) -> None:
+        result = self.remove_hv()
+        if not result.verified:
+            raise HvOffUnverified(result)
 
     def close(self) -> None:
         """Close every transport and the camera, then stop the simulators; idempotent."""
@@ -304,10 +367,12 @@ class Bench:
         steps: list[tuple[str, Callable[[], None]]] = [
             ("function generator", self.generator.close),
             ("pressure head", self.pressure_head.close),
-            ("camera", self.camera.close),
+            ("camera", lambda: call_bounded(self.camera.close, CAMERA_CALL_TIMEOUT_S, "camera close")),
         ]
         if self.meter is not None:
             steps.append(("meter", self.meter.close))
+        if self.interlock is not None:
+            steps.append(("interlock", self.interlock.close))
         if self.transducer is not None:
             steps.append(("transducer", self.transducer.close))
         if self.sim is not None:
@@ -356,6 +421,7 @@ def open_bench(
     addresses = {
         "function_generator": config.function_generator.address,
         "meter": config.meter.address if config.meter else None,
+        "interlock": config.interlock.address if config.interlock else None,
         "pressure_head": config.pressure_head.address,
         "transducer": config.transducer.address if config.transducer else None,
     }
@@ -420,7 +486,19 @@ def _connect(
     )
     opened.add("function generator", generator, has_energy=True)
     generator.identify()
-    amplifier = HVAmplifier(generator, config.amplifier.settings(), meter)
+    interlock = None
+    if config.interlock is not None:
+        ic = config.interlock
+        interlock = RelayInterlock(
+            open_visa(
+                addresses["interlock"] or "", name="interlock", visa_library=ic.visa_library, timeout_s=ic.timeout_s
+            ),
+            channel=ic.channel,
+        )
+        opened.add("interlock", interlock, has_energy=True)
+        interlock.identify()
+        interlock.make_safe()  # open until HV is enabled
+    amplifier = HVAmplifier(generator, config.amplifier.settings(), meter, interlock)
     amplifier.configure()  # output off, high-Z checked, hardware limit max_output_v / gain
     pressure_head = _open_pressure_head(config.pressure_head, addresses["pressure_head"], ask)
     opened.add("pressure head", pressure_head, has_energy=True)
@@ -453,6 +531,8 @@ def _connect(
         pressure_head=pressure_head,
         transducer=transducer,
         camera=camera,
+        clock=clock,
+        interlock=interlock,
         plant=getattr(sim, "plant", None),
         sim=sim,
     )
@@ -483,6 +563,8 @@ __all__ = [
     "CameraConfig",
     "CurrentMonitorConfig",
     "FunctionGeneratorConfig",
+    "HvOffUnverified",
+    "InterlockConfig",
     "MeterConfig",
     "PressureHeadConfig",
     "TransducerConfig",

@@ -19,7 +19,8 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator, model_valida
 from dea_bench.errors import ConfigError
 from dea_bench.fileio import load_model, read_toml
 from dea_bench.model.membrane import Membrane
-from dea_bench.units import Current, Duration, Length, Pressure, Voltage, VoltageRate
+from dea_bench.safety import RunSafety
+from dea_bench.units import Duration, Length, Pressure, Voltage, VoltageRate
 from dea_bench.units import Field as ElectricField
 
 _STRICT = ConfigDict(extra="forbid", frozen=True)
@@ -143,21 +144,17 @@ class Tolerances(BaseModel):
     abort_abs: Length | None = Field(default=1.0e-3, gt=0)
 
 
-class SafetySpec(BaseModel):
+class SafetySpec(RunSafety):
     """`[safety]`: the margins the pre-flight enforces and the run-time abort thresholds."""
-
-    model_config = _STRICT
 
     snap_through_margin: float = Field(default=0.15, ge=0, lt=1, description="fraction below V_c")
     limit_pressure_margin: float = Field(default=0.10, ge=0, lt=1, description="fraction below p_lim")
     breakdown_field: ElectricField = Field(default=DEFAULT_BREAKDOWN_FIELD_V_PER_M, gt=0)
-    current_limit: Current | None = Field(default=None, gt=0, description="None: the bench's")
-    monitor_collapse: float = Field(default=0.5, gt=0, lt=1, description="monitor below this fraction of the setpoint")
-    monitor_check_above: Voltage = Field(default=200.0, ge=0, description="monitor check only above this setpoint")
     max_jump: Length = Field(default=1.5e-3, gt=0, description="unexplained apex jump between steps")
     leak_threshold: Pressure = Field(default=100.0, gt=0, description="pressure loss below setpoint")
-    retries: int = Field(default=2, ge=0, le=10, description="retries after an instrument timeout")
-    poll_interval: Duration = Field(default=0.5, gt=0, description="safety poll period in a dwell")
+    max_unmeasured_steps: int = Field(
+        default=3, ge=1, le=1000, description="consecutive energized steps without a measurement before abort"
+    )
 
 
 class PressureSpec(BaseModel):

@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from dea_bench.bounded import call_bounded
 from dea_bench.clock import Clock
 from dea_bench.errors import ConfigError, InstrumentError, InstrumentTimeout, SafetyAbort
 from dea_bench.preflight import ModelApi, StepCheck, check_steps, preflight
@@ -35,6 +36,8 @@ DEFAULT_CURRENT_LIMIT_A = 20e-6
 # An amplifier that limits its own current reads at most that limit, so the run's
 # limit must sit below it to see a breakdown.
 BENCH_CURRENT_LIMIT_FRACTION = 0.8
+# A frame grabbed on the way out (HV already off) is evidence: never worth a hang.
+ABORT_GRAB_TIMEOUT_S = 2.0
 
 
 class Terminated(KeyboardInterrupt):
@@ -55,6 +58,7 @@ class RunResult:
     steps_planned: int
     safe: bool
     make_safe_failures: list[str] = field(default_factory=list)
+    hv_off_verified: bool | None = None  # None: the bench reported no verification
 
     @property
     def exit_code(self) -> int:
@@ -197,7 +201,9 @@ class RunLoop:
         self.readings: dict[str, float | None] = {}
         self.metres_per_pixel: float | None = None
         self.hv_enabled = False
-        self.hv_off_done = False  # set by the first emergency HV off
+        self.hv_off_done = False  # set by the first emergency HV off (verified or not)
+        self.unmeasured_steps = 0  # consecutive energized steps the camera could not measure
+        self.next_stage_check_s = -math.inf
 
     # ---- the run ----------------------------------------------------------------
     def run(self) -> RunResult:
@@ -263,10 +269,19 @@ class RunLoop:
 
     def _finish(self, status: str, reason: str, detail: str, failures: list[str]) -> RunResult:
         safe = not failures
+        hv_off = self.bench.last_hv_off  # the shutdown's own verification is the last word
+        if hv_off is not None:
+            kind = "hv_off" if hv_off.verified else "hv_off_unverified"
+            self._event(kind, level="info" if hv_off.verified else "error", at="shutdown", **hv_off.event())
+            self.recorder.update(hv_off=hv_off.event() | {"summary": hv_off.summary()})
         level = "info" if status == "completed" else "error"
         self._event("run_end", level=level, status=status, reason=reason, detail=detail)
         if not safe:
             self._event("make_safe_failed", level="error", failures=failures)
+        if hv_off is not None and not hv_off.verified:
+            detail = f"{reason}: {detail}; {hv_off.summary()}"
+            status, reason = "failed", "hv_off_unverified"
+        elif not safe:
             detail = f"{reason}: {detail}; NOT MADE SAFE: {'; '.join(failures)}"
             status, reason = "failed", "make_safe_failed"
         if status != "completed" and self.last_image is not None:
@@ -289,26 +304,39 @@ class RunLoop:
         )
         if self.live is not None:
             self.live.stop(status, reason, detail)
-        return RunResult(status, reason, detail, self.steps_completed, len(self.checks), safe, failures)
+        return RunResult(
+            status,
+            reason,
+            detail,
+            self.steps_completed,
+            len(self.checks),
+            safe,
+            failures,
+            hv_off_verified=None if hv_off is None else hv_off.verified,
+        )
 
     # ---- safety -----------------------------------------------------------------
     def _hv_off_now(self) -> None:
-        """Output off and level 0 at once (not a ramp); guarded, the finally repeats it."""
-        if self.hv_off_done:
+        """Remove the HV at once (not a ramp) and verify it; the finally verifies again.
+
+        The record says `hv_off` only when a path's read-back and the voltage monitor
+        agree (see `dea_bench.hv_off`), else `hv_off_unverified`.
+        """
+        if self.hv_off_done:  # once per run: the shutdown's make_safe tries (and verifies) again
             return
-        try:
-            self.bench.amplifier.make_safe()
-            self.hv_off_done = True
-            self._event("hv_off", level="warning")
-        except Exception as exc:
-            log.error("amplifier make_safe failed: %s", exc)
-            self._event("hv_off_failed", level="error", error=f"{type(exc).__name__}: {exc}")
+        self.hv_off_done = True
+        result = self.bench.remove_hv()
+        self.hv_enabled = False
+        if result.verified:
+            self._event("hv_off", level="warning", **result.event())
+        else:
+            self._event("hv_off_unverified", level="error", detail=result.summary(), **result.event())
 
     def _capture_abort_frame(self) -> None:
         """With HV already off, grab one frame of the scene as the abort evidence (once, no
         retries); without it the abort frame is the last one grabbed."""
         try:
-            frame = self.bench.camera.grab()
+            frame = call_bounded(self.bench.camera.grab, ABORT_GRAB_TIMEOUT_S, "camera (abort frame)")
             if frame is not None and getattr(frame, "image", None) is not None:
                 self.last_image = frame.image
         except Exception as exc:  # evidence, not safety: the shutdown goes on
@@ -392,13 +420,28 @@ class RunLoop:
                 if self._dome_gone():  # the water runs out of a ruptured membrane
                     self._abort("rupture", f"{detail}, and the frame shows no dome")
                 self._abort("leak", detail)
+        if self.clock.now() >= self.next_stage_check_s:
+            self.next_stage_check_s = self.clock.now() + self.safety.stage_check_interval
+            self._check_slow_instruments()
+
+    def _check_slow_instruments(self) -> None:
+        """Ask the instruments that hold a state between moves whether they still hold it."""
+        # Once a case's pressure is set, the head must hold it.
+        if self.pressure_target_pa is not None:
+            self._call("pressure head", self.bench.pressure_head.check, reason="pressure_head_lost")
+        # The interlock is the second way to remove HV: a dead one must stop the run now,
+        # not be found at shutdown; an open one means something else cut the HV.
+        interlock = getattr(self.bench, "interlock", None)
+        if interlock is not None and self.hv_enabled:
+            if self._call("interlock", interlock.is_open, reason="interlock_lost"):
+                self._abort("interlock_open", "the interlock reads open while HV is enabled (opened outside the run)")
 
     def _dome_gone(self) -> bool:
         """Look once (HV already off): True when the camera sees no dome where one should be."""
         if self.radius_m is None:
             return False
         try:
-            frame = self.bench.camera.grab()
+            frame = call_bounded(self.bench.camera.grab, ABORT_GRAB_TIMEOUT_S, "camera (rupture check)")
             measurement = self.measure([frame.image], pipe_radius_m=self.radius_m)
         except Exception as exc:  # a diagnosis, not a safety action: a failure means "not seen"
             log.warning("could not look at the dome after a pressure loss: %s", exc)
@@ -506,6 +549,20 @@ class RunLoop:
         error_m = measured_m - predicted_m if measured_m is not None and predicted_m is not None else None
         error_rel = error_m / predicted_m if error_m is not None and predicted_m else None
         verdict, why = self._judge(quality, predicted_m, measured_m, error_m, error_rel)
+        if quality == "ok":
+            self.unmeasured_steps = 0
+        elif step.voltage_v > 0:
+            self.unmeasured_steps += 1
+            limit = self.safety.max_unmeasured_steps
+            if self.unmeasured_steps >= limit and not verdict.startswith("abort:"):
+                # Without a measurement there is no rupture or deviation check: do not go on energizing.
+                verdict, why = (
+                    "abort:vision_lost",
+                    (
+                        f"{self.unmeasured_steps} energized steps in a row without a measurement "
+                        f"(last: vision quality {quality!r}; max_unmeasured_steps = {limit})"
+                    ),
+                )
         frame_name = f"step-{step.index:04d}"
         row = {
             "time_s": self._now(),

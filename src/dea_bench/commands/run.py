@@ -17,6 +17,7 @@ from dea_bench.bench import BenchConfig, load_bench, open_bench
 from dea_bench.clock import Clock, RealClock, VirtualClock
 from dea_bench.commands.check import print_refused
 from dea_bench.errors import UsageError
+from dea_bench.hv_off import OPERATOR_ACTION
 from dea_bench.live import make_live
 from dea_bench.preflight import preflight
 from dea_bench.protocol import Protocol, load_protocol
@@ -129,6 +130,8 @@ def _run(args: argparse.Namespace) -> int:
     if result is None:
         return 2
     print(f"record: {run_dir}")
+    if result.hv_off_verified is False:
+        print(f"dea-bench run: DANGER: {OPERATOR_ACTION}", file=sys.stderr)
     if result.status != "completed" or not result.safe:
         print(f"dea-bench run: {result.status}: {result.reason}: {result.detail}", file=sys.stderr)
     return result.exit_code

@@ -13,6 +13,7 @@ import math
 from dataclasses import dataclass
 
 from dea_bench.drivers.function_generator import AFG3000
+from dea_bench.drivers.interlock import RelayInterlock
 from dea_bench.drivers.meter import ScpiMeter
 from dea_bench.errors import InstrumentError, LimitError
 
@@ -40,9 +41,19 @@ class AmplifierSettings:
     current_limit_a: float
     voltage_monitor: Monitor | None = None
     current_monitor: Monitor | None = None
+    # HV off counts as verified once the voltage monitor reads at most this, within the time.
+    hv_off_threshold_v: float = 30.0
+    hv_off_timeout_s: float = 2.0
 
     def __post_init__(self) -> None:
-        for name in ("gain_v_per_v", "max_output_v", "slew_rate_v_per_s", "current_limit_a"):
+        for name in (
+            "gain_v_per_v",
+            "max_output_v",
+            "slew_rate_v_per_s",
+            "current_limit_a",
+            "hv_off_threshold_v",
+            "hv_off_timeout_s",
+        ):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise LimitError(f"amplifier {name} must be a positive finite number, got {value!r}")
@@ -59,10 +70,17 @@ class AmplifierSettings:
 class HVAmplifier:
     """The HV output, in volts at the HV terminal (0 to max_output_v)."""
 
-    def __init__(self, generator: AFG3000, settings: AmplifierSettings, meter: ScpiMeter | None = None) -> None:
+    def __init__(
+        self,
+        generator: AFG3000,
+        settings: AmplifierSettings,
+        meter: ScpiMeter | None = None,
+        interlock: RelayInterlock | None = None,
+    ) -> None:
         self.generator = generator
         self.settings = settings
         self.meter = meter
+        self.interlock = interlock
         self.setpoint_v: float | None = None
         self.enabled = False
 
@@ -82,14 +100,18 @@ class HVAmplifier:
         self.setpoint_v = voltage_v
 
     def enable(self) -> None:
-        """Switch the HV on (the generator's output on) at the present setpoint."""
+        """Switch the HV on at the present setpoint: close the interlock (if fitted), then output on."""
+        if self.interlock is not None:
+            self.interlock.arm()
         self.generator.set_output(True)
         self.enabled = True
 
     def disable(self) -> None:
-        """Switch the HV off (the generator's output off)."""
+        """Switch the HV off: the generator's output off, then open the interlock (if fitted)."""
         self.enabled = False  # believe off even if the check after it fails
         self.generator.set_output(False)
+        if self.interlock is not None:
+            self.interlock.open()
 
     def ramp_time_s(self, from_v: float, to_v: float) -> float:
         """Time the amplifier needs to slew from `from_v` to `to_v`, in s."""

@@ -317,6 +317,25 @@ class PressureHead:
             self.stage.make_safe()  # a move that never ends is stopped where it is
             raise
 
+    def check(self) -> None:
+        """Ask the stage where it is; raise InstrumentError if it does not answer, moves or faults.
+
+        Between moves the head must stand still at the commanded position: a stage that
+        stops answering, reports a fault flag, moves on its own or drifts off its target
+        no longer holds the pressure the run relies on.
+        """
+        reply = self.stage.poll()
+        if reply.warning.startswith("F"):
+            raise InstrumentError(f"{self.stage.name}: fault flag {reply.warning}: {reply}")
+        if self.commanded_pressure_pa is None:
+            return  # no move finished yet: nothing to hold
+        if reply.busy:
+            raise InstrumentError(f"{self.stage.name}: moving when it should stand still: {reply}")
+        position = self.stage.position_from_reply(reply)
+        target = self.steps_for_pressure(self.commanded_pressure_pa)
+        if not (abs(position - target) <= self.settings.position_tolerance_steps):
+            raise InstrumentError(f"{self.stage.name}: at {position} steps, not at its target {target} steps")
+
     def make_safe(self) -> None:
         """Stop motion where it is, and nothing more.
 
@@ -361,6 +380,9 @@ class ManualPressureHead:
         clock.sleep(self.settings.settle_time_s)
         self.commanded_pressure_pa = pressure_pa
         return pressure_pa
+
+    def check(self) -> None:
+        """Nothing to ask: a head set by hand has no line to lose (the transducer, if any, watches)."""
 
     def make_safe(self) -> None:
         """Nothing to stop: no motor. Does not prompt, so a shutdown never waits on a person."""

@@ -17,6 +17,7 @@ from dea_bench.clock import Clock
 from dea_bench.model.membrane import Membrane
 from dea_bench.simulators.afg import SimulatedAFG3000
 from dea_bench.simulators.camera import SimulatedCamera
+from dea_bench.simulators.interlock import SimulatedRelayUnit
 from dea_bench.simulators.meter import MonitorWiring, SimulatedDaq
 from dea_bench.simulators.plant import Plant, PlantSettings
 from dea_bench.simulators.serial_server import PtyLineServer, TcpLineServer
@@ -42,6 +43,7 @@ class SimulatedBench:
     meter: SimulatedDaq
     stage: SimulatedZaberStage
     transducer: SimulatedPressureTransducer
+    relay_unit: SimulatedRelayUnit | None = None
     servers: dict[str, TcpLineServer | PtyLineServer] = field(default_factory=dict)
     _stop_lock: threading.Lock = field(default_factory=threading.Lock)
     _stopped: bool = False
@@ -126,10 +128,16 @@ def start_simulated_bench(
         width_px=int(_section_value(camera_section, ("width", "width_px"), 1280)),
         height_px=int(_section_value(camera_section, ("height", "height_px"), 960)),
     )
+    relay_unit = None
+    scpi_devices: list[tuple[str, Any]] = [("function_generator", generator), ("meter", meter)]
+    if plant.settings.interlock_fitted:
+        interlock_section = getattr(config, "interlock", None)
+        relay_unit = SimulatedRelayUnit(plant, wired_channel=int(_section_value(interlock_section, ("channel",), 201)))
+        scpi_devices.append(("interlock", relay_unit))
     faults = plant.faults
     servers: dict[str, TcpLineServer | PtyLineServer] = {}
     try:
-        for name, device in (("function_generator", generator), ("meter", meter)):
+        for name, device in scpi_devices:
             servers[name] = TcpLineServer(device, name=name, out_terminator=b"\n", gate=faults.gate(name)).start()
         for name, device, terminator in (("pressure_head", stage, b"\r\n"), ("transducer", transducer, b"\r")):
             server: TcpLineServer | PtyLineServer
@@ -147,7 +155,7 @@ def start_simulated_bench(
     for name, server in servers.items():
         if isinstance(server, PtyLineServer):
             addresses[name] = server.address
-        elif name in ("function_generator", "meter"):
+        elif name in ("function_generator", "meter", "interlock"):
             addresses[name] = f"TCPIP0::127.0.0.1::{server.port}::SOCKET"
         else:
             addresses[name] = f"socket://127.0.0.1:{server.port}"
@@ -160,5 +168,6 @@ def start_simulated_bench(
         meter=meter,
         stage=stage,
         transducer=transducer,
+        relay_unit=relay_unit,
         servers=servers,
     )

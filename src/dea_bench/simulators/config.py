@@ -14,13 +14,13 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator, model_valida
 from dea_bench.units import Current, Duration, Length, Speed, Voltage, VoltageRate
 
 FaultKind = Literal["breakdown", "leak", "rupture", "timeout", "garbled", "camera_loss", "serial_disconnect"]
-InstrumentName = Literal["function_generator", "meter", "pressure_head", "transducer", "camera"]
+InstrumentName = Literal["function_generator", "meter", "interlock", "pressure_head", "transducer", "camera"]
 
 TRIGGERS = ("at_voltage", "after_s", "after_commands")
 # Kinds that act on one instrument, and which instruments they may act on.
 _KIND_INSTRUMENTS: dict[str, tuple[str, ...]] = {
-    "timeout": ("function_generator", "meter", "pressure_head", "transducer"),
-    "garbled": ("function_generator", "meter", "pressure_head", "transducer"),
+    "timeout": ("function_generator", "meter", "interlock", "pressure_head", "transducer"),
+    "garbled": ("function_generator", "meter", "interlock", "pressure_head", "transducer"),
     "serial_disconnect": ("pressure_head", "transducer"),
     "camera_loss": ("camera",),
 }

@@ -92,6 +92,9 @@ class PlantSettings:
     head_zero_steps: int = 0
     water_density_kg_m3: float = 998.2
     gravity_m_s2: float = 9.80665
+    # An interlock relay in the amplifier's HV-enable loop: with one fitted, the amplifier
+    # delivers HV only while the loop is closed.
+    interlock_fitted: bool = False
 
     @classmethod
     def from_bench(cls, config: Any, specimen: Membrane | None = None) -> PlantSettings:
@@ -129,6 +132,7 @@ class PlantSettings:
             head_zero_steps=int(pick(None, head, "head_zero_steps", defaults.head_zero_steps)),
             water_density_kg_m3=pick(None, head, "water_density_kg_m3", defaults.water_density_kg_m3),
             gravity_m_s2=pick(None, head, "gravity_m_s2", defaults.gravity_m_s2),
+            interlock_fitted=getattr(config, "interlock", None) is not None,
         )
 
 
@@ -147,6 +151,8 @@ class Plant:
         self._gen_level_v = 0.0
         self._gen_on = False
         self._gen_load_ohm = 50.0
+        # The interlock loop (open at power-up: the bench closes it to permit HV).
+        self._interlock_closed = False
         # Amplifier.
         self._v_out = 0.0
         self._current_a = 0.0
@@ -205,6 +211,8 @@ class Plant:
             t_next = t_to
             if self._changing():
                 t_next = min(t_next, self._t_s + MAX_SUBSTEP_S)
+                if not (t_next > self._t_s):  # t + substep == t at huge bench times: one step
+                    t_next = t_to
             for when in [p[0] for p in self._pending] + self.faults.due_times():
                 if self._t_s < when < t_next:
                     t_next = when
@@ -237,6 +245,21 @@ class Plant:
             self._gen_on = bool(output_on)
             self._gen_load_ohm = float(load_ohm)
 
+    def set_interlock(self, closed: bool) -> None:
+        """Open or close the amplifier's interlock loop (no effect without an interlock fitted)."""
+        self.update()
+        with self._lock:
+            self._interlock_closed = bool(closed)
+
+    @property
+    def interlock_closed(self) -> bool:
+        """Return True while the interlock loop is closed (HV permitted)."""
+        with self._lock:
+            return self._interlock_closed
+
+    def _hv_permitted(self) -> bool:
+        return self._interlock_closed or not self.settings.interlock_fitted
+
     @property
     def amplifier_input_v(self) -> float:
         """Return the voltage at the amplifier's (high-Z) input, V."""
@@ -256,6 +279,9 @@ class Plant:
         return self._gen_level_v * factor
 
     def _amplifier_target_v(self) -> float:
+        # An open interlock disables the HV stage: the output discharges whatever the input.
+        if not self._hv_permitted():
+            return 0.0
         # Positive output only, clamped to the amplifier's own rating (not the bench limit).
         target = self.settings.gain_v_per_v * self._amplifier_input_v()
         return min(max(target, 0.0), self.settings.rating_v)

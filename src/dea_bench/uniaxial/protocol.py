@@ -23,8 +23,9 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from dea_bench.fileio import load_model, read_toml
 from dea_bench.protocol import DEFAULT_BREAKDOWN_FIELD_V_PER_M, VoltageSpec
-from dea_bench.units import Current, Duration, Length, Mass, Voltage
+from dea_bench.safety import RunSafety
 from dea_bench.units import Field as ElectricField
+from dea_bench.units import Length, Mass
 
 _STRICT = ConfigDict(extra="forbid", frozen=True)
 
@@ -64,17 +65,10 @@ class LoadSpec(BaseModel):
         return self
 
 
-class UniaxialSafety(BaseModel):
+class UniaxialSafety(RunSafety):
     """`[safety]`: the field limit checked before and during the run, and the runner's polls."""
 
-    model_config = _STRICT
-
     max_field: ElectricField = Field(default=DEFAULT_BREAKDOWN_FIELD_V_PER_M, gt=0, description="V / t, V/m")
-    current_limit: Current | None = Field(default=None, gt=0, description="None: the bench's")
-    monitor_collapse: float = Field(default=0.5, gt=0, lt=1, description="monitor below this fraction of the setpoint")
-    monitor_check_above: Voltage = Field(default=200.0, ge=0, description="monitor check only above this setpoint")
-    retries: int = Field(default=2, ge=0, le=10, description="retries after an instrument timeout")
-    poll_interval: Duration = Field(default=0.5, gt=0, description="safety poll period in a dwell")
 
 
 class AnalysisSpec(BaseModel):
