@@ -13,9 +13,9 @@ import logging
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator
+from pydantic import AfterValidator, BaseModel, Field, ValidationInfo, field_validator
 
 from dea_bench.bounded import call_bounded
 from dea_bench.clock import Clock
@@ -33,7 +33,7 @@ from dea_bench.drivers.pressure_head import (
     ZaberStage,
 )
 from dea_bench.errors import ConfigError, InstrumentError
-from dea_bench.fileio import load_model
+from dea_bench.fileio import FILE_MODEL_CONFIG, load_model
 from dea_bench.hv_off import HvOffResult, remove_hv
 from dea_bench.model.membrane import Membrane
 from dea_bench.simulators.config import SimulationConfig
@@ -49,8 +49,22 @@ DEFAULT_MAX_OUTPUT_V = 3000.0
 CAMERA_CALL_TIMEOUT_S = 2.0
 
 
+# pyvisa's backends: pyvisa-py, the system's IVI VISA (NI, Keysight), pyvisa-sim; any
+# other value must be the path of a VISA library file.
+VISA_BACKENDS = ("@py", "@ivi", "@sim", "")
+
+
+def _check_visa_library(value: str) -> str:
+    if value in VISA_BACKENDS or Path(value).is_file():
+        return value
+    raise ValueError(f"visa_library {value!r} is not one of {', '.join(map(repr, VISA_BACKENDS))} nor a library file")
+
+
+VisaLibrary = Annotated[str, AfterValidator(_check_visa_library)]
+
+
 class _Section(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = FILE_MODEL_CONFIG
 
 
 class FunctionGeneratorConfig(_Section):
@@ -58,7 +72,7 @@ class FunctionGeneratorConfig(_Section):
 
     address: str | None = None
     channel: Literal[1, 2] = 1
-    visa_library: str = "@py"
+    visa_library: VisaLibrary = "@py"
     timeout_s: Duration = Field(default=2.0, gt=0, le=60)
 
 
@@ -66,24 +80,24 @@ class VoltageMonitorConfig(_Section):
     """`[amplifier.voltage_monitor]`: meter channel and scale (V at the meter per kV output)."""
 
     channel: int = Field(default=101, ge=1, le=9999)
-    volts_per_kv: float = Field(default=1.0, gt=0, allow_inf_nan=False)
+    volts_per_kv: float = Field(default=1.0, gt=0, le=1e3, allow_inf_nan=False)
 
 
 class CurrentMonitorConfig(_Section):
     """`[amplifier.current_monitor]`: meter channel and scale (V at the meter per uA output)."""
 
     channel: int = Field(default=102, ge=1, le=9999)
-    volts_per_ua: float = Field(default=0.01, gt=0, allow_inf_nan=False)
+    volts_per_ua: float = Field(default=0.01, gt=0, le=1e3, allow_inf_nan=False)
 
 
 class AmplifierConfig(_Section):
     """`[amplifier]`: the analog-programmed HV amplifier, calibrated against an HV probe."""
 
-    gain_v_per_v: float = Field(default=500.0, gt=0, allow_inf_nan=False)
+    gain_v_per_v: float = Field(default=500.0, gt=0, le=1e5, allow_inf_nan=False)
     allow_above_3kv: bool = False
     max_output_v: Voltage = Field(default=DEFAULT_MAX_OUTPUT_V, validate_default=True)
-    slew_rate_v_per_s: VoltageRate = Field(default=1.0e4, gt=0)
-    current_limit_a: Current = Field(default=1.0e-3, gt=0)
+    slew_rate_v_per_s: VoltageRate = Field(default=1.0e4, ge=1.0, le=1e9)
+    current_limit_a: Current = Field(default=1.0e-3, gt=0, le=1.0)
     hv_off_threshold_v: Voltage = Field(default=30.0, gt=0, le=1000)
     hv_off_timeout_s: Duration = Field(default=2.0, gt=0, le=60)
     voltage_monitor: VoltageMonitorConfig | None = None
@@ -126,7 +140,7 @@ class MeterConfig(_Section):
     """`[meter]`: the SCPI meter or DAQ that reads the amplifier's monitors (optional)."""
 
     address: str | None = None
-    visa_library: str = "@py"
+    visa_library: VisaLibrary = "@py"
     timeout_s: Duration = Field(default=2.0, gt=0, le=60)
 
 
@@ -139,7 +153,7 @@ class InterlockConfig(_Section):
 
     address: str | None = None
     channel: int = Field(default=201, ge=1, le=9999)
-    visa_library: str = "@py"
+    visa_library: VisaLibrary = "@py"
     timeout_s: Duration = Field(default=1.0, gt=0, le=60)
 
 
@@ -148,21 +162,21 @@ class PressureHeadConfig(_Section):
 
     mode: Literal["stage", "manual"] = "stage"
     address: str | None = None
-    baudrate: int = Field(default=115200, gt=0)
+    baudrate: int = Field(default=115200, ge=300, le=10_000_000)
     device: int = Field(default=1, ge=1, le=99)
     timeout_s: Duration = Field(default=2.0, gt=0, le=60)
-    metres_per_step: Length = Field(default=1.984375e-7, gt=0)
-    head_zero_steps: int = 0
-    min_position_steps: int = 0
-    max_position_steps: int = Field(default=2_000_000, validate_default=True)
-    water_density_kg_m3: Density = Field(default=998.2, gt=0)
-    gravity_m_s2: Acceleration = Field(default=9.80665, gt=0)
-    min_pressure_pa: Pressure = 0.0
-    max_pressure_pa: Pressure = Field(default=3000.0, validate_default=True)
-    position_tolerance_steps: int = Field(default=2, ge=0)
-    settle_time_s: Duration = Field(default=0.0, ge=0)
-    move_timeout_s: Duration = Field(default=120.0, gt=0)
-    poll_interval_s: Duration = Field(default=0.1, gt=0)
+    metres_per_step: Length = Field(default=1.984375e-7, ge=1e-10, le=1e-2)
+    head_zero_steps: int = Field(default=0, ge=-(10**9), le=10**9)
+    min_position_steps: int = Field(default=0, ge=-(10**9), le=10**9)
+    max_position_steps: int = Field(default=2_000_000, ge=-(10**9), le=10**9, validate_default=True)
+    water_density_kg_m3: Density = Field(default=998.2, ge=100.0, le=1e5)
+    gravity_m_s2: Acceleration = Field(default=9.80665, ge=1.0, le=100.0)
+    min_pressure_pa: Pressure = Field(default=0.0, ge=-100e3, le=100e3)
+    max_pressure_pa: Pressure = Field(default=3000.0, ge=-100e3, le=100e3, validate_default=True)
+    position_tolerance_steps: int = Field(default=2, ge=0, le=10**6)
+    settle_time_s: Duration = Field(default=0.0, ge=0, le=3600)
+    move_timeout_s: Duration = Field(default=120.0, gt=0, le=86_400)
+    poll_interval_s: Duration = Field(default=0.1, ge=1e-3, le=60)
     home_if_needed: bool = True
 
     @field_validator("max_pressure_pa")
@@ -203,7 +217,7 @@ class TransducerConfig(_Section):
     """`[transducer]`: an Alicat-style gauge pressure transducer (optional)."""
 
     address: str | None = None
-    baudrate: int = Field(default=19200, gt=0)
+    baudrate: int = Field(default=19200, ge=300, le=10_000_000)
     unit: str = "kPa"
     unit_id: str = Field(default="A", pattern=r"^[A-Z]$")
     timeout_s: Duration = Field(default=1.0, gt=0, le=60)
@@ -220,8 +234,8 @@ class CameraConfig(_Section):
     """`[camera]`: a device index, a stream URL, or a folder of images / a video to replay."""
 
     source: int | str = 0
-    width: int | None = Field(default=None, gt=0)
-    height: int | None = Field(default=None, gt=0)
+    width: int | None = Field(default=None, gt=0, le=20_000)
+    height: int | None = Field(default=None, gt=0, le=20_000)
 
 
 class BenchConfig(_Section):

@@ -10,11 +10,16 @@ import tomllib
 from pathlib import Path
 from typing import Any, TypeVar
 
-from pydantic import BaseModel, ValidationError
+from pydantic import BaseModel, ConfigDict, ValidationError
 
 from dea_bench.errors import ConfigError
 
 ModelT = TypeVar("ModelT", bound=BaseModel)
+
+# Every table of a protocol, bench or material file: unknown fields are errors, values
+# are immutable once loaded, and types are strict (a TOML `true` is not the number 1,
+# nor the text "3" an integer; an integer is still accepted where a float is asked).
+FILE_MODEL_CONFIG = ConfigDict(extra="forbid", frozen=True, strict=True)
 
 
 def write_text_atomic(path: Path, text: str) -> None:
@@ -42,15 +47,44 @@ def _fsync_dir(folder: Path) -> None:
         os.close(fd)
 
 
+# A protocol or bench file is a few kB; anything far larger is not one (and would be read whole).
+MAX_FILE_BYTES = 10_000_000
+
+
 def read_toml(path: Path) -> dict[str, Any]:
-    """Read a TOML file; raise ConfigError naming the file on a missing file or bad syntax."""
+    """Read a TOML file; raise ConfigError naming the file for anything that is not one.
+
+    Missing, a folder, unreadable, not UTF-8 (a binary file), too large, bad TOML
+    syntax, or nested too deep to parse: each is one line naming the file.
+    """
+    shown = repr(str(path)) if "\x00" in str(path) else str(path)
     try:
         with open(path, "rb") as handle:
-            return tomllib.load(handle)
+            data = handle.read(MAX_FILE_BYTES + 1)
     except FileNotFoundError:
-        raise ConfigError(f"{path}: file not found") from None
+        raise ConfigError(f"{shown}: file not found") from None
+    except IsADirectoryError:
+        raise ConfigError(f"{shown}: is a folder, not a TOML file") from None
+    except PermissionError:
+        raise ConfigError(f"{shown}: permission denied") from None
+    except ValueError as exc:  # a NUL byte in the path
+        raise ConfigError(f"{shown}: not a usable path ({exc})") from None
+    except OSError as exc:
+        raise ConfigError(f"{shown}: cannot be read ({exc.strerror or exc})") from None
+    if len(data) > MAX_FILE_BYTES:
+        raise ConfigError(f"{shown}: larger than {MAX_FILE_BYTES // 1_000_000} MB: not a protocol or bench file")
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ConfigError(
+            f"{shown}: not a UTF-8 text file (byte {exc.start}: {data[exc.start : exc.start + 1]!r})"
+        ) from None
+    try:
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{path}: not valid TOML: {exc}") from None
+        raise ConfigError(f"{shown}: not valid TOML: {exc}") from None
+    except RecursionError:
+        raise ConfigError(f"{shown}: not valid TOML: nested too deep to read") from None
 
 
 def validation_problems(path: Path | str, error: ValidationError) -> list[str]:
@@ -59,13 +93,20 @@ def validation_problems(path: Path | str, error: ValidationError) -> list[str]:
     for item in error.errors():
         field = ".".join(str(part) for part in item["loc"]) or "(top level)"
         message = item["msg"].removeprefix("Value error, ")
+        value = _shown(item.get("input"))
         if item["type"] == "missing":
             problems.append(f"{path}: {field}: required field is missing")
         elif item["type"] == "extra_forbidden":
-            problems.append(f"{path}: {field}: unknown field (value {item.get('input')!r})")
+            problems.append(f"{path}: {field}: unknown field (value {value})")
         else:
-            problems.append(f"{path}: {field} = {item.get('input')!r}: {message}")
+            problems.append(f"{path}: {field} = {value}: {message}")
     return problems
+
+
+def _shown(value: Any, limit: int = 80) -> str:
+    """The value as the file holds it, cut to `limit` characters (a mutated file can hold megabytes)."""
+    text = repr(value)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
 def load_model(path: Path | str, model: type[ModelT], data: dict[str, Any] | None = None) -> ModelT:

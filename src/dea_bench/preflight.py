@@ -226,6 +226,31 @@ def bench_problems(protocol: Protocol, bench_config: Any) -> list[str]:
             f"current limit {bench_current_a * 1e6:g} uA: the amplifier would limit first and the run "
             "could not see a breakdown by its current"
         )
+    problems += _pressure_head_problems(protocol, getattr(bench_config, "pressure_head", None))
+    return problems
+
+
+def _pressure_head_problems(protocol: Protocol, head: Any) -> list[str]:
+    """Each case's pressure within the head's range, and its stage position within the travel."""
+    if head is None or not hasattr(head, "settings"):
+        return []
+    settings = head.settings()
+    problems = []
+    for case in protocol.cases():
+        pressure_pa = case.pressure_pa
+        where = f"{protocol.path}: case {case.index} ({case.label})"
+        if not (settings.min_pressure_pa <= pressure_pa <= settings.max_pressure_pa):
+            problems.append(
+                f"{where}: p = {pressure_pa:g} Pa is outside the bench's pressure_head range "
+                f"[{settings.min_pressure_pa:g}, {settings.max_pressure_pa:g}] Pa"
+            )
+        elif head.mode == "stage":
+            steps = settings.head_zero_steps + round(settings.head_height_m(pressure_pa) / head.metres_per_step)
+            if not (settings.min_position_steps <= steps <= settings.max_position_steps):
+                problems.append(
+                    f"{where}: p = {pressure_pa:g} Pa needs the stage at {steps} steps, outside its travel "
+                    f"[{settings.min_position_steps}, {settings.max_position_steps}] steps"
+                )
     return problems
 
 

@@ -17,13 +17,13 @@ from typing import Literal
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from dea_bench.errors import ConfigError
-from dea_bench.fileio import load_model, read_toml
+from dea_bench.fileio import FILE_MODEL_CONFIG, load_model, read_toml
 from dea_bench.model.membrane import Membrane
 from dea_bench.safety import RunSafety
 from dea_bench.units import Duration, Length, Pressure, Voltage, VoltageRate
 from dea_bench.units import Field as ElectricField
 
-_STRICT = ConfigDict(extra="forbid", frozen=True)
+_STRICT = FILE_MODEL_CONFIG
 
 # Default breakdown field at the pole: PDMS is usually quoted at 80-100 V/um for thin
 # pre-stretched films, but the balloon's membrane is hand-cast (defects), the grease
@@ -31,15 +31,31 @@ _STRICT = ConfigDict(extra="forbid", frozen=True)
 # 60 V/um leaves a third below the low end of the quoted range.
 DEFAULT_BREAKDOWN_FIELD_V_PER_M = 60e6
 
+# What any bench can do, so that a typo cannot ask for the impossible (and hang building
+# it): at most this many steps in one protocol, and waits of at most a day.
+MAX_STEPS = 100_000
+MAX_WAIT_S = 86_400.0
+# What any balloon specimen can be: a pipe of 0.5 mm to 0.5 m, a film of 1 um to 10 mm,
+# a modulus of 1 kPa (a gel) to 1 GPa (a stiff plastic), a head up to 100 kPa (10 m of water).
+RADIUS_RANGE_M = (0.5e-3, 0.5)
+THICKNESS_RANGE_M = (1e-6, 10e-3)
+MODULUS_RANGE_PA = (1e3, 1e9)
+MAX_PRESSURE_PA = 100e3
+MAX_VOLTAGE_V = 100e3  # the bench's own max_output_v is the real limit, checked in the pre-flight
+
 
 class SpecimenSpec(BaseModel):
     """`[specimen]`: the membrane. Either `modulus` or `material` (a material file)."""
 
     model_config = _STRICT
 
-    radius: Length | None = Field(default=None, gt=0, description="pipe (clamp) radius a, m")
-    thickness: Length = Field(gt=0, description="undeformed thickness t, m")
-    modulus: Pressure | None = Field(default=None, gt=0, description="Young's modulus E, Pa")
+    radius: Length | None = Field(
+        default=None, ge=RADIUS_RANGE_M[0], le=RADIUS_RANGE_M[1], description="pipe (clamp) radius a, m"
+    )
+    thickness: Length = Field(ge=THICKNESS_RANGE_M[0], le=THICKNESS_RANGE_M[1], description="undeformed thickness t, m")
+    modulus: Pressure | None = Field(
+        default=None, ge=MODULUS_RANGE_PA[0], le=MODULUS_RANGE_PA[1], description="Young's modulus E, Pa"
+    )
     material: str | None = Field(default=None, description="material file, relative to the protocol")
     poisson_ratio: float = Field(default=0.5, ge=0.0, le=0.5)
     permittivity_rel: float = Field(default=2.72, gt=0, lt=1000)
@@ -56,8 +72,8 @@ class CaseSpec(BaseModel):
 
     model_config = _STRICT
 
-    radius: Length | None = Field(default=None, gt=0)
-    pressure: Pressure | None = Field(default=None, gt=0)
+    radius: Length | None = Field(default=None, ge=RADIUS_RANGE_M[0], le=RADIUS_RANGE_M[1])
+    pressure: Pressure | None = Field(default=None, gt=0, le=MAX_PRESSURE_PA)
     label: str | None = None
 
 
@@ -66,15 +82,16 @@ class VoltageSpec(BaseModel):
 
     model_config = _STRICT
 
-    steps: list[Voltage] | None = None
-    start: Voltage | None = None
-    stop: Voltage | None = None
-    step: Voltage | None = Field(default=None, gt=0)
+    steps: list[Voltage] | None = Field(default=None, max_length=MAX_STEPS)
+    start: Voltage | None = Field(default=None, le=MAX_VOLTAGE_V)
+    stop: Voltage | None = Field(default=None, le=MAX_VOLTAGE_V)
+    step: Voltage | None = Field(default=None, gt=0, le=MAX_VOLTAGE_V)
     sweep: Literal["up", "up-down"] = "up"
     repeats: int = Field(default=1, ge=1, le=1000)
-    dwell: Duration = Field(default=2.0, ge=0, description="wait at each step before the frames, s")
-    ramp_rate: VoltageRate = Field(default=500.0, gt=0, description="V/s between steps")
-    ramp_step: Voltage = Field(default=50.0, gt=0, description="largest ramp increment, V")
+    dwell: Duration = Field(default=2.0, ge=0, le=MAX_WAIT_S, description="wait at each step before the frames, s")
+    # 1 V/s is a 50-minute ramp to 3 kV; the bench's slew rate caps the top (pre-flight).
+    ramp_rate: VoltageRate = Field(default=500.0, ge=1.0, le=1e6, description="V/s between steps")
+    ramp_step: Voltage = Field(default=50.0, ge=1.0, le=MAX_VOLTAGE_V, description="largest ramp increment, V")
 
     @field_validator("steps")
     @classmethod
@@ -83,9 +100,11 @@ class VoltageSpec(BaseModel):
             return None
         if not steps:
             raise ValueError("steps must list at least one voltage")
-        bad = [v for v in steps if not (0.0 <= v < math.inf)]
+        bad = [v for v in steps if not (0.0 <= v <= MAX_VOLTAGE_V)]
         if bad:
-            raise ValueError(f"voltages must be >= 0 V (the amplifier is positive only), got {bad}")
+            raise ValueError(
+                f"voltages must be >= 0 V (the amplifier is positive only) and <= {MAX_VOLTAGE_V:g} V, got {bad[:5]}"
+            )
         return steps
 
     @field_validator("start", "stop")
@@ -108,9 +127,24 @@ class VoltageSpec(BaseModel):
         if not (self.start <= self.stop):
             raise ValueError(f"start {self.start} V must not exceed stop {self.stop} V")
         count = (self.stop - self.start) / self.step
+        if not (count < MAX_STEPS):  # before anything builds the list
+            raise ValueError(
+                f"step {self.step:g} V from {self.start:g} V to {self.stop:g} V makes {count:.3g} steps, "
+                f"more than {MAX_STEPS}"
+            )
         if abs(count - round(count)) > 1e-6:
             raise ValueError(f"step {self.step} V does not divide stop - start = {self.stop - self.start} V evenly")
         return self
+
+    def step_count(self) -> int:
+        """Return how many steps one pass of `sequence_v` has, without building it."""
+        if self.steps is not None:
+            levels = len(self.steps)
+        else:
+            assert self.start is not None and self.stop is not None and self.step is not None
+            levels = round((self.stop - self.start) / self.step) + 1
+        per_sweep = 2 * levels - 1 if self.sweep == "up-down" else levels
+        return per_sweep * self.repeats
 
     def levels_v(self) -> list[float]:
         """Return one sweep's voltages in V (before up-down and repeats)."""
@@ -138,10 +172,10 @@ class Tolerances(BaseModel):
 
     model_config = _STRICT
 
-    warn_rel: float | None = Field(default=0.10, gt=0)
-    warn_abs: Length | None = Field(default=0.3e-3, gt=0)
-    abort_rel: float | None = Field(default=0.30, gt=0)
-    abort_abs: Length | None = Field(default=1.0e-3, gt=0)
+    warn_rel: float | None = Field(default=0.10, gt=0, le=100)
+    warn_abs: Length | None = Field(default=0.3e-3, gt=0, le=1.0)
+    abort_rel: float | None = Field(default=0.30, gt=0, le=100)
+    abort_abs: Length | None = Field(default=1.0e-3, gt=0, le=1.0)
 
 
 class SafetySpec(RunSafety):
@@ -149,9 +183,11 @@ class SafetySpec(RunSafety):
 
     snap_through_margin: float = Field(default=0.15, ge=0, lt=1, description="fraction below V_c")
     limit_pressure_margin: float = Field(default=0.10, ge=0, lt=1, description="fraction below p_lim")
-    breakdown_field: ElectricField = Field(default=DEFAULT_BREAKDOWN_FIELD_V_PER_M, gt=0)
-    max_jump: Length = Field(default=1.5e-3, gt=0, description="unexplained apex jump between steps")
-    leak_threshold: Pressure = Field(default=100.0, gt=0, description="pressure loss below setpoint")
+    breakdown_field: ElectricField = Field(default=DEFAULT_BREAKDOWN_FIELD_V_PER_M, gt=0, le=1e10)
+    max_jump: Length = Field(default=1.5e-3, gt=0, le=1.0, description="unexplained apex jump between steps")
+    leak_threshold: Pressure = Field(
+        default=100.0, gt=0, le=MAX_PRESSURE_PA, description="pressure loss below setpoint"
+    )
     max_unmeasured_steps: int = Field(
         default=3, ge=1, le=1000, description="consecutive energized steps without a measurement before abort"
     )
@@ -162,9 +198,11 @@ class PressureSpec(BaseModel):
 
     model_config = _STRICT
 
-    settle: Duration = Field(default=2.0, ge=0, description="extra wait after the head arrives")
-    tolerance: Pressure = Field(default=20.0, gt=0, description="transducer within this of setpoint")
-    timeout: Duration = Field(default=120.0, gt=0, description="give up settling after this")
+    settle: Duration = Field(default=2.0, ge=0, le=MAX_WAIT_S, description="extra wait after the head arrives")
+    tolerance: Pressure = Field(
+        default=20.0, gt=0, le=MAX_PRESSURE_PA, description="transducer within this of setpoint"
+    )
+    timeout: Duration = Field(default=120.0, gt=0, le=MAX_WAIT_S, description="give up settling after this")
 
 
 class ProtocolFile(BaseModel):
@@ -172,14 +210,16 @@ class ProtocolFile(BaseModel):
 
     model_config = _STRICT
 
-    name: str = Field(min_length=1, pattern=r"^[A-Za-z0-9._-]+$")
-    description: str = ""
+    name: str = Field(min_length=1, max_length=100, pattern=r"^[A-Za-z0-9._-]+$")
+    description: str = Field(default="", max_length=10_000)
     kind: Literal["balloon"] = "balloon"
     model: str = "neo-hookean"
-    pressure: Pressure | None = Field(default=None, gt=0, description="default pressure for every case")
+    pressure: Pressure | None = Field(
+        default=None, gt=0, le=MAX_PRESSURE_PA, description="default pressure for every case"
+    )
     frames_per_step: int = Field(default=5, ge=1, le=1000)
     specimen: SpecimenSpec
-    cases: list[CaseSpec] = Field(default_factory=list)
+    cases: list[CaseSpec] = Field(default_factory=list, max_length=1000)
     voltage: VoltageSpec
     tolerances: Tolerances = Field(default_factory=Tolerances)
     safety: SafetySpec = Field(default_factory=SafetySpec)
@@ -204,6 +244,12 @@ class ProtocolFile(BaseModel):
                 missing.append(f"cases[{i}] has no pressure and there is no top-level pressure")
         if missing:
             raise ValueError("; ".join(missing))
+        total = len(cases) * self.voltage.step_count()
+        if not (total <= MAX_STEPS):
+            raise ValueError(
+                f"{len(cases)} case(s) x {self.voltage.step_count()} voltage steps = {total} steps, "
+                f"more than {MAX_STEPS} in one protocol"
+            )
         return self
 
 

@@ -7,15 +7,16 @@ only these fields.
 
 from __future__ import annotations
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, Field
 
+from dea_bench.fileio import FILE_MODEL_CONFIG
 from dea_bench.units import Current, Duration, Voltage
 
 
 class RunSafety(BaseModel):
     """Abort thresholds and polling that hold for any HV run, whatever the specimen."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = FILE_MODEL_CONFIG
 
     current_limit: Current | None = Field(default=None, gt=0, description="None: the bench's")
     monitor_collapse: float = Field(default=0.5, gt=0, lt=1, description="monitor below this fraction of the setpoint")

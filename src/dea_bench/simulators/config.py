@@ -9,8 +9,9 @@ from __future__ import annotations
 import math
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+from pydantic import BaseModel, Field, field_validator, model_validator
 
+from dea_bench.fileio import FILE_MODEL_CONFIG
 from dea_bench.units import Current, Duration, Length, Speed, Voltage, VoltageRate
 
 FaultKind = Literal["breakdown", "leak", "rupture", "timeout", "garbled", "camera_loss", "serial_disconnect"]
@@ -35,16 +36,16 @@ class FaultSpec(BaseModel):
     timeout, garbled and serial_disconnect faults (camera_loss implies the camera).
     """
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = FILE_MODEL_CONFIG
 
     kind: FaultKind
-    at_voltage: Voltage | None = None
-    after_s: Duration | None = None
-    after_commands: int | None = Field(default=None, ge=0)
+    at_voltage: Voltage | None = Field(default=None, le=1e5)
+    after_s: Duration | None = Field(default=None, le=1e7)
+    after_commands: int | None = Field(default=None, ge=0, le=10**9)
     instrument: InstrumentName | None = None
-    leak_rate_pa_per_s: float | None = None
-    spike_current_a: Current | None = None
-    garbled_replies: int = Field(default=1, ge=1)
+    leak_rate_pa_per_s: float | None = Field(default=None, le=1e6)
+    spike_current_a: Current | None = Field(default=None, le=10.0)
+    garbled_replies: int = Field(default=1, ge=1, le=10**6)
 
     @field_validator("at_voltage", "after_s")
     @classmethod
@@ -103,9 +104,9 @@ class FaultSpec(BaseModel):
 class CameraSceneConfig(BaseModel):
     """`[simulation.camera]`: how the simulated camera renders the side view."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = FILE_MODEL_CONFIG
 
-    metres_per_pixel: Length = Field(default=50e-6, gt=0)
+    metres_per_pixel: Length = Field(default=50e-6, ge=1e-7, le=1e-2)
     noise_std: float = Field(default=2.0, ge=0, le=255, description="grey-level noise sigma")
     blur_px: float = Field(default=0.8, ge=0, le=50, description="optical blur sigma, px")
     lighting: Literal["uniform", "gradient", "vignette"] = "uniform"
@@ -122,30 +123,30 @@ class SimulationConfig(BaseModel):
     the bench file's: `amplifier_*` fields left unset take the bench file's values.
     """
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = FILE_MODEL_CONFIG
 
     realtime: bool = False
-    seed: int = 0
+    seed: int = Field(default=0, ge=0, le=2**63 - 1)  # numpy's generators take no negative seed
 
     modulus_factor: float = Field(default=1.0, gt=0, le=10)
     thickness_factor: float = Field(default=1.0, gt=0, le=10)
-    specimen_radius_m: Length = Field(default=16e-3, gt=0)
-    specimen_thickness_m: Length = Field(default=100e-6, gt=0)
-    specimen_youngs_modulus_pa: float = Field(default=0.80e6, gt=0)
+    specimen_radius_m: Length = Field(default=16e-3, ge=0.5e-3, le=0.5)
+    specimen_thickness_m: Length = Field(default=100e-6, ge=1e-6, le=10e-3)
+    specimen_youngs_modulus_pa: float = Field(default=0.80e6, ge=1e3, le=1e9)
 
-    apex_noise_m: Length = Field(default=5e-6, ge=0)
-    monitor_noise_v: Voltage = Field(default=1e-3, ge=0)
-    pressure_noise_pa: float = Field(default=1.0, ge=0)
+    apex_noise_m: Length = Field(default=5e-6, ge=0, le=1e-2)
+    monitor_noise_v: Voltage = Field(default=1e-3, ge=0, le=10.0)
+    pressure_noise_pa: float = Field(default=1.0, ge=0, le=1e4)
 
-    amplifier_rating_v: Voltage = Field(default=5000.0, gt=0)
-    amplifier_gain_v_per_v: float | None = Field(default=None, gt=0)
-    amplifier_slew_rate_v_per_s: VoltageRate | None = Field(default=None, gt=0)
-    amplifier_current_limit_a: Current | None = Field(default=None, gt=0)
-    leakage_resistance_ohm: float = Field(default=1e11, gt=0)
+    amplifier_rating_v: Voltage = Field(default=5000.0, gt=0, le=1e5)
+    amplifier_gain_v_per_v: float | None = Field(default=None, gt=0, le=1e5)
+    amplifier_slew_rate_v_per_s: VoltageRate | None = Field(default=None, ge=1.0, le=1e9)
+    amplifier_current_limit_a: Current | None = Field(default=None, gt=0, le=1.0)
+    leakage_resistance_ohm: float = Field(default=1e11, ge=1e3, le=1e16)
 
-    stage_speed_m_per_s: Speed = Field(default=5e-3, gt=0)
-    stage_travel_steps: int = Field(default=2_000_000, gt=0)
-    start_steps: int | None = Field(default=None, ge=0)
+    stage_speed_m_per_s: Speed = Field(default=5e-3, ge=1e-6, le=1.0)
+    stage_travel_steps: int = Field(default=2_000_000, gt=0, le=10**9)
+    start_steps: int | None = Field(default=None, ge=0, le=10**9)
 
     camera: CameraSceneConfig = Field(default_factory=CameraSceneConfig)
     faults: list[FaultSpec] = Field(default_factory=list)

@@ -26,16 +26,16 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, Field
 
-from dea_bench.fileio import load_model, write_text_atomic
+from dea_bench.fileio import FILE_MODEL_CONFIG, load_model, write_text_atomic
 from dea_bench.units import Length, Pressure
 
 
 class StudyFitRecord(BaseModel):
     """One fit of the study (overall, or one thickness): E and its standard error, SI."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = FILE_MODEL_CONFIG
 
     thickness: Length | None = None  # None: every thickness together
     youngs_modulus: Pressure
@@ -47,7 +47,7 @@ class StudyFitRecord(BaseModel):
 class StudyRecord(BaseModel):
     """`[material.study]`: where the modulus came from."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = FILE_MODEL_CONFIG
 
     name: str
     date: str
@@ -67,7 +67,7 @@ class StudyRecord(BaseModel):
 class MaterialRecord(BaseModel):
     """`[material]`: the modulus, its uncertainty, the permittivity and the provenance."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = FILE_MODEL_CONFIG
 
     name: str = "PDMS"
     youngs_modulus: Pressure = Field(gt=0)
@@ -80,7 +80,7 @@ class MaterialRecord(BaseModel):
 class MaterialFileModel(BaseModel):
     """A whole material file."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = FILE_MODEL_CONFIG
 
     material: MaterialRecord
 

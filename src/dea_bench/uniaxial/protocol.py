@@ -19,15 +19,15 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import BaseModel, Field, model_validator
 
-from dea_bench.fileio import load_model, read_toml
+from dea_bench.fileio import FILE_MODEL_CONFIG, load_model, read_toml
 from dea_bench.protocol import DEFAULT_BREAKDOWN_FIELD_V_PER_M, VoltageSpec
 from dea_bench.safety import RunSafety
 from dea_bench.units import Field as ElectricField
 from dea_bench.units import Length, Mass
 
-_STRICT = ConfigDict(extra="forbid", frozen=True)
+_STRICT = FILE_MODEL_CONFIG
 
 KIND = "uniaxial"
 MODEL_NAME = "uniaxial-eq1"
@@ -38,7 +38,7 @@ class SampleSpec(BaseModel):
 
     model_config = _STRICT
 
-    thickness: Length = Field(gt=0, lt=5e-3, description="nominal (unloaded) thickness t0, m")
+    thickness: Length = Field(ge=1e-6, lt=5e-3, description="nominal (unloaded) thickness t0, m")
     id: str | None = Field(default=None, pattern=r"^[A-Za-z0-9._-]+$", description="default t<um>um")
     count: int = Field(default=1, ge=1, le=100, description="strips of this thickness (ids get -1, -2, ...)")
     repeats: int = Field(default=1, ge=1, le=100, description="voltage sweeps on each strip")
@@ -68,7 +68,7 @@ class LoadSpec(BaseModel):
 class UniaxialSafety(RunSafety):
     """`[safety]`: the field limit checked before and during the run, and the runner's polls."""
 
-    max_field: ElectricField = Field(default=DEFAULT_BREAKDOWN_FIELD_V_PER_M, gt=0, description="V / t, V/m")
+    max_field: ElectricField = Field(default=DEFAULT_BREAKDOWN_FIELD_V_PER_M, gt=0, le=1e10, description="V / t, V/m")
 
 
 class AnalysisSpec(BaseModel):
@@ -98,7 +98,7 @@ class UniaxialFile(BaseModel):
     permittivity_rel: float = Field(default=2.72, gt=0, lt=1000)
     frames_per_step: int = Field(default=3, ge=1, le=100)
     off_reference: Literal["each-step", "sweep-start"] = "each-step"
-    samples: list[SampleSpec] = Field(min_length=1)
+    samples: list[SampleSpec] = Field(min_length=1, max_length=100)
     load: LoadSpec = Field(default_factory=LoadSpec)
     voltage: VoltageSpec
     safety: UniaxialSafety = Field(default_factory=UniaxialSafety)
