@@ -50,7 +50,15 @@ def build_parser() -> Parser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run `dea-bench` with `argv`; return the exit code."""
+    """Run `dea-bench` with `argv`; return the exit code (130 for a Ctrl-C before a run started)."""
+    try:
+        return _main(argv)
+    except KeyboardInterrupt:  # a started run handles its own Ctrl-C and returns its result
+        print("dea-bench: interrupted (Ctrl-C); no run was in progress", file=sys.stderr)
+        return 130
+
+
+def _main(argv: Sequence[str] | None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     logging.basicConfig(
@@ -63,6 +71,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (UsageError, ConfigError) as exc:
         print(f"dea-bench {args.command}: error: {exc}", file=sys.stderr)
         return 2
+
     except DeaBenchError as exc:
         print(f"dea-bench {args.command}: {type(exc).__name__}: {exc}", file=sys.stderr)
         return 1

@@ -33,6 +33,10 @@ class InstrumentTimeout(InstrumentError):
     """An instrument did not answer in time (after the allowed retries)."""
 
 
+class RecordLost(DeaBenchError):
+    """A run's record file vanished or was replaced while the run wrote it."""
+
+
 class SafetyAbort(DeaBenchError):
     """The run was stopped by a safety check; `reason` is a short machine-readable name."""
 

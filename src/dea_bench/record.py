@@ -23,6 +23,7 @@ from typing import Any, TextIO
 
 import numpy as np
 
+from dea_bench.errors import RecordLost, UsageError
 from dea_bench.fileio import write_text_atomic
 
 log = logging.getLogger(__name__)
@@ -80,6 +81,51 @@ def default_run_dir(base: Path, protocol_name: str) -> Path:
     return candidate
 
 
+def claim_run_dir(run_dir: Path) -> Path:
+    """Make `run_dir` this run's own folder, before any instrument is opened; return it.
+
+    The folder is created if needed and claimed by creating its run.json exclusively
+    (O_EXCL), so two runs started at the same moment with the same folder cannot both
+    write into it. A folder that holds anything else already is refused: it is another
+    run's, or not a run folder at all. Raises UsageError (one line) when the folder
+    cannot be created, written or claimed.
+    """
+    run_dir = Path(run_dir)
+    if run_dir.exists() and not run_dir.is_dir():
+        raise UsageError(f"run folder {str(run_dir)!r} exists and is not a folder")
+    try:
+        run_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UsageError(f"run folder {str(run_dir)!r} cannot be created: {exc.strerror or exc}") from None
+    claim = run_dir / "run.json"
+    try:
+        fd = os.open(claim, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+    except FileExistsError:
+        raise UsageError(f"run folder {str(run_dir)!r} already holds a run (run.json): choose another") from None
+    except OSError as exc:
+        raise UsageError(f"run folder {str(run_dir)!r} is not writable: {exc.strerror or exc}") from None
+    with os.fdopen(fd, "w", encoding="utf-8") as handle:
+        json.dump({"status": "claimed", "pid": os.getpid(), "claimed_at": utc_now()}, handle)
+        handle.write("\n")
+    others = sorted(p.name for p in run_dir.iterdir() if p.name != "run.json")
+    if others:
+        claim.unlink()
+        shown = ", ".join(others[:5]) + (", ..." if len(others) > 5 else "")
+        raise UsageError(f"run folder {str(run_dir)!r} is not empty ({shown}): choose an empty or a new folder")
+    return run_dir
+
+
+def release_run_dir(run_dir: Path) -> None:
+    """Give back a claimed folder that no run started in (the bench did not open)."""
+    run_dir = Path(run_dir)
+    try:
+        if json.loads((run_dir / "run.json").read_text(encoding="utf-8")).get("status") == "claimed":
+            (run_dir / "run.json").unlink()
+            run_dir.rmdir()  # only if empty: anything else in it stays
+    except (OSError, ValueError):
+        pass
+
+
 def write_json_atomic(path: Path, data: dict[str, Any]) -> None:
     """Write `data` as JSON to `path` through a synced temporary file and a rename."""
     write_text_atomic(path, json.dumps(data, indent=2, default=_json_default) + "\n")
@@ -95,6 +141,13 @@ def _json_default(value: Any) -> Any:
     return repr(value)
 
 
+def _csv_line(cells: Any) -> str:
+    """One CSV line (quoted as needed, CRLF as the csv module writes) from `cells`."""
+    out = io.StringIO()
+    csv.writer(out).writerow(cells)
+    return out.getvalue()
+
+
 def _cell(value: Any) -> str:
     """Return a CSV cell: empty for a missing or non-finite number, repr precision otherwise."""
     if value is None:
@@ -104,6 +157,54 @@ def _cell(value: Any) -> str:
     if isinstance(value, (float, np.floating)):
         return repr(float(value)) if np.isfinite(value) else ""
     return str(value)
+
+
+class SyncedLog:
+    """An append-only text file of whole lines, each flushed and fsync'ed as it is written.
+
+    Every line is also kept in memory. Before each write the file on disk is compared
+    with the one held open (inode and device): if it was deleted or replaced, it is
+    written anew from memory, so nothing logged is lost, and `damage` says what happened.
+    """
+
+    def __init__(self, path: Path) -> None:
+        self.path = Path(path)
+        self._lines: list[str] = []
+        self.damage: list[str] = []
+        self._handle: TextIO = open(self.path, "w", encoding="utf-8", newline="")
+
+    def append(self, line: str) -> str | None:
+        """Write one line (with its newline) and sync it; return what was wrong with the file, if anything."""
+        problem = self._check()
+        self._lines.append(line)
+        self._handle.write(line)
+        Recorder._sync(self._handle)
+        return problem
+
+    def _check(self) -> str | None:
+        try:
+            on_disk = os.stat(self.path)
+        except FileNotFoundError:
+            on_disk = None
+        held = os.fstat(self._handle.fileno())
+        if on_disk is not None and (on_disk.st_ino, on_disk.st_dev) == (held.st_ino, held.st_dev):
+            return None
+        problem = f"{self.path.name} was {'deleted' if on_disk is None else 'replaced'} during the run"
+        self._handle.close()
+        tmp = self.path.with_name(self.path.name + ".restore")
+        with open(tmp, "w", encoding="utf-8", newline="") as handle:
+            handle.writelines(self._lines)
+            Recorder._sync(handle)
+        os.replace(tmp, self.path)
+        self._handle = open(self.path, "a", encoding="utf-8", newline="")
+        problem += f"; rewritten from memory ({len(self._lines)} lines)"
+        self.damage.append(problem)
+        log.error("record: %s", problem)
+        return problem
+
+    def close(self) -> None:
+        """Close the file."""
+        self._handle.close()
 
 
 class Recorder:
@@ -131,9 +232,8 @@ class Recorder:
             },
             "status": "created",
         }
-        self._steps: TextIO | None = None
-        self._events: TextIO | None = None
-        self._writer: Any = None
+        self._steps: SyncedLog | None = None
+        self._events: SyncedLog | None = None
         self.rows_written = 0
 
     @property
@@ -147,12 +247,11 @@ class Recorder:
         self._info.update(
             status="running", reason="", start_time=utc_now(), end_time=None, software=software_versions()
         )
-        self._steps = open(self.run_dir / "steps.csv", "w", encoding="utf-8", newline="")
-        self._writer = csv.DictWriter(self._steps, fieldnames=self.columns, extrasaction="raise")
-        self._writer.writeheader()
-        self._sync(self._steps)
-        self._events = open(self.run_dir / "events.jsonl", "a", encoding="utf-8")
+        # run.json first: a folder with steps.csv and no run.json says nothing of what ran.
         write_json_atomic(self.run_dir / "run.json", self._info)
+        self._steps = SyncedLog(self.run_dir / "steps.csv")
+        self._steps.append(_csv_line(self.columns))
+        self._events = SyncedLog(self.run_dir / "events.jsonl")
 
     def update(self, **fields: Any) -> None:
         """Add `fields` to run.json (written at the end, or now with `flush_info`)."""
@@ -164,14 +263,16 @@ class Recorder:
 
     def step(self, row: dict[str, Any]) -> None:
         """Append one measured step to steps.csv and sync it (unknown columns refused)."""
-        if self._writer is None or self._steps is None:
+        if self._steps is None:
             raise RuntimeError("Recorder.start() was not called")
         unknown = set(row) - set(self.columns)
         if unknown:
             raise KeyError(f"steps.csv has no column(s) {sorted(unknown)}")
-        self._writer.writerow({name: _cell(row.get(name)) for name in self.columns})
-        self._sync(self._steps)
+        problem = self._steps.append(_csv_line([_cell(row.get(name)) for name in self.columns]))
         self.rows_written += 1
+        if problem is not None:  # the row is kept; the run must not go on writing into a folder being emptied
+            self.update(record_damage=self.damage)
+            raise RecordLost(f"{self.run_dir}: {problem}")
 
     def event(self, kind: str, bench_time_s: float | None, level: str = "info", **data: Any) -> None:
         """Append one event (kind, level, bench and wall time, data) to events.jsonl, synced."""
@@ -180,8 +281,10 @@ class Recorder:
         if self._events is None:  # before start: keep it in the log at least
             log.warning("event before the record started: %s", text)
             return
-        self._events.write(text + "\n")
-        self._sync(self._events)
+        # Never raises for a replaced file (events are written on the way out too): the
+        # file is rewritten and the damage is in run.json at the end.
+        if self._events.append(text + "\n") is not None:
+            self.update(record_damage=self.damage)
 
     def exception(self, kind: str, bench_time_s: float | None, exc: BaseException) -> None:
         """Record an exception with its traceback as an error event."""
@@ -204,8 +307,15 @@ class Recorder:
             raise OSError(f"could not write frame {path}")
         return path
 
+    @property
+    def damage(self) -> list[str]:
+        """What happened to the record files during the run (empty when nothing)."""
+        return [*(self._steps.damage if self._steps else []), *(self._events.damage if self._events else [])]
+
     def finish(self, status: str, reason: str, **fields: Any) -> None:
         """Write the final run.json (status "completed", "aborted" or "failed") and close."""
+        if self.damage:
+            fields = {**fields, "record_damage": self.damage}
         self._info.update(fields)
         self._info.update(status=status, reason=reason, end_time=utc_now(), steps_recorded=self.rows_written)
         write_json_atomic(self.run_dir / "run.json", self._info)

@@ -22,7 +22,7 @@ import numpy as np
 
 from dea_bench.bounded import call_bounded
 from dea_bench.clock import Clock
-from dea_bench.errors import ConfigError, InstrumentError, InstrumentTimeout, SafetyAbort
+from dea_bench.errors import ConfigError, InstrumentError, InstrumentTimeout, RecordLost, SafetyAbort
 from dea_bench.preflight import ModelApi, StepCheck, check_steps, preflight
 from dea_bench.protocol import Protocol, Step
 from dea_bench.ramp import ramp_points
@@ -208,20 +208,12 @@ class RunLoop:
     # ---- the run ----------------------------------------------------------------
     def run(self) -> RunResult:
         """Execute every step; always end with the bench made safe and the record closed."""
-        self.recorder.start(
-            protocol_name=self.protocol.name,
-            model=self.protocol.model,
-            specimen=self.protocol.specimen_json(),
-            calibration=self._calibration(),
-            limits={"current_limit_a": self.current_limit_a, **self.safety.model_dump()},
-            tolerances=self.tolerances.model_dump(),
-            steps_planned=len(self.checks),
-            estimated_duration_s=self.protocol.estimated_duration_s(),
-            bench_time_start_s=self.clock.now(),
-        )
         status, reason, detail = "failed", "unexpected", "the run did not reach its end"
         try:
             try:
+                # Inside the guarded region: a Ctrl-C while the record opens still ends in
+                # a safe bench and a finished record.
+                self._start_record()
                 self._execute()
                 status, reason, detail = "completed", "completed", f"all {len(self.checks)} steps measured"
             except SafetyAbort as exc:
@@ -233,6 +225,9 @@ class RunLoop:
                 status, reason = "aborted", getattr(exc, "reason", "interrupted")
                 detail = "SIGTERM received" if reason == "sigterm" else "Ctrl-C (KeyboardInterrupt)"
                 self._capture_abort_frame()
+            except RecordLost as exc:
+                self._hv_off_now()
+                status, reason, detail = "failed", "record_lost", str(exc)
             except Exception as exc:
                 self._hv_off_now()
                 status, reason, detail = "failed", "exception", f"{type(exc).__name__}: {exc}"
@@ -244,6 +239,19 @@ class RunLoop:
                 failures = self._make_bench_safe()
                 result = self._finish(status, reason, detail, failures)
         return result
+
+    def _start_record(self) -> None:
+        self.recorder.start(
+            protocol_name=self.protocol.name,
+            model=self.protocol.model,
+            specimen=self.protocol.specimen_json(),
+            calibration=self._calibration(),
+            limits={"current_limit_a": self.current_limit_a, **self.safety.model_dump()},
+            tolerances=self.tolerances.model_dump(),
+            steps_planned=len(self.checks),
+            estimated_duration_s=self.protocol.estimated_duration_s(),
+            bench_time_start_s=self.clock.now(),
+        )
 
     def _execute(self) -> None:
         cases = {case.index: case for case in self.protocol.cases()}

@@ -16,12 +16,11 @@ from typing import Any
 from dea_bench.bench import BenchConfig, load_bench, open_bench
 from dea_bench.clock import Clock, RealClock, VirtualClock
 from dea_bench.commands.check import print_refused
-from dea_bench.errors import UsageError
 from dea_bench.hv_off import OPERATOR_ACTION
 from dea_bench.live import make_live
 from dea_bench.preflight import preflight
 from dea_bench.protocol import Protocol, load_protocol
-from dea_bench.record import Recorder, default_run_dir
+from dea_bench.record import Recorder, claim_run_dir, default_run_dir, release_run_dir
 from dea_bench.runner import RunResult, run_protocol, sigterm_stops
 
 RUN_REFUSED = "dea-bench run: REFUSED by the pre-flight, nothing energized; "
@@ -87,8 +86,6 @@ def execute(
 
     The result is None when the pre-flight refused (problems printed on stderr).
     """
-    if out_dir is not None and (out_dir / "run.json").exists():
-        raise UsageError(f"--out {str(out_dir)!r} already holds a run (run.json): choose another folder")
     from dea_bench.uniaxial.protocol import protocol_kind
 
     if protocol_kind(protocol_path) == "uniaxial":  # its own schema and step loop, the same safety
@@ -102,12 +99,16 @@ def execute(
         print_refused(problems, RUN_REFUSED)
         return None, None
     clock = choose_clock(config, realtime)
-    run_dir = out_dir or default_run_dir(Path("runs"), protocol.name)
+    # Claimed before anything opens: an unwritable, busy or non-empty folder is found now.
+    run_dir = claim_run_dir(out_dir or default_run_dir(Path("runs"), protocol.name))
     with sigterm_stops() as stop_event:
         holder = None
         try:
-            holder = BenchHolder(config, clock, protocol)
-            # The folder only once the bench is open: a bench that cannot open leaves none.
+            try:
+                holder = BenchHolder(config, clock, protocol)
+            except BaseException:
+                release_run_dir(run_dir)  # a bench that cannot open leaves no run folder
+                raise
             recorder = run_recorder(run_dir, protocol_path, protocol.text, bench_path)
             result = run_protocol(
                 protocol,

@@ -468,7 +468,7 @@ def execute_uniaxial(
     from dea_bench.commands.check import print_refused
     from dea_bench.commands.run import RUN_REFUSED, choose_clock, run_recorder
     from dea_bench.live import make_live
-    from dea_bench.record import default_run_dir
+    from dea_bench.record import claim_run_dir, default_run_dir
     from dea_bench.runner import sigterm_stops
     from dea_bench.uniaxial.protocol import load_uniaxial
 
@@ -479,7 +479,7 @@ def execute_uniaxial(
         print_refused(problems, RUN_REFUSED)
         return None, None
     clock = choose_clock(config, realtime)
-    run_dir = Path(out_dir) if out_dir else default_run_dir(Path("runs"), protocol.name)
+    run_dir = claim_run_dir(Path(out_dir) if out_dir else default_run_dir(Path("runs"), protocol.name))
     recorder = run_recorder(run_dir, protocol_path, protocol.text, bench_path, columns=COLUMNS)
     with sigterm_stops() as stop_event:
         bench = None
