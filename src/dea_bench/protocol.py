@@ -218,6 +218,11 @@ class ProtocolFile(BaseModel):
         default=None, gt=0, le=MAX_PRESSURE_PA, description="default pressure for every case"
     )
     frames_per_step: int = Field(default=5, ge=1, le=1000)
+    frames: str = Field(
+        default="auto",
+        pattern=r"^(auto|all|on_warning|none|every [1-9][0-9]{0,5})$",
+        description='which steps keep a frame: "auto", "all", "every N", "on_warning" or "none"',
+    )
     specimen: SpecimenSpec
     cases: list[CaseSpec] = Field(default_factory=list, max_length=1000)
     voltage: VoltageSpec
@@ -278,6 +283,49 @@ def _model_names() -> tuple[str, ...] | None:
     except ImportError:
         return None
     return tuple(MODEL_NAMES)
+
+
+# Frames a long run keeps at most by default ("auto"): enough to look at any part of the
+# run, far from the 6 GB a 10,000-step soak wrote with one PNG a step.
+MAX_AUTO_FRAMES = 1000
+
+
+@dataclass(frozen=True)
+class FramePolicy:
+    """Which steps keep their frame: every `every`-th step (None: none), and every step that warned.
+
+    Written in a protocol as `frames = "all" | "every N" | "on_warning" | "none" | "auto"`
+    (auto: all for up to MAX_AUTO_FRAMES steps, else every N to stay near that many).
+    The abort frame is always kept: it is the evidence of why the run ended.
+    """
+
+    every: int | None
+    on_warning: bool
+
+    @classmethod
+    def parse(cls, text: str, n_steps: int) -> FramePolicy:
+        """Return the policy that `text` names, for a run of `n_steps` steps."""
+        if text == "all":
+            return cls(1, True)
+        if text == "none":
+            return cls(None, False)
+        if text == "on_warning":
+            return cls(None, True)
+        if text.startswith("every "):
+            return cls(int(text.removeprefix("every ")), True)
+        if text == "auto":
+            return cls(max(1, math.ceil(n_steps / MAX_AUTO_FRAMES)), True)
+        raise ValueError(f"unknown frames policy {text!r}")
+
+    def keep(self, step_index: int, step_status: str) -> bool:
+        """True when the frame of this step is to be written."""
+        if self.every is not None and step_index % self.every == 0:
+            return True
+        return self.on_warning and step_status != "ok"
+
+    def planned_frames(self, n_steps: int) -> int:
+        """Frames written if no step warns (each warning adds one)."""
+        return 0 if self.every is None else math.ceil(n_steps / self.every)
 
 
 @dataclass(frozen=True)
@@ -391,6 +439,10 @@ class Protocol:
         ends = self.planned_step_times_s()
         last_v = self.steps()[-1].voltage_v
         return (ends[-1] if ends else 0.0) + self.ramp_time_s(last_v, 0.0)
+
+    def frame_policy(self) -> FramePolicy:
+        """Which steps keep their frame in the record (see `FramePolicy`)."""
+        return FramePolicy.parse(self.spec.frames, len(self.cases()) * self.spec.voltage.step_count())
 
     def specimen_json(self) -> dict[str, object]:
         """Return the specimen for the run record, in SI with units in the keys."""

@@ -16,6 +16,7 @@ import json
 import logging
 import os
 import platform
+import shutil
 import traceback
 from importlib import metadata
 from pathlib import Path
@@ -79,6 +80,29 @@ def default_run_dir(base: Path, protocol_name: str) -> Path:
         n += 1
         candidate = base / f"{stamp}-{protocol_name}-{n}"
     return candidate
+
+
+# PNG level 1 of a grey camera frame: about 0.5 byte a pixel (measured on the simulated
+# bench's frames: 635 kB at 1280 x 960); a colour camera writes three planes.
+PNG_BYTES_PER_PIXEL = 0.55
+ROW_BYTES = 400  # one steps.csv row, plus its events
+
+
+def estimated_run_bytes(n_steps: int, frames: int, frame_px: int, colour: bool) -> int:
+    """Rough size of a run folder in bytes: the rows and the kept frames (PNG)."""
+    per_frame = frame_px * PNG_BYTES_PER_PIXEL * (3 if colour else 1)
+    return int(n_steps * ROW_BYTES + (frames + 1) * per_frame)  # + the abort frame
+
+
+def check_free_space(run_dir: Path, needed_bytes: int) -> None:
+    """Raise UsageError when the disk under `run_dir` has less free space than the run needs (x2)."""
+    free = shutil.disk_usage(run_dir).free
+    if not (2 * needed_bytes <= free):  # margin: frames of warning steps, other writers
+        raise UsageError(
+            f"run folder {str(run_dir)!r}: the run needs about {needed_bytes / 1e6:.0f} MB and only "
+            f'{free / 1e6:.0f} MB are free there: keep fewer frames (frames = "every N", "on_warning" or '
+            '"none" in the protocol) or choose another --out'
+        )
 
 
 def claim_run_dir(run_dir: Path) -> Path:

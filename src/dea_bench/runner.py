@@ -24,7 +24,7 @@ from dea_bench.bounded import call_bounded
 from dea_bench.clock import Clock
 from dea_bench.errors import ConfigError, InstrumentError, InstrumentTimeout, RecordLost, SafetyAbort
 from dea_bench.preflight import ModelApi, StepCheck, check_steps, preflight
-from dea_bench.protocol import Protocol, Step
+from dea_bench.protocol import FramePolicy, Protocol, Step
 from dea_bench.ramp import ramp_points
 from dea_bench.record import Recorder
 
@@ -203,6 +203,7 @@ class RunLoop:
         self.hv_enabled = False
         self.hv_off_done = False  # set by the first emergency HV off (verified or not)
         self.unmeasured_steps = 0  # consecutive energized steps the camera could not measure
+        self.frame_policy = protocol.frame_policy() if isinstance(protocol, Protocol) else FramePolicy(1, True)
         self.next_stage_check_s = -math.inf
 
     # ---- the run ----------------------------------------------------------------
@@ -591,11 +592,12 @@ class RunLoop:
             "prediction_status": check.status,
             "vision_quality": quality,
             "step_status": verdict,
-            "frame": f"frames/{frame_name}.png",
+            "frame": f"frames/{frame_name}.png" if self.frame_policy.keep(step.index, verdict) else None,
         }
         if verdict.startswith("abort:"):
             self._hv_off_now()  # HV first; the record of the step follows
-        self.recorder.save_frame(self.last_image, frame_name)
+        if row["frame"] is not None:
+            self.recorder.save_frame(self.last_image, frame_name)
         self.recorder.step(row)
         if self.live is not None:
             self.live.step(row, self.clock.now())

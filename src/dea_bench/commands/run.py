@@ -16,11 +16,19 @@ from typing import Any
 from dea_bench.bench import BenchConfig, load_bench, open_bench
 from dea_bench.clock import Clock, RealClock, VirtualClock
 from dea_bench.commands.check import print_refused
+from dea_bench.errors import UsageError
 from dea_bench.hv_off import OPERATOR_ACTION
 from dea_bench.live import make_live
 from dea_bench.preflight import preflight
 from dea_bench.protocol import Protocol, load_protocol
-from dea_bench.record import Recorder, claim_run_dir, default_run_dir, release_run_dir
+from dea_bench.record import (
+    Recorder,
+    check_free_space,
+    claim_run_dir,
+    default_run_dir,
+    estimated_run_bytes,
+    release_run_dir,
+)
 from dea_bench.runner import RunResult, run_protocol, sigterm_stops
 
 RUN_REFUSED = "dea-bench run: REFUSED by the pre-flight, nothing energized; "
@@ -33,6 +41,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--out", type=Path, default=None, help="run folder (default runs/<timestamp>-<name>)")
     parser.add_argument("--realtime", action="store_true", help="simulated bench on real time, not virtual")
     parser.set_defaults(handler=_run)
+
+
+def run_size_bytes(protocol: Protocol, config: BenchConfig) -> int:
+    """Estimate the run folder's size in bytes from the step count, the frame policy and the camera."""
+    n_steps = len(protocol.cases()) * protocol.spec.voltage.step_count()
+    camera = config.camera
+    width, height = camera.width or 1280, camera.height or 960  # the simulated camera's default
+    frames = protocol.frame_policy().planned_frames(n_steps)
+    return estimated_run_bytes(n_steps, frames, width * height, colour=not config.simulated)
 
 
 def choose_clock(config: BenchConfig, realtime: bool) -> Clock:
@@ -101,6 +118,11 @@ def execute(
     clock = choose_clock(config, realtime)
     # Claimed before anything opens: an unwritable, busy or non-empty folder is found now.
     run_dir = claim_run_dir(out_dir or default_run_dir(Path("runs"), protocol.name))
+    try:
+        check_free_space(run_dir, run_size_bytes(protocol, config))
+    except UsageError:
+        release_run_dir(run_dir)
+        raise
     with sigterm_stops() as stop_event:
         holder = None
         try:
