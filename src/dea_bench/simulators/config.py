@@ -141,6 +141,8 @@ class SimulationConfig(BaseModel):
     amplifier_gain_v_per_v: float | None = Field(default=None, gt=0)
     amplifier_slew_rate_v_per_s: VoltageRate | None = Field(default=None, gt=0)
     amplifier_current_limit_a: Current | None = Field(default=None, gt=0)
+    # Small-signal bandwidth of the true amplifier (one pole), Hz; unset: the slew rate alone.
+    amplifier_bandwidth_hz: float | None = Field(default=None, gt=0, allow_inf_nan=False)
     leakage_resistance_ohm: float = Field(default=1e11, gt=0)
 
     stage_speed_m_per_s: Speed = Field(default=5e-3, gt=0)

@@ -17,7 +17,7 @@ import logging
 import math
 import threading
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -26,6 +26,9 @@ from dea_bench.model import predict
 from dea_bench.model.membrane import Membrane
 from dea_bench.simulators.config import SimulationConfig
 from dea_bench.simulators.faults import FaultInjector
+
+if TYPE_CHECKING:
+    from dea_bench.simulators.waveform import Waveform
 
 log = logging.getLogger(__name__)
 
@@ -87,6 +90,7 @@ class PlantSettings:
     rating_v: float = 5000.0
     slew_rate_v_per_s: float = 1.0e4
     current_limit_a: float = 1.0e-3
+    bandwidth_hz: float = math.inf  # small-signal -3 dB bandwidth (one pole); inf: slew rate only
     leakage_resistance_ohm: float = 1.0e11
     metres_per_step: float = 1.984375e-7
     head_zero_steps: int = 0
@@ -124,6 +128,7 @@ class PlantSettings:
                 sim.amplifier_slew_rate_v_per_s, amplifier, "slew_rate_v_per_s", defaults.slew_rate_v_per_s
             ),
             current_limit_a=pick(sim.amplifier_current_limit_a, amplifier, "current_limit_a", defaults.current_limit_a),
+            bandwidth_hz=float(getattr(sim, "amplifier_bandwidth_hz", None) or math.inf),
             leakage_resistance_ohm=sim.leakage_resistance_ohm,
             metres_per_step=pick(None, head, "metres_per_step", defaults.metres_per_step),
             head_zero_steps=int(pick(None, head, "head_zero_steps", defaults.head_zero_steps)),
@@ -147,6 +152,8 @@ class Plant:
         self._gen_level_v = 0.0
         self._gen_on = False
         self._gen_load_ohm = 50.0
+        self._waveform: Waveform | None = None  # None: a DC level (_gen_level_v)
+        self._wave_origin_s = self._t_s
         # Amplifier.
         self._v_out = 0.0
         self._current_a = 0.0
@@ -204,7 +211,7 @@ class Plant:
         while self._t_s < t_to:
             t_next = t_to
             if self._changing():
-                t_next = min(t_next, self._t_s + MAX_SUBSTEP_S)
+                t_next = min(t_next, self._t_s + self._substep_s())
             for when in [p[0] for p in self._pending] + self.faults.due_times():
                 if self._t_s < when < t_next:
                     t_next = when
@@ -220,7 +227,14 @@ class Plant:
         # triggers depend on it along the way.
         if self._shorted:  # pinned at the current limit: nothing left to resolve
             return False
+        if self._gen_on and self._waveform is not None and self._waveform.time_varying:
+            return True
         return abs(self._amplifier_target_v() - self._v_out) > 1e-9
+
+    def _substep_s(self) -> float:
+        if self._gen_on and self._waveform is not None:
+            return self._waveform.step_s(MAX_SUBSTEP_S)
+        return MAX_SUBSTEP_S
 
     def _step(self, dt_s: float) -> None:
         self._step_amplifier(dt_s)
@@ -229,13 +243,20 @@ class Plant:
             self._leak_loss_pa = min(self._head_pa(), self._leak_loss_pa + self._leak_rate_pa_per_s * dt_s)
 
     # ---- generator and amplifier ------------------------------------------------------
-    def set_generator(self, level_v: float, output_on: bool, load_ohm: float) -> None:
-        """Set what the generator channel drives: programmed level (V), output, load setting."""
+    def set_generator(self, level_v: float, output_on: bool, load_ohm: float, waveform: Waveform | None = None) -> None:
+        """Set what the generator channel drives: programmed level (V), output, load setting,
+        and, for a non-DC shape, the waveform (sampled in bench time; `level_v` is then unused).
+
+        The waveform's phase counts from the first call that passes it unchanged.
+        """
         self.update()
         with self._lock:
             self._gen_level_v = float(level_v)
             self._gen_on = bool(output_on)
             self._gen_load_ohm = float(load_ohm)
+            if waveform != self._waveform:
+                self._wave_origin_s = self._t_s
+            self._waveform = waveform
 
     @property
     def amplifier_input_v(self) -> float:
@@ -244,20 +265,24 @@ class Plant:
         with self._lock:
             return self._amplifier_input_v()
 
-    def _amplifier_input_v(self) -> float:
+    def _amplifier_input_v(self, t_s: float | None = None) -> float:
         if not self._gen_on:
             return 0.0
+        level_v = self._gen_level_v
+        if self._waveform is not None:
+            at_s = self._t_s if t_s is None else t_s
+            level_v = self._waveform.level_v(at_s, self._wave_origin_s, self._substep_s())
         # The generator scales its source so that the programmed level appears across the
         # load it was told about; across a high-Z input the real level is (R + 50)/R times
         # that: 2x for the default 50 ohm setting, 1x for INFinity.
         if math.isinf(self._gen_load_ohm):
-            return self._gen_level_v
+            return level_v
         factor = (self._gen_load_ohm + SOURCE_IMPEDANCE_OHM) / self._gen_load_ohm
-        return self._gen_level_v * factor
+        return level_v * factor
 
-    def _amplifier_target_v(self) -> float:
+    def _amplifier_target_v(self, t_s: float | None = None) -> float:
         # Positive output only, clamped to the amplifier's own rating (not the bench limit).
-        target = self.settings.gain_v_per_v * self._amplifier_input_v()
+        target = self.settings.gain_v_per_v * self._amplifier_input_v(t_s)
         return min(max(target, 0.0), self.settings.rating_v)
 
     def _capacitance_f(self) -> float:
@@ -270,7 +295,7 @@ class Plant:
 
     def _step_amplifier(self, dt_s: float) -> None:
         s = self.settings
-        target = self._amplifier_target_v()
+        target = self._amplifier_target_v(self._t_s + dt_s)  # the input at the end of the step
         if self._shorted:
             self._v_out = min(target, s.current_limit_a * SHORT_RESISTANCE_OHM)
             self._current_a = self._v_out / SHORT_RESISTANCE_OHM
@@ -280,6 +305,16 @@ class Plant:
         cap = self._capacitance_f() if self._membrane_state != "ruptured" else 1e-12
         headroom_a = max(s.current_limit_a - max(target, self._v_out) / leak_r, 0.0)
         rate = min(s.slew_rate_v_per_s, headroom_a / cap)
+        if math.isfinite(s.bandwidth_hz):  # one pole: the output lags the input, then slews
+            previous_v = self._v_out
+            follow = 1.0 - math.exp(-2.0 * math.pi * s.bandwidth_hz * dt_s)
+            target = target if abs(target - previous_v) < 1e-6 else previous_v + (target - previous_v) * follow
+            step = rate * dt_s
+            self._v_out = (
+                target if abs(target - previous_v) <= step else previous_v + math.copysign(step, target - previous_v)
+            )
+            self._current_a = cap * (self._v_out - previous_v) / dt_s + self._v_out / leak_r
+            return
         delta = target - self._v_out
         step = rate * dt_s
         if abs(delta) <= step:

@@ -25,14 +25,18 @@ ERROR_MESSAGES: dict[int, str] = {
     -113: "Undefined header",
     -114: "Header suffix out of range",
     -200: "Execution error",
+    -220: "Parameter error",
+    -221: "Settings conflict",
     -222: "Data out of range",
     -224: "Illegal parameter value",
     -350: "Queue overflow",
 }
 ERROR_QUEUE_LENGTH = 10
 
-# Event status register bits (IEEE 488.2): which error class sets which bit.
-ESR_OPC, ESR_QYE, ESR_DDE, ESR_EXE, ESR_CME = 0x01, 0x04, 0x08, 0x10, 0x20
+# Event status register bits (IEEE 488.2): which error class sets which bit; PON at power-up.
+ESR_OPC, ESR_QYE, ESR_DDE, ESR_EXE, ESR_CME, ESR_PON = 0x01, 0x04, 0x08, 0x10, 0x20, 0x80
+# Status byte bits: error/event queue not empty, message available, event status, master summary.
+STB_EAV, STB_MAV, STB_ESB, STB_MSS = 0x04, 0x10, 0x20, 0x40
 
 
 class ScpiError(Exception):
@@ -150,6 +154,28 @@ def split_parameters(text: str) -> list[str]:
 _NUMBER = re.compile(r"^([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)\s*([A-Za-z]*)$")
 
 
+def split_number_unit(text: str) -> tuple[float, str]:
+    """Split `1.5VPP` or `-3 dBm` into (1.5, "VPP"); -104 if it is not a number, -224 if not finite."""
+    match = _NUMBER.match(text.strip())
+    if match is None:
+        raise ScpiError(-104, f"{text!r} is not a number")
+    value = float(match.group(1))
+    if not math.isfinite(value):
+        raise ScpiError(-224, f"{text!r} is not finite")
+    return value, match.group(2).upper()
+
+
+def parse_choice(text: str, choices: Sequence[str]) -> str:
+    """Match a character parameter against words written as in manuals (`NORMal`, `INVerted`);
+    return the short form in upper case (`NORM`), or raise -224."""
+    word = text.strip().upper()
+    for choice in choices:
+        short = "".join(ch for ch in choice if ch.isupper() or ch.isdigit()) or choice.upper()
+        if word in (choice.upper(), short.upper()):
+            return short.upper()
+    raise ScpiError(-224, f"{text!r} is not one of {', '.join(choices)}")
+
+
 def parse_number(
     text: str,
     *,
@@ -199,6 +225,11 @@ def parse_bool(text: str) -> bool:
     raise ScpiError(-224, f"{text!r} is not ON, OFF, 1 or 0")
 
 
+def format_nr2(value: float) -> str:
+    """Format a plain decimal reply as the AFG3000 does for percentages, e.g. 50.0, 99.999."""
+    return repr(float(round(value, 9)))
+
+
 def format_nr3(value: float) -> str:
     """Format like the AFG3000's replies: shortest mantissa, e.g. 5.0E+1, 9.9E+37, 1.5E+0."""
     mantissa, exponent = f"{value:.12E}".split("E")
@@ -220,16 +251,24 @@ def expect_count(params: list[str], count: int) -> None:
 class ScpiDevice:
     """Parses SCPI messages and keeps the 488.2 status: subclass or `add` commands to it.
 
-    `identity` is the *IDN? reply; `reset` is called on *RST.
+    `identity` is the *IDN? reply; `reset` is called on *RST, `trigger` on *TRG; `options`
+    is the *OPT? reply; `power_on_esr` the event status register at power-up (PON).
     """
 
     identity: str
     reset: Callable[[], None] = lambda: None
+    trigger: Callable[[], None] | None = None
+    options: str = "0"
+    power_on_esr: int = 0
     _commands: list[_Command] = field(default_factory=list)
     _errors: list[tuple[int, str]] = field(default_factory=list)
     _esr: int = 0
+    _ese: int = 0
+    _sre: int = 0
+    _psc: bool = True
 
     def __post_init__(self) -> None:
+        self._esr = self.power_on_esr
         self.add("SYSTem:ERRor[:NEXT]", query=self._query_error)
         self.add("SYSTem:ERRor:COUNt", query=lambda s, p: str(len(self._errors)))
 
@@ -312,31 +351,64 @@ class ScpiDevice:
                 return handler(suffixes, params), candidate[:-1]
         raise ScpiError(-113, repr(header))
 
+    def status_byte(self) -> int:
+        """Return the IEEE 488.2 status byte: EAV, ESB and the master summary MSS."""
+        stb = STB_EAV if self._errors else 0
+        if self._esr & self._ese:
+            stb |= STB_ESB
+        if stb & self._sre & ~STB_MSS:
+            stb |= STB_MSS
+        return stb
+
     def _common(self, header: str, params: list[str]) -> str | None:
-        if header == "*IDN?":
+        """The IEEE 488.2 common commands (`*IDN?`, `*RST`, the status system...)."""
+        queries: dict[str, Callable[[], str]] = {
+            "*IDN?": lambda: self.identity,
+            "*OPC?": lambda: "1",  # every operation here completes before the reply
+            "*ESR?": self._read_esr,
+            "*ESE?": lambda: str(self._ese),
+            "*SRE?": lambda: str(self._sre),
+            "*STB?": lambda: str(self.status_byte()),
+            "*OPT?": lambda: self.options,
+            "*TST?": lambda: "0",  # self test passed
+            "*CAL?": lambda: "0",  # calibration passed
+            "*PSC?": lambda: "1" if self._psc else "0",
+        }
+        if header in queries:
             expect_count(params, 0)
-            return self.identity
-        if header == "*RST":
-            expect_count(params, 0)
-            self.reset()
+            return queries[header]()
+        if header in ("*ESE", "*SRE", "*PSC"):
+            expect_count(params, 1)
+            if header == "*PSC":
+                self._psc = parse_bool(params[0])
+                return None
+            value = round(parse_number(params[0], minimum=0, maximum=255))
+            if header == "*ESE":
+                self._ese = value
+            else:
+                self._sre = value & ~STB_MSS  # bit 6 cannot be enabled (488.2)
             return None
-        if header == "*CLS":
+        actions: dict[str, Callable[[], None]] = {
+            "*RST": self.reset,
+            "*CLS": self._clear_status,
+            "*OPC": self._set_opc,
+            "*WAI": lambda: None,  # nothing is ever pending
+        }
+        if self.trigger is not None:
+            actions["*TRG"] = self.trigger
+        if header in actions:
             expect_count(params, 0)
-            self._errors.clear()
-            self._esr = 0
+            actions[header]()
             return None
-        if header == "*OPC?":
-            expect_count(params, 0)
-            return "1"
-        if header == "*OPC":
-            expect_count(params, 0)
-            self._esr |= ESR_OPC
-            return None
-        if header == "*ESR?":
-            expect_count(params, 0)
-            value, self._esr = self._esr, 0
-            return str(value)
-        if header in ("*WAI", "*TST?"):
-            expect_count(params, 0)
-            return "0" if header == "*TST?" else None
         raise ScpiError(-113, repr(header))
+
+    def _read_esr(self) -> str:
+        value, self._esr = self._esr, 0
+        return str(value)
+
+    def _clear_status(self) -> None:
+        self._errors.clear()
+        self._esr = 0
+
+    def _set_opc(self) -> None:
+        self._esr |= ESR_OPC
