@@ -18,6 +18,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from dea_bench.clock import Clock
+from dea_bench.drivers.zaber_ascii import split_checksum
 from dea_bench.errors import ConfigError, InstrumentError, InstrumentTimeout, LimitError, SafetyAbort
 from dea_bench.transport import Transport
 
@@ -40,7 +41,8 @@ TRANSDUCER_UNITS_PA = {
 
 @dataclass(frozen=True)
 class ZaberReply:
-    """A Zaber ASCII reply `@01 0 OK IDLE -- 0`: device, axis, OK/RJ, BUSY/IDLE, flag, data."""
+    """A Zaber ASCII reply `@01 0 [ID] OK IDLE -- 0`: device, axis, OK/RJ, BUSY/IDLE, flag, data,
+    and the message ID when the command carried one."""
 
     device: int
     axis: int
@@ -48,6 +50,7 @@ class ZaberReply:
     busy: bool
     warning: str
     data: str
+    message_id: int | None = None
 
     @property
     def has_warning(self) -> bool:
@@ -56,9 +59,16 @@ class ZaberReply:
 
 
 def parse_zaber_reply(reply: str, command: str = "") -> ZaberReply:
-    """Parse one Zaber ASCII reply line; garbled text raises InstrumentError."""
-    tokens = reply.strip().split()
-    garbled = f"garbled reply to {command!r}: {reply!r} is not '@DD A OK|RJ BUSY|IDLE FLAG DATA'"
+    """Parse one Zaber ASCII reply line (with or without a message ID and a `:CC` checksum);
+    garbled text or a wrong checksum raises InstrumentError."""
+    garbled = f"garbled reply to {command!r}: {reply!r} is not '@DD A [ID] OK|RJ BUSY|IDLE FLAG DATA[:CC]'"
+    text, checksum_ok = split_checksum(reply.strip())
+    if checksum_ok is False:
+        raise InstrumentError(f"garbled reply to {command!r}: {reply!r} fails its checksum")
+    tokens = text.split()
+    message_id = None
+    if len(tokens) > 2 and tokens[2].isdigit():  # the ID sits between the axis and OK/RJ
+        message_id = int(tokens.pop(2))
     if len(tokens) < 5 or not tokens[0].startswith("@"):
         raise InstrumentError(garbled)
     device_text, axis_text, status, state, warning = tokens[:5]
@@ -75,6 +85,7 @@ def parse_zaber_reply(reply: str, command: str = "") -> ZaberReply:
         busy=state == "BUSY",
         warning=warning,
         data=" ".join(tokens[5:]),
+        message_id=message_id,
     )
 
 

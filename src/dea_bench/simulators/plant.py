@@ -173,6 +173,8 @@ class Plant:
         self._stage_offset = self._stage_true  # the controller powers up reading 0
         self._stage_target: float | None = None
         self._homing = False
+        self._max_speed_steps_per_s: float | None = None  # `set maxspeed`; None: the configured speed
+        self._move_speed_steps_per_s: float | None = None  # this move's speed (`move vel`)
         self.warnings: set[str] = {"WR"}
         self._leak_rate_pa_per_s = 0.0
         self._leak_loss_pa = 0.0
@@ -490,8 +492,27 @@ class Plant:
 
     @property
     def stage_speed_steps_per_s(self) -> float:
-        """Return the stage speed, microsteps/s."""
-        return self.settings.sim.stage_speed_m_per_s / self.settings.metres_per_step
+        """Return the speed of the present (or next) move, microsteps/s."""
+        return self._move_speed_steps_per_s or self.stage_max_speed_steps_per_s
+
+    @property
+    def stage_max_speed_steps_per_s(self) -> float:
+        """Return the stage's maximum speed (moves and homing), microsteps/s."""
+        configured = self.settings.sim.stage_speed_m_per_s / self.settings.metres_per_step
+        return self._max_speed_steps_per_s or configured
+
+    def set_stage_max_speed(self, steps_per_s: float) -> None:
+        """Set the maximum speed, microsteps/s (> 0), as the controller's `maxspeed` does."""
+        self.update()
+        with self._lock:
+            self._max_speed_steps_per_s = float(steps_per_s)
+            self._move_speed_steps_per_s = None
+
+    def set_stage_speed(self, steps_per_s: float) -> None:
+        """Set the speed of the move about to start, microsteps/s (> 0)."""
+        self.update()
+        with self._lock:
+            self._move_speed_steps_per_s = float(steps_per_s)
 
     def _step_stage(self, dt_s: float) -> None:
         target = 0.0 if self._homing else self._stage_target
@@ -530,6 +551,7 @@ class Plant:
         with self._lock:
             self._stage_target = None
             self._homing = True
+            self._move_speed_steps_per_s = None
 
     def stage_stop(self, emergency: bool = False) -> None:
         """Stop the stage; a motion cut short sets NI."""
