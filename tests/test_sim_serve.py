@@ -10,9 +10,12 @@ import subprocess
 import sys
 from pathlib import Path
 
+import cv2
 import pytest
 import pyvisa
 import serial
+from zaber_motion import Units
+from zaber_motion.ascii import Connection
 
 BENCH_TOML = """
 description = "simulated bench for the sim serve test"
@@ -41,7 +44,7 @@ def test_sim_serve_answers_real_clients_and_exits_cleanly(tmp_path: Path, stop_s
         if not line:
             pytest.fail(f"sim serve printed nothing: {process.stderr.read() if process.stderr else ''}")
         addresses = json.loads(line)
-        assert set(addresses) == {"function_generator", "meter", "pressure_head", "transducer"}
+        assert set(addresses) == {"function_generator", "meter", "pressure_head", "transducer", "camera"}
         rm = pyvisa.ResourceManager("@py")
         afg = rm.open_resource(
             addresses["function_generator"], read_termination="\n", write_termination="\n", timeout=2000
@@ -54,6 +57,8 @@ def test_sim_serve_answers_real_clients_and_exits_cleanly(tmp_path: Path, stop_s
         with serial.serial_for_url(addresses["transducer"], baudrate=19200, timeout=2.0) as gauge:
             gauge.write(b"A\r")
             assert gauge.read_until(b"\r").split()[2] == b"Pa"  # the bench file's unit
+        if stop_signal == signal.SIGTERM:  # the other clients once: the stop is what differs
+            check_zaber_motion_and_videocapture(addresses)
         process.send_signal(stop_signal)
         out, err = process.communicate(timeout=5.0)
         assert process.returncode == 0, err
@@ -62,3 +67,19 @@ def test_sim_serve_answers_real_clients_and_exits_cleanly(tmp_path: Path, stop_s
         if process.poll() is None:
             process.kill()
             process.wait()
+
+
+def check_zaber_motion_and_videocapture(addresses: dict[str, str]) -> None:
+    """Zaber's own library on the real clock (a short move it waits out by polling) and
+    OpenCV's VideoCapture on the camera stream."""
+    host, port = addresses["pressure_head"].removeprefix("socket://").split(":")
+    with Connection.open_tcp(host, int(port)) as connection:
+        axis = connection.detect_devices(identify_devices=False)[0].get_axis(1)
+        axis.move_absolute(2000, Units.NATIVE, wait_until_idle=True)
+        assert axis.get_position(Units.NATIVE) == 2000
+    capture = cv2.VideoCapture(addresses["camera"], cv2.CAP_FFMPEG)
+    try:
+        ok, image = capture.read()
+        assert ok and image.ndim == 3
+    finally:
+        capture.release()

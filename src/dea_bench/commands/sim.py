@@ -1,6 +1,7 @@
 """`dea-bench sim serve [--bench FILE]`: serve the simulated instruments on loopback.
 
-Prints one JSON line with the instruments' addresses, then serves on real time until
+Prints one JSON line with the instruments' addresses (the camera as an MJPEG stream URL that
+`cv2.VideoCapture` opens), then serves on real time until
 Ctrl-C or SIGTERM, stops every server and exits 0.
 """
 
@@ -31,13 +32,19 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         default="socket",
         help="serve the stage and transducer on TCP (socket://) or on ptys",
     )
+    serve.add_argument(
+        "--camera-fps", type=float, default=5.0, help="frames per second of the MJPEG camera stream (default 5)"
+    )
     serve.set_defaults(handler=_serve)
 
 
 def _serve(args: argparse.Namespace) -> int:
     from dea_bench.bench import load_bench
+    from dea_bench.errors import UsageError
     from dea_bench.simulators import start_simulated_bench
 
+    if not (0 < args.camera_fps <= 60):
+        raise UsageError(f"--camera-fps {args.camera_fps!r}: must be > 0 and at most 60")
     config = load_bench(args.bench)
     stop = threading.Event()
 
@@ -45,7 +52,9 @@ def _serve(args: argparse.Namespace) -> int:
         stop.set()
 
     previous = signal.signal(signal.SIGTERM, _on_signal)
-    bench = start_simulated_bench(config, RealClock(), serial_mode=args.serial)
+    bench = start_simulated_bench(
+        config, RealClock(), serial_mode=args.serial, camera_stream=True, camera_fps=args.camera_fps
+    )
     try:
         print(json.dumps(bench.addresses), flush=True)  # the command's output: one line
         while not stop.wait(0.2):

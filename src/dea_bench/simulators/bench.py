@@ -17,6 +17,7 @@ from dea_bench.clock import Clock
 from dea_bench.model.membrane import Membrane
 from dea_bench.simulators.afg import SimulatedAFG3000
 from dea_bench.simulators.camera import SimulatedCamera
+from dea_bench.simulators.camera_stream import MjpegServer
 from dea_bench.simulators.meter import MonitorWiring, SimulatedDaq
 from dea_bench.simulators.plant import Plant, PlantSettings
 from dea_bench.simulators.serial_server import PtyLineServer, TcpLineServer
@@ -43,6 +44,7 @@ class SimulatedBench:
     stage: SimulatedZaberStage
     transducer: SimulatedPressureTransducer
     servers: dict[str, TcpLineServer | PtyLineServer] = field(default_factory=dict)
+    camera_stream: MjpegServer | None = None
     _stop_lock: threading.Lock = field(default_factory=threading.Lock)
     _stopped: bool = False
 
@@ -61,10 +63,12 @@ class SimulatedBench:
             thread.start()
         for thread in stoppers:
             thread.join()
+        if self.camera_stream is not None:
+            self._stop_one("camera stream", self.camera_stream)
         self.camera.close()
 
     @staticmethod
-    def _stop_one(name: str, server: TcpLineServer | PtyLineServer) -> None:
+    def _stop_one(name: str, server: TcpLineServer | PtyLineServer | MjpegServer) -> None:
         try:
             server.stop()
         except Exception:  # keep going: every server must be stopped
@@ -105,8 +109,11 @@ def start_simulated_bench(
     specimen: Membrane | None = None,
     *,
     serial_mode: SerialMode = "socket",
+    camera_stream: bool = False,
+    camera_fps: float = 5.0,
 ) -> SimulatedBench:
-    """Start the plant and every simulated instrument; serial devices on TCP or a pty."""
+    """Start the plant and every simulated instrument; serial devices on TCP or a pty; with
+    `camera_stream` also the camera as an MJPEG stream (`addresses["camera"]`, an http URL)."""
     plant = Plant(PlantSettings.from_bench(config, specimen), clock)
     generator_section = getattr(config, "function_generator", None)
     generator = SimulatedAFG3000(plant, drive_channel=int(_section_value(generator_section, ("channel",), 1)))
@@ -151,6 +158,20 @@ def start_simulated_bench(
             addresses[name] = f"TCPIP0::127.0.0.1::{server.port}::SOCKET"
         else:
             addresses[name] = f"socket://127.0.0.1:{server.port}"
+    stream = None
+    if camera_stream:
+        # A camera of its own, rendering on demand: no bench time passes per frame.
+        scene = camera.scene.model_copy(update={"frame_interval_s": 0.0})
+        stream_camera = SimulatedCamera(
+            plant, clock, width_px=camera.size_px[0], height_px=camera.size_px[1], scene=scene
+        )
+        try:
+            stream = MjpegServer(stream_camera, fps=camera_fps).start()
+        except BaseException:
+            for server in servers.values():
+                server.stop()
+            raise
+        addresses["camera"] = stream.url
     log.info("simulated bench up: %s", addresses)
     return SimulatedBench(
         plant=plant,
@@ -161,4 +182,5 @@ def start_simulated_bench(
         stage=stage,
         transducer=transducer,
         servers=servers,
+        camera_stream=stream,
     )
