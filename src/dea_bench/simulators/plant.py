@@ -96,6 +96,9 @@ class PlantSettings:
     head_zero_steps: int = 0
     water_density_kg_m3: float = 998.2
     gravity_m_s2: float = 9.80665
+    # An interlock relay in the amplifier's HV-enable loop: with one fitted, the amplifier
+    # delivers HV only while the loop is closed.
+    interlock_fitted: bool = False
 
     @classmethod
     def from_bench(cls, config: Any, specimen: Membrane | None = None) -> PlantSettings:
@@ -134,6 +137,7 @@ class PlantSettings:
             head_zero_steps=int(pick(None, head, "head_zero_steps", defaults.head_zero_steps)),
             water_density_kg_m3=pick(None, head, "water_density_kg_m3", defaults.water_density_kg_m3),
             gravity_m_s2=pick(None, head, "gravity_m_s2", defaults.gravity_m_s2),
+            interlock_fitted=getattr(config, "interlock", None) is not None,
         )
 
 
@@ -154,6 +158,8 @@ class Plant:
         self._gen_load_ohm = 50.0
         self._waveform: Waveform | None = None  # None: a DC level (_gen_level_v)
         self._wave_origin_s = self._t_s
+        # The interlock loop (open at power-up: the bench closes it to permit HV).
+        self._interlock_closed = False
         # Amplifier.
         self._v_out = 0.0
         self._current_a = 0.0
@@ -214,6 +220,8 @@ class Plant:
             t_next = t_to
             if self._changing():
                 t_next = min(t_next, self._t_s + self._substep_s())
+                if not (t_next > self._t_s):  # t + substep == t at huge bench times: one step
+                    t_next = t_to
             for when in [p[0] for p in self._pending] + self.faults.due_times():
                 if self._t_s < when < t_next:
                     t_next = when
@@ -229,7 +237,8 @@ class Plant:
         # triggers depend on it along the way.
         if self._shorted:  # pinned at the current limit: nothing left to resolve
             return False
-        if self._gen_on and self._waveform is not None and self._waveform.time_varying:
+        waveform = self._waveform
+        if self._gen_on and waveform is not None and waveform.time_varying and self._hv_permitted():
             return True
         return abs(self._amplifier_target_v() - self._v_out) > 1e-9
 
@@ -260,6 +269,21 @@ class Plant:
                 self._wave_origin_s = self._t_s
             self._waveform = waveform
 
+    def set_interlock(self, closed: bool) -> None:
+        """Open or close the amplifier's interlock loop (no effect without an interlock fitted)."""
+        self.update()
+        with self._lock:
+            self._interlock_closed = bool(closed)
+
+    @property
+    def interlock_closed(self) -> bool:
+        """Return True while the interlock loop is closed (HV permitted)."""
+        with self._lock:
+            return self._interlock_closed
+
+    def _hv_permitted(self) -> bool:
+        return self._interlock_closed or not self.settings.interlock_fitted
+
     @property
     def amplifier_input_v(self) -> float:
         """Return the voltage at the amplifier's (high-Z) input, V."""
@@ -283,6 +307,9 @@ class Plant:
         return level_v * factor
 
     def _amplifier_target_v(self, t_s: float | None = None) -> float:
+        # An open interlock disables the HV stage: the output discharges whatever the input.
+        if not self._hv_permitted():
+            return 0.0
         # Positive output only, clamped to the amplifier's own rating (not the bench limit).
         target = self.settings.gain_v_per_v * self._amplifier_input_v(t_s)
         return min(max(target, 0.0), self.settings.rating_v)
