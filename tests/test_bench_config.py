@@ -36,10 +36,10 @@ def test_no_file_is_the_built_in_simulated_bench_with_monitors():
     assert config.problems() == []
 
 
-@pytest.mark.parametrize("name", ["real-bench.toml", "simulated.toml"])
-def test_the_example_bench_files_load(name):
-    config = load_bench(BENCHES / name)
-    assert config.simulated == (name == "simulated.toml")
+def test_the_example_bench_files_load():
+    # The real example's addresses are placeholders (tests/test_real_bench_addresses.py).
+    config = load_bench(BENCHES / "simulated.toml")
+    assert config.simulated
     assert config.amplifier.max_output_v == 3000.0
 
 

@@ -17,6 +17,7 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator
 
+from dea_bench.addresses import placeholder_problems
 from dea_bench.bounded import call_bounded
 from dea_bench.clock import Clock
 from dea_bench.drivers.camera import Camera, open_camera
@@ -35,6 +36,7 @@ from dea_bench.drivers.pressure_head import (
 from dea_bench.errors import ConfigError, InstrumentError
 from dea_bench.fileio import load_model
 from dea_bench.hv_off import HvOffResult, remove_hv
+from dea_bench.identity import bench_identities, identify_at_open
 from dea_bench.model.membrane import Membrane
 from dea_bench.simulators.config import SimulationConfig
 from dea_bench.transport import open_serial, open_visa
@@ -265,6 +267,9 @@ class BenchConfig(_Section):
         for name, value in required:
             if not value:
                 problems.append(f"{name}: required for a real bench (there is no [simulation] section)")
+        serial_fields = {"pressure_head.address", "transducer.address"}
+        kinds = {name: "serial" if name in serial_fields else "visa" for name, _ in required}
+        problems += placeholder_problems(required, kinds)
         return problems
 
 
@@ -319,6 +324,10 @@ class Bench:
     sim: Any = None
     last_hv_off: HvOffResult | None = field(default=None, repr=False)
     _closed: bool = field(default=False, repr=False)
+
+    def identities(self) -> dict[str, Any]:
+        """Every instrument's identity as read at open (IDN, device id, firmware, serial...)."""
+        return bench_identities(self)
 
     def remove_hv(self) -> HvOffResult:
         """Remove the HV now (generator, then interlock if needed) and verify it; never raises.
@@ -473,7 +482,7 @@ def _connect(
             open_visa(addresses["meter"] or "", name="meter", visa_library=mc.visa_library, timeout_s=mc.timeout_s)
         )
         opened.add("meter", meter)
-        meter.identify()
+        identify_at_open("meter", addresses["meter"], meter.identify)
     fg = config.function_generator
     generator = AFG3000(
         open_visa(
@@ -485,7 +494,7 @@ def _connect(
         channel=fg.channel,
     )
     opened.add("function generator", generator, has_energy=True)
-    generator.identify()
+    identify_at_open("function generator", addresses["function_generator"], generator.identify)
     interlock = None
     if config.interlock is not None:
         ic = config.interlock
@@ -496,12 +505,14 @@ def _connect(
             channel=ic.channel,
         )
         opened.add("interlock", interlock, has_energy=True)
-        interlock.identify()
+        identify_at_open("interlock", addresses["interlock"], interlock.identify)
         interlock.make_safe()  # open until HV is enabled
     amplifier = HVAmplifier(generator, config.amplifier.settings(), meter, interlock)
     amplifier.configure()  # output off, high-Z checked, hardware limit max_output_v / gain
     pressure_head = _open_pressure_head(config.pressure_head, addresses["pressure_head"], ask)
     opened.add("pressure head", pressure_head, has_energy=True)
+    if isinstance(pressure_head, PressureHead):
+        identify_at_open("pressure-head stage", addresses["pressure_head"], pressure_head.stage.identify)
     transducer = None
     if config.transducer is not None:
         tc = config.transducer
@@ -518,6 +529,7 @@ def _connect(
             unit_id=tc.unit_id,
         )
         opened.add("transducer", transducer)
+        identify_at_open("transducer", addresses["transducer"], transducer.identify)
     if sim is not None:
         camera = sim.camera
     else:

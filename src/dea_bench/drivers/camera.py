@@ -98,6 +98,15 @@ class OpenCVCamera(_CaptureCamera):
         if height is not None:
             self._capture.set(cv2.CAP_PROP_FRAME_HEIGHT, height)
 
+    def describe(self) -> dict[str, object]:
+        """The source, OpenCV's backend and the frame size it reports, for the run's record."""
+        return {
+            "source": self.source,
+            "backend": self._capture.getBackendName(),
+            "width_px": int(self._capture.get(cv2.CAP_PROP_FRAME_WIDTH)),
+            "height_px": int(self._capture.get(cv2.CAP_PROP_FRAME_HEIGHT)),
+        }
+
     def grab(self) -> Frame:
         """Read the next frame; a failed read raises InstrumentError."""
         self._require_open()
@@ -139,6 +148,11 @@ class ReplayCamera(_CaptureCamera):
                 raise InstrumentError(f"camera {self.source}: not a video OpenCV can read")
         else:
             raise InstrumentError(f"camera {self.source}: no such folder or video file")
+
+    def describe(self) -> dict[str, object]:
+        """The recording replayed, for the run's record."""
+        count = len(self._files) if self._files else int(self._capture.get(cv2.CAP_PROP_FRAME_COUNT))
+        return {"source": self.source, "kind": "replay", "frames": count}
 
     def grab(self) -> Frame:
         """Return the next recorded frame."""

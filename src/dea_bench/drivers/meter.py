@@ -24,6 +24,7 @@ class ScpiMeter:
     def __init__(self, transport: Transport, name: str = "meter") -> None:
         self._transport = transport
         self.name = name
+        self.identity: Identity | None = None  # kept by identify(), for the run's record
 
     def identify(self) -> Identity:
         """Ask `*IDN?`; any maker is accepted (the command used is plain SCPI)."""
@@ -33,6 +34,7 @@ class ScpiMeter:
         except InstrumentError as exc:
             raise InstrumentError(f"{self.name}: {exc}") from None
         log.info("%s: %s %s serial %s", self.name, identity.manufacturer, identity.model, identity.serial)
+        self.identity = identity
         return identity
 
     def read_voltage_v(self, channel: int) -> float:

@@ -89,6 +89,15 @@ def parse_zaber_reply(reply: str, command: str = "") -> ZaberReply:
     )
 
 
+@dataclass(frozen=True)
+class ZaberIdentity:
+    """What a Zaber device says about itself: `get deviceid`, `get version`, `get system.serial`."""
+
+    device_id: int
+    firmware: str
+    serial: str
+
+
 def parse_warning_flags(data: str, command: str = "warnings") -> list[str]:
     """Parse the data of a `warnings` reply ("00" or "02 WR NI") into the list of flags."""
     tokens = data.split()
@@ -129,6 +138,18 @@ class ZaberStage:
         self.device = device
         self.metres_per_step = metres_per_step
         self.name = name
+        self.identity: ZaberIdentity | None = None  # kept by identify(), for the run's record
+
+    def identify(self) -> ZaberIdentity:
+        """Read the device id, firmware version and serial number, and keep them."""
+        device_id = self.command("get deviceid").data
+        if not device_id.isdigit():
+            raise InstrumentError(f"{self.name}: garbled device id {device_id!r} in reply to 'get deviceid'")
+        self.identity = ZaberIdentity(
+            int(device_id), self.command("get version").data, self.command("get system.serial").data
+        )
+        log.info("%s: Zaber device id %s firmware %s serial %s", self.name, *vars(self.identity).values())
+        return self.identity
 
     def command(self, text: str) -> ZaberReply:
         """Send `/<device> <text>` and return the parsed reply; a rejection raises InstrumentError."""
@@ -414,6 +435,15 @@ class PressureTransducer:
         self.unit = unit
         self.unit_id = unit_id
         self.name = name
+        self.identity: dict[str, object] | None = None  # kept by identify(), for the run's record
+
+    def identify(self) -> dict[str, object]:
+        """Poll once (the protocol has no identity query): a gauge that answers with its unit id
+        is the one configured; keep the unit id, the unit and that first reading."""
+        reading_pa = self.read_pressure_pa()
+        self.identity = {"protocol": "Alicat-style poll", "unit_id": self.unit_id, "unit": self.unit}
+        self.identity["reading_at_open_pa"] = round(reading_pa, 3)
+        return self.identity
 
     def read_pressure_pa(self) -> float:
         """Read the gauge pressure, Pa."""
