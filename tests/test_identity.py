@@ -3,13 +3,17 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import pytest
 
 from dea_bench.bench import load_bench, open_bench
+from dea_bench.cli import main
 from dea_bench.clock import VirtualClock
 from dea_bench.identity import describe_instruments, run_record_fields
 from dea_bench.model.membrane import Membrane
+from dea_bench.record import read_run
+from dea_bench.simulators.zaber import DeviceIdentity
 
 SPECIMEN = Membrane(radius_m=16e-3, thickness_m=100e-6, youngs_modulus_pa=0.8e6)
 
@@ -62,3 +66,48 @@ def test_report_lines_name_every_instrument(record: dict) -> None:
     for name in ("function_generator", "meter", "pressure_head", "transducer", "camera"):
         assert any(line.strip().startswith(f"{name}:") for line in lines[1:]), name
     assert describe_instruments({})[0].startswith("bench: not recorded")
+
+
+QUICK = """
+name = "quick"
+pressure = "1.37kPa"
+frames_per_step = 1
+[specimen]
+radius = "16mm"
+thickness = "100um"
+modulus = "0.8MPa"
+[voltage]
+steps = ["0kV", "0.5kV"]
+dwell = "0.5s"
+ramp_rate = "1kV/s"
+ramp_step = "500V"
+[settling]
+settle = "0.5s"
+"""
+
+SMALL_BENCH = """
+[camera]
+width = 640
+height = 480
+[simulation]
+seed = 7
+[simulation.camera]
+metres_per_pixel = "100um"
+"""
+
+
+def test_run_json_records_the_instruments_and_report_prints_them(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    protocol, bench_file, out = tmp_path / "quick.toml", tmp_path / "bench.toml", tmp_path / "run"
+    protocol.write_text(QUICK)
+    bench_file.write_text(SMALL_BENCH)
+    assert main(["run", str(protocol), "--bench", str(bench_file), "--out", str(out)]) == 0
+    run = read_run(out)
+    assert run["simulated"] is True and run["simulation"]["seed"] == 7
+    assert run["instruments"]["function_generator"]["model"] == "AFG3022C"
+    assert run["instruments"]["pressure_head"]["device_id"] == DeviceIdentity().device_id
+    capsys.readouterr()
+    assert main(["report", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "bench: simulated" in printed and "model AFG3022C" in printed

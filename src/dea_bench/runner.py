@@ -23,6 +23,7 @@ import numpy as np
 from dea_bench.bounded import call_bounded
 from dea_bench.clock import Clock
 from dea_bench.errors import ConfigError, InstrumentError, InstrumentTimeout, SafetyAbort
+from dea_bench.identity import run_record_fields
 from dea_bench.preflight import ModelApi, StepCheck, check_steps, preflight
 from dea_bench.protocol import Protocol, Step
 from dea_bench.ramp import ramp_points
@@ -218,6 +219,7 @@ class RunLoop:
             steps_planned=len(self.checks),
             estimated_duration_s=self.protocol.estimated_duration_s(),
             bench_time_start_s=self.clock.now(),
+            **run_record_fields(self.bench),  # simulated or not, and every instrument's identity
         )
         status, reason, detail = "failed", "unexpected", "the run did not reach its end"
         try:

@@ -29,6 +29,11 @@ def _report(args: argparse.Namespace) -> int:
     else:
         report = make_report(args.run_dir, profile_steps=args.profiles)
     print(report.summary)
+    from dea_bench.identity import describe_instruments
+    from dea_bench.record import read_run
+
+    for line in describe_instruments(read_run(args.run_dir)):  # what the run talked to
+        print(line)
     for path in report.plots:
         print(f"plot: {path}")
     return 0
