@@ -439,3 +439,12 @@ def test_a_triggered_burst_runs_its_cycles_after_trg(afg, sim: SimulatedBench) -
         clock.sleep(trigger_s + 0.025 + 0.05 * k - plant.time_s)
         levels.append(plant.amplifier_input_v)
     assert levels == pytest.approx([2.0, 0.0] * 3 + [2.0, 2.0])
+
+
+def test_a_megahertz_sine_reaches_the_amplifier_as_its_mean(afg, sim: SimulatedBench) -> None:
+    """The *RST sine (1 MHz, 1 Vpp) on a 1 V offset: far beyond what the amplifier follows,
+    it drives the output at gain x the mean, and the plant needs no fine steps for it."""
+    plant = sim.plant
+    afg.query("*RST;:OUTP1:IMP INF;:SOUR1:VOLT:OFFS 1;:OUTP1 ON;*OPC?")
+    plant.clock.sleep(3600.0)  # an hour of bench time: cheap, the level is constant
+    assert plant.hv_output_v == pytest.approx(plant.settings.gain_v_per_v * 1.0)

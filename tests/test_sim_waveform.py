@@ -51,3 +51,11 @@ def test_timer_bursts_repeat_with_the_trigger_interval() -> None:
 def test_unmodelled_shapes_drive_at_the_mean_of_noise_or_the_peak(shape: str, expected: float) -> None:
     wave = Waveform(shape, frequency_hz=1e3, amplitude_vpp=2.0, offset_v=0.3)
     assert wave.level_v(0.1, 0.0, 0.02) == pytest.approx(expected)
+
+
+def test_only_a_resolved_or_bursting_waveform_keeps_the_plant_stepping() -> None:
+    """A 1 MHz sine acts through its mean, a constant: the plant may take one step to any time."""
+    assert Waveform("SIN", 1.0, 2.0, 0.0).changes_with_time(0.02)
+    assert not Waveform("SIN", 1e6, 2.0, 0.0).changes_with_time(0.02)
+    assert Waveform("SIN", 1e6, 2.0, 0.0, burst_cycles=5, burst_timer_s=1e-3).changes_with_time(0.02)
+    assert not Waveform("PRN", 1e3, 2.0, 0.0).changes_with_time(0.02)

@@ -238,7 +238,7 @@ class Plant:
         if self._shorted:  # pinned at the current limit: nothing left to resolve
             return False
         waveform = self._waveform
-        if self._gen_on and waveform is not None and waveform.time_varying and self._hv_permitted():
+        if self._gen_on and waveform is not None and waveform.changes_with_time(MAX_SUBSTEP_S) and self._hv_permitted():
             return True
         return abs(self._amplifier_target_v() - self._v_out) > 1e-9
 

@@ -73,6 +73,13 @@ class Waveform:
         """True when the level changes with time (a resolved periodic shape)."""
         return self.shape in RESOLVED_SHAPES and self.amplitude_vpp > 0.0
 
+    def changes_with_time(self, max_step_s: float) -> bool:
+        """True when the level the plant sees changes with time at steps of `max_step_s` or
+        finer (a waveform acting through its cycle mean is constant, unless it bursts)."""
+        if not self.time_varying:
+            return False
+        return self.burst_cycles is not None or self.frequency_hz * self.step_s(max_step_s) <= 1.0 / 8.0
+
     def step_s(self, max_step_s: float) -> float:
         """The plant step that resolves this waveform, s (at most `max_step_s`)."""
         if not self.time_varying:
