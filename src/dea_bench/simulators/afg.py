@@ -69,6 +69,7 @@ class SimulatedAFG3000:
         self._plant = plant
         self.drive_channel = drive_channel
         self.channels = {n: ChannelState() for n in CHANNELS}
+        self._trigger_s: float | None = None  # bench time of the last *TRG
         self._reset_trigger()
         self.scpi = ScpiDevice(
             f"TEKTRONIX,AFG3022C,{serial},SCPI:99.0 FV:{firmware}",
@@ -100,7 +101,7 @@ class SimulatedAFG3000:
         self.trigger_timer_s = 1e-3
         self.trigger_slope = "POS"
         self.output_trigger_mode = "TRIG"
-        self._trigger_s: float | None = None
+        self._trigger_s = None
 
     def _report(self) -> None:
         if self._plant is None:
