@@ -18,6 +18,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from dea_bench.clock import Clock
+from dea_bench.drivers.zaber_ascii import split_checksum
 from dea_bench.errors import ConfigError, InstrumentError, InstrumentTimeout, LimitError, SafetyAbort
 from dea_bench.transport import Transport
 
@@ -40,7 +41,8 @@ TRANSDUCER_UNITS_PA = {
 
 @dataclass(frozen=True)
 class ZaberReply:
-    """A Zaber ASCII reply `@01 0 OK IDLE -- 0`: device, axis, OK/RJ, BUSY/IDLE, flag, data."""
+    """A Zaber ASCII reply `@01 0 [ID] OK IDLE -- 0`: device, axis, OK/RJ, BUSY/IDLE, flag, data,
+    and the message ID when the command carried one."""
 
     device: int
     axis: int
@@ -48,6 +50,7 @@ class ZaberReply:
     busy: bool
     warning: str
     data: str
+    message_id: int | None = None
 
     @property
     def has_warning(self) -> bool:
@@ -56,9 +59,16 @@ class ZaberReply:
 
 
 def parse_zaber_reply(reply: str, command: str = "") -> ZaberReply:
-    """Parse one Zaber ASCII reply line; garbled text raises InstrumentError."""
-    tokens = reply.strip().split()
-    garbled = f"garbled reply to {command!r}: {reply!r} is not '@DD A OK|RJ BUSY|IDLE FLAG DATA'"
+    """Parse one Zaber ASCII reply line (with or without a message ID and a `:CC` checksum);
+    garbled text or a wrong checksum raises InstrumentError."""
+    garbled = f"garbled reply to {command!r}: {reply!r} is not '@DD A [ID] OK|RJ BUSY|IDLE FLAG DATA[:CC]'"
+    text, checksum_ok = split_checksum(reply.strip())
+    if checksum_ok is False:
+        raise InstrumentError(f"garbled reply to {command!r}: {reply!r} fails its checksum")
+    tokens = text.split()
+    message_id = None
+    if len(tokens) > 2 and tokens[2].isdigit():  # the ID sits between the axis and OK/RJ
+        message_id = int(tokens.pop(2))
     if len(tokens) < 5 or not tokens[0].startswith("@"):
         raise InstrumentError(garbled)
     device_text, axis_text, status, state, warning = tokens[:5]
@@ -75,7 +85,17 @@ def parse_zaber_reply(reply: str, command: str = "") -> ZaberReply:
         busy=state == "BUSY",
         warning=warning,
         data=" ".join(tokens[5:]),
+        message_id=message_id,
     )
+
+
+@dataclass(frozen=True)
+class ZaberIdentity:
+    """What a Zaber device says about itself: `get deviceid`, `get version`, `get system.serial`."""
+
+    device_id: int
+    firmware: str
+    serial: str
 
 
 def parse_warning_flags(data: str, command: str = "warnings") -> list[str]:
@@ -118,6 +138,18 @@ class ZaberStage:
         self.device = device
         self.metres_per_step = metres_per_step
         self.name = name
+        self.identity: ZaberIdentity | None = None  # kept by identify(), for the run's record
+
+    def identify(self) -> ZaberIdentity:
+        """Read the device id, firmware version and serial number, and keep them."""
+        device_id = self.command("get deviceid").data
+        if not device_id.isdigit():
+            raise InstrumentError(f"{self.name}: garbled device id {device_id!r} in reply to 'get deviceid'")
+        self.identity = ZaberIdentity(
+            int(device_id), self.command("get version").data, self.command("get system.serial").data
+        )
+        log.info("%s: Zaber device id %s firmware %s serial %s", self.name, *vars(self.identity).values())
+        return self.identity
 
     def command(self, text: str) -> ZaberReply:
         """Send `/<device> <text>` and return the parsed reply; a rejection raises InstrumentError."""
@@ -403,6 +435,15 @@ class PressureTransducer:
         self.unit = unit
         self.unit_id = unit_id
         self.name = name
+        self.identity: dict[str, object] | None = None  # kept by identify(), for the run's record
+
+    def identify(self) -> dict[str, object]:
+        """Poll once (the protocol has no identity query): a gauge that answers with its unit id
+        is the one configured; keep the unit id, the unit and that first reading."""
+        reading_pa = self.read_pressure_pa()
+        self.identity = {"protocol": "Alicat-style poll", "unit_id": self.unit_id, "unit": self.unit}
+        self.identity["reading_at_open_pa"] = round(reading_pa, 3)
+        return self.identity
 
     def read_pressure_pa(self) -> float:
         """Read the gauge pressure, Pa."""
