@@ -9,10 +9,10 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
+from typing import Any
 
-from dea_bench.bench import load_bench
-from dea_bench.preflight import StepCheck, preflight
-from dea_bench.protocol import load_protocol
+from dea_bench.preflight import StepCheck
+from dea_bench.session import BalloonCheck, check_protocol
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -51,23 +51,43 @@ def format_table(checks: list[StepCheck]) -> str:
     return "\n".join(lines)
 
 
+def format_uniaxial_plan(protocol: Any) -> str:
+    """Return a uniaxial study's plan: strips, steps, voltages and each strip's peak field."""
+    steps = protocol.steps()
+    samples = protocol.samples()
+    voltages = protocol.spec.voltage.sequence_v()
+    lines = [
+        f"uniaxial study {protocol.name}: {len(samples)} strips, {len(steps)} steps "
+        f"({len(voltages)} voltages {min(voltages) / 1e3:g}-{max(voltages) / 1e3:g} kV), "
+        f"about {protocol.estimated_duration_s():.0f} s of bench time plus the operator's mounting"
+    ]
+    for sample in samples:
+        field = max(voltages) / sample.thickness_m
+        lines.append(
+            f"  {sample.sample_id}: t0 = {sample.thickness_m * 1e6:g} um, {sample.repeats} sweep(s), "
+            f"peak nominal field {field / 1e6:.1f} V/um"
+        )
+    return "\n".join(lines)
+
+
 def _check(args: argparse.Namespace) -> int:
-    from dea_bench.uniaxial.protocol import protocol_kind
-
-    if protocol_kind(args.protocol) == "uniaxial":  # its own schema and checks
-        from dea_bench.uniaxial.runner import check_uniaxial
-
-        return check_uniaxial(args.protocol, args.bench)
-    protocol = load_protocol(args.protocol)
-    config = load_bench(args.bench)
-    checks, problems = preflight(protocol, config)
-    print(
-        f"protocol {protocol.name}: {len(checks)} steps, model {protocol.model}, "
-        f"about {protocol.estimated_duration_s():.0f} s of bench time"
-    )
-    print(format_table(checks))
-    if problems:
-        print_refused(problems)
+    report = check_protocol(args.protocol, args.bench)
+    if isinstance(report, BalloonCheck):
+        protocol = report.protocol
+        print(
+            f"protocol {protocol.name}: {len(report.checks)} steps, model {protocol.model}, "
+            f"about {protocol.estimated_duration_s():.0f} s of bench time"
+        )
+        print(format_table(report.checks))
+        ok_line = "pre-flight ok: every step is within the bench's limits and the safety margins"
+    else:
+        print(format_uniaxial_plan(report.protocol))
+        ok_line = (
+            f"pre-flight ok: every step is within max_field {report.protocol.spec.safety.max_field / 1e6:g} V/um "
+            "and the amplifier's range"
+        )
+    if report.problems:
+        print_refused(report.problems)
         return 2
-    print("\npre-flight ok: every step is within the bench's limits and the safety margins")
+    print(f"\n{ok_line}")
     return 0

@@ -11,25 +11,10 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
-from typing import Any
 
-from dea_bench.bench import BenchConfig, load_bench, open_bench
-from dea_bench.clock import Clock, RealClock, VirtualClock
 from dea_bench.commands.check import print_refused
-from dea_bench.errors import UsageError
 from dea_bench.hv_off import OPERATOR_ACTION
-from dea_bench.live import make_live
-from dea_bench.preflight import preflight
-from dea_bench.protocol import Protocol, load_protocol
-from dea_bench.record import (
-    Recorder,
-    check_free_space,
-    claim_run_dir,
-    default_run_dir,
-    estimated_run_bytes,
-    release_run_dir,
-)
-from dea_bench.runner import RunResult, run_protocol, sigterm_stops
+from dea_bench.session import Refused, execute_run
 
 RUN_REFUSED = "dea-bench run: REFUSED by the pre-flight, nothing energized; "
 
@@ -43,116 +28,21 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.set_defaults(handler=_run)
 
 
-def run_size_bytes(protocol: Protocol, config: BenchConfig) -> int:
-    """Estimate the run folder's size in bytes from the step count, the frame policy and the camera."""
-    n_steps = len(protocol.cases()) * protocol.spec.voltage.step_count()
-    camera = config.camera
-    width, height = camera.width or 1280, camera.height or 960  # the simulated camera's default
-    frames = protocol.frame_policy().planned_frames(n_steps)
-    return estimated_run_bytes(n_steps, frames, width * height, colour=not config.simulated)
-
-
-def choose_clock(config: BenchConfig, realtime: bool) -> Clock:
-    """Return the virtual clock for a simulated dry run, else the real one."""
-    simulation = config.simulation
-    if simulation is None or realtime or simulation.realtime:
-        return RealClock()
-    return VirtualClock()
-
-
-def run_recorder(run_dir: Path, protocol_path: Any, protocol_text: str, bench_path: Any, **kwargs: Any) -> Recorder:
-    """Return the run folder's Recorder, with the protocol and bench files' paths and text."""
-    bench_file = Path(bench_path) if bench_path else None
-    return Recorder(
-        run_dir,
-        protocol_path=Path(protocol_path).resolve(),
-        protocol_text=protocol_text,
-        bench_path=bench_file.resolve() if bench_file else None,
-        bench_text=bench_file.read_text(encoding="utf-8") if bench_file else None,
-        **kwargs,
-    )
-
-
-class BenchHolder:
-    """The open bench, replaced when a simulated bench is reopened for another pipe."""
-
-    def __init__(self, config: BenchConfig, clock: Clock, protocol: Protocol) -> None:
-        self.config = config
-        self.clock = clock
-        self.protocol = protocol
-        self.bench = open_bench(config, clock, protocol.membrane(protocol.cases()[0].radius_m))
-
-    def change_specimen(self, membrane: Any) -> Any:
-        """Mount another pipe: reopen a simulated bench, or ask the operator (HV is at 0)."""
-        if not self.config.simulated:
-            input(f"HV is off. Mount the pipe with a = {membrane.radius_m * 1e3:g} mm, then press Enter: ")
-            return None
-        old = self.bench
-        failures = old.make_safe()
-        old.close()
-        if failures:
-            raise RuntimeError(f"the simulated bench could not be made safe before reopening: {failures}")
-        self.bench = open_bench(self.config, self.clock, membrane)
-        return self.bench
-
-
-def execute(
-    protocol_path: Path, bench_path: Path | None, out_dir: Path | None, realtime: bool, stream: Any = None
-) -> tuple[RunResult | None, Path | None]:
-    """Validate, pre-flight, open the bench, run, close. Return (result, run folder).
-
-    The result is None when the pre-flight refused (problems printed on stderr).
-    """
-    from dea_bench.uniaxial.protocol import protocol_kind
-
-    if protocol_kind(protocol_path) == "uniaxial":  # its own schema and step loop, the same safety
-        from dea_bench.uniaxial.runner import execute_uniaxial
-
-        return execute_uniaxial(protocol_path, bench_path, out_dir, realtime, stream)
-    protocol = load_protocol(protocol_path)
-    config = load_bench(bench_path)
-    checks, problems = preflight(protocol, config)
-    if problems:
-        print_refused(problems, RUN_REFUSED)
-        return None, None
-    clock = choose_clock(config, realtime)
-    # Claimed before anything opens: an unwritable, busy or non-empty folder is found now.
-    run_dir = claim_run_dir(out_dir or default_run_dir(Path("runs"), protocol.name))
-    try:
-        check_free_space(run_dir, run_size_bytes(protocol, config))
-    except UsageError:
-        release_run_dir(run_dir)
-        raise
-    with sigterm_stops() as stop_event:
-        holder = None
-        try:
-            try:
-                holder = BenchHolder(config, clock, protocol)
-            except BaseException:
-                release_run_dir(run_dir)  # a bench that cannot open leaves no run folder
-                raise
-            recorder = run_recorder(run_dir, protocol_path, protocol.text, bench_path)
-            result = run_protocol(
-                protocol,
-                holder.bench,
-                recorder,
-                clock,
-                stop_event,
-                live=make_live(stream),
-                change_specimen=holder.change_specimen,
-                checks=checks,
-            )
-        finally:
-            if holder is not None:
-                holder.bench.close()
-    return result, run_dir
-
-
 def _run(args: argparse.Namespace) -> int:
-    result, run_dir = execute(args.protocol, args.bench, args.out, args.realtime)
-    if result is None:
+    outcome = execute_run(args.protocol, args.bench, args.out, args.realtime)
+    if isinstance(outcome, Refused):
+        print_refused(outcome.problems, RUN_REFUSED)
         return 2
-    print(f"record: {run_dir}")
+    fit = outcome.fit
+    if fit is not None:  # a uniaxial study: its modulus and material files
+        print(
+            f"E = {fit.youngs_modulus_pa / 1e6:.4f} MPa +- {fit.uncertainty_pa / 1e6:.4f} MPa "
+            f"({fit.n_points_used} points, {len(fit.outliers)} outliers flagged, {len(fit.excluded)} excluded)"
+        )
+        for path in outcome.material_paths:
+            print(f"material: {path}")
+    result = outcome.result
+    print(f"record: {outcome.run_dir}")
     if result.hv_off_verified is False:
         print(f"dea-bench run: DANGER: {OPERATOR_ACTION}", file=sys.stderr)
     if result.status != "completed" or not result.safe:

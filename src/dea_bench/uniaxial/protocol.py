@@ -7,9 +7,8 @@ strain, and the slope of s_t against V^2/t^2 gives E by Eq. 1. One file is one s
 several thicknesses and samples, each mounted by the operator in turn. `load_uniaxial`
 reports every problem at once as `FILE: field = VALUE: message`.
 
-The loaded protocol has the attributes the balloon runner reads (`spec.safety`,
-`spec.voltage`, `spec.tolerances`, `name`, `model`, `specimen_json()`,
-`estimated_duration_s()`), so `dea_bench.runner`'s safety, record and shutdown serve it.
+Its `[safety]` extends the run-time safety every HV run shares (`dea_bench.safety`), which
+the bench guard reads; `dea_bench.uniaxial.runner` is the study's step loop.
 """
 
 from __future__ import annotations
@@ -79,12 +78,6 @@ class AnalysisSpec(BaseModel):
     outlier_sigma: float = Field(default=4.0, gt=1.0, le=100.0, description="sigmas from its own strip's line")
 
 
-class _NoTolerances(BaseModel):
-    """A uniaxial study predicts nothing per step, so it has no deviation tolerances."""
-
-    model_config = _STRICT
-
-
 class UniaxialFile(BaseModel):
     """The whole uniaxial study file, as written (units parsed to SI)."""
 
@@ -103,11 +96,6 @@ class UniaxialFile(BaseModel):
     voltage: VoltageSpec
     safety: UniaxialSafety = Field(default_factory=UniaxialSafety)
     analysis: AnalysisSpec = Field(default_factory=AnalysisSpec)
-
-    @property
-    def tolerances(self) -> _NoTolerances:
-        """Return the (empty) deviation tolerances the balloon runner records."""
-        return _NoTolerances()
 
     @model_validator(mode="after")
     def _unique_ids(self) -> UniaxialFile:

@@ -7,9 +7,10 @@ rate-limited ramp and held for the dwell). Each step is one row of steps.csv wit
 widths off and on, the strain (Eq. 2) and V^2/t^2. At the end the study is fitted
 (`analysis`) and the material file written (`material`).
 
-The loop reuses the balloon runner's machinery by subclassing it: the same record, the
-same safety polls (current, voltage monitor, stop request, SIGTERM), the same immediate
-HV-off on any abort and the same `finally` that makes the whole bench safe.
+The loop says what to do; the `BenchGuard` (`dea_bench.guard`), shared with the balloon
+runner, does the ramps, the safety polls (current, voltage monitor, stop request,
+SIGTERM), the immediate HV-off on any abort and the `finally` that makes the whole bench
+safe.
 """
 
 from __future__ import annotations
@@ -24,8 +25,9 @@ from typing import Any, Protocol
 
 from dea_bench.clock import Clock
 from dea_bench.errors import ModelInputError
+from dea_bench.guard import BenchGuard, Ramp, Readings, RunResult, calibration_record
+from dea_bench.identity import run_record_fields
 from dea_bench.record import Recorder
-from dea_bench.runner import RunLoop, RunResult
 from dea_bench.uniaxial.analysis import StudyFit, analyse_study, loaded_thickness_m, points_from_rows, step_strain
 from dea_bench.uniaxial.material import (
     MaterialRecord,
@@ -116,8 +118,8 @@ class UniaxialRunResult:
     material_paths: list[str]
 
 
-class _UniaxialRun(RunLoop):
-    """The balloon runner's safety and record, with the uniaxial step loop."""
+class UniaxialLoop:
+    """The uniaxial study: per strip mount, measure unloaded, load; per step off, on, record."""
 
     def __init__(
         self,
@@ -132,22 +134,25 @@ class _UniaxialRun(RunLoop):
         simulated: bool,
         material_paths: list[Any],
     ) -> None:
-        super().__init__(
-            protocol,
+        voltage = protocol.spec.voltage
+        self.guard = BenchGuard(
             bench,
-            recorder,
             clock,
+            recorder,
             stop_event,
-            live,
-            None,
-            None,  # type: ignore[arg-type]
-            protocol.steps(),
-            measure,
+            protocol.spec.safety,
+            Ramp(voltage.ramp_step, voltage.ramp_rate),
+            live=live,
         )
-        self.uniaxial = protocol
+        self.protocol = protocol
+        self.recorder = recorder
+        self.live = live
         self.operator = operator
+        self.measure = measure
         self.simulated = simulated
         self.material_targets = list(material_paths)
+        self.steps = protocol.steps()
+        self.steps_completed = 0
         self.rows: list[dict[str, Any]] = []
         self.fit: StudyFit | None = None
         self.material_paths: list[str] = []
@@ -156,71 +161,94 @@ class _UniaxialRun(RunLoop):
         self.off: ElectrodeMeasurement | None = None
         self.thickness_off_m = math.nan
 
-    # ---- the loop -------------------------------------------------------------------
-    def _execute(self) -> None:
+    def run(self) -> RunResult:
+        """Run the study; always end with the bench made safe and the record closed."""
+        return self.guard.run(self._start_record, self._execute, self._finish)
+
+    # ---- the run --------------------------------------------------------------------
+    def _start_record(self) -> None:
+        guard = self.guard
+        self.recorder.start(
+            protocol_name=self.protocol.name,
+            model=self.protocol.model,
+            specimen=self.protocol.specimen_json(),
+            calibration=calibration_record(guard.bench),
+            limits={"current_limit_a": guard.current_limit_a, **self.protocol.spec.safety.model_dump()},
+            tolerances={},  # the study predicts nothing per step: no deviation tolerances
+            steps_planned=len(self.steps),
+            estimated_duration_s=self.protocol.estimated_duration_s(),
+            bench_time_start_s=guard.now(),
+            **run_record_fields(guard.bench),
+        )
+
+    def _finish(self, status: str, reason: str, detail: str, failures: list[str]) -> RunResult:
+        return self.guard.close_out(status, reason, detail, failures, self.steps_completed, len(self.steps))
+
+    def _execute(self) -> str:
+        guard = self.guard
         if self.live is not None:
-            self.live.start(len(self.checks), self.uniaxial.estimated_duration_s(), self.clock.now())
-        for step in self.checks:
+            self.live.start(len(self.steps), self.protocol.estimated_duration_s(), guard.now())
+        for step in self.steps:
             if self.sample is None or step.sample.index != self.sample.index:
                 self._mount(step.sample)
             if step.measure_off:
-                self._ramp_to(0.0)
-                self._wait(step.dwell_s)
-                self.off = self._measure_state(step.frames)
+                guard.ramp_to(0.0)
+                guard.wait(step.dwell_s)
+                self.off, _ = self._measure_state(step.frames)
                 self.thickness_off_m = self._loaded_thickness_m()
             self._check_field(step)
-            self._ramp_to(step.voltage_v)
-            self._wait(step.dwell_s)
-            on = self._measure_state(step.frames)
-            self._record(step, on)
+            guard.ramp_to(step.voltage_v)
+            guard.wait(step.dwell_s)
+            on, readings = self._measure_state(step.frames)
+            self._record(step, on, readings)
             self.steps_completed += 1
-        self._ramp_to(0.0)
-        self._hv_disable()
+        guard.ramp_to(0.0)
+        guard.disable()
         if self.sample is not None:
             self.operator.unload()
-        self._event("completed", steps=self.steps_completed)
+        guard.event("completed", steps=self.steps_completed)
         self._analyse()
+        return f"all {len(self.steps)} steps measured"
 
     def _mount(self, sample: Sample) -> None:
         """HV to 0 and off; the operator swaps the strip; measure it unloaded; hang the weight."""
-        self._ramp_to(0.0)
-        self._hv_disable()
+        guard = self.guard
+        guard.ramp_to(0.0)
+        guard.disable()  # off, not only 0 V: the operator may now touch the rig
         if self.sample is not None:
             self.operator.unload()
-        self._event("sample_mount", sample=sample.sample_id, thickness_m=sample.thickness_m)
+        guard.event("sample_mount", sample=sample.sample_id, thickness_m=sample.thickness_m)
         self.operator.mount(sample.sample_id, sample.thickness_m)
         self.sample = sample
-        load = self.uniaxial.spec.load
+        spec = self.protocol.spec
         self.unloaded = None
         self.thickness_off_m = sample.thickness_m
-        if load.reference == "unloaded":
-            self._wait(self.uniaxial.spec.voltage.dwell)
-            self.unloaded = self._measure_state(self.uniaxial.spec.frames_per_step)
-            self.recorder.save_frame(self.last_image, f"{sample.sample_id}-unloaded")  # type: ignore[arg-type]
+        if spec.load.reference == "unloaded":
+            guard.wait(spec.voltage.dwell)
+            self.unloaded, _ = self._measure_state(spec.frames_per_step)
+            self._save_last_frame(f"{sample.sample_id}-unloaded")
             if not self.unloaded.ok:
-                self._event(
+                guard.event(
                     "unloaded_not_measured",
                     level="warning",
                     sample=sample.sample_id,
                     quality=self.unloaded.quality,
                     detail="t_off falls back to the nominal thickness",
                 )
-        self.operator.hang_load(load.mass, load.prestretch)
-        self._event("load_hung", sample=sample.sample_id, mass_kg=load.mass, prestretch=load.prestretch)
-        self._wait(self.uniaxial.spec.voltage.dwell)
+        self.operator.hang_load(spec.load.mass, spec.load.prestretch)
+        guard.event("load_hung", sample=sample.sample_id, mass_kg=spec.load.mass, prestretch=spec.load.prestretch)
+        guard.wait(spec.voltage.dwell)
 
-    def _hv_disable(self) -> None:
-        """Switch the output off (the level is already 0): the operator may now touch the rig."""
-        if self.hv_enabled:
-            self._call("amplifier", self.bench.amplifier.disable)
-            self.hv_enabled = False
-            self._event("hv_disabled")
+    def _measure_state(self, frames: int) -> tuple[ElectrodeMeasurement, Readings]:
+        """Grab `frames`, poll safety, measure the electrode; return it and the poll's readings."""
+        images = self.guard.grab(frames)
+        readings = self.guard.poll()
+        return self.measure(images), readings
 
-    def _measure_state(self, frames: int) -> ElectrodeMeasurement:
-        images = [self._grab().image for _ in range(frames)]
-        self.last_image = images[-1]
-        self._poll()
-        return self.measure(images)
+    def _save_last_frame(self, name: str) -> None:
+        image = self.guard.last_image
+        if image is not None:  # grab() keeps the last frame of every measurement
+            self.recorder.save_frame(image, name)
 
     def _loaded_thickness_m(self) -> float:
         """Return t_off by Eq. 2 from the unloaded and off electrodes, or t0 without them, m."""
@@ -234,16 +262,16 @@ class _UniaxialRun(RunLoop):
 
     def _check_field(self, step: UniaxialStep) -> None:
         """Abort before the ramp if V / t_off is over the limit (t_off may be thinner than planned)."""
-        limit = self.uniaxial.spec.safety.max_field
+        limit = self.protocol.spec.safety.max_field
         field = step.voltage_v / self.thickness_off_m
         if not (field <= limit):
-            self._abort(
+            self.guard.abort(
                 "max_field",
                 f"{step.voltage_v:.0f} V on {self.thickness_off_m * 1e6:.1f} um is "
                 f"{field / 1e6:.1f} V/um, over max_field {limit / 1e6:.1f} V/um",
             )
 
-    def _record(self, step: UniaxialStep, on: ElectrodeMeasurement) -> None:
+    def _record(self, step: UniaxialStep, on: ElectrodeMeasurement, readings: Readings) -> None:
         """Compute t_off, s_t and V^2/t^2 from the measurements and write the row."""
         off = self.off
         assert off is not None and self.sample is not None
@@ -257,7 +285,7 @@ class _UniaxialRun(RunLoop):
             strain, strain_sigma = step_strain(off.width_px, off.height_px, on.width_px, on.height_px, sigma1, sigma2)
         frame_name = f"step-{step.index:04d}-on"
         row = {
-            "time_s": self._now(),
+            "time_s": self.guard.now(),
             "step": step.index,
             "case": self.sample.index,
             "sample": self.sample.sample_id,
@@ -265,8 +293,8 @@ class _UniaxialRun(RunLoop):
             "thickness_um": self.sample.thickness_m * 1e6,
             "thickness_off_um": thickness_off_m * 1e6,
             "voltage_set_v": step.voltage_v,
-            "voltage_monitor_v": self.readings.get("monitor_v"),
-            "current_a": self.readings.get("current_a"),
+            "voltage_monitor_v": readings.monitor_v,
+            "current_a": readings.current_a,
             "width1_unloaded_px": unloaded.width_px if unloaded is not None and unloaded.ok else None,
             "width2_unloaded_px": unloaded.height_px if unloaded is not None and unloaded.ok else None,
             "width1_off_px": off.width_px if off.ok else None,
@@ -281,29 +309,29 @@ class _UniaxialRun(RunLoop):
             "step_status": "ok" if quality == "ok" else f"warn:vision_{quality}",
             "frame": f"frames/{frame_name}.png",
         }
-        self.recorder.save_frame(self.last_image, frame_name)  # type: ignore[arg-type]
+        self._save_last_frame(frame_name)
         self.recorder.step(row)
         self.rows.append(row)
         if self.live is not None:
-            self.live.step(row, self.clock.now())
+            self.live.step(row, self.guard.now())
         if quality != "ok":
-            self._event("step_warning", level="warning", step=step.index, status=row["step_status"])
+            self.guard.event("step_warning", level="warning", step=step.index, status=row["step_status"])
 
     # ---- the end --------------------------------------------------------------------
     def _analyse(self) -> None:
         """Fit the study; write the material file(s); record the fit in run.json."""
-        spec = self.uniaxial.spec
+        spec = self.protocol.spec
         try:
             fit = analyse_study(points_from_rows(self.rows), spec.permittivity_rel, spec.analysis.outlier_sigma)
         except ModelInputError as exc:
-            self._event("analysis_failed", level="error", detail=str(exc))
+            self.guard.event("analysis_failed", level="error", detail=str(exc))
             return
         self.fit = fit
-        material = material_record(self.uniaxial, fit, str(self.recorder.run_dir), self.simulated)
+        material = material_record(self.protocol, fit, str(self.recorder.run_dir), self.simulated)
         for path in self.material_targets:
             self.material_paths.append(str(write_material(path, material, _HEADER)))
         self.recorder.update(analysis=fit_json(fit), material_files=self.material_paths)
-        self._event(
+        self.guard.event(
             "material_written",
             paths=self.material_paths,
             youngs_modulus_pa=fit.youngs_modulus_pa,
@@ -405,7 +433,7 @@ def run_uniaxial(
     if tuple(recorder.columns) != COLUMNS:
         raise ValueError("the uniaxial run needs a Recorder made with columns=dea_bench.uniaxial.runner.COLUMNS")
     paths = material_paths if material_paths is not None else [recorder.run_dir / "material.toml"]
-    run = _UniaxialRun(protocol, bench, recorder, clock, stop_event, live, operator, measure, simulated, paths)
+    run = UniaxialLoop(protocol, bench, recorder, clock, stop_event, live, operator, measure, simulated, paths)
     result = run.run()
     return UniaxialRunResult(result, run.fit, run.material_paths)
 
@@ -450,101 +478,3 @@ def simulated_rig(bench: Any, clock: Clock) -> tuple[Any, Operator]:
             raise InstrumentError("simulated camera: no frame (the camera stopped delivering)")
 
     return SimulatedUniaxialCamera(strip, clock, before_grab), SimulatedOperator(strip)
-
-
-def execute_uniaxial(
-    protocol_path: Any, bench_path: Any, out_dir: Any, realtime: bool, stream: Any = None
-) -> tuple[RunResult | None, Any]:
-    """`dea-bench run` for a uniaxial study: validate, pre-flight, open, run, close.
-
-    Returns (result, run folder); the result is None when the pre-flight refused
-    (problems printed on stderr). A simulated bench writes the material file only into
-    the run folder (a dry run must not overwrite a measured material); a real bench also
-    writes the protocol's `material` path.
-    """
-    from pathlib import Path
-
-    from dea_bench.bench import load_bench, open_bench
-    from dea_bench.commands.check import print_refused
-    from dea_bench.commands.run import RUN_REFUSED, choose_clock, run_recorder
-    from dea_bench.live import make_live
-    from dea_bench.record import claim_run_dir, default_run_dir
-    from dea_bench.runner import sigterm_stops
-    from dea_bench.uniaxial.protocol import load_uniaxial
-
-    protocol = load_uniaxial(protocol_path)
-    config = load_bench(bench_path)
-    problems = preflight_problems(protocol, config)
-    if problems:
-        print_refused(problems, RUN_REFUSED)
-        return None, None
-    clock = choose_clock(config, realtime)
-    run_dir = claim_run_dir(Path(out_dir) if out_dir else default_run_dir(Path("runs"), protocol.name))
-    recorder = run_recorder(run_dir, protocol_path, protocol.text, bench_path, columns=COLUMNS)
-    with sigterm_stops() as stop_event:
-        bench = None
-        try:
-            bench = open_bench(config, clock, None)
-            simulated = bench.plant is not None
-            operator: Operator
-            if simulated:
-                bench.camera, operator = simulated_rig(bench, clock)
-            else:
-                operator = PromptOperator()
-            paths = [run_dir / "material.toml"] + ([] if simulated else [protocol.material_path])
-            outcome = run_uniaxial(
-                protocol,
-                bench,
-                recorder,
-                clock,
-                stop_event,
-                operator=operator,
-                live=make_live(stream),
-                simulated=simulated,
-                material_paths=paths,
-            )
-        finally:
-            if bench is not None:
-                bench.close()
-    if outcome.fit is not None:
-        fit = outcome.fit
-        print(
-            f"E = {fit.youngs_modulus_pa / 1e6:.4f} MPa +- {fit.uncertainty_pa / 1e6:.4f} MPa "
-            f"({fit.n_points_used} points, {len(fit.outliers)} outliers flagged, {len(fit.excluded)} excluded)"
-        )
-        for path in outcome.material_paths:
-            print(f"material: {path}")
-    return outcome.result, run_dir
-
-
-def check_uniaxial(protocol_path: Any, bench_path: Any) -> int:
-    """`dea-bench check` for a uniaxial study: print the plan and every problem; 0 ok, 2 refused."""
-    from dea_bench.bench import load_bench
-    from dea_bench.commands.check import print_refused
-    from dea_bench.uniaxial.protocol import load_uniaxial
-
-    protocol = load_uniaxial(protocol_path)
-    config = load_bench(bench_path)
-    steps = protocol.steps()
-    samples = protocol.samples()
-    voltages = protocol.spec.voltage.sequence_v()
-    print(
-        f"uniaxial study {protocol.name}: {len(samples)} strips, {len(steps)} steps "
-        f"({len(voltages)} voltages {min(voltages) / 1e3:g}-{max(voltages) / 1e3:g} kV), "
-        f"about {protocol.estimated_duration_s():.0f} s of bench time plus the operator's mounting"
-    )
-    for sample in samples:
-        field = max(voltages) / sample.thickness_m
-        print(
-            f"  {sample.sample_id}: t0 = {sample.thickness_m * 1e6:g} um, {sample.repeats} sweep(s), "
-            f"peak nominal field {field / 1e6:.1f} V/um"
-        )
-    problems = preflight_problems(protocol, config)
-    if problems:
-        print_refused(problems)
-        return 2
-    print(
-        f"\npre-flight ok: every step is within max_field {protocol.spec.safety.max_field / 1e6:g} V/um "
-        "and the amplifier's range"
-    )
-    return 0

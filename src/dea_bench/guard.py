@@ -1,0 +1,478 @@
+"""The bench guard: the one owner of HV state and run-time safety for a run.
+
+A step loop (the balloon sweep in `dea_bench.runner`, the uniaxial study in
+`dea_bench.uniaxial.runner`) says *what* to do; the guard does everything that touches
+the HV or decides to stop:
+
+- HV on and off (`enable`, `disable`), rate-limited ramps (`ramp_to`, polled between
+  increments), waits that poll (`wait`);
+- the safety poll (`poll`): the stop request, the current, the voltage monitor's collapse,
+  the pressure against its setpoint (leak, rupture), and now and then the instruments
+  that hold a state between moves (the pressure-head stage, the interlock);
+- instrument calls with bounded retries (`call`), the camera's frames (`grab`);
+- HV off at once and verified (`hv_off_now`, through `Bench.remove_hv`), aborts and their
+  events (`abort`, `event`);
+- the frame of a run (`run`): whatever ends it, HV off first, then the whole bench made
+  safe, then the record finished, with Ctrl-C deferred meanwhile.
+
+The amplifier's own `enabled` and `setpoint_v` are the HV state; the guard keeps none
+beside them.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import threading
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any, NoReturn
+
+import numpy as np
+
+from dea_bench.bounded import call_bounded
+from dea_bench.clock import Clock
+from dea_bench.errors import InstrumentError, InstrumentTimeout, RecordLost, SafetyAbort
+from dea_bench.hv_off import HvOffResult
+from dea_bench.ramp import ramp_points
+from dea_bench.record import Recorder
+from dea_bench.safety import RunSafety
+from dea_bench.signals import signals_deferred
+
+log = logging.getLogger(__name__)
+
+# Without a protocol or bench limit: well above the charging current of a ramp at
+# 500 V/s (~0.2 uA for a 16 mm membrane) and leakage, well below a breakdown arc.
+DEFAULT_CURRENT_LIMIT_A = 20e-6
+# An amplifier that limits its own current reads at most that limit, so the run's
+# limit must sit below it to see a breakdown.
+BENCH_CURRENT_LIMIT_FRACTION = 0.8
+# A frame grabbed on the way out (HV already off) is evidence: never worth a hang.
+ABORT_GRAB_TIMEOUT_S = 2.0
+
+
+@dataclass(frozen=True)
+class Readings:
+    """What one safety poll read: current (A), voltage monitor (V), pressure (Pa); None = not fitted."""
+
+    current_a: float | None = None
+    monitor_v: float | None = None
+    pressure_pa: float | None = None
+
+
+@dataclass(frozen=True)
+class Ramp:
+    """How the HV moves: at most `step_v` per increment, at `rate_v_per_s` on average."""
+
+    step_v: float
+    rate_v_per_s: float
+
+
+@dataclass(frozen=True)
+class LeakCheck:
+    """A pressure the head must hold: abort below `target_pa - threshold_pa` (leak, or rupture
+    when `dome_gone()` says the camera sees no dome)."""
+
+    target_pa: float
+    threshold_pa: float
+    dome_gone: Callable[[], bool]
+
+
+@dataclass
+class RunResult:
+    """How a run ended. `exit_code`: 0 completed, 3 aborted, 1 failed or not made safe."""
+
+    status: str
+    reason: str
+    detail: str
+    steps_completed: int
+    steps_planned: int
+    safe: bool
+    make_safe_failures: list[str] = field(default_factory=list)
+    hv_off_verified: bool | None = None  # None: the bench reported no verification
+
+    @property
+    def exit_code(self) -> int:
+        """Return the command's exit code for this result."""
+        if not self.safe or self.status == "failed":
+            return 1
+        return 0 if self.status == "completed" else 3
+
+
+def current_limit_a(safety: RunSafety, bench_config: Any) -> float:
+    """Return the run's current limit, A: the protocol's, else 0.8 x the amplifier's, else the default."""
+    if safety.current_limit is not None:
+        return float(safety.current_limit)
+    amplifier = getattr(bench_config, "amplifier", None)
+    bench_limit_a = getattr(amplifier, "current_limit_a", None)
+    if bench_limit_a is not None:
+        return BENCH_CURRENT_LIMIT_FRACTION * float(bench_limit_a)
+    return DEFAULT_CURRENT_LIMIT_A
+
+
+class BenchGuard:
+    """Owns the HV and the safety of one run on `bench` (see the module docstring).
+
+    `bench` is an open `dea_bench.bench.Bench` or a double with its interface
+    (`amplifier`, `pressure_head`, `camera`, `remove_hv()`, `make_safe()`, and optionally
+    `transducer`, `interlock`, `config`).
+    """
+
+    def __init__(
+        self,
+        bench: Any,
+        clock: Clock,
+        recorder: Recorder,
+        stop_event: threading.Event,
+        safety: RunSafety,
+        ramp: Ramp,
+        *,
+        live: Any = None,
+    ) -> None:
+        self.bench = bench
+        self.clock = clock
+        self.recorder = recorder
+        self.stop_event = stop_event
+        self.safety = safety
+        self.ramp = ramp
+        self.live = live
+        self.current_limit_a = current_limit_a(safety, getattr(bench, "config", None))
+        self.leak: LeakCheck | None = None  # set once a pressure is settled
+        self.last_image: np.ndarray | None = None  # the abort frame, unless a later one is grabbed
+        self.emergency_off: HvOffResult | None = None  # the first HV off of an abort (verified or not)
+        self._next_slow_check_s = -math.inf
+
+    # ---- HV ---------------------------------------------------------------------------
+    def enable(self) -> None:
+        """Switch the HV on at the present setpoint."""
+        self.call("amplifier", self.bench.amplifier.enable)
+        self.event("hv_enabled")
+
+    def disable(self) -> None:
+        """Switch the HV output off (a normal stop, the level already 0), if it is on."""
+        if self.bench.amplifier.enabled:
+            self.call("amplifier", self.bench.amplifier.disable)
+            self.event("hv_disabled")
+
+    def ramp_to(self, target_v: float) -> None:
+        """Ramp from the amplifier's known setpoint to `target_v`, polling before each increment."""
+        amplifier = self.bench.amplifier
+        if amplifier.setpoint_v is None:  # a ramp from an unknown start would be a jump
+            raise InstrumentError("amplifier setpoint unknown (not configured): refusing to ramp")
+        start_v = float(amplifier.setpoint_v)
+        points = ramp_points(start_v, target_v, self.ramp.step_v)
+        if points and not amplifier.enabled:
+            self.enable()
+        previous_v = start_v
+        for point_v in points:
+            self.poll()
+            self.call("amplifier", amplifier.set_voltage_v, point_v)
+            self.sleep(abs(point_v - previous_v) / self.ramp.rate_v_per_s)
+            previous_v = point_v
+        if points:
+            self.poll()
+            self.live_tick()
+
+    def wait(self, duration_s: float) -> Readings:
+        """Wait `duration_s` of bench time, polling every poll_interval; return the last readings."""
+        end_s = self.clock.now() + duration_s
+        readings = self.poll()
+        while True:
+            left_s = end_s - self.clock.now()
+            if not (left_s > 1e-9):
+                return readings
+            self.sleep(min(left_s, self.safety.poll_interval))
+            readings = self.poll()
+            self.live_tick()
+
+    def sleep(self, duration_s: float) -> None:
+        """Let `duration_s` of bench time pass (no poll)."""
+        self.clock.sleep(duration_s)
+
+    def hv_off_now(self) -> None:
+        """Remove the HV at once (not a ramp) and verify it; the shutdown verifies again.
+
+        Once per run: the record says `hv_off` only when a path's read-back and the voltage
+        monitor agree (see `dea_bench.hv_off`), else `hv_off_unverified`.
+        """
+        if self.emergency_off is not None:
+            return
+        result = self.emergency_off = self.bench.remove_hv()
+        if result.verified:
+            self.event("hv_off", level="warning", **result.event())
+        else:
+            self.event("hv_off_unverified", level="error", detail=result.summary(), **result.event())
+
+    # ---- pressure ---------------------------------------------------------------------
+    def set_pressure(self, pressure_pa: float, tolerance_pa: float, timeout_s: float) -> None:
+        """Move the head to `pressure_pa` and, with a transducer, wait until it reads within
+        `tolerance_pa` (abort `pressure_not_settled` after `timeout_s`). Leak checks stop
+        until `hold_pressure` is called again."""
+        self.leak = None
+        self.call("pressure head", self.bench.pressure_head.set_pressure_pa, pressure_pa, self.clock)
+        transducer = getattr(self.bench, "transducer", None)
+        if transducer is None:
+            return
+        deadline_s = self.clock.now() + timeout_s
+        while True:
+            measured_pa = self.call("pressure transducer", transducer.read_pressure_pa)
+            if abs(measured_pa - pressure_pa) <= tolerance_pa:
+                return
+            if not (self.clock.now() < deadline_s):
+                self.abort(
+                    "pressure_not_settled",
+                    f"pressure {measured_pa:.0f} Pa did not reach {pressure_pa:.0f} Pa "
+                    f"+- {tolerance_pa:.0f} Pa within {timeout_s:g} s",
+                )
+            self.clock.sleep(self.safety.poll_interval)
+
+    def hold_pressure(self, leak: LeakCheck) -> None:
+        """From now on, a pressure below the target by more than the threshold aborts."""
+        self.leak = leak
+
+    # ---- safety -----------------------------------------------------------------------
+    def poll(self) -> Readings:
+        """Check the stop request, the current, the monitor and the pressure; abort on a fault."""
+        if self.stop_event.is_set():
+            self.abort("stop_requested", "the stop event was set")
+        amplifier = self.bench.amplifier
+        setpoint_v = float(amplifier.setpoint_v or 0.0)  # None (unknown) only before configure
+        current_a = self.call("amplifier current monitor", amplifier.measured_current_a)
+        monitor_v = self.call("amplifier voltage monitor", amplifier.measured_voltage_v)
+        if current_a is not None and not (current_a <= self.current_limit_a):
+            self.abort(
+                "breakdown",
+                f"current {current_a * 1e6:.2f} uA is over the limit {self.current_limit_a * 1e6:.2f} uA "
+                f"at setpoint {setpoint_v:.0f} V",
+            )
+        collapse_below_v = (1.0 - self.safety.monitor_collapse) * setpoint_v
+        if (
+            monitor_v is not None
+            and setpoint_v >= self.safety.monitor_check_above
+            and not (monitor_v >= collapse_below_v)
+        ):
+            self.abort(
+                "breakdown",
+                f"voltage monitor collapsed to {monitor_v:.0f} V at setpoint {setpoint_v:.0f} V "
+                f"(below {collapse_below_v:.0f} V)",
+            )
+        pressure_pa = self._check_pressure()
+        if self.clock.now() >= self._next_slow_check_s:
+            self._next_slow_check_s = self.clock.now() + self.safety.stage_check_interval
+            self._check_slow_instruments()
+        return Readings(current_a, monitor_v, pressure_pa)
+
+    def _check_pressure(self) -> float | None:
+        transducer = getattr(self.bench, "transducer", None)
+        if transducer is None:
+            return None
+        pressure_pa: float = self.call("pressure transducer", transducer.read_pressure_pa)
+        leak = self.leak
+        if leak is not None and not (leak.target_pa - pressure_pa <= leak.threshold_pa):
+            self.hv_off_now()
+            detail = (
+                f"pressure {pressure_pa:.0f} Pa is {leak.target_pa - pressure_pa:.0f} Pa below the setpoint "
+                f"{leak.target_pa:.0f} Pa (leak_threshold {leak.threshold_pa:.0f} Pa)"
+            )
+            if leak.dome_gone():  # the water runs out of a ruptured membrane
+                self.abort("rupture", f"{detail}, and the frame shows no dome")
+            self.abort("leak", detail)
+        return pressure_pa
+
+    def _check_slow_instruments(self) -> None:
+        """Ask the instruments that hold a state between moves whether they still hold it."""
+        # Once a pressure is settled, the head must hold it.
+        if self.leak is not None:
+            self.call("pressure head", self.bench.pressure_head.check, reason="pressure_head_lost")
+        # The interlock is the second way to remove HV: a dead one must stop the run now,
+        # not be found at shutdown; an open one means something else cut the HV.
+        interlock = getattr(self.bench, "interlock", None)
+        if interlock is not None and self.bench.amplifier.enabled:
+            if self.call("interlock", interlock.is_open, reason="interlock_lost"):
+                self.abort("interlock_open", "the interlock reads open while HV is enabled (opened outside the run)")
+
+    def call(self, what: str, fn: Callable[..., Any], *args: Any, reason: str = "timeout") -> Any:
+        """Call an instrument, retrying a timeout or bad reply; abort after the retries."""
+        last: Exception | None = None
+        for attempt in range(self.safety.retries + 1):
+            try:
+                return fn(*args)
+            except InstrumentError as exc:  # InstrumentTimeout included
+                last = exc
+                self.event(
+                    "instrument_retry",
+                    level="warning",
+                    instrument=what,
+                    attempt=attempt + 1,
+                    error=f"{type(exc).__name__}: {exc}",
+                )
+        assert last is not None
+        if reason == "timeout" and not isinstance(last, InstrumentTimeout):
+            reason = "instrument_error"
+        self.abort(reason, f"{what}: failed {self.safety.retries + 1} times: {last}")
+
+    def abort(self, reason: str, detail: str) -> NoReturn:
+        """Turn HV off at once, record the event, raise SafetyAbort."""
+        self.hv_off_now()
+        self.event("abort", level="error", reason=reason, detail=detail)
+        raise SafetyAbort(reason, detail)
+
+    # ---- the camera ---------------------------------------------------------------------
+    def grab(self, count: int) -> list[np.ndarray]:
+        """Grab `count` frames (abort `camera_loss` when the camera fails); the last is kept as evidence."""
+        images = []
+        for _ in range(count):
+            frame = self.call("camera", self.bench.camera.grab, reason="camera_loss")
+            if frame is None or getattr(frame, "image", None) is None:
+                self.abort("camera_loss", "the camera returned no frame")
+            images.append(frame.image)
+        self.last_image = images[-1]
+        return images
+
+    def look(self) -> np.ndarray | None:
+        """Grab one frame now (HV already off), bounded and without retries; None when there is none."""
+        try:
+            frame = call_bounded(self.bench.camera.grab, ABORT_GRAB_TIMEOUT_S, "camera (one look)")
+        except Exception as exc:  # evidence, not safety: the caller goes on
+            log.info("no frame from the camera: %s", exc)
+            return None
+        image = getattr(frame, "image", None)
+        if image is not None:
+            self.last_image = image
+        return image
+
+    # ---- the record -----------------------------------------------------------------------
+    def now(self) -> float:
+        """Return bench time, s."""
+        return float(self.clock.now())
+
+    def event(self, kind: str, level: str = "info", **data: Any) -> None:
+        """Record an event (events.jsonl), show it live unless it is routine, log it."""
+        self.recorder.event(kind, self.now(), level=level, **data)
+        if level == "info":
+            log.debug("%s: %s", kind, data)
+        elif self.live is not None:  # the display shows it; the log keeps it quieter
+            log.info("%s: %s", kind, data)
+            self.live.event(kind, data, self.now())
+        else:
+            log.warning("%s: %s", kind, data)
+
+    def live_tick(self) -> None:
+        """Tell the live display that bench time moved on."""
+        if self.live is not None:
+            self.live.tick(self.clock.now())
+
+    # ---- the frame of a run -------------------------------------------------------------------
+    def run(
+        self,
+        start: Callable[[], None],
+        body: Callable[[], str],
+        finish: Callable[[str, str, str, list[str]], RunResult],
+    ) -> RunResult:
+        """Run `start()` (open the record) and `body()` (the step loop, returning the completion
+        detail); however they end, turn HV off, make the bench safe and call `finish(status,
+        reason, detail, make_safe_failures)` with Ctrl-C deferred. Return what `finish` returns."""
+        status, reason, detail = "failed", "unexpected", "the run did not reach its end"
+        try:
+            try:
+                # Inside the guarded region: a Ctrl-C while the record opens still ends in
+                # a safe bench and a finished record.
+                start()
+                detail = body()
+                status, reason = "completed", "completed"
+            except SafetyAbort as exc:
+                self.hv_off_now()
+                status, reason, detail = "aborted", exc.reason, exc.detail
+                self.look()
+            except KeyboardInterrupt as exc:
+                self.hv_off_now()
+                status, reason = "aborted", getattr(exc, "reason", "interrupted")
+                detail = "SIGTERM received" if reason == "sigterm" else "Ctrl-C (KeyboardInterrupt)"
+                self.look()
+            except RecordLost as exc:
+                self.hv_off_now()
+                status, reason, detail = "failed", "record_lost", str(exc)
+            except Exception as exc:
+                self.hv_off_now()
+                status, reason, detail = "failed", "exception", f"{type(exc).__name__}: {exc}"
+                self.recorder.exception("exception", self.now(), exc)
+                self.look()
+        finally:
+            self.stop_event.set()  # a late SIGTERM now finds the run stopping and is ignored
+            with signals_deferred():  # nor may Ctrl-C cut the shutdown or the record short
+                failures = self._make_bench_safe()
+                result = finish(status, reason, detail, failures)
+        return result
+
+    def _make_bench_safe(self) -> list[str]:
+        """Make every instrument safe (Bench.make_safe guards each); return the failures."""
+        try:
+            errors = list(self.bench.make_safe() or [])
+        except Exception as exc:  # a Bench that raised instead of returning its failures
+            errors = [exc]
+        failures = [f"{type(e).__name__}: {e}" for e in errors]
+        for text in failures:
+            log.error("make_safe: %s", text)
+        return failures
+
+    def close_out(
+        self, status: str, reason: str, detail: str, failures: list[str], steps_completed: int, steps_planned: int
+    ) -> RunResult:
+        """Record how the run ended (HV-off verification, run_end, the abort frame) and finish the record.
+
+        A run whose HV off no path verified fails with `hv_off_unverified`; one whose
+        bench was not made safe fails with `make_safe_failed`.
+        """
+        safe = not failures
+        hv_off = self.bench.last_hv_off  # the shutdown's own verification is the last word
+        if hv_off is not None:
+            kind = "hv_off" if hv_off.verified else "hv_off_unverified"
+            self.event(kind, level="info" if hv_off.verified else "error", at="shutdown", **hv_off.event())
+            self.recorder.update(hv_off=hv_off.event() | {"summary": hv_off.summary()})
+        level = "info" if status == "completed" else "error"
+        self.event("run_end", level=level, status=status, reason=reason, detail=detail)
+        if not safe:
+            self.event("make_safe_failed", level="error", failures=failures)
+        if hv_off is not None and not hv_off.verified:
+            detail = f"{reason}: {detail}; {hv_off.summary()}"
+            status, reason = "failed", "hv_off_unverified"
+        elif not safe:
+            detail = f"{reason}: {detail}; NOT MADE SAFE: {'; '.join(failures)}"
+            status, reason = "failed", "make_safe_failed"
+        if status != "completed" and self.last_image is not None:
+            try:
+                self.recorder.save_frame(self.last_image, "abort")
+            except Exception as exc:  # the frame is evidence, not safety: keep finishing
+                log.warning("could not save the abort frame: %s", exc)
+        self.recorder.finish(
+            status,
+            reason,
+            detail=detail,
+            safe=safe,
+            make_safe_failures=failures,
+            steps_completed=steps_completed,
+            bench_time_end_s=self.now(),
+        )
+        if self.live is not None:
+            self.live.stop(status, reason, detail)
+        return RunResult(
+            status,
+            reason,
+            detail,
+            steps_completed,
+            steps_planned,
+            safe,
+            failures,
+            hv_off_verified=None if hv_off is None else hv_off.verified,
+        )
+
+
+def calibration_record(bench: Any) -> dict[str, Any]:
+    """Return the bench file's calibration sections for run.json."""
+    config = getattr(bench, "config", None)
+    out: dict[str, Any] = {}
+    for name in ("amplifier", "pressure_head", "transducer", "camera", "meter"):
+        section = getattr(config, name, None)
+        if section is not None:
+            out[name] = section.model_dump(mode="json") if hasattr(section, "model_dump") else repr(section)
+    return out
