@@ -60,7 +60,8 @@ def parse_command(line: str) -> Command | None:
         return None
     tokens = text[1:].split()
     numbers: list[int] = []
-    while tokens and tokens[0].isdigit() and len(numbers) < 3:
+    # Device (0-99), axis (0-9) and message ID (0-99) are short: a longer number is no address.
+    while tokens and tokens[0].isdigit() and len(tokens[0]) <= 3 and len(numbers) < 3:
         numbers.append(int(tokens.pop(0)))
     device = numbers[0] if numbers else None
     axis = numbers[1] if len(numbers) > 1 else None

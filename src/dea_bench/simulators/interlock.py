@@ -8,29 +8,14 @@ opens every relay (so the amplifier loses its HV permission, as it would).
 
 from __future__ import annotations
 
-import re
-
 from dea_bench.simulators.plant import Plant
-from dea_bench.simulators.scpi import ScpiDevice, ScpiError, expect_count
+from dea_bench.simulators.scpi import ScpiDevice, expect_count, parse_channel_list
 
 CHANNEL_RANGE = (201, 220)  # one 20-channel actuator card in slot 2
-_CHANNEL_LIST = re.compile(r"^\(\s*@\s*([0-9,:\s]+)\)$")
 
 
 def _channels(text: str) -> list[int]:
-    match = _CHANNEL_LIST.match(text.strip())
-    if match is None:
-        raise ScpiError(-224, f"{text!r} is not a channel list like (@201)")
-    channels: list[int] = []
-    for part in match.group(1).split(","):
-        first, _, last = part.strip().partition(":")
-        if not first.isdigit() or len(first) > 6 or (last and not (last.strip().isdigit() and len(last) <= 6)):
-            raise ScpiError(-224, f"{text!r}: bad channel {part.strip()!r}")
-        low, high = int(first), int(last) if last else int(first)
-        if not (CHANNEL_RANGE[0] <= low <= high <= CHANNEL_RANGE[1]):
-            raise ScpiError(-222, f"channel {part.strip()} outside {CHANNEL_RANGE}")
-        channels.extend(range(low, high + 1))
-    return channels
+    return parse_channel_list(text, CHANNEL_RANGE)
 
 
 class SimulatedRelayUnit:

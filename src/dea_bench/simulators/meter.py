@@ -8,14 +8,13 @@ output uA, both plus the configured noise; an input with nothing wired reads noi
 
 from __future__ import annotations
 
-import re
 from dataclasses import dataclass
 
 from dea_bench.simulators.plant import Plant
 from dea_bench.simulators.scpi import ScpiDevice, ScpiError, parse_number
+from dea_bench.simulators.scpi import parse_channel_list as scpi_channel_list
 
 CHANNEL_RANGE = (101, 120)  # one 20-channel multiplexer card
-_CHANNEL_LIST = re.compile(r"^\(\s*@\s*([0-9,:\s]+)\)$")
 
 
 @dataclass(frozen=True)
@@ -29,20 +28,8 @@ class MonitorWiring:
 
 
 def parse_channel_list(text: str) -> list[int]:
-    """Parse a SCPI channel list `(@101)`, `(@101,102)` or `(@101:103)`."""
-    match = _CHANNEL_LIST.match(text.strip())
-    if match is None:
-        raise ScpiError(-224, f"{text!r} is not a channel list like (@101)")
-    channels: list[int] = []
-    for part in match.group(1).split(","):
-        first, _, last = part.strip().partition(":")
-        if not first.isdigit() or (last and not last.strip().isdigit()):
-            raise ScpiError(-224, f"{text!r}: bad channel {part.strip()!r}")
-        low, high = int(first), int(last) if last else int(first)
-        if not (CHANNEL_RANGE[0] <= low <= high <= CHANNEL_RANGE[1]):
-            raise ScpiError(-222, f"channel {part.strip()} outside {CHANNEL_RANGE}")
-        channels.extend(range(low, high + 1))
-    return channels
+    """Parse a SCPI channel list `(@101)`, `(@101,102)` or `(@101:103)` of the DAQ's card."""
+    return scpi_channel_list(text, CHANNEL_RANGE)
 
 
 class SimulatedDaq:

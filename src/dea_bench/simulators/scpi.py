@@ -412,3 +412,27 @@ class ScpiDevice:
 
     def _set_opc(self) -> None:
         self._esr |= ESR_OPC
+
+
+_CHANNEL_LIST = re.compile(r"^\(\s*@\s*([0-9,:\s]+)\)$")
+
+
+def parse_channel_list(text: str, channel_range: tuple[int, int]) -> list[int]:
+    """Parse a SCPI channel list `(@101)`, `(@101,102)` or `(@101:103)` within `channel_range`.
+
+    -224 for a malformed list (a channel number of more than 6 digits included: no card
+    has one, and Python refuses int() of 4300 digits), -222 for one outside the range.
+    """
+    match = _CHANNEL_LIST.match(text.strip())
+    if match is None:
+        raise ScpiError(-224, f"{text[:40]!r} is not a channel list like (@{channel_range[0]})")
+    channels: list[int] = []
+    for part in match.group(1).split(","):
+        first, _, last = (piece.strip() for piece in part.partition(":"))
+        if not (first.isdigit() and len(first) <= 6) or (last and not (last.isdigit() and len(last) <= 6)):
+            raise ScpiError(-224, f"bad channel {part.strip()[:20]!r}")
+        low, high = int(first), int(last) if last else int(first)
+        if not (channel_range[0] <= low <= high <= channel_range[1]):
+            raise ScpiError(-222, f"channel {part.strip()} outside {channel_range}")
+        channels.extend(range(low, high + 1))
+    return channels

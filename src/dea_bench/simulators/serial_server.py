@@ -62,6 +62,7 @@ class _Session:
         self.gate = gate
         self.out_terminator = out_terminator
         self.buffer = b""
+        self.failures = 0  # lines the handler raised on (a test asserts there are none)
 
     def feed(self, data: bytes) -> tuple[bytes, bool]:
         """Take received bytes; return (bytes to send, keep the connection open)."""
@@ -77,7 +78,12 @@ class _Session:
                     return out, False
                 if self.gate.timed_out():
                     continue  # a hung instrument neither acts nor answers
-            reply = self.handler.handle_line(line)
+            try:
+                reply = self.handler.handle_line(line)
+            except Exception:  # a simulator bug must not look like a dead instrument to the client
+                log.exception("simulated instrument failed on %r: no reply", line[:80])
+                self.failures += 1
+                continue
             if reply is None:
                 continue
             if self.gate is not None:
