@@ -30,17 +30,17 @@ def test_json_has_the_documented_keys_and_the_library_numbers(capsys):
     assert data["status"] == expected.status and isinstance(data["warnings"], list)
 
 
-def test_json_profile_arrays_and_bare_si_numbers(capsys):
+def test_json_profile_arrays_and_si_numbers_with_units(capsys):
     argv = [
         "predict",
         "--radius",
-        "0.016",
+        "0.016m",
         "--thickness",
-        "1e-4",
+        "1e-4m",
         "--modulus",
-        "8e5",
+        "8e5Pa",
         "--pressure",
-        "1370",
+        "1370Pa",
         "--profile",
         "7",
         "--json",
@@ -104,7 +104,7 @@ def test_missing_required_flag_is_an_argparse_error(capsys):
 def test_an_absurd_pressure_is_a_usage_error_naming_the_flag_for_a_linear_model(capsys):
     # The Ritz closed forms would overflow: they refuse the input by name.
     argv = list(WORKED_ARGS) + ["--model", "ritz-maxwell"]
-    argv[argv.index("--pressure") + 1] = "1e300"
+    argv[argv.index("--pressure") + 1] = "1e300Pa"
     code, out, err = _run(capsys, argv)
     assert code == 2 and out == "" and "--pressure" in err and "1e+300" in err
 
@@ -112,7 +112,7 @@ def test_an_absurd_pressure_is_a_usage_error_naming_the_flag_for_a_linear_model(
 def test_an_absurd_pressure_is_beyond_the_limit_pressure_for_the_default_model(capsys):
     # The large-strain model knows no equilibrium exists there: a prediction with a status.
     argv = list(WORKED_ARGS) + ["--json"]
-    argv[argv.index("--pressure") + 1] = "1e300"
+    argv[argv.index("--pressure") + 1] = "1e300Pa"
     code, out, _ = _run(capsys, argv)
     result = json.loads(out)
     assert code == 0

@@ -13,6 +13,7 @@ from typing import Any, TypeVar
 from pydantic import BaseModel, ValidationError
 
 from dea_bench.errors import ConfigError
+from dea_bench.units import FILE_CONTEXT
 
 ModelT = TypeVar("ModelT", bound=BaseModel)
 
@@ -73,6 +74,7 @@ def load_model(path: Path | str, model: type[ModelT], data: dict[str, Any] | Non
     path = Path(path)
     raw = read_toml(path) if data is None else data
     try:
-        return model.model_validate(raw)
+        # A file must write its units (`FILE_CONTEXT`); Python callers pass SI floats.
+        return model.model_validate(raw, context=FILE_CONTEXT)
     except ValidationError as exc:
         raise ConfigError(validation_problems(path, exc)) from None

@@ -19,7 +19,7 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator, model_valida
 from dea_bench.errors import ConfigError
 from dea_bench.fileio import load_model, read_toml
 from dea_bench.model.membrane import Membrane
-from dea_bench.units import Current, Duration, Length, Pressure, Voltage, VoltageRate
+from dea_bench.units import Current, Duration, Fraction, Length, Pressure, Voltage, VoltageRate
 from dea_bench.units import Field as ElectricField
 
 _STRICT = ConfigDict(extra="forbid", frozen=True)
@@ -137,9 +137,9 @@ class Tolerances(BaseModel):
 
     model_config = _STRICT
 
-    warn_rel: float | None = Field(default=0.10, gt=0)
+    warn_rel: Fraction | None = Field(default=0.10, gt=0)
     warn_abs: Length | None = Field(default=0.3e-3, gt=0)
-    abort_rel: float | None = Field(default=0.30, gt=0)
+    abort_rel: Fraction | None = Field(default=0.30, gt=0)
     abort_abs: Length | None = Field(default=1.0e-3, gt=0)
 
 
@@ -148,11 +148,13 @@ class SafetySpec(BaseModel):
 
     model_config = _STRICT
 
-    snap_through_margin: float = Field(default=0.15, ge=0, lt=1, description="fraction below V_c")
-    limit_pressure_margin: float = Field(default=0.10, ge=0, lt=1, description="fraction below p_lim")
+    snap_through_margin: Fraction = Field(default=0.15, ge=0, lt=1, description="fraction below V_c")
+    limit_pressure_margin: Fraction = Field(default=0.10, ge=0, lt=1, description="fraction below p_lim")
     breakdown_field: ElectricField = Field(default=DEFAULT_BREAKDOWN_FIELD_V_PER_M, gt=0)
     current_limit: Current | None = Field(default=None, gt=0, description="None: the bench's")
-    monitor_collapse: float = Field(default=0.5, gt=0, lt=1, description="monitor below this fraction of the setpoint")
+    monitor_collapse: Fraction = Field(
+        default=0.5, gt=0, lt=1, description="monitor below this fraction of the setpoint"
+    )
     monitor_check_above: Voltage = Field(default=200.0, ge=0, description="monitor check only above this setpoint")
     max_jump: Length = Field(default=1.5e-3, gt=0, description="unexplained apex jump between steps")
     leak_threshold: Pressure = Field(default=100.0, gt=0, description="pressure loss below setpoint")

@@ -1,6 +1,20 @@
-"""Parse quantities with units ("1.37kPa", "3 kV", "100um") into SI floats.
+"""Parse quantities with units ("1.37kPa", "3 kV", "100um", "130mmH2O") into SI floats.
 
 Units are parsed only at the edges (command line and files); everything inside is SI.
+This module is the one home of the unit tables: the file fields, the command-line
+flags, the pressure transducer's driver and its simulator all read them from here.
+
+The rule at the edges: a dimensional value carries its unit. A bare number is refused
+(`--pipe-radius 16` could be 16 m or 16 mm), except
+
+- where the field or flag name ends in its SI unit (`timeout_s = 2`,
+  `max_pressure_pa = 2000`, `--metres-per-pixel`): the name says the unit;
+- zero, which is the same in every unit of a dimension;
+- dimensionless values (unit "1": ratios, margins, counts), which may also be given as
+  a percentage ("10%").
+
+Python code constructing the pydantic models directly passes SI floats, as everywhere
+inside; only the file loaders (`dea_bench.fileio.load_model`) ask for units.
 """
 
 from __future__ import annotations
@@ -9,18 +23,41 @@ import math
 import re
 from typing import Annotated, Any
 
-from pydantic import BeforeValidator
+from pydantic import BeforeValidator, ValidationInfo
 
-# Scale factors to the SI unit of each dimension. Keys are lower-case except where
-# case matters (m vs M prefixes), so lookups try the exact spelling first.
-_UNITS: dict[str, dict[str, float]] = {
+# Gauge pressure units, in Pa per unit. The water columns are the conventional ones
+# (water at 4 C under standard gravity, 9.80665 Pa per mm), as pressure gauges use.
+PRESSURE_UNITS_PA: dict[str, float] = {
+    "Pa": 1.0,
+    "hPa": 1e2,
+    "kPa": 1e3,
+    "MPa": 1e6,
+    "GPa": 1e9,
+    "mbar": 1e2,
+    "bar": 1e5,
+    "psi": 6894.757293168,
+    "mmH2O": 9.80665,
+    "cmH2O": 98.0665,
+    "inH2O": 249.08891,
+}
+
+# The units an Alicat-style transducer may be set to report in (the driver and the
+# simulated transducer both take this table, so a unit the bench file accepts works on both).
+TRANSDUCER_UNITS_PA: dict[str, float] = {
+    name: PRESSURE_UNITS_PA[name]
+    for name in ("Pa", "hPa", "kPa", "MPa", "mbar", "bar", "psi", "mmH2O", "cmH2O", "inH2O")
+}
+
+# Scale factors to the SI unit of each dimension; the spelling is exact (m vs M matters).
+UNITS: dict[str, dict[str, float]] = {
     "m": {"m": 1.0, "cm": 1e-2, "mm": 1e-3, "um": 1e-6, "µm": 1e-6, "μm": 1e-6, "nm": 1e-9},
-    "Pa": {"Pa": 1.0, "kPa": 1e3, "MPa": 1e6, "GPa": 1e9, "hPa": 1e2, "mbar": 1e2, "bar": 1e5},
+    "Pa": PRESSURE_UNITS_PA,
     "V": {"V": 1.0, "mV": 1e-3, "kV": 1e3},
     "A": {"A": 1.0, "mA": 1e-3, "uA": 1e-6, "µA": 1e-6, "μA": 1e-6, "nA": 1e-9},
     "s": {"s": 1.0, "ms": 1e-3, "min": 60.0, "h": 3600.0},
     "V/s": {"V/s": 1.0, "kV/s": 1e3},
     "V/m": {"V/m": 1.0, "kV/m": 1e3, "MV/m": 1e6, "V/um": 1e6, "V/µm": 1e6, "kV/mm": 1e6},
+    "Pa/s": {"Pa/s": 1.0, "kPa/s": 1e3, "Pa/min": 1.0 / 60.0},
     "kg/m3": {"kg/m3": 1.0, "kg/m^3": 1.0, "g/cm3": 1e3, "g/cm^3": 1e3},
     "m/s2": {"m/s2": 1.0, "m/s^2": 1.0},
     "m/s": {"m/s": 1.0, "mm/s": 1e-3},
@@ -28,50 +65,107 @@ _UNITS: dict[str, dict[str, float]] = {
     "1": {"": 1.0, "%": 1e-2},
 }
 
+# What a value of each dimension looks like, for the error message of a bare number.
+EXAMPLES: dict[str, str] = {
+    "m": '"16mm" or "100um"',
+    "Pa": '"1.37kPa", "140mmH2O" or "0.8MPa"',
+    "V": '"3kV" or "500V"',
+    "A": '"20uA" or "1mA"',
+    "s": '"2s" or "250ms"',
+    "V/s": '"500V/s" or "10kV/s"',
+    "V/m": '"60V/um"',
+    "Pa/s": '"5Pa/s"',
+    "kg/m3": '"998.2kg/m3"',
+    "m/s2": '"9.81m/s2"',
+    "m/s": '"5mm/s"',
+    "kg": '"5g"',
+    "1": '"0.1" or "10%"',
+}
+
+# The name suffix that says a field or flag is already in the SI unit ("timeout_s").
+SI_SUFFIXES: dict[str, tuple[str, ...]] = {
+    "m": ("_m", "metres-per-pixel", "metres_per_step"),
+    "Pa": ("_pa",),
+    "V": ("_v",),
+    "A": ("_a",),
+    "s": ("_s",),
+    "V/s": ("_v_per_s",),
+    "V/m": ("_v_per_m",),
+    "Pa/s": ("_pa_per_s",),
+    "kg/m3": ("_kg_m3",),
+    "m/s2": ("_m_s2",),
+    "m/s": ("_m_per_s", "_m_s"),
+    "kg": ("_kg",),
+}
+
+# The pydantic validation context of a file: bare numbers refused where the name has no unit.
+FILE_CONTEXT: dict[str, str] = {"units": "required"}
+
 _NUMBER_UNIT = re.compile(r"^\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)\s*([^\d\s][^\s]*)?\s*$")
 
 
-def parse_quantity(value: Any, unit: str, name: str = "value") -> float:
-    """Return `value` in the SI `unit` ("m", "Pa", "V", ...): a number, or text with a unit.
+def name_carries_unit(name: str, unit: str) -> bool:
+    """Return True when `name` (a field or flag) ends in the SI `unit`, e.g. "timeout_s"."""
+    return name.lower().endswith(SI_SUFFIXES.get(unit, ()))
 
-    Bare numbers are taken as SI. Raises ValueError naming `name` and the value when the
-    text does not parse, the unit is of another dimension, or the number is not finite.
+
+def parse_quantity(value: Any, unit: str, name: str = "value", *, bare: bool = False) -> float:
+    """Return `value` in the SI `unit` ("m", "Pa", "V", ...): text with a unit, e.g. "16mm".
+
+    A bare number (a Python number, or text without a unit) is taken as SI only when
+    `bare` is True, when it is zero, or when `unit` is "1" (dimensionless); otherwise
+    ValueError names `name` and gives an example. ValueError also for text that does
+    not parse, a unit of another dimension, or a number that is not finite.
 
     >>> parse_quantity("1.37kPa", "Pa")
     1370.0
+    >>> round(parse_quantity("140mmH2O", "Pa"), 3)
+    1372.931
+    >>> parse_quantity("16", "m", "--pipe-radius")
+    Traceback (most recent call last):
+    ...
+    ValueError: --pipe-radius = 16: a bare number has no unit; write it with one, e.g. "16mm" or "100um"
     """
-    if unit not in _UNITS:
+    try:
+        return _to_si(value, unit, bare)
+    except ValueError as exc:
+        shown = value.strip() if isinstance(value, str) else repr(value)
+        raise ValueError(f"{name} = {shown}: {exc}") from None
+
+
+def _to_si(value: Any, unit: str, bare: bool) -> float:
+    """Return `value` in SI `unit`; ValueError says what is wrong (without naming the value)."""
+    if unit not in UNITS:
         raise KeyError(f"unknown SI unit {unit!r}")
-    if isinstance(value, bool):
-        raise ValueError(f"{name}: {value!r} is not a number with a unit in {unit}")
-    if isinstance(value, (int, float)):
-        number = float(value)
-    elif isinstance(value, str):
-        match = _NUMBER_UNIT.match(value)
-        if match is None:
-            raise ValueError(f"{name}: {value!r} is not a number with a unit ({_examples(unit)})")
-        number = float(match.group(1))
-        suffix = match.group(2) or ""
-        scale = 1.0 if suffix == "" else _UNITS[unit].get(suffix)
-        if scale is None:
-            raise ValueError(f"{name}: {value!r} has unit {suffix!r}, expected one of {_examples(unit)}")
-        number *= scale
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        number, suffix = float(value), ""
+    elif isinstance(value, str) and (match := _NUMBER_UNIT.match(value)) is not None:
+        number, suffix = float(match.group(1)), match.group(2) or ""
     else:
-        raise ValueError(f"{name}: {value!r} is not a number with a unit in {unit}")
+        raise ValueError(f"not a number with a unit (e.g. {EXAMPLES[unit]})")
     if not math.isfinite(number):
-        raise ValueError(f"{name}: {value!r} is not finite")
-    return number
-
-
-def _examples(unit: str) -> str:
-    return ", ".join(k for k in _UNITS[unit] if k) or "a bare number"
+        raise ValueError("not finite")
+    if suffix == "":
+        if not (bare or unit == "1" or number == 0.0):
+            raise ValueError(f"a bare number has no unit; write it with one, e.g. {EXAMPLES[unit]}")
+        return number
+    scale = UNITS[unit].get(suffix)
+    if scale is None:
+        raise ValueError(f"unit {suffix!r} is not one of {', '.join(k for k in UNITS[unit] if k)}")
+    return number * scale
 
 
 def quantity(unit: str) -> Any:
-    """A pydantic field type that accepts a number or text with a unit, stored in SI `unit`."""
+    """Return a pydantic field type for a quantity in SI `unit`, parsed from text with a unit.
 
-    def _parse(value: Any) -> float:
-        return parse_quantity(value, unit)
+    Validated from a file (`load_model` passes the context {"units": "required"}), a
+    bare number is refused unless the field's name ends in the SI unit; constructed in
+    Python (no context), numbers are SI as everywhere inside.
+    """
+
+    def _parse(value: Any, info: ValidationInfo) -> float:
+        strict = (info.context or {}).get("units") == FILE_CONTEXT["units"]
+        return _to_si(value, unit, bare=not strict or name_carries_unit(info.field_name or "", unit))
 
     return Annotated[float, BeforeValidator(_parse)]
 
@@ -83,7 +177,9 @@ Current = quantity("A")
 Duration = quantity("s")
 VoltageRate = quantity("V/s")
 Field = quantity("V/m")
+PressureRate = quantity("Pa/s")
 Density = quantity("kg/m3")
 Acceleration = quantity("m/s2")
 Speed = quantity("m/s")
 Mass = quantity("kg")
+Fraction = quantity("1")

@@ -10,7 +10,7 @@ import cv2
 import numpy as np
 
 from dea_bench.errors import UsageError
-from dea_bench.units import parse_quantity
+from dea_bench.units import name_carries_unit, parse_quantity
 from dea_bench.vision import ProfileMeasurement, calibrate_reference, measure_frame
 
 
@@ -18,7 +18,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser("measure", help="measure the dome's apex (and profile) in side-view images")
     parser.add_argument("images", nargs="+", type=Path, metavar="IMAGE", help="side-view frames (PNG, JPEG, ...)")
     parser.add_argument("--pipe-radius", required=True, help="the pipe's inner (clamped) radius, e.g. 16mm")
-    parser.add_argument("--metres-per-pixel", help="known scale in m/px (default: from the pipe in the frame)")
+    parser.add_argument(
+        "--metres-per-pixel", help="known scale, m per pixel: 5e-05 or 50um (default: from the pipe in the frame)"
+    )
     parser.add_argument("--reference", type=Path, help="a zero-pressure frame: gives the rim line and the scale")
     parser.add_argument("--profile", type=int, default=0, metavar="N", help="also report delta(r) on N radii")
     parser.add_argument("--json", action="store_true", help="print JSON (a list for several images)")
@@ -59,11 +61,12 @@ def _run(args: argparse.Namespace) -> int:
 
 def _positive(text: str, option: str, unit: str) -> float:
     try:
-        value = parse_quantity(text, unit, option)
+        # The flag --metres-per-pixel names its unit, so a bare number is read in it.
+        value = parse_quantity(text, unit, option, bare=name_carries_unit(option, unit))
     except ValueError as exc:
         raise UsageError(str(exc)) from None
     if not (value > 0):
-        raise UsageError(f"{option} {text!r}: must be positive")
+        raise UsageError(f"{option} = {text}: must be positive")
     return value
 
 

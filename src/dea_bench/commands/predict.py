@@ -1,7 +1,9 @@
 """`dea-bench predict`: the balloon's apex deflection, strain and field for one load.
 
-Values take units (m, mm, um; Pa, kPa, MPa; V, kV) or bare SI numbers. Exit 0 when a
-prediction was made (its status says whether it is usable), 2 on a bad value.
+Every dimensional value takes its unit (m, mm, um; Pa, kPa, MPa, mmH2O, cmH2O; V, kV):
+a bare number is refused (only 0 and the dimensionless --poisson, --permittivity and
+--tolerance go bare). Exit 0 when a prediction was made (its status says whether it is
+usable), 2 on a bad value.
 """
 
 from __future__ import annotations
@@ -37,8 +39,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--radius", required=True, help="clamp (pipe inner) radius a, e.g. 16mm")
     parser.add_argument("--thickness", required=True, help="membrane thickness t, e.g. 100um")
     parser.add_argument("--modulus", required=True, help="Young's modulus E, e.g. 0.8MPa")
-    parser.add_argument("--pressure", required=True, help="water pressure p, e.g. 1.37kPa")
-    parser.add_argument("--voltage", default="0", help="voltage V, e.g. 3kV (default 0)")
+    parser.add_argument("--pressure", required=True, help="water pressure p, e.g. 1.37kPa or 140mmH2O")
+    parser.add_argument("--voltage", default="0V", help="voltage V, e.g. 3kV (default 0 V)")
     parser.add_argument("--poisson", default="0.5", help="Poisson's ratio nu in [0, 0.5] (default 0.5)")
     parser.add_argument("--permittivity", default="2.72", help="relative permittivity (default 2.72)")
     parser.add_argument("--model", default=None, help=f"one of {', '.join(MODEL_NAMES)} (default {DEFAULT_MODEL})")

@@ -20,22 +20,9 @@ from dataclasses import dataclass
 from dea_bench.clock import Clock
 from dea_bench.errors import ConfigError, InstrumentError, InstrumentTimeout, LimitError, SafetyAbort
 from dea_bench.transport import Transport
+from dea_bench.units import TRANSDUCER_UNITS_PA  # one table for the bench file, this driver and the simulator
 
 log = logging.getLogger(__name__)
-
-# Gauge pressure units an Alicat-style transducer may be set to, in Pa per unit.
-TRANSDUCER_UNITS_PA = {
-    "Pa": 1.0,
-    "hPa": 1e2,
-    "kPa": 1e3,
-    "MPa": 1e6,
-    "mbar": 1e2,
-    "bar": 1e5,
-    "psi": 6894.757293168,
-    "mmH2O": 9.80665,
-    "cmH2O": 98.0665,
-    "inH2O": 249.08891,
-}
 
 
 @dataclass(frozen=True)

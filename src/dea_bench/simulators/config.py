@@ -11,7 +11,7 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
-from dea_bench.units import Current, Duration, Length, Speed, Voltage, VoltageRate
+from dea_bench.units import Current, Duration, Length, Pressure, PressureRate, Speed, Voltage, VoltageRate
 
 FaultKind = Literal["breakdown", "leak", "rupture", "timeout", "garbled", "camera_loss", "serial_disconnect"]
 InstrumentName = Literal["function_generator", "meter", "pressure_head", "transducer", "camera"]
@@ -42,7 +42,7 @@ class FaultSpec(BaseModel):
     after_s: Duration | None = None
     after_commands: int | None = Field(default=None, ge=0)
     instrument: InstrumentName | None = None
-    leak_rate_pa_per_s: float | None = None
+    leak_rate_pa_per_s: PressureRate | None = None
     spike_current_a: Current | None = None
     garbled_replies: int = Field(default=1, ge=1)
 
@@ -131,11 +131,11 @@ class SimulationConfig(BaseModel):
     thickness_factor: float = Field(default=1.0, gt=0, le=10)
     specimen_radius_m: Length = Field(default=16e-3, gt=0)
     specimen_thickness_m: Length = Field(default=100e-6, gt=0)
-    specimen_youngs_modulus_pa: float = Field(default=0.80e6, gt=0)
+    specimen_youngs_modulus_pa: Pressure = Field(default=0.80e6, gt=0)
 
     apex_noise_m: Length = Field(default=5e-6, ge=0)
     monitor_noise_v: Voltage = Field(default=1e-3, ge=0)
-    pressure_noise_pa: float = Field(default=1.0, ge=0)
+    pressure_noise_pa: Pressure = Field(default=1.0, ge=0)
 
     amplifier_rating_v: Voltage = Field(default=5000.0, gt=0)
     amplifier_gain_v_per_v: float | None = Field(default=None, gt=0)

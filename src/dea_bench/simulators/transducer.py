@@ -9,17 +9,10 @@ this unit gets `A ?`.
 from __future__ import annotations
 
 from dea_bench.simulators.plant import Plant
+from dea_bench.units import TRANSDUCER_UNITS_PA
 
-PA_PER_UNIT = {
-    "Pa": 1.0,
-    "hPa": 100.0,
-    "kPa": 1e3,
-    "mbar": 100.0,
-    "bar": 1e5,
-    "psi": 6894.757293168,
-    "cmH2O": 98.0665,
-    "inH2O": 249.08891,
-}
+# The same table as the driver's and the bench file's (a unit one accepts, all accept).
+PA_PER_UNIT = TRANSDUCER_UNITS_PA
 
 
 class SimulatedPressureTransducer:
@@ -45,4 +38,5 @@ class SimulatedPressureTransducer:
         if text != self.unit_id:
             return f"{self.unit_id} ?"
         value = self.reading_pa() / PA_PER_UNIT[self.unit]
-        return f"{self.unit_id} {value:+.4f} {self.unit}"
+        # Five significant digits in every unit (a fixed 4 decimals would read 1.37 kPa as 0.0014 MPa).
+        return f"{self.unit_id} {value:+#.5g} {self.unit}"

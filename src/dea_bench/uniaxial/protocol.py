@@ -23,7 +23,7 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from dea_bench.fileio import load_model, read_toml
 from dea_bench.protocol import DEFAULT_BREAKDOWN_FIELD_V_PER_M, VoltageSpec
-from dea_bench.units import Current, Duration, Length, Mass, Voltage
+from dea_bench.units import Current, Duration, Fraction, Length, Mass, Voltage
 from dea_bench.units import Field as ElectricField
 
 _STRICT = ConfigDict(extra="forbid", frozen=True)
@@ -71,7 +71,9 @@ class UniaxialSafety(BaseModel):
 
     max_field: ElectricField = Field(default=DEFAULT_BREAKDOWN_FIELD_V_PER_M, gt=0, description="V / t, V/m")
     current_limit: Current | None = Field(default=None, gt=0, description="None: the bench's")
-    monitor_collapse: float = Field(default=0.5, gt=0, lt=1, description="monitor below this fraction of the setpoint")
+    monitor_collapse: Fraction = Field(
+        default=0.5, gt=0, lt=1, description="monitor below this fraction of the setpoint"
+    )
     monitor_check_above: Voltage = Field(default=200.0, ge=0, description="monitor check only above this setpoint")
     retries: int = Field(default=2, ge=0, le=10, description="retries after an instrument timeout")
     poll_interval: Duration = Field(default=0.5, gt=0, description="safety poll period in a dwell")
