@@ -90,5 +90,8 @@ def test_bad_files_exit_2_naming_file_row_and_column(tmp_path, capsys, content, 
 
 
 def test_missing_file_exits_2(tmp_path, capsys):
-    code, _, err = _run(capsys, ["fit-modulus", str(tmp_path / "none.csv")])
-    assert code == 2 and "file not found" in err
+    # Checked while the command line is parsed (argparse exits 2 with one line).
+    with pytest.raises(SystemExit) as stop:
+        main(["fit-modulus", str(tmp_path / "none.csv")])
+    err = capsys.readouterr().err
+    assert stop.value.code == 2 and "does not exist" in err and err.count("\n") == 1

@@ -96,7 +96,13 @@ def test_unreadable_file_exits_2_with_one_line(tmp_path: Path, frames, capsys, c
     bad = tmp_path / "bad.png"
     if content is not None:
         bad.write_bytes(content)
-    assert main(["measure", str(frames["dome"]), str(bad), "--pipe-radius", "16mm", "--json"]) == 2
+    argv = ["measure", str(frames["dome"]), str(bad), "--pipe-radius", "16mm", "--json"]
+    if content is None:  # a missing file is refused while the command line is parsed
+        with pytest.raises(SystemExit) as stop:
+            main(argv)
+        assert stop.value.code == 2
+    else:
+        assert main(argv) == 2
     captured = capsys.readouterr()
     assert captured.out == ""  # nothing is printed before every file has been read
     assert str(bad) in captured.err and captured.err.count("\n") == 1

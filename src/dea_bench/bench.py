@@ -226,6 +226,11 @@ class BenchConfig(_Section):
             if monitor is not None and self.meter is None:
                 problems.append(f"amplifier.{name}: needs a [meter] section to be read")
         if self.simulated:
+            if "source" in self.camera.model_fields_set:  # refused, never silently ignored
+                problems.append(
+                    f"camera.source = {self.camera.source!r}: a simulated bench renders its own frames and "
+                    "cannot use a camera source; remove it, or remove [simulation] to run on this camera"
+                )
             if self.pressure_head.mode == "manual":
                 problems.append("pressure_head.mode = 'manual': a simulated bench has a stage; use 'stage'")
             return problems

@@ -12,6 +12,7 @@ import logging
 import sys
 from collections.abc import Sequence
 
+from dea_bench import __version__
 from dea_bench.errors import ConfigError, DeaBenchError, UsageError
 
 COMMANDS = (
@@ -37,6 +38,7 @@ def build_parser() -> Parser:
     """Return the parser with every available subcommand registered."""
     parser = Parser(prog="dea-bench", description="Bench controller for balloon-type dielectric elastomer actuators.")
     parser.add_argument("-v", "--verbose", action="count", default=0, help="more log output")
+    parser.add_argument("--version", action="version", version=f"dea-bench {__version__}")
     subparsers = parser.add_subparsers(dest="command", required=True, parser_class=Parser)
     for name in COMMANDS:
         try:

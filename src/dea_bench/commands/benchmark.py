@@ -11,6 +11,8 @@ import argparse
 import importlib
 from pathlib import Path
 
+from dea_bench.commands.paths import output_dir
+
 BENCHMARKS = ("models", "vision", "runner")
 
 
@@ -18,7 +20,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser("benchmark", help="print speed and error figures")
     parser.add_argument("name", choices=BENCHMARKS, help="which benchmark to run")
     parser.add_argument("--json", action="store_true", help="print JSON instead of a table")
-    parser.add_argument("--out", type=Path, default=Path("."), help="folder for plots (default .)")
+    parser.add_argument("--out", type=output_dir("plot folder"), default=Path("."), help="folder for plots (default .)")
     parser.set_defaults(handler=_run)
 
 

@@ -8,17 +8,22 @@ from __future__ import annotations
 
 import argparse
 import sys
-from pathlib import Path
 
 from dea_bench.bench import load_bench
+from dea_bench.commands.paths import existing_file
 from dea_bench.preflight import StepCheck, preflight
 from dea_bench.protocol import load_protocol
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser("check", help="validate a protocol and run the pre-flight safety check")
-    parser.add_argument("protocol", type=Path, help="protocol file (TOML)")
-    parser.add_argument("--bench", type=Path, default=None, help="bench file (default: the built-in simulated bench)")
+    parser.add_argument("protocol", type=existing_file("protocol file", (".toml",)), help="protocol file (TOML)")
+    parser.add_argument(
+        "--bench",
+        type=existing_file("bench file", (".toml",)),
+        default=None,
+        help="bench file (default: the built-in simulated bench)",
+    )
     parser.set_defaults(handler=_check)
 
 

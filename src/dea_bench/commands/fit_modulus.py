@@ -17,6 +17,7 @@ import json
 import math
 from pathlib import Path
 
+from dea_bench.commands.paths import existing_file
 from dea_bench.errors import ConfigError, ModelInputError, UsageError
 from dea_bench.model.uniaxial import ModulusFit, fit_youngs_modulus, thickness_strain_from_widths
 
@@ -41,7 +42,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description=__doc__.split("\n\n", 1)[1],
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    parser.add_argument("file", type=Path, help="CSV file with the columns listed above")
+    parser.add_argument(
+        "file", type=existing_file("CSV file", (".csv",)), help="CSV file with the columns listed above"
+    )
     parser.add_argument("--permittivity", default=2.72, type=float, help="relative permittivity (default 2.72)")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.set_defaults(handler=run)

@@ -9,19 +9,30 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from dea_bench.commands.paths import existing_file
 from dea_bench.errors import UsageError
 from dea_bench.units import name_carries_unit, parse_quantity
 from dea_bench.vision import ProfileMeasurement, calibrate_reference, measure_frame
 
+_IMAGES = (".png", ".jpg", ".jpeg", ".tif", ".tiff", ".bmp")
+
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser("measure", help="measure the dome's apex (and profile) in side-view images")
-    parser.add_argument("images", nargs="+", type=Path, metavar="IMAGE", help="side-view frames (PNG, JPEG, ...)")
+    parser.add_argument(
+        "images",
+        nargs="+",
+        type=existing_file("image", _IMAGES),
+        metavar="IMAGE",
+        help="side-view frames (PNG, JPEG, ...)",
+    )
     parser.add_argument("--pipe-radius", required=True, help="the pipe's inner (clamped) radius, e.g. 16mm")
     parser.add_argument(
         "--metres-per-pixel", help="known scale, m per pixel: 5e-05 or 50um (default: from the pipe in the frame)"
     )
-    parser.add_argument("--reference", type=Path, help="a zero-pressure frame: gives the rim line and the scale")
+    parser.add_argument(
+        "--reference", type=existing_file("reference frame", _IMAGES), help="a zero-pressure frame: rim line and scale"
+    )
     parser.add_argument("--profile", type=int, default=0, metavar="N", help="also report delta(r) on N radii")
     parser.add_argument("--json", action="store_true", help="print JSON (a list for several images)")
     parser.set_defaults(handler=_run)

@@ -3,14 +3,14 @@
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 
+from dea_bench.commands.paths import existing_dir
 from dea_bench.errors import UsageError
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser("report", help="plot a recorded run and summarise its errors")
-    parser.add_argument("run_dir", type=Path, help="a run folder (with run.json and steps.csv)")
+    parser.add_argument("run_dir", type=existing_dir("run folder"), help="a run folder (with run.json and steps.csv)")
     parser.add_argument("--profiles", type=int, default=3, help="how many steps to draw profiles for (default 3)")
     parser.set_defaults(handler=_report)
 

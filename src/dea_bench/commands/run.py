@@ -16,6 +16,7 @@ from typing import Any
 from dea_bench.bench import BenchConfig, load_bench, open_bench
 from dea_bench.clock import Clock, RealClock, VirtualClock
 from dea_bench.commands.check import print_refused
+from dea_bench.commands.paths import existing_file, output_dir
 from dea_bench.errors import UsageError
 from dea_bench.live import make_live
 from dea_bench.preflight import preflight
@@ -28,9 +29,16 @@ RUN_REFUSED = "dea-bench run: REFUSED by the pre-flight, nothing energized; "
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser("run", help="run a protocol (default: on the built-in simulated bench)")
-    parser.add_argument("protocol", type=Path, help="protocol file (TOML)")
-    parser.add_argument("--bench", type=Path, default=None, help="bench file (default: the built-in simulated bench)")
-    parser.add_argument("--out", type=Path, default=None, help="run folder (default runs/<timestamp>-<name>)")
+    parser.add_argument("protocol", type=existing_file("protocol file", (".toml",)), help="protocol file (TOML)")
+    parser.add_argument(
+        "--bench",
+        type=existing_file("bench file", (".toml",)),
+        default=None,
+        help="bench file (default: the built-in simulated bench)",
+    )
+    parser.add_argument(
+        "--out", type=output_dir("run folder"), default=None, help="run folder (default runs/<timestamp>-<name>)"
+    )
     parser.add_argument("--realtime", action="store_true", help="simulated bench on real time, not virtual")
     parser.set_defaults(handler=_run)
 

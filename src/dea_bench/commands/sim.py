@@ -12,10 +12,10 @@ import logging
 import signal
 import sys
 import threading
-from pathlib import Path
 from types import FrameType
 
 from dea_bench.clock import RealClock
+from dea_bench.commands.paths import existing_file
 
 log = logging.getLogger(__name__)
 
@@ -24,7 +24,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser("sim", help="the simulated bench")
     actions = parser.add_subparsers(dest="sim_command", required=True)
     serve = actions.add_parser("serve", help="serve the simulated instruments on 127.0.0.1")
-    serve.add_argument("--bench", type=Path, default=None, help="bench file (default: the built-in simulated bench)")
+    serve.add_argument(
+        "--bench",
+        type=existing_file("bench file", (".toml",)),
+        default=None,
+        help="bench file (default: the built-in simulated bench)",
+    )
     serve.add_argument(
         "--serial",
         choices=("socket", "pty"),
