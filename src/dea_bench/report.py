@@ -1,13 +1,18 @@
-"""The report of a recorded run: PNG plots and a short text summary.
+"""The report of a recorded run: PNG plots by what the run swept, and a short text summary.
 
-- apex_vs_voltage.png: measured (with its uncertainty) and predicted apex deflection
-  against voltage, one colour per case (as the paper's Fig. 7).
+- apex_vs_<swept>.png: measured apex (+-1 sigma) and the prediction against the swept
+  variable: voltage (the paper's Fig. 7, way up and way down marked), pipe radius
+  (Fig. 5c) or pressure (Fig. 5d); reference points from a CSV overlaid on request.
+- error_vs_<swept>.png: measured minus predicted apex, where the uncertainty is visible.
 - profiles.png: measured profiles (from the saved frames, through the vision code) and
-  predicted profiles (the model) at chosen steps (as the paper's Figs. 5c and 6c).
-- error_vs_voltage.png: measured minus predicted apex against voltage.
-- summary.txt: how the run ended, the max and mean error, where the model stopped
-  being valid (the first step whose prediction was not "ok" or whose error went beyond
-  the warn tolerance).
+  predicted profiles at chosen steps (Figs. 5c and 6c); a reference profile on request.
+- monitor.png: the HV setpoint, voltage monitor and current against bench time (from
+  monitor.csv when the run folder has one, else the readings of each step), zoomed
+  around an abort.
+- summary.txt: how the run ended (a killed run: "did not finish"), the max and mean
+  error, where the model stopped being valid.
+
+An abort is marked on every plot where it happened.
 """
 
 from __future__ import annotations
@@ -20,11 +25,14 @@ from typing import Any
 
 import numpy as np
 
-from dea_bench.record import read_run, read_steps
+from dea_bench.reference import ReferenceData, read_reference
+from dea_bench.report_plots import Curve, plot_apex, plot_error, plot_monitor, plot_profiles
+from dea_bench.rundata import RunData, load_run
 
 log = logging.getLogger(__name__)
 
 PROFILE_POINTS = 60
+CURVE_POINTS = 80
 
 
 @dataclass(frozen=True)
@@ -35,76 +43,212 @@ class Report:
     plots: list[Path]
 
 
-def _num(row: dict[str, str], name: str) -> float:
-    """Return a steps.csv cell as float, NaN when empty."""
-    text = row.get(name, "")
-    return float(text) if text not in ("", None) else math.nan
+def make_report(run_dir: Path | str, profile_steps: int = 3, reference: Path | str | None = None) -> Report:
+    """Write the plots and summary.txt into `run_dir`; return what was written.
+
+    `reference`: a CSV of reference points (`dea_bench.reference`) to overlay.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    data = load_run(run_dir)
+    ref = read_reference(reference) if reference is not None else None
+    summary = summarize(data)
+    if ref is not None:
+        summary += "\n" + reference_note(data, ref)
+    (data.run_dir / "summary.txt").write_text(summary + "\n", encoding="utf-8")
+    plots: list[Path] = []
+    if data.rows:
+        swept = data.axis.name
+        curves = [prediction_curve(data, k) for k in range(len(data.series))]
+        plots.append(plot_apex(plt, data, curves, ref, data.run_dir / f"apex_vs_{swept}.png"))
+        plots.append(plot_error(plt, data, data.run_dir / f"error_vs_{swept}.png"))
+        chosen = choose_profile_steps(data, profile_steps)
+        if chosen:
+            plots.append(
+                plot_profiles(
+                    plt,
+                    data,
+                    chosen,
+                    lambda row: measured_profile(data.run_dir, row),
+                    lambda row: predicted_profile(data.info, row),
+                    ref,
+                    data.run_dir / "profiles.png",
+                )
+            )
+    if data.monitor is not None or np.isfinite(data.columns["voltage_monitor_v"]).any():
+        plots.append(plot_monitor(plt, data, data.run_dir / "monitor.png"))
+    return Report(summary=summary, plots=plots)
 
 
-def _column(rows: list[dict[str, str]], name: str) -> np.ndarray:
-    return np.array([_num(r, name) for r in rows], dtype=float)
-
-
-def summarize(info: dict[str, Any], rows: list[dict[str, str]]) -> str:
-    """Return the text summary of a run from run.json and steps.csv."""
+def summarize(data: RunData) -> str:
+    """Return the text summary of a run."""
+    info, rows, c = data.info, data.rows, data.columns
+    run_id = info.get("run_id")
+    bench = "simulated bench" if data.simulated else "real bench"
     lines = [
-        f"run {info.get('protocol_name', '?')}: {info.get('status')} ({info.get('reason')})"
-        + (f": {info['detail']}" if info.get("detail") else ""),
-        f"steps measured: {len(rows)} of {info.get('steps_planned', '?')}; model {info.get('model', '?')}",
+        f"run {info.get('protocol_name', data.run_dir.name)}"
+        + (f" (id {run_id}, {bench})" if run_id else f" ({bench})")
+        + f": {data.status_line()}",
+        f"steps measured: {len(rows)} of {info.get('steps_planned', '?')}; model {info.get('model', '?')}; "
+        f"swept: {_swept_text(data)}",
     ]
-    error_mm = _column(rows, "error_mm")
-    error_rel = _column(rows, "error_rel")
-    compared = np.isfinite(error_mm)
+    error_m, error_rel = c["error_m"], c["error_rel"]
+    compared = np.isfinite(error_m)
     if compared.any():
-        i_max = int(np.nanargmax(np.abs(error_mm)))
+        i_max = int(np.nanargmax(np.abs(error_m)))
+        rel = np.abs(error_rel[compared])
         lines.append(
-            f"apex error over {int(compared.sum())} compared steps: max |error| {abs(error_mm[i_max]):.3f} mm "
-            f"({abs(error_rel[i_max]):.1%}) at step {rows[i_max]['step']}, "
-            f"{_num(rows[i_max], 'voltage_set_v') / 1e3:g} kV; "
-            f"mean |error| {np.nanmean(np.abs(error_mm)):.3f} mm ({np.nanmean(np.abs(error_rel)):.1%}); "
-            f"mean error {np.nanmean(error_mm):+.3f} mm"
+            f"apex error over {int(compared.sum())} compared steps: max |error| {abs(error_m[i_max]) * 1e3:.3f} mm "
+            f"({_percent(abs(error_rel[i_max]))}) at step {rows[i_max]['step']}, {data.axis.show(data.x[i_max])}; "
+            f"mean |error| {np.nanmean(np.abs(error_m)) * 1e3:.3f} mm "
+            f"({_percent(float(np.mean(rel)) if np.isfinite(rel).all() else math.nan)}); "
+            f"mean error {np.nanmean(error_m) * 1e3:+.3f} mm"
         )
     else:
         lines.append("no step was compared (no valid prediction with a good measurement)")
-    invalid = [
-        r
-        for r in rows
-        if r.get("prediction_status") not in ("ok", "") or r.get("step_status", "").endswith("deviation")
-    ]
-    if invalid:
-        first = invalid[0]
-        why = (
-            f"prediction {first['prediction_status']!r}"
-            if first.get("prediction_status") not in ("ok", "")
-            else f"error beyond tolerance ({first['step_status']})"
-        )
-        lines.append(
-            f"the model stopped being valid at step {first['step']} "
-            f"(V = {_num(first, 'voltage_set_v') / 1e3:g} kV, p = {_num(first, 'pressure_set_pa') / 1e3:g} kPa): {why}"
-        )
-    else:
-        lines.append("the model stayed valid at every measured step (prediction ok, error within the warn tolerance)")
-    poor = [r for r in rows if r.get("vision_quality") not in ("ok", "")]
+    lines.append(_validity_line(data))
+    poor = [r for r in rows if r.get("vision_quality", "") not in ("ok", "")]
     if poor:
         lines.append(f"steps with a poor measurement: {', '.join(r['step'] + ':' + r['vision_quality'] for r in poor)}")
+    abort = data.abort()
+    if abort is not None and data.finished:
+        lines.append(f"stopped {abort.where}" + (f" (bench time {abort.time_s:.2f} s)" if abort.time_s else ""))
     return "\n".join(lines)
 
 
-def choose_profile_steps(rows: list[dict[str, str]], count: int) -> list[dict[str, str]]:
-    """Return up to `count` rows to draw profiles for: one per case if there are several
-    cases, else spread over the voltage range (first, last and between)."""
-    with_frames = [r for r in rows if r.get("frame")]
+def _percent(fraction: float) -> str:
+    return f"{fraction:.1%}" if math.isfinite(fraction) else "relative n/a"
+
+
+def _swept_text(data: RunData) -> str:
+    if not data.rows:
+        return "nothing recorded"
+    x = data.x[np.isfinite(data.x)]
+    axis = data.axis
+    span = f"{axis.show(float(np.min(x)))} to {axis.show(float(np.max(x)))}" if x.size else "?"
+    downs = " (way up and way down)" if "down" in set(data.branch) else ""
+    groups = "; ".join(series.label for series in data.series[:4]) + ("; ..." if len(data.series) > 4 else "")
+    return f"{axis.name} {span}{downs} at {groups}"
+
+
+def _validity_line(data: RunData) -> str:
+    rows, c = data.rows, data.columns
+    invalid = [
+        i
+        for i, r in enumerate(rows)
+        if r.get("prediction_status", "") not in ("ok", "") or r.get("step_status", "").endswith("deviation")
+    ]
+    if not invalid:
+        return "the model stayed valid at every measured step (prediction ok, error within the warn tolerance)"
+    i = invalid[0]
+    first = rows[i]
+    why = (
+        f"prediction {first.get('prediction_status')!r}"
+        if first.get("prediction_status", "") not in ("ok", "")
+        else f"error beyond tolerance ({first.get('step_status')})"
+    )
+    return (
+        f"the model stopped being valid at step {first['step']} "
+        f"(V = {c['voltage_set_v'][i] / 1e3:g} kV, p = {c['pressure_set_pa'][i] / 1e3:g} kPa): {why}"
+    )
+
+
+def reference_note(data: RunData, ref: ReferenceData) -> str:
+    """Say which plot the reference points are on (or why none)."""
+    if ref.kind == "profile":
+        return f"reference: {len(ref.x_si)} profile points from {ref.path} on profiles.png"
+    if ref.axis != data.axis.name:
+        return (
+            f"reference: {ref.path} has apex points against {ref.axis}, but this run swept {data.axis.name}: not drawn"
+        )
+    return f"reference: {len(ref.x_si)} apex points from {ref.path} on apex_vs_{data.axis.name}.png"
+
+
+def choose_profile_steps(data: RunData, count: int) -> list[int]:
+    """Return up to `count` row indices to draw profiles for.
+
+    Several series of a voltage sweep: each series' highest voltage. Otherwise one row
+    per distinct value of the swept variable (its first occurrence, so the way up),
+    spread over the range when there are more than `count`.
+    """
+    with_frames = [i for i, r in enumerate(data.rows) if r.get("frame")]
     if not with_frames:
         return []
-    cases = sorted({r["case"] for r in with_frames}, key=int)
-    if len(cases) > 1:
-        chosen = [next(r for r in reversed(with_frames) if r["case"] == c) for c in cases]
+    if data.axis.name == "voltage" and len(data.series) > 1:
+        chosen = []
+        for series in data.series:
+            rows = [i for i in series.rows if i in with_frames]
+            if rows:
+                chosen.append(max(rows, key=lambda i: data.x[i]))
         return chosen[:count]
-    index = np.unique(np.round(np.linspace(0, len(with_frames) - 1, count)).astype(int))
-    return [with_frames[i] for i in index]
+    first_of: dict[float, int] = {}
+    for i in with_frames:
+        first_of.setdefault(float(f"{data.x[i]:.9g}"), i)
+    ordered = [first_of[x] for x in sorted(first_of)]
+    pick = np.unique(np.round(np.linspace(0, len(ordered) - 1, min(count, len(ordered)))).astype(int))
+    return [ordered[k] for k in pick]
 
 
-def _measured_profile(run_dir: Path, row: dict[str, str]) -> tuple[np.ndarray, np.ndarray] | None:
+def _membrane(info: dict[str, Any], radius_m: float) -> Any:
+    from dea_bench.model import Membrane
+
+    specimen = info.get("specimen") or {}
+    return Membrane(
+        radius_m=radius_m,
+        thickness_m=float(specimen["thickness_m"]),
+        youngs_modulus_pa=float(specimen["youngs_modulus_pa"]),
+        poisson_ratio=float(specimen.get("poisson_ratio", 0.5)),
+        permittivity_rel=float(specimen.get("permittivity_rel", 2.72)),
+    )
+
+
+def prediction_curve(data: RunData, k: int) -> Curve | None:
+    """Return the model's apex over the swept range for series `k` (None without the model).
+
+    The same model and specimen as the run, so the curve passes through the recorded
+    predictions; points where the model gives no valid state are left out.
+    """
+    from dea_bench.model import predict
+
+    series = data.series[k]
+    axis = data.axis
+    x = data.x[series.rows]
+    x = x[np.isfinite(x)]
+    if x.size == 0 or axis.name == "step":
+        return None
+    low, high = float(np.min(x)), float(np.max(x))
+    if axis.name == "voltage":
+        grid = np.linspace(low, high, CURVE_POINTS)
+    else:  # a radius or pressure sweep has a few points: draw the curve a little beyond them
+        pad = 0.08 * (high - low) if high > low else 0.1 * high
+        grid = np.linspace(max(low - pad, 0.25 * low), high + pad, CURVE_POINTS)
+    model = data.rows[series.rows[0]].get("model") or data.info.get("model")
+    try:
+        if axis.name == "radius":
+            results = [
+                predict(_membrane(data.info, float(a)), series.pressure_pa, series.voltage_v, model=model) for a in grid
+            ]
+            apex = np.array([r.apex_deflection_m if r.status == "ok" else math.nan for r in results], dtype=float)
+        else:
+            membrane = _membrane(data.info, series.radius_m)
+            if axis.name == "pressure":
+                result = predict(membrane, grid, series.voltage_v, model=model)
+            else:
+                result = predict(membrane, series.pressure_pa, grid, model=model)
+            ok = np.asarray(result.status) == "ok"
+            apex = np.where(ok, np.asarray(result.apex_deflection_m, dtype=float), math.nan)
+    except Exception as exc:  # a report must still be drawn without the model
+        log.warning("no predicted curve for %s: %s", series.label, exc)
+        return None
+    keep = np.isfinite(apex)
+    return Curve(grid[keep], apex[keep]) if keep.any() else None
+
+
+def measured_profile(run_dir: Path, row: dict[str, str]) -> tuple[np.ndarray, np.ndarray] | None:
+    """Return the profile measured from the step's saved frame (r, deflection in m), or None."""
     import cv2
 
     from dea_bench.vision import measure_frame
@@ -114,153 +258,27 @@ def _measured_profile(run_dir: Path, row: dict[str, str]) -> tuple[np.ndarray, n
     if image is None:
         log.warning("frame %s is missing or unreadable", path)
         return None
-    measured = measure_frame(image, pipe_radius_m=_num(row, "radius_m"), profile_points=PROFILE_POINTS)
+    measured = measure_frame(image, pipe_radius_m=float(row["radius_m"]), profile_points=PROFILE_POINTS)
     if measured.quality != "ok" or measured.radius_m is None or measured.deflection_m is None:
         return None
     return np.asarray(measured.radius_m), np.asarray(measured.deflection_m)
 
 
-def _predicted_profile(info: dict[str, Any], row: dict[str, str]) -> tuple[np.ndarray, np.ndarray] | None:
-    from dea_bench.model import Membrane, predict
+def predicted_profile(info: dict[str, Any], row: dict[str, str]) -> tuple[np.ndarray, np.ndarray] | None:
+    """Return the model's profile for the step (r, deflection in m), or None."""
+    from dea_bench.model import predict
 
-    specimen = info.get("specimen") or {}
     try:
-        membrane = Membrane(
-            radius_m=_num(row, "radius_m"),
-            thickness_m=float(specimen["thickness_m"]),
-            youngs_modulus_pa=float(specimen["youngs_modulus_pa"]),
-            poisson_ratio=float(specimen.get("poisson_ratio", 0.5)),
-            permittivity_rel=float(specimen.get("permittivity_rel", 2.72)),
-        )
         prediction = predict(
-            membrane,
-            _num(row, "pressure_set_pa"),
-            _num(row, "voltage_set_v"),
+            _membrane(info, float(row["radius_m"])),
+            float(row["pressure_set_pa"]),
+            float(row["voltage_set_v"]),
             model=row.get("model") or info.get("model"),
             profile_points=PROFILE_POINTS,
         )
     except Exception as exc:  # a report must still be drawn without the model
-        log.warning("no predicted profile for step %s: %s", row["step"], exc)
+        log.warning("no predicted profile for step %s: %s", row.get("step"), exc)
         return None
     if prediction.status != "ok" or prediction.radius_m is None:
         return None
     return np.asarray(prediction.radius_m), np.asarray(prediction.deflection_m)
-
-
-def make_report(run_dir: Path, profile_steps: int = 3) -> Report:
-    """Write the plots and summary.txt into `run_dir`; return what was written."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    run_dir = Path(run_dir)
-    info = read_run(run_dir)
-    rows = read_steps(run_dir)
-    summary = summarize(info, rows)
-    (run_dir / "summary.txt").write_text(summary + "\n", encoding="utf-8")
-    title = f"{info.get('protocol_name', run_dir.name)} ({info.get('status')})"
-    cases = sorted({r["case"] for r in rows}, key=int)
-    plots = [
-        _plot_apex(plt, run_dir, info, rows, cases, title),
-        _plot_error(plt, run_dir, rows, cases, title),
-    ]
-    chosen = choose_profile_steps(rows, profile_steps)
-    if chosen:
-        plots.append(_plot_profiles(plt, run_dir, info, chosen, title))
-    return Report(summary=summary, plots=plots)
-
-
-def _plot_apex(
-    plt: Any, run_dir: Path, info: dict[str, Any], rows: list[dict[str, str]], cases: list[str], title: str
-) -> Path:
-    """Measured (with error bars) and predicted apex against voltage, one colour per case."""
-    colours = plt.get_cmap("tab10")
-    fig, ax = plt.subplots(figsize=(6.4, 4.4))
-    for k, case in enumerate(cases):
-        part = [r for r in rows if r["case"] == case]
-        kv = _column(part, "voltage_set_v") / 1e3
-        label = _case_label(part[0])
-        ax.errorbar(
-            kv,
-            _column(part, "apex_measured_mm"),
-            yerr=_column(part, "apex_uncertainty_mm"),
-            fmt="o",
-            ms=4,
-            color=colours(k),
-            label=f"measured, {label}",
-        )
-        ax.plot(kv, _column(part, "apex_predicted_mm"), "-", color=colours(k), label=f"predicted ({info.get('model')})")
-    ax.set(xlabel="voltage (kV)", ylabel="apex deflection (mm)", title=title)
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=7)
-    return _save(fig, run_dir / "apex_vs_voltage.png")
-
-
-def _plot_error(plt: Any, run_dir: Path, rows: list[dict[str, str]], cases: list[str], title: str) -> Path:
-    """Measured - predicted apex against voltage, one colour per case."""
-    colours = plt.get_cmap("tab10")
-    fig, ax = plt.subplots(figsize=(6.4, 4.4))
-    for k, case in enumerate(cases):
-        part = [r for r in rows if r["case"] == case]
-        ax.plot(
-            _column(part, "voltage_set_v") / 1e3,
-            _column(part, "error_mm"),
-            "o-",
-            ms=4,
-            color=colours(k),
-            label=_case_label(part[0]),
-        )
-    ax.axhline(0.0, color="k", lw=0.8)
-    ax.set(xlabel="voltage (kV)", ylabel="measured - predicted apex (mm)", title=title)
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=7)
-    return _save(fig, run_dir / "error_vs_voltage.png")
-
-
-def _plot_profiles(plt: Any, run_dir: Path, info: dict[str, Any], chosen: list[dict[str, str]], title: str) -> Path:
-    """Measured and predicted profiles of the chosen steps, both sides of the axis."""
-    colours = plt.get_cmap("tab10")
-    fig, ax = plt.subplots(figsize=(6.4, 4.4))
-    for k, row in enumerate(chosen):
-        label = f"step {row['step']}: {_case_label(row)}, {_num(row, 'voltage_set_v') / 1e3:g} kV"
-        measured = _measured_profile(run_dir, row)
-        if measured is not None:
-            r_mm, d_mm = np.abs(measured[0]) * 1e3, measured[1] * 1e3  # axisymmetric: draw both sides
-            ax.plot(
-                np.concatenate([-r_mm, r_mm]),
-                np.concatenate([d_mm, d_mm]),
-                ".",
-                ms=3,
-                color=colours(k),
-                label=f"measured, {label}",
-            )
-        predicted = _predicted_profile(info, row)
-        if predicted is not None:
-            r_mm, d_mm = predicted[0] * 1e3, predicted[1] * 1e3
-            ax.plot(
-                np.concatenate([-r_mm[::-1], r_mm]),
-                np.concatenate([d_mm[::-1], d_mm]),
-                "-",
-                color=colours(k),
-                lw=1,
-                label="predicted",
-            )
-    ax.set(xlabel="r (mm)", ylabel="deflection (mm)", title=f"profiles: {title}")
-    ax.set_ylim(bottom=-0.2)
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=6)
-    return _save(fig, run_dir / "profiles.png")
-
-
-def _case_label(row: dict[str, str]) -> str:
-    return f"a = {_num(row, 'radius_m') * 1e3:g} mm, p = {_num(row, 'pressure_set_pa') / 1e3:g} kPa"
-
-
-def _save(fig: Any, path: Path) -> Path:
-    import matplotlib.pyplot as plt
-
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path

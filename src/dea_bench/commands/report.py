@@ -1,10 +1,10 @@
-"""`dea-bench report RUN_DIR`: plots (PNG) and a text summary of a recorded run."""
+"""`dea-bench report RUN_DIR [--reference CSV]`: plots (PNG) and a text summary of a recorded run."""
 
 from __future__ import annotations
 
 import argparse
 
-from dea_bench.commands.paths import existing_dir
+from dea_bench.commands.paths import existing_dir, existing_file
 from dea_bench.errors import UsageError
 
 
@@ -12,12 +12,17 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser("report", help="plot a recorded run and summarise its errors")
     parser.add_argument("run_dir", type=existing_dir("run folder"), help="a run folder (with run.json and steps.csv)")
     parser.add_argument("--profiles", type=int, default=3, help="how many steps to draw profiles for (default 3)")
+    parser.add_argument(
+        "--reference",
+        type=existing_file("reference file", (".csv",)),
+        default=None,
+        help="CSV of reference points to overlay (voltage_kv,apex_mm / radius_mm,apex_mm / "
+        "pressure_kpa,apex_mm, or r_mm,deflection_mm for a profile)",
+    )
     parser.set_defaults(handler=_report)
 
 
 def _report(args: argparse.Namespace) -> int:
-    from dea_bench.report import make_report
-
     if not (args.run_dir / "run.json").is_file():
         raise UsageError(f"RUN_DIR {str(args.run_dir)!r} has no run.json: not a run folder")
     if not (1 <= args.profiles <= 20):
@@ -25,9 +30,13 @@ def _report(args: argparse.Namespace) -> int:
     from dea_bench.uniaxial.report import is_uniaxial_run, make_uniaxial_report
 
     if is_uniaxial_run(args.run_dir):  # the uniaxial study's own plot (Fig. 2)
+        if args.reference is not None:
+            raise UsageError("--reference: a uniaxial study's report has no apex or profile plot to overlay")
         report = make_uniaxial_report(args.run_dir)
     else:
-        report = make_report(args.run_dir, profile_steps=args.profiles)
+        from dea_bench.report import make_report
+
+        report = make_report(args.run_dir, profile_steps=args.profiles, reference=args.reference)
     print(report.summary)
     for path in report.plots:
         print(f"plot: {path}")

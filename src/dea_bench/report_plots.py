@@ -1,0 +1,409 @@
+"""The report's figures, one function each; `dea_bench.report` decides what to draw.
+
+Conventions every figure keeps, so a reader learns them once: one colour per series
+(a case, or a fixed radius/pressure), measured points as markers (filled on the way up,
+open on the way down) with +-1 sigma error bars, predictions as lines, reference points
+as black crosses, an abort as a red dashed line with its reason, the legend outside the
+axes on the right, and a subtitle naming the run (id, bench, status).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from dea_bench.reference import ReferenceData
+from dea_bench.rundata import AXES, AbortMark, RunData
+
+FIGSIZE = (8.0, 4.6)
+DPI = 120
+FONT = 10
+LEGEND_FONT = 9
+ABORT_COLOUR = "tab:red"
+MARKERS = {"up": ("o", "filled"), "down": ("s", "none")}
+ProfileFn = Callable[[dict[str, str]], tuple[np.ndarray, np.ndarray] | None]
+
+
+@dataclass(frozen=True)
+class Curve:
+    """A predicted apex curve for one series: x on the sweep axis (SI) and apex (m)."""
+
+    x_si: np.ndarray
+    apex_m: np.ndarray
+
+
+def colours(plt: Any, n: int) -> list[Any]:
+    """Return `n` distinguishable colours (tab10)."""
+    cmap = plt.get_cmap("tab10")
+    return [cmap(k % 10) for k in range(n)]
+
+
+def new_figure(plt: Any, rows: int = 1, cols: int = 1, size: tuple[float, float] = FIGSIZE) -> tuple[Any, Any]:
+    """Return (figure, axes) at the report's size and font."""
+    plt.rcParams.update({"font.size": FONT})
+    return plt.subplots(rows, cols, figsize=size, squeeze=False)
+
+
+def subtitle(data: RunData) -> str:
+    """Return the line under each title: run id, bench, status."""
+    run_id = str(data.info.get("run_id") or "")
+    bench = "simulated bench" if data.simulated else "real bench"
+    parts = [f"run {run_id[:8]}" if run_id else data.run_dir.name, bench, data.short_status()]
+    text = " | ".join(parts)
+    return text if len(text) <= 100 else text[:97] + "..."
+
+
+def titled(ax: Any, title: str, data: RunData) -> None:
+    """Set a bold title with the run's subtitle in small type under it."""
+    ax.set_title(f"{title}\n", fontsize=FONT + 1, fontweight="bold", loc="left")
+    ax.text(0.0, 1.02, subtitle(data), transform=ax.transAxes, fontsize=FONT - 2, color="0.35", va="bottom")
+
+
+def legend_outside(ax: Any, handles: list[Any] | None = None, title: str | None = None) -> None:
+    """Put the legend to the right of the axes, outside the data (`title` above its entries)."""
+    kwargs: dict[str, Any] = {"loc": "upper left", "bbox_to_anchor": (1.02, 1.0), "fontsize": LEGEND_FONT}
+    if handles is not None:
+        kwargs["handles"] = handles
+    legend = ax.legend(frameon=False, borderaxespad=0.0, title=title, title_fontsize=LEGEND_FONT, **kwargs)
+    legend._legend_box.align = "left"  # the title flush with the entries
+
+
+def mark_abort(ax: Any, abort: AbortMark | None, scale: float, unit: str) -> Any:
+    """Draw the abort where it happened (a red dashed line) and return its legend handle."""
+    if abort is None or abort.x is None:
+        return None
+    label = f"{'stopped' if abort.reason == 'did not finish' else 'aborted'}: {abort.reason} {abort.where}"
+    return ax.axvline(abort.x * scale, color=ABORT_COLOUR, ls="--", lw=1.4, label=label)
+
+
+def save(fig: Any, path: Path) -> Path:
+    """Save at the report's resolution with the outside legend inside the canvas; close."""
+    import matplotlib.pyplot as plt
+
+    fig.savefig(path, dpi=DPI, bbox_inches="tight", pad_inches=0.15)
+    plt.close(fig)
+    return path
+
+
+def _style_handles(plt: Any, data: RunData, colour: Any, model: str, has_curve: bool) -> list[Any]:
+    from matplotlib.lines import Line2D
+
+    handles = [
+        Line2D([], [], color=colour, marker="o", ls="none", label="measured" + _branch_word(data, "up")),
+    ]
+    if "down" in set(data.branch):
+        handles.append(
+            Line2D([], [], color=colour, marker="s", mfc="none", ls="none", mew=1.4, label="measured, way down")
+        )
+    if has_curve:
+        handles.append(Line2D([], [], color=colour, ls="-", lw=1.6, label=f"predicted ({model})"))
+    return handles
+
+
+def _branch_word(data: RunData, branch: str) -> str:
+    return ", way up" if "down" in set(data.branch) and branch == "up" else ""
+
+
+def _uncertainty_note(data: RunData, span_m: float) -> str:
+    """Say what the error bars are, and that they hide behind the markers when they do."""
+    unc = data.columns["apex_uncertainty_m"]
+    unc = unc[np.isfinite(unc)]
+    if unc.size == 0:
+        return "no uncertainty recorded"
+    median = float(np.median(unc))
+    text = f"error bars ±1σ (median {_length_text(median)})"
+    if span_m > 0 and median < 0.01 * span_m:
+        text += ",\nhidden by the markers: see the error plot"
+    return text
+
+
+def _length_text(value_m: float) -> str:
+    return f"{value_m * 1e6:.1f} µm" if abs(value_m) < 1e-4 else f"{value_m * 1e3:.3f} mm"
+
+
+def _measured(ax: Any, data: RunData, x_scale: float, y: np.ndarray, yerr: np.ndarray, index: np.ndarray, colour):
+    """Draw measured points of one series, up branch filled, down branch open."""
+    x = data.x * x_scale
+    for branch, (marker, fill) in MARKERS.items():
+        pick = index[(data.branch[index] == branch) & np.isfinite(y[index])]
+        if pick.size == 0:
+            continue
+        err = np.where(np.isfinite(yerr[pick]), yerr[pick], 0.0)
+        ax.errorbar(
+            x[pick],
+            y[pick],
+            yerr=err,
+            fmt=marker,
+            ms=5 if branch == "up" else 7,
+            mfc=colour if fill == "filled" else "none",
+            mec=colour,
+            mew=1.2,
+            color=colour,
+            ecolor=colour,
+            elinewidth=1.0,
+            capsize=2.5,
+            zorder=3 if branch == "up" else 4,
+        )
+
+
+def plot_apex(
+    plt: Any,
+    data: RunData,
+    curves: list[Curve | None],
+    reference: ReferenceData | None,
+    path: Path,
+) -> Path:
+    """Apex deflection against the swept variable: measured (+-1 sigma), predicted, reference, abort."""
+    from matplotlib.lines import Line2D
+
+    axis = data.axis
+    fig, axes = new_figure(plt)
+    ax = axes[0][0]
+    model = str(data.info.get("model") or "model")
+    y_all = data.columns["apex_measured_m"]
+    span = float(np.nanmax(y_all) - np.nanmin(y_all)) if np.isfinite(y_all).any() else 0.0
+    cols = colours(plt, len(data.series))
+    handles: list[Any] = []
+    for series, colour, curve in zip(data.series, cols, curves, strict=True):
+        _measured(ax, data, axis.scale, y_all * 1e3, data.columns["apex_uncertainty_m"] * 1e3, series.rows, colour)
+        if curve is not None:
+            ax.plot(curve.x_si * axis.scale, curve.apex_m * 1e3, "-", color=colour, lw=1.6, zorder=2)
+        else:  # without the model: the recorded predictions, joined
+            order = series.rows[np.argsort(data.x[series.rows], kind="stable")]
+            ax.plot(
+                data.x[order] * axis.scale,
+                data.columns["apex_predicted_m"][order] * 1e3,
+                "-",
+                color=colour,
+                lw=1.6,
+                zorder=2,
+            )
+        if len(data.series) > 1:
+            handles.append(Line2D([], [], color=colour, marker="o", lw=1.6, label=series.label))
+    style_colour = cols[0] if len(data.series) == 1 else "0.2"
+    handles = _style_handles(plt, data, style_colour, model, True) + handles
+    handles.append(Line2D([], [], ls="none", label=_uncertainty_note(data, span)))
+    if reference is not None and reference.kind == "apex" and reference.axis == axis.name:
+        handles += _reference_points(ax, reference, axis.scale)
+    abort = mark_abort(ax, data.abort(), axis.scale, axis.unit)
+    if abort is not None:
+        handles.append(abort)
+    ax.set(xlabel=axis.label, ylabel="apex deflection (mm)")
+    ax.grid(alpha=0.3)
+    titled(ax, f"Apex deflection against {axis.name}: measured and predicted", data)
+    legend_outside(ax, handles, title=data.series[0].label if len(data.series) == 1 else None)
+    return save(fig, path)
+
+
+def _reference_points(ax: Any, reference: ReferenceData, x_scale: float) -> list[Any]:
+    handles = []
+    markers = ("X", "P", "D", "*")
+    for k, (label, index) in enumerate(reference.groups()):
+        yerr = None if reference.yerr_m is None else reference.yerr_m[index] * 1e3
+        handle = ax.errorbar(
+            reference.x_si[index] * x_scale,
+            reference.y_m[index] * 1e3,
+            yerr=yerr,
+            fmt=markers[k % len(markers)],
+            ms=8,
+            color="black",
+            mfc="none" if k else "black",
+            capsize=3,
+            zorder=5,
+            label=f"reference: {label}",
+        )
+        handles.append(handle)
+    return handles
+
+
+def plot_error(plt: Any, data: RunData, path: Path) -> Path:
+    """Measured minus predicted apex against the swept variable, with +-1 sigma error bars."""
+    from matplotlib.lines import Line2D
+
+    axis = data.axis
+    error = data.columns["error_m"]
+    unc = data.columns["apex_uncertainty_m"]
+    reach = np.nanmax(np.abs(error) + np.nan_to_num(unc)) if np.isfinite(error).any() else 0.0
+    scale, unit = (1e6, "µm") if reach < 0.5e-3 else (1e3, "mm")
+    fig, axes = new_figure(plt)
+    ax = axes[0][0]
+    cols = colours(plt, len(data.series))
+    handles: list[Any] = []
+    for series, colour in zip(data.series, cols, strict=True):
+        _measured(ax, data, axis.scale, error * scale, unc * scale, series.rows, colour)
+        if len(data.series) > 1:
+            handles.append(Line2D([], [], color=colour, marker="o", ls="none", label=series.label))
+    style_colour = cols[0] if len(data.series) == 1 else "0.2"
+    handles = _style_handles(plt, data, style_colour, "", False) + handles
+    handles.append(Line2D([], [], ls="none", label="error bars ±1σ of the measurement"))
+    ax.axhline(0.0, color="k", lw=0.8)
+    abort = mark_abort(ax, data.abort(), axis.scale, axis.unit)
+    if abort is not None:
+        handles.append(abort)
+    if not np.isfinite(error).any():
+        ax.text(0.5, 0.5, "no step was compared", transform=ax.transAxes, ha="center", color="0.4")
+    ax.set(xlabel=axis.label, ylabel=f"measured - predicted apex ({unit})")
+    ax.grid(alpha=0.3)
+    titled(ax, f"Apex error against {axis.name}", data)
+    legend_outside(ax, handles, title=data.series[0].label if len(data.series) == 1 else None)
+    return save(fig, path)
+
+
+def plot_profiles(
+    plt: Any,
+    data: RunData,
+    chosen: list[int],
+    measured: ProfileFn,
+    predicted: ProfileFn,
+    reference: ReferenceData | None,
+    path: Path,
+) -> Path:
+    """Measured (from the saved frames) and predicted profiles of the chosen rows, both sides."""
+    from matplotlib.lines import Line2D
+
+    fig, axes = new_figure(plt)
+    ax = axes[0][0]
+    cols = colours(plt, len(chosen))
+    handles: list[Any] = []
+    model = str(data.info.get("model") or "model")
+    for i, colour in zip(chosen, cols, strict=True):
+        row = data.rows[i]
+        got = measured(row)
+        if got is not None:
+            r_mm, d_mm = np.abs(got[0]) * 1e3, got[1] * 1e3  # axisymmetric: draw both sides
+            ax.plot(np.concatenate([-r_mm, r_mm]), np.concatenate([d_mm, d_mm]), ".", ms=3.5, color=colour)
+        want = predicted(row)
+        if want is not None:
+            r_mm, d_mm = want[0] * 1e3, want[1] * 1e3
+            ax.plot(np.concatenate([-r_mm[::-1], r_mm]), np.concatenate([d_mm[::-1], d_mm]), "-", color=colour, lw=1.3)
+        handles.append(Line2D([], [], color=colour, marker=".", ms=8, lw=1.3, label=profile_label(data, i)))
+    handles += [
+        Line2D([], [], color="0.2", marker=".", ms=8, ls="none", label="measured (from the step's frame)"),
+        Line2D([], [], color="0.2", lw=1.3, label=f"predicted ({model})"),
+    ]
+    if reference is not None and reference.kind == "profile":
+        for k, (label, index) in enumerate(reference.groups()):
+            r_mm, d_mm = reference.x_si[index] * 1e3, reference.y_m[index] * 1e3
+            handles.append(
+                ax.plot(r_mm, d_mm, "xP"[k % 2], ms=6, color="black", ls="none", label=f"reference: {label}")[0]
+            )
+    ax.set(xlabel="r (mm)", ylabel="deflection (mm)")
+    ax.set_ylim(bottom=min(-0.2, ax.get_ylim()[0]))
+    ax.grid(alpha=0.3)
+    titled(ax, "Profiles: measured and predicted", data)
+    legend_outside(ax, handles)
+    return save(fig, path)
+
+
+def profile_label(data: RunData, i: int) -> str:
+    """Return the legend text of row `i`'s profile: its step and what distinguishes it."""
+    c = data.columns
+    step = data.rows[i].get("step", str(i))
+    parts = []
+    if data.axis.name in ("voltage", "step") and len(data.series) > 1:
+        parts.append(
+            f"a = {AXES['radius'].show(c['radius_m'][i])}, p = {AXES['pressure'].show(c['pressure_set_pa'][i])}"
+        )
+    if data.axis.name == "radius":
+        parts.append(f"a = {AXES['radius'].show(c['radius_m'][i])}")
+    if data.axis.name == "pressure":
+        parts.append(f"p = {AXES['pressure'].show(c['pressure_set_pa'][i])}")
+    parts.append(f"V = {AXES['voltage'].show(c['voltage_set_v'][i])}")
+    if data.branch[i] == "down":
+        parts.append("way down")
+    return f"step {step}: " + ", ".join(parts)
+
+
+def plot_monitor(plt: Any, data: RunData, path: Path, window_s: float = 10.0) -> Path:
+    """The HV setpoint, voltage monitor and current against bench time; zoomed around an abort.
+
+    From monitor.csv when the run folder has one, else from each step's readings.
+    """
+    trace = data.monitor
+    source = "monitor.csv" if trace is not None else "each step's readings\n(no monitor.csv in the run folder)"
+    if trace is None:
+        c = data.columns
+        trace = {k: c[k] for k in ("time_s", "voltage_set_v", "voltage_monitor_v", "current_a")}
+    abort = data.abort()
+    t_abort = abort.time_s if abort is not None else None
+    zoom = t_abort is not None and data.monitor is not None
+    fig, axes = new_figure(plt, 2, 2 if zoom else 1, size=(11.0 if zoom else 8.0, 5.6))
+    panels = [(axes[0][0], axes[1][0], None)]
+    if zoom:
+        assert t_abort is not None
+        panels.append((axes[0][1], axes[1][1], (t_abort - window_s, t_abort + 0.2 * window_s)))
+    handles: list[Any] = []
+    for top, bottom, limits in panels:
+        handles = _monitor_panel(top, bottom, trace, limits, data.monitor is not None)
+        if t_abort is not None:
+            for ax in (top, bottom):
+                ax.axvline(t_abort, color=ABORT_COLOUR, ls="--", lw=1.4)
+        if limits is not None:
+            bottom.set_xlabel(f"bench time (s), around the abort at {t_abort:.2f} s")
+    if t_abort is not None and abort is not None:
+        from matplotlib.lines import Line2D
+
+        handles.append(Line2D([], [], color=ABORT_COLOUR, ls="--", label=f"aborted: {abort.reason}"))
+    handles.append(_note(f"from {source}"))
+    titled(axes[0][0], "HV setpoint, voltage monitor and current against bench time", data)
+    legend_outside(axes[0][-1], handles)
+    return save(fig, path)
+
+
+def _note(text: str) -> Any:
+    from matplotlib.lines import Line2D
+
+    return Line2D([], [], ls="none", label=text)
+
+
+def _monitor_panel(top: Any, bottom: Any, trace: dict[str, np.ndarray], limits: Any, continuous: bool) -> list[Any]:
+    t = trace["time_s"]
+    pick = np.ones(t.shape, dtype=bool) if limits is None else (t >= limits[0]) & (t <= limits[1])
+    style = "-" if continuous else "o-"
+    handles = []
+    if "voltage_set_v" in trace:
+        handles.append(
+            # A trace logs the setpoint in force from its sample on; a step's row is written at
+            # the end of the step, so its setpoint held before it.
+            top.step(
+                t[pick],
+                trace["voltage_set_v"][pick] / 1e3,
+                where="post" if continuous else "pre",
+                color="0.3",
+                lw=1.2,
+                label="setpoint",
+            )[0]
+        )
+    if "voltage_monitor_v" in trace:
+        handles.append(
+            top.plot(
+                t[pick],
+                trace["voltage_monitor_v"][pick] / 1e3,
+                style,
+                ms=3,
+                color="tab:blue",
+                lw=1.0,
+                label="voltage monitor",
+            )[0]
+        )
+    top.set(ylabel="voltage (kV)")
+    top.grid(alpha=0.3)
+    if "current_a" in trace:
+        current_ua = trace["current_a"][pick] * 1e6
+        handles.append(bottom.plot(t[pick], current_ua, style, ms=3, color="tab:orange", lw=1.0, label="current")[0])
+        finite = np.abs(current_ua[np.isfinite(current_ua)])
+        # A breakdown spike is thousands of times the charging current: a log scale above
+        # 1 uA keeps both readable.
+        if finite.size and np.max(finite) > 100 * max(float(np.median(finite)), 1e-3):
+            bottom.set_yscale("symlog", linthresh=1.0)
+    bottom.set(xlabel="bench time (s)", ylabel="current (µA)")
+    bottom.grid(alpha=0.3)
+    if limits is not None and math.isfinite(limits[0]):
+        for ax in (top, bottom):
+            ax.set_xlim(limits)
+    return handles
