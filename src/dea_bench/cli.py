@@ -22,6 +22,7 @@ COMMANDS = (
     "check",
     "run",
     "report",
+    "runs",
     "sim",
     "benchmark",
 )

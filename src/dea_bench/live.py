@@ -41,6 +41,13 @@ def format_event(kind: str, data: dict[str, Any]) -> str:
     return f"!! {kind}" + (f": {detail}" if detail else "") + (f" ({extras})" if extras else "")
 
 
+def end_line(status: str, reason: str, detail: str) -> str:
+    """Return the line that says how a run ended, the reason only where it adds to the status."""
+    if reason in ("", status):
+        return f"run {status}" + (f": {detail}" if detail else "")
+    return f"run {status}: {reason}" + (f" ({detail})" if detail else "")
+
+
 class PlainLive:
     """Plain lines on `stream`: a header, one line per step, warnings, the end."""
 
@@ -85,8 +92,8 @@ class PlainLive:
         self._print(format_event(kind, data))
 
     def stop(self, status: str, reason: str, detail: str) -> None:
-        """Show how the run ended."""
-        self._print(f"run {status}: {reason}" + (f" ({detail})" if detail else ""))
+        """Show how the run ended ("run completed: all 9 steps measured", "run aborted: leak (...)")."""
+        self._print(end_line(status, reason, detail))
 
 
 class RichLive(PlainLive):

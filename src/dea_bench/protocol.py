@@ -172,6 +172,27 @@ class PressureSpec(BaseModel):
     timeout: Duration = Field(default=120.0, gt=0, description="give up settling after this")
 
 
+class MetadataSpec(BaseModel):
+    """`[metadata]` (optional): who ran it, on which sample; copied into run.json as written.
+
+    `operator`, `sample` and `notes` are named; any other key (`batch = "B7"`,
+    `cured = 2026-12-01`) is kept too, as its TOML value.
+    """
+
+    model_config = ConfigDict(extra="allow", frozen=True)
+
+    operator: str = ""
+    sample: str = ""
+    notes: str = ""
+
+    def to_json(self) -> dict[str, object]:
+        """Return every field, the extra ones included (dates as ISO text)."""
+        return {
+            key: value if isinstance(value, (str, int, float, bool)) else str(value)
+            for key, value in self.model_dump().items()
+        }
+
+
 class ProtocolFile(BaseModel):
     """The whole protocol file, as written (units parsed to SI)."""
 
@@ -189,6 +210,7 @@ class ProtocolFile(BaseModel):
     tolerances: Tolerances = Field(default_factory=Tolerances)
     safety: SafetySpec = Field(default_factory=SafetySpec)
     settling: PressureSpec = Field(default_factory=PressureSpec)
+    metadata: MetadataSpec = Field(default_factory=MetadataSpec)
 
     @field_validator("model")
     @classmethod
@@ -350,6 +372,10 @@ class Protocol:
         ends = self.planned_step_times_s()
         last_v = self.steps()[-1].voltage_v
         return (ends[-1] if ends else 0.0) + self.ramp_time_s(last_v, 0.0)
+
+    def metadata_json(self) -> dict[str, object]:
+        """Return the `[metadata]` section for the run record."""
+        return self.spec.metadata.to_json()
 
     def specimen_json(self) -> dict[str, object]:
         """Return the specimen for the run record, in SI with units in the keys."""

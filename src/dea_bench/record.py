@@ -1,10 +1,11 @@
 """The run record: one folder per run, every line synced to disk as it is written.
 
-run.json (what ran, on what, with which calibration and software, how it ended) is
-written atomically at the start with status "running" and again at the end; a run
-killed outright leaves "running", which says it did not finish. steps.csv (one row
-per measured step) and events.jsonl (warnings and safety events) are flushed and
-fsync'ed after every line, so a crash keeps every completed step.
+run.json (a run id, what ran, on what, with which calibration and software, on which
+host, by whom, how it ended) is written atomically at the start with status "running"
+and again at the end; a run killed outright leaves "running", which says it did not
+finish. steps.csv (one row per measured step; SI, every column's unit in its name) and
+events.jsonl (warnings and safety events) are flushed and fsync'ed after every line, so
+a crash keeps every completed step. The columns are documented in docs/runs.md.
 """
 
 from __future__ import annotations
@@ -16,7 +17,9 @@ import json
 import logging
 import os
 import platform
+import subprocess
 import traceback
+import uuid
 from importlib import metadata
 from pathlib import Path
 from typing import Any, TextIO
@@ -62,6 +65,42 @@ def software_versions() -> dict[str, str]:
         except metadata.PackageNotFoundError:
             versions[name] = "not installed"
     return versions
+
+
+def git_commit(folder: Path | None = None) -> dict[str, Any] | None:
+    """Return the git commit of the source tree dea-bench runs from, or None outside a checkout.
+
+    {"commit": hex, "dirty": bool}: an editable install in a working copy records which
+    code ran, uncommitted changes included as a flag. An installed wheel has no checkout.
+    """
+    folder = folder or Path(__file__).resolve().parent
+    try:
+        # The package's own files must be tracked: an installed copy under a venv that
+        # sits inside some other checkout is not that checkout's code.
+        subprocess.run(
+            ["git", "-C", str(folder), "ls-files", "--error-unmatch", "__init__.py"],
+            capture_output=True,
+            timeout=5,
+            check=True,
+        )
+        commit = subprocess.run(
+            ["git", "-C", str(folder), "rev-parse", "HEAD"], capture_output=True, text=True, timeout=5, check=True
+        ).stdout.strip()
+        status = subprocess.run(
+            ["git", "-C", str(folder), "status", "--porcelain", "--untracked-files=no", "."],
+            capture_output=True,
+            text=True,
+            timeout=5,
+            check=True,
+        ).stdout
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return {"commit": commit, "dirty": bool(status.strip())} if commit else None
+
+
+def host_info() -> dict[str, str]:
+    """Return the computer the run was made on: host name, OS, Python's build."""
+    return {"name": platform.node(), "os": platform.platform(), "python": platform.python_implementation()}
 
 
 def utc_now() -> str:
@@ -123,7 +162,9 @@ class Recorder:
         self.columns = tuple(columns)  # another protocol kind (uniaxial) has its own
         self.frames_dir = self.run_dir / "frames"
         self.frames_dir.mkdir(parents=True, exist_ok=True)
+        self.run_id = str(uuid.uuid4())  # names this run wherever its folder is copied to
         self._info: dict[str, Any] = {
+            "run_id": self.run_id,
             "protocol": {"path": str(protocol_path) if protocol_path else None, "content": protocol_text},
             "bench": {
                 "path": str(bench_path) if bench_path else BUILT_IN_BENCH,
@@ -142,11 +183,21 @@ class Recorder:
         return json.loads(json.dumps(self._info, default=_json_default))
 
     def start(self, **fields: Any) -> None:
-        """Open the files and write run.json with status "running" plus `fields`."""
+        """Open the files and write run.json with status "running" plus `fields`.
+
+        `metadata` (the protocol's `[metadata]`: operator, sample, ...) is kept as given.
+        """
         self._info.update(fields)
         self._info.update(
-            status="running", reason="", start_time=utc_now(), end_time=None, software=software_versions()
+            status="running",
+            reason="",
+            start_time=utc_now(),
+            end_time=None,
+            software=software_versions(),
+            git=git_commit(),
+            host=host_info(),
         )
+        self._info.setdefault("metadata", {})
         self._steps = open(self.run_dir / "steps.csv", "w", encoding="utf-8", newline="")
         self._writer = csv.DictWriter(self._steps, fieldnames=self.columns, extrasaction="raise")
         self._writer.writeheader()

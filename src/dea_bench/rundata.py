@@ -346,3 +346,70 @@ def _round(value: float) -> float:
 
 def _distinct(values: np.ndarray) -> int:
     return len({_round(v) for v in values if math.isfinite(v)})
+
+
+@dataclass(frozen=True)
+class RunSummary:
+    """One line of `dea-bench runs`: a run folder, how it ended, what it ran, its largest error."""
+
+    folder: Path
+    run_id: str
+    status: str  # "completed", "aborted: breakdown", "did not finish (killed or crashed)", ...
+    protocol: str
+    steps_recorded: int
+    steps_planned: int | None
+    max_abs_error_m: float | None
+    start_time: str
+    simulated: bool
+
+    def to_json(self) -> dict[str, Any]:
+        """Return the summary as JSON-ready values (the folder as text)."""
+        return {
+            "folder": str(self.folder),
+            "run_id": self.run_id,
+            "status": self.status,
+            "protocol": self.protocol,
+            "steps_recorded": self.steps_recorded,
+            "steps_planned": self.steps_planned,
+            "max_abs_error_m": self.max_abs_error_m,
+            "start_time": self.start_time,
+            "simulated": self.simulated,
+        }
+
+
+def summarize_run(run_dir: Path) -> RunSummary:
+    """Return the `runs` line of one run folder (ValueError if its run.json is unreadable)."""
+    try:
+        data = load_run(run_dir)
+    except (OSError, ValueError) as exc:
+        raise ValueError(f"{run_dir}: unreadable record: {exc}") from None
+    error = data.columns["error_m"]
+    planned = data.info.get("steps_planned")
+    return RunSummary(
+        folder=Path(run_dir),
+        run_id=str(data.info.get("run_id") or ""),
+        status=data.short_status(),
+        protocol=str(data.info.get("protocol_name") or "?"),
+        steps_recorded=len(data.rows),
+        steps_planned=int(planned) if isinstance(planned, int) else None,
+        max_abs_error_m=float(np.nanmax(np.abs(error))) if np.isfinite(error).any() else None,
+        start_time=str(data.info.get("start_time") or ""),
+        simulated=data.simulated,
+    )
+
+
+def list_runs(folder: Path | str) -> tuple[list[RunSummary], list[str]]:
+    """Return the runs in `folder` (its subfolders with a run.json, oldest first) and the
+    problems with folders whose record cannot be read. A run folder itself lists alone."""
+    folder = Path(folder)
+    candidates = [folder] if (folder / "run.json").is_file() else sorted(p for p in folder.iterdir() if p.is_dir())
+    runs, problems = [], []
+    for path in candidates:
+        if not (path / "run.json").is_file():
+            continue
+        try:
+            runs.append(summarize_run(path))
+        except ValueError as exc:
+            problems.append(str(exc))
+    runs.sort(key=lambda run: (run.start_time, str(run.folder)))
+    return runs, problems

@@ -22,7 +22,7 @@ from typing import Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from dea_bench.fileio import load_model, read_toml
-from dea_bench.protocol import DEFAULT_BREAKDOWN_FIELD_V_PER_M, VoltageSpec
+from dea_bench.protocol import DEFAULT_BREAKDOWN_FIELD_V_PER_M, MetadataSpec, VoltageSpec
 from dea_bench.units import Current, Duration, Fraction, Length, Mass, Voltage
 from dea_bench.units import Field as ElectricField
 
@@ -111,6 +111,7 @@ class UniaxialFile(BaseModel):
     voltage: VoltageSpec
     safety: UniaxialSafety = Field(default_factory=UniaxialSafety)
     analysis: AnalysisSpec = Field(default_factory=AnalysisSpec)
+    metadata: MetadataSpec = Field(default_factory=MetadataSpec)
 
     @property
     def tolerances(self) -> _NoTolerances:
@@ -249,6 +250,10 @@ class UniaxialProtocol:
             total_s += abs(step.voltage_v - previous_v) / rate + step.dwell_s
             previous_v = step.voltage_v
         return total_s + previous_v / rate
+
+    def metadata_json(self) -> dict[str, object]:
+        """Return the `[metadata]` section for the run record."""
+        return self.spec.metadata.to_json()
 
     def specimen_json(self) -> dict[str, Any]:
         """Return the strips and load for the run record, SI with units in the keys."""

@@ -1,0 +1,59 @@
+"""`dea-bench runs [FOLDER] [--json]`: the runs in a folder, with how each ended.
+
+One line per run folder (a subfolder with a run.json), oldest first: the folder, how it
+ended ("did not finish (killed or crashed)" for a run whose record still says running),
+the protocol, the steps recorded of those planned, the largest apex error, and whether
+the bench was simulated. Exit 0; 2 when FOLDER is not a folder.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from dea_bench.commands.paths import existing_dir
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser("runs", help="list the recorded runs in a folder")
+    parser.add_argument(
+        "folder", nargs="?", type=existing_dir("runs folder"), default=Path("runs"), help="default: runs"
+    )
+    parser.add_argument("--json", action="store_true", help="print one JSON object per run, one a line")
+    parser.set_defaults(handler=_runs)
+
+
+def _runs(args: argparse.Namespace) -> int:
+    import logging
+
+    from dea_bench.rundata import list_runs
+
+    runs, problems = list_runs(args.folder)
+    for problem in problems:
+        logging.getLogger(__name__).warning("%s", problem)
+    if args.json:
+        for run in runs:
+            print(json.dumps(run.to_json()))
+        return 0
+    if not runs:
+        print(f"no runs in {args.folder}")
+        return 0
+    rows = [
+        (
+            run.folder.name,
+            run.run_id[:8] or "-",
+            run.start_time[:16].replace("T", " "),
+            run.status,
+            run.protocol,
+            f"{run.steps_recorded}/{run.steps_planned if run.steps_planned is not None else '?'}",
+            "-" if run.max_abs_error_m is None else f"{run.max_abs_error_m * 1e3:.3f} mm",
+            "simulated" if run.simulated else "real",
+        )
+        for run in runs
+    ]
+    header = ("run", "id", "started (UTC)", "status", "protocol", "steps", "max |error|", "bench")
+    widths = [max(len(r[k]) for r in [header, *rows]) for k in range(len(header))]
+    for row in [header, *rows]:
+        print("  ".join(cell.ljust(width) for cell, width in zip(row, widths, strict=True)).rstrip())
+    return 0
