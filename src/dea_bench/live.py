@@ -1,13 +1,18 @@
 """The live display of a run: a progress bar with the bench time left and one line per step.
 
 On a terminal it uses rich; otherwise (a pipe, a log file, a test) it prints plain
-lines, one per step and one per warning, so the output stays greppable.
+lines, one per step and one per warning, so the output stays greppable. A live display
+is any object with start, tick, step, event and stop; `LiveGroup` runs several (the
+lines, the plot window of `dea_bench.live_plot`, a notebook's `CallbackLive`).
 """
 
 from __future__ import annotations
 
+import logging
 import sys
 from typing import Any, TextIO
+
+log = logging.getLogger(__name__)
 
 HEADER = (
     f"{'step':>4} {'case':>4} {'V set':>8} {'V mon':>8} {'I':>9} {'p':>9} {'pred':>8} {'meas':>8} {'error':>8}  status"
@@ -28,10 +33,19 @@ def format_step(row: dict[str, Any]) -> str:
         f"{_num(row.get('voltage_monitor_v'), 1e-3, '6.2f', 'kV'):>8} "
         f"{_num(row.get('current_a'), 1e6, '6.2f', 'uA'):>9} "
         f"{_num(row.get('pressure_measured_pa') or row.get('pressure_set_pa'), 1e-3, '6.3f', 'kPa'):>9} "
-        f"{_num(row.get('apex_predicted_mm'), 1.0, '6.3f', 'mm'):>8} "
-        f"{_num(row.get('apex_measured_mm'), 1.0, '6.3f', 'mm'):>8} "
-        f"{_num(row.get('error_mm'), 1.0, '+6.3f', 'mm'):>8}  {row.get('step_status', '')}"
+        f"{_num(apex_m(row, 'apex_predicted'), 1e3, '6.3f', 'mm'):>8} "
+        f"{_num(apex_m(row, 'apex_measured'), 1e3, '6.3f', 'mm'):>8} "
+        f"{_num(apex_m(row, 'error'), 1e3, '+6.3f', 'mm'):>8}  {row.get('step_status', '')}"
     )
+
+
+def apex_m(row: dict[str, Any], stem: str) -> float | None:
+    """Return an apex column of a row in metres: `<stem>_m`, or an older row's `<stem>_mm`."""
+    value = row.get(f"{stem}_m")
+    if value is not None and value != "":
+        return float(value)
+    value = row.get(f"{stem}_mm")
+    return None if value is None or value == "" else float(value) * 1e-3
 
 
 def format_event(kind: str, data: dict[str, Any]) -> str:
@@ -146,3 +160,64 @@ def make_live(stream: TextIO | None = None) -> PlainLive:
     """Return a RichLive on a terminal, else a PlainLive."""
     stream = stream or sys.stdout
     return RichLive(stream) if stream.isatty() else PlainLive(stream)
+
+
+class CallbackLive:
+    """A live display that hands each recorded row to `on_step(row)` (a notebook's plot, a logger).
+
+    The row is the steps.csv row as a dict (SI, unit-suffixed keys). A callback that
+    raises is logged once and then left out: a plotting bug must not end a run on a bench.
+    """
+
+    def __init__(self, on_step: Any) -> None:
+        self.on_step = on_step
+        self.failed = False
+
+    def start(self, total_steps: int, duration_s: float, now_s: float, planned_ends_s: Any = None) -> None:
+        """Nothing to show before the first row."""
+
+    def tick(self, now_s: float) -> None:
+        """Bench time moved on."""
+
+    def step(self, row: dict[str, Any], now_s: float) -> None:
+        """Call `on_step(row)` (until it has failed once)."""
+        if self.failed:
+            return
+        try:
+            self.on_step(dict(row))
+        except Exception:
+            self.failed = True
+            log.exception("on_step callback failed; it is not called again in this run")
+
+    def event(self, kind: str, data: dict[str, Any], now_s: float) -> None:
+        """Events are not passed on."""
+
+    def stop(self, status: str, reason: str, detail: str) -> None:
+        """Nothing to close."""
+
+
+class LiveGroup:
+    """Several live displays as one (the terminal lines, a plot window, a callback)."""
+
+    def __init__(self, *lives: Any) -> None:
+        self.lives = [live for live in lives if live is not None]
+
+    def start(self, total_steps: int, duration_s: float, now_s: float, planned_ends_s: Any = None) -> None:
+        for live in self.lives:
+            live.start(total_steps, duration_s, now_s, planned_ends_s)
+
+    def tick(self, now_s: float) -> None:
+        for live in self.lives:
+            live.tick(now_s)
+
+    def step(self, row: dict[str, Any], now_s: float) -> None:
+        for live in self.lives:
+            live.step(row, now_s)
+
+    def event(self, kind: str, data: dict[str, Any], now_s: float) -> None:
+        for live in self.lives:
+            live.event(kind, data, now_s)
+
+    def stop(self, status: str, reason: str, detail: str) -> None:
+        for live in self.lives:
+            live.stop(status, reason, detail)

@@ -1,7 +1,9 @@
-"""`dea-bench run PROTOCOL [--bench FILE] [--out DIR] [--realtime]`: run a protocol.
+"""`dea-bench run PROTOCOL [--bench FILE] [--out DIR] [--realtime] [--plot]`: run a protocol.
 
 Without --bench the built-in simulated bench runs on a virtual clock (a 0-3 kV dry run
-takes seconds); --realtime keeps real time. A real bench always runs on real time. The
+takes seconds); --realtime keeps real time. A real bench always runs on real time.
+--plot opens a window that follows apex measured and predicted as rows arrive (without
+a display it says so and runs on; the live-plot logic is `dea_bench.live_plot`). The
 pre-flight runs first and refuses before anything is energized. Exit 0 completed,
 3 aborted (the reason printed and recorded), 2 invalid input, 1 failed or not made safe.
 """
@@ -9,6 +11,7 @@ pre-flight runs first and refuses before anything is energized. Exit 0 completed
 from __future__ import annotations
 
 import argparse
+import logging
 import sys
 from pathlib import Path
 from typing import Any
@@ -18,7 +21,7 @@ from dea_bench.clock import Clock, RealClock, VirtualClock
 from dea_bench.commands.check import print_refused
 from dea_bench.commands.paths import existing_file, output_dir
 from dea_bench.errors import UsageError
-from dea_bench.live import make_live
+from dea_bench.live import LiveGroup, make_live
 from dea_bench.preflight import preflight
 from dea_bench.protocol import Protocol, load_protocol
 from dea_bench.record import Recorder, default_run_dir
@@ -40,6 +43,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--out", type=output_dir("run folder"), default=None, help="run folder (default runs/<timestamp>-<name>)"
     )
     parser.add_argument("--realtime", action="store_true", help="simulated bench on real time, not virtual")
+    parser.add_argument(
+        "--plot", action="store_true", help="a live plot window of apex measured and predicted (needs a display)"
+    )
     parser.set_defaults(handler=_run)
 
 
@@ -88,7 +94,12 @@ class BenchHolder:
 
 
 def execute(
-    protocol_path: Path, bench_path: Path | None, out_dir: Path | None, realtime: bool, stream: Any = None
+    protocol_path: Path,
+    bench_path: Path | None,
+    out_dir: Path | None,
+    realtime: bool,
+    stream: Any = None,
+    plot: bool = False,
 ) -> tuple[RunResult | None, Path | None]:
     """Validate, pre-flight, open the bench, run, close. Return (result, run folder).
 
@@ -101,6 +112,9 @@ def execute(
     if protocol_kind(protocol_path) == "uniaxial":  # its own schema and step loop, the same safety
         from dea_bench.uniaxial.runner import execute_uniaxial
 
+        if plot:
+            logging.getLogger(__name__).warning("--plot: a uniaxial study has no apex plot; running without it")
+
         return execute_uniaxial(protocol_path, bench_path, out_dir, realtime, stream)
     protocol = load_protocol(protocol_path)
     config = load_bench(bench_path)
@@ -110,6 +124,11 @@ def execute(
         return None, None
     clock = choose_clock(config, realtime)
     run_dir = out_dir or default_run_dir(Path("runs"), protocol.name)
+    live = make_live(stream)
+    if plot:
+        from dea_bench.live_plot import open_live_plot
+
+        live = LiveGroup(live, open_live_plot(protocol, keep_open=True))
     with sigterm_stops() as stop_event:
         holder = None
         try:
@@ -122,7 +141,7 @@ def execute(
                 recorder,
                 clock,
                 stop_event,
-                live=make_live(stream),
+                live=live,
                 change_specimen=holder.change_specimen,
                 checks=checks,
             )
@@ -133,7 +152,7 @@ def execute(
 
 
 def _run(args: argparse.Namespace) -> int:
-    result, run_dir = execute(args.protocol, args.bench, args.out, args.realtime)
+    result, run_dir = execute(args.protocol, args.bench, args.out, args.realtime, plot=args.plot)
     if result is None:
         return 2
     print(f"record: {run_dir}")
