@@ -114,7 +114,7 @@ def run_protocol(
     """
     from dea_bench.commands.run import BenchHolder, run_recorder
     from dea_bench.live import CallbackLive, LiveGroup
-    from dea_bench.record import default_run_dir
+    from dea_bench.record import claim_run_dir, default_run_dir, release_run_dir
     from dea_bench.runner import run_protocol as _run_protocol
     from dea_bench.runner import sigterm_stops
 
@@ -131,16 +131,19 @@ def run_protocol(
     if problems:
         raise PreflightRefused(problems)
     clock = clock or default_clock(config)
-    run_dir = Path(out) if out is not None else default_run_dir(Path("runs"), protocol.name)
-    if (run_dir / "run.json").exists():
-        raise UsageError(f"out {str(run_dir)!r} already holds a run (run.json): choose another folder")
+    # Claimed before anything opens: a busy, non-empty or unwritable folder is refused now.
+    run_dir = claim_run_dir(Path(out) if out is not None else default_run_dir(Path("runs"), protocol.name))
     display = LiveGroup(live, CallbackLive(on_step) if on_step is not None else None)
     in_main = threading.current_thread() is threading.main_thread()
     stops = sigterm_stops() if in_main and stop_event is None else nullcontext(stop_event or threading.Event())
     with stops as event:
         holder = None
         try:
-            holder = BenchHolder(config, clock, protocol)
+            try:
+                holder = BenchHolder(config, clock, protocol)
+            except BaseException:
+                release_run_dir(run_dir)  # a bench that cannot open leaves no run folder
+                raise
             recorder = run_recorder(run_dir, protocol.path, protocol.text, bench_path)
             if isinstance(bench, BenchConfig):  # not a file: record the configuration itself
                 recorder.update(bench={"path": "(a BenchConfig given in Python)", "content": bench.model_dump_json()})

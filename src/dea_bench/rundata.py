@@ -38,7 +38,7 @@ NUMBER_COLUMNS = (
     "radius_m",
     "error_rel",
 )
-UNFINISHED = ("running", "created")
+UNFINISHED = ("running", "created", "claimed")  # run.json never got its final status
 
 
 @dataclass(frozen=True)
