@@ -60,7 +60,10 @@ metres_per_pixel = "100um"
 
 
 def cli_run(capsys: pytest.CaptureFixture[str], *argv: str) -> tuple[int, str, str]:
-    code = cli.main(list(argv))
+    try:
+        code = cli.main(list(argv))
+    except SystemExit as exc:  # the argument parser refuses a path that is not a file
+        code = int(exc.code or 0)
     out, err = capsys.readouterr()
     return code, out, err
 
@@ -407,7 +410,10 @@ def _assert_exit_0_or_2(argv: list[str]) -> None:
 
     err = io.StringIO()
     with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
-        code = cli.main(argv)
+        try:
+            code = cli.main(argv)
+        except SystemExit as exc:
+            code = int(exc.code or 0)
     assert code in (0, 2), err.getvalue()
     assert "Traceback" not in err.getvalue()
     if code == 2:
