@@ -59,7 +59,9 @@ def test_wrinkling_boundary_separates_taut_from_wrinkled() -> None:
     above = stability.equilibrium(p_wr * 1.01, phi2)
     below = stability.equilibrium(p_wr * 0.99, phi2)
     assert above.status == OK and above.state.hoop_clamp > 0.0
-    assert below.status == WRINKLED and below.state.hoop_clamp < 0.0
+    # a wrinkled input answers with the boundary state at its pressure (a lower voltage)
+    assert below.status == WRINKLED and abs(below.state.hoop_clamp) < 1e-9
+    assert below.state.pressure == pytest.approx(p_wr * 0.99, rel=1e-9) and below.state.phi2 < phi2
 
 
 def test_high_voltage_leaves_no_taut_branch_at_all() -> None:

@@ -27,10 +27,12 @@ import numpy as np
 from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
+from dea_bench.model import budget
 from dea_bench.model.membrane import Membrane
 from dea_bench.model.result import (
     BEYOND_LIMIT_PRESSURE,
     BEYOND_SNAP_THROUGH,
+    NOT_CONVERGED,
     OK,
     WRINKLED,
     WRINKLED_WARNING,
@@ -45,7 +47,8 @@ RTOL = 1e-10  # default relative tolerance of the ODE (the reference must be tig
 ATOL = 1e-13
 START_FRACTION = 1e-4  # series start radius as a fraction of the pole length scale
 R_MAX = 20.0  # the P = 1 integration never needs more (R* = P < 2 on the branch)
-ROOT_XTOL = 1e-13  # absolute tolerance on l0 in the branch root finding
+ROOT_XTOL = 1e-13  # tolerance on l0 in the branch root finding, absolute ...
+ROOT_RTOL = 1e-12  # ... and relative to the strain l0 - 1, whichever is tighter (tiny P)
 
 
 def _derivs(l1: Any, l2: Any, phi2: float) -> tuple[Any, Any, Any, Any]:
@@ -59,6 +62,25 @@ def _derivs(l1: Any, l2: Any, phi2: float) -> tuple[Any, Any, Any, Any]:
     return w1, w2, w11, w12
 
 
+def _strain_derivs(e1: float, e2: float, phi2: float) -> tuple[float, float, float, float, float]:
+    """Return w1, w2, dw1/dl1, dw1/dl2 and (w2 - w1)/(e2 - e1) at strains e = l - 1.
+
+    The elastic tensions l1 - l1^-3 l2^-2 = l1^-3 l2^-2 (l1^4 l2^2 - 1) are formed with
+    expm1/log1p, so they keep their relative precision at strains of 1e-10 (tiny P),
+    where l1 - l1^-3 l2^-2 would cancel to a few digits.
+    """
+    l1, l2 = 1.0 + e1, 1.0 + e2
+    log1, log2 = math.log1p(e1), math.log1p(e2)
+    inv = 1.0 / (l1 * l2)
+    inv2 = inv * inv
+    w1 = inv2 / l1 * math.expm1(4.0 * log1 + 2.0 * log2) - phi2 * l1 * l2 * l2
+    w2 = inv2 / l2 * math.expm1(2.0 * log1 + 4.0 * log2) - phi2 * l1 * l1 * l2
+    w11 = 1.0 + 3.0 * inv2 / (l1 * l1) - phi2 * l2 * l2
+    w12 = 2.0 * inv2 * inv - 2.0 * phi2 * l1 * l2
+    slope = 1.0 + inv2 * inv + phi2 * l1 * l2  # w2 - w1 = (e2 - e1) * slope, exactly
+    return w1, w2, w11, w12, slope
+
+
 def energy_density(l1: Any, l2: Any, phi2: float) -> Any:
     """Return W/mu: elastic minus electric free energy per reference volume (fixed V)."""
     j2 = (l1 * l2) ** 2
@@ -68,6 +90,12 @@ def energy_density(l1: Any, l2: Any, phi2: float) -> Any:
 def pole_tension(l0: Any, phi2: Any) -> Any:
     """Return the equibiaxial nominal tension w1(l0, l0) at the pole (units of mu H)."""
     return l0 - l0**-5 - phi2 * l0**3
+
+
+def _pole_tension_strain(e0: float, phi2: float) -> float:
+    """Return w1(l0, l0) from the strain e0 = l0 - 1 without cancellation."""
+    l0 = 1.0 + e0
+    return l0**-5 * math.expm1(6.0 * math.log1p(e0)) - phi2 * l0**3
 
 
 def tension_free_stretch(phi2: float) -> float:
@@ -91,7 +119,8 @@ class BranchState:
     pressure: P = p a/(mu H); apex: d0/a; clamp_stretch: l1 at the clamp; hoop_clamp and
     meridian_clamp: nominal tensions w2, w1 at the clamp (units mu H); pole_tension: w1 at
     the pole; energy: free energy / (mu H a^2); volume: dome volume / a^3 (both only with
-    quadrature=True); solution: dense output in the P = 1 frame (with dense=True).
+    quadrature=True); solution: dense output in sigma = R/frame of the P = 1 frame (with
+    dense=True), state [l1 - 1, l2 - 1, psi, z/frame].
     """
 
     l0: float
@@ -105,6 +134,7 @@ class BranchState:
     energy: float = math.nan
     volume: float = math.nan
     solution: Any = None
+    frame: float = 1.0  # the dense solution's abscissa is sigma = R / frame (P = 1 frame R)
 
     @property
     def scale(self) -> float:
@@ -120,35 +150,75 @@ def series_start(l0: float, phi2: float, radius: float) -> np.ndarray:
     symmetric Hessian (A = w11, B = w12 at the pole): (3A - B) alpha + (3B - A) beta =
     -s k^2/2, so alpha = 3/(8A) ((3B - A) l0 k^2/6 - s k^2/2).
     """
-    s, _, a11, a12 = _derivs(l0, l0, phi2)
+    e1, e2, psi, z = _series_strains(l0 - 1.0, phi2, radius)
+    return np.array([1.0 + e1, 1.0 + e2, psi, z])
+
+
+def _series_coefficients(e0: float, phi2: float) -> tuple[float, float, float]:
+    """Return k, alpha, beta of the pole series (see `series_start`)."""
+    l0 = 1.0 + e0
+    s = _pole_tension_strain(e0, phi2)
+    _, _, a11, a12, _ = _strain_derivs(e0, e0, phi2)
     k = l0 * l0 / (2.0 * s)
     alpha = 3.0 / (8.0 * a11) * ((3.0 * a12 - a11) * l0 * k * k / 6.0 - 0.5 * s * k * k)
     beta = (alpha - 0.5 * l0 * k * k) / 3.0
+    return k, alpha, beta
+
+
+def _series_strains(e0: float, phi2: float, radius: float) -> np.ndarray:
+    """Return the ODE state [e1, e2, psi, z] (e = l - 1) at small R from the pole series."""
+    k, alpha, beta = _series_coefficients(e0, phi2)
     r2 = radius * radius
-    return np.array([l0 + alpha * r2, l0 + beta * r2, k * radius, -0.5 * l0 * k * r2])
+    return np.array([e0 + alpha * r2, e0 + beta * r2, k * radius, -0.5 * (1.0 + e0) * k * r2])
 
 
-def _start_radius(l0: float, phi2: float, start_fraction: float) -> float:
-    """Pick the series start from the pole length scales: 1/k, and where l2 would reach 1."""
-    s, _, a11, a12 = _derivs(l0, l0, phi2)
-    k = l0 * l0 / (2.0 * s)
-    alpha = 3.0 / (8.0 * a11) * ((3.0 * a12 - a11) * l0 * k * k / 6.0 - 0.5 * s * k * k)
-    beta = (alpha - 0.5 * l0 * k * k) / 3.0
+def _frame(l0: float, phi2: float) -> float:
+    """Return the pole length scale, capped at 1: 1/k, or where l2 would reach 1 if sooner.
+
+    At tiny P the clamp radius of the P = 1 frame is ~P (1e-14 at P = 1e-14), below the
+    absolute tolerance of the event location: the integration runs in sigma = R / frame
+    (the same equations with the pressure scaled by `frame`), where it is of order 1.
+    """
+    k, _alpha, beta = _series_coefficients(l0 - 1.0, phi2)
     scale = 1.0 / k
     if beta < 0.0 and l0 > 1.0:
         scale = min(scale, math.sqrt((l0 - 1.0) / -beta))
-    return start_fraction * min(scale, 1.0)
+    return min(scale, 1.0)
 
 
-def _rhs_factory(phi2: float, quadrature: bool):
+def _start_radius(l0: float, phi2: float, start_fraction: float) -> float:
+    """Return the series start radius in the P = 1 frame: a fraction of the pole scale."""
+    return start_fraction * _frame(l0, phi2)
+
+
+class _Diverged(Exception):
+    """The integration left the real numbers (a trial l0 with no state)."""
+
+
+def _rhs_factory(phi2: float, quadrature: bool, frame: float, count: list[int], allowed: int | None, limiting: int):
+    """Return the right-hand side in sigma = R/frame of the state [e1, e2, psi, z/frame].
+
+    Written in strains e = l - 1 so that the small differences (l1 cos psi - l2, w2 - w1)
+    are formed without cancellation: 1 - cos psi = 2 sin^2(psi/2). In sigma the equations
+    are those of the P = 1 frame with the pressure scaled by `frame`.
+    """
+
     def rhs(radius: float, y: np.ndarray) -> list[float]:
-        l1, l2, psi, _z = y[0], y[1], y[2], y[3]
-        w1, w2, w11, w12 = _derivs(l1, l2, phi2)
-        cos_psi, sin_psi = math.cos(psi), math.sin(psi)
-        l2_dot = (l1 * cos_psi - l2) / radius
-        l1_dot = (w2 * cos_psi - w1 - w12 * (l1 * cos_psi - l2)) / (radius * w11)
-        psi_dot = (l1 * l2 - w2 * sin_psi / radius) / w1
-        out = [l1_dot, l2_dot, psi_dot, -l1 * sin_psi]
+        if allowed is not None and count[0] >= allowed:  # a stiff start must not run for ever
+            raise budget.BudgetExceeded(limiting)
+        count[0] += 1
+        e1, e2, psi = y[0], y[1], y[2]
+        if not math.isfinite(psi):  # a trial l0 far off the branch: no state, not an error
+            raise _Diverged
+        l1, l2 = 1.0 + e1, 1.0 + e2
+        w1, w2, w11, w12, slope = _strain_derivs(e1, e2, phi2)
+        sin_psi = math.sin(psi)
+        versine = 2.0 * math.sin(0.5 * psi) ** 2  # 1 - cos psi
+        hoop_gap = (e1 - e2) - l1 * versine  # l1 cos psi - l2
+        e2_dot = hoop_gap / radius
+        e1_dot = ((e2 - e1) * slope - w2 * versine - w12 * hoop_gap) / (radius * w11)
+        psi_dot = (frame * l1 * l2 - w2 * sin_psi / radius) / w1
+        out = [e1_dot, e2_dot, psi_dot, -l1 * sin_psi]
         if quadrature:
             r = radius * l2
             out.append(2.0 * math.pi * energy_density(l1, l2, phi2) * radius)
@@ -160,10 +230,10 @@ def _rhs_factory(phi2: float, quadrature: bool):
 
 def _events(phi2: float):
     def clamp(radius: float, y: np.ndarray) -> float:
-        return y[1] - 1.0
+        return y[1]  # e2 = 0: l2 back to 1
 
     def meridian_slack(radius: float, y: np.ndarray) -> float:
-        return _derivs(y[0], y[1], phi2)[0]
+        return _strain_derivs(y[0], y[1], phi2)[0]
 
     def turned_over(radius: float, y: np.ndarray) -> float:
         return math.pi - y[2]
@@ -183,52 +253,70 @@ def integrate_branch(
     dense: bool = False,
     quadrature: bool = False,
 ) -> BranchState | None:
-    """Integrate from the pole at stretch l0 (P = 1 frame) to the clamp l2 = 1.
+    """Integrate from the pole at stretch l0 (P = 1 frame, rescaled) to the clamp l2 = 1.
 
     Returns the clamped state (its P is the clamp radius R*), or None when no taut
     state with this pole stretch exists (pole tension <= 0, the meridian tension
-    vanishes, the meridian turns over, or l2 never returns to 1).
+    vanishes, the meridian turns over, or l2 never returns to 1). Every right-hand-side
+    evaluation is charged to the active solve budget (model/budget.py), which raises
+    BudgetExceeded from inside the integration when it runs out.
     """
-    if not (l0 > 1.0 and pole_tension(l0, phi2) > 0.0):
+    if not (l0 > 1.0 and _pole_tension_strain(l0 - 1.0, phi2) > 0.0):
         return None
-    radius0 = _start_radius(l0, phi2, start_fraction)
-    y0 = series_start(l0, phi2, radius0)
+    frame = _frame(l0, phi2)
+    e0 = l0 - 1.0
+    y0 = _series_strains(e0, phi2, start_fraction * frame)
+    y0[3] /= frame  # z in units of the frame
+    small = min(1.0, 100.0 * e0)  # absolute tolerances follow the strain at tiny P
+    atol = ATOL * np.array([small, small, math.sqrt(small), small])
     if quadrature:
         s = energy_density(l0, l0, phi2)
-        y0 = np.concatenate([y0, [math.pi * s * radius0**2, 0.0]])
-    with np.errstate(all="ignore"):  # a diverging trial l0 is caught by the events
-        sol = solve_ivp(
-            _rhs_factory(phi2, quadrature),
-            (radius0, R_MAX),
-            y0,
-            method="DOP853",
-            rtol=rtol,
-            atol=ATOL,
-            events=_events(phi2),
-            dense_output=dense,
-        )
+        y0 = np.concatenate([y0, [math.pi * s * start_fraction**2, 0.0]])
+        atol = np.concatenate([atol, [ATOL, ATOL]])
+    active = budget.active()
+    count = [0]
+    allowed = None if active is None else active.remaining()
+    limiting = 0 if active is None else active.limiting().limit
+    try:
+        with np.errstate(all="ignore"):  # a diverging trial l0 is caught by the events
+            sol = solve_ivp(
+                _rhs_factory(phi2, quadrature, frame, count, allowed, limiting),
+                (start_fraction, R_MAX / frame),
+                y0,
+                method="DOP853",
+                rtol=rtol,
+                atol=atol,
+                events=_events(phi2),
+                dense_output=dense,
+            )
+    except _Diverged:
+        return None
+    finally:
+        if active is not None:
+            active.charge(count[0])
     if sol.status != 1 or len(sol.t_events[0]) == 0:
         return None
     end = sol.y_events[0][0]
-    scale = float(sol.t_events[0][0])
-    l1_end = float(end[0])
-    w1c, w2c, _, _ = _derivs(l1_end, 1.0, phi2)
+    sigma = float(sol.t_events[0][0])  # the clamp in sigma; R* = P = frame * sigma
+    l1_end = 1.0 + float(end[0])
+    w1c, w2c, _, _, _ = _strain_derivs(float(end[0]), 0.0, phi2)
     energy = volume = math.nan
-    if quadrature:
-        energy = float(end[4]) / scale**2
-        volume = float(end[5]) / scale**3
+    if quadrature:  # both integrands are scale-free in sigma: energy ~ R^2, volume ~ R^3
+        energy = float(end[4]) / sigma**2
+        volume = float(end[5]) / sigma**3
     return BranchState(
         l0=l0,
         phi2=phi2,
-        pressure=scale,
-        apex=-float(end[3]) / scale,
+        pressure=frame * sigma,
+        apex=-float(end[3]) / sigma,
         clamp_stretch=l1_end,
         hoop_clamp=float(w2c),
         meridian_clamp=float(w1c),
-        pole_tension=float(pole_tension(l0, phi2)),
+        pole_tension=_pole_tension_strain(e0, phi2),
         energy=energy,
         volume=volume,
         solution=sol if dense else None,
+        frame=frame,
     )
 
 
@@ -238,20 +326,41 @@ def branch_pressure(l0: float, phi2: float, *, rtol: float = RTOL, start_fractio
     return math.nan if state is None else state.pressure
 
 
-def lower_stretch(pressure: float, phi2: float, *, rtol: float = RTOL) -> float:
-    """Return an l0 on the branch whose P is below `pressure` (the lower bracket end).
+def stretch_xtol(l0: float) -> float:
+    """Return the root tolerance on l0 near `l0`: ROOT_XTOL, or ROOT_RTOL (l0 - 1) if tighter.
 
-    P -> 0 as l0 approaches the tension-free stretch, so step towards it geometrically.
+    At tiny P the strain l0 - 1 is ~P^(2/3) (1e-10 at P = 1e-15): an absolute tolerance
+    would leave it unresolved. Floats limit it to ~1e-16 / (l0 - 1) relative in any case.
+    """
+    return max(min(ROOT_XTOL, ROOT_RTOL * (l0 - 1.0)), 1e-300)
+
+
+def lower_stretch_bracket(pressure: float, phi2: float, *, rtol: float = RTOL) -> tuple[float, float]:
+    """Return (low, high): l0 on the branch with P(low) < pressure, and the step before it.
+
+    P -> 0 as l0 approaches the tension-free stretch, so step towards it geometrically
+    (gap / 4 each time). `high` is the previous step if it had a state with P >= pressure
+    (NaN otherwise, or when the first step is already below). `low` is NaN when even
+    l0 - 1 at the float resolution gives no state below `pressure`.
     """
     base = tension_free_stretch(phi2)
     gap = 0.25 * (4.0 ** (1.0 / 6.0) - base) if phi2 > 0 else 0.05
+    previous = math.nan
     for _ in range(60):
         l0 = base + gap
+        if l0 <= base:  # below the float resolution of the stretch
+            break
         p = branch_pressure(l0, phi2, rtol=rtol)
         if p < pressure:  # NaN (no state this close to slack) fails it and steps on
-            return l0
+            return l0, previous
+        previous = l0 if math.isfinite(p) else math.nan
         gap *= 0.25
-    return math.nan
+    return math.nan, previous
+
+
+def lower_stretch(pressure: float, phi2: float, *, rtol: float = RTOL) -> float:
+    """Return an l0 on the branch whose P is below `pressure` (the lower bracket end)."""
+    return lower_stretch_bracket(pressure, phi2, rtol=rtol)[0]
 
 
 def solve_pole_stretch(
@@ -265,9 +374,11 @@ def solve_pole_stretch(
     """Return l0 on the stable branch with P(l0; Phi^2) = pressure (0 < P < P_lim).
 
     `upper_l0` is the limit-point stretch, where P(l0) - pressure > 0; the lower end
-    comes from `lower_stretch`. The residual is guarded: NaN (no state) counts as below.
+    comes from `lower_stretch_bracket`, whose previous step tightens the upper end. The
+    residual is guarded: NaN (no state) counts as below. NaN when P is too small for the
+    float resolution of l0.
     """
-    lower = lower_stretch(pressure, phi2, rtol=rtol)
+    lower, previous = lower_stretch_bracket(pressure, phi2, rtol=rtol)
     if not math.isfinite(lower):
         return math.nan
 
@@ -275,7 +386,8 @@ def solve_pole_stretch(
         p = branch_pressure(l0, phi2, rtol=rtol, start_fraction=start_fraction)
         return p - pressure if math.isfinite(p) else -pressure
 
-    return brentq(residual, lower, upper_l0, xtol=ROOT_XTOL, maxiter=200)
+    upper = previous if previous < upper_l0 else upper_l0  # NaN < x is False
+    return brentq(residual, lower, upper, xtol=stretch_xtol(lower), maxiter=200)
 
 
 @dataclass(frozen=True)
@@ -291,17 +403,17 @@ class Profile:
 
 def profile(state: BranchState, points: int) -> Profile:
     """Return the profile of a state integrated with dense=True at `points` R/a values."""
-    scale = state.pressure
+    sigma = state.pressure / state.frame  # the clamp in the solution's abscissa
     rho = np.linspace(0.0, 1.0, points)
     sol = state.solution
-    inner = rho * scale < sol.t[0]  # inside the series start the pole values hold
-    y = sol.sol(np.clip(rho * scale, sol.t[0], sol.t_events[0][0]))
-    l1, l2, z = y[0], y[1], y[3]
+    inner = rho * sigma < sol.t[0]  # inside the series start the pole values hold
+    y = sol.sol(np.clip(rho * sigma, sol.t[0], sol.t_events[0][0]))
+    l1, l2, z = 1.0 + y[0], 1.0 + y[1], y[3]
     l1 = np.where(inner, state.l0, l1)
     l2 = np.where(inner, state.l0, l2)
     z = np.where(inner, 0.0, z)
     radius = rho * l2
-    deflection = (z - z[-1]) / scale
+    deflection = (z - z[-1]) / sigma
     return Profile(rho=rho, radius=radius, deflection=deflection, l1=l1, l2=l2)
 
 
@@ -348,10 +460,16 @@ def predict_neo_hookean(
     v_c, p_lim = np.full(n, math.nan), np.full(n, math.nan)
     pole_n, hoop_n = np.full(n, math.nan), np.full(n, math.nan)
     last_state = None
+    notes: list[str] = []
     for i, (p, f) in enumerate(zip(group_p.ravel(), group_phi2.ravel())):
         eq = stability.equilibrium(float(p), float(f), dense=profile_points > 0)
         status[i] = eq.status
-        p_lim[i] = (0.0 if eq.limit is None else eq.limit.pressure) / scale_p
+        if eq.note:
+            notes.append(eq.note)
+        if eq.limit is not None:
+            p_lim[i] = eq.limit.pressure / scale_p
+        elif eq.status != NOT_CONVERGED:
+            p_lim[i] = 0.0  # no taut state at any pressure at this voltage
         if eq.fold is not None:
             v_c[i] = math.sqrt(eq.fold.phi2 / scale_phi2)
         elif p == 0.0:
@@ -362,9 +480,8 @@ def predict_neo_hookean(
             pole_n[i] = mu_h * s.pole_tension / s.l0
             hoop_n[i] = mu_h * s.hoop_clamp / s.clamp_stretch
             last_state = s
-        elif p == 0.0:  # flat and unloaded (wrinkled if a voltage compresses it)
-            apex[i], l0[i], pole_n[i] = 0.0, 1.0, -mu_h * f
-            hoop_n[i] = -mu_h * f
+        elif p == 0.0:  # flat: unloaded, or wrinkled by a voltage (the boundary state is flat)
+            apex[i], l0[i], pole_n[i], hoop_n[i] = 0.0, 1.0, 0.0, 0.0
     radius_m = deflection_m = None
     if profile_points and last_state is not None:
         prof = profile(last_state, profile_points)
@@ -388,6 +505,7 @@ def predict_neo_hookean(
         radius_m=radius_m,
         deflection_m=deflection_m,
         extra=extra,
+        notes=notes,
     )
 
 
@@ -405,14 +523,19 @@ def assemble(
     deflection_m: Any = None,
     extra: dict[str, Any] | None = None,
     reason: str = "",
+    notes: list[str] | None = None,
 ) -> Prediction:
-    """Build a neo-Hookean Prediction (shared with the fast path); NaN where not ok."""
+    """Build a neo-Hookean Prediction (shared with the fast path); NaN where not ok.
+
+    `notes`: what unconverged elements reached (one warning, counted).
+    """
     not_ok = status != OK
     warnings: list[str] = []
     if not_ok.any():
-        warnings = status_warnings(status, snap_through_voltage_v, limit_pressure_pa)
-        # a state beyond a limit has no deflection; a wrinkled one keeps its taut value
-        gone = (status == BEYOND_SNAP_THROUGH) | (status == BEYOND_LIMIT_PRESSURE)
+        warnings = status_warnings(status, snap_through_voltage_v, limit_pressure_pa, notes)
+        # a state beyond a limit (or unsolved) has no deflection; a wrinkled one keeps the
+        # state on the wrinkling boundary at its pressure
+        gone = (status == BEYOND_SNAP_THROUGH) | (status == BEYOND_LIMIT_PRESSURE) | (status == NOT_CONVERGED)
         apex_m = np.where(gone, math.nan, apex_m)
         pole_stretch = np.where(gone, math.nan, pole_stretch)
     return Prediction(
@@ -431,7 +554,9 @@ def assemble(
     )
 
 
-def status_warnings(status: np.ndarray, v_c: np.ndarray, p_lim: np.ndarray) -> list[str]:
+def status_warnings(
+    status: np.ndarray, v_c: np.ndarray, p_lim: np.ndarray, notes: list[str] | None = None
+) -> list[str]:
     """One warning per kind of invalid state, with the nearest valid bound."""
     out = []
     total = status.size
@@ -439,6 +564,7 @@ def status_warnings(status: np.ndarray, v_c: np.ndarray, p_lim: np.ndarray) -> l
         (BEYOND_SNAP_THROUGH, "voltage at or beyond the snap-through fold V_c(p) = {v}: no equilibrium"),
         (BEYOND_LIMIT_PRESSURE, "pressure at or beyond the limit pressure p_lim(V) = {p}: no equilibrium"),
         (WRINKLED, WRINKLED_WARNING),
+        (NOT_CONVERGED, (notes or ["not converged"])[0]),
     ):
         mask = status == kind
         count = int(np.count_nonzero(mask))

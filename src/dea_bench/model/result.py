@@ -13,9 +13,22 @@ WRINKLED = "wrinkled"  # hoop tension lost at the clamp: the taut solution is no
 BEYOND_SNAP_THROUGH = "beyond_snap_through"  # voltage above the fold V_c(p): no equilibrium
 BEYOND_LIMIT_PRESSURE = "beyond_limit_pressure"  # pressure above p_lim(V): no equilibrium
 OUTSIDE_VALIDITY = "outside_validity"  # an equilibrium exists but this model is not valid there
-STATUSES = (OK, WRINKLED, BEYOND_SNAP_THROUGH, BEYOND_LIMIT_PRESSURE, OUTSIDE_VALIDITY)
+BENDING_DOMINATED = "bending_dominated"  # apex too small against the thickness for a membrane model
+NOT_CONVERGED = "not_converged"  # the solve spent its budget: the warning says what it reached
+STATUSES = (
+    OK,
+    WRINKLED,
+    BEYOND_SNAP_THROUGH,
+    BEYOND_LIMIT_PRESSURE,
+    OUTSIDE_VALIDITY,
+    BENDING_DOMINATED,
+    NOT_CONVERGED,
+)
 
-WRINKLED_WARNING = "hoop tension lost at the clamp (wrinkled): the taut solution is not physical"
+WRINKLED_WARNING = (
+    "hoop tension lost at the clamp (wrinkled): the taut solution is not physical; the values given "
+    "are those of the taut state on the wrinkling boundary at this pressure (the largest taut voltage)"
+)
 
 
 @dataclass(frozen=True)

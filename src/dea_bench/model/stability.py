@@ -7,7 +7,12 @@ read as Phi^2(l0; P), peaks at the snap-through fold Phi^2_c(P): the fold curve 
 limit-pressure curve are one curve in the (P, Phi^2) plane. Both are found explicitly,
 by a coarse scan and a bounded scalar maximisation on l0, never by waiting for a solver
 to fail. Wrinkling: the hoop tension at the clamp, w2(l1(a), 1), drops to zero at low
-pressure with voltage on; below it the taut solution is not physical.
+pressure with voltage on; below it the taut solution is not physical, and the answer
+for a wrinkled input is the taut state on the wrinkling boundary at the same pressure
+(the largest voltage with a taut clamp), flagged "wrinkled" (the table does the same).
+
+Every solve runs under a budget of ODE evaluations (model/budget.py): a stiff corner
+of the input space ends in status "not_converged" with what was reached, never a hang.
 """
 
 from __future__ import annotations
@@ -20,8 +25,10 @@ from typing import Any
 import numpy as np
 from scipy.optimize import brentq, minimize_scalar
 
+from dea_bench.model import budget
 from dea_bench.model import neo_hookean as nh
 from dea_bench.model.membrane import Membrane
+from dea_bench.model.result import BEYOND_LIMIT_PRESSURE, BEYOND_SNAP_THROUGH, NOT_CONVERGED, OK, WRINKLED
 
 MAX_PHI2 = 3.0 / 4.0 ** (4.0 / 3.0)  # 0.4725: above it no equibiaxial taut pole exists
 # Near MAX_PHI2 the branch is nearly tension-free, P_lim ~ (MAX_PHI2 - Phi^2)^(5/4) -> 0 and
@@ -55,7 +62,23 @@ def _upper_l0(phi2: float) -> float:
     return brentq(lambda stretch: nh.pole_tension(stretch, phi2), peak, top, xtol=1e-14)
 
 
-@functools.lru_cache(maxsize=4096)
+def _cached(function: Any) -> Any:
+    """Cache a function of (value, rtol) on floats, whether rtol is passed or defaulted.
+
+    (lru_cache alone keys f(x) and f(x, rtol) apart, so the same limit point was solved
+    twice by callers that spelt the call differently.)
+    """
+    cached = functools.lru_cache(maxsize=4096)(function)
+
+    @functools.wraps(function)
+    def call(value: float, rtol: float = nh.RTOL) -> Any:
+        return cached(float(value), float(rtol))
+
+    call.cache_clear = cached.cache_clear  # type: ignore[attr-defined]
+    return call
+
+
+@_cached
 def limit_point(phi2: float, rtol: float = nh.RTOL) -> LimitPoint | None:
     """Return the limit point of the branch at Phi^2 (max of P over l0), or None.
 
@@ -108,7 +131,7 @@ def fold_group(pressure: float, rtol: float = nh.RTOL) -> float:
     return point.phi2
 
 
-@functools.lru_cache(maxsize=4096)
+@_cached
 def fold_point(pressure: float, rtol: float = nh.RTOL) -> LimitPoint | None:
     """Return the fold state at P: Phi^2_c(P) and its stretch; None at or above P_lim(0).
 
@@ -152,36 +175,147 @@ def limit_pressure(membrane: Membrane, voltage_v: Any) -> Any:
     return float(out[0]) if voltages.ndim == 0 else out.reshape(voltages.shape)
 
 
+@functools.lru_cache(maxsize=1)
+def crossover() -> LimitPoint:
+    """Return the fold state whose clamp hoop tension is zero: (P*, Phi^2*).
+
+    Below P* the stable branch wrinkles before it folds; above Phi^2* the whole stable
+    branch at that Phi^2 is wrinkled.
+    """
+
+    def hoop(phi2: float) -> float:
+        point = limit_point(phi2)
+        assert point is not None  # 0.05 <= Phi^2 <= 0.4 < PHI2_CAP
+        return point.hoop_clamp
+
+    point = limit_point(brentq(hoop, 0.05, 0.4, xtol=1e-12))
+    assert point is not None
+    return point
+
+
+def _hoop(l0: float, phi2: float, rtol: float) -> tuple[float, nh.BranchState | None]:
+    """Return the clamp hoop tension at (l0, Phi^2), -1 where no taut state exists."""
+    state = nh.integrate_branch(l0, phi2, rtol=rtol)
+    return (-1.0 if state is None else state.hoop_clamp), state
+
+
+def wrinkle_state(phi2: float, upper_l0: float | None = None, rtol: float = nh.RTOL) -> nh.BranchState | None:
+    """Return the state at Phi^2 > 0 with zero hoop tension at the clamp, or None.
+
+    The hoop tension rises with l0 and is negative next to the tension-free pole, so
+    step towards that pole (gap / 4) until it is <= 0 and, without `upper_l0` (an l0
+    known to have positive hoop tension, e.g. the limit point's), step away from it
+    (gap x 2) until it is > 0; then bracket the zero. The steps stop at gaps comparable
+    with the pole's own strain, before the nearly slack states that are stiff to
+    integrate. None when no l0 below `tension_free` + 4 gives a taut clamp.
+    """
+    base = nh.tension_free_stretch(phi2)
+    top = _upper_l0(phi2)
+    # at small Phi^2 the zero sits at l0 - base ~ 0.23 Phi^2 (the small-strain limit):
+    # start one step above it rather than step down from far away
+    gap = min(0.25 * (4.0 ** (1.0 / 6.0) - base), phi2)
+    high = upper_l0
+    low = math.nan
+    for _ in range(60):
+        hoop, _state = _hoop(base + gap, phi2, rtol)
+        if hoop <= 0.0:
+            low = base + gap
+            break
+        high = base + gap if high is None else min(high, base + gap)
+        gap *= 0.25
+    if not math.isfinite(low):
+        return None
+    grow = gap
+    while high is None:
+        grow *= 2.0
+        if base + grow >= top:
+            return None
+        hoop, _state = _hoop(base + grow, phi2, rtol)
+        if hoop > 0.0:
+            high = base + grow
+        else:
+            low = base + grow
+    l0 = brentq(lambda x: _hoop(x, phi2, rtol)[0], low, high, xtol=nh.stretch_xtol(low), maxiter=200)
+    return nh.integrate_branch(l0, phi2, rtol=rtol)
+
+
+@_cached
+def taut_boundary(phi2: float, rtol: float = nh.RTOL) -> nh.BranchState | None:
+    """Return the wrinkling state on the stable branch at Phi^2 > 0 (cached), or None.
+
+    None when the whole stable branch is wrinkled (no taut state at any pressure).
+    """
+    point = limit_point(phi2, rtol)
+    if point is None or point.hoop_clamp <= 0.0:
+        return None
+    return wrinkle_state(phi2, point.l0, rtol)
+
+
 def wrinkle_pressure_group(phi2: float, rtol: float = nh.RTOL) -> float:
     """Return the smallest P with positive hoop tension at the clamp at this Phi^2.
 
     0 at Phi^2 = 0; NaN when the whole stable branch is wrinkled (hoop <= 0 up to the
-    limit point). The hoop tension rises with l0 on the lower branch, so bracket the
-    zero between the tension-free stretch and the limit point.
+    limit point).
     """
     if phi2 <= 0.0:
         return 0.0
-    point = limit_point(phi2, rtol)
-    if point is None or point.hoop_clamp <= 0.0:
-        return math.nan
-
-    def hoop(l0: float) -> float:
-        state = nh.integrate_branch(l0, phi2, rtol=rtol)
-        return -1.0 if state is None else state.hoop_clamp
-
-    # step down in pressure until the clamp is wrinkled: states next to the tension-free
-    # pole are slow to integrate, so go no closer than needed
-    for fraction in (1e-2, 1e-4, 1e-6):
-        low = nh.lower_stretch(fraction * point.pressure, phi2, rtol=rtol)
-        if hoop(low) <= 0.0:
-            break
-    else:
-        return 0.0
-    l0 = brentq(hoop, low, point.l0, xtol=1e-13)
-    return nh.branch_pressure(l0, phi2, rtol=rtol)
+    state = taut_boundary(phi2, rtol)
+    return math.nan if state is None else state.pressure
 
 
-@functools.lru_cache(maxsize=4096)
+BOUNDARY_RTOL = 1e-9  # on Phi^2_wr^(3/2) at fixed P: the ODE tolerance makes P_wr noisy below it
+
+
+def wrinkle_boundary(
+    pressure: float, phi2_max: float, rtol: float = nh.RTOL, known: nh.BranchState | None = None
+) -> nh.BranchState | None:
+    """Return the taut state at P on the wrinkling boundary, Phi^2_wr(P) <= phi2_max.
+
+    For 0 < P < P* the boundary Phi^2_wr(P) is the root of P_wr(Phi^2) = P, P_wr rising
+    from 0; it is solved in s = Phi^2^(3/2), in which P_wr is nearly linear at small P
+    (Phi^2_wr ~ P^(2/3)); a secant guess from the top end tightens the bracket first.
+    The caller makes sure P <= P_wr(phi2_max) (or that the whole branch at phi2_max is
+    wrinkled, P_wr = NaN, which counts as above). `known`: the boundary state at
+    phi2_max if the caller has it (saves one search).
+    """
+    top = min(phi2_max, crossover().phi2)
+    s_top = top**1.5
+    nearest: list[Any] = [math.inf, None]  # |P_wr - P| and the state, closest so far
+    seen: dict[float, float] = {}
+
+    def residual(s: float) -> float:
+        if s not in seen:
+            seen[s] = _boundary_residual(s)
+        return seen[s]
+
+    def _boundary_residual(s: float) -> float:
+        if s <= 0.0:
+            return -pressure  # no wrinkling without voltage
+        if s == s_top and known is not None and top == phi2_max:
+            state: nh.BranchState | None = known
+        else:
+            state = wrinkle_state(s ** (2.0 / 3.0), rtol=rtol)
+        if state is None:
+            return math.inf
+        if abs(state.pressure - pressure) < nearest[0]:
+            nearest[:] = [abs(state.pressure - pressure), state]
+        return state.pressure - pressure
+
+    low, high = 0.0, s_top
+    f_high = residual(s_top)
+    if math.isfinite(f_high) and f_high > 0.0:
+        guess = s_top * pressure / (f_high + pressure)  # P_wr ~ s: the secant through 0
+        for _ in range(4):  # walk the guess down until it brackets from below
+            if residual(guess) < 0.0:
+                low = guess
+                break
+            high, guess = guess, guess * 0.7
+    # s ~ P: a relative tolerance only, at the ODE's own noise in P_wr (~1e-9)
+    brentq(residual, low, high, xtol=1e-300, rtol=BOUNDARY_RTOL, maxiter=200)
+    return nearest[1]
+
+
+@_cached
 def unloaded_stretch(pressure: float, rtol: float = nh.RTOL) -> float:
     """Return the pole stretch at V = 0 for 0 < P < P_lim(0): the lower bracket at any V.
 
@@ -191,18 +325,56 @@ def unloaded_stretch(pressure: float, rtol: float = nh.RTOL) -> float:
     return nh.solve_pole_stretch(pressure, 0.0, unloaded_limit().l0, rtol=rtol)
 
 
+# Below this P the pole strain l0 - 1 (~(P/27)^(2/3), 5e-11 at 1e-14) is resolved by a
+# float l0 to worse than 1e-5 relative: the full solve reports "not_converged" there.
+MIN_PRESSURE_GROUP = 1e-14
+
+
 @dataclass(frozen=True)
 class Equilibrium:
     """The answer at (P, Phi^2): status, the taut state (None if there is none), bounds.
 
     fold: the fold state at this P (None at or above P_lim(0)); the snap-through group
-    Phi^2_c(P) is fold.phi2. limit: the limit point at this Phi^2 (P_lim(Phi^2)).
+    Phi^2_c(P) is fold.phi2. limit: the limit point at this Phi^2 (P_lim(Phi^2)). For a
+    wrinkled input `state` is the boundary state: same P, Phi^2_wr(P) < Phi^2, zero hoop
+    tension at the clamp. For "not_converged", `note` says what was reached.
     """
 
     status: str
     state: nh.BranchState | None
     fold: LimitPoint | None
     limit: LimitPoint | None
+    note: str = ""
+
+
+@dataclass
+class _Progress:
+    """What a solve has reached so far, reported when its budget runs out."""
+
+    stage: str = "the limit point at this voltage"
+    fold: LimitPoint | None = None
+    limit: LimitPoint | None = None
+    low: float = math.nan
+    high: float = math.nan
+
+    def bracket(self, residual: Any) -> Any:
+        """Wrap a residual of l0 so that the tightest sign-change bracket is recorded."""
+
+        def tracked(l0: float) -> float:
+            value = residual(l0)
+            if value < 0.0 and not (l0 <= self.low):
+                self.low = l0
+            elif value > 0.0 and not (l0 >= self.high):
+                self.high = l0
+            return value
+
+        return tracked
+
+    def describe(self, exc: Exception) -> str:
+        reached = f"stopped while solving for {self.stage}"
+        if math.isfinite(self.low) and math.isfinite(self.high):
+            reached += f"; pole stretch bracketed in [{self.low:.12g}, {self.high:.12g}]"
+        return f"not converged: {exc}; {reached}"
 
 
 def equilibrium(
@@ -213,36 +385,101 @@ def equilibrium(
     start_fraction: float = nh.START_FRACTION,
     dense: bool = False,
     quadrature: bool = False,
+    max_evaluations: int | None = None,
 ) -> Equilibrium:
     """Solve the clamped neo-Hookean balloon at (P, Phi^2) with its status.
 
     Beyond the fold (Phi^2 >= Phi^2_c(P)) or the limit pressure (P >= P_lim(0)) no state
-    exists and none is returned. Otherwise the stable root is bracketed between the V = 0
-    stretch at this P and the fold stretch, where P(l0) - P changes sign exactly once.
+    exists and none is returned. Below the wrinkling boundary (P <= P_wr(Phi^2)) the
+    boundary state is returned, status "wrinkled". Otherwise the stable root is
+    bracketed between the wrinkling stretch (or the V = 0 stretch) at this P and the
+    fold stretch, where P(l0) - P changes sign exactly once. The whole solve runs under
+    `max_evaluations` ODE evaluations (default budget.DEFAULT_EVALUATIONS); when they
+    run out the status is "not_converged" and `note` says what was reached.
     """
-    from dea_bench.model.result import BEYOND_LIMIT_PRESSURE, BEYOND_SNAP_THROUGH, OK, WRINKLED
+    progress = _Progress()
+    if 0.0 < pressure < MIN_PRESSURE_GROUP:
+        return Equilibrium(NOT_CONVERGED, None, None, None, _UNRESOLVED)
+    try:
+        with budget.limit(max_evaluations or budget.DEFAULT_EVALUATIONS):
+            return _solve(pressure, phi2, progress, rtol, start_fraction, dense, quadrature)
+    except budget.BudgetExceeded as exc:
+        return Equilibrium(NOT_CONVERGED, None, progress.fold, progress.limit, progress.describe(exc))
 
+
+def _solve(
+    pressure: float,
+    phi2: float,
+    progress: _Progress,
+    rtol: float,
+    start_fraction: float,
+    dense: bool,
+    quadrature: bool,
+) -> Equilibrium:
     limit = limit_point(phi2, rtol) if phi2 > 0.0 else unloaded_limit()
+    progress.limit = limit
     if pressure == 0.0:
         return Equilibrium(OK if phi2 == 0.0 else WRINKLED, None, None, limit)
+    progress.stage = "the snap-through fold at this pressure"
     fold = fold_point(pressure, rtol)
+    progress.fold = fold
     if fold is None:
         return Equilibrium(BEYOND_LIMIT_PRESSURE, None, None, limit)
     if phi2 >= fold.phi2:
         return Equilibrium(BEYOND_SNAP_THROUGH, None, fold, limit)
-    low = unloaded_stretch(pressure, rtol)
-    l0 = low
-    if phi2 > 0.0:
+    progress.stage = "the pole stretch"
+    if phi2 == 0.0:
+        l0 = unloaded_stretch(pressure, rtol)
+        if not math.isfinite(l0):
+            return Equilibrium(NOT_CONVERGED, None, fold, limit, _UNRESOLVED)
+        state = nh.integrate_branch(
+            l0, 0.0, rtol=rtol, start_fraction=start_fraction, dense=dense, quadrature=quadrature
+        )
+        return _finish(pressure, state, fold, limit)
+    progress.stage = "the wrinkling boundary"
+    boundary = taut_boundary(phi2, rtol)
+    if boundary is None or pressure <= boundary.pressure:
+        edge = wrinkle_boundary(pressure, phi2, rtol, known=boundary)
+        if edge is None:  # cannot happen on a bracketed boundary; refuse rather than guess
+            return Equilibrium(NOT_CONVERGED, None, fold, limit, "not converged: no wrinkling boundary found")
+        state = nh.integrate_branch(
+            edge.l0, edge.phi2, rtol=rtol, start_fraction=start_fraction, dense=dense, quadrature=quadrature
+        )
+        return _finish(pressure, state, fold, limit, WRINKLED)
+    progress.stage = "the pole stretch"
 
-        def residual(stretch: float) -> float:
-            p = nh.branch_pressure(stretch, phi2, rtol=rtol, start_fraction=start_fraction)
-            return p - pressure if math.isfinite(p) else -pressure  # NaN guard: no state is below
+    def residual(stretch: float) -> float:
+        p = nh.branch_pressure(stretch, phi2, rtol=rtol, start_fraction=start_fraction)
+        return p - pressure if math.isfinite(p) else -pressure  # NaN guard: no state is below
 
-        top = residual(fold.l0)
-        if not top > 0.0:  # within round-off of the fold: no bracket, so no state claimed
-            return Equilibrium(BEYOND_SNAP_THROUGH, None, fold, limit)
-        l0 = brentq(residual, low, fold.l0, xtol=nh.ROOT_XTOL, maxiter=200)
+    tracked = progress.bracket(residual)
+    top = tracked(fold.l0)
+    if not top > 0.0:  # within round-off of the fold: no bracket, so no state claimed
+        return Equilibrium(BEYOND_SNAP_THROUGH, None, fold, limit)
+    low = boundary.l0
+    l0 = brentq(tracked, low, fold.l0, xtol=nh.stretch_xtol(low), maxiter=200)
     state = nh.integrate_branch(l0, phi2, rtol=rtol, start_fraction=start_fraction, dense=dense, quadrature=quadrature)
+    return _finish(pressure, state, fold, limit)
+
+
+_UNRESOLVED = (
+    "not converged: the pole strain at this pressure is below the float resolution of the solve "
+    f"(P = p a/(mu H) < {MIN_PRESSURE_GROUP:g}; the small-strain limit, model hencky, is exact there)"
+)
+PRESSURE_CHECK = 1e-5  # relative: a solved state must reproduce the pressure asked for
+
+
+def _finish(
+    pressure: float,
+    state: nh.BranchState | None,
+    fold: LimitPoint,
+    limit: LimitPoint | None,
+    status: str | None = None,
+) -> Equilibrium:
     if state is None:  # cannot happen on a bracketed root; refuse rather than guess
         return Equilibrium(BEYOND_SNAP_THROUGH, None, fold, limit)
-    return Equilibrium(WRINKLED if state.hoop_clamp <= 0.0 else OK, state, fold, limit)
+    if not (abs(state.pressure / pressure - 1.0) <= PRESSURE_CHECK):  # floats gave out (P ~ 1e-20)
+        return Equilibrium(NOT_CONVERGED, None, fold, limit, _UNRESOLVED)
+    if status is None:
+        status = WRINKLED if state.hoop_clamp <= 0.0 else OK
+    return Equilibrium(status, state, fold, limit)

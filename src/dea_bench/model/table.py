@@ -65,16 +65,6 @@ def state_at(pressure: float, phi2: float, low_l0: float, fold_l0: float) -> nh.
     return nh.integrate_branch(l0, phi2)
 
 
-def crossover() -> stability.LimitPoint:
-    """Return the fold state where the hoop tension at the clamp is zero (P*, Phi^2*)."""
-
-    def hoop(phi2: float) -> float:
-        return stability.limit_point(phi2).hoop_clamp
-
-    phi2 = brentq(hoop, 0.05, 0.4, xtol=1e-12)
-    return stability.limit_point(phi2)
-
-
 def hencky_wrinkle_group() -> float:
     """Return Hencky's voltage group m at which the clamp hoop tension vanishes (nu = 1/2)."""
     table = voltage_table(0.5)
@@ -85,7 +75,7 @@ def build() -> dict[str, np.ndarray]:
     """Compute every array of the table (see the module docstring)."""
     start = time.perf_counter()
     top = stability.unloaded_limit()
-    star = crossover()
+    star = stability.crossover()
     log.info("P_lim(0) = %.9g, P* = %.9g at Phi^2* = %.9g", top.pressure, star.pressure, star.phi2)
     a = _region_a(top, star, start)
     b = _region_b(star, start)
