@@ -118,3 +118,11 @@ def test_an_absurd_pressure_is_beyond_the_limit_pressure_for_the_default_model(c
     assert code == 0
     assert result["status"] == "beyond_limit_pressure" and result["apex_deflection_m"] is None
     assert 0 < result["limit_pressure_pa"] < 1e300
+
+
+def test_poisson_with_the_incompressible_model_warns_which_value_is_used(capsys):
+    code, out, _ = _run(capsys, [*WORKED_ARGS, "--poisson", "0.3"])
+    assert code == 0
+    assert "warning: the neo-Hookean model is incompressible: it uses nu = 0.5" in out
+    code, out, _ = _run(capsys, [*WORKED_ARGS, "--poisson", "0.3", "--model", "hencky"])
+    assert code == 0 and "incompressible" not in out  # the linear model uses nu = 0.3

@@ -11,7 +11,7 @@ from dea_bench.model import neo_hookean as nh
 from dea_bench.model import predict, stability
 from dea_bench.model.fast import ERROR_BOUND, TABLE_PATH, group_scales, load_table, predict_neo_hookean_fast
 from dea_bench.model.membrane import Membrane
-from dea_bench.model.result import BEYOND_LIMIT_PRESSURE, BEYOND_SNAP_THROUGH, OK, WRINKLED
+from dea_bench.model.result import BENDING_DOMINATED, BEYOND_LIMIT_PRESSURE, BEYOND_SNAP_THROUGH, OK, WRINKLED
 
 PAPER = Membrane(radius_m=0.016, thickness_m=100e-6, youngs_modulus_pa=0.8e6)
 FOLD_BAND = 1e-6  # relative pressure margin to P_lim within which a status may differ
@@ -94,8 +94,8 @@ def test_tiny_and_huge_pressure_groups_stay_finite() -> None:
     for radius_m, thickness_m in ((1e-7, 1.0), (1e4, 1e-9)):
         m = Membrane(radius_m=radius_m, thickness_m=thickness_m, youngs_modulus_pa=1e6)
         r = predict(m, np.array([1e-6, 1.0, 1e6]), 0.0, model="neo-hookean")
-        assert all(s in (OK, BEYOND_LIMIT_PRESSURE) for s in r.status)
-        assert np.all(np.isfinite(r.apex_deflection_m[r.status == OK]))
+        assert all(s in (OK, BEYOND_LIMIT_PRESSURE, BENDING_DOMINATED) for s in r.status)
+        assert np.all(np.isfinite(r.apex_deflection_m[r.status != BEYOND_LIMIT_PRESSURE]))
 
 
 def test_small_pressure_follows_the_small_strain_limit() -> None:

@@ -11,7 +11,7 @@ from dea_bench.model import neo_hookean as nh
 from dea_bench.model import stability
 from dea_bench.model.hencky import hencky_coefficient, voltage_table
 from dea_bench.model.membrane import Membrane
-from dea_bench.model.result import BEYOND_LIMIT_PRESSURE, BEYOND_SNAP_THROUGH, OK, WRINKLED
+from dea_bench.model.result import BENDING_DOMINATED, BEYOND_LIMIT_PRESSURE, BEYOND_SNAP_THROUGH, OK, WRINKLED
 
 PAPER = Membrane(radius_m=0.016, thickness_m=100e-6, youngs_modulus_pa=0.8e6)
 
@@ -130,7 +130,7 @@ def test_tiny_pressure_group_has_a_finite_answer() -> None:
     m = Membrane(radius_m=1e-4, thickness_m=1e-2, youngs_modulus_pa=1e9)
     r = nh.predict_neo_hookean(m, np.array([1e-3]), np.array([0.0]))
     p, _ = nh.groups(m, 1e-3, 0.0)
-    assert r.status[0] == OK
+    assert r.status[0] == BENDING_DOMINATED  # d0 ~ 1e-9 t: a membrane answer, flagged
     expected = hencky_coefficient(0.5) * (float(p) / 3) ** (1 / 3)
     assert r.apex_deflection_m[0] / 1e-4 == pytest.approx(expected, rel=1e-3)
 

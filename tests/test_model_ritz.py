@@ -9,11 +9,12 @@ from scipy import integrate, optimize
 
 from dea_bench.errors import ModelInputError
 from dea_bench.model import Membrane, predict
-from dea_bench.model.result import OK, OUTSIDE_VALIDITY
+from dea_bench.model.result import BENDING_DOMINATED, OK, OUTSIDE_VALIDITY
 from dea_bench.model.ritz import (
     MAX_POLE_STRAIN,
     MIN_APEX_TO_THICKNESS,
     apex_eq22_m,
+    apex_ritz_maxwell_m,
     cubic_coefficients,
     largest_cubic_root,
     largest_cubic_root_scalar,
@@ -155,7 +156,7 @@ CASES = [(1370.0, 0.0), (1370.0, 3000.0), (200.0, 1500.0), (1e-3, 3000.0), (5000
 
 @pytest.mark.parametrize(("pressure_pa", "voltage_v"), CASES)
 def test_root_satisfies_the_cubic_and_is_the_energy_minimum(pressure_pa, voltage_v):
-    d0 = predict(WORKED, pressure_pa, voltage_v, model="ritz-maxwell").apex_deflection_m
+    d0 = apex_ritz_maxwell_m(WORKED, pressure_pa, voltage_v)  # the energy minimum, taut or not
     linear, constant = cubic_coefficients(WORKED, pressure_pa, voltage_v)
     y = d0 / WORKED.radius_m
     scale = max(y**3, abs(linear * y), constant, 1e-300)
@@ -200,7 +201,7 @@ def test_sign_change_of_the_linear_coefficient_at_p_to_zero_is_continuous_and_fi
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         for pressure in (0.0, 1e-9, 1e-3):
-            d0 = predict(WORKED, pressure, voltages, model="ritz-maxwell").apex_deflection_m
+            d0 = apex_ritz_maxwell_m(WORKED, pressure, voltages)  # the root itself (all wrinkled)
             assert np.all(np.isfinite(d0)) and np.all(d0 >= 0)
             assert np.all(np.diff(d0) >= -1e-18)  # never decreases with voltage
             # continuity: no jump larger than the sqrt-onset allows on this grid
@@ -275,7 +276,7 @@ def test_validity_flags_for_large_strain_small_deflection_and_the_unloaded_state
     assert predict(WORKED, 0.95 * p_limit, model="ritz-maxwell").status == OK
     thin = predict(WORKED, 1e-4, model="ritz-maxwell")
     assert thin.apex_deflection_m < MIN_APEX_TO_THICKNESS * WORKED.thickness_m
-    assert thin.status == OUTSIDE_VALIDITY and "bending" in thin.warnings[0]
+    assert thin.status == BENDING_DOMINATED and "bending" in thin.warnings[0]
     flat = predict(WORKED, 0.0, 0.0, model="ritz-maxwell")
     assert flat.apex_deflection_m == 0.0 and flat.status == OK and flat.pole_thickness_strain == 0.0
 
@@ -296,4 +297,5 @@ def test_tiny_loads_give_finite_values_and_an_explicit_status():
         for model in ("paper", "ritz-maxwell"):
             result = predict(WORKED, np.array([5e-324, 1e-300, 1e-30]), np.array([1e-300, 0.0, 1e-3]), model=model)
             assert np.all(np.isfinite(result.apex_deflection_m)) and np.all(result.apex_deflection_m >= 0)
-            assert np.all(result.status == OUTSIDE_VALIDITY)  # far below d0 = 2 t
+            # far below d0 = 2 t: bending, or outranked by a voltage the model cannot take
+            assert np.all(result.status != OK) and BENDING_DOMINATED in result.status

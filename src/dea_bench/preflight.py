@@ -128,10 +128,10 @@ def check_steps(protocol: Protocol, bench_config: Any = None, api: ModelApi | No
             problems = case_problems if i == 0 else []
             where = _describe(step)
             problems += _limit_problems(where, step, safety, max_output_v, snap_v, limit_pa, field_v_per_m)
-            flagged = {SAFETY_MODEL: safety_status, protocol.model: status}  # one entry for one model
-            for name, value in flagged.items():
+            flagged = {SAFETY_MODEL: (safety_status, ref), protocol.model: (status, pred)}  # one entry for one model
+            for name, (value, result) in flagged.items():
                 if value != "ok":
-                    problems.append(f"{where}: the {name} model flags the state {value!r}")
+                    problems.append(f"{where}: the {name} model flags the state {value!r}{_why(result, value)}")
             checks.append(
                 StepCheck(
                     step=step,
@@ -147,6 +147,14 @@ def check_steps(protocol: Protocol, bench_config: Any = None, api: ModelApi | No
                 )
             )
     return checks
+
+
+def _why(result: Any, status: str) -> str:
+    """Return ": <the model's warning for this status>" when it names it (e.g. the bound)."""
+    for warning in getattr(result, "warnings", ()):
+        if status in warning:
+            return f": {warning}"
+    return ""
 
 
 def _limit_problems(

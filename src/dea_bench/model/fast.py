@@ -28,7 +28,7 @@ import numpy as np
 from scipy.interpolate import PchipInterpolator, RectBivariateSpline, make_interp_spline
 
 from dea_bench.model.membrane import Membrane
-from dea_bench.model.neo_hookean import assemble, group_scales, status_warnings
+from dea_bench.model.neo_hookean import assemble, group_scales, poisson_warning, status_warnings
 from dea_bench.model.result import (
     BEYOND_LIMIT_PRESSURE,
     BEYOND_SNAP_THROUGH,
@@ -37,6 +37,7 @@ from dea_bench.model.result import (
     Prediction,
     pole_fields,
 )
+from dea_bench.model.validity import flag_bending, min_membrane_apex_m
 
 TABLE_PATH = Path(__file__).resolve().parent.parent / "data" / "neo_hookean_table.npz"
 ERROR_BOUND = 1e-3  # relative, on the apex deflection, over the valid domain
@@ -277,6 +278,7 @@ def predict_neo_hookean_fast(
         limit / scale_p,
         radius_m=radius_m,
         deflection_m=deflection_m,
+        pressure_pa=pressure,
     )
 
 
@@ -290,13 +292,20 @@ def _predict_scalar(
     v_c = math.sqrt(fold / scale_phi2) if fold == fold else math.nan  # NaN above p_lim(0)
     limit_pa = limit / scale_p
     warnings: tuple[str, ...] = ()
-    if status != OK:
+    apex_m = apex * membrane.radius_m
+    if status == OK and apex_m < min_membrane_apex_m(membrane.thickness_m):
+        status, bending = flag_bending(status, apex_m, pressure_pa, voltage_v, membrane.thickness_m, 0.5)
+        warnings = tuple(bending)
+    elif status != OK:
         warnings = tuple(status_warnings(np.array([status]), np.array([v_c]), np.array([limit_pa])))
         if status in (BEYOND_SNAP_THROUGH, BEYOND_LIMIT_PRESSURE):
-            apex = stretch = math.nan
+            apex_m = stretch = math.nan
+    incompressible = poisson_warning(membrane)
+    if incompressible:
+        warnings += (incompressible,)
     return Prediction(
         model="neo-hookean",
-        apex_deflection_m=apex * membrane.radius_m,
+        apex_deflection_m=apex_m,
         **pole_fields(voltage_v, membrane.thickness_m, stretch * stretch),
         status=status,
         pole_stretch=stretch,

@@ -29,6 +29,7 @@ from scipy.optimize import brentq
 
 from dea_bench.model.membrane import Membrane
 from dea_bench.model.result import OK, WRINKLED, WRINKLED_WARNING, Prediction, counted
+from dea_bench.model.validity import flag_bending
 
 _X_START = 1e-3  # series start of the universal function
 _GRID_POINTS = 4000
@@ -103,6 +104,7 @@ class VoltageTable:
     m_max: float
     x1: Any  # spline m -> x1 (for profiles)
     values: Any  # spline m -> (S0, K, S(1))
+    m_wrinkle: float = np.inf  # m where the clamp hoop tension vanishes (wrinkled above)
 
     def evaluate(self, m: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Return S0, K, S(1) and the total hoop tension at the clamp for voltage groups m."""
@@ -126,7 +128,12 @@ def voltage_table(nu: float) -> VoltageTable:
     if not np.all(np.diff(m) > 0):
         raise RuntimeError("the Hencky voltage group is not monotone in the clamp parameter")
     values = make_interp_spline(m, np.stack([s0, k, s1], axis=-1), k=3)
-    return VoltageTable(nu=nu, m_max=float(m[-1]), x1=make_interp_spline(m, x1, k=3), values=values)
+    table = VoltageTable(nu=nu, m_max=float(m[-1]), x1=make_interp_spline(m, x1, k=3), values=values)
+    hoop_top = float(table.evaluate(np.array([table.m_max]))[3][0])
+    if hoop_top >= 0.0:
+        return table
+    m_wrinkle = brentq(lambda g: float(table.evaluate(np.array([g]))[3][0]), 0.0, table.m_max, xtol=1e-14)
+    return VoltageTable(nu=nu, m_max=table.m_max, x1=table.x1, values=values, m_wrinkle=m_wrinkle)
 
 
 def apex_hencky_m(
@@ -134,7 +141,12 @@ def apex_hencky_m(
     pressure_pa: Any,
     voltage_v: Any,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Return d0 (m), the pole elastic strain, the clamp hoop tension (N/m) and m group."""
+    """Return d0 (m), the pole elastic strain, the clamp hoop tension (N/m) and m group.
+
+    The hoop tension is the input's (<= 0 where wrinkled); d0 and the strain are those
+    of the taut state on the wrinkling boundary at this pressure where it is wrinkled
+    (m clipped to m_wrinkle), the meaning every model gives a wrinkled input.
+    """
     e_t = membrane.youngs_modulus_pa * membrane.thickness_m
     q = np.asarray(pressure_pa, dtype=np.float64) * membrane.radius_m / e_t
     maxwell = (
@@ -147,10 +159,13 @@ def apex_hencky_m(
     loaded = q > 0.0
     with np.errstate(divide="ignore", invalid="ignore"):  # q = 0 handled below
         m = np.where(loaded, maxwell / np.where(loaded, q13 * q13, 1.0), np.inf)
-    s0, k, _s1, hoop = voltage_table(membrane.poisson_ratio).evaluate(np.where(loaded, m, 0.0))
+    table = voltage_table(membrane.poisson_ratio)
+    _, _, _, hoop = table.evaluate(np.where(loaded, m, 0.0))
+    taut_m = np.minimum(np.where(loaded, m, 0.0), table.m_wrinkle)
+    s0, k, _s1, _ = table.evaluate(taut_m)
     nu = membrane.poisson_ratio
     apex = k * membrane.radius_m * q13
-    pole_strain = (1.0 - nu) * q13 * q13 * (s0 + np.where(loaded, m, 0.0))
+    pole_strain = (1.0 - nu) * q13 * q13 * (s0 + taut_m)
     hoop_n = np.where(loaded, hoop * e_t * q13 * q13, -maxwell * e_t)
     return apex, pole_strain, hoop_n, m
 
@@ -166,7 +181,8 @@ def predict_hencky(
     """Predict with the exact Hencky membrane plus the Maxwell tension term, SI units.
 
     Linear elastic (small strains, any rotation): it has no snap-through, so it must not
-    be the safety reference. Status "wrinkled" where the clamp hoop tension is <= 0.
+    be the safety reference. Status "wrinkled" where the clamp hoop tension is <= 0; every
+    value there is the boundary state's (its hoop tension in `extra` is 0).
     """
     voltage = np.asarray(voltage_v, dtype=np.float64)
     apex, pole_strain, hoop_n, m = apex_hencky_m(membrane, pressure_pa, voltage)
@@ -178,11 +194,15 @@ def predict_hencky(
     status[np.broadcast_to(unloaded, status.shape)] = OK
     warnings = []
     wrinkled = status == WRINKLED
+    hoop_n = np.where(wrinkled, 0.0, hoop_n)
     if wrinkled.any():
         warnings.append(counted(WRINKLED_WARNING, int(wrinkled.sum()), status.size))
+    status, bending = flag_bending(status, apex, pressure_pa, voltage, membrane.thickness_m, nu)
+    warnings += bending
     radius_m = deflection_m = None
     if profile_points:
-        first_p, first_m = float(np.ravel(pressure_pa)[0]), float(np.ravel(m)[0])
+        table = voltage_table(nu)
+        first_p, first_m = float(np.ravel(pressure_pa)[0]), min(float(np.ravel(m)[0]), table.m_wrinkle)
         radius_m, deflection_m = _profile(membrane, first_p, first_m, profile_points)
     return Prediction(
         model="hencky",

@@ -40,6 +40,7 @@ from dea_bench.model.result import (
     counted,
     pole_fields,
 )
+from dea_bench.model.validity import flag_bending
 
 log = logging.getLogger(__name__)
 
@@ -417,9 +418,29 @@ def profile(state: BranchState, points: int) -> Profile:
     return Profile(rho=rho, radius=radius, deflection=deflection, l1=l1, l2=l2)
 
 
+def shear_modulus_pa(membrane: Membrane) -> float:
+    """Return the neo-Hookean mu = E/3, Pa: the model is incompressible whatever nu says.
+
+    E is what a uniaxial test measures (Eq. 1-2), and an incompressible solid has
+    E = 3 mu; `membrane.poisson_ratio` only enters the linear models (see POISSON_WARNING).
+    """
+    return membrane.youngs_modulus_pa / 3.0
+
+
+def poisson_warning(membrane: Membrane) -> str | None:
+    """Return the warning for a membrane whose poisson_ratio is not 1/2, else None."""
+    if membrane.poisson_ratio == 0.5:
+        return None
+    return (
+        f"the neo-Hookean model is incompressible: it uses nu = 0.5 (mu = E/3 = "
+        f"{shear_modulus_pa(membrane) / 1e6:.4g} MPa), not poisson_ratio = {membrane.poisson_ratio:g}, "
+        "which only the linear models (paper, ritz-maxwell, hencky) use"
+    )
+
+
 def group_scales(membrane: Membrane) -> tuple[float, float]:
-    """Return (P per Pa, Phi^2 per V^2) for this membrane."""
-    mu_h = membrane.shear_modulus_pa * membrane.thickness_m
+    """Return (P per Pa, Phi^2 per V^2) for this membrane (mu = E/3)."""
+    mu_h = shear_modulus_pa(membrane) * membrane.thickness_m
     return membrane.radius_m / mu_h, membrane.permittivity_f_per_m / (mu_h * membrane.thickness_m)
 
 
@@ -453,7 +474,7 @@ def predict_neo_hookean(
     pressure, voltage = np.broadcast_arrays(pressure, voltage)
     group_p, group_phi2 = groups(membrane, pressure, voltage)
     scale_p, scale_phi2 = group_scales(membrane)
-    mu_h = membrane.shear_modulus_pa * membrane.thickness_m
+    mu_h = shear_modulus_pa(membrane) * membrane.thickness_m
     shape = pressure.shape
     n = pressure.size
     apex, l0, status = np.full(n, math.nan), np.full(n, math.nan), np.full(n, OK, dtype="<U24")
@@ -506,6 +527,7 @@ def predict_neo_hookean(
         deflection_m=deflection_m,
         extra=extra,
         notes=notes,
+        pressure_pa=pressure,
     )
 
 
@@ -524,11 +546,17 @@ def assemble(
     extra: dict[str, Any] | None = None,
     reason: str = "",
     notes: list[str] | None = None,
+    pressure_pa: Any = None,
 ) -> Prediction:
     """Build a neo-Hookean Prediction (shared with the fast path); NaN where not ok.
 
-    `notes`: what unconverged elements reached (one warning, counted).
+    `notes`: what unconverged elements reached (one warning, counted). With `pressure_pa`
+    (Pa, the inputs), taut states whose apex is too small for a membrane model are
+    flagged "bending_dominated" (model/validity.py).
     """
+    bending: list[str] = []
+    if pressure_pa is not None:
+        status, bending = flag_bending(status, apex_m, pressure_pa, voltage_v, membrane.thickness_m, 0.5)
     not_ok = status != OK
     warnings: list[str] = []
     if not_ok.any():
@@ -538,6 +566,10 @@ def assemble(
         gone = (status == BEYOND_SNAP_THROUGH) | (status == BEYOND_LIMIT_PRESSURE) | (status == NOT_CONVERGED)
         apex_m = np.where(gone, math.nan, apex_m)
         pole_stretch = np.where(gone, math.nan, pole_stretch)
+    warnings += bending
+    incompressible = poisson_warning(membrane)
+    if incompressible:
+        warnings.append(incompressible)
     return Prediction(
         model=name,
         apex_deflection_m=apex_m,

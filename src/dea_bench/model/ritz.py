@@ -36,14 +36,23 @@ to pure numbers (1 - r^2 cos^2 phi; r2 + 1.5) and newtons to m^2/N, and it treat
 Maxwell stress as a transverse load, which it is not. Model "paper" therefore answers
 only for the pressure; with a voltage > 0 it says so (status "outside_validity").
 
+Wrinkling: at the clamp u = 0, so e_t = 0 and e_r = c_r y^2 (c_r = clamp_strain), and the
+total hoop tension is N_t(a) = E t (nu/(1 - nu^2) c_r y^2 - s_t): the Maxwell term takes
+it below zero at low pressure (at p = 0 any voltage does: the flat or buckled membrane is
+compressed, not taut). Status "wrinkled" there, and, as in every model, the values are
+those of the taut state on the wrinkling boundary at the same pressure: with
+s_t = C y^2 (C = nu c_r/(1 - nu^2)) the cubic becomes
+y^3 (1 - J C/(2 beta)) + alpha (t/a)^2/(2 beta) y - Q = 0 (J C/(2 beta) = 0.36 at nu = 1/2).
+
 Validity flags (engineering thresholds, documented, not fitted to any figure):
 - MAX_POLE_STRAIN = 0.20 in-plane pole strain: there the equibiaxial neo-Hookean Cauchy
   stress mu (lambda^2 - lambda^-4) is 20 % below Hooke's 6 mu (lambda - 1) (checked in
   the tests), so the linear law is no longer a fair description.
 - MIN_APEX_TO_THICKNESS = 2: below d0 = 2 t bending is comparable with stretching (the
   two terms of Eq. 21 are equal at d0 = 0.74 t); the clamp's bending boundary layer and
-  the clamped-plate shape are not in this model, and Eq. 22 drops bending altogether.
-  The unloaded flat state (p = 0, d0 = 0) is exact and stays "ok".
+  the clamped-plate shape are not in this model, and Eq. 22 drops bending altogether:
+  status "bending_dominated" (the membrane models use their own, stricter bound, see
+  model/validity.py). The unloaded flat state (p = 0, d0 = 0) is exact and stays "ok".
 - The linear models have no snap-through: they return finite values where no
   equilibrium exists, so they must never be the safety reference on their own.
 """
@@ -57,7 +66,15 @@ import numpy as np
 
 from dea_bench.errors import ModelInputError
 from dea_bench.model.membrane import Membrane
-from dea_bench.model.result import OK, OUTSIDE_VALIDITY, Prediction, pole_fields
+from dea_bench.model.result import (
+    BENDING_DOMINATED,
+    OK,
+    OUTSIDE_VALIDITY,
+    WRINKLED,
+    WRINKLED_WARNING,
+    Prediction,
+    pole_fields,
+)
 from dea_bench.model.ritz_shape import RitzCoefficients, deflection_shape, radial_shape, ritz_coefficients
 
 MAX_POLE_STRAIN = 0.20
@@ -184,7 +201,42 @@ def predict_ritz_maxwell(
     """
     pressure, voltage = _as_loads(membrane, pressure_pa, voltage_v)
     apex_m = apex_ritz_maxwell_m(membrane, pressure, voltage)
-    return _prediction("ritz-maxwell", membrane, pressure, voltage, apex_m, profile_points, [])
+    wrinkled = _wrinkled(membrane, pressure, voltage, apex_m)
+    if _any(wrinkled):
+        boundary_m = _wrinkle_boundary_apex_m(membrane, pressure)
+        apex_m = boundary_m if isinstance(wrinkled, bool) else np.where(wrinkled, boundary_m, apex_m)
+    flags = [(wrinkled, WRINKLED_WARNING, WRINKLED)]
+    return _prediction("ritz-maxwell", membrane, pressure, voltage, apex_m, profile_points, flags)
+
+
+def clamp_hoop_tension_n_per_m(membrane: Membrane, apex_m: Load, voltage_v: Load) -> Load:
+    """Return the total hoop tension at the clamp, N/m: E t (C y^2 - s_t) (<= 0: wrinkled)."""
+    c = ritz_coefficients(membrane.poisson_ratio)
+    nu, e, t = membrane.poisson_ratio, membrane.youngs_modulus_pa, membrane.thickness_m
+    y = apex_m / membrane.radius_m
+    uniaxial_strain = membrane.permittivity_f_per_m * voltage_v * voltage_v / (e * t * t)
+    return e * t * (nu / (1.0 - nu * nu) * c.clamp_strain * y * y - uniaxial_strain)
+
+
+def _wrinkled(membrane: Membrane, pressure_pa: Load, voltage_v: Load, apex_m: Load) -> Any:
+    """Return where the clamp hoop tension is <= 0 (only a voltage can take it there)."""
+    hoop = clamp_hoop_tension_n_per_m(membrane, apex_m, voltage_v)
+    if isinstance(hoop, float):
+        return hoop <= 0.0 and voltage_v > 0.0
+    return (hoop <= 0.0) & (voltage_v > 0.0)  # at V = 0 it is >= 0 (0 only by underflow)
+
+
+def _wrinkle_boundary_apex_m(membrane: Membrane, pressure_pa: Load) -> Load:
+    """Return d0 (m) of the taut state with zero clamp hoop tension at this pressure."""
+    c = ritz_coefficients(membrane.poisson_ratio)
+    nu = membrane.poisson_ratio
+    hoop_c = nu / (1.0 - nu * nu) * c.clamp_strain
+    softened = 1.0 - c.maxwell_j * hoop_c / (2.0 * c.beta)  # > 0 (0.64 at nu = 1/2)
+    linear, constant = cubic_coefficients(membrane, pressure_pa, 0.0)
+    linear, constant = linear / softened, constant / softened
+    if isinstance(constant, float):
+        return largest_cubic_root_scalar(linear, constant) * membrane.radius_m
+    return largest_cubic_root(np.full(np.shape(constant), linear), constant) * membrane.radius_m
 
 
 def predict_paper(
@@ -203,7 +255,7 @@ def predict_paper(
     pressure, voltage = _as_loads(membrane, pressure_pa, voltage_v)
     apex_m = apex_eq22_m(membrane, pressure)
     eq21_m = apex_ritz_maxwell_m(membrane, pressure, 0.0 * voltage)
-    flags = [(voltage > 0.0, PAPER_VOLTAGE_WARNING)]
+    flags = [(voltage > 0.0, PAPER_VOLTAGE_WARNING, OUTSIDE_VALIDITY)]
     return _prediction(
         "paper",
         membrane,
@@ -255,18 +307,20 @@ def _prediction(
     voltage_v: Load,
     apex_m: Load,
     profile_points: int,
-    flags: list[tuple[Any, str]],
+    flags: list[tuple[Any, str, str]],
     extra: dict[str, Any] | None = None,
 ) -> Prediction:
+    """Assemble a Prediction; `flags` (where, warning, status) in rising priority."""
     c = ritz_coefficients(membrane.poisson_ratio)
     a, t = membrane.radius_m, membrane.thickness_m
     pole_strain = c.kappa0 * (apex_m / a) * (apex_m / a)
     stretch = 1.0 + pole_strain
     area_stretch = stretch * stretch
-    flags = flags + _validity_flags(t, pressure_pa, apex_m, pole_strain)
+    flags = _validity_flags(t, pressure_pa, apex_m, pole_strain) + flags
     if isinstance(apex_m, float):
-        warnings = [text for flag, text in flags if flag]
-        status: Any = OUTSIDE_VALIDITY if warnings else OK
+        raised = [(text, kind) for flag, text, kind in flags if flag]
+        warnings = [text for text, _ in raised]
+        status: Any = raised[-1][1] if raised else OK
     else:
         status, warnings = _array_status(apex_m.shape, flags)
     radius_m = deflection_m = None
@@ -285,7 +339,9 @@ def _prediction(
     )
 
 
-def _validity_flags(thickness_m: float, pressure_pa: Load, apex_m: Load, pole_strain: Load) -> list[tuple[Any, str]]:
+def _validity_flags(
+    thickness_m: float, pressure_pa: Load, apex_m: Load, pole_strain: Load
+) -> list[tuple[Any, str, str]]:
     """Return [(where, warning)] for the strain and bending limits (bools or bool arrays)."""
     limit_m = MIN_APEX_TO_THICKNESS * thickness_m
     if isinstance(apex_m, float):  # the scalar path, without numpy
@@ -308,6 +364,7 @@ def _validity_flags(thickness_m: float, pressure_pa: Load, apex_m: Load, pole_st
                     f"pole strain up to {largest_strain:.3g} exceeds the linear model's "
                     f"small-strain range ({MAX_POLE_STRAIN:g}); use a large-strain model"
                 ),
+                OUTSIDE_VALIDITY,
             )
         )
     if _any(bending):
@@ -316,9 +373,10 @@ def _validity_flags(thickness_m: float, pressure_pa: Load, apex_m: Load, pole_st
                 bending,
                 (
                     f"apex deflection down to {smallest_apex_m / thickness_m:.3g} t is below "
-                    f"{MIN_APEX_TO_THICKNESS:g} t: bending is not negligible and the membrane shape "
-                    "does not hold"
+                    f"{MIN_APEX_TO_THICKNESS:g} t: bending is comparable with stretching (equal at "
+                    "0.74 t), and the clamped-plate boundary layer this model leaves out matters"
                 ),
+                BENDING_DOMINATED,
             )
         )
     return flags
@@ -328,14 +386,14 @@ def _any(where: Any) -> bool:
     return where if isinstance(where, bool) else bool(np.any(where))
 
 
-def _array_status(shape: tuple[int, ...], flags: list[tuple[Any, str]]) -> tuple[np.ndarray, list[str]]:
+def _array_status(shape: tuple[int, ...], flags: list[tuple[Any, str, str]]) -> tuple[np.ndarray, list[str]]:
     status = np.full(shape, OK, dtype="<U24")
     warnings = []
-    for where, text in flags:
+    for where, text, kind in flags:
         mask = np.broadcast_to(where, shape)
         if not mask.any():
             continue
-        status[mask] = OUTSIDE_VALIDITY
+        status[mask] = kind
         warnings.append(f"{text} ({int(np.count_nonzero(mask))} of {mask.size} points)")
     return status, warnings
 

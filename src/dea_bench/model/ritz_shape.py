@@ -47,6 +47,7 @@ class RitzCoefficients:
     beta: float  # U2 = pi beta E t d0^4 / a^2 (Eq. 18: 0.402)
     gamma: float  # W = pi gamma a^2 p d0 (Eq. 19: 5/11)
     maxwell_j: float  # J = int_0^1 f'(rho)^2 rho drho (Maxwell softening)
+    clamp_strain: float = math.nan  # e_r at the clamp in units of (d0/a)^2 (e_t = 0 there)
 
     @property
     def eq21_bending(self) -> float:
@@ -151,6 +152,7 @@ def ritz_coefficients(poisson_ratio: float = 0.5) -> RitzCoefficients:
         beta=i2_min / (1.0 - nu**2),
         gamma=2.0 * _integral01(f * _RHO),
         maxwell_j=_integral01(f_prime**2 * _RHO),
+        clamp_strain=-(kappa0 + kappa1) + 0.5 * float(f_prime(1.0)) ** 2,  # g'(1) + f'(1)^2/2
     )
 
 

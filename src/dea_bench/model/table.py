@@ -67,8 +67,7 @@ def state_at(pressure: float, phi2: float, low_l0: float, fold_l0: float) -> nh.
 
 def hencky_wrinkle_group() -> float:
     """Return Hencky's voltage group m at which the clamp hoop tension vanishes (nu = 1/2)."""
-    table = voltage_table(0.5)
-    return brentq(lambda m: float(table.evaluate(np.array([m]))[3][0]), 0.0, 5.0, xtol=1e-14)
+    return voltage_table(0.5).m_wrinkle
 
 
 def build() -> dict[str, np.ndarray]:

@@ -1,0 +1,75 @@
+"""Where a membrane model stops holding: an apex too small against the thickness.
+
+The membrane models (hencky, neo-hookean, neo-hookean-full) carry no bending stiffness.
+How much it would change the apex comes from the Ritz energy, which has both terms
+(model/ritz.py, Eq. 21): y^3 + (alpha/2beta)(t/a)^2 y = Q with y = d0/a, so to first order
+bending lowers d0 by the fraction
+
+    alpha / (6 beta) * (t / d0)^2      (0.183 (t/d0)^2 at nu = 1/2),
+
+and bending equals stretching at d0 = 0.74 t. A membrane model's answer is flagged
+"bending_dominated" where this estimate exceeds BENDING_TOLERANCE (1 %: d0 < 4.3 t at
+nu = 1/2). The unloaded flat state (p = 0, V = 0, d0 = 0) is exact and stays "ok".
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from typing import Any
+
+import numpy as np
+
+from dea_bench.model.result import BENDING_DOMINATED, OK, counted
+
+BENDING_TOLERANCE = 0.01  # relative change of d0 that bending may make in a membrane model
+
+
+@functools.lru_cache(maxsize=16)
+def bending_coefficient(poisson_ratio: float) -> float:
+    """Return alpha/(6 beta): the bending correction is this times (t/d0)^2."""
+    from dea_bench.model.ritz_shape import ritz_coefficients
+
+    c = ritz_coefficients(poisson_ratio)
+    return c.alpha / (6.0 * c.beta)
+
+
+def min_membrane_apex_m(thickness_m: float, poisson_ratio: float = 0.5) -> float:
+    """Return the smallest apex deflection (m) at which a membrane model is within tolerance."""
+    return thickness_m * math.sqrt(bending_coefficient(poisson_ratio) / BENDING_TOLERANCE)
+
+
+def bending_warning(smallest_apex_m: float, thickness_m: float, poisson_ratio: float) -> str:
+    """Return the warning for the smallest flagged apex: the bound and why."""
+    ratio = smallest_apex_m / thickness_m
+    bound = min_membrane_apex_m(thickness_m, poisson_ratio) / thickness_m
+    coefficient = bending_coefficient(poisson_ratio)
+    change = coefficient / ratio**2 if ratio > 0.0 else math.inf
+    estimate = f"would lower d0 by about {change:.1%}" if change < 1.0 else "dominates"
+    return (
+        f"apex deflection down to {ratio:.3g} t is below {bound:.2f} t, where the bending stiffness "
+        f"this membrane model leaves out {estimate} (Ritz estimate {coefficient:.3f} (t/d0)^2, "
+        f"limit {BENDING_TOLERANCE:.0%}; bending equals stretching at d0 = 0.74 t): bending_dominated"
+    )
+
+
+def flag_bending(
+    status: Any, apex_m: Any, pressure_pa: Any, voltage_v: Any, thickness_m: float, poisson_ratio: float
+) -> tuple[Any, list[str]]:
+    """Return (status, warnings) with "ok" elements below the membrane bound re-flagged.
+
+    Scalars (str and floats) or arrays alike; other statuses are kept.
+    """
+    bound_m = min_membrane_apex_m(thickness_m, poisson_ratio)
+    if isinstance(status, str):
+        if status == OK and apex_m < bound_m and not (pressure_pa == 0.0 and voltage_v == 0.0):
+            return BENDING_DOMINATED, [bending_warning(apex_m, thickness_m, poisson_ratio)]
+        return status, []
+    apex = np.asarray(apex_m, dtype=np.float64)
+    unloaded = (np.asarray(pressure_pa) == 0.0) & (np.asarray(voltage_v) == 0.0)
+    mask = (status == OK) & (apex < bound_m) & ~np.broadcast_to(unloaded, apex.shape)
+    if not mask.any():
+        return status, []
+    status = np.where(mask, BENDING_DOMINATED, status).astype("<U24")
+    text = bending_warning(float(np.min(apex[mask])), thickness_m, poisson_ratio)
+    return status, [counted(text, int(mask.sum()), mask.size)]
