@@ -1,0 +1,138 @@
+"""An independent reference for the inflated dielectric balloon: minimise its energy.
+
+Written apart from the package (which shoots the equilibrium ODEs from the pole): a
+meridian of N straight elements on the undeformed disk (reference radius R_i = a i/N),
+nodes (r_i, z_i) free except r_0 = 0 (axis) and r_N = a, z_N = 0 (clamp). Per element,
+meridian stretch l1 = |node_{i+1} - node_i| / (R_{i+1} - R_i), hoop stretch l2 = r/R at
+the element's midpoint, and the free energy at fixed voltage
+
+    G = sum 2 pi R dR [ mu H/2 (l1^2 + l2^2 + 1/(l1 l2)^2 - 3) - (eps V^2 / 2h) l1 l2 ] - p Vol,
+
+h = H/(l1 l2) the current thickness (the electric term is -C V^2/2 of the element, the
+battery's work included), Vol the exact volume under the piecewise-conical meridian. The
+minimum is found by Newton's method on the analytic gradient with a finite-difference
+Hessian; the apex is extrapolated to h -> 0 from two meshes (error O(1/N^2)).
+
+Constants are the SI values themselves, not the package's.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.linalg import solve_banded
+
+EPS0_F_PER_M = 8.8541878128e-12  # CODATA 2018 vacuum permittivity
+
+
+@dataclass(frozen=True)
+class Disc:
+    """The specimen in SI units: clamp radius a, thickness H, Young's modulus E, eps_r."""
+
+    radius_m: float
+    thickness_m: float
+    youngs_modulus_pa: float
+    permittivity_rel: float = 2.72
+
+    @property
+    def mu_pa(self) -> float:
+        return self.youngs_modulus_pa / 3.0  # incompressible: E = 3 mu
+
+
+def _unpack(u: np.ndarray, n: int, radius_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """Return all r_i, z_i from the unknowns u = [z_0, r_1, z_1, ..., r_{N-1}, z_{N-1}]."""
+    r = np.concatenate([[0.0], u[1::2], [radius_m]])
+    z = np.concatenate([u[0::2], [0.0]])
+    return r, z
+
+
+def energy_and_gradient(
+    u: np.ndarray, disc: Disc, n: int, pressure_pa: float, voltage_v: float
+) -> tuple[float, np.ndarray]:
+    """Return G (J) and dG/du for the node-ordered unknowns u (m)."""
+    a, big_h, mu = disc.radius_m, disc.thickness_m, disc.mu_pa
+    electric = disc.permittivity_rel * EPS0_F_PER_M * voltage_v**2 / (2.0 * big_h)  # eps V^2 / 2H
+    r, z = _unpack(u, n, a)
+    ref = np.linspace(0.0, a, n + 1)
+    dref = a / n
+    mid_ref = 0.5 * (ref[:-1] + ref[1:])
+    weight = 2.0 * math.pi * mid_ref * dref
+    dr, dz = np.diff(r), np.diff(z)
+    l1 = np.hypot(dr, dz) / dref
+    l2 = 0.5 * (r[:-1] + r[1:]) / mid_ref
+    j = l1 * l2
+    density = 0.5 * mu * big_h * (l1**2 + l2**2 + 1.0 / j**2 - 3.0) - electric * j * j
+    volume_terms = math.pi / 3.0 * (r[:-1] ** 2 + r[:-1] * r[1:] + r[1:] ** 2) * (z[:-1] - z[1:])
+    g = float(np.sum(weight * density) - pressure_pa * np.sum(volume_terms))
+    d_l1 = weight * (mu * big_h * (l1 - 1.0 / (l1**3 * l2**2)) - 2.0 * electric * l1 * l2**2)
+    d_l2 = weight * (mu * big_h * (l2 - 1.0 / (l1**2 * l2**3)) - 2.0 * electric * l1**2 * l2)
+    grad_r, grad_z = np.zeros(n + 1), np.zeros(n + 1)
+    c1 = d_l1 / (l1 * dref * dref)
+    grad_r[1:] += c1 * dr
+    grad_r[:-1] -= c1 * dr
+    grad_z[1:] += c1 * dz
+    grad_z[:-1] -= c1 * dz
+    half = d_l2 / (2.0 * mid_ref)
+    grad_r[:-1] += half
+    grad_r[1:] += half
+    height = z[:-1] - z[1:]
+    grad_r[:-1] -= pressure_pa * math.pi / 3.0 * (2.0 * r[:-1] + r[1:]) * height
+    grad_r[1:] -= pressure_pa * math.pi / 3.0 * (r[:-1] + 2.0 * r[1:]) * height
+    spread = pressure_pa * math.pi / 3.0 * (r[:-1] ** 2 + r[:-1] * r[1:] + r[1:] ** 2)
+    grad_z[:-1] -= spread
+    grad_z[1:] += spread
+    out = np.empty_like(u)
+    out[0::2] = grad_z[:n]
+    out[1::2] = grad_r[1:n]
+    return g, out
+
+
+HALF_BAND = 3  # in node order, an unknown couples to at most 3 neighbours on each side
+
+
+def banded_hessian(u: np.ndarray, args: tuple, step_m: float) -> np.ndarray:
+    """Return the Hessian in solve_banded's layout, by central differences of the gradient.
+
+    Columns 2*HALF_BAND + 1 apart touch disjoint rows, so they are perturbed together:
+    2 (2*HALF_BAND + 1) gradients give the whole band.
+    """
+    size = u.size
+    colors = 2 * HALF_BAND + 1
+    bands = np.zeros((colors, size))
+    rows = np.arange(size)
+    for color in range(colors):
+        columns = np.arange(color, size, colors)
+        step = np.zeros(size)
+        step[columns] = step_m
+        column_of_row = columns[np.clip(np.rint((rows - color) / colors).astype(int), 0, columns.size - 1)]
+        near = np.abs(rows - column_of_row) <= HALF_BAND
+        diff = (energy_and_gradient(u + step, *args)[1] - energy_and_gradient(u - step, *args)[1]) / (2.0 * step_m)
+        bands[HALF_BAND + rows[near] - column_of_row[near], column_of_row[near]] = diff[near]
+    return bands
+
+
+def solve_apex(disc: Disc, pressure_pa: float, voltage_v: float, n: int, guess_apex_m: float) -> float:
+    """Return the apex height (m) of the energy minimum on an N-element mesh."""
+    a = disc.radius_m
+    rho = np.linspace(0.0, 1.0, n + 1)
+    u = np.empty(2 * n - 1)
+    u[0::2] = guess_apex_m * (1.0 - rho[:n] ** 2)
+    u[1::2] = a * rho[1:n]
+    args = (disc, n, pressure_pa, voltage_v)
+    for _ in range(80):
+        _, grad = energy_and_gradient(u, *args)
+        step = solve_banded((HALF_BAND, HALF_BAND), banded_hessian(u, args, 1e-7 * a), -grad)
+        size = np.max(np.abs(step)) / a
+        u = u + (step if size < 0.02 else step * (0.02 / size))  # damp the first steps
+        if size < 1e-12:
+            return float(u[0])
+    raise RuntimeError("Newton did not converge")
+
+
+def apex_extrapolated_m(disc: Disc, pressure_pa: float, voltage_v: float, guess_apex_m: float) -> float:
+    """Return the apex (m) extrapolated to h -> 0 from N = 200 and 400 (Richardson, O(h^2))."""
+    coarse = solve_apex(disc, pressure_pa, voltage_v, 200, guess_apex_m)
+    fine = solve_apex(disc, pressure_pa, voltage_v, 400, coarse)
+    return (4.0 * fine - coarse) / 3.0
