@@ -126,3 +126,26 @@ def test_poisson_with_the_incompressible_model_warns_which_value_is_used(capsys)
     assert "warning: the neo-Hookean model is incompressible: it uses nu = 0.5" in out
     code, out, _ = _run(capsys, [*WORKED_ARGS, "--poisson", "0.3", "--model", "hencky"])
     assert code == 0 and "incompressible" not in out  # the linear model uses nu = 0.3
+
+
+def test_calibrate_fits_the_modulus_and_predicts_with_it(capsys):
+    from dea_bench.model import calibrate_modulus
+
+    code, out, err = _run(capsys, [*WORKED_ARGS, "--calibrate", "0kV=7.84mm+-0.02mm", "--voltage", "3kV", "--json"])
+    assert code == 0 and err == ""
+    data = json.loads(out)
+    fit = calibrate_modulus(Membrane(0.016, 100e-6, 0.8e6), 1370.0, 0.0, 7.84e-3, apex_sigma_m=0.02e-3)
+    assert data["calibrated_modulus_pa"] == pytest.approx(fit.modulus_pa, rel=1e-12)
+    assert data["calibrated_modulus_sigma_pa"] == pytest.approx(fit.modulus_sigma_pa, rel=1e-12)
+    assert data["apex_deflection_m"] == pytest.approx(fit.predict(1370.0, 3000.0).apex_deflection_m, rel=1e-12)
+    code, out, _ = _run(capsys, [*WORKED_ARGS, "--calibrate", "0kV=7.84mm", "--voltage", "3kV"])
+    assert code == 0 and out.startswith("calibrated modulus") and "nominal 0.8 MPa" in out
+
+
+@pytest.mark.parametrize(
+    ("value", "fragment"),
+    [("7.84mm", "VOLTAGE=APEX"), ("0kV=30mm", "beyond what any modulus gives"), ("0kV=abc", "--calibrate")],
+)
+def test_bad_calibration_points_are_one_line_errors(capsys, value, fragment):
+    code, out, err = _run(capsys, [*WORKED_ARGS, "--calibrate", value])
+    assert code == 2 and out == "" and fragment in err and len(err.strip().splitlines()) == 1

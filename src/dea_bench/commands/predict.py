@@ -44,6 +44,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--model", default=None, help=f"one of {', '.join(MODEL_NAMES)} (default {DEFAULT_MODEL})")
     parser.add_argument("--tolerance", default=None, help="relative accuracy for --model auto, e.g. 1%%")
     parser.add_argument("--profile", default="0", metavar="N", help="also give the profile at N points")
+    parser.add_argument(
+        "--calibrate",
+        default=None,
+        metavar="V=APEX",
+        help="fit the modulus to one measured apex at --pressure, e.g. 0kV=7.84mm (or 0kV=7.84mm+-0.02mm), "
+        "then predict with it (large-strain models only)",
+    )
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     # Let "--pressure -1kPa" reach our range check (one line naming flag and value)
     # instead of argparse reading "-1kPa" as an unknown option; no flag here starts "-<digit>".
@@ -78,6 +85,10 @@ def run(args: argparse.Namespace) -> int:
         poisson_ratio=poisson,
         permittivity_rel=values["--permittivity"],
     )
+    calibration = None
+    if args.calibrate is not None:
+        calibration = _calibrate(args.calibrate, membrane, values["--pressure"], model)
+        membrane = calibration.membrane
     try:
         result = predict(
             membrane, values["--pressure"], values["--voltage"], model=model, profile_points=points, tolerance=tolerance
@@ -90,10 +101,64 @@ def run(args: argparse.Namespace) -> int:
             message = message.replace(argument, flag)
         raise UsageError(message) from None
     if args.json:
-        print(json.dumps(result.to_json()))
+        out = result.to_json()
+        if calibration is not None:
+            out.update(_jsonable(calibration.to_json()))
+        print(json.dumps(out))
     else:
+        if calibration is not None:
+            print(format_calibration(calibration))
         print(format_prediction(result))
     return 0
+
+
+_CALIBRATED_MODELS = (None, "neo-hookean", "neo-hookean-full", "auto")
+
+
+def _calibrate(text: str, membrane: Membrane, pressure_pa: float, model: str | None) -> Any:
+    """Parse "V=APEX[+-SIGMA]" and fit the modulus (thickness held) with the fast model."""
+    from dea_bench.model.calibrate import CalibrationError, calibrate_modulus
+
+    if model not in _CALIBRATED_MODELS:
+        raise UsageError(f"--calibrate: the fit is the neo-Hookean model's, so --model {model} cannot use it")
+    voltage_text, sep, apex_text = text.partition("=")
+    if not sep:
+        raise UsageError(f"--calibrate: {text!r} is not VOLTAGE=APEX, e.g. 0kV=7.84mm")
+    apex_text, sigma_text = _split_sigma(apex_text)
+    try:
+        voltage_v = parse_quantity(voltage_text.strip(), "V", name="--calibrate voltage")
+        apex_m = parse_quantity(apex_text.strip(), "m", name="--calibrate apex")
+        sigma_m = None if sigma_text is None else parse_quantity(sigma_text.strip(), "m", name="--calibrate sigma")
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    try:
+        return calibrate_modulus(membrane, pressure_pa, voltage_v, apex_m, apex_sigma_m=sigma_m)
+    except (CalibrationError, ModelInputError) as exc:
+        raise UsageError(f"--calibrate {text}: {exc}") from None
+
+
+def _split_sigma(text: str) -> tuple[str, str | None]:
+    for mark in ("+-", "\u00b1"):
+        if mark in text:
+            apex, _, sigma = text.partition(mark)
+            return apex, sigma
+    return text, None
+
+
+def format_calibration(calibration: Any) -> str:
+    """Return the line that says what was fitted, to what."""
+    sigma = calibration.modulus_sigma_pa
+    spread = "" if sigma is None else f" +- {sigma / 1e6:.4f}"
+    return (
+        f"calibrated modulus  {calibration.modulus_pa / 1e6:.4f}{spread} MPa (fitted to "
+        f"{calibration.apex_m * 1e3:.3f} mm at {calibration.voltage_v / 1e3:g} kV, "
+        f"{calibration.pressure_pa / 1e3:g} kPa; nominal {calibration.nominal_modulus_pa / 1e6:g} MPa, "
+        f"thickness held)"
+    )
+
+
+def _jsonable(values: dict[str, Any]) -> dict[str, Any]:
+    return {k: (None if isinstance(v, float) and v != v else v) for k, v in values.items()}
 
 
 def _quantity(flag: str, text: str) -> float:

@@ -1,7 +1,8 @@
 """The balloon models: one `predict` entry point over named models (see registry).
 
 The stability functions of the large-strain models (`snap_through_voltage`,
-`limit_pressure`, in model/stability.py) are imported on first use only.
+`limit_pressure`, in model/stability.py) and the calibration (`calibrate_modulus`,
+model/calibrate.py) are imported on first use only.
 """
 
 from __future__ import annotations
@@ -14,6 +15,9 @@ from dea_bench.model.registry import DEFAULT_MODEL, MODEL_NAMES, predict
 from dea_bench.model.result import Prediction
 
 __all__ = [
+    "Calibration",
+    "CalibrationError",
+    "calibrate_modulus",
     "DEFAULT_MODEL",
     "MODEL_NAMES",
     "Membrane",
@@ -23,7 +27,13 @@ __all__ = [
     "limit_pressure",
 ]
 
-_LAZY = {"snap_through_voltage": "dea_bench.model.stability", "limit_pressure": "dea_bench.model.stability"}
+_LAZY = {
+    "snap_through_voltage": "dea_bench.model.stability",
+    "limit_pressure": "dea_bench.model.stability",
+    "calibrate_modulus": "dea_bench.model.calibrate",
+    "Calibration": "dea_bench.model.calibrate",
+    "CalibrationError": "dea_bench.model.calibrate",
+}
 
 
 def __getattr__(name: str) -> Any:
