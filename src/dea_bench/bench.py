@@ -13,14 +13,16 @@ import logging
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator
+from pydantic import AfterValidator, BaseModel, Field, ValidationInfo, field_validator
 
+from dea_bench.bounded import call_bounded
 from dea_bench.clock import Clock
 from dea_bench.drivers.camera import Camera, open_camera
 from dea_bench.drivers.function_generator import AFG3000, MAX_LEVEL_HIGH_Z_V
 from dea_bench.drivers.hv_amplifier import AmplifierSettings, HVAmplifier, Monitor
+from dea_bench.drivers.interlock import RelayInterlock
 from dea_bench.drivers.meter import ScpiMeter
 from dea_bench.drivers.pressure_head import (
     TRANSDUCER_UNITS_PA,
@@ -30,8 +32,9 @@ from dea_bench.drivers.pressure_head import (
     PressureTransducer,
     ZaberStage,
 )
-from dea_bench.errors import ConfigError
-from dea_bench.fileio import load_model
+from dea_bench.errors import ConfigError, InstrumentError
+from dea_bench.fileio import FILE_MODEL_CONFIG, load_model
+from dea_bench.hv_off import HvOffResult, remove_hv
 from dea_bench.model.membrane import Membrane
 from dea_bench.simulators.config import SimulationConfig
 from dea_bench.transport import open_serial, open_visa
@@ -41,10 +44,27 @@ log = logging.getLogger(__name__)
 
 # The paper drives its membranes at 0-3 kV; more needs an explicit opt-in in the file.
 DEFAULT_MAX_OUTPUT_V = 3000.0
+# A camera driver that blocks (a USB camera gone, a stream that hangs) must not hold up
+# the shutdown; the instruments on a transport are bounded by its timeout instead.
+CAMERA_CALL_TIMEOUT_S = 2.0
+
+
+# pyvisa's backends: pyvisa-py, the system's IVI VISA (NI, Keysight), pyvisa-sim; any
+# other value must be the path of a VISA library file.
+VISA_BACKENDS = ("@py", "@ivi", "@sim", "")
+
+
+def _check_visa_library(value: str) -> str:
+    if value in VISA_BACKENDS or Path(value).is_file():
+        return value
+    raise ValueError(f"visa_library {value!r} is not one of {', '.join(map(repr, VISA_BACKENDS))} nor a library file")
+
+
+VisaLibrary = Annotated[str, AfterValidator(_check_visa_library)]
 
 
 class _Section(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = FILE_MODEL_CONFIG
 
 
 class FunctionGeneratorConfig(_Section):
@@ -52,7 +72,7 @@ class FunctionGeneratorConfig(_Section):
 
     address: str | None = None
     channel: Literal[1, 2] = 1
-    visa_library: str = "@py"
+    visa_library: VisaLibrary = "@py"
     timeout_s: Duration = Field(default=2.0, gt=0, le=60)
 
 
@@ -60,24 +80,26 @@ class VoltageMonitorConfig(_Section):
     """`[amplifier.voltage_monitor]`: meter channel and scale (V at the meter per kV output)."""
 
     channel: int = Field(default=101, ge=1, le=9999)
-    volts_per_kv: float = Field(default=1.0, gt=0, allow_inf_nan=False)
+    volts_per_kv: float = Field(default=1.0, gt=0, le=1e3, allow_inf_nan=False)
 
 
 class CurrentMonitorConfig(_Section):
     """`[amplifier.current_monitor]`: meter channel and scale (V at the meter per uA output)."""
 
     channel: int = Field(default=102, ge=1, le=9999)
-    volts_per_ua: float = Field(default=0.01, gt=0, allow_inf_nan=False)
+    volts_per_ua: float = Field(default=0.01, gt=0, le=1e3, allow_inf_nan=False)
 
 
 class AmplifierConfig(_Section):
     """`[amplifier]`: the analog-programmed HV amplifier, calibrated against an HV probe."""
 
-    gain_v_per_v: float = Field(default=500.0, gt=0, allow_inf_nan=False)
+    gain_v_per_v: float = Field(default=500.0, gt=0, le=1e5, allow_inf_nan=False)
     allow_above_3kv: bool = False
     max_output_v: Voltage = Field(default=DEFAULT_MAX_OUTPUT_V, validate_default=True)
-    slew_rate_v_per_s: VoltageRate = Field(default=1.0e4, gt=0)
-    current_limit_a: Current = Field(default=1.0e-3, gt=0)
+    slew_rate_v_per_s: VoltageRate = Field(default=1.0e4, ge=1.0, le=1e9)
+    current_limit_a: Current = Field(default=1.0e-3, gt=0, le=1.0)
+    hv_off_threshold_v: Voltage = Field(default=30.0, gt=0, le=1000)
+    hv_off_timeout_s: Duration = Field(default=2.0, gt=0, le=60)
     voltage_monitor: VoltageMonitorConfig | None = None
     current_monitor: CurrentMonitorConfig | None = None
 
@@ -107,6 +129,8 @@ class AmplifierConfig(_Section):
             max_output_v=self.max_output_v,
             slew_rate_v_per_s=self.slew_rate_v_per_s,
             current_limit_a=self.current_limit_a,
+            hv_off_threshold_v=self.hv_off_threshold_v,
+            hv_off_timeout_s=self.hv_off_timeout_s,
             voltage_monitor=Monitor(vmon.channel, vmon.volts_per_kv) if vmon else None,
             current_monitor=Monitor(imon.channel, imon.volts_per_ua) if imon else None,
         )
@@ -116,8 +140,21 @@ class MeterConfig(_Section):
     """`[meter]`: the SCPI meter or DAQ that reads the amplifier's monitors (optional)."""
 
     address: str | None = None
-    visa_library: str = "@py"
+    visa_library: VisaLibrary = "@py"
     timeout_s: Duration = Field(default=2.0, gt=0, le=60)
+
+
+class InterlockConfig(_Section):
+    """`[interlock]`: a relay in the amplifier's HV-enable loop, the second way to remove HV.
+
+    On its own instrument session (not the generator's), so it works when the generator
+    does not answer. Closed = HV permitted; the bench opens it whenever HV must be off.
+    """
+
+    address: str | None = None
+    channel: int = Field(default=201, ge=1, le=9999)
+    visa_library: VisaLibrary = "@py"
+    timeout_s: Duration = Field(default=1.0, gt=0, le=60)
 
 
 class PressureHeadConfig(_Section):
@@ -125,21 +162,21 @@ class PressureHeadConfig(_Section):
 
     mode: Literal["stage", "manual"] = "stage"
     address: str | None = None
-    baudrate: int = Field(default=115200, gt=0)
+    baudrate: int = Field(default=115200, ge=300, le=10_000_000)
     device: int = Field(default=1, ge=1, le=99)
     timeout_s: Duration = Field(default=2.0, gt=0, le=60)
-    metres_per_step: Length = Field(default=1.984375e-7, gt=0)
-    head_zero_steps: int = 0
-    min_position_steps: int = 0
-    max_position_steps: int = Field(default=2_000_000, validate_default=True)
-    water_density_kg_m3: Density = Field(default=998.2, gt=0)
-    gravity_m_s2: Acceleration = Field(default=9.80665, gt=0)
-    min_pressure_pa: Pressure = 0.0
-    max_pressure_pa: Pressure = Field(default=3000.0, validate_default=True)
-    position_tolerance_steps: int = Field(default=2, ge=0)
-    settle_time_s: Duration = Field(default=0.0, ge=0)
-    move_timeout_s: Duration = Field(default=120.0, gt=0)
-    poll_interval_s: Duration = Field(default=0.1, gt=0)
+    metres_per_step: Length = Field(default=1.984375e-7, ge=1e-10, le=1e-2)
+    head_zero_steps: int = Field(default=0, ge=-(10**9), le=10**9)
+    min_position_steps: int = Field(default=0, ge=-(10**9), le=10**9)
+    max_position_steps: int = Field(default=2_000_000, ge=-(10**9), le=10**9, validate_default=True)
+    water_density_kg_m3: Density = Field(default=998.2, ge=100.0, le=1e5)
+    gravity_m_s2: Acceleration = Field(default=9.80665, ge=1.0, le=100.0)
+    min_pressure_pa: Pressure = Field(default=0.0, ge=-100e3, le=100e3)
+    max_pressure_pa: Pressure = Field(default=3000.0, ge=-100e3, le=100e3, validate_default=True)
+    position_tolerance_steps: int = Field(default=2, ge=0, le=10**6)
+    settle_time_s: Duration = Field(default=0.0, ge=0, le=3600)
+    move_timeout_s: Duration = Field(default=120.0, gt=0, le=86_400)
+    poll_interval_s: Duration = Field(default=0.1, ge=1e-3, le=60)
     home_if_needed: bool = True
 
     @field_validator("max_pressure_pa")
@@ -180,7 +217,7 @@ class TransducerConfig(_Section):
     """`[transducer]`: an Alicat-style gauge pressure transducer (optional)."""
 
     address: str | None = None
-    baudrate: int = Field(default=19200, gt=0)
+    baudrate: int = Field(default=19200, ge=300, le=10_000_000)
     unit: str = "kPa"
     unit_id: str = Field(default="A", pattern=r"^[A-Z]$")
     timeout_s: Duration = Field(default=1.0, gt=0, le=60)
@@ -197,8 +234,8 @@ class CameraConfig(_Section):
     """`[camera]`: a device index, a stream URL, or a folder of images / a video to replay."""
 
     source: int | str = 0
-    width: int | None = Field(default=None, gt=0)
-    height: int | None = Field(default=None, gt=0)
+    width: int | None = Field(default=None, gt=0, le=20_000)
+    height: int | None = Field(default=None, gt=0, le=20_000)
 
 
 class BenchConfig(_Section):
@@ -208,6 +245,7 @@ class BenchConfig(_Section):
     function_generator: FunctionGeneratorConfig = Field(default_factory=FunctionGeneratorConfig)
     amplifier: AmplifierConfig = Field(default_factory=AmplifierConfig)
     meter: MeterConfig | None = None
+    interlock: InterlockConfig | None = None
     pressure_head: PressureHeadConfig = Field(default_factory=PressureHeadConfig)
     transducer: TransducerConfig | None = None
     camera: CameraConfig = Field(default_factory=CameraConfig)
@@ -232,6 +270,8 @@ class BenchConfig(_Section):
         required = [("function_generator.address", self.function_generator.address)]
         if self.meter is not None:
             required.append(("meter.address", self.meter.address))
+        if self.interlock is not None:
+            required.append(("interlock.address", self.interlock.address))
         if self.pressure_head.mode == "stage":
             required.append(("pressure_head.address", self.pressure_head.address))
         if self.transducer is not None:
@@ -243,11 +283,12 @@ class BenchConfig(_Section):
 
 
 def simulated_bench_config() -> BenchConfig:
-    """The built-in simulated bench: every default, both monitors, a meter and a transducer."""
+    """The built-in simulated bench: every default, both monitors, a meter, an interlock, a transducer."""
     return BenchConfig(
         description="built-in simulated bench",
         amplifier=AmplifierConfig(voltage_monitor=VoltageMonitorConfig(), current_monitor=CurrentMonitorConfig()),
         meter=MeterConfig(),
+        interlock=InterlockConfig(),
         transducer=TransducerConfig(),
         simulation=SimulationConfig(),
     )
@@ -267,6 +308,14 @@ def load_bench(path: Path | None) -> BenchConfig:
     return config
 
 
+class HvOffUnverified(InstrumentError):
+    """Neither path verified the HV off: the operator must switch the amplifier off by hand."""
+
+    def __init__(self, result: HvOffResult) -> None:
+        super().__init__(result.summary())
+        self.result = result
+
+
 @dataclass
 class Bench:
     """Every instrument of one open bench. Use as a context manager: exit makes safe, then closes."""
@@ -278,23 +327,51 @@ class Bench:
     pressure_head: PressureHead | ManualPressureHead
     transducer: PressureTransducer | None
     camera: Camera
+    clock: Clock
+    interlock: RelayInterlock | None = None
     plant: Any = None
     sim: Any = None
+    last_hv_off: HvOffResult | None = field(default=None, repr=False)
     _closed: bool = field(default=False, repr=False)
 
+    def remove_hv(self) -> HvOffResult:
+        """Remove the HV now (generator, then interlock if needed) and verify it; never raises.
+
+        The result is kept as `last_hv_off`. See `dea_bench.hv_off`.
+        """
+        settings = self.amplifier.settings
+        self.last_hv_off = remove_hv(
+            self.amplifier,
+            self.interlock,
+            self.clock,
+            threshold_v=settings.hv_off_threshold_v,
+            timeout_s=settings.hv_off_timeout_s,
+        )
+        return self.last_hv_off
+
     def make_safe(self) -> list[Exception]:
-        """HV off and zero first, then stop the stage, then the camera; return what failed.
+        """HV off (verified) first, then the interlock open, the stage stopped, the camera; return what failed.
 
         Every step is attempted whatever the others did; failures are logged and
-        returned, never raised, so the caller decides (the runner raises ShutdownError).
+        returned, never raised, so the caller decides. HV off that no path verified is
+        returned as HvOffUnverified (also kept as `last_hv_off`).
         """
         steps: list[tuple[str, Callable[[], None]]] = [
-            ("amplifier", self.amplifier.make_safe),
+            ("HV", self._remove_hv_or_raise),
             ("function generator", self.generator.make_safe),
+        ]
+        if self.interlock is not None:
+            steps.append(("interlock", self.interlock.make_safe))
+        steps += [
             ("pressure head", self.pressure_head.make_safe),
-            ("camera", self.camera.make_safe),
+            ("camera", lambda: call_bounded(self.camera.make_safe, CAMERA_CALL_TIMEOUT_S, "camera make_safe")),
         ]
         return _run_guarded(steps, "make_safe")
+
+    def _remove_hv_or_raise(self) -> None:
+        result = self.remove_hv()
+        if not result.verified:
+            raise HvOffUnverified(result)
 
     def close(self) -> None:
         """Close every transport and the camera, then stop the simulators; idempotent."""
@@ -304,10 +381,12 @@ class Bench:
         steps: list[tuple[str, Callable[[], None]]] = [
             ("function generator", self.generator.close),
             ("pressure head", self.pressure_head.close),
-            ("camera", self.camera.close),
+            ("camera", lambda: call_bounded(self.camera.close, CAMERA_CALL_TIMEOUT_S, "camera close")),
         ]
         if self.meter is not None:
             steps.append(("meter", self.meter.close))
+        if self.interlock is not None:
+            steps.append(("interlock", self.interlock.close))
         if self.transducer is not None:
             steps.append(("transducer", self.transducer.close))
         if self.sim is not None:
@@ -356,6 +435,7 @@ def open_bench(
     addresses = {
         "function_generator": config.function_generator.address,
         "meter": config.meter.address if config.meter else None,
+        "interlock": config.interlock.address if config.interlock else None,
         "pressure_head": config.pressure_head.address,
         "transducer": config.transducer.address if config.transducer else None,
     }
@@ -420,7 +500,19 @@ def _connect(
     )
     opened.add("function generator", generator, has_energy=True)
     generator.identify()
-    amplifier = HVAmplifier(generator, config.amplifier.settings(), meter)
+    interlock = None
+    if config.interlock is not None:
+        ic = config.interlock
+        interlock = RelayInterlock(
+            open_visa(
+                addresses["interlock"] or "", name="interlock", visa_library=ic.visa_library, timeout_s=ic.timeout_s
+            ),
+            channel=ic.channel,
+        )
+        opened.add("interlock", interlock, has_energy=True)
+        interlock.identify()
+        interlock.make_safe()  # open until HV is enabled
+    amplifier = HVAmplifier(generator, config.amplifier.settings(), meter, interlock)
     amplifier.configure()  # output off, high-Z checked, hardware limit max_output_v / gain
     pressure_head = _open_pressure_head(config.pressure_head, addresses["pressure_head"], ask)
     opened.add("pressure head", pressure_head, has_energy=True)
@@ -453,6 +545,8 @@ def _connect(
         pressure_head=pressure_head,
         transducer=transducer,
         camera=camera,
+        clock=clock,
+        interlock=interlock,
         plant=getattr(sim, "plant", None),
         sim=sim,
     )
@@ -483,6 +577,8 @@ __all__ = [
     "CameraConfig",
     "CurrentMonitorConfig",
     "FunctionGeneratorConfig",
+    "HvOffUnverified",
+    "InterlockConfig",
     "MeterConfig",
     "PressureHeadConfig",
     "TransducerConfig",
