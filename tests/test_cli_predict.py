@@ -101,23 +101,23 @@ def test_missing_required_flag_is_an_argparse_error(capsys):
     assert len(capsys.readouterr().err.strip().splitlines()) == 1
 
 
-def test_an_absurd_pressure_is_a_usage_error_naming_the_flag_for_a_linear_model(capsys):
-    # The Ritz closed forms would overflow: they refuse the input by name.
+def test_an_absurd_pressure_is_a_usage_error_naming_the_flag(capsys):
+    # No bench makes 1e300 Pa (the Ritz closed forms would overflow): refused by name.
     argv = list(WORKED_ARGS) + ["--model", "ritz-maxwell"]
     argv[argv.index("--pressure") + 1] = "1e300Pa"
     code, out, err = _run(capsys, argv)
-    assert code == 2 and out == "" and "--pressure" in err and "1e+300" in err
+    assert code == 2 and out == "" and "--pressure" in err and "1e300Pa" in err
 
 
-def test_an_absurd_pressure_is_beyond_the_limit_pressure_for_the_default_model(capsys):
+def test_a_pressure_beyond_the_limit_pressure_is_a_status_for_the_default_model(capsys):
     # The large-strain model knows no equilibrium exists there: a prediction with a status.
     argv = list(WORKED_ARGS) + ["--json"]
-    argv[argv.index("--pressure") + 1] = "1e300Pa"
+    argv[argv.index("--pressure") + 1] = "50kPa"
     code, out, _ = _run(capsys, argv)
     result = json.loads(out)
     assert code == 0
     assert result["status"] == "beyond_limit_pressure" and result["apex_deflection_m"] is None
-    assert 0 < result["limit_pressure_pa"] < 1e300
+    assert 0 < result["limit_pressure_pa"] < 50e3
 
 
 def test_poisson_with_the_incompressible_model_warns_which_value_is_used(capsys):

@@ -19,6 +19,15 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator, model_valida
 from dea_bench.errors import ConfigError
 from dea_bench.fileio import FILE_MODEL_CONFIG, load_model, read_toml
 from dea_bench.model.membrane import Membrane
+from dea_bench.ranges import (
+    MAX_PRESSURE_PA,
+    MAX_STEPS,
+    MAX_VOLTAGE_V,
+    MAX_WAIT_S,
+    MODULUS_RANGE_PA,
+    RADIUS_RANGE_M,
+    THICKNESS_RANGE_M,
+)
 from dea_bench.safety import RunSafety
 from dea_bench.units import Duration, Fraction, Length, Pressure, Voltage, VoltageRate
 from dea_bench.units import Field as ElectricField
@@ -30,18 +39,6 @@ _STRICT = FILE_MODEL_CONFIG
 # electrode's edge concentrates the field, and the true field grows as the pole thins.
 # 60 V/um leaves a third below the low end of the quoted range.
 DEFAULT_BREAKDOWN_FIELD_V_PER_M = 60e6
-
-# What any bench can do, so that a typo cannot ask for the impossible (and hang building
-# it): at most this many steps in one protocol, and waits of at most a day.
-MAX_STEPS = 100_000
-MAX_WAIT_S = 86_400.0
-# What any balloon specimen can be: a pipe of 0.5 mm to 0.5 m, a film of 1 um to 10 mm,
-# a modulus of 1 kPa (a gel) to 1 GPa (a stiff plastic), a head up to 100 kPa (10 m of water).
-RADIUS_RANGE_M = (0.5e-3, 0.5)
-THICKNESS_RANGE_M = (1e-6, 10e-3)
-MODULUS_RANGE_PA = (1e3, 1e9)
-MAX_PRESSURE_PA = 100e3
-MAX_VOLTAGE_V = 100e3  # the bench's own max_output_v is the real limit, checked in the pre-flight
 
 
 class SpecimenSpec(BaseModel):

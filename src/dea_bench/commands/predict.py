@@ -15,16 +15,18 @@ from typing import Any
 
 from dea_bench.errors import ModelInputError, UsageError
 from dea_bench.model import DEFAULT_MODEL, MODEL_NAMES, Membrane, Prediction, predict
+from dea_bench.ranges import MAX_PRESSURE_PA, MAX_VOLTAGE_V, MODULUS_RANGE_PA, RADIUS_RANGE_M, THICKNESS_RANGE_M
 from dea_bench.units import parse_quantity
 
 # flag -> (SI unit, lowest allowed value, whether the lowest value itself is allowed)
+# flag: (SI unit, lowest, lowest allowed, highest): the same bounds as the protocol file's.
 _QUANTITIES = {
-    "--radius": ("m", 0.0, False),
-    "--thickness": ("m", 0.0, False),
-    "--modulus": ("Pa", 0.0, False),
-    "--pressure": ("Pa", 0.0, True),
-    "--voltage": ("V", 0.0, True),
-    "--permittivity": ("1", 0.0, False),
+    "--radius": ("m", RADIUS_RANGE_M[0], True, RADIUS_RANGE_M[1]),
+    "--thickness": ("m", THICKNESS_RANGE_M[0], True, THICKNESS_RANGE_M[1]),
+    "--modulus": ("Pa", MODULUS_RANGE_PA[0], True, MODULUS_RANGE_PA[1]),
+    "--pressure": ("Pa", 0.0, True, MAX_PRESSURE_PA),
+    "--voltage": ("V", 0.0, True, MAX_VOLTAGE_V),
+    "--permittivity": ("1", 0.0, False, 1000.0),
 }
 
 _ARGUMENT_FLAGS = {"pressure_pa": "--pressure", "voltage_v": "--voltage", "tolerance": "--tolerance"}
@@ -164,14 +166,16 @@ def _jsonable(values: dict[str, Any]) -> dict[str, Any]:
 
 
 def _quantity(flag: str, text: str) -> float:
-    unit, low, low_allowed = _QUANTITIES[flag]
+    unit, low, low_allowed, high = _QUANTITIES[flag]
     try:
         value = parse_quantity(text, unit, name=flag)
     except ValueError as exc:
         raise UsageError(str(exc)) from None
     if not (value >= low if low_allowed else value > low):
         relation = ">=" if low_allowed else ">"
-        raise UsageError(f"{flag}: {text!r} must be {relation} {low:g}")
+        raise UsageError(f"{flag}: {text!r} must be {relation} {low:g} {unit}")
+    if not (value <= high):
+        raise UsageError(f"{flag}: {text!r} must be <= {high:g} {unit} (no bench or specimen is beyond that)")
     return value
 
 
