@@ -418,3 +418,62 @@ def _assert_exit_0_or_2(argv: list[str]) -> None:
     assert "Traceback" not in err.getvalue()
     if code == 2:
         assert err.getvalue().strip(), "a refusal says why"
+
+
+# ---- report on a damaged folder ---------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def finished_run(tmp_path_factory: Any) -> Path:
+    folder = tmp_path_factory.mktemp("finished")
+    code = cli.main(["run", str(ROOT / "protocols" / "default-sweep.toml"), "--out", str(folder / "run")])
+    assert code == 0
+    return folder / "run"
+
+
+@pytest.mark.parametrize(
+    "damage, expected",
+    [
+        ("no_steps", "steps.csv is missing"),
+        ("torn_row", "damaged row(s) left out"),
+        ("no_frame", "frame(s) named in steps.csv are missing"),
+        ("bad_event", "unreadable line(s) left out"),
+        ("killed", "did not finish"),
+    ],
+)
+def test_report_on_a_damaged_folder_says_what_is_missing(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], finished_run: Path, damage: str, expected: str
+) -> None:
+    import json
+    import shutil
+
+    run = tmp_path / "run"
+    shutil.copytree(finished_run, run)
+    if damage == "no_steps":
+        (run / "steps.csv").unlink()
+    elif damage == "torn_row":
+        text = (run / "steps.csv").read_text()
+        (run / "steps.csv").write_text(text[: len(text) - 60])  # the last row cut short, as by a full disk
+    elif damage == "no_frame":
+        (run / "frames" / "step-0003.png").unlink()
+    elif damage == "bad_event":
+        with open(run / "events.jsonl", "a", encoding="utf-8") as handle:
+            handle.write('{"kind": "half a li\n')
+    else:
+        info = json.loads((run / "run.json").read_text())
+        (run / "run.json").write_text(json.dumps(info | {"status": "running", "end_time": None}))
+    code, out, err = cli_run(capsys, "report", str(run))
+    assert code == 0 and "Traceback" not in err, err
+    assert any(line.startswith("record: ") and expected in line for line in out.splitlines()), out
+
+
+def test_report_on_an_unreadable_run_json_is_one_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], finished_run: Path
+) -> None:
+    import shutil
+
+    run = tmp_path / "run"
+    shutil.copytree(finished_run, run)
+    (run / "run.json").write_text("{garbage")
+    code, _, err = cli_run(capsys, "report", str(run))
+    assert_one_line_refusal(code, err, "run.json: unreadable")

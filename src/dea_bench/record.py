@@ -406,19 +406,91 @@ class Recorder:
 
 
 def read_steps(run_dir: Path) -> list[dict[str, str]]:
-    """Return steps.csv as a list of dicts of strings (empty cell = missing)."""
-    with open(Path(run_dir) / "steps.csv", encoding="utf-8", newline="") as handle:
-        return list(csv.DictReader(handle))
+    """Return steps.csv's whole rows as dicts of strings (empty cell = missing).
+
+    A row with too few or too many cells (a file cut short, or mangled) is left out:
+    `check_record` names it.
+    """
+    return _split_steps(run_dir)[0]
+
+
+def _split_steps(run_dir: Path) -> tuple[list[dict[str, str]], list[int]]:
+    rows, torn = [], []
+    with open(Path(run_dir) / "steps.csv", encoding="utf-8", newline="", errors="replace") as handle:
+        reader = csv.DictReader(handle, restkey="__extra__")
+        for row in reader:
+            if None in row.values() or "__extra__" in row:
+                torn.append(reader.line_num)
+            else:
+                rows.append(row)
+    return rows, torn
 
 
 def read_events(run_dir: Path) -> list[dict[str, Any]]:
-    """Return events.jsonl as a list of dicts."""
+    """Return events.jsonl as a list of dicts (a line that is not JSON is left out: see `check_record`)."""
+    return _split_events(run_dir)[0]
+
+
+def _split_events(run_dir: Path) -> tuple[list[dict[str, Any]], list[int]]:
     path = Path(run_dir) / "events.jsonl"
     if not path.exists():
-        return []
-    return [json.loads(line) for line in path.read_text(encoding="utf-8").splitlines() if line.strip()]
+        return [], []
+    events, bad = [], []
+    for number, line in enumerate(path.read_text(encoding="utf-8", errors="replace").splitlines(), start=1):
+        if not line.strip():
+            continue
+        try:
+            event = json.loads(line)
+        except ValueError:
+            bad.append(number)
+            continue
+        if isinstance(event, dict):
+            events.append(event)
+        else:
+            bad.append(number)
+    return events, bad
 
 
 def read_run(run_dir: Path) -> dict[str, Any]:
-    """Return run.json as a dict."""
-    return json.loads((Path(run_dir) / "run.json").read_text(encoding="utf-8"))
+    """Return run.json as a dict; RecordLost (naming the file) when it is missing or not a JSON object."""
+    path = Path(run_dir) / "run.json"
+    try:
+        info = json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise RecordLost(f"{path}: missing: this is not a run folder, or its record was lost") from None
+    except (OSError, ValueError) as exc:
+        raise RecordLost(f"{path}: unreadable ({exc}): the run's record is damaged") from None
+    if not isinstance(info, dict):
+        raise RecordLost(f"{path}: not a JSON object: the run's record is damaged")
+    return info
+
+
+def check_record(run_dir: Path) -> list[str]:
+    """Return what is missing or damaged in a run folder, one line each (empty when whole).
+
+    run.json must be readable (else RecordLost); steps.csv present, with whole rows
+    and as many as run.json says were recorded; events.jsonl lines JSON; every frame a
+    row names present.
+    """
+    run_dir = Path(run_dir)
+    info = read_run(run_dir)
+    problems = [f"run.json: {damage}" for damage in info.get("record_damage") or []]
+    if info.get("status") in ("running", "claimed"):
+        problems.append("run.json says the run is still running: it did not finish (killed or crashed)")
+    if not (run_dir / "steps.csv").is_file():
+        problems.append("steps.csv is missing: no step of this run can be shown")
+        rows: list[dict[str, str]] = []
+    else:
+        rows, torn = _split_steps(run_dir)
+        if torn:
+            problems.append(f"steps.csv: {len(torn)} damaged row(s) left out (line {', '.join(map(str, torn[:5]))})")
+        recorded = info.get("steps_recorded")
+        if isinstance(recorded, int) and recorded != len(rows):
+            problems.append(f"steps.csv holds {len(rows)} whole rows, run.json says {recorded} were recorded")
+    _, bad = _split_events(run_dir)
+    if bad:
+        problems.append(f"events.jsonl: {len(bad)} unreadable line(s) left out (line {', '.join(map(str, bad[:5]))})")
+    missing = [row["frame"] for row in rows if row.get("frame") and not (run_dir / row["frame"]).is_file()]
+    if missing:
+        problems.append(f"{len(missing)} frame(s) named in steps.csv are missing (first: {missing[0]})")
+    return problems

@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from dea_bench.errors import RecordLost
 from dea_bench.record import BUILT_IN_BENCH, read_events, read_run, read_steps
 
 # The apex columns, by stem: steps.csv has <stem>_m (older folders <stem>_mm).
@@ -409,7 +410,7 @@ def list_runs(folder: Path | str) -> tuple[list[RunSummary], list[str]]:
             continue
         try:
             runs.append(summarize_run(path))
-        except ValueError as exc:
+        except (ValueError, RecordLost) as exc:
             problems.append(str(exc))
     runs.sort(key=lambda run: (run.start_time, str(run.folder)))
     return runs, problems

@@ -27,6 +27,15 @@ def _report(args: argparse.Namespace) -> int:
         raise UsageError(f"RUN_DIR {str(args.run_dir)!r} has no run.json: not a run folder")
     if not (1 <= args.profiles <= 20):
         raise UsageError(f"--profiles {args.profiles} must be between 1 and 20")
+    from dea_bench.errors import RecordLost
+    from dea_bench.record import check_record
+
+    try:
+        damage = check_record(args.run_dir)
+    except RecordLost as exc:
+        raise UsageError(str(exc)) from None
+    for line in damage:  # said first: what follows is drawn from what is left
+        print(f"record: {line}")
     from dea_bench.uniaxial.report import is_uniaxial_run, make_uniaxial_report
 
     if is_uniaxial_run(args.run_dir):  # the uniaxial study's own plot (Fig. 2)
