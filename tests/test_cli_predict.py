@@ -30,17 +30,17 @@ def test_json_has_the_documented_keys_and_the_library_numbers(capsys):
     assert data["status"] == expected.status and isinstance(data["warnings"], list)
 
 
-def test_json_profile_arrays_and_bare_si_numbers(capsys):
+def test_json_profile_arrays_and_si_numbers_with_units(capsys):
     argv = [
         "predict",
         "--radius",
-        "0.016",
+        "0.016m",
         "--thickness",
-        "1e-4",
+        "1e-4m",
         "--modulus",
-        "8e5",
+        "8e5Pa",
         "--pressure",
-        "1370",
+        "1370Pa",
         "--profile",
         "7",
         "--json",
@@ -101,20 +101,51 @@ def test_missing_required_flag_is_an_argparse_error(capsys):
     assert len(capsys.readouterr().err.strip().splitlines()) == 1
 
 
-def test_an_absurd_pressure_is_a_usage_error_naming_the_flag_for_a_linear_model(capsys):
-    # The Ritz closed forms would overflow: they refuse the input by name.
+def test_an_absurd_pressure_is_a_usage_error_naming_the_flag(capsys):
+    # No bench makes 1e300 Pa (the Ritz closed forms would overflow): refused by name.
     argv = list(WORKED_ARGS) + ["--model", "ritz-maxwell"]
-    argv[argv.index("--pressure") + 1] = "1e300"
+    argv[argv.index("--pressure") + 1] = "1e300Pa"
     code, out, err = _run(capsys, argv)
-    assert code == 2 and out == "" and "--pressure" in err and "1e+300" in err
+    assert code == 2 and out == "" and "--pressure" in err and "1e300Pa" in err
 
 
-def test_an_absurd_pressure_is_beyond_the_limit_pressure_for_the_default_model(capsys):
+def test_a_pressure_beyond_the_limit_pressure_is_a_status_for_the_default_model(capsys):
     # The large-strain model knows no equilibrium exists there: a prediction with a status.
     argv = list(WORKED_ARGS) + ["--json"]
-    argv[argv.index("--pressure") + 1] = "1e300"
+    argv[argv.index("--pressure") + 1] = "50kPa"
     code, out, _ = _run(capsys, argv)
     result = json.loads(out)
     assert code == 0
     assert result["status"] == "beyond_limit_pressure" and result["apex_deflection_m"] is None
-    assert 0 < result["limit_pressure_pa"] < 1e300
+    assert 0 < result["limit_pressure_pa"] < 50e3
+
+
+def test_poisson_with_the_incompressible_model_warns_which_value_is_used(capsys):
+    code, out, _ = _run(capsys, [*WORKED_ARGS, "--poisson", "0.3"])
+    assert code == 0
+    assert "warning: the neo-Hookean model is incompressible: it uses nu = 0.5" in out
+    code, out, _ = _run(capsys, [*WORKED_ARGS, "--poisson", "0.3", "--model", "hencky"])
+    assert code == 0 and "incompressible" not in out  # the linear model uses nu = 0.3
+
+
+def test_calibrate_fits_the_modulus_and_predicts_with_it(capsys):
+    from dea_bench.model import calibrate_modulus
+
+    code, out, err = _run(capsys, [*WORKED_ARGS, "--calibrate", "0kV=7.84mm+-0.02mm", "--voltage", "3kV", "--json"])
+    assert code == 0 and err == ""
+    data = json.loads(out)
+    fit = calibrate_modulus(Membrane(0.016, 100e-6, 0.8e6), 1370.0, 0.0, 7.84e-3, apex_sigma_m=0.02e-3)
+    assert data["calibrated_modulus_pa"] == pytest.approx(fit.modulus_pa, rel=1e-12)
+    assert data["calibrated_modulus_sigma_pa"] == pytest.approx(fit.modulus_sigma_pa, rel=1e-12)
+    assert data["apex_deflection_m"] == pytest.approx(fit.predict(1370.0, 3000.0).apex_deflection_m, rel=1e-12)
+    code, out, _ = _run(capsys, [*WORKED_ARGS, "--calibrate", "0kV=7.84mm", "--voltage", "3kV"])
+    assert code == 0 and out.startswith("calibrated modulus") and "nominal 0.8 MPa" in out
+
+
+@pytest.mark.parametrize(
+    ("value", "fragment"),
+    [("7.84mm", "VOLTAGE=APEX"), ("0kV=30mm", "beyond what any modulus gives"), ("0kV=abc", "--calibrate")],
+)
+def test_bad_calibration_points_are_one_line_errors(capsys, value, fragment):
+    code, out, err = _run(capsys, [*WORKED_ARGS, "--calibrate", value])
+    assert code == 2 and out == "" and fragment in err and len(err.strip().splitlines()) == 1

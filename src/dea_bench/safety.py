@@ -10,7 +10,7 @@ from __future__ import annotations
 from pydantic import BaseModel, Field
 
 from dea_bench.fileio import FILE_MODEL_CONFIG
-from dea_bench.units import Current, Duration, Voltage
+from dea_bench.units import Current, Duration, Fraction, Voltage
 
 
 class RunSafety(BaseModel):
@@ -19,7 +19,9 @@ class RunSafety(BaseModel):
     model_config = FILE_MODEL_CONFIG
 
     current_limit: Current | None = Field(default=None, gt=0, description="None: the bench's")
-    monitor_collapse: float = Field(default=0.5, gt=0, lt=1, description="monitor below this fraction of the setpoint")
+    monitor_collapse: Fraction = Field(
+        default=0.5, gt=0, lt=1, description="monitor below this fraction of the setpoint"
+    )
     monitor_check_above: Voltage = Field(default=200.0, ge=0, description="monitor check only above this setpoint")
     retries: int = Field(default=2, ge=0, le=10, description="retries after an instrument timeout")
     poll_interval: Duration = Field(default=0.5, ge=1e-3, le=60, description="safety poll period in a dwell")

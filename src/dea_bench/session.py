@@ -130,21 +130,36 @@ class BenchSession:
 
 
 def execute_run(
-    protocol_path: Path, bench_path: Path | None, out_dir: Path | None, realtime: bool, stream: Any = None
+    protocol_path: Path,
+    bench_path: Path | None,
+    out_dir: Path | None,
+    realtime: bool,
+    stream: Any = None,
+    plot: bool = False,
 ) -> RunOutcome | Refused:
-    """Validate, pre-flight, claim the run folder, open the bench, run, close; balloon or uniaxial."""
+    """Validate, pre-flight, claim the run folder, open the bench, run, close; balloon or uniaxial.
+
+    `plot`: a live plot window of apex measured and predicted (balloon protocols only).
+    """
     from dea_bench.uniaxial.protocol import protocol_kind
 
     if protocol_kind(protocol_path) == "uniaxial":  # its own schema and step loop, the same guard
+        if plot:
+            log.warning("--plot: a uniaxial study has no apex plot; running without it")
         return execute_uniaxial(protocol_path, bench_path, out_dir, realtime, stream)
-    return execute_balloon(protocol_path, bench_path, out_dir, realtime, stream)
+    return execute_balloon(protocol_path, bench_path, out_dir, realtime, stream, plot)
 
 
 def execute_balloon(
-    protocol_path: Path, bench_path: Path | None, out_dir: Path | None, realtime: bool, stream: Any = None
+    protocol_path: Path,
+    bench_path: Path | None,
+    out_dir: Path | None,
+    realtime: bool,
+    stream: Any = None,
+    plot: bool = False,
 ) -> RunOutcome | Refused:
     """Run a balloon protocol; `Refused` when the pre-flight refuses (nothing opened)."""
-    from dea_bench.live import make_live
+    from dea_bench.live import LiveGroup, make_live
     from dea_bench.runner import run_protocol
 
     protocol = load_protocol(protocol_path)
@@ -160,6 +175,11 @@ def execute_balloon(
     except UsageError:
         release_run_dir(run_dir)
         raise
+    live: Any = make_live(stream)
+    if plot:
+        from dea_bench.live_plot import open_live_plot
+
+        live = LiveGroup(live, open_live_plot(protocol, keep_open=True))
     with sigterm_stops() as stop_event:
         session = None
         try:
@@ -175,7 +195,7 @@ def execute_balloon(
                 recorder,
                 clock,
                 stop_event,
-                live=make_live(stream),
+                live=live,
                 change_specimen=session.remount,
                 checks=checks,
             )

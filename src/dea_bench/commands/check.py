@@ -8,17 +8,22 @@ from __future__ import annotations
 
 import argparse
 import sys
-from pathlib import Path
 from typing import Any
 
+from dea_bench.commands.paths import existing_file
 from dea_bench.preflight import StepCheck
 from dea_bench.session import BalloonCheck, check_protocol
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser("check", help="validate a protocol and run the pre-flight safety check")
-    parser.add_argument("protocol", type=Path, help="protocol file (TOML)")
-    parser.add_argument("--bench", type=Path, default=None, help="bench file (default: the built-in simulated bench)")
+    parser.add_argument("protocol", type=existing_file("protocol file", (".toml",)), help="protocol file (TOML)")
+    parser.add_argument(
+        "--bench",
+        type=existing_file("bench file", (".toml",)),
+        default=None,
+        help="bench file (default: the built-in simulated bench)",
+    )
     parser.set_defaults(handler=_check)
 
 

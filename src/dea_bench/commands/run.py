@@ -1,7 +1,9 @@
-"""`dea-bench run PROTOCOL [--bench FILE] [--out DIR] [--realtime]`: run a protocol.
+"""`dea-bench run PROTOCOL [--bench FILE] [--out DIR] [--realtime] [--plot]`: run a protocol.
 
 Without --bench the built-in simulated bench runs on a virtual clock (a 0-3 kV dry run
-takes seconds); --realtime keeps real time. A real bench always runs on real time. The
+takes seconds); --realtime keeps real time. A real bench always runs on real time.
+--plot opens a window that follows apex measured and predicted as rows arrive (without
+a display it says so and runs on; the live-plot logic is `dea_bench.live_plot`). The
 pre-flight runs first and refuses before anything is energized. Exit 0 completed,
 3 aborted (the reason printed and recorded), 2 invalid input, 1 failed or not made safe.
 """
@@ -10,9 +12,9 @@ from __future__ import annotations
 
 import argparse
 import sys
-from pathlib import Path
 
 from dea_bench.commands.check import print_refused
+from dea_bench.commands.paths import existing_file, output_dir
 from dea_bench.hv_off import OPERATOR_ACTION
 from dea_bench.session import Refused, execute_run
 
@@ -21,15 +23,25 @@ RUN_REFUSED = "dea-bench run: REFUSED by the pre-flight, nothing energized; "
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser("run", help="run a protocol (default: on the built-in simulated bench)")
-    parser.add_argument("protocol", type=Path, help="protocol file (TOML)")
-    parser.add_argument("--bench", type=Path, default=None, help="bench file (default: the built-in simulated bench)")
-    parser.add_argument("--out", type=Path, default=None, help="run folder (default runs/<timestamp>-<name>)")
+    parser.add_argument("protocol", type=existing_file("protocol file", (".toml",)), help="protocol file (TOML)")
+    parser.add_argument(
+        "--bench",
+        type=existing_file("bench file", (".toml",)),
+        default=None,
+        help="bench file (default: the built-in simulated bench)",
+    )
+    parser.add_argument(
+        "--out", type=output_dir("run folder"), default=None, help="run folder (default runs/<timestamp>-<name>)"
+    )
     parser.add_argument("--realtime", action="store_true", help="simulated bench on real time, not virtual")
+    parser.add_argument(
+        "--plot", action="store_true", help="a live plot window of apex measured and predicted (needs a display)"
+    )
     parser.set_defaults(handler=_run)
 
 
 def _run(args: argparse.Namespace) -> int:
-    outcome = execute_run(args.protocol, args.bench, args.out, args.realtime)
+    outcome = execute_run(args.protocol, args.bench, args.out, args.realtime, plot=args.plot)
     if isinstance(outcome, Refused):
         print_refused(outcome.problems, RUN_REFUSED)
         return 2
