@@ -41,6 +41,7 @@ from dea_bench.model.membrane import Membrane
 from dea_bench.simulators.config import SimulationConfig
 from dea_bench.transport import open_serial, open_visa
 from dea_bench.units import Acceleration, Current, Density, Duration, Length, Pressure, Voltage, VoltageRate
+from dea_bench.watchdog import WatchdogSessions
 
 log = logging.getLogger(__name__)
 
@@ -100,6 +101,9 @@ class AmplifierConfig(_Section):
     max_output_v: Voltage = Field(default=DEFAULT_MAX_OUTPUT_V, validate_default=True)
     slew_rate_v_per_s: VoltageRate = Field(default=1.0e4, ge=1.0, le=1e9)
     current_limit_a: Current = Field(default=1.0e-3, gt=0, le=1.0)
+    # At its current limit the amplifier holds the current there ("limit") or switches
+    # its HV off until the HV enable is cycled ("trip"): set it as the amplifier is set.
+    overcurrent: Literal["limit", "trip"] = "limit"
     hv_off_threshold_v: Voltage = Field(default=30.0, gt=0, le=1000)
     hv_off_timeout_s: Duration = Field(default=2.0, gt=0, le=60)
     voltage_monitor: VoltageMonitorConfig | None = None
@@ -244,6 +248,10 @@ class BenchConfig(_Section):
     """A whole bench file. With `[simulation]` the bench is simulated and addresses are unused."""
 
     description: str = ""
+    # The watchdog samples the monitors this often while HV can be on (its own meter session).
+    watchdog_rate_hz: float = Field(default=200.0, ge=1.0, le=10_000.0, allow_inf_nan=False)
+    # Without a current monitor the watchdog cannot see a breakdown's current: refused unless allowed.
+    allow_no_current_monitor: bool = False
     function_generator: FunctionGeneratorConfig = Field(default_factory=FunctionGeneratorConfig)
     amplifier: AmplifierConfig = Field(default_factory=AmplifierConfig)
     meter: MeterConfig | None = None
@@ -341,12 +349,22 @@ class Bench:
     interlock: RelayInterlock | None = None
     plant: Any = None
     sim: Any = None
+    addresses: dict[str, str | None] = field(default_factory=dict)  # what each instrument was opened at
     last_hv_off: HvOffResult | None = field(default=None, repr=False)
     _closed: bool = field(default=False, repr=False)
 
     def identities(self) -> dict[str, Any]:
         """Every instrument's identity as read at open (IDN, device id, firmware, serial...)."""
         return bench_identities(self)
+
+    def open_watchdog(self) -> WatchdogSessions | None:
+        """Open the watchdog's own sessions (meter, generator, interlock); None without a monitor to watch.
+
+        See `dea_bench.watchdog_sessions`.
+        """
+        from dea_bench.watchdog_sessions import open_watchdog_sessions
+
+        return open_watchdog_sessions(self.config, self.addresses, self.amplifier.settings)
 
     def remove_hv(self) -> HvOffResult:
         """Remove the HV now (generator, then interlock if needed) and verify it; never raises.
@@ -566,6 +584,7 @@ def _connect(
         interlock=interlock,
         plant=getattr(sim, "plant", None),
         sim=sim,
+        addresses=dict(addresses),
     )
 
 

@@ -10,6 +10,10 @@ the HV or decides to stop:
   the pressure against its setpoint (leak, rupture), and now and then the instruments
   that hold a state between moves (the pressure-head stage, the interlock);
 - instrument calls with bounded retries (`call`), the camera's frames (`grab`);
+- the watchdog (`dea_bench.watchdog`): from the HV enable until the HV is off it samples
+  the monitors on sessions of its own at a fixed rate and switches the HV off on a
+  breakdown signature; the guard starts it, tells it each setpoint, sleeps in chunks no
+  longer than its period and aborts with its reason as soon as it has tripped;
 - HV off at once and verified (`hv_off_now`, through `Bench.remove_hv`), aborts and their
   events (`abort`, `event`);
 - the frame of a run (`run`): whatever ends it, HV off first, then the whole bench made
@@ -38,6 +42,7 @@ from dea_bench.ramp import ramp_points
 from dea_bench.record import Recorder
 from dea_bench.safety import RunSafety
 from dea_bench.signals import signals_deferred
+from dea_bench.watchdog import DEFAULT_RATE_HZ, MonitorLog, Watchdog, WatchdogLimits
 
 log = logging.getLogger(__name__)
 
@@ -140,19 +145,37 @@ class BenchGuard:
         self.leak: LeakCheck | None = None  # set once a pressure is settled
         self.last_image: np.ndarray | None = None  # the abort frame, unless a later one is grabbed
         self.emergency_off: HvOffResult | None = None  # the first HV off of an abort (verified or not)
+        self.watchdog: Watchdog | None = None
+        self._watchdog_absent = False  # the bench has nothing for a watchdog to read
+        self._watchdog_reported = False  # its trip has been turned into the run's abort
+        self._watchdog_stats: list[dict[str, Any]] = []  # one per watchdog (a remount opens another)
+        self._monitor_log: MonitorLog | None = None
         self._next_slow_check_s = -math.inf
 
     # ---- HV ---------------------------------------------------------------------------
     def enable(self) -> None:
-        """Switch the HV on at the present setpoint."""
+        """Start the watchdog, then switch the HV on at the present setpoint."""
+        self._start_watchdog()
         self.call("amplifier", self.bench.amplifier.enable)
         self.event("hv_enabled")
 
     def disable(self) -> None:
-        """Switch the HV output off (a normal stop, the level already 0), if it is on."""
+        """Switch the HV output off (a normal stop, the level already 0), if it is on; the
+        watchdog stops once its monitor reads the output off."""
         if self.bench.amplifier.enabled:
             self.call("amplifier", self.bench.amplifier.disable)
             self.event("hv_disabled")
+            if self.watchdog is not None:
+                self.watchdog.release(self.bench.amplifier.settings.hv_off_threshold_v)
+
+    def change_bench(self, remount: Callable[[Any], Any], specimen: Any) -> None:
+        """With HV off, have `remount(specimen)` change the specimen; go on with the bench it
+        returns (a simulated bench reopened with the new specimen) or, for None, the same one.
+        The watchdog's sessions belong to the old bench: closed first, reopened at the next enable."""
+        self._close_watchdog()
+        reopened = remount(specimen)
+        if reopened is not None:
+            self.bench = reopened
 
     def ramp_to(self, target_v: float) -> None:
         """Ramp from the amplifier's known setpoint to `target_v`, polling before each increment."""
@@ -167,6 +190,8 @@ class BenchGuard:
         for point_v in points:
             self.poll()
             self.call("amplifier", amplifier.set_voltage_v, point_v)
+            if self.watchdog is not None:
+                self.watchdog.expect(point_v)
             self.sleep(abs(point_v - previous_v) / self.ramp.rate_v_per_s)
             previous_v = point_v
         if points:
@@ -186,8 +211,19 @@ class BenchGuard:
             self.live_tick()
 
     def sleep(self, duration_s: float) -> None:
-        """Let `duration_s` of bench time pass (no poll)."""
-        self.clock.sleep(duration_s)
+        """Let `duration_s` of bench time pass (no poll); while the watchdog runs, in chunks no
+        longer than its period, aborting as soon as it has tripped."""
+        watchdog = self.watchdog
+        if watchdog is None or not watchdog.running:
+            self.clock.sleep(duration_s)
+            return
+        end_s = self.clock.now() + duration_s
+        while True:
+            left_s = end_s - self.clock.now()
+            if not (left_s > 0.0):
+                return
+            self.clock.sleep(min(left_s, watchdog.period_s))
+            self._check_watchdog()
 
     def hv_off_now(self) -> None:
         """Remove the HV at once (not a ramp) and verify it; the shutdown verifies again.
@@ -197,6 +233,8 @@ class BenchGuard:
         """
         if self.emergency_off is not None:
             return
+        if self.watchdog is not None:
+            self.watchdog.expect(0.0)  # it watches the output fall (and records it)
         result = self.emergency_off = self.bench.remove_hv()
         if result.verified:
             self.event("hv_off", level="warning", **result.event())
@@ -232,7 +270,8 @@ class BenchGuard:
 
     # ---- safety -----------------------------------------------------------------------
     def poll(self) -> Readings:
-        """Check the stop request, the current, the monitor and the pressure; abort on a fault."""
+        """Check the watchdog, the stop request, the current, the monitor and the pressure; abort on a fault."""
+        self._check_watchdog()
         if self.stop_event.is_set():
             self.abort("stop_requested", "the stop event was set")
         amplifier = self.bench.amplifier
@@ -311,11 +350,60 @@ class BenchGuard:
             reason = "instrument_error"
         self.abort(reason, f"{what}: failed {self.safety.retries + 1} times: {last}")
 
-    def abort(self, reason: str, detail: str) -> NoReturn:
-        """Turn HV off at once, record the event, raise SafetyAbort."""
+    def abort(self, reason: str, detail: str, **data: Any) -> NoReturn:
+        """Turn HV off at once, record the event (with `data`), raise SafetyAbort."""
         self.hv_off_now()
-        self.event("abort", level="error", reason=reason, detail=detail)
+        self.event("abort", level="error", reason=reason, detail=detail, **data)
         raise SafetyAbort(reason, detail)
+
+    # ---- the watchdog -------------------------------------------------------------------
+    def _start_watchdog(self) -> None:
+        """Open the watchdog on the bench's own sessions (once) and start it; abort if it cannot."""
+        if self.watchdog is None and not self._watchdog_absent:
+            open_watchdog = getattr(self.bench, "open_watchdog", None)
+            try:
+                sessions = open_watchdog() if open_watchdog is not None else None
+            except InstrumentError as exc:
+                self.abort("watchdog_lost", f"the watchdog's own instrument sessions did not open: {exc}")
+            if sessions is None:  # nothing to read (no monitor): the step loop's polls are all
+                self._watchdog_absent = True
+                log.warning("no monitor for a watchdog to read: breakdowns are seen by the step loop's polls only")
+                return
+            if self._monitor_log is None:
+                self._monitor_log = MonitorLog(self.recorder.run_dir / "monitor.csv")
+            safety = self.safety
+            limits = WatchdogLimits(
+                current_limit_a=self.current_limit_a,
+                monitor_collapse=safety.monitor_collapse,
+                monitor_check_above_v=safety.monitor_check_above,
+                monitor_over=safety.monitor_over,
+                slew_rate_v_per_s=self.bench.amplifier.settings.slew_rate_v_per_s,
+            )
+            rate_hz = float(getattr(self.bench.config, "watchdog_rate_hz", DEFAULT_RATE_HZ))
+            self.watchdog = Watchdog(sessions, self.clock, limits, rate_hz, self._monitor_log)
+            self._watchdog_reported = False
+        if self.watchdog is not None:
+            self.watchdog.start(float(self.bench.amplifier.setpoint_v or 0.0))
+            self._check_watchdog()  # its first sample, taken before the HV goes on
+
+    def _check_watchdog(self) -> None:
+        """Abort with the watchdog's reason once it has tripped (it has switched the HV off already)."""
+        watchdog = self.watchdog
+        if watchdog is None or self._watchdog_reported:
+            return
+        trip = watchdog.check()
+        if trip is not None:
+            self._watchdog_reported = True
+            self.abort(trip.reason, trip.detail, **trip.event())
+
+    def _close_watchdog(self) -> None:
+        """Stop the watchdog, keep its figures for run.json, close its sessions; idempotent."""
+        watchdog, self.watchdog = self.watchdog, None
+        if watchdog is None:
+            return
+        watchdog.stop()
+        self._watchdog_stats.append(watchdog.stats())
+        watchdog.sessions.close()
 
     # ---- the camera ---------------------------------------------------------------------
     def grab(self, count: int) -> list[np.ndarray]:
@@ -401,8 +489,20 @@ class BenchGuard:
             self.stop_event.set()  # a late SIGTERM now finds the run stopping and is ignored
             with signals_deferred():  # nor may Ctrl-C cut the shutdown or the record short
                 failures = self._make_bench_safe()
+                self._finish_watchdog()
                 result = finish(status, reason, detail, failures)
         return result
+
+    def _finish_watchdog(self) -> None:
+        """After the bench is safe (its discharge recorded): stop the watchdog, record its figures."""
+        try:
+            self._close_watchdog()
+            if self._monitor_log is not None:
+                self._monitor_log.close()
+        except Exception as exc:  # the figures are evidence, not safety: the record must still finish
+            log.warning("could not close the watchdog: %s", exc)
+        if self._watchdog_stats:
+            self.recorder.update(watchdog=self._watchdog_stats[-1] | {"runs": len(self._watchdog_stats)})
 
     def _make_bench_safe(self) -> list[str]:
         """Make every instrument safe (Bench.make_safe guards each); return the failures."""

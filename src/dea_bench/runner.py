@@ -226,9 +226,7 @@ class BalloonLoop:
                 "bench cannot change its pipe during a run"
             )
         self.guard.event("change_specimen", radius_m=step.radius_m)
-        reopened = self.remount(self.protocol.membrane(step.radius_m))
-        if reopened is not None:
-            self.guard.bench = reopened  # the simulated remount: the same guard on the reopened bench
+        self.guard.change_bench(self.remount, self.protocol.membrane(step.radius_m))
 
     def _dome_gone(self) -> bool:
         """Look once (HV already off): True when the camera sees no dome where one should be."""

@@ -23,6 +23,9 @@ class RunSafety(BaseModel):
         default=0.5, gt=0, lt=1, description="monitor below this fraction of the setpoint"
     )
     monitor_check_above: Voltage = Field(default=200.0, ge=0, description="monitor check only above this setpoint")
+    monitor_over: Fraction = Field(
+        default=0.2, gt=0, le=10, description="watchdog: monitor above this fraction over the setpoint (+ check_above)"
+    )
     retries: int = Field(default=2, ge=0, le=10, description="retries after an instrument timeout")
     poll_interval: Duration = Field(default=0.5, ge=1e-3, le=60, description="safety poll period in a dwell")
     stage_check_interval: Duration = Field(

@@ -13,9 +13,17 @@ log = logging.getLogger(__name__)
 
 def measure_command(channel: int) -> str:
     """Return the SCPI query that measures the DC voltage on `channel` (e.g. 101)."""
-    if not (isinstance(channel, int) and not isinstance(channel, bool) and 1 <= channel <= 9999):
-        raise LimitError(f"meter channel {channel!r} is not an integer in 1..9999")
-    return f"MEASure:VOLTage:DC? (@{channel})"
+    return scan_command([channel])
+
+
+def scan_command(channels: list[int]) -> str:
+    """Return the SCPI query that measures the DC voltage on each of `channels`, in one scan."""
+    for channel in channels:
+        if not (isinstance(channel, int) and not isinstance(channel, bool) and 1 <= channel <= 9999):
+            raise LimitError(f"meter channel {channel!r} is not an integer in 1..9999")
+    if not channels:
+        raise LimitError("meter scan: no channel given")
+    return f"MEASure:VOLTage:DC? (@{','.join(str(channel) for channel in channels)})"
 
 
 class ScpiMeter:
@@ -43,6 +51,18 @@ class ScpiMeter:
         reply = self._transport.query(command)
         try:
             return parse_float_reply(reply, command)
+        except InstrumentError as exc:
+            raise InstrumentError(f"{self.name}: {exc}") from None
+
+    def read_voltages_v(self, channels: list[int]) -> list[float]:
+        """Measure the DC voltage at each input of `channels` in one query (one scan), in V."""
+        command = scan_command(channels)
+        reply = self._transport.query(command)
+        parts = reply.split(",")
+        if len(parts) != len(channels):
+            raise InstrumentError(f"{self.name}: {command!r} -> {reply!r}: expected {len(channels)} readings")
+        try:
+            return [parse_float_reply(part, command) for part in parts]
         except InstrumentError as exc:
             raise InstrumentError(f"{self.name}: {exc}") from None
 

@@ -142,6 +142,9 @@ class SimulationConfig(BaseModel):
     amplifier_gain_v_per_v: float | None = Field(default=None, gt=0, le=1e5)
     amplifier_slew_rate_v_per_s: VoltageRate | None = Field(default=None, ge=1.0, le=1e9)
     amplifier_current_limit_a: Current | None = Field(default=None, gt=0, le=1.0)
+    # What the true amplifier does at its current limit: "limit" (holds the current there)
+    # or "trip" (switches its HV off, latched until the HV enable is cycled); unset: the bench file's.
+    amplifier_overcurrent: Literal["limit", "trip"] | None = None
     # Small-signal bandwidth of the true amplifier (one pole), Hz; unset: the slew rate alone.
     amplifier_bandwidth_hz: float | None = Field(default=None, gt=0, le=1e7, allow_inf_nan=False)
     leakage_resistance_ohm: float = Field(default=1e11, ge=1e3, le=1e16)

@@ -8,7 +8,10 @@ output uA, both plus the configured noise; an input with nothing wired reads noi
 
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass
+
+import numpy as np
 
 from dea_bench.simulators.plant import Plant
 from dea_bench.simulators.scpi import ScpiDevice, ScpiError, parse_number
@@ -33,13 +36,45 @@ def parse_channel_list(text: str) -> list[int]:
 
 
 class SimulatedDaq:
-    """The monitor meter: SCPI on top of the plant's true HV output and current."""
+    """The monitor meter: SCPI on top of the plant's true HV output and current.
 
-    def __init__(self, plant: Plant, wiring: MonitorWiring, *, serial: str = "SIM0001") -> None:
+    Each client session (`session()`, one per connection) reads with noise of its own:
+    the first from the plant's seeded generator, every later one (a watchdog's second
+    session) from a generator of its own, so a second client does not change what the
+    first one reads in a seeded dry run.
+    """
+
+    def __init__(
+        self,
+        plant: Plant,
+        wiring: MonitorWiring,
+        *,
+        serial: str = "SIM0001",
+        noise: np.random.Generator | None = None,
+    ) -> None:
         self._plant = plant
         self.wiring = wiring
+        self._serial = serial
+        self._noise = noise  # None: the plant's generator
+        self._sessions = 0
+        self._sessions_lock = threading.Lock()
         self.scpi = ScpiDevice(f"DEA-BENCH,SIMDAQ,{serial},1.0")
         self.scpi.add("MEASure:VOLTage[:DC]", query=self._measure)
+
+    def session(self) -> SimulatedDaq:
+        """Return the handler of one more client connection (see the class docstring)."""
+        with self._sessions_lock:
+            self._sessions += 1
+            count = self._sessions
+        if count == 1:
+            return self
+        noise = np.random.default_rng([self._plant.settings.sim.seed, count])
+        return SimulatedDaq(self._plant, self.wiring, serial=self._serial, noise=noise)
+
+    def _gauss(self, sigma: float) -> float:
+        if self._noise is None:
+            return self._plant.gauss(sigma)
+        return float(self._noise.normal(0.0, sigma)) if sigma > 0 else 0.0
 
     def handle_line(self, line: str) -> str | None:
         """Execute one SCPI message line; return the reply line or None."""
@@ -48,7 +83,7 @@ class SimulatedDaq:
     def read_input_v(self, channel: int) -> float:
         """Return the voltage at DAQ input `channel`, V (monitor output plus noise)."""
         wiring, plant = self.wiring, self._plant
-        noise = plant.gauss(plant.settings.sim.monitor_noise_v)
+        noise = self._gauss(plant.settings.sim.monitor_noise_v)
         if channel == wiring.voltage_channel:
             return wiring.volts_per_kv * plant.hv_output_v / 1e3 + noise
         if channel == wiring.current_channel:

@@ -37,7 +37,12 @@ SNAP_TO_BREAKDOWN_S = 0.05  # a snapped membrane thins until it breaks down
 RUPTURE_FLASH_S = 0.1  # how long a rupturing membrane is seen blown out before it is gone
 BREAKDOWN_SPIKE_S = 1.0  # how long the monitors show the discharge spike
 SHORT_RESISTANCE_OHM = 1.0e3  # the burnt-through membrane between the electrodes
-MAX_SUBSTEP_S = 0.02  # integration substep while the HV output slews
+# Integration substep while anything the faults or the monitors see changes (the HV output
+# slewing, a waveform): short against the watchdog's 5 ms, so a fault's onset is exact.
+MAX_SUBSTEP_S = 0.002
+# An amplifier in "trip" mode switches its HV off this long after its current reaches the
+# limit (its own protection circuit, far faster than any software watchdog).
+OVERCURRENT_TRIP_S = 1e-4
 PROFILE_POINTS = 96  # profile samples from the axis to the clamp, for the camera
 PROFILE_GRID_PA = 5.0  # one profile solve per cell of this pressure ...
 PROFILE_GRID_V = 25.0  # ... and this voltage (scaled to the exact apex in between)
@@ -90,6 +95,9 @@ class PlantSettings:
     rating_v: float = 5000.0
     slew_rate_v_per_s: float = 1.0e4
     current_limit_a: float = 1.0e-3
+    # At the current limit the amplifier either holds the current there ("limit") or
+    # switches its HV off, latched until the HV enable is cycled ("trip").
+    overcurrent: str = "limit"
     bandwidth_hz: float = math.inf  # small-signal -3 dB bandwidth (one pole); inf: slew rate only
     leakage_resistance_ohm: float = 1.0e11
     metres_per_step: float = 1.984375e-7
@@ -131,6 +139,9 @@ class PlantSettings:
                 sim.amplifier_slew_rate_v_per_s, amplifier, "slew_rate_v_per_s", defaults.slew_rate_v_per_s
             ),
             current_limit_a=pick(sim.amplifier_current_limit_a, amplifier, "current_limit_a", defaults.current_limit_a),
+            overcurrent=str(
+                getattr(sim, "amplifier_overcurrent", None) or getattr(amplifier, "overcurrent", None) or "limit"
+            ),
             bandwidth_hz=float(getattr(sim, "amplifier_bandwidth_hz", None) or math.inf),
             leakage_resistance_ohm=sim.leakage_resistance_ohm,
             metres_per_step=pick(None, head, "metres_per_step", defaults.metres_per_step),
@@ -166,6 +177,7 @@ class Plant:
         self._shorted = False
         self._spike_a = 0.0
         self._spike_until_s = -math.inf
+        self._tripped = False  # the amplifier's own over-current trip, latched
         # Membrane: "intact", "snapped" (blown out, about to fail) or "ruptured" (gone).
         self._membrane_state = "intact"
         self._pending: list[tuple[float, str]] = []
@@ -230,12 +242,22 @@ class Plant:
             self._fire_pending()
             self.faults.check_plant(self._t_s - self.start_s, self._v_out)
             self._check_membrane()
+            self._check_overcurrent()
+
+    def _check_overcurrent(self) -> None:
+        """An amplifier in "trip" mode whose current reaches its limit switches its HV off."""
+        s = self.settings
+        if s.overcurrent != "trip" or self._tripped or any(a == "trip" for _, a in self._pending):
+            return
+        demand_a = self._spike_a if self._t_s < self._spike_until_s else self._current_a
+        if demand_a >= s.current_limit_a * (1.0 - 1e-9) or self._shorted:
+            self._pending.append((self._t_s + OVERCURRENT_TRIP_S, "trip"))
 
     def _changing(self) -> bool:
         # Stage motion and leaks are linear in time and integrate exactly in one step; a
         # slewing HV output is substepped because the load capacitance and the at_voltage
         # triggers depend on it along the way.
-        if self._shorted:  # pinned at the current limit: nothing left to resolve
+        if self._shorted and not self._tripped:  # pinned at the current limit: nothing left to resolve
             return False
         waveform = self._waveform
         if self._gen_on and waveform is not None and waveform.changes_with_time(MAX_SUBSTEP_S) and self._hv_permitted():
@@ -262,6 +284,9 @@ class Plant:
         """
         self.update()
         with self._lock:
+            if not output_on and self._tripped:  # the HV enable cycled: the trip resets
+                self._tripped = False
+                self._log("amplifier over-current trip reset (HV enable off)")
             self._gen_level_v = float(level_v)
             self._gen_on = bool(output_on)
             self._gen_load_ohm = float(load_ohm)
@@ -273,6 +298,9 @@ class Plant:
         """Open or close the amplifier's interlock loop (no effect without an interlock fitted)."""
         self.update()
         with self._lock:
+            if not closed and self._tripped and self.settings.interlock_fitted:
+                self._tripped = False
+                self._log("amplifier over-current trip reset (interlock open)")
             self._interlock_closed = bool(closed)
 
     @property
@@ -307,8 +335,9 @@ class Plant:
         return level_v * factor
 
     def _amplifier_target_v(self, t_s: float | None = None) -> float:
-        # An open interlock disables the HV stage: the output discharges whatever the input.
-        if not self._hv_permitted():
+        # An open interlock, or the amplifier's own over-current trip, disables the HV stage:
+        # the output discharges whatever the input.
+        if not self._hv_permitted() or self._tripped:
             return 0.0
         # Positive output only, clamped to the amplifier's own rating (not the bench limit).
         target = self.settings.gain_v_per_v * self._amplifier_input_v(t_s)
@@ -371,6 +400,13 @@ class Plant:
             return self._current_a
 
     @property
+    def amplifier_tripped(self) -> bool:
+        """Return True while the amplifier's own over-current trip holds its HV off."""
+        self.update()
+        with self._lock:
+            return self._tripped
+
+    @property
     def hv_output_enabled(self) -> bool:
         """Return True while the generator drives the amplifier (its output is on)."""
         self.update()
@@ -427,7 +463,11 @@ class Plant:
         due = [p for p in self._pending if p[0] <= self._t_s]
         self._pending = [p for p in self._pending if p[0] > self._t_s]
         for _, action in due:
-            if action == "breakdown":
+            if action == "trip":
+                self._tripped = True
+                self._spike_until_s = min(self._spike_until_s, self._t_s)  # it no longer feeds the arc
+                self._log(f"amplifier over-current trip at {self._v_out:.0f} V: HV off (latched)")
+            elif action == "breakdown":
                 self.breakdown()
             elif action == "gone":
                 self._membrane_state = "ruptured"

@@ -25,7 +25,11 @@ _POLL_S = 0.02  # how often the serving loops look for stop()
 
 
 class LineHandler(Protocol):
-    """A simulated instrument: handles one request line (no terminator)."""
+    """A simulated instrument: handles one request line (no terminator).
+
+    An instrument with state per client session may also have `session() -> LineHandler`,
+    which the TCP server calls once per connection.
+    """
 
     def handle_line(self, line: str) -> str | None:
         """Return the reply without terminator, or None when nothing is sent back."""
@@ -148,7 +152,9 @@ class TcpLineServer:
             return
         with self._connections_lock:
             self._connections.add(sock)
-        session = _Session(self._handler, self._gate, self._out_terminator)
+        make_session = getattr(self._handler, "session", None)
+        handler = make_session() if callable(make_session) else self._handler
+        session = _Session(handler, self._gate, self._out_terminator)
         try:
             while not self._stopped.is_set():
                 try:

@@ -1,0 +1,155 @@
+"""The watchdog's own instrument sessions on a bench: a second meter session, a second generator one.
+
+The step loop's sessions are busy with its own calls (a ramp increment, a poll, a
+retried timeout); the watchdog must never wait for them, nor share a session across
+threads. So it opens its own: the meter (both monitors in one scan), the generator
+(output off and level 0 in two writes, then the output state read back, which also
+proves the writes were taken), and, when the bench has one, the interlock relay (opened
+when the generator's own HV off does not read back off). A real bench needs instruments
+that accept a second session (LAN SCPI sockets and VXI-11 do; check a USB one).
+"""
+
+from __future__ import annotations
+
+import logging
+from typing import Any
+
+from dea_bench.drivers.function_generator import AFG3000
+from dea_bench.drivers.hv_amplifier import AmplifierSettings, Monitor
+from dea_bench.drivers.interlock import RelayInterlock
+from dea_bench.drivers.meter import ScpiMeter
+from dea_bench.errors import InstrumentError
+from dea_bench.transport import open_visa
+
+log = logging.getLogger(__name__)
+
+
+class BenchWatchdogSessions:
+    """The watchdog's meter, generator and (optional) interlock sessions (`watchdog.WatchdogSessions`)."""
+
+    def __init__(
+        self,
+        meter: ScpiMeter,
+        generator: AFG3000,
+        interlock: RelayInterlock | None,
+        settings: AmplifierSettings,
+        timeout_s: float,
+        addresses: dict[str, str | None],
+    ) -> None:
+        self.meter = meter
+        self.generator = generator
+        self.interlock = interlock
+        self.timeout_s = timeout_s
+        self._addresses = addresses
+        self._voltage = settings.voltage_monitor
+        self._current = settings.current_monitor
+        self._monitors = [m for m in (self._voltage, self._current) if m is not None]
+        self._channels = [m.channel for m in self._monitors]
+
+    def read(self) -> tuple[float | None, float | None]:
+        """Read (voltage monitor V, current A) in one scan of the meter."""
+        values = dict(zip(self._channels, self.meter.read_voltages_v(self._channels)))
+        return _scaled(values, self._voltage, 1e3), _scaled(values, self._current, 1e-6)
+
+    def trip(self) -> str:
+        """Output off and level 0 at once on the watchdog's generator session, read back; the
+        interlock if that does not read back off. Raise InstrumentError when neither does."""
+        problems = []
+        try:
+            self.generator.output_off()
+            self.generator.zero_level()
+            if not self.generator.output_enabled():
+                return "generator output reads off (watchdog session)"
+            problems.append("the generator's output still reads on")
+        except InstrumentError as exc:
+            problems.append(f"generator: {exc}")
+        if self.interlock is not None:
+            try:
+                self.interlock.open()
+                if self.interlock.is_open():
+                    return f"interlock reads open (watchdog session; {'; '.join(problems)})"
+                problems.append("the interlock still reads closed")
+            except InstrumentError as exc:
+                problems.append(f"interlock: {exc}")
+        raise InstrumentError("watchdog HV off not read back: " + "; ".join(problems))
+
+    def describe(self) -> dict[str, Any]:
+        """The sessions' addresses and the meter channels scanned."""
+        return {
+            "meter": self._addresses.get("meter"),
+            "function_generator": self._addresses.get("function_generator"),
+            "interlock": self._addresses.get("interlock") if self.interlock is not None else None,
+            "channels": self._channels,
+        }
+
+    def close(self) -> None:
+        """Close every session (each guarded)."""
+        for device in (self.meter, self.generator, self.interlock):
+            if device is None:
+                continue
+            try:
+                device.close()
+            except Exception as exc:  # keep closing the others
+                log.warning("watchdog: closing a session failed: %s", exc)
+
+
+def _scaled(values: dict[int, float], monitor: Monitor | None, unit: float) -> float | None:
+    """A monitor's reading in SI: meter volts / (volts per kV or per uA) x 1e3 or 1e-6."""
+    if monitor is None:
+        return None
+    return values[monitor.channel] / monitor.volts_per_unit * unit
+
+
+def open_watchdog_sessions(
+    config: Any, addresses: dict[str, str | None], settings: AmplifierSettings
+) -> BenchWatchdogSessions | None:
+    """Open the watchdog's sessions for a bench `config`; None without a meter or any monitor."""
+    meter_config = getattr(config, "meter", None)
+    if meter_config is None or (settings.voltage_monitor is None and settings.current_monitor is None):
+        return None
+    opened: list[Any] = []
+    try:
+        meter = ScpiMeter(
+            open_visa(
+                addresses.get("meter") or "",
+                name="watchdog meter",
+                visa_library=meter_config.visa_library,
+                timeout_s=meter_config.timeout_s,
+            ),
+            name="watchdog meter",
+        )
+        opened.append(meter)
+        fg = config.function_generator
+        generator = AFG3000(
+            open_visa(
+                addresses.get("function_generator") or "",
+                name="watchdog generator",
+                visa_library=fg.visa_library,
+                timeout_s=fg.timeout_s,
+            ),
+            channel=fg.channel,
+            name="watchdog generator",
+        )
+        opened.append(generator)
+        interlock = None
+        if getattr(config, "interlock", None) is not None:
+            ic = config.interlock
+            interlock = RelayInterlock(
+                open_visa(
+                    addresses.get("interlock") or "",
+                    name="watchdog interlock",
+                    visa_library=ic.visa_library,
+                    timeout_s=ic.timeout_s,
+                ),
+                channel=ic.channel,
+                name="watchdog interlock",
+            )
+            opened.append(interlock)
+    except BaseException:
+        for device in opened:
+            try:
+                device.close()
+            except Exception:  # already failing: the open's error is the one to report
+                log.warning("watchdog: closing a session after a failed open failed")
+        raise
+    return BenchWatchdogSessions(meter, generator, interlock, settings, meter_config.timeout_s, addresses)
