@@ -2,6 +2,10 @@
 
 Each module in COMMANDS has `register(subparsers)`, which adds its parser and sets
 `handler=function(args) -> int`. Errors that the user can fix exit 2 with one line.
+
+Only the module of the command being run is imported: the others are listed with their
+one-line help from COMMANDS, so `dea-bench --help` loads neither numpy nor scipy, and no
+command pays for the imports of another (OpenCV, matplotlib, pydantic).
 """
 
 from __future__ import annotations
@@ -15,17 +19,18 @@ from collections.abc import Sequence
 from dea_bench import __version__
 from dea_bench.errors import ConfigError, DeaBenchError, UsageError
 
-COMMANDS = (
-    "predict",
-    "fit_modulus",
-    "measure",
-    "check",
-    "run",
-    "report",
-    "runs",
-    "sim",
-    "benchmark",
-)
+# command name: (module in dea_bench.commands, one-line help shown by `dea-bench --help`)
+COMMANDS = {
+    "predict": ("predict", "predict the dome for a pressure and voltage"),
+    "fit-modulus": ("fit_modulus", "fit Young's modulus to uniaxial test data"),
+    "measure": ("measure", "measure the dome's apex (and profile) in side-view images"),
+    "check": ("check", "validate a protocol and run the pre-flight safety check"),
+    "run": ("run", "run a protocol (default: on the built-in simulated bench)"),
+    "report": ("report", "plot a recorded run and summarise its errors"),
+    "runs": ("runs", "list the recorded runs in a folder"),
+    "sim": ("sim", "the simulated bench"),
+    "benchmark": ("benchmark", "print speed and error figures"),
+}
 
 
 class Parser(argparse.ArgumentParser):
@@ -35,20 +40,21 @@ class Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message}\n")
 
 
-def build_parser() -> Parser:
-    """Return the parser with every available subcommand registered."""
+def build_parser(argv: Sequence[str] | None = None) -> Parser:
+    """Return the parser: the command named in `argv` registered in full, the others listed.
+
+    `argv=None` registers every command in full (for tools that inspect the parser).
+    """
     parser = Parser(prog="dea-bench", description="Bench controller for balloon-type dielectric elastomer actuators.")
     parser.add_argument("-v", "--verbose", action="count", default=0, help="more log output")
     parser.add_argument("--version", action="version", version=f"dea-bench {__version__}")
     subparsers = parser.add_subparsers(dest="command", required=True, parser_class=Parser)
-    for name in COMMANDS:
-        try:
-            module = importlib.import_module(f"dea_bench.commands.{name}")
-        except ModuleNotFoundError as exc:
-            if exc.name != f"dea_bench.commands.{name}":
-                raise  # a real missing dependency inside the module must not be hidden
-            continue
-        module.register(subparsers)
+    chosen = None if argv is None else next((word for word in argv if word in COMMANDS), "")
+    for name, (module_name, help_text) in COMMANDS.items():
+        if chosen is None or name == chosen:
+            importlib.import_module(f"dea_bench.commands.{module_name}").register(subparsers)
+        else:
+            subparsers.add_parser(name, help=help_text)
     return parser
 
 
@@ -62,7 +68,8 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def _main(argv: Sequence[str] | None) -> int:
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    parser = build_parser(argv)
     args = parser.parse_args(argv)
     logging.basicConfig(
         level=logging.WARNING - 10 * min(args.verbose, 2),

@@ -21,9 +21,10 @@ from __future__ import annotations
 
 import math
 import re
-from typing import Annotated, Any
+from typing import TYPE_CHECKING, Annotated, Any
 
-from pydantic import BeforeValidator, ValidationInfo
+if TYPE_CHECKING:
+    from pydantic import ValidationInfo
 
 # Gauge pressure units, in Pa per unit. The water columns are the conventional ones
 # (water at 4 C under standard gravity, 9.80665 Pa per mm), as pressure gauges use.
@@ -163,6 +164,8 @@ def quantity(unit: str) -> Any:
     Python (no context), numbers are SI as everywhere inside.
     """
 
+    from pydantic import BeforeValidator
+
     def _parse(value: Any, info: ValidationInfo) -> float:
         strict = (info.context or {}).get("units") == FILE_CONTEXT["units"]
         return _to_si(value, unit, bare=not strict or name_carries_unit(info.field_name or "", unit))
@@ -170,16 +173,33 @@ def quantity(unit: str) -> Any:
     return Annotated[float, BeforeValidator(_parse)]
 
 
-Length = quantity("m")
-Pressure = quantity("Pa")
-Voltage = quantity("V")
-Current = quantity("A")
-Duration = quantity("s")
-VoltageRate = quantity("V/s")
-Field = quantity("V/m")
-PressureRate = quantity("Pa/s")
-Density = quantity("kg/m3")
-Acceleration = quantity("m/s2")
-Speed = quantity("m/s")
-Mass = quantity("kg")
-Fraction = quantity("1")
+# The pydantic field types, built on first use (`from dea_bench.units import Length`), so
+# that the command line's parsing of flags does not import pydantic.
+_FIELD_TYPES = {
+    "Length": "m",
+    "Pressure": "Pa",
+    "Voltage": "V",
+    "Current": "A",
+    "Duration": "s",
+    "VoltageRate": "V/s",
+    "Field": "V/m",
+    "PressureRate": "Pa/s",
+    "Density": "kg/m3",
+    "Acceleration": "m/s2",
+    "Speed": "m/s",
+    "Mass": "kg",
+    "Fraction": "1",
+}
+
+if TYPE_CHECKING:  # what the checkers see: SI floats
+    Length = Pressure = Voltage = Current = Duration = VoltageRate = Field = PressureRate = float
+    Density = Acceleration = Speed = Mass = Fraction = float
+
+
+def __getattr__(name: str) -> Any:
+    unit = _FIELD_TYPES.get(name)
+    if unit is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    field_type = quantity(unit)
+    globals()[name] = field_type
+    return field_type
