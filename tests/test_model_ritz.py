@@ -126,7 +126,7 @@ def test_printed_eq13_dips_below_the_clamp_plane():
 def test_worked_example_gives_what_eq22_really_gives_not_the_printed_value():
     d0 = predict(WORKED, WORKED_PRESSURE_PA, model="paper").apex_deflection_m
     assert abs(d0 - 7.71e-3) > 0.5e-3
-    # PHYSICS.md's re-derivation, 6.83 mm, used the printed 0.657; the derived 0.6566 gives 6.82
+    # With the printed 0.657 Eq. 22 gives 6.83 mm; the derived 0.6566 gives 6.82 (docs/model-paper.md)
     assert d0 == pytest.approx(6.83e-3, abs=0.01e-3)
     load = WORKED_PRESSURE_PA * WORKED.radius_m / (WORKED.youngs_modulus_pa * WORKED.thickness_m)
     assert 0.657 * WORKED.radius_m * load ** (1 / 3) == pytest.approx(6.83e-3, abs=0.005e-3)

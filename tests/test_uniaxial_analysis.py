@@ -62,7 +62,7 @@ def test_paper_slopes_give_the_moduli_of_physics_item_1() -> None:
     moduli_mpa = {t: fit.per_thickness[t].youngs_modulus_pa / 1e6 for t in printed}
     for thickness_m, slope in printed.items():
         assert moduli_mpa[thickness_m] == pytest.approx(EPS_R * VACUUM_PERMITTIVITY_F_PER_M / slope / 1e6, rel=1e-9)
-    # PHYSICS.md item 1: 1.22, 0.93, 1.35 MPa, not the printed "0.825-1.21 MPa".
+    # E = eps_r eps0 / slope: 1.22, 0.93, 1.35 MPa, not the printed "0.825-1.21 MPa" (docs/model-paper.md).
     assert [round(moduli_mpa[t], 2) for t in sorted(printed)] == [1.22, 0.93, 1.35]
     assert max(moduli_mpa.values()) > 1.21 and min(moduli_mpa.values()) > 0.825
 
