@@ -216,3 +216,19 @@ def test_past_the_models_snap_through_voltage_the_membrane_fails() -> None:
     assert len(snap_events) == 1
     plant.clock.sleep(1.0)
     assert plant.membrane_state == "ruptured" and plant.hv_output_v < 0.01 * snap_v
+
+
+@pytest.mark.parametrize("voltage_v", [0.0, 1500.0, 3000.0])
+def test_the_camera_profile_from_one_integration_matches_the_full_solve(voltage_v: float) -> None:
+    """The shape the simulated camera draws: one branch integration at the fast path's pole
+    stretch, not the full solve; the two must agree far below a pixel (1e-5 of the apex)."""
+    from dea_bench.simulators.plant import profile_shape
+
+    membrane = Membrane(0.016, 100e-6, 0.8e6)
+    shape = profile_shape(membrane, 1370.0, voltage_v, 64)
+    assert shape is not None
+    full = predict(membrane, 1370.0, voltage_v, model="neo-hookean-full", profile_points=64)
+    deflection = np.asarray(full.deflection_m)
+    assert np.max(np.abs(shape[1] - deflection / deflection.max())) < 1e-5
+    assert np.max(np.abs(shape[0] - np.asarray(full.radius_m))) < 1e-5 * membrane.radius_m
+    assert profile_shape(membrane, 1e5, voltage_v, 64) is None  # beyond the limit pressure: no dome

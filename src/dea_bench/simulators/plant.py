@@ -80,6 +80,27 @@ def true_state(membrane: Membrane, pressure_pa: float, voltage_v: float, profile
     return MembraneState(apex_m, status, area_stretch, radius_m, deflection_m)
 
 
+def profile_shape(
+    membrane: Membrane, pressure_pa: float, voltage_v: float, points: int
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """Return (radius_m, deflection / apex) from the axis to the clamp, or None (no taut dome).
+
+    One branch integration at the fast path's pole stretch, instead of the full solve.
+    """
+    from dea_bench.model import neo_hookean as nh
+
+    fast = predict(membrane, pressure_pa, voltage_v)
+    if str(fast.status) != "ok" or fast.pole_stretch is None or not (float(fast.apex_deflection_m or 0.0) > 0.0):
+        return None
+    _, phi2 = nh.groups(membrane, pressure_pa, voltage_v)
+    state = nh.integrate_branch(float(fast.pole_stretch), float(phi2), dense=True)
+    if state is None:
+        return None
+    prof = nh.profile(state, points)
+    deflection = np.maximum(prof.deflection, 0.0)
+    return prof.radius * membrane.radius_m, deflection / float(np.max(deflection))
+
+
 @dataclass(frozen=True)
 class PlantSettings:
     """Every number the plant needs, in SI units (built from a bench file by `from_bench`)."""
@@ -388,18 +409,16 @@ class Plant:
     def _profile_shape(self) -> tuple[np.ndarray, np.ndarray] | None:
         """Return (radius_m, deflection / apex) for the present state, or None.
 
-        A profile costs the model a full solve (~0.1 s), the apex a table look-up, so the
-        shape is solved once per (PROFILE_GRID_PA x PROFILE_GRID_V) cell, at the first state
-        met in it, and scaled to each state's exact apex: the apex stays exact and the
+        The shape is one integration of the membrane equations from the pole at the fast
+        path's pole stretch (a few ms; the full solve would search the fold and the limit
+        pressure too, ~1 s), once per (PROFILE_GRID_PA x PROFILE_GRID_V) cell at the first
+        state met in it, and scaled to each state's exact apex: the apex stays exact and the
         shape is off by at most one cell's change, far below a pixel.
         """
         p_pa, v_v = self._truth_key or (0.0, 0.0)
         cell = (round(p_pa / PROFILE_GRID_PA), round(v_v / PROFILE_GRID_V))
         if cell not in self._shapes:
-            state = true_state(self.settings.membrane, p_pa, v_v, PROFILE_POINTS)
-            shape = None
-            if state.exists and state.radius_m is not None and state.apex_m > 0:
-                shape = (state.radius_m, state.deflection_m / float(np.max(state.deflection_m)))
+            shape = profile_shape(self.settings.membrane, p_pa, v_v, PROFILE_POINTS)
             if len(self._shapes) >= 512:  # a long run visits many cells: keep memory bounded
                 self._shapes.clear()
             self._shapes[cell] = shape
