@@ -97,7 +97,16 @@ def test_frames_are_png(tmp_path: Path) -> None:
     image = (np.arange(64 * 48) % 256).astype(np.uint8).reshape(48, 64)
     path = recorder.save_frame(image, "step-0000")
     assert path.parent.name == "frames"
+    assert recorder.flush_frames() == []  # written off the run's thread: wait for it
     assert np.array_equal(cv2.imread(str(path), cv2.IMREAD_GRAYSCALE), image)
+
+
+def test_a_frame_that_cannot_be_written_is_named_in_run_json(tmp_path: Path) -> None:
+    recorder = make(tmp_path)
+    recorder.start()
+    recorder.save_frame(np.zeros((0, 0), np.uint8), "empty")  # OpenCV refuses an empty image
+    recorder.finish("completed", "completed")
+    assert "empty.png" in read_run(tmp_path / "run")["frame_failures"][0]
 
 
 def test_default_run_dir_is_unique(tmp_path: Path) -> None:

@@ -17,8 +17,10 @@ import json
 import logging
 import os
 import platform
+import queue
 import shutil
 import subprocess
+import threading
 import traceback
 import uuid
 from importlib import metadata
@@ -55,6 +57,8 @@ STEP_COLUMNS = (
 )
 
 BUILT_IN_BENCH = "built-in simulated bench"
+# How long the end of a run waits for the frames still being written (wall time).
+FRAME_FLUSH_TIMEOUT_S = 30.0
 _PACKAGES = ("dea-bench", "numpy", "scipy", "opencv-python-headless", "pyvisa", "pyvisa-py", "pyserial", "pydantic")
 
 
@@ -270,6 +274,51 @@ class SyncedLog:
         self._handle.close()
 
 
+class FrameWriter:
+    """Encode and write PNG frames on one background thread, in order, with a bounded queue.
+
+    PNG encoding costs tens of ms a frame: done on the run's thread it would hold up the
+    step loop. The queue holds a few frames: if the disk is slower than the run, `put`
+    waits rather than letting memory grow.
+    """
+
+    def __init__(self, depth: int = 8) -> None:
+        self._queue: queue.Queue[tuple[np.ndarray, Path] | None] = queue.Queue(maxsize=depth)
+        self.failures: list[str] = []
+        self._thread = threading.Thread(target=self._work, name="frame writer", daemon=True)
+        self._thread.start()
+
+    def put(self, image: np.ndarray, path: Path) -> None:
+        """Queue one frame (blocks while the queue is full)."""
+        self._queue.put((image, path))
+
+    def flush(self, timeout_s: float) -> list[str]:
+        """Wait until the queue is empty, at most `timeout_s` (wall); return the failures so far."""
+        done = threading.Event()
+        worker = threading.Thread(target=lambda: (self._queue.join(), done.set()), daemon=True)
+        worker.start()
+        if not done.wait(timeout_s):
+            self.failures.append(f"frames still being written after {timeout_s:g} s: not all are on disk")
+        return list(self.failures)
+
+    def _work(self) -> None:
+        import cv2
+
+        while True:
+            item = self._queue.get()
+            try:
+                if item is None:
+                    return
+                image, path = item
+                # Level 1: a 1280x960 frame in a few ms; frames are evidence, not archives.
+                if not cv2.imwrite(str(path), image, [cv2.IMWRITE_PNG_COMPRESSION, 1]):
+                    self.failures.append(f"could not write {path.name}")
+            except Exception as exc:  # a frame is evidence: a failure is recorded, not raised
+                self.failures.append(f"could not write {item[1].name if item else '?'}: {exc}")
+            finally:
+                self._queue.task_done()
+
+
 class Recorder:
     """Write one run's folder: run.json, steps.csv, events.jsonl and frames/."""
 
@@ -299,6 +348,7 @@ class Recorder:
         }
         self._steps: SyncedLog | None = None
         self._events: SyncedLog | None = None
+        self._frames: FrameWriter | None = None
         self.rows_written = 0
 
     @property
@@ -373,14 +423,20 @@ class Recorder:
         )
 
     def save_frame(self, image: np.ndarray, name: str) -> Path:
-        """Save `image` as frames/<name>.png and return the path."""
-        import cv2
+        """Queue `image` to be written as frames/<name>.png (off the run's thread); return the path.
 
+        The image must not be changed afterwards. `finish` (or `flush_frames`) waits for
+        the writes; a frame that could not be written is named in run.json.
+        """
         path = self.frames_dir / f"{name}.png"
-        # Level 1: a 1280x960 frame in a few ms; frames are evidence, not archives.
-        if not cv2.imwrite(str(path), image, [cv2.IMWRITE_PNG_COMPRESSION, 1]):
-            raise OSError(f"could not write frame {path}")
+        if self._frames is None:
+            self._frames = FrameWriter()
+        self._frames.put(image, path)
         return path
+
+    def flush_frames(self, timeout_s: float = FRAME_FLUSH_TIMEOUT_S) -> list[str]:
+        """Wait (at most `timeout_s`) until every queued frame is written; return the failures."""
+        return [] if self._frames is None else self._frames.flush(timeout_s)
 
     @property
     def damage(self) -> list[str]:
@@ -389,6 +445,9 @@ class Recorder:
 
     def finish(self, status: str, reason: str, **fields: Any) -> None:
         """Write the final run.json (status "completed", "aborted" or "failed") and close."""
+        frame_failures = self.flush_frames()
+        if frame_failures:
+            fields = {**fields, "frame_failures": frame_failures}
         if self.damage:
             fields = {**fields, "record_damage": self.damage}
         self._info.update(fields)
