@@ -86,6 +86,7 @@ settle = "0.5s"
 """
 
 SMALL_BENCH = """
+allow_no_current_monitor = true  # no monitors at all: the run relies on the camera
 [camera]
 width = 640
 height = 480

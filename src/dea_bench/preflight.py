@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from dea_bench.protocol import Protocol, Step
+from dea_bench.watchdog_check import current_monitor_problems
 
 log = logging.getLogger(__name__)
 
@@ -235,6 +236,7 @@ def bench_problems(protocol: Protocol, bench_config: Any) -> list[str]:
             "could not see a breakdown by its current"
         )
     problems += _pressure_head_problems(protocol, getattr(bench_config, "pressure_head", None))
+    problems += current_monitor_problems(bench_config)[0]
     return problems
 
 

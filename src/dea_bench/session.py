@@ -15,7 +15,7 @@ from typing import Any
 
 from dea_bench.bench import Bench, BenchConfig, load_bench, open_bench
 from dea_bench.clock import Clock, RealClock, VirtualClock
-from dea_bench.errors import UsageError
+from dea_bench.errors import InstrumentError, UsageError
 from dea_bench.guard import RunResult
 from dea_bench.model.membrane import Membrane
 from dea_bench.preflight import StepCheck, preflight
@@ -29,6 +29,7 @@ from dea_bench.record import (
     release_run_dir,
 )
 from dea_bench.signals import sigterm_stops
+from dea_bench.watchdog_check import current_monitor_problems, measure_rate, rate_problems, watchdog_rate_check
 
 log = logging.getLogger(__name__)
 
@@ -52,19 +53,21 @@ class RunOutcome:
 
 @dataclass(frozen=True)
 class BalloonCheck:
-    """`check` of a balloon protocol: the step table and every problem."""
+    """`check` of a balloon protocol: the step table, every problem, and notes on the bench."""
 
     protocol: Protocol
     checks: list[StepCheck]
     problems: list[str]
+    notes: list[str] = field(default_factory=list)
 
 
 @dataclass(frozen=True)
 class UniaxialCheck:
-    """`check` of a uniaxial study: the study and every problem."""
+    """`check` of a uniaxial study: the study, every problem, and notes on the bench."""
 
     protocol: Any  # dea_bench.uniaxial.protocol.UniaxialProtocol
     problems: list[str]
+    notes: list[str] = field(default_factory=list)
 
 
 def choose_clock(config: BenchConfig, realtime: bool) -> Clock:
@@ -188,6 +191,10 @@ def execute_balloon(
             except BaseException:
                 release_run_dir(run_dir)  # a bench that cannot open leaves no run folder
                 raise
+            refused = watchdog_refusal(session.bench, clock)
+            if refused:
+                release_run_dir(run_dir)
+                return Refused(refused)
             recorder = run_recorder(run_dir, protocol_path, protocol.text, bench_path)
             result = run_protocol(
                 protocol,
@@ -236,6 +243,9 @@ def execute_uniaxial(
         bench = None
         try:
             bench = open_bench(config, clock, None)
+            refused = watchdog_refusal(bench, clock)
+            if refused:
+                return Refused(refused)
             simulated = bench.plant is not None
             operator: Operator
             if simulated:
@@ -261,13 +271,46 @@ def execute_uniaxial(
 
 
 def check_protocol(protocol_path: Path, bench_path: Path | None) -> BalloonCheck | UniaxialCheck:
-    """Validate and pre-flight a protocol against a bench file (nothing is opened)."""
+    """Validate and pre-flight a protocol against a bench file; nothing is energized.
+
+    When the bench runs on a real clock, the watchdog's achievable sample rate is measured
+    on a meter session of its own (a simulated bench's simulators are started for it).
+    """
     from dea_bench.uniaxial.protocol import load_uniaxial, protocol_kind
     from dea_bench.uniaxial.runner import preflight_problems
 
     if protocol_kind(protocol_path) == "uniaxial":
         study = load_uniaxial(protocol_path)
-        return UniaxialCheck(study, preflight_problems(study, load_bench(bench_path)))
+        config = load_bench(bench_path)
+        problems = preflight_problems(study, config)
+        notes = _watchdog_notes(config, problems)
+        return UniaxialCheck(study, problems, notes)
     protocol = load_protocol(protocol_path)
-    checks, problems = preflight(protocol, load_bench(bench_path))
-    return BalloonCheck(protocol, checks, problems)
+    config = load_bench(bench_path)
+    checks, problems = preflight(protocol, config)
+    notes = _watchdog_notes(config, problems)
+    return BalloonCheck(protocol, checks, problems, notes)
+
+
+def _watchdog_notes(config: BenchConfig, problems: list[str]) -> list[str]:
+    """Add the watchdog's rate problems to `problems`; return the notes on it."""
+    rate_problems, notes = watchdog_rate_check(config)
+    problems += rate_problems
+    return current_monitor_problems(config)[1] + notes
+
+
+def watchdog_refusal(bench: Bench, clock: Clock) -> list[str]:
+    """On a real clock, measure the watchdog's rate on the open bench (nothing energized); its problems."""
+    if not isinstance(clock, RealClock):
+        return []
+    try:
+        sessions = bench.open_watchdog()
+        if sessions is None:
+            return []
+        try:
+            measurement = measure_rate(sessions)
+        finally:
+            sessions.close()
+    except InstrumentError as exc:
+        return [f"watchdog: its sample rate could not be measured (nothing was energized): {exc}"]
+    return rate_problems(bench.config.watchdog_rate_hz, measurement)

@@ -48,6 +48,8 @@ DEFAULT_RATE_HZ = 200.0
 MAX_BAD_SAMPLES = 3
 # monitor.csv is synced once its oldest unsynced sample is this old (bench or wall time).
 SYNC_EVERY_S = 1.0
+# How long the run waits for a stuck watchdog's sessions before it declares it lost without them.
+LOSE_WAIT_S = 0.5
 MONITOR_COLUMNS = ("time_s", "voltage_set_v", "voltage_monitor_v", "current_a")
 
 
@@ -323,6 +325,14 @@ class Watchdog:
                 self._spans += 1
                 self._span = None
 
+    def join(self, timeout_s: float) -> bool:
+        """Wait up to `timeout_s` (wall) for the sampling thread to end; True when none runs."""
+        thread = self._thread
+        if thread is not None:
+            thread.join(timeout_s)
+            return not thread.is_alive()
+        return True
+
     def check(self) -> Trip | None:
         """Return the trip, if any; a thread that died or stalls counts as lost (HV off tried)."""
         trip = self.tripped
@@ -410,7 +420,7 @@ class Watchdog:
 
     def _lose(self, t_s: float, why: str) -> Trip | None:
         """Declare the watchdog lost from the run's side (its thread died or stalls)."""
-        if self._io.acquire(timeout=0.5):
+        if self._io.acquire(timeout=LOSE_WAIT_S):
             try:
                 self._lose_locked(t_s, why)
             finally:

@@ -91,6 +91,8 @@ def _check(args: argparse.Namespace) -> int:
             f"pre-flight ok: every step is within max_field {report.protocol.spec.safety.max_field / 1e6:g} V/um "
             "and the amplifier's range"
         )
+    for note in report.notes:
+        print(note)
     if report.problems:
         print_refused(report.problems)
         return 2

@@ -308,6 +308,8 @@ class Plant:
             if not output_on and self._tripped:  # the HV enable cycled: the trip resets
                 self._tripped = False
                 self._log("amplifier over-current trip reset (HV enable off)")
+            if bool(output_on) != self._gen_on:  # when HV went on and off, for latency figures
+                self._log(f"generator output {'on' if output_on else 'off'}")
             self._gen_level_v = float(level_v)
             self._gen_on = bool(output_on)
             self._gen_load_ohm = float(load_ohm)
@@ -505,6 +507,7 @@ class Plant:
             self._shorted = True
             self._v_out = min(self._v_out, limit * SHORT_RESISTANCE_OHM)
             self._log(f"electrical breakdown: spike {self._spike_a:.3g} A, HV collapses")
+            self._check_overcurrent()  # the spike is over the limit: a tripping amplifier trips now
             self.rupture()
 
     def rupture(self) -> None:

@@ -38,6 +38,7 @@ from dea_bench.uniaxial.material import (
 )
 from dea_bench.uniaxial.protocol import Sample, UniaxialProtocol, UniaxialStep
 from dea_bench.vision.electrode import ElectrodeMeasurement, measure_electrode_frames
+from dea_bench.watchdog_check import current_monitor_problems
 
 log = logging.getLogger(__name__)
 
@@ -439,9 +440,11 @@ def run_uniaxial(
 
 
 def preflight_problems(protocol: UniaxialProtocol, config: Any) -> list[str]:
-    """Return every reason the study may not run on the bench `config` (field, amplifier range)."""
+    """Return every reason the study may not run on the bench `config` (field, amplifier range,
+    a current monitor for the watchdog)."""
     amplifier = getattr(config, "amplifier", None)
-    return protocol.max_field_problems(getattr(amplifier, "max_output_v", None))
+    problems = protocol.max_field_problems(getattr(amplifier, "max_output_v", None))
+    return problems + current_monitor_problems(config)[0]
 
 
 def simulated_rig(bench: Any, clock: Clock) -> tuple[Any, Operator]:
