@@ -1,37 +1,55 @@
-"""`dea-bench benchmark runner`: how fast a dry run is, and how fast a fault turns HV off.
+"""`dea-bench benchmark runner`: how fast a dry run is, and how fast the watchdog turns HV off.
 
-1. The dry run of protocols/paper-fig7-voltage-sweep.toml on the built-in simulated
-   bench, through the real stack (drivers -> pyvisa/pyserial -> simulators on loopback,
-   rendered frames -> vision), on the virtual clock: its wall time, the bench time it
-   represents, their ratio (speedup) and the wall time per step.
-2. A breakdown at 1 kV on the same bench: the bench time and wall time from the fault
-   to the generator's output off (the runner's reaction), and the bench time until the
-   simulated amplifier's true output is below 1 V (its slew included).
+1. The dry run of the Fig. 7 sweep (paper-fig7-voltage-sweep.toml, shipped with the
+   package so an installed copy runs it from any folder) on the built-in simulated bench,
+   through the real stack (drivers -> pyvisa/pyserial -> simulators on loopback, rendered
+   frames -> vision), on the virtual clock: its wall time, the bench time it represents,
+   their ratio (speedup) and the wall time per step.
+2. The watchdog in that run: the sample rate it achieved in bench time, and the wall time
+   one sample costs on its own sessions (the rate it could sustain on a real clock).
+3. A breakdown during a ramp, a dwell and a measurement (the camera's frames; here a
+   30 fps camera, so bench time passes while it grabs) of step 10 (0.9 -> 1 kV), placed
+   from the timeline of the same run without the fault: the bench time and wall time from
+   the fault to the generator's output off, and the bench time until the simulated
+   amplifier's true output is below 1 V (its slew included). Target: <= 10 ms each.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import io
 import json
 import tempfile
 import threading
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from dea_bench.bench import load_bench, open_bench, simulated_bench_config
+from dea_bench.bench import BenchConfig, load_bench, open_bench, simulated_bench_config
 from dea_bench.clock import VirtualClock
 from dea_bench.live import PlainLive
 from dea_bench.preflight import preflight
 from dea_bench.protocol import Protocol, load_protocol
-from dea_bench.record import Recorder
+from dea_bench.record import Recorder, read_events, read_run, read_steps
 from dea_bench.runner import run_protocol
-from dea_bench.simulators.config import FaultSpec, SimulationConfig
+from dea_bench.simulators.config import FaultSpec
+from dea_bench.watchdog_check import measure_rate
 
-REPO = Path(__file__).resolve().parents[3]
-PROTOCOL = REPO / "protocols" / "paper-fig7-voltage-sweep.toml"
-FAULT_AT_V = 1000.0
+PROTOCOL_FILE = "paper-fig7-voltage-sweep.toml"  # in dea_bench/data: a copy of protocols/ (a test keeps them equal)
+FRAME_INTERVAL_S = 1 / 30  # the latency runs' camera: 30 frames per second of bench time
+FAULT_STEP = 10  # the step whose ramp, dwell or frames the breakdown falls in
+TARGET_S = 10e-3  # fault to output off, in each phase
 ZERO_BELOW_V = 1.0
+
+
+@contextmanager
+def packaged_protocol() -> Iterator[Protocol]:
+    """Yield the shipped Fig. 7 protocol, loaded from the installed package's data."""
+    with resources.as_file(resources.files("dea_bench") / "data" / PROTOCOL_FILE) as path:
+        yield load_protocol(path)
 
 
 def _recorder(folder: Path, protocol: Protocol) -> Recorder:
@@ -39,7 +57,7 @@ def _recorder(folder: Path, protocol: Protocol) -> Recorder:
 
 
 def dry_run(protocol: Protocol, folder: Path) -> dict[str, Any]:
-    """Run `protocol` on the built-in simulated bench; return its timings."""
+    """Run `protocol` on the built-in simulated bench; return its timings and the watchdog's figures."""
     config = load_bench(None)
     _, problems = preflight(protocol, config)
     clock = VirtualClock()
@@ -58,13 +76,20 @@ def dry_run(protocol: Protocol, folder: Path) -> dict[str, Any]:
             live=PlainLive(io.StringIO()),
             force=True,
         )
+        wall_s = time.perf_counter() - wall0
+        bench_s = clock.now() - bench0
+        sessions = bench.open_watchdog()  # a fresh pair of its sessions, timed in wall time
+        assert sessions is not None  # the built-in bench has both monitors
+        try:
+            rate = measure_rate(sessions, samples=400, max_s=2.0)
+        finally:
+            sessions.close()
     finally:
         bench.close()
-    wall_s = time.perf_counter() - wall0
-    bench_s = clock.now() - bench0
+    watchdog = read_run(folder).get("watchdog") or {}
     steps = max(result.steps_completed, 1)
     return {
-        "protocol": str(protocol.path.name),
+        "protocol": PROTOCOL_FILE,
         "preflight_problems": len(problems),
         "status": result.status,
         "reason": result.reason,
@@ -75,64 +100,130 @@ def dry_run(protocol: Protocol, folder: Path) -> dict[str, Any]:
         "bench_s": bench_s,
         "speedup": bench_s / wall_s,
         "per_step_wall_s": (wall_s - open_s) / steps,
+        "watchdog_rate_hz": watchdog.get("rate_hz"),
+        "watchdog_achieved_hz": watchdog.get("achieved_rate_hz"),
+        "watchdog_samples": watchdog.get("samples"),
+        "watchdog_sampled_s": watchdog.get("sampled_s"),
+        "watchdog_missed": watchdog.get("missed"),
+        "watchdog_sample_wall_s": 1.0 / rate.achievable_hz,
+        "watchdog_achievable_hz": rate.achievable_hz,
     }
 
 
-def fault_latency(protocol: Protocol, folder: Path) -> dict[str, Any]:
-    """Break the membrane down at FAULT_AT_V; time the runner's HV-off and the HV decay."""
+def _latency_bench(fault_after_s: float | None) -> BenchConfig:
+    """The built-in bench with a 30 fps camera and, if given, a breakdown at `fault_after_s`."""
     base = simulated_bench_config()
-    simulation = SimulationConfig(faults=[FaultSpec(kind="breakdown", at_voltage=FAULT_AT_V)])
-    config = base.model_copy(update={"simulation": simulation})
+    assert base.simulation is not None
+    camera = base.simulation.camera.model_copy(update={"frame_interval_s": FRAME_INTERVAL_S})
+    faults = [] if fault_after_s is None else [FaultSpec(kind="breakdown", after_s=fault_after_s)]
+    simulation = base.simulation.model_copy(update={"camera": camera, "faults": faults})
+    return base.model_copy(update={"simulation": simulation})
+
+
+def _first_steps(protocol: Protocol, count: int) -> Protocol:
+    """The protocol cut after its first `count` steps (the timeline up to the fault's step)."""
+    voltage = protocol.spec.voltage
+    levels = voltage.sequence_v()[:count]
+    short = voltage.model_copy(update={"steps": levels, "start": None, "stop": None, "step": None, "repeats": 1})
+    return dataclasses.replace(protocol, spec=protocol.spec.model_copy(update={"voltage": short}))
+
+
+def phase_times(protocol: Protocol, folder: Path) -> dict[str, float]:
+    """Run up to FAULT_STEP without a fault; return a bench time inside its ramp, dwell and frames, s."""
+    rows, _ = _run(_first_steps(protocol, FAULT_STEP + 1), _latency_bench(None), folder)
+    before_s, end_s = float(rows[FAULT_STEP - 1]["time_s"]), float(rows[FAULT_STEP]["time_s"])
+    voltage = protocol.spec.voltage
+    levels = voltage.sequence_v()
+    ramp_s = abs(levels[FAULT_STEP] - levels[FAULT_STEP - 1]) / voltage.ramp_rate
+    frames_s = protocol.spec.frames_per_step * FRAME_INTERVAL_S
+    # The step is its ramp, its dwell, then its frames; nothing else takes bench time.
+    if abs((end_s - before_s) - (ramp_s + voltage.dwell + frames_s)) > 1e-6:
+        raise RuntimeError(f"step {FAULT_STEP} took {end_s - before_s:.6f} s, not ramp + dwell + frames")
+    # Off the watchdog's 5 ms grid on purpose: the latency is then a real fraction of a period.
+    return {
+        "ramp": before_s + 0.3731 * ramp_s,
+        "dwell": before_s + ramp_s + 0.5371 * voltage.dwell,
+        "measurement": end_s - frames_s + 2.3731 * FRAME_INTERVAL_S,  # while the third frame is grabbed
+    }
+
+
+def _run(protocol: Protocol, config: BenchConfig, folder: Path, marks: dict[str, Any] | None = None) -> Any:
+    """Run `protocol` on `config` (virtual clock); with `marks`, time the fault and the HV off."""
     clock = VirtualClock()
     bench = open_bench(config, clock, protocol.membrane(protocol.cases()[0].radius_m))
     plant = bench.plant
-    marks: dict[str, tuple[float, float]] = {}
-
-    def watch_fault(t_from: float, t_to: float) -> None:
-        if "fault" not in marks and plant.faults.fired:
-            marks["fault"] = (plant.faults.fired[0][0], time.perf_counter())
-
-    clock.add_listener(watch_fault)
-    set_generator = plant.set_generator
-
-    def watch_output(level_v: float, output_on: bool, load_ohm: float) -> None:
-        set_generator(level_v, output_on, load_ohm)
-        if "fault" in marks and "off" not in marks and not output_on:
-            marks["off"] = (clock.now(), time.perf_counter())
-
-    plant.set_generator = watch_output  # the simulated generator calls it on every change
+    if marks is not None:
+        _watch(plant, clock, marks)
     try:
-        result = run_protocol(protocol, bench, _recorder(folder, protocol), clock, threading.Event(), force=True)
-        # After the run, let bench time pass in 1 ms steps until the true output has decayed.
-        decay_s = 0.0
-        while plant.hv_output_v >= ZERO_BELOW_V and decay_s < 10.0:
-            clock.sleep(1e-3)
-            decay_s += 1e-3
-        zero_bench_s = clock.now()
+        live = PlainLive(io.StringIO())  # the run's lines and warnings kept off the figures
+        result = run_protocol(
+            protocol, bench, _recorder(folder, protocol), clock, threading.Event(), live=live, force=True
+        )
+        clock.sleep(0.5)  # the output slews to zero (1 kV at 10 kV/s: 0.1 s)
     finally:
         bench.close()
-    if "fault" not in marks or "off" not in marks:
-        raise RuntimeError(f"the breakdown did not fire or HV never went off (run {result.status}: {result.reason})")
-    fault_bench_s, fault_wall_s = marks["fault"]
-    off_bench_s, off_wall_s = marks["off"]
+    if marks is not None:
+        marks["plant_events"] = list(plant.events)
+    return read_steps(folder), result
+
+
+def _watch(plant: Any, clock: VirtualClock, marks: dict[str, Any]) -> None:
+    """Record the fault's wall time, the output-off wall time, and when the true output fell below 1 V."""
+
+    def listener(t_from: float, t_to: float) -> None:
+        if "fault_wall" not in marks and plant.faults.fired:
+            marks["fault_wall"] = time.perf_counter()
+        if "fault_wall" in marks and "zero_s" not in marks and plant.hv_output_v < ZERO_BELOW_V:
+            marks["zero_s"] = t_to
+
+    clock.add_listener(listener)
+    set_generator = plant.set_generator
+
+    def watched(level_v: float, output_on: bool, *args: Any) -> None:
+        set_generator(level_v, output_on, *args)
+        if "fault_wall" in marks and "off_wall" not in marks and not output_on:
+            marks["off_wall"] = time.perf_counter()
+
+    plant.set_generator = watched  # the simulated generator calls it on every change
+
+
+def fault_latency(protocol: Protocol, phase: str, fault_after_s: float, folder: Path) -> dict[str, Any]:
+    """Break the membrane down at `fault_after_s` (in `phase`); time the watchdog's HV off."""
+    marks: dict[str, Any] = {}
+    rows, result = _run(protocol, _latency_bench(fault_after_s), folder, marks)
+    events = marks["plant_events"]
+    fault_s = next(t for t, text in events if text.startswith("fault breakdown"))
+    off_s = min(t for t, text in events if text == "generator output off" and t >= fault_s)
+    abort = next((e for e in read_events(folder) if e["kind"] == "abort"), {})
     return {
-        "fault_reason": result.reason,
-        "fault_at_v": FAULT_AT_V,
-        "fault_to_off_bench_s": off_bench_s - fault_bench_s,
-        "fault_to_off_wall_s": off_wall_s - fault_wall_s,
-        "fault_to_zero_s": zero_bench_s - fault_bench_s,
+        "phase": phase,
+        "fault_s": fault_s,
+        "reason": result.reason,
+        "seen_by": abort.get("source", "step loop"),
+        "fault_to_off_bench_s": off_s - fault_s,
+        "fault_to_off_wall_s": marks["off_wall"] - marks["fault_wall"],
+        "fault_to_zero_s": marks["zero_s"] - fault_s,
+        "steps_recorded": len(rows),
     }
 
 
 def main(json_output: bool, out_dir: Path) -> int:
-    """Run both measurements; print a table (or JSON with --json)."""
-    protocol = load_protocol(PROTOCOL)
-    with tempfile.TemporaryDirectory(prefix="dea-bench-runner-") as tmp:
+    """Run the measurements; print a table (or JSON with --json)."""
+    with packaged_protocol() as protocol, tempfile.TemporaryDirectory(prefix="dea-bench-runner-") as tmp:
         figures = dry_run(protocol, Path(tmp) / "dry-run")
-        figures.update(fault_latency(protocol, Path(tmp) / "fault"))
+        times = phase_times(protocol, Path(tmp) / "timeline")
+        latencies = [fault_latency(protocol, phase, t, Path(tmp) / phase) for phase, t in times.items()]
+    figures["latency"] = latencies
+    figures["latency_target_s"] = TARGET_S
+    figures["latency_met"] = all(f["fault_to_off_bench_s"] <= TARGET_S for f in latencies)
     if json_output:
         print(json.dumps(figures, indent=2))
         return 0
+    _print(figures)
+    return 0
+
+
+def _print(figures: dict[str, Any]) -> None:
     refused = (
         f"refused by the pre-flight ({figures['preflight_problems']} problems), run with force"
         if figures["preflight_problems"]
@@ -147,13 +238,31 @@ def main(json_output: bool, out_dir: Path) -> int:
     print(f"  bench time represented      {figures['bench_s']:.1f} s")
     print(f"  speedup                     {figures['speedup']:.1f}x")
     print(f"  per-step overhead           {figures['per_step_wall_s'] * 1e3:.0f} ms wall per step")
-    print(f"fault to HV zero: breakdown at {FAULT_AT_V / 1e3:g} kV (run ended: {figures['fault_reason']})")
+    print(f"watchdog ({figures['watchdog_rate_hz']:g} Hz, its own meter and generator sessions)")
     print(
-        f"  fault -> generator output off  {figures['fault_to_off_bench_s'] * 1e3:.1f} ms bench, "
-        f"{figures['fault_to_off_wall_s'] * 1e3:.1f} ms wall"
+        f"  achieved in the dry run     {figures['watchdog_achieved_hz']:.1f} Hz of bench time "
+        f"({figures['watchdog_samples']} samples over {figures['watchdog_sampled_s']:.1f} s, "
+        f"{figures['watchdog_missed']} missed)"
     )
     print(
-        f"  fault -> true HV < {ZERO_BELOW_V:g} V         {figures['fault_to_zero_s'] * 1e3:.1f} ms bench "
-        "(amplifier slew included)"
+        f"  one sample costs            {figures['watchdog_sample_wall_s'] * 1e3:.2f} ms wall "
+        f"(a real clock could sustain {figures['watchdog_achievable_hz']:.0f} Hz on these loopback simulators)"
     )
-    return 0
+    print(
+        f"fault to generator output off: breakdown in step {FAULT_STEP}, built-in bench with a "
+        f"{1 / FRAME_INTERVAL_S:.0f} fps camera"
+    )
+    print("  phase         fault at   seen by     -> output off (bench, wall)   -> true HV < 1 V   run ended")
+    for f in figures["latency"]:
+        print(
+            f"  {f['phase']:<12}  {f['fault_s']:7.3f} s   {f['seen_by']:<10}  "
+            f"{f['fault_to_off_bench_s'] * 1e3:6.2f} ms, {f['fault_to_off_wall_s'] * 1e3:6.2f} ms     "
+            f"{f['fault_to_zero_s'] * 1e3:7.1f} ms        {f['reason']}"
+        )
+    worst = max(f["fault_to_off_bench_s"] for f in figures["latency"])
+    verdict = "met" if figures["latency_met"] else "NOT met"
+    period_ms = 1e3 / figures["watchdog_rate_hz"]
+    print(
+        f"  worst {worst * 1e3:.2f} ms of bench time (target <= {TARGET_S * 1e3:g} ms in each phase): {verdict}; "
+        f"a fault waits at most one sample period ({period_ms:g} ms) for the watchdog"
+    )
