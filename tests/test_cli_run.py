@@ -209,9 +209,9 @@ def test_live_lines_plain_when_piped_and_rich_on_a_terminal() -> None:
         "current_a": 2e-7,
         "pressure_set_pa": 1370.0,
         "pressure_measured_pa": 1368.0,
-        "apex_predicted_mm": 7.808,
-        "apex_measured_mm": 7.81,
-        "error_mm": 0.002,
+        "apex_predicted_m": 7.808e-3,
+        "apex_measured_m": 7.81e-3,
+        "error_m": 0.002e-3,
         "step_status": "ok",
     }
     assert type(make_live(io.StringIO())) is PlainLive

@@ -5,6 +5,7 @@ from __future__ import annotations
 import doctest
 import importlib
 import pkgutil
+from pathlib import Path
 
 import pytest
 
@@ -29,3 +30,14 @@ def test_the_package_has_docstring_examples():
 def test_docstring_examples_pass(name: str) -> None:
     result = doctest.testmod(importlib.import_module(name), optionflags=doctest.ELLIPSIS)
     assert result.failed == 0
+
+
+DOCS = Path(__file__).resolve().parents[1] / "docs"
+
+
+@pytest.mark.parametrize("page", ["python.md"])
+def test_the_docs_examples_pass(page: str, monkeypatch) -> None:
+    # The examples name the shipped files by their path from the repository's root.
+    monkeypatch.chdir(DOCS.parent)
+    result = doctest.testfile(str(DOCS / page), module_relative=False, optionflags=doctest.ELLIPSIS)
+    assert result.attempted >= 10 and result.failed == 0

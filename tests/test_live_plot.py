@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 
 from dea_bench.cli import main
-from dea_bench.live import CallbackLive, LiveGroup
+from dea_bench.live import guarded_callback
 
 ROOT = Path(__file__).resolve().parents[1]
 PROTOCOL = """
@@ -161,14 +161,16 @@ def test_without_a_display_the_run_says_so_and_goes_on(tmp_path: Path, monkeypat
     assert "run completed" in capsys.readouterr().out
 
 
-def test_a_failing_callback_is_logged_once_and_the_group_goes_on(caplog) -> None:
-    calls: list[dict] = []
+def test_a_failing_callback_is_logged_once_and_left_out(caplog) -> None:
+    calls: list[int] = []
 
     def broken(row: dict) -> None:
+        calls.append(row["step"])
         raise RuntimeError("plot bug")
 
-    group = LiveGroup(CallbackLive(broken), CallbackLive(calls.append))
+    guarded = guarded_callback(broken)
     for i in range(3):
-        group.step({"step": i}, float(i))
-    assert [c["step"] for c in calls] == [0, 1, 2]
+        guarded({"step": i})
+    assert calls == [0]
     assert caplog.text.count("on_step callback failed") == 1
+    assert guarded_callback(None) is None

@@ -53,14 +53,14 @@ def test_steps_csv_has_unit_columns_and_empty_cells_for_missing_values(tmp_path:
             "time_s": 1.5,
             "step": 0,
             "voltage_set_v": 1000.0,
-            "apex_measured_mm": 7.25,
+            "apex_measured_m": 7.25e-3,
             "current_a": None,
             "error_rel": float("nan"),
             "model": "neo-hookean",
             "step_status": "ok",
         }
     )
-    recorder.step({"time_s": 2.5, "step": 1, "voltage_set_v": 1100.0, "apex_measured_mm": 7.5})
+    recorder.step({"time_s": 2.5, "step": 1, "voltage_set_v": 1100.0, "apex_measured_m": 7.5e-3})
     with pytest.raises(KeyError, match="voltage_kv"):
         recorder.step({"voltage_kv": 1.0})
     recorder.finish("completed", "completed")
@@ -72,7 +72,7 @@ def test_steps_csv_has_unit_columns_and_empty_cells_for_missing_values(tmp_path:
     # numpy reads it as it is: named columns, missing numbers as NaN
     table = np.genfromtxt(recorder.run_dir / "steps.csv", delimiter=",", names=True, dtype=float, encoding="utf-8")
     assert list(table["voltage_set_v"]) == [1000.0, 1100.0]
-    assert list(table["apex_measured_mm"]) == [7.25, 7.5]
+    assert list(table["apex_measured_m"]) == [7.25e-3, 7.5e-3]
     assert np.isnan(table["current_a"]).all()
     assert read_run(recorder.run_dir)["steps_recorded"] == 2
 

@@ -3,6 +3,7 @@ and `dea-bench runs`, which lists a folder of them."""
 
 from __future__ import annotations
 
+import csv
 import json
 import re
 import subprocess
@@ -87,7 +88,7 @@ def _run_folder(base: Path, name: str, status: str, steps: int, errors_m: list[f
     recorder = Recorder(base / name, protocol_path=None, protocol_text="", bench_path=None, bench_text=None)
     recorder.start(protocol_name=f"proto-{name}", steps_planned=steps)
     for i, error_m in enumerate(errors_m):
-        recorder.step({"step": i, "case": 0, "voltage_set_v": 100.0 * i, "error_mm": error_m * 1e3})
+        recorder.step({"step": i, "case": 0, "voltage_set_v": 100.0 * i, "error_m": error_m})
     if status != "running":
         recorder.finish(status, "breakdown" if status == "aborted" else status)
     return recorder.run_dir
@@ -117,3 +118,36 @@ def test_runs_in_an_empty_or_missing_folder(tmp_path: Path, capsys) -> None:
     with pytest.raises(SystemExit) as stop:
         main(["runs", str(tmp_path / "nope")])
     assert stop.value.code == 2
+
+
+def test_a_run_keeps_metadata_peak_current_and_where_it_aborted(tmp_path: Path) -> None:
+    import dea_bench as db
+    from dea_bench.rundata import load_run
+
+    protocol = tmp_path / "p.toml"
+    protocol.write_text(
+        'name = "bd"\npressure = "1.37kPa"\nframes_per_step = 1\n'
+        '[specimen]\nradius = "16mm"\nthickness = "100um"\nmodulus = "0.8MPa"\n'
+        '[voltage]\nsteps = ["0kV", "1kV", "2kV"]\ndwell = "0.5s"\n'
+        '[metadata]\noperator = "tester"\nsample = "S-1"\n'
+    )
+    bench = tmp_path / "b.toml"
+    bench.write_text(
+        "[amplifier.voltage_monitor]\n[amplifier.current_monitor]\n[meter]\n[transducer]\n[simulation]\n"
+        '[[simulation.faults]]\nkind = "breakdown"\nat_voltage = "1.2kV"\n'
+    )
+    seen: list[dict] = []
+    outcome = db.run_protocol(protocol, bench, out=tmp_path / "run", on_step=seen.append)
+    assert (outcome.status, outcome.reason, outcome.steps_completed) == ("aborted", "breakdown", 2)
+    info = read_run(outcome.run_dir)
+    assert info["metadata"] == {"operator": "tester", "sample": "S-1", "notes": ""}
+    rows = [json.loads(json.dumps(r)) for r in seen]
+    recorded = list(csv.DictReader((outcome.run_dir / "steps.csv").read_text().splitlines()))
+    assert [r["step"] for r in rows] == [int(r["step"]) for r in recorded] == [0, 1]
+    for row in rows:  # the peak over the step (ramp included) is at least the last reading
+        assert row["current_max_a"] >= row["current_a"]
+        assert row["apex_measured_m"] == pytest.approx(row["apex_predicted_m"], abs=0.1e-3)
+    events = map(json.loads, (outcome.run_dir / "events.jsonl").read_text().splitlines())
+    abort = next(e for e in events if e["kind"] == "abort")
+    assert 1200.0 <= abort["voltage_set_v"] <= 1300.0  # the ramp's setpoint when the current tripped
+    assert load_run(outcome.run_dir).abort().x == abort["voltage_set_v"]

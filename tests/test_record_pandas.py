@@ -26,15 +26,16 @@ def test_steps_csv_reads_with_pandas_as_written(tmp_path: Path) -> None:
         "voltage_monitor_v",
         "current_a",
         "pressure_set_pa",
-        "apex_predicted_mm",
-        "apex_measured_mm",
-        "error_mm",
+        "apex_predicted_m",
+        "apex_measured_m",
+        "apex_uncertainty_m",
+        "error_m",
         "model",
         "step_status",
     ):
         assert column in steps.columns
     # Numbers come back as numbers (no unit text in the cells), in the order of the steps.
     assert steps["voltage_set_v"].tolist() == [0.0, 1000.0]
-    assert steps["apex_measured_mm"].dtype.kind == "f"
-    assert (steps["apex_measured_mm"] - steps["apex_predicted_mm"]).abs().max() < 0.1
+    assert steps["apex_measured_m"].dtype.kind == "f"
+    assert (steps["apex_measured_m"] - steps["apex_predicted_m"]).abs().max() < 0.1e-3
     assert (steps["step_status"] == "ok").all()

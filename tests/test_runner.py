@@ -284,8 +284,8 @@ def test_completed_run_records_every_step_and_ramps_within_limits(setup) -> None
     assert all(r["step_status"] == "ok" for r in rows)
     for row, step in zip(rows, protocol.steps()):
         predicted_mm = float(fake_apex_m(step.radius_m, step.pressure_pa, step.voltage_v)) * 1e3
-        assert float(row["apex_predicted_mm"]) == pytest.approx(predicted_mm)
-        assert float(row["apex_measured_mm"]) == pytest.approx(predicted_mm, rel=1e-3)
+        assert float(row["apex_predicted_m"]) * 1e3 == pytest.approx(predicted_mm)
+        assert float(row["apex_measured_m"]) * 1e3 == pytest.approx(predicted_mm, rel=1e-3)
         assert (Path(recorder.run_dir) / row["frame"]).exists()
     sets = [(t, v) for kind, t, v in bench.log if kind == "set"]
     previous_t, previous_v = 0.0, 0.0

@@ -156,8 +156,8 @@ def test_completed(tmp_path: Path, api: ModelApi) -> None:
         assert abs(float(row["pressure_measured_pa"]) - 1370.0) < 20.0
         # The measured apex is the simulated membrane's truth, whatever model that is.
         truth_mm = true_state(membrane, float(row["pressure_measured_pa"]), float(row["voltage_set_v"])).apex_m * 1e3
-        assert float(row["apex_measured_mm"]) == pytest.approx(truth_mm, abs=0.05)
-        expected_rel = truth_mm / float(row["apex_predicted_mm"]) - 1.0
+        assert float(row["apex_measured_m"]) * 1e3 == pytest.approx(truth_mm, abs=0.05)
+        expected_rel = truth_mm / (float(row["apex_predicted_m"]) * 1e3) - 1.0
         assert float(row["error_rel"]) == pytest.approx(expected_rel, abs=0.01)
     assert info["calibration"]["metres_per_pixel"] == pytest.approx(100e-6, rel=0.02)
 

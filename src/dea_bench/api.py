@@ -113,7 +113,6 @@ def run_protocol(
     called from the main thread. However the run ends, the bench is made safe and closed.
     """
     from dea_bench.commands.run import BenchHolder, run_recorder
-    from dea_bench.live import CallbackLive, LiveGroup
     from dea_bench.record import claim_run_dir, default_run_dir, release_run_dir
     from dea_bench.runner import run_protocol as _run_protocol
     from dea_bench.runner import sigterm_stops
@@ -133,7 +132,6 @@ def run_protocol(
     clock = clock or default_clock(config)
     # Claimed before anything opens: a busy, non-empty or unwritable folder is refused now.
     run_dir = claim_run_dir(Path(out) if out is not None else default_run_dir(Path("runs"), protocol.name))
-    display = LiveGroup(live, CallbackLive(on_step) if on_step is not None else None)
     in_main = threading.current_thread() is threading.main_thread()
     stops = sigterm_stops() if in_main and stop_event is None else nullcontext(stop_event or threading.Event())
     with stops as event:
@@ -153,9 +151,10 @@ def run_protocol(
                 recorder,
                 clock,
                 event,
-                live=display if display.lives else None,
+                live=live,
                 change_specimen=holder.change_specimen,
                 checks=checks,
+                on_step=on_step,
             )
         finally:
             if holder is not None:

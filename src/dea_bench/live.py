@@ -3,13 +3,15 @@
 On a terminal it uses rich; otherwise (a pipe, a log file, a test) it prints plain
 lines, one per step and one per warning, so the output stays greppable. A live display
 is any object with start, tick, step, event and stop; `LiveGroup` runs several (the
-lines, the plot window of `dea_bench.live_plot`, a notebook's `CallbackLive`).
+lines and the plot window of `dea_bench.live_plot`); `guarded_callback` wraps a
+notebook's `on_step`.
 """
 
 from __future__ import annotations
 
 import logging
 import sys
+from collections.abc import Callable
 from typing import Any, TextIO
 
 log = logging.getLogger(__name__)
@@ -162,38 +164,24 @@ def make_live(stream: TextIO | None = None) -> PlainLive:
     return RichLive(stream) if stream.isatty() else PlainLive(stream)
 
 
-class CallbackLive:
-    """A live display that hands each recorded row to `on_step(row)` (a notebook's plot, a logger).
+def guarded_callback(on_step: Callable[[dict[str, Any]], None] | None) -> Callable[[dict[str, Any]], None] | None:
+    """Return `on_step` wrapped so that an exception is logged once and the callback then
+    left out: a plotting bug in a notebook must not end a run on a bench."""
+    if on_step is None:
+        return None
+    failed = False
 
-    The row is the steps.csv row as a dict (SI, unit-suffixed keys). A callback that
-    raises is logged once and then left out: a plotting bug must not end a run on a bench.
-    """
-
-    def __init__(self, on_step: Any) -> None:
-        self.on_step = on_step
-        self.failed = False
-
-    def start(self, total_steps: int, duration_s: float, now_s: float, planned_ends_s: Any = None) -> None:
-        """Nothing to show before the first row."""
-
-    def tick(self, now_s: float) -> None:
-        """Bench time moved on."""
-
-    def step(self, row: dict[str, Any], now_s: float) -> None:
-        """Call `on_step(row)` (until it has failed once)."""
-        if self.failed:
+    def call(row: dict[str, Any]) -> None:
+        nonlocal failed
+        if failed:
             return
         try:
-            self.on_step(dict(row))
+            on_step(row)
         except Exception:
-            self.failed = True
+            failed = True
             log.exception("on_step callback failed; it is not called again in this run")
 
-    def event(self, kind: str, data: dict[str, Any], now_s: float) -> None:
-        """Events are not passed on."""
-
-    def stop(self, status: str, reason: str, detail: str) -> None:
-        """Nothing to close."""
+    return call
 
 
 class LiveGroup:

@@ -23,6 +23,7 @@ import numpy as np
 from dea_bench.bounded import call_bounded
 from dea_bench.clock import Clock
 from dea_bench.errors import ConfigError, InstrumentError, InstrumentTimeout, RecordLost, SafetyAbort
+from dea_bench.live import guarded_callback
 from dea_bench.preflight import ModelApi, StepCheck, check_steps, preflight
 from dea_bench.protocol import Protocol, Step
 from dea_bench.ramp import ramp_points
@@ -127,8 +128,12 @@ def run_protocol(
     checks: list[StepCheck] | None = None,
     force: bool = False,
     measure: Callable[..., Any] | None = None,
+    on_step: Callable[[dict[str, Any]], None] | None = None,
 ) -> RunResult:
     """Run `protocol` on `bench`, recording into `recorder`; return how it ended.
+
+    `on_step(row)` is called with each steps.csv row (a dict, SI) once it is recorded (a
+    notebook's live plot); a callback that raises is logged once and not called again.
 
     The pre-flight runs first (unless `checks` are given): with problems it raises
     ConfigError before anything is energized, unless `force` (benchmarks on a simulated
@@ -151,7 +156,9 @@ def run_protocol(
                 raise ConfigError(problems)
     if measure is None:
         from dea_bench.vision import measure_frames as measure
-    return RunLoop(protocol, bench, recorder, clock, stop_event, live, api, change_specimen, checks, measure).run()
+    loop = RunLoop(protocol, bench, recorder, clock, stop_event, live, api, change_specimen, checks, measure)
+    loop.on_step = guarded_callback(on_step)
+    return loop.run()
 
 
 class RunLoop:
@@ -202,6 +209,8 @@ class RunLoop:
         self.metres_per_pixel: float | None = None
         self.hv_enabled = False
         self.hv_off_done = False  # set by the first emergency HV off (verified or not)
+        self.setpoint_v = 0.0  # the last voltage set, for the abort event (HV off zeroes the amplifier's)
+        self.on_step: Callable[[dict[str, Any]], None] | None = None
         self.unmeasured_steps = 0  # consecutive energized steps the camera could not measure
         self.next_stage_check_s = -math.inf
 
@@ -251,6 +260,7 @@ class RunLoop:
             steps_planned=len(self.checks),
             estimated_duration_s=self.protocol.estimated_duration_s(),
             bench_time_start_s=self.clock.now(),
+            metadata=self.protocol.metadata_json(),
         )
 
     def _execute(self) -> None:
@@ -268,6 +278,7 @@ class RunLoop:
             if step.case != current_case:
                 self._start_case(cases[step.case].label, step)
                 current_case = step.case
+            self.readings["current_max_a"] = None  # the step's peak, its ramp included
             self._ramp_to(step.voltage_v)
             self._wait(step.dwell_s)
             self._measure(step, check)
@@ -364,7 +375,7 @@ class RunLoop:
     def _abort(self, reason: str, detail: str) -> None:
         """Turn HV off at once, record the event, raise SafetyAbort."""
         self._hv_off_now()
-        self._event("abort", level="error", reason=reason, detail=detail)
+        self._event("abort", level="error", reason=reason, detail=detail, voltage_set_v=self.setpoint_v)
         raise SafetyAbort(reason, detail)
 
     def _call(self, what: str, fn: Callable[..., Any], *args: Any, reason: str = "timeout") -> Any:
@@ -397,6 +408,9 @@ class RunLoop:
         current_a = self._call("amplifier current monitor", amplifier.measured_current_a)
         monitor_v = self._call("amplifier voltage monitor", amplifier.measured_voltage_v)
         self.readings.update(current_a=current_a, monitor_v=monitor_v)
+        if current_a is not None:
+            peak_a = self.readings.get("current_max_a")
+            self.readings["current_max_a"] = current_a if peak_a is None else max(peak_a, current_a)
         if current_a is not None and not (current_a <= self.current_limit_a):
             self._abort(
                 "breakdown",
@@ -486,6 +500,7 @@ class RunLoop:
         for point_v in points:
             self._poll()
             self._call("amplifier", amplifier.set_voltage_v, point_v)
+            self.setpoint_v = point_v
             self.clock.sleep(abs(point_v - previous_v) / voltage.ramp_rate)
             previous_v = point_v
         if points:
@@ -579,13 +594,14 @@ class RunLoop:
             "voltage_set_v": step.voltage_v,
             "voltage_monitor_v": self.readings.get("monitor_v"),
             "current_a": self.readings.get("current_a"),
+            "current_max_a": self.readings.get("current_max_a"),
             "pressure_set_pa": step.pressure_pa,
             "pressure_measured_pa": self.readings.get("pressure_pa"),
             "radius_m": step.radius_m,
-            "apex_predicted_mm": _mm(predicted_m),
-            "apex_measured_mm": _mm(measured_m),
-            "apex_uncertainty_mm": _mm(_float_or_none(measurement.apex_uncertainty_m)) if quality == "ok" else None,
-            "error_mm": _mm(error_m),
+            "apex_predicted_m": predicted_m,
+            "apex_measured_m": measured_m,
+            "apex_uncertainty_m": _float_or_none(measurement.apex_uncertainty_m) if quality == "ok" else None,
+            "error_m": error_m,
             "error_rel": error_rel,
             "model": check.model,
             "prediction_status": check.status,
@@ -599,6 +615,8 @@ class RunLoop:
         self.recorder.step(row)
         if self.live is not None:
             self.live.step(row, self.clock.now())
+        if self.on_step is not None:
+            self.on_step(dict(row))
         if verdict.startswith("abort:"):
             self._abort(verdict.removeprefix("abort:"), why)
         if verdict != "ok":
@@ -695,7 +713,3 @@ def _float_or_none(value: Any) -> float | None:
         return None
     value = float(value)
     return value if math.isfinite(value) else None
-
-
-def _mm(value_m: float | None) -> float | None:
-    return None if value_m is None else value_m * 1e3
