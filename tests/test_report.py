@@ -282,3 +282,16 @@ def test_the_measured_profile_comes_from_the_saved_frame(tmp_path: Path) -> None
     truth_m = 6.8e-3 * (1 - (np.abs(radius_m) / RADIUS_M) ** 2)
     assert np.max(np.abs(deflection_m - truth_m)) < 3 * MPP  # a few pixels at most
     assert np.max(deflection_m) == pytest.approx(6.8e-3, abs=MPP)
+
+
+def test_the_planned_steps_come_from_the_protocol_in_the_record(tmp_path: Path) -> None:
+    from dea_bench.protocol import load_protocol
+
+    path = Path(__file__).resolve().parents[1] / "protocols" / "default-sweep.toml"
+    run_dir = recorded_run(tmp_path, [0.0] * 2, end=("aborted", "leak"), frames=False)
+    info = json.loads((run_dir / "run.json").read_text())
+    info["protocol"] = {"path": str(path), "content": path.read_text()}
+    (run_dir / "run.json").write_text(json.dumps(info))
+    planned = load_run(run_dir).planned_x()
+    assert list(planned) == [s.voltage_v for s in load_protocol(path).steps()]
+    assert load_run(recorded_run(tmp_path, [0.0] * 2, frames=False, name="no-text")).planned_x() is None

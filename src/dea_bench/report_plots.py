@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from dea_bench.reference import ReferenceData
-from dea_bench.rundata import AXES, AbortMark, RunData
+from dea_bench.rundata import AXES, RunData
 
 FIGSIZE = (8.0, 4.6)
 DPI = 120
@@ -73,12 +73,30 @@ def legend_outside(ax: Any, handles: list[Any] | None = None, title: str | None 
     legend._legend_box.align = "left"  # the title flush with the entries
 
 
-def mark_abort(ax: Any, abort: AbortMark | None, scale: float, unit: str) -> Any:
-    """Draw the abort where it happened (a red dashed line) and return its legend handle."""
+def mark_abort(ax: Any, data: RunData) -> list[Any]:
+    """Draw the abort where it happened (a red dashed line), and the planned steps it did
+    not reach (a grey band); return their legend handles."""
+    abort = data.abort()
     if abort is None or abort.x is None:
-        return None
-    label = f"{'stopped' if abort.reason == 'did not finish' else 'aborted'}: {abort.reason} {abort.where}"
-    return ax.axvline(abort.x * scale, color=ABORT_COLOUR, ls="--", lw=1.4, label=label)
+        return []
+    scale = data.axis.scale
+    stopped = "stopped" if abort.reason == "did not finish" else "aborted"
+    handles = [
+        ax.axvline(
+            abort.x * scale, color=ABORT_COLOUR, ls="--", lw=1.4, label=f"{stopped}: {abort.reason} {abort.where}"
+        )
+    ]
+    planned = data.planned_x()
+    low, high = ax.get_xlim()
+    if planned is not None and planned.size and np.max(planned) * scale > abort.x * scale:
+        end = float(np.max(planned)) * scale
+        handles.append(
+            ax.axvspan(abort.x * scale, end, color="0.85", alpha=0.6, lw=0, zorder=0, label="planned, not run")
+        )
+        high = max(high, end)
+    margin = 0.03 * (high - low)
+    ax.set_xlim(low, max(high, abort.x * scale + margin))
+    return handles
 
 
 def save(fig: Any, path: Path) -> Path:
@@ -117,7 +135,7 @@ def _uncertainty_note(data: RunData, span_m: float) -> str:
         return "no uncertainty recorded"
     median = float(np.median(unc))
     text = f"error bars ±1σ (median {_length_text(median)})"
-    if span_m > 0 and median < 0.01 * span_m:
+    if span_m > 0 and median < 0.025 * span_m:  # a bar this short hardly shows past a marker
         text += ",\nhidden by the markers: see the error plot"
     return text
 
@@ -190,9 +208,7 @@ def plot_apex(
     handles.append(Line2D([], [], ls="none", label=_uncertainty_note(data, span)))
     if reference is not None and reference.kind == "apex" and reference.axis == axis.name:
         handles += _reference_points(ax, reference, axis.scale)
-    abort = mark_abort(ax, data.abort(), axis.scale, axis.unit)
-    if abort is not None:
-        handles.append(abort)
+    handles += mark_abort(ax, data)
     ax.set(xlabel=axis.label, ylabel="apex deflection (mm)")
     ax.grid(alpha=0.3)
     titled(ax, f"Apex deflection against {axis.name}: measured and predicted", data)
@@ -242,9 +258,7 @@ def plot_error(plt: Any, data: RunData, path: Path) -> Path:
     handles = _style_handles(plt, data, style_colour, "", False) + handles
     handles.append(Line2D([], [], ls="none", label="error bars ±1σ of the measurement"))
     ax.axhline(0.0, color="k", lw=0.8)
-    abort = mark_abort(ax, data.abort(), axis.scale, axis.unit)
-    if abort is not None:
-        handles.append(abort)
+    handles += mark_abort(ax, data)
     if not np.isfinite(error).any():
         ax.text(0.5, 0.5, "no step was compared", transform=ax.transAxes, ha="center", color="0.4")
     ax.set(xlabel=axis.label, ylabel=f"measured - predicted apex ({unit})")
@@ -328,7 +342,7 @@ def plot_monitor(plt: Any, data: RunData, path: Path, window_s: float = 10.0) ->
     source = "monitor.csv" if trace is not None else "each step's readings\n(no monitor.csv in the run folder)"
     if trace is None:
         c = data.columns
-        trace = {k: c[k] for k in ("time_s", "voltage_set_v", "voltage_monitor_v", "current_a")}
+        trace = {k: c[k] for k in ("time_s", "voltage_set_v", "voltage_monitor_v", "current_a", "current_max_a")}
     abort = data.abort()
     t_abort = abort.time_s if abort is not None else None
     zoom = t_abort is not None and data.monitor is not None
@@ -395,7 +409,22 @@ def _monitor_panel(top: Any, bottom: Any, trace: dict[str, np.ndarray], limits: 
     top.grid(alpha=0.3)
     if "current_a" in trace:
         current_ua = trace["current_a"][pick] * 1e6
-        handles.append(bottom.plot(t[pick], current_ua, style, ms=3, color="tab:orange", lw=1.0, label="current")[0])
+        label = "current" if continuous else "current at the step's frames"
+        handles.append(bottom.plot(t[pick], current_ua, style, ms=3, color="tab:orange", lw=1.0, label=label)[0])
+        peak = trace.get("current_max_a")
+        if not continuous and peak is not None and np.isfinite(peak[pick]).any():
+            handles.append(
+                bottom.plot(
+                    t[pick],
+                    peak[pick] * 1e6,
+                    "v",
+                    ms=4,
+                    color="tab:purple",
+                    mfc="none",
+                    label="highest in the step (ramp included)",
+                )[0]
+            )
+            current_ua = np.concatenate([current_ua, peak[pick] * 1e6])
         finite = np.abs(current_ua[np.isfinite(current_ua)])
         # A breakdown spike is thousands of times the charging current: a log scale above
         # 1 uA keeps both readable.

@@ -33,6 +33,7 @@ NUMBER_COLUMNS = (
     "voltage_set_v",
     "voltage_monitor_v",
     "current_a",
+    "current_max_a",
     "pressure_set_pa",
     "pressure_measured_pa",
     "radius_m",
@@ -197,6 +198,25 @@ class RunData:
                 return setpoint_v, f"at {self.axis.show(setpoint_v)}"
         i = len(self.rows) - 1
         return float(self.x[i]), f"after step {self.rows[i].get('step')} ({self.axis.show(self.x[i])})"
+
+    def planned_x(self) -> np.ndarray | None:
+        """Return the swept variable of every planned step (SI), from the protocol in run.json.
+
+        None when run.json has no balloon protocol text that validates (an old or a
+        uniaxial record); the plots then show only what was recorded.
+        """
+        text = (self.info.get("protocol") or {}).get("content") or ""
+        try:
+            from dea_bench.protocol import Protocol, ProtocolFile
+            from dea_bench.units import FILE_CONTEXT
+
+            spec = ProtocolFile.model_validate(tomllib.loads(text), context=FILE_CONTEXT)
+            modulus_pa = float((self.info.get("specimen") or {}).get("youngs_modulus_pa") or 1e6)
+            steps = Protocol(spec, Path("protocol.toml"), text, modulus_pa).steps()
+        except Exception:  # not a balloon protocol we can read: nothing planned to show
+            return None
+        by_axis = {"voltage": "voltage_v", "radius": "radius_m", "pressure": "pressure_pa", "step": "index"}
+        return np.array([float(getattr(step, by_axis[self.axis.name])) for step in steps])
 
     def monitor_setpoint_at(self, time_s: float) -> float | None:
         """Return the monitor trace's last setpoint before `time_s`, V (None without a trace).

@@ -140,8 +140,8 @@ def main(json_output: bool, out_dir: Path) -> int:
     )
     print(f"runner benchmark: {figures['protocol']} ({refused}) on the built-in simulated bench, virtual clock")
     print(
-        f"  steps measured              {figures['steps']} / {figures['steps_planned']} "
-        f"({figures['status']}: {figures['reason']})"
+        f"  steps measured              {figures['steps']} / {figures['steps_planned']} ({figures['status']}"
+        + (f": {figures['reason']})" if figures["reason"] != figures["status"] else ")")
     )
     print(f"  wall time                   {figures['wall_s']:.2f} s (bench opening {figures['open_s']:.2f} s)")
     print(f"  bench time represented      {figures['bench_s']:.1f} s")
