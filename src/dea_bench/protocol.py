@@ -19,6 +19,15 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator, model_valida
 from dea_bench.errors import ConfigError
 from dea_bench.fileio import FILE_MODEL_CONFIG, load_model, read_toml
 from dea_bench.model.membrane import Membrane
+from dea_bench.ranges import (
+    MAX_PRESSURE_PA,
+    MAX_STEPS,
+    MAX_VOLTAGE_V,
+    MAX_WAIT_S,
+    MODULUS_RANGE_PA,
+    RADIUS_RANGE_M,
+    THICKNESS_RANGE_M,
+)
 from dea_bench.safety import RunSafety
 from dea_bench.units import Duration, Fraction, Length, Pressure, Voltage, VoltageRate
 from dea_bench.units import Field as ElectricField
@@ -30,18 +39,6 @@ _STRICT = FILE_MODEL_CONFIG
 # electrode's edge concentrates the field, and the true field grows as the pole thins.
 # 60 V/um leaves a third below the low end of the quoted range.
 DEFAULT_BREAKDOWN_FIELD_V_PER_M = 60e6
-
-# What any bench can do, so that a typo cannot ask for the impossible (and hang building
-# it): at most this many steps in one protocol, and waits of at most a day.
-MAX_STEPS = 100_000
-MAX_WAIT_S = 86_400.0
-# What any balloon specimen can be: a pipe of 0.5 mm to 0.5 m, a film of 1 um to 10 mm,
-# a modulus of 1 kPa (a gel) to 1 GPa (a stiff plastic), a head up to 100 kPa (10 m of water).
-RADIUS_RANGE_M = (0.5e-3, 0.5)
-THICKNESS_RANGE_M = (1e-6, 10e-3)
-MODULUS_RANGE_PA = (1e3, 1e9)
-MAX_PRESSURE_PA = 100e3
-MAX_VOLTAGE_V = 100e3  # the bench's own max_output_v is the real limit, checked in the pre-flight
 
 
 class SpecimenSpec(BaseModel):
@@ -239,6 +236,11 @@ class ProtocolFile(BaseModel):
         default=None, gt=0, le=MAX_PRESSURE_PA, description="default pressure for every case"
     )
     frames_per_step: int = Field(default=5, ge=1, le=1000)
+    frames: str = Field(
+        default="auto",
+        pattern=r"^(auto|all|on_warning|none|every [1-9][0-9]{0,5})$",
+        description='which steps keep a frame: "auto", "all", "every N", "on_warning" or "none"',
+    )
     specimen: SpecimenSpec
     cases: list[CaseSpec] = Field(default_factory=list, max_length=1000)
     voltage: VoltageSpec
@@ -300,6 +302,49 @@ def _model_names() -> tuple[str, ...] | None:
     except ImportError:
         return None
     return tuple(MODEL_NAMES)
+
+
+# Frames a long run keeps at most by default ("auto"): enough to look at any part of the
+# run, far from the 6 GB a 10,000-step soak wrote with one PNG a step.
+MAX_AUTO_FRAMES = 1000
+
+
+@dataclass(frozen=True)
+class FramePolicy:
+    """Which steps keep their frame: every `every`-th step (None: none), and every step that warned.
+
+    Written in a protocol as `frames = "all" | "every N" | "on_warning" | "none" | "auto"`
+    (auto: all for up to MAX_AUTO_FRAMES steps, else every N to stay near that many).
+    The abort frame is always kept: it is the evidence of why the run ended.
+    """
+
+    every: int | None
+    on_warning: bool
+
+    @classmethod
+    def parse(cls, text: str, n_steps: int) -> FramePolicy:
+        """Return the policy that `text` names, for a run of `n_steps` steps."""
+        if text == "all":
+            return cls(1, True)
+        if text == "none":
+            return cls(None, False)
+        if text == "on_warning":
+            return cls(None, True)
+        if text.startswith("every "):
+            return cls(int(text.removeprefix("every ")), True)
+        if text == "auto":
+            return cls(max(1, math.ceil(n_steps / MAX_AUTO_FRAMES)), True)
+        raise ValueError(f"unknown frames policy {text!r}")
+
+    def keep(self, step_index: int, step_status: str) -> bool:
+        """True when the frame of this step is to be written."""
+        if self.every is not None and step_index % self.every == 0:
+            return True
+        return self.on_warning and step_status != "ok"
+
+    def planned_frames(self, n_steps: int) -> int:
+        """Frames written if no step warns (each warning adds one)."""
+        return 0 if self.every is None else math.ceil(n_steps / self.every)
 
 
 @dataclass(frozen=True)
@@ -413,6 +458,10 @@ class Protocol:
         ends = self.planned_step_times_s()
         last_v = self.steps()[-1].voltage_v
         return (ends[-1] if ends else 0.0) + self.ramp_time_s(last_v, 0.0)
+
+    def frame_policy(self) -> FramePolicy:
+        """Which steps keep their frame in the record (see `FramePolicy`)."""
+        return FramePolicy.parse(self.spec.frames, len(self.cases()) * self.spec.voltage.step_count())
 
     def metadata_json(self) -> dict[str, object]:
         """Return the `[metadata]` section for the run record."""

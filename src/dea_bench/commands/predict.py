@@ -15,16 +15,18 @@ from typing import Any
 
 from dea_bench.errors import ModelInputError, UsageError
 from dea_bench.model import DEFAULT_MODEL, MODEL_NAMES, Membrane, Prediction, predict
+from dea_bench.ranges import MAX_PRESSURE_PA, MAX_VOLTAGE_V, MODULUS_RANGE_PA, RADIUS_RANGE_M, THICKNESS_RANGE_M
 from dea_bench.units import parse_quantity
 
 # flag -> (SI unit, lowest allowed value, whether the lowest value itself is allowed)
+# flag: (SI unit, lowest, lowest allowed, highest): the same bounds as the protocol file's.
 _QUANTITIES = {
-    "--radius": ("m", 0.0, False),
-    "--thickness": ("m", 0.0, False),
-    "--modulus": ("Pa", 0.0, False),
-    "--pressure": ("Pa", 0.0, True),
-    "--voltage": ("V", 0.0, True),
-    "--permittivity": ("1", 0.0, False),
+    "--radius": ("m", RADIUS_RANGE_M[0], True, RADIUS_RANGE_M[1]),
+    "--thickness": ("m", THICKNESS_RANGE_M[0], True, THICKNESS_RANGE_M[1]),
+    "--modulus": ("Pa", MODULUS_RANGE_PA[0], True, MODULUS_RANGE_PA[1]),
+    "--pressure": ("Pa", 0.0, True, MAX_PRESSURE_PA),
+    "--voltage": ("V", 0.0, True, MAX_VOLTAGE_V),
+    "--permittivity": ("1", 0.0, False, 1000.0),
 }
 
 _ARGUMENT_FLAGS = {"pressure_pa": "--pressure", "voltage_v": "--voltage", "tolerance": "--tolerance"}
@@ -46,6 +48,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--model", default=None, help=f"one of {', '.join(MODEL_NAMES)} (default {DEFAULT_MODEL})")
     parser.add_argument("--tolerance", default=None, help="relative accuracy for --model auto, e.g. 1%%")
     parser.add_argument("--profile", default="0", metavar="N", help="also give the profile at N points")
+    parser.add_argument(
+        "--calibrate",
+        default=None,
+        metavar="V=APEX",
+        help="fit the modulus to one measured apex at --pressure, e.g. 0kV=7.84mm (or 0kV=7.84mm+-0.02mm), "
+        "then predict with it (large-strain models only)",
+    )
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     # Let "--pressure -1kPa" reach our range check (one line naming flag and value)
     # instead of argparse reading "-1kPa" as an unknown option; no flag here starts "-<digit>".
@@ -80,6 +89,10 @@ def run(args: argparse.Namespace) -> int:
         poisson_ratio=poisson,
         permittivity_rel=values["--permittivity"],
     )
+    calibration = None
+    if args.calibrate is not None:
+        calibration = _calibrate(args.calibrate, membrane, values["--pressure"], model)
+        membrane = calibration.membrane
     try:
         result = predict(
             membrane, values["--pressure"], values["--voltage"], model=model, profile_points=points, tolerance=tolerance
@@ -92,21 +105,77 @@ def run(args: argparse.Namespace) -> int:
             message = message.replace(argument, flag)
         raise UsageError(message) from None
     if args.json:
-        print(json.dumps(result.to_json()))
+        out = result.to_json()
+        if calibration is not None:
+            out.update(_jsonable(calibration.to_json()))
+        print(json.dumps(out))
     else:
+        if calibration is not None:
+            print(format_calibration(calibration))
         print(format_prediction(result))
     return 0
 
 
+_CALIBRATED_MODELS = (None, "neo-hookean", "neo-hookean-full", "auto")
+
+
+def _calibrate(text: str, membrane: Membrane, pressure_pa: float, model: str | None) -> Any:
+    """Parse "V=APEX[+-SIGMA]" and fit the modulus (thickness held) with the fast model."""
+    from dea_bench.model.calibrate import CalibrationError, calibrate_modulus
+
+    if model not in _CALIBRATED_MODELS:
+        raise UsageError(f"--calibrate: the fit is the neo-Hookean model's, so --model {model} cannot use it")
+    voltage_text, sep, apex_text = text.partition("=")
+    if not sep:
+        raise UsageError(f"--calibrate: {text!r} is not VOLTAGE=APEX, e.g. 0kV=7.84mm")
+    apex_text, sigma_text = _split_sigma(apex_text)
+    try:
+        voltage_v = parse_quantity(voltage_text.strip(), "V", name="--calibrate voltage")
+        apex_m = parse_quantity(apex_text.strip(), "m", name="--calibrate apex")
+        sigma_m = None if sigma_text is None else parse_quantity(sigma_text.strip(), "m", name="--calibrate sigma")
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    try:
+        return calibrate_modulus(membrane, pressure_pa, voltage_v, apex_m, apex_sigma_m=sigma_m)
+    except (CalibrationError, ModelInputError) as exc:
+        raise UsageError(f"--calibrate {text}: {exc}") from None
+
+
+def _split_sigma(text: str) -> tuple[str, str | None]:
+    for mark in ("+-", "\u00b1"):
+        if mark in text:
+            apex, _, sigma = text.partition(mark)
+            return apex, sigma
+    return text, None
+
+
+def format_calibration(calibration: Any) -> str:
+    """Return the line that says what was fitted, to what."""
+    sigma = calibration.modulus_sigma_pa
+    spread = "" if sigma is None else f" +- {sigma / 1e6:.4f}"
+    return (
+        f"calibrated modulus  {calibration.modulus_pa / 1e6:.4f}{spread} MPa (fitted to "
+        f"{calibration.apex_m * 1e3:.3f} mm at {calibration.voltage_v / 1e3:g} kV, "
+        f"{calibration.pressure_pa / 1e3:g} kPa; nominal {calibration.nominal_modulus_pa / 1e6:g} MPa, "
+        f"thickness held)"
+    )
+
+
+def _jsonable(values: dict[str, Any]) -> dict[str, Any]:
+    return {k: (None if isinstance(v, float) and v != v else v) for k, v in values.items()}
+
+
 def _quantity(flag: str, text: str) -> float:
-    unit, low, low_allowed = _QUANTITIES[flag]
+    unit, low, low_allowed, high = _QUANTITIES[flag]
     try:
         value = parse_quantity(text, unit, name=flag)
     except ValueError as exc:
         raise UsageError(str(exc)) from None
     if not (value >= low if low_allowed else value > low):
         relation = ">=" if low_allowed else ">"
-        raise UsageError(f"{flag}: {text!r} must be {relation} {low:g}")
+        raise UsageError(f"{flag}: {text!r} must be {relation} {low:g} {unit}")
+    if not (value <= high):
+        raise UsageError(f"{flag}: {text!r} must be <= {high:g} {unit} (no bench or specimen is beyond that)")
     return value
 
 

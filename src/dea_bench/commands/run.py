@@ -20,11 +20,19 @@ from dea_bench.bench import BenchConfig, load_bench, open_bench
 from dea_bench.clock import Clock, RealClock, VirtualClock
 from dea_bench.commands.check import print_refused
 from dea_bench.commands.paths import existing_file, output_dir
+from dea_bench.errors import UsageError
 from dea_bench.hv_off import OPERATOR_ACTION
 from dea_bench.live import LiveGroup, make_live
 from dea_bench.preflight import preflight
 from dea_bench.protocol import Protocol, load_protocol
-from dea_bench.record import Recorder, claim_run_dir, default_run_dir, release_run_dir
+from dea_bench.record import (
+    Recorder,
+    check_free_space,
+    claim_run_dir,
+    default_run_dir,
+    estimated_run_bytes,
+    release_run_dir,
+)
 from dea_bench.runner import RunResult, run_protocol, sigterm_stops
 
 RUN_REFUSED = "dea-bench run: REFUSED by the pre-flight, nothing energized; "
@@ -47,6 +55,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--plot", action="store_true", help="a live plot window of apex measured and predicted (needs a display)"
     )
     parser.set_defaults(handler=_run)
+
+
+def run_size_bytes(protocol: Protocol, config: BenchConfig) -> int:
+    """Estimate the run folder's size in bytes from the step count, the frame policy and the camera."""
+    n_steps = len(protocol.cases()) * protocol.spec.voltage.step_count()
+    camera = config.camera
+    width, height = camera.width or 1280, camera.height or 960  # the simulated camera's default
+    frames = protocol.frame_policy().planned_frames(n_steps)
+    return estimated_run_bytes(n_steps, frames, width * height, colour=not config.simulated)
 
 
 def choose_clock(config: BenchConfig, realtime: bool) -> Clock:
@@ -123,6 +140,11 @@ def execute(
     clock = choose_clock(config, realtime)
     # Claimed before anything opens: an unwritable, busy or non-empty folder is found now.
     run_dir = claim_run_dir(out_dir or default_run_dir(Path("runs"), protocol.name))
+    try:
+        check_free_space(run_dir, run_size_bytes(protocol, config))
+    except UsageError:
+        release_run_dir(run_dir)
+        raise
     live = make_live(stream)
     if plot:
         from dea_bench.live_plot import open_live_plot
