@@ -149,11 +149,40 @@ def test_the_live_window_shows_every_row_where_the_data_puts_it(tmp_path: Path, 
         assert near.any(), f"no predicted line between steps {k} and {k + 1}"
 
 
+def test_run_plot_opens_the_window_and_waits_for_it_once_the_record_is_complete(
+    tmp_path: Path, xvfb_display: str
+) -> None:
+    protocol = tmp_path / "live.toml"
+    protocol.write_text(PROTOCOL.replace('stop = "2kV"', 'stop = "0.5kV"'))
+    run_dir = tmp_path / "run"
+    env = {**os.environ, "DISPLAY": xvfb_display, "MPLBACKEND": "TkAgg"}
+    command = [sys.executable, "-m", "dea_bench", "run", str(protocol), "--plot", "--out", str(run_dir)]
+    process = subprocess.Popen(command, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        lines = []
+        while True:  # read stderr until the command says it waits for the window
+            ready, _, _ = select.select([process.stderr], [], [], 120.0)
+            line = process.stderr.readline() if ready else ""
+            if not line:
+                break
+            lines.append(line)
+            if "close the plot window to finish" in line:
+                break
+        assert any("close the plot window to finish" in line for line in lines), "".join(lines)
+        assert not any("running without the plot window" in line for line in lines)
+        assert process.poll() is None  # still showing the window
+        record = json.loads((run_dir / "run.json").read_text())
+        assert record["status"] == "completed" and record["steps_completed"] == 2
+    finally:
+        process.terminate()
+        process.wait(timeout=30)
+
+
 def test_without_a_display_the_run_says_so_and_goes_on(tmp_path: Path, monkeypatch, capsys, caplog) -> None:
     monkeypatch.delenv("DISPLAY", raising=False)
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
     protocol = tmp_path / "live.toml"
-    protocol.write_text(PROTOCOL)
+    protocol.write_text(PROTOCOL.replace('stop = "2kV"', 'stop = "0.5kV"'))
     if not sys.platform.startswith("linux"):
         pytest.skip("display detection by DISPLAY is the Linux case")
     assert main(["run", str(protocol), "--plot", "--out", str(tmp_path / "run")]) == 0

@@ -65,7 +65,8 @@ class LivePlot:
     """A window with apex measured and predicted against the swept variable, row by row.
 
     `on_draw(figure)` is called after each redraw (a test takes its screenshot there).
-    `keep_open`: at the end, block until the user closes the window (the command line).
+    The window stays open after the run; `wait_closed()` blocks until the user closes it
+    (the command line calls it once the bench is closed and the record finished).
     """
 
     def __init__(
@@ -73,12 +74,10 @@ class LivePlot:
         axis: SweepAxis,
         title: str,
         *,
-        keep_open: bool = False,
         on_draw: Callable[[Any], None] | None = None,
     ) -> None:
         self.axis = axis
         self.title = title
-        self.keep_open = keep_open
         self.on_draw = on_draw
         self.fig: Any = None
         self.ax: Any = None
@@ -148,21 +147,25 @@ class LivePlot:
         """Safety events show at the end, with the run's status."""
 
     def stop(self, status: str, reason: str, detail: str) -> None:
-        """Say how the run ended; mark an abort where it happened; keep the window if asked."""
+        """Say how the run ended and mark an abort where it happened (never blocks: the
+        runner calls this while it finishes the record)."""
         if self.fig is None:
             return
-        import matplotlib.pyplot as plt
-
         ended = status if reason in ("", status) else f"{status}: {reason}"
         if status != "completed" and self.last_x is not None:
             self.ax.axvline(self.last_x * self.axis.scale, color="tab:red", ls="--", lw=1.4, label=f"stopped: {ended}")
             self.ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=9, frameon=False)
         self.ax.set_title(f"{self.title}\n{self.done} of {self.total_steps} steps, {ended}")
         self._draw()
-        if self.keep_open:
-            print("close the plot window to finish", file=sys.stderr)
-            plt.ioff()
-            plt.show(block=True)
+
+    def wait_closed(self) -> None:
+        """Block until the user closes the window (after the run: the bench is closed by then)."""
+        if self.fig is None:
+            return
+        import matplotlib.pyplot as plt
+
+        plt.ioff()
+        plt.show(block=True)
 
     def _draw(self) -> None:
         import matplotlib.pyplot as plt

@@ -145,11 +145,13 @@ def execute(
     except UsageError:
         release_run_dir(run_dir)
         raise
-    live = make_live(stream)
+    live: Any = make_live(stream)
+    window = None
     if plot:
         from dea_bench.live_plot import open_live_plot
 
-        live = LiveGroup(live, open_live_plot(protocol, keep_open=True))
+        window = open_live_plot(protocol)
+        live = LiveGroup(live, window)
     with sigterm_stops() as stop_event:
         holder = None
         try:
@@ -172,6 +174,9 @@ def execute(
         finally:
             if holder is not None:
                 holder.bench.close()
+    if window is not None:  # the bench is closed and the record finished: now wait for the user
+        print(f"record: {run_dir} (close the plot window to finish)", file=sys.stderr)
+        window.wait_closed()
     return result, run_dir
 
 
