@@ -194,7 +194,7 @@ def test_a_killed_run_did_not_finish_and_says_its_last_step(tmp_path: Path) -> N
     assert json.loads((run_dir / "run.json").read_text())["status"] == "running"
     summary = make_report(run_dir).summary
     first = summary.splitlines()[0]
-    assert "did not finish (killed or crashed)" in first and "last step recorded 2 of 5" in first
+    assert "did not finish (killed or crashed)" in first and "3 of 5 steps recorded, the last step 2 at" in first
     assert "running ()" not in summary and "V = 1 kV" in first
 
 

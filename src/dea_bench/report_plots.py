@@ -94,8 +94,10 @@ def mark_abort(ax: Any, data: RunData) -> list[Any]:
             ax.axvspan(abort.x * scale, end, color="0.85", alpha=0.6, lw=0, zorder=0, label="planned, not run")
         )
         high = max(high, end)
-    margin = 0.03 * (high - low)
-    ax.set_xlim(low, max(high, abort.x * scale + margin))
+    high = max(high, abort.x * scale)
+    data_low = float(np.nanmin(data.x)) * scale if np.isfinite(data.x).any() else low
+    margin = 0.03 * (high - min(low, data_low))
+    ax.set_xlim(min(low, data_low - margin), high + margin)
     return handles
 
 
@@ -347,7 +349,7 @@ def plot_monitor(plt: Any, data: RunData, path: Path, window_s: float = 10.0) ->
     t_abort = abort.time_s if abort is not None else None
     zoom = t_abort is not None and data.monitor is not None
     fig, axes = new_figure(plt, 2, 2 if zoom else 1, size=(11.0 if zoom else 8.0, 5.6))
-    panels = [(axes[0][0], axes[1][0], None)]
+    panels: list[tuple[Any, Any, tuple[float, float] | None]] = [(axes[0][0], axes[1][0], None)]
     if zoom:
         assert t_abort is not None
         panels.append((axes[0][1], axes[1][1], (t_abort - window_s, t_abort + 0.2 * window_s)))

@@ -154,7 +154,7 @@ class RunData:
         return self.status + (f": {reason}" if reason and reason != self.status else "")
 
     def last_step_text(self) -> str:
-        """Return the last step recorded, e.g. "last step recorded 23 of 31 (2.3 kV, bench time 80.7 s)"."""
+        """Return what was recorded, e.g. "3 of 31 steps recorded, the last step 2 at V = 0.2 kV, ..."."""
         planned = self.info.get("steps_planned", "?")
         if not self.rows:
             return f"no step recorded of {planned}"
@@ -162,10 +162,10 @@ class RunData:
         time_s = self.columns["time_s"][i]
         when = f", bench time {time_s:.1f} s" if math.isfinite(time_s) else ""
         return (
-            f"last step recorded {self.rows[i].get('step', i)} of {planned} "
-            f"(V = {AXES['voltage'].show(self.columns['voltage_set_v'][i])}, "
+            f"{len(self.rows)} of {planned} steps recorded, the last step {self.rows[i].get('step', i)} at "
+            f"V = {AXES['voltage'].show(self.columns['voltage_set_v'][i])}, "
             f"a = {AXES['radius'].show(self.columns['radius_m'][i])}, "
-            f"p = {AXES['pressure'].show(self.columns['pressure_set_pa'][i])}{when})"
+            f"p = {AXES['pressure'].show(self.columns['pressure_set_pa'][i])}{when}"
         )
 
     def abort(self) -> AbortMark | None:
