@@ -17,8 +17,10 @@ import json
 import logging
 import os
 import platform
+import queue
 import shutil
 import subprocess
+import threading
 import traceback
 import uuid
 from importlib import metadata
@@ -56,6 +58,8 @@ STEP_COLUMNS = (
 )
 
 BUILT_IN_BENCH = "built-in simulated bench"
+# How long the end of a run waits for the frames still being written (wall time).
+FRAME_FLUSH_TIMEOUT_S = 30.0
 _PACKAGES = ("dea-bench", "numpy", "scipy", "opencv-python-headless", "pyvisa", "pyvisa-py", "pyserial", "pydantic")
 
 
@@ -271,6 +275,51 @@ class SyncedLog:
         self._handle.close()
 
 
+class FrameWriter:
+    """Encode and write PNG frames on one background thread, in order, with a bounded queue.
+
+    PNG encoding costs tens of ms a frame: done on the run's thread it would hold up the
+    step loop. The queue holds a few frames: if the disk is slower than the run, `put`
+    waits rather than letting memory grow.
+    """
+
+    def __init__(self, depth: int = 8) -> None:
+        self._queue: queue.Queue[tuple[np.ndarray, Path] | None] = queue.Queue(maxsize=depth)
+        self.failures: list[str] = []
+        self._thread = threading.Thread(target=self._work, name="frame writer", daemon=True)
+        self._thread.start()
+
+    def put(self, image: np.ndarray, path: Path) -> None:
+        """Queue one frame (blocks while the queue is full)."""
+        self._queue.put((image, path))
+
+    def flush(self, timeout_s: float) -> list[str]:
+        """Wait until the queue is empty, at most `timeout_s` (wall); return the failures so far."""
+        done = threading.Event()
+        worker = threading.Thread(target=lambda: (self._queue.join(), done.set()), daemon=True)
+        worker.start()
+        if not done.wait(timeout_s):
+            self.failures.append(f"frames still being written after {timeout_s:g} s: not all are on disk")
+        return list(self.failures)
+
+    def _work(self) -> None:
+        import cv2
+
+        while True:
+            item = self._queue.get()
+            try:
+                if item is None:
+                    return
+                image, path = item
+                # Level 1: a 1280x960 frame in a few ms; frames are evidence, not archives.
+                if not cv2.imwrite(str(path), image, [cv2.IMWRITE_PNG_COMPRESSION, 1]):
+                    self.failures.append(f"could not write {path.name}")
+            except Exception as exc:  # a frame is evidence: a failure is recorded, not raised
+                self.failures.append(f"could not write {item[1].name if item else '?'}: {exc}")
+            finally:
+                self._queue.task_done()
+
+
 class Recorder:
     """Write one run's folder: run.json, steps.csv, events.jsonl and frames/."""
 
@@ -300,6 +349,7 @@ class Recorder:
         }
         self._steps: SyncedLog | None = None
         self._events: SyncedLog | None = None
+        self._frames: FrameWriter | None = None
         self.rows_written = 0
 
     @property
@@ -374,14 +424,20 @@ class Recorder:
         )
 
     def save_frame(self, image: np.ndarray, name: str) -> Path:
-        """Save `image` as frames/<name>.png and return the path."""
-        import cv2
+        """Queue `image` to be written as frames/<name>.png (off the run's thread); return the path.
 
+        The image must not be changed afterwards. `finish` (or `flush_frames`) waits for
+        the writes; a frame that could not be written is named in run.json.
+        """
         path = self.frames_dir / f"{name}.png"
-        # Level 1: a 1280x960 frame in a few ms; frames are evidence, not archives.
-        if not cv2.imwrite(str(path), image, [cv2.IMWRITE_PNG_COMPRESSION, 1]):
-            raise OSError(f"could not write frame {path}")
+        if self._frames is None:
+            self._frames = FrameWriter()
+        self._frames.put(image, path)
         return path
+
+    def flush_frames(self, timeout_s: float = FRAME_FLUSH_TIMEOUT_S) -> list[str]:
+        """Wait (at most `timeout_s`) until every queued frame is written; return the failures."""
+        return [] if self._frames is None else self._frames.flush(timeout_s)
 
     @property
     def damage(self) -> list[str]:
@@ -390,6 +446,9 @@ class Recorder:
 
     def finish(self, status: str, reason: str, **fields: Any) -> None:
         """Write the final run.json (status "completed", "aborted" or "failed") and close."""
+        frame_failures = self.flush_frames()
+        if frame_failures:
+            fields = {**fields, "frame_failures": frame_failures}
         if self.damage:
             fields = {**fields, "record_damage": self.damage}
         self._info.update(fields)
@@ -407,19 +466,91 @@ class Recorder:
 
 
 def read_steps(run_dir: Path) -> list[dict[str, str]]:
-    """Return steps.csv as a list of dicts of strings (empty cell = missing)."""
-    with open(Path(run_dir) / "steps.csv", encoding="utf-8", newline="") as handle:
-        return list(csv.DictReader(handle))
+    """Return steps.csv's whole rows as dicts of strings (empty cell = missing).
+
+    A row with too few or too many cells (a file cut short, or mangled) is left out:
+    `check_record` names it.
+    """
+    return _split_steps(run_dir)[0]
+
+
+def _split_steps(run_dir: Path) -> tuple[list[dict[str, str]], list[int]]:
+    rows, torn = [], []
+    with open(Path(run_dir) / "steps.csv", encoding="utf-8", newline="", errors="replace") as handle:
+        reader = csv.DictReader(handle, restkey="__extra__")
+        for row in reader:
+            if None in row.values() or "__extra__" in row:
+                torn.append(reader.line_num)
+            else:
+                rows.append(row)
+    return rows, torn
 
 
 def read_events(run_dir: Path) -> list[dict[str, Any]]:
-    """Return events.jsonl as a list of dicts."""
+    """Return events.jsonl as a list of dicts (a line that is not JSON is left out: see `check_record`)."""
+    return _split_events(run_dir)[0]
+
+
+def _split_events(run_dir: Path) -> tuple[list[dict[str, Any]], list[int]]:
     path = Path(run_dir) / "events.jsonl"
     if not path.exists():
-        return []
-    return [json.loads(line) for line in path.read_text(encoding="utf-8").splitlines() if line.strip()]
+        return [], []
+    events, bad = [], []
+    for number, line in enumerate(path.read_text(encoding="utf-8", errors="replace").splitlines(), start=1):
+        if not line.strip():
+            continue
+        try:
+            event = json.loads(line)
+        except ValueError:
+            bad.append(number)
+            continue
+        if isinstance(event, dict):
+            events.append(event)
+        else:
+            bad.append(number)
+    return events, bad
 
 
 def read_run(run_dir: Path) -> dict[str, Any]:
-    """Return run.json as a dict."""
-    return json.loads((Path(run_dir) / "run.json").read_text(encoding="utf-8"))
+    """Return run.json as a dict; RecordLost (naming the file) when it is missing or not a JSON object."""
+    path = Path(run_dir) / "run.json"
+    try:
+        info = json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise RecordLost(f"{path}: missing: this is not a run folder, or its record was lost") from None
+    except (OSError, ValueError) as exc:
+        raise RecordLost(f"{path}: unreadable ({exc}): the run's record is damaged") from None
+    if not isinstance(info, dict):
+        raise RecordLost(f"{path}: not a JSON object: the run's record is damaged")
+    return info
+
+
+def check_record(run_dir: Path) -> list[str]:
+    """Return what is missing or damaged in a run folder, one line each (empty when whole).
+
+    run.json must be readable (else RecordLost); steps.csv present, with whole rows
+    and as many as run.json says were recorded; events.jsonl lines JSON; every frame a
+    row names present.
+    """
+    run_dir = Path(run_dir)
+    info = read_run(run_dir)
+    problems = [f"run.json: {damage}" for damage in info.get("record_damage") or []]
+    if info.get("status") in ("running", "claimed"):
+        problems.append("run.json says the run is still running: it did not finish (killed or crashed)")
+    if not (run_dir / "steps.csv").is_file():
+        problems.append("steps.csv is missing: no step of this run can be shown")
+        rows: list[dict[str, str]] = []
+    else:
+        rows, torn = _split_steps(run_dir)
+        if torn:
+            problems.append(f"steps.csv: {len(torn)} damaged row(s) left out (line {', '.join(map(str, torn[:5]))})")
+        recorded = info.get("steps_recorded")
+        if isinstance(recorded, int) and recorded != len(rows):
+            problems.append(f"steps.csv holds {len(rows)} whole rows, run.json says {recorded} were recorded")
+    _, bad = _split_events(run_dir)
+    if bad:
+        problems.append(f"events.jsonl: {len(bad)} unreadable line(s) left out (line {', '.join(map(str, bad[:5]))})")
+    missing = [row["frame"] for row in rows if row.get("frame") and not (run_dir / row["frame"]).is_file()]
+    if missing:
+        problems.append(f"{len(missing)} frame(s) named in steps.csv are missing (first: {missing[0]})")
+    return problems
