@@ -151,6 +151,12 @@ class BenchGuard:
         self._watchdog_stats: list[dict[str, Any]] = []  # one per watchdog (a remount opens another)
         self._monitor_log: MonitorLog | None = None
         self._next_slow_check_s = -math.inf
+        self.setpoint_v = 0.0  # the last HV level commanded in a ramp, V (for the abort event)
+        self.current_max_a: float | None = None  # highest current the polls read since start_step
+
+    def start_step(self) -> None:
+        """Begin a step's records: its peak current counts from here (its ramp included)."""
+        self.current_max_a = None
 
     # ---- HV ---------------------------------------------------------------------------
     def enable(self) -> None:
@@ -190,6 +196,7 @@ class BenchGuard:
         for point_v in points:
             self.poll()
             self.call("amplifier", amplifier.set_voltage_v, point_v)
+            self.setpoint_v = point_v
             if self.watchdog is not None:
                 self.watchdog.expect(point_v)
             self.sleep(abs(point_v - previous_v) / self.ramp.rate_v_per_s)
@@ -278,6 +285,8 @@ class BenchGuard:
         setpoint_v = float(amplifier.setpoint_v or 0.0)  # None (unknown) only before configure
         current_a = self.call("amplifier current monitor", amplifier.measured_current_a)
         monitor_v = self.call("amplifier voltage monitor", amplifier.measured_voltage_v)
+        if current_a is not None:
+            self.current_max_a = current_a if self.current_max_a is None else max(self.current_max_a, current_a)
         if current_a is not None and not (current_a <= self.current_limit_a):
             self.abort(
                 "breakdown",
@@ -353,6 +362,7 @@ class BenchGuard:
     def abort(self, reason: str, detail: str, **data: Any) -> NoReturn:
         """Turn HV off at once, record the event (with `data`), raise SafetyAbort."""
         self.hv_off_now()
+        data.setdefault("voltage_set_v", self.setpoint_v)  # where it happened (HV off zeroed the amplifier's)
         self.event("abort", level="error", reason=reason, detail=detail, **data)
         raise SafetyAbort(reason, detail)
 
