@@ -19,6 +19,7 @@ from dea_bench.clock import Clock
 from dea_bench.errors import ConfigError
 from dea_bench.guard import BenchGuard, LeakCheck, Ramp, Readings, RunResult, calibration_record
 from dea_bench.identity import run_record_fields
+from dea_bench.live import guarded_callback
 from dea_bench.preflight import ModelApi, StepCheck, check_steps, preflight
 from dea_bench.protocol import FramePolicy, Protocol, Step
 from dea_bench.record import Recorder
@@ -80,8 +81,12 @@ def run_protocol(
     checks: list[StepCheck] | None = None,
     force: bool = False,
     measure: Callable[..., Any] | None = None,
+    on_step: Callable[[dict[str, Any]], None] | None = None,
 ) -> RunResult:
     """Run `protocol` on `bench`, recording into `recorder`; return how it ended.
+
+    `on_step(row)` is called with each steps.csv row (a dict, SI) once it is recorded (a
+    notebook's live plot); a callback that raises is logged once and not called again.
 
     The pre-flight runs first (unless `checks` are given): with problems it raises
     ConfigError before anything is energized, unless `force` (benchmarks on a simulated
@@ -107,7 +112,9 @@ def run_protocol(
         from dea_bench.vision import measure_frames
 
         measure = measure_frames
-    return BalloonLoop(protocol, bench, recorder, clock, stop_event, live, change_specimen, checks, measure).run()
+    loop = BalloonLoop(protocol, bench, recorder, clock, stop_event, live, change_specimen, checks, measure)
+    loop.on_step = guarded_callback(on_step)
+    return loop.run()
 
 
 class BalloonLoop:
@@ -149,6 +156,7 @@ class BalloonLoop:
         self.previous: tuple[float, float] | None = None  # (measured, predicted) apex of the last step, m
         self.metres_per_pixel: float | None = None
         self.unmeasured_steps = 0  # consecutive energized steps the camera could not measure
+        self.on_step: Callable[[dict[str, Any]], None] | None = None  # gets each recorded row
 
     def run(self) -> RunResult:
         """Execute every step; always end with the bench made safe and the record closed."""
@@ -167,6 +175,7 @@ class BalloonLoop:
             steps_planned=len(self.checks),
             estimated_duration_s=self.protocol.estimated_duration_s(),
             bench_time_start_s=guard.now(),
+            metadata=self.protocol.metadata_json(),
             **run_record_fields(guard.bench),  # simulated or not, and every instrument's identity
         )
 
@@ -186,6 +195,7 @@ class BalloonLoop:
             if step.case != current_case:
                 self._start_case(cases[step.case].label, step)
                 current_case = step.case
+            guard.start_step()
             guard.ramp_to(step.voltage_v)
             guard.wait(step.dwell_s)
             self._measure(step, check)
@@ -268,6 +278,8 @@ class BalloonLoop:
         self.recorder.step(row)
         if self.live is not None:
             self.live.step(row, guard.now())
+        if self.on_step is not None:
+            self.on_step(dict(row))
         if verdict.level is Level.ABORT:
             guard.abort(verdict.what, verdict.why)
         if verdict.level is Level.WARN:
@@ -296,13 +308,14 @@ class BalloonLoop:
             "voltage_set_v": step.voltage_v,
             "voltage_monitor_v": readings.monitor_v,
             "current_a": readings.current_a,
+            "current_max_a": self.guard.current_max_a,
             "pressure_set_pa": step.pressure_pa,
             "pressure_measured_pa": readings.pressure_pa,
             "radius_m": step.radius_m,
-            "apex_predicted_mm": _mm(predicted_m),
-            "apex_measured_mm": _mm(measured_m),
-            "apex_uncertainty_mm": _mm(_float_or_none(measurement.apex_uncertainty_m)) if quality == "ok" else None,
-            "error_mm": _mm(error_m),
+            "apex_predicted_m": predicted_m,
+            "apex_measured_m": measured_m,
+            "apex_uncertainty_m": _float_or_none(measurement.apex_uncertainty_m) if quality == "ok" else None,
+            "error_m": error_m,
             "error_rel": error_rel,
             "model": check.model,
             "prediction_status": check.status,
@@ -385,7 +398,3 @@ def _float_or_none(value: Any) -> float | None:
         return None
     value = float(value)
     return value if math.isfinite(value) else None
-
-
-def _mm(value_m: float | None) -> float | None:
-    return None if value_m is None else value_m * 1e3

@@ -49,6 +49,7 @@ class RunOutcome:
     run_dir: Path
     fit: Any = None  # dea_bench.uniaxial.analysis.StudyFit of a completed study
     material_paths: list[str] = field(default_factory=list)
+    window: Any = None  # the live plot (dea_bench.live_plot.LivePlot), still open after the run
 
 
 @dataclass(frozen=True)
@@ -179,10 +180,12 @@ def execute_balloon(
         release_run_dir(run_dir)
         raise
     live: Any = make_live(stream)
+    window = None
     if plot:
         from dea_bench.live_plot import open_live_plot
 
-        live = LiveGroup(live, open_live_plot(protocol, keep_open=True))
+        window = open_live_plot(protocol)
+        live = LiveGroup(live, window)
     with sigterm_stops() as stop_event:
         session = None
         try:
@@ -209,7 +212,7 @@ def execute_balloon(
         finally:
             if session is not None:
                 session.close()
-    return RunOutcome(result, run_dir)
+    return RunOutcome(result, run_dir, window=window)
 
 
 def execute_uniaxial(
