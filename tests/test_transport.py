@@ -328,3 +328,27 @@ def test_serial_round_trip_over_a_pty_like_a_real_port():
         responder.join(timeout=2)
         os.close(master)
         os.close(slave)
+
+
+def test_closing_one_visa_session_leaves_the_others_open() -> None:
+    # pyvisa shares one ResourceManager per library, and closing it closes every resource
+    # it opened: a second session (the watchdog's) must close only itself.
+    first = LineServer({"*IDN?": b"FIRST,1,1,1\n"}, b"\n")
+    second = LineServer({"*IDN?": b"SECOND,1,1,1\n"}, b"\n")
+    try:
+        bench_session = open_visa(f"TCPIP0::127.0.0.1::{first.port}::SOCKET", name="meter")
+        watchdog_session = open_visa(f"TCPIP0::127.0.0.1::{second.port}::SOCKET", name="watchdog meter")
+        assert watchdog_session.query("*IDN?") == "SECOND,1,1,1"
+        watchdog_session.close()
+        assert bench_session.query("*IDN?") == "FIRST,1,1,1"
+        bench_session.close()
+    finally:
+        first.close()
+        second.close()
+    third = LineServer({"*IDN?": b"THIRD,1,1,1\n"}, b"\n")
+    try:  # with the last session closed, a new one opens afresh
+        session = open_visa(f"TCPIP0::127.0.0.1::{third.port}::SOCKET", name="meter")
+        assert session.query("*IDN?") == "THIRD,1,1,1"
+        session.close()
+    finally:
+        third.close()

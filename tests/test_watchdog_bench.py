@@ -303,3 +303,22 @@ def test_the_rate_check_measures_the_sessions_it_is_given(monkeypatch: pytest.Mo
     assert watchdog_check.rate_problems(200.0, measurement) == []
     (problem,) = watchdog_check.rate_problems(300.0, measurement)
     assert "sustains only 250 Hz" in problem
+
+
+def test_a_remount_between_cases_gives_the_watchdog_the_reopened_bench(tmp_path: Path) -> None:
+    # A simulated bench is reopened for another pipe: the watchdog's sessions on the old
+    # bench are closed first (the bench's own sessions stay open), new ones opened at the
+    # next enable.
+    protocol = tmp_path / "two-pipes.toml"
+    protocol.write_text(
+        PROTOCOL.replace('steps = ["0.5kV", "1kV", "1.5kV"]', 'steps = ["0.5kV"]')
+        + '[[cases]]\nradius = "12mm"\n[[cases]]\nradius = "16mm"\n'
+    )
+    bench = tmp_path / "bench.toml"
+    bench.write_text(BENCH.format(faults="", amplifier=""))
+    assert cli.main(["run", str(protocol), "--bench", str(bench), "--out", str(tmp_path / "run")]) == 0
+    info = read_run(tmp_path / "run")
+    assert info["status"] == "completed" and info["hv_off"]["verified"]
+    assert info["watchdog"]["runs"] == 2 and info["watchdog"]["trip"] is None
+    kinds = [e["kind"] for e in read_events(tmp_path / "run")]
+    assert kinds.count("hv_enabled") == 2 and "change_specimen" in kinds

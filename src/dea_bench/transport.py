@@ -11,6 +11,7 @@ from __future__ import annotations
 import logging
 import select
 import socket
+import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
 from typing import Any, Protocol
@@ -194,7 +195,30 @@ class VisaTransport(BaseTransport):
             self._resource.close()
         finally:
             if self._resource_manager is not None:
-                self._resource_manager.close()
+                _release_manager(self._resource_manager)
+
+
+# pyvisa hands out one ResourceManager per VISA library while it is open, and closing it
+# closes every resource it opened: so it is closed with the last transport that uses it,
+# never with the first (a second session to an instrument, the watchdog's, must not close
+# the bench's own).
+_MANAGER_USERS: dict[int, int] = {}
+_MANAGER_LOCK = threading.Lock()
+
+
+def _hold_manager(manager: Any) -> None:
+    with _MANAGER_LOCK:
+        _MANAGER_USERS[id(manager)] = _MANAGER_USERS.get(id(manager), 0) + 1
+
+
+def _release_manager(manager: Any) -> None:
+    with _MANAGER_LOCK:
+        users = _MANAGER_USERS.get(id(manager), 1) - 1
+        if users > 0:
+            _MANAGER_USERS[id(manager)] = users
+            return
+        _MANAGER_USERS.pop(id(manager), None)
+    manager.close()
 
 
 def _socket_session(resource: Any) -> tuple[Any, socket.socket | None]:
@@ -331,10 +355,11 @@ def open_visa(
         manager = pyvisa.ResourceManager(visa_library) if visa_library else pyvisa.ResourceManager()
     except (OSError, ValueError, pyvisa.errors.Error) as exc:
         raise InstrumentError(f"{name}: cannot load VISA library {visa_library!r}: {exc}") from exc
+    _hold_manager(manager)
     try:
         resource = manager.open_resource(address)
     except Exception as exc:  # pyvisa raises many kinds here, none of them ours
-        manager.close()
+        _release_manager(manager)
         raise InstrumentError(f"{name}: cannot open {address!r}: {exc}") from exc
     log.info("%s: opened %s (VISA library %r)", name, address, visa_library or "default")
     return VisaTransport(resource, name, timeout_s, manager)
