@@ -1,0 +1,103 @@
+"""The independent scene generator (dea_bench.benchmarks.scenegen): its truth is what it draws."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from dea_bench.benchmarks.scenegen import N_WATER, Stage, View, dome_height, pipe_optics, shoot
+
+PLAIN = View(noise_std=0.0, blur_px=0.0, pipe="opaque", backdrop_grey=200.0, shape="plate")
+
+
+@pytest.mark.parametrize("tilt_rad, cut_line", [(0.0, "none"), (0.03, "dark"), (-0.02, "bright")])
+def test_dome_coverage_is_the_area_under_the_profile(tilt_rad: float, cut_line: str) -> None:
+    """Each column's darkening, summed, is the integral of the dome's height over the column."""
+    view = View(**{**PLAIN.__dict__, "tilt_rad": tilt_rad, "cut_line": cut_line})
+    stage = Stage(view, np.random.default_rng(0))
+    apex_px = 150.3
+    image, _ = stage.scene(apex_px)
+    u_dense = np.linspace(-stage.inner_px, stage.inner_px, 200_001)
+    x_curve, y_curve = stage._to_image(u_dense, dome_height("plate", stage.inner_px, apex_px, np.abs(u_dense)))
+    rows = np.arange(image.shape[0])
+    for column in range(380, 900, 37):
+        x = column + (np.arange(2000) + 0.5) / 2000  # a fine midpoint rule over the column
+        top = np.interp(x, x_curve, y_curve)
+        last = int(np.floor(np.min(stage.rim_y(x)) - stage.line_half_px))  # rows wholly above the line
+        area = float(np.mean(np.clip(last - top, 0.0, None)))
+        u = (column + 0.5 - stage.cx) * stage.cos_t + (rows + 0.5 - stage.cy) * stage.sin_t
+        v = (column + 0.5 - stage.cx) * stage.sin_t - (rows + 0.5 - stage.cy) * stage.cos_t
+        grease = stage._grease(u, v, apex_px)
+        cover = (200.0 - image[:, column]) / (200.0 - grease)
+        assert float(cover[:last].sum()) == pytest.approx(area, abs=1e-3)
+
+
+def test_truth_places_the_apex_and_the_rim() -> None:
+    view = View(tilt_rad=0.02, centre_col=0.47, rim_row=0.66, noise_std=0.0, blur_px=0.0)
+    image, truth = shoot(view)
+    assert truth.apex_px == pytest.approx(view.apex_m / view.metres_per_pixel)
+    assert truth.rim_row_px == pytest.approx(0.66 * 960 + (640 - 0.47 * 1280) * np.tan(0.02))
+    # Just above the apex: backdrop; just below: grease.
+    x, y = int(truth.apex_x_px), truth.apex_y_px
+    assert image[int(y - 2), x] > 150 and image[int(y + 2), x] < 60
+    assert truth.expected_quality == "ok" and truth.footprint_px == pytest.approx(2 * truth.pipe_radius_px)
+
+
+def test_pipe_optics_inverts_and_dims_the_backdrop() -> None:
+    u = np.array([0.0, 5.0, 50.0, 95.0])
+    seen, transmission = pipe_optics(u, inner_px=80.0, outer_px=100.0, screen_px=600.0)
+    assert seen[0] == 0.0
+    assert seen[1] < 0 and seen[2] < 0  # a water lens focuses in front of a far backdrop
+    assert np.all(transmission < 1.0) and transmission[3] < transmission[0]  # grazing rays reflect
+    # Thin walls: the water fills the view up to the outer edge when n_water * inner > outer.
+    assert N_WATER * 80.0 > 100.0
+
+
+@pytest.mark.parametrize(
+    "change",
+    [
+        {"cut_line": "bright"},
+        {"cut_line": "dark"},
+        {"highlight": 0.04},
+        {"margin_m": 0.4e-3},
+        {"backdrop": "texture"},
+        {"backdrop": "wall"},
+        {"backdrop": "paper"},
+        {"backdrop": "diffuser"},
+        {"objects": True},
+        {"side_light": 0.4},
+        {"vignetting": 0.3},
+        {"jpeg_quality": 80},
+        {"pipe": "opaque"},
+    ],
+    ids=lambda change: next(iter(change)),
+)
+def test_each_phenomenon_switches_on_alone(change: dict) -> None:
+    base = View(noise_std=0.0)
+    plain, truth = shoot(base, seed=4)
+    changed, changed_truth = shoot(View(**{**base.__dict__, **change}), seed=4)
+    assert np.any(plain != changed)
+    assert changed_truth.apex_px == truth.apex_px and changed_truth.rim_row_px == truth.rim_row_px
+
+
+def test_colour_frames_and_reference_frames() -> None:
+    stage = Stage(View(color=True, jpeg_quality=90), np.random.default_rng(1))
+    image, truth = stage.frame(np.random.default_rng(2))
+    assert image.shape == (960, 1280, 3)
+    flat, flat_truth = stage.frame(np.random.default_rng(3), dome=False)
+    assert flat_truth.expected_quality == "no_dome" and flat_truth.apex_px == 0.0
+    x, y = int(truth.apex_x_px), int(truth.apex_y_px + 5)
+    assert flat[y, x].mean() > image[y, x].mean() + 80  # the dome is the only change
+
+
+def test_clipped_and_dark_views_say_so() -> None:
+    assert shoot(View(rim_row=0.12))[1].expected_quality == "clipped"
+    assert shoot(View(span=1.05))[1].expected_quality == "clipped"
+    assert shoot(View(exposure=0.04))[1].expected_quality == "dark"
+
+
+def test_bad_settings_are_refused() -> None:
+    with pytest.raises(ValueError, match="shape"):
+        View(shape="egg").check()
+    with pytest.raises(ValueError, match="apex_m"):
+        View(apex_m=0.0).check()
