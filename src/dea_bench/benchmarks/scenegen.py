@@ -76,7 +76,7 @@ class View:
     margin_m: float = 0.0  # transparent membrane between the grease's edge and the clamp
     backdrop: str = "plain"
     backdrop_grey: float = 190.0
-    texture_grey: float = 8.0  # texture amplitude (about 2 sigma), grey levels
+    texture_grey: float = 8.0  # texture amplitude (+-), grey levels
     texture_px: float = 8.0  # texture correlation length, px
     objects: bool = False  # tubing and a reservoir beside the pipe
     side_light: float = 0.0  # light falloff across the frame, 0..1 (from a random side)
@@ -278,6 +278,15 @@ def _random_field(rng: np.random.Generator, shape: tuple[int, int], corr_px: flo
     return (smooth * np.float32(std / max(float(smooth.std()), 1e-6))).astype(np.float32)
 
 
+def _value_noise(rng: np.random.Generator, shape: tuple[int, int], corr_px: float, amplitude: float) -> np.ndarray:
+    """Texture of +-amplitude grey levels: uniform values on a corr_px grid, cubic in between."""
+    grid = (int(shape[0] / corr_px) + 4, int(shape[1] / corr_px) + 4)
+    values = rng.uniform(-amplitude, amplitude, grid).astype(np.float32)
+    size = (int(round(grid[1] * corr_px)), int(round(grid[0] * corr_px)))
+    field = cv2.resize(values, size, interpolation=cv2.INTER_CUBIC)
+    return np.ascontiguousarray(field[: shape[0], : shape[1]])
+
+
 def _backdrop(view: View, rng: np.random.Generator) -> np.ndarray:
     """Return the backdrop's grey levels (float32, before the light), without the bench."""
     shape = (view.height_px, view.width_px)
@@ -295,7 +304,7 @@ def _backdrop(view: View, rng: np.random.Generator) -> np.ndarray:
         r2 = ((x - shape[1] / 2) / shape[1]) ** 2 + ((y - shape[0] / 2) / shape[0]) ** 2
         base[:] = min(view.backdrop_grey + 45.0, 245.0) - 40.0 * r2
     elif view.backdrop == "texture":
-        base += _random_field(rng, shape, view.texture_px, view.texture_grey / 2.0)
+        base += _value_noise(rng, shape, view.texture_px, view.texture_grey)
     return base
 
 
@@ -640,3 +649,76 @@ def shoot(view: View, seed: int = 0) -> tuple[np.ndarray, Truth]:
 def with_changes(view: View, **changes: Any) -> View:
     """Return `view` with some settings changed (dataclasses.replace, for brevity)."""
     return replace(view, **changes)
+
+
+# ---- random views: the sweep that the tests and the benchmark share ----------------------
+
+PHENOMENA: dict[str, dict[str, Any]] = {
+    "clean (opaque pipe)": {"pipe": "opaque"},
+    "transparent pipe": {},
+    "bright cut line": {"cut_line": "bright"},
+    "dark cut line": {"cut_line": "dark"},
+    "highlight 4 %": {"highlight": 0.04},
+    "clear margin": {"margin_m": 0.4e-3},
+    "texture +-4": {"backdrop": "texture", "texture_grey": 4.0},
+    "texture +-12": {"backdrop": "texture", "texture_grey": 12.0},
+    "painted wall": {"backdrop": "wall"},
+    "paper": {"backdrop": "paper"},
+    "diffuser": {"backdrop": "diffuser"},
+    "tubing, reservoir": {"objects": True},
+    "side light": {"side_light": 0.45},
+    "vignetting": {"vignetting": 0.35},
+    "JPEG q75": {"jpeg_quality": 75},
+    "JPEG q95, colour": {"jpeg_quality": 95, "color": True},
+    "tilt 0.03 rad": {"tilt_rad": 0.03},
+}
+COMBINED: dict[str, Any] = {
+    "cut_line": "bright",
+    "highlight": 0.04,
+    "margin_m": 0.3e-3,
+    "backdrop": "texture",
+    "texture_grey": 12.0,
+    "objects": True,
+    "side_light": 0.4,
+    "vignetting": 0.3,
+    "jpeg_quality": 80,
+    "color": True,
+}
+
+
+def random_view(rng: np.random.Generator, size_px: tuple[int, int], **changes: Any) -> View:
+    """Return a realistic random view at size_px (width, height), with `changes` applied.
+
+    Pipe radius 9, 12 or 16 mm with 1.5-3 mm walls; the pipe's inner diameter spans
+    30-60 % of the width; apex 35-60 % of the radius; rim at 60-78 % of the height; tilt
+    +-0.01 rad; cap or plate shape; blur, cut-line width and the like scale with the
+    resolution (a 4K frame of the same view is sharper per mm, blurrier per px).
+    """
+    width, height = size_px
+    scale = width / 1280.0
+    radius_m = float(rng.choice((9e-3, 12e-3, 16e-3)))
+    settings: dict[str, Any] = {
+        "width_px": width,
+        "height_px": height,
+        "pipe_radius_m": radius_m,
+        "wall_m": float(rng.uniform(1.5e-3, 3e-3)),
+        "span": float(rng.uniform(0.3, 0.6)),
+        "apex_m": float(rng.uniform(0.35, 0.6)) * radius_m,
+        "shape": str(rng.choice(("cap", "plate"))),
+        "rim_row": float(rng.uniform(0.6, 0.78)),
+        "centre_col": float(rng.uniform(0.46, 0.54)),
+        "tilt_rad": float(rng.uniform(-0.01, 0.01)),
+        "backdrop_grey": float(rng.uniform(170.0, 210.0)),
+        "dome_grey": float(rng.uniform(22.0, 45.0)),
+        "noise_std": float(rng.uniform(1.0, 2.5)),
+        "blur_px": float(rng.uniform(0.7, 1.2)) * math.sqrt(scale),
+        "cut_line_px": float(rng.uniform(1.2, 2.5)) * scale,
+        "exposure": float(rng.uniform(0.9, 1.1)),
+    }
+    settings.update(changes)
+    view = View(**settings)
+    # Keep the whole dome in the frame (a view where it is cut is asked for explicitly).
+    top_fraction = view.rim_row - view.apex_m / view.metres_per_pixel / height
+    if "rim_row" not in changes and top_fraction < 0.08:
+        view = replace(view, rim_row=view.rim_row + 0.08 - top_fraction)
+    return view
