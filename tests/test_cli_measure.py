@@ -67,8 +67,8 @@ def test_given_scale_and_reference_frame(frames, capsys) -> None:
     assert given["scale_source"] == "given" and given["apex_deflection_m"] == pytest.approx(1.02 * 7e-3, rel=5e-3)
     assert main(["measure", dome, "--pipe-radius", "16mm", "--reference", str(frames["flat"]), "--json"]) == 0
     referenced = json.loads(capsys.readouterr().out)
-    assert referenced["scale_source"] == "reference"
-    assert referenced["metres_per_pixel"] == pytest.approx(MPP, rel=3e-3)
+    assert referenced["quality"] == "ok" and referenced["scale_source"] == "pipe"
+    assert referenced["apex_deflection_m"] == pytest.approx(7e-3, rel=5e-3)
 
 
 def test_flat_membrane_reports_no_dome_and_zero(frames, capsys) -> None:
@@ -83,12 +83,13 @@ def test_table_output_names_each_image(frames, capsys) -> None:
     assert line.startswith(str(frames["dome"])) and "mm" in line and "ok" in line
 
 
-def test_frame_without_a_dome_exits_1_with_its_flag(tmp_path: Path, capsys) -> None:
+def test_an_unmeasurable_frame_is_a_result_with_its_flag_and_exit_0(tmp_path: Path, frames, capsys) -> None:
     black = tmp_path / "black.png"
     cv2.imwrite(str(black), np.zeros((480, 640), np.uint8))
-    assert main(["measure", str(black), "--pipe-radius", "16mm", "--json"]) == 1
+    assert main(["measure", str(black), str(frames["dome"]), "--pipe-radius", "16mm", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
-    assert out["quality"] == "no_rim" and out["apex_deflection_m"] is None
+    assert out[0]["quality"] == "dark" and out[0]["apex_deflection_m"] is None and out[0]["detail"]
+    assert out[1]["quality"] == "ok"
 
 
 @pytest.mark.parametrize("content", [None, b"not an image at all"], ids=["missing", "garbage"])
@@ -116,7 +117,7 @@ def test_bad_values_exit_2(frames, capsys, argv) -> None:
     assert "error" in capsys.readouterr().err
 
 
-def test_reference_without_bore_exits_2(tmp_path: Path, frames, capsys) -> None:
+def test_a_blank_reference_exits_2(tmp_path: Path, frames, capsys) -> None:
     black = tmp_path / "black.png"
     cv2.imwrite(str(black), np.zeros((480, 640), np.uint8))
     assert main(["measure", str(frames["dome"]), "--pipe-radius", "16mm", "--reference", str(black)]) == 2

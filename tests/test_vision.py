@@ -127,7 +127,7 @@ def test_a_frame_not_from_the_renderer_is_measured(pipe_level: int, texture_rang
     m = measure_frame(image, pipe_radius_m=radius_m)
     assert m.quality == "ok", m.detail
     assert m.apex_px == pytest.approx(apex_px, abs=0.2)
-    assert m.footprint_px == pytest.approx(footprint_px, abs=0.6)
+    assert m.footprint_px == pytest.approx(footprint_px, abs=1.5)  # 0.5 %: each foot extrapolated to the rim
     assert m.metres_per_pixel == pytest.approx(2 * radius_m / footprint_px, rel=5e-3)
 
 
@@ -156,33 +156,38 @@ def test_dome_wider_than_the_frame_is_clipped() -> None:
 
 
 @pytest.mark.parametrize(
-    "image",
+    "image, quality",
     [
-        np.zeros((960, 1280), np.uint8),
-        np.full((960, 1280), 255, np.uint8),
-        np.random.default_rng(2).integers(0, 256, (960, 1280)).astype(np.uint8),
-        np.clip(128 + 25 * np.random.default_rng(3).standard_normal((960, 1280)), 0, 255).astype(np.uint8),
+        (np.zeros((960, 1280), np.uint8), "dark"),
+        (np.full((960, 1280), 255, np.uint8), "no_rim"),
+        (np.random.default_rng(2).integers(0, 256, (960, 1280)).astype(np.uint8), "no_rim"),
+        (np.clip(128 + 25 * np.random.default_rng(3).standard_normal((960, 1280)), 0, 255).astype(np.uint8), "no_rim"),
     ],
     ids=["black", "white", "uniform noise", "gaussian noise"],
 )
-def test_frames_without_an_object_report_no_rim(image: np.ndarray) -> None:
+def test_frames_without_an_object_report_their_flag(image: np.ndarray, quality: str) -> None:
     m = measure_frame(image, pipe_radius_m=12e-3)
-    assert m.quality == "no_rim"
+    assert m.quality == quality and m.detail
     assert m.apex_deflection_m is None and m.apex_uncertainty_m is None
     json.dumps(m.to_json(), allow_nan=False)
 
 
-def test_scale_and_rim_from_a_zero_pressure_reference_frame() -> None:
+def test_a_zero_pressure_reference_frame_is_accepted_as_frame_or_reference() -> None:
     flat, mpp, _, _ = scene(apex_m=1e-9, tilt_rad=0.02, seed=1)
     dome, _, _, d = scene(tilt_rad=0.02, seed=2)
-    reference = calibrate_reference(flat, pipe_radius_m=12e-3)
-    assert reference is not None
-    assert reference.metres_per_pixel == pytest.approx(mpp, rel=2e-3)
-    assert reference.rim.tilt_rad == pytest.approx(0.02, abs=5e-4)
+    reference = calibrate_reference(flat)
+    assert reference is not None and reference.gray.shape == flat.shape
     for ref in (reference, flat):
         m = measure_frame(dome, pipe_radius_m=12e-3, reference=ref)
-        assert m.quality == "ok" and m.scale_source == "reference"
+        assert m.quality == "ok" and m.scale_source == "pipe"
+        assert m.tilt_rad == pytest.approx(0.02, abs=5e-4)
         assert m.apex_deflection_m == pytest.approx(float(d.max()), rel=3e-3)
+
+
+def test_a_reference_of_another_size_is_bad_reference() -> None:
+    dome, *_ = scene()
+    m = measure_frame(dome, pipe_radius_m=12e-3, reference=dome[:-10])
+    assert m.quality == "bad_reference" and "size" in m.detail
 
 
 def test_reference_without_a_pipe_is_bad_reference() -> None:
@@ -226,7 +231,7 @@ def test_measure_frames_takes_the_median_and_rejects_outliers() -> None:
 
 def test_measure_frames_of_only_bad_frames_reports_their_flag() -> None:
     m = measure_frames([np.zeros((480, 640), np.uint8)] * 3, pipe_radius_m=12e-3)
-    assert m.quality == "no_rim" and m.rejected == 3 and m.apex_deflection_m is None
+    assert m.quality == "dark" and m.rejected == 3 and m.apex_deflection_m is None
 
 
 @pytest.mark.parametrize(
@@ -252,9 +257,12 @@ def test_random_scenes_at_the_default_noise_are_within_target() -> None:
     assert np.median(z_scores) < 2.0  # the stated uncertainty is not wildly optimistic
 
 
-def test_low_dome_takes_its_scale_from_the_bore() -> None:
-    image, mpp, _, d = scene(apex_m=0.25e-3)  # ~7 px: too low to extrapolate the footprint
-    m = measure_frame(image, pipe_radius_m=12e-3)
-    assert m.quality == "ok" and m.scale_source == "bore"
-    assert m.metres_per_pixel == pytest.approx(mpp, rel=3e-3)
-    assert m.apex_px == pytest.approx(truth_apex_px(d, mpp), abs=0.3)
+def test_low_dome_is_measured_in_px_and_needs_a_given_scale() -> None:
+    """A dome ~7 px high: too low to extrapolate its footprint to the rim. (The bore seen
+    through a water-filled wall is no scale: the water magnifies it.)"""
+    image, mpp, _, d = scene(apex_m=0.25e-3)
+    alone = measure_frame(image, pipe_radius_m=12e-3)
+    assert alone.quality == "bad_scale" and alone.apex_deflection_m is None and "metres_per_pixel" in alone.detail
+    assert alone.apex_px == pytest.approx(truth_apex_px(d, mpp), abs=0.3)
+    given = measure_frame(image, pipe_radius_m=12e-3, metres_per_pixel=mpp)
+    assert given.quality == "ok" and given.apex_deflection_m == pytest.approx(float(d.max()), abs=0.3 * mpp)

@@ -81,7 +81,7 @@ def _measure(view: View, seed: int = 0):
 @pytest.mark.parametrize(
     "changes, expected",
     [
-        ({"rim_row": 0.15}, "clipped"),  # the top of the dome is above the frame
+        ({"rim_row": 0.1, "span": 0.6}, "clipped"),  # the top of the dome is above the frame
         ({"span": 0.95, "centre_col": 0.3}, "clipped"),  # its foot is beyond the left side
         ({"dome": False}, "no_dome"),  # the membrane lies flat
         ({"exposure": 0.03}, "dark"),

@@ -34,9 +34,9 @@ def _run(args: argparse.Namespace) -> int:
         raise UsageError(f"--profile {args.profile}: must be 0 or a positive number of radii")
     reference = None
     if args.reference is not None:
-        reference = calibrate_reference(_read(args.reference), pipe_radius_m=pipe_radius_m)
+        reference = calibrate_reference(_read(args.reference))
         if reference is None:
-            raise UsageError(f"--reference {args.reference}: no rim or no bore edges found in it")
+            raise UsageError(f"--reference {args.reference}: the frame is blank (no contrast)")
     images = [_read(path) for path in args.images]  # every file is checked before any output
     results = [
         measure_frame(
@@ -54,7 +54,7 @@ def _run(args: argparse.Namespace) -> int:
     else:
         for path, m in zip(args.images, results):
             print(_line(path, m))
-    return 0 if all(m.ok for m in results) else 1
+    return 0
 
 
 def _positive(text: str, option: str, unit: str) -> float:

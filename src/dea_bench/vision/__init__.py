@@ -1,10 +1,13 @@
-"""Vision: frame in, measurement out (rim, dome edge, scale, apex, quality); no knowledge of drivers."""
+"""Vision: frame in, measurement out (dome, rim, scale, apex, quality); no knowledge of drivers."""
 
+from dea_bench.vision.hints import ViewHints
 from dea_bench.vision.measure import (
     NO_DOME_PX,
     QUALITIES,
+    Geometry,
     ProfileMeasurement,
     Reference,
+    Track,
     calibrate_reference,
     combine,
     measure_frame,
@@ -14,8 +17,11 @@ from dea_bench.vision.measure import (
 __all__ = [
     "NO_DOME_PX",
     "QUALITIES",
+    "Geometry",
     "ProfileMeasurement",
     "Reference",
+    "Track",
+    "ViewHints",
     "calibrate_reference",
     "combine",
     "measure_frame",

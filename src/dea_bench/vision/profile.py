@@ -1,21 +1,18 @@
 """From edge points in rim coordinates to the apex, the dome's footprint, the scale, and delta(r).
 
 u is the distance along the rim (px), v the height above it (px). The scale reference is
-the pipe's inner edge, radius a = pipe_radius_m: the dome leaves the rim there (its
-footprint, 2a wide), and in a zero-pressure frame the bore's edges below the rim are 2a
-apart too (`dea_bench.simulators.scene` draws both).
+the pipe's inner edge, radius a = pipe_radius_m: the dome leaves the rim there, so its
+footprint is 2a wide. (The bore seen through a water-filled acrylic wall is magnified by
+the water's index, or fills the whole pipe: it is no scale.)
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
-
-from dea_bench.vision.rim import RimLine
 
 _TOP_FRACTION = 0.15  # the apex fit uses the top 15 % of the dome's height...
 _TOP_MIN_PX = 6.0  # ...but at least 6 px of it
@@ -28,13 +25,23 @@ _MAX_TOP_RMS_PX = 2.0  # edge scatter about the fitted top; real edges stay well
 
 @dataclass(frozen=True)
 class ApexFit:
-    """The dome's top: height above the rim (px) at u (px), with the fit's standard error (px)."""
+    """The dome's top: height above the rim (px) at u (px), with the fit's standard error (px).
+
+    The fitted polynomial is v = sum(coef[k] t^k), t = (u - centre_px) / half_px.
+    """
 
     height_px: float
     u_px: float
     height_std_px: float
     residual_rms_px: float
     points: int
+    coef: tuple[float, ...] = ()
+    centre_px: float = 0.0
+    half_px: float = 1.0
+
+    def predict(self, u_px: np.ndarray) -> np.ndarray:
+        """Return the fitted top's height (px) at u_px."""
+        return np.polynomial.polynomial.polyval((np.asarray(u_px) - self.centre_px) / self.half_px, self.coef)
 
 
 @dataclass(frozen=True)
@@ -76,11 +83,21 @@ def fit_apex(u_px: np.ndarray, v_px: np.ndarray) -> ApexFit | None:
     inliers = np.abs(residual) <= 4.0 * spread
     if np.count_nonzero(inliers) < u.size and np.count_nonzero(inliers) >= _MIN_FIT_POINTS:
         fit = _fit_top(u[inliers], v[inliers]) or fit
-    height, u_apex, std, predict, rms, count = fit
     # A real top is smooth and close to the highest data; anything else is not an apex.
-    if not (rms <= _MAX_TOP_RMS_PX and abs(height - top_px) <= max(1.0, 4.0 * rms)):
+    if not (
+        fit.residual_rms_px <= _MAX_TOP_RMS_PX and abs(fit.height_px - top_px) <= max(1.0, 4.0 * fit.residual_rms_px)
+    ):
         return None
-    return ApexFit(height, u_apex, std, rms, count)
+    return ApexFit(
+        fit.height_px,
+        fit.u_px,
+        fit.height_std_px,
+        fit.residual_rms_px,
+        fit.points,
+        fit.coef,
+        fit.centre_px,
+        fit.half_px,
+    )
 
 
 def _robust_max(v_px: np.ndarray) -> float:
@@ -95,9 +112,14 @@ class _TopFit(NamedTuple):
     height_px: float
     u_px: float
     height_std_px: float
-    predict: Callable[[np.ndarray], np.ndarray]
     residual_rms_px: float
     points: int
+    coef: tuple[float, ...]
+    centre_px: float
+    half_px: float
+
+    def predict(self, u_px: np.ndarray) -> np.ndarray:
+        return np.polynomial.polynomial.polyval((u_px - self.centre_px) / self.half_px, self.coef)
 
 
 def _fit_top(u: np.ndarray, v: np.ndarray) -> _TopFit | None:
@@ -129,10 +151,28 @@ def _fit_top(u: np.ndarray, v: np.ndarray) -> _TopFit | None:
     covariance = np.linalg.inv(design.T @ design) * sigma**2
     std = math.sqrt(max(float(basis @ covariance @ basis), 0.0))
 
-    def predict(x: np.ndarray) -> np.ndarray:
-        return np.polynomial.polynomial.polyval((x - centre) / half, coef)
+    return _TopFit(
+        float(values[best]),
+        centre + t_apex * half,
+        std,
+        sigma,
+        int(u.size),
+        tuple(float(c) for c in coef),
+        centre,
+        half,
+    )
 
-    return _TopFit(float(values[best]), centre + t_apex * half, std, predict, sigma, int(u.size))
+
+def grease_end_px(v_px: np.ndarray) -> float:
+    """Return the height (px) where one flank's edge ends: ~0 when the grease reaches the clamp.
+
+    Points within 2.5 px of the rim are left out: beyond the foot the search may find the
+    pipe's cut line or top there, which is not the dome.
+    """
+    raised = v_px[v_px > 2.5]
+    if raised.size < 5:
+        return 0.0
+    return float(np.sort(raised)[2])
 
 
 def foot_band_px(apex: ApexFit) -> tuple[float, float] | None:
@@ -166,15 +206,19 @@ def fit_footprint(
     Near the clamp the flank is smooth in v, so u(v) is fitted with a parabola over
     v = 4 px .. 35 % of the apex height and evaluated at v = 0. flanks: ("left" /
     "right") -> (u, v) points to use for that flank instead (the row-wise edges of a
-    steep flank).
+    steep flank). Where the grease stops short of the clamp (a clear margin), the edge
+    ends above the rim with a vertical cut: the fit starts 2 px above the edge's end.
     """
     band_px = foot_band_px(apex)
     if band_px is None:
         return None
-    low, high = band_px
     flanks = flanks or {}
     feet = []
     for name, side in (("left", u_px < apex.u_px), ("right", u_px > apex.u_px)):
+        end = grease_end_px(v_px[side])
+        low, high = max(band_px[0], end + 2.0), band_px[1]
+        if not (high - low >= 6.0):
+            return None
         u, v = flanks.get(name, (u_px[side], v_px[side]))
         chosen = (v >= low) & (v <= high)
         foot = _extrapolate_to_rim(v[chosen], u[chosen])
@@ -203,60 +247,6 @@ def _extrapolate_to_rim(v: np.ndarray, u: np.ndarray) -> tuple[float, float] | N
     sigma = math.sqrt(float(residual @ residual) / max(v.size - degree - 1, 1))
     covariance = np.linalg.inv(design.T @ design) * sigma**2
     return float(coef[0]), math.sqrt(max(float(covariance[0, 0]), 0.0))
-
-
-def bore_width(gray: np.ndarray, rim: RimLine, x_first_px: float, x_last_px: float) -> tuple[float, float] | None:
-    """Return (width, standard error) px of the pipe's bore seen below the rim, or None.
-
-    The bore (water behind acrylic) is lighter than the walls beside it: looking along a
-    band of rows under the rim, the left bore edge is the strongest rise in the left half
-    of the pipe and the right one the strongest fall in the right half. Each must stand
-    out of the band's noise. Used for reference frames, and when a dome is too low
-    for its footprint.
-    """
-    height_px, width_px = gray.shape
-    x0 = max(int(math.floor(x_first_px)), 0)
-    x1 = min(int(math.ceil(x_last_px)), width_px - 1)
-    if x1 - x0 < 40:
-        return None
-    depth_px = 48
-    columns = np.arange(x0, x1 + 1)
-    start = np.rint(np.asarray(rim.row_at(columns + 0.5)) + 8.0).astype(np.int64)
-    if start.max() + depth_px > height_px or start.min() < 0:
-        return None
-    rows = start[None, :] + np.arange(depth_px)[:, None]
-    band = gray[rows, columns[None, :]].astype(np.float32)
-    mean_profile = band.mean(axis=0)
-    rise = np.diff(mean_profile)  # rise[k] sits at x = x0 + k + 1
-    noise = 1.4826 * float(np.median(np.abs(rise - np.median(rise)))) + 0.05
-    middle = rise.size // 2
-    left = _edge_centroid(rise[:middle], +1.0)
-    right = _edge_centroid(rise[middle:], -1.0)
-    if left is None or right is None:
-        return None
-    (k_left, peak_left), (k_right, peak_right) = left, right
-    if not (peak_left > 10 * noise and peak_right > 10 * noise):
-        return None
-    y_band = 8.0 + depth_px / 2.0  # the band's mean depth below the rim, px
-    u_left, _ = rim.to_rim(x0 + k_left + 1.0, rim.row_at(x0 + k_left + 1.0) + y_band)
-    u_right, _ = rim.to_rim(x0 + middle + k_right + 1.0, rim.row_at(x0 + middle + k_right + 1.0) + y_band)
-    width = float(u_right - u_left)
-    std = math.sqrt(2.0) * noise / max(min(peak_left, peak_right), 1e-9)
-    return width, std
-
-
-def _edge_centroid(rise: np.ndarray, sign: float, half: int = 4) -> tuple[float, float] | None:
-    """Return (sub-pixel index, peak height) of the strongest signed step in `rise`."""
-    signed = sign * rise
-    if signed.size < 2 * half + 1:
-        return None
-    k = int(np.argmax(signed))
-    lo, hi = max(k - half, 0), min(k + half + 1, signed.size)
-    weights = np.clip(signed[lo:hi], 0.0, None)
-    total = float(weights.sum())
-    if total <= 0:
-        return None
-    return float(np.dot(weights, np.arange(lo, hi)) / total), float(signed[k])
 
 
 def symmetric_profile(

@@ -1,0 +1,410 @@
+"""Measure one frame from scratch: find the dome, its top edge, the rim, the apex and the scale.
+
+1. locate (locate.py): the dark cap on a straight base, coarsely; or a flat membrane /
+   pipe top when there is none; or nothing.
+2. the top edge, per column, sub-pixel: the first strong darkening going down near the
+   coarse top (edges.py).
+3. the rim (rim.py): the dome's lower edge, corrected by the pipe's cut line when one
+   shows; or the bench's hint.
+4. the apex (profile.py): a quartic over the top 15 % of the dome, in rim coordinates.
+5. the scale: the footprint (each flank extrapolated to the rim) is 2 pipe_radius_m;
+   or the bench's metres_per_pixel.
+Coordinates here are those of the searched region (the frame, or its region of interest).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+from scipy.ndimage import median_filter
+
+from dea_bench.vision import edges, locate
+from dea_bench.vision.profile import (
+    ApexFit,
+    Footprint,
+    fit_apex,
+    fit_footprint,
+    flank_slope,
+    foot_band_px,
+    symmetric_profile,
+)
+from dea_bench.vision.result import NO_DOME_PX, Geometry, ProfileMeasurement, Track
+from dea_bench.vision.rim import Foot, RimLine, find_foot, rim_from_foot
+
+DARK_GREY = 30.0  # a frame whose brightest 1 % is below this grey level shows nothing
+SYSTEMATIC_PX = 0.08  # floor on the apex uncertainty: pixel-phase, JPEG and texture biases
+_STEEP_SLOPE = 1.0  # flanks steeper than this (dv/du) are measured along rows
+_CONTINUITY_COLUMNS = 11
+_CONTINUITY_PX = 3.0
+_MIN_SIDE_POINTS = 3  # the top must be seen on both sides of the apex
+
+
+@dataclass(frozen=True)
+class Setting:
+    """What one measurement is asked (the searched region's coordinates).
+
+    offset_px: the region's (x, y) in the frame; frame_width_px: the frame's width (the
+    rim row is reported at its middle column); rim_hint: the rim from the bench file;
+    reference: the reference frame's region, gray; known_rim: the rim of the previous
+    frame (so that a vanished dome is "no_dome", not "no_rim").
+    """
+
+    pipe_radius_m: float
+    metres_per_pixel: float | None
+    profile_points: int
+    offset_px: tuple[int, int]
+    frame_width_px: int
+    image_shape: tuple[int, ...]
+    roi_px: tuple[int, int, int, int] | None
+    rim_hint: RimLine | None = None
+    reference: np.ndarray | None = None
+    known_rim: RimLine | None = None
+
+    def border(self, side: str) -> str:
+        """Name the border the dome ran into: of the frame, or of the region of interest."""
+        return f"the {side} of the {'region of interest' if self.roi_px is not None else 'frame'}"
+
+
+def detect(image: np.ndarray, setting: Setting) -> ProfileMeasurement:
+    """Measure one frame (or its region of interest) without any previous frame."""
+    gray = edges.to_gray(image)
+    height, width = gray.shape
+    if height < 32 or width < 32:
+        return ProfileMeasurement("no_rim", detail=f"the searched region is {width}x{height} px: too small")
+    factor = locate.coarse_factor(width)
+    small = locate.shrink(gray, factor)
+    noise = edges.noise_std(gray)
+    if noise > 25.0:
+        return ProfileMeasurement("no_rim", detail=f"the frame is mostly noise (pixel noise {noise:.0f} grey levels)")
+    brightest = float(np.percentile(small, 99))
+    if brightest < DARK_GREY:
+        return ProfileMeasurement(
+            "dark", detail=f"the frame is too dark to see the dome: its brightest 1 % is grey {brightest:.0f} of 255"
+        )
+    region = _locate(gray, small, factor, setting)
+    if region is None and factor > 1:  # a dome lower than a few coarse pixels: look closer
+        factor = max(1, factor // 4)
+        region = _locate(gray, locate.shrink(gray, factor), factor, setting)
+    if region is None:
+        return _no_dome(gray, setting)
+    if region.touches_top:
+        return ProfileMeasurement("clipped", detail=f"the dome reaches {setting.border('top')}")
+    if region.touches_left or region.touches_right:
+        side = "left side" if region.touches_left else "right side"
+        return ProfileMeasurement("clipped", detail=f"the dome runs off {setting.border(side)}")
+    return _measure_region(gray, region, setting)
+
+
+def _locate(gray: np.ndarray, small: np.ndarray, factor: int, setting: Setting) -> locate.Region | None:
+    reference_small = locate.shrink(setting.reference, factor) if setting.reference is not None else None
+    ratio, light, thresholds = locate.dark_ratio(small, reference_small)
+    return locate.find_dome(small, ratio, light, factor, thresholds)
+
+
+def _measure_region(gray: np.ndarray, region: locate.Region, setting: Setting) -> ProfileMeasurement:
+    """The sub-pixel stages on a located dome."""
+    f = region.factor
+    half = f + 6
+    contrast = max(region.backdrop_grey - region.dome_grey, 10.0)
+    # The coarse region misses the lowest part of the flanks (all of them on a low dome):
+    # search further out. Beyond the feet the search finds at most the rim or a cut line.
+    extra = 2 * f + 3 + (int(0.5 * (region.last_px - region.first_px)) if region.height_px < 4 * f else 0)
+    x = np.arange(int(region.first_px) - extra, int(math.ceil(region.last_px)) + extra)
+    x = x[(x >= 0) & (x < gray.shape[1])]
+    y_guess = np.interp(x + 0.5, region.columns_px, region.top_px)
+    y, strength, whole = edges.column_edges(gray, x, y_guess, half, darker_below=True, threshold=0.4 * contrast)
+    valid = whole & (strength > 0.3 * contrast) & _continuous(y)
+    if np.count_nonzero(valid) < 12:
+        return ProfileMeasurement("weak_edge", detail=f"only {np.count_nonzero(valid)} columns show the top edge")
+    x_top, y_top = x[valid] + 0.5, y[valid]
+    foot = _foot(gray, region, setting, half, contrast)
+    if foot is None:
+        return ProfileMeasurement("no_rim", detail="the dome's foot on the rim is not seen")
+    rim, rim_method = foot.line, "given" if setting.rim_hint is not None else "foot"
+    if setting.rim_hint is None:
+        # The foot may be half a cut line off the rim: look for the line beside the feet,
+        # found with the foot as the rim (an error of half a line moves them ~1 px).
+        feet = _feet_x(rim, x_top, y_top)
+        if feet is not None:
+            length = min(max(0.07 * 0.5 * (feet[1] - feet[0]), 6.0), 60.0)
+            rim, rim_method = rim_from_foot(gray, foot.line, feet, length, max(8, 2 * half))
+    base = ProfileMeasurement(
+        "ok",
+        rim_source=rim_method,
+        tilt_rad=rim.tilt_rad,
+        rim_row_px=float(rim.row_at(setting.frame_width_px / 2.0 - setting.offset_px[0])) + setting.offset_px[1],
+    )
+    u, v = rim.to_rim(x_top, y_top)
+    rise = _rise(u, v)
+    if rise < NO_DOME_PX:
+        return _flat_result(base, max(rise, 0.0), setting)
+    apex = fit_apex(u, v)
+    if apex is None:
+        return replace(base, quality="weak_edge", detail="the top of the dome has no clear maximum")
+    band = v >= apex.height_px - max(0.15 * apex.height_px, 6.0)
+    left, right = np.count_nonzero(band & (u < apex.u_px)), np.count_nonzero(band & (u > apex.u_px))
+    if min(left, right) < _MIN_SIDE_POINTS:
+        return replace(base, quality="weak_edge", detail="the top of the dome is not seen on both sides of its apex")
+    footprint = fit_footprint(u, v, apex, _steep_flanks(gray, rim, u, v, apex))
+    result = _with_scale(base, apex, rim, footprint, setting)
+    if setting.profile_points > 0 and result.metres_per_pixel is not None:
+        mpp = result.metres_per_pixel
+        axis = footprint.centre_u_px if footprint is not None else apex.u_px
+        pu, pv = u, v
+        if footprint is not None:  # the edge ends above the clamp: the profile meets the rim at the feet
+            pu = np.concatenate((u, [footprint.left_u_px, footprint.right_u_px]))
+            pv = np.concatenate((v, [0.0, 0.0]))
+        r_px, delta_px = symmetric_profile(pu, pv, axis, setting.pipe_radius_m / mpp, setting.profile_points)
+        result = replace(result, radius_m=r_px * mpp, deflection_m=delta_px * mpp)
+    check = (foot.check_x_px, foot.check_y_px)
+    track = _track(setting, rim, rim_method, check, x_top - 0.5, y_top, u, v, apex, half, contrast, result, footprint)
+    return replace(result, geometry=_geometry(setting, rim, x_top - 0.5, y_top, u, v, apex, footprint), track=track)
+
+
+def _foot(gray: np.ndarray, region: locate.Region, setting: Setting, half: int, contrast: float) -> Foot | None:
+    """The dome's lower edge under its middle 60 %; with a rim hint, the hint (and the foot's
+    columns, to check in later frames that the view did not move)."""
+    centre = region.apex_col_px
+    reach = 0.6 * 0.5 * (region.last_px - region.first_px)
+    columns = np.arange(int(centre - reach), int(centre + reach) + 1)
+    columns = columns[(columns >= 0) & (columns < gray.shape[1])]
+    if columns.size < 8:
+        return None
+    guess = np.interp(columns + 0.5, region.columns_px, region.rim_px)
+    if setting.rim_hint is not None:
+        guess = np.asarray(setting.rim_hint.row_at(columns + 0.5), dtype=np.float64)
+    foot = find_foot(gray, columns, guess, half, contrast)
+    if setting.rim_hint is not None:
+        empty = np.zeros(0, dtype=np.int64)
+        checks = (foot.check_x_px, foot.check_y_px) if foot is not None else (empty, np.zeros(0))
+        return Foot(setting.rim_hint, *checks)
+    return foot
+
+
+def _feet_x(rim: RimLine, x: np.ndarray, y: np.ndarray) -> tuple[float, float] | None:
+    """Where the dome meets `rim` (columns, px), from its footprint; None when it has none."""
+    u, v = rim.to_rim(x, y)
+    apex = fit_apex(u, v)
+    if apex is None:
+        return None
+    footprint = fit_footprint(u, v, apex)
+    if footprint is None:  # a low dome: its shallow flanks reach far, no pipe wall to look at is known
+        return None
+    return rim.from_rim(footprint.left_u_px, 0.0)[0], rim.from_rim(footprint.right_u_px, 0.0)[0]
+
+
+def _continuous(y_px: np.ndarray) -> np.ndarray:
+    """True where the edge follows its neighbours: a few columns caught by dust or a glint
+    jump away from the running median; a real edge, even a steep one, does not."""
+    if y_px.size < _CONTINUITY_COLUMNS:
+        return np.ones(y_px.size, dtype=bool)
+    return np.abs(y_px - median_filter(y_px, size=_CONTINUITY_COLUMNS, mode="nearest")) < _CONTINUITY_PX
+
+
+def _rise(u: np.ndarray, v: np.ndarray) -> float:
+    """How far the top rises above its own flanks (px): ~0 for a flat membrane of whatever
+    thickness (flat to its ends), most of the height for a dome (which tapers to the rim).
+
+    The flanks are taken at 85 % of the way from the middle to the ends of the part that
+    stands more than 1 px above the rim.
+    """
+    raised = v > 1.0
+    if np.count_nonzero(raised) < 10:
+        return float(np.max(v)) if v.size else 0.0
+    first, last = float(u[raised].min()), float(u[raised].max())
+    middle, half = 0.5 * (first + last), 0.5 * (last - first)
+    flanks = []
+    for side in (-1.0, 1.0):
+        near = raised & (np.abs(u - (middle + side * 0.85 * half)) <= 0.05 * half + 1.0)
+        flanks.append(float(np.median(v[near])) if np.any(near) else 0.0)
+    return float(np.sort(v)[-3]) - max(flanks)
+
+
+def _with_scale(
+    base: ProfileMeasurement, apex: ApexFit, rim: RimLine, footprint: Footprint | None, setting: Setting
+) -> ProfileMeasurement:
+    """Attach the scale, the apex in metres and its uncertainty."""
+    apex_x, _ = rim.from_rim(apex.u_px, 0.0)
+    apex_std_px = math.sqrt(apex.height_std_px**2 + rim.std_at(apex_x) ** 2 + SYSTEMATIC_PX**2)
+    measured = replace(
+        base,
+        apex_px=apex.height_px,
+        apex_uncertainty_px=apex_std_px,
+        apex_col_px=float(apex_x) + setting.offset_px[0],
+        footprint_px=footprint.width_px if footprint is not None else None,
+    )
+    scale = _scale(footprint, setting)
+    if scale is None:
+        detail = "the dome's footprint could not be extrapolated to the rim and no metres_per_pixel was given"
+        return replace(measured, quality="bad_scale", detail=detail)
+    mpp, mpp_std, source = scale
+    result = replace(
+        measured,
+        apex_deflection_m=apex.height_px * mpp,
+        apex_uncertainty_m=math.hypot(apex_std_px * mpp, apex.height_px * mpp_std),
+        metres_per_pixel=mpp,
+        scale_source=source,
+    )
+    if footprint is not None and source != "pipe":
+        implied = 2.0 * setting.pipe_radius_m / footprint.width_px
+        if not (0.9 <= implied / mpp <= 1.1):  # a wrong pipe radius or scale: say so, keep the flag
+            result = replace(result, detail=f"footprint implies {implied:.4g} m/px, {implied / mpp - 1:+.1%} off")
+    return result
+
+
+def _scale(footprint: Footprint | None, setting: Setting) -> tuple[float, float, str] | None:
+    """Return (m/px, its standard error, source): the given scale, else the footprint's."""
+    if setting.metres_per_pixel is not None:
+        return setting.metres_per_pixel, 0.0, "given"
+    if footprint is None:
+        return None
+    mpp = 2.0 * setting.pipe_radius_m / footprint.width_px
+    return mpp, mpp * footprint.width_std_px / footprint.width_px, "pipe"
+
+
+def _flat_result(base: ProfileMeasurement, rise_px: float, setting: Setting) -> ProfileMeasurement:
+    """A flat membrane: apex 0 m, uncertain by the detection limit when the scale is known."""
+    mpp = setting.metres_per_pixel
+    return replace(
+        base,
+        quality="no_dome",
+        apex_deflection_m=0.0,
+        apex_uncertainty_m=NO_DOME_PX * mpp if mpp is not None else None,
+        apex_px=rise_px,
+        apex_uncertainty_px=NO_DOME_PX,
+        metres_per_pixel=mpp,
+        scale_source="given" if mpp is not None else None,
+        detail=f"no dome: the membrane's top rises {rise_px:.2f} px above its ends",
+    )
+
+
+def _no_dome(gray: np.ndarray, setting: Setting) -> ProfileMeasurement:
+    """No dark cap: a flat membrane or a bare pipe top ("no_dome"), else an empty view ("no_rim")."""
+    rim = setting.rim_hint or setting.known_rim
+    source = "given" if setting.rim_hint is not None else "tracked"
+    if rim is None:
+        flat = locate.find_flat(gray, edges.noise_std(gray))
+        if flat is None:
+            return ProfileMeasurement("no_rim", detail="no dome and no pipe rim in the frame")
+        rim = RimLine(flat.x0_px, flat.y0_px, flat.slope, 1.0, 0.0, 0)
+        source = "flat"
+    base = ProfileMeasurement(
+        "no_dome",
+        rim_source=source,
+        tilt_rad=rim.tilt_rad,
+        rim_row_px=float(rim.row_at(setting.frame_width_px / 2.0 - setting.offset_px[0])) + setting.offset_px[1],
+    )
+    result = _flat_result(base, 0.0, setting)
+    return replace(result, detail="no dome: nothing dark stands on the rim")
+
+
+def _steep_flanks(
+    gray: np.ndarray, rim: RimLine, u: np.ndarray, v: np.ndarray, apex: ApexFit
+) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """Return row-wise edge points (u, v) for each flank steeper than _STEEP_SLOPE.
+
+    Columns cross a steep flank over many rows and their centroid window cuts it; rows
+    cross it within a pixel or two, so the foot is extrapolated from rows there.
+    """
+    band = foot_band_px(apex)
+    flanks: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+    if band is None:
+        return flanks
+    for name, left in (("left", True), ("right", False)):
+        if not (flank_slope(u, v, apex, left) > _STEEP_SLOPE):
+            continue
+        side = (u < apex.u_px) if left else (u > apex.u_px)
+        near = side & (v >= 1.0) & (v <= band[1] + 10.0)
+        if np.count_nonzero(near) < 2:
+            continue
+        x_col, y_col = rim.from_rim_many(u[near], v[near])
+        order = np.argsort(y_col)
+        rows = np.arange(int(math.floor(float(y_col.min()))), int(math.ceil(float(y_col.max()))) + 1)
+        x_guess = np.interp(rows + 0.5, y_col[order], x_col[order])
+        x_edge, ok = edges.find_row_edges(gray, rows, x_guess, dark_on_right=left)
+        if np.count_nonzero(ok) >= 6:
+            flanks[name] = rim.to_rim(x_edge[ok], rows[ok] + 0.5)
+    return flanks
+
+
+def _geometry(
+    setting: Setting,
+    rim: RimLine,
+    x: np.ndarray,
+    y: np.ndarray,
+    u: np.ndarray,
+    v: np.ndarray,
+    apex: ApexFit,
+    footprint: Footprint | None,
+) -> Geometry:
+    """The overlay's geometry, in the frame's pixels."""
+    dx, dy = setting.offset_px
+    band = v >= apex.height_px - max(0.15 * apex.height_px, 6.0)
+    fit_u = np.linspace(float(u[band].min()), float(u[band].max()), 64) if np.any(band) else np.zeros(0)
+    fit_x, fit_y = rim.from_rim_many(fit_u, apex.predict(fit_u)) if fit_u.size else (fit_u, fit_u)
+    apex_x, apex_y = rim.from_rim(apex.u_px, apex.height_px)
+    feet = None
+    if footprint is not None:
+        feet = (rim.from_rim(footprint.left_u_px, 0.0)[0] + dx, rim.from_rim(footprint.right_u_px, 0.0)[0] + dx)
+    return Geometry(
+        rim=rim.shifted(dx, dy),
+        edge_x_px=x + 0.5 + dx,
+        edge_y_px=y + dy,
+        fit_x_px=fit_x + dx,
+        fit_y_px=fit_y + dy,
+        apex_x_px=apex_x + dx,
+        apex_y_px=apex_y + dy,
+        feet_x_px=feet,
+        roi_px=setting.roi_px,
+    )
+
+
+def _track(
+    setting: Setting,
+    rim: RimLine,
+    rim_method: str,
+    check: tuple[np.ndarray, np.ndarray],
+    x: np.ndarray,
+    y: np.ndarray,
+    u: np.ndarray,
+    v: np.ndarray,
+    apex: ApexFit,
+    half: int,
+    contrast: float,
+    result: ProfileMeasurement,
+    footprint: Footprint | None,
+) -> Track | None:
+    """The state the next frame starts from: the top region's columns, the rim, the scale."""
+    if result.quality != "ok":
+        return None
+    top = v >= apex.height_px - max(0.25 * apex.height_px, 10.0)  # wider than the fit band: room to move
+    if np.count_nonzero(top) < 12:
+        return None
+    columns = np.arange(int(x[top].min()), int(x[top].max()) + 1)
+    rows = np.interp(columns, x[top], y[top])
+    mpp = result.metres_per_pixel
+    mpp_std = _scale_std(footprint, setting)
+    return Track(
+        image_shape=setting.image_shape,
+        roi_px=setting.roi_px,
+        rim=rim,
+        rim_method=rim_method,
+        check_x_px=check[0],
+        check_y_px=check[1],
+        top_x_px=columns,
+        top_y_px=rows,
+        half_px=half,
+        contrast=contrast,
+        metres_per_pixel=mpp,
+        metres_per_pixel_std=mpp_std,
+        scale_source=result.scale_source,
+        footprint_px=result.footprint_px,
+        feet_u_px=(footprint.left_u_px, footprint.right_u_px) if footprint is not None else None,
+    )
+
+
+def _scale_std(footprint: Footprint | None, setting: Setting) -> float:
+    scale = _scale(footprint, setting)
+    return scale[1] if scale is not None else 0.0

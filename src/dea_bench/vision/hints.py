@@ -1,0 +1,67 @@
+"""What the bench already knows about its view, for a frame that cannot decide alone.
+
+A bench file may give, under `[camera]`, a region of interest, the rim's row and tilt,
+and the scale (`dea_bench.bench.CameraConfig`); `measure_frame` takes them as keyword
+arguments or as any object with these attributes (a CameraConfig, a `ViewHints`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+
+@dataclass(frozen=True)
+class ViewHints:
+    """Known facts about the view (px of the full frame; None = not known).
+
+    roi_px: (x0, y0, x1, y1), the region the dome stays in (x1, y1 exclusive);
+    rim_row_px: the rim's row at the frame's middle column; tilt_rad: the rim's angle
+    (y grows with x for tilt > 0); metres_per_pixel: the scale, m/px.
+    """
+
+    roi_px: tuple[int, int, int, int] | None = None
+    rim_row_px: float | None = None
+    tilt_rad: float | None = None
+    metres_per_pixel: float | None = None
+
+
+def resolve_hints(hints: Any = None, **given: Any) -> ViewHints:
+    """Merge `hints` (any object with ViewHints' attributes, or None) and keyword values
+    (which win where not None); raise ValueError naming the first bad value."""
+    values = {}
+    for name in ("roi_px", "rim_row_px", "tilt_rad", "metres_per_pixel"):
+        value = given.get(name)
+        if value is None and hints is not None:
+            value = getattr(hints, name, None)
+        values[name] = value
+    roi = values["roi_px"]
+    if roi is not None:
+        if len(roi) != 4 or not all(isinstance(v, (int,)) or float(v).is_integer() for v in roi):
+            raise ValueError(f"roi_px {roi!r} must be four whole pixel numbers x0, y0, x1, y1")
+        roi = tuple(int(v) for v in roi)
+        if not (roi[2] - roi[0] >= 32 and roi[3] - roi[1] >= 32 and roi[0] >= 0 and roi[1] >= 0):
+            raise ValueError(f"roi_px {roi!r}: needs x0, y0 >= 0 and at least 32 px between x0, x1 and y0, y1")
+    for name in ("rim_row_px", "tilt_rad", "metres_per_pixel"):
+        value = values[name]
+        if value is not None and not math.isfinite(float(value)):
+            raise ValueError(f"{name} {value!r} must be finite")
+    if values["metres_per_pixel"] is not None and not values["metres_per_pixel"] > 0:
+        raise ValueError(f"metres_per_pixel {values['metres_per_pixel']!r} must be positive")
+    if values["tilt_rad"] is not None and not abs(values["tilt_rad"]) <= 0.5:
+        raise ValueError(f"tilt_rad {values['tilt_rad']!r} must lie within +-0.5 rad")
+    if values["tilt_rad"] is not None and values["rim_row_px"] is None:
+        raise ValueError("tilt_rad is a hint only together with rim_row_px")
+    return ViewHints(
+        roi_px=roi,  # type: ignore[arg-type]
+        rim_row_px=None if values["rim_row_px"] is None else float(values["rim_row_px"]),
+        tilt_rad=None if values["tilt_rad"] is None else float(values["tilt_rad"]),
+        metres_per_pixel=None if values["metres_per_pixel"] is None else float(values["metres_per_pixel"]),
+    )
+
+
+def check_roi_fits(roi_px: tuple[int, int, int, int] | None, shape: tuple[int, ...]) -> None:
+    """Raise ValueError when the region of interest reaches beyond a frame of `shape`."""
+    if roi_px is not None and not (roi_px[2] <= shape[1] and roi_px[3] <= shape[0]):
+        raise ValueError(f"roi_px {roi_px!r} reaches beyond the {shape[1]}x{shape[0]} frame")

@@ -1,0 +1,158 @@
+"""What a measurement returns: `ProfileMeasurement`, with the geometry an overlay draws and
+the state the next frame of a series starts from (`Track`).
+
+Quality flags (only "ok" and "no_dome" carry an apex in metres; never a NaN):
+- "ok": the apex, its uncertainty and the scale are measured.
+- "no_dome": the membrane is flat (its top rises less than NO_DOME_PX above its ends):
+  apex_deflection_m = 0.0.
+- "clipped": the dome runs into the frame's (or the region of interest's) border.
+- "no_rim": no dome and no pipe rim in the frame (an empty view), or the dome's foot on
+  the rim is not seen.
+- "weak_edge": a dome is found but its top is not seen well enough to fit (hidden, or
+  cut by something in front of it).
+- "dark": the frame is too dark to see anything (lens cap, light off, exposure).
+- "bad_scale": the apex in px, but no scale: the footprint could not be extrapolated
+  (a very low dome) and no metres_per_pixel was given.
+- "bad_reference": the reference frame is unusable (blank, or not the frame's size).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from dea_bench.vision.rim import RimLine
+
+NO_DOME_PX = 2.0  # a top that rises less than this above its own ends is a flat membrane
+QUALITIES = ("ok", "no_dome", "clipped", "no_rim", "weak_edge", "dark", "bad_scale", "bad_reference")
+
+
+@dataclass(frozen=True)
+class Geometry:
+    """Where the measurement found things, in the frame's pixels (for an overlay).
+
+    rim: the rim line; edge_x_px / edge_y_px: the dome's top edge points used; fit_x_px
+    / fit_y_px: the fitted top; apex_x_px / apex_y_px: the apex; feet_x_px: where the
+    footprint meets the rim (left, right), when measured; roi_px: the region searched.
+    """
+
+    rim: RimLine
+    edge_x_px: np.ndarray
+    edge_y_px: np.ndarray
+    fit_x_px: np.ndarray
+    fit_y_px: np.ndarray
+    apex_x_px: float
+    apex_y_px: float
+    feet_x_px: tuple[float, float] | None
+    roi_px: tuple[int, int, int, int] | None
+
+
+@dataclass(frozen=True)
+class Track:
+    """What the next frame of a series starts from (coordinates of the searched region).
+
+    The camera and the pipe do not move within a run: the rim and the scale carry over,
+    and the top edge is searched only near where it was (columns top_x_px, rows
+    top_y_px). check_x_px / check_y_px: the dome's foot, re-measured to see that the
+    view did not move. image_shape and roi_px must match for the track to be used.
+    """
+
+    image_shape: tuple[int, ...]
+    roi_px: tuple[int, int, int, int] | None
+    rim: RimLine
+    rim_method: str
+    check_x_px: np.ndarray
+    check_y_px: np.ndarray
+    top_x_px: np.ndarray
+    top_y_px: np.ndarray
+    half_px: int
+    contrast: float
+    metres_per_pixel: float | None
+    metres_per_pixel_std: float
+    scale_source: str | None
+    footprint_px: float | None
+    feet_u_px: tuple[float, float] | None
+
+
+@dataclass(frozen=True)
+class ProfileMeasurement:
+    """One measurement of the dome (SI; px where the name says so).
+
+    apex_deflection_m / apex_uncertainty_m: delta(0) and its standard uncertainty, m
+    (None unless quality is "ok" or "no_dome"). apex_px: apex height above the rim, px.
+    metres_per_pixel: the scale used (None if unknown); scale_source: "pipe" (the
+    footprint = 2 pipe_radius_m) or "given". rim_source: how the rim was found ("foot":
+    the dome's lower edge; "cut line": the pipe's cut top beside the dome; "bright line":
+    that line under the dome; "given": a hint; "flat": a flat membrane or pipe top).
+    tilt_rad: rim angle in the image (y grows with x for tilt > 0). rim_row_px: the rim's
+    row at the frame's middle column; apex_col_px: the apex's column; footprint_px: the
+    dome's base width (px). radius_m, deflection_m: the profile delta(r), when asked for.
+    frames / rejected: counts for `measure_frames`. tracked: measured from the previous
+    frame's track. detail: why the quality is not "ok", or a warning.
+    """
+
+    quality: str
+    apex_deflection_m: float | None = None
+    apex_uncertainty_m: float | None = None
+    apex_px: float | None = None
+    apex_uncertainty_px: float | None = None
+    metres_per_pixel: float | None = None
+    scale_source: str | None = None
+    rim_source: str | None = None
+    tilt_rad: float | None = None
+    rim_row_px: float | None = None
+    apex_col_px: float | None = None
+    footprint_px: float | None = None
+    radius_m: np.ndarray | None = None
+    deflection_m: np.ndarray | None = None
+    frames: int = 1
+    rejected: int = 0
+    tracked: bool = False
+    detail: str = ""
+    geometry: Geometry | None = field(default=None, compare=False, repr=False)
+    track: Track | None = field(default=None, compare=False, repr=False)
+
+    @property
+    def ok(self) -> bool:
+        """True when the apex in metres is a measurement ("ok" or "no_dome")."""
+        return self.quality in ("ok", "no_dome")
+
+    def to_json(self) -> dict[str, Any]:
+        """Return a JSON-ready dict (arrays as lists; None stays None)."""
+        out: dict[str, Any] = {}
+        for key in (
+            "quality",
+            "apex_deflection_m",
+            "apex_uncertainty_m",
+            "apex_px",
+            "apex_uncertainty_px",
+            "metres_per_pixel",
+            "scale_source",
+            "rim_source",
+            "tilt_rad",
+            "rim_row_px",
+            "apex_col_px",
+            "footprint_px",
+            "frames",
+            "rejected",
+            "tracked",
+            "detail",
+        ):
+            out[key] = _plain(getattr(self, key))
+        if self.radius_m is not None and self.deflection_m is not None:
+            out["radius_m"] = [float(x) for x in self.radius_m]
+            out["deflection_m"] = [float(x) for x in self.deflection_m]
+        return out
+
+
+def _plain(value: Any) -> Any:
+    if isinstance(value, (float, np.floating)):
+        return float(value) if math.isfinite(value) else None
+    if isinstance(value, np.integer):
+        return int(value)
+    if isinstance(value, np.bool_):
+        return bool(value)
+    return value

@@ -1,0 +1,122 @@
+"""Measure a frame of a series from the previous frame's track: only where the top edge was.
+
+Within a run the camera, the pipe and so the rim and the scale stay put; the dome's top
+moves by a pixel or two between frames. So a tracked frame re-measures the dome's foot
+at a few columns (to see that the view did not move), finds the top edge in a band
+around where it was, and fits the apex: a few dozen numpy calls, whatever the
+resolution. Anything unexpected (the foot moved, the edge left the band, the top is
+near the frame's border, the fit fails) returns None, and the frame is measured from
+scratch instead (detect.py), which also decides its quality flag.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+
+from dea_bench.vision import edges
+from dea_bench.vision.detect import SYSTEMATIC_PX, Setting, _continuous
+from dea_bench.vision.profile import fit_apex
+from dea_bench.vision.result import NO_DOME_PX, Geometry, ProfileMeasurement, Track
+
+_MAX_FOOT_SHIFT_PX = 0.5  # the foot moved more than this: the camera moved, start again
+_MIN_VALID_SHARE = 0.7  # of the top columns that must show the edge
+
+
+def usable(track: Track | None, setting: Setting) -> bool:
+    """True when `track` belongs to a frame like this one (same size, same region)."""
+    return (
+        track is not None
+        and track.image_shape == setting.image_shape
+        and track.roi_px == setting.roi_px
+        and setting.profile_points == 0
+        and (setting.metres_per_pixel is None or track.scale_source == "given")
+        and (setting.rim_hint is None or track.rim_method == "given")
+    )
+
+
+def measure_tracked(image: np.ndarray, track: Track, setting: Setting) -> ProfileMeasurement | None:
+    """Measure from the track; None when the frame must be measured from scratch."""
+    if not _foot_in_place(image, track):
+        return None
+    x = track.top_x_px
+    contrast = track.contrast
+    y, strength, whole = edges.column_edges(
+        image, x, track.top_y_px, track.half_px, darker_below=True, threshold=0.4 * contrast
+    )
+    valid = whole & (strength > 0.3 * contrast) & _continuous(y)
+    if np.count_nonzero(valid) < _MIN_VALID_SHARE * x.size or float(np.min(y[valid])) < 2.0:
+        return None
+    rim = track.rim
+    u, v = rim.to_rim(x[valid] + 0.5, y[valid])
+    apex = fit_apex(u, v)
+    if apex is None or apex.height_px < 3.0 * NO_DOME_PX:
+        return None
+    band = v >= apex.height_px - max(0.15 * apex.height_px, 6.0)
+    if min(np.count_nonzero(band & (u < apex.u_px)), np.count_nonzero(band & (u > apex.u_px))) < 3:
+        return None
+    apex_x, apex_y = rim.from_rim(apex.u_px, apex.height_px)
+    apex_std_px = math.sqrt(apex.height_std_px**2 + rim.std_at(apex_x) ** 2 + SYSTEMATIC_PX**2)
+    dx, dy = setting.offset_px
+    mpp = track.metres_per_pixel
+    result = ProfileMeasurement(
+        "ok",
+        apex_px=apex.height_px,
+        apex_uncertainty_px=apex_std_px,
+        metres_per_pixel=mpp,
+        scale_source=track.scale_source,
+        rim_source=track.rim_method,
+        tilt_rad=rim.tilt_rad,
+        rim_row_px=float(rim.row_at(setting.frame_width_px / 2.0 - dx)) + dy,
+        apex_col_px=float(apex_x) + dx,
+        footprint_px=track.footprint_px,
+        tracked=True,
+    )
+    if mpp is not None:
+        result = replace(
+            result,
+            apex_deflection_m=apex.height_px * mpp,
+            apex_uncertainty_m=math.hypot(apex_std_px * mpp, apex.height_px * track.metres_per_pixel_std),
+        )
+    else:
+        result = replace(result, quality="bad_scale", detail="no scale: the series started without one")
+    rows = np.interp(x, x[valid], y[valid])
+    return replace(
+        result,
+        geometry=_geometry(rim, x[valid], y[valid], u, apex, track, dx, dy, setting),
+        track=replace(track, top_y_px=rows),
+    )
+
+
+def _foot_in_place(image: np.ndarray, track: Track) -> bool:
+    """Re-measure the dome's foot at the track's check columns: True when it did not move."""
+    if track.check_x_px.size == 0:
+        return True
+    y, strength, whole = edges.column_edges(image, track.check_x_px, track.check_y_px, 4, darker_below=False)
+    good = whole & (strength > 0.25 * track.contrast)
+    if np.count_nonzero(good) < 0.6 * track.check_x_px.size:
+        return False
+    return abs(float(np.median(y[good] - track.check_y_px[good]))) <= _MAX_FOOT_SHIFT_PX
+
+
+def _geometry(rim, x, y, u, apex, track: Track, dx: int, dy: int, setting: Setting) -> Geometry:  # type: ignore[no-untyped-def]
+    band = apex.predict(u) >= apex.height_px - max(0.15 * apex.height_px, 6.0)
+    fit_u = np.linspace(float(u[band].min()), float(u[band].max()), 64) if np.any(band) else np.zeros(0)
+    fit_x, fit_y = rim.from_rim_many(fit_u, apex.predict(fit_u))
+    apex_x, apex_y = rim.from_rim(apex.u_px, apex.height_px)
+    feet = None
+    if track.feet_u_px is not None:
+        feet = (rim.from_rim(track.feet_u_px[0], 0.0)[0] + dx, rim.from_rim(track.feet_u_px[1], 0.0)[0] + dx)
+    return Geometry(
+        rim=rim.shifted(dx, dy),
+        edge_x_px=x + 0.5 + dx,
+        edge_y_px=y + dy,
+        fit_x_px=fit_x + dx,
+        fit_y_px=fit_y + dy,
+        apex_x_px=apex_x + dx,
+        apex_y_px=apex_y + dy,
+        feet_x_px=feet,
+        roi_px=setting.roi_px,
+    )
