@@ -17,10 +17,18 @@ from dea_bench.bench import BenchConfig, load_bench, open_bench
 from dea_bench.clock import Clock, RealClock, VirtualClock
 from dea_bench.commands.check import print_refused
 from dea_bench.errors import UsageError
+from dea_bench.hv_off import OPERATOR_ACTION
 from dea_bench.live import make_live
 from dea_bench.preflight import preflight
 from dea_bench.protocol import Protocol, load_protocol
-from dea_bench.record import Recorder, default_run_dir
+from dea_bench.record import (
+    Recorder,
+    check_free_space,
+    claim_run_dir,
+    default_run_dir,
+    estimated_run_bytes,
+    release_run_dir,
+)
 from dea_bench.runner import RunResult, run_protocol, sigterm_stops
 
 RUN_REFUSED = "dea-bench run: REFUSED by the pre-flight, nothing energized; "
@@ -33,6 +41,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--out", type=Path, default=None, help="run folder (default runs/<timestamp>-<name>)")
     parser.add_argument("--realtime", action="store_true", help="simulated bench on real time, not virtual")
     parser.set_defaults(handler=_run)
+
+
+def run_size_bytes(protocol: Protocol, config: BenchConfig) -> int:
+    """Estimate the run folder's size in bytes from the step count, the frame policy and the camera."""
+    n_steps = len(protocol.cases()) * protocol.spec.voltage.step_count()
+    camera = config.camera
+    width, height = camera.width or 1280, camera.height or 960  # the simulated camera's default
+    frames = protocol.frame_policy().planned_frames(n_steps)
+    return estimated_run_bytes(n_steps, frames, width * height, colour=not config.simulated)
 
 
 def choose_clock(config: BenchConfig, realtime: bool) -> Clock:
@@ -86,8 +103,6 @@ def execute(
 
     The result is None when the pre-flight refused (problems printed on stderr).
     """
-    if out_dir is not None and (out_dir / "run.json").exists():
-        raise UsageError(f"--out {str(out_dir)!r} already holds a run (run.json): choose another folder")
     from dea_bench.uniaxial.protocol import protocol_kind
 
     if protocol_kind(protocol_path) == "uniaxial":  # its own schema and step loop, the same safety
@@ -101,12 +116,21 @@ def execute(
         print_refused(problems, RUN_REFUSED)
         return None, None
     clock = choose_clock(config, realtime)
-    run_dir = out_dir or default_run_dir(Path("runs"), protocol.name)
+    # Claimed before anything opens: an unwritable, busy or non-empty folder is found now.
+    run_dir = claim_run_dir(out_dir or default_run_dir(Path("runs"), protocol.name))
+    try:
+        check_free_space(run_dir, run_size_bytes(protocol, config))
+    except UsageError:
+        release_run_dir(run_dir)
+        raise
     with sigterm_stops() as stop_event:
         holder = None
         try:
-            holder = BenchHolder(config, clock, protocol)
-            # The folder only once the bench is open: a bench that cannot open leaves none.
+            try:
+                holder = BenchHolder(config, clock, protocol)
+            except BaseException:
+                release_run_dir(run_dir)  # a bench that cannot open leaves no run folder
+                raise
             recorder = run_recorder(run_dir, protocol_path, protocol.text, bench_path)
             result = run_protocol(
                 protocol,
@@ -129,6 +153,8 @@ def _run(args: argparse.Namespace) -> int:
     if result is None:
         return 2
     print(f"record: {run_dir}")
+    if result.hv_off_verified is False:
+        print(f"dea-bench run: DANGER: {OPERATOR_ACTION}", file=sys.stderr)
     if result.status != "completed" or not result.safe:
         print(f"dea-bench run: {result.status}: {result.reason}: {result.detail}", file=sys.stderr)
     return result.exit_code
