@@ -111,6 +111,35 @@ unit = "furlong"
     assert all(p.startswith(str(tmp_path / "bench.toml")) for p in problems)
 
 
+def test_camera_hints_for_the_vision_are_parsed_with_units(tmp_path):
+    config = load_bench(
+        write(
+            tmp_path,
+            "[camera]\nwidth = 1920\nheight = 1080\nroi_px = [100, 50, 1800, 1000]\n"
+            'rim_row_px = 760.5\ntilt_rad = -0.004\nmetres_per_pixel = "25.4um"\n[simulation]\n',
+        )
+    )
+    camera = config.camera
+    assert camera.roi_px == [100, 50, 1800, 1000] and camera.rim_row_px == 760.5 and camera.tilt_rad == -0.004
+    assert camera.metres_per_pixel == pytest.approx(25.4e-6)
+
+
+@pytest.mark.parametrize(
+    "lines, field",
+    [
+        ("roi_px = [0, 0, 10, 10]", "camera.roi_px"),
+        ("roi_px = [0, 0, 100]", "camera.roi_px"),
+        ("width = 640\nroi_px = [0, 0, 700, 400]", "camera.roi_px"),
+        ("tilt_rad = 0.01", "camera.tilt_rad"),
+        ('metres_per_pixel = "-2um"', "camera.metres_per_pixel"),
+        ("rim_row_px = 500\ntilt_rad = 1.2", "camera.tilt_rad"),
+    ],
+)
+def test_bad_camera_hints_are_refused_naming_the_field(tmp_path, lines, field):
+    problems = problems_of(write(tmp_path, f"[camera]\n{lines}\n[simulation]\n"))
+    assert any(field in problem for problem in problems), problems
+
+
 @pytest.mark.parametrize("value", ["nan", "inf", "-3.0"])
 def test_nan_inf_and_negative_voltages_are_refused(tmp_path, value):
     problems = problems_of(write(tmp_path, f"[amplifier]\nmax_output_v = {value}\n[simulation]\n"))

@@ -122,3 +122,50 @@ def test_a_blank_reference_exits_2(tmp_path: Path, frames, capsys) -> None:
     cv2.imwrite(str(black), np.zeros((480, 640), np.uint8))
     assert main(["measure", str(frames["dome"]), "--pipe-radius", "16mm", "--reference", str(black)]) == 2
     assert "reference" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    "content, why",
+    [(b"", "empty"), (b"\x89PNG\r\n\x1a\n broken", "not a readable image")],
+    ids=["empty file", "broken png"],
+)
+def test_empty_and_broken_files_exit_2_naming_the_file(tmp_path: Path, content: bytes, why: str, capsys) -> None:
+    bad = tmp_path / "frame.png"
+    bad.write_bytes(content)
+    assert main(["measure", str(bad), "--pipe-radius", "16mm"]) == 2
+    err = capsys.readouterr().err
+    assert str(bad) in err and why in err
+
+
+def test_a_1x1_image_exits_2_naming_the_file(tmp_path: Path, capsys) -> None:
+    tiny = tmp_path / "tiny.png"
+    cv2.imwrite(str(tiny), np.zeros((1, 1), np.uint8))
+    assert main(["measure", str(tiny), "--pipe-radius", "16mm"]) == 2
+    err = capsys.readouterr().err
+    assert str(tiny) in err and "1x1" in err
+
+
+def test_overlay_of_one_image_and_of_several(tmp_path: Path, frames, capsys) -> None:
+    out = tmp_path / "dome-overlay.png"
+    assert main(["measure", str(frames["dome"]), "--pipe-radius", "16mm", "--overlay", str(out)]) == 0
+    drawn, original = cv2.imread(str(out)), cv2.imread(str(frames["dome"]))
+    assert drawn.shape == original.shape and np.any(drawn != original)
+    folder = tmp_path / "overlays"
+    argv = ["measure", str(frames["dome"]), str(frames["flat"]), "--pipe-radius", "16mm", "--overlay", str(folder)]
+    assert main(argv) == 0
+    assert sorted(p.name for p in folder.iterdir()) == ["dome-overlay.png", "flat-overlay.png"]
+
+
+def test_hints_from_the_options_and_from_a_bench_file(tmp_path: Path, frames, capsys) -> None:
+    argv = ["measure", str(frames["dome"]), "--pipe-radius", "16mm", "--json"]
+    assert main([*argv, "--rim-row", "691.2", "--tilt", "0"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["rim_source"] == "given" and out["rim_row_px"] == pytest.approx(691.2)
+    bench = tmp_path / "bench.toml"
+    bench.write_text('[camera]\nroi_px = [100, 100, 1200, 900]\nmetres_per_pixel = "53.3um"\n[simulation]\n')
+    assert main([*argv, "--bench", str(bench)]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["scale_source"] == "given" and out["metres_per_pixel"] == pytest.approx(53.3e-6)
+    assert main([*argv, "--tilt", "0.01"]) == 2
+    assert "--rim-row" in capsys.readouterr().err
+    assert main([*argv, "--roi", "1,2,3"]) == 2

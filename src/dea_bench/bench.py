@@ -233,11 +233,43 @@ class TransducerConfig(_Section):
 
 
 class CameraConfig(_Section):
-    """`[camera]`: a device index, a stream URL, or a folder of images / a video to replay."""
+    """`[camera]`: a device index, a stream URL, or a folder of images / a video to replay.
+
+    Optional hints for a view the vision cannot decide alone (`dea_bench.vision.hints`):
+    roi_px = [x0, y0, x1, y1] (px of the full frame, x1 and y1 exclusive), the region the
+    dome stays in; rim_row_px, the rim's row at the frame's middle column, and tilt_rad
+    (the rim's angle, y growing with x for a positive tilt); metres_per_pixel, the scale
+    (a length per pixel, e.g. "25.4um").
+    """
 
     source: int | str = 0
     width: int | None = Field(default=None, gt=0, le=20_000)
     height: int | None = Field(default=None, gt=0, le=20_000)
+    roi_px: list[int] | None = None  # [x0, y0, x1, y1]
+    rim_row_px: float | None = Field(default=None, ge=0, le=20_000)
+    tilt_rad: float | None = Field(default=None, ge=-0.5, le=0.5)
+    metres_per_pixel: Length | None = Field(default=None, gt=0, le=1e-2)
+
+    @field_validator("roi_px")
+    @classmethod
+    def _check_roi(cls, value: list[int] | None, info: ValidationInfo) -> list[int] | None:
+        if value is not None:
+            if len(value) != 4:
+                raise ValueError(f"roi_px {value}: four whole pixel numbers [x0, y0, x1, y1]")
+            x0, y0, x1, y1 = value
+            if not (0 <= x0 and 0 <= y0 and x1 - x0 >= 32 and y1 - y0 >= 32):
+                raise ValueError(f"roi_px {value}: needs 0 <= x0, 0 <= y0 and at least 32 px to x1 and y1")
+            width, height = info.data.get("width"), info.data.get("height")
+            if (width is not None and x1 > width) or (height is not None and y1 > height):
+                raise ValueError(f"roi_px {value} reaches beyond the {width}x{height} frame")
+        return value
+
+    @field_validator("tilt_rad")
+    @classmethod
+    def _tilt_with_rim(cls, value: float | None, info: ValidationInfo) -> float | None:
+        if value is not None and info.data.get("rim_row_px") is None:
+            raise ValueError("tilt_rad is a hint only together with rim_row_px")
+        return value
 
 
 class BenchConfig(_Section):

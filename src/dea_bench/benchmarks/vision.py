@@ -1,17 +1,22 @@
-"""Vision benchmark: measurement speed on one core, and apex error against rendered truth.
+"""Vision benchmark: speed on one core and apex error against exact truth, side by side.
 
-Speed: `measure_frame` on pre-rendered frames (dome over half the width) at 1280x960 and
-1920x1080, with cv2.setNumThreads(1); frames per second from the thread's CPU time (the
-machine is shared, so wall time is printed too). Accuracy: frames rendered by
-`dea_bench.simulators.scene` with random dome size (20-90 % of the width), height
-(5-12 mm over a 9-16 mm pipe), shape (spherical cap or the paper's corrected profile),
-tilt (+-0.03 rad) and sub-pixel placement; the error is measured apex_px minus the
-renderer's exact apex height, and the scale error that of the default scale (the
-footprint) against the true m/px. Frames whose quality is not "ok" are counted as
-failures and left out of the error statistics. The renderer and the measurement share
-one geometry (the inner pipe edge as the scale, anti-aliased edges), so these figures
-are the method's own floor; tests/test_vision.py also checks frames drawn with cv2
-primitives instead (0.0-0.1 px there).
+Two sets of frames:
+
+1. Photographs of the real bench (`dea_bench.benchmarks.scenegen`, a generator
+   independent of the simulated camera): every phenomenon alone (transparent
+   water-filled pipe, the pipe's cut line bright or dark, highlight, clear margin,
+   textures, backdrops, tubing, light, vignetting, JPEG, colour, tilt) and all together,
+   at 1280x960, 1920x1080 and 3840x2160 (and the combined view at 5184x3888). Each
+   condition is a run: series of frames of one view with the dome rising and falling,
+   each frame measured from the previous one (tracking), as the runner does.
+   frames_per_second is over the tracked frames (thread CPU time, cv2 on one thread);
+   first_frame_ms is a series' first frame, measured from scratch.
+2. The simulated camera's own frames (`dea_bench.simulators.scene`), single frames from
+   scratch, as before: the method's floor on the renderer the dry runs use.
+
+The error is apex_px minus the exact apex height above the rim; the scale error that of
+m/px from the footprint against the truth. Frames whose quality is not "ok" count as
+failed and are left out of the error statistics.
 """
 
 from __future__ import annotations
@@ -25,37 +30,141 @@ from typing import Any
 import cv2
 import numpy as np
 
+from dea_bench.benchmarks.scenegen import COMBINED, PHENOMENA, Stage, Truth, random_view
 from dea_bench.simulators.scene import DEFAULT_BLUR_PX, DEFAULT_NOISE_STD, render_side_view, truth_apex_px
-from dea_bench.vision import measure_frame
+from dea_bench.vision import ProfileMeasurement, measure_frame
 
-RESOLUTIONS = ((1280, 960), (1920, 1080))
-_SPEED_FRAMES = 16
-_SPEED_SECONDS = 1.5  # CPU time spent timing each resolution
-_DEFAULT_FRAMES = 60
-_CONDITION_FRAMES = 16
 _SEED = 20211
+# Photographs: (size, series per condition, frames per series)
+PHOTO_SIZES = (((1280, 960), 2, 12), ((1920, 1080), 2, 8), ((3840, 2160), 1, 6))
+LARGEST = ((5184, 3888), 1, 4)
+_SPEED_CPU_S = 0.25  # CPU time spent timing the tracked frames of each condition
+# Targets (issue 10): one core, in a run.
+FPS_TARGETS = {"1280x960": 500.0, "3840x2160": 60.0}
+MEDIAN_TARGET_PX, MAX_TARGET_PX, SCALE_TARGET = 0.5, 2.0, 0.01
+
+# The simulated camera's frames (the renderer of the dry runs).
+SIM_RESOLUTIONS = ((1280, 960), (1920, 1080))
+_SIM_SPEED_FRAMES = 16
+_SIM_SPEED_SECONDS = 1.0
+_SIM_DEFAULT_FRAMES = 40
+_SIM_CONDITION_FRAMES = 12
 
 
 @dataclass(frozen=True)
 class Condition:
-    """One set of rendering settings for the accuracy sweep."""
+    """One set of rendering settings for the simulated camera's accuracy sweep."""
 
     name: str
     render: dict[str, Any] = field(default_factory=dict)
 
 
-CONDITIONS = (
+SIM_CONDITIONS = (
     Condition("noise 0, blur 0", {"noise_std": 0.0, "blur_px": 0.0}),
-    Condition("noise 5", {"noise_std": 5.0}),
     Condition("noise 10", {"noise_std": 10.0}),
     Condition("blur 2 px", {"blur_px": 2.0}),
-    Condition("gradient lighting", {"lighting": "gradient"}),
-    Condition("vignette lighting", {"lighting": "vignette"}),
-    Condition("JPEG q75", {"jpeg_quality": 75}),
     Condition("JPEG q50, noise 5", {"jpeg_quality": 50, "noise_std": 5.0}),
     Condition("texture + clutter", {"background": "texture", "clutter": 6}),
-    Condition("no highlight, dark bg", {"highlight": 0.0, "background": 120.0}),
 )
+
+
+# ---- photographs of the real bench ------------------------------------------------------
+
+
+def _series(rng: np.random.Generator, size: tuple[int, int], changes: dict[str, Any], count: int) -> list:
+    """One view's frames, the dome rising by 0.5 % a frame and falling back: a voltage sweep
+    (the paper's 0-3 kV in 0.1 kV steps raises a 7.6 mm dome by ~0.4 % a step)."""
+    view = random_view(rng, size, **changes)
+    stage = Stage(view, rng)
+    half = (count + 1) // 2
+    up = 1.0 + 0.005 * (np.arange(half + 1) - half / 2.0)
+    apexes = np.concatenate([up, up[::-1][1:]])[:count] * view.apex_m
+    return [(*stage.frame(rng, float(a), exposure=float(rng.uniform(0.93, 1.07))), view) for a in apexes]
+
+
+def _photo_row(size: tuple[int, int], series_count: int, frames: int, name: str, changes: dict, seed: int) -> dict:
+    """Measure `series_count` runs of `frames` frames of one condition; time the tracked frames."""
+    rng = np.random.default_rng(seed)
+    errors: list[float] = []
+    scale_errors: list[float] = []
+    first_ms: list[float] = []
+    failed = 0
+    speed_series = None
+    for _ in range(series_count):
+        series = _series(rng, size, changes, frames)
+        previous: ProfileMeasurement | None = None
+        for index, (image, truth, view) in enumerate(series):
+            start = time.thread_time()
+            m = measure_frame(image, pipe_radius_m=view.pipe_radius_m, previous=previous)
+            if index == 0:
+                first_ms.append(1e3 * (time.thread_time() - start))
+            failed += _score(m, truth, errors, scale_errors)
+            previous = m if m.track is not None else previous
+        speed_series = speed_series or series
+    assert speed_series is not None
+    fps = _tracked_speed(speed_series)
+    return {
+        "resolution": f"{size[0]}x{size[1]}",
+        "condition": name,
+        "frames_per_second": fps,
+        "frames_per_second_wall": None,
+        "first_frame_ms": float(np.median(first_ms)),
+        **_statistics(errors, scale_errors, series_count * frames, failed),
+    }
+
+
+def _score(m: ProfileMeasurement, truth: Truth, errors: list[float], scale_errors: list[float]) -> int:
+    """Add one frame's errors; return 1 when it failed (quality not "ok")."""
+    if m.quality != "ok" or m.apex_px is None:
+        return 1
+    errors.append(m.apex_px - truth.apex_px)
+    if m.metres_per_pixel is not None:
+        scale_errors.append(abs(m.metres_per_pixel / truth.metres_per_pixel - 1.0))
+    return 0
+
+
+def _tracked_speed(series: list) -> float:
+    """Frames per second (thread CPU time) of measuring a series frame by frame, back and forth."""
+    order = list(range(len(series))) + list(range(len(series) - 2, 0, -1))
+    radius_m = series[0][2].pipe_radius_m
+    previous = measure_frame(series[0][0], pipe_radius_m=radius_m)
+    count, start = 0, time.thread_time()
+    while time.thread_time() - start < _SPEED_CPU_S:
+        for index in order:
+            m = measure_frame(series[index][0], pipe_radius_m=radius_m, previous=previous)
+            previous = m if m.track is not None else previous
+            count += 1
+    return count / (time.thread_time() - start)
+
+
+def _statistics(errors: list[float], scale_errors: list[float], frames: int, failed: int) -> dict[str, Any]:
+    absolute = np.abs(np.array(errors)) if errors else np.array([np.inf])
+    scale = np.array(scale_errors) if scale_errors else np.array([np.inf])
+    return {
+        "apex_error_px_median": float(np.median(absolute)),
+        "apex_error_px_p95": float(np.percentile(absolute, 95)),
+        "apex_error_px_max": float(np.max(absolute)),
+        "apex_bias_px": float(np.mean(errors)) if errors else None,
+        "scale_error_rel_median": float(np.median(scale)),
+        "scale_error_rel_p95": float(np.percentile(scale, 95)),
+        "frames": frames,
+        "failed": failed,
+    }
+
+
+def photo_rows() -> list[dict[str, Any]]:
+    """One row per resolution and condition of the photographs (see the module docstring)."""
+    conditions = {**PHENOMENA, "combined": COMBINED}
+    rows = []
+    for size, series_count, frames in PHOTO_SIZES:
+        for number, (name, changes) in enumerate(conditions.items()):
+            rows.append(_photo_row(size, series_count, frames, name, changes, _SEED + number))
+    size, series_count, frames = LARGEST
+    rows.append(_photo_row(size, series_count, frames, "combined", COMBINED, _SEED))
+    return rows
+
+
+# ---- the simulated camera's frames -------------------------------------------------------
 
 
 def random_scene(rng: np.random.Generator, size_px: tuple[int, int]) -> tuple[dict[str, Any], float]:
@@ -92,7 +201,7 @@ def _profile(pipe_radius_m: float, apex_m: float, spherical: bool) -> tuple[np.n
     return radius_m, apex_m * shape
 
 
-def _errors(size_px: tuple[int, int], count: int, render: dict[str, Any], rng: np.random.Generator) -> dict[str, Any]:
+def _sim_errors(size_px: tuple[int, int], count: int, render: dict[str, Any], rng: np.random.Generator) -> dict:
     """Render `count` random frames with `render` settings; return the error statistics (px)."""
     errors: list[float] = []
     scale_errors: list[float] = []
@@ -100,36 +209,26 @@ def _errors(size_px: tuple[int, int], count: int, render: dict[str, Any], rng: n
     for _ in range(count):
         kwargs, truth_px = random_scene(rng, size_px)
         image = render_side_view(**kwargs, rng=rng, **render)
-        measurement = measure_frame(image, pipe_radius_m=kwargs["pipe_radius_m"])
-        if measurement.quality != "ok" or measurement.apex_px is None:
+        m = measure_frame(image, pipe_radius_m=kwargs["pipe_radius_m"])
+        if m.quality != "ok" or m.apex_px is None:
             failures += 1
             continue
-        errors.append(measurement.apex_px - truth_px)
-        if measurement.metres_per_pixel is not None:
-            scale_errors.append(abs(measurement.metres_per_pixel / kwargs["metres_per_pixel"] - 1.0))
-    absolute = np.abs(np.array(errors)) if errors else np.array([np.inf])
-    scale = np.array(scale_errors) if scale_errors else np.array([np.inf])
-    return {
-        "frames": count,
-        "failed": failures,
-        "apex_error_px_median": float(np.median(absolute)),
-        "apex_error_px_p95": float(np.percentile(absolute, 95)),
-        "apex_bias_px": float(np.mean(errors)) if errors else None,
-        "scale_error_rel_median": float(np.median(scale)),
-        "scale_error_rel_p95": float(np.percentile(scale, 95)),
-    }
+        errors.append(m.apex_px - truth_px)
+        if m.metres_per_pixel is not None:
+            scale_errors.append(abs(m.metres_per_pixel / kwargs["metres_per_pixel"] - 1.0))
+    return _statistics(errors, scale_errors, count, failures)
 
 
-def _speed(size_px: tuple[int, int], rng: np.random.Generator) -> tuple[float, float]:
-    """Return (frames per second by thread CPU time, by wall time) of measure_frame."""
+def _sim_speed(size_px: tuple[int, int], rng: np.random.Generator) -> tuple[float, float]:
+    """Return (frames per second by thread CPU time, by wall time) of measure_frame from scratch."""
     frames = []
-    for _ in range(_SPEED_FRAMES):
+    for _ in range(_SIM_SPEED_FRAMES):
         kwargs, _ = random_scene(rng, size_px)
         frames.append((render_side_view(**kwargs, rng=rng), kwargs["pipe_radius_m"]))
     measure_frame(frames[0][0], pipe_radius_m=frames[0][1])  # warm-up: imports, caches
     count = 0
     cpu_start, wall_start = time.thread_time(), time.perf_counter()
-    while time.thread_time() - cpu_start < _SPEED_SECONDS:
+    while time.thread_time() - cpu_start < _SIM_SPEED_SECONDS:
         image, radius_m = frames[count % len(frames)]
         measure_frame(image, pipe_radius_m=radius_m)
         count += 1
@@ -137,62 +236,107 @@ def _speed(size_px: tuple[int, int], rng: np.random.Generator) -> tuple[float, f
     return count / cpu_s, count / wall_s
 
 
-def run() -> list[dict[str, Any]]:
-    """Run the benchmark and return one row per resolution, then one per condition."""
-    cv2.setNumThreads(1)
+def sim_rows() -> list[dict[str, Any]]:
+    """The simulated camera's frames: speed from scratch and error per condition."""
     rng = np.random.default_rng(_SEED)
     rows: list[dict[str, Any]] = []
     default = {"noise_std": DEFAULT_NOISE_STD, "blur_px": DEFAULT_BLUR_PX}
-    for size_px in RESOLUTIONS:
-        fps_cpu, fps_wall = _speed(size_px, rng)
-        stats = _errors(size_px, _DEFAULT_FRAMES, default, rng)
+    for size_px in SIM_RESOLUTIONS:
+        fps_cpu, fps_wall = _sim_speed(size_px, rng)
+        stats = _sim_errors(size_px, _SIM_DEFAULT_FRAMES, default, rng)
         rows.append(
             {
                 "resolution": f"{size_px[0]}x{size_px[1]}",
-                "condition": f"default (noise {DEFAULT_NOISE_STD:g}, blur {DEFAULT_BLUR_PX:g} px)",
+                "condition": f"sim camera: default (noise {DEFAULT_NOISE_STD:g}, blur {DEFAULT_BLUR_PX:g} px)",
                 "frames_per_second": fps_cpu,
                 "frames_per_second_wall": fps_wall,
+                "first_frame_ms": 1e3 / fps_cpu,
                 **stats,
             }
         )
-    for condition in CONDITIONS:
-        settings = {**default, **condition.render}
-        stats = _errors(RESOLUTIONS[0], _CONDITION_FRAMES, settings, rng)
-        rows.append({"resolution": "1280x960", "condition": condition.name, "frames_per_second": None, **stats})
+    for condition in SIM_CONDITIONS:
+        stats = _sim_errors(SIM_RESOLUTIONS[0], _SIM_CONDITION_FRAMES, {**default, **condition.render}, rng)
+        rows.append(
+            {
+                "resolution": "1280x960",
+                "condition": f"sim camera: {condition.name}",
+                "frames_per_second": None,
+                "frames_per_second_wall": None,
+                "first_frame_ms": None,
+                **stats,
+            }
+        )
     return rows
 
 
+# ---- the report --------------------------------------------------------------------------
+
+
+def run() -> list[dict[str, Any]]:
+    """Run the benchmark on one core: the photographs' rows, then the simulated camera's."""
+    cv2.setNumThreads(1)
+    return photo_rows() + sim_rows()
+
+
+def misses(rows: list[dict[str, Any]]) -> list[str]:
+    """Return the targets a row misses, as 'resolution condition: what' lines."""
+    out = []
+    for row in rows:
+        where = f"{row['resolution']} {row['condition']}"
+        target = FPS_TARGETS.get(row["resolution"])
+        photo = not row["condition"].startswith("sim camera")
+        if photo and target is not None and not (row["frames_per_second"] >= target):
+            out.append(f"{where}: {row['frames_per_second']:.0f} frames/s < {target:.0f}")
+        if row["failed"]:
+            out.append(f"{where}: {row['failed']} of {row['frames']} frames failed")
+        if not (row["apex_error_px_median"] <= MEDIAN_TARGET_PX and row["apex_error_px_max"] <= MAX_TARGET_PX):
+            out.append(
+                f"{where}: apex error median {row['apex_error_px_median']:.2f} px, max "
+                f"{row['apex_error_px_max']:.2f} px"
+            )
+        if photo and not (row["scale_error_rel_p95"] <= SCALE_TARGET):
+            out.append(f"{where}: scale error p95 {row['scale_error_rel_p95']:.2%}")
+    return out
+
+
 def main(json_output: bool, out_dir: Path) -> int:
-    """Print the table (or JSON with --json); return 0 when the targets are met, else 1."""
+    """Print the table (or JSON with --json); return 0 when every target is met, else 1."""
     rows = run()
     if json_output:
         print(json.dumps(rows, indent=2))
     else:
         print(_table(rows))
-    first = rows[0]
-    met = (
-        first["frames_per_second"] >= 200.0
-        and first["apex_error_px_median"] <= 0.3
-        and first["apex_error_px_p95"] <= 1.0
-    )
-    return 0 if met else 1
+    missed = misses(rows)
+    for line in missed:
+        print(f"target missed: {line}")
+    return 0 if not missed else 1
+
+
+def _number(value: float | None, spec: str, width: int) -> str:
+    return f"{value:{spec}}".rjust(width) if value is not None else " " * width
 
 
 def _table(rows: list[dict[str, Any]]) -> str:
     header = (
-        f"{'resolution':<10} {'condition':<28} {'fps cpu':>8} {'fps wall':>8} {'median px':>9} {'p95 px':>7}"
-        f" {'bias px':>8} {'scale p95':>9} {'failed':>7}"
+        f"{'resolution':<10} {'condition':<44} {'fps':>6} {'first ms':>8} {'median px':>9} {'p95 px':>7}"
+        f" {'max px':>7} {'bias px':>8} {'scale p95':>9} {'failed':>7}"
     )
     lines = [header, "-" * len(header)]
     for row in rows:
-        fps = f"{row['frames_per_second']:8.0f}" if row["frames_per_second"] else f"{'':>8}"
-        wall = f"{row['frames_per_second_wall']:8.0f}" if row.get("frames_per_second_wall") else f"{'':>8}"
-        bias = f"{row['apex_bias_px']:+8.3f}" if row["apex_bias_px"] is not None else f"{'':>8}"
         lines.append(
-            f"{row['resolution']:<10} {row['condition']:<28} {fps} {wall} {row['apex_error_px_median']:9.3f}"
-            f" {row['apex_error_px_p95']:7.3f} {bias} {row['scale_error_rel_p95']:9.2%}"
+            f"{row['resolution']:<10} {row['condition']:<44} {_number(row['frames_per_second'], '.0f', 6)}"
+            f" {_number(row['first_frame_ms'], '.1f', 8)} {row['apex_error_px_median']:9.3f}"
+            f" {row['apex_error_px_p95']:7.3f} {row['apex_error_px_max']:7.3f}"
+            f" {_number(row['apex_bias_px'], '+.3f', 8)} {row['scale_error_rel_p95']:9.2%}"
             f" {row['failed']:>3}/{row['frames']:<3}"
         )
-    lines.append("apex error: |measured - rendered truth| in px; scale: |m/px from the footprint / true - 1|")
-    lines.append("targets: >= 200 fps at 1280x960 on one core; median <= 0.3 px, p95 <= 1 px at the default noise")
+    lines.append(
+        "fps: frames per second on one core (thread CPU time) of a run's tracked frames (photographs) or of"
+        " single frames from scratch (sim camera); first ms: a series' first frame, from scratch"
+    )
+    lines.append("apex error: |measured - exact truth| in px; scale: |m/px from the footprint / true - 1|")
+    lines.append(
+        "targets: >= 500 fps at 1280x960 and >= 60 at 3840x2160 in a run; every condition: median <= 0.5 px,"
+        " every frame <= 2 px, scale within 1 %, no failed frame"
+    )
     return "\n".join(lines)

@@ -5,49 +5,88 @@ from __future__ import annotations
 import argparse
 import json
 from pathlib import Path
+from typing import Any
 
 import cv2
 import numpy as np
 
 from dea_bench.errors import UsageError
 from dea_bench.units import parse_quantity
-from dea_bench.vision import ProfileMeasurement, calibrate_reference, measure_frame
+from dea_bench.vision import ProfileMeasurement, ViewHints, calibrate_reference, measure_frame
+from dea_bench.vision.overlay import save_overlay
+
+_MIN_SIDE_PX = 32
+
+EPILOG = """\
+Several images are measured as a series (each from the previous one), like a run's frames.
+Exit status: 0 when a result was written for every image, a quality flag included (a frame
+where nothing can be measured is a result: "dark", "no_rim", "clipped", ... with its reason);
+2 (one line on stderr, nothing on stdout) when a file is missing, empty, not an image or
+smaller than 32x32 px, or a value is wrong.
+--overlay OUT: with one image OUT is the PNG to write; with several, a folder (made if
+missing) that gets IMAGE-overlay.png for each. --bench FILE takes the hints of its [camera]
+section (roi_px, rim_row_px, tilt_rad, metres_per_pixel); the options given here win.
+"""
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    parser = subparsers.add_parser("measure", help="measure the dome's apex (and profile) in side-view images")
+    parser = subparsers.add_parser(
+        "measure",
+        help="measure the dome's apex (and profile) in side-view images",
+        epilog=EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     parser.add_argument("images", nargs="+", type=Path, metavar="IMAGE", help="side-view frames (PNG, JPEG, ...)")
     parser.add_argument("--pipe-radius", required=True, help="the pipe's inner (clamped) radius, e.g. 16mm")
-    parser.add_argument("--metres-per-pixel", help="known scale in m/px (default: from the pipe in the frame)")
-    parser.add_argument("--reference", type=Path, help="a zero-pressure frame: gives the rim line and the scale")
+    parser.add_argument("--metres-per-pixel", help="known scale, a length per px (default: from the dome's footprint)")
+    parser.add_argument(
+        "--reference",
+        type=Path,
+        help="a frame of the same view without the dome (zero pressure): the dome is the change",
+    )
+    parser.add_argument("--roi", metavar="X0,Y0,X1,Y1", help="the region (px) the dome stays in")
+    parser.add_argument("--rim-row", type=float, metavar="PX", help="the rim's row at the frame's middle column, px")
+    parser.add_argument("--tilt", type=float, metavar="RAD", help="the rim's tilt, rad (with --rim-row)")
+    parser.add_argument("--bench", type=Path, metavar="FILE", help="a bench file whose [camera] hints to use")
     parser.add_argument("--profile", type=int, default=0, metavar="N", help="also report delta(r) on N radii")
+    parser.add_argument("--overlay", type=Path, metavar="OUT", help="draw what was found on the frame (PNG)")
     parser.add_argument("--json", action="store_true", help="print JSON (a list for several images)")
     parser.set_defaults(handler=_run)
 
 
 def _run(args: argparse.Namespace) -> int:
     pipe_radius_m = _positive(args.pipe_radius, "--pipe-radius", "m")
-    metres_per_pixel = None
-    if args.metres_per_pixel is not None:
-        metres_per_pixel = _positive(args.metres_per_pixel, "--metres-per-pixel", "m")
     if not (args.profile >= 0):
         raise UsageError(f"--profile {args.profile}: must be 0 or a positive number of radii")
+    hints = _hints(args)
     reference = None
     if args.reference is not None:
         reference = calibrate_reference(_read(args.reference))
         if reference is None:
             raise UsageError(f"--reference {args.reference}: the frame is blank (no contrast)")
     images = [_read(path) for path in args.images]  # every file is checked before any output
-    results = [
-        measure_frame(
-            image,
-            pipe_radius_m=pipe_radius_m,
-            metres_per_pixel=metres_per_pixel,
-            reference=reference,
-            profile_points=args.profile,
-        )
-        for image in images
-    ]
+    overlays = _overlay_paths(args.overlay, args.images)
+    results: list[ProfileMeasurement] = []
+    previous = None
+    for path, image in zip(args.images, images):
+        try:
+            m = measure_frame(
+                image,
+                pipe_radius_m=pipe_radius_m,
+                reference=reference,
+                profile_points=args.profile,
+                hints=hints,
+                previous=previous,
+            )
+        except ValueError as exc:  # a hint that does not fit this frame
+            raise UsageError(f"{path}: {exc}") from None
+        results.append(m)
+        previous = m if m.track is not None else previous
+    for image, m, out in zip(images, results, overlays):
+        try:
+            save_overlay(out, image, m)
+        except OSError as exc:
+            raise UsageError(f"--overlay {out}: {exc}") from None
     if args.json:
         payload = [_json(path, m) for path, m in zip(args.images, results)]
         print(json.dumps(payload[0] if len(payload) == 1 else payload, indent=2))
@@ -55,6 +94,53 @@ def _run(args: argparse.Namespace) -> int:
         for path, m in zip(args.images, results):
             print(_line(path, m))
     return 0
+
+
+def _hints(args: argparse.Namespace) -> ViewHints:
+    """The view's hints: the bench file's [camera], overridden by the options given."""
+    base: Any = None
+    if args.bench is not None:
+        from dea_bench.bench import load_bench
+
+        base = load_bench(args.bench).camera
+    roi = getattr(base, "roi_px", None)
+    if args.roi is not None:
+        try:
+            roi = tuple(int(v) for v in args.roi.split(","))
+        except ValueError:
+            raise UsageError(f"--roi {args.roi!r}: four whole numbers X0,Y0,X1,Y1 (px)") from None
+        if len(roi) != 4:
+            raise UsageError(f"--roi {args.roi!r}: four whole numbers X0,Y0,X1,Y1 (px)")
+    metres_per_pixel = getattr(base, "metres_per_pixel", None)
+    if args.metres_per_pixel is not None:
+        metres_per_pixel = _positive(args.metres_per_pixel, "--metres-per-pixel", "m")
+    rim_row = args.rim_row if args.rim_row is not None else getattr(base, "rim_row_px", None)
+    tilt = args.tilt if args.tilt is not None else getattr(base, "tilt_rad", None)
+    if tilt is not None and rim_row is None:
+        raise UsageError("--tilt: needs --rim-row (the tilt is a hint only with the rim's row)")
+    if tilt is None and args.rim_row is not None:
+        tilt = 0.0
+    from dea_bench.vision.hints import resolve_hints
+
+    try:
+        return resolve_hints(None, roi_px=roi, rim_row_px=rim_row, tilt_rad=tilt, metres_per_pixel=metres_per_pixel)
+    except ValueError as exc:
+        raise UsageError(f"hint {exc}") from None
+
+
+def _overlay_paths(out: Path | None, images: list[Path]) -> list[Path]:
+    """Where each image's overlay goes (none without --overlay)."""
+    if out is None:
+        return []
+    if len(images) == 1 and not out.is_dir():
+        if out.parent and not out.parent.is_dir():
+            raise UsageError(f"--overlay {out}: the folder {out.parent} does not exist")
+        return [out]
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UsageError(f"--overlay {out}: not a folder one can write to ({exc.strerror})") from None
+    return [out / f"{path.stem}-overlay.png" for path in images]
 
 
 def _positive(text: str, option: str, unit: str) -> float:
@@ -68,12 +154,20 @@ def _positive(text: str, option: str, unit: str) -> float:
 
 
 def _read(path: Path) -> np.ndarray:
-    """Read an image as grayscale, or raise UsageError naming the file."""
+    """Read an image (8-bit gray or BGR), or raise UsageError naming the file."""
     if not path.is_file():
         raise UsageError(f"{path}: no such file")
-    image = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
+    if path.stat().st_size == 0:
+        raise UsageError(f"{path}: the file is empty")
+    image = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
     if image is None:
         raise UsageError(f"{path}: not a readable image")
+    if image.dtype != np.uint8:  # 16-bit PNG or TIFF: to 8 bits
+        image = cv2.convertScaleAbs(image, alpha=255.0 / max(float(image.max()), 1.0))
+    if image.ndim == 3 and image.shape[2] == 4:
+        image = cv2.cvtColor(image, cv2.COLOR_BGRA2BGR)
+    if image.shape[0] < _MIN_SIDE_PX or image.shape[1] < _MIN_SIDE_PX:
+        raise UsageError(f"{path}: {image.shape[1]}x{image.shape[0]} px is too small to measure (at least 32x32)")
     return image
 
 
@@ -88,7 +182,7 @@ def _line(path: Path, m: ProfileMeasurement) -> str:
     scale = f"{m.metres_per_pixel * 1e6:.3f} um/px ({m.scale_source})" if m.metres_per_pixel else "no scale"
     text = (
         f"{path}: apex {m.apex_deflection_m * 1e3:.4f} mm +- {(m.apex_uncertainty_m or 0.0) * 1e3:.4f} mm"
-        f" ({m.apex_px:.2f} px), {scale}, tilt {m.tilt_rad or 0.0:+.4f} rad, {m.quality}"
+        f" ({m.apex_px:.2f} px), {scale}, tilt {m.tilt_rad or 0.0:+.4f} rad, rim: {m.rim_source}, {m.quality}"
     )
     if m.radius_m is not None and m.deflection_m is not None:
         pairs = ", ".join(f"{r * 1e3:.2f}:{d * 1e3:.3f}" for r, d in zip(m.radius_m, m.deflection_m))

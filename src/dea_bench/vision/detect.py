@@ -317,11 +317,17 @@ def _steep_flanks(
             continue
         side = (u < apex.u_px) if left else (u > apex.u_px)
         near = side & (v >= 1.0) & (v <= band[1] + 10.0)
+        if np.count_nonzero(near) < 2 and np.count_nonzero(side) >= 6:
+            # A vertical flank: columns lose it high up; go down from its lowest points.
+            near = np.zeros_like(side)
+            near[np.flatnonzero(side)[np.argsort(v[side])[:6]]] = True
         if np.count_nonzero(near) < 2:
             continue
         x_col, y_col = rim.from_rim_many(u[near], v[near])
         order = np.argsort(y_col)
-        rows = np.arange(int(math.floor(float(y_col.min()))), int(math.ceil(float(y_col.max()))) + 1)
+        # Down to the rim: columns lose a steep (or undercut) flank before its foot.
+        bottom = max(float(y_col.max()), float(rim.row_at(float(x_col[order[-1]]))) - 1.0)
+        rows = np.arange(int(math.floor(float(y_col.min()))), int(math.ceil(bottom)) + 1)
         x_guess = np.interp(rows + 0.5, y_col[order], x_col[order])
         x_edge, ok = edges.find_row_edges(gray, rows, x_guess, dark_on_right=left)
         if np.count_nonzero(ok) >= 6:
@@ -396,6 +402,8 @@ def _track(
         top_x_px=columns,
         top_y_px=rows,
         half_px=half,
+        apex_px=apex.height_px,
+        apex_step_px=0.0,
         contrast=contrast,
         metres_per_pixel=mpp,
         metres_per_pixel_std=mpp_std,

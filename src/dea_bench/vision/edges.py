@@ -74,8 +74,11 @@ def column_edges(
     rows = top[:, None] - r0 + np.arange(span)[None, :]
     cols = (x_px - c0)[:, None]
     band = smooth[rows, cols]
-    steep = np.abs(np.gradient(y_guess_px)) > MAX_SMOOTH_SLOPE if y_guess_px.size > 1 else np.zeros(1, dtype=bool)
-    if np.any(steep):  # on a steep flank the average would smear the step over the window
+    slope = np.abs(np.diff(y_guess_px)) if y_guess_px.size > 1 else np.zeros(0)
+    steep = np.zeros(y_guess_px.size, dtype=bool)
+    steep[1:] |= slope > MAX_SMOOTH_SLOPE
+    steep[:-1] |= slope > MAX_SMOOTH_SLOPE
+    if steep.any():  # on a steep flank the average would smear the step over the window
         band[steep] = strip[rows[steep], cols[steep]]
     step = band[:, :-1] - band[:, 1:]  # step[k] sits at y = top + k + 1
     if not darker_below:
@@ -103,7 +106,7 @@ def step_centroid(step: np.ndarray, threshold: float | None = None) -> tuple[np.
     window = np.clip(peak[:, None] + offsets[None, :], 0, m - 1)
     # Take off the background slope seen at both ends of the line, only where both ends
     # agree on its sign (else one end is another edge).
-    first_end, last_end = np.median(step[:, :3], axis=1), np.median(step[:, -3:], axis=1)
+    first_end, last_end = _median3(step[:, :3]), _median3(step[:, -3:])
     agree = first_end * last_end > 0
     baseline = np.where(agree, np.sign(first_end) * np.minimum(np.abs(first_end), np.abs(last_end)), 0.0)
     weights = np.clip(np.take_along_axis(step, window, axis=1) - baseline[:, None], 0.0, None)
@@ -111,6 +114,11 @@ def step_centroid(step: np.ndarray, threshold: float | None = None) -> tuple[np.
     position = (weights * window).sum(axis=1) / np.where(strength > 0, strength, 1.0)
     whole = (peak >= WINDOW_HALF_PX) & (peak < m - WINDOW_HALF_PX)
     return position, strength, whole
+
+
+def _median3(values: np.ndarray) -> np.ndarray:
+    """Median of the 3 columns of `values` (n, 3), without a sort."""
+    return values.sum(axis=1) - values.max(axis=1) - values.min(axis=1)
 
 
 def find_row_edges(

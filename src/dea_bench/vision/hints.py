@@ -61,7 +61,12 @@ def resolve_hints(hints: Any = None, **given: Any) -> ViewHints:
     )
 
 
-def check_roi_fits(roi_px: tuple[int, int, int, int] | None, shape: tuple[int, ...]) -> None:
-    """Raise ValueError when the region of interest reaches beyond a frame of `shape`."""
-    if roi_px is not None and not (roi_px[2] <= shape[1] and roi_px[3] <= shape[0]):
-        raise ValueError(f"roi_px {roi_px!r} reaches beyond the {shape[1]}x{shape[0]} frame")
+def fit_roi(roi_px: tuple[int, int, int, int] | None, shape: tuple[int, ...]) -> tuple[int, int, int, int] | None:
+    """Return the region of interest cut to a frame of `shape`; ValueError when too little is left."""
+    if roi_px is None:
+        return None
+    x0, y0, x1, y1 = roi_px
+    cut = (x0, y0, min(x1, shape[1]), min(y1, shape[0]))
+    if not (cut[2] - cut[0] >= 32 and cut[3] - cut[1] >= 32):
+        raise ValueError(f"roi_px {roi_px!r} leaves less than 32x32 px of the {shape[1]}x{shape[0]} frame")
+    return cut

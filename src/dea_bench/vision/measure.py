@@ -23,7 +23,7 @@ import numpy as np
 
 from dea_bench.vision import edges, track
 from dea_bench.vision.detect import Setting, detect
-from dea_bench.vision.hints import ViewHints, check_roi_fits, resolve_hints
+from dea_bench.vision.hints import ViewHints, fit_roi, resolve_hints
 from dea_bench.vision.result import NO_DOME_PX, QUALITIES, Geometry, ProfileMeasurement, Track
 from dea_bench.vision.rim import line_from_hint
 
@@ -124,8 +124,8 @@ def _setting(
     array = np.asarray(image)
     if array.ndim not in (2, 3) or array.shape[0] == 0 or array.shape[1] == 0:
         raise ValueError(f"image of shape {array.shape} is neither grayscale nor BGR")
-    check_roi_fits(view.roi_px, array.shape)
-    x0, y0, x1, y1 = view.roi_px if view.roi_px is not None else (0, 0, array.shape[1], array.shape[0])
+    roi = fit_roi(view.roi_px, array.shape)
+    x0, y0, x1, y1 = roi if roi is not None else (0, 0, array.shape[1], array.shape[0])
     region = array[y0:y1, x0:x1]
     reference_region = None
     if reference is not None:
@@ -148,7 +148,7 @@ def _setting(
         offset_px=(x0, y0),
         frame_width_px=array.shape[1],
         image_shape=tuple(array.shape),
-        roi_px=view.roi_px,
+        roi_px=roi,
         rim_hint=rim_hint,
         reference=reference_region,
     )

@@ -104,8 +104,8 @@ def _robust_max(v_px: np.ndarray) -> float:
     """The dome's height: the largest value of a 5-point running median (no lone outlier wins)."""
     if v_px.size < 5:
         return float(np.max(v_px))
-    stacked = np.stack([v_px[k : v_px.size - 4 + k] for k in range(5)])
-    return float(np.max(np.median(stacked, axis=0)))
+    windows = np.lib.stride_tricks.sliding_window_view(v_px, 5)
+    return float(np.max(np.partition(windows, 2, axis=1)[:, 2]))
 
 
 class _TopFit(NamedTuple):
@@ -129,9 +129,13 @@ def _fit_top(u: np.ndarray, v: np.ndarray) -> _TopFit | None:
     t = (u - centre) / half
     degree = 4 if u.size >= 15 else 2
     design = np.vander(t, degree + 1, increasing=True)
-    coef, _, rank, _ = np.linalg.lstsq(design, v, rcond=None)
-    if rank < degree + 1:
+    # Normal equations: t is in [-1, 1], so they are well conditioned, and far quicker
+    # than an SVD for a few hundred points (this runs on every tracked frame).
+    try:
+        inverse = np.linalg.inv(design.T @ design)
+    except np.linalg.LinAlgError:
         return None
+    coef = inverse @ (design.T @ v)
     residual = v - design @ coef
     dof = max(u.size - degree - 1, 1)
     sigma = math.sqrt(float(residual @ residual) / dof)
@@ -148,8 +152,7 @@ def _fit_top(u: np.ndarray, v: np.ndarray) -> _TopFit | None:
     if not curvature < 0:  # a minimum or a flat top is not an apex
         return None
     basis = t_apex ** np.arange(degree + 1)
-    covariance = np.linalg.inv(design.T @ design) * sigma**2
-    std = math.sqrt(max(float(basis @ covariance @ basis), 0.0))
+    std = sigma * math.sqrt(max(float(basis @ inverse @ basis), 0.0))
 
     return _TopFit(
         float(values[best]),
@@ -157,22 +160,28 @@ def _fit_top(u: np.ndarray, v: np.ndarray) -> _TopFit | None:
         std,
         sigma,
         int(u.size),
-        tuple(float(c) for c in coef),
+        tuple(coef.tolist()),
         centre,
         half,
     )
 
 
-def grease_end_px(v_px: np.ndarray) -> float:
-    """Return the height (px) where one flank's edge ends: ~0 when the grease reaches the clamp.
+def grease_end_px(u_px: np.ndarray, v_px: np.ndarray) -> float:
+    """Return the height (px) where one flank's column edge ends: ~0 when the grease reaches the clamp.
 
     Points within 2.5 px of the rim are left out: beyond the foot the search may find the
-    pipe's cut line or top there, which is not the dome.
+    pipe's cut line or top there, which is not the dome. An end on a steep flank (over
+    1.5 px per column) is where columns stop seeing the edge, not where the grease stops:
+    0 then (the flank's rows carry on).
     """
-    raised = v_px[v_px > 2.5]
-    if raised.size < 5:
+    raised = v_px > 2.5
+    if np.count_nonzero(raised) < 8:
         return 0.0
-    return float(np.sort(raised)[2])
+    u, v = u_px[raised], v_px[raised]
+    lowest = np.argsort(v)[:8]
+    if np.ptp(u[lowest]) <= 0 or abs(float(np.polyfit(u[lowest], v[lowest], 1)[0])) > 1.5:
+        return 0.0
+    return float(np.sort(v)[2])
 
 
 def foot_band_px(apex: ApexFit) -> tuple[float, float] | None:
@@ -184,14 +193,14 @@ def foot_band_px(apex: ApexFit) -> tuple[float, float] | None:
 
 
 def flank_slope(u_px: np.ndarray, v_px: np.ndarray, apex: ApexFit, left: bool) -> float:
-    """Return |dv/du| of one flank over the foot band (0 when too few points)."""
+    """Return |dv/du| of one flank over the foot band (inf when columns see too little of it; 0 for a low dome)."""
     band = foot_band_px(apex)
     if band is None:
         return 0.0
     side = (u_px < apex.u_px) if left else (u_px > apex.u_px)
     chosen = side & (v_px >= band[0]) & (v_px <= band[1])
     if np.count_nonzero(chosen) < 3 or np.ptp(u_px[chosen]) <= 0:
-        return math.inf if np.count_nonzero(chosen) >= 2 else 0.0
+        return math.inf  # columns do not see that flank: it is (near) vertical
     return abs(float(np.polyfit(u_px[chosen], v_px[chosen], 1)[0]))
 
 
@@ -215,7 +224,7 @@ def fit_footprint(
     flanks = flanks or {}
     feet = []
     for name, side in (("left", u_px < apex.u_px), ("right", u_px > apex.u_px)):
-        end = grease_end_px(v_px[side])
+        end = grease_end_px(u_px[side], v_px[side])
         low, high = max(band_px[0], end + 2.0), band_px[1]
         if not (high - low >= 6.0):
             return None

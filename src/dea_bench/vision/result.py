@@ -56,7 +56,8 @@ class Track:
 
     The camera and the pipe do not move within a run: the rim and the scale carry over,
     and the top edge is searched only near where it was (columns top_x_px, rows
-    top_y_px). check_x_px / check_y_px: the dome's foot, re-measured to see that the
+    top_y_px), moved on by the last frame's change of the apex (apex_px, apex_step_px:
+    a sweep goes on the way it went). check_x_px / check_y_px: the dome's foot, re-measured to see that the
     view did not move. image_shape and roi_px must match for the track to be used.
     """
 
@@ -69,6 +70,8 @@ class Track:
     top_x_px: np.ndarray
     top_y_px: np.ndarray
     half_px: int
+    apex_px: float
+    apex_step_px: float
     contrast: float
     metres_per_pixel: float | None
     metres_per_pixel_std: float

@@ -23,6 +23,7 @@ from dea_bench.vision.result import NO_DOME_PX, Geometry, ProfileMeasurement, Tr
 
 _MAX_FOOT_SHIFT_PX = 0.5  # the foot moved more than this: the camera moved, start again
 _MIN_VALID_SHARE = 0.7  # of the top columns that must show the edge
+_MAX_STEP_PX = 30.0  # a larger change between frames is a new state: measured from scratch
 
 
 def usable(track: Track | None, setting: Setting) -> bool:
@@ -43,9 +44,11 @@ def measure_tracked(image: np.ndarray, track: Track, setting: Setting) -> Profil
         return None
     x = track.top_x_px
     contrast = track.contrast
-    y, strength, whole = edges.column_edges(
-        image, x, track.top_y_px, track.half_px, darker_below=True, threshold=0.4 * contrast
-    )
+    # Expect the top to move on as it did (a sweep), and widen the band by that much.
+    step = float(np.clip(track.apex_step_px, -_MAX_STEP_PX, _MAX_STEP_PX))
+    guess = track.top_y_px - step * math.cos(track.rim.tilt_rad)
+    half = track.half_px + int(math.ceil(abs(step)))
+    y, strength, whole = edges.column_edges(image, x, guess, half, darker_below=True, threshold=0.4 * contrast)
     valid = whole & (strength > 0.3 * contrast) & _continuous(y)
     if np.count_nonzero(valid) < _MIN_VALID_SHARE * x.size or float(np.min(y[valid])) < 2.0:
         return None
@@ -86,7 +89,7 @@ def measure_tracked(image: np.ndarray, track: Track, setting: Setting) -> Profil
     return replace(
         result,
         geometry=_geometry(rim, x[valid], y[valid], u, apex, track, dx, dy, setting),
-        track=replace(track, top_y_px=rows),
+        track=replace(track, top_y_px=rows, apex_px=apex.height_px, apex_step_px=apex.height_px - track.apex_px),
     )
 
 
@@ -94,7 +97,7 @@ def _foot_in_place(image: np.ndarray, track: Track) -> bool:
     """Re-measure the dome's foot at the track's check columns: True when it did not move."""
     if track.check_x_px.size == 0:
         return True
-    y, strength, whole = edges.column_edges(image, track.check_x_px, track.check_y_px, 4, darker_below=False)
+    y, strength, whole = edges.column_edges(image, track.check_x_px, track.check_y_px, 8, darker_below=False)
     good = whole & (strength > 0.25 * track.contrast)
     if np.count_nonzero(good) < 0.6 * track.check_x_px.size:
         return False
