@@ -123,3 +123,69 @@ def test_rendering_a_frame_is_fast() -> None:
         render_side_view(r, d, pipe_radius_m=RADIUS_M, metres_per_pixel=MPP, rng=rng)
     per_frame_s = (time.thread_time() - start) / 5
     assert per_frame_s < 0.05  # ~20 ms on this machine; generous for a loaded CI core
+
+
+# ---- a hard view to rehearse: transparent pipe, cut line, texture, JPEG ------------------
+
+
+def test_transparent_pipe_shows_the_backdrop_through_it_inverted() -> None:
+    from dea_bench.simulators.scene import textured_background
+
+    rng = np.random.default_rng(4)
+    backdrop = textured_background((1280, 960), 190.0, 12.0, 8.0, rng)
+    opaque, _, _ = clean(background=backdrop)
+    clear, _, _ = clean(background=backdrop, pipe="transparent")
+    below = slice(800, 950)
+    # Opaque: flat walls and bore; transparent: the backdrop's texture, dimmed, shows through.
+    assert np.std(opaque[below, 560:720].astype(float)) < 2.0
+    assert np.std(clear[below, 560:720].astype(float)) > 3.0
+    assert np.mean(clear[below, 560:720]) < np.mean(backdrop[below, 560:720])
+
+
+@pytest.mark.parametrize("shade", ["bright", "dark"])
+def test_cut_line_is_centred_on_the_rim(shade: str) -> None:
+    image, _, _ = clean(cut_line=shade, cut_line_px=3.0, rim_row_px=700.0)
+    column = image[680:720, 640 + 360].astype(float)  # beside the dome, on the pipe's wall
+    rows = np.arange(680, 720) + 0.5
+    background, wall = column[0], column[-1]
+    level = column.max() if shade == "bright" else column.min()
+    # Each pixel's share of line: its grey level between the line's and what is behind it.
+    cover = (column - np.where(rows < 700.0, background, wall)) / (level - np.where(rows < 700.0, background, wall))
+    assert np.sum(cover) == pytest.approx(3.0, abs=0.05)
+    assert np.sum(cover * rows) / np.sum(cover) == pytest.approx(700.0, abs=0.05)
+
+
+def test_simulated_camera_rehearses_a_hard_view(tmp_path) -> None:
+    from dea_bench.bench import BenchConfig, open_bench
+    from dea_bench.clock import VirtualClock
+    from dea_bench.model import Membrane
+    from dea_bench.vision import measure_frame
+
+    config = BenchConfig.model_validate(
+        {
+            "simulation": {
+                "camera": {
+                    "pipe": "transparent",
+                    "cut_line": "bright",
+                    "texture_grey": 10.0,
+                    "jpeg_quality": 85,
+                    "highlight_grey": 150.0,
+                }
+            }
+        }
+    )
+    clock = VirtualClock()
+    membrane = Membrane(radius_m=16e-3, thickness_m=100e-6, youngs_modulus_pa=0.8e6)
+    bench = open_bench(config, clock, membrane)
+    try:
+        bench.pressure_head.set_pressure_pa(1370.0, clock)
+        first, second = bench.camera.grab().image, bench.camera.grab().image
+        m = measure_frame(first, pipe_radius_m=16e-3)
+        assert m.quality == "ok", m.detail
+        assert m.rim_source == "bright line"
+        assert m.apex_deflection_m == pytest.approx(bench.plant.apex_m, abs=3 * 50e-6)
+        # The backdrop is the camera's: the same in every frame, only the noise differs.
+        assert np.mean(np.abs(first[:100].astype(float) - second[:100].astype(float))) < 4.0
+    finally:
+        bench.make_safe()
+        bench.close()

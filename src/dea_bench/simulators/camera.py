@@ -16,7 +16,7 @@ from dea_bench.drivers.camera import Frame
 from dea_bench.errors import InstrumentError
 from dea_bench.simulators.config import CameraSceneConfig
 from dea_bench.simulators.plant import Plant
-from dea_bench.simulators.scene import render_side_view
+from dea_bench.simulators.scene import render_side_view, textured_background
 
 log = logging.getLogger(__name__)
 
@@ -39,6 +39,7 @@ class SimulatedCamera:
         self.scene = scene or plant.settings.sim.camera
         self._index = 0
         self._closed = False
+        self._backdrop = self._make_backdrop()
 
     @property
     def metres_per_pixel(self) -> float:
@@ -74,11 +75,27 @@ class SimulatedCamera:
             noise_std=self.scene.noise_std,
             blur_px=self.scene.blur_px,
             lighting=self.scene.lighting,
+            background=self._backdrop if self._backdrop is not None else self.scene.background_grey,
+            highlight=self.scene.highlight_grey,
+            pipe=self.scene.pipe,
+            cut_line=self.scene.cut_line,
+            cut_line_px=self.scene.cut_line_px,
+            jpeg_quality=self.scene.jpeg_quality,
             rng=rng,
         )
         frame = Frame(image=image, timestamp_s=self._clock.now(), index=self._index)
         self._index += 1
         return frame
+
+    def _make_backdrop(self) -> np.ndarray | None:
+        """A textured backdrop, drawn once from the plant's seed (None: a plain grey)."""
+        if self.scene.texture_grey <= 0.0:
+            return None
+        with self._plant.lock:
+            rng = np.random.default_rng(self._plant.rng.integers(0, 2**63 - 1))
+        return textured_background(
+            self.size_px, self.scene.background_grey, self.scene.texture_grey, self.scene.texture_px, rng
+        )
 
     def _profile_with_noise(self) -> tuple[np.ndarray, np.ndarray]:
         plant = self._plant

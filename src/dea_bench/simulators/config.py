@@ -112,6 +112,16 @@ class CameraSceneConfig(BaseModel):
     lighting: Literal["uniform", "gradient", "vignette"] = "uniform"
     tilt_rad: float = Field(default=0.0, ge=-0.5, le=0.5)
     frame_interval_s: Duration = Field(default=0.0, ge=0, description="bench time per grab")
+    # A hard view to rehearse (defaults: the plain view above). The backdrop is fixed for
+    # the camera's life, as a real one is; only the noise changes from frame to frame.
+    pipe: Literal["opaque", "transparent"] = "opaque"
+    cut_line: Literal["none", "bright", "dark"] = "none"
+    cut_line_px: float = Field(default=1.5, gt=0, le=50, description="width of the pipe's cut top line, px")
+    background_grey: float = Field(default=200.0, ge=0, le=255)
+    texture_grey: float = Field(default=0.0, ge=0, le=100, description="backdrop texture, +- grey levels")
+    texture_px: float = Field(default=8.0, ge=1, le=500, description="backdrop texture blotch size, px")
+    highlight_grey: float = Field(default=90.0, ge=0, le=255, description="peak of the dome's specular highlight")
+    jpeg_quality: int | None = Field(default=None, ge=1, le=100)
 
 
 class SimulationConfig(BaseModel):

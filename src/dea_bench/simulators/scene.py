@@ -29,6 +29,10 @@ import numpy as np
 
 Lighting = Literal["uniform", "gradient", "vignette"]
 LIGHTINGS = ("uniform", "gradient", "vignette")
+Pipe = Literal["opaque", "transparent"]
+PIPES = ("opaque", "transparent")
+CutLine = Literal["none", "bright", "dark"]
+CUT_LINES = ("none", "bright", "dark")
 
 DEFAULT_NOISE_STD = 2.0  # grey levels, a typical 8-bit machine-vision camera
 DEFAULT_BLUR_PX = 0.8  # Gaussian sigma of the optics, px
@@ -63,7 +67,7 @@ def render_side_view(
     noise_std: float = DEFAULT_NOISE_STD,
     blur_px: float = DEFAULT_BLUR_PX,
     lighting: Lighting = "uniform",
-    background: float | str = 200.0,
+    background: float | str | np.ndarray = 200.0,
     dome_level: float = 40.0,
     wall_level: float = 95.0,
     bore_level: float = 150.0,
@@ -71,6 +75,9 @@ def render_side_view(
     pipe_outer_radius_m: float | None = None,
     jpeg_quality: int | None = None,
     clutter: int = 0,
+    pipe: Pipe = "opaque",
+    cut_line: CutLine = "none",
+    cut_line_px: float = 1.5,
     rng: np.random.Generator | None = None,
     size: tuple[int, int] | None = None,
     noise: float | None = None,
@@ -84,9 +91,14 @@ def render_side_view(
     axis (default 0.72 h and w / 2). tilt_rad: rim angle (y grows with x for tilt > 0).
     noise_std: Gaussian noise, grey levels. blur_px: Gaussian optical blur sigma, px.
     lighting: "uniform", "gradient" (left-to-right falloff) or "vignette".
-    background: a grey level or "texture" (smooth random blotches). highlight: peak of the
+    background: a grey level, "texture" (smooth random blotches), or an array (h, w) of
+    grey levels (a fixed backdrop: see `textured_background`). highlight: peak of the
     specular spot on the dome, grey levels. jpeg_quality: compress and decode (1-100).
     clutter: number of random shapes placed beside the pipe, away from the dome.
+    pipe: "opaque" (dark walls around a lighter bore) or "transparent" (water-filled
+    acrylic: the backdrop shows through, inverted, halved and dimmed, darker towards the
+    outer edges). cut_line: the pipe's cut top as a thin "bright" or "dark" line of
+    cut_line_px centred on the rim (the rim is its centre line), or "none".
     `size`, `noise`, `blur` are the spellings of docs/INTERFACES.md, same meaning.
     """
     width_px, height_px = size if size is not None else size_px
@@ -98,6 +110,10 @@ def render_side_view(
         raise ValueError(f"pipe_radius_m {pipe_radius_m!r} must be positive")
     if lighting not in LIGHTINGS:
         raise ValueError(f"lighting {lighting!r} is not one of {LIGHTINGS}")
+    if pipe not in PIPES or cut_line not in CUT_LINES:
+        raise ValueError(f"pipe {pipe!r} / cut_line {cut_line!r}: one of {PIPES} / {CUT_LINES}")
+    if not (0.0 < cut_line_px < 100.0):
+        raise ValueError(f"cut_line_px {cut_line_px!r} must lie in (0, 100)")
     rng = rng if rng is not None else np.random.default_rng()
     outer_m = pipe_outer_radius_m if pipe_outer_radius_m is not None else 1.2 * pipe_radius_m
     a_px = pipe_radius_m / metres_per_pixel
@@ -110,7 +126,11 @@ def render_side_view(
     if clutter:
         image = _add_clutter(image, clutter, cx, outer_px, cy, rng)
     levels = _Levels(dome_level, wall_level, bore_level, highlight)
-    _draw_object(image, height_table, inv_norm_table, a_px, outer_px, cx, cy, tilt_rad, levels)
+    backdrop = image.copy() if pipe == "transparent" else None
+    _draw_object(image, height_table, inv_norm_table, a_px, outer_px, cx, cy, tilt_rad, levels, backdrop)
+    if cut_line != "none":
+        line_level = min(float(np.median(image)) + 50.0, 250.0) if cut_line == "bright" else 55.0
+        _draw_cut_line(image, outer_px, cx, cy, tilt_rad, cut_line_px, line_level)
     image *= _illumination(lighting, width_px, height_px)
     if blur_px > 0:
         image = cv2.GaussianBlur(image, (0, 0), sigmaX=float(blur_px))
@@ -168,8 +188,11 @@ def _draw_object(
     cy: float,
     tilt_rad: float,
     levels: _Levels,
+    backdrop: np.ndarray | None = None,
 ) -> None:
     """Draw the pipe and the dome into `image` (float32, in place), anti-aliased.
+
+    backdrop: the frame before the object, for a transparent pipe (None: opaque walls).
 
     Only the object's columns are touched, and the per-pixel profile lookup is done only
     in the band of rows that holds the rim and the dome; below it, the pipe depends on u.
@@ -204,7 +227,7 @@ def _draw_object(
         # The pixel's area below the rim line is pipe; the rest of the object is membrane.
         cover_pipe = np.clip(0.5 - v, 0.0, 1.0) * np.clip(0.5 + dist_side, 0.0, 1.0)
         cover_dome = np.clip(cover - cover_pipe, 0.0, 1.0)
-        pipe = _pipe_level(abs_u, a_px, levels)
+        pipe = _pipe_view(abs_u, u, a_px, outer_px, cx, levels, backdrop, r_split, r1, c0, c1)
         dome = levels.dome + _highlight(u, v, a_px, apex_px, levels.highlight)
         band += (pipe - band) * cover_pipe + (dome - band) * cover_dome
     if r1 < height_px:
@@ -212,7 +235,62 @@ def _draw_object(
         u, _ = _rim_coordinates(c0, c1, r1, height_px, cx, cy, tilt_rad)
         abs_u = np.abs(u)
         cover = np.clip(0.5 + (outer_px - abs_u), 0.0, 1.0)
-        below += (_pipe_level(abs_u, a_px, levels) - below) * cover
+        below += (_pipe_view(abs_u, u, a_px, outer_px, cx, levels, backdrop, r1, height_px, c0, c1) - below) * cover
+
+
+def _pipe_view(
+    abs_u: np.ndarray,
+    u: np.ndarray,
+    a_px: float,
+    outer_px: float,
+    cx: float,
+    levels: _Levels,
+    backdrop: np.ndarray | None,
+    r0: int,
+    r1: int,
+    c0: int,
+    c1: int,
+) -> np.ndarray:
+    """Grey level seen through the pipe in rows r0:r1, cols c0:c1: opaque walls and bore, or,
+    for a transparent water-filled pipe, the backdrop inverted and halved about the axis
+    (a water cylinder's lens), dimmed by 12 % and darker towards the outer edges (grazing
+    reflection)."""
+    if backdrop is None:
+        return _pipe_level(abs_u, a_px, levels)
+    seen = np.clip(np.rint(cx - 0.5 * u).astype(np.int64), 0, backdrop.shape[1] - 1)
+    rows = np.arange(r0, r1)[:, None]
+    view = backdrop[rows, seen] if seen.ndim == 2 else backdrop[rows, seen[None, :]]
+    edge = np.clip(abs_u / np.float32(outer_px), 0.0, 1.0) ** 8
+    return (view * (np.float32(0.88) - np.float32(0.7) * edge)).astype(np.float32)
+
+
+def _draw_cut_line(
+    image: np.ndarray, outer_px: float, cx: float, cy: float, tilt_rad: float, width_px: float, level: float
+) -> None:
+    """Draw the pipe's cut top: a band of width_px centred on the rim line, |u| <= outer_px, in front."""
+    height_px, width = image.shape
+    tan_t = abs(math.tan(tilt_rad))
+    c0 = max(0, int(math.floor(cx - outer_px - 2.0)))
+    c1 = min(width, int(math.ceil(cx + outer_px + 2.0)) + 1)
+    reach = width_px + 2.0 + outer_px * tan_t
+    r0, r1 = max(0, int(math.floor(cy - reach))), min(height_px, int(math.ceil(cy + reach)) + 1)
+    if c0 >= c1 or r0 >= r1:
+        return
+    u, v = _rim_coordinates(c0, c1, r0, r1, cx, cy, tilt_rad)
+    cover = np.clip(0.5 + 0.5 * width_px - np.abs(v), 0.0, 1.0) * np.clip(0.5 + outer_px - np.abs(u), 0.0, 1.0)
+    band = image[r0:r1, c0:c1]
+    band += (np.float32(level) - band) * cover.astype(np.float32)
+
+
+def textured_background(
+    size_px: tuple[int, int], grey: float, texture_grey: float, texture_px: float, rng: np.random.Generator
+) -> np.ndarray:
+    """Return a fixed backdrop (float32, h x w): `grey` +- texture_grey, blotches of about texture_px."""
+    width_px, height_px = size_px
+    step = max(float(texture_px), 1.0)
+    coarse = rng.uniform(-texture_grey, texture_grey, (int(height_px / step) + 3, int(width_px / step) + 3))
+    field = cv2.resize(coarse.astype(np.float32), None, fx=step, fy=step, interpolation=cv2.INTER_LINEAR)
+    return np.float32(grey) + np.ascontiguousarray(field[:height_px, :width_px])
 
 
 def _table_index(u: np.ndarray, size: int) -> np.ndarray:
@@ -261,8 +339,14 @@ def _highlight(u: np.ndarray, v: np.ndarray, a_px: float, apex_px: float, peak: 
     return spot
 
 
-def _background(background: float | str, width_px: int, height_px: int, rng: np.random.Generator) -> np.ndarray:
+def _background(
+    background: float | str | np.ndarray, width_px: int, height_px: int, rng: np.random.Generator
+) -> np.ndarray:
     """Return the background grey levels (float32, h x w)."""
+    if isinstance(background, np.ndarray):
+        if background.shape != (height_px, width_px):
+            raise ValueError(f"background of shape {background.shape} is not the frame's {(height_px, width_px)}")
+        return background.astype(np.float32, copy=True)
     if isinstance(background, str):
         if background != "texture":
             raise ValueError(f"background {background!r}: a grey level or 'texture'")
