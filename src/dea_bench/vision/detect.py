@@ -160,7 +160,7 @@ def _measure_region(gray: np.ndarray, region: locate.Region, setting: Setting) -
         result = replace(result, radius_m=r_px * mpp, deflection_m=delta_px * mpp)
     check = (foot.check_x_px, foot.check_y_px)
     track = _track(setting, rim, rim_method, check, x_top - 0.5, y_top, u, v, apex, half, contrast, result, footprint)
-    return replace(result, geometry=_geometry(setting, rim, x_top - 0.5, y_top, u, v, apex, footprint), track=track)
+    return replace(result, geometry=_geometry(setting, rim, x_top - 0.5, y_top, apex, footprint), track=track)
 
 
 def _foot(gray: np.ndarray, region: locate.Region, setting: Setting, half: int, contrast: float) -> Foot | None:
@@ -336,35 +336,11 @@ def _steep_flanks(
 
 
 def _geometry(
-    setting: Setting,
-    rim: RimLine,
-    x: np.ndarray,
-    y: np.ndarray,
-    u: np.ndarray,
-    v: np.ndarray,
-    apex: ApexFit,
-    footprint: Footprint | None,
+    setting: Setting, rim: RimLine, x: np.ndarray, y: np.ndarray, apex: ApexFit, footprint: Footprint | None
 ) -> Geometry:
-    """The overlay's geometry, in the frame's pixels."""
-    dx, dy = setting.offset_px
-    band = v >= apex.height_px - max(0.15 * apex.height_px, 6.0)
-    fit_u = np.linspace(float(u[band].min()), float(u[band].max()), 64) if np.any(band) else np.zeros(0)
-    fit_x, fit_y = rim.from_rim_many(fit_u, apex.predict(fit_u)) if fit_u.size else (fit_u, fit_u)
-    apex_x, apex_y = rim.from_rim(apex.u_px, apex.height_px)
-    feet = None
-    if footprint is not None:
-        feet = (rim.from_rim(footprint.left_u_px, 0.0)[0] + dx, rim.from_rim(footprint.right_u_px, 0.0)[0] + dx)
-    return Geometry(
-        rim=rim.shifted(dx, dy),
-        edge_x_px=x + 0.5 + dx,
-        edge_y_px=y + dy,
-        fit_x_px=fit_x + dx,
-        fit_y_px=fit_y + dy,
-        apex_x_px=apex_x + dx,
-        apex_y_px=apex_y + dy,
-        feet_x_px=feet,
-        roi_px=setting.roi_px,
-    )
+    """The overlay's geometry (coordinates of the searched region, and its offset)."""
+    feet = (footprint.left_u_px, footprint.right_u_px) if footprint is not None else None
+    return Geometry(rim, x + 0.5, y, apex, feet, setting.offset_px, setting.roi_px)
 
 
 def _track(

@@ -18,6 +18,8 @@ import numpy as np
 WINDOW_HALF_PX = 4  # centroid window around the chosen step, px
 SMOOTH_COLUMNS = 5  # columns averaged before the per-column centroid...
 MAX_SMOOTH_SLOPE = 0.4  # ...where the edge is flatter than this (rows per column)
+_OFFSETS = np.arange(-WINDOW_HALF_PX, WINDOW_HALF_PX + 1)
+_NEAR = np.arange(-2, 3)
 
 
 def to_gray(image: np.ndarray) -> np.ndarray:
@@ -66,10 +68,13 @@ def column_edges(
     if x_px.size == 0 or height < span:
         empty = np.zeros(0)
         return empty, empty, np.zeros(0, dtype=bool)
-    top = np.clip(np.rint(y_guess_px).astype(np.int64) - half_px, 0, height - span)
+    # ufuncs rather than np.clip: this runs twice on every tracked frame (call overhead).
+    top = np.minimum(np.maximum(np.rint(y_guess_px).astype(np.int64) - half_px, 0), height - span)
     r0, r1 = int(top.min()), int(top.max()) + span
     c0, c1 = max(int(x_px.min()) - SMOOTH_COLUMNS, 0), min(int(x_px.max()) + SMOOTH_COLUMNS + 1, width)
-    strip = to_gray(image[r0:r1, c0:c1])
+    strip = image[r0:r1, c0:c1]
+    if strip.ndim != 2 or strip.dtype != np.uint8:
+        strip = to_gray(strip)
     smooth = cv2.boxFilter(strip, cv2.CV_32F, (SMOOTH_COLUMNS, 1), borderType=cv2.BORDER_REPLICATE)
     rows = top[:, None] - r0 + np.arange(span)[None, :]
     cols = (x_px - c0)[:, None]
@@ -94,22 +99,22 @@ def step_centroid(step: np.ndarray, threshold: float | None = None) -> tuple[np.
     threshold None: the strongest step; else the first where three neighbours sum to it.
     """
     n, m = step.shape
+    lines = np.arange(n)[:, None]
     peak = np.argmax(step, axis=1)
     if threshold is not None and m >= 3:
         local = step[:, :-2] + step[:, 1:-1] + step[:, 2:]
         reached = local >= threshold
         first = np.argmax(reached, axis=1) + 1
-        near = np.clip(first[:, None] + np.arange(-2, 3)[None, :], 0, m - 1)
-        refined = near[np.arange(n), np.argmax(np.take_along_axis(step, near, axis=1), axis=1)]
+        near = np.minimum(np.maximum(first[:, None] + _NEAR[None, :], 0), m - 1)
+        refined = near[lines[:, 0], np.argmax(step[lines, near], axis=1)]
         peak = np.where(reached.any(axis=1), refined, peak)
-    offsets = np.arange(-WINDOW_HALF_PX, WINDOW_HALF_PX + 1)
-    window = np.clip(peak[:, None] + offsets[None, :], 0, m - 1)
+    window = np.minimum(np.maximum(peak[:, None] + _OFFSETS[None, :], 0), m - 1)
     # Take off the background slope seen at both ends of the line, only where both ends
     # agree on its sign (else one end is another edge).
     first_end, last_end = _median3(step[:, :3]), _median3(step[:, -3:])
     agree = first_end * last_end > 0
     baseline = np.where(agree, np.sign(first_end) * np.minimum(np.abs(first_end), np.abs(last_end)), 0.0)
-    weights = np.clip(np.take_along_axis(step, window, axis=1) - baseline[:, None], 0.0, None)
+    weights = np.maximum(step[lines, window] - baseline[:, None], 0.0)
     strength = weights.sum(axis=1)
     position = (weights * window).sum(axis=1) / np.where(strength > 0, strength, 1.0)
     whole = (peak >= WINDOW_HALF_PX) & (peak < m - WINDOW_HALF_PX)

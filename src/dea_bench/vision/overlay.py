@@ -48,25 +48,24 @@ def draw_overlay(image: np.ndarray, measurement: ProfileMeasurement) -> np.ndarr
         if geometry.roi_px is not None:
             x0, y0, x1, y1 = geometry.roi_px
             cv2.rectangle(canvas, (x0, y0), (x1 - 1, y1 - 1), (160, 160, 160), thick)
-        rim = geometry.rim
-        if geometry.feet_x_px is not None:
-            left, right = geometry.feet_x_px
-        else:
-            left, right = float(geometry.edge_x_px.min()), float(geometry.edge_x_px.max())
+        rim = geometry.frame_rim
+        edge_x, edge_y = geometry.frame_points()
+        feet = geometry.feet_x()
+        left, right = feet if feet is not None else (float(edge_x.min()), float(edge_x.max()))
         reach = 0.15 * (right - left)
         _line(canvas, (left - reach, rim.row_at(left - reach)), (right + reach, rim.row_at(right + reach)), _RIM, thick)
         _text(canvas, "rim", (right + reach + 8.0 * size, float(rim.row_at(right + reach)) + 8.0 * size), _RIM, size)
-        step = max(1, geometry.edge_x_px.size // 150)
-        for x, y in zip(geometry.edge_x_px[::step], geometry.edge_y_px[::step]):
+        step = max(1, edge_x.size // 150)
+        for x, y in zip(edge_x[::step], edge_y[::step]):
             cv2.circle(canvas, _point(x, y), max(1, thick) * _ONE, _EDGE, -1, cv2.LINE_AA, _SHIFT)
-        points = np.stack([geometry.fit_x_px, geometry.fit_y_px], axis=1)
+        points = np.stack(geometry.fitted_top(), axis=1)
         if points.shape[0] >= 2:
             cv2.polylines(
                 canvas, [np.rint(points * _ONE).astype(np.int32)], False, _FIT, thick + 1, cv2.LINE_AA, _SHIFT
             )
         _apex(canvas, measurement, size, thick)
-        if geometry.feet_x_px is not None:
-            _feet(canvas, measurement, size, thick)
+        if feet is not None:
+            _feet(canvas, measurement, feet, size, thick)
     _caption(canvas, measurement, size)
     return canvas
 
@@ -91,33 +90,34 @@ def _apex(canvas: np.ndarray, m: ProfileMeasurement, size: float, thick: int) ->
     """The apex: a cross, and the height above the rim drawn perpendicular to it, labelled."""
     g = m.geometry
     assert g is not None
-    rim = g.rim
-    u, v = rim.to_rim(np.array(g.apex_x_px), np.array(g.apex_y_px))
+    rim = g.frame_rim
+    apex_x, apex_y = g.apex_point()
+    u, _ = rim.to_rim(np.array(apex_x), np.array(apex_y))
     foot_x, foot_y = rim.from_rim(float(u), 0.0)
-    _line(canvas, (foot_x, foot_y), (g.apex_x_px, g.apex_y_px), _APEX, thick)
+    _line(canvas, (foot_x, foot_y), (apex_x, apex_y), _APEX, thick)
     arm = 12.0 * size
-    _line(canvas, (g.apex_x_px - arm, g.apex_y_px), (g.apex_x_px + arm, g.apex_y_px), _APEX, thick + 1)
-    _line(canvas, (g.apex_x_px, g.apex_y_px - arm), (g.apex_x_px, g.apex_y_px + arm), _APEX, thick + 1)
+    _line(canvas, (apex_x - arm, apex_y), (apex_x + arm, apex_y), _APEX, thick + 1)
+    _line(canvas, (apex_x, apex_y - arm), (apex_x, apex_y + arm), _APEX, thick + 1)
     label = f"apex {m.apex_px:.2f} px" if m.apex_px is not None else "apex"
     if m.apex_deflection_m is not None:
         label = f"apex {m.apex_deflection_m * 1e3:.3f} mm ({m.apex_px:.2f} px)"
-    _text(canvas, label, (g.apex_x_px + 1.5 * arm, g.apex_y_px - 1.5 * arm), _APEX, size)
+    _text(canvas, label, (apex_x + 1.5 * arm, apex_y - 1.5 * arm), _APEX, size)
 
 
-def _feet(canvas: np.ndarray, m: ProfileMeasurement, size: float, thick: int) -> None:
+def _feet(canvas: np.ndarray, m: ProfileMeasurement, feet: tuple[float, float], size: float, thick: int) -> None:
     """The footprint: ticks where the dome meets the rim, a dimension line below, the scale it gives."""
     g = m.geometry
-    assert g is not None and g.feet_x_px is not None
-    rim = g.rim
+    assert g is not None
+    rim = g.frame_rim
     drop = 40.0 * size
     tick = 10.0 * size
     ends = []
-    for x in g.feet_x_px:
+    for x in feet:
         y = float(rim.row_at(x))
         _line(canvas, (x, y - tick), (x, y + drop + tick), _SCALE, thick)
         ends.append((x, y + drop))
     _line(canvas, ends[0], ends[1], _SCALE, thick)
-    width_px = g.feet_x_px[1] - g.feet_x_px[0]
+    width_px = feet[1] - feet[0]
     text = f"footprint {width_px:.1f} px"
     if m.metres_per_pixel is not None:
         text += (

@@ -139,23 +139,15 @@ def _fit_top(u: np.ndarray, v: np.ndarray) -> _TopFit | None:
     residual = v - design @ coef
     dof = max(u.size - degree - 1, 1)
     sigma = math.sqrt(float(residual @ residual) / dof)
-    derivative = np.polynomial.polynomial.polyder(coef)
-    roots = np.polynomial.polynomial.polyroots(derivative)
-    real = roots[np.abs(roots.imag) < 1e-9].real
-    real = real[(real >= -1.0) & (real <= 1.0)]
-    if real.size == 0:
+    found = _maximum(coef.tolist(), float(t[int(np.argmax(design @ coef))]))
+    if found is None:  # a minimum, a flat top or a maximum outside the data is not an apex
         return None
-    values = np.polynomial.polynomial.polyval(real, coef)
-    best = int(np.argmax(values))
-    t_apex = float(real[best])
-    curvature = float(np.polynomial.polynomial.polyval(t_apex, np.polynomial.polynomial.polyder(derivative)))
-    if not curvature < 0:  # a minimum or a flat top is not an apex
-        return None
+    t_apex, value = found
     basis = t_apex ** np.arange(degree + 1)
     std = sigma * math.sqrt(max(float(basis @ inverse @ basis), 0.0))
 
     return _TopFit(
-        float(values[best]),
+        value,
         centre + t_apex * half,
         std,
         sigma,
@@ -164,6 +156,35 @@ def _fit_top(u: np.ndarray, v: np.ndarray) -> _TopFit | None:
         centre,
         half,
     )
+
+
+def _maximum(coef: list[float], t0: float) -> tuple[float, float] | None:
+    """The maximum of the polynomial sum(coef[k] t^k) near t0, in [-1, 1]: (t, value), or None.
+
+    Newton's method on the derivative from the highest fitted point, in plain floats (this
+    runs on every tracked frame); the curvature there must be negative.
+    """
+    slope_coef = [k * c for k, c in enumerate(coef)][1:]
+    curve_coef = [k * c for k, c in enumerate(slope_coef)][1:]
+    t = t0
+    for _ in range(30):
+        curvature = _horner(curve_coef, t)
+        if not curvature < 0:
+            return None
+        change = _horner(slope_coef, t) / curvature
+        t -= change
+        if not -1.0 <= t <= 1.0:
+            return None
+        if abs(change) < 1e-12:
+            break
+    return t, _horner(coef, t)
+
+
+def _horner(coef: list[float], t: float) -> float:
+    value = 0.0
+    for c in reversed(coef):
+        value = value * t + c
+    return value
 
 
 def grease_end_px(u_px: np.ndarray, v_px: np.ndarray) -> float:

@@ -24,6 +24,7 @@ from typing import Any
 
 import numpy as np
 
+from dea_bench.vision.profile import ApexFit
 from dea_bench.vision.rim import RimLine
 
 NO_DOME_PX = 2.0  # a top that rises less than this above its own ends is a flat membrane
@@ -32,22 +33,52 @@ QUALITIES = ("ok", "no_dome", "clipped", "no_rim", "weak_edge", "dark", "bad_sca
 
 @dataclass(frozen=True)
 class Geometry:
-    """Where the measurement found things, in the frame's pixels (for an overlay).
+    """Where the measurement found things, in the searched region's pixels, and the region's
+    offset in the frame (for an overlay; the curves are made only when asked for).
 
-    rim: the rim line; edge_x_px / edge_y_px: the dome's top edge points used; fit_x_px
-    / fit_y_px: the fitted top; apex_x_px / apex_y_px: the apex; feet_x_px: where the
-    footprint meets the rim (left, right), when measured; roi_px: the region searched.
+    rim: the rim line; edge_x_px / edge_y_px: the dome's top edge points used; apex: the
+    fitted top (rim coordinates); feet_u_px: where the footprint meets the rim (along the
+    rim, left and right), when measured; offset_px: the region's (x, y) in the frame;
+    roi_px: the region searched, when not the whole frame.
     """
 
     rim: RimLine
     edge_x_px: np.ndarray
     edge_y_px: np.ndarray
-    fit_x_px: np.ndarray
-    fit_y_px: np.ndarray
-    apex_x_px: float
-    apex_y_px: float
-    feet_x_px: tuple[float, float] | None
+    apex: ApexFit
+    feet_u_px: tuple[float, float] | None
+    offset_px: tuple[int, int]
     roi_px: tuple[int, int, int, int] | None
+
+    @property
+    def frame_rim(self) -> RimLine:
+        """The rim line in the frame's pixels."""
+        return self.rim.shifted(*self.offset_px)
+
+    def frame_points(self) -> tuple[np.ndarray, np.ndarray]:
+        """The top edge points used, in the frame's pixels."""
+        return self.edge_x_px + self.offset_px[0], self.edge_y_px + self.offset_px[1]
+
+    def fitted_top(self, points: int = 64) -> tuple[np.ndarray, np.ndarray]:
+        """The fitted top over the band it was fitted on, in the frame's pixels."""
+        u, v = self.rim.to_rim(self.edge_x_px, self.edge_y_px)
+        band = v >= self.apex.height_px - max(0.15 * self.apex.height_px, 6.0)
+        if not np.any(band):
+            return np.zeros(0), np.zeros(0)
+        fit_u = np.linspace(float(u[band].min()), float(u[band].max()), points)
+        x, y = self.rim.from_rim_many(fit_u, self.apex.predict(fit_u))
+        return x + self.offset_px[0], y + self.offset_px[1]
+
+    def apex_point(self) -> tuple[float, float]:
+        """The apex, in the frame's pixels."""
+        x, y = self.rim.from_rim(self.apex.u_px, self.apex.height_px)
+        return x + self.offset_px[0], y + self.offset_px[1]
+
+    def feet_x(self) -> tuple[float, float] | None:
+        """The footprint's ends on the rim (columns of the frame), when measured."""
+        if self.feet_u_px is None:
+            return None
+        return tuple(self.rim.from_rim(u, 0.0)[0] + self.offset_px[0] for u in self.feet_u_px)  # type: ignore[return-value]
 
 
 @dataclass(frozen=True)

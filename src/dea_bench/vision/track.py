@@ -17,7 +17,7 @@ from dataclasses import replace
 import numpy as np
 
 from dea_bench.vision import edges
-from dea_bench.vision.detect import SYSTEMATIC_PX, Setting, _continuous
+from dea_bench.vision.detect import SYSTEMATIC_PX, Setting
 from dea_bench.vision.profile import fit_apex
 from dea_bench.vision.result import NO_DOME_PX, Geometry, ProfileMeasurement, Track
 
@@ -49,23 +49,33 @@ def measure_tracked(image: np.ndarray, track: Track, setting: Setting) -> Profil
     guess = track.top_y_px - step * math.cos(track.rim.tilt_rad)
     half = track.half_px + int(math.ceil(abs(step)))
     y, strength, whole = edges.column_edges(image, x, guess, half, darker_below=True, threshold=0.4 * contrast)
-    valid = whole & (strength > 0.3 * contrast) & _continuous(y)
+    # The top moves as a whole between frames: a column far from the others' move is a glint.
+    moved = y - guess
+    valid = whole & (strength > 0.3 * contrast)
+    if np.count_nonzero(valid) < _MIN_VALID_SHARE * x.size:
+        return None
+    valid &= np.abs(moved - float(np.median(moved[valid]))) < 3.0
     if np.count_nonzero(valid) < _MIN_VALID_SHARE * x.size or float(np.min(y[valid])) < 2.0:
         return None
     rim = track.rim
-    u, v = rim.to_rim(x[valid] + 0.5, y[valid])
+    xv, yv = x[valid], y[valid]
+    u, v = rim.to_rim(xv + 0.5, yv)
     apex = fit_apex(u, v)
     if apex is None or apex.height_px < 3.0 * NO_DOME_PX:
         return None
     band = v >= apex.height_px - max(0.15 * apex.height_px, 6.0)
     if min(np.count_nonzero(band & (u < apex.u_px)), np.count_nonzero(band & (u > apex.u_px))) < 3:
         return None
-    apex_x, apex_y = rim.from_rim(apex.u_px, apex.height_px)
+    apex_x, _ = rim.from_rim(apex.u_px, apex.height_px)
     apex_std_px = math.sqrt(apex.height_std_px**2 + rim.std_at(apex_x) ** 2 + SYSTEMATIC_PX**2)
     dx, dy = setting.offset_px
     mpp = track.metres_per_pixel
-    result = ProfileMeasurement(
-        "ok",
+    return ProfileMeasurement(
+        "ok" if mpp is not None else "bad_scale",
+        apex_deflection_m=apex.height_px * mpp if mpp is not None else None,
+        apex_uncertainty_m=math.hypot(apex_std_px * mpp, apex.height_px * track.metres_per_pixel_std)
+        if mpp is not None
+        else None,
         apex_px=apex.height_px,
         apex_uncertainty_px=apex_std_px,
         metres_per_pixel=mpp,
@@ -76,20 +86,14 @@ def measure_tracked(image: np.ndarray, track: Track, setting: Setting) -> Profil
         apex_col_px=float(apex_x) + dx,
         footprint_px=track.footprint_px,
         tracked=True,
-    )
-    if mpp is not None:
-        result = replace(
-            result,
-            apex_deflection_m=apex.height_px * mpp,
-            apex_uncertainty_m=math.hypot(apex_std_px * mpp, apex.height_px * track.metres_per_pixel_std),
-        )
-    else:
-        result = replace(result, quality="bad_scale", detail="no scale: the series started without one")
-    rows = np.interp(x, x[valid], y[valid])
-    return replace(
-        result,
-        geometry=_geometry(rim, x[valid], y[valid], u, apex, track, dx, dy, setting),
-        track=replace(track, top_y_px=rows, apex_px=apex.height_px, apex_step_px=apex.height_px - track.apex_px),
+        detail="" if mpp is not None else "no scale: the series started without one",
+        geometry=Geometry(rim, xv + 0.5, yv, apex, track.feet_u_px, setting.offset_px, setting.roi_px),
+        track=replace(
+            track,
+            top_y_px=np.interp(x, xv, yv),
+            apex_px=apex.height_px,
+            apex_step_px=apex.height_px - track.apex_px,
+        ),
     )
 
 
@@ -102,24 +106,3 @@ def _foot_in_place(image: np.ndarray, track: Track) -> bool:
     if np.count_nonzero(good) < 0.6 * track.check_x_px.size:
         return False
     return abs(float(np.median(y[good] - track.check_y_px[good]))) <= _MAX_FOOT_SHIFT_PX
-
-
-def _geometry(rim, x, y, u, apex, track: Track, dx: int, dy: int, setting: Setting) -> Geometry:  # type: ignore[no-untyped-def]
-    band = apex.predict(u) >= apex.height_px - max(0.15 * apex.height_px, 6.0)
-    fit_u = np.linspace(float(u[band].min()), float(u[band].max()), 64) if np.any(band) else np.zeros(0)
-    fit_x, fit_y = rim.from_rim_many(fit_u, apex.predict(fit_u))
-    apex_x, apex_y = rim.from_rim(apex.u_px, apex.height_px)
-    feet = None
-    if track.feet_u_px is not None:
-        feet = (rim.from_rim(track.feet_u_px[0], 0.0)[0] + dx, rim.from_rim(track.feet_u_px[1], 0.0)[0] + dx)
-    return Geometry(
-        rim=rim.shifted(dx, dy),
-        edge_x_px=x + 0.5 + dx,
-        edge_y_px=y + dy,
-        fit_x_px=fit_x + dx,
-        fit_y_px=fit_y + dy,
-        apex_x_px=apex_x + dx,
-        apex_y_px=apex_y + dy,
-        feet_x_px=feet,
-        roi_px=setting.roi_px,
-    )
