@@ -19,8 +19,17 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator, model_valida
 from dea_bench.errors import ConfigError
 from dea_bench.fileio import FILE_MODEL_CONFIG, load_model, read_toml
 from dea_bench.model.membrane import Membrane
+from dea_bench.ranges import (
+    MAX_PRESSURE_PA,
+    MAX_STEPS,
+    MAX_VOLTAGE_V,
+    MAX_WAIT_S,
+    MODULUS_RANGE_PA,
+    RADIUS_RANGE_M,
+    THICKNESS_RANGE_M,
+)
 from dea_bench.safety import RunSafety
-from dea_bench.units import Duration, Length, Pressure, Voltage, VoltageRate
+from dea_bench.units import Duration, Fraction, Length, Pressure, Voltage, VoltageRate
 from dea_bench.units import Field as ElectricField
 
 _STRICT = FILE_MODEL_CONFIG
@@ -30,18 +39,6 @@ _STRICT = FILE_MODEL_CONFIG
 # electrode's edge concentrates the field, and the true field grows as the pole thins.
 # 60 V/um leaves a third below the low end of the quoted range.
 DEFAULT_BREAKDOWN_FIELD_V_PER_M = 60e6
-
-# What any bench can do, so that a typo cannot ask for the impossible (and hang building
-# it): at most this many steps in one protocol, and waits of at most a day.
-MAX_STEPS = 100_000
-MAX_WAIT_S = 86_400.0
-# What any balloon specimen can be: a pipe of 0.5 mm to 0.5 m, a film of 1 um to 10 mm,
-# a modulus of 1 kPa (a gel) to 1 GPa (a stiff plastic), a head up to 100 kPa (10 m of water).
-RADIUS_RANGE_M = (0.5e-3, 0.5)
-THICKNESS_RANGE_M = (1e-6, 10e-3)
-MODULUS_RANGE_PA = (1e3, 1e9)
-MAX_PRESSURE_PA = 100e3
-MAX_VOLTAGE_V = 100e3  # the bench's own max_output_v is the real limit, checked in the pre-flight
 
 
 class SpecimenSpec(BaseModel):
@@ -172,17 +169,17 @@ class Tolerances(BaseModel):
 
     model_config = _STRICT
 
-    warn_rel: float | None = Field(default=0.10, gt=0, le=100)
+    warn_rel: Fraction | None = Field(default=0.10, gt=0, le=100)
     warn_abs: Length | None = Field(default=0.3e-3, gt=0, le=1.0)
-    abort_rel: float | None = Field(default=0.30, gt=0, le=100)
+    abort_rel: Fraction | None = Field(default=0.30, gt=0, le=100)
     abort_abs: Length | None = Field(default=1.0e-3, gt=0, le=1.0)
 
 
 class SafetySpec(RunSafety):
     """`[safety]`: the margins the pre-flight enforces and the run-time abort thresholds."""
 
-    snap_through_margin: float = Field(default=0.15, ge=0, lt=1, description="fraction below V_c")
-    limit_pressure_margin: float = Field(default=0.10, ge=0, lt=1, description="fraction below p_lim")
+    snap_through_margin: Fraction = Field(default=0.15, ge=0, lt=1, description="fraction below V_c")
+    limit_pressure_margin: Fraction = Field(default=0.10, ge=0, lt=1, description="fraction below p_lim")
     breakdown_field: ElectricField = Field(default=DEFAULT_BREAKDOWN_FIELD_V_PER_M, gt=0, le=1e10)
     max_jump: Length = Field(default=1.5e-3, gt=0, le=1.0, description="unexplained apex jump between steps")
     leak_threshold: Pressure = Field(
@@ -203,6 +200,27 @@ class PressureSpec(BaseModel):
         default=20.0, gt=0, le=MAX_PRESSURE_PA, description="transducer within this of setpoint"
     )
     timeout: Duration = Field(default=120.0, gt=0, le=MAX_WAIT_S, description="give up settling after this")
+
+
+class MetadataSpec(BaseModel):
+    """`[metadata]` (optional): who ran it, on which sample; copied into run.json as written.
+
+    `operator`, `sample` and `notes` are named; any other key (`batch = "B7"`,
+    `cured = 2026-12-01`) is kept too, as its TOML value.
+    """
+
+    model_config = ConfigDict(extra="allow", frozen=True)
+
+    operator: str = ""
+    sample: str = ""
+    notes: str = ""
+
+    def to_json(self) -> dict[str, object]:
+        """Return every field, the extra ones included (dates as ISO text)."""
+        return {
+            key: value if isinstance(value, (str, int, float, bool)) else str(value)
+            for key, value in self.model_dump().items()
+        }
 
 
 class ProtocolFile(BaseModel):
@@ -229,6 +247,7 @@ class ProtocolFile(BaseModel):
     tolerances: Tolerances = Field(default_factory=Tolerances)
     safety: SafetySpec = Field(default_factory=SafetySpec)
     settling: PressureSpec = Field(default_factory=PressureSpec)
+    metadata: MetadataSpec = Field(default_factory=MetadataSpec)
 
     @field_validator("model")
     @classmethod
@@ -443,6 +462,10 @@ class Protocol:
     def frame_policy(self) -> FramePolicy:
         """Which steps keep their frame in the record (see `FramePolicy`)."""
         return FramePolicy.parse(self.spec.frames, len(self.cases()) * self.spec.voltage.step_count())
+
+    def metadata_json(self) -> dict[str, object]:
+        """Return the `[metadata]` section for the run record."""
+        return self.spec.metadata.to_json()
 
     def specimen_json(self) -> dict[str, object]:
         """Return the specimen for the run record, in SI with units in the keys."""

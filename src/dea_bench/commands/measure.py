@@ -10,12 +10,14 @@ from typing import Any
 import cv2
 import numpy as np
 
+from dea_bench.commands.paths import existing_file
 from dea_bench.errors import UsageError
-from dea_bench.units import parse_quantity
+from dea_bench.units import name_carries_unit, parse_quantity
 from dea_bench.vision import ProfileMeasurement, ViewHints, calibrate_reference, measure_frame
 from dea_bench.vision.overlay import save_overlay
 
 _MIN_SIDE_PX = 32
+_IMAGES = (".png", ".jpg", ".jpeg", ".tif", ".tiff", ".bmp")
 
 EPILOG = """\
 Several images are measured as a series (each from the previous one), like a run's frames.
@@ -36,12 +38,20 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         epilog=EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    parser.add_argument("images", nargs="+", type=Path, metavar="IMAGE", help="side-view frames (PNG, JPEG, ...)")
+    parser.add_argument(
+        "images",
+        nargs="+",
+        type=existing_file("image", _IMAGES),
+        metavar="IMAGE",
+        help="side-view frames (PNG, JPEG, ...)",
+    )
     parser.add_argument("--pipe-radius", required=True, help="the pipe's inner (clamped) radius, e.g. 16mm")
-    parser.add_argument("--metres-per-pixel", help="known scale, a length per px (default: from the dome's footprint)")
+    parser.add_argument(
+        "--metres-per-pixel", help="known scale, m per pixel: 5e-05 or 50um (default: from the dome's footprint)"
+    )
     parser.add_argument(
         "--reference",
-        type=Path,
+        type=existing_file("reference frame", _IMAGES),
         help="a frame of the same view without the dome (zero pressure): the dome is the change",
     )
     parser.add_argument("--roi", metavar="X0,Y0,X1,Y1", help="the region (px) the dome stays in")
@@ -145,11 +155,12 @@ def _overlay_paths(out: Path | None, images: list[Path]) -> list[Path]:
 
 def _positive(text: str, option: str, unit: str) -> float:
     try:
-        value = parse_quantity(text, unit, option)
+        # The flag --metres-per-pixel names its unit, so a bare number is read in it.
+        value = parse_quantity(text, unit, option, bare=name_carries_unit(option, unit))
     except ValueError as exc:
         raise UsageError(str(exc)) from None
     if not (value > 0):
-        raise UsageError(f"{option} {text!r}: must be positive")
+        raise UsageError(f"{option} = {text}: must be positive")
     return value
 
 
