@@ -119,7 +119,14 @@ def test_report_writes_plots_and_a_summary_from_the_rows(tmp_path: Path) -> None
     run_dir = recorded_run(tmp_path, errors, ["ok", "ok", "ok", "warn:deviation", "ok"])
     report = make_report(run_dir, profile_steps=1)  # a predicted profile is a full solve (~1 s)
     names = sorted(p.name for p in report.plots)
-    assert names == ["apex_vs_voltage.png", "error_vs_voltage.png", "monitor.png", "profiles.png"]
+    assert names == [
+        "apex_vs_voltage.png",
+        "error_vs_voltage.png",
+        "monitor.png",
+        "overlay_first.png",
+        "overlay_last.png",
+        "profiles.png",
+    ]
     for path in report.plots:
         image = cv2.imread(str(path))
         assert image is not None and image.shape[0] > 300 and image.std() > 5  # drawn, not blank

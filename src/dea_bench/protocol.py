@@ -241,6 +241,7 @@ class ProtocolFile(BaseModel):
         pattern=r"^(auto|all|on_warning|none|every [1-9][0-9]{0,5})$",
         description='which steps keep a frame: "auto", "all", "every N", "on_warning" or "none"',
     )
+    frames_overlay: bool = Field(default=False, description="keep beside each kept frame what the vision found on it")
     specimen: SpecimenSpec
     cases: list[CaseSpec] = Field(default_factory=list, max_length=1000)
     voltage: VoltageSpec

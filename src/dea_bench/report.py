@@ -80,7 +80,23 @@ def make_report(run_dir: Path | str, profile_steps: int = 3, reference: Path | s
             )
     if data.monitor is not None or np.isfinite(data.columns["voltage_monitor_v"]).any():
         plots.append(plot_monitor(plt, data, data.run_dir / "monitor.png"))
+    plots.extend(_overlays(data))
     return Report(summary=summary, plots=plots)
+
+
+def _overlays(data: RunData) -> list[Path]:
+    """What the vision found on the first and the last step's frame (overlay_first/last.png)."""
+    from dea_bench.vision.overlay import overlay_file
+
+    with_frames = [row for row in data.rows if row.get("frame")]
+    written = []
+    for name, row in (("first", with_frames[0]), ("last", with_frames[-1])) if with_frames else ():
+        path = overlay_file(
+            data.run_dir / row["frame"], data.run_dir / f"overlay_{name}.png", pipe_radius_m=float(row["radius_m"])
+        )
+        if path is not None:
+            written.append(path)
+    return written
 
 
 def summarize(data: RunData) -> str:

@@ -9,6 +9,7 @@ at once through `amplifier.make_safe()` (output off, level 0: never a ramp), the
 
 from __future__ import annotations
 
+import functools
 import logging
 import math
 import signal
@@ -150,8 +151,10 @@ def run_protocol(
             checks, problems = preflight(protocol, bench.config, api)
             if problems:
                 raise ConfigError(problems)
-    if measure is None:
-        from dea_bench.vision import measure_frames as measure
+    if measure is None:  # the vision, with the bench file's [camera] hints for a hard view
+        from dea_bench.vision import measure_frames
+
+        measure = functools.partial(measure_frames, hints=getattr(getattr(bench, "config", None), "camera", None))
     return RunLoop(protocol, bench, recorder, clock, stop_event, live, api, change_specimen, checks, measure).run()
 
 
@@ -600,6 +603,10 @@ class RunLoop:
             self._hv_off_now()  # HV first; the record of the step follows
         if row["frame"] is not None:
             self.recorder.save_frame(self.last_image, frame_name)
+            if getattr(self.protocol.spec, "frames_overlay", False) and hasattr(measurement, "geometry"):
+                from dea_bench.vision.overlay import draw_overlay
+
+                self.recorder.save_frame(draw_overlay(self.last_image, measurement), f"{frame_name}-overlay")
         self.recorder.step(row)
         if self.live is not None:
             self.live.step(row, self.clock.now())

@@ -41,7 +41,7 @@ def draw_overlay(image: np.ndarray, measurement: ProfileMeasurement) -> np.ndarr
     else:
         canvas = np.ascontiguousarray(array[:, :, :3]).astype(np.uint8).copy()
     height, width = canvas.shape[:2]
-    size = max(width, height) / 1280.0
+    size = max(0.7, max(width, height) / 1280.0)  # text stays readable on small frames
     thick = max(1, int(round(1.5 * size)))
     geometry = measurement.geometry
     if geometry is not None:
@@ -169,3 +169,21 @@ def _text(
     box = canvas[max(top_left[1], 0) : bottom_right[1], max(top_left[0], 0) : bottom_right[0]]
     box[:] = (box * 0.35).astype(np.uint8)  # darken behind the text: readable on any backdrop
     cv2.putText(canvas, text, (int(x), int(y)), cv2.FONT_HERSHEY_SIMPLEX, scale, colour, thickness, cv2.LINE_AA)
+
+
+def overlay_file(
+    frame_path: Path | str, out_path: Path | str, *, pipe_radius_m: float, hints: object = None
+) -> Path | None:
+    """Measure a saved frame and write its overlay to out_path; None when the frame cannot be read.
+
+    For a run's record (the report's first and last steps). pipe_radius_m: the pipe's
+    inner radius, m; hints: the bench's view hints (see `measure_frame`).
+    """
+    from dea_bench.vision.measure import measure_frame
+
+    image = cv2.imread(str(frame_path), cv2.IMREAD_UNCHANGED)
+    if image is None or image.ndim not in (2, 3):
+        return None
+    if image.ndim == 3 and image.shape[2] == 4:
+        image = cv2.cvtColor(image, cv2.COLOR_BGRA2BGR)
+    return save_overlay(out_path, image, measure_frame(image, pipe_radius_m=pipe_radius_m, hints=hints))
