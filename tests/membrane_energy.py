@@ -9,7 +9,10 @@ the element's midpoint, and the free energy at fixed voltage
     G = sum 2 pi R dR [ mu H/2 (l1^2 + l2^2 + 1/(l1 l2)^2 - 3) - (eps V^2 / 2h) l1 l2 ] - p Vol,
 
 h = H/(l1 l2) the current thickness (the electric term is -C V^2/2 of the element, the
-battery's work included), Vol the exact volume under the piecewise-conical meridian. The
+battery's work included), Vol the exact volume under the piecewise-conical meridian. With
+a water column (density rho, p the head at the clamp plane z = 0) the load's potential
+is -p Vol + rho g int z dV: the reservoir supplies water at pressure p, and the water in
+the dome rises against gravity (the second term is the water's potential energy). The
 minimum is found by Newton's method on the analytic gradient with a finite-difference
 Hessian; the apex is extrapolated to h -> 0 from two meshes (error O(1/N^2)).
 
@@ -49,9 +52,9 @@ def _unpack(u: np.ndarray, n: int, radius_m: float) -> tuple[np.ndarray, np.ndar
 
 
 def energy_and_gradient(
-    u: np.ndarray, disc: Disc, n: int, pressure_pa: float, voltage_v: float
+    u: np.ndarray, disc: Disc, n: int, pressure_pa: float, voltage_v: float, rho_g: float = 0.0
 ) -> tuple[float, np.ndarray]:
-    """Return G (J) and dG/du for the node-ordered unknowns u (m)."""
+    """Return G (J) and dG/du for the node-ordered unknowns u (m); rho_g in N/m^3 (0: no water)."""
     a, big_h, mu = disc.radius_m, disc.thickness_m, disc.mu_pa
     electric = disc.permittivity_rel * EPS0_F_PER_M * voltage_v**2 / (2.0 * big_h)  # eps V^2 / 2H
     r, z = _unpack(u, n, a)
@@ -66,6 +69,12 @@ def energy_and_gradient(
     density = 0.5 * mu * big_h * (l1**2 + l2**2 + 1.0 / j**2 - 3.0) - electric * j * j
     volume_terms = math.pi / 3.0 * (r[:-1] ** 2 + r[:-1] * r[1:] + r[1:] ** 2) * (z[:-1] - z[1:])
     g = float(np.sum(weight * density) - pressure_pa * np.sum(volume_terms))
+    # int z dV over the slab of each conical piece: pi/12 (z_i - z_{i+1}) (each term below)
+    za, zb, ra, rb = z[:-1], z[1:], r[:-1], r[1:]
+    moment = (
+        math.pi / 12.0 * (za - zb) * (ra * ra * (3.0 * za + zb) + 2.0 * ra * rb * (za + zb) + rb * rb * (za + 3.0 * zb))
+    )
+    g += rho_g * float(np.sum(moment))
     d_l1 = weight * (mu * big_h * (l1 - 1.0 / (l1**3 * l2**2)) - 2.0 * electric * l1 * l2**2)
     d_l2 = weight * (mu * big_h * (l2 - 1.0 / (l1**2 * l2**3)) - 2.0 * electric * l1**2 * l2)
     grad_r, grad_z = np.zeros(n + 1), np.zeros(n + 1)
@@ -83,6 +92,14 @@ def energy_and_gradient(
     spread = pressure_pa * math.pi / 3.0 * (r[:-1] ** 2 + r[:-1] * r[1:] + r[1:] ** 2)
     grad_z[:-1] -= spread
     grad_z[1:] += spread
+    if rho_g:
+        c = rho_g * math.pi / 12.0
+        shape = ra * ra * (3.0 * za + zb) + 2.0 * ra * rb * (za + zb) + rb * rb * (za + 3.0 * zb)
+        dz_ = za - zb
+        grad_z[:-1] += c * (shape + dz_ * (3.0 * ra * ra + 2.0 * ra * rb + rb * rb))
+        grad_z[1:] += c * (-shape + dz_ * (ra * ra + 2.0 * ra * rb + 3.0 * rb * rb))
+        grad_r[:-1] += c * dz_ * (2.0 * ra * (3.0 * za + zb) + 2.0 * rb * (za + zb))
+        grad_r[1:] += c * dz_ * (2.0 * ra * (za + zb) + 2.0 * rb * (za + 3.0 * zb))
     out = np.empty_like(u)
     out[0::2] = grad_z[:n]
     out[1::2] = grad_r[1:n]
@@ -113,14 +130,16 @@ def banded_hessian(u: np.ndarray, args: tuple, step_m: float) -> np.ndarray:
     return bands
 
 
-def solve_apex(disc: Disc, pressure_pa: float, voltage_v: float, n: int, guess_apex_m: float) -> float:
+def solve_apex(
+    disc: Disc, pressure_pa: float, voltage_v: float, n: int, guess_apex_m: float, rho_g: float = 0.0
+) -> float:
     """Return the apex height (m) of the energy minimum on an N-element mesh."""
     a = disc.radius_m
     rho = np.linspace(0.0, 1.0, n + 1)
     u = np.empty(2 * n - 1)
     u[0::2] = guess_apex_m * (1.0 - rho[:n] ** 2)
     u[1::2] = a * rho[1:n]
-    args = (disc, n, pressure_pa, voltage_v)
+    args = (disc, n, pressure_pa, voltage_v, rho_g)
     for _ in range(80):
         _, grad = energy_and_gradient(u, *args)
         step = solve_banded((HALF_BAND, HALF_BAND), banded_hessian(u, args, 1e-7 * a), -grad)
@@ -131,8 +150,10 @@ def solve_apex(disc: Disc, pressure_pa: float, voltage_v: float, n: int, guess_a
     raise RuntimeError("Newton did not converge")
 
 
-def apex_extrapolated_m(disc: Disc, pressure_pa: float, voltage_v: float, guess_apex_m: float) -> float:
+def apex_extrapolated_m(
+    disc: Disc, pressure_pa: float, voltage_v: float, guess_apex_m: float, rho_g: float = 0.0
+) -> float:
     """Return the apex (m) extrapolated to h -> 0 from N = 200 and 400 (Richardson, O(h^2))."""
-    coarse = solve_apex(disc, pressure_pa, voltage_v, 200, guess_apex_m)
-    fine = solve_apex(disc, pressure_pa, voltage_v, 400, coarse)
+    coarse = solve_apex(disc, pressure_pa, voltage_v, 200, guess_apex_m, rho_g)
+    fine = solve_apex(disc, pressure_pa, voltage_v, 400, coarse, rho_g)
     return (4.0 * fine - coarse) / 3.0

@@ -149,3 +149,12 @@ def test_calibrate_fits_the_modulus_and_predicts_with_it(capsys):
 def test_bad_calibration_points_are_one_line_errors(capsys, value, fragment):
     code, out, err = _run(capsys, [*WORKED_ARGS, "--calibrate", value])
     assert code == 2 and out == "" and fragment in err and len(err.strip().splitlines()) == 1
+
+
+def test_water_column_flag_lowers_the_apex_and_linear_models_refuse_it(capsys):
+    code, out, _ = _run(capsys, [*WORKED_ARGS, "--water-column", "--json"])
+    assert code == 0
+    wet = predict(Membrane(0.016, 100e-6, 0.8e6), 1370.0, water_column=True)
+    assert json.loads(out)["apex_deflection_m"] == pytest.approx(wet.apex_deflection_m, rel=1e-12)
+    code, out, err = _run(capsys, [*WORKED_ARGS, "--water-column", "--model", "paper"])
+    assert code == 2 and "--water-column" in err and len(err.strip().splitlines()) == 1

@@ -45,6 +45,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--tolerance", default=None, help="relative accuracy for --model auto, e.g. 1%%")
     parser.add_argument("--profile", default="0", metavar="N", help="also give the profile at N points")
     parser.add_argument(
+        "--water-column",
+        action="store_true",
+        help="the pressure is the head at the clamp plane and falls with height inside the dome (large-strain models)",
+    )
+    parser.add_argument(
         "--calibrate",
         default=None,
         metavar="V=APEX",
@@ -87,16 +92,24 @@ def run(args: argparse.Namespace) -> int:
     )
     calibration = None
     if args.calibrate is not None:
-        calibration = _calibrate(args.calibrate, membrane, values["--pressure"], model)
+        calibration = _calibrate(args.calibrate, membrane, values["--pressure"], model, args.water_column)
         membrane = calibration.membrane
     try:
         result = predict(
-            membrane, values["--pressure"], values["--voltage"], model=model, profile_points=points, tolerance=tolerance
+            membrane,
+            values["--pressure"],
+            values["--voltage"],
+            model=model,
+            profile_points=points,
+            tolerance=tolerance,
+            water_column=args.water_column,
         )
     except ModelInputError as exc:  # the library names its argument; say the flag instead
         message = str(exc)
         if "not available" in message:
             raise UsageError(f"--model: {message}") from None
+        if "water column" in message:
+            raise UsageError(f"--water-column: {message}") from None
         for argument, flag in _ARGUMENT_FLAGS.items():
             message = message.replace(argument, flag)
         raise UsageError(message) from None
@@ -115,7 +128,7 @@ def run(args: argparse.Namespace) -> int:
 _CALIBRATED_MODELS = (None, "neo-hookean", "neo-hookean-full", "auto")
 
 
-def _calibrate(text: str, membrane: Membrane, pressure_pa: float, model: str | None) -> Any:
+def _calibrate(text: str, membrane: Membrane, pressure_pa: float, model: str | None, water_column: bool) -> Any:
     """Parse "V=APEX[+-SIGMA]" and fit the modulus (thickness held) with the fast model."""
     from dea_bench.model.calibrate import CalibrationError, calibrate_modulus
 
@@ -132,7 +145,9 @@ def _calibrate(text: str, membrane: Membrane, pressure_pa: float, model: str | N
     except ValueError as exc:
         raise UsageError(str(exc)) from None
     try:
-        return calibrate_modulus(membrane, pressure_pa, voltage_v, apex_m, apex_sigma_m=sigma_m)
+        return calibrate_modulus(
+            membrane, pressure_pa, voltage_v, apex_m, apex_sigma_m=sigma_m, water_column=water_column
+        )
     except (CalibrationError, ModelInputError) as exc:
         raise UsageError(f"--calibrate {text}: {exc}") from None
 

@@ -73,6 +73,8 @@ class Calibration:
         """Predict with the calibrated specimen (same options as `dea_bench.model.predict`)."""
         from dea_bench.model.registry import predict
 
+        if self.water_column:
+            options.setdefault("water_column", True)
         return predict(self.membrane, pressure_pa, voltage_v, **options)
 
     def to_json(self) -> dict[str, Any]:
@@ -95,9 +97,15 @@ def apex_along_modulus(membrane: Membrane, pressure_pa: float, voltage_v: float,
     scale_p, scale_phi2 = group_scales(membrane)
     pressure, phi2 = pressure_pa * scale_p, voltage_v * voltage_v * scale_phi2
     radius_m = membrane.radius_m
+    table = load_table()
+    evaluate = table.evaluate_scalar
     if water_column:
-        raise CalibrationError("water_column: the water-column fast path is not available yet")
-    evaluate = load_table().evaluate_scalar
+        from dea_bench.model.water import evaluate_water_scalar, water_group
+
+        water = water_group(membrane)
+
+        def evaluate(p: float, f: float) -> tuple:  # G scales like P: 1/k with the modulus
+            return evaluate_water_scalar(table, p, f, water * p / pressure, with_fold=False)
 
     def apex(ratio: float) -> tuple[float, str]:
         values = evaluate(pressure / ratio, phi2 / ratio)
@@ -216,4 +224,4 @@ def _fitted_status(
     from dea_bench.model.registry import predict
 
     fitted = replace(membrane, youngs_modulus_pa=ratio * membrane.youngs_modulus_pa)
-    return str(predict(fitted, pressure_pa, voltage_v).status)
+    return str(predict(fitted, pressure_pa, voltage_v, water_column=water_column).status)

@@ -20,21 +20,24 @@ from __future__ import annotations
 
 import functools
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from scipy.interpolate import PchipInterpolator, RectBivariateSpline, make_interp_spline
 
+from dea_bench.errors import ModelInputError
 from dea_bench.model.membrane import Membrane
 from dea_bench.model.neo_hookean import assemble, group_scales, poisson_warning, status_warnings
 from dea_bench.model.result import (
     BEYOND_LIMIT_PRESSURE,
     BEYOND_SNAP_THROUGH,
     OK,
+    OUTSIDE_VALIDITY,
     WRINKLED,
     Prediction,
+    counted,
     pole_fields,
 )
 from dea_bench.model.validity import flag_bending, min_membrane_apex_m
@@ -45,6 +48,7 @@ _THIRD = 1.0 / 3.0
 
 
 FINE_POINTS = 257  # the bicubic table resampled for bilinear lookup (error ~1e-6)
+KAPPA_POINTS = 65  # the water correction is smooth: a coarser lookup grid will do
 CURVE_POINTS = 4097  # 1-D curves resampled for linear lookup
 
 
@@ -62,10 +66,11 @@ class FineGrid:
     n: int
 
     @classmethod
-    def resample(cls, first: RectBivariateSpline, second: RectBivariateSpline) -> FineGrid:
-        axis = np.linspace(0.0, 1.0, FINE_POINTS)
+    def resample(cls, first: RectBivariateSpline, second: RectBivariateSpline, points: int = 0) -> FineGrid:
+        points = points or FINE_POINTS
+        axis = np.linspace(0.0, 1.0, points)
         values = np.stack([first(axis, axis), second(axis, axis)], axis=-1)
-        return cls(values=values.reshape(-1, 2), n=FINE_POINTS)
+        return cls(values=values.reshape(-1, 2), n=points)
 
     def __call__(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Return both fields at points (x, y) in [0, 1]^2 (vectorised)."""
@@ -134,6 +139,9 @@ class Table:
     fold_b: FineCurve
     wrinkle_b: FineCurve
     limit: FineCurve
+    kappa_a: FineGrid | None = None  # water column: kappa0, kappa1 over (xA, q) (model/water.py)
+    kappa_b: FineGrid | None = None  # ... and over (xB, s)
+    kappa_lim: Any = None  # ... and kappa_lim0, kappa_lim1, d_lim/a of the limit point against Phi^2
 
     def evaluate(self, pressure: np.ndarray, phi2: np.ndarray) -> tuple[np.ndarray, ...]:
         """Return d0/a, l0, status, Phi^2_c(P) and P_lim(Phi^2) for 1-D group arrays."""
@@ -182,6 +190,25 @@ class Table:
         limit = np.where(phi2 <= self.phi2_cap, self.limit(phi2), 0.0)
         return apex, stretch, status, fold, limit
 
+    def kappa_scalar(self, pressure: float, phi2: float) -> tuple[float, float]:
+        """Return the water column's kappa0, kappa1 at (P, Phi^2) (coordinates clipped)."""
+        if self.kappa_a is None or self.kappa_b is None:
+            raise ModelInputError("this neo-Hookean table has no water-column correction: rebuild it")
+        if pressure >= self.p_star:
+            x = math.sqrt(max(self.p_top - pressure, 0.0) / (self.p_top - self.p_star))
+            fold = float(self.fold_a(x)) * x * x
+            q = math.sqrt(min(max(1.0 - phi2 / fold, 0.0), 1.0)) if fold > 0.0 else 1.0
+            return self.kappa_a.scalar(x, q)
+        p13 = pressure**_THIRD
+        x = 1.0 - math.sqrt(max(1.0 - p13 / self.p_star**_THIRD, 0.0))
+        fold = self.fold_b.scalar(x)
+        boundary = self.wrinkle_b.scalar(x) * p13 * p13
+        taut = min(phi2, boundary)
+        q = math.sqrt(min(max(1.0 - taut / fold, 0.0), 1.0))
+        q_wr = math.sqrt(min(max(1.0 - boundary / fold, 0.0), 1.0))
+        s = 1.0 - taut / boundary * (1.0 + q_wr) / (1.0 + q) if boundary > 0.0 else 1.0
+        return self.kappa_b.scalar(x, min(max(s, 0.0), 1.0))
+
     def evaluate_scalar(self, pressure: float, phi2: float) -> tuple[float, float, str, float, float]:
         """Return what `evaluate` does for one (P, Phi^2), in plain floats (the hot path)."""
         limit = self.limit.scalar(phi2) if phi2 <= self.phi2_cap else 0.0
@@ -222,6 +249,16 @@ def load_table(path: Path = TABLE_PATH) -> Table:
         return RectBivariateSpline(d[x], d[y], d[z], kx=3, ky=3)
 
     phi2_cap = float(d["phi2_cap"])
+    water: dict[str, FineGrid] = {}
+    if "kappa_a" in d:
+        for region, x, y in (("a", "kxa", "kqa"), ("b", "kxb", "ksb")):
+            grid = d[f"kappa_{region}"]
+            splines = [RectBivariateSpline(d[x], d[y], grid[..., k], kx=3, ky=3) for k in range(2)]
+            water[f"kappa_{region}"] = FineGrid.resample(*splines, points=KAPPA_POINTS)
+    if "kappa_lim" in d:
+        spline = make_interp_spline(d["klim_phi2"], d["kappa_lim"], k=3)
+        curves = [FineCurve.resample(lambda f, k=k: spline(f)[..., k], 0.0, phi2_cap) for k in range(3)]
+        water["kappa_lim"] = lambda f: (curves[0].scalar(f), curves[1].scalar(f), curves[2].scalar(f))
     return Table(
         p_top=float(d["p_top"]),
         p_star=float(d["p_star"]),
@@ -233,6 +270,7 @@ def load_table(path: Path = TABLE_PATH) -> Table:
         fold_b=FineCurve.resample(_capped_fold(d["xb_fold"], d["fold_b_fine"], phi2_cap), 0.0, 1.0),
         wrinkle_b=FineCurve.resample(make_interp_spline(d["xb"], d["wrinkle_b"], k=3), 0.0, 1.0),
         limit=FineCurve.resample(PchipInterpolator(*_unique(d["curve_phi2"], d["curve_p"])), 0.0, phi2_cap),
+        **water,
     )
 
 
@@ -243,12 +281,17 @@ def predict_neo_hookean_fast(
     *,
     profile_points: int = 0,
     tolerance: float | None = None,
+    water_column: bool = False,
 ) -> Prediction:
     """Predict the neo-Hookean balloon from the table (within ERROR_BOUND of the full solve).
 
     Same fields and statuses as the full solve ("neo-hookean-full"); a profile, when
-    asked for, is re-solved in full (profiles are not on the hot path).
+    asked for, is re-solved in full (profiles are not on the hot path). With
+    `water_column` the pressure is the clamp plane's and falls with height inside the
+    dome (model/water.py): ~0.1 ms per element instead of ~20 us.
     """
+    if water_column:
+        return _predict_water(membrane, pressure_pa, voltage_v, profile_points)
     scale_p, scale_phi2 = group_scales(membrane)
     if np.size(pressure_pa) == 1 and np.size(voltage_v) == 1 and not profile_points:
         return _predict_scalar(
@@ -313,6 +356,52 @@ def _predict_scalar(
         limit_pressure_pa=limit_pa,
         warnings=warnings,
     )
+
+
+def _predict_water(membrane: Membrane, pressure_pa: Any, voltage_v: Any, profile_points: int) -> Prediction:
+    """The table path with the water column, element by element (model/water.py)."""
+    from dea_bench.model.water import BETA_MAX, evaluate_water_scalar, water_group
+
+    scale_p, scale_phi2 = group_scales(membrane)
+    pressure, voltage = (a.ravel() for a in np.broadcast_arrays(np.asarray(pressure_pa, float), voltage_v))
+    water = water_group(membrane)
+    table = load_table()
+    rows = [evaluate_water_scalar(table, p * scale_p, v * v * scale_phi2, water) for p, v in zip(pressure, voltage)]
+    apex, stretch, status, fold, limit, beta = (np.array(column) for column in zip(*rows))
+    status = status.astype("<U24")
+    wide = (beta > BETA_MAX) & (status == OK)
+    status[wide] = OUTSIDE_VALIDITY
+    radius_m = deflection_m = None
+    if profile_points:
+        from dea_bench.model.neo_hookean import predict_neo_hookean
+
+        full = predict_neo_hookean(
+            membrane, pressure[:1], voltage[:1], profile_points=profile_points, water_column=True
+        )
+        radius_m, deflection_m = full.radius_m, full.deflection_m
+    with np.errstate(invalid="ignore"):
+        v_c = np.sqrt(fold / scale_phi2)
+    result = assemble(
+        "neo-hookean",
+        membrane,
+        voltage,
+        apex * membrane.radius_m,
+        stretch,
+        status,
+        v_c,
+        limit / scale_p,
+        radius_m=radius_m,
+        deflection_m=deflection_m,
+        pressure_pa=pressure,
+        extra={"water_column_drop": beta},
+    )
+    if wide.any():
+        text = (
+            f"the water column's pressure drop over the dome reaches {float(beta.max()):.0%} of p, beyond the "
+            f"fast path's range ({BETA_MAX:.0%}): use model neo-hookean-full"
+        )
+        result = replace(result, warnings=(*result.warnings, counted(text, int(wide.sum()), wide.size)))
+    return result
 
 
 def _capped_fold(x: np.ndarray, fold: np.ndarray, cap: float) -> Any:

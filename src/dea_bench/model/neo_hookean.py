@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import logging
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -50,6 +50,7 @@ START_FRACTION = 1e-4  # series start radius as a fraction of the pole length sc
 R_MAX = 20.0  # the P = 1 integration never needs more (R* = P < 2 on the branch)
 ROOT_XTOL = 1e-13  # tolerance on l0 in the branch root finding, absolute ...
 ROOT_RTOL = 1e-12  # ... and relative to the strain l0 - 1, whichever is tighter (tiny P)
+WATER_RTOL = 1e-13  # relative, on the pole pressure that puts the clamp at R = a (water column)
 
 
 def _derivs(l1: Any, l2: Any, phi2: float) -> tuple[Any, Any, Any, Any]:
@@ -117,7 +118,7 @@ def tension_free_stretch(phi2: float) -> float:
 class BranchState:
     """One clamped equilibrium on the l0-parametrised branch, dimensionless.
 
-    pressure: P = p a/(mu H); apex: d0/a; clamp_stretch: l1 at the clamp; hoop_clamp and
+    pressure: P = p a/(mu H) at the clamp plane; apex: d0/a; clamp_stretch: l1 at the clamp; hoop_clamp and
     meridian_clamp: nominal tensions w2, w1 at the clamp (units mu H); pole_tension: w1 at
     the pole; energy: free energy / (mu H a^2); volume: dome volume / a^3 (both only with
     quadrature=True); solution: dense output in sigma = R/frame of the P = 1 frame (with
@@ -136,6 +137,8 @@ class BranchState:
     volume: float = math.nan
     solution: Any = None
     frame: float = 1.0  # the dense solution's abscissa is sigma = R / frame (P = 1 frame R)
+    pole_pressure: float = math.nan  # P at the pole (= pressure without a water column)
+    water: float = 0.0  # the water group G = rho g a^2/(mu H) the state was solved with
 
     @property
     def scale(self) -> float:
@@ -196,12 +199,22 @@ class _Diverged(Exception):
     """The integration left the real numbers (a trial l0 with no state)."""
 
 
-def _rhs_factory(phi2: float, quadrature: bool, frame: float, count: list[int], allowed: int | None, limiting: int):
+def _rhs_factory(
+    phi2: float,
+    quadrature: bool,
+    frame: float,
+    count: list[int],
+    allowed: int | None,
+    limiting: int,
+    water_frame: float = 0.0,
+):
     """Return the right-hand side in sigma = R/frame of the state [e1, e2, psi, z/frame].
 
     Written in strains e = l - 1 so that the small differences (l1 cos psi - l2, w2 - w1)
     are formed without cancellation: 1 - cos psi = 2 sin^2(psi/2). In sigma the equations
-    are those of the P = 1 frame with the pressure scaled by `frame`.
+    are those of the P = 1 frame with the pressure scaled by `frame`. With a water
+    column the pressure grows with the depth below the pole, 1 + water_frame * depth (P = 1
+    frame units).
     """
 
     def rhs(radius: float, y: np.ndarray) -> list[float]:
@@ -218,7 +231,8 @@ def _rhs_factory(phi2: float, quadrature: bool, frame: float, count: list[int], 
         hoop_gap = (e1 - e2) - l1 * versine  # l1 cos psi - l2
         e2_dot = hoop_gap / radius
         e1_dot = ((e2 - e1) * slope - w2 * versine - w12 * hoop_gap) / (radius * w11)
-        psi_dot = (frame * l1 * l2 - w2 * sin_psi / radius) / w1
+        load = 1.0 - water_frame * frame * y[3] if water_frame else 1.0  # depth = -z
+        psi_dot = (frame * l1 * l2 * load - w2 * sin_psi / radius) / w1
         out = [e1_dot, e2_dot, psi_dot, -l1 * sin_psi]
         if quadrature:
             r = radius * l2
@@ -249,6 +263,7 @@ def integrate_branch(
     l0: float,
     phi2: float,
     *,
+    water: float = 0.0,
     rtol: float = RTOL,
     start_fraction: float = START_FRACTION,
     dense: bool = False,
@@ -256,12 +271,77 @@ def integrate_branch(
 ) -> BranchState | None:
     """Integrate from the pole at stretch l0 (P = 1 frame, rescaled) to the clamp l2 = 1.
 
-    Returns the clamped state (its P is the clamp radius R*), or None when no taut
-    state with this pole stretch exists (pole tension <= 0, the meridian tension
-    vanishes, the meridian turns over, or l2 never returns to 1). Every right-hand-side
+    Returns the clamped state (its P is the clamp radius R*, or with a water column the
+    clamp-plane pressure), or None when no taut state with this pole stretch exists
+    (pole tension <= 0, the meridian tension vanishes, the meridian turns over, or l2
+    never returns to 1). `water` is the group G = rho g a^2/(mu H) (model/water.py): the
+    pressure falls by G z/a with the height z above the clamp plane. Every right-hand-side
     evaluation is charged to the active solve budget (model/budget.py), which raises
     BudgetExceeded from inside the integration when it runs out.
     """
+    if water:
+        return _integrate_water(l0, phi2, water, rtol, start_fraction, dense, quadrature)
+    return _integrate_frame(l0, phi2, 0.0, rtol, start_fraction, dense, quadrature)
+
+
+def _integrate_water(
+    l0: float, phi2: float, water: float, rtol: float, start_fraction: float, dense: bool, quadrature: bool
+) -> BranchState | None:
+    """Integrate with the water column: find the pole pressure whose clamp lands at R = a.
+
+    With pole pressure P_pole and G = water, the P = 1 frame carries the depth group
+    G / P_pole^2 and its clamp radius R* must equal P_pole (the frame's scale); R*/P_pole
+    falls as P_pole rises, and at the dry state's P (G = 0) it is below 1 (the water
+    only adds pressure below the pole): a bracket on P_pole. The clamp-plane pressure is
+    P_pole + G d0/a.
+    """
+    dry = _integrate_frame(l0, phi2, 0.0, rtol, start_fraction, False, False)
+    if dry is None:
+        return None
+
+    def at(pole: float, dense: bool = False, quadrature: bool = False) -> BranchState | None:
+        return _integrate_frame(l0, phi2, water / (pole * pole), rtol, start_fraction, dense, quadrature)
+
+    def residual(pole: float) -> float:
+        state = at(pole)
+        return 1.0 if state is None else state.pressure / pole - 1.0  # no clamp: R* beyond reach
+
+    # bracket around the ratio pole/dry of the previous solve at these groups (a warm
+    # start: neighbouring l0 of one search have nearly the same ratio), else from 0
+    key = (phi2, water)
+    ratio = _WATER_RATIO.get(key, 1.0 / (1.0 + water * dry.apex / dry.pressure))
+    high, low = min(dry.pressure, ratio * dry.pressure * (1.0 + 1e-3)), ratio * dry.pressure * (1.0 - 1e-3)
+    if not residual(high) < 0.0:
+        high = dry.pressure
+    for _ in range(60):
+        if residual(low) > 0.0:
+            break
+        high, low = low, low * (0.99 if low > 0.5 * ratio * dry.pressure else 0.5)
+    else:
+        return None
+    pole = brentq(residual, low, high, xtol=1e-300, rtol=WATER_RTOL, maxiter=200)
+    state = at(pole, dense, quadrature)
+    if state is None:
+        return None
+    if len(_WATER_RATIO) > 1024:
+        _WATER_RATIO.clear()
+    _WATER_RATIO[key] = pole / dry.pressure
+    return replace(state, pressure=pole + water * state.apex, pole_pressure=pole, water=water, frame=state.frame)
+
+
+_WATER_RATIO: dict[tuple[float, float], float] = {}  # last pole/dry pressure ratio per (Phi^2, G)
+
+
+def _integrate_frame(
+    l0: float,
+    phi2: float,
+    water_frame: float,
+    rtol: float,
+    start_fraction: float,
+    dense: bool,
+    quadrature: bool,
+) -> BranchState | None:
+    """Integrate one branch state in the P = 1 frame (with a frame depth group), or None."""
     if not (l0 > 1.0 and _pole_tension_strain(l0 - 1.0, phi2) > 0.0):
         return None
     frame = _frame(l0, phi2)
@@ -281,7 +361,7 @@ def integrate_branch(
     try:
         with np.errstate(all="ignore"):  # a diverging trial l0 is caught by the events
             sol = solve_ivp(
-                _rhs_factory(phi2, quadrature, frame, count, allowed, limiting),
+                _rhs_factory(phi2, quadrature, frame, count, allowed, limiting, water_frame),
                 (start_fraction, R_MAX / frame),
                 y0,
                 method="DOP853",
@@ -318,12 +398,15 @@ def integrate_branch(
         volume=volume,
         solution=sol if dense else None,
         frame=frame,
+        pole_pressure=frame * sigma,
     )
 
 
-def branch_pressure(l0: float, phi2: float, *, rtol: float = RTOL, start_fraction: float = START_FRACTION) -> float:
+def branch_pressure(
+    l0: float, phi2: float, *, water: float = 0.0, rtol: float = RTOL, start_fraction: float = START_FRACTION
+) -> float:
     """Return P(l0; Phi^2) on the branch, or NaN where no taut state has this l0."""
-    state = integrate_branch(l0, phi2, rtol=rtol, start_fraction=start_fraction)
+    state = integrate_branch(l0, phi2, water=water, rtol=rtol, start_fraction=start_fraction)
     return math.nan if state is None else state.pressure
 
 
@@ -336,7 +419,9 @@ def stretch_xtol(l0: float) -> float:
     return max(min(ROOT_XTOL, ROOT_RTOL * (l0 - 1.0)), 1e-300)
 
 
-def lower_stretch_bracket(pressure: float, phi2: float, *, rtol: float = RTOL) -> tuple[float, float]:
+def lower_stretch_bracket(
+    pressure: float, phi2: float, *, water: float = 0.0, rtol: float = RTOL
+) -> tuple[float, float]:
     """Return (low, high): l0 on the branch with P(low) < pressure, and the step before it.
 
     P -> 0 as l0 approaches the tension-free stretch, so step towards it geometrically
@@ -351,7 +436,7 @@ def lower_stretch_bracket(pressure: float, phi2: float, *, rtol: float = RTOL) -
         l0 = base + gap
         if l0 <= base:  # below the float resolution of the stretch
             break
-        p = branch_pressure(l0, phi2, rtol=rtol)
+        p = branch_pressure(l0, phi2, water=water, rtol=rtol)
         if p < pressure:  # NaN (no state this close to slack) fails it and steps on
             return l0, previous
         previous = l0 if math.isfinite(p) else math.nan
@@ -359,9 +444,9 @@ def lower_stretch_bracket(pressure: float, phi2: float, *, rtol: float = RTOL) -
     return math.nan, previous
 
 
-def lower_stretch(pressure: float, phi2: float, *, rtol: float = RTOL) -> float:
+def lower_stretch(pressure: float, phi2: float, *, water: float = 0.0, rtol: float = RTOL) -> float:
     """Return an l0 on the branch whose P is below `pressure` (the lower bracket end)."""
-    return lower_stretch_bracket(pressure, phi2, rtol=rtol)[0]
+    return lower_stretch_bracket(pressure, phi2, water=water, rtol=rtol)[0]
 
 
 def solve_pole_stretch(
@@ -369,6 +454,7 @@ def solve_pole_stretch(
     phi2: float,
     upper_l0: float,
     *,
+    water: float = 0.0,
     rtol: float = RTOL,
     start_fraction: float = START_FRACTION,
 ) -> float:
@@ -379,12 +465,12 @@ def solve_pole_stretch(
     residual is guarded: NaN (no state) counts as below. NaN when P is too small for the
     float resolution of l0.
     """
-    lower, previous = lower_stretch_bracket(pressure, phi2, rtol=rtol)
+    lower, previous = lower_stretch_bracket(pressure, phi2, water=water, rtol=rtol)
     if not math.isfinite(lower):
         return math.nan
 
     def residual(l0: float) -> float:
-        p = branch_pressure(l0, phi2, rtol=rtol, start_fraction=start_fraction)
+        p = branch_pressure(l0, phi2, water=water, rtol=rtol, start_fraction=start_fraction)
         return p - pressure if math.isfinite(p) else -pressure
 
     upper = previous if previous < upper_l0 else upper_l0  # NaN < x is False
@@ -459,6 +545,7 @@ def predict_neo_hookean(
     *,
     profile_points: int = 0,
     tolerance: float | None = None,
+    water_column: bool = False,
 ) -> Prediction:
     """Predict by the full shooting solve at every element (slow: ~0.1-1 s each), SI units.
 
@@ -466,8 +553,13 @@ def predict_neo_hookean(
     the pole, the snap-through voltage V_c(p) and limit pressure p_lim(V), and in
     `extra` the membrane tensions (N/m) at the pole and the hoop tension at the clamp.
     `tolerance` is unused: this is the reference every other model is measured against.
+    With `water_column` (model/water.py) the pressure is the clamp plane's: each state
+    costs ~1-3 s, and V_c a search of its own per pressure (~20 s, cached).
     """
     from dea_bench.model import stability
+    from dea_bench.model.water import water_group
+
+    water = water_group(membrane) if water_column else 0.0
 
     pressure = np.asarray(pressure_pa, dtype=np.float64)
     voltage = np.asarray(voltage_v, dtype=np.float64)
@@ -483,7 +575,7 @@ def predict_neo_hookean(
     last_state = None
     notes: list[str] = []
     for i, (p, f) in enumerate(zip(group_p.ravel(), group_phi2.ravel())):
-        eq = stability.equilibrium(float(p), float(f), dense=profile_points > 0)
+        eq = stability.equilibrium(float(p), float(f), dense=profile_points > 0, water=water)
         status[i] = eq.status
         if eq.note:
             notes.append(eq.note)
@@ -491,8 +583,9 @@ def predict_neo_hookean(
             p_lim[i] = eq.limit.pressure / scale_p
         elif eq.status != NOT_CONVERGED:
             p_lim[i] = 0.0  # no taut state at any pressure at this voltage
-        if eq.fold is not None:
-            v_c[i] = math.sqrt(eq.fold.phi2 / scale_phi2)
+        fold = eq.fold if not water or eq.status == NOT_CONVERGED else _water_fold(float(p), water, notes)
+        if fold is not None:
+            v_c[i] = math.sqrt(fold.phi2 / scale_phi2)
         elif p == 0.0:
             v_c[i] = math.sqrt(stability.MAX_PHI2 / scale_phi2)
         if eq.state is not None:
@@ -529,6 +622,20 @@ def predict_neo_hookean(
         notes=notes,
         pressure_pa=pressure,
     )
+
+
+def _water_fold(pressure: float, water: float, notes: list[str]) -> Any:
+    """Return the fold state at P with the water column, None (and a note) if unsolved."""
+    from dea_bench.model import stability
+
+    if pressure <= 0.0:
+        return None
+    try:
+        with budget.limit(budget.DEFAULT_EVALUATIONS * stability.WATER_BUDGET_FACTOR):
+            return stability.fold_point(pressure, RTOL, water)
+    except budget.BudgetExceeded as exc:
+        notes.append(f"snap-through voltage with the water column not converged: {exc}")
+        return None
 
 
 def assemble(

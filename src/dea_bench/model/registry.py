@@ -42,6 +42,7 @@ _MODELS: dict[str, str] = {
 }
 MODEL_NAMES: tuple[str, ...] = tuple(_MODELS)
 DEFAULT_MODEL = "neo-hookean"
+WATER_MODELS = ("neo-hookean", "neo-hookean-full", "auto")  # the models with a water column
 
 ModelFunction = Callable[..., Prediction]
 _loaded: dict[str, ModelFunction] = {}
@@ -88,10 +89,13 @@ def predict(
     model: str | None = None,
     profile_points: int = 0,
     tolerance: float | None = None,
+    water_column: bool = False,
 ) -> Prediction:
     """Predict the balloon's state at pressure `pressure_pa` (Pa) and voltage `voltage_v` (V).
 
-    Scalars in, scalars out; arrays broadcast. `model=None` uses DEFAULT_MODEL. Raises
+    Scalars in, scalars out; arrays broadcast. `model=None` uses DEFAULT_MODEL. With
+    `water_column` the pressure is the head at the clamp plane and falls with height
+    inside the dome (the large-strain models and "auto" only: model/water.py). Raises
     ModelInputError for a bad membrane, negative/NaN/inf loads, unknown models.
 
     >>> m = Membrane(radius_m=0.016, thickness_m=100e-6, youngs_modulus_pa=0.8e6)
@@ -102,8 +106,19 @@ def predict(
     loads = validate_loads(pressure_pa, voltage_v)
     points = check_profile_points(profile_points, loads.scalar)
     tol = check_tolerance(tolerance)
-    function = model_function(DEFAULT_MODEL if model is None else model)
-    result = function(membrane, loads.pressure_pa, loads.voltage_v, profile_points=points, tolerance=tol)
+    name = DEFAULT_MODEL if model is None else model
+    function = model_function(name)
+    options: dict[str, Any] = {"profile_points": points, "tolerance": tol}
+    if water_column is not False:
+        if not isinstance(water_column, bool):
+            raise ModelInputError(f"water_column must be True or False, got {water_column!r}")
+        if name not in WATER_MODELS:
+            raise ModelInputError(
+                f"the water column is in the large-strain models only ({', '.join(WATER_MODELS)}); "
+                f"model {name!r} has uniform pressure"
+            )
+        options["water_column"] = True
+    result = function(membrane, loads.pressure_pa, loads.voltage_v, **options)
     return _shape_result(result, loads.size, loads.shape, loads.scalar)
 
 

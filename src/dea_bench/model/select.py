@@ -50,15 +50,20 @@ def predict_auto(
     *,
     profile_points: int = 0,
     tolerance: float | None = None,
+    water_column: bool = False,
 ) -> Prediction:
     """Pick and run the cheapest model meeting the relative `tolerance` on d0, SI units.
 
     Without a tolerance this is the table path. Prediction.model names the model picked
     and Prediction.reason says why; the snap-through voltage and limit pressure always
-    come from the large-strain model.
+    come from the large-strain model. With `water_column` (the scene has one) the
+    reference includes it, and the column is kept in the answer only where leaving it
+    out would exceed the tolerance (`_predict_auto_water`).
     """
     from dea_bench.model.registry import model_function
 
+    if water_column:
+        return _predict_auto_water(membrane, pressure_pa, voltage_v, profile_points, tolerance)
     reference = predict_neo_hookean_fast(membrane, pressure_pa, voltage_v, profile_points=profile_points)
     if tolerance is None:
         return _replace(reference, "neo-hookean", "no tolerance given: the default large-strain model")
@@ -77,6 +82,49 @@ def predict_auto(
 
     full = predict_neo_hookean(membrane, pressure_pa, voltage_v, profile_points=profile_points)
     reason = f"neo-hookean-full: tolerance {tolerance:.3%} is below the table's bound {ERROR_BOUND:.3%}"
+    return _replace(full, "neo-hookean-full", reason + _tried(tried))
+
+
+def _predict_auto_water(
+    membrane: Membrane, pressure_pa: np.ndarray, voltage_v: np.ndarray, profile_points: int, tolerance: float | None
+) -> Prediction:
+    """Auto with a water column in the scene: include it only if its effect exceeds the tolerance.
+
+    The reference is the table path with the column. Candidates, cheapest first: the
+    dry models (the linear ones and the dry table), whose bound against the reference
+    is |d0/d0_ref - 1| + ERROR_BOUND (for the dry table that is the column's effect plus
+    its bound), then the table with the column, then the full solve with it.
+    """
+    from dea_bench.model.registry import model_function
+
+    reference = predict_neo_hookean_fast(
+        membrane, pressure_pa, voltage_v, profile_points=profile_points, water_column=True
+    )
+    dry = predict_neo_hookean_fast(membrane, pressure_pa, voltage_v, profile_points=profile_points)
+    effect = float(np.max(error_bounds(dry, reference))) - ERROR_BOUND
+    if tolerance is None:
+        reason = f"no tolerance given: the default large-strain model, with the water column (effect {effect:.3%})"
+        return _replace(reference, "neo-hookean", reason)
+    verdict = (
+        f"water column effect {effect:.3%} <= {tolerance:.3%}: left out"
+        if effect + ERROR_BOUND <= tolerance
+        else f"water column effect {effect:.3%} > {tolerance:.3%}: included"
+    )
+    tried = []
+    for name in (*CHEAPER_MODELS, "neo-hookean"):
+        cheap = dry if name == "neo-hookean" else model_function(name)(membrane, pressure_pa, voltage_v)
+        bound = float(np.max(error_bounds(cheap, reference)))
+        if bound <= tolerance:
+            reason = f"{name}: error bound {bound:.3%} <= {tolerance:.3%}; {verdict}" + _tried(tried)
+            return _replace(cheap, name, reason, reference)
+        tried.append((name, bound))
+    if ERROR_BOUND <= tolerance:
+        reason = f"neo-hookean with the water column: table bound {ERROR_BOUND:.3%}; {verdict}" + _tried(tried)
+        return _replace(reference, "neo-hookean", reason)
+    from dea_bench.model.neo_hookean import predict_neo_hookean
+
+    full = predict_neo_hookean(membrane, pressure_pa, voltage_v, profile_points=profile_points, water_column=True)
+    reason = f"neo-hookean-full with the water column: tolerance {tolerance:.3%} below the table's bound; {verdict}"
     return _replace(full, "neo-hookean-full", reason + _tried(tried))
 
 

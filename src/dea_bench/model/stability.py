@@ -63,7 +63,7 @@ def _upper_l0(phi2: float) -> float:
 
 
 def _cached(function: Any) -> Any:
-    """Cache a function of (value, rtol) on floats, whether rtol is passed or defaulted.
+    """Cache a function of (value, rtol, water) on floats, however the call is spelt.
 
     (lru_cache alone keys f(x) and f(x, rtol) apart, so the same limit point was solved
     twice by callers that spelt the call differently.)
@@ -71,108 +71,159 @@ def _cached(function: Any) -> Any:
     cached = functools.lru_cache(maxsize=4096)(function)
 
     @functools.wraps(function)
-    def call(value: float, rtol: float = nh.RTOL) -> Any:
-        return cached(float(value), float(rtol))
+    def call(value: float, rtol: float = nh.RTOL, water: float = 0.0) -> Any:
+        return cached(float(value), float(rtol), float(water))
 
     call.cache_clear = cached.cache_clear  # type: ignore[attr-defined]
     return call
 
 
 @_cached
-def limit_point(phi2: float, rtol: float = nh.RTOL) -> LimitPoint | None:
+def limit_point(phi2: float, rtol: float = nh.RTOL, water: float = 0.0) -> LimitPoint | None:
     """Return the limit point of the branch at Phi^2 (max of P over l0), or None.
 
     A coarse scan over the taut l0 range finds the peak's neighbourhood, then a bounded
-    Brent maximisation refines it. None when no taut state exists at this Phi^2.
+    Brent maximisation refines it. With a water column (group `water`) the peak moves
+    only a little from the dry one (second order in the column), so the search starts
+    in a window around the dry peak. None when no taut state exists at this Phi^2.
     """
     if not (0.0 <= phi2 <= PHI2_CAP):
         return None
     low = nh.tension_free_stretch(phi2)
     high = _upper_l0(phi2)
-    grid = low + (high - low) * (0.5 - 0.5 * np.cos(np.linspace(0.0, math.pi, SCAN_POINTS)))[1:-1]
-    values = np.array([nh.branch_pressure(float(l0), phi2, rtol=rtol) for l0 in grid])
-    if not np.isfinite(values).any():
-        return None
-    best = int(np.nanargmax(values))
-    left = grid[best - 1] if best > 0 else low + 1e-9 * (high - low)
-    right = grid[best + 1] if best + 1 < grid.size else grid[best] + 0.5 * (high - grid[best])
+
+    def pressure_at(l0: float) -> float:
+        return nh.branch_pressure(l0, phi2, water=water, rtol=rtol)
 
     def negative(l0: float) -> float:
-        p = nh.branch_pressure(l0, phi2, rtol=rtol)
+        p = pressure_at(l0)
         return -p if math.isfinite(p) else 0.0  # NaN guard: no state is never the peak
 
-    found = minimize_scalar(negative, bounds=(left, right), method="bounded", options={"xatol": L0_XATOL})
+    if water:
+        dry = limit_point(phi2, rtol)
+        if dry is None:
+            return None
+        left, right = dry.l0 - 0.2 * (dry.l0 - low), min(dry.l0 + 0.5 * (dry.l0 - low), high)
+        found = minimize_scalar(negative, bounds=(left, right), method="bounded", options={"xatol": L0_XATOL})
+        edge = 0.01 * (right - left)
+        if not (left + edge < found.x < right - edge):  # the peak is not in the window: scan
+            found = _scan_peak(negative, low, high)
+    else:
+        found = _scan_peak(negative, low, high)
+    if found is None:
+        return None
     l0 = float(found.x)
-    state = nh.integrate_branch(l0, phi2, rtol=rtol)
+    state = nh.integrate_branch(l0, phi2, water=water, rtol=rtol)
     if state is None:
         return None
     return LimitPoint(l0=l0, phi2=phi2, pressure=state.pressure, apex=state.apex, hoop_clamp=state.hoop_clamp)
 
 
-@functools.lru_cache(maxsize=1)
-def unloaded_limit() -> LimitPoint:
+def _scan_peak(negative: Any, low: float, high: float) -> Any:
+    """Return the bounded minimiser of `negative` over (low, high) after a coarse scan."""
+    grid = low + (high - low) * (0.5 - 0.5 * np.cos(np.linspace(0.0, math.pi, SCAN_POINTS)))[1:-1]
+    values = np.array([-negative(float(l0)) for l0 in grid])
+    values[values == 0.0] = np.nan
+    if not np.isfinite(values).any():
+        return None
+    best = int(np.nanargmax(values))
+    left = grid[best - 1] if best > 0 else low + 1e-9 * (high - low)
+    right = grid[best + 1] if best + 1 < grid.size else grid[best] + 0.5 * (high - grid[best])
+    return minimize_scalar(negative, bounds=(left, right), method="bounded", options={"xatol": L0_XATOL})
+
+
+@functools.lru_cache(maxsize=64)
+def unloaded_limit(water: float = 0.0) -> LimitPoint:
     """Return the limit point at V = 0: P_lim(0), the largest pressure with a state."""
-    point = limit_point(0.0)
+    point = limit_point(0.0, nh.RTOL, water)
     assert point is not None  # at Phi^2 = 0 the branch always exists
     return point
 
 
-def limit_pressure_group(phi2: float, rtol: float = nh.RTOL) -> float:
+def limit_pressure_group(phi2: float, rtol: float = nh.RTOL, water: float = 0.0) -> float:
     """Return P_lim(Phi^2), 0 where no taut state exists at any pressure."""
-    point = limit_point(float(phi2), rtol)
+    point = limit_point(float(phi2), rtol, water)
     return 0.0 if point is None else point.pressure
 
 
-def fold_group(pressure: float, rtol: float = nh.RTOL) -> float:
+def fold_group(pressure: float, rtol: float = nh.RTOL, water: float = 0.0) -> float:
     """Return the snap-through fold Phi^2_c(P), NaN at or above P_lim(0)."""
-    point = fold_point(pressure, rtol)
+    point = fold_point(pressure, rtol, water)
     if point is None:
         return MAX_PHI2 if pressure == 0.0 else math.nan
     return point.phi2
 
 
 @_cached
-def fold_point(pressure: float, rtol: float = nh.RTOL) -> LimitPoint | None:
+def fold_point(pressure: float, rtol: float = nh.RTOL, water: float = 0.0) -> LimitPoint | None:
     """Return the fold state at P: Phi^2_c(P) and its stretch; None at or above P_lim(0).
 
     Solves P_lim(Phi^2) = P on [0, PHI2_CAP] (the cap itself below P_lim(PHI2_CAP)):
     P_lim falls monotonically with Phi^2, and each evaluation is an explicit
-    maximisation along the branch.
+    maximisation along the branch. With a water column the bracket starts at the dry
+    fold (the column raises P_lim, so the fold lies above it) and steps up.
     """
-    top = unloaded_limit().pressure
+    top = unloaded_limit(water).pressure
     if not (0.0 < pressure < top):
         return None
     # Below P_lim(PHI2_CAP) the fold lies within 0.1 % of MAX_PHI2: report the cap, a
     # conservative (lower) fold, rather than integrate nearly tension-free branches.
-    if limit_pressure_group(PHI2_CAP, rtol) >= pressure:
-        return limit_point(PHI2_CAP, rtol)
+    if limit_pressure_group(PHI2_CAP, rtol, water) >= pressure:
+        return limit_point(PHI2_CAP, rtol, water)
+
+    def residual(f: float) -> float:
+        return limit_pressure_group(f, rtol, water) - pressure
+
     # P_lim ~ (MAX_PHI2 - Phi^2)^(5/4) near the top: step the upper bracket in only as far
     # as needed, since the branch there is slow to integrate.
-    hi = MAX_PHI2 * (1.0 - 1e-2)
-    if limit_pressure_group(hi, rtol) >= pressure:
+    lo, hi = 0.0, MAX_PHI2 * (1.0 - 1e-2)
+    if water:
+        dry = fold_point(pressure, rtol) if pressure < unloaded_limit().pressure else None
+        lo = 0.0 if dry is None else dry.phi2
+        step = 0.02 * (hi - lo)
+        while lo + step < hi and residual(lo + step) > 0.0:
+            lo, step = lo + step, 2.0 * step
+        hi = min(lo + step, hi)
+    if residual(hi) >= 0.0:
         hi = PHI2_CAP
-    phi2 = brentq(lambda f: limit_pressure_group(f, rtol) - pressure, 0.0, hi, xtol=1e-13)
-    return limit_point(phi2, rtol)
+    phi2 = brentq(residual, lo, hi, xtol=1e-13)
+    return limit_point(phi2, rtol, water)
 
 
-def snap_through_voltage(membrane: Membrane, pressure_pa: Any) -> Any:
+def snap_through_voltage(membrane: Membrane, pressure_pa: Any, *, water_column: bool = False) -> Any:
     """Return the snap-through voltage V_c(p), V (NaN where p >= p_lim(0): no state at all).
 
-    Vectorised over `pressure_pa` by a loop: each element is a full fold computation.
+    Vectorised over `pressure_pa` by a loop: each element is a full fold computation
+    (tens of seconds with the water column: `p` is then the clamp-plane pressure).
     """
     scale_p, scale_phi2 = nh.group_scales(membrane)
+    water = _water_group(membrane, water_column)
     pressures = np.asarray(pressure_pa, dtype=np.float64)
-    folds = np.array([fold_group(float(p) * scale_p) for p in pressures.ravel()])
+    folds = np.array([fold_group(float(p) * scale_p, nh.RTOL, water) for p in pressures.ravel()])
     out = np.sqrt(folds / scale_phi2)  # NaN stays NaN above p_lim(0)
     return float(out[0]) if pressures.ndim == 0 else out.reshape(pressures.shape)
 
 
-def limit_pressure(membrane: Membrane, voltage_v: Any) -> Any:
-    """Return the limit pressure p_lim(V), Pa (0 where no taut state exists at any p)."""
+def limit_pressure(membrane: Membrane, voltage_v: Any, *, water_column: bool = False) -> Any:
+    """Return the limit pressure p_lim(V), Pa (0 where no taut state exists at any p).
+
+    With the water column it is the clamp-plane pressure at the limit point.
+    """
     scale_p, scale_phi2 = nh.group_scales(membrane)
+    water = _water_group(membrane, water_column)
     voltages = np.asarray(voltage_v, dtype=np.float64)
-    out = np.array([limit_pressure_group(float(v) ** 2 * scale_phi2) / scale_p for v in voltages.ravel()])
+    out = np.array(
+        [limit_pressure_group(float(v) ** 2 * scale_phi2, nh.RTOL, water) / scale_p for v in voltages.ravel()]
+    )
     return float(out[0]) if voltages.ndim == 0 else out.reshape(voltages.shape)
+
+
+def _water_group(membrane: Membrane, water_column: bool) -> float:
+    if not water_column:
+        return 0.0
+    from dea_bench.model.water import water_group
+
+    return water_group(membrane)
 
 
 @functools.lru_cache(maxsize=1)
@@ -193,13 +244,15 @@ def crossover() -> LimitPoint:
     return point
 
 
-def _hoop(l0: float, phi2: float, rtol: float) -> tuple[float, nh.BranchState | None]:
+def _hoop(l0: float, phi2: float, rtol: float, water: float = 0.0) -> tuple[float, nh.BranchState | None]:
     """Return the clamp hoop tension at (l0, Phi^2), -1 where no taut state exists."""
-    state = nh.integrate_branch(l0, phi2, rtol=rtol)
+    state = nh.integrate_branch(l0, phi2, water=water, rtol=rtol)
     return (-1.0 if state is None else state.hoop_clamp), state
 
 
-def wrinkle_state(phi2: float, upper_l0: float | None = None, rtol: float = nh.RTOL) -> nh.BranchState | None:
+def wrinkle_state(
+    phi2: float, upper_l0: float | None = None, rtol: float = nh.RTOL, water: float = 0.0
+) -> nh.BranchState | None:
     """Return the state at Phi^2 > 0 with zero hoop tension at the clamp, or None.
 
     The hoop tension rises with l0 and is negative next to the tension-free pole, so
@@ -207,7 +260,9 @@ def wrinkle_state(phi2: float, upper_l0: float | None = None, rtol: float = nh.R
     known to have positive hoop tension, e.g. the limit point's), step away from it
     (gap x 2) until it is > 0; then bracket the zero. The steps stop at gaps comparable
     with the pole's own strain, before the nearly slack states that are stiff to
-    integrate. None when no l0 below `tension_free` + 4 gives a taut clamp.
+    integrate. None when no l0 below `tension_free` + 4 gives a taut clamp, or (without
+    `upper_l0`) when the zero lies beyond the limit point (P falls with l0 there: the
+    whole stable branch is wrinkled).
     """
     base = nh.tension_free_stretch(phi2)
     top = _upper_l0(phi2)
@@ -217,7 +272,7 @@ def wrinkle_state(phi2: float, upper_l0: float | None = None, rtol: float = nh.R
     high = upper_l0
     low = math.nan
     for _ in range(60):
-        hoop, _state = _hoop(base + gap, phi2, rtol)
+        hoop, _state = _hoop(base + gap, phi2, rtol, water)
         if hoop <= 0.0:
             low = base + gap
             break
@@ -230,28 +285,33 @@ def wrinkle_state(phi2: float, upper_l0: float | None = None, rtol: float = nh.R
         grow *= 2.0
         if base + grow >= top:
             return None
-        hoop, _state = _hoop(base + grow, phi2, rtol)
+        hoop, _state = _hoop(base + grow, phi2, rtol, water)
         if hoop > 0.0:
             high = base + grow
         else:
             low = base + grow
-    l0 = brentq(lambda x: _hoop(x, phi2, rtol)[0], low, high, xtol=nh.stretch_xtol(low), maxiter=200)
-    return nh.integrate_branch(l0, phi2, rtol=rtol)
+    l0 = brentq(lambda x: _hoop(x, phi2, rtol, water)[0], low, high, xtol=nh.stretch_xtol(low), maxiter=200)
+    state = nh.integrate_branch(l0, phi2, water=water, rtol=rtol)
+    if state is not None and upper_l0 is None:
+        beyond = nh.integrate_branch(l0 + 1e-6 * (l0 - base), phi2, water=water, rtol=rtol)
+        if beyond is None or not beyond.pressure > state.pressure:  # past the limit point
+            return None
+    return state
 
 
 @_cached
-def taut_boundary(phi2: float, rtol: float = nh.RTOL) -> nh.BranchState | None:
+def taut_boundary(phi2: float, rtol: float = nh.RTOL, water: float = 0.0) -> nh.BranchState | None:
     """Return the wrinkling state on the stable branch at Phi^2 > 0 (cached), or None.
 
     None when the whole stable branch is wrinkled (no taut state at any pressure).
     """
-    point = limit_point(phi2, rtol)
+    point = limit_point(phi2, rtol, water)
     if point is None or point.hoop_clamp <= 0.0:
         return None
-    return wrinkle_state(phi2, point.l0, rtol)
+    return wrinkle_state(phi2, point.l0, rtol, water)
 
 
-def wrinkle_pressure_group(phi2: float, rtol: float = nh.RTOL) -> float:
+def wrinkle_pressure_group(phi2: float, rtol: float = nh.RTOL, water: float = 0.0) -> float:
     """Return the smallest P with positive hoop tension at the clamp at this Phi^2.
 
     0 at Phi^2 = 0; NaN when the whole stable branch is wrinkled (hoop <= 0 up to the
@@ -259,7 +319,7 @@ def wrinkle_pressure_group(phi2: float, rtol: float = nh.RTOL) -> float:
     """
     if phi2 <= 0.0:
         return 0.0
-    state = taut_boundary(phi2, rtol)
+    state = taut_boundary(phi2, rtol, water)
     return math.nan if state is None else state.pressure
 
 
@@ -267,7 +327,11 @@ BOUNDARY_RTOL = 1e-9  # on Phi^2_wr^(3/2) at fixed P: the ODE tolerance makes P_
 
 
 def wrinkle_boundary(
-    pressure: float, phi2_max: float, rtol: float = nh.RTOL, known: nh.BranchState | None = None
+    pressure: float,
+    phi2_max: float,
+    rtol: float = nh.RTOL,
+    known: nh.BranchState | None = None,
+    water: float = 0.0,
 ) -> nh.BranchState | None:
     """Return the taut state at P on the wrinkling boundary, Phi^2_wr(P) <= phi2_max.
 
@@ -278,7 +342,7 @@ def wrinkle_boundary(
     wrinkled, P_wr = NaN, which counts as above). `known`: the boundary state at
     phi2_max if the caller has it (saves one search).
     """
-    top = min(phi2_max, crossover().phi2)
+    top = phi2_max
     s_top = top**1.5
     nearest: list[Any] = [math.inf, None]  # |P_wr - P| and the state, closest so far
     seen: dict[float, float] = {}
@@ -291,19 +355,19 @@ def wrinkle_boundary(
     def _boundary_residual(s: float) -> float:
         if s <= 0.0:
             return -pressure  # no wrinkling without voltage
-        if s == s_top and known is not None and top == phi2_max:
+        if s == s_top and known is not None:
             state: nh.BranchState | None = known
         else:
-            state = wrinkle_state(s ** (2.0 / 3.0), rtol=rtol)
+            state = wrinkle_state(s ** (2.0 / 3.0), rtol=rtol, water=water)
         if state is None:
-            return math.inf
+            return 10.0 * pressure  # the whole stable branch wrinkled: P_wr counts as above
         if abs(state.pressure - pressure) < nearest[0]:
             nearest[:] = [abs(state.pressure - pressure), state]
         return state.pressure - pressure
 
     low, high = 0.0, s_top
     f_high = residual(s_top)
-    if math.isfinite(f_high) and f_high > 0.0:
+    if 0.0 < f_high < 10.0 * pressure:
         guess = s_top * pressure / (f_high + pressure)  # P_wr ~ s: the secant through 0
         for _ in range(4):  # walk the guess down until it brackets from below
             if residual(guess) < 0.0:
@@ -316,13 +380,13 @@ def wrinkle_boundary(
 
 
 @_cached
-def unloaded_stretch(pressure: float, rtol: float = nh.RTOL) -> float:
+def unloaded_stretch(pressure: float, rtol: float = nh.RTOL, water: float = 0.0) -> float:
     """Return the pole stretch at V = 0 for 0 < P < P_lim(0): the lower bracket at any V.
 
     P(l0; Phi^2) falls with Phi^2 at fixed l0, so at this l0 every Phi^2 > 0 gives a
     pressure below P: the stable root at (P, Phi^2) lies above it.
     """
-    return nh.solve_pole_stretch(pressure, 0.0, unloaded_limit().l0, rtol=rtol)
+    return nh.solve_pole_stretch(pressure, 0.0, unloaded_limit(water).l0, water=water, rtol=rtol)
 
 
 # Below this P the pole strain l0 - 1 (~(P/27)^(2/3), 5e-11 at 1e-14) is resolved by a
@@ -386,6 +450,7 @@ def equilibrium(
     dense: bool = False,
     quadrature: bool = False,
     max_evaluations: int | None = None,
+    water: float = 0.0,
 ) -> Equilibrium:
     """Solve the clamped neo-Hookean balloon at (P, Phi^2) with its status.
 
@@ -396,12 +461,20 @@ def equilibrium(
     fold stretch, where P(l0) - P changes sign exactly once. The whole solve runs under
     `max_evaluations` ODE evaluations (default budget.DEFAULT_EVALUATIONS); when they
     run out the status is "not_converged" and `note` says what was reached.
+
+    With a water column (`water` = G = rho g a^2/(mu H), P the clamp-plane pressure) the
+    status comes from the limit point at this Phi^2 alone, and `fold` is None: the fold
+    at P with water costs a search of its own (`fold_point(P, water=G)`). Each water
+    state costs several integrations, so its budget is WATER_BUDGET_FACTOR times larger.
     """
     progress = _Progress()
     if 0.0 < pressure < MIN_PRESSURE_GROUP:
         return Equilibrium(NOT_CONVERGED, None, None, None, _UNRESOLVED)
+    evaluations = max_evaluations or budget.DEFAULT_EVALUATIONS * (WATER_BUDGET_FACTOR if water else 1)
     try:
-        with budget.limit(max_evaluations or budget.DEFAULT_EVALUATIONS):
+        with budget.limit(evaluations):
+            if water:
+                return _solve_water(pressure, phi2, water, progress, rtol, start_fraction, dense, quadrature)
             return _solve(pressure, phi2, progress, rtol, start_fraction, dense, quadrature)
     except budget.BudgetExceeded as exc:
         return Equilibrium(NOT_CONVERGED, None, progress.fold, progress.limit, progress.describe(exc))
@@ -462,6 +535,52 @@ def _solve(
     return _finish(pressure, state, fold, limit)
 
 
+WATER_BUDGET_FACTOR = 10
+
+
+def _solve_water(
+    pressure: float,
+    phi2: float,
+    water: float,
+    progress: _Progress,
+    rtol: float,
+    start_fraction: float,
+    dense: bool,
+    quadrature: bool,
+) -> Equilibrium:
+    """The water-column solve: statuses from the limit point at Phi^2, then the root."""
+    limit = limit_point(phi2, rtol, water)
+    progress.limit = limit
+    if pressure == 0.0:
+        return Equilibrium(OK if phi2 == 0.0 else WRINKLED, None, None, limit)
+    if limit is None or pressure >= limit.pressure:
+        above_zero = phi2 == 0.0 or pressure >= unloaded_limit(water).pressure
+        return Equilibrium(BEYOND_LIMIT_PRESSURE if above_zero else BEYOND_SNAP_THROUGH, None, None, limit)
+    options = {"water": water, "rtol": rtol, "start_fraction": start_fraction, "dense": dense, "quadrature": quadrature}
+    progress.stage = "the pole stretch"
+    if phi2 == 0.0:
+        l0 = unloaded_stretch(pressure, rtol, water)
+        if not math.isfinite(l0):
+            return Equilibrium(NOT_CONVERGED, None, None, limit, _UNRESOLVED)
+        return _finish(pressure, nh.integrate_branch(l0, 0.0, **options), None, limit)
+    progress.stage = "the wrinkling boundary"
+    boundary = taut_boundary(phi2, rtol, water)
+    if boundary is None or pressure <= boundary.pressure:
+        edge = wrinkle_boundary(pressure, phi2, rtol, known=boundary, water=water)
+        if edge is None:
+            return Equilibrium(NOT_CONVERGED, None, None, limit, "not converged: no wrinkling boundary found")
+        return _finish(pressure, nh.integrate_branch(edge.l0, edge.phi2, **options), None, limit, WRINKLED)
+    progress.stage = "the pole stretch"
+
+    def residual(stretch: float) -> float:
+        p = nh.branch_pressure(stretch, phi2, water=water, rtol=rtol, start_fraction=start_fraction)
+        return p - pressure if math.isfinite(p) else -pressure
+
+    low = boundary.l0
+    l0 = brentq(progress.bracket(residual), low, limit.l0, xtol=nh.stretch_xtol(low), maxiter=200)
+    return _finish(pressure, nh.integrate_branch(l0, phi2, **options), None, limit)
+
+
 _UNRESOLVED = (
     "not converged: the pole strain at this pressure is below the float resolution of the solve "
     f"(P = p a/(mu H) < {MIN_PRESSURE_GROUP:g}; the small-strain limit, model hencky, is exact there)"
@@ -472,7 +591,7 @@ PRESSURE_CHECK = 1e-5  # relative: a solved state must reproduce the pressure as
 def _finish(
     pressure: float,
     state: nh.BranchState | None,
-    fold: LimitPoint,
+    fold: LimitPoint | None,
     limit: LimitPoint | None,
     status: str | None = None,
 ) -> Equilibrium:

@@ -1,6 +1,7 @@
 """Generate the neo-Hookean table shipped as dea_bench/data/neo_hookean_table.npz.
 
-`python -m dea_bench.model.table [--out PATH]` rebuilds it (about 2 minutes, one core).
+`python -m dea_bench.model.table [--out PATH]` rebuilds it (about 5 minutes, one core;
+`--water-only` recomputes only the water-column correction of model/water_table.py).
 
 The answer depends only on P = p a/(mu H) and Phi^2 = eps V^2/(mu H^2). The valid
 (taut, stable) domain is split at P*, where the wrinkling boundary meets the fold:
@@ -79,7 +80,11 @@ def build() -> dict[str, np.ndarray]:
     a = _region_a(top, star, start)
     b = _region_b(star, start)
     curve_phi2, curve_p = _fold_curve(top.pressure, star.pressure, a, b)
+    from dea_bench.model.water_table import build_water, build_water_limit
+
+    water = {**build_water(top.pressure, star.pressure, start), **build_water_limit(start)}
     return {
+        **water,
         "p_top": np.array(top.pressure),
         "p_star": np.array(star.pressure),
         "phi2_star": np.array(star.phi2),
@@ -225,9 +230,22 @@ def main(argv: list[str] | None = None) -> int:
     """Rebuild the table and write it (default: the packaged data file)."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=DEFAULT_PATH)
+    parser.add_argument("--water-only", action="store_true", help="keep the dry arrays, rebuild the water ones")
+    parser.add_argument("--water-limit-only", action="store_true", help="rebuild only the water limit pressure")
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(message)s")
-    arrays = build()
+    if args.water_only or args.water_limit_only:
+        from dea_bench.model.water_table import build_water, build_water_limit
+
+        start = time.perf_counter()
+        with np.load(args.out) as data:
+            arrays = {k: data[k] for k in data.files}
+        if args.water_only:
+            arrays.update(build_water(float(arrays["p_top"]), float(arrays["p_star"]), start))
+        arrays.update(build_water_limit(start))
+        arrays["build_seconds"] = np.array(time.perf_counter() - start)
+    else:
+        arrays = build()
     args.out.parent.mkdir(parents=True, exist_ok=True)
     np.savez_compressed(args.out, **arrays)
     log.info("wrote %s in %.0f s", args.out, float(arrays["build_seconds"]))

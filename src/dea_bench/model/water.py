@@ -1,0 +1,140 @@
+"""The water column inside the dome: the pressure falls with height above the clamp plane.
+
+The balloon is filled with water from a reservoir whose head sets the pressure p at the
+clamp plane (Eq. 3); inside the dome the pressure at height z is p - rho g z (80 Pa less
+at an 8 mm apex, 6 % of 1.37 kPa). In the groups of model/neo_hookean.py this adds one,
+
+    G = rho g a^2 / (mu H)   (0.094 for a = 16 mm, H = 100 um, E = 0.8 MPa),
+
+and the pressure at height z is (P - G z/a) mu H / a. The full solve (neo_hookean.py,
+stability.py) integrates it exactly; the fast path (fast.py) maps it on the dry table
+through an effective pressure (see `effective_pressure`).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+from dea_bench.model.membrane import Membrane
+from dea_bench.model.result import BEYOND_LIMIT_PRESSURE, BEYOND_SNAP_THROUGH, OK
+
+WATER_DENSITY_KG_M3 = 998.2  # water at 20 C
+GRAVITY_M_S2 = 9.80665  # standard gravity
+
+
+def water_group(
+    membrane: Membrane, density_kg_m3: float = WATER_DENSITY_KG_M3, gravity_m_s2: float = GRAVITY_M_S2
+) -> float:
+    """Return G = rho g a^2 / (mu H) with mu = E/3 (dimensionless)."""
+    from dea_bench.model.neo_hookean import shear_modulus_pa
+
+    return density_kg_m3 * gravity_m_s2 * membrane.radius_m**2 / (shear_modulus_pa(membrane) * membrane.thickness_m)
+
+
+# ---- the fast path: an effective pressure on the dry table -----------------------------
+#
+# A water column lowers the pressure over the dome by G z/a; its effect on the apex is that
+# of a uniform drop kappa G d0/a, with kappa (0.74-0.88) a weighted mean height of the dome
+# over its apex. kappa depends on the state and, weakly, on the column itself: it is
+# tabulated as kappa0 + kappa1 beta, beta = G (d0/a) / P the relative drop at the apex,
+# fitted to the full solve at beta = 0.02 and 0.2 on a coarse grid (model/water_table.py).
+# The fast answer is the dry table at P_eff = P - kappa G d0/a, d0 solved self-consistently.
+
+BETA_MAX = 0.3  # the fast path's range in beta: beyond it, status outside_validity
+_FIXED_POINT_STEPS = 8
+_FIXED_POINT_RTOL = 1e-10
+
+
+def effective_pressure(table: Any, pressure: float, phi2: float, water: float) -> tuple[float, float]:
+    """Return (P_eff, beta): the dry-table pressure that gives the water column's apex.
+
+    Solves P_eff = P - kappa(beta) G d(P_eff) with d the dry apex / a: fixed-point steps
+    (a contraction of ratio ~0.4 kappa beta), then a bracketed root on
+    [P - G d_max, P] where they do not settle (next to the fold, where d is steep).
+    """
+    top = table.p_top * (1.0 - 1e-12)
+
+    def apex(p_eff: float) -> float:
+        return table.evaluate_scalar(min(max(p_eff, 0.0), top), phi2)[0]
+
+    def kappa(d: float) -> float:
+        k0, k1 = table.kappa_scalar(pressure, phi2)
+        return k0 + k1 * water * d / pressure
+
+    d = apex(pressure)
+    p_eff = pressure
+    for _ in range(_FIXED_POINT_STEPS):
+        p_next = pressure - kappa(d) * water * d
+        d_next = apex(p_next)
+        if abs(d_next - d) <= _FIXED_POINT_RTOL * d and abs(p_next - p_eff) <= _FIXED_POINT_RTOL * pressure:
+            return p_next, water * d_next / pressure
+        d, p_eff = d_next, p_next
+    from scipy.optimize import brentq
+
+    def residual(p: float) -> float:
+        value = apex(p)
+        return p - pressure + kappa(value) * water * value
+
+    low = max(pressure - water * apex(min(pressure, top)), 0.0)
+    high = min(pressure, top)
+    if residual(high) <= 0.0:  # even at the dry limit the column is not enough: beyond
+        return high, water * apex(high) / pressure
+    p_eff = brentq(residual, low, high, xtol=1e-15, rtol=1e-13)
+    return p_eff, water * apex(p_eff) / pressure
+
+
+def water_limit(table: Any, phi2: float, water: float) -> float:
+    """Return the limit pressure (clamp plane) at Phi^2 with the column (0 with no taut state).
+
+    P_lim,water = P_lim + kappa_lim G d_lim / a, d_lim the dry limit-point apex and
+    kappa_lim(Phi^2, beta) fitted to the full solve's limit points (model/water_table.py).
+    """
+    if not phi2 <= table.phi2_cap:
+        return 0.0
+    p_lim = table.limit.scalar(phi2)
+    k0, k1, apex = table.kappa_lim(phi2)
+    estimate = p_lim + k0 * water * apex
+    for _ in range(3):  # beta belongs to the clamp-plane pressure: a short fixed point
+        estimate = p_lim + (k0 + k1 * water * apex / estimate) * water * apex
+    return estimate
+
+
+def water_fold(table: Any, pressure: float, water: float) -> float:
+    """Return the fold Phi^2_c at clamp-plane P with the column (NaN above the limit).
+
+    The fold curve and the limit-pressure curve are one: Phi^2_c(P) solves
+    P_lim,water(Phi^2) = P, which falls monotonically with Phi^2 (bracketed root).
+    """
+    if not water_limit(table, 0.0, water) > pressure:
+        return math.nan
+    if water_limit(table, table.phi2_cap, water) >= pressure:
+        return table.phi2_cap
+    from scipy.optimize import brentq
+
+    return brentq(lambda f: water_limit(table, f, water) - pressure, 0.0, table.phi2_cap, xtol=1e-13)
+
+
+def evaluate_water_scalar(
+    table: Any, pressure: float, phi2: float, water: float, with_fold: bool = True
+) -> tuple[float, float, str, float, float, float]:
+    """Return apex/a, l0, status, Phi^2_c, P_lim and beta with the column (as Table.evaluate_scalar).
+
+    Statuses beyond the fold or the limit pressure come from the column's own limit
+    curve; within the thin band where the effective pressure passes the dry fold but
+    the column still holds a state, the apex is the dry fold's (status ok). Without
+    `with_fold` the fold (V_c) is not searched for (NaN unless beyond the limit at 0 V).
+    """
+    limit = water_limit(table, phi2, water)
+    fold = water_fold(table, pressure, water) if with_fold else math.nan
+    if pressure == 0.0:
+        apex, l0, status, _, _ = table.evaluate_scalar(0.0, phi2)
+        return apex, l0, status, fold, limit, 0.0
+    p_eff, beta = effective_pressure(table, pressure, phi2, water)
+    apex, l0, status, _, _ = table.evaluate_scalar(p_eff, phi2)
+    if pressure >= limit:
+        above = phi2 == 0.0 or not water_limit(table, 0.0, water) > pressure
+        status = BEYOND_LIMIT_PRESSURE if above else BEYOND_SNAP_THROUGH
+    elif status in (BEYOND_LIMIT_PRESSURE, BEYOND_SNAP_THROUGH):
+        status = OK  # the second-order band: the column holds a state the dry map cannot reach
+    return apex, l0, status, fold, limit, beta

@@ -1,0 +1,110 @@
+"""The water column inside the dome: full solve, fast path, limits, selection, calibration."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from dea_bench.errors import ModelInputError
+from dea_bench.model import Membrane, calibrate_modulus, predict, stability
+from dea_bench.model import neo_hookean as nh
+from dea_bench.model.fast import ERROR_BOUND, load_table
+from dea_bench.model.water import GRAVITY_M_S2, WATER_DENSITY_KG_M3, evaluate_water_scalar, water_group, water_limit
+from membrane_energy import Disc, apex_extrapolated_m
+
+PAPER = Membrane(radius_m=0.016, thickness_m=100e-6, youngs_modulus_pa=0.8e6)
+RHO_G = WATER_DENSITY_KG_M3 * GRAVITY_M_S2
+
+
+@pytest.fixture(scope="module")
+def wet_states() -> dict[float, float]:
+    """The full solve with the column at 1.37 kPa, apex / a, by voltage."""
+    water = water_group(PAPER)
+    out = {}
+    for voltage in (0.0, 3000.0):
+        pressure, phi2 = (float(g) for g in nh.groups(PAPER, 1370.0, voltage))
+        eq = stability.equilibrium(pressure, phi2, water=water)
+        assert eq.status == "ok"
+        out[voltage] = eq.state.apex
+    return out
+
+
+def test_the_group_is_rho_g_a2_over_mu_h() -> None:
+    assert water_group(PAPER) == pytest.approx(RHO_G * 0.016**2 / (0.8e6 / 3 * 100e-6), rel=1e-12)
+
+
+@pytest.mark.parametrize("voltage", [0.0, 3000.0])
+def test_full_solve_with_the_column_is_the_energy_minimum_with_the_waters_potential(
+    wet_states: dict[float, float], voltage: float
+) -> None:
+    # independent: minimise membrane + electric energy - p Vol + rho g int z dV (membrane_energy)
+    reference = apex_extrapolated_m(Disc(0.016, 100e-6, 0.8e6), 1370.0, voltage, 0.008, rho_g=RHO_G)
+    assert wet_states[voltage] * 0.016 == pytest.approx(reference, rel=2e-5)
+    dry = apex_extrapolated_m(Disc(0.016, 100e-6, 0.8e6), 1370.0, voltage, 0.008)
+    assert reference < dry * 0.985  # ~80 Pa less at the apex: ~2.5 % lower (not a null test)
+
+
+@pytest.mark.parametrize("voltage", [0.0, 3000.0])
+def test_fast_path_with_the_column_is_within_its_bound(wet_states: dict[float, float], voltage: float) -> None:
+    fast = predict(PAPER, 1370.0, voltage, water_column=True)
+    assert fast.status == "ok" and fast.model == "neo-hookean"
+    assert fast.apex_deflection_m / 0.016 == pytest.approx(wet_states[voltage], rel=ERROR_BOUND)
+
+
+@pytest.mark.parametrize(
+    ("pressure", "phi2", "water"), [(0.3, 0.05, 0.094), (1.5, 0.0, 0.2)]
+)  # more states, and the fold band, in `dea-bench benchmark fidelity`
+def test_fast_path_across_the_domain(pressure: float, phi2: float, water: float) -> None:
+    eq = stability.equilibrium(pressure, phi2, water=water)
+    apex, _, status, _, _, beta = evaluate_water_scalar(load_table(), pressure, phi2, water)
+    assert eq.status == status == "ok" and 0.0 < beta < 0.3
+    assert apex == pytest.approx(eq.state.apex, rel=ERROR_BOUND)
+
+
+def test_the_column_raises_the_limit_pressure_and_the_snap_through_voltage() -> None:
+    water = water_group(PAPER)
+    table = load_table()
+    for phi2 in (0.0, 0.1):
+        full = stability.limit_pressure_group(phi2, nh.RTOL, water)
+        assert full > stability.limit_pressure_group(phi2)  # the column helps hold the dome
+        assert water_limit(table, phi2, water) == pytest.approx(full, rel=1e-4)
+    wet = predict(PAPER, 1370.0, 0.0, water_column=True)
+    dry = predict(PAPER, 1370.0, 0.0)
+    assert wet.snap_through_voltage_v > dry.snap_through_voltage_v
+    assert wet.limit_pressure_pa > dry.limit_pressure_pa
+    # the fold and the limit-pressure curve are one curve, with the column too
+    p_back = water_limit(table, float(nh.groups(PAPER, 0.0, wet.snap_through_voltage_v)[1]), water)
+    assert p_back == pytest.approx(float(nh.groups(PAPER, 1370.0, 0.0)[0]), rel=1e-9)
+
+
+def test_auto_includes_the_column_only_when_its_effect_exceeds_the_tolerance() -> None:
+    included = predict(PAPER, 1370.0, 0.0, model="auto", tolerance=0.01, water_column=True)
+    assert "included" in included.reason and included.model == "neo-hookean"
+    wet = predict(PAPER, 1370.0, 0.0, water_column=True)
+    assert included.apex_deflection_m == wet.apex_deflection_m
+    left_out = predict(PAPER, 1370.0, 0.0, model="auto", tolerance=0.05, water_column=True)
+    assert "left out" in left_out.reason
+    effect = predict(PAPER, 1370.0, 0.0).apex_deflection_m / wet.apex_deflection_m - 1.0
+    assert f"{effect:.3%}" in left_out.reason
+
+
+def test_linear_models_refuse_the_column() -> None:
+    for model in ("paper", "ritz-maxwell", "hencky"):
+        with pytest.raises(ModelInputError, match="water column"):
+            predict(PAPER, 1370.0, 0.0, model=model, water_column=True)
+
+
+def test_calibration_with_the_column_recovers_the_modulus() -> None:
+    truth = Membrane(radius_m=0.016, thickness_m=100e-6, youngs_modulus_pa=0.7e6)
+    measured = predict(truth, 1370.0, 0.0, water_column=True).apex_deflection_m
+    fit = calibrate_modulus(PAPER, 1370.0, 0.0, measured, water_column=True)
+    assert fit.modulus_pa == pytest.approx(0.7e6, rel=1e-7) and fit.water_column
+    assert fit.predict(1370.0, 0.0).apex_deflection_m == pytest.approx(measured, rel=1e-9)
+
+
+def test_arrays_with_the_column_mix_statuses() -> None:
+    r = predict(PAPER, np.array([1370.0, 1370.0, 0.0]), np.array([0.0, 9000.0, 0.0]), water_column=True)
+    assert list(r.status) == ["ok", "beyond_snap_through", "ok"]
+    assert math.isnan(r.apex_deflection_m[1]) and r.apex_deflection_m[2] == 0.0
