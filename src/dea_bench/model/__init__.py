@@ -1,8 +1,9 @@
 """The balloon models: one `predict` entry point over named models (see registry).
 
 The stability functions of the large-strain models (`snap_through_voltage`,
-`limit_pressure`, in model/stability.py) and the calibration (`calibrate_modulus`,
-model/calibrate.py) are imported on first use only.
+`limit_pressure`, in model/stability.py), the calibration (`calibrate_modulus`,
+model/calibrate.py) and the tolerance band (`prediction_band`, model/band.py) are
+imported on first use only.
 """
 
 from __future__ import annotations
@@ -15,6 +16,8 @@ from dea_bench.model.registry import DEFAULT_MODEL, MODEL_NAMES, predict
 from dea_bench.model.result import Prediction
 
 __all__ = [
+    "PredictionBand",
+    "prediction_band",
     "Calibration",
     "CalibrationError",
     "calibrate_modulus",
@@ -33,6 +36,8 @@ _LAZY = {
     "calibrate_modulus": "dea_bench.model.calibrate",
     "Calibration": "dea_bench.model.calibrate",
     "CalibrationError": "dea_bench.model.calibrate",
+    "prediction_band": "dea_bench.model.band",
+    "PredictionBand": "dea_bench.model.band",
 }
 
 
