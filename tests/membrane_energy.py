@@ -38,6 +38,7 @@ class Disc:
     thickness_m: float
     youngs_modulus_pa: float
     permittivity_rel: float = 2.72
+    prestretch: float = 1.0  # the stress-free disk has radius a / prestretch, clamped at a
 
     @property
     def mu_pa(self) -> float:
@@ -58,8 +59,8 @@ def energy_and_gradient(
     a, big_h, mu = disc.radius_m, disc.thickness_m, disc.mu_pa
     electric = disc.permittivity_rel * EPS0_F_PER_M * voltage_v**2 / (2.0 * big_h)  # eps V^2 / 2H
     r, z = _unpack(u, n, a)
-    ref = np.linspace(0.0, a, n + 1)
-    dref = a / n
+    ref = np.linspace(0.0, a / disc.prestretch, n + 1)
+    dref = a / disc.prestretch / n
     mid_ref = 0.5 * (ref[:-1] + ref[1:])
     weight = 2.0 * math.pi * mid_ref * dref
     dr, dz = np.diff(r), np.diff(z)

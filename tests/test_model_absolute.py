@@ -12,6 +12,7 @@ from collections.abc import Callable
 
 import pytest
 
+from dea_bench.errors import ModelInputError
 from dea_bench.model import Membrane, predict
 from dea_bench.model import fast as fast_module
 from dea_bench.model import membrane as membrane_module
@@ -67,3 +68,24 @@ def test_a_one_percent_error_in_a_constant_fails_the_absolute_check(
     assert max(abs(e) for e in _errors(reference_m, "neo-hookean")) < TOLERANCE  # unmutated: passes
     mutate(monkeypatch)
     assert max(abs(e) for e in _errors(reference_m, "neo-hookean")) > 20 * TOLERANCE  # mutated: caught
+
+
+@pytest.mark.parametrize("prestretch", [1.005, 1.02])
+def test_a_pre_stretched_clamp_matches_the_energy_minimum_on_the_smaller_stress_free_disc(prestretch: float) -> None:
+    disc = Disc(RADIUS_M, THICKNESS_M, MODULUS_PA, prestretch=prestretch)
+    reference = apex_extrapolated_m(disc, PRESSURE_PA, 3000.0, guess_apex_m=0.5 * RADIUS_M)
+    membrane = Membrane(RADIUS_M, THICKNESS_M, MODULUS_PA)
+    r = predict(membrane, PRESSURE_PA, 3000.0, model="neo-hookean-full", prestretch=prestretch)
+    assert r.status == "ok" and r.apex_deflection_m == pytest.approx(reference, rel=TOLERANCE)
+    assert r.apex_deflection_m < predict(membrane, PRESSURE_PA, 3000.0).apex_deflection_m  # pre-tension stiffens
+    assert any("pre-stretch" in w for w in r.warnings)  # V_c is not computed, and it says so
+
+
+def test_prestretch_is_refused_where_it_is_not_modelled() -> None:
+    membrane = Membrane(RADIUS_M, THICKNESS_M, MODULUS_PA)
+    with pytest.raises(ModelInputError, match="prestretch"):
+        predict(membrane, PRESSURE_PA, 0.0, model="neo-hookean", prestretch=1.01)
+    with pytest.raises(ModelInputError, match="prestretch"):
+        predict(membrane, PRESSURE_PA, 0.0, model="neo-hookean-full", prestretch=0.99)
+    flat = predict(membrane, 0.0, 1000.0, model="neo-hookean-full", prestretch=1.01)
+    assert flat.status == "ok" and flat.apex_deflection_m == 0.0 and flat.pole_stretch == 1.01  # still taut

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import functools
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -37,7 +37,6 @@ from dea_bench.model.result import (
     OUTSIDE_VALIDITY,
     WRINKLED,
     Prediction,
-    counted,
     pole_fields,
 )
 from dea_bench.model.validity import flag_bending, min_membrane_apex_m
@@ -381,7 +380,13 @@ def _predict_water(membrane: Membrane, pressure_pa: Any, voltage_v: Any, profile
         radius_m, deflection_m = full.radius_m, full.deflection_m
     with np.errstate(invalid="ignore"):
         v_c = np.sqrt(fold / scale_phi2)
-    result = assemble(
+    notes = {}
+    if wide.any():
+        notes[OUTSIDE_VALIDITY] = (
+            f"the water column's pressure drop over the dome reaches {float(beta.max()):.0%} of p, beyond the "
+            f"fast path's range ({BETA_MAX:.0%}): use model neo-hookean-full"
+        )
+    return assemble(
         "neo-hookean",
         membrane,
         voltage,
@@ -394,14 +399,8 @@ def _predict_water(membrane: Membrane, pressure_pa: Any, voltage_v: Any, profile
         deflection_m=deflection_m,
         pressure_pa=pressure,
         extra={"water_column_drop": beta},
+        notes=notes,
     )
-    if wide.any():
-        text = (
-            f"the water column's pressure drop over the dome reaches {float(beta.max()):.0%} of p, beyond the "
-            f"fast path's range ({BETA_MAX:.0%}): use model neo-hookean-full"
-        )
-        result = replace(result, warnings=(*result.warnings, counted(text, int(wide.sum()), wide.size)))
-    return result
 
 
 def _capped_fold(x: np.ndarray, fold: np.ndarray, cap: float) -> Any:

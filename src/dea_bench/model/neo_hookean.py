@@ -27,6 +27,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
+from dea_bench.errors import ModelInputError
 from dea_bench.model import budget
 from dea_bench.model.membrane import Membrane
 from dea_bench.model.result import (
@@ -34,6 +35,7 @@ from dea_bench.model.result import (
     BEYOND_SNAP_THROUGH,
     NOT_CONVERGED,
     OK,
+    OUTSIDE_VALIDITY,
     WRINKLED,
     WRINKLED_WARNING,
     Prediction,
@@ -139,6 +141,7 @@ class BranchState:
     frame: float = 1.0  # the dense solution's abscissa is sigma = R / frame (P = 1 frame R)
     pole_pressure: float = math.nan  # P at the pole (= pressure without a water column)
     water: float = 0.0  # the water group G = rho g a^2/(mu H) the state was solved with
+    prestretch: float = 1.0  # lambda_p of the clamp (the stress-free disk has radius a/lambda_p)
 
     @property
     def scale(self) -> float:
@@ -176,8 +179,8 @@ def _series_strains(e0: float, phi2: float, radius: float) -> np.ndarray:
     return np.array([e0 + alpha * r2, e0 + beta * r2, k * radius, -0.5 * (1.0 + e0) * k * r2])
 
 
-def _frame(l0: float, phi2: float) -> float:
-    """Return the pole length scale, capped at 1: 1/k, or where l2 would reach 1 if sooner.
+def _frame(l0: float, phi2: float, clamp_stretch: float = 1.0) -> float:
+    """Return the pole length scale, capped at 1: 1/k, or where l2 would reach the clamp's.
 
     At tiny P the clamp radius of the P = 1 frame is ~P (1e-14 at P = 1e-14), below the
     absolute tolerance of the event location: the integration runs in sigma = R / frame
@@ -185,8 +188,8 @@ def _frame(l0: float, phi2: float) -> float:
     """
     k, _alpha, beta = _series_coefficients(l0 - 1.0, phi2)
     scale = 1.0 / k
-    if beta < 0.0 and l0 > 1.0:
-        scale = min(scale, math.sqrt((l0 - 1.0) / -beta))
+    if beta < 0.0 and l0 > clamp_stretch:
+        scale = min(scale, math.sqrt((l0 - clamp_stretch) / -beta))
     return min(scale, 1.0)
 
 
@@ -243,9 +246,9 @@ def _rhs_factory(
     return rhs
 
 
-def _events(phi2: float):
+def _events(phi2: float, clamp_strain: float = 0.0):
     def clamp(radius: float, y: np.ndarray) -> float:
-        return y[1]  # e2 = 0: l2 back to 1
+        return y[1] - clamp_strain  # l2 back to the clamp's stretch (1, or the pre-stretch)
 
     def meridian_slack(radius: float, y: np.ndarray) -> float:
         return _strain_derivs(y[0], y[1], phi2)[0]
@@ -268,6 +271,7 @@ def integrate_branch(
     start_fraction: float = START_FRACTION,
     dense: bool = False,
     quadrature: bool = False,
+    prestretch: float = 1.0,
 ) -> BranchState | None:
     """Integrate from the pole at stretch l0 (P = 1 frame, rescaled) to the clamp l2 = 1.
 
@@ -278,14 +282,61 @@ def integrate_branch(
     pressure falls by G z/a with the height z above the clamp plane. Every right-hand-side
     evaluation is charged to the active solve budget (model/budget.py), which raises
     BudgetExceeded from inside the integration when it runs out.
+
+    `prestretch` lambda_p: the membrane was stretched equibiaxially by lambda_p before it
+    was clamped, so its stress-free disk has radius A = a / lambda_p and the clamp holds
+    l2 = lambda_p at R = A (stretches stay relative to the stress-free state, H is its
+    thickness). The branch is integrated in units of A and returned in units of a
+    (P_a = lambda_p P_A, d0/a = (d0/A)/lambda_p, G_A = G/lambda_p^2).
     """
+    if prestretch != 1.0:
+        state = _integrate_prestretched(l0, phi2, water, rtol, start_fraction, dense, quadrature, prestretch)
+        return state
     if water:
         return _integrate_water(l0, phi2, water, rtol, start_fraction, dense, quadrature)
     return _integrate_frame(l0, phi2, 0.0, rtol, start_fraction, dense, quadrature)
 
 
+def _integrate_prestretched(
+    l0: float,
+    phi2: float,
+    water: float,
+    rtol: float,
+    start_fraction: float,
+    dense: bool,
+    quadrature: bool,
+    prestretch: float,
+) -> BranchState | None:
+    """Integrate with a pre-stretched clamp in units of A = a/lambda_p, return units of a."""
+    if water:
+        state = _integrate_water(
+            l0, phi2, water / prestretch**2, rtol, start_fraction, dense, quadrature, prestretch=prestretch
+        )
+    else:
+        state = _integrate_frame(l0, phi2, 0.0, rtol, start_fraction, dense, quadrature, prestretch=prestretch)
+    if state is None:
+        return None
+    return replace(
+        state,
+        pressure=state.pressure * prestretch,
+        apex=state.apex / prestretch,
+        pole_pressure=state.pole_pressure * prestretch,
+        energy=state.energy / prestretch**2,
+        volume=state.volume / prestretch**3,
+        water=water,
+        prestretch=prestretch,
+    )
+
+
 def _integrate_water(
-    l0: float, phi2: float, water: float, rtol: float, start_fraction: float, dense: bool, quadrature: bool
+    l0: float,
+    phi2: float,
+    water: float,
+    rtol: float,
+    start_fraction: float,
+    dense: bool,
+    quadrature: bool,
+    prestretch: float = 1.0,
 ) -> BranchState | None:
     """Integrate with the water column: find the pole pressure whose clamp lands at R = a.
 
@@ -295,12 +346,14 @@ def _integrate_water(
     only adds pressure below the pole): a bracket on P_pole. The clamp-plane pressure is
     P_pole + G d0/a.
     """
-    dry = _integrate_frame(l0, phi2, 0.0, rtol, start_fraction, False, False)
+    dry = _integrate_frame(l0, phi2, 0.0, rtol, start_fraction, False, False, prestretch=prestretch)
     if dry is None:
         return None
 
     def at(pole: float, dense: bool = False, quadrature: bool = False) -> BranchState | None:
-        return _integrate_frame(l0, phi2, water / (pole * pole), rtol, start_fraction, dense, quadrature)
+        return _integrate_frame(
+            l0, phi2, water / (pole * pole), rtol, start_fraction, dense, quadrature, prestretch=prestretch
+        )
 
     def residual(pole: float) -> float:
         state = at(pole)
@@ -340,11 +393,16 @@ def _integrate_frame(
     start_fraction: float,
     dense: bool,
     quadrature: bool,
+    prestretch: float = 1.0,
 ) -> BranchState | None:
-    """Integrate one branch state in the P = 1 frame (with a frame depth group), or None."""
+    """Integrate one branch state in the P = 1 frame (with a frame depth group), or None.
+
+    With `prestretch` the clamp is where l2 = lambda_p, and the state is in units of the
+    stress-free radius A (converted by `integrate_branch`).
+    """
     if not (l0 > 1.0 and _pole_tension_strain(l0 - 1.0, phi2) > 0.0):
         return None
-    frame = _frame(l0, phi2)
+    frame = _frame(l0, phi2, prestretch)
     e0 = l0 - 1.0
     y0 = _series_strains(e0, phi2, start_fraction * frame)
     y0[3] /= frame  # z in units of the frame
@@ -367,7 +425,7 @@ def _integrate_frame(
                 method="DOP853",
                 rtol=rtol,
                 atol=atol,
-                events=_events(phi2),
+                events=_events(phi2, prestretch - 1.0),
                 dense_output=dense,
             )
     except _Diverged:
@@ -380,7 +438,7 @@ def _integrate_frame(
     end = sol.y_events[0][0]
     sigma = float(sol.t_events[0][0])  # the clamp in sigma; R* = P = frame * sigma
     l1_end = 1.0 + float(end[0])
-    w1c, w2c, _, _, _ = _strain_derivs(float(end[0]), 0.0, phi2)
+    w1c, w2c, _, _, _ = _strain_derivs(float(end[0]), prestretch - 1.0, phi2)
     energy = volume = math.nan
     if quadrature:  # both integrands are scale-free in sigma: energy ~ R^2, volume ~ R^3
         energy = float(end[4]) / sigma**2
@@ -403,10 +461,16 @@ def _integrate_frame(
 
 
 def branch_pressure(
-    l0: float, phi2: float, *, water: float = 0.0, rtol: float = RTOL, start_fraction: float = START_FRACTION
+    l0: float,
+    phi2: float,
+    *,
+    water: float = 0.0,
+    rtol: float = RTOL,
+    start_fraction: float = START_FRACTION,
+    prestretch: float = 1.0,
 ) -> float:
     """Return P(l0; Phi^2) on the branch, or NaN where no taut state has this l0."""
-    state = integrate_branch(l0, phi2, water=water, rtol=rtol, start_fraction=start_fraction)
+    state = integrate_branch(l0, phi2, water=water, rtol=rtol, start_fraction=start_fraction, prestretch=prestretch)
     return math.nan if state is None else state.pressure
 
 
@@ -420,7 +484,7 @@ def stretch_xtol(l0: float) -> float:
 
 
 def lower_stretch_bracket(
-    pressure: float, phi2: float, *, water: float = 0.0, rtol: float = RTOL
+    pressure: float, phi2: float, *, water: float = 0.0, rtol: float = RTOL, prestretch: float = 1.0
 ) -> tuple[float, float]:
     """Return (low, high): l0 on the branch with P(low) < pressure, and the step before it.
 
@@ -429,14 +493,14 @@ def lower_stretch_bracket(
     (NaN otherwise, or when the first step is already below). `low` is NaN when even
     l0 - 1 at the float resolution gives no state below `pressure`.
     """
-    base = tension_free_stretch(phi2)
-    gap = 0.25 * (4.0 ** (1.0 / 6.0) - base) if phi2 > 0 else 0.05
+    base = max(tension_free_stretch(phi2), prestretch)  # a pre-stretched pole starts at lambda_p
+    gap = 0.25 * (4.0 ** (1.0 / 6.0) - base) if phi2 > 0 and base < 4.0 ** (1.0 / 6.0) else 0.05
     previous = math.nan
     for _ in range(60):
         l0 = base + gap
         if l0 <= base:  # below the float resolution of the stretch
             break
-        p = branch_pressure(l0, phi2, water=water, rtol=rtol)
+        p = branch_pressure(l0, phi2, water=water, rtol=rtol, prestretch=prestretch)
         if p < pressure:  # NaN (no state this close to slack) fails it and steps on
             return l0, previous
         previous = l0 if math.isfinite(p) else math.nan
@@ -457,6 +521,7 @@ def solve_pole_stretch(
     water: float = 0.0,
     rtol: float = RTOL,
     start_fraction: float = START_FRACTION,
+    prestretch: float = 1.0,
 ) -> float:
     """Return l0 on the stable branch with P(l0; Phi^2) = pressure (0 < P < P_lim).
 
@@ -465,12 +530,12 @@ def solve_pole_stretch(
     residual is guarded: NaN (no state) counts as below. NaN when P is too small for the
     float resolution of l0.
     """
-    lower, previous = lower_stretch_bracket(pressure, phi2, water=water, rtol=rtol)
+    lower, previous = lower_stretch_bracket(pressure, phi2, water=water, rtol=rtol, prestretch=prestretch)
     if not math.isfinite(lower):
         return math.nan
 
     def residual(l0: float) -> float:
-        p = branch_pressure(l0, phi2, water=water, rtol=rtol, start_fraction=start_fraction)
+        p = branch_pressure(l0, phi2, water=water, rtol=rtol, start_fraction=start_fraction, prestretch=prestretch)
         return p - pressure if math.isfinite(p) else -pressure
 
     upper = previous if previous < upper_l0 else upper_l0  # NaN < x is False
@@ -490,7 +555,7 @@ class Profile:
 
 def profile(state: BranchState, points: int) -> Profile:
     """Return the profile of a state integrated with dense=True at `points` R/a values."""
-    sigma = state.pressure / state.frame  # the clamp in the solution's abscissa
+    sigma = state.pole_pressure / state.prestretch / state.frame  # the clamp in the solution's abscissa
     rho = np.linspace(0.0, 1.0, points)
     sol = state.solution
     inner = rho * sigma < sol.t[0]  # inside the series start the pole values hold
@@ -499,8 +564,8 @@ def profile(state: BranchState, points: int) -> Profile:
     l1 = np.where(inner, state.l0, l1)
     l2 = np.where(inner, state.l0, l2)
     z = np.where(inner, 0.0, z)
-    radius = rho * l2
-    deflection = (z - z[-1]) / sigma
+    radius = rho * l2 / state.prestretch  # r / a (rho is R / A)
+    deflection = (z - z[-1]) / sigma / state.prestretch
     return Profile(rho=rho, radius=radius, deflection=deflection, l1=l1, l2=l2)
 
 
@@ -546,6 +611,7 @@ def predict_neo_hookean(
     profile_points: int = 0,
     tolerance: float | None = None,
     water_column: bool = False,
+    prestretch: float = 1.0,
 ) -> Prediction:
     """Predict by the full shooting solve at every element (slow: ~0.1-1 s each), SI units.
 
@@ -554,11 +620,16 @@ def predict_neo_hookean(
     `extra` the membrane tensions (N/m) at the pole and the hoop tension at the clamp.
     `tolerance` is unused: this is the reference every other model is measured against.
     With `water_column` (model/water.py) the pressure is the clamp plane's: each state
-    costs ~1-3 s, and V_c a search of its own per pressure (~20 s, cached).
+    costs ~1-3 s, and V_c a search of its own per pressure (~20 s, cached). `prestretch`
+    lambda_p (1 <= lambda_p < 2): the clamp's equibiaxial pre-stretch, radius and
+    thickness being the stress-free membrane's; V_c is then not computed (NaN, said).
     """
     from dea_bench.model import stability
     from dea_bench.model.water import water_group
 
+    if not (isinstance(prestretch, (int, float)) and 1.0 <= prestretch < 2.0):
+        raise ModelInputError(f"prestretch must be a stretch in [1, 2), got {prestretch!r}")
+    prestretch = float(prestretch)
     water = water_group(membrane) if water_column else 0.0
 
     pressure = np.asarray(pressure_pa, dtype=np.float64)
@@ -573,20 +644,22 @@ def predict_neo_hookean(
     v_c, p_lim = np.full(n, math.nan), np.full(n, math.nan)
     pole_n, hoop_n = np.full(n, math.nan), np.full(n, math.nan)
     last_state = None
-    notes: list[str] = []
+    notes: dict[str, str] = {}  # status -> what the first such element said
     for i, (p, f) in enumerate(zip(group_p.ravel(), group_phi2.ravel())):
-        eq = stability.equilibrium(float(p), float(f), dense=profile_points > 0, water=water)
+        eq = stability.equilibrium(float(p), float(f), dense=profile_points > 0, water=water, prestretch=prestretch)
         status[i] = eq.status
         if eq.note:
-            notes.append(eq.note)
+            notes.setdefault(eq.status, eq.note)
         if eq.limit is not None:
             p_lim[i] = eq.limit.pressure / scale_p
         elif eq.status != NOT_CONVERGED:
             p_lim[i] = 0.0  # no taut state at any pressure at this voltage
-        fold = eq.fold if not water or eq.status == NOT_CONVERGED else _water_fold(float(p), water, notes)
+        fold = eq.fold
+        if water and prestretch == 1.0 and eq.status != NOT_CONVERGED:
+            fold = _water_fold(float(p), water, notes)
         if fold is not None:
             v_c[i] = math.sqrt(fold.phi2 / scale_phi2)
-        elif p == 0.0:
+        elif p == 0.0 and prestretch == 1.0:
             v_c[i] = math.sqrt(stability.MAX_PHI2 / scale_phi2)
         if eq.state is not None:
             s = eq.state
@@ -595,7 +668,9 @@ def predict_neo_hookean(
             hoop_n[i] = mu_h * s.hoop_clamp / s.clamp_stretch
             last_state = s
         elif p == 0.0:  # flat: unloaded, or wrinkled by a voltage (the boundary state is flat)
-            apex[i], l0[i], pole_n[i], hoop_n[i] = 0.0, 1.0, 0.0, 0.0
+            apex[i], l0[i], pole_n[i], hoop_n[i] = 0.0, prestretch, 0.0, 0.0
+            if prestretch != 1.0:  # the pre-stretched flat membrane keeps its tension
+                pole_n[i] = hoop_n[i] = mu_h * pole_tension(prestretch, float(f)) / prestretch
     radius_m = deflection_m = None
     if profile_points and last_state is not None:
         prof = profile(last_state, profile_points)
@@ -621,10 +696,11 @@ def predict_neo_hookean(
         extra=extra,
         notes=notes,
         pressure_pa=pressure,
+        general=["snap-through voltage not computed with a pre-stretch"] if prestretch != 1.0 else [],
     )
 
 
-def _water_fold(pressure: float, water: float, notes: list[str]) -> Any:
+def _water_fold(pressure: float, water: float, notes: dict[str, str]) -> Any:
     """Return the fold state at P with the water column, None (and a note) if unsolved."""
     from dea_bench.model import stability
 
@@ -634,7 +710,7 @@ def _water_fold(pressure: float, water: float, notes: list[str]) -> Any:
         with budget.limit(budget.DEFAULT_EVALUATIONS * stability.WATER_BUDGET_FACTOR):
             return stability.fold_point(pressure, RTOL, water)
     except budget.BudgetExceeded as exc:
-        notes.append(f"snap-through voltage with the water column not converged: {exc}")
+        notes.setdefault("v_c", f"snap-through voltage with the water column not converged: {exc}")
         return None
 
 
@@ -652,12 +728,15 @@ def assemble(
     deflection_m: Any = None,
     extra: dict[str, Any] | None = None,
     reason: str = "",
-    notes: list[str] | None = None,
+    notes: dict[str, str] | None = None,
     pressure_pa: Any = None,
+    general: list[str] | None = None,
 ) -> Prediction:
     """Build a neo-Hookean Prediction (shared with the fast path); NaN where not ok.
 
-    `notes`: what unconverged elements reached (one warning, counted). With `pressure_pa`
+    `notes`: per status, what the first such element said (the not-converged reach, an
+    outside-validity reason; "v_c": a snap-through voltage left unsolved); `general`:
+    warnings for the whole call. With `pressure_pa`
     (Pa, the inputs), taut states whose apex is too small for a membrane model are
     flagged "bending_dominated" (model/validity.py).
     """
@@ -674,6 +753,7 @@ def assemble(
         apex_m = np.where(gone, math.nan, apex_m)
         pole_stretch = np.where(gone, math.nan, pole_stretch)
     warnings += bending
+    warnings += [text for key, text in (notes or {}).items() if key == "v_c"] + list(general or [])
     incompressible = poisson_warning(membrane)
     if incompressible:
         warnings.append(incompressible)
@@ -694,16 +774,18 @@ def assemble(
 
 
 def status_warnings(
-    status: np.ndarray, v_c: np.ndarray, p_lim: np.ndarray, notes: list[str] | None = None
+    status: np.ndarray, v_c: np.ndarray, p_lim: np.ndarray, notes: dict[str, str] | None = None
 ) -> list[str]:
     """One warning per kind of invalid state, with the nearest valid bound."""
     out = []
     total = status.size
+    notes = notes or {}
     for kind, text in (
         (BEYOND_SNAP_THROUGH, "voltage at or beyond the snap-through fold V_c(p) = {v}: no equilibrium"),
         (BEYOND_LIMIT_PRESSURE, "pressure at or beyond the limit pressure p_lim(V) = {p}: no equilibrium"),
         (WRINKLED, WRINKLED_WARNING),
-        (NOT_CONVERGED, (notes or ["not converged"])[0]),
+        (NOT_CONVERGED, notes.get(NOT_CONVERGED, "not converged")),
+        (OUTSIDE_VALIDITY, notes.get(OUTSIDE_VALIDITY, "outside the model's validity")),
     ):
         mask = status == kind
         count = int(np.count_nonzero(mask))

@@ -90,12 +90,15 @@ def predict(
     profile_points: int = 0,
     tolerance: float | None = None,
     water_column: bool = False,
+    prestretch: float = 1.0,
 ) -> Prediction:
     """Predict the balloon's state at pressure `pressure_pa` (Pa) and voltage `voltage_v` (V).
 
     Scalars in, scalars out; arrays broadcast. `model=None` uses DEFAULT_MODEL. With
     `water_column` the pressure is the head at the clamp plane and falls with height
-    inside the dome (the large-strain models and "auto" only: model/water.py). Raises
+    inside the dome (the large-strain models and "auto" only: model/water.py).
+    `prestretch` lambda_p > 1: the clamp holds the membrane pre-stretched equibiaxially
+    (model "neo-hookean-full" only; radius and thickness of the stress-free disk). Raises
     ModelInputError for a bad membrane, negative/NaN/inf loads, unknown models.
 
     >>> m = Membrane(radius_m=0.016, thickness_m=100e-6, youngs_modulus_pa=0.8e6)
@@ -118,6 +121,10 @@ def predict(
                 f"model {name!r} has uniform pressure"
             )
         options["water_column"] = True
+    if prestretch != 1.0:
+        if name != "neo-hookean-full":
+            raise ModelInputError(f"prestretch is in model neo-hookean-full only, not {name!r}")
+        options["prestretch"] = prestretch
     result = function(membrane, loads.pressure_pa, loads.voltage_v, **options)
     return _shape_result(result, loads.size, loads.shape, loads.scalar)
 

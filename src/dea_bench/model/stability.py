@@ -28,7 +28,14 @@ from scipy.optimize import brentq, minimize_scalar
 from dea_bench.model import budget
 from dea_bench.model import neo_hookean as nh
 from dea_bench.model.membrane import Membrane
-from dea_bench.model.result import BEYOND_LIMIT_PRESSURE, BEYOND_SNAP_THROUGH, NOT_CONVERGED, OK, WRINKLED
+from dea_bench.model.result import (
+    BEYOND_LIMIT_PRESSURE,
+    BEYOND_SNAP_THROUGH,
+    NOT_CONVERGED,
+    OK,
+    OUTSIDE_VALIDITY,
+    WRINKLED,
+)
 
 MAX_PHI2 = 3.0 / 4.0 ** (4.0 / 3.0)  # 0.4725: above it no equibiaxial taut pole exists
 # Near MAX_PHI2 the branch is nearly tension-free, P_lim ~ (MAX_PHI2 - Phi^2)^(5/4) -> 0 and
@@ -451,6 +458,7 @@ def equilibrium(
     quadrature: bool = False,
     max_evaluations: int | None = None,
     water: float = 0.0,
+    prestretch: float = 1.0,
 ) -> Equilibrium:
     """Solve the clamped neo-Hookean balloon at (P, Phi^2) with its status.
 
@@ -466,6 +474,11 @@ def equilibrium(
     status comes from the limit point at this Phi^2 alone, and `fold` is None: the fold
     at P with water costs a search of its own (`fold_point(P, water=G)`). Each water
     state costs several integrations, so its budget is WATER_BUDGET_FACTOR times larger.
+
+    With a clamp pre-stretch lambda_p (model/neo_hookean.py, `integrate_branch`) the
+    taut state and the limit point at this Phi^2 are solved; a state whose clamp loses
+    its hoop tension is "outside_validity" (the wrinkling boundary is not solved with a
+    pre-stretch), and `fold` is None.
     """
     progress = _Progress()
     if 0.0 < pressure < MIN_PRESSURE_GROUP:
@@ -473,6 +486,8 @@ def equilibrium(
     evaluations = max_evaluations or budget.DEFAULT_EVALUATIONS * (WATER_BUDGET_FACTOR if water else 1)
     try:
         with budget.limit(evaluations):
+            if prestretch != 1.0:
+                return _solve_prestretched(pressure, phi2, water, prestretch, progress, rtol, dense, quadrature)
             if water:
                 return _solve_water(pressure, phi2, water, progress, rtol, start_fraction, dense, quadrature)
             return _solve(pressure, phi2, progress, rtol, start_fraction, dense, quadrature)
@@ -536,6 +551,57 @@ def _solve(
 
 
 WATER_BUDGET_FACTOR = 10
+
+
+@functools.lru_cache(maxsize=256)
+def prestretched_limit(phi2: float, rtol: float, water: float, prestretch: float) -> LimitPoint | None:
+    """Return the limit point at Phi^2 of the branch with a pre-stretched clamp, or None."""
+    low = max(nh.tension_free_stretch(phi2), prestretch)
+    high = _upper_l0(phi2)
+    if not low < high:
+        return None
+
+    def negative(l0: float) -> float:
+        p = nh.branch_pressure(l0, phi2, water=water, rtol=rtol, prestretch=prestretch)
+        return -p if math.isfinite(p) else 0.0
+
+    found = _scan_peak(negative, low, high)
+    if found is None:
+        return None
+    state = nh.integrate_branch(float(found.x), phi2, water=water, rtol=rtol, prestretch=prestretch)
+    if state is None:
+        return None
+    return LimitPoint(float(found.x), phi2, state.pressure, state.apex, state.hoop_clamp)
+
+
+def _solve_prestretched(
+    pressure: float,
+    phi2: float,
+    water: float,
+    prestretch: float,
+    progress: _Progress,
+    rtol: float,
+    dense: bool,
+    quadrature: bool,
+) -> Equilibrium:
+    """The pre-stretched solve: the limit point at Phi^2, then the bracketed root."""
+    limit = prestretched_limit(phi2, rtol, water, prestretch)
+    progress.limit = limit
+    if pressure == 0.0:  # flat at lambda_p: taut while the voltage leaves it tension
+        taut = phi2 == 0.0 or nh.pole_tension(prestretch, phi2) > 0.0
+        return Equilibrium(OK if taut else WRINKLED, None, None, limit)
+    if limit is None or pressure >= limit.pressure:
+        return Equilibrium(BEYOND_LIMIT_PRESSURE if phi2 == 0.0 else BEYOND_SNAP_THROUGH, None, None, limit)
+    progress.stage = "the pole stretch"
+    options = {"water": water, "rtol": rtol, "prestretch": prestretch}
+    l0 = nh.solve_pole_stretch(pressure, phi2, limit.l0, **options)
+    if not math.isfinite(l0):
+        return Equilibrium(NOT_CONVERGED, None, None, limit, _UNRESOLVED)
+    state = nh.integrate_branch(l0, phi2, dense=dense, quadrature=quadrature, **options)
+    if state is not None and state.hoop_clamp <= 0.0:
+        note = "hoop tension lost at the clamp: the wrinkling boundary is not solved with a pre-stretch"
+        return Equilibrium(OUTSIDE_VALIDITY, state, None, limit, note)
+    return _finish(pressure, state, None, limit)
 
 
 def _solve_water(

@@ -9,7 +9,7 @@ bending lowers d0 by the fraction
 
 and bending equals stretching at d0 = 0.74 t. A membrane model's answer is flagged
 "bending_dominated" where this estimate exceeds BENDING_TOLERANCE (1 %: d0 < 4.3 t at
-nu = 1/2). The unloaded flat state (p = 0, V = 0, d0 = 0) is exact and stays "ok".
+nu = 1/2). Without pressure the membrane is flat (d0 = 0), exactly: that stays as it is.
 """
 
 from __future__ import annotations
@@ -62,12 +62,12 @@ def flag_bending(
     """
     bound_m = min_membrane_apex_m(thickness_m, poisson_ratio)
     if isinstance(status, str):
-        if status == OK and apex_m < bound_m and not (pressure_pa == 0.0 and voltage_v == 0.0):
+        if status == OK and apex_m < bound_m and pressure_pa != 0.0:
             return BENDING_DOMINATED, [bending_warning(apex_m, thickness_m, poisson_ratio)]
         return status, []
     apex = np.asarray(apex_m, dtype=np.float64)
-    unloaded = (np.asarray(pressure_pa) == 0.0) & (np.asarray(voltage_v) == 0.0)
-    mask = (status == OK) & (apex < bound_m) & ~np.broadcast_to(unloaded, apex.shape)
+    flat = np.asarray(pressure_pa) == 0.0  # no pressure: flat, which a membrane model has exactly
+    mask = (status == OK) & (apex < bound_m) & ~np.broadcast_to(flat, apex.shape)
     if not mask.any():
         return status, []
     status = np.where(mask, BENDING_DOMINATED, status).astype("<U24")
