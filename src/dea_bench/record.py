@@ -1,10 +1,11 @@
 """The run record: one folder per run, every line synced to disk as it is written.
 
-run.json (what ran, on what, with which calibration and software, how it ended) is
-written atomically at the start with status "running" and again at the end; a run
-killed outright leaves "running", which says it did not finish. steps.csv (one row
-per measured step) and events.jsonl (warnings and safety events) are flushed and
-fsync'ed after every line, so a crash keeps every completed step.
+run.json (a run id, what ran, on what, with which calibration and software, on which
+host, by whom, how it ended) is written atomically at the start with status "running"
+and again at the end; a run killed outright leaves "running", which says it did not
+finish. steps.csv (one row per measured step; SI, every column's unit in its name) and
+events.jsonl (warnings and safety events) are flushed and fsync'ed after every line, so
+a crash keeps every completed step. The columns are documented in docs/runs.md.
 """
 
 from __future__ import annotations
@@ -16,7 +17,12 @@ import json
 import logging
 import os
 import platform
+import queue
+import shutil
+import subprocess
+import threading
 import traceback
+import uuid
 from importlib import metadata
 from pathlib import Path
 from typing import Any, TextIO
@@ -51,6 +57,8 @@ STEP_COLUMNS = (
 )
 
 BUILT_IN_BENCH = "built-in simulated bench"
+# How long the end of a run waits for the frames still being written (wall time).
+FRAME_FLUSH_TIMEOUT_S = 30.0
 _PACKAGES = ("dea-bench", "numpy", "scipy", "opencv-python-headless", "pyvisa", "pyvisa-py", "pyserial", "pydantic")
 
 
@@ -63,6 +71,42 @@ def software_versions() -> dict[str, str]:
         except metadata.PackageNotFoundError:
             versions[name] = "not installed"
     return versions
+
+
+def git_commit(folder: Path | None = None) -> dict[str, Any] | None:
+    """Return the git commit of the source tree dea-bench runs from, or None outside a checkout.
+
+    {"commit": hex, "dirty": bool}: an editable install in a working copy records which
+    code ran, uncommitted changes included as a flag. An installed wheel has no checkout.
+    """
+    folder = folder or Path(__file__).resolve().parent
+    try:
+        # The package's own files must be tracked: an installed copy under a venv that
+        # sits inside some other checkout is not that checkout's code.
+        subprocess.run(
+            ["git", "-C", str(folder), "ls-files", "--error-unmatch", "__init__.py"],
+            capture_output=True,
+            timeout=5,
+            check=True,
+        )
+        commit = subprocess.run(
+            ["git", "-C", str(folder), "rev-parse", "HEAD"], capture_output=True, text=True, timeout=5, check=True
+        ).stdout.strip()
+        status = subprocess.run(
+            ["git", "-C", str(folder), "status", "--porcelain", "--untracked-files=no", "."],
+            capture_output=True,
+            text=True,
+            timeout=5,
+            check=True,
+        ).stdout
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return {"commit": commit, "dirty": bool(status.strip())} if commit else None
+
+
+def host_info() -> dict[str, str]:
+    """Return the computer the run was made on: host name, OS, Python's build."""
+    return {"name": platform.node(), "os": platform.platform(), "python": platform.python_implementation()}
 
 
 def utc_now() -> str:
@@ -79,6 +123,29 @@ def default_run_dir(base: Path, protocol_name: str) -> Path:
         n += 1
         candidate = base / f"{stamp}-{protocol_name}-{n}"
     return candidate
+
+
+# PNG level 1 of a grey camera frame: about 0.5 byte a pixel (measured on the simulated
+# bench's frames: 635 kB at 1280 x 960); a colour camera writes three planes.
+PNG_BYTES_PER_PIXEL = 0.55
+ROW_BYTES = 400  # one steps.csv row, plus its events
+
+
+def estimated_run_bytes(n_steps: int, frames: int, frame_px: int, colour: bool) -> int:
+    """Rough size of a run folder in bytes: the rows and the kept frames (PNG)."""
+    per_frame = frame_px * PNG_BYTES_PER_PIXEL * (3 if colour else 1)
+    return int(n_steps * ROW_BYTES + (frames + 1) * per_frame)  # + the abort frame
+
+
+def check_free_space(run_dir: Path, needed_bytes: int) -> None:
+    """Raise UsageError when the disk under `run_dir` has less free space than the run needs (x2)."""
+    free = shutil.disk_usage(run_dir).free
+    if not (2 * needed_bytes <= free):  # margin: frames of warning steps, other writers
+        raise UsageError(
+            f"run folder {str(run_dir)!r}: the run needs about {needed_bytes / 1e6:.0f} MB and only "
+            f'{free / 1e6:.0f} MB are free there: keep fewer frames (frames = "every N", "on_warning" or '
+            '"none" in the protocol) or choose another --out'
+        )
 
 
 def claim_run_dir(run_dir: Path) -> Path:
@@ -207,6 +274,51 @@ class SyncedLog:
         self._handle.close()
 
 
+class FrameWriter:
+    """Encode and write PNG frames on one background thread, in order, with a bounded queue.
+
+    PNG encoding costs tens of ms a frame: done on the run's thread it would hold up the
+    step loop. The queue holds a few frames: if the disk is slower than the run, `put`
+    waits rather than letting memory grow.
+    """
+
+    def __init__(self, depth: int = 8) -> None:
+        self._queue: queue.Queue[tuple[np.ndarray, Path] | None] = queue.Queue(maxsize=depth)
+        self.failures: list[str] = []
+        self._thread = threading.Thread(target=self._work, name="frame writer", daemon=True)
+        self._thread.start()
+
+    def put(self, image: np.ndarray, path: Path) -> None:
+        """Queue one frame (blocks while the queue is full)."""
+        self._queue.put((image, path))
+
+    def flush(self, timeout_s: float) -> list[str]:
+        """Wait until the queue is empty, at most `timeout_s` (wall); return the failures so far."""
+        done = threading.Event()
+        worker = threading.Thread(target=lambda: (self._queue.join(), done.set()), daemon=True)
+        worker.start()
+        if not done.wait(timeout_s):
+            self.failures.append(f"frames still being written after {timeout_s:g} s: not all are on disk")
+        return list(self.failures)
+
+    def _work(self) -> None:
+        import cv2
+
+        while True:
+            item = self._queue.get()
+            try:
+                if item is None:
+                    return
+                image, path = item
+                # Level 1: a 1280x960 frame in a few ms; frames are evidence, not archives.
+                if not cv2.imwrite(str(path), image, [cv2.IMWRITE_PNG_COMPRESSION, 1]):
+                    self.failures.append(f"could not write {path.name}")
+            except Exception as exc:  # a frame is evidence: a failure is recorded, not raised
+                self.failures.append(f"could not write {item[1].name if item else '?'}: {exc}")
+            finally:
+                self._queue.task_done()
+
+
 class Recorder:
     """Write one run's folder: run.json, steps.csv, events.jsonl and frames/."""
 
@@ -224,7 +336,9 @@ class Recorder:
         self.columns = tuple(columns)  # another protocol kind (uniaxial) has its own
         self.frames_dir = self.run_dir / "frames"
         self.frames_dir.mkdir(parents=True, exist_ok=True)
+        self.run_id = str(uuid.uuid4())  # names this run wherever its folder is copied to
         self._info: dict[str, Any] = {
+            "run_id": self.run_id,
             "protocol": {"path": str(protocol_path) if protocol_path else None, "content": protocol_text},
             "bench": {
                 "path": str(bench_path) if bench_path else BUILT_IN_BENCH,
@@ -234,6 +348,7 @@ class Recorder:
         }
         self._steps: SyncedLog | None = None
         self._events: SyncedLog | None = None
+        self._frames: FrameWriter | None = None
         self.rows_written = 0
 
     @property
@@ -242,11 +357,21 @@ class Recorder:
         return json.loads(json.dumps(self._info, default=_json_default))
 
     def start(self, **fields: Any) -> None:
-        """Open the files and write run.json with status "running" plus `fields`."""
+        """Open the files and write run.json with status "running" plus `fields`.
+
+        `metadata` (the protocol's `[metadata]`: operator, sample, ...) is kept as given.
+        """
         self._info.update(fields)
         self._info.update(
-            status="running", reason="", start_time=utc_now(), end_time=None, software=software_versions()
+            status="running",
+            reason="",
+            start_time=utc_now(),
+            end_time=None,
+            software=software_versions(),
+            git=git_commit(),
+            host=host_info(),
         )
+        self._info.setdefault("metadata", {})
         # run.json first: a folder with steps.csv and no run.json says nothing of what ran.
         write_json_atomic(self.run_dir / "run.json", self._info)
         self._steps = SyncedLog(self.run_dir / "steps.csv")
@@ -298,14 +423,20 @@ class Recorder:
         )
 
     def save_frame(self, image: np.ndarray, name: str) -> Path:
-        """Save `image` as frames/<name>.png and return the path."""
-        import cv2
+        """Queue `image` to be written as frames/<name>.png (off the run's thread); return the path.
 
+        The image must not be changed afterwards. `finish` (or `flush_frames`) waits for
+        the writes; a frame that could not be written is named in run.json.
+        """
         path = self.frames_dir / f"{name}.png"
-        # Level 1: a 1280x960 frame in a few ms; frames are evidence, not archives.
-        if not cv2.imwrite(str(path), image, [cv2.IMWRITE_PNG_COMPRESSION, 1]):
-            raise OSError(f"could not write frame {path}")
+        if self._frames is None:
+            self._frames = FrameWriter()
+        self._frames.put(image, path)
         return path
+
+    def flush_frames(self, timeout_s: float = FRAME_FLUSH_TIMEOUT_S) -> list[str]:
+        """Wait (at most `timeout_s`) until every queued frame is written; return the failures."""
+        return [] if self._frames is None else self._frames.flush(timeout_s)
 
     @property
     def damage(self) -> list[str]:
@@ -314,6 +445,9 @@ class Recorder:
 
     def finish(self, status: str, reason: str, **fields: Any) -> None:
         """Write the final run.json (status "completed", "aborted" or "failed") and close."""
+        frame_failures = self.flush_frames()
+        if frame_failures:
+            fields = {**fields, "frame_failures": frame_failures}
         if self.damage:
             fields = {**fields, "record_damage": self.damage}
         self._info.update(fields)
@@ -331,19 +465,91 @@ class Recorder:
 
 
 def read_steps(run_dir: Path) -> list[dict[str, str]]:
-    """Return steps.csv as a list of dicts of strings (empty cell = missing)."""
-    with open(Path(run_dir) / "steps.csv", encoding="utf-8", newline="") as handle:
-        return list(csv.DictReader(handle))
+    """Return steps.csv's whole rows as dicts of strings (empty cell = missing).
+
+    A row with too few or too many cells (a file cut short, or mangled) is left out:
+    `check_record` names it.
+    """
+    return _split_steps(run_dir)[0]
+
+
+def _split_steps(run_dir: Path) -> tuple[list[dict[str, str]], list[int]]:
+    rows, torn = [], []
+    with open(Path(run_dir) / "steps.csv", encoding="utf-8", newline="", errors="replace") as handle:
+        reader = csv.DictReader(handle, restkey="__extra__")
+        for row in reader:
+            if None in row.values() or "__extra__" in row:
+                torn.append(reader.line_num)
+            else:
+                rows.append(row)
+    return rows, torn
 
 
 def read_events(run_dir: Path) -> list[dict[str, Any]]:
-    """Return events.jsonl as a list of dicts."""
+    """Return events.jsonl as a list of dicts (a line that is not JSON is left out: see `check_record`)."""
+    return _split_events(run_dir)[0]
+
+
+def _split_events(run_dir: Path) -> tuple[list[dict[str, Any]], list[int]]:
     path = Path(run_dir) / "events.jsonl"
     if not path.exists():
-        return []
-    return [json.loads(line) for line in path.read_text(encoding="utf-8").splitlines() if line.strip()]
+        return [], []
+    events, bad = [], []
+    for number, line in enumerate(path.read_text(encoding="utf-8", errors="replace").splitlines(), start=1):
+        if not line.strip():
+            continue
+        try:
+            event = json.loads(line)
+        except ValueError:
+            bad.append(number)
+            continue
+        if isinstance(event, dict):
+            events.append(event)
+        else:
+            bad.append(number)
+    return events, bad
 
 
 def read_run(run_dir: Path) -> dict[str, Any]:
-    """Return run.json as a dict."""
-    return json.loads((Path(run_dir) / "run.json").read_text(encoding="utf-8"))
+    """Return run.json as a dict; RecordLost (naming the file) when it is missing or not a JSON object."""
+    path = Path(run_dir) / "run.json"
+    try:
+        info = json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise RecordLost(f"{path}: missing: this is not a run folder, or its record was lost") from None
+    except (OSError, ValueError) as exc:
+        raise RecordLost(f"{path}: unreadable ({exc}): the run's record is damaged") from None
+    if not isinstance(info, dict):
+        raise RecordLost(f"{path}: not a JSON object: the run's record is damaged")
+    return info
+
+
+def check_record(run_dir: Path) -> list[str]:
+    """Return what is missing or damaged in a run folder, one line each (empty when whole).
+
+    run.json must be readable (else RecordLost); steps.csv present, with whole rows
+    and as many as run.json says were recorded; events.jsonl lines JSON; every frame a
+    row names present.
+    """
+    run_dir = Path(run_dir)
+    info = read_run(run_dir)
+    problems = [f"run.json: {damage}" for damage in info.get("record_damage") or []]
+    if info.get("status") in ("running", "claimed"):
+        problems.append("run.json says the run is still running: it did not finish (killed or crashed)")
+    if not (run_dir / "steps.csv").is_file():
+        problems.append("steps.csv is missing: no step of this run can be shown")
+        rows: list[dict[str, str]] = []
+    else:
+        rows, torn = _split_steps(run_dir)
+        if torn:
+            problems.append(f"steps.csv: {len(torn)} damaged row(s) left out (line {', '.join(map(str, torn[:5]))})")
+        recorded = info.get("steps_recorded")
+        if isinstance(recorded, int) and recorded != len(rows):
+            problems.append(f"steps.csv holds {len(rows)} whole rows, run.json says {recorded} were recorded")
+    _, bad = _split_events(run_dir)
+    if bad:
+        problems.append(f"events.jsonl: {len(bad)} unreadable line(s) left out (line {', '.join(map(str, bad[:5]))})")
+    missing = [row["frame"] for row in rows if row.get("frame") and not (run_dir / row["frame"]).is_file()]
+    if missing:
+        problems.append(f"{len(missing)} frame(s) named in steps.csv are missing (first: {missing[0]})")
+    return problems

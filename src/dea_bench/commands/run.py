@@ -1,7 +1,9 @@
-"""`dea-bench run PROTOCOL [--bench FILE] [--out DIR] [--realtime]`: run a protocol.
+"""`dea-bench run PROTOCOL [--bench FILE] [--out DIR] [--realtime] [--plot]`: run a protocol.
 
 Without --bench the built-in simulated bench runs on a virtual clock (a 0-3 kV dry run
-takes seconds); --realtime keeps real time. A real bench always runs on real time. The
+takes seconds); --realtime keeps real time. A real bench always runs on real time.
+--plot opens a window that follows apex measured and predicted as rows arrive (without
+a display it says so and runs on; the live-plot logic is `dea_bench.live_plot`). The
 pre-flight runs first and refuses before anything is energized. Exit 0 completed,
 3 aborted (the reason printed and recorded), 2 invalid input, 1 failed or not made safe.
 """
@@ -9,6 +11,7 @@ pre-flight runs first and refuses before anything is energized. Exit 0 completed
 from __future__ import annotations
 
 import argparse
+import logging
 import sys
 from pathlib import Path
 from typing import Any
@@ -16,11 +19,20 @@ from typing import Any
 from dea_bench.bench import BenchConfig, load_bench, open_bench
 from dea_bench.clock import Clock, RealClock, VirtualClock
 from dea_bench.commands.check import print_refused
+from dea_bench.commands.paths import existing_file, output_dir
+from dea_bench.errors import UsageError
 from dea_bench.hv_off import OPERATOR_ACTION
-from dea_bench.live import make_live
+from dea_bench.live import LiveGroup, make_live
 from dea_bench.preflight import preflight
 from dea_bench.protocol import Protocol, load_protocol
-from dea_bench.record import Recorder, claim_run_dir, default_run_dir, release_run_dir
+from dea_bench.record import (
+    Recorder,
+    check_free_space,
+    claim_run_dir,
+    default_run_dir,
+    estimated_run_bytes,
+    release_run_dir,
+)
 from dea_bench.runner import RunResult, run_protocol, sigterm_stops
 
 RUN_REFUSED = "dea-bench run: REFUSED by the pre-flight, nothing energized; "
@@ -28,11 +40,30 @@ RUN_REFUSED = "dea-bench run: REFUSED by the pre-flight, nothing energized; "
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser("run", help="run a protocol (default: on the built-in simulated bench)")
-    parser.add_argument("protocol", type=Path, help="protocol file (TOML)")
-    parser.add_argument("--bench", type=Path, default=None, help="bench file (default: the built-in simulated bench)")
-    parser.add_argument("--out", type=Path, default=None, help="run folder (default runs/<timestamp>-<name>)")
+    parser.add_argument("protocol", type=existing_file("protocol file", (".toml",)), help="protocol file (TOML)")
+    parser.add_argument(
+        "--bench",
+        type=existing_file("bench file", (".toml",)),
+        default=None,
+        help="bench file (default: the built-in simulated bench)",
+    )
+    parser.add_argument(
+        "--out", type=output_dir("run folder"), default=None, help="run folder (default runs/<timestamp>-<name>)"
+    )
     parser.add_argument("--realtime", action="store_true", help="simulated bench on real time, not virtual")
+    parser.add_argument(
+        "--plot", action="store_true", help="a live plot window of apex measured and predicted (needs a display)"
+    )
     parser.set_defaults(handler=_run)
+
+
+def run_size_bytes(protocol: Protocol, config: BenchConfig) -> int:
+    """Estimate the run folder's size in bytes from the step count, the frame policy and the camera."""
+    n_steps = len(protocol.cases()) * protocol.spec.voltage.step_count()
+    camera = config.camera
+    width, height = camera.width or 1280, camera.height or 960  # the simulated camera's default
+    frames = protocol.frame_policy().planned_frames(n_steps)
+    return estimated_run_bytes(n_steps, frames, width * height, colour=not config.simulated)
 
 
 def choose_clock(config: BenchConfig, realtime: bool) -> Clock:
@@ -80,7 +111,12 @@ class BenchHolder:
 
 
 def execute(
-    protocol_path: Path, bench_path: Path | None, out_dir: Path | None, realtime: bool, stream: Any = None
+    protocol_path: Path,
+    bench_path: Path | None,
+    out_dir: Path | None,
+    realtime: bool,
+    stream: Any = None,
+    plot: bool = False,
 ) -> tuple[RunResult | None, Path | None]:
     """Validate, pre-flight, open the bench, run, close. Return (result, run folder).
 
@@ -90,6 +126,9 @@ def execute(
 
     if protocol_kind(protocol_path) == "uniaxial":  # its own schema and step loop, the same safety
         from dea_bench.uniaxial.runner import execute_uniaxial
+
+        if plot:
+            logging.getLogger(__name__).warning("--plot: a uniaxial study has no apex plot; running without it")
 
         return execute_uniaxial(protocol_path, bench_path, out_dir, realtime, stream)
     protocol = load_protocol(protocol_path)
@@ -101,6 +140,16 @@ def execute(
     clock = choose_clock(config, realtime)
     # Claimed before anything opens: an unwritable, busy or non-empty folder is found now.
     run_dir = claim_run_dir(out_dir or default_run_dir(Path("runs"), protocol.name))
+    try:
+        check_free_space(run_dir, run_size_bytes(protocol, config))
+    except UsageError:
+        release_run_dir(run_dir)
+        raise
+    live = make_live(stream)
+    if plot:
+        from dea_bench.live_plot import open_live_plot
+
+        live = LiveGroup(live, open_live_plot(protocol, keep_open=True))
     with sigterm_stops() as stop_event:
         holder = None
         try:
@@ -116,7 +165,7 @@ def execute(
                 recorder,
                 clock,
                 stop_event,
-                live=make_live(stream),
+                live=live,
                 change_specimen=holder.change_specimen,
                 checks=checks,
             )
@@ -127,7 +176,7 @@ def execute(
 
 
 def _run(args: argparse.Namespace) -> int:
-    result, run_dir = execute(args.protocol, args.bench, args.out, args.realtime)
+    result, run_dir = execute(args.protocol, args.bench, args.out, args.realtime, plot=args.plot)
     if result is None:
         return 2
     print(f"record: {run_dir}")

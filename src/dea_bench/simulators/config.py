@@ -12,7 +12,7 @@ from typing import Literal
 from pydantic import BaseModel, Field, field_validator, model_validator
 
 from dea_bench.fileio import FILE_MODEL_CONFIG
-from dea_bench.units import Current, Duration, Length, Speed, Voltage, VoltageRate
+from dea_bench.units import Current, Duration, Length, Pressure, PressureRate, Speed, Voltage, VoltageRate
 
 FaultKind = Literal["breakdown", "leak", "rupture", "timeout", "garbled", "camera_loss", "serial_disconnect"]
 InstrumentName = Literal["function_generator", "meter", "interlock", "pressure_head", "transducer", "camera"]
@@ -43,7 +43,7 @@ class FaultSpec(BaseModel):
     after_s: Duration | None = Field(default=None, le=1e7)
     after_commands: int | None = Field(default=None, ge=0, le=10**9)
     instrument: InstrumentName | None = None
-    leak_rate_pa_per_s: float | None = Field(default=None, le=1e6)
+    leak_rate_pa_per_s: PressureRate | None = Field(default=None, le=1e6)
     spike_current_a: Current | None = Field(default=None, le=10.0)
     garbled_replies: int = Field(default=1, ge=1, le=10**6)
 
@@ -132,16 +132,18 @@ class SimulationConfig(BaseModel):
     thickness_factor: float = Field(default=1.0, gt=0, le=10)
     specimen_radius_m: Length = Field(default=16e-3, ge=0.5e-3, le=0.5)
     specimen_thickness_m: Length = Field(default=100e-6, ge=1e-6, le=10e-3)
-    specimen_youngs_modulus_pa: float = Field(default=0.80e6, ge=1e3, le=1e9)
+    specimen_youngs_modulus_pa: Pressure = Field(default=0.80e6, ge=1e3, le=1e9)
 
     apex_noise_m: Length = Field(default=5e-6, ge=0, le=1e-2)
     monitor_noise_v: Voltage = Field(default=1e-3, ge=0, le=10.0)
-    pressure_noise_pa: float = Field(default=1.0, ge=0, le=1e4)
+    pressure_noise_pa: Pressure = Field(default=1.0, ge=0, le=1e4)
 
     amplifier_rating_v: Voltage = Field(default=5000.0, gt=0, le=1e5)
     amplifier_gain_v_per_v: float | None = Field(default=None, gt=0, le=1e5)
     amplifier_slew_rate_v_per_s: VoltageRate | None = Field(default=None, ge=1.0, le=1e9)
     amplifier_current_limit_a: Current | None = Field(default=None, gt=0, le=1.0)
+    # Small-signal bandwidth of the true amplifier (one pole), Hz; unset: the slew rate alone.
+    amplifier_bandwidth_hz: float | None = Field(default=None, gt=0, le=1e7, allow_inf_nan=False)
     leakage_resistance_ohm: float = Field(default=1e11, ge=1e3, le=1e16)
 
     stage_speed_m_per_s: Speed = Field(default=5e-3, ge=1e-6, le=1.0)

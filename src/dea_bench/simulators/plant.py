@@ -17,7 +17,7 @@ import logging
 import math
 import threading
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -26,6 +26,9 @@ from dea_bench.model import predict
 from dea_bench.model.membrane import Membrane
 from dea_bench.simulators.config import SimulationConfig
 from dea_bench.simulators.faults import FaultInjector
+
+if TYPE_CHECKING:
+    from dea_bench.simulators.waveform import Waveform
 
 log = logging.getLogger(__name__)
 
@@ -77,6 +80,27 @@ def true_state(membrane: Membrane, pressure_pa: float, voltage_v: float, profile
     return MembraneState(apex_m, status, area_stretch, radius_m, deflection_m)
 
 
+def profile_shape(
+    membrane: Membrane, pressure_pa: float, voltage_v: float, points: int
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """Return (radius_m, deflection / apex) from the axis to the clamp, or None (no taut dome).
+
+    One branch integration at the fast path's pole stretch, instead of the full solve.
+    """
+    from dea_bench.model import neo_hookean as nh
+
+    fast = predict(membrane, pressure_pa, voltage_v)
+    if str(fast.status) != "ok" or fast.pole_stretch is None or not (float(fast.apex_deflection_m or 0.0) > 0.0):
+        return None
+    _, phi2 = nh.groups(membrane, pressure_pa, voltage_v)
+    state = nh.integrate_branch(float(fast.pole_stretch), float(phi2), dense=True)
+    if state is None:
+        return None
+    prof = nh.profile(state, points)
+    deflection = np.maximum(prof.deflection, 0.0)
+    return prof.radius * membrane.radius_m, deflection / float(np.max(deflection))
+
+
 @dataclass(frozen=True)
 class PlantSettings:
     """Every number the plant needs, in SI units (built from a bench file by `from_bench`)."""
@@ -87,6 +111,7 @@ class PlantSettings:
     rating_v: float = 5000.0
     slew_rate_v_per_s: float = 1.0e4
     current_limit_a: float = 1.0e-3
+    bandwidth_hz: float = math.inf  # small-signal -3 dB bandwidth (one pole); inf: slew rate only
     leakage_resistance_ohm: float = 1.0e11
     metres_per_step: float = 1.984375e-7
     head_zero_steps: int = 0
@@ -127,6 +152,7 @@ class PlantSettings:
                 sim.amplifier_slew_rate_v_per_s, amplifier, "slew_rate_v_per_s", defaults.slew_rate_v_per_s
             ),
             current_limit_a=pick(sim.amplifier_current_limit_a, amplifier, "current_limit_a", defaults.current_limit_a),
+            bandwidth_hz=float(getattr(sim, "amplifier_bandwidth_hz", None) or math.inf),
             leakage_resistance_ohm=sim.leakage_resistance_ohm,
             metres_per_step=pick(None, head, "metres_per_step", defaults.metres_per_step),
             head_zero_steps=int(pick(None, head, "head_zero_steps", defaults.head_zero_steps)),
@@ -151,6 +177,8 @@ class Plant:
         self._gen_level_v = 0.0
         self._gen_on = False
         self._gen_load_ohm = 50.0
+        self._waveform: Waveform | None = None  # None: a DC level (_gen_level_v)
+        self._wave_origin_s = self._t_s
         # The interlock loop (open at power-up: the bench closes it to permit HV).
         self._interlock_closed = False
         # Amplifier.
@@ -172,6 +200,8 @@ class Plant:
         self._stage_offset = self._stage_true  # the controller powers up reading 0
         self._stage_target: float | None = None
         self._homing = False
+        self._max_speed_steps_per_s: float | None = None  # `set maxspeed`; None: the configured speed
+        self._move_speed_steps_per_s: float | None = None  # this move's speed (`move vel`)
         self.warnings: set[str] = {"WR"}
         self._leak_rate_pa_per_s = 0.0
         self._leak_loss_pa = 0.0
@@ -210,7 +240,7 @@ class Plant:
         while self._t_s < t_to:
             t_next = t_to
             if self._changing():
-                t_next = min(t_next, self._t_s + MAX_SUBSTEP_S)
+                t_next = min(t_next, self._t_s + self._substep_s())
                 if not (t_next > self._t_s):  # t + substep == t at huge bench times: one step
                     t_next = t_to
             for when in [p[0] for p in self._pending] + self.faults.due_times():
@@ -228,7 +258,15 @@ class Plant:
         # triggers depend on it along the way.
         if self._shorted:  # pinned at the current limit: nothing left to resolve
             return False
+        waveform = self._waveform
+        if self._gen_on and waveform is not None and waveform.changes_with_time(MAX_SUBSTEP_S) and self._hv_permitted():
+            return True
         return abs(self._amplifier_target_v() - self._v_out) > 1e-9
+
+    def _substep_s(self) -> float:
+        if self._gen_on and self._waveform is not None:
+            return self._waveform.step_s(MAX_SUBSTEP_S)
+        return MAX_SUBSTEP_S
 
     def _step(self, dt_s: float) -> None:
         self._step_amplifier(dt_s)
@@ -237,13 +275,20 @@ class Plant:
             self._leak_loss_pa = min(self._head_pa(), self._leak_loss_pa + self._leak_rate_pa_per_s * dt_s)
 
     # ---- generator and amplifier ------------------------------------------------------
-    def set_generator(self, level_v: float, output_on: bool, load_ohm: float) -> None:
-        """Set what the generator channel drives: programmed level (V), output, load setting."""
+    def set_generator(self, level_v: float, output_on: bool, load_ohm: float, waveform: Waveform | None = None) -> None:
+        """Set what the generator channel drives: programmed level (V), output, load setting,
+        and, for a non-DC shape, the waveform (sampled in bench time; `level_v` is then unused).
+
+        The waveform's phase counts from the first call that passes it unchanged.
+        """
         self.update()
         with self._lock:
             self._gen_level_v = float(level_v)
             self._gen_on = bool(output_on)
             self._gen_load_ohm = float(load_ohm)
+            if waveform != self._waveform:
+                self._wave_origin_s = self._t_s
+            self._waveform = waveform
 
     def set_interlock(self, closed: bool) -> None:
         """Open or close the amplifier's interlock loop (no effect without an interlock fitted)."""
@@ -267,23 +312,27 @@ class Plant:
         with self._lock:
             return self._amplifier_input_v()
 
-    def _amplifier_input_v(self) -> float:
+    def _amplifier_input_v(self, t_s: float | None = None) -> float:
         if not self._gen_on:
             return 0.0
+        level_v = self._gen_level_v
+        if self._waveform is not None:
+            at_s = self._t_s if t_s is None else t_s
+            level_v = self._waveform.level_v(at_s, self._wave_origin_s, self._substep_s())
         # The generator scales its source so that the programmed level appears across the
         # load it was told about; across a high-Z input the real level is (R + 50)/R times
         # that: 2x for the default 50 ohm setting, 1x for INFinity.
         if math.isinf(self._gen_load_ohm):
-            return self._gen_level_v
+            return level_v
         factor = (self._gen_load_ohm + SOURCE_IMPEDANCE_OHM) / self._gen_load_ohm
-        return self._gen_level_v * factor
+        return level_v * factor
 
-    def _amplifier_target_v(self) -> float:
+    def _amplifier_target_v(self, t_s: float | None = None) -> float:
         # An open interlock disables the HV stage: the output discharges whatever the input.
         if not self._hv_permitted():
             return 0.0
         # Positive output only, clamped to the amplifier's own rating (not the bench limit).
-        target = self.settings.gain_v_per_v * self._amplifier_input_v()
+        target = self.settings.gain_v_per_v * self._amplifier_input_v(t_s)
         return min(max(target, 0.0), self.settings.rating_v)
 
     def _capacitance_f(self) -> float:
@@ -296,7 +345,7 @@ class Plant:
 
     def _step_amplifier(self, dt_s: float) -> None:
         s = self.settings
-        target = self._amplifier_target_v()
+        target = self._amplifier_target_v(self._t_s + dt_s)  # the input at the end of the step
         if self._shorted:
             self._v_out = min(target, s.current_limit_a * SHORT_RESISTANCE_OHM)
             self._current_a = self._v_out / SHORT_RESISTANCE_OHM
@@ -306,6 +355,16 @@ class Plant:
         cap = self._capacitance_f() if self._membrane_state != "ruptured" else 1e-12
         headroom_a = max(s.current_limit_a - max(target, self._v_out) / leak_r, 0.0)
         rate = min(s.slew_rate_v_per_s, headroom_a / cap)
+        if math.isfinite(s.bandwidth_hz):  # one pole: the output lags the input, then slews
+            previous_v = self._v_out
+            follow = 1.0 - math.exp(-2.0 * math.pi * s.bandwidth_hz * dt_s)
+            target = target if abs(target - previous_v) < 1e-6 else previous_v + (target - previous_v) * follow
+            step = rate * dt_s
+            self._v_out = (
+                target if abs(target - previous_v) <= step else previous_v + math.copysign(step, target - previous_v)
+            )
+            self._current_a = cap * (self._v_out - previous_v) / dt_s + self._v_out / leak_r
+            return
         delta = target - self._v_out
         step = rate * dt_s
         if abs(delta) <= step:
@@ -350,18 +409,16 @@ class Plant:
     def _profile_shape(self) -> tuple[np.ndarray, np.ndarray] | None:
         """Return (radius_m, deflection / apex) for the present state, or None.
 
-        A profile costs the model a full solve (~0.1 s), the apex a table look-up, so the
-        shape is solved once per (PROFILE_GRID_PA x PROFILE_GRID_V) cell, at the first state
-        met in it, and scaled to each state's exact apex: the apex stays exact and the
+        The shape is one integration of the membrane equations from the pole at the fast
+        path's pole stretch (a few ms; the full solve would search the fold and the limit
+        pressure too, ~1 s), once per (PROFILE_GRID_PA x PROFILE_GRID_V) cell at the first
+        state met in it, and scaled to each state's exact apex: the apex stays exact and the
         shape is off by at most one cell's change, far below a pixel.
         """
         p_pa, v_v = self._truth_key or (0.0, 0.0)
         cell = (round(p_pa / PROFILE_GRID_PA), round(v_v / PROFILE_GRID_V))
         if cell not in self._shapes:
-            state = true_state(self.settings.membrane, p_pa, v_v, PROFILE_POINTS)
-            shape = None
-            if state.exists and state.radius_m is not None and state.apex_m > 0:
-                shape = (state.radius_m, state.deflection_m / float(np.max(state.deflection_m)))
+            shape = profile_shape(self.settings.membrane, p_pa, v_v, PROFILE_POINTS)
             if len(self._shapes) >= 512:  # a long run visits many cells: keep memory bounded
                 self._shapes.clear()
             self._shapes[cell] = shape
@@ -481,8 +538,27 @@ class Plant:
 
     @property
     def stage_speed_steps_per_s(self) -> float:
-        """Return the stage speed, microsteps/s."""
-        return self.settings.sim.stage_speed_m_per_s / self.settings.metres_per_step
+        """Return the speed of the present (or next) move, microsteps/s."""
+        return self._move_speed_steps_per_s or self.stage_max_speed_steps_per_s
+
+    @property
+    def stage_max_speed_steps_per_s(self) -> float:
+        """Return the stage's maximum speed (moves and homing), microsteps/s."""
+        configured = self.settings.sim.stage_speed_m_per_s / self.settings.metres_per_step
+        return self._max_speed_steps_per_s or configured
+
+    def set_stage_max_speed(self, steps_per_s: float) -> None:
+        """Set the maximum speed, microsteps/s (> 0), as the controller's `maxspeed` does."""
+        self.update()
+        with self._lock:
+            self._max_speed_steps_per_s = float(steps_per_s)
+            self._move_speed_steps_per_s = None
+
+    def set_stage_speed(self, steps_per_s: float) -> None:
+        """Set the speed of the move about to start, microsteps/s (> 0)."""
+        self.update()
+        with self._lock:
+            self._move_speed_steps_per_s = float(steps_per_s)
 
     def _step_stage(self, dt_s: float) -> None:
         target = 0.0 if self._homing else self._stage_target
@@ -521,6 +597,7 @@ class Plant:
         with self._lock:
             self._stage_target = None
             self._homing = True
+            self._move_speed_steps_per_s = None
 
     def stage_stop(self, emergency: bool = False) -> None:
         """Stop the stage; a motion cut short sets NI."""
