@@ -13,7 +13,7 @@ from pathlib import Path
 
 from dea_bench.commands.paths import output_dir
 
-BENCHMARKS = ("models", "vision", "runner")
+BENCHMARKS = ("models", "vision", "runner", "fidelity")
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
