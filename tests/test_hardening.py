@@ -477,3 +477,49 @@ def test_report_on_an_unreadable_run_json_is_one_line(
     (run / "run.json").write_text("{garbage")
     code, _, err = cli_run(capsys, "report", str(run))
     assert_one_line_refusal(code, err, "run.json: unreadable")
+
+
+# ---- measure's inputs ------------------------------------------------------------------
+
+
+def _png_header_only(path: Path, width: int, height: int) -> Path:
+    """A PNG whose header claims width x height pixels, with almost no data behind it."""
+    import struct
+    import zlib
+
+    def chunk(kind: bytes, data: bytes) -> bytes:
+        return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data) & 0xFFFFFFFF)
+
+    header = struct.pack(">IIBBBBB", width, height, 8, 0, 0, 0, 0)
+    path.write_bytes(
+        b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", header) + chunk(b"IDAT", zlib.compress(b"\0" * 10)) + chunk(b"IEND", b"")
+    )
+    return path
+
+
+@pytest.mark.parametrize(
+    "extra, needle",
+    [
+        (["--pipe-radius", "1e308m"], "--pipe-radius"),
+        (["--pipe-radius", "16mm", "--profile", "100000000"], "--profile"),
+        (["--pipe-radius", "16mm", "--metres-per-pixel", "1e-300"], "--metres-per-pixel"),
+    ],
+)
+def test_measure_flags_are_bounded(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], extra: list[str], needle: str
+) -> None:
+    import cv2
+    import numpy as np
+
+    image = tmp_path / "frame.png"
+    cv2.imwrite(str(image), np.full((480, 640), 190, np.uint8))
+    code, _, err = cli_run(capsys, "measure", str(image), *extra)
+    assert_one_line_refusal(code, err, needle)
+
+
+def test_measure_refuses_an_image_whose_header_claims_40000_by_40000(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path = _png_header_only(tmp_path / "huge.png", 40_000, 40_000)
+    code, _, err = cli_run(capsys, "measure", str(path), "--pipe-radius", "16mm")
+    assert_one_line_refusal(code, err, str(path), "larger than any camera frame")

@@ -12,11 +12,17 @@ import numpy as np
 
 from dea_bench.commands.paths import existing_file
 from dea_bench.errors import UsageError
+from dea_bench.ranges import RADIUS_RANGE_M
 from dea_bench.units import name_carries_unit, parse_quantity
 from dea_bench.vision import ProfileMeasurement, ViewHints, calibrate_reference, measure_frame
 from dea_bench.vision.overlay import save_overlay
 
 _MIN_SIDE_PX = 32
+# A 5184 x 3888 still (the paper's camera) is 20 Mpx; twice that is no camera frame.
+MAX_IMAGE_PIXELS = 40_000_000
+MAX_PROFILE_POINTS = 10_000
+# 0.1 um to 10 mm a pixel: a microscope to a wide shot of the whole bench.
+METRES_PER_PIXEL_RANGE = (1e-7, 1e-2)
 _IMAGES = (".png", ".jpg", ".jpeg", ".tif", ".tiff", ".bmp")
 
 EPILOG = """\
@@ -65,9 +71,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
-    pipe_radius_m = _positive(args.pipe_radius, "--pipe-radius", "m")
-    if not (args.profile >= 0):
-        raise UsageError(f"--profile {args.profile}: must be 0 or a positive number of radii")
+    pipe_radius_m = _positive(args.pipe_radius, "--pipe-radius", "m", RADIUS_RANGE_M)
+    if not (0 <= args.profile <= MAX_PROFILE_POINTS):
+        raise UsageError(f"--profile {args.profile}: must be 0 to {MAX_PROFILE_POINTS} radii")
     hints = _hints(args)
     reference = None
     if args.reference is not None:
@@ -123,7 +129,7 @@ def _hints(args: argparse.Namespace) -> ViewHints:
             raise UsageError(f"--roi {args.roi!r}: four whole numbers X0,Y0,X1,Y1 (px)")
     metres_per_pixel = getattr(base, "metres_per_pixel", None)
     if args.metres_per_pixel is not None:
-        metres_per_pixel = _positive(args.metres_per_pixel, "--metres-per-pixel", "m")
+        metres_per_pixel = _positive(args.metres_per_pixel, "--metres-per-pixel", "m", METRES_PER_PIXEL_RANGE)
     rim_row = args.rim_row if args.rim_row is not None else getattr(base, "rim_row_px", None)
     tilt = args.tilt if args.tilt is not None else getattr(base, "tilt_rad", None)
     if tilt is not None and rim_row is None:
@@ -153,14 +159,14 @@ def _overlay_paths(out: Path | None, images: list[Path]) -> list[Path]:
     return [out / f"{path.stem}-overlay.png" for path in images]
 
 
-def _positive(text: str, option: str, unit: str) -> float:
+def _positive(text: str, option: str, unit: str, bounds: tuple[float, float]) -> float:
     try:
         # The flag --metres-per-pixel names its unit, so a bare number is read in it.
         value = parse_quantity(text, unit, option, bare=name_carries_unit(option, unit))
     except ValueError as exc:
         raise UsageError(str(exc)) from None
-    if not (value > 0):
-        raise UsageError(f"{option} = {text}: must be positive")
+    if not (bounds[0] <= value <= bounds[1]):
+        raise UsageError(f"{option} = {text}: must be between {bounds[0]:g} and {bounds[1]:g} {unit}")
     return value
 
 
@@ -170,9 +176,15 @@ def _read(path: Path) -> np.ndarray:
         raise UsageError(f"{path}: no such file")
     if path.stat().st_size == 0:
         raise UsageError(f"{path}: the file is empty")
-    image = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    try:
+        image = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    except cv2.error as exc:  # e.g. a header that claims 40000 x 40000 px
+        reason = "larger than any camera frame" if "MAX_IMAGE_PIXELS" in str(exc) else "cannot be decoded"
+        raise UsageError(f"{path}: not a readable image ({reason})") from None
     if image is None:
         raise UsageError(f"{path}: not a readable image")
+    if image.shape[0] * image.shape[1] > MAX_IMAGE_PIXELS:
+        raise UsageError(f"{path}: {image.shape[1]}x{image.shape[0]} px is larger than any camera frame")
     if image.dtype != np.uint8:  # 16-bit PNG or TIFF: to 8 bits
         image = cv2.convertScaleAbs(image, alpha=255.0 / max(float(image.max()), 1.0))
     if image.ndim == 3 and image.shape[2] == 4:
