@@ -328,7 +328,7 @@ def _table(rows: list[dict[str, Any]]) -> str:
             f" {_number(row['first_frame_ms'], '.1f', 8)} {row['apex_error_px_median']:9.3f}"
             f" {row['apex_error_px_p95']:7.3f} {row['apex_error_px_max']:7.3f}"
             f" {_number(row['apex_bias_px'], '+.3f', 8)} {row['scale_error_rel_p95']:9.2%}"
-            f" {row['failed']:>3}/{row['frames']:<3}"
+            f" {row['failed']:>3}/{row['frames']}"
         )
     lines.append(
         "fps: frames per second on one core (thread CPU time) of a run's tracked frames (photographs) or of"
