@@ -99,6 +99,17 @@ def test_flags_where_a_person_sees_them(changes: dict, expected: str) -> None:
         assert m.apex_deflection_m is None
 
 
+@pytest.mark.parametrize("level", [110, 245], ids=["grey card", "white card"])
+def test_a_top_hidden_behind_a_card_is_flagged(level: int) -> None:
+    rng = np.random.default_rng(6)
+    view = random_view(rng, (1280, 960), backdrop="texture")
+    image, truth = Stage(view, rng).frame(rng)
+    x, y = int(truth.apex_x_px), int(truth.apex_y_px)
+    image[max(y - 80, 0) : y + 30, x - 200 : x + 200] = level  # held in front of the top
+    m = measure_frame(image, pipe_radius_m=view.pipe_radius_m)
+    assert m.quality == "weak_edge" and m.apex_deflection_m is None and m.detail
+
+
 @pytest.mark.parametrize("backdrop", ["plain", "texture", "paper"])
 def test_a_backdrop_alone_is_no_rim(backdrop: str) -> None:
     rng = np.random.default_rng(3)

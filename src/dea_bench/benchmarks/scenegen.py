@@ -396,9 +396,9 @@ class Stage:
         self.base = self._draw_pipe()
 
     # -- static parts
-    def rim_y(self, x: np.ndarray | float) -> np.ndarray | float:
+    def rim_y(self, x: np.ndarray | float) -> np.ndarray:
         """Return the rim line's row (px) at column x (px)."""
-        return self.cy + (np.asarray(x) - self.cx) * (self.sin_t / self.cos_t)
+        return np.asarray(self.cy + (np.asarray(x, dtype=np.float64) - self.cx) * (self.sin_t / self.cos_t))
 
     def _to_image(self, u: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         return self.cx + u * self.cos_t + v * self.sin_t, self.cy + u * self.sin_t - v * self.cos_t

@@ -39,6 +39,8 @@ _STEEP_SLOPE = 1.0  # flanks steeper than this (dv/du) are measured along rows
 _CONTINUITY_COLUMNS = 11
 _CONTINUITY_PX = 3.0
 _MIN_SIDE_POINTS = 3  # the top must be seen on both sides of the apex
+# The top's edge step over the flanks': light falloff and vignetting keep it within this.
+_TOP_STEP_RANGE = (0.7, 1.4)
 
 
 @dataclass(frozen=True)
@@ -118,7 +120,7 @@ def _measure_region(gray: np.ndarray, region: locate.Region, setting: Setting) -
     valid = whole & (strength > 0.3 * contrast) & _continuous(y)
     if np.count_nonzero(valid) < 12:
         return ProfileMeasurement("weak_edge", detail=f"only {np.count_nonzero(valid)} columns show the top edge")
-    x_top, y_top = x[valid] + 0.5, y[valid]
+    x_top, y_top, step_top = x[valid] + 0.5, y[valid], strength[valid]
     foot = _foot(gray, region, setting, half, contrast)
     if foot is None:
         return ProfileMeasurement("no_rim", detail="the dome's foot on the rim is not seen")
@@ -147,6 +149,9 @@ def _measure_region(gray: np.ndarray, region: locate.Region, setting: Setting) -
     left, right = np.count_nonzero(band & (u < apex.u_px)), np.count_nonzero(band & (u > apex.u_px))
     if min(left, right) < _MIN_SIDE_POINTS:
         return replace(base, quality="weak_edge", detail="the top of the dome is not seen on both sides of its apex")
+    hidden = _hidden_top(v, step_top, apex)
+    if hidden:
+        return replace(base, quality="weak_edge", detail=hidden)
     footprint = fit_footprint(u, v, apex, _steep_flanks(gray, rim, u, v, apex))
     result = _with_scale(base, apex, rim, footprint, setting)
     if setting.profile_points > 0 and result.metres_per_pixel is not None:
@@ -159,7 +164,9 @@ def _measure_region(gray: np.ndarray, region: locate.Region, setting: Setting) -
         r_px, delta_px = symmetric_profile(pu, pv, axis, setting.pipe_radius_m / mpp, setting.profile_points)
         result = replace(result, radius_m=r_px * mpp, deflection_m=delta_px * mpp)
     check = (foot.check_x_px, foot.check_y_px)
-    track = _track(setting, rim, rim_method, check, x_top - 0.5, y_top, u, v, apex, half, contrast, result, footprint)
+    track = _track(
+        setting, rim, rim_method, check, x_top - 0.5, y_top, step_top, u, v, apex, half, contrast, result, footprint
+    )
     return replace(result, geometry=_geometry(setting, rim, x_top - 0.5, y_top, apex, footprint), track=track)
 
 
@@ -201,6 +208,27 @@ def _continuous(y_px: np.ndarray) -> np.ndarray:
     if y_px.size < _CONTINUITY_COLUMNS:
         return np.ones(y_px.size, dtype=bool)
     return np.abs(y_px - median_filter(y_px, size=_CONTINUITY_COLUMNS, mode="nearest")) < _CONTINUITY_PX
+
+
+def top_step_ratio(v: np.ndarray, step: np.ndarray, apex: ApexFit) -> float | None:
+    """The edge's step at the top over its step on the flanks (1 when the top is seen against
+    the same backdrop; None without flanks to compare)."""
+    top = v >= apex.height_px - max(0.15 * apex.height_px, 6.0)
+    flanks = (v >= 0.3 * apex.height_px) & (v <= 0.7 * apex.height_px)
+    if np.count_nonzero(top) < 6 or np.count_nonzero(flanks) < 6:
+        return None
+    return float(np.median(step[top])) / max(float(np.median(step[flanks])), 1e-9)
+
+
+def _hidden_top(v: np.ndarray, step: np.ndarray, apex: ApexFit) -> str:
+    """Why the top looks hidden (something in front of it, or right behind it), or ""."""
+    ratio = top_step_ratio(v, step, apex)
+    if ratio is None or _TOP_STEP_RANGE[0] <= ratio <= _TOP_STEP_RANGE[1]:
+        return ""
+    return (
+        f"the dome's top is seen against something other than the backdrop beside it (its edge steps "
+        f"{ratio:.0%} of the flanks'): hidden, or a dark object right behind it"
+    )
 
 
 def _rise(u: np.ndarray, v: np.ndarray) -> float:
@@ -350,6 +378,7 @@ def _track(
     check: tuple[np.ndarray, np.ndarray],
     x: np.ndarray,
     y: np.ndarray,
+    step_top: np.ndarray,
     u: np.ndarray,
     v: np.ndarray,
     apex: ApexFit,
@@ -380,6 +409,7 @@ def _track(
         half_px=half,
         apex_px=apex.height_px,
         apex_step_px=0.0,
+        top_step=float(np.median(step_top[v >= apex.height_px - max(0.15 * apex.height_px, 6.0)])),
         contrast=contrast,
         metres_per_pixel=mpp,
         metres_per_pixel_std=mpp_std,

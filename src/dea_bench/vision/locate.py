@@ -288,15 +288,15 @@ def find_flat(gray: np.ndarray, noise: float) -> Flat | None:
     for slope in np.linspace(-0.06, 0.06, 25):
         level = row - slope * (cols - width / 2.0)
         histogram = np.bincount(np.clip(np.rint(level[strong]).astype(np.int64), 0, None))
-        peak = int(np.argmax(histogram))
-        run = _widest_run(strong & (np.abs(level - peak) <= 1.5), gap=3)
+        mode = int(np.argmax(histogram))
+        run = _widest_run(strong & (np.abs(level - mode) <= 1.5), gap=3)
         if run is not None and (best is None or run[1] - run[0] > best[0]):
-            best = (run[1] - run[0], float(slope), float(peak))
+            best = (run[1] - run[0], float(slope), float(mode))
     if best is None or best[0] < 0.08 * width:
         return None
-    _, slope, peak = best
-    run = _widest_run(strong & (np.abs(row - slope * (cols - width / 2.0) - peak) <= 1.5), gap=3)
+    _, best_slope, peak = best
+    run = _widest_run(strong & (np.abs(row - best_slope * (cols - width / 2.0) - peak) <= 1.5), gap=3)
     assert run is not None
     f = float(factor)
     # Row r of the shrunk image spans full-resolution rows r f .. (r + 1) f.
-    return Flat(width / 2.0 * f, (peak + 0.5) * f, slope, run[0] * f, (run[1] + 1) * f)
+    return Flat(width / 2.0 * f, (peak + 0.5) * f, best_slope, run[0] * f, (run[1] + 1) * f)

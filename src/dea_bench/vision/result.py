@@ -88,7 +88,9 @@ class Track:
     The camera and the pipe do not move within a run: the rim and the scale carry over,
     and the top edge is searched only near where it was (columns top_x_px, rows
     top_y_px), moved on by the last frame's change of the apex (apex_px, apex_step_px:
-    a sweep goes on the way it went). check_x_px / check_y_px: the dome's foot, re-measured to see that the
+    a sweep goes on the way it went). top_step: the edge's step at the top (grey levels):
+    much less or more later means something came in front of it. check_x_px / check_y_px:
+    the dome's foot, re-measured to see that the
     view did not move. image_shape and roi_px must match for the track to be used.
     """
 
@@ -103,6 +105,7 @@ class Track:
     half_px: int
     apex_px: float
     apex_step_px: float
+    top_step: float
     contrast: float
     metres_per_pixel: float | None
     metres_per_pixel_std: float

@@ -24,6 +24,7 @@ from dea_bench.vision.result import NO_DOME_PX, Geometry, ProfileMeasurement, Tr
 _MAX_FOOT_SHIFT_PX = 0.5  # the foot moved more than this: the camera moved, start again
 _MIN_VALID_SHARE = 0.7  # of the top columns that must show the edge
 _MAX_STEP_PX = 30.0  # a larger change between frames is a new state: measured from scratch
+_TOP_STEP_CHANGE = (0.75, 1.33)  # the top's edge step against the first frame's (auto exposure: +-10 %)
 
 
 def usable(track: Track | None, setting: Setting) -> bool:
@@ -65,6 +66,9 @@ def measure_tracked(image: np.ndarray, track: Track, setting: Setting) -> Profil
         return None
     band = v >= apex.height_px - max(0.15 * apex.height_px, 6.0)
     if min(np.count_nonzero(band & (u < apex.u_px)), np.count_nonzero(band & (u > apex.u_px))) < 3:
+        return None
+    ratio = float(np.median(strength[valid][band])) / max(track.top_step, 1e-9)
+    if not _TOP_STEP_CHANGE[0] <= ratio <= _TOP_STEP_CHANGE[1]:  # something came in front of the top
         return None
     apex_x, _ = rim.from_rim(apex.u_px, apex.height_px)
     apex_std_px = math.sqrt(apex.height_std_px**2 + rim.std_at(apex_x) ** 2 + SYSTEMATIC_PX**2)
