@@ -186,7 +186,7 @@ def test_sigterm_to_a_running_command_aborts_it_safely(tmp_path: Path) -> None:
 def test_a_real_bench_always_runs_on_real_time(tmp_path: Path) -> None:
     from dea_bench.bench import BenchConfig, load_bench
     from dea_bench.clock import RealClock, VirtualClock
-    from dea_bench.commands.run import choose_clock
+    from dea_bench.session import choose_clock
 
     simulated = load_bench(None)
     assert isinstance(choose_clock(simulated, realtime=False), VirtualClock)
@@ -209,9 +209,9 @@ def test_live_lines_plain_when_piped_and_rich_on_a_terminal() -> None:
         "current_a": 2e-7,
         "pressure_set_pa": 1370.0,
         "pressure_measured_pa": 1368.0,
-        "apex_predicted_mm": 7.808,
-        "apex_measured_mm": 7.81,
-        "error_mm": 0.002,
+        "apex_predicted_m": 7.808e-3,
+        "apex_measured_m": 7.81e-3,
+        "error_m": 0.002e-3,
         "step_status": "ok",
     }
     assert type(make_live(io.StringIO())) is PlainLive

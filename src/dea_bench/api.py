@@ -112,11 +112,10 @@ def run_protocol(
     `stop_event`: set it (from another thread) to stop the run; SIGTERM sets it too when
     called from the main thread. However the run ends, the bench is made safe and closed.
     """
-    from dea_bench.commands.run import BenchHolder, run_recorder
-    from dea_bench.live import CallbackLive, LiveGroup
     from dea_bench.record import claim_run_dir, default_run_dir, release_run_dir
     from dea_bench.runner import run_protocol as _run_protocol
-    from dea_bench.runner import sigterm_stops
+    from dea_bench.session import BenchSession, run_recorder
+    from dea_bench.signals import sigterm_stops
 
     path = None if isinstance(protocol, Protocol) else Path(protocol)
     if path is not None:
@@ -133,14 +132,13 @@ def run_protocol(
     clock = clock or default_clock(config)
     # Claimed before anything opens: a busy, non-empty or unwritable folder is refused now.
     run_dir = claim_run_dir(Path(out) if out is not None else default_run_dir(Path("runs"), protocol.name))
-    display = LiveGroup(live, CallbackLive(on_step) if on_step is not None else None)
     in_main = threading.current_thread() is threading.main_thread()
     stops = sigterm_stops() if in_main and stop_event is None else nullcontext(stop_event or threading.Event())
     with stops as event:
         holder = None
         try:
             try:
-                holder = BenchHolder(config, clock, protocol)
+                holder = BenchSession(config, clock, protocol)
             except BaseException:
                 release_run_dir(run_dir)  # a bench that cannot open leaves no run folder
                 raise
@@ -153,13 +151,14 @@ def run_protocol(
                 recorder,
                 clock,
                 event,
-                live=display if display.lives else None,
-                change_specimen=holder.change_specimen,
+                live=live,
+                change_specimen=holder.remount,
                 checks=checks,
+                on_step=on_step,
             )
         finally:
             if holder is not None:
-                holder.bench.close()
+                holder.close()
     return RunOutcome(
         status=result.status,
         reason=result.reason,

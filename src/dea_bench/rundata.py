@@ -34,6 +34,7 @@ NUMBER_COLUMNS = (
     "voltage_set_v",
     "voltage_monitor_v",
     "current_a",
+    "current_max_a",
     "pressure_set_pa",
     "pressure_measured_pa",
     "radius_m",
@@ -154,7 +155,7 @@ class RunData:
         return self.status + (f": {reason}" if reason and reason != self.status else "")
 
     def last_step_text(self) -> str:
-        """Return the last step recorded, e.g. "last step recorded 23 of 31 (2.3 kV, bench time 80.7 s)"."""
+        """Return what was recorded, e.g. "3 of 31 steps recorded, the last step 2 at V = 0.2 kV, ..."."""
         planned = self.info.get("steps_planned", "?")
         if not self.rows:
             return f"no step recorded of {planned}"
@@ -162,10 +163,10 @@ class RunData:
         time_s = self.columns["time_s"][i]
         when = f", bench time {time_s:.1f} s" if math.isfinite(time_s) else ""
         return (
-            f"last step recorded {self.rows[i].get('step', i)} of {planned} "
-            f"(V = {AXES['voltage'].show(self.columns['voltage_set_v'][i])}, "
+            f"{len(self.rows)} of {planned} steps recorded, the last step {self.rows[i].get('step', i)} at "
+            f"V = {AXES['voltage'].show(self.columns['voltage_set_v'][i])}, "
             f"a = {AXES['radius'].show(self.columns['radius_m'][i])}, "
-            f"p = {AXES['pressure'].show(self.columns['pressure_set_pa'][i])}{when})"
+            f"p = {AXES['pressure'].show(self.columns['pressure_set_pa'][i])}{when}"
         )
 
     def abort(self) -> AbortMark | None:
@@ -198,6 +199,25 @@ class RunData:
                 return setpoint_v, f"at {self.axis.show(setpoint_v)}"
         i = len(self.rows) - 1
         return float(self.x[i]), f"after step {self.rows[i].get('step')} ({self.axis.show(self.x[i])})"
+
+    def planned_x(self) -> np.ndarray | None:
+        """Return the swept variable of every planned step (SI), from the protocol in run.json.
+
+        None when run.json has no balloon protocol text that validates (an old or a
+        uniaxial record); the plots then show only what was recorded.
+        """
+        text = (self.info.get("protocol") or {}).get("content") or ""
+        try:
+            from dea_bench.protocol import Protocol, ProtocolFile
+            from dea_bench.units import FILE_CONTEXT
+
+            spec = ProtocolFile.model_validate(tomllib.loads(text), context=FILE_CONTEXT)
+            modulus_pa = float((self.info.get("specimen") or {}).get("youngs_modulus_pa") or 1e6)
+            steps = Protocol(spec, Path("protocol.toml"), text, modulus_pa).steps()
+        except Exception:  # not a balloon protocol we can read: nothing planned to show
+            return None
+        by_axis = {"voltage": "voltage_v", "radius": "radius_m", "pressure": "pressure_pa", "step": "index"}
+        return np.array([float(getattr(step, by_axis[self.axis.name])) for step in steps])
 
     def monitor_setpoint_at(self, time_s: float) -> float | None:
         """Return the monitor trace's last setpoint before `time_s`, V (None without a trace).
