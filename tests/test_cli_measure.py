@@ -67,8 +67,8 @@ def test_given_scale_and_reference_frame(frames, capsys) -> None:
     assert given["scale_source"] == "given" and given["apex_deflection_m"] == pytest.approx(1.02 * 7e-3, rel=5e-3)
     assert main(["measure", dome, "--pipe-radius", "16mm", "--reference", str(frames["flat"]), "--json"]) == 0
     referenced = json.loads(capsys.readouterr().out)
-    assert referenced["scale_source"] == "reference"
-    assert referenced["metres_per_pixel"] == pytest.approx(MPP, rel=3e-3)
+    assert referenced["quality"] == "ok" and referenced["scale_source"] == "pipe"
+    assert referenced["apex_deflection_m"] == pytest.approx(7e-3, rel=5e-3)
 
 
 def test_flat_membrane_reports_no_dome_and_zero(frames, capsys) -> None:
@@ -83,12 +83,13 @@ def test_table_output_names_each_image(frames, capsys) -> None:
     assert line.startswith(str(frames["dome"])) and "mm" in line and "ok" in line
 
 
-def test_frame_without_a_dome_exits_1_with_its_flag(tmp_path: Path, capsys) -> None:
+def test_an_unmeasurable_frame_is_a_result_with_its_flag_and_exit_0(tmp_path: Path, frames, capsys) -> None:
     black = tmp_path / "black.png"
     cv2.imwrite(str(black), np.zeros((480, 640), np.uint8))
-    assert main(["measure", str(black), "--pipe-radius", "16mm", "--json"]) == 1
+    assert main(["measure", str(black), str(frames["dome"]), "--pipe-radius", "16mm", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
-    assert out["quality"] == "no_rim" and out["apex_deflection_m"] is None
+    assert out[0]["quality"] == "dark" and out[0]["apex_deflection_m"] is None and out[0]["detail"]
+    assert out[1]["quality"] == "ok"
 
 
 @pytest.mark.parametrize("content", [None, b"not an image at all"], ids=["missing", "garbage"])
@@ -122,8 +123,55 @@ def test_bad_values_exit_2(frames, capsys, argv) -> None:
     assert "error" in capsys.readouterr().err
 
 
-def test_reference_without_bore_exits_2(tmp_path: Path, frames, capsys) -> None:
+def test_a_blank_reference_exits_2(tmp_path: Path, frames, capsys) -> None:
     black = tmp_path / "black.png"
     cv2.imwrite(str(black), np.zeros((480, 640), np.uint8))
     assert main(["measure", str(frames["dome"]), "--pipe-radius", "16mm", "--reference", str(black)]) == 2
     assert "reference" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    "content, why",
+    [(b"", "empty"), (b"\x89PNG\r\n\x1a\n broken", "not a readable image")],
+    ids=["empty file", "broken png"],
+)
+def test_empty_and_broken_files_exit_2_naming_the_file(tmp_path: Path, content: bytes, why: str, capsys) -> None:
+    bad = tmp_path / "frame.png"
+    bad.write_bytes(content)
+    assert main(["measure", str(bad), "--pipe-radius", "16mm"]) == 2
+    err = capsys.readouterr().err
+    assert str(bad) in err and why in err
+
+
+def test_a_1x1_image_exits_2_naming_the_file(tmp_path: Path, capsys) -> None:
+    tiny = tmp_path / "tiny.png"
+    cv2.imwrite(str(tiny), np.zeros((1, 1), np.uint8))
+    assert main(["measure", str(tiny), "--pipe-radius", "16mm"]) == 2
+    err = capsys.readouterr().err
+    assert str(tiny) in err and "1x1" in err
+
+
+def test_overlay_of_one_image_and_of_several(tmp_path: Path, frames, capsys) -> None:
+    out = tmp_path / "dome-overlay.png"
+    assert main(["measure", str(frames["dome"]), "--pipe-radius", "16mm", "--overlay", str(out)]) == 0
+    drawn, original = cv2.imread(str(out)), cv2.imread(str(frames["dome"]))
+    assert drawn.shape == original.shape and np.any(drawn != original)
+    folder = tmp_path / "overlays"
+    argv = ["measure", str(frames["dome"]), str(frames["flat"]), "--pipe-radius", "16mm", "--overlay", str(folder)]
+    assert main(argv) == 0
+    assert sorted(p.name for p in folder.iterdir()) == ["dome-overlay.png", "flat-overlay.png"]
+
+
+def test_hints_from_the_options_and_from_a_bench_file(tmp_path: Path, frames, capsys) -> None:
+    argv = ["measure", str(frames["dome"]), "--pipe-radius", "16mm", "--json"]
+    assert main([*argv, "--rim-row", "691.2", "--tilt", "0"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["rim_source"] == "given" and out["rim_row_px"] == pytest.approx(691.2)
+    bench = tmp_path / "bench.toml"
+    bench.write_text('[camera]\nroi_px = [100, 100, 1200, 900]\nmetres_per_pixel = "53.3um"\n[simulation]\n')
+    assert main([*argv, "--bench", str(bench)]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["scale_source"] == "given" and out["metres_per_pixel"] == pytest.approx(53.3e-6)
+    assert main([*argv, "--tilt", "0.01"]) == 2
+    assert "--rim-row" in capsys.readouterr().err
+    assert main([*argv, "--roi", "1,2,3"]) == 2

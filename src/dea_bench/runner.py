@@ -7,6 +7,7 @@ the one `finally` that makes every instrument safe. A normal end ramps down.
 
 from __future__ import annotations
 
+import functools
 import logging
 import math
 import threading
@@ -108,10 +109,10 @@ def run_protocol(
             checks, problems = preflight(protocol, bench.config, api or ModelApi.default())
             if problems:
                 raise ConfigError(problems)
-    if measure is None:
+    if measure is None:  # the vision, with the bench file's [camera] hints for a hard view
         from dea_bench.vision import measure_frames
 
-        measure = measure_frames
+        measure = functools.partial(measure_frames, hints=getattr(getattr(bench, "config", None), "camera", None))
     loop = BalloonLoop(protocol, bench, recorder, clock, stop_event, live, change_specimen, checks, measure)
     loop.on_step = guarded_callback(on_step)
     return loop.run()
@@ -275,6 +276,10 @@ class BalloonLoop:
             guard.hv_off_now()  # HV first; the record of the step follows
         if keep_frame and guard.last_image is not None:
             self.recorder.save_frame(guard.last_image, frame_name)
+            if getattr(self.protocol.spec, "frames_overlay", False) and hasattr(measurement, "geometry"):
+                from dea_bench.vision.overlay import draw_overlay
+
+                self.recorder.save_frame(draw_overlay(guard.last_image, measurement), f"{frame_name}-overlay")
         self.recorder.step(row)
         if self.live is not None:
             self.live.step(row, guard.now())

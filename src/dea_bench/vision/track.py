@@ -1,0 +1,112 @@
+"""Measure a frame of a series from the previous frame's track: only where the top edge was.
+
+Within a run the camera, the pipe and so the rim and the scale stay put; the dome's top
+moves by a pixel or two between frames. So a tracked frame re-measures the dome's foot
+at a few columns (to see that the view did not move), finds the top edge in a band
+around where it was, and fits the apex: a few dozen numpy calls, whatever the
+resolution. Anything unexpected (the foot moved, the edge left the band, the top is
+near the frame's border, the fit fails) returns None, and the frame is measured from
+scratch instead (detect.py), which also decides its quality flag.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+
+from dea_bench.vision import edges
+from dea_bench.vision.detect import SYSTEMATIC_PX, Setting
+from dea_bench.vision.profile import fit_apex
+from dea_bench.vision.result import NO_DOME_PX, Geometry, ProfileMeasurement, Track
+
+_MAX_FOOT_SHIFT_PX = 0.5  # the foot moved more than this: the camera moved, start again
+_MIN_VALID_SHARE = 0.7  # of the top columns that must show the edge
+_MAX_STEP_PX = 30.0  # a larger change between frames is a new state: measured from scratch
+_TOP_STEP_CHANGE = (0.75, 1.33)  # the top's edge step against the first frame's (auto exposure: +-10 %)
+
+
+def usable(track: Track | None, setting: Setting) -> bool:
+    """True when `track` belongs to a frame like this one (same size, same region)."""
+    return (
+        track is not None
+        and track.image_shape == setting.image_shape
+        and track.roi_px == setting.roi_px
+        and setting.profile_points == 0
+        and (setting.metres_per_pixel is None or track.scale_source == "given")
+        and (setting.rim_hint is None or track.rim_method == "given")
+    )
+
+
+def measure_tracked(image: np.ndarray, track: Track, setting: Setting) -> ProfileMeasurement | None:
+    """Measure from the track; None when the frame must be measured from scratch."""
+    if not _foot_in_place(image, track):
+        return None
+    x = track.top_x_px
+    contrast = track.contrast
+    # Expect the top to move on as it did (a sweep), and widen the band by that much.
+    step = float(np.clip(track.apex_step_px, -_MAX_STEP_PX, _MAX_STEP_PX))
+    guess = track.top_y_px - step * math.cos(track.rim.tilt_rad)
+    half = track.half_px + int(math.ceil(abs(step)))
+    y, strength, whole = edges.column_edges(image, x, guess, half, darker_below=True, threshold=0.4 * contrast)
+    # The top moves as a whole between frames: a column far from the others' move is a glint.
+    moved = y - guess
+    valid = whole & (strength > 0.3 * contrast)
+    if np.count_nonzero(valid) < _MIN_VALID_SHARE * x.size:
+        return None
+    valid &= np.abs(moved - float(np.median(moved[valid]))) < 3.0
+    if np.count_nonzero(valid) < _MIN_VALID_SHARE * x.size or float(np.min(y[valid])) < 2.0:
+        return None
+    rim = track.rim
+    xv, yv = x[valid], y[valid]
+    u, v = rim.to_rim(xv + 0.5, yv)
+    apex = fit_apex(u, v)
+    if apex is None or apex.height_px < 3.0 * NO_DOME_PX:
+        return None
+    band = v >= apex.height_px - max(0.15 * apex.height_px, 6.0)
+    if min(np.count_nonzero(band & (u < apex.u_px)), np.count_nonzero(band & (u > apex.u_px))) < 3:
+        return None
+    ratio = float(np.median(strength[valid][band])) / max(track.top_step, 1e-9)
+    if not _TOP_STEP_CHANGE[0] <= ratio <= _TOP_STEP_CHANGE[1]:  # something came in front of the top
+        return None
+    apex_x, _ = rim.from_rim(apex.u_px, apex.height_px)
+    apex_std_px = math.sqrt(apex.height_std_px**2 + rim.std_at(apex_x) ** 2 + SYSTEMATIC_PX**2)
+    dx, dy = setting.offset_px
+    mpp = track.metres_per_pixel
+    return ProfileMeasurement(
+        "ok" if mpp is not None else "bad_scale",
+        apex_deflection_m=apex.height_px * mpp if mpp is not None else None,
+        apex_uncertainty_m=math.hypot(apex_std_px * mpp, apex.height_px * track.metres_per_pixel_std)
+        if mpp is not None
+        else None,
+        apex_px=apex.height_px,
+        apex_uncertainty_px=apex_std_px,
+        metres_per_pixel=mpp,
+        scale_source=track.scale_source,
+        rim_source=track.rim_method,
+        tilt_rad=rim.tilt_rad,
+        rim_row_px=float(rim.row_at(setting.frame_width_px / 2.0 - dx)) + dy,
+        apex_col_px=float(apex_x) + dx,
+        footprint_px=track.footprint_px,
+        tracked=True,
+        detail="" if mpp is not None else "no scale: the series started without one",
+        geometry=Geometry(rim, xv + 0.5, yv, apex, track.feet_u_px, setting.offset_px, setting.roi_px),
+        track=replace(
+            track,
+            top_y_px=np.interp(x, xv, yv),
+            apex_px=apex.height_px,
+            apex_step_px=apex.height_px - track.apex_px,
+        ),
+    )
+
+
+def _foot_in_place(image: np.ndarray, track: Track) -> bool:
+    """Re-measure the dome's foot at the track's check columns: True when it did not move."""
+    if track.check_x_px.size == 0:
+        return True
+    y, strength, whole = edges.column_edges(image, track.check_x_px, track.check_y_px, 8, darker_below=False)
+    good = whole & (strength > 0.25 * track.contrast)
+    if np.count_nonzero(good) < 0.6 * track.check_x_px.size:
+        return False
+    return abs(float(np.median(y[good] - track.check_y_px[good]))) <= _MAX_FOOT_SHIFT_PX
