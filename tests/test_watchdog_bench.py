@@ -322,3 +322,18 @@ def test_a_remount_between_cases_gives_the_watchdog_the_reopened_bench(tmp_path:
     assert info["watchdog"]["runs"] == 2 and info["watchdog"]["trip"] is None
     kinds = [e["kind"] for e in read_events(tmp_path / "run")]
     assert kinds.count("hv_enabled") == 2 and "change_specimen" in kinds
+
+
+def test_a_bench_without_monitors_runs_without_a_watchdog_and_says_so(tmp_path: Path) -> None:
+    protocol = tmp_path / "p.toml"
+    protocol.write_text(PROTOCOL.replace('steps = ["0.5kV", "1kV", "1.5kV"]', 'steps = ["0.5kV"]'))
+    bench = tmp_path / "bench.toml"
+    body = BENCH.format(faults="", amplifier="").replace(
+        "[amplifier.voltage_monitor]\n[amplifier.current_monitor]\n", ""
+    )
+    bench.write_text("allow_no_current_monitor = true\n" + body.replace('[meter]\ntimeout_s = "0.2s"\n', ""))
+    assert cli.main(["run", str(protocol), "--bench", str(bench), "--out", str(tmp_path / "run")]) == 0
+    absent = [e for e in read_events(tmp_path / "run") if e["kind"] == "watchdog_absent"]
+    assert len(absent) == 1 and "no meter or monitor" in absent[0]["detail"]
+    assert "absent" in read_run(tmp_path / "run")["watchdog"]
+    assert not (tmp_path / "run" / "monitor.csv").exists()

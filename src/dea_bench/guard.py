@@ -377,7 +377,10 @@ class BenchGuard:
                 self.abort("watchdog_lost", f"the watchdog's own instrument sessions did not open: {exc}")
             if sessions is None:  # nothing to read (no monitor): the step loop's polls are all
                 self._watchdog_absent = True
-                log.warning("no monitor for a watchdog to read: breakdowns are seen by the step loop's polls only")
+                if open_watchdog is not None:  # a bench without monitors (allowed by its file)
+                    why = "no meter or monitor to read: only the step loop's polls and the camera watch the HV"
+                    self.event("watchdog_absent", level="warning", detail=why)
+                    self.recorder.update(watchdog={"absent": why})
                 return
             if self._monitor_log is None:
                 self._monitor_log = MonitorLog(self.recorder.run_dir / "monitor.csv")
