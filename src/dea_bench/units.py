@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import math
 import re
-from typing import TYPE_CHECKING, Annotated, Any
+from typing import TYPE_CHECKING, Annotated, Any, TypeAlias
 
 if TYPE_CHECKING:
     from pydantic import ValidationInfo
@@ -192,8 +192,19 @@ _FIELD_TYPES = {
 }
 
 if TYPE_CHECKING:  # what the checkers see: SI floats
-    Length = Pressure = Voltage = Current = Duration = VoltageRate = Field = PressureRate = float
-    Density = Acceleration = Speed = Mass = Fraction = float
+    Length: TypeAlias = float
+    Pressure: TypeAlias = float
+    Voltage: TypeAlias = float
+    Current: TypeAlias = float
+    Duration: TypeAlias = float
+    VoltageRate: TypeAlias = float
+    Field: TypeAlias = float
+    PressureRate: TypeAlias = float
+    Density: TypeAlias = float
+    Acceleration: TypeAlias = float
+    Speed: TypeAlias = float
+    Mass: TypeAlias = float
+    Fraction: TypeAlias = float
 
 
 def __getattr__(name: str) -> Any:
