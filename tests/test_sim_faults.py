@@ -203,7 +203,7 @@ def test_an_instrument_fault_can_trigger_at_a_voltage() -> None:
     with start([{"kind": "garbled", "at_voltage": "1kV", "instrument": "transducer"}]) as sim:
         plant = sim.plant
         assert sim.transducer.handle_line("A") is not None
-        gate = plant.faults.gate("transducer")
+        gate = plant.gate("transducer")
         assert gate.filter_reply("A +0.0000 kPa") == "A +0.0000 kPa"
         plant.set_generator(4.0, True, math.inf)
         plant.clock.sleep(1000.0 / plant.settings.slew_rate_v_per_s + 0.01)

@@ -145,13 +145,13 @@ def start_simulated_bench(
     servers: dict[str, TcpLineServer | PtyLineServer] = {}
     try:
         for name, device in scpi_devices:
-            servers[name] = TcpLineServer(device, name=name, out_terminator=b"\n", gate=faults.gate(name)).start()
+            servers[name] = TcpLineServer(device, name=name, out_terminator=b"\n", gate=plant.gate(name)).start()
         for name, device, terminator in (("pressure_head", stage, b"\r\n"), ("transducer", transducer, b"\r")):
             server: TcpLineServer | PtyLineServer
             if serial_mode == "pty":
-                server = PtyLineServer(device, name=name, out_terminator=terminator, gate=faults.gate(name))
+                server = PtyLineServer(device, name=name, out_terminator=terminator, gate=plant.gate(name))
             else:
-                server = TcpLineServer(device, name=name, out_terminator=terminator, gate=faults.gate(name))
+                server = TcpLineServer(device, name=name, out_terminator=terminator, gate=plant.gate(name))
             servers[name] = server.start()
             faults.register_server(name, server)
     except BaseException:

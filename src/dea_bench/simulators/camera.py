@@ -59,7 +59,7 @@ class SimulatedCamera:
             self._clock.sleep(self.scene.frame_interval_s)
         plant = self._plant
         plant.update()
-        plant.faults.count_command("camera")
+        plant.count_command("camera")
         if plant.faults.camera_lost:
             raise InstrumentError("simulated camera: no frame (the camera stopped delivering)")
         radius_m, deflection_m = self._profile_with_noise()

@@ -12,12 +12,17 @@ or one camera grab each; the fault acts from the next one on). Effects:
 - camera_loss: the camera delivers no more frames;
 - serial_disconnect: the serial server drops the connection and refuses new ones.
 
-The injector shares the plant's lock; its methods are called with it held or take it.
+The injector decides *when* a fault fires and keeps the instrument-side fault state
+(timed out, garbled, disconnected, camera lost); it never touches the plant. The plant
+asks it what is due (`check_plant`, `count_command` return the faults that fired) and
+applies the ones that act on the physics (breakdown, rupture, leak) itself. The injector
+shares the plant's lock; its methods are called with it held or take it.
 """
 
 from __future__ import annotations
 
 import logging
+import threading
 from typing import TYPE_CHECKING, Protocol
 
 from dea_bench.simulators.config import FaultSpec
@@ -42,8 +47,9 @@ def garble(reply: str) -> str:
 class FaultInjector:
     """Holds every configured fault, fires each once, and keeps the resulting fault state."""
 
-    def __init__(self, specs: list[FaultSpec], plant: Plant) -> None:
-        self._plant = plant
+    def __init__(self, specs: list[FaultSpec], lock: threading.RLock, start_s: float) -> None:
+        self._lock = lock
+        self._start_s = start_s
         self._armed: list[FaultSpec] = list(specs)
         self.fired: list[tuple[float, FaultSpec]] = []
         self._commands: dict[str, int] = {}
@@ -56,41 +62,48 @@ class FaultInjector:
     # ---- triggers ---------------------------------------------------------------------
     def due_times(self) -> list[float]:
         """Return the absolute bench times (s) of armed after_s faults (for the integrator)."""
-        start = self._plant.start_s
-        return [start + spec.after_s for spec in self._armed if spec.after_s is not None]
+        return [self._start_s + spec.after_s for spec in self._armed if spec.after_s is not None]
 
-    def check_plant(self, elapsed_s: float, hv_output_v: float) -> None:
-        """Fire armed faults whose after_s or at_voltage trigger is met (plant lock held)."""
+    def check_plant(self, t_s: float, hv_output_v: float) -> list[FaultSpec]:
+        """Fire the armed faults whose after_s or at_voltage trigger is met at bench time `t_s`.
+
+        Returns the faults that fired (the plant applies breakdown, rupture and leak, and
+        logs them all). Called with the plant's lock held.
+        """
+        due = []
         for spec in list(self._armed):
-            if spec.after_s is not None and elapsed_s >= spec.after_s - 1e-12:
-                self._fire(spec)
+            if spec.after_s is not None and t_s - self._start_s >= spec.after_s - 1e-12:
+                due.append(spec)
             elif spec.at_voltage is not None and hv_output_v >= spec.at_voltage:
-                self._fire(spec)
+                due.append(spec)
+        for spec in due:
+            self._fire(spec, t_s)
+        return due
 
-    def count_command(self, instrument: str) -> None:
-        """Count one command to `instrument`; fire its after_commands faults that are due."""
-        with self._plant.lock:
+    def count_command(self, instrument: str, t_s: float) -> list[FaultSpec]:
+        """Count one command to `instrument` at `t_s`; fire its after_commands faults that are due.
+
+        Returns the faults that fired.
+        """
+        with self._lock:
             count = self._commands.get(instrument, 0) + 1
             self._commands[instrument] = count
-            for spec in list(self._armed):
-                if spec.after_commands is not None and spec.instrument == instrument and count > spec.after_commands:
-                    self._fire(spec)
+            due = [
+                spec
+                for spec in self._armed
+                if spec.after_commands is not None and spec.instrument == instrument and count > spec.after_commands
+            ]
+            for spec in due:
+                self._fire(spec, t_s)
+            return due
 
-    def _fire(self, spec: FaultSpec) -> None:
+    def _fire(self, spec: FaultSpec, t_s: float) -> None:
+        """Disarm and record `spec`; set the instrument-side state of the kinds that have one."""
         self._armed.remove(spec)
-        plant = self._plant
-        self.fired.append((plant._t_s, spec))
+        self.fired.append((t_s, spec))
         log.info("fault fires: %s (%s)", spec.kind, spec.trigger)
-        plant.events.append((plant._t_s, f"fault {spec.kind} ({spec.trigger})"))
         target = spec.target
-        if spec.kind == "breakdown":
-            plant.breakdown(spec.spike_current_a)
-        elif spec.kind == "rupture":
-            plant.rupture()
-        elif spec.kind == "leak":
-            assert spec.leak_rate_pa_per_s is not None  # the schema requires it
-            plant.start_leak(spec.leak_rate_pa_per_s)
-        elif spec.kind == "timeout":
+        if spec.kind == "timeout":
             self._timed_out.add(target or "")
         elif spec.kind == "garbled":
             key = target or ""
@@ -108,21 +121,17 @@ class FaultInjector:
         """Let a serial_disconnect fault drop `server`'s connections when it fires."""
         self._servers[instrument] = server
 
-    def gate(self, instrument: str) -> InstrumentGate:
-        """Return the fault gate a line server uses for `instrument`."""
-        return InstrumentGate(self, instrument)
-
     def timed_out(self, instrument: str) -> bool:
-        with self._plant.lock:
+        with self._lock:
             return instrument in self._timed_out
 
     def disconnected(self, instrument: str) -> bool:
-        with self._plant.lock:
+        with self._lock:
             return instrument in self._disconnected
 
     def take_garble(self, instrument: str) -> bool:
         """Return True (and use it up) if the next reply of `instrument` is to be garbled."""
-        with self._plant.lock:
+        with self._lock:
             left = self._garble_left.get(instrument, 0)
             if left <= 0:
                 return False
@@ -131,21 +140,21 @@ class FaultInjector:
 
     @property
     def camera_lost(self) -> bool:
-        with self._plant.lock:
+        with self._lock:
             return self._camera_lost
 
 
 class InstrumentGate:
     """One instrument's view of the faults, as `serial_server` sessions use it."""
 
-    def __init__(self, injector: FaultInjector, instrument: str) -> None:
-        self._injector = injector
+    def __init__(self, plant: Plant, instrument: str) -> None:
+        self._plant = plant
+        self._injector = plant.faults
         self.instrument = instrument
 
     def before_command(self) -> None:
         """Bring the plant up to now (real clock), then count this command."""
-        self._injector._plant.update()
-        self._injector.count_command(self.instrument)
+        self._plant.count_command(self.instrument)
 
     def disconnected(self) -> bool:
         return self._injector.disconnected(self.instrument)

@@ -24,8 +24,8 @@ import numpy as np
 from dea_bench.clock import Clock
 from dea_bench.model import predict
 from dea_bench.model.membrane import Membrane
-from dea_bench.simulators.config import SimulationConfig
-from dea_bench.simulators.faults import FaultInjector
+from dea_bench.simulators.config import FaultSpec, SimulationConfig
+from dea_bench.simulators.faults import FaultInjector, InstrumentGate
 
 if TYPE_CHECKING:
     from dea_bench.simulators.waveform import Waveform
@@ -217,7 +217,7 @@ class Plant:
         self.warnings: set[str] = {"WR"}
         self._leak_rate_pa_per_s = 0.0
         self._leak_loss_pa = 0.0
-        self.faults = FaultInjector(settings.sim.faults, self)
+        self.faults = FaultInjector(settings.sim.faults, self._lock, self.start_s)
         add_listener = getattr(clock, "add_listener", None)
         if add_listener is not None:
             add_listener(lambda t_from, t_to: self._advance_locked(t_to))
@@ -261,7 +261,7 @@ class Plant:
             self._step(t_next - self._t_s)
             self._t_s = t_next
             self._fire_pending()
-            self.faults.check_plant(self._t_s - self.start_s, self._v_out)
+            self._apply_faults(self.faults.check_plant(self._t_s, self._v_out))
             self._check_membrane()
             self._check_overcurrent()
 
@@ -495,6 +495,29 @@ class Plant:
                 self._log("membrane gone")
             elif action == "rupture":
                 self.rupture()
+
+    # ---- faults -------------------------------------------------------------------------
+    def gate(self, instrument: str) -> InstrumentGate:
+        """Return the fault gate a line server uses for `instrument`."""
+        return InstrumentGate(self, instrument)
+
+    def count_command(self, instrument: str) -> None:
+        """Bring the plant up to now (real clock), count one command to `instrument`, apply what fires."""
+        self.update()
+        with self._lock:
+            self._apply_faults(self.faults.count_command(instrument, self._t_s))
+
+    def _apply_faults(self, fired: list[FaultSpec]) -> None:
+        """Log each fault that fired; apply those that act on the physics (lock held)."""
+        for spec in fired:
+            self.events.append((self._t_s, f"fault {spec.kind} ({spec.trigger})"))
+            if spec.kind == "breakdown":
+                self.breakdown(spec.spike_current_a)
+            elif spec.kind == "rupture":
+                self.rupture()
+            elif spec.kind == "leak":
+                assert spec.leak_rate_pa_per_s is not None  # the schema requires it
+                self.start_leak(spec.leak_rate_pa_per_s)
 
     def breakdown(self, spike_current_a: float | None = None) -> None:
         """Break the membrane down: discharge spike over the limit, HV collapses, rupture."""

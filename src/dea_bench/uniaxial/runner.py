@@ -476,7 +476,7 @@ def simulated_rig(bench: Any, clock: Clock) -> tuple[Any, Operator]:
     strip = UniaxialPlant(config, lambda: float(plant.hv_output_v))
 
     def before_grab() -> None:
-        plant.faults.count_command("camera")
+        plant.count_command("camera")
         if plant.faults.camera_lost:
             raise InstrumentError("simulated camera: no frame (the camera stopped delivering)")
 
