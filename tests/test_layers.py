@@ -39,7 +39,7 @@ LAYERS: list[tuple[str, tuple[str, ...]]] = [
     ("transport", ("transport",)),
     ("drivers", ("drivers",)),
     ("simulators", ("simulators",)),
-    ("bench", ("bench", "hv_off", "identity", "watchdog", "watchdog_sessions", "watchdog_check")),
+    ("bench", ("bench", "roles", "hv_off", "identity", "watchdog", "watchdog_sessions", "watchdog_check")),
     ("vision", ("vision",)),
     ("protocol", ("protocol", "uniaxial.protocol", "uniaxial.material", "uniaxial.analysis")),
     ("preflight", ("preflight",)),

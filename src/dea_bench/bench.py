@@ -13,7 +13,7 @@ import logging
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import TYPE_CHECKING, Annotated, Any, Literal
 
 from pydantic import AfterValidator, BaseModel, Field, ValidationInfo, field_validator
 
@@ -42,6 +42,10 @@ from dea_bench.simulators.config import SimulationConfig
 from dea_bench.transport import open_serial, open_visa
 from dea_bench.units import Acceleration, Current, Density, Duration, Length, Pressure, Voltage, VoltageRate
 from dea_bench.watchdog import WatchdogSessions
+
+if TYPE_CHECKING:
+    from dea_bench.simulators.bench import SimulatedBench
+    from dea_bench.simulators.plant import Plant
 
 log = logging.getLogger(__name__)
 
@@ -379,8 +383,8 @@ class Bench:
     camera: Camera
     clock: Clock
     interlock: RelayInterlock | None = None
-    plant: Any = None
-    sim: Any = None
+    plant: Plant | None = None  # the simulated truth (tests and benchmarks read it)
+    sim: SimulatedBench | None = None
     addresses: dict[str, str | None] = field(default_factory=dict)  # what each instrument was opened at
     last_hv_off: HvOffResult | None = field(default=None, repr=False)
     _closed: bool = field(default=False, repr=False)
@@ -540,7 +544,7 @@ def _connect(
     config: BenchConfig,
     clock: Clock,
     addresses: dict[str, str | None],
-    sim: Any,
+    sim: SimulatedBench | None,
     ask: Callable[[str], str],
     opened: _Opened,
 ) -> Bench:
@@ -599,6 +603,7 @@ def _connect(
         )
         opened.add("transducer", transducer)
         identify_at_open("transducer", addresses["transducer"], transducer.identify)
+    camera: Camera
     if sim is not None:
         camera = sim.camera
     else:

@@ -40,6 +40,7 @@ from dea_bench.errors import InstrumentError, InstrumentTimeout, RecordLost, Saf
 from dea_bench.hv_off import HvOffResult
 from dea_bench.ramp import ramp_points
 from dea_bench.record import Recorder
+from dea_bench.roles import BenchRole, LiveRole
 from dea_bench.safety import RunSafety
 from dea_bench.signals import signals_deferred
 from dea_bench.watchdog import DEFAULT_RATE_HZ, MonitorLog, Watchdog, WatchdogLimits
@@ -125,14 +126,14 @@ class BenchGuard:
 
     def __init__(
         self,
-        bench: Any,
+        bench: BenchRole,
         clock: Clock,
         recorder: Recorder,
         stop_event: threading.Event,
         safety: RunSafety,
         ramp: Ramp,
         *,
-        live: Any = None,
+        live: LiveRole | None = None,
     ) -> None:
         self.bench = bench
         self.clock = clock
@@ -577,7 +578,7 @@ class BenchGuard:
         )
 
 
-def calibration_record(bench: Any) -> dict[str, Any]:
+def calibration_record(bench: BenchRole) -> dict[str, Any]:
     """Return the bench file's calibration sections for run.json."""
     config = getattr(bench, "config", None)
     out: dict[str, Any] = {}

@@ -24,6 +24,7 @@ from dea_bench.live import guarded_callback
 from dea_bench.preflight import ModelApi, StepCheck, check_steps, preflight
 from dea_bench.protocol import FramePolicy, Protocol, Step
 from dea_bench.record import Recorder
+from dea_bench.roles import BenchRole, LiveRole
 from dea_bench.signals import Terminated, install_sigterm_handler, sigterm_stops
 
 log = logging.getLogger(__name__)
@@ -71,12 +72,12 @@ OK = Verdict(Level.OK)
 
 def run_protocol(
     protocol: Protocol,
-    bench: Any,
+    bench: BenchRole,
     recorder: Recorder,
     clock: Clock,
     stop_event: threading.Event,
     *,
-    live: Any = None,
+    live: LiveRole | None = None,
     api: ModelApi | None = None,
     change_specimen: Remount | None = None,
     checks: list[StepCheck] | None = None,
@@ -124,11 +125,11 @@ class BalloonLoop:
     def __init__(
         self,
         protocol: Protocol,
-        bench: Any,
+        bench: BenchRole,
         recorder: Recorder,
         clock: Clock,
         stop_event: threading.Event,
-        live: Any,
+        live: LiveRole | None,
         remount: Remount | None,
         checks: list[StepCheck],
         measure: Callable[..., Any],

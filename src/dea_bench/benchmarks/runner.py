@@ -162,7 +162,7 @@ def _run(protocol: Protocol, config: BenchConfig, folder: Path, marks: dict[str,
         clock.sleep(0.5)  # the output slews to zero (1 kV at 10 kV/s: 0.1 s)
     finally:
         bench.close()
-    if marks is not None:
+    if marks is not None and plant is not None:
         marks["plant_events"] = list(plant.events)
     return read_steps(folder), result
 

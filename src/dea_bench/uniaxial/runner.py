@@ -28,6 +28,7 @@ from dea_bench.errors import ModelInputError
 from dea_bench.guard import BenchGuard, Ramp, Readings, RunResult, calibration_record
 from dea_bench.identity import run_record_fields
 from dea_bench.record import Recorder
+from dea_bench.roles import BenchRole, LiveRole
 from dea_bench.uniaxial.analysis import StudyFit, analyse_study, loaded_thickness_m, points_from_rows, step_strain
 from dea_bench.uniaxial.material import (
     MaterialRecord,
@@ -125,11 +126,11 @@ class UniaxialLoop:
     def __init__(
         self,
         protocol: UniaxialProtocol,
-        bench: Any,
+        bench: BenchRole,
         recorder: Recorder,
         clock: Clock,
         stop_event: threading.Event,
-        live: Any,
+        live: LiveRole | None,
         operator: Operator,
         measure: Callable[[list[Any]], ElectrodeMeasurement],
         simulated: bool,
@@ -415,13 +416,13 @@ def fit_json(fit: StudyFit) -> dict[str, Any]:
 
 def run_uniaxial(
     protocol: UniaxialProtocol,
-    bench: Any,
+    bench: BenchRole,
     recorder: Recorder,
     clock: Clock,
     stop_event: threading.Event,
     *,
     operator: Operator,
-    live: Any = None,
+    live: LiveRole | None = None,
     measure: Callable[[list[Any]], ElectrodeMeasurement] = measure_electrode_frames,
     simulated: bool = False,
     material_paths: list[Any] | None = None,
