@@ -145,7 +145,9 @@ def test_report_of_a_folder_that_is_not_a_run_exits_2(tmp_path: Path, capsys: py
 
 def test_sigterm_to_a_running_command_aborts_it_safely(tmp_path: Path) -> None:
     out_dir = tmp_path / "run"
-    protocol = quick(tmp_path, '["0kV", "0.5kV", "1kV", "1.5kV", "2kV", "1.5kV", "1kV", "0.5kV", "0kV"]')
+    # Long enough (a dry run takes well under a second a step) that the signal lands mid-run.
+    sweep = [f"{0.1 * (i if i <= 20 else 40 - i):.1f}kV" for i in range(41)]
+    protocol = quick(tmp_path, "[" + ", ".join(f'"{v}"' for v in sweep) + "]")
     proc = subprocess.Popen(
         [
             sys.executable,
@@ -180,7 +182,7 @@ def test_sigterm_to_a_running_command_aborts_it_safely(tmp_path: Path) -> None:
     info = json.loads((out_dir / "run.json").read_text())
     assert (info["status"], info["reason"], info["safe"]) == ("aborted", "sigterm", True)
     assert "aborted: sigterm" in err
-    assert 1 <= len(read_steps(out_dir)) < 9
+    assert 1 <= len(read_steps(out_dir)) < len(sweep)
 
 
 def test_a_real_bench_always_runs_on_real_time(tmp_path: Path) -> None:
