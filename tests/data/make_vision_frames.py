@@ -35,7 +35,7 @@ FRAMES = {
         {"backdrop": "wall", "side_light": 0.5, "margin_m": 0.5e-3, "cut_line": "bright", "highlight": 0.05},
         85,
     ),
-    "clipped-top-960x720.jpg": ((960, 720), {**COMBINED, "jpeg_quality": None, "rim_row": 0.2}, 85),
+    "clipped-top-960x720.jpg": ((960, 720), {**COMBINED, "jpeg_quality": None, "rim_row": 0.1, "span": 0.6}, 85),
     "flat-membrane-960x720.jpg": ((960, 720), {**COMBINED, "jpeg_quality": None, "dome": False}, 85),
     "dark-960x720.jpg": ((960, 720), {**COMBINED, "jpeg_quality": None, "exposure": 0.03}, 85),
 }
