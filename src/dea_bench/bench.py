@@ -19,7 +19,7 @@ from pydantic import AfterValidator, BaseModel, Field, ValidationInfo, field_val
 
 from dea_bench.addresses import placeholder_problems
 from dea_bench.bounded import call_bounded
-from dea_bench.clock import Clock
+from dea_bench.clock import Clock, VirtualClock
 from dea_bench.drivers.camera import Camera, open_camera
 from dea_bench.drivers.function_generator import AFG3000, MAX_LEVEL_HIGH_Z_V
 from dea_bench.drivers.hv_amplifier import AmplifierSettings, HVAmplifier, Monitor
@@ -400,7 +400,12 @@ class Bench:
         """
         from dea_bench.watchdog_sessions import open_watchdog_sessions
 
-        return open_watchdog_sessions(self.config, self.addresses, self.amplifier.settings)
+        meter_transport = None
+        if self.sim is not None and isinstance(self.clock, VirtualClock) and self.config.meter is not None:
+            # A dry run on the virtual clock: its samples go in-process to the same simulated
+            # meter (see dea_bench.simulators.in_process); the generator and interlock stay on VISA.
+            meter_transport = self.sim.in_process_transport("meter", self.config.meter.timeout_s)
+        return open_watchdog_sessions(self.config, self.addresses, self.amplifier.settings, meter_transport)
 
     def remove_hv(self) -> HvOffResult:
         """Remove the HV now (generator, then interlock if needed) and verify it; never raises.

@@ -19,7 +19,7 @@ from dea_bench.drivers.hv_amplifier import AmplifierSettings, Monitor
 from dea_bench.drivers.interlock import RelayInterlock
 from dea_bench.drivers.meter import ScpiMeter
 from dea_bench.errors import InstrumentError
-from dea_bench.transport import open_visa
+from dea_bench.transport import Transport, open_visa
 
 log = logging.getLogger(__name__)
 
@@ -101,16 +101,25 @@ def _scaled(values: dict[int, float], monitor: Monitor | None, unit: float) -> f
 
 
 def open_watchdog_sessions(
-    config: Any, addresses: dict[str, str | None], settings: AmplifierSettings
+    config: Any,
+    addresses: dict[str, str | None],
+    settings: AmplifierSettings,
+    meter_transport: Transport | None = None,
 ) -> BenchWatchdogSessions | None:
-    """Open the watchdog's sessions for a bench `config`; None without a meter or any monitor."""
+    """Open the watchdog's sessions for a bench `config`; None without a meter or any monitor.
+
+    `meter_transport`: an already open link to the meter for the watchdog's samples (a
+    simulated bench on the virtual clock passes an in-process one); None opens a VISA
+    session at the meter's address.
+    """
     meter_config = getattr(config, "meter", None)
     if meter_config is None or (settings.voltage_monitor is None and settings.current_monitor is None):
         return None
     opened: list[Any] = []
     try:
         meter = ScpiMeter(
-            open_visa(
+            meter_transport
+            or open_visa(
                 addresses.get("meter") or "",
                 name="watchdog meter",
                 visa_library=meter_config.visa_library,

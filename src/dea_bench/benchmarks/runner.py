@@ -37,6 +37,7 @@ from dea_bench.record import Recorder, read_events, read_run, read_steps
 from dea_bench.runner import run_protocol
 from dea_bench.simulators.config import FaultSpec
 from dea_bench.watchdog_check import measure_rate
+from dea_bench.watchdog_sessions import open_watchdog_sessions
 
 PROTOCOL_FILE = "paper-fig7-voltage-sweep.toml"  # in dea_bench/data: a copy of protocols/ (a test keeps them equal)
 FRAME_INTERVAL_S = 1 / 30  # the latency runs' camera: 30 frames per second of bench time
@@ -56,6 +57,67 @@ def _recorder(folder: Path, protocol: Protocol) -> Recorder:
     return Recorder(folder, protocol_path=protocol.path, protocol_text=protocol.text, bench_path=None, bench_text=None)
 
 
+class PartTimer:
+    """Wall time of a run split by part: each wrapped call's time, less the wrapped calls inside it."""
+
+    def __init__(self) -> None:
+        self.seconds: dict[str, float] = {}
+        self._stack: list[list[float]] = []  # per open call: [start, time taken by calls inside it]
+        self._undo: list[tuple[Any, str, Any]] = []
+
+    def wrap(self, owner: Any, name: str, part: str) -> None:
+        original = getattr(owner, name)
+        timer = self
+
+        def timed(*args: Any, **kwargs: Any) -> Any:
+            if threading.current_thread() is not threading.main_thread():
+                return original(*args, **kwargs)  # the frame writer, a server: not the run's own time
+            frame = [time.perf_counter(), 0.0]
+            timer._stack.append(frame)
+            try:
+                return original(*args, **kwargs)
+            finally:
+                timer._stack.pop()
+                spent = time.perf_counter() - frame[0]
+                timer.seconds[part] = timer.seconds.get(part, 0.0) + spent - frame[1]
+                if timer._stack:
+                    timer._stack[-1][1] += spent
+
+        setattr(owner, name, timed)
+        self._undo.append((owner, name, original))
+
+    def restore(self) -> None:
+        for owner, name, original in reversed(self._undo):
+            setattr(owner, name, original)
+        self._undo.clear()
+
+
+@contextmanager
+def timed_parts() -> Iterator[PartTimer]:
+    """Split the run's wall time: instrument I/O, watchdog, frames, vision, model, record, plant."""
+    from dea_bench import runner, transport
+    from dea_bench.record import Recorder as RecorderClass
+    from dea_bench.simulators.camera import SimulatedCamera
+    from dea_bench.simulators.plant import Plant
+    from dea_bench.watchdog import Watchdog
+
+    timer = PartTimer()
+    for owner in (transport.VisaTransport, transport.SerialTransport):
+        timer.wrap(owner, "query", "instrument I/O")
+        timer.wrap(owner, "write", "instrument I/O")
+    timer.wrap(Watchdog, "_sample", "watchdog samples")
+    timer.wrap(SimulatedCamera, "grab", "frames (rendering)")
+    timer.wrap(runner.TrackingVision, "__call__", "vision")
+    timer.wrap(runner, "check_steps", "model (predictions)")
+    for name in ("step", "event", "save_frame"):
+        timer.wrap(RecorderClass, name, "record")
+    timer.wrap(Plant, "_advance_locked", "simulated physics")
+    try:
+        yield timer
+    finally:
+        timer.restore()
+
+
 def dry_run(protocol: Protocol, folder: Path) -> dict[str, Any]:
     """Run `protocol` on the built-in simulated bench; return its timings and the watchdog's figures."""
     config = load_bench(None)
@@ -67,18 +129,25 @@ def dry_run(protocol: Protocol, folder: Path) -> dict[str, Any]:
     bench0 = clock.now()
     try:
         # force: a simulated bench only; the pre-flight's verdict is reported beside the figures.
-        result = run_protocol(
-            protocol,
-            bench,
-            _recorder(folder, protocol),
-            clock,
-            threading.Event(),
-            live=PlainLive(io.StringIO()),
-            force=True,
-        )
+        with timed_parts() as parts:
+            run0 = time.perf_counter()
+            result = run_protocol(
+                protocol,
+                bench,
+                _recorder(folder, protocol),
+                clock,
+                threading.Event(),
+                live=PlainLive(io.StringIO()),
+                force=True,
+            )
+            run_s = time.perf_counter() - run0
         wall_s = time.perf_counter() - wall0
         bench_s = clock.now() - bench0
-        sessions = bench.open_watchdog()  # a fresh pair of its sessions, timed in wall time
+        split = dict(parts.seconds)
+        split["the step loop and the rest"] = run_s - sum(split.values())
+        # The rate a real clock could sustain: a fresh set of the watchdog's VISA sessions (on
+        # the virtual clock the run's own samples went in-process), timed in wall time.
+        sessions = open_watchdog_sessions(config, bench.addresses, bench.amplifier.settings)
         assert sessions is not None  # the built-in bench has both monitors
         try:
             rate = measure_rate(sessions, samples=400, max_s=2.0)
@@ -107,6 +176,7 @@ def dry_run(protocol: Protocol, folder: Path) -> dict[str, Any]:
         "watchdog_missed": watchdog.get("missed"),
         "watchdog_sample_wall_s": 1.0 / rate.achievable_hz,
         "watchdog_achievable_hz": rate.achievable_hz,
+        "wall_split_s": split,
     }
 
 
@@ -238,7 +308,14 @@ def _print(figures: dict[str, Any]) -> None:
     print(f"  bench time represented      {figures['bench_s']:.1f} s")
     print(f"  speedup                     {figures['speedup']:.1f}x")
     print(f"  per-step overhead           {figures['per_step_wall_s'] * 1e3:.0f} ms wall per step")
-    print(f"watchdog ({figures['watchdog_rate_hz']:g} Hz, its own meter and generator sessions)")
+    steps = max(figures["steps"], 1)
+    print("  per step, by part (wall):")
+    for part, seconds in sorted(figures["wall_split_s"].items(), key=lambda item: -item[1]):
+        print(f"    {part:<28}{seconds / steps * 1e3:8.1f} ms  ({seconds:5.2f} s)")
+    print(
+        f"watchdog ({figures['watchdog_rate_hz']:g} Hz; in the dry run its samples go in-process to the "
+        "simulated meter, its HV off through its own generator session)"
+    )
     print(
         f"  achieved in the dry run     {figures['watchdog_achieved_hz']:.1f} Hz of bench time "
         f"({figures['watchdog_samples']} samples over {figures['watchdog_sampled_s']:.1f} s, "
@@ -246,7 +323,8 @@ def _print(figures: dict[str, Any]) -> None:
     )
     print(
         f"  one sample costs            {figures['watchdog_sample_wall_s'] * 1e3:.2f} ms wall "
-        f"(a real clock could sustain {figures['watchdog_achievable_hz']:.0f} Hz on these loopback simulators)"
+        f"on its own VISA sessions (a real clock could sustain {figures['watchdog_achievable_hz']:.0f} Hz "
+        "on these loopback simulators)"
     )
     print(
         f"fault to generator output off: breakdown in step {FAULT_STEP}, built-in bench with a "

@@ -18,6 +18,7 @@ from dea_bench.model.membrane import Membrane
 from dea_bench.simulators.afg import SimulatedAFG3000
 from dea_bench.simulators.camera import SimulatedCamera
 from dea_bench.simulators.camera_stream import MjpegServer
+from dea_bench.simulators.in_process import InProcessTransport
 from dea_bench.simulators.interlock import SimulatedRelayUnit
 from dea_bench.simulators.meter import MonitorWiring, SimulatedDaq
 from dea_bench.simulators.plant import Plant, PlantSettings
@@ -49,6 +50,14 @@ class SimulatedBench:
     camera_stream: MjpegServer | None = None
     _stop_lock: threading.Lock = field(default_factory=threading.Lock)
     _stopped: bool = False
+
+    def in_process_transport(self, instrument: str, timeout_s: float) -> InProcessTransport:
+        """A new in-process session to the simulated `instrument` ("meter"), through its fault gate."""
+        devices = {"meter": self.meter}
+        device = devices[instrument]
+        make_session = getattr(device, "session", None)
+        handler = make_session() if callable(make_session) else device
+        return InProcessTransport(handler, self.plant.gate(instrument), f"{instrument} (in-process)", timeout_s)
 
     def stop(self) -> None:
         """Stop every server and join its threads; idempotent."""

@@ -1,8 +1,12 @@
 """The simulated side-view camera: frames of the plant's current dome profile.
 
-Each grab renders the true profile (with the configured apex noise) through
-`dea_bench.simulators.scene.render_side_view`, with the pipe's inner radius as the scale
-reference, and stamps it with the bench clock. Faults: camera_loss ends the frames.
+Each grab shows the true profile through `dea_bench.simulators.scene`, with the pipe's
+inner radius as the scale reference, stamped with the bench clock. The scene before the
+sensor (`render_clean`: the dome with its apex noise, the pipe, the light, the blur) is
+drawn once per true state of the membrane and kept; every frame then gets its own
+sensor noise and compression (`expose`). So the frames of one step share one apex noise
+draw (the dome's scatter from step to step) and differ by their sensor noise, and a
+five-frame step costs one rendering. Faults: camera_loss ends the frames.
 """
 
 from __future__ import annotations
@@ -16,7 +20,7 @@ from dea_bench.drivers.camera import Frame
 from dea_bench.errors import InstrumentError
 from dea_bench.simulators.config import CameraSceneConfig
 from dea_bench.simulators.plant import Plant
-from dea_bench.simulators.scene import render_side_view, textured_background
+from dea_bench.simulators.scene import expose, render_clean, textured_background
 
 log = logging.getLogger(__name__)
 
@@ -40,6 +44,9 @@ class SimulatedCamera:
         self._index = 0
         self._closed = False
         self._backdrop = self._make_backdrop()
+        self._clean: np.ndarray | None = None  # the last state's scene before the sensor
+        self._clean_key: tuple[float, ...] | None = None
+        self._work: np.ndarray | None = None  # scratch for each frame's noise
 
     @property
     def metres_per_pixel(self) -> float:
@@ -62,26 +69,13 @@ class SimulatedCamera:
         plant.count_command("camera")
         if plant.faults.camera_lost:
             raise InstrumentError("simulated camera: no frame (the camera stopped delivering)")
-        radius_m, deflection_m = self._profile_with_noise()
         with plant.lock:
             rng = np.random.default_rng(plant.rng.integers(0, 2**63 - 1))
-        image = render_side_view(
-            radius_m,
-            deflection_m,
-            pipe_radius_m=self.pipe_radius_m,
-            metres_per_pixel=self.metres_per_pixel,
-            size_px=self.size_px,
-            tilt_rad=self.scene.tilt_rad,
-            noise_std=self.scene.noise_std,
-            blur_px=self.scene.blur_px,
-            lighting=self.scene.lighting,
-            background=self._backdrop if self._backdrop is not None else self.scene.background_grey,
-            highlight=self.scene.highlight_grey,
-            pipe=self.scene.pipe,
-            cut_line=self.scene.cut_line,
-            cut_line_px=self.scene.cut_line_px,
-            jpeg_quality=self.scene.jpeg_quality,
-            rng=rng,
+        clean = self._clean_scene(plant.profile(), rng)
+        if self._work is None or self._work.shape != clean.shape:
+            self._work = np.empty(clean.shape, np.float32)
+        image = expose(
+            clean, noise_std=self.scene.noise_std, jpeg_quality=self.scene.jpeg_quality, rng=rng, work=self._work
         )
         frame = Frame(image=image, timestamp_s=self._clock.now(), index=self._index)
         self._index += 1
@@ -97,9 +91,32 @@ class SimulatedCamera:
             self.size_px, self.scene.background_grey, self.scene.texture_grey, self.scene.texture_px, rng
         )
 
-    def _profile_with_noise(self) -> tuple[np.ndarray, np.ndarray]:
+    def _clean_scene(self, profile: tuple[np.ndarray, np.ndarray] | None, rng: np.random.Generator) -> np.ndarray:
+        """The scene before the sensor for this true profile: drawn anew only when the state changed."""
+        key = (-1.0,) if profile is None else (float(profile[0][-1]), float(np.max(profile[1])), float(profile[1][1]))
+        if key != self._clean_key or self._clean is None:
+            radius_m, deflection_m = self._profile_with_noise(profile)
+            self._clean = render_clean(
+                radius_m,
+                deflection_m,
+                pipe_radius_m=self.pipe_radius_m,
+                metres_per_pixel=self.metres_per_pixel,
+                size_px=self.size_px,
+                tilt_rad=self.scene.tilt_rad,
+                blur_px=self.scene.blur_px,
+                lighting=self.scene.lighting,
+                background=self._backdrop if self._backdrop is not None else self.scene.background_grey,
+                highlight=self.scene.highlight_grey,
+                pipe=self.scene.pipe,
+                cut_line=self.scene.cut_line,
+                cut_line_px=self.scene.cut_line_px,
+                rng=rng,
+            )
+            self._clean_key = key
+        return self._clean
+
+    def _profile_with_noise(self, profile: tuple[np.ndarray, np.ndarray] | None) -> tuple[np.ndarray, np.ndarray]:
         plant = self._plant
-        profile = plant.profile()
         if profile is None:  # the membrane is gone: a bare rim
             radius_m = np.linspace(0.0, self.pipe_radius_m, 8)
             return radius_m, np.zeros_like(radius_m)

@@ -101,8 +101,68 @@ def render_side_view(
     cut_line_px centred on the rim (the rim is its centre line), or "none".
     `size`, `noise`, `blur` are the spellings of docs/INTERFACES.md, same meaning.
     """
-    width_px, height_px = size if size is not None else size_px
     noise_std = noise if noise is not None else noise_std
+    rng = rng if rng is not None else np.random.default_rng()
+    clean = render_clean(
+        radius_m,
+        deflection_m,
+        pipe_radius_m=pipe_radius_m,
+        metres_per_pixel=metres_per_pixel,
+        size_px=size_px,
+        rim_row_px=rim_row_px,
+        centre_col_px=centre_col_px,
+        tilt_rad=tilt_rad,
+        blur_px=blur_px,
+        lighting=lighting,
+        background=background,
+        dome_level=dome_level,
+        wall_level=wall_level,
+        bore_level=bore_level,
+        highlight=highlight,
+        pipe_outer_radius_m=pipe_outer_radius_m,
+        clutter=clutter,
+        pipe=pipe,
+        cut_line=cut_line,
+        cut_line_px=cut_line_px,
+        rng=rng,
+        size=size,
+        blur=blur,
+    )
+    return expose(clean, noise_std=noise_std, jpeg_quality=jpeg_quality, rng=rng)
+
+
+def render_clean(
+    radius_m: np.ndarray,
+    deflection_m: np.ndarray,
+    *,
+    pipe_radius_m: float,
+    metres_per_pixel: float,
+    size_px: tuple[int, int] = (1280, 960),
+    rim_row_px: float | None = None,
+    centre_col_px: float | None = None,
+    tilt_rad: float = 0.0,
+    blur_px: float = DEFAULT_BLUR_PX,
+    lighting: Lighting = "uniform",
+    background: float | str | np.ndarray = 200.0,
+    dome_level: float = 40.0,
+    wall_level: float = 95.0,
+    bore_level: float = 150.0,
+    highlight: float = 90.0,
+    pipe_outer_radius_m: float | None = None,
+    clutter: int = 0,
+    pipe: Pipe = "opaque",
+    cut_line: CutLine = "none",
+    cut_line_px: float = 1.5,
+    rng: np.random.Generator | None = None,
+    size: tuple[int, int] | None = None,
+    blur: float | None = None,
+) -> np.ndarray:
+    """Return the scene before the sensor (float32 grey levels, blurred, lit): see `render_side_view`.
+
+    The parts of a frame that do not change between frames of one state; `expose` adds
+    each frame's own noise and compression.
+    """
+    width_px, height_px = size if size is not None else size_px
     blur_px = blur if blur is not None else blur_px
     if not (metres_per_pixel > 0 and math.isfinite(metres_per_pixel)):
         raise ValueError(f"metres_per_pixel {metres_per_pixel!r} must be positive")
@@ -134,13 +194,32 @@ def render_side_view(
     image *= _illumination(lighting, width_px, height_px)
     if blur_px > 0:
         image = cv2.GaussianBlur(image, (0, 0), sigmaX=float(blur_px))
+    return image
+
+
+def expose(
+    clean: np.ndarray,
+    *,
+    noise_std: float,
+    jpeg_quality: int | None,
+    rng: np.random.Generator,
+    work: np.ndarray | None = None,
+) -> np.ndarray:
+    """Return one uint8 frame of a `render_clean` scene: its own sensor noise, then JPEG if asked.
+
+    `work`: a float32 array of the frame's shape to use as scratch (a camera keeps one, so
+    that a frame costs no allocation of its own).
+    """
+    image = work if work is not None and work.shape == clean.shape else np.empty_like(clean, dtype=np.float32)
     if noise_std > 0:
         # cv2.randn is ~7x faster than numpy's normals; seed it from `rng` to stay reproducible.
         cv2.setRNGSeed(int(rng.integers(0, 2**31 - 1)))
-        noise_field = np.empty_like(image)
-        cv2.randn(noise_field, 0.0, float(noise_std))
-        image += noise_field
-    frame = np.clip(image + 0.5, 0, 255).astype(np.uint8)
+        cv2.randn(image, 0.0, float(noise_std))
+        cv2.add(image, clean, dst=image, dtype=cv2.CV_32F)
+    else:
+        image[...] = clean
+    cv2.max(image, 0.0, dst=image)
+    frame = cv2.convertScaleAbs(image)  # round to nearest, saturate at 255
     if jpeg_quality is not None:
         ok, encoded = cv2.imencode(".jpg", frame, [cv2.IMWRITE_JPEG_QUALITY, int(jpeg_quality)])
         if not ok:

@@ -10,6 +10,7 @@ upper case = the short form, `[...]` = an optional node, `#` = a numeric suffix
 
 from __future__ import annotations
 
+import functools
 import math
 import re
 from collections.abc import Callable, Sequence
@@ -263,6 +264,7 @@ class ScpiDevice:
     _commands: list[_Command] = field(default_factory=list)
     _errors: list[tuple[int, str]] = field(default_factory=list)
     _esr: int = 0
+    _resolved: dict[tuple[str, ...], tuple[_Command, tuple[int, ...]] | None] = field(default_factory=dict)
     _ese: int = 0
     _sre: int = 0
     _psc: bool = True
@@ -275,6 +277,7 @@ class ScpiDevice:
     def add(self, pattern: str, *, write: Handler | None = None, query: Handler | None = None) -> None:
         """Register a command pattern with a set handler and/or a query handler."""
         self._commands.append(_Command(pattern, _parse_pattern(pattern), write, query))
+        self._resolved.clear()
 
     # ---- the error queue -------------------------------------------------------------
     def push_error(self, code: int, detail: str = "") -> None:
@@ -341,15 +344,31 @@ class ScpiDevice:
         # fall back to the root, as most instruments do.
         candidates = [tokens] if absolute or not previous_path else [previous_path + tokens, tokens]
         for candidate in candidates:
-            for command in self._commands:
-                suffixes = _match(command.nodes, candidate)
-                if suffixes is None:
-                    continue
-                handler = command.query if is_query else command.write
-                if handler is None:
-                    raise ScpiError(-113, f"{header!r} has no {'query' if is_query else 'set'} form")
-                return handler(suffixes, params), candidate[:-1]
+            found = self._resolve(tuple(candidate))
+            if found is None:
+                continue
+            command, suffixes = found
+            handler = command.query if is_query else command.write
+            if handler is None:
+                raise ScpiError(-113, f"{header!r} has no {'query' if is_query else 'set'} form")
+            return handler(list(suffixes), params), candidate[:-1]
         raise ScpiError(-113, repr(header))
+
+    def _resolve(self, tokens: tuple[str, ...]) -> tuple[_Command, tuple[int, ...]] | None:
+        """The command a header's nodes name, and its numeric suffixes; remembered per spelling
+        (a client asks the same few headers thousands of times: the watchdog's scan at 200 Hz)."""
+        cache = self._resolved
+        if tokens in cache:
+            return cache[tokens]
+        found = None
+        for command in self._commands:
+            suffixes = _match(command.nodes, list(tokens))
+            if suffixes is not None:
+                found = (command, tuple(suffixes))
+                break
+        if len(cache) < 4096:  # a fuzzing client cannot grow it without bound
+            cache[tokens] = found
+        return found
 
     def status_byte(self) -> int:
         """Return the IEEE 488.2 status byte: EAV, ESB and the master summary MSS."""
@@ -422,6 +441,17 @@ def parse_channel_list(text: str, channel_range: tuple[int, int]) -> list[int]:
 
     -224 for a malformed list (a channel number of more than 6 digits included: no card
     has one, and Python refuses int() of 4300 digits), -222 for one outside the range.
+    Remembered per text: a scanning client sends the same list at every sample.
+    """
+    return list(_channel_list(text, channel_range))
+
+
+@functools.lru_cache(maxsize=256)
+def _channel_list(text: str, channel_range: tuple[int, int]) -> tuple[int, ...]:
+    """Parse a SCPI channel list `(@101)`, `(@101,102)` or `(@101:103)` within `channel_range`.
+
+    -224 for a malformed list (a channel number of more than 6 digits included: no card
+    has one, and Python refuses int() of 4300 digits), -222 for one outside the range.
     """
     match = _CHANNEL_LIST.match(text.strip())
     if match is None:
@@ -435,4 +465,4 @@ def parse_channel_list(text: str, channel_range: tuple[int, int]) -> list[int]:
         if not (channel_range[0] <= low <= high <= channel_range[1]):
             raise ScpiError(-222, f"channel {part.strip()} outside {channel_range}")
         channels.extend(range(low, high + 1))
-    return channels
+    return tuple(channels)

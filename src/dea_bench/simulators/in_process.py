@@ -1,0 +1,45 @@
+"""An in-process transport to a simulated instrument: the same lines, the same fault gate, no socket.
+
+For the watchdog of a dry run on the virtual clock: it reads the meter at every 5 ms
+of bench time, and on a virtual clock a round trip through TCP and pyvisa-py (0.15 to
+0.3 ms of wall time) costs the run its speed while adding nothing to what happens in
+bench time (a virtual clock does not move during a query). The driver above it sends
+the same SCPI text to the same simulated instrument session, through the same fault
+gate: a timeout fault is a timeout here too, garbled replies are garbled. The step
+loop's own sessions, and every session on the real clock, stay on the real stacks.
+"""
+
+from __future__ import annotations
+
+from dea_bench.simulators.serial_server import LineGate, LineHandler
+from dea_bench.transport import BaseTransport
+
+
+class InProcessTransport(BaseTransport):
+    """A `Transport` that hands each line to `handler.handle_line` through `gate`."""
+
+    def __init__(self, handler: LineHandler, gate: LineGate | None, name: str, timeout_s: float) -> None:
+        super().__init__(name, timeout_s)
+        self._handler = handler
+        self._gate = gate
+        self._replies: list[str] = []
+
+    def _write(self, message: str) -> None:
+        gate = self._gate
+        if gate is not None:
+            gate.before_command()
+            if gate.disconnected():
+                raise OSError("the simulated instrument dropped the connection")
+            if gate.timed_out():
+                return  # a hung instrument neither acts nor answers
+        reply = self._handler.handle_line(message)
+        if reply is not None:
+            self._replies.append(gate.filter_reply(reply) if gate is not None else reply)
+
+    def _read(self) -> str:
+        if not self._replies:
+            raise TimeoutError  # no reply: what a real session sees after its timeout
+        return self._replies.pop(0)
+
+    def _close(self) -> None:
+        self._replies.clear()
