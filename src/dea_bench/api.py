@@ -112,11 +112,11 @@ def run_protocol(
     `stop_event`: set it (from another thread) to stop the run; SIGTERM sets it too when
     called from the main thread. However the run ends, the bench is made safe and closed.
     """
-    from dea_bench.commands.run import BenchHolder, run_recorder
     from dea_bench.live import CallbackLive, LiveGroup
     from dea_bench.record import claim_run_dir, default_run_dir, release_run_dir
     from dea_bench.runner import run_protocol as _run_protocol
-    from dea_bench.runner import sigterm_stops
+    from dea_bench.session import BenchSession, run_recorder
+    from dea_bench.signals import sigterm_stops
 
     path = None if isinstance(protocol, Protocol) else Path(protocol)
     if path is not None:
@@ -140,7 +140,7 @@ def run_protocol(
         holder = None
         try:
             try:
-                holder = BenchHolder(config, clock, protocol)
+                holder = BenchSession(config, clock, protocol)
             except BaseException:
                 release_run_dir(run_dir)  # a bench that cannot open leaves no run folder
                 raise
@@ -154,12 +154,12 @@ def run_protocol(
                 clock,
                 event,
                 live=display if display.lives else None,
-                change_specimen=holder.change_specimen,
+                change_specimen=holder.remount,
                 checks=checks,
             )
         finally:
             if holder is not None:
-                holder.bench.close()
+                holder.close()
     return RunOutcome(
         status=result.status,
         reason=result.reason,
