@@ -42,8 +42,9 @@ def sweep(bench: Any, clock: Any, membrane: Any, pressure_pa: float, voltages_v:
     try:
         amplifier.enable()
         for voltage_v in voltages_v:
-            # 1. predict, and refuse a step the model puts near the snap-through
-            prediction = db.predict(membrane, pressure_pa, voltage_v)
+            # 1. predict (the pipe is water-filled: the pressure falls with height inside the
+            # dome), and refuse a step the model puts near the snap-through
+            prediction = db.predict(membrane, pressure_pa, voltage_v, water_column=True)
             limit_v = (1.0 - SNAP_MARGIN) * (prediction.snap_through_voltage_v or 0.0)
             if prediction.status != "ok" or not (voltage_v <= limit_v):
                 raise RuntimeError(f"{voltage_v:.0f} V refused: {prediction.status}, limit {limit_v:.0f} V")

@@ -34,8 +34,8 @@ def test_the_scripted_sweep_logs_prediction_and_measurement(tmp_path: Path, monk
     assert measured == sorted(measured) and measured[-1] > measured[0] + 0.2e-3  # the dome rises with V
     membrane = db.Membrane(radius_m=16e-3, thickness_m=100e-6, youngs_modulus_pa=0.8e6)
     for row in rows:
-        # The built-in bench's membrane is the model: what is left is the vision's error.
-        truth = db.predict(membrane, 1370.0, float(row["voltage_set_v"])).apex_deflection_m
+        # The built-in bench's membrane is the model (water-filled): what is left is the vision's error.
+        truth = db.predict(membrane, 1370.0, float(row["voltage_set_v"]), water_column=True).apex_deflection_m
         assert float(row["apex_measured_m"]) == pytest.approx(truth, abs=0.03e-3)
         assert float(row["voltage_monitor_v"]) == pytest.approx(float(row["voltage_set_v"]), abs=20.0)
     assert "wrote 3 rows" in capsys.readouterr().out

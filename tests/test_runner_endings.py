@@ -154,8 +154,9 @@ def test_completed(tmp_path: Path, api: ModelApi) -> None:
         assert row["vision_quality"] == "ok"
         assert abs(float(row["voltage_monitor_v"]) - float(row["voltage_set_v"])) < 5.0
         assert abs(float(row["pressure_measured_pa"]) - 1370.0) < 20.0
-        # The measured apex is the simulated membrane's truth, whatever model that is.
-        truth_mm = true_state(membrane, float(row["pressure_measured_pa"]), float(row["voltage_set_v"])).apex_m * 1e3
+        # The measured apex is the simulated membrane's truth, whatever model that is (water-filled).
+        pressure_pa, voltage_v = float(row["pressure_measured_pa"]), float(row["voltage_set_v"])
+        truth_mm = true_state(membrane, pressure_pa, voltage_v, water_column=True).apex_m * 1e3
         assert float(row["apex_measured_mm"]) == pytest.approx(truth_mm, abs=0.05)
         expected_rel = truth_mm / float(row["apex_predicted_mm"]) - 1.0
         assert float(row["error_rel"]) == pytest.approx(expected_rel, abs=0.01)
@@ -184,8 +185,8 @@ def test_deviation_aborts(tmp_path: Path, api: ModelApi) -> None:
     # The true membrane is 40 % softer than the protocol's; abort at half the error that makes.
     specimen = Membrane(0.016, 100e-6, 0.8e6)
     soft = Membrane(0.016, 100e-6, 0.6 * 0.8e6)
-    truth_m = true_state(soft, 1370.0, 0.0).apex_m
-    predicted_m = float(api.predict(specimen, 1370.0, 0.0, model="neo-hookean").apex_deflection_m)
+    truth_m = true_state(soft, 1370.0, 0.0, water_column=True).apex_m  # the bench's pipe is water-filled
+    predicted_m = float(api.predict(specimen, 1370.0, 0.0, model="neo-hookean", water_column=True).apex_deflection_m)
     error_rel = truth_m / predicted_m - 1.0
     assert error_rel > 0.05  # the softer membrane does deflect more
     run = Run(

@@ -184,6 +184,9 @@ class PressureHeadConfig(_Section):
     move_timeout_s: Duration = Field(default=120.0, gt=0, le=86_400)
     poll_interval_s: Duration = Field(default=0.1, ge=1e-3, le=60)
     home_if_needed: bool = True
+    # What fills the pipe and the dome: with water the pressure falls by rho g z inside the
+    # dome (the models' water column, on by default; a protocol's water_column overrides).
+    medium: Literal["water", "air"] = "water"
 
     @field_validator("max_pressure_pa")
     @classmethod

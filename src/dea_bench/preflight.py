@@ -84,10 +84,12 @@ def _describe(step: Step) -> str:
     )
 
 
-def predict_case(protocol: Protocol, steps: list[Step], model: str, api: ModelApi) -> Any:
+def predict_case(protocol: Protocol, steps: list[Step], model: str, api: ModelApi, water_column: bool = False) -> Any:
     """Return one vectorised Prediction for `steps` (all of one case) with `model`."""
     membrane = protocol.membrane(steps[0].radius_m)
     voltages_v = np.array([s.voltage_v for s in steps], dtype=float)
+    if water_column:
+        return api.predict(membrane, steps[0].pressure_pa, voltages_v, model=model, water_column=True)
     return api.predict(membrane, steps[0].pressure_pa, voltages_v, model=model)
 
 
@@ -101,9 +103,17 @@ def _group_by_case(steps: list[Step]) -> list[list[Step]]:
     return groups
 
 
-def check_steps(protocol: Protocol, bench_config: Any = None, api: ModelApi | None = None) -> list[StepCheck]:
-    """Return a StepCheck for every step of `protocol` (problems included)."""
+def check_steps(
+    protocol: Protocol, bench_config: Any = None, api: ModelApi | None = None, *, water_column: bool | None = None
+) -> list[StepCheck]:
+    """Return a StepCheck for every step of `protocol` (problems included).
+
+    The protocol model's prediction includes the water column where the run has one
+    (`water_column`, default from the protocol and the bench: dea_bench.live_calibration);
+    the safety reference's margins stay without it, whose V_c and p_lim are the lower.
+    """
     api = api or ModelApi.default()
+    water = _water_column(protocol, bench_config, water_column)
     safety = protocol.spec.safety
     max_output_v = _bench_value(bench_config, "max_output_v")
     checks: list[StepCheck] = []
@@ -111,7 +121,9 @@ def check_steps(protocol: Protocol, bench_config: Any = None, api: ModelApi | No
         membrane = protocol.membrane(group[0].radius_m)
         pressure_pa = group[0].pressure_pa
         ref = predict_case(protocol, group, SAFETY_MODEL, api)
-        pred = ref if protocol.model == SAFETY_MODEL else predict_case(protocol, group, protocol.model, api)
+        pred = ref
+        if protocol.model != SAFETY_MODEL or water:
+            pred = predict_case(protocol, group, protocol.model, api, water_column=water)
         snap_v = _element(ref.snap_through_voltage_v, 0)
         if snap_v is None:
             snap_v = api.snap_through_voltage(membrane, pressure_pa)
@@ -147,6 +159,14 @@ def check_steps(protocol: Protocol, bench_config: Any = None, api: ModelApi | No
                 )
             )
     return checks
+
+
+def _water_column(protocol: Protocol, bench_config: Any, water_column: bool | None) -> bool:
+    from dea_bench.live_calibration import water_column_for
+    from dea_bench.model.registry import WATER_MODELS
+
+    water = water_column_for(protocol, bench_config) if water_column is None else water_column
+    return bool(water) and protocol.model in WATER_MODELS
 
 
 def _why(result: Any, status: str) -> str:

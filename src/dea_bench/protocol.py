@@ -56,6 +56,8 @@ class SpecimenSpec(BaseModel):
     material: str | None = Field(default=None, description="material file, relative to the protocol")
     poisson_ratio: float = Field(default=0.5, ge=0.0, le=0.5)
     permittivity_rel: float = Field(default=2.72, gt=0, lt=1000)
+    thickness_tolerance: Fraction | None = Field(default=None, ge=0, lt=1, description="relative, for the band")
+    modulus_tolerance: Fraction | None = Field(default=None, ge=0, lt=1, description="relative, for the band")
 
     @model_validator(mode="after")
     def _modulus_or_material(self) -> SpecimenSpec:
@@ -236,6 +238,11 @@ class ProtocolFile(BaseModel):
         default=None, gt=0, le=MAX_PRESSURE_PA, description="default pressure for every case"
     )
     frames_per_step: int = Field(default=5, ge=1, le=1000)
+    # Live calibration (dea_bench.live_calibration): fit the specimen's modulus after the
+    # first measured step of each case ("first-step"), after every one ("running"), or never.
+    calibrate: Literal["first-step", "none", "running"] = "first-step"
+    # The water column inside the dome (model/water.py); None: from the bench's pressure_head.medium.
+    water_column: bool | None = None
     frames: str = Field(
         default="auto",
         pattern=r"^(auto|all|on_warning|none|every [1-9][0-9]{0,5})$",

@@ -54,6 +54,12 @@ STEP_COLUMNS = (
     "vision_quality",
     "step_status",
     "frame",
+    # live calibration and the tolerance band (dea_bench.live_calibration), SI
+    "apex_calibrated_m",
+    "apex_predicted_low_m",
+    "apex_predicted_high_m",
+    "calibrated_modulus_pa",
+    "calibrated_modulus_sigma_pa",
 )
 
 BUILT_IN_BENCH = "built-in simulated bench"

@@ -19,6 +19,7 @@ from dea_bench.clock import Clock
 from dea_bench.errors import ConfigError
 from dea_bench.guard import BenchGuard, LeakCheck, Ramp, Readings, RunResult, calibration_record
 from dea_bench.identity import run_record_fields
+from dea_bench.live_calibration import MARGIN_REASON, CaseCalibration
 from dea_bench.preflight import ModelApi, StepCheck, check_steps, preflight
 from dea_bench.protocol import FramePolicy, Protocol, Step
 from dea_bench.record import Recorder
@@ -149,6 +150,8 @@ class BalloonLoop:
         self.previous: tuple[float, float] | None = None  # (measured, predicted) apex of the last step, m
         self.metres_per_pixel: float | None = None
         self.unmeasured_steps = 0  # consecutive energized steps the camera could not measure
+        self.calibration: CaseCalibration | None = None  # the live fit of the current case
+        self.specimen_fits: list[dict[str, Any]] = []  # every fit, for run.json
 
     def run(self) -> RunResult:
         """Execute every step; always end with the bench made safe and the record closed."""
@@ -186,6 +189,7 @@ class BalloonLoop:
             if step.case != current_case:
                 self._start_case(cases[step.case].label, step)
                 current_case = step.case
+            self._check_calibrated_margins(step)
             guard.ramp_to(step.voltage_v)
             guard.wait(step.dwell_s)
             self._measure(step, check)
@@ -211,6 +215,7 @@ class BalloonLoop:
             self._change_pipe(step)
         self.radius_m = step.radius_m
         self.previous = None  # a new case starts a new deflection history
+        self.calibration = CaseCalibration.start(self.protocol, guard.bench.config, step)
         settling = self.protocol.spec.settling
         guard.event("case_start", case=step.case, label=label, pressure_set_pa=step.pressure_pa)
         guard.set_pressure(step.pressure_pa, settling.tolerance, settling.timeout)
@@ -260,6 +265,7 @@ class BalloonLoop:
         frame_name = f"step-{step.index:04d}"
         keep_frame = self.frame_policy.keep(step.index, verdict.status)
         row = self._row(step, check, readings, measurement, quality, predicted_m, measured_m, verdict)
+        row.update(self._calibrate(step, measured_m, measurement if quality == "ok" else None))
         row["frame"] = f"frames/{frame_name}.png" if keep_frame else None
         if verdict.level is Level.ABORT:
             guard.hv_off_now()  # HV first; the record of the step follows
@@ -274,6 +280,30 @@ class BalloonLoop:
             guard.event("step_warning", level="warning", step=step.index, status=verdict.status, detail=verdict.why)
         if measured_m is not None and predicted_m is not None:
             self.previous = (measured_m, predicted_m)
+
+    # ---- live calibration (dea_bench.live_calibration) -------------------------------------
+    def _calibrate(self, step: Step, measured_m: float | None, measurement: Any) -> dict[str, Any]:
+        """Fit the specimen on this step if the protocol says so; return the row's calibrated fields."""
+        if self.calibration is None:
+            return {}
+        sigma_m = _float_or_none(measurement.apex_uncertainty_m) if measurement is not None else None
+        fitted = self.calibration.observe(step, measured_m, sigma_m)
+        if fitted is not None:
+            self.specimen_fits.append(fitted)
+            self.recorder.update(specimen_fit=list(self.specimen_fits))
+            self.guard.event("specimen_calibrated", **fitted)
+        return self.calibration.row_fields(step)
+
+    def _check_calibrated_margins(self, step: Step) -> None:
+        """Before a step: with a fitted specimen, refuse a step that is now inside a pre-flight margin."""
+        if self.calibration is None:
+            return
+        remaining = [c.step for c in self.checks if c.step.case == step.case and c.step.index >= step.index]
+        problem = self.calibration.before_step(step, remaining)
+        if problem is not None:
+            self.guard.abort(
+                MARGIN_REASON, f"step {step.index} not applied: {problem}", **self.calibration.margin_data(step)
+            )
 
     def _row(
         self,

@@ -66,10 +66,13 @@ class MembraneState:
         return self.status not in _NO_EQUILIBRIUM
 
 
-def true_state(membrane: Membrane, pressure_pa: float, voltage_v: float, profile_points: int = 0) -> MembraneState:
+def true_state(
+    membrane: Membrane, pressure_pa: float, voltage_v: float, profile_points: int = 0, water_column: bool = False
+) -> MembraneState:
     """Return the true membrane state from the project's most accurate model (the default);
-    with `profile_points` > 0 also its profile from the axis to the clamp."""
-    prediction = predict(membrane, pressure_pa, voltage_v, profile_points=profile_points)
+    with `profile_points` > 0 also its profile from the axis to the clamp; with
+    `water_column` the pressure falls with height inside the dome (a water-filled pipe)."""
+    prediction = predict(membrane, pressure_pa, voltage_v, profile_points=profile_points, water_column=water_column)
     apex_raw = prediction.apex_deflection_m
     apex_m = float(apex_raw) if apex_raw is not None else math.nan
     status = str(prediction.status)
@@ -86,7 +89,7 @@ def true_state(membrane: Membrane, pressure_pa: float, voltage_v: float, profile
 
 
 def profile_shape(
-    membrane: Membrane, pressure_pa: float, voltage_v: float, points: int
+    membrane: Membrane, pressure_pa: float, voltage_v: float, points: int, water_column: bool = False
 ) -> tuple[np.ndarray, np.ndarray] | None:
     """Return (radius_m, deflection / apex) from the axis to the clamp, or None (no taut dome).
 
@@ -94,11 +97,16 @@ def profile_shape(
     """
     from dea_bench.model import neo_hookean as nh
 
-    fast = predict(membrane, pressure_pa, voltage_v)
+    fast = predict(membrane, pressure_pa, voltage_v, water_column=water_column)
     if str(fast.status) != "ok" or fast.pole_stretch is None or not (float(fast.apex_deflection_m or 0.0) > 0.0):
         return None
     _, phi2 = nh.groups(membrane, pressure_pa, voltage_v)
-    state = nh.integrate_branch(float(fast.pole_stretch), float(phi2), dense=True)
+    water = 0.0
+    if water_column:
+        from dea_bench.model.water import water_group
+
+        water = water_group(membrane)
+    state = nh.integrate_branch(float(fast.pole_stretch), float(phi2), dense=True, water=water)
     if state is None:
         return None
     prof = nh.profile(state, points)
@@ -125,6 +133,9 @@ class PlantSettings:
     head_zero_steps: int = 0
     water_density_kg_m3: float = 998.2
     gravity_m_s2: float = 9.80665
+    # A water-filled pipe (the bench's pressure_head.medium): the pressure falls with height
+    # inside the dome, in the membrane's truth as in the models' water column.
+    water_column: bool = False
     # An interlock relay in the amplifier's HV-enable loop: with one fitted, the amplifier
     # delivers HV only while the loop is closed.
     interlock_fitted: bool = False
@@ -168,6 +179,7 @@ class PlantSettings:
             metres_per_step=pick(None, head, "metres_per_step", defaults.metres_per_step),
             head_zero_steps=int(pick(None, head, "head_zero_steps", defaults.head_zero_steps)),
             water_density_kg_m3=pick(None, head, "water_density_kg_m3", defaults.water_density_kg_m3),
+            water_column=head is not None and getattr(head, "medium", "water") == "water",
             gravity_m_s2=pick(None, head, "gravity_m_s2", defaults.gravity_m_s2),
             interlock_fitted=getattr(config, "interlock", None) is not None,
         )
@@ -438,7 +450,10 @@ class Plant:
     def _truth_now(self) -> MembraneState:
         key = (round(self.pressure_at_membrane_pa(), 6), round(self._v_out, 6))
         if key != self._truth_key or self._truth is None:
-            self._truth = true_state(self.settings.membrane, key[0], key[1])
+            if self.settings.water_column:
+                self._truth = true_state(self.settings.membrane, key[0], key[1], water_column=True)
+            else:
+                self._truth = true_state(self.settings.membrane, key[0], key[1])
             self._truth_key = key
         return self._truth
 
@@ -454,7 +469,7 @@ class Plant:
         p_pa, v_v = self._truth_key or (0.0, 0.0)
         cell = (round(p_pa / PROFILE_GRID_PA), round(v_v / PROFILE_GRID_V))
         if cell not in self._shapes:
-            shape = profile_shape(self.settings.membrane, p_pa, v_v, PROFILE_POINTS)
+            shape = profile_shape(self.settings.membrane, p_pa, v_v, PROFILE_POINTS, self.settings.water_column)
             if len(self._shapes) >= 512:  # a long run visits many cells: keep memory bounded
                 self._shapes.clear()
             self._shapes[cell] = shape
