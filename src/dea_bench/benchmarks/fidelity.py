@@ -7,8 +7,12 @@ with the water column (large-strain models), calibrated on the 0 kV point (the m
 fitted, thickness held, then 3 kV predicted), and, for comparison, with the thickness
 fitted instead. Speed side by side: seconds per prediction (and per calibration).
 
-Also: the water column's fast path against its full solve over a spread of states (its
-0.1 % target), and the start-up time of `dea-bench predict` (a fresh interpreter).
+Also: the dry run of protocols/paper-fig7-voltage-sweep.toml on benches/simulated.toml
+(a specimen 5 % stiffer and 3 % thinner than the protocol, water-filled), with the live
+calibration on its first step: max |error| of the nominal and of the calibrated
+prediction over the sweep (target: calibrated within 0.5 % at every step); the water
+column's fast path against its full solve over a spread of states (its 0.1 % target);
+and the start-up time of `dea-bench predict` (a fresh interpreter).
 """
 
 from __future__ import annotations
@@ -31,6 +35,10 @@ from dea_bench.model import Membrane, calibrate_modulus, predict
 RADIUS_M, THICKNESS_M, MODULUS_PA, PRESSURE_PA = 0.016, 100e-6, 0.80e6, 1370.0
 MEASURED_M = {0.0: 7.84e-3, 3000.0: 8.99e-3}  # the paper's Fig. 5a/6a text
 CALIBRATED_TARGET = 0.02  # calibrated prediction at 3 kV within 2 % of the measurement
+DRY_RUN_TARGET = 0.005  # on the simulated departing specimen: calibrated within 0.5 % at every step
+REPO = Path(__file__).resolve().parents[3]
+DRY_RUN_PROTOCOL = REPO / "protocols" / "paper-fig7-voltage-sweep.toml"
+DRY_RUN_BENCH = REPO / "benches" / "simulated.toml"
 WATER_TARGET = 1e-3  # the fast path's bound against the full solve, with the column too
 MODELS = ("paper", "ritz-maxwell", "hencky", "neo-hookean", "neo-hookean-full")
 WATER_MODELS = ("neo-hookean", "neo-hookean-full")
@@ -141,6 +149,62 @@ def water_fast_path() -> dict[str, Any]:
     }
 
 
+def dry_run() -> dict[str, Any]:
+    """Run the Fig. 7 sweep on benches/simulated.toml; return the nominal and calibrated errors."""
+    import io
+    import logging
+    import tempfile
+    import threading
+
+    from dea_bench.bench import load_bench, open_bench
+    from dea_bench.clock import VirtualClock
+    from dea_bench.live import PlainLive
+    from dea_bench.protocol import load_protocol
+    from dea_bench.record import Recorder, read_run, read_steps
+    from dea_bench.runner import run_protocol
+
+    protocol = load_protocol(DRY_RUN_PROTOCOL)
+    config = load_bench(DRY_RUN_BENCH)
+    clock = VirtualClock()
+    with tempfile.TemporaryDirectory() as folder:
+        run_dir = Path(folder) / "run"
+        recorder = Recorder(
+            run_dir,
+            protocol_path=protocol.path,
+            protocol_text=protocol.text,
+            bench_path=DRY_RUN_BENCH,
+            bench_text=DRY_RUN_BENCH.read_text(),
+        )
+        start = time.perf_counter()
+        quiet = logging.getLogger("dea_bench")
+        level = quiet.level
+        quiet.setLevel(logging.ERROR)  # the run's own warnings (a stage homing) are not the figures
+        bench = open_bench(config, clock, protocol.membrane(protocol.cases()[0].radius_m))
+        try:
+            result = run_protocol(protocol, bench, recorder, clock, threading.Event(), live=PlainLive(io.StringIO()))
+        finally:
+            bench.close()
+            quiet.setLevel(level)
+        wall_s = time.perf_counter() - start
+        rows = read_steps(run_dir)
+        fits = read_run(run_dir).get("specimen_fit") or []
+    nominal, calibrated = [], []
+    for row in rows:
+        measured_m = float(row["apex_measured_mm"]) * 1e-3
+        nominal.append(measured_m / (float(row["apex_predicted_mm"]) * 1e-3) - 1.0)
+        if row["apex_calibrated_m"] and int(row["step"]) > 0:  # the fitted step itself is exact by construction
+            calibrated.append(measured_m / float(row["apex_calibrated_m"]) - 1.0)
+    worst = max(calibrated, key=abs) if calibrated else math.nan
+    return {
+        "status": result.status,
+        "steps": len(rows),
+        "max_nominal_error": max(nominal, key=abs),
+        "max_calibrated_error": worst,
+        "fitted_modulus_pa": fits[0]["modulus_pa"] if fits else None,
+        "wall_s": wall_s,
+    }
+
+
 def startup_seconds() -> dict[str, float]:
     """Return the wall time of `dea-bench predict` in a fresh interpreter (median of 3)."""
     variants = {
@@ -169,6 +233,7 @@ def startup_seconds() -> dict[str, float]:
 def main(json_output: bool, out_dir: Path) -> int:
     """Run the benchmark and print its figures (or JSON)."""
     rows = paper_rows()
+    run = dry_run()
     water = water_fast_path()
     startup = startup_seconds()
     calibrated = next(r for r in rows if r["variant"] == "calibrated at 0 kV")
@@ -177,9 +242,15 @@ def main(json_output: bool, out_dir: Path) -> int:
         "calibrated_target_met": abs(calibrated["error_3kv"]) <= CALIBRATED_TARGET,
         "water_fast_max_error": water["max_error"],
         "water_fast_target_met": water["max_error"] <= WATER_TARGET,
+        "dry_run_calibrated_error": run["max_calibrated_error"],
+        "dry_run_target_met": run["status"] == "completed" and abs(run["max_calibrated_error"]) <= DRY_RUN_TARGET,
     }
     if json_output:
-        print(json.dumps({"rows": rows, "water_fast_path": water, "startup_seconds": startup, "targets": targets}))
+        print(
+            json.dumps(
+                {"rows": rows, "dry_run": run, "water_fast_path": water, "startup_seconds": startup, "targets": targets}
+            )
+        )
         return 0
     print(
         "Paper's measured points: a = 16 mm, t = 100 um, E = 0.80 MPa, p = 1.37 kPa; 7.84 mm at 0 kV, 8.99 mm at 3 kV"
@@ -200,6 +271,12 @@ def main(json_output: bool, out_dir: Path) -> int:
     print(
         f"calibrated at 0 kV, predicted at 3 kV: {calibrated['error_3kv']:+.2%} "
         f"(target within {CALIBRATED_TARGET:.0%}: {'met' if targets['calibrated_target_met'] else 'NOT met'})"
+    )
+    print(
+        f"dry run, Fig. 7 sweep on benches/simulated.toml ({run['steps']} steps, {run['status']}, "
+        f"{run['wall_s']:.1f} s wall): max |error| nominal {run['max_nominal_error']:+.2%}, calibrated on step 0 "
+        f"{run['max_calibrated_error']:+.2%} (target within {DRY_RUN_TARGET:.1%}: "
+        f"{'met' if targets['dry_run_target_met'] else 'NOT met'}); fitted E = {run['fitted_modulus_pa'] / 1e6:.4f} MPa"
     )
     for name, seconds in startup.items():
         print(f"start-up, dea-bench {name}: {seconds:.2f} s")
