@@ -121,10 +121,10 @@ def test_a_soft_simulated_specimen_ends_the_run_with_hv_off_before_the_step(tmp_
     assert fit["step"] == 0 and fit["water_column"] and fit["modulus_pa"] == pytest.approx(0.55 * 0.8e6, rel=0.02)
     rows = read_steps(run.run_dir)
     assert [float(r["voltage_set_v"]) for r in rows] == [0.0, 500.0, 1000.0] and not reached
-    measured_m = float(rows[0]["apex_measured_mm"]) * 1e-3
+    measured_m = float(rows[0]["apex_measured_m"])
     assert float(rows[0]["apex_calibrated_m"]) == pytest.approx(measured_m, rel=1e-6)  # the fitted step
     for row in rows[1:]:  # the soft truth follows the calibrated model, not the nominal one
-        calibrated_error = float(row["apex_measured_mm"]) * 1e-3 / float(row["apex_calibrated_m"]) - 1.0
+        calibrated_error = float(row["apex_measured_m"]) / float(row["apex_calibrated_m"]) - 1.0
         assert abs(calibrated_error) < abs(float(row["error_rel"])) / 10.0
     events = read_events(run.run_dir)
     abort = next(e for e in events if e["kind"] == "abort")

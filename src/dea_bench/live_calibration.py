@@ -30,6 +30,7 @@ import numpy as np
 from scipy.optimize import minimize_scalar
 
 from dea_bench.errors import ModelInputError
+from dea_bench.preflight import water_column_for
 
 log = logging.getLogger(__name__)
 
@@ -42,20 +43,7 @@ ROW_COLUMNS = (
     "calibrated_modulus_sigma_pa",
 )
 MARGIN_REASON = "margin_after_calibration"
-
-
-def water_column_for(protocol: Any, bench_config: Any) -> bool:
-    """Return whether the run's predictions include the water column.
-
-    The protocol's `water_column` if it says; else the bench's `pressure_head.medium`
-    ("water" by default: the dome is filled from the reservoir).
-    """
-    spec = getattr(protocol, "spec", None)
-    chosen = getattr(spec, "water_column", None)
-    if chosen is not None:
-        return bool(chosen)
-    head = getattr(bench_config, "pressure_head", None)
-    return getattr(head, "medium", "water") == "water"
+__all__ = ["MARGIN_REASON", "MODES", "ROW_COLUMNS", "CaseCalibration", "Tolerances", "water_column_for"]
 
 
 @dataclass(frozen=True)

@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from dea_bench.protocol import Protocol, Step
+from dea_bench.watchdog_check import current_monitor_problems
 
 log = logging.getLogger(__name__)
 
@@ -109,7 +110,7 @@ def check_steps(
     """Return a StepCheck for every step of `protocol` (problems included).
 
     The protocol model's prediction includes the water column where the run has one
-    (`water_column`, default from the protocol and the bench: dea_bench.live_calibration);
+    (`water_column`, default from the protocol and the bench: `water_column_for`);
     the safety reference's margins stay without it, whose V_c and p_lim are the lower.
     """
     api = api or ModelApi.default()
@@ -161,8 +162,25 @@ def check_steps(
     return checks
 
 
+def water_column_for(protocol: Any, bench_config: Any) -> bool:
+    """Return whether the run's predictions include the water column.
+
+    The protocol's `water_column` if it says; else the bench's `pressure_head.medium`
+    ("water" by default: the dome is filled from the reservoir).
+    """
+    chosen = getattr(getattr(protocol, "spec", None), "water_column", None)
+    if chosen is not None:
+        return bool(chosen)
+    head = getattr(bench_config, "pressure_head", None)
+    return getattr(head, "medium", "water") == "water"
+
+
+def prediction_water_column(protocol: Protocol, bench_config: Any, water_column: bool | None = None) -> bool:
+    """Return whether the protocol model's predictions carry the water column (its model must have one)."""
+    return _water_column(protocol, bench_config, water_column)
+
+
 def _water_column(protocol: Protocol, bench_config: Any, water_column: bool | None) -> bool:
-    from dea_bench.live_calibration import water_column_for
     from dea_bench.model.registry import WATER_MODELS
 
     water = water_column_for(protocol, bench_config) if water_column is None else water_column
@@ -255,6 +273,7 @@ def bench_problems(protocol: Protocol, bench_config: Any) -> list[str]:
             "could not see a breakdown by its current"
         )
     problems += _pressure_head_problems(protocol, getattr(bench_config, "pressure_head", None))
+    problems += current_monitor_problems(bench_config)[0]
     return problems
 
 

@@ -80,7 +80,23 @@ def make_report(run_dir: Path | str, profile_steps: int = 3, reference: Path | s
             )
     if data.monitor is not None or np.isfinite(data.columns["voltage_monitor_v"]).any():
         plots.append(plot_monitor(plt, data, data.run_dir / "monitor.png"))
+    plots.extend(_overlays(data))
     return Report(summary=summary, plots=plots)
+
+
+def _overlays(data: RunData) -> list[Path]:
+    """What the vision found on the first and the last step's frame (overlay_first/last.png)."""
+    from dea_bench.vision.overlay import overlay_file
+
+    with_frames = [row for row in data.rows if row.get("frame")]
+    written = []
+    for name, row in (("first", with_frames[0]), ("last", with_frames[-1])) if with_frames else ():
+        path = overlay_file(
+            data.run_dir / row["frame"], data.run_dir / f"overlay_{name}.png", pipe_radius_m=float(row["radius_m"])
+        )
+        if path is not None:
+            written.append(path)
+    return written
 
 
 def summarize(data: RunData) -> str:
@@ -226,18 +242,20 @@ def prediction_curve(data: RunData, k: int) -> Curve | None:
         pad = 0.08 * (high - low) if high > low else 0.1 * high
         grid = np.linspace(max(low - pad, 0.25 * low), high + pad, CURVE_POINTS)
     model = data.rows[series.rows[0]].get("model") or data.info.get("model")
+    water = _water(data.info)  # the run's predictions carried the water column
     try:
         if axis.name == "radius":
             results = [
-                predict(_membrane(data.info, float(a)), series.pressure_pa, series.voltage_v, model=model) for a in grid
+                predict(_membrane(data.info, float(a)), series.pressure_pa, series.voltage_v, model=model, **water)
+                for a in grid
             ]
             apex = np.array([r.apex_deflection_m if r.status == "ok" else math.nan for r in results], dtype=float)
         else:
             membrane = _membrane(data.info, series.radius_m)
             if axis.name == "pressure":
-                result = predict(membrane, grid, series.voltage_v, model=model)
+                result = predict(membrane, grid, series.voltage_v, model=model, **water)
             else:
-                result = predict(membrane, series.pressure_pa, grid, model=model)
+                result = predict(membrane, series.pressure_pa, grid, model=model, **water)
             ok = np.asarray(result.status) == "ok"
             apex = np.where(ok, np.asarray(result.apex_deflection_m, dtype=float), math.nan)
     except Exception as exc:  # a report must still be drawn without the model
@@ -245,6 +263,11 @@ def prediction_curve(data: RunData, k: int) -> Curve | None:
         return None
     keep = np.isfinite(apex)
     return Curve(grid[keep], apex[keep]) if keep.any() else None
+
+
+def _water(info: dict[str, Any]) -> dict[str, bool]:
+    """Return the predict option of a run whose predictions carried the water column (run.json)."""
+    return {"water_column": True} if info.get("water_column") else {}
 
 
 def measured_profile(run_dir: Path, row: dict[str, str]) -> tuple[np.ndarray, np.ndarray] | None:
@@ -275,6 +298,7 @@ def predicted_profile(info: dict[str, Any], row: dict[str, str]) -> tuple[np.nda
             float(row["voltage_set_v"]),
             model=row.get("model") or info.get("model"),
             profile_points=PROFILE_POINTS,
+            **_water(info),
         )
     except Exception as exc:  # a report must still be drawn without the model
         log.warning("no predicted profile for step %s: %s", row.get("step"), exc)

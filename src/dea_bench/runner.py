@@ -7,6 +7,7 @@ the one `finally` that makes every instrument safe. A normal end ramps down.
 
 from __future__ import annotations
 
+import functools
 import logging
 import math
 import threading
@@ -19,8 +20,9 @@ from dea_bench.clock import Clock
 from dea_bench.errors import ConfigError
 from dea_bench.guard import BenchGuard, LeakCheck, Ramp, Readings, RunResult, calibration_record
 from dea_bench.identity import run_record_fields
+from dea_bench.live import guarded_callback
 from dea_bench.live_calibration import MARGIN_REASON, CaseCalibration
-from dea_bench.preflight import ModelApi, StepCheck, check_steps, preflight
+from dea_bench.preflight import ModelApi, StepCheck, check_steps, prediction_water_column, preflight
 from dea_bench.protocol import FramePolicy, Protocol, Step
 from dea_bench.record import Recorder
 from dea_bench.signals import Terminated, install_sigterm_handler, sigterm_stops
@@ -81,8 +83,12 @@ def run_protocol(
     checks: list[StepCheck] | None = None,
     force: bool = False,
     measure: Callable[..., Any] | None = None,
+    on_step: Callable[[dict[str, Any]], None] | None = None,
 ) -> RunResult:
     """Run `protocol` on `bench`, recording into `recorder`; return how it ended.
+
+    `on_step(row)` is called with each steps.csv row (a dict, SI) once it is recorded (a
+    notebook's live plot); a callback that raises is logged once and not called again.
 
     The pre-flight runs first (unless `checks` are given): with problems it raises
     ConfigError before anything is energized, unless `force` (benchmarks on a simulated
@@ -104,11 +110,13 @@ def run_protocol(
             checks, problems = preflight(protocol, bench.config, api or ModelApi.default())
             if problems:
                 raise ConfigError(problems)
-    if measure is None:
+    if measure is None:  # the vision, with the bench file's [camera] hints for a hard view
         from dea_bench.vision import measure_frames
 
-        measure = measure_frames
-    return BalloonLoop(protocol, bench, recorder, clock, stop_event, live, change_specimen, checks, measure).run()
+        measure = functools.partial(measure_frames, hints=getattr(getattr(bench, "config", None), "camera", None))
+    loop = BalloonLoop(protocol, bench, recorder, clock, stop_event, live, change_specimen, checks, measure)
+    loop.on_step = guarded_callback(on_step)
+    return loop.run()
 
 
 class BalloonLoop:
@@ -152,6 +160,7 @@ class BalloonLoop:
         self.unmeasured_steps = 0  # consecutive energized steps the camera could not measure
         self.calibration: CaseCalibration | None = None  # the live fit of the current case
         self.specimen_fits: list[dict[str, Any]] = []  # every fit, for run.json
+        self.on_step: Callable[[dict[str, Any]], None] | None = None  # gets each recorded row
 
     def run(self) -> RunResult:
         """Execute every step; always end with the bench made safe and the record closed."""
@@ -170,6 +179,7 @@ class BalloonLoop:
             steps_planned=len(self.checks),
             estimated_duration_s=self.protocol.estimated_duration_s(),
             bench_time_start_s=guard.now(),
+            metadata=self.protocol.metadata_json(),
             **run_record_fields(guard.bench),  # simulated or not, and every instrument's identity
         )
 
@@ -190,6 +200,7 @@ class BalloonLoop:
                 self._start_case(cases[step.case].label, step)
                 current_case = step.case
             self._check_calibrated_margins(step)
+            guard.start_step()
             guard.ramp_to(step.voltage_v)
             guard.wait(step.dwell_s)
             self._measure(step, check)
@@ -216,6 +227,7 @@ class BalloonLoop:
         self.radius_m = step.radius_m
         self.previous = None  # a new case starts a new deflection history
         self.calibration = CaseCalibration.start(self.protocol, guard.bench.config, step)
+        self.recorder.update(water_column=prediction_water_column(self.protocol, guard.bench.config))
         settling = self.protocol.spec.settling
         guard.event("case_start", case=step.case, label=label, pressure_set_pa=step.pressure_pa)
         guard.set_pressure(step.pressure_pa, settling.tolerance, settling.timeout)
@@ -271,9 +283,15 @@ class BalloonLoop:
             guard.hv_off_now()  # HV first; the record of the step follows
         if keep_frame and guard.last_image is not None:
             self.recorder.save_frame(guard.last_image, frame_name)
+            if getattr(self.protocol.spec, "frames_overlay", False) and hasattr(measurement, "geometry"):
+                from dea_bench.vision.overlay import draw_overlay
+
+                self.recorder.save_frame(draw_overlay(guard.last_image, measurement), f"{frame_name}-overlay")
         self.recorder.step(row)
         if self.live is not None:
             self.live.step(row, guard.now())
+        if self.on_step is not None:
+            self.on_step(dict(row))
         if verdict.level is Level.ABORT:
             guard.abort(verdict.what, verdict.why)
         if verdict.level is Level.WARN:
@@ -326,13 +344,14 @@ class BalloonLoop:
             "voltage_set_v": step.voltage_v,
             "voltage_monitor_v": readings.monitor_v,
             "current_a": readings.current_a,
+            "current_max_a": self.guard.current_max_a,
             "pressure_set_pa": step.pressure_pa,
             "pressure_measured_pa": readings.pressure_pa,
             "radius_m": step.radius_m,
-            "apex_predicted_mm": _mm(predicted_m),
-            "apex_measured_mm": _mm(measured_m),
-            "apex_uncertainty_mm": _mm(_float_or_none(measurement.apex_uncertainty_m)) if quality == "ok" else None,
-            "error_mm": _mm(error_m),
+            "apex_predicted_m": predicted_m,
+            "apex_measured_m": measured_m,
+            "apex_uncertainty_m": _float_or_none(measurement.apex_uncertainty_m) if quality == "ok" else None,
+            "error_m": error_m,
             "error_rel": error_rel,
             "model": check.model,
             "prediction_status": check.status,
@@ -415,7 +434,3 @@ def _float_or_none(value: Any) -> float | None:
         return None
     value = float(value)
     return value if math.isfinite(value) else None
-
-
-def _mm(value_m: float | None) -> float | None:
-    return None if value_m is None else value_m * 1e3

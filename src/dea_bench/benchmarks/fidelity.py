@@ -190,8 +190,8 @@ def dry_run() -> dict[str, Any]:
         fits = read_run(run_dir).get("specimen_fit") or []
     nominal, calibrated = [], []
     for row in rows:
-        measured_m = float(row["apex_measured_mm"]) * 1e-3
-        nominal.append(measured_m / (float(row["apex_predicted_mm"]) * 1e-3) - 1.0)
+        measured_m = float(row["apex_measured_m"])
+        nominal.append(measured_m / float(row["apex_predicted_m"]) - 1.0)
         if row["apex_calibrated_m"] and int(row["step"]) > 0:  # the fitted step itself is exact by construction
             calibrated.append(measured_m / float(row["apex_calibrated_m"]) - 1.0)
     worst = max(calibrated, key=abs) if calibrated else math.nan

@@ -371,13 +371,8 @@ def _predict_water(membrane: Membrane, pressure_pa: Any, voltage_v: Any, profile
     wide = (beta > BETA_MAX) & (status == OK)
     status[wide] = OUTSIDE_VALIDITY
     radius_m = deflection_m = None
-    if profile_points:
-        from dea_bench.model.neo_hookean import predict_neo_hookean
-
-        full = predict_neo_hookean(
-            membrane, pressure[:1], voltage[:1], profile_points=profile_points, water_column=True
-        )
-        radius_m, deflection_m = full.radius_m, full.deflection_m
+    if profile_points and status[0] in (OK, WRINKLED):
+        radius_m, deflection_m = _water_profile(membrane, float(pressure[0]), float(voltage[0]), water, profile_points)
     with np.errstate(invalid="ignore"):
         v_c = np.sqrt(fold / scale_phi2)
     notes = {}
@@ -401,6 +396,24 @@ def _predict_water(membrane: Membrane, pressure_pa: Any, voltage_v: Any, profile
         extra={"water_column_drop": beta},
         notes=notes,
     )
+
+
+def _water_profile(
+    membrane: Membrane, pressure_pa: float, voltage_v: float, water: float, points: int
+) -> tuple[Any, Any]:
+    """Return (radius_m, deflection_m) of the column's state: the full solve's root, no fold search.
+
+    (A full prediction with the column also searches V_c, ~20 s: a profile does not need it.)
+    """
+    from dea_bench.model import neo_hookean as nh
+    from dea_bench.model import stability
+
+    group_p, group_phi2 = (float(g) for g in nh.groups(membrane, pressure_pa, voltage_v))
+    eq = stability.equilibrium(group_p, group_phi2, dense=True, water=water)
+    if eq.state is None:
+        return None, None
+    prof = nh.profile(eq.state, points)
+    return prof.radius * membrane.radius_m, prof.deflection * membrane.radius_m
 
 
 def _capped_fold(x: np.ndarray, fold: np.ndarray, cap: float) -> Any:
