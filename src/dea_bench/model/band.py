@@ -69,7 +69,7 @@ def prediction_band(
             raise ModelInputError(f"{name} must be a fraction in [0, 1), got {value!r}")
     if not (0.0 <= pressure_resolution_pa < np.inf):
         raise ModelInputError(f"pressure_resolution_pa must be finite and >= 0, got {pressure_resolution_pa!r}")
-    options = {"model": model, "water_column": water_column}
+    options: dict[str, Any] = {"model": model, "water_column": water_column}
     nominal = predict(membrane, pressure_pa, voltage_v, **options)
     stiff = replace(
         membrane,
@@ -82,9 +82,9 @@ def prediction_band(
         youngs_modulus_pa=membrane.youngs_modulus_pa * (1.0 - modulus_tolerance),
     )
     pressure = np.asarray(pressure_pa, dtype=np.float64)
-    low_p = np.maximum(pressure - pressure_resolution_pa, 0.0)
-    high_p = pressure + pressure_resolution_pa
-    if pressure.ndim == 0:
+    low_p: Any = np.maximum(pressure - pressure_resolution_pa, 0.0)
+    high_p: Any = pressure + pressure_resolution_pa
+    if pressure.ndim == 0:  # scalars in, scalars out
         low_p, high_p = float(low_p), float(high_p)
     low = predict(stiff, low_p, voltage_v, **options)
     high = predict(soft, high_p, voltage_v, **options)

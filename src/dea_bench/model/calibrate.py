@@ -98,14 +98,16 @@ def apex_along_modulus(membrane: Membrane, pressure_pa: float, voltage_v: float,
     pressure, phi2 = pressure_pa * scale_p, voltage_v * voltage_v * scale_phi2
     radius_m = membrane.radius_m
     table = load_table()
-    evaluate = table.evaluate_scalar
+    evaluate: Callable[[float, float], tuple] = table.evaluate_scalar
     if water_column:
         from dea_bench.model.water import evaluate_water_scalar, water_group
 
         water = water_group(membrane)
 
-        def evaluate(p: float, f: float) -> tuple:  # G scales like P: 1/k with the modulus
+        def wet(p: float, f: float) -> tuple:  # G scales like P: 1/k with the modulus
             return evaluate_water_scalar(table, p, f, water * p / pressure, with_fold=False)
+
+        evaluate = wet
 
     def apex(ratio: float) -> tuple[float, str]:
         values = evaluate(pressure / ratio, phi2 / ratio)
