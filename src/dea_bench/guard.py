@@ -40,6 +40,7 @@ from dea_bench.errors import InstrumentError, InstrumentTimeout, RecordLost, Saf
 from dea_bench.hv_off import HvOffResult
 from dea_bench.ramp import ramp_points
 from dea_bench.record import Recorder
+from dea_bench.roles import BenchRole, LiveRole
 from dea_bench.safety import RunSafety
 from dea_bench.signals import signals_deferred
 from dea_bench.watchdog import DEFAULT_RATE_HZ, MonitorLog, Watchdog, WatchdogLimits
@@ -125,14 +126,14 @@ class BenchGuard:
 
     def __init__(
         self,
-        bench: Any,
+        bench: BenchRole,
         clock: Clock,
         recorder: Recorder,
         stop_event: threading.Event,
         safety: RunSafety,
         ramp: Ramp,
         *,
-        live: Any = None,
+        live: LiveRole | None = None,
     ) -> None:
         self.bench = bench
         self.clock = clock
@@ -377,7 +378,10 @@ class BenchGuard:
                 self.abort("watchdog_lost", f"the watchdog's own instrument sessions did not open: {exc}")
             if sessions is None:  # nothing to read (no monitor): the step loop's polls are all
                 self._watchdog_absent = True
-                log.warning("no monitor for a watchdog to read: breakdowns are seen by the step loop's polls only")
+                if open_watchdog is not None:  # a bench without monitors (allowed by its file)
+                    why = "no meter or monitor to read: only the step loop's polls and the camera watch the HV"
+                    self.event("watchdog_absent", level="warning", detail=why)
+                    self.recorder.update(watchdog={"absent": why})
                 return
             if self._monitor_log is None:
                 self._monitor_log = MonitorLog(self.recorder.run_dir / "monitor.csv")
@@ -577,7 +581,7 @@ class BenchGuard:
         )
 
 
-def calibration_record(bench: Any) -> dict[str, Any]:
+def calibration_record(bench: BenchRole) -> dict[str, Any]:
     """Return the bench file's calibration sections for run.json."""
     config = getattr(bench, "config", None)
     out: dict[str, Any] = {}
