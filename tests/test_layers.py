@@ -42,7 +42,7 @@ LAYERS: list[tuple[str, tuple[str, ...]]] = [
     ("bench", ("bench", "roles", "hv_off", "identity", "watchdog", "watchdog_sessions", "watchdog_check")),
     ("vision", ("vision",)),
     ("protocol", ("protocol", "uniaxial.protocol", "uniaxial.material", "uniaxial.analysis")),
-    ("preflight", ("preflight",)),
+    ("preflight", ("preflight", "live_calibration")),
     ("record", ("record",)),
     ("guard", ("guard", "live")),
     ("loops", ("runner", "uniaxial.runner")),
