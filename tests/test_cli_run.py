@@ -237,3 +237,17 @@ def test_live_lines_plain_when_piped_and_rich_on_a_terminal() -> None:
     live.start(4, 20.0, 0.0, [5.0, 10.0, 15.0, 18.0])
     live.step(row, 6.0)
     assert live.time_left_s(6.0) == 15.0  # planned: 20 s in all, the first step ends at 5 s
+
+
+@pytest.mark.parametrize("bench_file", [None, "simulated.toml"])
+def test_the_duration_estimate_is_within_ten_percent_of_the_dry_run(tmp_path: Path, bench_file: str | None) -> None:
+    """check's and the live line's plan counts the stage's moves, the head's settling, the ramps,
+    the dwells and the frames: within 10 % of the bench time the dry run then takes."""
+    root = Path(__file__).parents[1]
+    argv = ["run", str(root / "protocols" / "default-sweep.toml"), "--out", str(tmp_path / "run")]
+    if bench_file is not None:
+        argv += ["--bench", str(root / "benches" / bench_file)]
+    assert main(argv) == 0
+    info = json.loads((tmp_path / "run" / "run.json").read_text())
+    took_s = info["bench_time_end_s"] - info["bench_time_start_s"]
+    assert info["estimated_duration_s"] == pytest.approx(took_s, rel=0.10)

@@ -7,6 +7,7 @@ block; a fuzzed protocol or bench file gives exit 0 or 2, never a traceback.
 
 from __future__ import annotations
 
+import io
 import threading
 import time
 from pathlib import Path
@@ -523,3 +524,35 @@ def test_measure_refuses_an_image_whose_header_claims_40000_by_40000(
     path = _png_header_only(tmp_path / "huge.png", 40_000, 40_000)
     code, _, err = cli_run(capsys, "measure", str(path), "--pipe-radius", "16mm")
     assert_one_line_refusal(code, err, str(path), "larger than any camera frame")
+
+
+def test_a_live_display_that_fails_cannot_stop_the_run(tmp_path: Path, api: ModelApi) -> None:
+    """The terminal goes away mid-run (SSH dropped, `| head` closed the pipe): the run goes on,
+    finishes its record and ends with the bench safe."""
+    from dea_bench.live import PlainLive
+
+    class ClosedTerminal(io.StringIO):
+        def write(self, text: str) -> int:
+            if self.getvalue().count("\n") >= 3:
+                raise BrokenPipeError(32, "Broken pipe")
+            return super().write(text)
+
+    protocol_path = write(tmp_path, "p.toml", PROTOCOL)
+    write(tmp_path, "bench.toml", BENCH)
+    protocol = load_protocol(protocol_path)
+    clock = VirtualClock()
+    bench = open_bench(load_bench(tmp_path / "bench.toml"), clock, protocol.membrane(0.016))
+    run_dir = claim_run_dir(tmp_path / "run")
+    recorder = Recorder(
+        run_dir, protocol_path=protocol_path, protocol_text=protocol.text, bench_path=None, bench_text=None
+    )
+    try:
+        result = run_protocol(
+            protocol, bench, recorder, clock, threading.Event(), api=api, live=PlainLive(ClosedTerminal())
+        )
+        clock.sleep(0.5)
+        assert bench.plant is not None and bench.plant.hv_output_v <= 30.0
+    finally:
+        bench.close()
+    assert (result.status, result.exit_code) == ("completed", 0)
+    assert read_run(run_dir)["status"] == "completed" and len(read_steps(run_dir)) == 4

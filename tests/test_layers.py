@@ -32,6 +32,7 @@ LAYERS: list[tuple[str, tuple[str, ...]]] = [
             "addresses",
             "reference",
             "safety",
+            "timing",
             "uniaxial$",  # the package's own __init__ (a docstring); `$`: this name only
         ),
     ),

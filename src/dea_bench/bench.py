@@ -39,8 +39,9 @@ from dea_bench.hv_off import HvOffResult, remove_hv
 from dea_bench.identity import bench_identities, identify_at_open
 from dea_bench.model.membrane import Membrane
 from dea_bench.simulators.config import SimulationConfig
+from dea_bench.timing import BenchTiming
 from dea_bench.transport import open_serial, open_visa
-from dea_bench.units import Acceleration, Current, Density, Duration, Length, Pressure, Voltage, VoltageRate
+from dea_bench.units import Acceleration, Current, Density, Duration, Length, Pressure, Speed, Voltage, VoltageRate
 from dea_bench.watchdog import WatchdogSessions
 
 if TYPE_CHECKING:
@@ -185,6 +186,9 @@ class PressureHeadConfig(_Section):
     max_pressure_pa: Pressure = Field(default=3000.0, ge=-100e3, le=100e3, validate_default=True)
     position_tolerance_steps: int = Field(default=2, ge=0, le=10**6)
     settle_time_s: Duration = Field(default=0.0, ge=0, le=3600)
+    # How fast the stage carries the reservoir (its configured maximum speed): how long a
+    # case's pressure takes to set, in the plan (`check`, the live line's time left).
+    speed_m_per_s: Speed = Field(default=5e-3, ge=1e-6, le=1.0)
     move_timeout_s: Duration = Field(default=120.0, gt=0, le=86_400)
     poll_interval_s: Duration = Field(default=0.1, ge=1e-3, le=60)
     home_if_needed: bool = True
@@ -260,6 +264,8 @@ class CameraConfig(_Section):
     rim_row_px: float | None = Field(default=None, ge=0, le=20_000)
     tilt_rad: float | None = Field(default=None, ge=-0.5, le=0.5)
     metres_per_pixel: Length | None = Field(default=None, gt=0, le=1e-2)
+    # One frame's grab, in the plan: a video camera's frame period (30 fps by default).
+    frame_interval_s: Duration = Field(default=1.0 / 30.0, ge=0, le=60)
 
     @field_validator("roi_px")
     @classmethod
@@ -299,6 +305,26 @@ class BenchConfig(_Section):
     transducer: TransducerConfig | None = None
     camera: CameraConfig = Field(default_factory=CameraConfig)
     simulation: SimulationConfig | None = None
+
+    def timing(self) -> BenchTiming:
+        """What this bench adds to a protocol's plan (`Protocol.estimated_duration_s`)."""
+        head = self.pressure_head
+        sim = self.simulation
+        speed = None
+        if head.mode == "stage":
+            speed = sim.stage_speed_m_per_s if sim is not None and sim.stage_speed_m_per_s else head.speed_m_per_s
+        frame_s = sim.camera.frame_interval_s if sim is not None else self.camera.frame_interval_s
+        start_m = 0.0
+        if sim is not None and sim.start_steps is not None:
+            start_m = (sim.start_steps - head.head_zero_steps) * head.metres_per_step
+        return BenchTiming(
+            head_speed_m_per_s=speed,
+            head_settle_s=head.settle_time_s,
+            head_start_m=start_m,
+            frame_s=frame_s,
+            water_density_kg_m3=head.water_density_kg_m3,
+            gravity_m_s2=head.gravity_m_s2,
+        )
 
     @property
     def simulated(self) -> bool:

@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import logging
+import os
 import sys
 from collections.abc import Sequence
 
@@ -65,6 +66,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:  # a started run handles its own Ctrl-C and returns its result
         print("dea-bench: interrupted (Ctrl-C); no run was in progress", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # the reader of stdout went away (`| head`); a run's record is already finished
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())  # so that the interpreter's final flush does not fail again
+        return 141  # 128 + SIGPIPE, as a shell reports it
 
 
 def _main(argv: Sequence[str] | None) -> int:

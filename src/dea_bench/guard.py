@@ -38,6 +38,7 @@ from dea_bench.bounded import call_bounded
 from dea_bench.clock import Clock
 from dea_bench.errors import InstrumentError, InstrumentTimeout, RecordLost, SafetyAbort
 from dea_bench.hv_off import HvOffResult
+from dea_bench.live import safe_live
 from dea_bench.ramp import ramp_points
 from dea_bench.record import Recorder
 from dea_bench.roles import BenchRole, LiveRole
@@ -141,7 +142,7 @@ class BenchGuard:
         self.stop_event = stop_event
         self.safety = safety
         self.ramp = ramp
-        self.live = live
+        self.live = safe_live(live)  # a display that fails (a closed terminal) cannot stop the run
         self.current_limit_a = current_limit_a(safety, getattr(bench, "config", None))
         self.leak: LeakCheck | None = None  # set once a pressure is settled
         self.last_image: np.ndarray | None = None  # the abort frame, unless a later one is grabbed

@@ -209,3 +209,46 @@ class LiveGroup:
     def stop(self, status: str, reason: str, detail: str) -> None:
         for live in self.lives:
             live.stop(status, reason, detail)
+
+
+class SafeLive:
+    """A live display that can never stop a run: the first error it raises switches it off.
+
+    The run's terminal can go away under it (an SSH session dropped, `| head` closing the
+    pipe, a plot window's backend failing); writing to it then raises. A display is for
+    the operator, the record is the truth: the run goes on, and the close-out still
+    finishes the record and makes the bench safe.
+    """
+
+    def __init__(self, live: Any) -> None:
+        self._live = live
+        self.failed = False
+
+    def _call(self, name: str, *args: Any) -> None:
+        if self.failed:
+            return
+        try:
+            getattr(self._live, name)(*args)
+        except Exception as exc:  # e.g. BrokenPipeError, OSError(EIO) from a closed terminal
+            self.failed = True
+            log.warning("live display off (%s: %s); the run and its record go on", type(exc).__name__, exc)
+
+    def start(self, total_steps: int, duration_s: float, now_s: float, planned_ends_s: Any = None) -> None:
+        self._call("start", total_steps, duration_s, now_s, planned_ends_s)
+
+    def tick(self, now_s: float) -> None:
+        self._call("tick", now_s)
+
+    def step(self, row: dict[str, Any], now_s: float) -> None:
+        self._call("step", row, now_s)
+
+    def event(self, kind: str, data: dict[str, Any], now_s: float) -> None:
+        self._call("event", kind, data, now_s)
+
+    def stop(self, status: str, reason: str, detail: str) -> None:
+        self._call("stop", status, reason, detail)
+
+
+def safe_live(live: Any) -> SafeLive | None:
+    """Wrap `live` in a SafeLive (None stays None)."""
+    return None if live is None or isinstance(live, SafeLive) else SafeLive(live)

@@ -29,6 +29,7 @@ from dea_bench.ranges import (
     THICKNESS_RANGE_M,
 )
 from dea_bench.safety import RunSafety
+from dea_bench.timing import BenchTiming
 from dea_bench.units import Duration, Fraction, Length, Pressure, Voltage, VoltageRate
 from dea_bench.units import Field as ElectricField
 
@@ -445,25 +446,31 @@ class Protocol:
         """Return the time in s to ramp between two voltages at the protocol's rate."""
         return abs(to_v - from_v) / self.spec.voltage.ramp_rate
 
-    def planned_step_times_s(self) -> list[float]:
-        """Return, per step, the bench time in s planned up to its end (settling, ramps,
-        dwells; frames and stage moves not counted)."""
+    def planned_step_times_s(self, timing: BenchTiming | None = None) -> list[float]:
+        """Return, per step, the bench time in s planned up to its end: the ramps, the
+        dwells, each case's pressure (the reservoir's move at the bench's speed, its own
+        settling and the protocol's) and, with a bench's `timing`, the frames' grabs."""
+        timing = timing or BenchTiming()
         total_s = 0.0
         previous_v = 0.0
         previous_case = None
+        head_m = timing.head_start_m
         ends = []
         for step in self.steps():
             if step.case != previous_case:  # the runner goes to 0 V before a new pressure
-                total_s += self.ramp_time_s(previous_v, 0.0) + self.spec.settling.settle
-                previous_v, previous_case = 0.0, step.case
-            total_s += self.ramp_time_s(previous_v, step.voltage_v) + step.dwell_s
+                height_m = step.pressure_pa / (timing.water_density_kg_m3 * timing.gravity_m_s2)
+                move_s = abs(height_m - head_m) / timing.head_speed_m_per_s if timing.head_speed_m_per_s else 0.0
+                total_s += self.ramp_time_s(previous_v, 0.0) + move_s + timing.head_settle_s
+                total_s += self.spec.settling.settle
+                previous_v, previous_case, head_m = 0.0, step.case, height_m
+            total_s += self.ramp_time_s(previous_v, step.voltage_v) + step.dwell_s + step.frames * timing.frame_s
             previous_v = step.voltage_v
             ends.append(total_s)
         return ends
 
-    def estimated_duration_s(self) -> float:
+    def estimated_duration_s(self, timing: BenchTiming | None = None) -> float:
         """Return the planned bench time in s of a whole run, the final ramp down included."""
-        ends = self.planned_step_times_s()
+        ends = self.planned_step_times_s(timing)
         last_v = self.steps()[-1].voltage_v
         return (ends[-1] if ends else 0.0) + self.ramp_time_s(last_v, 0.0)
 

@@ -168,7 +168,7 @@ class BalloonLoop:
         )
         self.protocol = protocol
         self.recorder = recorder
-        self.live = live
+        self.live = self.guard.live  # the guard's safe wrapper of the display
         self.remount = remount
         self.checks = checks
         self.measure = measure
@@ -183,6 +183,8 @@ class BalloonLoop:
         self.calibration: CaseCalibration | None = None  # the live fit of the current case
         self.specimen_fits: list[dict[str, Any]] = []  # every fit, for run.json
         self.on_step: Callable[[dict[str, Any]], None] | None = None  # gets each recorded row
+        config = getattr(bench, "config", None)
+        self.timing = config.timing() if hasattr(config, "timing") else None  # the bench's part of the plan
 
     def run(self) -> RunResult:
         """Execute every step; always end with the bench made safe and the record closed."""
@@ -199,7 +201,7 @@ class BalloonLoop:
             limits={"current_limit_a": guard.current_limit_a, **self.safety.model_dump()},
             tolerances=self.tolerances.model_dump(),
             steps_planned=len(self.checks),
-            estimated_duration_s=self.protocol.estimated_duration_s(),
+            estimated_duration_s=self.protocol.estimated_duration_s(self.timing),
             bench_time_start_s=guard.now(),
             metadata=self.protocol.metadata_json(),
             **run_record_fields(guard.bench),  # simulated or not, and every instrument's identity
@@ -211,9 +213,9 @@ class BalloonLoop:
         if self.live is not None:
             self.live.start(
                 len(self.checks),
-                self.protocol.estimated_duration_s(),
+                self.protocol.estimated_duration_s(self.timing),
                 guard.now(),
-                self.protocol.planned_step_times_s(),
+                self.protocol.planned_step_times_s(self.timing),
             )
         current_case = None
         for check in self.checks:

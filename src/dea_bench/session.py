@@ -60,6 +60,7 @@ class BalloonCheck:
     checks: list[StepCheck]
     problems: list[str]
     notes: list[str] = field(default_factory=list)
+    estimated_duration_s: float = 0.0  # on this bench: its stage moves and frames included
 
 
 @dataclass(frozen=True)
@@ -292,7 +293,9 @@ def check_protocol(protocol_path: Path, bench_path: Path | None) -> BalloonCheck
     config = load_bench(bench_path)
     checks, problems = preflight(protocol, config)
     notes = _watchdog_notes(config, problems)
-    return BalloonCheck(protocol, checks, problems, notes)
+    return BalloonCheck(
+        protocol, checks, problems, notes, estimated_duration_s=protocol.estimated_duration_s(config.timing())
+    )
 
 
 def _watchdog_notes(config: BenchConfig, problems: list[str]) -> list[str]:

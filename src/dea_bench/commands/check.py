@@ -81,7 +81,7 @@ def _check(args: argparse.Namespace) -> int:
         protocol = report.protocol
         print(
             f"protocol {protocol.name}: {len(report.checks)} steps, model {protocol.model}, "
-            f"about {protocol.estimated_duration_s():.0f} s of bench time"
+            f"about {report.estimated_duration_s:.0f} s of bench time"
         )
         print(format_table(report.checks))
         ok_line = "pre-flight ok: every step is within the bench's limits and the safety margins"

@@ -159,7 +159,7 @@ class SimulationConfig(BaseModel):
     amplifier_bandwidth_hz: float | None = Field(default=None, gt=0, le=1e7, allow_inf_nan=False)
     leakage_resistance_ohm: float = Field(default=1e11, ge=1e3, le=1e16)
 
-    stage_speed_m_per_s: Speed = Field(default=5e-3, ge=1e-6, le=1.0)
+    stage_speed_m_per_s: Speed | None = Field(default=None, ge=1e-6, le=1.0)  # None: [pressure_head] speed
     stage_travel_steps: int = Field(default=2_000_000, gt=0, le=10**9)
     start_steps: int | None = Field(default=None, ge=0, le=10**9)
 

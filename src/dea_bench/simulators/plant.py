@@ -130,6 +130,7 @@ class PlantSettings:
     bandwidth_hz: float = math.inf  # small-signal -3 dB bandwidth (one pole); inf: slew rate only
     leakage_resistance_ohm: float = 1.0e11
     metres_per_step: float = 1.984375e-7
+    stage_speed_m_per_s: float = 5e-3  # [simulation] stage_speed_m_per_s, else [pressure_head] speed_m_per_s
     head_zero_steps: int = 0
     water_density_kg_m3: float = 998.2
     gravity_m_s2: float = 9.80665
@@ -181,6 +182,7 @@ class PlantSettings:
             water_density_kg_m3=pick(None, head, "water_density_kg_m3", defaults.water_density_kg_m3),
             water_column=head is not None and getattr(head, "medium", "water") == "water",
             gravity_m_s2=pick(None, head, "gravity_m_s2", defaults.gravity_m_s2),
+            stage_speed_m_per_s=pick(sim.stage_speed_m_per_s, head, "speed_m_per_s", defaults.stage_speed_m_per_s),
             interlock_fitted=getattr(config, "interlock", None) is not None,
         )
 
@@ -625,7 +627,7 @@ class Plant:
     @property
     def stage_max_speed_steps_per_s(self) -> float:
         """Return the stage's maximum speed (moves and homing), microsteps/s."""
-        configured = self.settings.sim.stage_speed_m_per_s / self.settings.metres_per_step
+        configured = self.settings.stage_speed_m_per_s / self.settings.metres_per_step
         return self._max_speed_steps_per_s or configured
 
     def set_stage_max_speed(self, steps_per_s: float) -> None:

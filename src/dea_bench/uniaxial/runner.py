@@ -148,7 +148,7 @@ class UniaxialLoop:
         )
         self.protocol = protocol
         self.recorder = recorder
-        self.live = live
+        self.live = self.guard.live  # the guard's safe wrapper of the display
         self.operator = operator
         self.measure = measure
         self.simulated = simulated
