@@ -3,7 +3,6 @@
 import math
 import subprocess
 import sys
-import timeit
 
 import numpy as np
 import pytest
@@ -136,8 +135,31 @@ def test_asking_for_paper_imports_no_other_model_module_and_no_scipy():
     assert "dea_bench.model.ritz" in loaded
 
 
-@pytest.mark.parametrize("model", ["paper", "ritz-maxwell"])
-def test_a_scalar_prediction_costs_microseconds(model):
-    predict(WORKED, 1370.0, 3000.0, model=model)  # warm the caches
-    best_s = min(timeit.repeat(lambda: predict(WORKED, 1370.0, 3000.0, model=model), number=200, repeat=5)) / 200
-    assert best_s < 100e-6  # typically 20 us; a millisecond path would fail by far
+def _calls_in(fn) -> int:
+    """Count the Python and C function calls one call of `fn` makes (a profile hook, no clock)."""
+    calls = 0
+
+    def hook(frame, event, arg):
+        nonlocal calls
+        calls += event in ("call", "c_call")
+
+    sys.setprofile(hook)
+    try:
+        fn()
+    finally:
+        sys.setprofile(None)
+    return calls
+
+
+@pytest.mark.parametrize("model", ["paper", "ritz-maxwell", "neo-hookean"])
+def test_a_scalar_prediction_is_a_closed_form_not_a_solve(model):
+    """A scalar prediction costs microseconds because it is a closed form or a table look-up:
+    ~100 calls today, where a root search, an ODE solve or a spline build is thousands.
+    Counted, not timed, so a loaded machine cannot fail it."""
+    predict(WORKED, 1370.0, 3000.0, model=model)  # warm the caches (the table loads once)
+    assert _calls_in(lambda: predict(WORKED, 1370.0, 3000.0, model=model)) < 400
+
+
+def test_the_call_counter_sees_a_solve():
+    """The bound above can fail: the full shooting solve counts far beyond it."""
+    assert _calls_in(lambda: predict(WORKED, 1370.0, 3000.0, model="neo-hookean-full")) > 4000

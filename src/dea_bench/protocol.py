@@ -426,7 +426,7 @@ class Protocol:
     def steps(self) -> list[Step]:
         """Return every step of the run in order: each case, then its voltage sequence."""
         voltages_v = self.spec.voltage.sequence_v()
-        steps = []
+        steps: list[Step] = []
         for case in self.cases():
             for voltage_v in voltages_v:
                 steps.append(

@@ -26,6 +26,7 @@ from dea_bench.protocol import FramePolicy, Protocol, Step
 from dea_bench.record import Recorder
 from dea_bench.roles import BenchRole, LiveRole
 from dea_bench.signals import Terminated, install_sigterm_handler, sigterm_stops
+from dea_bench.timing import BenchTiming
 
 log = logging.getLogger(__name__)
 
@@ -183,8 +184,8 @@ class BalloonLoop:
         self.calibration: CaseCalibration | None = None  # the live fit of the current case
         self.specimen_fits: list[dict[str, Any]] = []  # every fit, for run.json
         self.on_step: Callable[[dict[str, Any]], None] | None = None  # gets each recorded row
-        config = getattr(bench, "config", None)
-        self.timing = config.timing() if hasattr(config, "timing") else None  # the bench's part of the plan
+        timing = getattr(getattr(bench, "config", None), "timing", None)
+        self.timing: BenchTiming | None = timing() if callable(timing) else None  # the bench's part of the plan
 
     def run(self) -> RunResult:
         """Execute every step; always end with the bench made safe and the record closed."""

@@ -7,7 +7,7 @@ All quantities are SI floats inside; in the file they may be written with units
 from __future__ import annotations
 
 import math
-from typing import Literal
+from typing import Literal, get_args
 
 from pydantic import BaseModel, Field, field_validator, model_validator
 
@@ -70,7 +70,7 @@ class FaultSpec(BaseModel):
         if self.after_commands is not None and self.instrument is None:
             raise ValueError(
                 f"fault {self.kind!r}: after_commands={self.after_commands} needs an instrument "
-                f"(one of {', '.join(InstrumentName.__args__)})"
+                f"(one of {', '.join(get_args(InstrumentName))})"
             )
         allowed = _KIND_INSTRUMENTS.get(self.kind)
         if allowed is not None:

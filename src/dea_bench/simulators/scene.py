@@ -210,21 +210,22 @@ def expose(
     `work`: a float32 array of the frame's shape to use as scratch (a camera keeps one, so
     that a frame costs no allocation of its own).
     """
-    image = work if work is not None and work.shape == clean.shape else np.empty_like(clean, dtype=np.float32)
+    image: np.ndarray = work if work is not None and work.shape == clean.shape else np.empty(clean.shape, np.float32)
     if noise_std > 0:
         # cv2.randn is ~7x faster than numpy's normals; seed it from `rng` to stay reproducible.
         cv2.setRNGSeed(int(rng.integers(0, 2**31 - 1)))
-        cv2.randn(image, 0.0, float(noise_std))
+        cv2.randn(image, np.zeros(1), np.full(1, float(noise_std)))
         cv2.add(image, clean, dst=image, dtype=cv2.CV_32F)
     else:
         image[...] = clean
     cv2.max(image, 0.0, dst=image)
-    frame = cv2.convertScaleAbs(image)  # round to nearest, saturate at 255
+    frame = np.asarray(cv2.convertScaleAbs(image))  # round to nearest, saturate at 255
     if jpeg_quality is not None:
         ok, encoded = cv2.imencode(".jpg", frame, [cv2.IMWRITE_JPEG_QUALITY, int(jpeg_quality)])
-        if not ok:
+        decoded = cv2.imdecode(encoded, cv2.IMREAD_GRAYSCALE) if ok else None
+        if decoded is None:
             raise RuntimeError("JPEG encoding failed")
-        frame = cv2.imdecode(encoded, cv2.IMREAD_GRAYSCALE)
+        frame = np.asarray(decoded)
     return frame
 
 
