@@ -189,3 +189,19 @@ def test_simulated_camera_rehearses_a_hard_view(tmp_path) -> None:
     finally:
         bench.make_safe()
         bench.close()
+
+
+def test_a_noise_bank_gives_each_frame_independent_noise_that_averages_down() -> None:
+    """The camera's noise comes from windows of one field: per frame it must look like fresh
+    noise (its sigma), and five frames must average down as independent draws do."""
+    from dea_bench.simulators.scene import NoiseBank, expose
+
+    rng = np.random.default_rng(3)
+    flat = np.full((240, 320), 120.0, np.float32)
+    bank = NoiseBank(flat.shape, np.random.default_rng(4))
+    frames = [expose(flat, noise_std=4.0, jpeg_quality=None, rng=rng, noise=bank).astype(float) for _ in range(5)]
+    assert all(float(np.std(f - 120.0)) == pytest.approx(4.0, rel=0.05) for f in frames)
+    mean_std = float(np.std(np.mean(frames, axis=0) - 120.0))
+    assert mean_std == pytest.approx(4.0 / math.sqrt(5), rel=0.08)  # equal windows would stay at 4.0
+    pairs = [abs(np.corrcoef(a.ravel(), b.ravel())[0, 1]) for i, a in enumerate(frames) for b in frames[i + 1 :]]
+    assert max(pairs) < 0.05

@@ -4,9 +4,10 @@ Each grab shows the true profile through `dea_bench.simulators.scene`, with the 
 inner radius as the scale reference, stamped with the bench clock. The scene before the
 sensor (`render_clean`: the dome with its apex noise, the pipe, the light, the blur) is
 drawn once per true state of the membrane and kept; every frame then gets its own
-sensor noise and compression (`expose`). So the frames of one step share one apex noise
-draw (the dome's scatter from step to step) and differ by their sensor noise, and a
-five-frame step costs one rendering. Faults: camera_loss ends the frames.
+sensor noise (a window of one noise field drawn once: `NoiseBank`) and compression
+(`expose`). So the frames of one step share one apex noise draw (the dome's scatter
+from step to step) and differ by their sensor noise, and a five-frame step costs one
+rendering. Faults: camera_loss ends the frames.
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ from dea_bench.drivers.camera import Frame
 from dea_bench.errors import InstrumentError
 from dea_bench.simulators.config import CameraSceneConfig
 from dea_bench.simulators.plant import Plant
-from dea_bench.simulators.scene import expose, render_clean, textured_background
+from dea_bench.simulators.scene import NoiseBank, expose, render_clean, textured_background
 
 log = logging.getLogger(__name__)
 
@@ -47,6 +48,7 @@ class SimulatedCamera:
         self._clean: np.ndarray | None = None  # the last state's scene before the sensor
         self._clean_key: tuple[float, ...] | None = None
         self._work: np.ndarray | None = None  # scratch for each frame's noise
+        self._noise: NoiseBank | None = None  # every frame's sensor noise, drawn once
 
     @property
     def metres_per_pixel(self) -> float:
@@ -74,8 +76,15 @@ class SimulatedCamera:
         clean = self._clean_scene(plant.profile(), rng)
         if self._work is None or self._work.shape != clean.shape:
             self._work = np.empty(clean.shape, np.float32)
+        if self._noise is None or self._noise.shape != clean.shape:
+            self._noise = NoiseBank(clean.shape, rng)
         image = expose(
-            clean, noise_std=self.scene.noise_std, jpeg_quality=self.scene.jpeg_quality, rng=rng, work=self._work
+            clean,
+            noise_std=self.scene.noise_std,
+            jpeg_quality=self.scene.jpeg_quality,
+            rng=rng,
+            work=self._work,
+            noise=self._noise,
         )
         frame = Frame(image=image, timestamp_s=self._clock.now(), index=self._index)
         self._index += 1

@@ -197,6 +197,28 @@ def render_clean(
     return image
 
 
+class NoiseBank:
+    """Unit normal sensor noise for many frames of one size, drawn once.
+
+    Each frame takes the window of a field `margin_px` larger than the frame at an offset
+    drawn from `rng`. Two frames at different offsets see independent values at every
+    pixel (each pixel maps to a different field position), so an average of frames loses
+    noise as with fresh draws; two frames share their noise only at equal offsets (one
+    chance in margin_px^2 = 4096 per pair). A window costs ~0.4 ms where a fresh
+    1280x960 draw costs ~6 ms: the simulated camera's largest cost per frame.
+    """
+
+    def __init__(self, shape: tuple[int, int], rng: np.random.Generator, margin_px: int = 64) -> None:
+        self.shape = shape
+        self.margin_px = margin_px
+        self._field = rng.standard_normal((shape[0] + margin_px, shape[1] + margin_px), dtype=np.float32)
+
+    def window(self, rng: np.random.Generator) -> np.ndarray:
+        """Return one frame's unit normal noise (a view of the field), float32."""
+        row, col = (int(v) for v in rng.integers(0, self.margin_px, size=2))
+        return self._field[row : row + self.shape[0], col : col + self.shape[1]]
+
+
 def expose(
     clean: np.ndarray,
     *,
@@ -204,14 +226,18 @@ def expose(
     jpeg_quality: int | None,
     rng: np.random.Generator,
     work: np.ndarray | None = None,
+    noise: NoiseBank | None = None,
 ) -> np.ndarray:
     """Return one uint8 frame of a `render_clean` scene: its own sensor noise, then JPEG if asked.
 
     `work`: a float32 array of the frame's shape to use as scratch (a camera keeps one, so
-    that a frame costs no allocation of its own).
+    that a frame costs no allocation of its own). `noise`: a bank of the frame's shape to
+    take the noise from (a camera keeps one); without it the noise is drawn afresh.
     """
     image: np.ndarray = work if work is not None and work.shape == clean.shape else np.empty(clean.shape, np.float32)
-    if noise_std > 0:
+    if noise_std > 0 and noise is not None and noise.shape == clean.shape:
+        cv2.scaleAdd(noise.window(rng), float(noise_std), clean, dst=image)
+    elif noise_std > 0:
         # cv2.randn is ~7x faster than numpy's normals; seed it from `rng` to stay reproducible.
         cv2.setRNGSeed(int(rng.integers(0, 2**31 - 1)))
         cv2.randn(image, np.zeros(1), np.full(1, float(noise_std)))
