@@ -224,3 +224,19 @@ def test_units_after_a_failing_one_still_run() -> None:
     device, state = make_device()
     assert device.handle_line("VOLT:OFFS 99;VOLT:OFFS 1;*OPC?") == "1"
     assert state["offset1"] == 1.0 and pop_error(device) == -222
+
+
+@given(st.text(alphabet=st.sampled_from(list("AB1 ,;:?.-\t")), max_size=40))
+def test_the_fast_splits_agree_with_the_full_scan(text: str) -> None:
+    """Messages without quotes or parentheses take a str.split shortcut: same units, same parameters."""
+    from dea_bench.simulators import scpi
+
+    scanned_units = scpi.split_units(text + '""')  # a quote forces the character scan
+    assert scpi.split_units(text) == scanned_units[:-1] + [scanned_units[-1][:-2]]
+    scanned = scpi._scan_parameters(text) if text.strip() else []
+    try:
+        fast = scpi.split_parameters(text)
+    except scpi.ScpiError:
+        assert any(not p for p in scanned)  # the same empty parameter, refused
+    else:
+        assert fast == scanned
