@@ -121,6 +121,52 @@ def test_imports_only_point_down(module: str) -> None:
     assert not upward, f"{module} ({LAYERS[mine][0]}) imports upward: {', '.join(upward)}"
 
 
+def model_graph() -> dict[str, set[str]]:
+    """Return, per model/ module, the model/ modules it imports at run time."""
+    model = {m: p for m, p in MODULES.items() if m.startswith("dea_bench.model.")}
+    return {m: {i for i in imports_of(p) if i in model and i != m} for m, p in model.items()}
+
+
+def circle_in(graph: dict[str, set[str]]) -> list[str] | None:
+    """Return one import circle of `graph` (first module repeated at the end), or None."""
+    done: set[str] = set()
+
+    def visit(node: str, path: list[str]) -> list[str] | None:
+        for nxt in sorted(graph.get(node, ())):
+            if nxt in path:
+                return path[path.index(nxt) :] + [nxt]
+            if nxt not in done:
+                found = visit(nxt, [*path, nxt])
+                if found:
+                    return found
+        done.add(node)
+        return None
+
+    for start in sorted(graph):
+        if start not in done:
+            found = visit(start, [start])
+            if found:
+                return found
+    return None
+
+
+def test_the_model_modules_form_no_circle() -> None:
+    """The branch ODE, the searches over it and the predictors over both (docs/model-large.md)."""
+    circle = circle_in(model_graph())
+    assert circle is None, "circle in model/: " + " -> ".join(circle or [])
+
+
+def test_the_circle_finder_sees_the_old_circle(tmp_path: Path) -> None:
+    """The test above could not fail if the finder missed a lazy import that closes a circle."""
+    graph = model_graph()
+    assert "dea_bench.model.neo_hookean" in graph["dea_bench.model.stability"]  # the searches stand on the ODE
+    source = tmp_path / "probe.py"  # the old neo_hookean.py: a lazy import of the searches
+    source.write_text("def f():\n    from dea_bench.model import stability\n")
+    graph["dea_bench.model.neo_hookean"] |= imports_of(source) & set(graph)
+    circle = circle_in(graph)
+    assert circle is not None and {"dea_bench.model.neo_hookean", "dea_bench.model.stability"} <= set(circle)
+
+
 def test_the_checker_sees_an_upward_import(tmp_path: Path) -> None:
     """The test above could not fail if imports_of missed lazy imports: it must see them."""
     source = tmp_path / "probe.py"

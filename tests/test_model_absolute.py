@@ -15,8 +15,8 @@ import pytest
 from dea_bench.errors import ModelInputError
 from dea_bench.model import Membrane, predict
 from dea_bench.model import fast as fast_module
+from dea_bench.model import groups as groups_module
 from dea_bench.model import membrane as membrane_module
-from dea_bench.model import neo_hookean as nh
 from membrane_energy import Disc, apex_extrapolated_m
 
 RADIUS_M, THICKNESS_M, MODULUS_PA, PRESSURE_PA = 0.016, 100e-6, 0.8e6, 1370.0
@@ -41,13 +41,13 @@ def test_large_strain_models_match_the_energy_minimum(reference_m: dict[float, f
 
 
 def _scaled_phi2(monkeypatch: pytest.MonkeyPatch) -> None:
-    original = nh.group_scales
+    original = groups_module.group_scales
 
     def group_scales(membrane: Membrane) -> tuple[float, float]:
         scale_p, scale_phi2 = original(membrane)
         return scale_p, 1.01 * scale_phi2
 
-    monkeypatch.setattr(nh, "group_scales", group_scales)
+    monkeypatch.setattr(groups_module, "group_scales", group_scales)
     monkeypatch.setattr(fast_module, "group_scales", group_scales)
 
 
@@ -57,8 +57,8 @@ def _scaled_eps0(monkeypatch: pytest.MonkeyPatch) -> None:
 
 
 def _scaled_mu(monkeypatch: pytest.MonkeyPatch) -> None:
-    original = nh.shear_modulus_pa
-    monkeypatch.setattr(nh, "shear_modulus_pa", lambda membrane: 1.01 * original(membrane))
+    original = groups_module.shear_modulus_pa
+    monkeypatch.setattr(groups_module, "shear_modulus_pa", lambda membrane: 1.01 * original(membrane))
 
 
 @pytest.mark.parametrize("mutate", [_scaled_phi2, _scaled_eps0, _scaled_mu], ids=["phi2", "eps0", "mu"])

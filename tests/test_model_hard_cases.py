@@ -7,8 +7,8 @@ import math
 import pytest
 
 from dea_bench.model import budget, predict, stability
-from dea_bench.model import neo_hookean as nh
 from dea_bench.model.fast import ERROR_BOUND
+from dea_bench.model.groups import groups
 from dea_bench.model.hencky import hencky_coefficient
 from dea_bench.model.membrane import Membrane
 from dea_bench.model.result import NOT_CONVERGED, OK, WRINKLED
@@ -17,7 +17,7 @@ PAPER = Membrane(radius_m=0.016, thickness_m=100e-6, youngs_modulus_pa=0.8e6)
 
 
 def test_a_spent_budget_ends_the_solve_with_what_it_reached() -> None:
-    pressure, phi2 = (float(g) for g in nh.groups(PAPER, 1370.0, 2000.0))
+    pressure, phi2 = (float(g) for g in groups(PAPER, 1370.0, 2000.0))
     assert stability.equilibrium(pressure, phi2).status == OK  # caches the limits: the bound
     with budget.limit(10**7) as outer:  # below then falls on the pole-stretch root
         eq = stability.equilibrium(pressure, phi2, max_evaluations=3000)
@@ -70,7 +70,7 @@ def test_wrinkled_input_gives_the_boundary_state_in_the_full_solve_and_the_table
     assert abs(full.extra["hoop_tension_clamp_n_per_m"]) < 1e-9  # on the boundary
     assert "wrinkling boundary" in full.warnings[0]
     # the boundary state is the taut state at a lower voltage, same pressure (cached solves)
-    p, phi2 = (float(g) for g in nh.groups(PAPER, 20.0, 2000.0))
+    p, phi2 = (float(g) for g in groups(PAPER, 20.0, 2000.0))
     eq = stability.equilibrium(p, phi2)
     assert eq.state.phi2 < phi2 and eq.state.pressure == pytest.approx(p, rel=1e-9)
     taut = stability.equilibrium(p, eq.state.phi2 * (1 - 1e-4))

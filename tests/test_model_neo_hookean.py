@@ -7,8 +7,9 @@ import math
 import numpy as np
 import pytest
 
+from dea_bench.model import full, stability
 from dea_bench.model import neo_hookean as nh
-from dea_bench.model import stability
+from dea_bench.model.groups import groups
 from dea_bench.model.hencky import hencky_coefficient, voltage_table
 from dea_bench.model.membrane import Membrane
 from dea_bench.model.result import BENDING_DOMINATED, BEYOND_LIMIT_PRESSURE, BEYOND_SNAP_THROUGH, OK, WRINKLED
@@ -80,7 +81,7 @@ def test_small_strain_limit_is_hencky_at_nu_half(m_group: float) -> None:
 
 def test_deflection_rises_with_pressure_and_voltage_below_the_fold() -> None:
     volts = np.array([0.0, 1500.0, 3000.0, 4500.0])
-    by_voltage = nh.predict_neo_hookean(PAPER, np.full(4, 1370.0), volts)
+    by_voltage = full.predict_neo_hookean(PAPER, np.full(4, 1370.0), volts)
     assert np.all(by_voltage.status == OK)
     assert np.all(np.diff(by_voltage.apex_deflection_m) > 0)
     assert np.all(np.diff(by_voltage.pole_stretch) > 0)
@@ -92,7 +93,7 @@ def test_deflection_rises_with_pressure_and_voltage_below_the_fold() -> None:
 
 
 def test_prediction_fields_are_consistent() -> None:
-    r = nh.predict_neo_hookean(PAPER, np.array([1370.0]), np.array([3000.0]), profile_points=41)
+    r = full.predict_neo_hookean(PAPER, np.array([1370.0]), np.array([3000.0]), profile_points=41)
     l0 = float(r.pole_stretch[0])
     assert r.status[0] == OK
     assert r.pole_thickness_strain[0] == pytest.approx(1.0 - 1.0 / l0**2)
@@ -108,7 +109,7 @@ def test_prediction_fields_are_consistent() -> None:
 
 
 def test_zero_pressure_is_flat_and_wrinkled_with_voltage() -> None:
-    r = nh.predict_neo_hookean(PAPER, np.zeros(2), np.array([0.0, 500.0]))
+    r = full.predict_neo_hookean(PAPER, np.zeros(2), np.array([0.0, 500.0]))
     assert list(r.status) == [OK, WRINKLED]
     assert np.all(r.apex_deflection_m == 0.0)
     assert np.all(r.pole_stretch == 1.0)
@@ -120,26 +121,26 @@ def test_extreme_sizes_scale_through_the_groups(radius_m: float, thickness_m: fl
     m = Membrane(radius_m=radius_m, thickness_m=thickness_m, youngs_modulus_pa=0.8e6)
     pressure = 1370.0 * (0.016 / 100e-6) / (radius_m / thickness_m)
     voltage = 2000.0 * thickness_m / 100e-6
-    r = nh.predict_neo_hookean(m, np.array([pressure]), np.array([voltage]))
-    ref = nh.predict_neo_hookean(PAPER, np.array([1370.0]), np.array([2000.0]))
+    r = full.predict_neo_hookean(m, np.array([pressure]), np.array([voltage]))
+    ref = full.predict_neo_hookean(PAPER, np.array([1370.0]), np.array([2000.0]))
     assert r.status[0] == OK
     assert r.apex_deflection_m[0] / radius_m == pytest.approx(ref.apex_deflection_m[0] / 0.016, rel=1e-9)
 
 
 def test_tiny_pressure_group_has_a_finite_answer() -> None:
     m = Membrane(radius_m=1e-4, thickness_m=1e-2, youngs_modulus_pa=1e9)
-    r = nh.predict_neo_hookean(m, np.array([1e-3]), np.array([0.0]))
-    p, _ = nh.groups(m, 1e-3, 0.0)
+    r = full.predict_neo_hookean(m, np.array([1e-3]), np.array([0.0]))
+    p, _ = groups(m, 1e-3, 0.0)
     assert r.status[0] == BENDING_DOMINATED  # d0 ~ 1e-9 t: a membrane answer, flagged
     expected = hencky_coefficient(0.5) * (float(p) / 3) ** (1 / 3)
     assert r.apex_deflection_m[0] / 1e-4 == pytest.approx(expected, rel=1e-3)
 
 
 def test_mixed_array_has_per_element_status_and_nan_only_where_not_ok() -> None:
-    p_lim = stability.unloaded_limit().pressure / float(nh.groups(PAPER, 1.0, 0.0)[0])
+    p_lim = stability.unloaded_limit().pressure / float(groups(PAPER, 1.0, 0.0)[0])
     pressures = np.array([1370.0, 1.01 * p_lim, 1370.0, 20.0])
     volts = np.array([2000.0, 0.0, 6000.0, 2000.0])
-    r = nh.predict_neo_hookean(PAPER, pressures, volts)
+    r = full.predict_neo_hookean(PAPER, pressures, volts)
     assert list(r.status) == [OK, BEYOND_LIMIT_PRESSURE, BEYOND_SNAP_THROUGH, WRINKLED]
     assert np.isfinite(r.apex_deflection_m[[0, 3]]).all()
     assert np.isnan(r.apex_deflection_m[[1, 2]]).all()

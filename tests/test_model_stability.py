@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from dea_bench import model
+from dea_bench.model import full, stability
 from dea_bench.model import neo_hookean as nh
-from dea_bench.model import stability
 from dea_bench.model.membrane import Membrane
 from dea_bench.model.result import BEYOND_LIMIT_PRESSURE, BEYOND_SNAP_THROUGH, OK, WRINKLED
 
@@ -35,7 +35,7 @@ def test_fold_and_limit_pressure_are_one_curve_falling_with_voltage() -> None:
 
 def test_just_below_the_fold_is_ok_and_just_above_has_no_state() -> None:
     v_c = stability.snap_through_voltage(PAPER, 1370.0)
-    r = nh.predict_neo_hookean(PAPER, np.full(3, 1370.0), v_c * np.array([1 - 1e-3, 1 - 1e-5, 1 + 1e-3]))
+    r = full.predict_neo_hookean(PAPER, np.full(3, 1370.0), v_c * np.array([1 - 1e-3, 1 - 1e-5, 1 + 1e-3]))
     assert list(r.status) == [OK, OK, BEYOND_SNAP_THROUGH]
     assert np.isfinite(r.apex_deflection_m[:2]).all() and math.isnan(r.apex_deflection_m[2])
     # the deflection climbs steeply into the fold (d d0/dV -> infinity) but stays finite
@@ -45,7 +45,7 @@ def test_just_below_the_fold_is_ok_and_just_above_has_no_state() -> None:
 
 def test_pressure_near_the_limit_pressure() -> None:
     p_lim = stability.limit_pressure(PAPER, 0.0)
-    r = nh.predict_neo_hookean(PAPER, p_lim * np.array([1 - 1e-4, 1 + 1e-4]), np.zeros(2))
+    r = full.predict_neo_hookean(PAPER, p_lim * np.array([1 - 1e-4, 1 + 1e-4]), np.zeros(2))
     assert list(r.status) == [OK, BEYOND_LIMIT_PRESSURE]
     assert math.isfinite(r.apex_deflection_m[0]) and math.isnan(r.apex_deflection_m[1])
     assert r.limit_pressure_pa[1] == pytest.approx(p_lim)

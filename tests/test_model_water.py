@@ -9,9 +9,10 @@ import pytest
 
 from dea_bench.errors import ModelInputError
 from dea_bench.model import Membrane, calibrate_modulus, predict, stability
-from dea_bench.model import neo_hookean as nh
 from dea_bench.model.fast import ERROR_BOUND, load_table
-from dea_bench.model.water import GRAVITY_M_S2, WATER_DENSITY_KG_M3, evaluate_water_scalar, water_group, water_limit
+from dea_bench.model.groups import GRAVITY_M_S2, WATER_DENSITY_KG_M3, groups, water_group
+from dea_bench.model.neo_hookean import RTOL
+from dea_bench.model.water import evaluate_water_scalar, water_limit
 from membrane_energy import Disc, apex_extrapolated_m
 
 PAPER = Membrane(radius_m=0.016, thickness_m=100e-6, youngs_modulus_pa=0.8e6)
@@ -24,7 +25,7 @@ def wet_states() -> dict[float, float]:
     water = water_group(PAPER)
     out = {}
     for voltage in (0.0, 3000.0):
-        pressure, phi2 = (float(g) for g in nh.groups(PAPER, 1370.0, voltage))
+        pressure, phi2 = (float(g) for g in groups(PAPER, 1370.0, voltage))
         eq = stability.equilibrium(pressure, phi2, water=water)
         assert eq.status == "ok"
         out[voltage] = eq.state.apex
@@ -67,7 +68,7 @@ def test_the_column_raises_the_limit_pressure_and_the_snap_through_voltage() -> 
     water = water_group(PAPER)
     table = load_table()
     for phi2 in (0.0, 0.1):
-        full = stability.limit_pressure_group(phi2, nh.RTOL, water)
+        full = stability.limit_pressure_group(phi2, RTOL, water)
         assert full > stability.limit_pressure_group(phi2)  # the column helps hold the dome
         assert water_limit(table, phi2, water) == pytest.approx(full, rel=1e-4)
     wet = predict(PAPER, 1370.0, 0.0, water_column=True)
@@ -75,8 +76,8 @@ def test_the_column_raises_the_limit_pressure_and_the_snap_through_voltage() -> 
     assert wet.snap_through_voltage_v > dry.snap_through_voltage_v
     assert wet.limit_pressure_pa > dry.limit_pressure_pa
     # the fold and the limit-pressure curve are one curve, with the column too
-    p_back = water_limit(table, float(nh.groups(PAPER, 0.0, wet.snap_through_voltage_v)[1]), water)
-    assert p_back == pytest.approx(float(nh.groups(PAPER, 1370.0, 0.0)[0]), rel=1e-9)
+    p_back = water_limit(table, float(groups(PAPER, 0.0, wet.snap_through_voltage_v)[1]), water)
+    assert p_back == pytest.approx(float(groups(PAPER, 1370.0, 0.0)[0]), rel=1e-9)
 
 
 def test_auto_includes_the_column_only_when_its_effect_exceeds_the_tolerance() -> None:

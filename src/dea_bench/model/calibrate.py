@@ -26,9 +26,9 @@ from scipy.optimize import brentq
 
 from dea_bench.errors import ModelInputError
 from dea_bench.model.fast import load_table
+from dea_bench.model.groups import group_scales, water_group
 from dea_bench.model.inputs import check_membrane, check_nonnegative
 from dea_bench.model.membrane import Membrane
-from dea_bench.model.neo_hookean import group_scales
 from dea_bench.model.result import BEYOND_LIMIT_PRESSURE, BEYOND_SNAP_THROUGH, OK, WRINKLED, Prediction
 
 # States that end the taut branch on the soft side (bending_dominated is a validity flag on
@@ -100,7 +100,7 @@ def apex_along_modulus(membrane: Membrane, pressure_pa: float, voltage_v: float,
     table = load_table()
     evaluate: Callable[[float, float], tuple] = table.evaluate_scalar
     if water_column:
-        from dea_bench.model.water import evaluate_water_scalar, water_group
+        from dea_bench.model.water import evaluate_water_scalar
 
         water = water_group(membrane)
 

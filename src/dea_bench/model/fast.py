@@ -28,8 +28,9 @@ import numpy as np
 from scipy.interpolate import PchipInterpolator, RectBivariateSpline, make_interp_spline
 
 from dea_bench.errors import ModelInputError
+from dea_bench.model.assemble import assemble, status_warnings
+from dea_bench.model.groups import group_scales, groups, poisson_warning, water_group
 from dea_bench.model.membrane import Membrane
-from dea_bench.model.neo_hookean import assemble, group_scales, poisson_warning, status_warnings
 from dea_bench.model.result import (
     BEYOND_LIMIT_PRESSURE,
     BEYOND_SNAP_THROUGH,
@@ -303,7 +304,7 @@ def predict_neo_hookean_fast(
     apex, stretch, status, fold, limit = load_table().evaluate(pressure * scale_p, voltage * voltage * scale_phi2)
     radius_m = deflection_m = None
     if profile_points:
-        from dea_bench.model.neo_hookean import predict_neo_hookean
+        from dea_bench.model.full import predict_neo_hookean
 
         full = predict_neo_hookean(membrane, pressure[:1], voltage[:1], profile_points=profile_points)
         radius_m, deflection_m = full.radius_m, full.deflection_m
@@ -359,7 +360,7 @@ def _predict_scalar(
 
 def _predict_water(membrane: Membrane, pressure_pa: Any, voltage_v: Any, profile_points: int) -> Prediction:
     """The table path with the water column, element by element (model/water.py)."""
-    from dea_bench.model.water import BETA_MAX, evaluate_water_scalar, water_group
+    from dea_bench.model.water import BETA_MAX, evaluate_water_scalar
 
     scale_p, scale_phi2 = group_scales(membrane)
     pressure, voltage = (a.ravel() for a in np.broadcast_arrays(np.asarray(pressure_pa, float), voltage_v))
@@ -405,14 +406,14 @@ def _water_profile(
 
     (A full prediction with the column also searches V_c, ~20 s: a profile does not need it.)
     """
-    from dea_bench.model import neo_hookean as nh
-    from dea_bench.model import stability
+    from dea_bench.model.neo_hookean import profile
+    from dea_bench.model.stability import equilibrium
 
-    group_p, group_phi2 = (float(g) for g in nh.groups(membrane, pressure_pa, voltage_v))
-    eq = stability.equilibrium(group_p, group_phi2, dense=True, water=water)
+    group_p, group_phi2 = (float(g) for g in groups(membrane, pressure_pa, voltage_v))
+    eq = equilibrium(group_p, group_phi2, dense=True, water=water)
     if eq.state is None:
         return None, None
-    prof = nh.profile(eq.state, points)
+    prof = profile(eq.state, points)
     return prof.radius * membrane.radius_m, prof.deflection * membrane.radius_m
 
 

@@ -37,7 +37,7 @@ _MODELS: dict[str, str] = {
     "ritz-maxwell": "dea_bench.model.ritz:predict_ritz_maxwell",
     "hencky": "dea_bench.model.hencky:predict_hencky",
     "neo-hookean": "dea_bench.model.fast:predict_neo_hookean_fast",
-    "neo-hookean-full": "dea_bench.model.neo_hookean:predict_neo_hookean",
+    "neo-hookean-full": "dea_bench.model.full:predict_neo_hookean",
     "auto": "dea_bench.model.select:predict_auto",
 }
 MODEL_NAMES: tuple[str, ...] = tuple(_MODELS)

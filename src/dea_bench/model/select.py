@@ -78,7 +78,7 @@ def predict_auto(
     if ERROR_BOUND <= tolerance:
         reason = f"neo-hookean: table error bound {ERROR_BOUND:.3%} <= {tolerance:.3%}" + _tried(tried)
         return _replace(reference, "neo-hookean", reason)
-    from dea_bench.model.neo_hookean import predict_neo_hookean
+    from dea_bench.model.full import predict_neo_hookean
 
     full = predict_neo_hookean(membrane, pressure_pa, voltage_v, profile_points=profile_points)
     reason = f"neo-hookean-full: tolerance {tolerance:.3%} is below the table's bound {ERROR_BOUND:.3%}"
@@ -121,7 +121,7 @@ def _predict_auto_water(
     if ERROR_BOUND <= tolerance:
         reason = f"neo-hookean with the water column: table bound {ERROR_BOUND:.3%}; {verdict}" + _tried(tried)
         return _replace(reference, "neo-hookean", reason)
-    from dea_bench.model.neo_hookean import predict_neo_hookean
+    from dea_bench.model.full import predict_neo_hookean
 
     full = predict_neo_hookean(membrane, pressure_pa, voltage_v, profile_points=profile_points, water_column=True)
     reason = f"neo-hookean-full with the water column: tolerance {tolerance:.3%} below the table's bound; {verdict}"

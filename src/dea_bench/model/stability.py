@@ -25,8 +25,9 @@ from typing import Any
 import numpy as np
 from scipy.optimize import brentq, minimize_scalar
 
-from dea_bench.model import budget
-from dea_bench.model import neo_hookean as nh
+import dea_bench.model.budget as budget
+import dea_bench.model.neo_hookean as nh
+from dea_bench.model.groups import group_scales, water_group
 from dea_bench.model.membrane import Membrane
 from dea_bench.model.result import (
     BEYOND_LIMIT_PRESSURE,
@@ -203,7 +204,7 @@ def snap_through_voltage(membrane: Membrane, pressure_pa: Any, *, water_column: 
     Vectorised over `pressure_pa` by a loop: each element is a full fold computation
     (tens of seconds with the water column: `p` is then the clamp-plane pressure).
     """
-    scale_p, scale_phi2 = nh.group_scales(membrane)
+    scale_p, scale_phi2 = group_scales(membrane)
     water = _water_group(membrane, water_column)
     pressures = np.asarray(pressure_pa, dtype=np.float64)
     folds = np.array([fold_group(float(p) * scale_p, nh.RTOL, water) for p in pressures.ravel()])
@@ -216,7 +217,7 @@ def limit_pressure(membrane: Membrane, voltage_v: Any, *, water_column: bool = F
 
     With the water column it is the clamp-plane pressure at the limit point.
     """
-    scale_p, scale_phi2 = nh.group_scales(membrane)
+    scale_p, scale_phi2 = group_scales(membrane)
     water = _water_group(membrane, water_column)
     voltages = np.asarray(voltage_v, dtype=np.float64)
     out = np.array(
@@ -226,11 +227,7 @@ def limit_pressure(membrane: Membrane, voltage_v: Any, *, water_column: bool = F
 
 
 def _water_group(membrane: Membrane, water_column: bool) -> float:
-    if not water_column:
-        return 0.0
-    from dea_bench.model.water import water_group
-
-    return water_group(membrane)
+    return water_group(membrane) if water_column else 0.0
 
 
 @functools.lru_cache(maxsize=1)

@@ -26,14 +26,15 @@ import logging
 import math
 import time
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 from scipy.optimize import brentq
 
-from dea_bench.model import neo_hookean as nh
-from dea_bench.model import stability
+import dea_bench.model.neo_hookean as nh
+import dea_bench.model.stability as stability
 from dea_bench.model.hencky import voltage_table
+from dea_bench.model.table_coords import lobatto, region_b_pressure
+from dea_bench.model.water_table import build_water, build_water_limit
 
 log = logging.getLogger(__name__)
 
@@ -41,16 +42,6 @@ DEFAULT_PATH = Path(__file__).resolve().parent.parent / "data" / "neo_hookean_ta
 ROWS_A, NODES_A = 22, 21
 ROWS_B, NODES_B = 18, 17
 THIRD = 1.0 / 3.0
-
-
-def lobatto(n: int) -> np.ndarray:
-    """Return n Chebyshev-Lobatto nodes on [0, 1] (clustered at both ends)."""
-    return 0.5 - 0.5 * np.cos(np.linspace(0.0, math.pi, n))
-
-
-def region_b_pressure(x: Any, p_star: float) -> Any:
-    """Return P at region B's coordinate xB (P ~ xB^3 near 0, P* - P ~ (1 - xB)^2 near 1)."""
-    return p_star * (1.0 - (1.0 - x) ** 2) ** 3
 
 
 def state_at(pressure: float, phi2: float, low_l0: float, fold_l0: float) -> nh.BranchState:
@@ -80,8 +71,6 @@ def build() -> dict[str, np.ndarray]:
     a = _region_a(top, star, start)
     b = _region_b(star, start)
     curve_phi2, curve_p = _fold_curve(top.pressure, star.pressure, a, b)
-    from dea_bench.model.water_table import build_water, build_water_limit
-
     water = {**build_water(top.pressure, star.pressure, start), **build_water_limit(start)}
     return {
         **water,
@@ -235,8 +224,6 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(message)s")
     if args.water_only or args.water_limit_only:
-        from dea_bench.model.water_table import build_water, build_water_limit
-
         start = time.perf_counter()
         with np.load(args.out) as data:
             arrays = {k: data[k] for k in data.files}

@@ -2,11 +2,11 @@
 
 The balloon is filled with water from a reservoir whose head sets the pressure p at the
 clamp plane (Eq. 3); inside the dome the pressure at height z is p - rho g z (80 Pa less
-at an 8 mm apex, 6 % of 1.37 kPa). In the groups of model/neo_hookean.py this adds one,
+at an 8 mm apex, 6 % of 1.37 kPa). In the groups of model/groups.py this adds one,
 
-    G = rho g a^2 / (mu H)   (0.094 for a = 16 mm, H = 100 um, E = 0.8 MPa),
+    G = rho g a^2 / (mu H)   (0.094 for a = 16 mm, H = 100 um, E = 0.8 MPa; groups.water_group),
 
-and the pressure at height z is (P - G z/a) mu H / a. The full solve (neo_hookean.py,
+and the pressure at height z is (P - G z/a) mu H / a. The full solve (full.py,
 stability.py) integrates it exactly; the fast path (fast.py) maps it on the dry table
 through an effective pressure (see `effective_pressure`).
 """
@@ -16,23 +16,9 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from dea_bench.model.membrane import Membrane
 from dea_bench.model.result import BEYOND_LIMIT_PRESSURE, BEYOND_SNAP_THROUGH, OK
 
-WATER_DENSITY_KG_M3 = 998.2  # water at 20 C
-GRAVITY_M_S2 = 9.80665  # standard gravity
-
-
-def water_group(
-    membrane: Membrane, density_kg_m3: float = WATER_DENSITY_KG_M3, gravity_m_s2: float = GRAVITY_M_S2
-) -> float:
-    """Return G = rho g a^2 / (mu H) with mu = E/3 (dimensionless)."""
-    from dea_bench.model.neo_hookean import shear_modulus_pa
-
-    return density_kg_m3 * gravity_m_s2 * membrane.radius_m**2 / (shear_modulus_pa(membrane) * membrane.thickness_m)
-
-
-# ---- the fast path: an effective pressure on the dry table -----------------------------
+# The fast path: an effective pressure on the dry table.
 #
 # A water column lowers the pressure over the dome by G z/a; its effect on the apex is that
 # of a uniform drop kappa G d0/a, with kappa (0.74-0.88) a weighted mean height of the dome

@@ -16,19 +16,15 @@ import time
 import numpy as np
 from scipy.optimize import brentq
 
-from dea_bench.model import neo_hookean as nh
-from dea_bench.model import stability
+import dea_bench.model.neo_hookean as nh
+import dea_bench.model.stability as stability
+from dea_bench.model.table_coords import lobatto, region_b_pressure
 
 log = logging.getLogger(__name__)
 
 ROWS, NODES = 7, 6
 BETAS = (0.02, 0.2)
 FIRST_ROW_B = 0.03  # region B's first row: xB = 0 is P = 0, where kappa is the limit of this
-
-
-def lobatto(n: int) -> np.ndarray:
-    """Return n Chebyshev-Lobatto nodes on [0, 1]."""
-    return 0.5 - 0.5 * np.cos(np.linspace(0.0, math.pi, n))
 
 
 def _taut_state(pressure: float, phi2: float, water: float, high_l0: float) -> nh.BranchState:
@@ -88,8 +84,6 @@ def _dry_state(pressure: float, phi2: float, fold: stability.LimitPoint) -> nh.B
 
 def build_water(p_top: float, p_star: float, start: float) -> dict[str, np.ndarray]:
     """Return the kappa grids of regions A and B (arrays for the table file)."""
-    from dea_bench.model.table import region_b_pressure
-
     xa, qa = lobatto(ROWS), lobatto(NODES)
     kappa_a = np.empty((ROWS, NODES, 2))
     for i, x in enumerate(xa):

@@ -96,15 +96,14 @@ def profile_shape(
     One branch integration at the fast path's pole stretch, instead of the full solve.
     """
     from dea_bench.model import neo_hookean as nh
+    from dea_bench.model.groups import groups, water_group
 
     fast = predict(membrane, pressure_pa, voltage_v, water_column=water_column)
     if str(fast.status) != "ok" or fast.pole_stretch is None or not (float(fast.apex_deflection_m or 0.0) > 0.0):
         return None
-    _, phi2 = nh.groups(membrane, pressure_pa, voltage_v)
+    _, phi2 = groups(membrane, pressure_pa, voltage_v)
     water = 0.0
     if water_column:
-        from dea_bench.model.water import water_group
-
         water = water_group(membrane)
     state = nh.integrate_branch(float(fast.pole_stretch), float(phi2), dense=True, water=water)
     if state is None:
