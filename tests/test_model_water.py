@@ -7,16 +7,17 @@ import math
 import numpy as np
 import pytest
 
+from dea_bench.constants import STANDARD_GRAVITY_M_S2, WATER_DENSITY_KG_M3
 from dea_bench.errors import ModelInputError
 from dea_bench.model import Membrane, calibrate_modulus, predict, stability
 from dea_bench.model.fast import ERROR_BOUND, load_table
-from dea_bench.model.groups import GRAVITY_M_S2, WATER_DENSITY_KG_M3, groups, water_group
+from dea_bench.model.groups import groups, water_group
 from dea_bench.model.neo_hookean import RTOL
 from dea_bench.model.water import evaluate_water_scalar, water_limit
 from membrane_energy import Disc, apex_extrapolated_m
 
 PAPER = Membrane(radius_m=0.016, thickness_m=100e-6, youngs_modulus_pa=0.8e6)
-RHO_G = WATER_DENSITY_KG_M3 * GRAVITY_M_S2
+RHO_G = WATER_DENSITY_KG_M3 * STANDARD_GRAVITY_M_S2
 
 
 @pytest.fixture(scope="module")

@@ -8,9 +8,8 @@ import numpy as np
 import pytest
 
 from dea_bench.clock import VirtualClock
-from dea_bench.model.membrane import VACUUM_PERMITTIVITY_F_PER_M
+from dea_bench.constants import STANDARD_GRAVITY_M_S2, VACUUM_PERMITTIVITY_F_PER_M
 from dea_bench.simulators.uniaxial import (
-    GRAVITY_M_PER_S2,
     SimulatedUniaxialCamera,
     UniaxialPlant,
     UniaxialSimConfig,
@@ -70,11 +69,11 @@ def test_strain_is_eq1_on_the_true_loaded_thickness_and_modulus() -> None:
 def test_mass_gives_the_neo_hookean_stretch() -> None:
     mass_kg, modulus_pa, width_m, thickness_m = 0.02, 1.0e6, 12e-3, 100e-6
     stretch = load_stretch_from_mass(mass_kg, modulus_pa, width_m, thickness_m)
-    nominal_stress_pa = mass_kg * GRAVITY_M_PER_S2 / (width_m * thickness_m)
+    nominal_stress_pa = mass_kg * STANDARD_GRAVITY_M_S2 / (width_m * thickness_m)
     assert modulus_pa / 3 * (stretch - stretch**-2) == pytest.approx(nominal_stress_pa, rel=1e-9)
     # Small load: the linear limit, strain = stress / E.
     small = load_stretch_from_mass(1e-5, modulus_pa, width_m, thickness_m)
-    assert small - 1.0 == pytest.approx(1e-5 * GRAVITY_M_PER_S2 / (width_m * thickness_m) / modulus_pa, rel=1e-3)
+    assert small - 1.0 == pytest.approx(1e-5 * STANDARD_GRAVITY_M_S2 / (width_m * thickness_m) / modulus_pa, rel=1e-3)
     assert load_stretch_from_mass(0.0, modulus_pa, width_m, thickness_m) == 1.0
 
 

@@ -20,6 +20,7 @@ from pydantic import AfterValidator, BaseModel, Field, ValidationInfo, field_val
 from dea_bench.addresses import placeholder_problems
 from dea_bench.bounded import call_bounded
 from dea_bench.clock import Clock, VirtualClock
+from dea_bench.constants import STANDARD_GRAVITY_M_S2, WATER_DENSITY_KG_M3
 from dea_bench.drivers.camera import Camera, open_camera
 from dea_bench.drivers.function_generator import AFG3000, MAX_LEVEL_HIGH_Z_V
 from dea_bench.drivers.hv_amplifier import AmplifierSettings, HVAmplifier, Monitor
@@ -179,8 +180,8 @@ class PressureHeadConfig(_Section):
     head_zero_steps: int = Field(default=0, ge=-(10**9), le=10**9)
     min_position_steps: int = Field(default=0, ge=-(10**9), le=10**9)
     max_position_steps: int = Field(default=2_000_000, ge=-(10**9), le=10**9, validate_default=True)
-    water_density_kg_m3: Density = Field(default=998.2, ge=100.0, le=1e5)
-    gravity_m_s2: Acceleration = Field(default=9.80665, ge=1.0, le=100.0)
+    water_density_kg_m3: Density = Field(default=WATER_DENSITY_KG_M3, ge=100.0, le=1e5)
+    gravity_m_s2: Acceleration = Field(default=STANDARD_GRAVITY_M_S2, ge=1.0, le=100.0)
     min_pressure_pa: Pressure = Field(default=0.0, ge=-100e3, le=100e3)
     max_pressure_pa: Pressure = Field(default=3000.0, ge=-100e3, le=100e3, validate_default=True)
     position_tolerance_steps: int = Field(default=2, ge=0, le=10**6)

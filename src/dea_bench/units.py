@@ -23,11 +23,14 @@ import math
 import re
 from typing import TYPE_CHECKING, Annotated, Any, TypeAlias
 
+from dea_bench.constants import CONVENTIONAL_WATER_DENSITY_KG_M3, STANDARD_GRAVITY_M_S2
+
 if TYPE_CHECKING:
     from pydantic import ValidationInfo
 
 # Gauge pressure units, in Pa per unit. The water columns are the conventional ones
 # (water at 4 C under standard gravity, 9.80665 Pa per mm), as pressure gauges use.
+_PA_PER_M_H2O = CONVENTIONAL_WATER_DENSITY_KG_M3 * STANDARD_GRAVITY_M_S2
 PRESSURE_UNITS_PA: dict[str, float] = {
     "Pa": 1.0,
     "hPa": 1e2,
@@ -37,9 +40,9 @@ PRESSURE_UNITS_PA: dict[str, float] = {
     "mbar": 1e2,
     "bar": 1e5,
     "psi": 6894.757293168,
-    "mmH2O": 9.80665,
-    "cmH2O": 98.0665,
-    "inH2O": 249.08891,
+    "mmH2O": _PA_PER_M_H2O * 1e-3,
+    "cmH2O": _PA_PER_M_H2O * 1e-2,
+    "inH2O": _PA_PER_M_H2O * 0.0254,
 }
 
 # The units an Alicat-style transducer may be set to report in (the driver and the

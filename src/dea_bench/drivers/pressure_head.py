@@ -18,6 +18,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from dea_bench.clock import Clock
+from dea_bench.constants import STANDARD_GRAVITY_M_S2, WATER_DENSITY_KG_M3
 from dea_bench.drivers.zaber_ascii import split_checksum
 from dea_bench.errors import ConfigError, InstrumentError, InstrumentTimeout, LimitError, SafetyAbort
 from dea_bench.transport import Transport
@@ -221,8 +222,8 @@ class ZaberStage:
 class HeadSettings:
     """Hydrostatics, limits and motion settings of the pressure head (SI units, steps)."""
 
-    water_density_kg_m3: float = 998.2
-    gravity_m_s2: float = 9.80665
+    water_density_kg_m3: float = WATER_DENSITY_KG_M3
+    gravity_m_s2: float = STANDARD_GRAVITY_M_S2
     min_pressure_pa: float = 0.0
     max_pressure_pa: float = 3000.0
     head_zero_steps: int = 0

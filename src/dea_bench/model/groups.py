@@ -11,10 +11,8 @@ from typing import Any
 
 import numpy as np
 
+from dea_bench.constants import STANDARD_GRAVITY_M_S2, WATER_DENSITY_KG_M3
 from dea_bench.model.membrane import Membrane
-
-WATER_DENSITY_KG_M3 = 998.2  # water at 20 C
-GRAVITY_M_S2 = 9.80665  # standard gravity
 
 
 def shear_modulus_pa(membrane: Membrane) -> float:
@@ -52,7 +50,7 @@ def groups(membrane: Membrane, pressure_pa: Any, voltage_v: Any) -> tuple[Any, A
 
 
 def water_group(
-    membrane: Membrane, density_kg_m3: float = WATER_DENSITY_KG_M3, gravity_m_s2: float = GRAVITY_M_S2
+    membrane: Membrane, density_kg_m3: float = WATER_DENSITY_KG_M3, gravity_m_s2: float = STANDARD_GRAVITY_M_S2
 ) -> float:
     """Return G = rho g a^2 / (mu H) with mu = E/3 (dimensionless; model/water.py)."""
     return density_kg_m3 * gravity_m_s2 * membrane.radius_m**2 / (shear_modulus_pa(membrane) * membrane.thickness_m)

@@ -5,9 +5,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from dea_bench.constants import VACUUM_PERMITTIVITY_F_PER_M
 from dea_bench.errors import ModelInputError
-
-VACUUM_PERMITTIVITY_F_PER_M = 8.8541878128e-12
 
 
 @dataclass(frozen=True)

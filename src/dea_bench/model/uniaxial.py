@@ -20,11 +20,8 @@ from typing import Any
 
 import numpy as np
 
+from dea_bench.constants import STANDARD_GRAVITY_M_S2, VACUUM_PERMITTIVITY_F_PER_M, WATER_DENSITY_KG_M3
 from dea_bench.errors import ModelInputError
-from dea_bench.model.membrane import VACUUM_PERMITTIVITY_F_PER_M
-
-WATER_DENSITY_KG_PER_M3 = 998.2  # at 20 degC
-STANDARD_GRAVITY_M_PER_S2 = 9.80665
 
 
 @dataclass(frozen=True)
@@ -73,8 +70,8 @@ def thickness_strain_from_widths(l1_off_m: Any, l2_off_m: Any, l1_on_m: Any, l2_
 def hydrostatic_pressure_pa(
     h1_m: Any,
     h2_m: Any,
-    density_kg_per_m3: float = WATER_DENSITY_KG_PER_M3,
-    gravity_m_per_s2: float = STANDARD_GRAVITY_M_PER_S2,
+    density_kg_per_m3: float = WATER_DENSITY_KG_M3,
+    gravity_m_per_s2: float = STANDARD_GRAVITY_M_S2,
 ) -> Any:
     """Return Eq. 3, p = rho g (h1 - h2), Pa, for reservoir level h1 and pipe level h2 in m."""
     head = np.asarray(h1_m, dtype=np.float64) - np.asarray(h2_m, dtype=np.float64)
@@ -84,8 +81,8 @@ def hydrostatic_pressure_pa(
 
 def head_for_pressure_m(
     pressure_pa: float,
-    density_kg_per_m3: float = WATER_DENSITY_KG_PER_M3,
-    gravity_m_per_s2: float = STANDARD_GRAVITY_M_PER_S2,
+    density_kg_per_m3: float = WATER_DENSITY_KG_M3,
+    gravity_m_per_s2: float = STANDARD_GRAVITY_M_S2,
 ) -> float:
     """Return the head h1 - h2, m, that gives `pressure_pa` (Eq. 3 inverted)."""
     return float(pressure_pa) / (density_kg_per_m3 * gravity_m_per_s2)

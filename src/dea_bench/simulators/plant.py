@@ -22,6 +22,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from dea_bench.clock import Clock
+from dea_bench.constants import STANDARD_GRAVITY_M_S2, WATER_DENSITY_KG_M3
 from dea_bench.model import predict
 from dea_bench.model.membrane import Membrane
 from dea_bench.simulators.config import FaultSpec, SimulationConfig
@@ -130,8 +131,8 @@ class PlantSettings:
     leakage_resistance_ohm: float = 1.0e11
     metres_per_step: float = 1.984375e-7
     head_zero_steps: int = 0
-    water_density_kg_m3: float = 998.2
-    gravity_m_s2: float = 9.80665
+    water_density_kg_m3: float = WATER_DENSITY_KG_M3
+    gravity_m_s2: float = STANDARD_GRAVITY_M_S2
     # A water-filled pipe (the bench's pressure_head.medium): the pressure falls with height
     # inside the dome, in the membrane's truth as in the models' water column.
     water_column: bool = False

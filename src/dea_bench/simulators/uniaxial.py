@@ -27,12 +27,12 @@ from scipy.optimize import brentq
 from scipy.special import erf
 
 from dea_bench.clock import Clock
+from dea_bench.constants import STANDARD_GRAVITY_M_S2
 from dea_bench.drivers.camera import Frame
 from dea_bench.model.uniaxial import uniaxial_thickness_strain
 
 log = logging.getLogger(__name__)
 
-GRAVITY_M_PER_S2 = 9.80665
 # Above this thickness strain a real strip has pulled in or broken down; Eq. 1 means nothing.
 MAX_THICKNESS_STRAIN = 0.3
 
@@ -100,7 +100,7 @@ def load_stretch_from_mass(mass_kg: float, youngs_modulus_pa: float, width_m: fl
     """
     if not (0.0 <= mass_kg < math.inf):
         raise ValueError(f"mass_kg {mass_kg!r} must be >= 0")
-    nominal_stress_pa = mass_kg * GRAVITY_M_PER_S2 / (width_m * thickness_m)
+    nominal_stress_pa = mass_kg * STANDARD_GRAVITY_M_S2 / (width_m * thickness_m)
     shear_pa = youngs_modulus_pa / 3.0
     if nominal_stress_pa == 0.0:
         return 1.0
