@@ -22,6 +22,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from dea_bench.clock import Clock
+from dea_bench.constants import STANDARD_GRAVITY_M_S2, WATER_DENSITY_KG_M3
 from dea_bench.model import predict
 from dea_bench.model.membrane import Membrane
 from dea_bench.simulators.config import FaultSpec, SimulationConfig
@@ -96,15 +97,14 @@ def profile_shape(
     One branch integration at the fast path's pole stretch, instead of the full solve.
     """
     from dea_bench.model import neo_hookean as nh
+    from dea_bench.model.groups import groups, water_group
 
     fast = predict(membrane, pressure_pa, voltage_v, water_column=water_column)
     if str(fast.status) != "ok" or fast.pole_stretch is None or not (float(fast.apex_deflection_m or 0.0) > 0.0):
         return None
-    _, phi2 = nh.groups(membrane, pressure_pa, voltage_v)
+    _, phi2 = groups(membrane, pressure_pa, voltage_v)
     water = 0.0
     if water_column:
-        from dea_bench.model.water import water_group
-
         water = water_group(membrane)
     state = nh.integrate_branch(float(fast.pole_stretch), float(phi2), dense=True, water=water)
     if state is None:
@@ -132,8 +132,8 @@ class PlantSettings:
     metres_per_step: float = 1.984375e-7
     stage_speed_m_per_s: float = 5e-3  # [simulation] stage_speed_m_per_s, else [pressure_head] speed_m_per_s
     head_zero_steps: int = 0
-    water_density_kg_m3: float = 998.2
-    gravity_m_s2: float = 9.80665
+    water_density_kg_m3: float = WATER_DENSITY_KG_M3
+    gravity_m_s2: float = STANDARD_GRAVITY_M_S2
     # A water-filled pipe (the bench's pressure_head.medium): the pressure falls with height
     # inside the dome, in the membrane's truth as in the models' water column.
     water_column: bool = False
