@@ -12,7 +12,7 @@ from dea_bench.live_calibration import MARGIN_REASON, ROW_COLUMNS, CaseCalibrati
 from dea_bench.model import Membrane, calibrate_modulus, predict
 from dea_bench.preflight import ModelApi, check_steps
 from dea_bench.protocol import load_protocol
-from dea_bench.record import read_events, read_run, read_steps
+from dea_bench.record import read_events, read_steps
 from test_runner_endings import Run
 
 NOMINAL = Membrane(0.016, 100e-6, 0.8e6)
@@ -102,34 +102,107 @@ def test_a_calibration_that_moves_a_step_inside_a_margin_is_caught_before_the_st
     assert data["calibrated_modulus_pa"] == pytest.approx(fit.modulus_pa)
 
 
-def test_a_soft_simulated_specimen_ends_the_run_with_hv_off_before_the_step(tmp_path: Path) -> None:
-    # 45 % softer than the protocol says: the pre-flight passes 0 .. 1.5 kV (nominal
-    # V_c = 4.85 kV, p_lim far above 1.37 kPa); after the 0 kV fit the calibrated limit
-    # pressure at 1.5 kV falls within the 10 % margin, so that step is never applied.
-    run = Run(
-        tmp_path,
-        ModelApi.default(),
-        simulation="modulus_factor = 0.55",
-        protocol_extra="[tolerances]\nabort_rel = 1.0\n",  # the nominal model is far off: keep going
+# 45 % softer than the protocol says: the pre-flight passes 0 .. 1.5 kV at both pressures
+# (nominal V_c >= 4.85 kV, p_lim far above them); after the 0 kV fit of case 0 the
+# calibrated limit pressure at 1.5 kV falls within the 10 % margin of 1.37 kPa, so that
+# step is never applied; at 1.0 kPa (case 1) every margin of the calibrated model holds.
+SOFT = "modulus_factor = 0.55"
+KEEP_GOING = "[tolerances]\nabort_rel = 1.0\n"  # the nominal model is far off the soft truth
+TWO_CASES = '[[cases]]\nlabel = "high"\npressure = "1.37kPa"\n[[cases]]\nlabel = "low"\npressure = "1.0kPa"\n'
+
+
+def _hv_log(run: Run) -> list[tuple[float, float]]:
+    """Every (bench time, true HV output) the clock passes through above 1.1 kV."""
+    above: list[tuple[float, float]] = []
+    run.clock.add_listener(
+        lambda t_from, t_to: above.append((t_to, run.plant.hv_output_v)) if run.plant.hv_output_v > 1100.0 else None
     )
-    reached = []
-    run.when_hv_above(1100.0, lambda: reached.append(True))
+    return above
+
+
+def test_a_soft_simulated_specimen_ends_the_case_with_hv_off_and_the_run_goes_on(tmp_path: Path) -> None:
+    run = Run(tmp_path, ModelApi.default(), simulation=SOFT, protocol_extra=KEEP_GOING + TWO_CASES)
+    above = _hv_log(run)
+    result = run.go()
+    assert result.exit_code == 3  # not everything planned ran: a safety check cut a case
+    info = run.assert_record("aborted", MARGIN_REASON)
+    rows = read_steps(run.run_dir)
+    assert [(r["case"], float(r["voltage_set_v"])) for r in rows] == [
+        ("0", 0.0),
+        ("0", 500.0),
+        ("0", 1000.0),
+        ("1", 0.0),
+        ("1", 500.0),
+        ("1", 1000.0),
+        ("1", 1500.0),
+    ]
+    assert info["steps_completed"] == 7 and info["steps_skipped"] == [
+        {"step": 3, "case": 0, "voltage_v": 1500.0, "reason": MARGIN_REASON}
+    ]
+    assert "7 of 8 steps measured" in info["detail"] and "case 0 ended before step 3" in info["detail"]
+    events = read_events(run.run_dir)
+    kinds = [e["kind"] for e in events]
+    assert "abort" not in kinds  # the run was not stopped: one case was ended
+    ended = next(e for e in events if e["kind"] == "case_ended")
+    assert (ended["reason"], ended["case"], ended["step"], ended["voltage_v"]) == (MARGIN_REASON, 0, 3, 1500.0)
+    assert ended["skipped_steps"] == [3] and ended["level"] == "warning"
+    assert "step 3 not applied" in ended["detail"] and "limit-pressure margin" in ended["detail"]
+    assert ended["margins"] == ["limit_pressure_margin"] and ended["limit_pressure_margin"] == 0.10
+    fits = info["specimen_fit"]
+    assert [(f["case"], f["step"]) for f in fits] == [(0, 0), (1, 4)]  # the next case calibrates afresh
+    soft = Membrane(0.016, 100e-6, fits[0]["modulus_pa"])
+    assert ended["snap_through_voltage_v"] == pytest.approx(predict(soft, 1370.0).snap_through_voltage_v, rel=1e-9)
+    assert ended["limit_pressure_pa"] == pytest.approx(predict(soft, 1370.0, 1500.0).limit_pressure_pa, rel=1e-6)
+    assert 0.9 * ended["limit_pressure_pa"] < 1370.0  # the margin it names is really broken
+    # HV off, verified, before the case-ended record; then the next case starts from off.
+    off = kinds.index("hv_off")
+    assert events[off]["at"] == "case_end" and events[off]["verified"] and off < kinds.index("case_ended")
+    case_1 = next(e for e in events if e["kind"] == "case_start" and e["case"] == 1)
+    assert above and all(t > case_1["time_s"] for t, _ in above)  # 1.5 kV only in case 1
+    assert events[off]["time_s"] <= case_1["time_s"]
+
+
+def test_when_the_last_case_ends_early_its_steps_are_skipped_and_the_run_ends(tmp_path: Path) -> None:
+    run = Run(tmp_path, ModelApi.default(), simulation=SOFT, protocol_extra=KEEP_GOING)
+    above = _hv_log(run)
     assert run.go().exit_code == 3
-    run.assert_record("aborted", MARGIN_REASON)
-    info = read_run(run.run_dir)
+    info = run.assert_record("aborted", MARGIN_REASON)
     (fit,) = info["specimen_fit"]
     assert fit["step"] == 0 and fit["water_column"] and fit["modulus_pa"] == pytest.approx(0.55 * 0.8e6, rel=0.02)
     rows = read_steps(run.run_dir)
-    assert [float(r["voltage_set_v"]) for r in rows] == [0.0, 500.0, 1000.0] and not reached
+    assert [float(r["voltage_set_v"]) for r in rows] == [0.0, 500.0, 1000.0] and not above
     measured_m = float(rows[0]["apex_measured_m"])
     assert float(rows[0]["apex_calibrated_m"]) == pytest.approx(measured_m, rel=1e-6)  # the fitted step
     for row in rows[1:]:  # the soft truth follows the calibrated model, not the nominal one
         calibrated_error = float(row["apex_measured_m"]) / float(row["apex_calibrated_m"]) - 1.0
         assert abs(calibrated_error) < abs(float(row["error_rel"])) / 10.0
+    assert [s["step"] for s in info["steps_skipped"]] == [3]
     events = read_events(run.run_dir)
-    abort = next(e for e in events if e["kind"] == "abort")
-    assert abort["reason"] == MARGIN_REASON and abort["step"] == 3 and abort["voltage_v"] == 1500.0
-    assert "step 3 not applied" in abort["detail"] and "limit-pressure margin" in abort["detail"]
-    soft = Membrane(0.016, 100e-6, fit["modulus_pa"])
-    assert abort["snap_through_voltage_v"] == pytest.approx(predict(soft, 1370.0).snap_through_voltage_v, rel=1e-9)
     assert any(e["kind"] == "specimen_calibrated" for e in events)
+    assert any(e["kind"] == "case_ended" for e in events) and not any(e["kind"] == "abort" for e in events)
+
+
+def test_a_case_end_whose_hv_off_is_not_verified_stops_the_run(tmp_path: Path) -> None:
+    from dea_bench.hv_off import HvOffResult, PathCheck
+
+    run = Run(tmp_path, ModelApi.default(), simulation=SOFT, protocol_extra=KEEP_GOING + TWO_CASES)
+    real_remove_hv = run.bench.remove_hv
+    calls = []
+
+    def first_unverified() -> HvOffResult:
+        real = real_remove_hv()  # the HV really goes off; the check says it did not
+        calls.append(real)
+        if len(calls) > 1:
+            return real
+        failed = PathCheck("generator", False, "output reads off", "voltage monitor still 900 V after 2 s")
+        run.bench.last_hv_off = HvOffResult(False, None, (failed,))
+        return run.bench.last_hv_off
+
+    run.bench.remove_hv = first_unverified
+    assert run.go().exit_code == 3
+    info = run.assert_record("aborted", MARGIN_REASON)
+    assert "not verified" in info["detail"]
+    events = read_events(run.run_dir)
+    assert not any(e["kind"] == "case_start" and e["case"] == 1 for e in events)  # no next case
+    assert [e["kind"] for e in events if e["kind"].startswith("hv_off")][0] == "hv_off_unverified"
+    assert len(calls) >= 2  # the abort's own HV off tried again, and the shutdown verified it

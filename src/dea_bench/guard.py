@@ -249,6 +249,23 @@ class BenchGuard:
         else:
             self.event("hv_off_unverified", level="error", detail=result.summary(), **result.event())
 
+    def hv_off_and_go_on(self, reason: str, detail: str) -> None:
+        """Remove the HV at once and verify it, for a run that goes on (a case ended early).
+
+        Not the once-per-run emergency off: the next case may enable again. When no path
+        verifies it, the run aborts with `reason` (and the abort's HV off tries again).
+        """
+        if self.watchdog is not None:
+            self.watchdog.expect(0.0)
+        result = self.bench.remove_hv()
+        if not result.verified:
+            self.event("hv_off_unverified", level="error", at="case_end", detail=result.summary(), **result.event())
+            self.abort(reason, f"{detail}; the HV off was not verified, so the run stops: {result.summary()}")
+        self.setpoint_v = 0.0
+        self.event("hv_off", level="warning", at="case_end", **result.event())
+        if self.watchdog is not None:
+            self.watchdog.release(self.bench.amplifier.settings.hv_off_threshold_v)
+
     # ---- pressure ---------------------------------------------------------------------
     def set_pressure(self, pressure_pa: float, tolerance_pa: float, timeout_s: float) -> None:
         """Move the head to `pressure_pa` and, with a transducer, wait until it reads within

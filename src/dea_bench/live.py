@@ -50,11 +50,23 @@ def apex_m(row: dict[str, Any], stem: str) -> float | None:
     return None if value is None or value == "" else float(value) * 1e-3
 
 
+# Event fields the live line leaves to events.jsonl: long (a traceback, each HV-off path's
+# read-back) or already said by the detail.
+QUIET_FIELDS = ("detail", "error", "traceback", "attempts")
+
+
 def format_event(kind: str, data: dict[str, Any]) -> str:
     """Return one line for a warning or safety event."""
     detail = data.get("detail") or data.get("error") or ""
-    extras = ", ".join(f"{k}={v}" for k, v in data.items() if k not in ("detail", "error", "traceback"))
+    if kind == "case_ended":  # the detail names the step, V_c and the margin already
+        skipped = ", ".join(str(i) for i in data.get("skipped_steps") or ())
+        return f"!! {kind}: {detail}" + (f" (skipped steps {skipped})" if skipped else "")
+    extras = ", ".join(f"{k}={_short(v)}" for k, v in data.items() if k not in QUIET_FIELDS)
     return f"!! {kind}" + (f": {detail}" if detail else "") + (f" ({extras})" if extras else "")
+
+
+def _short(value: Any) -> str:
+    return f"{value:.4g}" if isinstance(value, float) else str(value)
 
 
 def end_line(status: str, reason: str, detail: str) -> str:
@@ -104,8 +116,9 @@ class PlainLive:
         self._print(f"{format_step(row)}  [{self.done}/{self.total_steps}, ~{self.time_left_s(now_s):.0f} s left]")
 
     def event(self, kind: str, data: dict[str, Any], now_s: float) -> None:
-        """Show a warning or safety event."""
+        """Show a warning or safety event; a case ended early counts its skipped steps as done."""
         self._print(format_event(kind, data))
+        self.done += len(data.get("skipped_steps") or ()) if kind == "case_ended" else 0
 
     def stop(self, status: str, reason: str, detail: str) -> None:
         """Show how the run ended ("run completed: all 9 steps measured", "run aborted: leak (...)")."""
@@ -148,6 +161,13 @@ class RichLive(PlainLive):
     def step(self, row: dict[str, Any], now_s: float) -> None:
         self.done += 1
         self._print(format_step(row))
+        self._update(now_s)
+
+    def event(self, kind: str, data: dict[str, Any], now_s: float) -> None:
+        super().event(kind, data, now_s)
+        self._update(now_s)
+
+    def _update(self, now_s: float) -> None:
         if self.task is not None:
             self.progress.update(
                 self.task, completed=self.done, left=f"~{self.time_left_s(now_s):.0f} s left (bench time)"

@@ -11,9 +11,10 @@ modulus too, and gets a band from the specimen's stated tolerances.
 The safety rule: a softer specimen snaps through earlier. After each calibration,
 before the next energized step, the pre-flight's margins are re-run with the calibrated
 modulus (dry: without the column, as the pre-flight itself, which is the lower V_c and
-p_lim) for the case's remaining steps; the run stops at the first of them that now falls
-inside a margin, before applying it: HV off, reason `margin_after_calibration`, the
-detail naming the step, the new V_c and the margin.
+p_lim) for the case's remaining steps; the *case* ends at the first of them that now
+falls inside a margin, before applying it: HV off (verified), reason
+`margin_after_calibration`, the event naming the step, the new V_c and the margin, the
+case's remaining steps skipped; the run goes on with the next case (`case_end`).
 
 The step loop (runner.py) calls three hooks per case: `observe` after a step is measured,
 `before_step` before a step is applied, `row_fields` for the step's record.
@@ -88,6 +89,7 @@ class CaseCalibration:
     observations: list[tuple[float, float, float | None]] = field(default_factory=list)  # (V, apex, sigma)
     unchecked: bool = False  # a new fit whose margins are not re-run yet
     problems: dict[int, str] = field(default_factory=dict)  # step index -> the margin it now breaks
+    margin_checks: dict[int, Any] = field(default_factory=dict)  # step index -> its calibrated StepCheck
     fits: list[dict[str, Any]] = field(default_factory=list)
 
     @classmethod
@@ -224,6 +226,8 @@ class CaseCalibration:
         wanted = {s.index for s in remaining}
         out = {}
         for check in check_steps(calibrated, self.bench_config, self.api or ModelApi.default(), water_column=False):
+            if check.step.index in wanted:
+                self.margin_checks[check.step.index] = check
             if check.step.index in wanted and check.problems:
                 out[check.step.index] = (
                     f"after the live calibration (E = {self.fit.modulus_pa / 1e6:.4g} MPa, "
@@ -232,17 +236,50 @@ class CaseCalibration:
         return out
 
     def margin_data(self, step: Any) -> dict[str, Any]:
-        """Return the event fields of a margin stop: the step, the new V_c and the margin."""
+        """Return the event fields of a margin stop: the step, the new V_c and p_lim, the margins broken."""
         from dea_bench.model import predict
 
-        calibrated = replace(self.membrane, youngs_modulus_pa=self.fit.modulus_pa)
-        v_c = predict(calibrated, step.pressure_pa, 0.0).snap_through_voltage_v
+        safety = self.protocol.spec.safety
+        check = self.margin_checks.get(step.index)
+        if check is not None:
+            v_c, p_lim = check.snap_through_voltage_v, check.limit_pressure_pa
+        else:  # not re-checked (a caller that skipped before_step): the same dry reference
+            calibrated = replace(self.membrane, youngs_modulus_pa=self.fit.modulus_pa)
+            result = predict(calibrated, step.pressure_pa, step.voltage_v)
+            v_c, p_lim = result.snap_through_voltage_v, result.limit_pressure_pa
+        v_c, p_lim = _finite(v_c), _finite(p_lim)
+        margins = []
+        if v_c is not None and not (step.voltage_v <= (1.0 - safety.snap_through_margin) * v_c):
+            margins.append("snap_through_margin")
+        if p_lim is not None and not (step.pressure_pa <= (1.0 - safety.limit_pressure_margin) * p_lim):
+            margins.append("limit_pressure_margin")
         return {
             "step": step.index,
             "voltage_v": step.voltage_v,
-            "snap_through_voltage_v": _finite(v_c),
-            "snap_through_margin": self.protocol.spec.safety.snap_through_margin,
+            "snap_through_voltage_v": v_c,
+            "snap_through_margin": safety.snap_through_margin,
+            "limit_pressure_pa": p_lim,
+            "limit_pressure_margin": safety.limit_pressure_margin,
+            "margins": margins,  # empty: another pre-flight check (field, a flagged state)
             "calibrated_modulus_pa": self.fit.modulus_pa,
+        }
+
+    def case_end(self, step: Any, remaining: list[Any], problem: str) -> dict[str, Any]:
+        """Return the `case_ended` event of a case ended before `step` (`remaining`: it and the
+        case's later steps, all skipped), naming the step, the new V_c and the margin."""
+        data = self.margin_data(step)
+        v_c = data["snap_through_voltage_v"]
+        v_c_text = "none" if v_c is None else f"{v_c / 1e3:.3f} kV"
+        return {
+            "reason": MARGIN_REASON,
+            "case": step.case,
+            **data,
+            "skipped_steps": [s.index for s in remaining],
+            "detail": (
+                f"case {step.case} ended before step {step.index}: step {step.index} not applied "
+                f"(V = {step.voltage_v / 1e3:g} kV; calibrated V_c = {v_c_text} at "
+                f"p = {step.pressure_pa / 1e3:g} kPa): {problem}"
+            ),
         }
 
 

@@ -41,6 +41,8 @@ NUMBER_COLUMNS = (
     "error_rel",
 )
 UNFINISHED = ("running", "created", "claimed")  # run.json never got its final status
+# A run whose only early ends were cases ended after a live calibration (see live_calibration).
+CASE_END_REASON = "margin_after_calibration"
 
 
 @dataclass(frozen=True)
@@ -174,6 +176,8 @@ class RunData:
         if self.status == "completed":
             return None
         event = next((e for e in reversed(self.events) if e.get("kind") == "abort"), None)
+        if event is None and self.finished and self.case_ends() and self.info.get("reason") == CASE_END_REASON:
+            return None  # not stopped: cases were ended early (`case_ends`), the others ran
         end = next((e for e in reversed(self.events) if e.get("kind") == "run_end"), None)
         time_s = _float((event or end or {}).get("time_s"))
         reason = str(self.info.get("reason") or (event or {}).get("reason") or self.status)
@@ -182,6 +186,10 @@ class RunData:
             reason, detail = "did not finish", self.last_step_text()
         x, where = self._abort_position(event, time_s)
         return AbortMark(self.status, reason, detail, time_s, x, where)
+
+    def case_ends(self) -> list[dict[str, Any]]:
+        """Return the cases the run ended early and went on (their `case_ended` events, in order)."""
+        return [e for e in self.events if e.get("kind") == "case_ended"]
 
     def _abort_position(self, event: dict[str, Any] | None, time_s: float | None) -> tuple[float | None, str]:
         if not self.rows:

@@ -182,6 +182,8 @@ class BalloonLoop:
         self.unmeasured_steps = 0  # consecutive energized steps the camera could not measure
         self.calibration: CaseCalibration | None = None  # the live fit of the current case
         self.specimen_fits: list[dict[str, Any]] = []  # every fit, for run.json
+        self.cases_ended: dict[int, dict[str, Any]] = {}  # case -> its case_ended event (margin_after_calibration)
+        self.steps_skipped: list[dict[str, Any]] = []  # the steps of ended cases, for run.json
         self.on_step: Callable[[dict[str, Any]], None] | None = None  # gets each recorded row
 
     def run(self) -> RunResult:
@@ -202,6 +204,7 @@ class BalloonLoop:
             estimated_duration_s=self.protocol.estimated_duration_s(),
             bench_time_start_s=guard.now(),
             metadata=self.protocol.metadata_json(),
+            steps_skipped=[],
             **run_record_fields(guard.bench),  # simulated or not, and every instrument's identity
         )
 
@@ -218,20 +221,35 @@ class BalloonLoop:
         current_case = None
         for check in self.checks:
             step = check.step
+            if step.case in self.cases_ended:
+                continue  # a step of an ended case: recorded as skipped when the case ended
             if step.case != current_case:
                 self._start_case(cases[step.case].label, step)
                 current_case = step.case
-            self._check_calibrated_margins(step)
+            if self._case_ends_before(step):
+                continue
             guard.start_step()
             guard.ramp_to(step.voltage_v)
             guard.wait(step.dwell_s)
             self._measure(step, check)
             self.steps_completed += 1
         guard.ramp_to(0.0)  # a normal end ramps down at the allowed rate
-        guard.event("completed", steps=self.steps_completed)
-        return f"all {len(self.checks)} steps measured"
+        guard.event("completed", steps=self.steps_completed, skipped=len(self.steps_skipped))
+        if not self.cases_ended:
+            return f"all {len(self.checks)} steps measured"
+        ended = "; ".join(
+            f"case {case} ended before step {e['step']} ({e['voltage_v'] / 1e3:g} kV)"
+            for case, e in self.cases_ended.items()
+        )
+        return (
+            f"{self.steps_completed} of {len(self.checks)} steps measured; {ended}: {MARGIN_REASON}, "
+            f"{len(self.steps_skipped)} step(s) skipped"
+        )
 
     def _finish(self, status: str, reason: str, detail: str, failures: list[str]) -> RunResult:
+        if status == "completed" and self.cases_ended:
+            # Not everything planned ran, because a safety check cut a case: the exit code says so.
+            status, reason = "aborted", MARGIN_REASON
         if self.metres_per_pixel is not None:
             calibration = dict(self.recorder.info.get("calibration") or {})
             calibration["metres_per_pixel"] = self.metres_per_pixel
@@ -334,16 +352,24 @@ class BalloonLoop:
             self.guard.event("specimen_calibrated", **fitted)
         return self.calibration.row_fields(step)
 
-    def _check_calibrated_margins(self, step: Step) -> None:
-        """Before a step: with a fitted specimen, refuse a step that is now inside a pre-flight margin."""
+    def _case_ends_before(self, step: Step) -> bool:
+        """Before a step: with a fitted specimen, a step now inside a pre-flight margin ends its
+        case (HV off, verified; it and the case's later steps skipped). True when it did."""
         if self.calibration is None:
-            return
+            return False
         remaining = [c.step for c in self.checks if c.step.case == step.case and c.step.index >= step.index]
         problem = self.calibration.before_step(step, remaining)
-        if problem is not None:
-            self.guard.abort(
-                MARGIN_REASON, f"step {step.index} not applied: {problem}", **self.calibration.margin_data(step)
-            )
+        if problem is None:
+            return False
+        ended = self.calibration.case_end(step, remaining, problem)
+        self.guard.hv_off_and_go_on(MARGIN_REASON, ended["detail"])
+        self.cases_ended[step.case] = ended
+        self.steps_skipped += [
+            {"step": s.index, "case": s.case, "voltage_v": s.voltage_v, "reason": MARGIN_REASON} for s in remaining
+        ]
+        self.recorder.update(steps_skipped=list(self.steps_skipped))
+        self.guard.event("case_ended", level="warning", **ended)
+        return True
 
     def _row(
         self,
