@@ -214,6 +214,7 @@ def test_live_lines_plain_when_piped_and_rich_on_a_terminal() -> None:
         "apex_predicted_m": 7.808e-3,
         "apex_measured_m": 7.81e-3,
         "error_m": 0.002e-3,
+        "apex_calibrated_m": 7.815e-3,
         "step_status": "ok",
     }
     assert type(make_live(io.StringIO())) is PlainLive
@@ -230,6 +231,12 @@ def test_live_lines_plain_when_piped_and_rich_on_a_terminal() -> None:
         live.stop("aborted", "leak", "pressure fell")
         text = stream.getvalue()
         assert "1.50kV" in text and "1.368kPa" in text and "7.808mm" in text and "+0.002mm" in text
+        assert "7.815mm" in text and "-0.005mm" in text  # the calibrated prediction and the error against it
+        if isinstance(live, PlainLive) and not isinstance(live, RichLive):  # rich wraps at the terminal's width
+            header = next(line for line in text.splitlines() if line.startswith("step"))
+            assert header.split()[8:] == ["pred", "cal", "meas", "error", "cal", "err", "status"]
+            line = next(line for line in text.splitlines() if "7.808mm" in line)
+            assert line.index("7.815mm") < line.index("7.810mm") < line.index("+0.002mm") < line.index("-0.005mm")
         assert "!! step_warning: error beyond the warn tolerance" in text and "run aborted: leak" in text
     assert isinstance(make_live(Tty()), RichLive)
     assert PlainLive(io.StringIO()).time_left_s(0.0) == 0.0

@@ -8,7 +8,16 @@ from pathlib import Path
 import pytest
 
 from dea_bench.bench import load_bench
-from dea_bench.live_calibration import MARGIN_REASON, ROW_COLUMNS, CaseCalibration, Tolerances, water_column_for
+from dea_bench.live_calibration import (
+    BAND_SIGMAS,
+    MARGIN_REASON,
+    OUTSIDE_BAND,
+    ROW_COLUMNS,
+    CaseCalibration,
+    Tolerances,
+    outside_band,
+    water_column_for,
+)
 from dea_bench.model import Membrane, calibrate_modulus, predict
 from dea_bench.preflight import ModelApi, check_steps
 from dea_bench.protocol import load_protocol
@@ -206,3 +215,99 @@ def test_a_case_end_whose_hv_off_is_not_verified_stops_the_run(tmp_path: Path) -
     assert not any(e["kind"] == "case_start" and e["case"] == 1 for e in events)  # no next case
     assert [e["kind"] for e in events if e["kind"].startswith("hv_off")][0] == "hv_off_unverified"
     assert len(calls) >= 2  # the abort's own HV off tried again, and the shutdown verified it
+
+
+# ---- the band is what the deviation warning means ------------------------------------------
+@pytest.mark.parametrize(
+    ("measured_mm", "sigma_mm", "low_mm", "high_mm", "side"),
+    [
+        (7.50, 0.005, 7.40, 7.60, None),  # inside
+        (7.39, 0.004, 7.40, 7.60, "below"),  # 10 um below, more than 2 x 4 um
+        (7.395, 0.004, 7.40, 7.60, None),  # 5 um below: within 2 sigma of the edge
+        (7.395, None, 7.40, 7.60, "below"),  # no uncertainty: the band as it is
+        (7.62, 0.005, 7.40, 7.60, "above"),
+        (9.00, 0.005, 7.40, None, None),  # no taut state at the soft corner: no upper bound
+        (7.00, 0.005, None, None, None),  # no band at all
+    ],
+)
+def test_outside_band_widens_the_band_by_two_sigma(measured_mm, sigma_mm, low_mm, high_mm, side) -> None:
+    def m(value: float | None) -> float | None:
+        return None if value is None else value * 1e-3
+
+    why = outside_band(m(measured_mm), m(sigma_mm), m(low_mm), m(high_mm))
+    if side is None:
+        assert why is None
+    else:
+        assert why is not None and f"mm {side} the prediction band {low_mm:.3f} .. {high_mm:.3f} mm" in why
+
+
+# The simulated specimen of benches/simulated.toml: 5 % stiffer and 3 % thinner than stated,
+# so the apex is ~1 % below the nominal prediction (~75 um at 7.4 mm; the vision's sigma is a
+# few um), well inside the default warn tolerance (10 % and 0.3 mm).
+DEPARTING = "modulus_factor = 1.05\nthickness_factor = 0.97"
+
+
+def test_a_point_outside_a_narrow_band_warns_though_within_the_warn_tolerance(tmp_path: Path) -> None:
+    run = Run(
+        tmp_path,
+        ModelApi.default(),
+        simulation=DEPARTING,
+        specimen_extra='thickness_tolerance = "0.2%"\nmodulus_tolerance = "0.2%"\n',
+    )
+    assert run.go().exit_code == 0
+    rows = read_steps(run.run_dir)
+    for row in rows:
+        low, high = float(row["apex_predicted_low_m"]), float(row["apex_predicted_high_m"])
+        assert low < float(row["apex_predicted_m"]) < high
+        measured, sigma = float(row["apex_measured_m"]), float(row["apex_uncertainty_m"])
+        assert measured < low - BAND_SIGMAS * sigma and abs(float(row["error_rel"])) < 0.10  # the premise
+        assert row["step_status"] == f"warn:{OUTSIDE_BAND}"
+    warnings = [e for e in read_events(run.run_dir) if e["kind"] == "step_warning"]
+    assert len(warnings) == len(rows) and "below the prediction band" in warnings[0]["detail"]
+
+
+def test_inside_a_wide_band_is_ok_though_beyond_the_warn_tolerance(tmp_path: Path) -> None:
+    tight = '[tolerances]\nwarn_rel = "0.1%"\nwarn_abs = "1um"\n'
+    run = Run(
+        tmp_path,
+        ModelApi.default(),
+        simulation=DEPARTING,
+        specimen_extra='thickness_tolerance = "10%"\nmodulus_tolerance = "10%"\n',
+        protocol_extra=tight,
+    )
+    assert run.go().exit_code == 0
+    rows = read_steps(run.run_dir)
+    for row in rows:
+        assert abs(float(row["error_rel"])) > 0.001 and abs(float(row["error_m"])) > 1e-6  # the premise
+        assert float(row["apex_predicted_low_m"]) < float(row["apex_measured_m"]) < float(row["apex_predicted_high_m"])
+        assert row["step_status"] == "ok"
+    # Without a band the same departure is the tolerance's deviation warning, as before.
+    (tmp_path / "plain").mkdir()
+    plain = Run(tmp_path / "plain", ModelApi.default(), simulation=DEPARTING, protocol_extra=tight)
+    assert plain.go().exit_code == 0
+    assert {r["step_status"] for r in read_steps(plain.run_dir)} == {"warn:deviation"}
+
+
+def test_the_band_is_about_the_protocols_own_model(tmp_path: Path) -> None:
+    protocol = _protocol(tmp_path, 'model = "paper"', 'thickness_tolerance = "5%"\nmodulus_tolerance = "10%"')
+    case, steps = _case(protocol, load_bench(None))
+    low, high = case.band_m(steps[0])
+    paper = predict(NOMINAL, 1370.0, 0.0, model="paper").apex_deflection_m  # no water column in Eq. 22
+    assert low < paper < high < predict(NOMINAL, 1370.0, 0.0).apex_deflection_m
+
+
+# ---- which rows are fit points (the report marks them) -------------------------------------
+@pytest.mark.parametrize(("mode", "fit_steps"), [("first-step", {0, 4}), ("running", set(range(8)))])
+def test_fit_rows_are_the_steps_the_fits_used(tmp_path: Path, mode: str, fit_steps: set[int]) -> None:
+    from dea_bench.rundata import load_run
+
+    run = Run(tmp_path, ModelApi.default(), header=f'calibrate = "{mode}"\n', protocol_extra=TWO_CASES)
+    assert run.go().exit_code == 0
+    data = load_run(run.run_dir)
+    fits = data.info["specimen_fit"]
+    assert {f["step"] for f in fits} == fit_steps and {f["mode"] for f in fits} == {mode}
+    steps = [int(r["step"]) for r in data.rows]
+    assert [s for s, fit in zip(steps, data.fit_rows(), strict=True) if fit] == sorted(fit_steps)
+    # A failed fit names its step but fitted nothing: not a fit point.
+    data.info["specimen_fit"] = [{"case": 0, "step": 0, "error": "no modulus gives 99 mm"}]
+    assert not data.fit_rows().any()

@@ -203,3 +203,34 @@ def test_a_failing_callback_is_logged_once_and_left_out(caplog) -> None:
     assert calls == [0]
     assert caplog.text.count("on_step callback failed") == 1
     assert guarded_callback(None) is None
+
+
+def test_the_calibrated_prediction_is_a_dashed_line_in_the_case_colour() -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from dea_bench.live_plot import LivePlot
+    from dea_bench.rundata import AXES
+
+    plot = LivePlot(AXES["voltage"], "t")
+    plot.start(3, 10.0, 0.0)
+    rows = [  # recorded out of voltage order; the first step has no calibrated prediction yet
+        {"case": 0, "voltage_set_v": 0.0, "apex_predicted_m": 7.0e-3, "apex_measured_m": 7.1e-3},
+        {"case": 0, "voltage_set_v": 2000.0, "apex_predicted_m": 8.0e-3, "apex_calibrated_m": 8.2e-3},
+        {"case": 0, "voltage_set_v": 1000.0, "apex_predicted_m": 7.4e-3, "apex_calibrated_m": 7.5e-3},
+    ]
+    try:
+        for row in rows:
+            plot.step(row, 0.0)
+        measured, predicted, calibrated, _ = plot.series["0"]
+        assert calibrated.get_linestyle() == "--" and predicted.get_linestyle() == "-"
+        assert calibrated.get_color() == predicted.get_color() == measured.get_color()
+        np.testing.assert_allclose(calibrated.get_xdata(), [0.0, 1.0, 2.0])
+        np.testing.assert_allclose(calibrated.get_ydata(), [np.nan, 7.5, 8.2])
+        np.testing.assert_allclose(predicted.get_ydata(), [7.0, 7.4, 8.0])
+        labels = [text.get_text() for text in plot.ax.get_legend().get_texts()]
+        assert "predicted, calibrated E" in labels
+    finally:
+        plt.close(plot.fig)

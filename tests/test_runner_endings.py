@@ -77,9 +77,18 @@ class Run:
     """One run on a freshly opened simulated bench, with its record folder."""
 
     def __init__(
-        self, tmp_path: Path, api: ModelApi, *, faults: str = "", simulation: str = "", protocol_extra: str = ""
+        self,
+        tmp_path: Path,
+        api: ModelApi,
+        *,
+        faults: str = "",
+        simulation: str = "",
+        protocol_extra: str = "",
+        specimen_extra: str = "",
+        header: str = "",
     ) -> None:
-        (tmp_path / "p.toml").write_text(PROTOCOL + protocol_extra)
+        protocol = header + PROTOCOL.replace('modulus = "0.8MPa"\n', f'modulus = "0.8MPa"\n{specimen_extra}', 1)
+        (tmp_path / "p.toml").write_text(protocol + protocol_extra)
         (tmp_path / "bench.toml").write_text(BENCH.format(simulation=simulation, faults=faults))
         self.protocol = load_protocol(tmp_path / "p.toml")
         self.clock = VirtualClock()

@@ -16,8 +16,11 @@ from typing import Any, TextIO
 
 log = logging.getLogger(__name__)
 
+# pred: the nominal prediction; cal: the prediction with the live-calibrated modulus ("-"
+# before the case's first fit); error and cal err: measured minus each.
 HEADER = (
-    f"{'step':>4} {'case':>4} {'V set':>8} {'V mon':>8} {'I':>9} {'p':>9} {'pred':>8} {'meas':>8} {'error':>8}  status"
+    f"{'step':>4} {'case':>4} {'V set':>8} {'V mon':>8} {'I':>9} {'p':>9} {'pred':>8} {'cal':>8} {'meas':>8} "
+    f"{'error':>8} {'cal err':>8}  status"
 )
 
 
@@ -36,9 +39,17 @@ def format_step(row: dict[str, Any]) -> str:
         f"{_num(row.get('current_a'), 1e6, '6.2f', 'uA'):>9} "
         f"{_num(row.get('pressure_measured_pa') or row.get('pressure_set_pa'), 1e-3, '6.3f', 'kPa'):>9} "
         f"{_num(apex_m(row, 'apex_predicted'), 1e3, '6.3f', 'mm'):>8} "
+        f"{_num(apex_m(row, 'apex_calibrated'), 1e3, '6.3f', 'mm'):>8} "
         f"{_num(apex_m(row, 'apex_measured'), 1e3, '6.3f', 'mm'):>8} "
-        f"{_num(apex_m(row, 'error'), 1e3, '+6.3f', 'mm'):>8}  {row.get('step_status', '')}"
+        f"{_num(apex_m(row, 'error'), 1e3, '+6.3f', 'mm'):>8} "
+        f"{_num(calibrated_error_m(row), 1e3, '+6.3f', 'mm'):>8}  {row.get('step_status', '')}"
     )
+
+
+def calibrated_error_m(row: dict[str, Any]) -> float | None:
+    """Return measured minus calibrated apex of a row, m (None where either is missing)."""
+    measured, calibrated = apex_m(row, "apex_measured"), apex_m(row, "apex_calibrated")
+    return None if measured is None or calibrated is None else measured - calibrated
 
 
 def apex_m(row: dict[str, Any], stem: str) -> float | None:

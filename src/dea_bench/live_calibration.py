@@ -31,7 +31,7 @@ import numpy as np
 from scipy.optimize import minimize_scalar
 
 from dea_bench.errors import ModelInputError
-from dea_bench.preflight import water_column_for
+from dea_bench.preflight import prediction_water_column, water_column_for
 
 log = logging.getLogger(__name__)
 
@@ -44,7 +44,22 @@ ROW_COLUMNS = (
     "calibrated_modulus_sigma_pa",
 )
 MARGIN_REASON = "margin_after_calibration"
-__all__ = ["MARGIN_REASON", "MODES", "ROW_COLUMNS", "CaseCalibration", "Tolerances", "water_column_for"]
+# A measured apex warns `outside_band` when it lies outside the prediction band by more
+# than this many of its own one-sigma uncertainties: at 1 sigma one point in six lying
+# on an edge of the band would warn by noise alone, at 2 sigma one in forty-four.
+BAND_SIGMAS = 2.0
+OUTSIDE_BAND = "outside_band"
+__all__ = [
+    "BAND_SIGMAS",
+    "MARGIN_REASON",
+    "MODES",
+    "OUTSIDE_BAND",
+    "outside_band",
+    "ROW_COLUMNS",
+    "CaseCalibration",
+    "Tolerances",
+    "water_column_for",
+]
 
 
 @dataclass(frozen=True)
@@ -70,7 +85,9 @@ class Tolerances:
 
     @property
     def any(self) -> bool:
-        return self.thickness > 0.0 or self.modulus > 0.0 or self.pressure_pa > 0.0
+        """True when the specimen states a tolerance: the head's resolution alone (a stage step,
+        ~2 mPa) makes no band worth the name, and no band means the warn tolerance judges."""
+        return self.thickness > 0.0 or self.modulus > 0.0
 
 
 @dataclass
@@ -91,6 +108,7 @@ class CaseCalibration:
     problems: dict[int, str] = field(default_factory=dict)  # step index -> the margin it now breaks
     margin_checks: dict[int, Any] = field(default_factory=dict)  # step index -> its calibrated StepCheck
     fits: list[dict[str, Any]] = field(default_factory=list)
+    _bands: dict[int, tuple[float | None, float | None]] = field(default_factory=dict, repr=False)
 
     @classmethod
     def start(cls, protocol: Any, bench_config: Any, step: Any, api: Any = None) -> CaseCalibration:
@@ -156,7 +174,31 @@ class CaseCalibration:
                 out["apex_calibrated_m"] = float(calibrated.apex_deflection_m)
             out["calibrated_modulus_pa"] = self.fit.modulus_pa
             out["calibrated_modulus_sigma_pa"] = self.fit.modulus_sigma_pa
-        if self.tolerances.any:
+        out["apex_predicted_low_m"], out["apex_predicted_high_m"] = self.band_m(step)
+        return out
+
+    def band_record(self) -> dict[str, Any] | None:
+        """Return the band's inputs for run.json (None: no tolerance stated, no band)."""
+        if not self.tolerances.any:
+            return None
+        return {
+            "thickness_tolerance": self.tolerances.thickness,
+            "modulus_tolerance": self.tolerances.modulus,
+            "pressure_resolution_pa": self.tolerances.pressure_pa,
+            "warn_outside_sigmas": BAND_SIGMAS,
+        }
+
+    def band_m(self, step: Any) -> tuple[float | None, float | None]:
+        """Return the step's prediction band (low, high), m, from the stated tolerances; None
+        for an end without a taut state, (None, None) without tolerances. Computed once a step.
+
+        Around the run's own prediction: the protocol's model, with the water column when
+        its predictions carry it (so the band holds `apex_predicted_m`).
+        """
+        if not self.tolerances.any:
+            return None, None
+        cached = self._bands.get(step.index)
+        if cached is None:
             from dea_bench.model import prediction_band
 
             band = prediction_band(
@@ -166,11 +208,11 @@ class CaseCalibration:
                 thickness_tolerance=self.tolerances.thickness,
                 modulus_tolerance=self.tolerances.modulus,
                 pressure_resolution_pa=self.tolerances.pressure_pa,
-                water_column=self.water_column,
+                water_column=prediction_water_column(self.protocol, self.bench_config),
+                model=getattr(self.protocol, "model", None),
             )
-            out["apex_predicted_low_m"] = _finite(band.low_m)
-            out["apex_predicted_high_m"] = _finite(band.high_m)
-        return out
+            cached = self._bands[step.index] = (_finite(band.low_m), _finite(band.high_m))
+        return cached
 
     # ---- the fit and the margins -----------------------------------------------------------
     def _fit(self) -> Any:
@@ -288,3 +330,32 @@ def _finite(value: Any) -> float | None:
         return None
     number = float(np.asarray(value))
     return number if math.isfinite(number) else None
+
+
+def outside_band(
+    measured_m: float, sigma_m: float | None, low_m: float | None, high_m: float | None, sigmas: float = BAND_SIGMAS
+) -> str | None:
+    """Return why `measured_m` lies outside the band [low_m, high_m] widened by `sigmas` x
+    `sigma_m` (m), or None: inside, or no band. An end that is None (no taut state at that
+    corner of the tolerances, or no band) bounds nothing on its side.
+    """
+    widen_m = sigmas * sigma_m if sigma_m is not None and math.isfinite(sigma_m) and sigma_m > 0.0 else 0.0
+    band = f"{_mm(low_m)} .. {_mm(high_m)} mm"
+    widened = f" by more than {sigmas:g} sigma ({sigmas:g} x {sigma_m * 1e3:.3f} mm)" if widen_m else ""
+    if low_m is not None and not (measured_m >= low_m - widen_m):
+        below_m = low_m - measured_m
+        return (
+            f"measured apex {measured_m * 1e3:.3f} mm is {below_m * 1e3:.3f} mm below the prediction band "
+            f"{band} (from the stated tolerances){widened}"
+        )
+    if high_m is not None and not (measured_m <= high_m + widen_m):
+        above_m = measured_m - high_m
+        return (
+            f"measured apex {measured_m * 1e3:.3f} mm is {above_m * 1e3:.3f} mm above the prediction band "
+            f"{band} (from the stated tolerances){widened}"
+        )
+    return None
+
+
+def _mm(value_m: float | None) -> str:
+    return "?" if value_m is None else f"{value_m * 1e3:.3f}"

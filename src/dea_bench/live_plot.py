@@ -1,11 +1,12 @@
 """The live plot of a run (`dea-bench run --plot`): a matplotlib window that follows the rows.
 
-Apex measured (markers) and predicted (line) against the variable the protocol sweeps
-(voltage, pipe radius or pressure; the same choice and colours as the report), one
-colour per case, updated as each row is recorded; an abort is marked where the run
-stopped. It is a live display (start, tick, step, event, stop), so the runner drives
-it beside the terminal lines. Without a display (no DISPLAY on Linux, or no interactive
-matplotlib backend) `open_live_plot` says so and returns None, and the run goes on.
+Apex measured (markers), predicted (solid line) and, once a case is calibrated, predicted
+with the fitted modulus (dashed) against the variable the protocol sweeps (voltage, pipe
+radius or pressure; the same choice and colours as the report), one colour per case,
+updated as each row is recorded; an abort is marked where the run stopped. It is a live
+display (start, tick, step, event, stop), so the runner drives it beside the terminal
+lines. Without a display (no DISPLAY on Linux, or no interactive matplotlib backend)
+`open_live_plot` says so and returns None, and the run goes on.
 """
 
 from __future__ import annotations
@@ -81,7 +82,7 @@ class LivePlot:
         self.on_draw = on_draw
         self.fig: Any = None
         self.ax: Any = None
-        self.series: dict[str, tuple[Any, Any, list[tuple[float, float, float]]]] = {}
+        self.series: dict[str, tuple[Any, Any, Any, list[tuple[float, float, float, float]]]] = {}
         self.last_x: float | None = None
 
     @classmethod
@@ -129,15 +130,24 @@ class LivePlot:
             label = _case_label(row) if self.axis.name in ("voltage", "step") else "measured"
             measured = self.ax.plot([], [], "o", ms=6, color=colour, label=f"measured, {label}", zorder=3)[0]
             predicted = self.ax.plot([], [], "-", lw=1.6, color=colour, label="predicted", zorder=2)[0]
-            lines = (measured, predicted, [])
+            calibrated = self.ax.plot([], [], "--", lw=1.3, color=colour, label="predicted, calibrated E", zorder=2)[0]
+            lines = (measured, predicted, calibrated, [])
             self.series[key] = lines
             self.ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=9, frameon=False)
-        measured_line, predicted_line, points = lines
-        points.append((x, _nan(apex_m(row, "apex_measured")), _nan(apex_m(row, "apex_predicted"))))
+        measured_line, predicted_line, calibrated_line, points = lines
+        points.append(
+            (
+                x,
+                _nan(apex_m(row, "apex_measured")),
+                _nan(apex_m(row, "apex_predicted")),
+                _nan(apex_m(row, "apex_calibrated")),
+            )
+        )
         xs = np.array([p[0] for p in points]) * self.axis.scale
         measured_line.set_data(xs, np.array([p[1] for p in points]) * 1e3)
         order = np.argsort(xs, kind="stable")
         predicted_line.set_data(xs[order], (np.array([p[2] for p in points]) * 1e3)[order])
+        calibrated_line.set_data(xs[order], (np.array([p[3] for p in points]) * 1e3)[order])
         self.ax.relim()
         self.ax.autoscale_view()
         self.ax.set_title(f"{self.title}\n{self.done} of {self.total_steps} steps")

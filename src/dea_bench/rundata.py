@@ -26,7 +26,15 @@ from dea_bench.errors import RecordLost
 from dea_bench.record import BUILT_IN_BENCH, read_events, read_run, read_steps
 
 # The apex columns, by stem: steps.csv has <stem>_m (older folders <stem>_mm).
-APEX_STEMS = ("apex_predicted", "apex_measured", "apex_uncertainty", "error")
+APEX_STEMS = (
+    "apex_predicted",
+    "apex_measured",
+    "apex_uncertainty",
+    "error",
+    "apex_calibrated",  # the live calibration's prediction and the band (empty: none)
+    "apex_predicted_low",
+    "apex_predicted_high",
+)
 NUMBER_COLUMNS = (
     "time_s",
     "step",
@@ -39,6 +47,7 @@ NUMBER_COLUMNS = (
     "pressure_measured_pa",
     "radius_m",
     "error_rel",
+    "calibrated_modulus_pa",
 )
 UNFINISHED = ("running", "created", "claimed")  # run.json never got its final status
 # A run whose only early ends were cases ended after a live calibration (see live_calibration).
@@ -186,6 +195,15 @@ class RunData:
             reason, detail = "did not finish", self.last_step_text()
         x, where = self._abort_position(event, time_s)
         return AbortMark(self.status, reason, detail, time_s, x, where)
+
+    def fit_rows(self) -> np.ndarray:
+        """Return a bool per row: True where the row's step was a point of a live calibration
+        fit (run.json `specimen_fit`: one entry per fit, naming its step; with `calibrate =
+        "running"` every measured step is one), so its calibrated prediction is not
+        independent of its own measurement."""
+        fits = self.info.get("specimen_fit") or []
+        fitted = {(int(f["case"]), int(f["step"])) for f in fits if "step" in f and "error" not in f}
+        return np.array([(_int(r.get("case")), _int(r.get("step"))) in fitted for r in self.rows], dtype=bool)
 
     def case_ends(self) -> list[dict[str, Any]]:
         """Return the cases the run ended early and went on (their `case_ended` events, in order)."""
@@ -366,6 +384,11 @@ def _float(value: Any) -> float | None:
     except (TypeError, ValueError):
         return None
     return number if math.isfinite(number) else None
+
+
+def _int(value: Any) -> int | None:
+    number = _float(value)
+    return None if number is None else int(number)
 
 
 def _round(value: float) -> float:

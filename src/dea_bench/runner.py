@@ -20,7 +20,7 @@ from dea_bench.errors import ConfigError
 from dea_bench.guard import BenchGuard, LeakCheck, Ramp, Readings, RunResult, calibration_record
 from dea_bench.identity import run_record_fields
 from dea_bench.live import guarded_callback
-from dea_bench.live_calibration import MARGIN_REASON, CaseCalibration
+from dea_bench.live_calibration import MARGIN_REASON, OUTSIDE_BAND, CaseCalibration, outside_band
 from dea_bench.preflight import ModelApi, StepCheck, check_steps, prediction_water_column, preflight
 from dea_bench.protocol import FramePolicy, Protocol, Step
 from dea_bench.record import Recorder
@@ -267,6 +267,7 @@ class BalloonLoop:
         self.radius_m = step.radius_m
         self.previous = None  # a new case starts a new deflection history
         self.calibration = CaseCalibration.start(self.protocol, guard.bench.config, step)
+        self.recorder.update(prediction_band=self.calibration.band_record())
         self.recorder.update(water_column=prediction_water_column(self.protocol, guard.bench.config))
         settling = self.protocol.spec.settling
         guard.event("case_start", case=step.case, label=label, pressure_set_pa=step.pressure_pa)
@@ -312,7 +313,9 @@ class BalloonLoop:
             self.metres_per_pixel = _float_or_none(measurement.metres_per_pixel)
         predicted_m = check.apex_predicted_m if check.status == "ok" else None
         measured_m = _float_or_none(measurement.apex_deflection_m) if quality == "ok" else None
-        verdict = self._judge(quality, predicted_m, measured_m)
+        sigma_m = _float_or_none(measurement.apex_uncertainty_m) if quality == "ok" else None
+        band = self.calibration.band_m(step) if self.calibration is not None else (None, None)
+        verdict = self._judge(quality, predicted_m, measured_m, sigma_m, band)
         verdict = self._count_unmeasured(step, quality, verdict)
         frame_name = f"step-{step.index:04d}"
         keep_frame = self.frame_policy.keep(step.index, verdict.status)
@@ -407,8 +410,19 @@ class BalloonLoop:
             "step_status": verdict.status,
         }
 
-    def _judge(self, quality: str, predicted_m: float | None, measured_m: float | None) -> Verdict:
-        """Compare the measurement with the prediction and the last step: ok, warn or abort."""
+    def _judge(
+        self,
+        quality: str,
+        predicted_m: float | None,
+        measured_m: float | None,
+        sigma_m: float | None = None,
+        band: tuple[float | None, float | None] = (None, None),
+    ) -> Verdict:
+        """Compare the measurement with the prediction and the last step: ok, warn or abort.
+
+        With a prediction band (the specimen's stated tolerances), a point outside it, by
+        more than its own uncertainty allows, is the warning; else the warn tolerance.
+        """
         max_jump_m = self.safety.max_jump
         if quality == "no_dome" and predicted_m is not None and predicted_m > max_jump_m:
             why = f"no dome in the frames where {predicted_m * 1e3:.2f} mm is predicted (membrane gone)"
@@ -431,7 +445,11 @@ class BalloonLoop:
                     f"error {error_m * 1e3:+.3f} mm ({_percent(error_rel)}) beyond the abort tolerance"
                 )
                 return Verdict(Level.ABORT, "deviation", why)
-            if _exceeds(error_m, error_rel, t.warn_abs, t.warn_rel):
+            if band != (None, None):
+                why_outside = outside_band(measured_m, sigma_m, *band)
+                if why_outside is not None:
+                    return Verdict(Level.WARN, OUTSIDE_BAND, why_outside)
+            elif _exceeds(error_m, error_rel, t.warn_abs, t.warn_rel):
                 why = f"error {error_m * 1e3:+.3f} mm ({_percent(error_rel)}) beyond the warn tolerance"
                 return Verdict(Level.WARN, "deviation", why)
         if quality != "ok":
