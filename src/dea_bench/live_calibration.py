@@ -11,9 +11,10 @@ modulus too, and gets a band from the specimen's stated tolerances.
 The safety rule: a softer specimen snaps through earlier. After each calibration,
 before the next energized step, the pre-flight's margins are re-run with the calibrated
 modulus (dry: without the column, as the pre-flight itself, which is the lower V_c and
-p_lim) for the case's remaining steps; the run stops at the first of them that now falls
-inside a margin, before applying it: HV off, reason `margin_after_calibration`, the
-detail naming the step, the new V_c and the margin.
+p_lim) for the case's remaining steps; the *case* ends at the first of them that now
+falls inside a margin, before applying it: HV off (verified), reason
+`margin_after_calibration`, the event naming the step, the new V_c and the margin, the
+case's remaining steps skipped; the run goes on with the next case (`case_end`).
 
 The step loop (runner.py) calls three hooks per case: `observe` after a step is measured,
 `before_step` before a step is applied, `row_fields` for the step's record.
@@ -30,7 +31,7 @@ import numpy as np
 from scipy.optimize import minimize_scalar
 
 from dea_bench.errors import ModelInputError
-from dea_bench.preflight import water_column_for
+from dea_bench.preflight import prediction_water_column, water_column_for
 
 log = logging.getLogger(__name__)
 
@@ -43,7 +44,22 @@ ROW_COLUMNS = (
     "calibrated_modulus_sigma_pa",
 )
 MARGIN_REASON = "margin_after_calibration"
-__all__ = ["MARGIN_REASON", "MODES", "ROW_COLUMNS", "CaseCalibration", "Tolerances", "water_column_for"]
+# A measured apex warns `outside_band` when it lies outside the prediction band by more
+# than this many of its own one-sigma uncertainties: at 1 sigma one point in six lying
+# on an edge of the band would warn by noise alone, at 2 sigma one in forty-four.
+BAND_SIGMAS = 2.0
+OUTSIDE_BAND = "outside_band"
+__all__ = [
+    "BAND_SIGMAS",
+    "MARGIN_REASON",
+    "MODES",
+    "OUTSIDE_BAND",
+    "outside_band",
+    "ROW_COLUMNS",
+    "CaseCalibration",
+    "Tolerances",
+    "water_column_for",
+]
 
 
 @dataclass(frozen=True)
@@ -69,7 +85,9 @@ class Tolerances:
 
     @property
     def any(self) -> bool:
-        return self.thickness > 0.0 or self.modulus > 0.0 or self.pressure_pa > 0.0
+        """True when the specimen states a tolerance: the head's resolution alone (a stage step,
+        ~2 mPa) makes no band worth the name, and no band means the warn tolerance judges."""
+        return self.thickness > 0.0 or self.modulus > 0.0
 
 
 @dataclass
@@ -88,7 +106,9 @@ class CaseCalibration:
     observations: list[tuple[float, float, float | None]] = field(default_factory=list)  # (V, apex, sigma)
     unchecked: bool = False  # a new fit whose margins are not re-run yet
     problems: dict[int, str] = field(default_factory=dict)  # step index -> the margin it now breaks
+    margin_checks: dict[int, Any] = field(default_factory=dict)  # step index -> its calibrated StepCheck
     fits: list[dict[str, Any]] = field(default_factory=list)
+    _bands: dict[int, tuple[float | None, float | None]] = field(default_factory=dict, repr=False)
 
     @classmethod
     def start(cls, protocol: Any, bench_config: Any, step: Any, api: Any = None) -> CaseCalibration:
@@ -154,7 +174,31 @@ class CaseCalibration:
                 out["apex_calibrated_m"] = float(calibrated.apex_deflection_m)
             out["calibrated_modulus_pa"] = self.fit.modulus_pa
             out["calibrated_modulus_sigma_pa"] = self.fit.modulus_sigma_pa
-        if self.tolerances.any:
+        out["apex_predicted_low_m"], out["apex_predicted_high_m"] = self.band_m(step)
+        return out
+
+    def band_record(self) -> dict[str, Any] | None:
+        """Return the band's inputs for run.json (None: no tolerance stated, no band)."""
+        if not self.tolerances.any:
+            return None
+        return {
+            "thickness_tolerance": self.tolerances.thickness,
+            "modulus_tolerance": self.tolerances.modulus,
+            "pressure_resolution_pa": self.tolerances.pressure_pa,
+            "warn_outside_sigmas": BAND_SIGMAS,
+        }
+
+    def band_m(self, step: Any) -> tuple[float | None, float | None]:
+        """Return the step's prediction band (low, high), m, from the stated tolerances; None
+        for an end without a taut state, (None, None) without tolerances. Computed once a step.
+
+        Around the run's own prediction: the protocol's model, with the water column when
+        its predictions carry it (so the band holds `apex_predicted_m`).
+        """
+        if not self.tolerances.any:
+            return None, None
+        cached = self._bands.get(step.index)
+        if cached is None:
             from dea_bench.model import prediction_band
 
             band = prediction_band(
@@ -164,11 +208,11 @@ class CaseCalibration:
                 thickness_tolerance=self.tolerances.thickness,
                 modulus_tolerance=self.tolerances.modulus,
                 pressure_resolution_pa=self.tolerances.pressure_pa,
-                water_column=self.water_column,
+                water_column=prediction_water_column(self.protocol, self.bench_config),
+                model=getattr(self.protocol, "model", None),
             )
-            out["apex_predicted_low_m"] = _finite(band.low_m)
-            out["apex_predicted_high_m"] = _finite(band.high_m)
-        return out
+            cached = self._bands[step.index] = (_finite(band.low_m), _finite(band.high_m))
+        return cached
 
     # ---- the fit and the margins -----------------------------------------------------------
     def _fit(self) -> Any:
@@ -224,6 +268,8 @@ class CaseCalibration:
         wanted = {s.index for s in remaining}
         out = {}
         for check in check_steps(calibrated, self.bench_config, self.api or ModelApi.default(), water_column=False):
+            if check.step.index in wanted:
+                self.margin_checks[check.step.index] = check
             if check.step.index in wanted and check.problems:
                 out[check.step.index] = (
                     f"after the live calibration (E = {self.fit.modulus_pa / 1e6:.4g} MPa, "
@@ -232,17 +278,50 @@ class CaseCalibration:
         return out
 
     def margin_data(self, step: Any) -> dict[str, Any]:
-        """Return the event fields of a margin stop: the step, the new V_c and the margin."""
+        """Return the event fields of a margin stop: the step, the new V_c and p_lim, the margins broken."""
         from dea_bench.model import predict
 
-        calibrated = replace(self.membrane, youngs_modulus_pa=self.fit.modulus_pa)
-        v_c = predict(calibrated, step.pressure_pa, 0.0).snap_through_voltage_v
+        safety = self.protocol.spec.safety
+        check = self.margin_checks.get(step.index)
+        if check is not None:
+            v_c, p_lim = check.snap_through_voltage_v, check.limit_pressure_pa
+        else:  # not re-checked (a caller that skipped before_step): the same dry reference
+            calibrated = replace(self.membrane, youngs_modulus_pa=self.fit.modulus_pa)
+            result = predict(calibrated, step.pressure_pa, step.voltage_v)
+            v_c, p_lim = result.snap_through_voltage_v, result.limit_pressure_pa
+        v_c, p_lim = _finite(v_c), _finite(p_lim)
+        margins = []
+        if v_c is not None and not (step.voltage_v <= (1.0 - safety.snap_through_margin) * v_c):
+            margins.append("snap_through_margin")
+        if p_lim is not None and not (step.pressure_pa <= (1.0 - safety.limit_pressure_margin) * p_lim):
+            margins.append("limit_pressure_margin")
         return {
             "step": step.index,
             "voltage_v": step.voltage_v,
-            "snap_through_voltage_v": _finite(v_c),
-            "snap_through_margin": self.protocol.spec.safety.snap_through_margin,
+            "snap_through_voltage_v": v_c,
+            "snap_through_margin": safety.snap_through_margin,
+            "limit_pressure_pa": p_lim,
+            "limit_pressure_margin": safety.limit_pressure_margin,
+            "margins": margins,  # empty: another pre-flight check (field, a flagged state)
             "calibrated_modulus_pa": self.fit.modulus_pa,
+        }
+
+    def case_end(self, step: Any, remaining: list[Any], problem: str) -> dict[str, Any]:
+        """Return the `case_ended` event of a case ended before `step` (`remaining`: it and the
+        case's later steps, all skipped), naming the step, the new V_c and the margin."""
+        data = self.margin_data(step)
+        v_c = data["snap_through_voltage_v"]
+        v_c_text = "none" if v_c is None else f"{v_c / 1e3:.3f} kV"
+        return {
+            "reason": MARGIN_REASON,
+            "case": step.case,
+            **data,
+            "skipped_steps": [s.index for s in remaining],
+            "detail": (
+                f"case {step.case} ended before step {step.index}: step {step.index} not applied "
+                f"(V = {step.voltage_v / 1e3:g} kV; calibrated V_c = {v_c_text} at "
+                f"p = {step.pressure_pa / 1e3:g} kPa): {problem}"
+            ),
         }
 
 
@@ -251,3 +330,32 @@ def _finite(value: Any) -> float | None:
         return None
     number = float(np.asarray(value))
     return number if math.isfinite(number) else None
+
+
+def outside_band(
+    measured_m: float, sigma_m: float | None, low_m: float | None, high_m: float | None, sigmas: float = BAND_SIGMAS
+) -> str | None:
+    """Return why `measured_m` lies outside the band [low_m, high_m] widened by `sigmas` x
+    `sigma_m` (m), or None: inside, or no band. An end that is None (no taut state at that
+    corner of the tolerances, or no band) bounds nothing on its side.
+    """
+    widen_m = sigmas * sigma_m if sigma_m is not None and math.isfinite(sigma_m) and sigma_m > 0.0 else 0.0
+    band = f"{_mm(low_m)} .. {_mm(high_m)} mm"
+    widened = f" by more than {sigmas:g} sigma ({sigmas:g} x {sigma_m * 1e3:.3f} mm)" if widen_m else ""
+    if low_m is not None and not (measured_m >= low_m - widen_m):
+        below_m = low_m - measured_m
+        return (
+            f"measured apex {measured_m * 1e3:.3f} mm is {below_m * 1e3:.3f} mm below the prediction band "
+            f"{band} (from the stated tolerances){widened}"
+        )
+    if high_m is not None and not (measured_m <= high_m + widen_m):
+        above_m = measured_m - high_m
+        return (
+            f"measured apex {measured_m * 1e3:.3f} mm is {above_m * 1e3:.3f} mm above the prediction band "
+            f"{band} (from the stated tolerances){widened}"
+        )
+    return None
+
+
+def _mm(value_m: float | None) -> str:
+    return "?" if value_m is None else f"{value_m * 1e3:.3f}"
