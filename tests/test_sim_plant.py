@@ -232,3 +232,17 @@ def test_the_camera_profile_from_one_integration_matches_the_full_solve(voltage_
     assert np.max(np.abs(shape[1] - deflection / deflection.max())) < 1e-5
     assert np.max(np.abs(shape[0] - np.asarray(full.radius_m))) < 1e-5 * membrane.radius_m
     assert profile_shape(membrane, 1e5, voltage_v, 64) is None  # beyond the limit pressure: no dome
+
+
+@pytest.mark.parametrize("water_column", [False, True])
+def test_the_frames_shape_at_its_looser_tolerance_matches_the_reference_integration(
+    water_column: bool, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The camera's shape is integrated at PROFILE_RTOL, not the reference 1e-10: still far below a pixel."""
+    fast = plant_module.profile_shape(SPECIMEN, 1370.0, 2500.0, 200, water_column)
+    monkeypatch.setattr(plant_module, "PROFILE_RTOL", 1e-10)
+    tight = plant_module.profile_shape(SPECIMEN, 1370.0, 2500.0, 200, water_column)
+    assert fast is not None and tight is not None
+    grid_m = np.linspace(0.0, SPECIMEN.radius_m, 300)
+    shape_error = np.max(np.abs(np.interp(grid_m, *fast) - np.interp(grid_m, *tight)))  # in apex units
+    assert 0.0 < shape_error < 1e-6  # the two differ (the tolerance is used), by < 1e-6 of the apex

@@ -47,6 +47,7 @@ OVERCURRENT_TRIP_S = 1e-4
 PROFILE_POINTS = 96  # profile samples from the axis to the clamp, for the camera
 PROFILE_GRID_PA = 5.0  # one profile solve per cell of this pressure ...
 PROFILE_GRID_V = 25.0  # ... and this voltage (scaled to the exact apex in between)
+PROFILE_RTOL = 1e-8  # the ODE's relative tolerance for a frame's shape (tighter buys nothing a camera sees)
 _NO_EQUILIBRIUM = ("beyond_snap_through", "beyond_limit_pressure")
 
 
@@ -94,7 +95,9 @@ def profile_shape(
 ) -> tuple[np.ndarray, np.ndarray] | None:
     """Return (radius_m, deflection / apex) from the axis to the clamp, or None (no taut dome).
 
-    One branch integration at the fast path's pole stretch, instead of the full solve.
+    One branch integration at the fast path's pole stretch, instead of the full solve, at
+    PROFILE_RTOL: the shape to ~2e-8 of the apex (1e-10 m here), a third of the reference
+    tolerance's cost (a camera's pixel is ~25 um).
     """
     from dea_bench.model import neo_hookean as nh
     from dea_bench.model.groups import groups, water_group
@@ -106,7 +109,7 @@ def profile_shape(
     water = 0.0
     if water_column:
         water = water_group(membrane)
-    state = nh.integrate_branch(float(fast.pole_stretch), float(phi2), dense=True, water=water)
+    state = nh.integrate_branch(float(fast.pole_stretch), float(phi2), dense=True, water=water, rtol=PROFILE_RTOL)
     if state is None:
         return None
     prof = nh.profile(state, points)
