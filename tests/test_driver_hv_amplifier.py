@@ -95,11 +95,22 @@ def test_monitors_are_read_through_their_scales():
     meter_transport.assert_all_used()
 
 
+def test_both_monitors_are_read_in_one_scan():
+    true_v, true_a = 2500.0, 3.2e-6
+    reply_v = f"{true_v / 1e3 * SETTINGS.voltage_monitor.volts_per_unit:+.8E}"
+    reply_i = f"{true_a / 1e-6 * SETTINGS.current_monitor.volts_per_unit:+.8E}"
+    amp, _, meter_transport = amplifier([], meter_script=[("MEASure:VOLTage:DC? (@101,102)", f"{reply_v},{reply_i}")])
+    voltage_v, current_a = amp.measured_monitors()
+    assert voltage_v == pytest.approx(true_v) and current_a == pytest.approx(true_a)
+    meter_transport.assert_all_used()
+
+
 def test_no_monitors_read_none_and_send_nothing():
     settings = AmplifierSettings(500.0, 3000.0, 1000.0, 1e-3)
     transport = ScriptedTransport([])
     amp = HVAmplifier(AFG3000(transport), settings)
     assert amp.measured_voltage_v() is None and amp.measured_current_a() is None
+    assert amp.measured_monitors() == (None, None)
     assert transport.sent == []
 
 

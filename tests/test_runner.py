@@ -123,6 +123,9 @@ class Amplifier:
         self._maybe_timeout()
         return 1e-3 if self.plant.broken == "breakdown_at_v" else 1e-8
 
+    def measured_monitors(self) -> tuple[float, float]:
+        return self.measured_voltage_v(), self.measured_current_a()
+
     def _maybe_timeout(self) -> None:
         if self.timeouts_left:
             self.timeouts_left -= 1

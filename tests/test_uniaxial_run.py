@@ -78,6 +78,9 @@ class FakeAmplifier:
     def measured_voltage_v(self) -> None:
         return None
 
+    def measured_monitors(self) -> tuple[None, None]:
+        return None, None
+
 
 class FakeBench:
     def __init__(self, amplifier: FakeAmplifier, camera: Any, clock: VirtualClock) -> None:

@@ -302,8 +302,7 @@ class BenchGuard:
             self.abort("stop_requested", "the stop event was set")
         amplifier = self.bench.amplifier
         setpoint_v = float(amplifier.setpoint_v or 0.0)  # None (unknown) only before configure
-        current_a = self.call("amplifier current monitor", amplifier.measured_current_a)
-        monitor_v = self.call("amplifier voltage monitor", amplifier.measured_voltage_v)
+        monitor_v, current_a = self.call("amplifier monitors", amplifier.measured_monitors)  # one scan
         if current_a is not None:
             self.current_max_a = current_a if self.current_max_a is None else max(self.current_max_a, current_a)
         if current_a is not None and not (current_a <= self.current_limit_a):

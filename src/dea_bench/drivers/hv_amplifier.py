@@ -131,6 +131,18 @@ class HVAmplifier:
             return None
         return self.meter.read_voltage_v(monitor.channel) / monitor.volts_per_unit * 1e-6  # V/uA -> A
 
+    def measured_monitors(self) -> tuple[float | None, float | None]:
+        """Read (voltage monitor V, current A) in one scan of the meter, so a poll costs one
+        round trip; None for a monitor the bench does not have."""
+        voltage, current = self.settings.voltage_monitor, self.settings.current_monitor
+        monitors = [m for m in (voltage, current) if m is not None]
+        if not monitors or self.meter is None:
+            return None, None
+        values = dict(zip([m.channel for m in monitors], self.meter.read_voltages_v([m.channel for m in monitors])))
+        voltage_v = None if voltage is None else values[voltage.channel] / voltage.volts_per_unit * 1e3  # V/kV -> V
+        current_a = None if current is None else values[current.channel] / current.volts_per_unit * 1e-6  # V/uA -> A
+        return voltage_v, current_a
+
     def make_safe(self) -> None:
         """Output off FIRST, then input level 0; each step attempted even if the other raised.
 
