@@ -110,3 +110,32 @@ def test_arrays_with_the_column_mix_statuses() -> None:
     r = predict(PAPER, np.array([1370.0, 1370.0, 0.0]), np.array([0.0, 9000.0, 0.0]), water_column=True)
     assert list(r.status) == ["ok", "beyond_snap_through", "ok"]
     assert math.isnan(r.apex_deflection_m[1]) and r.apex_deflection_m[2] == 0.0
+
+
+@pytest.mark.parametrize("voltage_v", [0.0, 2500.0])
+def test_the_secant_finds_the_same_pole_pressure_as_the_bracket_in_fewer_integrations(
+    voltage_v: float, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The column's pole pressure: secant steps from the quarter-depth guess, else Brent's
+    method in a bracket; both must land on one state, the secant with fewer integrations."""
+    from dea_bench.model import neo_hookean as nh
+
+    membrane = Membrane(radius_m=16e-3, thickness_m=100e-6, youngs_modulus_pa=0.8e6)
+    pressure, phi2 = (float(g) for g in groups(membrane, 1370.0, voltage_v))
+    l0 = 1.25
+    calls = []
+    frame = nh._integrate_frame
+    monkeypatch.setattr(nh, "_integrate_frame", lambda *a, **k: calls.append(1) or frame(*a, **k))
+
+    def solve() -> tuple[object, int]:
+        nh._WATER_RATIO.clear()  # no warm start from the other solve
+        calls.clear()
+        return nh.integrate_branch(l0, phi2, water=water_group(membrane)), len(calls)
+
+    secant, secant_calls = solve()
+    monkeypatch.setattr(nh, "_water_secant", lambda *args: None)
+    bracketed, bracket_calls = solve()
+    assert secant is not None and bracketed is not None
+    assert secant.pole_pressure == pytest.approx(bracketed.pole_pressure, rel=1e-11)
+    assert secant.apex == pytest.approx(bracketed.apex, rel=1e-10)
+    assert secant_calls < bracket_calls

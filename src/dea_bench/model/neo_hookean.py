@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import logging
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 from typing import Any
 
@@ -281,8 +282,14 @@ def integrate_branch(
         state = _integrate_prestretched(l0, phi2, water, rtol, start_fraction, dense, quadrature, prestretch)
         return state
     if water:
-        return _integrate_water(l0, phi2, water, rtol, start_fraction, dense, quadrature)
+        return _integrate_water(l0, phi2, water, rtol, start_fraction, dense, quadrature, pole_rtol=_pole_rtol(rtol))
     return _integrate_frame(l0, phi2, 0.0, rtol, start_fraction, dense, quadrature)
+
+
+def _pole_rtol(rtol: float) -> float:
+    """The water column's root on the pole pressure, as much tighter than the ODE's `rtol` as
+    WATER_RTOL is than RTOL (a root far below the integration's own error buys nothing)."""
+    return WATER_RTOL * rtol / RTOL
 
 
 def _integrate_prestretched(
@@ -298,7 +305,15 @@ def _integrate_prestretched(
     """Integrate with a pre-stretched clamp in units of A = a/lambda_p, return units of a."""
     if water:
         state = _integrate_water(
-            l0, phi2, water / prestretch**2, rtol, start_fraction, dense, quadrature, prestretch=prestretch
+            l0,
+            phi2,
+            water / prestretch**2,
+            rtol,
+            start_fraction,
+            dense,
+            quadrature,
+            prestretch=prestretch,
+            pole_rtol=_pole_rtol(rtol),
         )
     else:
         state = _integrate_frame(l0, phi2, 0.0, rtol, start_fraction, dense, quadrature, prestretch=prestretch)
@@ -325,14 +340,16 @@ def _integrate_water(
     dense: bool,
     quadrature: bool,
     prestretch: float = 1.0,
+    pole_rtol: float = WATER_RTOL,
 ) -> BranchState | None:
     """Integrate with the water column: find the pole pressure whose clamp lands at R = a.
 
     With pole pressure P_pole and G = water, the P = 1 frame carries the depth group
     G / P_pole^2 and its clamp radius R* must equal P_pole (the frame's scale); R*/P_pole
     falls as P_pole rises, and at the dry state's P (G = 0) it is below 1 (the water
-    only adds pressure below the pole): a bracket on P_pole. The clamp-plane pressure is
-    P_pole + G d0/a.
+    only adds pressure below the pole): a bracket on P_pole. Secant steps from a warm
+    start first, the bracket and Brent's method where they do not converge; `pole_rtol`
+    is the relative accuracy of P_pole. The clamp-plane pressure is P_pole + G d0/a.
     """
     dry = _integrate_frame(l0, phi2, 0.0, rtol, start_fraction, False, False, prestretch=prestretch)
     if dry is None:
@@ -347,20 +364,18 @@ def _integrate_water(
         state = at(pole)
         return 1.0 if state is None else state.pressure / pole - 1.0  # no clamp: R* beyond reach
 
-    # bracket around the ratio pole/dry of the previous solve at these groups (a warm
-    # start: neighbouring l0 of one search have nearly the same ratio), else from 0
+    # start at the ratio pole/dry of the previous solve at these groups (a warm start:
+    # neighbouring l0 of one search have nearly the same ratio), else from the dry state:
+    # the column adds G times the depth below the pole, whose weight over the dome is
+    # about a quarter of the apex (0.25-0.26 over a = 9-16 mm, 0.8-1.4 kPa, 0-2.5 kV),
+    # so the pole pressure is near P_dry / (1 + G d0 / 4 P_dry).
     key = (phi2, water)
-    ratio = _WATER_RATIO.get(key, 1.0 / (1.0 + water * dry.apex / dry.pressure))
-    high, low = min(dry.pressure, ratio * dry.pressure * (1.0 + 1e-3)), ratio * dry.pressure * (1.0 - 1e-3)
-    if not residual(high) < 0.0:
-        high = dry.pressure
-    for _ in range(60):
-        if residual(low) > 0.0:
-            break
-        high, low = low, low * (0.99 if low > 0.5 * ratio * dry.pressure else 0.5)
-    else:
+    ratio = _WATER_RATIO.get(key, 1.0 / (1.0 + 0.26 * water * dry.apex / dry.pressure))
+    pole = _water_secant(residual, ratio * dry.pressure, pole_rtol)
+    if pole is None:
+        pole = _water_bracketed(residual, ratio, dry.pressure, pole_rtol)
+    if pole is None:
         return None
-    pole = brentq(residual, low, high, xtol=1e-300, rtol=WATER_RTOL, maxiter=200)
     state = at(pole, dense, quadrature)
     if state is None:
         return None
@@ -368,6 +383,43 @@ def _integrate_water(
         _WATER_RATIO.clear()
     _WATER_RATIO[key] = pole / dry.pressure
     return replace(state, pressure=pole + water * state.apex, pole_pressure=pole, water=water, frame=state.frame)
+
+
+def _water_secant(residual: Callable[[float], float], start: float, rtol: float) -> float | None:
+    """The pole pressure by secant steps from `start` (a warm or dry-apex guess, within ~1e-3),
+    or None when a step leaves the branch or it has not converged in a few steps (the
+    bracketed search then decides). Superlinear: ~4 integrations where the bracket and
+    Brent's method take ~8; the last step is below rtol, so the root is far inside it."""
+    x0, x1 = start, start * (1.0 - 1e-4)
+    r0 = residual(x0)
+    if r0 == 1.0:  # no clamped state at the guess
+        return None
+    for _ in range(8):
+        r1 = residual(x1)
+        if r1 == 1.0 or r1 == r0:
+            return None
+        x0, x1, r0 = x1, x1 - r1 * (x1 - x0) / (r1 - r0), r1
+        if not (x1 > 0.0):
+            return None
+        if abs(x1 - x0) <= rtol * x1:
+            return x1
+    return None
+
+
+def _water_bracketed(
+    residual: Callable[[float], float], ratio: float, dry_pressure: float, rtol: float
+) -> float | None:
+    """The pole pressure by a bracket around `ratio` x the dry pressure and Brent's method."""
+    high, low = min(dry_pressure, ratio * dry_pressure * (1.0 + 1e-3)), ratio * dry_pressure * (1.0 - 1e-3)
+    if not residual(high) < 0.0:
+        high = dry_pressure
+    for _ in range(60):
+        if residual(low) > 0.0:
+            break
+        high, low = low, low * (0.99 if low > 0.5 * ratio * dry_pressure else 0.5)
+    else:
+        return None
+    return float(brentq(residual, low, high, xtol=1e-300, rtol=rtol, maxiter=200))
 
 
 _WATER_RATIO: dict[tuple[float, float], float] = {}  # last pole/dry pressure ratio per (Phi^2, G)
