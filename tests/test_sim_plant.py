@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -178,19 +179,23 @@ def test_noise_is_reproducible_from_the_seed() -> None:
     assert draws[0] == draws[1] != draws[2]
 
 
-def test_profile_is_the_model_profile_scaled_to_the_exact_apex() -> None:
+@pytest.mark.parametrize("water_column", [False, True])
+def test_profile_is_the_model_profile_scaled_to_the_exact_apex(water_column: bool) -> None:
+    """Mid-way between two voltage nodes (the shape interpolated) the profile is the model's
+    own to a tenth of a pixel, and its apex is exact."""
     plant = make_plant()
+    plant.settings = dataclasses.replace(plant.settings, water_column=water_column)
     pressurise(plant, 1370.0)
     gain = plant.settings.gain_v_per_v
-    plant.set_generator(2000.0 / gain, True, math.inf)
-    plant.clock.sleep(1.0)
-    plant.profile()  # solves the shape in this grid cell
-    step_v = 0.4 * plant_module.PROFILE_GRID_V  # same cell, a slightly different state
-    plant.set_generator((2000.0 + step_v) / gain, True, math.inf)
+    plant.set_generator((2000.0 + 0.5 * plant_module.PROFILE_NODE_V) / gain, True, math.inf)
     plant.clock.sleep(1.0)
     radius_m, deflection_m = plant.profile()
     model = predict(
-        plant.settings.membrane, plant.pressure_pa, plant.hv_output_v, profile_points=plant_module.PROFILE_POINTS
+        plant.settings.membrane,
+        plant.pressure_pa,
+        plant.hv_output_v,
+        profile_points=plant_module.PROFILE_POINTS,
+        water_column=water_column,
     )
     assert float(np.max(deflection_m)) == pytest.approx(model.apex_deflection_m, rel=1e-9)
     grid_m = np.linspace(0.0, SPECIMEN.radius_m, 200)
@@ -198,6 +203,19 @@ def test_profile_is_the_model_profile_scaled_to_the_exact_apex() -> None:
     exact = np.interp(grid_m, model.radius_m, model.deflection_m)
     metres_per_pixel = plant.settings.sim.camera.metres_per_pixel
     assert float(np.max(np.abs(ours - exact))) < 0.1 * metres_per_pixel  # a tenth of a pixel
+
+
+def test_a_sweep_solves_one_shape_per_voltage_node(monkeypatch: pytest.MonkeyPatch) -> None:
+    plant = make_plant()
+    pressurise(plant, 1370.0)
+    solved = []
+    shape = plant_module.profile_shape
+    monkeypatch.setattr(plant_module, "profile_shape", lambda *a, **k: solved.append(a[2]) or shape(*a, **k))
+    for voltage_v in range(0, 3001, 100):
+        plant.set_generator(voltage_v / plant.settings.gain_v_per_v, True, math.inf)
+        plant.clock.sleep(0.5)
+        assert plant.profile() is not None
+    assert sorted(solved) == [node * plant_module.PROFILE_NODE_V for node in range(13)]
 
 
 def test_past_the_models_snap_through_voltage_the_membrane_fails() -> None:

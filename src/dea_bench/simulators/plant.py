@@ -45,8 +45,9 @@ MAX_SUBSTEP_S = 0.002
 # limit (its own protection circuit, far faster than any software watchdog).
 OVERCURRENT_TRIP_S = 1e-4
 PROFILE_POINTS = 96  # profile samples from the axis to the clamp, for the camera
-PROFILE_GRID_PA = 5.0  # one profile solve per cell of this pressure ...
-PROFILE_GRID_V = 25.0  # ... and this voltage (scaled to the exact apex in between)
+PROFILE_GRID_PA = 5.0  # the frames' shape: solved once per cell of this pressure ...
+PROFILE_NODE_V = 250.0  # ... at voltage nodes this far apart, interpolated between them
+PROFILE_GRID_V = 25.0  # ... (or once per cell of this voltage where a node has no taut state)
 PROFILE_RTOL = 1e-8  # the ODE's relative tolerance for a frame's shape (tighter buys nothing a camera sees)
 _NO_EQUILIBRIUM = ("beyond_snap_through", "beyond_limit_pressure")
 
@@ -221,7 +222,7 @@ class Plant:
         self._pending: list[tuple[float, str]] = []
         self._truth_key: tuple[float, float] | None = None
         self._truth: MembraneState | None = None
-        self._shapes: dict[tuple[int, int], tuple[np.ndarray, np.ndarray] | None] = {}
+        self._shapes: dict[tuple[int, str, int], tuple[np.ndarray, np.ndarray] | None] = {}
         # Reservoir stage, in microsteps; reported = true - offset until homed.
         sim = settings.sim
         start = settings.head_zero_steps if sim.start_steps is None else sim.start_steps
@@ -467,20 +468,45 @@ class Plant:
     def _profile_shape(self) -> tuple[np.ndarray, np.ndarray] | None:
         """Return (radius_m, deflection / apex) for the present state, or None.
 
-        The shape is one integration of the membrane equations from the pole at the fast
+        A shape is one integration of the membrane equations from the pole at the fast
         path's pole stretch (a few ms; the full solve would search the fold and the limit
-        pressure too, ~1 s), once per (PROFILE_GRID_PA x PROFILE_GRID_V) cell at the first
-        state met in it, and scaled to each state's exact apex: the apex stays exact and the
-        shape is off by at most one cell's change, far below a pixel.
+        pressure too, ~1 s). It is solved at voltage nodes PROFILE_NODE_V apart, once per
+        PROFILE_GRID_PA of pressure, and interpolated linearly between the two nodes around
+        the state (0.011 px at most in the middle of a 250 V cell, a = 16 mm at 1.37 kPa
+        with the water column, at 50 um/px): a sweep by 100 V solves 13 shapes, not 31. Where
+        a node has no taut state (past the fold) the state's own cell of PROFILE_GRID_V is
+        solved instead. Each state scales the shape to its exact apex.
         """
         p_pa, v_v = self._truth_key or (0.0, 0.0)
-        cell = (round(p_pa / PROFILE_GRID_PA), round(v_v / PROFILE_GRID_V))
-        if cell not in self._shapes:
-            shape = profile_shape(self.settings.membrane, p_pa, v_v, PROFILE_POINTS, self.settings.water_column)
+        p_cell = round(p_pa / PROFILE_GRID_PA)
+        below = math.floor(v_v / PROFILE_NODE_V)
+        weight = v_v / PROFILE_NODE_V - below
+        nodes = [self._shape_at(p_cell, ("node", below))]
+        if weight > 1e-9:
+            nodes.append(self._shape_at(p_cell, ("node", below + 1)))
+        if any(node is None for node in nodes):
+            return self._shape_at(p_cell, ("cell", round(v_v / PROFILE_GRID_V)), v_v)
+        if len(nodes) == 1:
+            return nodes[0]
+        (r0, d0), (r1, d1) = nodes  # both on the clamp's uniform radius grid
+        return r0, (1.0 - weight) * d0 + weight * d1
+
+    def _shape_at(
+        self, p_cell: int, where: tuple[str, int], voltage_v: float | None = None
+    ) -> tuple[np.ndarray, np.ndarray] | None:
+        """The shape of one node (or cell), solved once, on a uniform radius grid (so two can be mixed)."""
+        key = (p_cell, *where)
+        if key not in self._shapes:
+            m = self.settings.membrane
+            at_v = where[1] * PROFILE_NODE_V if voltage_v is None else voltage_v
+            shape = profile_shape(m, p_cell * PROFILE_GRID_PA, at_v, PROFILE_POINTS, self.settings.water_column)
+            if shape is not None:
+                radius_m = np.linspace(0.0, m.radius_m, PROFILE_POINTS)
+                shape = radius_m, np.interp(radius_m, shape[0], shape[1])
             if len(self._shapes) >= 512:  # a long run visits many cells: keep memory bounded
                 self._shapes.clear()
-            self._shapes[cell] = shape
-        return self._shapes[cell]
+            self._shapes[key] = shape
+        return self._shapes[key]
 
     def pressure_at_membrane_pa(self) -> float:
         """Gauge pressure the membrane sees, Pa (never below 0: suction is not modelled)."""
