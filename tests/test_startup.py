@@ -1,7 +1,7 @@
 """Each command imports only what it needs (checked in a fresh interpreter's sys.modules).
 
-`dea-bench --help` must come up without numpy or scipy; `predict` without OpenCV or
-matplotlib; no command without its own reason pays for the imports of another.
+`dea-bench --help` must come up without numpy or scipy; `predict` (the table's default
+model) without scipy, OpenCV or matplotlib; no command without its own reason pays for the imports of another.
 """
 
 from __future__ import annotations
@@ -37,7 +37,7 @@ def _loaded(*argv: str) -> tuple[int, set[str]]:
     [
         (["--help"], {"numpy", "scipy", "cv2", "matplotlib", "pydantic", "pyvisa", "serial"}),
         (["--version"], {"numpy", "scipy", "cv2", "matplotlib", "pydantic"}),
-        (PREDICT, {"cv2", "matplotlib", "pyvisa", "serial", "pydantic"}),
+        (PREDICT, {"scipy", "cv2", "matplotlib", "pyvisa", "serial", "pydantic"}),
         (["runs", "--help"], {"numpy", "scipy", "cv2", "matplotlib"}),
     ],
     ids=["help", "version", "predict", "runs-help"],

@@ -7,7 +7,9 @@ states approaching the snap-through fold, V = V_c (1 - 10^-k), k = 2, 3, 4. Erro
 relative on the apex deflection, over the points where the reference has a state.
 Times: one scalar call through `dea_bench.model.predict` (median of repeats), and one
 vectorised call over 10^5 inputs divided by 10^5 (the full solve loops, so it is timed
-on a few inputs with fresh pressures, none cached).
+on a few inputs with fresh pressures, none cached). Start-up: `dea-bench predict` on the
+default model in a fresh interpreter, against `python -c "import numpy"` (the floor of
+any answer computed with numpy), medians of interleaved runs.
 """
 
 from __future__ import annotations
@@ -15,6 +17,8 @@ from __future__ import annotations
 import json
 import logging
 import statistics
+import subprocess
+import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -37,6 +41,9 @@ MODELS = ("paper", "ritz-maxwell", "hencky", "neo-hookean", "auto", "neo-hookean
 AUTO_TOLERANCE = 0.01
 VECTOR_SIZE = 100_000
 PLOT_NAME = "models_speed_vs_error.png"
+PREDICT_ARGV = ("predict", "--radius", "16mm", "--thickness", "100um", "--modulus", "0.8MPa", "--pressure", "1.37kPa")
+STARTUP_TARGET_S = 0.5
+STARTUP_RUNS = 7
 
 
 def _membrane(radius_m: float) -> Membrane:
@@ -213,6 +220,20 @@ def _cases_table(points: list[dict[str, Any]]) -> list[list[str]]:
     return out
 
 
+def startup_seconds(runs: int = STARTUP_RUNS) -> tuple[float, float]:
+    """Return the median wall times, s, of `dea-bench predict` and of `python -c "import numpy"`."""
+    predict_argv = [sys.executable, "-m", "dea_bench", *PREDICT_ARGV, "--voltage", "3kV"]
+    numpy_argv = [sys.executable, "-c", "import numpy"]
+    subprocess.run(predict_argv, check=True, capture_output=True)  # warm the file cache
+    predict_s, numpy_s = [], []
+    for _ in range(runs):  # interleaved, so a burst of load on the machine hits both
+        for argv, times in ((predict_argv, predict_s), (numpy_argv, numpy_s)):
+            start = time.perf_counter()
+            subprocess.run(argv, check=True, capture_output=True)
+            times.append(time.perf_counter() - start)
+    return statistics.median(predict_s), statistics.median(numpy_s)
+
+
 def main(json_output: bool, out_dir: Path) -> int:
     """Run the benchmark; print a table (or JSON) and save the speed/error plot."""
     rows, points = run()
@@ -253,6 +274,13 @@ def main(json_output: bool, out_dir: Path) -> int:
         "V_c kV",
     ]
     _print_table("Paper cases: apex deflection (mm)", cases_header, _cases_table(points))
+    predict_s, numpy_s = startup_seconds()
+    verdict = "met" if predict_s < STARTUP_TARGET_S else "NOT met"
+    print(
+        f"start-up, dea-bench predict (neo-hookean, 1.37 kPa, 3 kV): {predict_s:.3f} s wall, "
+        f"{predict_s / numpy_s:.2f}x python -c 'import numpy' ({numpy_s:.3f} s); "
+        f"target < {STARTUP_TARGET_S:g} s: {verdict}"
+    )
     print(f"plot: {out_dir / PLOT_NAME}")
     return 0
 

@@ -4,7 +4,9 @@ The table (data/neo_hookean_table.npz, built by `python -m dea_bench.model.table
 its docstring for the coordinates) holds the full solve's apex deflection and pole
 stretch over the whole valid domain in (P, Phi^2), the fold curve Phi^2_c(P) (hence
 V_c(p) and p_lim(V)) and the wrinkling boundary Phi^2_wr(P). Bicubic splines in
-coordinates that remove the fold's square root make the map smooth.
+coordinates that remove the fold's square root make the map smooth; they are built at
+load in numpy (model/spline.py), without scipy, whose import alone would cost more than
+a `dea-bench predict`.
 
 Stated error bound: |d0_fast / d0_full - 1| <= ERROR_BOUND over the valid domain,
 checked by tests/test_model_fast.py against the full solve at random states, near the
@@ -20,12 +22,12 @@ from __future__ import annotations
 
 import functools
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-from scipy.interpolate import PchipInterpolator, RectBivariateSpline, make_interp_spline
 
 from dea_bench.errors import ModelInputError
 from dea_bench.model.assemble import assemble, status_warnings
@@ -40,6 +42,7 @@ from dea_bench.model.result import (
     Prediction,
     pole_fields,
 )
+from dea_bench.model.spline import BSpline, BSplineSurface, Pchip, interpolating_spline
 from dea_bench.model.validity import flag_bending, min_membrane_apex_m
 
 TABLE_PATH = Path(__file__).resolve().parent.parent / "data" / "neo_hookean_table.npz"
@@ -66,10 +69,10 @@ class FineGrid:
     n: int
 
     @classmethod
-    def resample(cls, first: RectBivariateSpline, second: RectBivariateSpline, points: int = 0) -> FineGrid:
+    def resample(cls, first: BSplineSurface, second: BSplineSurface, points: int = 0) -> FineGrid:
         points = points or FINE_POINTS
         axis = np.linspace(0.0, 1.0, points)
-        values = np.stack([first(axis, axis), second(axis, axis)], axis=-1)
+        values = np.stack([first.grid(axis, axis), second.grid(axis, axis)], axis=-1)
         return cls(values=values.reshape(-1, 2), n=points)
 
     def __call__(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -135,13 +138,14 @@ class Table:
     phi2_cap: float
     region_a: FineGrid  # f, g over (xA, q)
     region_b: FineGrid  # f, g over (xB, w)
-    fold_a: Any  # Phi^2_c / xA^2 against xA
+    fold_a: BSpline  # Phi^2_c / xA^2 against xA
     fold_b: FineCurve
     wrinkle_b: FineCurve
     limit: FineCurve
     kappa_a: FineGrid | None = None  # water column: kappa0, kappa1 over (xA, q) (model/water.py)
     kappa_b: FineGrid | None = None  # ... and over (xB, s)
-    kappa_lim: Any = None  # ... and kappa_lim0, kappa_lim1, d_lim/a of the limit point against Phi^2
+    # ... and kappa_lim0, kappa_lim1, d_lim/a of the limit point against Phi^2
+    kappa_lim: Callable[[float], tuple[float, float, float]] | None = None
 
     def evaluate(self, pressure: np.ndarray, phi2: np.ndarray) -> tuple[np.ndarray, ...]:
         """Return d0/a, l0, status, Phi^2_c(P) and P_lim(Phi^2) for 1-D group arrays."""
@@ -196,7 +200,7 @@ class Table:
             raise ModelInputError("this neo-Hookean table has no water-column correction: rebuild it")
         if pressure >= self.p_star:
             x = math.sqrt(max(self.p_top - pressure, 0.0) / (self.p_top - self.p_star))
-            fold = float(self.fold_a(x)) * x * x
+            fold = self.fold_a.scalar(x) * x * x
             q = math.sqrt(min(max(1.0 - phi2 / fold, 0.0), 1.0)) if fold > 0.0 else 1.0
             return self.kappa_a.scalar(x, q)
         p13 = pressure**_THIRD
@@ -220,7 +224,7 @@ class Table:
         status = OK
         if pressure >= self.p_star:
             x = math.sqrt((self.p_top - pressure) / (self.p_top - self.p_star))
-            fold = float(self.fold_a(x)) * x * x
+            fold = self.fold_a.scalar(x) * x * x
             q = math.sqrt(min(max(1.0 - phi2 / fold, 0.0), 1.0)) if fold > 0.0 else 1.0
             f, g = self.region_a.scalar(x, q)
         else:
@@ -241,22 +245,22 @@ class Table:
 
 @functools.lru_cache(maxsize=2)
 def load_table(path: Path = TABLE_PATH) -> Table:
-    """Load the shipped table once, build its splines and resample them for lookup."""
+    """Load the shipped table once, build its splines (model/spline.py) and resample them for lookup."""
     with np.load(path) as data:
         d = {k: data[k] for k in data.files}
 
-    def bicubic(x: str, y: str, z: str) -> RectBivariateSpline:
-        return RectBivariateSpline(d[x], d[y], d[z], kx=3, ky=3)
+    def bicubic(x: str, y: str, z: str) -> BSplineSurface:
+        return BSplineSurface.interpolate(d[x], d[y], d[z])
 
     phi2_cap = float(d["phi2_cap"])
-    water: dict[str, FineGrid] = {}
+    water: dict[str, Any] = {}
     if "kappa_a" in d:
         for region, x, y in (("a", "kxa", "kqa"), ("b", "kxb", "ksb")):
             grid = d[f"kappa_{region}"]
-            splines = [RectBivariateSpline(d[x], d[y], grid[..., k], kx=3, ky=3) for k in range(2)]
-            water[f"kappa_{region}"] = FineGrid.resample(*splines, points=KAPPA_POINTS)
+            first, second = (BSplineSurface.interpolate(d[x], d[y], grid[..., k]) for k in range(2))
+            water[f"kappa_{region}"] = FineGrid.resample(first, second, points=KAPPA_POINTS)
     if "kappa_lim" in d:
-        spline = make_interp_spline(d["klim_phi2"], d["kappa_lim"], k=3)
+        spline = interpolating_spline(d["klim_phi2"], d["kappa_lim"])
         curves = [FineCurve.resample(lambda f, k=k: spline(f)[..., k], 0.0, phi2_cap) for k in range(3)]
         water["kappa_lim"] = lambda f: (curves[0].scalar(f), curves[1].scalar(f), curves[2].scalar(f))
     return Table(
@@ -266,10 +270,10 @@ def load_table(path: Path = TABLE_PATH) -> Table:
         region_a=FineGrid.resample(bicubic("xa", "qa", "fa"), bicubic("xa", "qa", "ga")),
         region_b=FineGrid.resample(bicubic("xb", "wb", "fb"), bicubic("xb", "wb", "gb")),
         # Phi^2_c = xA^2 h(xA) with h smooth (Phi^2_c is linear in P_lim(0) - P)
-        fold_a=make_interp_spline(d["xa_fold"][1:], d["fold_a_fine"][1:] / d["xa_fold"][1:] ** 2, k=3),
+        fold_a=interpolating_spline(d["xa_fold"][1:], d["fold_a_fine"][1:] / d["xa_fold"][1:] ** 2),
         fold_b=FineCurve.resample(_capped_fold(d["xb_fold"], d["fold_b_fine"], phi2_cap), 0.0, 1.0),
-        wrinkle_b=FineCurve.resample(make_interp_spline(d["xb"], d["wrinkle_b"], k=3), 0.0, 1.0),
-        limit=FineCurve.resample(PchipInterpolator(*_unique(d["curve_phi2"], d["curve_p"])), 0.0, phi2_cap),
+        wrinkle_b=FineCurve.resample(interpolating_spline(d["xb"], d["wrinkle_b"]), 0.0, 1.0),
+        limit=FineCurve.resample(Pchip.through(*_unique(d["curve_phi2"], d["curve_p"])), 0.0, phi2_cap),
         **water,
     )
 
@@ -425,8 +429,8 @@ def _capped_fold(x: np.ndarray, fold: np.ndarray, cap: float) -> Any:
     """
     free = fold < cap
     first = int(np.argmax(free))
-    cubic = make_interp_spline(x[first:], fold[first:], k=3)
-    near = PchipInterpolator(x[: first + 2], fold[: first + 2])
+    cubic = interpolating_spline(x[first:], fold[first:])
+    near = Pchip.through(x[: first + 2], fold[: first + 2])
     return lambda at: np.where(at < x[first + 1], near(at), cubic(at))
 
 
