@@ -12,7 +12,7 @@ import pytest
 from scipy.interpolate import PchipInterpolator, RectBivariateSpline, make_interp_spline
 
 from dea_bench.model import fast
-from dea_bench.model.spline import BSplineSurface, Pchip, interpolating_spline
+from dea_bench.model.spline import BSplineSurface, Pchip, interpolating_spline, not_a_knot_knots
 
 RTOL = 1e-12
 
@@ -41,7 +41,10 @@ def test_random_splines_match_scipy() -> None:
     for n in (4, 5, 9, 43):
         x = np.sort(rng.uniform(-1.0, 2.0, n))
         y = rng.normal(size=(n, 3))
-        at = np.linspace(x[0] - 0.2, x[-1] + 0.2, 2001)  # the end pieces extrapolate, as scipy's do
+        # the end pieces extrapolate, as scipy's do: half an end interval out (the table reads
+        # the fold spline a fraction of its first interval below its first node)
+        ends = np.diff(not_a_knot_knots(x)[3 : n + 1])[[0, -1]]
+        at = np.linspace(x[0] - 0.5 * ends[0], x[-1] + 0.5 * ends[1], 2001)
         close(interpolating_spline(x, y)(at), make_interp_spline(x, y, k=3)(at))
         one = interpolating_spline(x, y[:, 0])
         reference = make_interp_spline(x, y[:, 0], k=3)

@@ -18,6 +18,7 @@ tests/test_model_spline.py checks them against scipy over the table's whole doma
 from __future__ import annotations
 
 import bisect
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -33,18 +34,18 @@ def not_a_knot_knots(x: np.ndarray) -> np.ndarray:
     return np.concatenate([np.full(DEGREE + 1, x[0]), x[2:-2], np.full(DEGREE + 1, x[-1])])
 
 
-def basis(knots: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Return (interval, values): for each x, the index l of its knot interval and the four
-    B-splines B_(l-3) .. B_l that do not vanish there (shape (len(x), 4)).
+def basis(knots: np.ndarray, x: np.ndarray, degree: int = DEGREE) -> tuple[np.ndarray, np.ndarray]:
+    """Return (interval, values): for each x, the index l of its knot interval and the
+    degree + 1 B-splines B_(l-degree) .. B_l that do not vanish there.
 
     Cox-de Boor's recursion; outside the knots the end intervals are used (extrapolation).
     """
     x = np.asarray(x, dtype=np.float64).ravel()
-    n = knots.size - DEGREE - 1  # number of coefficients
-    interval = np.clip(np.searchsorted(knots, x, side="right") - 1, DEGREE, n - 1)
-    h = np.zeros((x.size, DEGREE + 1))
+    n = knots.size - degree - 1  # number of coefficients
+    interval = np.clip(np.searchsorted(knots, x, side="right") - 1, degree, n - 1)
+    h = np.zeros((x.size, degree + 1))
     h[:, 0] = 1.0
-    for j in range(1, DEGREE + 1):
+    for j in range(1, degree + 1):
         previous = h[:, :j].copy()
         h[:, 0] = 0.0
         for m in range(1, j + 1):
@@ -54,6 +55,15 @@ def basis(knots: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
             h[:, m - 1] += w * (right - x)
             h[:, m] = w * (x - left)
     return interval, h
+
+
+def _spline_sum(knots: np.ndarray, coefficients: np.ndarray, x: np.ndarray, degree: int) -> np.ndarray:
+    """Return sum_j c_j B_j(x) of the given degree (coefficients (n,) or (n, m))."""
+    interval, values = basis(knots, x, degree)
+    c = coefficients[interval[:, None] - degree + np.arange(degree + 1)]  # (N, degree + 1[, m])
+    if c.ndim == 3:
+        return np.einsum("na,nam->nm", values, c)
+    return np.sum(values * c, axis=1)
 
 
 def basis_matrix(knots: np.ndarray, x: np.ndarray) -> np.ndarray:
@@ -67,45 +77,66 @@ def basis_matrix(knots: np.ndarray, x: np.ndarray) -> np.ndarray:
 
 @dataclass(frozen=True, eq=False)
 class BSpline:
-    """A cubic spline sum_j c_j B_j(x); `coefficients` (n,) or (n, m) for m curves at once."""
+    """A cubic spline sum_j c_j B_j(x); `coefficients` (n,) or (n, m) for m curves at once.
+
+    Evaluated through its pieces: on each knot interval the cubic in s = x - x_i is
+    fitted once to the B-spline form at four points, so a call costs one search and one
+    Horner step (the curve is evaluated on every prediction, the B-spline sum would be
+    several times slower).
+    """
 
     knots: np.ndarray
     coefficients: np.ndarray
+    breaks: np.ndarray = field(init=False, repr=False)  # the distinct knots, x_0 .. x_(n-1)
+    pieces: np.ndarray = field(init=False, repr=False)  # (4, intervals[, m]): c0 s^3 + c1 s^2 + c2 s + c3
     # plain floats for `scalar` (1-D coefficients only): numpy element access is slower
-    _knots: list[float] = field(init=False, repr=False)
-    _coefficients: list[float] = field(init=False, repr=False)
+    _interior: np.ndarray = field(init=False, repr=False)
+    _breaks: list[float] = field(init=False, repr=False)
+    _pieces: list[tuple[float, float, float, float]] = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "_knots", [float(v) for v in self.knots])
-        object.__setattr__(self, "_coefficients", [float(v) for v in np.ravel(self.coefficients)])
+        # the Taylor coefficients at each interval's left end, from the derivative splines
+        # (degree k - 1, coefficients k (c_(i+1) - c_i) / (t_(i+k+1) - t_(i+1)), knots t[1:-1])
+        n = self.knots.size - DEGREE - 1
+        breaks = self.knots[DEGREE : n + 1]
+        knots, coefficients = self.knots, np.asarray(self.coefficients, dtype=np.float64)
+        taylor = []
+        for order in range(DEGREE + 1):
+            degree = DEGREE - order
+            taylor.append(_spline_sum(knots, coefficients, breaks[:-1], degree) / math.factorial(order))
+            if degree:
+                span = knots[degree + 1 : degree + 1 + coefficients.shape[0] - 1] - knots[1 : coefficients.shape[0]]
+                span = span.reshape(span.shape + (1,) * (coefficients.ndim - 1))
+                coefficients = degree * np.diff(coefficients, axis=0) / span
+                knots = knots[1:-1]
+        pieces = np.stack(taylor[::-1])  # c0 s^3 + c1 s^2 + c2 s + c3
+        object.__setattr__(self, "breaks", breaks)
+        object.__setattr__(self, "pieces", pieces)
+        object.__setattr__(self, "_interior", breaks[1:-1].copy())
+        object.__setattr__(self, "_breaks", [float(v) for v in breaks])
+        if pieces.ndim == 2:
+            object.__setattr__(self, "_pieces", [tuple(float(v) for v in col) for col in pieces.T])
 
     def __call__(self, x: np.ndarray | float) -> np.ndarray:
         """Return the spline at x (any shape; trailing axis m for vector coefficients)."""
         x = np.asarray(x, dtype=np.float64)
-        interval, values = basis(self.knots, x)
-        index = interval[:, None] - DEGREE + np.arange(DEGREE + 1)
-        c = self.coefficients[index]  # (N, 4) or (N, 4, m)
-        if c.ndim == 3:
-            out = np.einsum("na,nam->nm", values, c)
-            return out.reshape(x.shape + (c.shape[2],))
-        return np.sum(values * c, axis=1).reshape(x.shape)
+        # the interval, end pieces extended outside: a search among the interior breaks
+        i = np.searchsorted(self._interior, x, side="right")
+        s = x - self.breaks.take(i)
+        c0, c1, c2, c3 = (piece.take(i, axis=0) for piece in self.pieces)
+        if c0.ndim > s.ndim:  # vector coefficients: s broadcasts over the trailing axis
+            s = s[..., None]
+        return ((c0 * s + c1) * s + c2) * s + c3
 
     def scalar(self, x: float) -> float:
         """Return the (1-D) spline at one point in plain floats: the hot path of a prediction."""
-        if self.coefficients.ndim != 1:
+        if self.pieces.ndim != 2:
             raise ValueError("scalar() evaluates a single curve")
-        t, c = self._knots, self._coefficients
-        i = min(max(bisect.bisect_right(t, x) - 1, DEGREE), len(c) - 1)
-        h = [1.0, 0.0, 0.0, 0.0]
-        for j in range(1, DEGREE + 1):
-            previous = h[:j]
-            h[0] = 0.0
-            for m in range(1, j + 1):
-                right, left = t[i + m], t[i + m - j]
-                w = previous[m - 1] / (right - left)
-                h[m - 1] += w * (right - x)
-                h[m] = w * (x - left)
-        return h[0] * c[i - 3] + h[1] * c[i - 2] + h[2] * c[i - 1] + h[3] * c[i]
+        b = self._breaks
+        i = min(max(bisect.bisect_right(b, x) - 1, 0), len(b) - 2)
+        s = x - b[i]
+        c0, c1, c2, c3 = self._pieces[i]
+        return ((c0 * s + c1) * s + c2) * s + c3
 
 
 def interpolating_spline(x: np.ndarray, y: np.ndarray) -> BSpline:
