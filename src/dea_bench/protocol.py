@@ -14,7 +14,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator, model_validator
 
 from dea_bench.errors import ConfigError
 from dea_bench.fileio import FILE_MODEL_CONFIG, load_model, read_toml
@@ -108,7 +108,7 @@ class VoltageSpec(BaseModel):
 
     @field_validator("start", "stop")
     @classmethod
-    def _non_negative(cls, value: float | None, info) -> float | None:  # type: ignore[no-untyped-def]
+    def _non_negative(cls, value: float | None, info: ValidationInfo) -> float | None:
         if value is not None and not (0.0 <= value < math.inf):
             raise ValueError(f"{info.field_name} must be >= 0 V, got {value!r}")
         return value
@@ -425,7 +425,7 @@ class Protocol:
     def steps(self) -> list[Step]:
         """Return every step of the run in order: each case, then its voltage sequence."""
         voltages_v = self.spec.voltage.sequence_v()
-        steps = []
+        steps: list[Step] = []
         for case in self.cases():
             for voltage_v in voltages_v:
                 steps.append(

@@ -302,7 +302,12 @@ class FrameWriter:
     def flush(self, timeout_s: float) -> list[str]:
         """Wait until the queue is empty, at most `timeout_s` (wall); return the failures so far."""
         done = threading.Event()
-        worker = threading.Thread(target=lambda: (self._queue.join(), done.set()), daemon=True)
+
+        def wait_for_the_queue() -> None:
+            self._queue.join()
+            done.set()
+
+        worker = threading.Thread(target=wait_for_the_queue, daemon=True)
         worker.start()
         if not done.wait(timeout_s):
             self.failures.append(f"frames still being written after {timeout_s:g} s: not all are on disk")

@@ -347,7 +347,7 @@ def _cell(text: str | None) -> float:
     if text in (None, ""):
         return math.nan
     try:
-        return float(text)  # type: ignore[arg-type]
+        return float(text)
     except ValueError:
         return math.nan
 

@@ -138,7 +138,7 @@ def water_fast_path() -> dict[str, Any]:
         start = time.perf_counter()
         eq = stability.equilibrium(pressure, phi2, water=water)
         full_s.append(time.perf_counter() - start)
-        if eq.status == "ok" and status == "ok":
+        if eq.status == "ok" and status == "ok" and eq.state is not None:
             errors.append(abs(apex / eq.state.apex - 1.0))
     return {
         "states": len(errors),

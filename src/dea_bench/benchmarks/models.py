@@ -58,7 +58,7 @@ def _call(name: str, membrane: Membrane, pressure: Any, voltage: Any) -> Any:
 def reference_grid() -> list[dict[str, Any]]:
     """Return the grid points with the full solve's apex (NaN where no state)."""
     points = []
-    cases = [(a, p, VOLTAGES_V) for a in RADII_M for p in PRESSURES_PA]
+    cases: list[tuple[float, float, tuple[float, ...]]] = [(a, p, VOLTAGES_V) for a in RADII_M for p in PRESSURES_PA]
     cases += [(0.016, p, (0.0,)) for p in FOLD_PRESSURES_PA]
     for radius_m, pressure, base_volts in cases:
         membrane = _membrane(radius_m)
@@ -225,7 +225,8 @@ def startup_seconds(runs: int = STARTUP_RUNS) -> tuple[float, float]:
     predict_argv = [sys.executable, "-m", "dea_bench", *PREDICT_ARGV, "--voltage", "3kV"]
     numpy_argv = [sys.executable, "-c", "import numpy"]
     subprocess.run(predict_argv, check=True, capture_output=True)  # warm the file cache
-    predict_s, numpy_s = [], []
+    predict_s: list[float] = []
+    numpy_s: list[float] = []
     for _ in range(runs):  # interleaved, so a burst of load on the machine hits both
         for argv, times in ((predict_argv, predict_s), (numpy_argv, numpy_s)):
             start = time.perf_counter()

@@ -591,17 +591,20 @@ class Stage:
             np.sqrt(sigma, out=sigma)
             normal = np.empty(image.shape, np.float32)
             cv2.setRNGSeed(int(rng.integers(0, 2**31 - 1)))
-            cv2.randn(normal, 0.0, 1.0)
+            cv2.randn(normal, np.zeros(1), np.ones(1))  # mean 0, std 1 (arrays: cv2's stubs take no floats)
             sigma *= normal
             image = image + sigma
         image += np.float32(0.5)
         np.clip(image, 0.0, 255.0, out=image)
-        frame = image.astype(np.uint8)
+        frame: np.ndarray = image.astype(np.uint8)
         if view.jpeg_quality is not None:
             ok, encoded = cv2.imencode(".jpg", frame, [cv2.IMWRITE_JPEG_QUALITY, int(view.jpeg_quality)])
             if not ok:
                 raise RuntimeError("JPEG encoding failed")
-            frame = cv2.imdecode(encoded, cv2.IMREAD_UNCHANGED)
+            decoded = cv2.imdecode(encoded, cv2.IMREAD_UNCHANGED)
+            if decoded is None:
+                raise RuntimeError("JPEG decoding failed")
+            frame = decoded
         return frame
 
     def _truth(self, apex_px: float, apex_m: float, top_y: float, gain: float, dome: bool) -> Truth:

@@ -152,7 +152,7 @@ class AFG3000:
 
     def read_errors(self) -> list[tuple[int, str]]:
         """Drain `SYSTem:ERRor?` until `0,...`; return every (code, message) found."""
-        errors = []
+        errors: list[tuple[int, str]] = []
         for _ in range(ERROR_QUEUE_MAX + 1):
             code, message = self._ask("SYSTem:ERRor?", parse_error_reply)
             if code == 0:

@@ -28,6 +28,7 @@ from scipy.interpolate import make_interp_spline
 from scipy.optimize import brentq
 
 from dea_bench.model.membrane import Membrane
+from dea_bench.model.ode_events import terminal_event
 from dea_bench.model.result import OK, WRINKLED, WRINKLED_WARNING, Prediction, counted
 from dea_bench.model.validity import flag_bending
 
@@ -62,10 +63,10 @@ def universal() -> Universal:
     def rhs(x: float, y: np.ndarray) -> list[float]:
         return [y[1], -1.0 / (y[0] * y[0]) - 3.0 * y[1] / x, x / y[0]]
 
-    def slack(x: float, y: np.ndarray) -> float:
+    def slack_condition(x: float, y: np.ndarray) -> float:
         return y[0] - 1e-3
 
-    slack.terminal = True
+    slack = terminal_event(slack_condition)
     y0 = [1.0 - x0**2 / 8.0 - x0**4 / 96.0, -x0 / 4.0 - x0**3 / 24.0, 0.5 * x0**2 + x0**4 / 32.0]
     sol = solve_ivp(rhs, (x0, 10.0), y0, method="DOP853", rtol=1e-12, atol=1e-14, events=slack, dense_output=True)
     return Universal(solution=sol, x_end=float(sol.t_events[0][0]))

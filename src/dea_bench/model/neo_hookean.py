@@ -31,6 +31,7 @@ from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
 import dea_bench.model.budget as budget
+from dea_bench.model.ode_events import TerminalEvent, terminal_event
 
 log = logging.getLogger(__name__)
 
@@ -234,7 +235,7 @@ def _rhs_factory(
     return rhs
 
 
-def _events(phi2: float, clamp_strain: float = 0.0):
+def _events(phi2: float, clamp_strain: float = 0.0) -> list[TerminalEvent]:
     def clamp(radius: float, y: np.ndarray) -> float:
         return y[1] - clamp_strain  # l2 back to the clamp's stretch (1, or the pre-stretch)
 
@@ -244,10 +245,7 @@ def _events(phi2: float, clamp_strain: float = 0.0):
     def turned_over(radius: float, y: np.ndarray) -> float:
         return math.pi - y[2]
 
-    for event in (clamp, meridian_slack, turned_over):
-        event.terminal = True
-        event.direction = -1.0
-    return [clamp, meridian_slack, turned_over]
+    return [terminal_event(event, direction=-1.0) for event in (clamp, meridian_slack, turned_over)]
 
 
 def integrate_branch(
@@ -446,6 +444,18 @@ def _integrate_frame(
         frame=frame,
         pole_pressure=frame * sigma,
     )
+
+
+def taut_state(l0: float, phi2: float, *, water: float = 0.0) -> BranchState:
+    """Return `integrate_branch(l0, phi2, water=water)`, raising where the branch has no state.
+
+    For the table builders, whose pole stretches are bracketed on the branch already: a
+    missing state there is a bug to stop at, not a status to pass on.
+    """
+    state = integrate_branch(l0, phi2, water=water)
+    if state is None:
+        raise ArithmeticError(f"no clamped state on the branch at l0 = {l0!r}, Phi^2 = {phi2!r}, G = {water!r}")
+    return state
 
 
 def branch_pressure(

@@ -234,9 +234,10 @@ def _wrinkle_boundary_apex_m(membrane: Membrane, pressure_pa: Load) -> Load:
     softened = 1.0 - c.maxwell_j * hoop_c / (2.0 * c.beta)  # > 0 (0.64 at nu = 1/2)
     linear, constant = cubic_coefficients(membrane, pressure_pa, 0.0)
     linear, constant = linear / softened, constant / softened
-    if isinstance(constant, float):
+    if isinstance(linear, float) and isinstance(constant, float):
         return largest_cubic_root_scalar(linear, constant) * membrane.radius_m
-    return largest_cubic_root(np.full(np.shape(constant), linear), constant) * membrane.radius_m
+    constant = np.asarray(constant, dtype=np.float64)
+    return largest_cubic_root(np.full(constant.shape, linear), constant) * membrane.radius_m
 
 
 def predict_paper(
@@ -279,11 +280,11 @@ def _as_loads(membrane: Membrane, pressure_pa: np.ndarray, voltage_v: np.ndarray
 
     Raises ModelInputError for a load beyond MAX_LOAD_GROUP (checked before squaring).
     """
-    pressure: Load = np.asarray(pressure_pa, dtype=np.float64)
-    voltage: Load = np.asarray(voltage_v, dtype=np.float64)
-    scalar = pressure.size == 1 and voltage.size == 1
-    if scalar:
-        pressure, voltage = float(pressure.flat[0]), float(voltage.flat[0])
+    pressure_array = np.asarray(pressure_pa, dtype=np.float64)
+    voltage_array = np.asarray(voltage_v, dtype=np.float64)
+    scalar = pressure_array.size == 1 and voltage_array.size == 1
+    pressure: Load = float(pressure_array.flat[0]) if scalar else pressure_array
+    voltage: Load = float(voltage_array.flat[0]) if scalar else voltage_array
     a, t, e = membrane.radius_m, membrane.thickness_m, membrane.youngs_modulus_pa
     for name, values, limit in (
         ("pressure_pa", pressure, MAX_LOAD_GROUP * e * t / a),

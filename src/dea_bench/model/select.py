@@ -67,7 +67,7 @@ def predict_auto(
     reference = predict_neo_hookean_fast(membrane, pressure_pa, voltage_v, profile_points=profile_points)
     if tolerance is None:
         return _replace(reference, "neo-hookean", "no tolerance given: the default large-strain model")
-    tried = []
+    tried: list[tuple[str, float]] = []  # (model, its error bound) of each model passed over
     for name in CHEAPER_MODELS:
         cheap = model_function(name)(membrane, pressure_pa, voltage_v, profile_points=profile_points)
         bound = float(np.max(error_bounds(cheap, reference)))
@@ -110,7 +110,7 @@ def _predict_auto_water(
         if effect + ERROR_BOUND <= tolerance
         else f"water column effect {effect:.3%} > {tolerance:.3%}: included"
     )
-    tried = []
+    tried: list[tuple[str, float]] = []
     for name in (*CHEAPER_MODELS, "neo-hookean"):
         cheap = dry if name == "neo-hookean" else model_function(name)(membrane, pressure_pa, voltage_v)
         bound = float(np.max(error_bounds(cheap, reference)))

@@ -619,20 +619,25 @@ def _solve_water(
     if limit is None or pressure >= limit.pressure:
         above_zero = phi2 == 0.0 or pressure >= unloaded_limit(water).pressure
         return Equilibrium(BEYOND_LIMIT_PRESSURE if above_zero else BEYOND_SNAP_THROUGH, None, None, limit)
-    options = {"water": water, "rtol": rtol, "start_fraction": start_fraction, "dense": dense, "quadrature": quadrature}
+
+    def integrate(l0: float, f: float) -> nh.BranchState | None:
+        return nh.integrate_branch(
+            l0, f, water=water, rtol=rtol, start_fraction=start_fraction, dense=dense, quadrature=quadrature
+        )
+
     progress.stage = "the pole stretch"
     if phi2 == 0.0:
         l0 = unloaded_stretch(pressure, rtol, water)
         if not math.isfinite(l0):
             return Equilibrium(NOT_CONVERGED, None, None, limit, _UNRESOLVED)
-        return _finish(pressure, nh.integrate_branch(l0, 0.0, **options), None, limit)
+        return _finish(pressure, integrate(l0, 0.0), None, limit)
     progress.stage = "the wrinkling boundary"
     boundary = taut_boundary(phi2, rtol, water)
     if boundary is None or pressure <= boundary.pressure:
         edge = wrinkle_boundary(pressure, phi2, rtol, known=boundary, water=water)
         if edge is None:
             return Equilibrium(NOT_CONVERGED, None, None, limit, "not converged: no wrinkling boundary found")
-        return _finish(pressure, nh.integrate_branch(edge.l0, edge.phi2, **options), None, limit, WRINKLED)
+        return _finish(pressure, integrate(edge.l0, edge.phi2), None, limit, WRINKLED)
     progress.stage = "the pole stretch"
 
     def residual(stretch: float) -> float:
@@ -641,7 +646,7 @@ def _solve_water(
 
     low = boundary.l0
     l0 = brentq(progress.bracket(residual), low, limit.l0, xtol=nh.stretch_xtol(low), maxiter=200)
-    return _finish(pressure, nh.integrate_branch(l0, phi2, **options), None, limit)
+    return _finish(pressure, integrate(l0, phi2), None, limit)
 
 
 _UNRESOLVED = (

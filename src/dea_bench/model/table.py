@@ -47,14 +47,14 @@ THIRD = 1.0 / 3.0
 def state_at(pressure: float, phi2: float, low_l0: float, fold_l0: float) -> nh.BranchState:
     """Return the stable state at (P, Phi^2 < Phi^2_c(P)) bracketed in [low_l0, fold_l0]."""
     if phi2 == 0.0:
-        return nh.integrate_branch(low_l0, 0.0)
+        return nh.taut_state(low_l0, 0.0)
 
     def residual(l0: float) -> float:
         p = nh.branch_pressure(l0, phi2)
         return p - pressure if math.isfinite(p) else -pressure
 
     l0 = brentq(residual, low_l0, fold_l0, xtol=nh.ROOT_XTOL, maxiter=200)
-    return nh.integrate_branch(l0, phi2)
+    return nh.taut_state(l0, phi2)
 
 
 def hencky_wrinkle_group() -> float:

@@ -41,9 +41,9 @@ def _taut_state(pressure: float, phi2: float, water: float, high_l0: float) -> n
         if residual(low) < 0.0:
             break
     if residual(high_l0) <= 0.0:  # at the node's own state (G = 0): it is the root
-        return nh.integrate_branch(high_l0, phi2, water=water)
+        return nh.taut_state(high_l0, phi2, water=water)
     l0 = brentq(residual, low, high_l0, xtol=nh.stretch_xtol(low), maxiter=200)
-    return nh.integrate_branch(l0, phi2, water=water)
+    return nh.taut_state(l0, phi2, water=water)
 
 
 def _dry_pressure_for_apex(apex: float, phi2: float, high_l0: float) -> float:
@@ -60,7 +60,7 @@ def _dry_pressure_for_apex(apex: float, phi2: float, high_l0: float) -> float:
         if residual(low) < 0.0:
             break
     l0 = brentq(residual, low, high_l0, xtol=nh.stretch_xtol(low), maxiter=200)
-    return nh.integrate_branch(l0, phi2).pressure
+    return nh.taut_state(l0, phi2).pressure
 
 
 def node_kappa(pressure: float, phi2: float, dry: nh.BranchState) -> tuple[float, float]:
@@ -78,7 +78,7 @@ def node_kappa(pressure: float, phi2: float, dry: nh.BranchState) -> tuple[float
 
 def _dry_state(pressure: float, phi2: float, fold: stability.LimitPoint) -> nh.BranchState:
     if phi2 >= fold.phi2 * (1.0 - 1e-12):
-        return nh.integrate_branch(fold.l0, fold.phi2)
+        return nh.taut_state(fold.l0, fold.phi2)
     return _taut_state(pressure, phi2, 0.0, fold.l0)
 
 

@@ -7,9 +7,9 @@ All quantities are SI floats inside; in the file they may be written with units
 from __future__ import annotations
 
 import math
-from typing import Literal
+from typing import Literal, get_args
 
-from pydantic import BaseModel, Field, field_validator, model_validator
+from pydantic import BaseModel, Field, ValidationInfo, field_validator, model_validator
 
 from dea_bench.fileio import FILE_MODEL_CONFIG
 from dea_bench.units import Current, Duration, Length, Pressure, PressureRate, Speed, Voltage, VoltageRate
@@ -49,14 +49,14 @@ class FaultSpec(BaseModel):
 
     @field_validator("at_voltage", "after_s")
     @classmethod
-    def _non_negative(cls, value: float | None, info) -> float | None:  # type: ignore[no-untyped-def]
+    def _non_negative(cls, value: float | None, info: ValidationInfo) -> float | None:
         if value is not None and not (0.0 <= value < math.inf):
             raise ValueError(f"{info.field_name} must be >= 0, got {value!r}")
         return value
 
     @field_validator("leak_rate_pa_per_s", "spike_current_a")
     @classmethod
-    def _positive(cls, value: float | None, info) -> float | None:  # type: ignore[no-untyped-def]
+    def _positive(cls, value: float | None, info: ValidationInfo) -> float | None:
         if value is not None and not (0.0 < value < math.inf):
             raise ValueError(f"{info.field_name} must be > 0 and finite, got {value!r}")
         return value
@@ -70,7 +70,7 @@ class FaultSpec(BaseModel):
         if self.after_commands is not None and self.instrument is None:
             raise ValueError(
                 f"fault {self.kind!r}: after_commands={self.after_commands} needs an instrument "
-                f"(one of {', '.join(InstrumentName.__args__)})"
+                f"(one of {', '.join(get_args(InstrumentName))})"
             )
         allowed = _KIND_INSTRUMENTS.get(self.kind)
         if allowed is not None:
@@ -174,7 +174,7 @@ class SimulationConfig(BaseModel):
         "leakage_resistance_ohm",
     )
     @classmethod
-    def _finite(cls, value: float, info) -> float:  # type: ignore[no-untyped-def]
+    def _finite(cls, value: float, info: ValidationInfo) -> float:
         if not math.isfinite(value):
             raise ValueError(f"{info.field_name} must be finite, got {value!r}")
         return value

@@ -593,10 +593,10 @@ class Plant:
             # Blown out, flat, or no profile from the model: the paper's plate shape, scaled.
             m = self.settings.membrane
             rho = np.linspace(0.0, 1.0, PROFILE_POINTS)
-            shape = (1.0 - rho**2) * (1.0 - (1.0 + m.poisson_ratio) / (5.0 + m.poisson_ratio) * rho**2)
+            plate = (1.0 - rho**2) * (1.0 - (1.0 + m.poisson_ratio) / (5.0 + m.poisson_ratio) * rho**2)
             apex_m = self._blown_out_apex_m() if self._membrane_state == "snapped" else state.apex_m
             apex_m = apex_m if math.isfinite(apex_m) else 0.0
-            return rho * m.radius_m, shape * apex_m
+            return rho * m.radius_m, plate * apex_m
 
     # ---- reservoir stage -----------------------------------------------------------------
     def _head_pa(self) -> float:

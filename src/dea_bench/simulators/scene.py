@@ -214,7 +214,7 @@ def expose(
     if noise_std > 0:
         # cv2.randn is ~7x faster than numpy's normals; seed it from `rng` to stay reproducible.
         cv2.setRNGSeed(int(rng.integers(0, 2**31 - 1)))
-        cv2.randn(image, 0.0, float(noise_std))
+        cv2.randn(image, np.zeros(1), np.array([float(noise_std)]))  # arrays: cv2's stubs take no floats
         cv2.add(image, clean, dst=image, dtype=cv2.CV_32F)
     else:
         image[...] = clean
@@ -224,7 +224,10 @@ def expose(
         ok, encoded = cv2.imencode(".jpg", frame, [cv2.IMWRITE_JPEG_QUALITY, int(jpeg_quality)])
         if not ok:
             raise RuntimeError("JPEG encoding failed")
-        frame = cv2.imdecode(encoded, cv2.IMREAD_GRAYSCALE)
+        decoded = cv2.imdecode(encoded, cv2.IMREAD_GRAYSCALE)
+        if decoded is None:
+            raise RuntimeError("JPEG decoding failed")
+        frame = decoded
     return frame
 
 

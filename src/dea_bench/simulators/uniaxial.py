@@ -130,14 +130,14 @@ class UniaxialPlant:
         thickness_m *= 1.0 + c.thickness_scatter_rel * self._rng.standard_normal()
         modulus_pa = c.youngs_modulus_pa * (1.0 + c.modulus_deviation)
         modulus_pa *= 1.0 + c.modulus_scatter_rel * self._rng.standard_normal()
-        offset = tuple(float(v) for v in self._rng.uniform(-10.0, 10.0, size=2))
+        dx_px, dy_px = (float(v) for v in self._rng.uniform(-10.0, 10.0, size=2))
         self.sample = _Sample(
             sample_id,
             nominal_thickness_m,
             max(thickness_m, 0.1 * nominal_thickness_m),
             max(modulus_pa, 0.05 * c.youngs_modulus_pa),
-            offset_px=offset,
-        )  # type: ignore[arg-type]
+            offset_px=(dx_px, dy_px),
+        )
         self.loaded = False
         log.info("simulated strip %s mounted: t = %.2f um, E = %.4g Pa", sample_id, thickness_m * 1e6, modulus_pa)
 

@@ -54,7 +54,7 @@ def resolve_hints(hints: Any = None, **given: Any) -> ViewHints:
     if values["tilt_rad"] is not None and values["rim_row_px"] is None:
         raise ValueError("tilt_rad is a hint only together with rim_row_px")
     return ViewHints(
-        roi_px=roi,  # type: ignore[arg-type]
+        roi_px=roi,
         rim_row_px=None if values["rim_row_px"] is None else float(values["rim_row_px"]),
         tilt_rad=None if values["tilt_rad"] is None else float(values["tilt_rad"]),
         metres_per_pixel=None if values["metres_per_pixel"] is None else float(values["metres_per_pixel"]),

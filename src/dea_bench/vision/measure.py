@@ -230,7 +230,8 @@ def combine(singles: Sequence[ProfileMeasurement]) -> ProfileMeasurement:
     pixels = [m.apex_px for m in kept if m.apex_px is not None]
     if pixels:
         fields["apex_px"] = float(np.median(pixels))
-    if all(m.deflection_m is not None for m in kept) and centre.deflection_m is not None:
-        fields["deflection_m"] = np.median(np.stack([m.deflection_m for m in kept]), axis=0)
+    profiles = [m.deflection_m for m in kept if m.deflection_m is not None]
+    if len(profiles) == len(kept) and centre.deflection_m is not None:
+        fields["deflection_m"] = np.median(np.stack(profiles), axis=0)
     quality = "ok" if any(m.quality == "ok" for m in kept) else centre.quality
     return replace(centre, quality=quality, **fields)
