@@ -214,6 +214,7 @@ def test_live_lines_plain_when_piped_and_rich_on_a_terminal() -> None:
         "apex_predicted_m": 7.808e-3,
         "apex_measured_m": 7.81e-3,
         "error_m": 0.002e-3,
+        "apex_calibrated_m": 7.815e-3,
         "step_status": "ok",
     }
     assert type(make_live(io.StringIO())) is PlainLive
@@ -230,6 +231,12 @@ def test_live_lines_plain_when_piped_and_rich_on_a_terminal() -> None:
         live.stop("aborted", "leak", "pressure fell")
         text = stream.getvalue()
         assert "1.50kV" in text and "1.368kPa" in text and "7.808mm" in text and "+0.002mm" in text
+        assert "7.815mm" in text and "-0.005mm" in text  # the calibrated prediction and the error against it
+        if isinstance(live, PlainLive) and not isinstance(live, RichLive):  # rich wraps at the terminal's width
+            header = next(line for line in text.splitlines() if line.startswith("step"))
+            assert header.split()[8:] == ["pred", "cal", "meas", "error", "cal", "err", "status"]
+            line = next(line for line in text.splitlines() if "7.808mm" in line)
+            assert line.index("7.815mm") < line.index("7.810mm") < line.index("+0.002mm") < line.index("-0.005mm")
         assert "!! step_warning: error beyond the warn tolerance" in text and "run aborted: leak" in text
     assert isinstance(make_live(Tty()), RichLive)
     assert PlainLive(io.StringIO()).time_left_s(0.0) == 0.0
@@ -237,3 +244,17 @@ def test_live_lines_plain_when_piped_and_rich_on_a_terminal() -> None:
     live.start(4, 20.0, 0.0, [5.0, 10.0, 15.0, 18.0])
     live.step(row, 6.0)
     assert live.time_left_s(6.0) == 15.0  # planned: 20 s in all, the first step ends at 5 s
+
+
+@pytest.mark.parametrize("bench_file", [None, "simulated.toml"])
+def test_the_duration_estimate_is_within_ten_percent_of_the_dry_run(tmp_path: Path, bench_file: str | None) -> None:
+    """check's and the live line's plan counts the stage's moves, the head's settling, the ramps,
+    the dwells and the frames: within 10 % of the bench time the dry run then takes."""
+    root = Path(__file__).parents[1]
+    argv = ["run", str(root / "protocols" / "default-sweep.toml"), "--out", str(tmp_path / "run")]
+    if bench_file is not None:
+        argv += ["--bench", str(root / "benches" / bench_file)]
+    assert main(argv) == 0
+    info = json.loads((tmp_path / "run" / "run.json").read_text())
+    took_s = info["bench_time_end_s"] - info["bench_time_start_s"]
+    assert info["estimated_duration_s"] == pytest.approx(took_s, rel=0.10)

@@ -38,6 +38,7 @@ from dea_bench.bounded import call_bounded
 from dea_bench.clock import Clock
 from dea_bench.errors import InstrumentError, InstrumentTimeout, RecordLost, SafetyAbort
 from dea_bench.hv_off import HvOffResult
+from dea_bench.live import safe_live
 from dea_bench.ramp import ramp_points
 from dea_bench.record import Recorder
 from dea_bench.roles import BenchRole, LiveRole
@@ -141,7 +142,7 @@ class BenchGuard:
         self.stop_event = stop_event
         self.safety = safety
         self.ramp = ramp
-        self.live = live
+        self.live = safe_live(live)  # a display that fails (a closed terminal) cannot stop the run
         self.current_limit_a = current_limit_a(safety, getattr(bench, "config", None))
         self.leak: LeakCheck | None = None  # set once a pressure is settled
         self.last_image: np.ndarray | None = None  # the abort frame, unless a later one is grabbed
@@ -248,6 +249,23 @@ class BenchGuard:
             self.event("hv_off", level="warning", **result.event())
         else:
             self.event("hv_off_unverified", level="error", detail=result.summary(), **result.event())
+
+    def hv_off_and_go_on(self, reason: str, detail: str) -> None:
+        """Remove the HV at once and verify it, for a run that goes on (a case ended early).
+
+        Not the once-per-run emergency off: the next case may enable again. When no path
+        verifies it, the run aborts with `reason` (and the abort's HV off tries again).
+        """
+        if self.watchdog is not None:
+            self.watchdog.expect(0.0)
+        result = self.bench.remove_hv()
+        if not result.verified:
+            self.event("hv_off_unverified", level="error", at="case_end", detail=result.summary(), **result.event())
+            self.abort(reason, f"{detail}; the HV off was not verified, so the run stops: {result.summary()}")
+        self.setpoint_v = 0.0
+        self.event("hv_off", level="warning", at="case_end", **result.event())
+        if self.watchdog is not None:
+            self.watchdog.release(self.bench.amplifier.settings.hv_off_threshold_v)
 
     # ---- pressure ---------------------------------------------------------------------
     def set_pressure(self, pressure_pa: float, tolerance_pa: float, timeout_s: float) -> None:

@@ -16,8 +16,11 @@ from typing import Any, TextIO
 
 log = logging.getLogger(__name__)
 
+# pred: the nominal prediction; cal: the prediction with the live-calibrated modulus ("-"
+# before the case's first fit); error and cal err: measured minus each.
 HEADER = (
-    f"{'step':>4} {'case':>4} {'V set':>8} {'V mon':>8} {'I':>9} {'p':>9} {'pred':>8} {'meas':>8} {'error':>8}  status"
+    f"{'step':>4} {'case':>4} {'V set':>8} {'V mon':>8} {'I':>9} {'p':>9} {'pred':>8} {'cal':>8} {'meas':>8} "
+    f"{'error':>8} {'cal err':>8}  status"
 )
 
 
@@ -36,9 +39,17 @@ def format_step(row: dict[str, Any]) -> str:
         f"{_num(row.get('current_a'), 1e6, '6.2f', 'uA'):>9} "
         f"{_num(row.get('pressure_measured_pa') or row.get('pressure_set_pa'), 1e-3, '6.3f', 'kPa'):>9} "
         f"{_num(apex_m(row, 'apex_predicted'), 1e3, '6.3f', 'mm'):>8} "
+        f"{_num(apex_m(row, 'apex_calibrated'), 1e3, '6.3f', 'mm'):>8} "
         f"{_num(apex_m(row, 'apex_measured'), 1e3, '6.3f', 'mm'):>8} "
-        f"{_num(apex_m(row, 'error'), 1e3, '+6.3f', 'mm'):>8}  {row.get('step_status', '')}"
+        f"{_num(apex_m(row, 'error'), 1e3, '+6.3f', 'mm'):>8} "
+        f"{_num(calibrated_error_m(row), 1e3, '+6.3f', 'mm'):>8}  {row.get('step_status', '')}"
     )
+
+
+def calibrated_error_m(row: dict[str, Any]) -> float | None:
+    """Return measured minus calibrated apex of a row, m (None where either is missing)."""
+    measured, calibrated = apex_m(row, "apex_measured"), apex_m(row, "apex_calibrated")
+    return None if measured is None or calibrated is None else measured - calibrated
 
 
 def apex_m(row: dict[str, Any], stem: str) -> float | None:
@@ -50,11 +61,23 @@ def apex_m(row: dict[str, Any], stem: str) -> float | None:
     return None if value is None or value == "" else float(value) * 1e-3
 
 
+# Event fields the live line leaves to events.jsonl: long (a traceback, each HV-off path's
+# read-back) or already said by the detail.
+QUIET_FIELDS = ("detail", "error", "traceback", "attempts")
+
+
 def format_event(kind: str, data: dict[str, Any]) -> str:
     """Return one line for a warning or safety event."""
     detail = data.get("detail") or data.get("error") or ""
-    extras = ", ".join(f"{k}={v}" for k, v in data.items() if k not in ("detail", "error", "traceback"))
+    if kind == "case_ended":  # the detail names the step, V_c and the margin already
+        skipped = ", ".join(str(i) for i in data.get("skipped_steps") or ())
+        return f"!! {kind}: {detail}" + (f" (skipped steps {skipped})" if skipped else "")
+    extras = ", ".join(f"{k}={_short(v)}" for k, v in data.items() if k not in QUIET_FIELDS)
     return f"!! {kind}" + (f": {detail}" if detail else "") + (f" ({extras})" if extras else "")
+
+
+def _short(value: Any) -> str:
+    return f"{value:.4g}" if isinstance(value, float) else str(value)
 
 
 def end_line(status: str, reason: str, detail: str) -> str:
@@ -104,8 +127,9 @@ class PlainLive:
         self._print(f"{format_step(row)}  [{self.done}/{self.total_steps}, ~{self.time_left_s(now_s):.0f} s left]")
 
     def event(self, kind: str, data: dict[str, Any], now_s: float) -> None:
-        """Show a warning or safety event."""
+        """Show a warning or safety event; a case ended early counts its skipped steps as done."""
         self._print(format_event(kind, data))
+        self.done += len(data.get("skipped_steps") or ()) if kind == "case_ended" else 0
 
     def stop(self, status: str, reason: str, detail: str) -> None:
         """Show how the run ended ("run completed: all 9 steps measured", "run aborted: leak (...)")."""
@@ -148,6 +172,13 @@ class RichLive(PlainLive):
     def step(self, row: dict[str, Any], now_s: float) -> None:
         self.done += 1
         self._print(format_step(row))
+        self._update(now_s)
+
+    def event(self, kind: str, data: dict[str, Any], now_s: float) -> None:
+        super().event(kind, data, now_s)
+        self._update(now_s)
+
+    def _update(self, now_s: float) -> None:
         if self.task is not None:
             self.progress.update(
                 self.task, completed=self.done, left=f"~{self.time_left_s(now_s):.0f} s left (bench time)"
@@ -209,3 +240,46 @@ class LiveGroup:
     def stop(self, status: str, reason: str, detail: str) -> None:
         for live in self.lives:
             live.stop(status, reason, detail)
+
+
+class SafeLive:
+    """A live display that can never stop a run: the first error it raises switches it off.
+
+    The run's terminal can go away under it (an SSH session dropped, `| head` closing the
+    pipe, a plot window's backend failing); writing to it then raises. A display is for
+    the operator, the record is the truth: the run goes on, and the close-out still
+    finishes the record and makes the bench safe.
+    """
+
+    def __init__(self, live: Any) -> None:
+        self._live = live
+        self.failed = False
+
+    def _call(self, name: str, *args: Any) -> None:
+        if self.failed:
+            return
+        try:
+            getattr(self._live, name)(*args)
+        except Exception as exc:  # e.g. BrokenPipeError, OSError(EIO) from a closed terminal
+            self.failed = True
+            log.warning("live display off (%s: %s); the run and its record go on", type(exc).__name__, exc)
+
+    def start(self, total_steps: int, duration_s: float, now_s: float, planned_ends_s: Any = None) -> None:
+        self._call("start", total_steps, duration_s, now_s, planned_ends_s)
+
+    def tick(self, now_s: float) -> None:
+        self._call("tick", now_s)
+
+    def step(self, row: dict[str, Any], now_s: float) -> None:
+        self._call("step", row, now_s)
+
+    def event(self, kind: str, data: dict[str, Any], now_s: float) -> None:
+        self._call("event", kind, data, now_s)
+
+    def stop(self, status: str, reason: str, detail: str) -> None:
+        self._call("stop", status, reason, detail)
+
+
+def safe_live(live: Any) -> SafeLive | None:
+    """Wrap `live` in a SafeLive (None stays None)."""
+    return None if live is None or isinstance(live, SafeLive) else SafeLive(live)

@@ -303,12 +303,11 @@ class FrameWriter:
         """Wait until the queue is empty, at most `timeout_s` (wall); return the failures so far."""
         done = threading.Event()
 
-        def wait_for_the_queue() -> None:
+        def wait_for_queue() -> None:
             self._queue.join()
             done.set()
 
-        worker = threading.Thread(target=wait_for_the_queue, daemon=True)
-        worker.start()
+        threading.Thread(target=wait_for_queue, daemon=True).start()
         if not done.wait(timeout_s):
             self.failures.append(f"frames still being written after {timeout_s:g} s: not all are on disk")
         return list(self.failures)

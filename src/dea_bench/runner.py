@@ -20,12 +20,13 @@ from dea_bench.errors import ConfigError
 from dea_bench.guard import BenchGuard, LeakCheck, Ramp, Readings, RunResult, calibration_record
 from dea_bench.identity import run_record_fields
 from dea_bench.live import guarded_callback
-from dea_bench.live_calibration import MARGIN_REASON, CaseCalibration
+from dea_bench.live_calibration import MARGIN_REASON, OUTSIDE_BAND, CaseCalibration, outside_band
 from dea_bench.preflight import ModelApi, StepCheck, check_steps, prediction_water_column, preflight
 from dea_bench.protocol import FramePolicy, Protocol, Step
 from dea_bench.record import Recorder
 from dea_bench.roles import BenchRole, LiveRole
 from dea_bench.signals import Terminated, install_sigterm_handler, sigterm_stops
+from dea_bench.timing import BenchTiming
 
 log = logging.getLogger(__name__)
 
@@ -168,7 +169,7 @@ class BalloonLoop:
         )
         self.protocol = protocol
         self.recorder = recorder
-        self.live = live
+        self.live = self.guard.live  # the guard's safe wrapper of the display
         self.remount = remount
         self.checks = checks
         self.measure = measure
@@ -182,7 +183,11 @@ class BalloonLoop:
         self.unmeasured_steps = 0  # consecutive energized steps the camera could not measure
         self.calibration: CaseCalibration | None = None  # the live fit of the current case
         self.specimen_fits: list[dict[str, Any]] = []  # every fit, for run.json
+        self.cases_ended: dict[int, dict[str, Any]] = {}  # case -> its case_ended event (margin_after_calibration)
+        self.steps_skipped: list[dict[str, Any]] = []  # the steps of ended cases, for run.json
         self.on_step: Callable[[dict[str, Any]], None] | None = None  # gets each recorded row
+        timing = getattr(getattr(bench, "config", None), "timing", None)
+        self.timing: BenchTiming | None = timing() if callable(timing) else None  # the bench's part of the plan
 
     def run(self) -> RunResult:
         """Execute every step; always end with the bench made safe and the record closed."""
@@ -199,9 +204,10 @@ class BalloonLoop:
             limits={"current_limit_a": guard.current_limit_a, **self.safety.model_dump()},
             tolerances=self.tolerances.model_dump(),
             steps_planned=len(self.checks),
-            estimated_duration_s=self.protocol.estimated_duration_s(),
+            estimated_duration_s=self.protocol.estimated_duration_s(self.timing),
             bench_time_start_s=guard.now(),
             metadata=self.protocol.metadata_json(),
+            steps_skipped=[],
             **run_record_fields(guard.bench),  # simulated or not, and every instrument's identity
         )
 
@@ -211,27 +217,42 @@ class BalloonLoop:
         if self.live is not None:
             self.live.start(
                 len(self.checks),
-                self.protocol.estimated_duration_s(),
+                self.protocol.estimated_duration_s(self.timing),
                 guard.now(),
-                self.protocol.planned_step_times_s(),
+                self.protocol.planned_step_times_s(self.timing),
             )
         current_case = None
         for check in self.checks:
             step = check.step
+            if step.case in self.cases_ended:
+                continue  # a step of an ended case: recorded as skipped when the case ended
             if step.case != current_case:
                 self._start_case(cases[step.case].label, step)
                 current_case = step.case
-            self._check_calibrated_margins(step)
+            if self._case_ends_before(step):
+                continue
             guard.start_step()
             guard.ramp_to(step.voltage_v)
             guard.wait(step.dwell_s)
             self._measure(step, check)
             self.steps_completed += 1
         guard.ramp_to(0.0)  # a normal end ramps down at the allowed rate
-        guard.event("completed", steps=self.steps_completed)
-        return f"all {len(self.checks)} steps measured"
+        guard.event("completed", steps=self.steps_completed, skipped=len(self.steps_skipped))
+        if not self.cases_ended:
+            return f"all {len(self.checks)} steps measured"
+        ended = "; ".join(
+            f"case {case} ended before step {e['step']} ({e['voltage_v'] / 1e3:g} kV)"
+            for case, e in self.cases_ended.items()
+        )
+        return (
+            f"{self.steps_completed} of {len(self.checks)} steps measured; {ended}: {MARGIN_REASON}, "
+            f"{len(self.steps_skipped)} step(s) skipped"
+        )
 
     def _finish(self, status: str, reason: str, detail: str, failures: list[str]) -> RunResult:
+        if status == "completed" and self.cases_ended:
+            # Not everything planned ran, because a safety check cut a case: the exit code says so.
+            status, reason = "aborted", MARGIN_REASON
         if self.metres_per_pixel is not None:
             calibration = dict(self.recorder.info.get("calibration") or {})
             calibration["metres_per_pixel"] = self.metres_per_pixel
@@ -249,6 +270,7 @@ class BalloonLoop:
         self.radius_m = step.radius_m
         self.previous = None  # a new case starts a new deflection history
         self.calibration = CaseCalibration.start(self.protocol, guard.bench.config, step)
+        self.recorder.update(prediction_band=self.calibration.band_record())
         self.recorder.update(water_column=prediction_water_column(self.protocol, guard.bench.config))
         settling = self.protocol.spec.settling
         guard.event("case_start", case=step.case, label=label, pressure_set_pa=step.pressure_pa)
@@ -294,7 +316,9 @@ class BalloonLoop:
             self.metres_per_pixel = _float_or_none(measurement.metres_per_pixel)
         predicted_m = check.apex_predicted_m if check.status == "ok" else None
         measured_m = _float_or_none(measurement.apex_deflection_m) if quality == "ok" else None
-        verdict = self._judge(quality, predicted_m, measured_m)
+        sigma_m = _float_or_none(measurement.apex_uncertainty_m) if quality == "ok" else None
+        band = self.calibration.band_m(step) if self.calibration is not None else (None, None)
+        verdict = self._judge(quality, predicted_m, measured_m, sigma_m, band)
         verdict = self._count_unmeasured(step, quality, verdict)
         frame_name = f"step-{step.index:04d}"
         keep_frame = self.frame_policy.keep(step.index, verdict.status)
@@ -334,16 +358,24 @@ class BalloonLoop:
             self.guard.event("specimen_calibrated", **fitted)
         return self.calibration.row_fields(step)
 
-    def _check_calibrated_margins(self, step: Step) -> None:
-        """Before a step: with a fitted specimen, refuse a step that is now inside a pre-flight margin."""
+    def _case_ends_before(self, step: Step) -> bool:
+        """Before a step: with a fitted specimen, a step now inside a pre-flight margin ends its
+        case (HV off, verified; it and the case's later steps skipped). True when it did."""
         if self.calibration is None:
-            return
+            return False
         remaining = [c.step for c in self.checks if c.step.case == step.case and c.step.index >= step.index]
         problem = self.calibration.before_step(step, remaining)
-        if problem is not None:
-            self.guard.abort(
-                MARGIN_REASON, f"step {step.index} not applied: {problem}", **self.calibration.margin_data(step)
-            )
+        if problem is None:
+            return False
+        ended = self.calibration.case_end(step, remaining, problem)
+        self.guard.hv_off_and_go_on(MARGIN_REASON, ended["detail"])
+        self.cases_ended[step.case] = ended
+        self.steps_skipped += [
+            {"step": s.index, "case": s.case, "voltage_v": s.voltage_v, "reason": MARGIN_REASON} for s in remaining
+        ]
+        self.recorder.update(steps_skipped=list(self.steps_skipped))
+        self.guard.event("case_ended", level="warning", **ended)
+        return True
 
     def _row(
         self,
@@ -381,8 +413,19 @@ class BalloonLoop:
             "step_status": verdict.status,
         }
 
-    def _judge(self, quality: str, predicted_m: float | None, measured_m: float | None) -> Verdict:
-        """Compare the measurement with the prediction and the last step: ok, warn or abort."""
+    def _judge(
+        self,
+        quality: str,
+        predicted_m: float | None,
+        measured_m: float | None,
+        sigma_m: float | None = None,
+        band: tuple[float | None, float | None] = (None, None),
+    ) -> Verdict:
+        """Compare the measurement with the prediction and the last step: ok, warn or abort.
+
+        With a prediction band (the specimen's stated tolerances), a point outside it, by
+        more than its own uncertainty allows, is the warning; else the warn tolerance.
+        """
         max_jump_m = self.safety.max_jump
         if quality == "no_dome" and predicted_m is not None and predicted_m > max_jump_m:
             why = f"no dome in the frames where {predicted_m * 1e3:.2f} mm is predicted (membrane gone)"
@@ -405,7 +448,11 @@ class BalloonLoop:
                     f"error {error_m * 1e3:+.3f} mm ({_percent(error_rel)}) beyond the abort tolerance"
                 )
                 return Verdict(Level.ABORT, "deviation", why)
-            if _exceeds(error_m, error_rel, t.warn_abs, t.warn_rel):
+            if band != (None, None):
+                why_outside = outside_band(measured_m, sigma_m, *band)
+                if why_outside is not None:
+                    return Verdict(Level.WARN, OUTSIDE_BAND, why_outside)
+            elif _exceeds(error_m, error_rel, t.warn_abs, t.warn_rel):
                 why = f"error {error_m * 1e3:+.3f} mm ({_percent(error_rel)}) beyond the warn tolerance"
                 return Verdict(Level.WARN, "deviation", why)
         if quality != "ok":
