@@ -8,6 +8,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from dea_bench.constants import STANDARD_GRAVITY_M_S2, WATER_DENSITY_KG_M3
+
 
 @dataclass(frozen=True)
 class BenchTiming:
@@ -22,5 +24,5 @@ class BenchTiming:
     head_settle_s: float = 0.0
     head_start_m: float = 0.0
     frame_s: float = 0.0
-    water_density_kg_m3: float = 998.2
-    gravity_m_s2: float = 9.80665
+    water_density_kg_m3: float = WATER_DENSITY_KG_M3
+    gravity_m_s2: float = STANDARD_GRAVITY_M_S2
