@@ -16,6 +16,10 @@ from __future__ import annotations
 import math
 from typing import Any
 
+# At the top, not on first use: a simulated plant loads the model once, before its
+# instruments answer (simulators/plant.py), and this is the column's one heavy import.
+from scipy.optimize import brentq
+
 from dea_bench.model.result import BEYOND_LIMIT_PRESSURE, BEYOND_SNAP_THROUGH, OK
 
 # The fast path: an effective pressure on the dry table.
@@ -56,8 +60,6 @@ def effective_pressure(table: Any, pressure: float, phi2: float, water: float) -
         if abs(d_next - d) <= _FIXED_POINT_RTOL * d and abs(p_next - p_eff) <= _FIXED_POINT_RTOL * pressure:
             return p_next, water * d_next / pressure
         d, p_eff = d_next, p_next
-    from scipy.optimize import brentq
-
     def residual(p: float) -> float:
         value = apex(p)
         return p - pressure + kappa(value) * water * value
@@ -96,8 +98,6 @@ def water_fold(table: Any, pressure: float, water: float) -> float:
         return math.nan
     if water_limit(table, table.phi2_cap, water) >= pressure:
         return table.phi2_cap
-    from scipy.optimize import brentq
-
     return brentq(lambda f: water_limit(table, f, water) - pressure, 0.0, table.phi2_cap, xtol=1e-13)
 
 

@@ -235,6 +235,9 @@ class Plant:
         add_listener = getattr(clock, "add_listener", None)
         if add_listener is not None:
             add_listener(lambda t_from, t_to: self._advance_locked(t_to))
+        # The model's first answer loads its table (and, with the water column, scipy's root
+        # finder: ~0.3 s): here, not later under the lock while an instrument's reply waits.
+        self._truth_now()
 
     # ---- time ---------------------------------------------------------------------
     @property
