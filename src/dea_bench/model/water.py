@@ -60,6 +60,7 @@ def effective_pressure(table: Any, pressure: float, phi2: float, water: float) -
         if abs(d_next - d) <= _FIXED_POINT_RTOL * d and abs(p_next - p_eff) <= _FIXED_POINT_RTOL * pressure:
             return p_next, water * d_next / pressure
         d, p_eff = d_next, p_next
+
     def residual(p: float) -> float:
         value = apex(p)
         return p - pressure + kappa(value) * water * value
