@@ -3,14 +3,18 @@
 - apex_vs_<swept>.png: measured apex (+-1 sigma) and the prediction against the swept
   variable: voltage (the paper's Fig. 7, way up and way down marked), pipe radius
   (Fig. 5c) or pressure (Fig. 5d); reference points from a CSV overlaid on request.
-- error_vs_<swept>.png: measured minus predicted apex, where the uncertainty is visible.
+  With a live calibration the calibrated prediction is a dashed line beside the nominal
+  one and the fit steps are ringed; with stated tolerances the band is shaded.
+- error_vs_<swept>.png: measured minus predicted apex, where the uncertainty is visible
+  (and measured minus calibrated, the band about the nominal prediction).
 - profiles.png: measured profiles (from the saved frames, through the vision code) and
   predicted profiles at chosen steps (Figs. 5c and 6c); a reference profile on request.
 - monitor.png: the HV setpoint, voltage monitor and current against bench time (from
   monitor.csv when the run folder has one, else the readings of each step), zoomed
   around an abort.
 - summary.txt: how the run ended (a killed run: "did not finish"), the max and mean
-  error, where the model stopped being valid.
+  error of the nominal and of the calibrated prediction (fit steps left out), the fitted
+  moduli, the steps outside the band, where the model stopped being valid.
 
 An abort is marked on every plot where it happened.
 """
@@ -25,8 +29,9 @@ from typing import Any
 
 import numpy as np
 
+from dea_bench import report_calibration
 from dea_bench.reference import ReferenceData, read_reference
-from dea_bench.report_plots import Curve, plot_apex, plot_error, plot_monitor, plot_profiles
+from dea_bench.report_plots import CalibrationView, Curve, plot_apex, plot_error, plot_monitor, plot_profiles
 from dea_bench.rundata import RunData, load_run
 
 log = logging.getLogger(__name__)
@@ -63,8 +68,9 @@ def make_report(run_dir: Path | str, profile_steps: int = 3, reference: Path | s
     if data.rows:
         swept = data.axis.name
         curves = [prediction_curve(data, k) for k in range(len(data.series))]
-        plots.append(plot_apex(plt, data, curves, ref, data.run_dir / f"apex_vs_{swept}.png"))
-        plots.append(plot_error(plt, data, data.run_dir / f"error_vs_{swept}.png"))
+        view = calibration_view(data)
+        plots.append(plot_apex(plt, data, curves, ref, data.run_dir / f"apex_vs_{swept}.png", view))
+        plots.append(plot_error(plt, data, data.run_dir / f"error_vs_{swept}.png", view))
         chosen = choose_profile_steps(data, profile_steps)
         if chosen:
             plots.append(
@@ -82,6 +88,19 @@ def make_report(run_dir: Path | str, profile_steps: int = 3, reference: Path | s
         plots.append(plot_monitor(plt, data, data.run_dir / "monitor.png"))
     plots.extend(_overlays(data))
     return Report(summary=summary, plots=plots)
+
+
+def calibration_view(data: RunData) -> CalibrationView | None:
+    """Return what the plots draw of the run's live calibration and band (None: neither)."""
+    calibrated, band = report_calibration.has_calibration(data), report_calibration.has_band(data)
+    if not (calibrated or band):
+        return None
+    return CalibrationView(
+        curves=[report_calibration.calibrated_curve(data, k) if calibrated else None for k in range(len(data.series))],
+        fit_note=report_calibration.fit_note(data),
+        band_label=report_calibration.band_label(data) if band else None,
+        calibrated_error_m=report_calibration.calibrated_error_m(data),
+    )
 
 
 def _overlays(data: RunData) -> list[Path]:
@@ -117,7 +136,8 @@ def summarize(data: RunData) -> str:
         i_max = int(np.nanargmax(np.abs(error_m)))
         rel = np.abs(error_rel[compared])
         lines.append(
-            f"apex error over {int(compared.sum())} compared steps: max |error| {abs(error_m[i_max]) * 1e3:.3f} mm "
+            f"nominal apex error over {int(compared.sum())} compared steps: "
+            f"max |error| {abs(error_m[i_max]) * 1e3:.3f} mm "
             f"({_percent(abs(error_rel[i_max]))}) at step {rows[i_max]['step']}, {data.axis.show(data.x[i_max])}; "
             f"mean |error| {np.nanmean(np.abs(error_m)) * 1e3:.3f} mm "
             f"({_percent(float(np.mean(rel)) if np.isfinite(rel).all() else math.nan)}); "
@@ -125,6 +145,7 @@ def summarize(data: RunData) -> str:
         )
     else:
         lines.append("no step was compared (no valid prediction with a good measurement)")
+    lines += report_calibration.summary_lines(data)
     lines.append(_validity_line(data))
     poor = [r for r in rows if r.get("vision_quality", "") not in ("ok", "")]
     if poor:
@@ -155,15 +176,19 @@ def _validity_line(data: RunData) -> str:
     invalid = [
         i
         for i, r in enumerate(rows)
-        if r.get("prediction_status", "") not in ("ok", "") or r.get("step_status", "").endswith("deviation")
+        if r.get("prediction_status", "") not in ("ok", "")
+        or r.get("step_status", "").endswith(("deviation", "outside_band"))
     ]
     if not invalid:
-        return "the model stayed valid at every measured step (prediction ok, error within the warn tolerance)"
+        within = "inside the band" if report_calibration.has_band(data) else "within the warn tolerance"
+        return f"the model stayed valid at every measured step (prediction ok, error {within})"
     i = invalid[0]
     first = rows[i]
     why = (
         f"prediction {first.get('prediction_status')!r}"
         if first.get("prediction_status", "") not in ("ok", "")
+        else f"measured apex outside the band ({first.get('step_status')})"
+        if first.get("step_status", "").endswith("outside_band")
         else f"error beyond tolerance ({first.get('step_status')})"
     )
     return (

@@ -2,9 +2,11 @@
 
 Conventions every figure keeps, so a reader learns them once: one colour per series
 (a case, or a fixed radius/pressure), measured points as markers (filled on the way up,
-open on the way down) with +-1 sigma error bars, predictions as lines, reference points
-as black crosses, an abort as a red dashed line with its reason, the legend outside the
-axes on the right, and a subtitle naming the run (id, bench, status).
+open on the way down) with +-1 sigma error bars, predictions as lines (the nominal
+specimen solid, the live-calibrated one dashed, the band of the stated tolerances
+shaded, a step a fit used ringed), reference points as black crosses, an abort as a red
+dashed line with its reason, the legend outside the axes on the right, and a subtitle
+naming the run (id, bench, status).
 """
 
 from __future__ import annotations
@@ -26,6 +28,10 @@ FONT = 10
 LEGEND_FONT = 9
 ABORT_COLOUR = "tab:red"
 MARKERS = {"up": ("o", "filled"), "down": ("s", "none")}
+BAND_ALPHA = 0.18
+FIT_RING_MS = 11
+FIT_RING_COLOUR = "0.1"
+BAND_CLIP = 4.0  # the error plot's axes follow the errors when the band reaches this far beyond them
 ProfileFn = Callable[[dict[str, str]], tuple[np.ndarray, np.ndarray] | None]
 
 
@@ -35,6 +41,16 @@ class Curve:
 
     x_si: np.ndarray
     apex_m: np.ndarray
+
+
+@dataclass(frozen=True)
+class CalibrationView:
+    """What the plots draw of a live calibration and a band (`dea_bench.report_calibration`)."""
+
+    curves: list[Curve | None]  # per series: the calibrated model's curve, or None: join the rows
+    fit_note: str  # how the modulus was fitted, e.g. "fitted at step 0"
+    band_label: str | None  # the band's legend text; None: the run has no band
+    calibrated_error_m: np.ndarray  # measured - calibrated per row (NaN at fit steps)
 
 
 def colours(plt: Any, n: int) -> list[Any]:
@@ -125,6 +141,75 @@ def _style_handles(plt: Any, data: RunData, colour: Any, model: str, has_curve: 
     return handles
 
 
+def _reach(arrays: list[np.ndarray]) -> float:
+    """Return the largest finite value of `arrays` (0 when none)."""
+    values = np.concatenate(arrays) if arrays else np.zeros(0)
+    values = values[np.isfinite(values)]
+    return float(np.max(values)) if values.size else 0.0
+
+
+def _calibration_handles(data: RunData, view: CalibrationView, colour: Any, error_plot: bool) -> list[Any]:
+    """Legend entries of the calibrated prediction, the band and the fit steps."""
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+
+    handles: list[Any] = []
+    if np.isfinite(data.columns["apex_calibrated_m"]).any():
+        if error_plot and np.isfinite(view.calibrated_error_m).any():
+            handles.append(
+                Line2D([], [], color=colour, marker="x", ls="none", mew=1.4, label="measured - calibrated prediction")
+            )
+        elif error_plot:  # refitted at every step: each calibrated prediction contains its own point
+            handles.append(_note("no measured - calibrated shown:\nevery step was a fit step"))
+        else:
+            handles.append(
+                Line2D([], [], color=colour, ls="--", lw=1.4, label=f"predicted, calibrated E\n({view.fit_note})")
+            )
+    if view.band_label is not None:
+        about = "\n(about the nominal prediction)" if error_plot else ""
+        handles.append(Patch(facecolor=colour, alpha=BAND_ALPHA, lw=0, label=view.band_label + about))
+    if data.fit_rows().any():
+        text = "fit step: E fitted to it,\nnot a test of the calibrated E"
+        handles.append(
+            Line2D([], [], marker="o", ms=FIT_RING_MS, mfc="none", mec=FIT_RING_COLOUR, mew=1.1, ls="none", label=text)
+        )
+    return handles
+
+
+def _ordered(data: RunData, index: np.ndarray, *columns: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Return the series' x and `columns` at the rows where all are finite, sorted by x."""
+    pick = index[np.all([np.isfinite(col[index]) for col in (data.x, *columns)], axis=0)]
+    pick = pick[np.argsort(data.x[pick], kind="stable")]
+    return (data.x[pick], *(col[pick] for col in columns))
+
+
+def _band(ax: Any, data: RunData, index: np.ndarray, colour: Any, scale: float, about: np.ndarray | None) -> None:
+    """Shade the series' band (about `about` when given: the error plot's zero is the prediction)."""
+    c = data.columns
+    zero = about if about is not None else np.zeros(len(data.rows))
+    x, low, high, centre = _ordered(data, index, c["apex_predicted_low_m"], c["apex_predicted_high_m"], zero)
+    if x.size:
+        ax.fill_between(
+            x * data.axis.scale, (low - centre) * scale, (high - centre) * scale, color=colour, alpha=BAND_ALPHA, lw=0
+        )
+
+
+def _fit_rings(ax: Any, data: RunData, index: np.ndarray, y: np.ndarray) -> None:
+    """Ring the points of the series whose step a fit used."""
+    pick = index[data.fit_rows()[index] & np.isfinite(y[index])]
+    if pick.size:
+        ax.plot(
+            data.x[pick] * data.axis.scale,
+            y[pick],
+            "o",
+            ms=FIT_RING_MS,
+            mfc="none",
+            mec=FIT_RING_COLOUR,
+            mew=1.1,
+            zorder=5,
+        )
+
+
 def _branch_word(data: RunData, branch: str) -> str:
     return ", way up" if "down" in set(data.branch) and branch == "up" else ""
 
@@ -177,8 +262,10 @@ def plot_apex(
     curves: list[Curve | None],
     reference: ReferenceData | None,
     path: Path,
+    calibration: CalibrationView | None = None,
 ) -> Path:
-    """Apex deflection against the swept variable: measured (+-1 sigma), predicted, reference, abort."""
+    """Apex deflection against the swept variable: measured (+-1 sigma), predicted (nominal;
+    calibrated, dashed; the band, shaded; fit steps ringed), reference, abort."""
     from matplotlib.lines import Line2D
 
     axis = data.axis
@@ -189,8 +276,11 @@ def plot_apex(
     span = float(np.nanmax(y_all) - np.nanmin(y_all)) if np.isfinite(y_all).any() else 0.0
     cols = colours(plt, len(data.series))
     handles: list[Any] = []
-    for series, colour, curve in zip(data.series, cols, curves, strict=True):
+    for k, (series, colour, curve) in enumerate(zip(data.series, cols, curves, strict=True)):
         _measured(ax, data, axis.scale, y_all * 1e3, data.columns["apex_uncertainty_m"] * 1e3, series.rows, colour)
+        if calibration is not None:
+            _calibrated(ax, data, calibration, k, colour)
+            _fit_rings(ax, data, series.rows, y_all * 1e3)
         if curve is not None:
             ax.plot(curve.x_si * axis.scale, curve.apex_m * 1e3, "-", color=colour, lw=1.6, zorder=2)
         else:  # without the model: the recorded predictions, joined
@@ -207,6 +297,9 @@ def plot_apex(
             handles.append(Line2D([], [], color=colour, marker="o", lw=1.6, label=series.label))
     style_colour = cols[0] if len(data.series) == 1 else "0.2"
     handles = _style_handles(plt, data, style_colour, model, True) + handles
+    if calibration is not None:  # beside the nominal line, before the series' colours
+        style = len(_style_handles(plt, data, style_colour, model, True))
+        handles[style:style] = _calibration_handles(data, calibration, style_colour, error_plot=False)
     handles.append(Line2D([], [], ls="none", label=_uncertainty_note(data, span)))
     if reference is not None and reference.kind == "apex" and reference.axis == axis.name:
         handles += _reference_points(ax, reference, axis.scale)
@@ -216,6 +309,21 @@ def plot_apex(
     titled(ax, f"Apex deflection against {axis.name}: measured and predicted", data)
     legend_outside(ax, handles, title=data.series[0].label if len(data.series) == 1 else None)
     return save(fig, path)
+
+
+def _calibrated(ax: Any, data: RunData, view: CalibrationView, k: int, colour: Any) -> None:
+    """Draw series `k`'s band (shaded) and calibrated prediction (dashed: the model's curve
+    with the fitted modulus, or the recorded values joined where it is not one curve)."""
+    series = data.series[k]
+    if view.band_label is not None:
+        _band(ax, data, series.rows, colour, 1e3, None)
+    curve = view.curves[k]
+    if curve is not None:
+        x, apex = curve.x_si, curve.apex_m
+    else:
+        x, apex = _ordered(data, series.rows, data.columns["apex_calibrated_m"])
+    if x.size:
+        ax.plot(x * data.axis.scale, apex * 1e3, "--", color=colour, lw=1.4, zorder=2)
 
 
 def _reference_points(ax: Any, reference: ReferenceData, x_scale: float) -> list[Any]:
@@ -239,25 +347,56 @@ def _reference_points(ax: Any, reference: ReferenceData, x_scale: float) -> list
     return handles
 
 
-def plot_error(plt: Any, data: RunData, path: Path) -> Path:
-    """Measured minus predicted apex against the swept variable, with +-1 sigma error bars."""
+def plot_error(plt: Any, data: RunData, path: Path, calibration: CalibrationView | None = None) -> Path:
+    """Measured minus predicted apex against the swept variable, with +-1 sigma error bars;
+    with a live calibration also measured minus calibrated (fit steps left out), with a
+    band its shaded span about the nominal prediction."""
     from matplotlib.lines import Line2D
 
     axis = data.axis
-    error = data.columns["error_m"]
-    unc = data.columns["apex_uncertainty_m"]
-    reach = np.nanmax(np.abs(error) + np.nan_to_num(unc)) if np.isfinite(error).any() else 0.0
-    scale, unit = (1e6, "µm") if reach < 0.5e-3 else (1e3, "mm")
+    c = data.columns
+    error = c["error_m"]
+    unc = c["apex_uncertainty_m"]
+    reach = _reach([np.abs(error) + np.nan_to_num(unc)])
+    band_reach = 0.0
+    if calibration is not None:
+        reach = max(reach, _reach([np.abs(calibration.calibrated_error_m)]))
+        if calibration.band_label is not None:
+            ends = [c[f"apex_predicted_{end}_m"] for end in ("low", "high")]
+            band_reach = _reach([np.abs(end - c["apex_predicted_m"]) for end in ends])
+    # A band far wider than the errors would flatten them to a line: the axes follow the
+    # errors and the band fills them (its reach is in the legend).
+    clip_band = band_reach > BAND_CLIP * reach > 0.0
+    scale, unit = (1e6, "µm") if max(reach, 0.0 if clip_band else band_reach) < 0.5e-3 else (1e3, "mm")
     fig, axes = new_figure(plt)
     ax = axes[0][0]
     cols = colours(plt, len(data.series))
     handles: list[Any] = []
     for series, colour in zip(data.series, cols, strict=True):
         _measured(ax, data, axis.scale, error * scale, unc * scale, series.rows, colour)
+        if calibration is not None:
+            if calibration.band_label is not None:
+                _band(ax, data, series.rows, colour, scale, c["apex_predicted_m"])
+            cal = calibration.calibrated_error_m * scale
+            pick = series.rows[np.isfinite(cal[series.rows])]
+            ax.plot(data.x[pick] * axis.scale, cal[pick], "x", ms=6, mew=1.4, color=colour, zorder=4)
+            _fit_rings(ax, data, series.rows, error * scale)
         if len(data.series) > 1:
             handles.append(Line2D([], [], color=colour, marker="o", ls="none", label=series.label))
     style_colour = cols[0] if len(data.series) == 1 else "0.2"
-    handles = _style_handles(plt, data, style_colour, "", False) + handles
+    style = _style_handles(plt, data, style_colour, "", False)
+    if calibration is not None and np.isfinite(c["apex_calibrated_m"]).any():
+        for handle in style:  # the markers are the error against the nominal prediction
+            handle.set_label(handle.get_label().replace("measured", "measured - nominal prediction", 1))
+    handles = style + handles
+    if calibration is not None:
+        extra = _calibration_handles(data, calibration, style_colour, error_plot=True)
+        if clip_band:
+            for handle in extra:
+                if handle.get_label().startswith("band"):
+                    handle.set_label(f"{handle.get_label()},\nreaching ±{band_reach * scale:.0f} {unit}: past the axes")
+            ax.set_ylim(-1.25 * reach * scale, 1.25 * reach * scale)
+        handles[len(style) : len(style)] = extra
     handles.append(Line2D([], [], ls="none", label="error bars ±1σ of the measurement"))
     ax.axhline(0.0, color="k", lw=0.8)
     handles += mark_abort(ax, data)
@@ -265,7 +404,8 @@ def plot_error(plt: Any, data: RunData, path: Path) -> Path:
         ax.text(0.5, 0.5, "no step was compared", transform=ax.transAxes, ha="center", color="0.4")
     ax.set(xlabel=axis.label, ylabel=f"measured - predicted apex ({unit})")
     ax.grid(alpha=0.3)
-    titled(ax, f"Apex error against {axis.name}", data)
+    against = " and calibrated" if calibration is not None and np.isfinite(c["apex_calibrated_m"]).any() else ""
+    titled(ax, f"Apex error against {axis.name}: measured minus nominal{against} prediction", data)
     legend_outside(ax, handles, title=data.series[0].label if len(data.series) == 1 else None)
     return save(fig, path)
 
