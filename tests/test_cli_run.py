@@ -244,3 +244,12 @@ def test_live_lines_plain_when_piped_and_rich_on_a_terminal() -> None:
     live.start(4, 20.0, 0.0, [5.0, 10.0, 15.0, 18.0])
     live.step(row, 6.0)
     assert live.time_left_s(6.0) == 15.0  # planned: 20 s in all, the first step ends at 5 s
+
+
+def test_a_zero_error_shows_without_a_minus_sign() -> None:
+    from dea_bench.live import format_step
+
+    row = {"step": 0, "case": 0, "apex_measured_m": 7.376e-3, "apex_calibrated_m": 7.376e-3 + 1e-12, "error_m": -4e-7}
+    line = format_step(row)
+    assert "+0.000mm" in line and "-0.000" not in line  # the fit step's own calibrated error, and -0.4 um
+    assert "-0.001mm" in format_step({**row, "error_m": -1e-6})  # a real negative error keeps its sign

@@ -27,7 +27,10 @@ HEADER = (
 def _num(value: Any, scale: float, fmt: str, unit: str) -> str:
     if value is None or value == "":
         return "-"
-    return f"{float(value) * scale:{fmt}}{unit}"
+    text = f"{float(value) * scale:{fmt}}"
+    if text.lstrip().startswith("-") and float(text) == 0.0:  # -1e-10 m is no error below zero: "+0.000"
+        text = text.replace("-", "+" if "+" in fmt else "", 1)
+    return f"{text}{unit}"
 
 
 def format_step(row: dict[str, Any]) -> str:
