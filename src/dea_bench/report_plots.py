@@ -166,7 +166,7 @@ def _calibration_handles(data: RunData, view: CalibrationView, colour: Any, erro
                 Line2D([], [], color=colour, ls="--", lw=1.4, label=f"predicted, calibrated E\n({view.fit_note})")
             )
     if view.band_label is not None:
-        about = "\n(about the nominal prediction)" if error_plot else ""
+        about = "\nas an error about the nominal prediction" if error_plot else ""
         handles.append(Patch(facecolor=colour, alpha=BAND_ALPHA, lw=0, label=view.band_label + about))
     if data.fit_rows().any():
         text = "fit step: E fitted to it,\nnot a test of the calibrated E"
