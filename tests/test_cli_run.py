@@ -253,3 +253,17 @@ def test_a_zero_error_shows_without_a_minus_sign() -> None:
     line = format_step(row)
     assert "+0.000mm" in line and "-0.000" not in line  # the fit step's own calibrated error, and -0.4 um
     assert "-0.001mm" in format_step({**row, "error_m": -1e-6})  # a real negative error keeps its sign
+
+
+@pytest.mark.parametrize("bench_file", [None, "simulated.toml"])
+def test_the_duration_estimate_is_within_ten_percent_of_the_dry_run(tmp_path: Path, bench_file: str | None) -> None:
+    """check's and the live line's plan counts the stage's moves, the head's settling, the ramps,
+    the dwells and the frames: within 10 % of the bench time the dry run then takes."""
+    root = Path(__file__).parents[1]
+    argv = ["run", str(root / "protocols" / "default-sweep.toml"), "--out", str(tmp_path / "run")]
+    if bench_file is not None:
+        argv += ["--bench", str(root / "benches" / bench_file)]
+    assert main(argv) == 0
+    info = json.loads((tmp_path / "run" / "run.json").read_text())
+    took_s = info["bench_time_end_s"] - info["bench_time_start_s"]
+    assert info["estimated_duration_s"] == pytest.approx(took_s, rel=0.10)

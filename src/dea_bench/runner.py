@@ -26,6 +26,7 @@ from dea_bench.protocol import FramePolicy, Protocol, Step
 from dea_bench.record import Recorder
 from dea_bench.roles import BenchRole, LiveRole
 from dea_bench.signals import Terminated, install_sigterm_handler, sigterm_stops
+from dea_bench.timing import BenchTiming
 
 log = logging.getLogger(__name__)
 
@@ -168,7 +169,7 @@ class BalloonLoop:
         )
         self.protocol = protocol
         self.recorder = recorder
-        self.live = live
+        self.live = self.guard.live  # the guard's safe wrapper of the display
         self.remount = remount
         self.checks = checks
         self.measure = measure
@@ -185,6 +186,8 @@ class BalloonLoop:
         self.cases_ended: dict[int, dict[str, Any]] = {}  # case -> its case_ended event (margin_after_calibration)
         self.steps_skipped: list[dict[str, Any]] = []  # the steps of ended cases, for run.json
         self.on_step: Callable[[dict[str, Any]], None] | None = None  # gets each recorded row
+        timing = getattr(getattr(bench, "config", None), "timing", None)
+        self.timing: BenchTiming | None = timing() if callable(timing) else None  # the bench's part of the plan
 
     def run(self) -> RunResult:
         """Execute every step; always end with the bench made safe and the record closed."""
@@ -201,7 +204,7 @@ class BalloonLoop:
             limits={"current_limit_a": guard.current_limit_a, **self.safety.model_dump()},
             tolerances=self.tolerances.model_dump(),
             steps_planned=len(self.checks),
-            estimated_duration_s=self.protocol.estimated_duration_s(),
+            estimated_duration_s=self.protocol.estimated_duration_s(self.timing),
             bench_time_start_s=guard.now(),
             metadata=self.protocol.metadata_json(),
             steps_skipped=[],
@@ -214,9 +217,9 @@ class BalloonLoop:
         if self.live is not None:
             self.live.start(
                 len(self.checks),
-                self.protocol.estimated_duration_s(),
+                self.protocol.estimated_duration_s(self.timing),
                 guard.now(),
-                self.protocol.planned_step_times_s(),
+                self.protocol.planned_step_times_s(self.timing),
             )
         current_case = None
         for check in self.checks:

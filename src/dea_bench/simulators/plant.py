@@ -130,6 +130,7 @@ class PlantSettings:
     bandwidth_hz: float = math.inf  # small-signal -3 dB bandwidth (one pole); inf: slew rate only
     leakage_resistance_ohm: float = 1.0e11
     metres_per_step: float = 1.984375e-7
+    stage_speed_m_per_s: float = 5e-3  # [simulation] stage_speed_m_per_s, else [pressure_head] speed_m_per_s
     head_zero_steps: int = 0
     water_density_kg_m3: float = 998.2
     gravity_m_s2: float = 9.80665
@@ -181,6 +182,7 @@ class PlantSettings:
             water_density_kg_m3=pick(None, head, "water_density_kg_m3", defaults.water_density_kg_m3),
             water_column=head is not None and getattr(head, "medium", "water") == "water",
             gravity_m_s2=pick(None, head, "gravity_m_s2", defaults.gravity_m_s2),
+            stage_speed_m_per_s=pick(sim.stage_speed_m_per_s, head, "speed_m_per_s", defaults.stage_speed_m_per_s),
             interlock_fitted=getattr(config, "interlock", None) is not None,
         )
 
@@ -593,10 +595,10 @@ class Plant:
             # Blown out, flat, or no profile from the model: the paper's plate shape, scaled.
             m = self.settings.membrane
             rho = np.linspace(0.0, 1.0, PROFILE_POINTS)
-            shape = (1.0 - rho**2) * (1.0 - (1.0 + m.poisson_ratio) / (5.0 + m.poisson_ratio) * rho**2)
+            plate = (1.0 - rho**2) * (1.0 - (1.0 + m.poisson_ratio) / (5.0 + m.poisson_ratio) * rho**2)
             apex_m = self._blown_out_apex_m() if self._membrane_state == "snapped" else state.apex_m
             apex_m = apex_m if math.isfinite(apex_m) else 0.0
-            return rho * m.radius_m, shape * apex_m
+            return rho * m.radius_m, plate * apex_m
 
     # ---- reservoir stage -----------------------------------------------------------------
     def _head_pa(self) -> float:
@@ -625,7 +627,7 @@ class Plant:
     @property
     def stage_max_speed_steps_per_s(self) -> float:
         """Return the stage's maximum speed (moves and homing), microsteps/s."""
-        configured = self.settings.sim.stage_speed_m_per_s / self.settings.metres_per_step
+        configured = self.settings.stage_speed_m_per_s / self.settings.metres_per_step
         return self._max_speed_steps_per_s or configured
 
     def set_stage_max_speed(self, steps_per_s: float) -> None:
