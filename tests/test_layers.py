@@ -47,7 +47,7 @@ LAYERS: list[tuple[str, tuple[str, ...]]] = [
     ("record", ("record",)),
     ("guard", ("guard", "live")),
     ("loops", ("runner", "uniaxial.runner")),
-    ("report", ("rundata", "report", "report_plots", "live_plot", "uniaxial.report")),
+    ("report", ("rundata", "report", "report_calibration", "report_plots", "live_plot", "uniaxial.report")),
     ("session", ("session", "api")),
     ("commands", ("commands", "cli", "__main__", "benchmarks", "")),
 ]

@@ -341,7 +341,7 @@ def outside_band(
     """
     widen_m = sigmas * sigma_m if sigma_m is not None and math.isfinite(sigma_m) and sigma_m > 0.0 else 0.0
     band = f"{_mm(low_m)} .. {_mm(high_m)} mm"
-    widened = f" by more than {sigmas:g} sigma ({sigmas:g} x {sigma_m * 1e3:.3f} mm)" if widen_m else ""
+    widened = f" by more than {sigmas:g} sigma ({sigmas:g} x {widen_m / sigmas * 1e3:.3f} mm)" if widen_m else ""
     if low_m is not None and not (measured_m >= low_m - widen_m):
         below_m = low_m - measured_m
         return (

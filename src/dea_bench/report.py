@@ -29,8 +29,16 @@ from typing import Any
 
 import numpy as np
 
-from dea_bench import report_calibration
 from dea_bench.reference import ReferenceData, read_reference
+from dea_bench.report_calibration import (
+    band_label,
+    calibrated_curve,
+    calibrated_error_m,
+    fit_note,
+    has_band,
+    has_calibration,
+    summary_lines,
+)
 from dea_bench.report_plots import CalibrationView, Curve, plot_apex, plot_error, plot_monitor, plot_profiles
 from dea_bench.rundata import RunData, load_run
 
@@ -92,14 +100,14 @@ def make_report(run_dir: Path | str, profile_steps: int = 3, reference: Path | s
 
 def calibration_view(data: RunData) -> CalibrationView | None:
     """Return what the plots draw of the run's live calibration and band (None: neither)."""
-    calibrated, band = report_calibration.has_calibration(data), report_calibration.has_band(data)
+    calibrated, band = has_calibration(data), has_band(data)
     if not (calibrated or band):
         return None
     return CalibrationView(
-        curves=[report_calibration.calibrated_curve(data, k) if calibrated else None for k in range(len(data.series))],
-        fit_note=report_calibration.fit_note(data),
-        band_label=report_calibration.band_label(data) if band else None,
-        calibrated_error_m=report_calibration.calibrated_error_m(data),
+        curves=[calibrated_curve(data, k) if calibrated else None for k in range(len(data.series))],
+        fit_note=fit_note(data),
+        band_label=band_label(data) if band else None,
+        calibrated_error_m=calibrated_error_m(data),
     )
 
 
@@ -145,7 +153,7 @@ def summarize(data: RunData) -> str:
         )
     else:
         lines.append("no step was compared (no valid prediction with a good measurement)")
-    lines += report_calibration.summary_lines(data)
+    lines += summary_lines(data)
     lines.append(_validity_line(data))
     poor = [r for r in rows if r.get("vision_quality", "") not in ("ok", "")]
     if poor:
@@ -180,7 +188,7 @@ def _validity_line(data: RunData) -> str:
         or r.get("step_status", "").endswith(("deviation", "outside_band"))
     ]
     if not invalid:
-        within = "inside the band" if report_calibration.has_band(data) else "within the warn tolerance"
+        within = "inside the band" if has_band(data) else "within the warn tolerance"
         return f"the model stayed valid at every measured step (prediction ok, error {within})"
     i = invalid[0]
     first = rows[i]
