@@ -181,6 +181,33 @@ def test_pressure_and_travel_ranges_must_be_ordered(tmp_path):
     assert any("pressure_head.max_position_steps = 5" in p for p in problems)
 
 
+def test_the_reservoir_diameter_is_a_length_and_absent_means_a_level_that_does_not_move(tmp_path):
+    assert load_bench(write(tmp_path, "[simulation]\n")).pressure_head.reservoir_diameter is None
+    for text, metres in (('"36mm"', 0.036), ('"11.3 mm"', 0.0113), ('"0.1m"', 0.1)):
+        config = load_bench(write(tmp_path, f"[pressure_head]\nreservoir_diameter = {text}\n[simulation]\n"))
+        assert config.pressure_head.reservoir_diameter == pytest.approx(metres, rel=1e-12)
+
+
+@pytest.mark.parametrize(
+    "value, says",
+    [
+        ("36", "bare number"),  # 36 m or 36 mm: the unit is required, as for every length
+        ('"36"', "bare number"),
+        ('"0mm"', "reservoir_diameter"),
+        ('"-36mm"', "reservoir_diameter"),
+        ('"1mm"', "reservoir_diameter"),  # a capillary, not a reservoir
+        ('"5m"', "reservoir_diameter"),  # no bench carries a 5 m tank on a stage
+        ('"nan mm"', "reservoir_diameter"),
+        ('"inf"', "reservoir_diameter"),
+        ('"36kPa"', "unit"),
+    ],
+)
+def test_a_bad_reservoir_diameter_is_refused_naming_field_and_value(tmp_path, value, says):
+    problems = problems_of(write(tmp_path, f"[pressure_head]\nreservoir_diameter = {value}\n[simulation]\n"))
+    assert len(problems) == 1
+    assert "pressure_head.reservoir_diameter" in problems[0] and says in problems[0], problems
+
+
 def test_simulation_faults_are_validated_through_the_bench_file(tmp_path):
     problems = problems_of(write(tmp_path, '[simulation]\n[[simulation.faults]]\nkind = "leak"\nafter_s = 5\n'))
     assert any("simulation.faults.0" in p and "leak_rate_pa_per_s" in p for p in problems)

@@ -190,6 +190,10 @@ class PressureHeadConfig(_Section):
     # How fast the stage carries the reservoir (its configured maximum speed): how long a
     # case's pressure takes to set, in the plan (`check`, the live line's time left).
     speed_m_per_s: Speed = Field(default=5e-3, ge=1e-6, le=1.0)
+    # The reservoir's inner diameter: the water the dome holds comes out of it, so its level
+    # (the head) falls by V_dome / area as the dome fills. None: so wide that it does not
+    # move. From a 5 mm tube (the dome's few cm^3 would empty a metre of it) to a 2 m tank.
+    reservoir_diameter: Length | None = Field(default=None, ge=5e-3, le=2.0)
     move_timeout_s: Duration = Field(default=120.0, gt=0, le=86_400)
     poll_interval_s: Duration = Field(default=0.1, ge=1e-3, le=60)
     home_if_needed: bool = True
