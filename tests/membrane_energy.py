@@ -135,6 +135,13 @@ def solve_apex(
     disc: Disc, pressure_pa: float, voltage_v: float, n: int, guess_apex_m: float, rho_g: float = 0.0
 ) -> float:
     """Return the apex height (m) of the energy minimum on an N-element mesh."""
+    return float(solve_nodes(disc, pressure_pa, voltage_v, n, guess_apex_m, rho_g)[0])
+
+
+def solve_nodes(
+    disc: Disc, pressure_pa: float, voltage_v: float, n: int, guess_apex_m: float, rho_g: float = 0.0
+) -> np.ndarray:
+    """Return the unknowns u = [z_0, r_1, z_1, ...] (m) of the energy minimum on an N-element mesh."""
     a = disc.radius_m
     rho = np.linspace(0.0, 1.0, n + 1)
     u = np.empty(2 * n - 1)
@@ -147,8 +154,18 @@ def solve_apex(
         size = np.max(np.abs(step)) / a
         u = u + (step if size < 0.02 else step * (0.02 / size))  # damp the first steps
         if size < 1e-12:
-            return float(u[0])
+            return u
     raise RuntimeError("Newton did not converge")
+
+
+def dome_volume_m3(disc: Disc, pressure_pa: float, voltage_v: float, guess_apex_m: float, rho_g: float = 0.0) -> float:
+    """Return the volume above the clamp plane (m^3), exact under the piecewise-conical
+    meridian, extrapolated to h -> 0 from N = 200 and 400 (Richardson, O(h^2))."""
+    volumes = []
+    for n in (200, 400):
+        r, z = _unpack(solve_nodes(disc, pressure_pa, voltage_v, n, guess_apex_m, rho_g), n, disc.radius_m)
+        volumes.append(float(np.sum(math.pi / 3.0 * (r[:-1] ** 2 + r[:-1] * r[1:] + r[1:] ** 2) * (z[:-1] - z[1:]))))
+    return (4.0 * volumes[1] - volumes[0]) / 3.0
 
 
 def apex_extrapolated_m(

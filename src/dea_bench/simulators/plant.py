@@ -27,6 +27,7 @@ from dea_bench.model import predict
 from dea_bench.model.membrane import Membrane
 from dea_bench.simulators.config import FaultSpec, SimulationConfig
 from dea_bench.simulators.faults import FaultInjector, InstrumentGate
+from dea_bench.simulators.reservoir import DomeVolume, membrane_pressure, pa_per_m3
 
 if TYPE_CHECKING:
     from dea_bench.simulators.waveform import Waveform
@@ -144,6 +145,9 @@ class PlantSettings:
     # An interlock relay in the amplifier's HV-enable loop: with one fitted, the amplifier
     # delivers HV only while the loop is closed.
     interlock_fitted: bool = False
+    # The reservoir's inner diameter ([pressure_head] reservoir_diameter): the dome's water
+    # comes out of it and its level falls (dea_bench.simulators.reservoir). None: it does not.
+    reservoir_diameter_m: float | None = None
 
     @classmethod
     def from_bench(cls, config: Any, specimen: Membrane | None = None) -> PlantSettings:
@@ -188,6 +192,7 @@ class PlantSettings:
             gravity_m_s2=pick(None, head, "gravity_m_s2", defaults.gravity_m_s2),
             stage_speed_m_per_s=pick(sim.stage_speed_m_per_s, head, "speed_m_per_s", defaults.stage_speed_m_per_s),
             interlock_fitted=getattr(config, "interlock", None) is not None,
+            reservoir_diameter_m=getattr(head, "reservoir_diameter", None),
         )
 
 
@@ -235,6 +240,14 @@ class Plant:
         self.warnings: set[str] = {"WR"}
         self._leak_rate_pa_per_s = 0.0
         self._leak_loss_pa = 0.0
+        # A finite reservoir: k = rho g / A (None: its level does not move), and the last
+        # solution of the pressure at the membrane for (supply, HV output).
+        d_m = settings.reservoir_diameter_m
+        self._reservoir_k = None if d_m is None else pa_per_m3(d_m, settings.water_density_kg_m3, settings.gravity_m_s2)
+        self._reservoir_key: tuple[float, float] | None = None
+        self._reservoir_pa = 0.0
+        self._dome_volume = DomeVolume(settings.membrane, settings.water_column, true_state, profile_shape)
+        self.dome_volume_m3 = 0.0  # the water the dome holds above the clamp plane (with a finite reservoir)
         self.faults = FaultInjector(settings.sim.faults, self._lock, self.start_s)
         add_listener = getattr(clock, "add_listener", None)
         if add_listener is not None:
@@ -642,7 +655,27 @@ class Plant:
         if self._membrane_state == "ruptured":
             return 0.0  # the water runs out through the hole
         head = self._head_pa()
-        return max(head - self._leak_loss_pa, 0.0) if head > 0 else head
+        supply = max(head - self._leak_loss_pa, 0.0) if head > 0 else head
+        if self._reservoir_k is None or not (supply > 0.0):
+            return supply
+        return self._reservoir_pressure_pa(supply)
+
+    def _reservoir_pressure_pa(self, supply_pa: float) -> float:
+        """The pressure at the membrane below a finite reservoir: supply - k V_dome (solved)."""
+        k = self._reservoir_k
+        assert k is not None
+        if self._membrane_state != "intact":  # failing: it holds what it held
+            return max(supply_pa - k * self.dome_volume_m3, 0.0)
+        key = (supply_pa, self._v_out)
+        if key != self._reservoir_key:
+            voltage_v = self._v_out
+            start = self._reservoir_pa if self._reservoir_key is not None else None
+            state = membrane_pressure(supply_pa, k, lambda p: self._dome_volume(p, voltage_v), start)
+            if not state.converged:
+                self._log(f"reservoir: no converged pressure at supply {supply_pa:.1f} Pa ({state.method})")
+            self._reservoir_key, self._reservoir_pa = key, state.pressure_pa
+            self.dome_volume_m3 = state.volume_m3 if math.isfinite(state.volume_m3) else self.dome_volume_m3
+        return self._reservoir_pa
 
     @property
     def pressure_pa(self) -> float:
