@@ -45,7 +45,7 @@ LAYERS: list[tuple[str, tuple[str, ...]]] = [
     ("protocol", ("protocol", "uniaxial.protocol", "uniaxial.material", "uniaxial.analysis")),
     ("preflight", ("preflight", "live_calibration")),
     ("record", ("record",)),
-    ("guard", ("guard", "live")),
+    ("guard", ("guard", "head_correction", "live")),
     ("loops", ("runner", "uniaxial.runner")),
     ("report", ("rundata", "report", "report_calibration", "report_plots", "live_plot", "uniaxial.report")),
     ("session", ("session", "api")),

@@ -18,6 +18,7 @@ from typing import Any
 from dea_bench.clock import Clock
 from dea_bench.errors import ConfigError
 from dea_bench.guard import BenchGuard, LeakCheck, Ramp, Readings, RunResult, calibration_record
+from dea_bench.head_correction import apex_at_rest_m, case_limit_pa, step_allowance_pa
 from dea_bench.identity import run_record_fields
 from dea_bench.live import guarded_callback
 from dea_bench.live_calibration import MARGIN_REASON, OUTSIDE_BAND, CaseCalibration, outside_band
@@ -186,6 +187,8 @@ class BalloonLoop:
         self.cases_ended: dict[int, dict[str, Any]] = {}  # case -> its case_ended event (margin_after_calibration)
         self.steps_skipped: list[dict[str, Any]] = []  # the steps of ended cases, for run.json
         self.on_step: Callable[[dict[str, Any]], None] | None = None  # gets each recorded row
+        self.head_limit_pa = 0.0  # the case's largest head correction (dea_bench.head_correction)
+        self.head_apex_m: float | None = None  # the last step's predicted apex, for the next correction
         timing = getattr(getattr(bench, "config", None), "timing", None)
         self.timing: BenchTiming | None = timing() if callable(timing) else None  # the bench's part of the plan
 
@@ -232,7 +235,9 @@ class BalloonLoop:
             if self._case_ends_before(step):
                 continue
             guard.start_step()
+            from_v = guard.setpoint_v
             guard.ramp_to(step.voltage_v)
+            self._correct_head(step, check, from_v)
             guard.wait(step.dwell_s)
             self._measure(step, check)
             self.steps_completed += 1
@@ -274,10 +279,31 @@ class BalloonLoop:
         self.recorder.update(water_column=prediction_water_column(self.protocol, guard.bench.config))
         settling = self.protocol.spec.settling
         guard.event("case_start", case=step.case, label=label, pressure_set_pa=step.pressure_pa)
-        guard.set_pressure(step.pressure_pa, settling.tolerance, settling.timeout)
+        self.head_limit_pa = case_limit_pa(guard.bench.config, step, self.checks)
+        self.head_apex_m = apex_at_rest_m(step, self.checks)
+        guard.set_pressure(step.pressure_pa, settling.tolerance, settling.timeout, self.head_limit_pa)
         readings = guard.wait(settling.settle)
         guard.hold_pressure(LeakCheck(step.pressure_pa, self.safety.leak_threshold, self._dome_gone))
         guard.event("pressure_settled", pressure_set_pa=step.pressure_pa, pressure_measured_pa=readings.pressure_pa)
+
+    def _correct_head(self, step: Step, check: StepCheck, from_v: float) -> None:
+        """After a step's ramp, before its dwell: the dome grew (or shrank) with the voltage, and
+        a finite reservoir's level with it; the guard corrects the head (docs/runs.md)."""
+        apex_m = check.apex_predicted_m if check.status == "ok" else None
+        apex_from_m, self.head_apex_m = self.head_apex_m, apex_m
+        if step.voltage_v != from_v:
+            expect = "fall" if step.voltage_v > from_v else "rise"
+            tolerance_pa = self.protocol.spec.settling.tolerance
+            config = self.guard.bench.config
+            allowance_pa = step_allowance_pa(config, step.radius_m, apex_from_m, apex_m, tolerance_pa)
+            self.guard.correct_head(
+                step.pressure_pa,
+                tolerance_pa,
+                self.head_limit_pa,
+                at=f"step {step.index}",
+                expect=expect,
+                max_move_pa=allowance_pa,
+            )
 
     def _change_pipe(self, step: Step) -> None:
         """With HV off, have the pipe of the step's radius mounted (a simulated bench is reopened)."""
