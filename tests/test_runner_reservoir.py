@@ -65,10 +65,17 @@ def api() -> ModelApi:
 
 
 def run(
-    tmp_path: Path, api: ModelApi, reservoir: str = ONE_CM2, faults: str = "", dwell: str = "0.5s"
+    tmp_path: Path,
+    api: ModelApi,
+    reservoir: str = ONE_CM2,
+    faults: str = "",
+    dwell: str = "0.5s",
+    settling_timeout: str = "120s",
 ) -> tuple[Any, Path, Any]:
-    """Run the protocol on a simulated bench with `reservoir`; return (result, run folder, plant)."""
-    (tmp_path / "p.toml").write_text(PROTOCOL.replace('dwell = "0.5s"', f'dwell = "{dwell}"'))
+    """Run the protocol on a simulated bench with `reservoir` (lines of its [pressure_head]);
+    return (result, run folder, plant)."""
+    protocol_text = PROTOCOL.replace('dwell = "0.5s"', f'dwell = "{dwell}"') + f'timeout = "{settling_timeout}"\n'
+    (tmp_path / "p.toml").write_text(protocol_text)
     (tmp_path / "bench.toml").write_text(BENCH.format(reservoir=reservoir, faults=faults))
     protocol = load_protocol(tmp_path / "p.toml")
     recorder = Recorder(
@@ -159,3 +166,11 @@ def test_without_a_reservoir_diameter_the_head_is_never_moved_again(tmp_path: Pa
     assert result.exit_code == 0, result.detail
     kinds = {e["kind"] for e in read_events(run_dir)}
     assert "head_corrected" not in kinds and "head_not_corrected" not in kinds
+
+
+def test_a_head_the_reservoir_needs_outside_the_heads_range_is_not_settled(tmp_path: Path, api: ModelApi) -> None:
+    # The dome's first fill needs ~1690 Pa of head for 1370 Pa at the membrane; the head may give 1500.
+    result, run_dir, _ = run(tmp_path, api, reservoir=ONE_CM2 + "\nmax_pressure_pa = 1500", settling_timeout="5s")
+    assert (result.status, result.reason) == ("aborted", "pressure_not_settled"), result.detail
+    refused = [e for e in read_events(run_dir) if e["kind"] == "head_not_corrected"]
+    assert [e["at"] for e in refused] == ["set"] and "outside the head's range" in refused[0]["detail"]
