@@ -340,16 +340,11 @@ def test_max_output_is_finite_everywhere():
     assert math.isfinite(load_bench(None).amplifier.max_output_v)
 
 
-def with_short_timeouts(config: BenchConfig) -> BenchConfig:
-    short = {"timeout_s": 0.1}
-    return config.model_copy(
-        update={
-            "function_generator": config.function_generator.model_copy(update=short),
-            "meter": config.meter.model_copy(update=short),
-            "pressure_head": config.pressure_head.model_copy(update=short),
-            "transducer": config.transducer.model_copy(update=short),
-        }
-    )
+def with_short_timeout(config: BenchConfig, instrument: str) -> BenchConfig:
+    """A short wall-clock timeout on the faulted instrument only (a timeout fault then costs
+    0.5 s); the others keep theirs, so a loaded machine cannot make them time out at open."""
+    section = getattr(config, instrument)
+    return config.model_copy(update={instrument: section.model_copy(update={"timeout_s": 0.5})})
 
 
 @pytest.mark.parametrize(
@@ -373,7 +368,7 @@ def with_short_timeouts(config: BenchConfig) -> BenchConfig:
 def test_each_instrument_fault_ends_in_a_clear_driver_error(kind, instrument, read, error):
     fault = FaultSpec(kind=kind, instrument=instrument, after_s=1.0)
     clock = VirtualClock()
-    with open_bench(with_short_timeouts(sim_config(faults=[fault])), clock) as bench:
+    with open_bench(with_short_timeout(sim_config(faults=[fault]), instrument), clock) as bench:
         read(bench)  # answers normally before the fault
         clock.sleep(2.0)
         with pytest.raises(InstrumentError, match=error):
