@@ -484,14 +484,14 @@ class Plant:
         p_cell = round(p_pa / PROFILE_GRID_PA)
         below = math.floor(v_v / PROFILE_NODE_V)
         weight = v_v / PROFILE_NODE_V - below
-        nodes = [self._shape_at(p_cell, ("node", below))]
-        if weight > 1e-9:
-            nodes.append(self._shape_at(p_cell, ("node", below + 1)))
-        if any(node is None for node in nodes):
+        on_node = weight <= 1e-9
+        low = self._shape_at(p_cell, ("node", below))
+        high = low if on_node else self._shape_at(p_cell, ("node", below + 1))
+        if low is None or high is None:
             return self._shape_at(p_cell, ("cell", round(v_v / PROFILE_GRID_V)), v_v)
-        if len(nodes) == 1:
-            return nodes[0]
-        (r0, d0), (r1, d1) = nodes  # both on the clamp's uniform radius grid
+        if on_node:
+            return low
+        (r0, d0), (_, d1) = low, high  # both on the clamp's uniform radius grid
         return r0, (1.0 - weight) * d0 + weight * d1
 
     def _shape_at(
