@@ -19,6 +19,7 @@ from __future__ import annotations
 import dataclasses
 import io
 import json
+import logging
 import tempfile
 import threading
 import time
@@ -279,7 +280,13 @@ def fault_latency(protocol: Protocol, phase: str, fault_after_s: float, folder: 
 
 def main(json_output: bool, out_dir: Path) -> int:
     """Run the measurements; print a table (or JSON with --json)."""
-    with packaged_protocol() as protocol, tempfile.TemporaryDirectory(prefix="dea-bench-runner-") as tmp:
+    # The runs' own log (the simulated stage homing, the injected breakdowns' trips) is
+    # expected and would read as real faults beside the figures: kept to CRITICAL.
+    with (
+        packaged_protocol() as protocol,
+        tempfile.TemporaryDirectory(prefix="dea-bench-runner-") as tmp,
+        _quiet("dea_bench"),
+    ):
         figures = dry_run(protocol, Path(tmp) / "dry-run")
         times = phase_times(protocol, Path(tmp) / "timeline")
         latencies = [fault_latency(protocol, phase, t, Path(tmp) / phase) for phase, t in times.items()]
@@ -291,6 +298,18 @@ def main(json_output: bool, out_dir: Path) -> int:
         return 0
     _print(figures)
     return 0
+
+
+@contextmanager
+def _quiet(name: str) -> Iterator[None]:
+    """Keep logger `name` to CRITICAL for the block (its records would read as real faults)."""
+    logger = logging.getLogger(name)
+    level = logger.level
+    logger.setLevel(logging.CRITICAL)
+    try:
+        yield
+    finally:
+        logger.setLevel(level)
 
 
 def _print(figures: dict[str, Any]) -> None:
