@@ -264,3 +264,39 @@ def test_the_frames_shape_at_its_looser_tolerance_matches_the_reference_integrat
     grid_m = np.linspace(0.0, SPECIMEN.radius_m, 300)
     shape_error = np.max(np.abs(np.interp(grid_m, *fast) - np.interp(grid_m, *tight)))  # in apex units
     assert 0.0 < shape_error < 1e-6  # the two differ (the tolerance is used), by < 1e-6 of the apex
+
+
+def test_an_idle_plant_skips_its_steps_and_reads_the_same(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Idle stretches (output at its target, stage still) take no step; the readings every
+    5 ms through a ramp, a hold, a stage move and back are those of a plant that steps."""
+
+    def trace(plant: Plant) -> list[tuple[float, float, float]]:
+        gain = plant.settings.gain_v_per_v
+        pressurise(plant, 1370.0)
+        out = []
+        for level_v, hold_s in ((1000.0, 0.5), (1500.0, 0.3), (0.0, 0.2)):
+            plant.set_generator(level_v / gain, True, math.inf)
+            for _ in range(round(hold_s / 0.005)):
+                plant.clock.sleep(0.005)
+                out.append((plant.hv_output_v, plant.hv_current_a, plant.pressure_at_membrane_pa()))
+        return out
+
+    steps = {"skipping": 0, "stepping": 0}
+    step = Plant._step
+
+    def counted(name: str):  # type: ignore[no-untyped-def]
+        def wrapper(self: Plant, dt_s: float) -> None:
+            steps[name] += 1
+            step(self, dt_s)
+
+        return wrapper
+
+    monkeypatch.setattr(Plant, "_step", counted("skipping"))
+    skipping = trace(make_plant(monitor_noise_v=0.0))
+    monkeypatch.setattr(Plant, "_settled", lambda self: False)
+    monkeypatch.setattr(Plant, "_step", counted("stepping"))
+    stepping = trace(make_plant(monitor_noise_v=0.0))
+    assert len(skipping) == len(stepping) == 200
+    assert np.allclose(skipping, stepping, rtol=0.0, atol=1e-9)
+    # The slews (0.3 s of substeps) step in both; of the 200 ticks, the idle ones skip.
+    assert steps["stepping"] - steps["skipping"] > 100

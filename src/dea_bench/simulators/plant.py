@@ -223,6 +223,7 @@ class Plant:
         self._truth_key: tuple[float, float] | None = None
         self._truth: MembraneState | None = None
         self._shapes: dict[tuple[int, str, int], tuple[np.ndarray, np.ndarray] | None] = {}
+        self._settled_state: tuple[object, ...] | None = None  # after an idle step: what it left
         # Reservoir stage, in microsteps; reported = true - offset until homed.
         sim = settings.sim
         start = settings.head_zero_steps if sim.start_steps is None else sim.start_steps
@@ -270,7 +271,15 @@ class Plant:
             self._advance(t_to)
 
     def _advance(self, t_to: float) -> None:
+        if self._t_s < t_to and self._settled():
+            # Nothing moves: a step would give the same state. Time passes, the faults' own
+            # triggers are still checked (an after_s fault lands on a step boundary, below).
+            self._t_s = t_to
+            self._apply_faults(self.faults.check_plant(self._t_s, self._v_out))
+            return
+        before = None
         while self._t_s < t_to:
+            before = self._state_signature()
             t_next = t_to
             if self._changing():
                 t_next = min(t_next, self._t_s + self._substep_s())
@@ -285,6 +294,50 @@ class Plant:
             self._apply_faults(self.faults.check_plant(self._t_s, self._v_out))
             self._check_membrane()
             self._check_overcurrent()
+        # Settled only after a step that changed nothing (the step after a slew still drops
+        # the charging current): the next steps would change nothing either.
+        if before is None:
+            return  # already at t_to: nothing stepped, nothing learnt
+        after = self._state_signature()
+        self._settled_state = after if before == after and self._idle() else None
+
+    def _idle(self) -> bool:
+        """True when no part of the plant changes with time on its own: the output at its
+        target, nothing pending or in flight (a trip, a spike), the stage still, no leak."""
+        return (
+            not self._pending
+            and self._stage_target is None
+            and not self._homing
+            and self._leak_rate_pa_per_s == 0.0
+            and not self._t_s < self._spike_until_s
+            and not self._changing()
+        )
+
+    def _state_signature(self) -> tuple[object, ...]:
+        """Everything a step reads (and the current it writes): equal signatures, equal steps."""
+        return (
+            self._v_out,
+            self._current_a,
+            self._gen_on,
+            self._gen_level_v,
+            self._gen_load_ohm,
+            self._waveform,
+            self._interlock_closed,
+            self._tripped,
+            self._shorted,
+            self._membrane_state,
+            self._stage_true,
+            self._leak_loss_pa,
+            id(self.settings),
+        )
+
+    def _settled(self) -> bool:
+        """True when the last step left the plant idle and nothing has changed it since, and
+        no after_s fault is due before the next step ends (a step would then change nothing)."""
+        settled = self._settled_state
+        if settled is None or self.faults.due_times():
+            return False
+        return self._idle() and settled == self._state_signature()
 
     def _check_overcurrent(self) -> None:
         """An amplifier in "trip" mode whose current reaches its limit switches its HV off."""
