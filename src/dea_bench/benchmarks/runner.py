@@ -24,7 +24,7 @@ import tempfile
 import threading
 import time
 from collections.abc import Iterator
-from contextlib import contextmanager
+from contextlib import contextmanager, nullcontext
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -119,8 +119,12 @@ def timed_parts() -> Iterator[PartTimer]:
         timer.restore()
 
 
-def dry_run(protocol: Protocol, folder: Path) -> dict[str, Any]:
-    """Run `protocol` on the built-in simulated bench; return its timings and the watchdog's figures."""
+def dry_run(protocol: Protocol, folder: Path, split_parts: bool = False) -> dict[str, Any]:
+    """Run `protocol` on the built-in simulated bench; return its timings and the watchdog's figures.
+
+    With `split_parts` the wall time is also split by part (`wall_split_s`); the timer's own
+    cost (~100,000 wrapped calls) then slows the run, so the speedup comes from a run without it.
+    """
     config = load_bench(None)
     _, problems = preflight(protocol, config)
     clock = VirtualClock()
@@ -130,7 +134,7 @@ def dry_run(protocol: Protocol, folder: Path) -> dict[str, Any]:
     bench0 = clock.now()
     try:
         # force: a simulated bench only; the pre-flight's verdict is reported beside the figures.
-        with timed_parts() as parts:
+        with timed_parts() if split_parts else nullcontext(None) as parts:
             run0 = time.perf_counter()
             result = run_protocol(
                 protocol,
@@ -144,8 +148,9 @@ def dry_run(protocol: Protocol, folder: Path) -> dict[str, Any]:
             run_s = time.perf_counter() - run0
         wall_s = time.perf_counter() - wall0
         bench_s = clock.now() - bench0
-        split = dict(parts.seconds)
-        split["the step loop and the rest"] = run_s - sum(split.values())
+        split = dict(parts.seconds) if parts is not None else {}
+        if parts is not None:
+            split["the step loop and the rest"] = run_s - sum(split.values())
         # The rate a real clock could sustain: a fresh set of the watchdog's VISA sessions (on
         # the virtual clock the run's own samples went in-process), timed in wall time.
         sessions = open_watchdog_sessions(config, bench.addresses, bench.amplifier.settings)
@@ -288,6 +293,8 @@ def main(json_output: bool, out_dir: Path) -> int:
         _quiet("dea_bench"),
     ):
         figures = dry_run(protocol, Path(tmp) / "dry-run")
+        timed = dry_run(protocol, Path(tmp) / "dry-run-split", split_parts=True)
+        figures["wall_split_s"], figures["split_wall_s"] = timed["wall_split_s"], timed["wall_s"]
         times = phase_times(protocol, Path(tmp) / "timeline")
         latencies = [fault_latency(protocol, phase, t, Path(tmp) / phase) for phase, t in times.items()]
     figures["latency"] = latencies
@@ -328,7 +335,7 @@ def _print(figures: dict[str, Any]) -> None:
     print(f"  speedup                     {figures['speedup']:.1f}x")
     print(f"  per-step overhead           {figures['per_step_wall_s'] * 1e3:.0f} ms wall per step")
     steps = max(figures["steps"], 1)
-    print("  per step, by part (wall):")
+    print(f"  per step, by part (wall; a second run with the part timer on, {figures['split_wall_s']:.2f} s):")
     for part, seconds in sorted(figures["wall_split_s"].items(), key=lambda item: -item[1]):
         print(f"    {part:<28}{seconds / steps * 1e3:8.1f} ms  ({seconds:5.2f} s)")
     print(
