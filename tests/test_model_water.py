@@ -139,3 +139,25 @@ def test_the_secant_finds_the_same_pole_pressure_as_the_bracket_in_fewer_integra
     assert secant.pole_pressure == pytest.approx(bracketed.pole_pressure, rel=1e-11)
     assert secant.apex == pytest.approx(bracketed.apex, rel=1e-10)
     assert secant_calls < bracket_calls
+
+
+def test_the_effective_pressure_by_secant_steps_is_the_bracketed_root(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Over the table's domain, up to the fold where the fixed-point map barely contracts,
+    the secant steps land on the bracketed root's P_eff (the same equation, two methods)."""
+    from dea_bench.model import water
+
+    table = load_table()
+    cases = [
+        (fraction * water.water_limit(table, phi2, g), phi2, g)
+        for fraction in (0.2, 0.5, 0.8, 0.95, 0.995)  # of the limit pressure: up to the fold
+        for phi2 in (0.0, 0.3, 0.6)
+        for g in (0.03, 0.094, 0.23)
+        if water.water_limit(table, phi2, g) > 0.0
+    ]
+    assert len(cases) >= 30
+    secant = [water.effective_pressure(table, *case) for case in cases]
+    monkeypatch.setattr(water, "_SECANT_STEPS", 0)  # straight to the bracketed root
+    bracketed = [water.effective_pressure(table, *case) for case in cases]
+    for case, (p_secant, beta_secant), (p_root, beta_root) in zip(cases, secant, bracketed):
+        assert p_secant == pytest.approx(p_root, rel=1e-11, abs=1e-14), case
+        assert beta_secant == pytest.approx(beta_root, rel=1e-9, abs=1e-14), case

@@ -32,16 +32,16 @@ from dea_bench.model.result import BEYOND_LIMIT_PRESSURE, BEYOND_SNAP_THROUGH, O
 # The fast answer is the dry table at P_eff = P - kappa G d0/a, d0 solved self-consistently.
 
 BETA_MAX = 0.3  # the fast path's range in beta: beyond it, status outside_validity
-_FIXED_POINT_STEPS = 8
-_FIXED_POINT_RTOL = 1e-10
+_SECANT_STEPS = 12  # then the bracketed root (never needed on the table's domain so far)
+_ROOT_RTOL = 1e-13  # on P_eff, relative to P (as the bracketed root's)
 
 
 def effective_pressure(table: Any, pressure: float, phi2: float, water: float) -> tuple[float, float]:
     """Return (P_eff, beta): the dry-table pressure that gives the water column's apex.
 
-    Solves P_eff = P - kappa(beta) G d(P_eff) with d the dry apex / a: fixed-point steps
-    (a contraction of ratio ~0.4 kappa beta), then a bracketed root on
-    [P - G d_max, P] where they do not settle (next to the fold, where d is steep).
+    Solves P_eff = P - kappa(beta) G d(P_eff) with d the dry apex / a: secant steps from
+    a fixed-point step, then a bracketed root on [P - G d_max, P] where they leave it or
+    do not settle.
     """
     top = table.p_top * (1.0 - 1e-12)
 
@@ -52,24 +52,31 @@ def effective_pressure(table: Any, pressure: float, phi2: float, water: float) -
         k0, k1 = table.kappa_scalar(pressure, phi2)
         return k0 + k1 * water * d / pressure
 
-    d = apex(pressure)
-    p_eff = pressure
-    for _ in range(_FIXED_POINT_STEPS):
-        p_next = pressure - kappa(d) * water * d
-        d_next = apex(p_next)
-        if abs(d_next - d) <= _FIXED_POINT_RTOL * d and abs(p_next - p_eff) <= _FIXED_POINT_RTOL * pressure:
-            return p_next, water * d_next / pressure
-        d, p_eff = d_next, p_next
-
-    def residual(p: float) -> float:
-        value = apex(p)
-        return p - pressure + kappa(value) * water * value
+    def residual(p: float) -> tuple[float, float]:
+        """r(p) = p - g(p), g(p) = P - kappa G d(p) the fixed-point map; and d(p)."""
+        d = apex(p)
+        return p - pressure + kappa(d) * water * d, d
 
     low = max(pressure - water * apex(min(pressure, top)), 0.0)
     high = min(pressure, top)
-    if residual(high) <= 0.0:  # even at the dry limit the column is not enough: beyond
-        return high, water * apex(high) / pressure
-    p_eff = brentq(residual, low, high, xtol=1e-15, rtol=1e-13)
+    r0, d0 = residual(high)
+    if r0 <= 0.0:  # even at the dry limit the column is not enough: beyond
+        return high, water * d0 / pressure
+    # Secant steps on r from P and one fixed-point step g(P), one table look-up each: ~4
+    # where the map contracts strongly (kappa G d' small), ~6 next to the fold where d is
+    # steep and plain fixed-point steps would take dozens; the bracketed root where a
+    # step leaves [low, high] or they do not settle.
+    x0, x1 = high, high - r0
+    for _ in range(_SECANT_STEPS):
+        if not (low <= x1 <= high):
+            break
+        r1, d1 = residual(x1)
+        if abs(x1 - x0) <= _ROOT_RTOL * pressure or r1 == 0.0:
+            return x1, water * d1 / pressure
+        if r1 == r0:
+            break
+        x0, x1, r0 = x1, x1 - r1 * (x1 - x0) / (r1 - r0), r1
+    p_eff = brentq(lambda p: residual(p)[0], low, high, xtol=1e-15, rtol=_ROOT_RTOL)
     return p_eff, water * apex(p_eff) / pressure
 
 
