@@ -161,25 +161,29 @@ def _plot(rows: list[dict[str, Any]], path: Path) -> None:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.lines import Line2D
 
-    fig, ax = plt.subplots(figsize=(8.0, 5.0))
+    fig, ax = plt.subplots(figsize=(9.0, 5.0))
     floor = 1e-10  # the reference itself has zero error: show it on the log axis's floor
     for index, row in enumerate(rows):
         color = f"C{index}"
         error = max(row["max_rel_error"], floor)
-        ax.scatter(row["seconds_per_eval"], error, marker="o", color=color, label=f"{row['model']} (scalar)")
-        ax.scatter(
-            row["seconds_per_eval_vectorised"],
-            error,
-            marker="s",
-            facecolors="none",
-            edgecolors=color,
-            label=f"{row['model']} (vectorised)",
+        label = (
+            row["model"]
+            if row["max_rel_error"] > 0
+            else f"{row['model']}\n(the reference: error 0,\ndrawn at {floor:g})"
         )
-    ax.legend(fontsize=7, loc="center right")
+        ax.scatter(row["seconds_per_eval"], error, marker="o", color=color, label=label)
+        ax.scatter(row["seconds_per_eval_vectorised"], error, marker="s", facecolors="none", edgecolors=color)
+    kinds = [
+        Line2D([], [], marker="o", ls="", color="0.3", label="scalar call"),
+        Line2D([], [], marker="s", ls="", mfc="none", color="0.3", label="vectorised over 1e5"),
+    ]
+    handles, _ = ax.get_legend_handles_labels()
+    ax.legend(handles=handles + kinds, fontsize=8, loc="upper left", bbox_to_anchor=(1.02, 1.0), frameon=False)
     ax.set_xscale("log")
     ax.set_yscale("log")
-    ax.set_xlabel("seconds per evaluation (filled: scalar call; open: vectorised over 1e5)")
+    ax.set_xlabel("seconds per evaluation")
     ax.set_ylabel("max relative apex error vs full neo-Hookean")
     ax.set_title("dea-bench models: speed against error")
     ax.grid(True, which="both", alpha=0.3)
