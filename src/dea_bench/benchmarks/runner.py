@@ -19,11 +19,12 @@ from __future__ import annotations
 import dataclasses
 import io
 import json
+import logging
 import tempfile
 import threading
 import time
 from collections.abc import Iterator
-from contextlib import contextmanager
+from contextlib import contextmanager, nullcontext
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -118,8 +119,12 @@ def timed_parts() -> Iterator[PartTimer]:
         timer.restore()
 
 
-def dry_run(protocol: Protocol, folder: Path) -> dict[str, Any]:
-    """Run `protocol` on the built-in simulated bench; return its timings and the watchdog's figures."""
+def dry_run(protocol: Protocol, folder: Path, split_parts: bool = False) -> dict[str, Any]:
+    """Run `protocol` on the built-in simulated bench; return its timings and the watchdog's figures.
+
+    With `split_parts` the wall time is also split by part (`wall_split_s`); the timer's own
+    cost (~100,000 wrapped calls) then slows the run, so the speedup comes from a run without it.
+    """
     config = load_bench(None)
     _, problems = preflight(protocol, config)
     clock = VirtualClock()
@@ -129,7 +134,7 @@ def dry_run(protocol: Protocol, folder: Path) -> dict[str, Any]:
     bench0 = clock.now()
     try:
         # force: a simulated bench only; the pre-flight's verdict is reported beside the figures.
-        with timed_parts() as parts:
+        with timed_parts() if split_parts else nullcontext(None) as parts:
             run0 = time.perf_counter()
             result = run_protocol(
                 protocol,
@@ -143,8 +148,9 @@ def dry_run(protocol: Protocol, folder: Path) -> dict[str, Any]:
             run_s = time.perf_counter() - run0
         wall_s = time.perf_counter() - wall0
         bench_s = clock.now() - bench0
-        split = dict(parts.seconds)
-        split["the step loop and the rest"] = run_s - sum(split.values())
+        split = dict(parts.seconds) if parts is not None else {}
+        if parts is not None:
+            split["the step loop and the rest"] = run_s - sum(split.values())
         # The rate a real clock could sustain: a fresh set of the watchdog's VISA sessions (on
         # the virtual clock the run's own samples went in-process), timed in wall time.
         sessions = open_watchdog_sessions(config, bench.addresses, bench.amplifier.settings)
@@ -279,8 +285,16 @@ def fault_latency(protocol: Protocol, phase: str, fault_after_s: float, folder: 
 
 def main(json_output: bool, out_dir: Path) -> int:
     """Run the measurements; print a table (or JSON with --json)."""
-    with packaged_protocol() as protocol, tempfile.TemporaryDirectory(prefix="dea-bench-runner-") as tmp:
+    # The runs' own log (the simulated stage homing, the injected breakdowns' trips) is
+    # expected and would read as real faults beside the figures: kept to CRITICAL.
+    with (
+        packaged_protocol() as protocol,
+        tempfile.TemporaryDirectory(prefix="dea-bench-runner-") as tmp,
+        _quiet("dea_bench"),
+    ):
         figures = dry_run(protocol, Path(tmp) / "dry-run")
+        timed = dry_run(protocol, Path(tmp) / "dry-run-split", split_parts=True)
+        figures["wall_split_s"], figures["split_wall_s"] = timed["wall_split_s"], timed["wall_s"]
         times = phase_times(protocol, Path(tmp) / "timeline")
         latencies = [fault_latency(protocol, phase, t, Path(tmp) / phase) for phase, t in times.items()]
     figures["latency"] = latencies
@@ -291,6 +305,18 @@ def main(json_output: bool, out_dir: Path) -> int:
         return 0
     _print(figures)
     return 0
+
+
+@contextmanager
+def _quiet(name: str) -> Iterator[None]:
+    """Keep logger `name` to CRITICAL for the block (its records would read as real faults)."""
+    logger = logging.getLogger(name)
+    level = logger.level
+    logger.setLevel(logging.CRITICAL)
+    try:
+        yield
+    finally:
+        logger.setLevel(level)
 
 
 def _print(figures: dict[str, Any]) -> None:
@@ -309,7 +335,7 @@ def _print(figures: dict[str, Any]) -> None:
     print(f"  speedup                     {figures['speedup']:.1f}x")
     print(f"  per-step overhead           {figures['per_step_wall_s'] * 1e3:.0f} ms wall per step")
     steps = max(figures["steps"], 1)
-    print("  per step, by part (wall):")
+    print(f"  per step, by part (wall; a second run with the part timer on, {figures['split_wall_s']:.2f} s):")
     for part, seconds in sorted(figures["wall_split_s"].items(), key=lambda item: -item[1]):
         print(f"    {part:<28}{seconds / steps * 1e3:8.1f} ms  ({seconds:5.2f} s)")
     print(
