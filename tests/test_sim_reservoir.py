@@ -115,11 +115,22 @@ def test_the_pressure_solves_the_implicit_equation(k_times_c: float) -> None:
 
 
 def test_no_equilibrium_at_the_head_puts_the_pressure_below_where_the_membrane_exists() -> None:
-    # No state above 1200 Pa (a fold): the iteration from the supply finds no volume there.
-    supply_pa, k, c = 1500.0, 1e8, 1e-9  # without the fold p = 1500/1.1 = 1364 Pa: beyond it
-    state = membrane_pressure(supply_pa, k, lambda p: c * p if p <= 1200.0 else None)
-    assert state.method == "bracket"
-    assert state.pressure_pa == pytest.approx(1200.0, abs=1e-3)
+    # No state above a fold. The root without one is 1500/1.1 = 1364 Pa: with the fold at
+    # 1400 Pa it exists (the bracket finds it, the supply's own trial having no state); with
+    # the fold at 1200 Pa it lies beyond, and no equilibrium holds the water pushed in.
+    supply_pa, k = 1500.0, 1e8
+
+    def volume(fold_pa: float):  # type: ignore[no-untyped-def]
+        return lambda p: 1e-9 * p if p <= fold_pa else None
+
+    found = membrane_pressure(supply_pa, k, volume(1400.0))
+    assert (found.method, found.converged) == ("bracket", True)
+    assert found.pressure_pa == pytest.approx(supply_pa / 1.1, abs=1e-5)
+    beyond = membrane_pressure(supply_pa, k, volume(1200.0))
+    assert beyond.method == "beyond_fold"
+    assert volume(1200.0)(beyond.pressure_pa) is None  # the plant's membrane then fails
+    assert beyond.pressure_pa == pytest.approx(1200.0, abs=1e-3)
+    assert beyond.volume_m3 == pytest.approx((supply_pa - beyond.pressure_pa) / k, rel=1e-9)
 
 
 def test_a_dome_that_holds_the_whole_head_at_no_pressure_leaves_none() -> None:

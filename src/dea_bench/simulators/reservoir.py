@@ -11,8 +11,8 @@ Why a fixed-point iteration p <- supply - k V_dome(p) converges: it is a contrac
 k dV/dp < 1. For a = 16 mm, 100 um, 0.8 MPa at 1.37 kPa, dV/dp is 1.8e-9 m^3/Pa at 3 kV
 (from the energy minimisation in the tests), so k dV/dp = 0.18 for a 1 cm^2 reservoir and
 0.018 for 10 cm^2: the error shrinks five- to fifty-fold per plain step; a secant step
-through the last two (Steffensen's idea) makes it superlinear, and a warm start from the
-last solution needs three or four volumes. dV/dp grows without bound only at the fold
+through the last two makes it superlinear, and a warm start from the last solution needs
+three or four volumes. dV/dp grows without bound only at the fold
 (the limit pressure, snap-through), where the iteration can stall or oscillate. The guard:
 every correction must be at most half the one before, the volume must exist (an
 equilibrium at the trial pressure), and there is a cap on the steps; otherwise the root is
@@ -20,7 +20,9 @@ bracketed instead. g(p) = p + k V(p) - supply grows with p wherever the dome gro
 the pressure, so it has one root on [0, supply]: g(supply) = k V >= 0, and g(0) < 0 unless
 the dome at no pressure already holds the whole head (then p = 0). A trial pressure with
 no equilibrium counts as a dome that would draw the whole head (g = p > 0), so the root
-lies below it, where the membrane exists.
+lies below it, where the membrane exists; if g jumps across zero there instead (the dome
+at the fold holds less than the supply pushes in), the answer is the pressure just past
+the fold: no state, and the plant's membrane fails as beyond snap-through.
 """
 
 from __future__ import annotations
@@ -38,6 +40,8 @@ if TYPE_CHECKING:
 
 # The pressure is solved to this (a transducer resolves ~0.1 Pa; the truth keys round to 1e-6).
 PRESSURE_TOL_PA = 1e-6
+# A bracketed "root" this far off the equation is the jump at the fold, not a root.
+FOLD_JUMP_PA = 1e-3
 MAX_FIXED_POINT_STEPS = 25  # the plain step, contracting by 0.18, reaches 1e-6 Pa from 1 kPa in ~13
 
 # The dome's volume: the exact apex times a shape factor V/(pi a^2 d0), solved every
@@ -58,7 +62,8 @@ VolumeAt = Callable[[float], "float | None"]
 @dataclass(frozen=True)
 class ReservoirState:
     """The solved pressure at the membrane (Pa), the dome's volume there (m^3), how it was
-    found ("fixed_point", "bracket", "empty": p = 0) and whether it converged."""
+    found ("fixed_point", "bracket"; "empty": p = 0; "beyond_fold": the pressure just past
+    the fold, where no equilibrium exists and the membrane fails) and whether it converged."""
 
     pressure_pa: float
     volume_m3: float
@@ -91,8 +96,8 @@ def membrane_pressure(
         mapped_pa = supply_pa - k_pa_per_m3 * volume_m3  # T(p)
         new_pa = mapped_pa
         if previous is not None and previous[0] != pressure_pa:
-            # The secant root of g(p) = p - T(p) through the last two steps: superlinear
-            # where the plain step gains a factor 1/(k dV/dp) (2 volumes, not 8, per solve).
+            # The secant root of g(p) = p - T(p) through the last two steps: superlinear,
+            # where the plain step gains a factor 1/(k dV/dp) (~4 volumes a warm solve, not ~9).
             slope = (mapped_pa - previous[1]) / (pressure_pa - previous[0])  # T' = -k dV/dp
             if slope < 0.5:
                 new_pa = pressure_pa + (mapped_pa - pressure_pa) / (1.0 - slope)
@@ -107,22 +112,31 @@ def membrane_pressure(
 
 
 def _bracketed(supply_pa: float, k_pa_per_m3: float, volume_at: VolumeAt) -> ReservoirState:
+    no_state_from = [math.inf]  # the lowest trial pressure without an equilibrium
+
     def excess_pa(pressure_pa: float) -> float:
         volume_m3 = volume_at(pressure_pa)
         if volume_m3 is None:  # no equilibrium: a dome that would draw the whole head
+            no_state_from[0] = min(no_state_from[0], pressure_pa)
             return pressure_pa
         return pressure_pa + k_pa_per_m3 * volume_m3 - supply_pa
 
     at_zero = excess_pa(0.0)
     if at_zero >= 0.0:  # the dome at no pressure already holds the head
         return ReservoirState(0.0, supply_pa / k_pa_per_m3, "empty")
-    if not (excess_pa(supply_pa) > 0.0):  # cannot happen for V >= 0 (a NaN volume would)
+    at_supply = excess_pa(supply_pa)
+    if at_supply == 0.0:  # no water drawn at all
+        return ReservoirState(supply_pa, 0.0, "bracket")
+    if not (at_supply > 0.0):  # cannot happen for V >= 0 (a NaN volume would)
         return ReservoirState(supply_pa, math.nan, "bracket", converged=False)
     pressure_pa = float(brentq(excess_pa, 0.0, supply_pa, xtol=PRESSURE_TOL_PA, rtol=1e-12, maxiter=200))
     volume_m3 = volume_at(pressure_pa)
-    if volume_m3 is None:  # the root sits at the fold: just below it the membrane exists
-        return ReservoirState(pressure_pa, supply_pa - pressure_pa, "bracket", converged=False)
-    return ReservoirState(pressure_pa, volume_m3, "bracket")
+    if volume_m3 is not None and abs(pressure_pa + k_pa_per_m3 * volume_m3 - supply_pa) <= FOLD_JUMP_PA:
+        return ReservoirState(pressure_pa, volume_m3, "bracket")
+    # A jump, not a root: the fold lies here, and no equilibrium holds the water the supply
+    # pushes in. The answer is the pressure just past it, where the membrane has no state.
+    fold_pa = min(no_state_from[0], supply_pa) if volume_m3 is not None else pressure_pa
+    return ReservoirState(fold_pa, (supply_pa - fold_pa) / k_pa_per_m3, "beyond_fold")
 
 
 def shape_volume_factor(radius_m: np.ndarray, shape: np.ndarray, clamp_radius_m: float) -> float:
