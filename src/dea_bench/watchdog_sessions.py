@@ -15,7 +15,7 @@ import logging
 from typing import Any
 
 from dea_bench.drivers.function_generator import AFG3000
-from dea_bench.drivers.hv_amplifier import AmplifierSettings, Monitor
+from dea_bench.drivers.hv_amplifier import AmplifierSettings, read_monitors
 from dea_bench.drivers.interlock import RelayInterlock
 from dea_bench.drivers.meter import ScpiMeter
 from dea_bench.errors import InstrumentError
@@ -43,13 +43,11 @@ class BenchWatchdogSessions:
         self._addresses = addresses
         self._voltage = settings.voltage_monitor
         self._current = settings.current_monitor
-        self._monitors = [m for m in (self._voltage, self._current) if m is not None]
-        self._channels = [m.channel for m in self._monitors]
+        self._channels = [m.channel for m in (self._voltage, self._current) if m is not None]
 
     def read(self) -> tuple[float | None, float | None]:
         """Read (voltage monitor V, current A) in one scan of the meter."""
-        values = dict(zip(self._channels, self.meter.read_voltages_v(self._channels)))
-        return _scaled(values, self._voltage, 1e3), _scaled(values, self._current, 1e-6)
+        return read_monitors(self.meter, self._voltage, self._current)
 
     def trip(self) -> str:
         """Output off and level 0 at once on the watchdog's generator session, read back; the
@@ -91,13 +89,6 @@ class BenchWatchdogSessions:
                 device.close()
             except Exception as exc:  # keep closing the others
                 log.warning("watchdog: closing a session failed: %s", exc)
-
-
-def _scaled(values: dict[int, float], monitor: Monitor | None, unit: float) -> float | None:
-    """A monitor's reading in SI: meter volts / (volts per kV or per uA) x 1e3 or 1e-6."""
-    if monitor is None:
-        return None
-    return values[monitor.channel] / monitor.volts_per_unit * unit
 
 
 def open_watchdog_sessions(

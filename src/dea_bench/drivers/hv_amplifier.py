@@ -31,6 +31,31 @@ class Monitor:
     volts_per_unit: float
 
 
+def voltage_from_monitor_v(monitor: Monitor, meter_v: float) -> float:
+    """The HV output (V) that the voltage monitor's reading `meter_v` (V at the meter) means."""
+    return meter_v / monitor.volts_per_unit * 1e3  # V per kV -> V
+
+
+def current_from_monitor_a(monitor: Monitor, meter_v: float) -> float:
+    """The HV output current (A) that the current monitor's reading `meter_v` means."""
+    return meter_v / monitor.volts_per_unit * 1e-6  # V per uA -> A
+
+
+def read_monitors(
+    meter: ScpiMeter, voltage: Monitor | None, current: Monitor | None
+) -> tuple[float | None, float | None]:
+    """Read both monitors in one scan of `meter` (`read_voltages_v`); (V, A), None for a
+    monitor that is not fitted (and no query when neither is)."""
+    channels = [m.channel for m in (voltage, current) if m is not None]
+    if not channels:
+        return None, None
+    values = dict(zip(channels, meter.read_voltages_v(channels)))
+    return (
+        None if voltage is None else voltage_from_monitor_v(voltage, values[voltage.channel]),
+        None if current is None else current_from_monitor_a(current, values[current.channel]),
+    )
+
+
 @dataclass(frozen=True)
 class AmplifierSettings:
     """The amplifier's calibration and limits, in SI units (V, V/V, V/s, A)."""
@@ -122,26 +147,21 @@ class HVAmplifier:
         monitor = self.settings.voltage_monitor
         if monitor is None or self.meter is None:
             return None
-        return self.meter.read_voltage_v(monitor.channel) / monitor.volts_per_unit * 1e3  # V/kV -> V
+        return voltage_from_monitor_v(monitor, self.meter.read_voltage_v(monitor.channel))
 
     def measured_current_a(self) -> float | None:
         """Read the HV output current from the current monitor in A (None without a monitor)."""
         monitor = self.settings.current_monitor
         if monitor is None or self.meter is None:
             return None
-        return self.meter.read_voltage_v(monitor.channel) / monitor.volts_per_unit * 1e-6  # V/uA -> A
+        return current_from_monitor_a(monitor, self.meter.read_voltage_v(monitor.channel))
 
     def measured_monitors(self) -> tuple[float | None, float | None]:
         """Read (voltage monitor V, current A) in one scan of the meter, so a poll costs one
         round trip; None for a monitor the bench does not have."""
-        voltage, current = self.settings.voltage_monitor, self.settings.current_monitor
-        monitors = [m for m in (voltage, current) if m is not None]
-        if not monitors or self.meter is None:
+        if self.meter is None:
             return None, None
-        values = dict(zip([m.channel for m in monitors], self.meter.read_voltages_v([m.channel for m in monitors])))
-        voltage_v = None if voltage is None else values[voltage.channel] / voltage.volts_per_unit * 1e3  # V/kV -> V
-        current_a = None if current is None else values[current.channel] / current.volts_per_unit * 1e-6  # V/uA -> A
-        return voltage_v, current_a
+        return read_monitors(self.meter, self.settings.voltage_monitor, self.settings.current_monitor)
 
     def make_safe(self) -> None:
         """Output off FIRST, then input level 0; each step attempted even if the other raised.
