@@ -107,43 +107,26 @@ def open_watchdog_sessions(
     if meter_config is None or (settings.voltage_monitor is None and settings.current_monitor is None):
         return None
     opened: list[Any] = []
-    try:
-        meter = ScpiMeter(
-            meter_transport
-            or open_visa(
-                addresses.get("meter") or "",
-                name="watchdog meter",
-                visa_library=meter_config.visa_library,
-                timeout_s=meter_config.timeout_s,
-            ),
-            name="watchdog meter",
+
+    def session(role: str, section: Any) -> Transport:
+        """A VISA session of the watchdog's own at `role`'s address, with its section's settings."""
+        return open_visa(
+            addresses.get(role) or "",
+            name=f"watchdog {role.split('_')[-1]}",
+            visa_library=section.visa_library,
+            timeout_s=section.timeout_s,
         )
+
+    try:
+        meter = ScpiMeter(meter_transport or session("meter", meter_config), name="watchdog meter")
         opened.append(meter)
         fg = config.function_generator
-        generator = AFG3000(
-            open_visa(
-                addresses.get("function_generator") or "",
-                name="watchdog generator",
-                visa_library=fg.visa_library,
-                timeout_s=fg.timeout_s,
-            ),
-            channel=fg.channel,
-            name="watchdog generator",
-        )
+        generator = AFG3000(session("function_generator", fg), channel=fg.channel, name="watchdog generator")
         opened.append(generator)
         interlock = None
         if getattr(config, "interlock", None) is not None:
             ic = config.interlock
-            interlock = RelayInterlock(
-                open_visa(
-                    addresses.get("interlock") or "",
-                    name="watchdog interlock",
-                    visa_library=ic.visa_library,
-                    timeout_s=ic.timeout_s,
-                ),
-                channel=ic.channel,
-                name="watchdog interlock",
-            )
+            interlock = RelayInterlock(session("interlock", ic), channel=ic.channel, name="watchdog interlock")
             opened.append(interlock)
     except BaseException:
         for device in opened:
