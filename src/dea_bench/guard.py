@@ -126,6 +126,23 @@ class BenchGuard:
     `transducer`, `interlock`, `config`).
     """
 
+    @classmethod
+    def for_protocol(
+        cls,
+        bench: BenchRole,
+        clock: Clock,
+        recorder: Recorder,
+        stop_event: threading.Event,
+        spec: Any,
+        live: LiveRole | None = None,
+    ) -> BenchGuard:
+        """The guard of a run of a protocol whose `spec` has `safety` and `voltage` (ramp_step,
+        ramp_rate): the balloon's and the uniaxial study's alike."""
+        voltage = spec.voltage
+        return cls(
+            bench, clock, recorder, stop_event, spec.safety, Ramp(voltage.ramp_step, voltage.ramp_rate), live=live
+        )
+
     def __init__(
         self,
         bench: BenchRole,

@@ -17,7 +17,7 @@ from typing import Any
 
 from dea_bench.clock import Clock
 from dea_bench.errors import ConfigError
-from dea_bench.guard import BenchGuard, LeakCheck, Ramp, Readings, RunResult, calibration_record
+from dea_bench.guard import BenchGuard, LeakCheck, Readings, RunResult, calibration_record
 from dea_bench.head_correction import apex_at_rest_m, case_limit_pa, step_allowance_pa
 from dea_bench.identity import run_record_fields
 from dea_bench.live import guarded_callback
@@ -158,16 +158,7 @@ class BalloonLoop:
         checks: list[StepCheck],
         measure: Callable[..., Any],
     ) -> None:
-        voltage = protocol.spec.voltage
-        self.guard = BenchGuard(
-            bench,
-            clock,
-            recorder,
-            stop_event,
-            protocol.spec.safety,
-            Ramp(voltage.ramp_step, voltage.ramp_rate),
-            live=live,
-        )
+        self.guard = BenchGuard.for_protocol(bench, clock, recorder, stop_event, protocol.spec, live)
         self.protocol = protocol
         self.recorder = recorder
         self.live = self.guard.live  # the guard's safe wrapper of the display

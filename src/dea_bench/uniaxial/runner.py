@@ -25,7 +25,7 @@ from typing import Any, Protocol
 
 from dea_bench.clock import Clock
 from dea_bench.errors import ModelInputError
-from dea_bench.guard import BenchGuard, Ramp, Readings, RunResult, calibration_record
+from dea_bench.guard import BenchGuard, Readings, RunResult, calibration_record
 from dea_bench.identity import run_record_fields
 from dea_bench.record import Recorder
 from dea_bench.roles import BenchRole, LiveRole
@@ -136,16 +136,7 @@ class UniaxialLoop:
         simulated: bool,
         material_paths: list[Any],
     ) -> None:
-        voltage = protocol.spec.voltage
-        self.guard = BenchGuard(
-            bench,
-            clock,
-            recorder,
-            stop_event,
-            protocol.spec.safety,
-            Ramp(voltage.ramp_step, voltage.ramp_rate),
-            live=live,
-        )
+        self.guard = BenchGuard.for_protocol(bench, clock, recorder, stop_event, protocol.spec, live)
         self.protocol = protocol
         self.recorder = recorder
         self.live = self.guard.live  # the guard's safe wrapper of the display
