@@ -16,15 +16,35 @@ from dea_bench.model.result import OK
 NOMINAL = Membrane(radius_m=0.016, thickness_m=100e-6, youngs_modulus_pa=0.8e6)
 
 
-@pytest.mark.parametrize(("ratio", "voltage_v"), [(0.9, 0.0), (1.2, 0.0), (0.85, 3000.0), (1.4, 4000.0)])
-def test_the_fit_recovers_the_modulus_that_made_the_apex(ratio: float, voltage_v: float) -> None:
+@pytest.mark.parametrize("water_column", [False, True])
+@pytest.mark.parametrize(
+    ("ratio", "voltage_v"), [(0.9, 0.0), (1.2, 0.0), (0.85, 3000.0), (1.4, 4000.0), (0.55, 0.0), (3.0, 3000.0)]
+)
+def test_the_fit_recovers_the_modulus_that_made_the_apex(ratio: float, voltage_v: float, water_column: bool) -> None:
     truth = replace(NOMINAL, youngs_modulus_pa=ratio * NOMINAL.youngs_modulus_pa)
-    measured = predict(truth, 1370.0, voltage_v).apex_deflection_m
-    fit = calibrate_modulus(NOMINAL, 1370.0, voltage_v, measured)
+    measured = predict(truth, 1370.0, voltage_v, water_column=water_column).apex_deflection_m
+    fit = calibrate_modulus(NOMINAL, 1370.0, voltage_v, measured, water_column=water_column)
     assert isinstance(fit, Calibration) and fit.status == OK
-    assert fit.modulus_pa == pytest.approx(truth.youngs_modulus_pa, rel=1e-8)
+    # the wet fit solves the column at the measured apex, the forward model self-consistently
+    assert fit.modulus_pa == pytest.approx(truth.youngs_modulus_pa, rel=1e-8 if not water_column else 1e-7)
     assert fit.membrane.thickness_m == NOMINAL.thickness_m  # thickness held
-    assert fit.predict(1370.0, voltage_v).apex_deflection_m == pytest.approx(measured, rel=1e-9)
+    assert fit.predict(1370.0, voltage_v).apex_deflection_m == pytest.approx(measured, rel=1e-8)
+
+
+@pytest.mark.parametrize("voltage_v", [0.0, 3000.0])
+def test_the_wet_residual_has_the_sign_of_the_full_apex_error(voltage_v: float) -> None:
+    # the fit's one-look-up residual with the column must say "too large" exactly where the
+    # self-consistent forward model's apex is larger than the measured one
+    from dea_bench.model.calibrate import _residual_along_modulus
+
+    apex = apex_along_modulus(NOMINAL, 1370.0, voltage_v, water_column=True)
+    residual = _residual_along_modulus(NOMINAL, 1370.0, voltage_v, water_column=True)
+    target = 8.3e-3 / NOMINAL.radius_m
+    for k in np.geomspace(0.75, 1.5, 41):
+        model, status = apex(k)
+        if status != OK:
+            continue
+        assert np.sign(residual(k, target)[0]) == np.sign(model / NOMINAL.radius_m - target), k
 
 
 def test_the_fit_agrees_with_the_full_solve_within_its_error_bound() -> None:

@@ -17,13 +17,16 @@ and the start-up time of `dea-bench predict` (a fresh interpreter).
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import statistics
 import subprocess
 import sys
 import time
+from collections.abc import Iterator
 from dataclasses import replace
+from importlib import resources
 from pathlib import Path
 from typing import Any
 
@@ -36,9 +39,10 @@ RADIUS_M, THICKNESS_M, MODULUS_PA, PRESSURE_PA = 0.016, 100e-6, 0.80e6, 1370.0
 MEASURED_M = {0.0: 7.84e-3, 3000.0: 8.99e-3}  # the paper's Fig. 5a/6a text
 CALIBRATED_TARGET = 0.02  # calibrated prediction at 3 kV within 2 % of the measurement
 DRY_RUN_TARGET = 0.005  # on the simulated departing specimen: calibrated within 0.5 % at every step
-REPO = Path(__file__).resolve().parents[3]
-DRY_RUN_PROTOCOL = REPO / "protocols" / "paper-fig7-voltage-sweep.toml"
-DRY_RUN_BENCH = REPO / "benches" / "simulated.toml"
+# In dea_bench/data, copies of benches/simulated.toml and the protocol (tests keep them
+# equal), so an installed copy runs the benchmark from any folder.
+DRY_RUN_BENCH_FILE = "simulated-bench.toml"
+FIT_TARGET_S = 1e-3  # one calibration fit, with or without the water column
 WATER_TARGET = 1e-3  # the fast path's bound against the full solve, with the column too
 MODELS = ("paper", "ritz-maxwell", "hencky", "neo-hookean", "neo-hookean-full")
 WATER_MODELS = ("neo-hookean", "neo-hookean-full")
@@ -115,6 +119,20 @@ def _fit_thickness(membrane: Membrane) -> float:
     return brentq(residual, 0.5 * THICKNESS_M, 1.5 * THICKNESS_M, xtol=1e-13)
 
 
+def fit_seconds() -> dict[str, float]:
+    """Return the median seconds of one calibration fit at each measured point, dry and wet."""
+    membrane = Membrane(RADIUS_M, THICKNESS_M, MODULUS_PA)
+    out = {}
+    for voltage_v, apex_m in MEASURED_M.items():
+        for water in (False, True):
+            name = f"{voltage_v / 1e3:g} kV" + (", water column" if water else "")
+            out[name] = _timed(
+                lambda v=voltage_v, d=apex_m, w=water: calibrate_modulus(membrane, PRESSURE_PA, v, d, water_column=w),
+                50,
+            )[1]
+    return out
+
+
 def water_fast_path() -> dict[str, Any]:
     """Return the fast path's error against the full solve with the column, over a spread of states."""
     from dea_bench.model import stability
@@ -151,43 +169,55 @@ def water_fast_path() -> dict[str, Any]:
 
 def dry_run() -> dict[str, Any]:
     """Run the Fig. 7 sweep on benches/simulated.toml; return the nominal and calibrated errors."""
+    import tempfile
+
+    from dea_bench.benchmarks.runner import packaged_protocol
+
+    with packaged_protocol() as protocol, packaged_bench() as bench_path, tempfile.TemporaryDirectory() as folder:
+        return _dry_run(protocol, bench_path, Path(folder))
+
+
+@contextlib.contextmanager
+def packaged_bench() -> Iterator[Path]:
+    """Yield the path of the shipped copy of benches/simulated.toml."""
+    with resources.as_file(resources.files("dea_bench") / "data" / DRY_RUN_BENCH_FILE) as path:
+        yield path
+
+
+def _dry_run(protocol: Any, bench_path: Path, folder: Path) -> dict[str, Any]:
     import io
     import logging
-    import tempfile
     import threading
 
     from dea_bench.bench import load_bench, open_bench
     from dea_bench.clock import VirtualClock
     from dea_bench.live import PlainLive
-    from dea_bench.protocol import load_protocol
     from dea_bench.record import Recorder, read_run, read_steps
     from dea_bench.runner import run_protocol
 
-    protocol = load_protocol(DRY_RUN_PROTOCOL)
-    config = load_bench(DRY_RUN_BENCH)
+    config = load_bench(bench_path)
     clock = VirtualClock()
-    with tempfile.TemporaryDirectory() as folder:
-        run_dir = Path(folder) / "run"
-        recorder = Recorder(
-            run_dir,
-            protocol_path=protocol.path,
-            protocol_text=protocol.text,
-            bench_path=DRY_RUN_BENCH,
-            bench_text=DRY_RUN_BENCH.read_text(),
-        )
-        start = time.perf_counter()
-        quiet = logging.getLogger("dea_bench")
-        level = quiet.level
-        quiet.setLevel(logging.ERROR)  # the run's own warnings (a stage homing) are not the figures
-        bench = open_bench(config, clock, protocol.membrane(protocol.cases()[0].radius_m))
-        try:
-            result = run_protocol(protocol, bench, recorder, clock, threading.Event(), live=PlainLive(io.StringIO()))
-        finally:
-            bench.close()
-            quiet.setLevel(level)
-        wall_s = time.perf_counter() - start
-        rows = read_steps(run_dir)
-        fits = read_run(run_dir).get("specimen_fit") or []
+    run_dir = folder / "run"
+    recorder = Recorder(
+        run_dir,
+        protocol_path=protocol.path,
+        protocol_text=protocol.text,
+        bench_path=bench_path,
+        bench_text=bench_path.read_text(),
+    )
+    start = time.perf_counter()
+    quiet = logging.getLogger("dea_bench")
+    level = quiet.level
+    quiet.setLevel(logging.ERROR)  # the run's own warnings (a stage homing) are not the figures
+    bench = open_bench(config, clock, protocol.membrane(protocol.cases()[0].radius_m))
+    try:
+        result = run_protocol(protocol, bench, recorder, clock, threading.Event(), live=PlainLive(io.StringIO()))
+    finally:
+        bench.close()
+        quiet.setLevel(level)
+    wall_s = time.perf_counter() - start
+    rows = read_steps(run_dir)
+    fits = read_run(run_dir).get("specimen_fit") or []
     nominal, calibrated = [], []
     for row in rows:
         measured_m = float(row["apex_measured_m"])
@@ -236,6 +266,7 @@ def main(json_output: bool, out_dir: Path) -> int:
     run = dry_run()
     water = water_fast_path()
     startup = startup_seconds()
+    fits = fit_seconds()
     calibrated = next(r for r in rows if r["variant"] == "calibrated at 0 kV")
     targets = {
         "calibrated_error_3kv": calibrated["error_3kv"],
@@ -244,11 +275,20 @@ def main(json_output: bool, out_dir: Path) -> int:
         "water_fast_target_met": water["max_error"] <= WATER_TARGET,
         "dry_run_calibrated_error": run["max_calibrated_error"],
         "dry_run_target_met": run["status"] == "completed" and abs(run["max_calibrated_error"]) <= DRY_RUN_TARGET,
+        "fit_max_seconds": max(fits.values()),
+        "fit_target_met": max(fits.values()) < FIT_TARGET_S,
     }
     if json_output:
         print(
             json.dumps(
-                {"rows": rows, "dry_run": run, "water_fast_path": water, "startup_seconds": startup, "targets": targets}
+                {
+                    "rows": rows,
+                    "dry_run": run,
+                    "water_fast_path": water,
+                    "fit_seconds": fits,
+                    "startup_seconds": startup,
+                    "targets": targets,
+                }
             )
         )
         return 0
@@ -277,6 +317,11 @@ def main(json_output: bool, out_dir: Path) -> int:
         f"{run['wall_s']:.1f} s wall): max |error| nominal {run['max_nominal_error']:+.2%}, calibrated on step 0 "
         f"{run['max_calibrated_error']:+.2%} (target within {DRY_RUN_TARGET:.1%}: "
         f"{'met' if targets['dry_run_target_met'] else 'NOT met'}); fitted E = {run['fitted_modulus_pa'] / 1e6:.4f} MPa"
+    )
+    print(
+        "calibration fit on one measured apex: "
+        + ", ".join(f"{name} {seconds:.2e} s" for name, seconds in fits.items())
+        + f" (target < {FIT_TARGET_S * 1e3:g} ms: {'met' if targets['fit_target_met'] else 'NOT met'})"
     )
     for name, seconds in startup.items():
         print(f"start-up, dea-bench {name}: {seconds:.2f} s")

@@ -6,9 +6,11 @@ state along a ray in the (P, Phi^2) plane. Along it the apex falls monotonically
 membrane stiffens (k up) on the taut branch, which ends on the soft side where the ray
 leaves the valid domain (the snap-through fold, the limit pressure, or the wrinkling
 boundary). So the fit is two bracketed scalar searches on the table path (fast.py),
-microseconds per evaluation: the soft end of the branch by bisection on the status,
-then the apex root by Brent's method. A measured apex above the largest the branch
-reaches is an error: no modulus gives it.
+microseconds per evaluation: a bracket from the nominal modulus by factors of two, then
+the apex root by Brent's method; only where softening reaches the end of the branch first
+is that end searched for (bisection on the status). A measured apex above the largest the
+branch reaches is an error: no modulus gives it. With the water column each trial is one
+dry-table look-up too (`_residual_along_modulus` says why).
 
 Why the modulus and not the thickness: see docs/model-large.md ("Calibration").
 The uncertainty of the fitted modulus is the apex uncertainty over the slope
@@ -17,6 +19,7 @@ The uncertainty of the fitted modulus is the apex uncertainty over the slope
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, replace
@@ -30,12 +33,15 @@ from dea_bench.model.groups import group_scales, water_group
 from dea_bench.model.inputs import check_membrane, check_nonnegative
 from dea_bench.model.membrane import Membrane
 from dea_bench.model.result import BEYOND_LIMIT_PRESSURE, BEYOND_SNAP_THROUGH, OK, WRINKLED, Prediction
+from dea_bench.model.validity import flag_bending
+from dea_bench.model.water import water_limit
 
 # States that end the taut branch on the soft side (bending_dominated is a validity flag on
 # the stiff side, where the membrane number still exists; it is reported, not refused).
 _BRANCH_ENDS = (BEYOND_SNAP_THROUGH, BEYOND_LIMIT_PRESSURE, WRINKLED)
 _RATIO_XTOL = 1e-12  # relative, on the modulus ratio k
 _BISECTIONS = 30  # on log k for the soft end: k to 1e-9, the largest apex to ~1e-5
+_STEPS = 40  # factor-of-two steps from nominal before giving up (2^40: no specimen)
 
 
 class CalibrationError(ModelInputError):
@@ -49,7 +55,6 @@ class Calibration:
     modulus_pa: E fitted (thickness held at nominal); modulus_sigma_pa: its 1-sigma
     uncertainty from apex_sigma_m (None without one); nominal_modulus_pa: E before.
     status: the fast model's status at the fitted state ("ok" or "bending_dominated").
-    max_apex_m: the largest apex any modulus gives at these loads (the soft end).
     """
 
     membrane: Membrane
@@ -62,7 +67,16 @@ class Calibration:
     apex_sigma_m: float | None
     water_column: bool
     status: str
-    max_apex_m: float
+
+    @functools.cached_property
+    def max_apex_m(self) -> float:
+        """Return the largest apex (m) any modulus gives at these loads: the branch's soft end.
+
+        Searched for on first use (30 bisections): the fit itself does not need it.
+        """
+        nominal = replace(self.membrane, youngs_modulus_pa=self.nominal_modulus_pa)
+        apex = apex_along_modulus(nominal, self.pressure_pa, self.voltage_v, self.water_column)
+        return float(apex(_soft_end(apex, self.modulus_ratio))[0])
 
     @property
     def modulus_ratio(self) -> float:
@@ -144,22 +158,27 @@ def calibrate_modulus(
         )
     if apex_sigma_m is not None:
         apex_sigma_m = _scalar("apex_sigma_m", apex_sigma_m)
-    apex = apex_along_modulus(membrane, pressure_pa, voltage_v, water_column)
-    soft, stiff = _branch(apex, apex_m)
-    soft_apex_m = apex(soft)[0]
-    if not apex_m < soft_apex_m:
-        raise CalibrationError(
-            f"measured apex {apex_m * 1e3:.4g} mm at p = {pressure_pa / 1e3:.4g} kPa, V = {voltage_v / 1e3:.4g} kV "
-            f"is beyond what any modulus gives: the largest taut apex is {soft_apex_m * 1e3:.4g} mm, at "
-            f"E = {soft * membrane.youngs_modulus_pa / 1e6:.4g} MPa, where the branch ends "
-            f"({apex(soft * 0.999)[1]} below it)"
-        )
-    ratio = brentq(lambda k: apex(k)[0] - apex_m, soft, stiff, xtol=_RATIO_XTOL * soft, rtol=_RATIO_XTOL)
+    residual = _residual_along_modulus(membrane, pressure_pa, voltage_v, water_column)
+    target = apex_m / membrane.radius_m
+    soft, stiff = _bracket(residual, target)
+    if soft is None:
+        apex = apex_along_modulus(membrane, pressure_pa, voltage_v, water_column)
+        end = _soft_end(apex, stiff)
+        end_apex_m = apex(end)[0]
+        if not apex_m < end_apex_m:
+            raise CalibrationError(
+                f"measured apex {apex_m * 1e3:.4g} mm at p = {pressure_pa / 1e3:.4g} kPa, "
+                f"V = {voltage_v / 1e3:.4g} kV is beyond what any modulus gives: the largest taut apex is "
+                f"{end_apex_m * 1e3:.4g} mm, at E = {end * membrane.youngs_modulus_pa / 1e6:.4g} MPa, "
+                f"where the branch ends ({apex(end * 0.999)[1]} below it)"
+            )
+        soft = end
+    ratio = brentq(lambda k: residual(k, target)[0], soft, stiff, xtol=_RATIO_XTOL * soft, rtol=_RATIO_XTOL)
     modulus_pa = ratio * membrane.youngs_modulus_pa
     sigma = None
     if apex_sigma_m is not None:
-        slope = _slope(apex, ratio, soft) / membrane.youngs_modulus_pa  # m per Pa
-        sigma = apex_sigma_m / abs(slope) if slope != 0.0 else math.inf
+        sigma = apex_sigma_m / membrane.radius_m * _ratio_per_apex(residual, ratio, target) * membrane.youngs_modulus_pa
+    status, _ = flag_bending(residual(ratio, target)[1], apex_m, pressure_pa, voltage_v, membrane.thickness_m, 0.5)
     return Calibration(
         membrane=replace(membrane, youngs_modulus_pa=modulus_pa),
         modulus_pa=modulus_pa,
@@ -170,9 +189,127 @@ def calibrate_modulus(
         apex_m=apex_m,
         apex_sigma_m=apex_sigma_m,
         water_column=water_column,
-        status=_fitted_status(membrane, ratio, pressure_pa, voltage_v, water_column, apex(ratio)[1]),
-        max_apex_m=soft_apex_m,
+        status=str(status),
     )
+
+
+def _residual_along_modulus(
+    membrane: Membrane, pressure_pa: float, voltage_v: float, water_column: bool
+) -> Callable[[float, float], tuple[float, str]]:
+    """Return r(k, d) -> (apex/a of the fast model at E scaled by k, minus d; status).
+
+    With the water column the residual is taken at the measured apex d itself: the fast
+    path's apex solves d = D(P_eff(d), Phi^2) with the dry table D and P_eff(d) = P -
+    kappa G d (model/water.py), so at a trial k the sign of D(P_eff(d)) - d is the sign of
+    (apex at k) - d (the map falls with d, so it crosses the diagonal once) and its zero is
+    the same k. One dry look-up per trial instead of a self-consistent solve: the fit stays
+    as cheap as without the column.
+    """
+    scale_p, scale_phi2 = group_scales(membrane)
+    pressure, phi2 = pressure_pa * scale_p, voltage_v * voltage_v * scale_phi2
+    table = load_table()
+    if not water_column:
+
+        def dry(ratio: float, target: float) -> tuple[float, str]:
+            values = table.evaluate_scalar(pressure / ratio, phi2 / ratio)
+            return values[0] - target, values[2]
+
+        return dry
+    water = water_group(membrane)
+    beta = water / pressure  # the relative drop at the apex per unit apex/a; the same at every k
+
+    def wet(ratio: float, target: float) -> tuple[float, str]:
+        p, f, g = pressure / ratio, phi2 / ratio, water / ratio  # G scales like P: 1/k
+        if p >= water_limit(table, f, g):
+            above = f == 0.0 or not water_limit(table, 0.0, g) > p
+            return -target, BEYOND_LIMIT_PRESSURE if above else BEYOND_SNAP_THROUGH
+        k0, k1 = table.kappa_scalar(p, f)
+        p_eff = max(p - (k0 + k1 * beta * target) * g * target, 0.0)
+        values = table.evaluate_scalar(min(p_eff, table.p_top * (1.0 - 1e-12)), f)
+        status = values[2]
+        if status in (BEYOND_LIMIT_PRESSURE, BEYOND_SNAP_THROUGH):
+            status = OK  # the column holds a state the dry map cannot reach (as water.py)
+        return values[0] - target, status
+
+    return wet
+
+
+def _bracket(residual: Callable[[float, float], tuple[float, str]], target: float) -> tuple[float | None, float]:
+    """Return (soft, stiff) ratios with the root between; soft None where the branch ends first.
+
+    From the nominal modulus (k = 1) by factors of two: the fit is normally within a few
+    tens of percent of nominal, so two or three trials. Where softening reaches the end
+    of the taut branch before the apex does, stiff is the last taut ratio and the caller
+    looks for the branch's end (and whether the apex is reachable at all).
+    """
+    stiff = 1.0
+    for _ in range(_STEPS):  # nominal already beyond the branch: stiffen until taut
+        if residual(stiff, target)[1] not in _BRANCH_ENDS:
+            break
+        stiff *= 4.0
+    else:
+        raise CalibrationError(f"no taut state up to {stiff:.3g} times the nominal modulus")
+    if residual(stiff, target)[0] > 0.0:  # the apex is too large here: stiffen
+        for _ in range(_STEPS):
+            soft, stiff = stiff, 2.0 * stiff
+            if residual(stiff, target)[0] <= 0.0:
+                return soft, stiff
+        raise CalibrationError(f"the apex stays above the measured one up to {stiff:.3g} times the nominal modulus")
+    for _ in range(_STEPS):
+        value, status = residual(0.5 * stiff, target)
+        if status in _BRANCH_ENDS:
+            return _bracket_at_end(residual, target, 0.5 * stiff, stiff)
+        if value > 0.0:
+            return 0.5 * stiff, stiff
+        stiff *= 0.5
+    raise CalibrationError(f"the apex stays below the measured one down to {stiff:.3g} times the nominal modulus")
+
+
+def _bracket_at_end(
+    residual: Callable[[float, float], tuple[float, str]], target: float, end: float, taut: float
+) -> tuple[float | None, float]:
+    """Return (soft, stiff) between the branch's end and a taut ratio whose apex is too small.
+
+    Bisection in log k: a taut midpoint whose apex is large enough closes the bracket;
+    (None, taut) when the interval shrinks to the end without one (the apex may be
+    unreachable: the caller decides with the full model).
+    """
+    for _ in range(_BISECTIONS):
+        mid = math.sqrt(end * taut)
+        value, status = residual(mid, target)
+        if status in _BRANCH_ENDS:
+            end = mid
+        elif value > 0.0:
+            return mid, taut
+        else:
+            taut = mid
+    return None, taut
+
+
+def _soft_end(apex: Callable[[float], tuple[float, str]], taut: float) -> float:
+    """Return the soft end of the taut branch: bisect in log k on the status below `taut`."""
+    low = taut
+    while apex(low)[1] not in _BRANCH_ENDS:
+        low *= 0.25
+    high = low * 4.0  # low: no taut state; high: taut
+    for _ in range(_BISECTIONS):
+        mid = math.sqrt(low * high)
+        if apex(mid)[1] in _BRANCH_ENDS:
+            low = mid
+        else:
+            high = mid
+    return high
+
+
+def _ratio_per_apex(residual: Callable[[float, float], tuple[float, str]], ratio: float, target: float) -> float:
+    """Return |dk / d(apex/a)| at the fit, from the residual's two partial derivatives."""
+    step_k, step_d = 1e-6 * ratio, 1e-6 * target
+    below, status = residual(ratio - step_k, target)
+    if status in _BRANCH_ENDS:  # next to the soft end: one-sided
+        below, step_k = residual(ratio, target)[0], 0.5 * step_k
+    by_k = (residual(ratio + step_k, target)[0] - below) / (2.0 * step_k)
+    by_d = (residual(ratio, target + step_d)[0] - residual(ratio, target - step_d)[0]) / (2.0 * step_d)
+    return abs(by_d / by_k) if by_k != 0.0 else math.inf
 
 
 def _scalar(name: str, value: Any) -> float:
@@ -183,47 +320,3 @@ def _scalar(name: str, value: Any) -> float:
     if not isinstance(number, float):
         raise CalibrationError(f"{name} must be one number for a calibration, got {value!r}")
     return number
-
-
-def _branch(apex: Callable[[float], tuple[float, str]], apex_m: float) -> tuple[float, float]:
-    """Return (soft, stiff) modulus ratios: the soft end of the taut branch and one above the fit.
-
-    The soft end: from a ratio whose state has no taut equilibrium (P beyond the limit
-    pressure), bisect in log k on the status to the last taut state.
-    """
-    stiff = 1.0
-    while apex(stiff)[1] in _BRANCH_ENDS:  # nominal already soft beyond the branch: stiffen
-        stiff *= 4.0
-    soft = stiff
-    while apex(soft)[1] not in _BRANCH_ENDS:
-        soft *= 0.25
-    low, high = soft, soft * 4.0  # low: no taut state; high: taut
-    for _ in range(_BISECTIONS):
-        mid = math.sqrt(low * high)
-        if apex(mid)[1] in _BRANCH_ENDS:
-            low = mid
-        else:
-            high = mid
-    while not apex(stiff)[0] < apex_m:  # the apex falls as the membrane stiffens
-        stiff *= 4.0
-    return high, stiff
-
-
-def _slope(apex: Callable[[float], tuple[float, str]], ratio: float, soft: float) -> float:
-    """Return d apex / d k at the fit by a central difference (one-sided next to the soft end)."""
-    step = 1e-4 * ratio
-    if ratio - step <= soft:
-        return (apex(ratio + step)[0] - apex(ratio)[0]) / step
-    return (apex(ratio + step)[0] - apex(ratio - step)[0]) / (2.0 * step)
-
-
-def _fitted_status(
-    membrane: Membrane, ratio: float, pressure_pa: float, voltage_v: float, water_column: bool, status: str
-) -> str:
-    """Return the fitted state's status with the membrane validity flag applied."""
-    if status != OK:
-        return status
-    from dea_bench.model.registry import predict
-
-    fitted = replace(membrane, youngs_modulus_pa=ratio * membrane.youngs_modulus_pa)
-    return str(predict(fitted, pressure_pa, voltage_v, water_column=water_column).status)

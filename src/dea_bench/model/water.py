@@ -48,8 +48,9 @@ def effective_pressure(table: Any, pressure: float, phi2: float, water: float) -
     def apex(p_eff: float) -> float:
         return table.evaluate_scalar(min(max(p_eff, 0.0), top), phi2)[0]
 
+    k0, k1 = table.kappa_scalar(pressure, phi2)  # at the clamp-plane state: one look-up per solve
+
     def kappa(d: float) -> float:
-        k0, k1 = table.kappa_scalar(pressure, phi2)
         return k0 + k1 * water * d / pressure
 
     def residual(p: float) -> tuple[float, float]:
