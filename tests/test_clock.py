@@ -1,5 +1,7 @@
 import threading
 
+import pytest
+
 from dea_bench.clock import VirtualClock
 
 
@@ -46,3 +48,14 @@ def test_every_at_a_huge_bench_time_does_not_spin() -> None:
     clock.every(0.005, calls.append)
     clock.sleep(1e290)
     assert calls == [] and clock.now() == 5e301 + 1e290
+
+
+def test_a_sleep_with_until_ends_at_the_first_tick_where_it_holds() -> None:
+    # a step loop's sleep on the virtual clock ends where the watchdog tripped, not later
+    clock = VirtualClock()
+    ticks: list[float] = []
+    clock.every(0.005, ticks.append)
+    clock.sleep(1.0, until=lambda: len(ticks) >= 3)
+    assert clock.now() == pytest.approx(0.015) and len(ticks) == 3
+    clock.sleep(0.02, until=lambda: False)  # never true: the whole sleep
+    assert clock.now() == pytest.approx(0.035)

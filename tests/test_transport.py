@@ -352,3 +352,26 @@ def test_closing_one_visa_session_leaves_the_others_open() -> None:
         session.close()
     finally:
         third.close()
+
+
+def test_serial_replies_are_split_at_the_terminator_whatever_the_chunks() -> None:
+    # read in chunks (not byte by byte): two replies in one chunk, and one in two chunks
+    port = serial.serial_for_url("loop://", timeout=SHORT_TIMEOUT_S)
+    transport = SerialTransport(port, "stage", SHORT_TIMEOUT_S, "", "\r\n")
+    port.write(b"@01 0 OK IDLE -- 0\r\n@01 0 OK IDLE -- 5\r\n@01 0 OK")
+    assert transport.read() == "@01 0 OK IDLE -- 0"
+    assert transport.read() == "@01 0 OK IDLE -- 5"
+    port.write(b" BUSY -- 7\r\n")
+    assert transport.read() == "@01 0 OK BUSY -- 7"
+    with pytest.raises(InstrumentTimeout):
+        transport.read()  # nothing left
+    transport.close()
+
+
+def test_serial_reply_with_a_late_terminator_is_still_bounded() -> None:
+    port = serial.serial_for_url("loop://", timeout=SHORT_TIMEOUT_S)
+    transport = SerialTransport(port, "transducer", SHORT_TIMEOUT_S, "", "\r", max_reply_bytes=8)
+    port.write(b"A +1.37000000\r")  # a terminator, but past the bound
+    with pytest.raises(InstrumentError, match="longer than 8 bytes"):
+        transport.read()
+    transport.close()

@@ -270,3 +270,17 @@ def test_monitor_csv_is_synced_at_a_trip(tmp_path: Path) -> None:
     times = [float(r["time_s"]) for r in rows]
     assert trip.time_s in times and float(rows[times.index(trip.time_s)]["current_a"]) == 5e-3
     monitor_log.close()
+
+
+def test_the_step_loop_may_take_the_last_sample_only_while_it_is_fresh_and_nothing_tripped() -> None:
+    clock = VirtualClock()
+    sessions = Sessions(clock, output=lambda t: 1000.0, current=lambda t: 5e-3 if t >= 0.05 else 2e-8)
+    watchdog = Watchdog(sessions, clock, LIMITS, rate_hz=200.0)
+    assert watchdog.latest(max_age_s=1.0) is None  # not started
+    watchdog.start(1000.0)
+    clock.sleep(0.0123)
+    last = watchdog.latest(max_age_s=watchdog.period_s)
+    assert last is not None and last.time_s == pytest.approx(0.010) and last.current_a == 2e-8
+    assert watchdog.latest(max_age_s=0.001) is None  # 2.3 ms old: too old for this caller
+    clock.sleep(0.1)  # the current goes over the limit at 0.05 s: tripped
+    assert watchdog.tripped is not None and watchdog.latest(max_age_s=1.0) is None

@@ -63,9 +63,10 @@ class VirtualClock:
         with self._lock:
             return self._now_s
 
-    def sleep(self, seconds: float) -> None:
+    def sleep(self, seconds: float, until: Callable[[], bool] | None = None) -> None:
         """Advance virtual time by `seconds` at once (nothing for zero or negative), stopping
-        at every tick of a periodic callback on the way."""
+        at every tick of a periodic callback on the way; with `until`, ending early at the
+        first tick after which `until()` is true (a watchdog that tripped)."""
         if not seconds > 0:  # also skips NaN
             return
         with self._lock:
@@ -82,6 +83,8 @@ class VirtualClock:
             if ticker is None:
                 return
             ticker.fire(t_to)
+            if until is not None and until():
+                return
 
     def add_listener(self, listener: Callable[[float, float], None]) -> None:
         """Call `listener(t_from_s, t_to_s)` after every advance."""

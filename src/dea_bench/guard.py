@@ -35,7 +35,7 @@ from typing import Any, NoReturn
 import numpy as np
 
 from dea_bench.bounded import call_bounded
-from dea_bench.clock import Clock
+from dea_bench.clock import Clock, VirtualClock
 from dea_bench.errors import InstrumentError, InstrumentTimeout, RecordLost, SafetyAbort
 from dea_bench.head_correction import CORRECT_BEYOND, MAX_MOVES, next_command
 from dea_bench.hv_off import HvOffResult
@@ -240,10 +240,15 @@ class BenchGuard:
 
     def sleep(self, duration_s: float) -> None:
         """Let `duration_s` of bench time pass (no poll); while the watchdog runs, in chunks no
-        longer than its period, aborting as soon as it has tripped."""
+        longer than its period, aborting as soon as it has tripped (on a virtual clock, one
+        sleep that the clock ends at the tick where it tripped)."""
         watchdog = self.watchdog
         if watchdog is None or not watchdog.running:
             self.clock.sleep(duration_s)
+            return
+        if isinstance(self.clock, VirtualClock):  # the watchdog samples inside the clock's ticks
+            self.clock.sleep(duration_s, until=lambda: watchdog.tripped is not None)
+            self._check_watchdog()
             return
         end_s = self.clock.now() + duration_s
         while True:
@@ -397,7 +402,7 @@ class BenchGuard:
             self.abort("stop_requested", "the stop event was set")
         amplifier = self.bench.amplifier
         setpoint_v = float(amplifier.setpoint_v or 0.0)  # None (unknown) only before configure
-        monitor_v, current_a = self.call("amplifier monitors", amplifier.measured_monitors)  # one scan
+        monitor_v, current_a = self._monitors()
         if current_a is not None:
             self.current_max_a = current_a if self.current_max_a is None else max(self.current_max_a, current_a)
         if current_a is not None and not (current_a <= self.current_limit_a):
@@ -422,6 +427,20 @@ class BenchGuard:
             self._next_slow_check_s = self.clock.now() + self.safety.stage_check_interval
             self._check_slow_instruments()
         return Readings(current_a, monitor_v, pressure_pa)
+
+    def _monitors(self) -> tuple[float | None, float | None]:
+        """(voltage monitor V, current A): the watchdog's last sample while it samples (it read
+        them within one period, on its own session: a second query would tell nothing new),
+        else one scan of the step loop's own meter session."""
+        watchdog = self.watchdog
+        if watchdog is not None:
+            sample = watchdog.latest(max_age_s=watchdog.period_s)
+            if sample is not None:
+                return sample.monitor_v, sample.current_a
+        result: tuple[float | None, float | None] = self.call(
+            "amplifier monitors", self.bench.amplifier.measured_monitors
+        )
+        return result
 
     def _check_pressure(self) -> float | None:
         transducer = getattr(self.bench, "transducer", None)

@@ -12,6 +12,7 @@ import logging
 import select
 import socket
 import threading
+import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from typing import Any, Protocol
@@ -265,7 +266,9 @@ class SerialTransport(BaseTransport):
 
     Each reply is read up to `read_termination`, bounded by `max_reply_bytes`; the input
     buffer is flushed before every query, so a reply that arrives after a timeout
-    cannot be taken for the answer to the next command.
+    cannot be taken for the answer to the next command. A reply is read in chunks (one
+    byte blocking, then whatever has already arrived), not byte by byte as pyserial's
+    `read_until` does: on a `socket://` link that is one `select` per byte.
     """
 
     def __init__(
@@ -282,11 +285,13 @@ class SerialTransport(BaseTransport):
         self._write_termination = write_termination.encode("ascii")
         self._read_termination = read_termination.encode("ascii")
         self._max_reply_bytes = max_reply_bytes
+        self._pending = b""  # bytes read past the last reply's terminator
 
     def query(self, message: str) -> str:
         """Flush stale input, send `message` and return its one reply."""
         self._require_open(message)
         try:
+            self._pending = b""
             self._port.reset_input_buffer()
         except Exception as exc:  # a dead socket fails here first
             raise InstrumentError(f"{self.name}: link failed before sending {message!r}: {exc}") from exc
@@ -307,27 +312,51 @@ class SerialTransport(BaseTransport):
         import serial
 
         command = self._last_command
+        term, limit = self._read_termination, self._max_reply_bytes
+        buffer, self._pending = self._pending, b""
+        deadline_s = time.monotonic() + self.timeout_s
         try:
-            raw = self._port.read_until(self._read_termination, self._max_reply_bytes)
+            while (end := buffer.find(term)) < 0:
+                if len(buffer) >= limit:
+                    raise InstrumentError(
+                        f"{self.name}: reply to {command!r} longer than {limit} bytes "
+                        f"without a terminator: {buffer[:80]!r}..."
+                    )
+                chunk = self._read_chunk(limit + len(term) - len(buffer))
+                if not chunk or (time.monotonic() > deadline_s and term not in chunk):
+                    buffer += chunk
+                    if buffer:
+                        raise InstrumentTimeout(
+                            f"{self.name}: incomplete reply to {command!r} within {self.timeout_s} s: {buffer!r}"
+                        )
+                    raise TimeoutError
+                buffer += chunk
         except serial.SerialException as exc:
             raise InstrumentError(
                 f"{self.name}: port disconnected while waiting for the reply to {command!r}: {exc}"
             ) from exc
-        if not raw.endswith(self._read_termination):
-            if len(raw) >= self._max_reply_bytes:
-                raise InstrumentError(
-                    f"{self.name}: reply to {command!r} longer than {self._max_reply_bytes} bytes "
-                    f"without a terminator: {raw[:80]!r}..."
-                )
-            if raw:
-                raise InstrumentTimeout(
-                    f"{self.name}: incomplete reply to {command!r} within {self.timeout_s} s: {raw!r}"
-                )
-            raise TimeoutError
+        if end > limit:
+            raise InstrumentError(f"{self.name}: reply to {command!r} longer than {limit} bytes: {buffer[:80]!r}...")
+        self._pending = buffer[end + len(term) :]
         try:
-            return raw[: -len(self._read_termination)].decode("ascii")
+            return buffer[:end].decode("ascii")
         except UnicodeDecodeError:
-            raise InstrumentError(f"{self.name}: reply to {command!r} is not ASCII: {raw!r}") from None
+            raise InstrumentError(f"{self.name}: reply to {command!r} is not ASCII: {buffer[:end]!r}") from None
+
+    def _read_chunk(self, most: int) -> bytes:
+        """Return one byte (waiting up to the port's timeout; b"" if none came) and whatever
+        else has already arrived, `most` bytes in all."""
+        first = self._port.read(1)
+        if not first or most <= 1:
+            return bytes(first)
+        sock = getattr(self._port, "_socket", None)
+        if isinstance(sock, socket.socket):  # socket://: in_waiting only says "some"
+            try:
+                return bytes(first) + sock.recv(most - 1, socket.MSG_DONTWAIT)
+            except (BlockingIOError, InterruptedError):
+                return bytes(first)
+        waiting = self._port.in_waiting
+        return bytes(first) + (self._port.read(min(waiting, most - 1)) if waiting else b"")
 
     def _close(self) -> None:
         # pyserial's socket:// close() sleeps 0.3 s "in case of quick reconnects"; we never

@@ -175,6 +175,7 @@ class MonitorLog:
         new = not self.path.exists()
         self._handle = open(self.path, "a", encoding="utf-8", newline="")
         self._lines: list[str] = []
+        self._samples: list[Sample] = []
         self._oldest_s: float | None = None  # bench time of the oldest unsynced sample
         self._oldest_wall_s = 0.0
         self.rows = 0
@@ -184,8 +185,7 @@ class MonitorLog:
 
     def add(self, sample: Sample) -> None:
         """Keep one sample; write and sync the block once its oldest sample is SYNC_EVERY_S old."""
-        cells = (sample.time_s, sample.setpoint_v, sample.monitor_v, sample.current_a)
-        self._lines.append(",".join(_cell(value) for value in cells) + "\n")
+        self._samples.append(sample)  # formatted when the block is written: one pass, not 200
         self.rows += 1
         if self._oldest_s is None:
             self._oldest_s, self._oldest_wall_s = sample.time_s, time.monotonic()
@@ -194,6 +194,11 @@ class MonitorLog:
 
     def sync(self) -> None:
         """Write what is kept and fsync it."""
+        if self._samples:
+            self._lines.extend(
+                f"{s.time_s!r},{s.setpoint_v!r},{_cell(s.monitor_v)},{_cell(s.current_a)}\n" for s in self._samples
+            )
+            self._samples = []
         if self._lines:
             self._handle.writelines(self._lines)
             self._lines = []
@@ -236,6 +241,7 @@ class Watchdog:
         self._io = threading.Lock()  # the sessions: one sample (or trip) at a time
         self._trajectory = _Trajectory(limits.slew_rate_v_per_s)
         self._trip: Trip | None = None
+        self._last: Sample | None = None  # the last good sample, for the step loop's polls
         self._bad_samples = 0
         self._release_below_v: float | None = None
         self._running = False
@@ -346,6 +352,16 @@ class Watchdog:
             return self._lose(now_s, f"no sample for {now_s - self.last_sample_s:.3f} s (stalled)")
         return None
 
+    def latest(self, max_age_s: float) -> Sample | None:
+        """Return the last sample if it is at most `max_age_s` of bench time old and the
+        watchdog still samples (nothing tripped), else None: the step loop then reads the
+        monitors itself."""
+        with self._state:
+            sample = self._last
+            if sample is None or self._trip is not None or not self._running:
+                return None
+        return sample if self.clock.now() - sample.time_s <= max_age_s else None
+
     def stats(self) -> dict[str, Any]:
         """The record's figures: rate, samples, the time sampled and the rate achieved in it, misses, the trip."""
         with self._state:
@@ -404,6 +420,7 @@ class Watchdog:
             expected_v = self._trajectory.at(t_s)
             sample = Sample(t_s, self._trajectory.setpoint_v, monitor_v, current_a)
             self.samples += 1
+            self._last = sample
             self._span = (t_s, t_s) if self._span is None else (self._span[0], t_s)
             self.last_sample_s = t_s
             already = self._trip is not None

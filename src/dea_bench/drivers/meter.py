@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import logging
 
 from dea_bench.drivers.scpi import Identity, parse_float_reply, parse_idn
@@ -18,6 +19,11 @@ def measure_command(channel: int) -> str:
 
 def scan_command(channels: list[int]) -> str:
     """Return the SCPI query that measures the DC voltage on each of `channels`, in one scan."""
+    return _scan_command(tuple(channels))
+
+
+@functools.lru_cache(maxsize=64)  # a watchdog sends the same scan at every sample
+def _scan_command(channels: tuple[int, ...]) -> str:
     for channel in channels:
         if not (isinstance(channel, int) and not isinstance(channel, bool) and 1 <= channel <= 9999):
             raise LimitError(f"meter channel {channel!r} is not an integer in 1..9999")

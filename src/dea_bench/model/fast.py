@@ -329,6 +329,35 @@ def predict_neo_hookean_fast(
     )
 
 
+def state_scalar(
+    membrane: Membrane, pressure_pa: float, voltage_v: float, water_column: bool = False
+) -> tuple[float, float, str]:
+    """Return (apex m, pole stretch, status) for one load on the table path: the state only.
+
+    The hot path of a simulated plant, which asks for the state at every change of its
+    output voltage: no V_c search (with the water column that is a root of its own, ~1 ms),
+    no validity flags, no warnings (`predict` gives those). Statuses as the table has them;
+    beyond the fold or the limit pressure the apex is NaN; with the column past its
+    range (BETA_MAX) the status is outside_validity.
+    """
+    scale_p, scale_phi2 = group_scales(membrane)
+    pressure, phi2 = pressure_pa * scale_p, voltage_v * voltage_v * scale_phi2
+    table = load_table()
+    if water_column:
+        from dea_bench.model.water import BETA_MAX, evaluate_water_scalar
+
+        apex, stretch, status, _, _, beta = evaluate_water_scalar(
+            table, pressure, phi2, water_group(membrane), with_fold=False
+        )
+        if status == OK and beta > BETA_MAX:
+            status = OUTSIDE_VALIDITY
+    else:
+        apex, stretch, status, _, _ = table.evaluate_scalar(pressure, phi2)
+    if status in (BEYOND_SNAP_THROUGH, BEYOND_LIMIT_PRESSURE):
+        return math.nan, math.nan, status
+    return apex * membrane.radius_m, stretch, status
+
+
 def _predict_scalar(
     membrane: Membrane, pressure_pa: float, voltage_v: float, scale_p: float, scale_phi2: float
 ) -> Prediction:

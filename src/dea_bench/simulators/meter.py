@@ -18,6 +18,7 @@ from dea_bench.simulators.scpi import ScpiDevice, ScpiError, parse_number
 from dea_bench.simulators.scpi import parse_channel_list as scpi_channel_list
 
 CHANNEL_RANGE = (101, 120)  # one 20-channel multiplexer card
+NOISE_BLOCK = 1024  # a session's noise is drawn this many readings at a time
 
 
 @dataclass(frozen=True)
@@ -56,6 +57,7 @@ class SimulatedDaq:
         self.wiring = wiring
         self._serial = serial
         self._noise = noise  # None: the plant's generator
+        self._normals: list[float] = []  # this session's next standard normals
         self._sessions = 0
         self._sessions_lock = threading.Lock()
         self.scpi = ScpiDevice(f"DEA-BENCH,SIMDAQ,{serial},1.0")
@@ -74,7 +76,11 @@ class SimulatedDaq:
     def _gauss(self, sigma: float) -> float:
         if self._noise is None:
             return self._plant.gauss(sigma)
-        return float(self._noise.normal(0.0, sigma)) if sigma > 0 else 0.0
+        if not sigma > 0:
+            return 0.0
+        if not self._normals:  # drawn in blocks: one numpy call per NOISE_BLOCK readings
+            self._normals = self._noise.standard_normal(NOISE_BLOCK).tolist()
+        return sigma * self._normals.pop()
 
     def handle_line(self, line: str) -> str | None:
         """Execute one SCPI message line; return the reply line or None."""
@@ -82,13 +88,23 @@ class SimulatedDaq:
 
     def read_input_v(self, channel: int) -> float:
         """Return the voltage at DAQ input `channel`, V (monitor output plus noise)."""
+        return self.read_inputs_v([channel])[0]
+
+    def read_inputs_v(self, channels: list[int]) -> list[float]:
+        """Return the voltage at each DAQ input of `channels`, V: one scan, at one instant."""
         wiring, plant = self.wiring, self._plant
-        noise = self._gauss(plant.settings.sim.monitor_noise_v)
-        if channel == wiring.voltage_channel:
-            return wiring.volts_per_kv * plant.hv_output_v / 1e3 + noise
-        if channel == wiring.current_channel:
-            return wiring.volts_per_ua * plant.hv_current_a / 1e-6 + noise
-        return noise
+        output_v, current_a = plant.monitor_outputs()
+        sigma = plant.settings.sim.monitor_noise_v
+        values = []
+        for channel in channels:
+            noise = self._gauss(sigma)
+            if channel == wiring.voltage_channel:
+                values.append(wiring.volts_per_kv * output_v / 1e3 + noise)
+            elif channel == wiring.current_channel:
+                values.append(wiring.volts_per_ua * current_a / 1e-6 + noise)
+            else:
+                values.append(noise)
+        return values
 
     def _measure(self, suffixes: list[int], params: list[str]) -> str:
         if not params:
@@ -99,4 +115,4 @@ class SimulatedDaq:
             if setting.strip().upper() not in ("AUTO", "DEF", "DEFAULT"):
                 parse_number(setting, minimum=0.0, maximum=1000.0, units={"V": 1.0})
         channels = parse_channel_list(params[-1])
-        return ",".join(f"{self.read_input_v(ch):+.8E}" for ch in channels)
+        return ",".join([f"{value:+.8E}" for value in self.read_inputs_v(channels)])

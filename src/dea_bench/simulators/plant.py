@@ -24,6 +24,7 @@ import numpy as np
 from dea_bench.clock import Clock
 from dea_bench.constants import STANDARD_GRAVITY_M_S2, WATER_DENSITY_KG_M3
 from dea_bench.model import predict
+from dea_bench.model.fast import state_scalar
 from dea_bench.model.membrane import Membrane
 from dea_bench.simulators.config import FaultSpec, SimulationConfig
 from dea_bench.simulators.faults import FaultInjector, InstrumentGate
@@ -76,6 +77,11 @@ def true_state(
     """Return the true membrane state from the project's most accurate model (the default);
     with `profile_points` > 0 also its profile from the axis to the clamp; with
     `water_column` the pressure falls with height inside the dome (a water-filled pipe)."""
+    if profile_points == 0:  # the plant's hot path: the state without V_c or warnings
+        apex_m, stretch, status = state_scalar(membrane, pressure_pa, voltage_v, water_column)
+        if status in _NO_EQUILIBRIUM or not math.isfinite(apex_m):
+            return MembraneState(math.nan, status if status in _NO_EQUILIBRIUM else "beyond_snap_through", 1.0)
+        return MembraneState(apex_m, status, stretch * stretch)
     prediction = predict(membrane, pressure_pa, voltage_v, profile_points=profile_points, water_column=water_column)
     apex_raw = prediction.apex_deflection_m
     apex_m = float(apex_raw) if apex_raw is not None else math.nan
@@ -271,7 +277,8 @@ class Plant:
     def update(self) -> None:
         """Integrate up to the clock's now (the real-clock path; a no-op if up to date)."""
         now = self._clock.now()  # outside the lock: see the module's lock order
-        self._advance_locked(now)
+        if now > self._t_s:  # already there (a virtual clock's listener brought it): no lock
+            self._advance_locked(now)
 
     @property
     def time_s(self) -> float:
@@ -493,6 +500,13 @@ class Plant:
             charging_a = math.copysign(cap * rate, delta)
         self._current_a = charging_a + self._v_out / leak_r
 
+    def monitor_outputs(self) -> tuple[float, float]:
+        """Return (true HV output V, true output current A) at one instant (a meter's scan)."""
+        self.update()
+        with self._lock:
+            current_a = self._spike_a if self._t_s < self._spike_until_s else self._current_a
+            return self._v_out, current_a
+
     @property
     def hv_output_v(self) -> float:
         """Return the true HV output, V."""
@@ -503,11 +517,7 @@ class Plant:
     @property
     def hv_current_a(self) -> float:
         """Return the true HV output current, A (the discharge spike right after breakdown)."""
-        self.update()
-        with self._lock:
-            if self._t_s < self._spike_until_s:
-                return self._spike_a
-            return self._current_a
+        return self.monitor_outputs()[1]
 
     @property
     def amplifier_tripped(self) -> bool:

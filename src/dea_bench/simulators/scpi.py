@@ -68,6 +68,9 @@ def _parse_pattern(pattern: str) -> tuple[_Node, ...]:
 
 
 Handler = Callable[[list[int], list[str]], "str | None"]
+# A parsed message unit: (its handler, or the upper-cased header of a common command; the
+# numeric suffixes, None for a common command; the parameters; the path after it).
+_Parsed = tuple["Handler | str", "tuple[int, ...] | None", tuple[str, ...], tuple[str, ...]]
 
 
 @dataclass
@@ -277,6 +280,7 @@ class ScpiDevice:
     _errors: list[tuple[int, str]] = field(default_factory=list)
     _esr: int = 0
     _resolved: dict[tuple[str, ...], tuple[_Command, tuple[int, ...]] | None] = field(default_factory=dict)
+    _parsed: dict[tuple[str, tuple[str, ...]], _Parsed] = field(default_factory=dict)
     _ese: int = 0
     _sre: int = 0
     _psc: bool = True
@@ -290,6 +294,7 @@ class ScpiDevice:
         """Register a command pattern with a set handler and/or a query handler."""
         self._commands.append(_Command(pattern, _parse_pattern(pattern), write, query))
         self._resolved.clear()
+        self._parsed.clear()
 
     # ---- the error queue -------------------------------------------------------------
     def push_error(self, code: int, detail: str = "") -> None:
@@ -338,14 +343,30 @@ class ScpiDevice:
         return ";".join(replies) if replies else None
 
     def _execute(self, unit: str, previous_path: list[str]) -> tuple[str | None, list[str]]:
+        # A message unit's parse depends only on its text and the path before it; remembered
+        # (a client sends the same few units thousands of times: the watchdog's scan at 200 Hz).
+        key = (unit, tuple(previous_path))
+        parsed = self._parsed.get(key)
+        if parsed is None:
+            parsed = self._parse(unit, previous_path)
+            if len(self._parsed) < 4096:  # a fuzzing client cannot grow it without bound
+                self._parsed[key] = parsed
+        handler, suffixes, params, path = parsed
+        if suffixes is None:  # a common command: handler is the upper-cased header
+            return self._common(str(handler), list(params)), previous_path
+        assert callable(handler)
+        return handler(list(suffixes), list(params)), list(path)
+
+    def _parse(self, unit: str, previous_path: list[str]) -> _Parsed:
+        """Return (handler, suffixes, params, path after it) for one message unit; raise ScpiError."""
         header, _, rest = unit.partition(" ")
         header = header.strip()
         if "\t" in header:
             header, _, more = header.partition("\t")
             rest = more + " " + rest
-        params = split_parameters(rest)
+        params = tuple(split_parameters(rest))
         if header.startswith("*"):
-            return self._common(header.upper(), params), previous_path
+            return header.upper(), None, params, tuple(previous_path)
         is_query = header.endswith("?")
         name = header[:-1] if is_query else header
         absolute = name.startswith(":")
@@ -363,7 +384,7 @@ class ScpiDevice:
             handler = command.query if is_query else command.write
             if handler is None:
                 raise ScpiError(-113, f"{header!r} has no {'query' if is_query else 'set'} form")
-            return handler(list(suffixes), params), candidate[:-1]
+            return handler, suffixes, params, tuple(candidate[:-1])
         raise ScpiError(-113, repr(header))
 
     def _resolve(self, tokens: tuple[str, ...]) -> tuple[_Command, tuple[int, ...]] | None:
