@@ -179,15 +179,19 @@ def test_noise_is_reproducible_from_the_seed() -> None:
     assert draws[0] == draws[1] != draws[2]
 
 
-@pytest.mark.parametrize("water_column", [False, True])
-def test_profile_is_the_model_profile_scaled_to_the_exact_apex(water_column: bool) -> None:
-    """Mid-way between two voltage nodes (the shape interpolated) the profile is the model's
-    own to a tenth of a pixel, and its apex is exact."""
+@pytest.mark.parametrize(
+    ("water_column", "voltage_v"), [(False, 2250.0), (True, 2250.0), (True, 150.0), (True, 2900.0)]
+)
+def test_profile_is_the_model_profile_scaled_to_the_exact_apex(water_column: bool, voltage_v: float) -> None:
+    """Between two voltage nodes (the shape interpolated; in the first cell, and next to the
+    last node of a sweep) the profile is the model's own to a tenth of a pixel, and its
+    apex is exact."""
     plant = make_plant()
     plant.settings = dataclasses.replace(plant.settings, water_column=water_column)
     pressurise(plant, 1370.0)
     gain = plant.settings.gain_v_per_v
-    plant.set_generator((2000.0 + 0.5 * plant_module.PROFILE_NODE_V) / gain, True, math.inf)
+    assert voltage_v % plant_module.PROFILE_NODE_V != 0.0  # between nodes
+    plant.set_generator(voltage_v / gain, True, math.inf)
     plant.clock.sleep(1.0)
     radius_m, deflection_m = plant.profile()
     model = predict(
@@ -215,7 +219,8 @@ def test_a_sweep_solves_one_shape_per_voltage_node(monkeypatch: pytest.MonkeyPat
         plant.set_generator(voltage_v / plant.settings.gain_v_per_v, True, math.inf)
         plant.clock.sleep(0.5)
         assert plant.profile() is not None
-    assert sorted(solved) == [node * plant_module.PROFILE_NODE_V for node in range(13)]
+    nodes = round(3000.0 / plant_module.PROFILE_NODE_V) + 1
+    assert sorted(solved) == [node * plant_module.PROFILE_NODE_V for node in range(nodes)]
 
 
 def test_past_the_models_snap_through_voltage_the_membrane_fails() -> None:

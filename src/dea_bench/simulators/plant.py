@@ -48,7 +48,7 @@ MAX_SUBSTEP_S = 0.002
 OVERCURRENT_TRIP_S = 1e-4
 PROFILE_POINTS = 96  # profile samples from the axis to the clamp, for the camera
 PROFILE_GRID_PA = 5.0  # the frames' shape: solved once per cell of this pressure ...
-PROFILE_NODE_V = 250.0  # ... at voltage nodes this far apart, interpolated between them
+PROFILE_NODE_V = 500.0  # ... at voltage nodes this far apart, interpolated between them
 PROFILE_GRID_V = 25.0  # ... (or once per cell of this voltage where a node has no taut state)
 PROFILE_RTOL = 1e-8  # the ODE's relative tolerance for a frame's shape (tighter buys nothing a camera sees)
 _NO_EQUILIBRIUM = ("beyond_snap_through", "beyond_limit_pressure")
@@ -110,14 +110,12 @@ def profile_shape(
     from dea_bench.model import neo_hookean as nh
     from dea_bench.model.groups import groups, water_group
 
-    fast = predict(membrane, pressure_pa, voltage_v, water_column=water_column)
-    if str(fast.status) != "ok" or fast.pole_stretch is None or not (float(fast.apex_deflection_m or 0.0) > 0.0):
+    apex_m, stretch, status = state_scalar(membrane, pressure_pa, voltage_v, water_column)
+    if status != "ok" or not (apex_m > 0.0):
         return None
-    _, phi2 = groups(membrane, pressure_pa, voltage_v)
-    water = 0.0
-    if water_column:
-        water = water_group(membrane)
-    state = nh.integrate_branch(float(fast.pole_stretch), float(phi2), dense=True, water=water, rtol=PROFILE_RTOL)
+    _, phi2 = (float(g) for g in groups(membrane, pressure_pa, voltage_v))
+    water = water_group(membrane) if water_column else 0.0
+    state = nh.integrate_branch(stretch, phi2, dense=True, water=water, rtol=PROFILE_RTOL)
     if state is None:
         return None
     prof = nh.profile(state, points)
@@ -550,25 +548,36 @@ class Plant:
         A shape is one integration of the membrane equations from the pole at the fast
         path's pole stretch (a few ms; the full solve would search the fold and the limit
         pressure too, ~1 s). It is solved at voltage nodes PROFILE_NODE_V apart, once per
-        PROFILE_GRID_PA of pressure, and interpolated linearly between the two nodes around
-        the state (0.011 px at most in the middle of a 250 V cell, a = 16 mm at 1.37 kPa
-        with the water column, at 50 um/px): a sweep by 100 V solves 13 shapes, not 31. Where
-        a node has no taut state (past the fold) the state's own cell of PROFILE_GRID_V is
-        solved instead. Each state scales the shape to its exact apex.
+        PROFILE_GRID_PA of pressure, and interpolated by the parabola through the two nodes
+        around the state and the node before them (after them at the first cell): 0.010 px
+        at most, a = 16 mm at 1.37 kPa with the water column, 0-3 kV, at 50 um/px (linear
+        between nodes 250 V apart: 0.013 px). A sweep by 100 V to 3 kV solves 7 shapes,
+        not 31. Where a node has no taut state (past the fold) the parabola falls back to
+        the line through the two nodes, and where one of those has none, the state's own
+        cell of PROFILE_GRID_V is solved instead. Each state scales the shape to its exact apex.
         """
         p_pa, v_v = self._truth_key or (0.0, 0.0)
         p_cell = round(p_pa / PROFILE_GRID_PA)
         below = math.floor(v_v / PROFILE_NODE_V)
-        weight = v_v / PROFILE_NODE_V - below
-        on_node = weight <= 1e-9
+        x = v_v / PROFILE_NODE_V  # in node units
+        on_node = x - below <= 1e-9
         low = self._shape_at(p_cell, ("node", below))
         high = low if on_node else self._shape_at(p_cell, ("node", below + 1))
         if low is None or high is None:
             return self._shape_at(p_cell, ("cell", round(v_v / PROFILE_GRID_V)), v_v)
         if on_node:
             return low
-        (r0, d0), (_, d1) = low, high  # both on the clamp's uniform radius grid
-        return r0, (1.0 - weight) * d0 + weight * d1
+        third_node = below - 1 if below >= 1 else below + 2
+        third = self._shape_at(p_cell, ("node", third_node))
+        nodes = [(below, low[1]), (below + 1, high[1])] + ([(third_node, third[1])] if third is not None else [])
+        mixed = np.zeros_like(low[1])
+        for i, (node_i, shape_i) in enumerate(nodes):  # Lagrange weights (all on one radius grid)
+            weight = 1.0
+            for j, (node_j, _) in enumerate(nodes):
+                if j != i:
+                    weight *= (x - node_j) / (node_i - node_j)
+            mixed += weight * shape_i
+        return low[0], mixed
 
     def _shape_at(
         self, p_cell: int, where: tuple[str, int], voltage_v: float | None = None
