@@ -266,3 +266,14 @@ def test_low_dome_is_measured_in_px_and_needs_a_given_scale() -> None:
     assert alone.apex_px == pytest.approx(truth_apex_px(d, mpp), abs=0.3)
     given = measure_frame(image, pipe_radius_m=12e-3, metres_per_pixel=mpp)
     assert given.quality == "ok" and given.apex_deflection_m == pytest.approx(float(d.max()), abs=0.3 * mpp)
+
+
+@pytest.mark.parametrize("size", [5, 11, 21])
+def test_the_running_median_is_scipys_median_filter_with_nearest_ends(size: int) -> None:
+    from scipy.ndimage import median_filter
+
+    from dea_bench.vision.detect import running_median
+
+    values = np.random.default_rng(size).normal(size=200) * 10.0
+    for n in (size, size + 1, 200):
+        assert np.array_equal(running_median(values[:n], size), median_filter(values[:n], size=size, mode="nearest"))

@@ -18,7 +18,7 @@ import math
 from dataclasses import dataclass, replace
 
 import numpy as np
-from scipy.ndimage import median_filter
+from numpy.lib.stride_tricks import sliding_window_view
 
 from dea_bench.vision import edges, locate
 from dea_bench.vision.profile import (
@@ -207,7 +207,20 @@ def _continuous(y_px: np.ndarray) -> np.ndarray:
     jump away from the running median; a real edge, even a steep one, does not."""
     if y_px.size < _CONTINUITY_COLUMNS:
         return np.ones(y_px.size, dtype=bool)
-    return np.abs(y_px - median_filter(y_px, size=_CONTINUITY_COLUMNS, mode="nearest")) < _CONTINUITY_PX
+    return np.abs(y_px - running_median(y_px, _CONTINUITY_COLUMNS)) < _CONTINUITY_PX
+
+
+def running_median(values: np.ndarray, size: int) -> np.ndarray:
+    """Return the running median over an odd `size` of neighbours, the ends padded with the end values.
+
+    The same as scipy.ndimage.median_filter(values, size, mode="nearest") (a test holds
+    them equal), without importing scipy.ndimage (0.3 s) into the vision of every run.
+    """
+    if size < 1 or size % 2 == 0:
+        raise ValueError(f"running_median needs an odd window, got {size!r}")
+    half = size // 2
+    padded = np.pad(np.asarray(values, dtype=float), half, mode="edge")
+    return np.asarray(np.median(sliding_window_view(padded, size), axis=1))
 
 
 def top_step_ratio(v: np.ndarray, step: np.ndarray, apex: ApexFit) -> float | None:
