@@ -284,3 +284,29 @@ def test_the_step_loop_may_take_the_last_sample_only_while_it_is_fresh_and_nothi
     assert watchdog.latest(max_age_s=0.001) is None  # 2.3 ms old: too old for this caller
     clock.sleep(0.1)  # the current goes over the limit at 0.05 s: tripped
     assert watchdog.tripped is not None and watchdog.latest(max_age_s=1.0) is None
+
+
+def test_monitor_csv_blocks_are_fsynced_off_the_sampler_and_at_the_close(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    synced: list[str] = []
+    off_thread = threading.Event()
+    real_fsync = watchdog_module.os.fsync
+
+    def fsync(fd: int) -> None:
+        synced.append(threading.current_thread().name)
+        if threading.current_thread() is not threading.main_thread():
+            off_thread.set()
+        real_fsync(fd)
+
+    monkeypatch.setattr(watchdog_module.os, "fsync", fsync)
+    monitor_log = MonitorLog(tmp_path / "monitor.csv")
+    assert synced == ["MainThread"]  # the header: at once
+    for k in range(101):
+        monitor_log.add(Sample(k * 0.01, 100.0, 99.5, 1e-8))  # the block is due at 1 s
+    assert len((tmp_path / "monitor.csv").read_text().splitlines()) == 102  # written and flushed at once
+    assert off_thread.wait(timeout=5.0) and "monitor-fsync" in synced  # the disk's wait is not the sampler's
+    monitor_log.add(Sample(1.01, 0.0, 0.0, 0.0))
+    monitor_log.close()
+    assert synced[-1] == "MainThread"  # the close waits for the disk
+    assert len((tmp_path / "monitor.csv").read_text().splitlines()) == 103

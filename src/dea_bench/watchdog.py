@@ -168,12 +168,20 @@ class _Trajectory:
 
 
 class MonitorLog:
-    """monitor.csv: every watchdog sample, appended and fsync'ed in blocks of at most SYNC_EVERY_S."""
+    """monitor.csv: every watchdog sample, appended and fsync'ed in blocks of at most SYNC_EVERY_S.
+
+    A block is written and flushed by the sampler (the operating system has it at once, so
+    a crashed run keeps it) and fsync'ed by a thread of the log's own (the disk's 1-2 ms
+    is not the sampler's); `sync(wait=True)` (a trip, the close) fsyncs before it returns.
+    """
 
     def __init__(self, path: Path) -> None:
         self.path = Path(path)
         new = not self.path.exists()
         self._handle = open(self.path, "a", encoding="utf-8", newline="")
+        self._fsync_due = threading.Event()
+        self._fsync_lock = threading.Lock()  # one fsync at a time, none after the close
+        self._fsyncer: threading.Thread | None = None
         self._lines: list[str] = []
         self._samples: list[Sample] = []
         self._oldest_s: float | None = None  # bench time of the oldest unsynced sample
@@ -181,7 +189,7 @@ class MonitorLog:
         self.rows = 0
         if new:
             self._lines.append(",".join(MONITOR_COLUMNS) + "\n")
-            self.sync()
+            self.sync(wait=True)
 
     def add(self, sample: Sample) -> None:
         """Keep one sample; write and sync the block once its oldest sample is SYNC_EVERY_S old."""
@@ -192,8 +200,8 @@ class MonitorLog:
         elif sample.time_s - self._oldest_s >= SYNC_EVERY_S or time.monotonic() - self._oldest_wall_s >= SYNC_EVERY_S:
             self.sync()
 
-    def sync(self) -> None:
-        """Write what is kept and fsync it."""
+    def sync(self, wait: bool = False) -> None:
+        """Write what is kept and flush it; fsync it now with `wait`, else on the log's thread."""
         if self._samples:
             self._lines.extend(
                 f"{s.time_s!r},{s.setpoint_v!r},{_cell(s.monitor_v)},{_cell(s.current_a)}\n" for s in self._samples
@@ -203,14 +211,37 @@ class MonitorLog:
             self._handle.writelines(self._lines)
             self._lines = []
         self._handle.flush()
-        os.fsync(self._handle.fileno())
         self._oldest_s = None
+        if wait:
+            self._fsync()
+            return
+        if self._fsyncer is None:
+            self._fsyncer = threading.Thread(target=self._fsync_loop, name="monitor-fsync", daemon=True)
+            self._fsyncer.start()
+        self._fsync_due.set()
+
+    def _fsync(self) -> None:
+        with self._fsync_lock:
+            if not self._handle.closed:
+                os.fsync(self._handle.fileno())
+
+    def _fsync_loop(self) -> None:
+        while True:
+            self._fsync_due.wait()
+            self._fsync_due.clear()
+            if self._handle.closed:
+                return
+            self._fsync()
 
     def close(self) -> None:
-        """Sync and close; idempotent."""
+        """Sync (waiting for the disk) and close; idempotent."""
         if not self._handle.closed:
-            self.sync()
-            self._handle.close()
+            self.sync(wait=True)
+            with self._fsync_lock:
+                self._handle.close()
+            self._fsync_due.set()  # the thread sees the close and ends
+            if self._fsyncer is not None:
+                self._fsyncer.join(timeout=5.0)
 
 
 def _cell(value: float | None) -> str:
@@ -314,7 +345,7 @@ class Watchdog:
             thread.join(timeout=self.sessions.timeout_s + 1.0)
         if self.monitor_log is not None and self._io.acquire(timeout=self.sessions.timeout_s + 1.0):
             try:
-                self.monitor_log.sync()
+                self.monitor_log.sync(wait=True)
             finally:
                 self._io.release()
 
@@ -468,7 +499,7 @@ class Watchdog:
             self._trip = Trip(reason, detail, t_s, off, how)
         (log.error if off else log.critical)("watchdog trip at %.4f s: %s; %s", t_s, detail, how)
         if self.monitor_log is not None:
-            self.monitor_log.sync()  # the fault's trace is on disk now, whatever follows
+            self.monitor_log.sync(wait=True)  # the fault's trace is on disk now, whatever follows
 
     def _run_thread(self) -> None:
         """The real-clock driver: sample on the period's grid until stopped; count misses."""
