@@ -205,3 +205,50 @@ def test_a_noise_bank_gives_each_frame_independent_noise_that_averages_down() ->
     assert mean_std == pytest.approx(4.0 / math.sqrt(5), rel=0.08)  # equal windows would stay at 4.0
     pairs = [abs(np.corrcoef(a.ravel(), b.ravel())[0, 1]) for i, a in enumerate(frames) for b in frames[i + 1 :]]
     assert max(pairs) < 0.05
+
+
+@pytest.mark.parametrize(
+    "camera",
+    [
+        {},
+        {"pipe": "transparent", "cut_line": "bright", "texture_grey": 10.0, "lighting": "gradient", "tilt_rad": 0.035},
+    ],
+)
+def test_the_cameras_scene_of_a_new_state_redrawn_in_its_rows_is_the_whole_frames(camera: dict) -> None:
+    # A new state re-renders only the rows the old and the new dome touch (and the blur's
+    # margin): the result must be the scene drawn whole for that state, at every pixel.
+    from dea_bench.bench import BenchConfig, open_bench
+    from dea_bench.clock import VirtualClock
+    from dea_bench.model import Membrane
+    from dea_bench.simulators.scene import render_clean
+
+    config = BenchConfig.model_validate({"simulation": {"camera": camera, "apex_noise_m": 0.0}})
+    clock = VirtualClock()
+    bench = open_bench(config, clock, Membrane(radius_m=16e-3, thickness_m=100e-6, youngs_modulus_pa=0.8e6))
+    cam = bench.camera
+    try:
+        rng = np.random.default_rng(0)
+        for pressure_pa in (1370.0, 600.0, 1300.0):  # a dome that shrinks, then grows past the first
+            bench.pressure_head.set_pressure_pa(pressure_pa, clock)
+            profile = bench.plant.profile()
+            ours = cam._clean_scene(profile, rng).copy()
+            s = cam.scene
+            whole = render_clean(
+                *profile,
+                pipe_radius_m=cam.pipe_radius_m,
+                metres_per_pixel=cam.metres_per_pixel,
+                size_px=cam.size_px,
+                tilt_rad=s.tilt_rad,
+                blur_px=s.blur_px,
+                lighting=s.lighting,
+                background=cam._backdrop if cam._backdrop is not None else s.background_grey,
+                highlight=s.highlight_grey,
+                pipe=s.pipe,
+                cut_line=s.cut_line,
+                cut_line_px=s.cut_line_px,
+                rng=rng,
+            )
+            assert np.max(np.abs(ours - whole)) < 0.01, pressure_pa  # grey levels (float32 rounding)
+    finally:
+        bench.make_safe()
+        bench.close()

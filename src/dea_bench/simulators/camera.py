@@ -21,7 +21,15 @@ from dea_bench.drivers.camera import Frame
 from dea_bench.errors import InstrumentError
 from dea_bench.simulators.config import CameraSceneConfig
 from dea_bench.simulators.plant import Plant
-from dea_bench.simulators.scene import NoiseBank, expose, render_clean, textured_background
+from dea_bench.simulators.scene import (
+    NoiseBank,
+    blur_margin_px,
+    cut_line_grey,
+    dome_rows,
+    expose,
+    render_clean,
+    textured_background,
+)
 
 log = logging.getLogger(__name__)
 
@@ -45,8 +53,11 @@ class SimulatedCamera:
         self._index = 0
         self._closed = False
         self._backdrop = self._make_backdrop()
+        backdrop = self._backdrop if self._backdrop is not None else self.scene.background_grey
+        self._cut_line_level = cut_line_grey(self.scene.cut_line, backdrop)  # once: a median of the frame
         self._clean: np.ndarray | None = None  # the last state's scene before the sensor
         self._clean_key: tuple[float, ...] | None = None
+        self._clean_apex_px: float | None = None  # the apex (px) the scene above was drawn with
         self._work: np.ndarray | None = None  # scratch for each frame's noise
         self._noise: NoiseBank | None = None  # every frame's sensor noise, drawn once
 
@@ -105,7 +116,9 @@ class SimulatedCamera:
         key = (-1.0,) if profile is None else (float(profile[0][-1]), float(np.max(profile[1])), float(profile[1][1]))
         if key != self._clean_key or self._clean is None:
             radius_m, deflection_m = self._profile_with_noise(profile)
-            self._clean = render_clean(
+            apex_px = float(np.max(deflection_m)) / self.metres_per_pixel
+            window, paste = self._changed_rows(apex_px)
+            clean = render_clean(
                 radius_m,
                 deflection_m,
                 pipe_radius_m=self.pipe_radius_m,
@@ -119,10 +132,40 @@ class SimulatedCamera:
                 pipe=self.scene.pipe,
                 cut_line=self.scene.cut_line,
                 cut_line_px=self.scene.cut_line_px,
+                cut_line_level=self._cut_line_level,
                 rng=rng,
+                rows=window,
             )
-            self._clean_key = key
+            if window is None or self._clean is None:
+                self._clean = clean
+            else:  # the rows the new and the old dome touch, blurred; the rest is as it was
+                self._clean[paste[0] : paste[1]] = clean[paste[0] - window[0] : paste[1] - window[0]]
+            self._clean_key, self._clean_apex_px = key, apex_px
         return self._clean
+
+    def _changed_rows(self, apex_px: float) -> tuple[tuple[int, int] | None, tuple[int, int]]:
+        """Return (rows to render, rows to paste) for a new state of apex `apex_px` (px), or
+        (None, all rows) for the first scene: a new dome changes only the rows it or the old
+        one touches (`dome_rows`), and the blur spreads that by its margin; the window
+        rendered is one margin wider again, so the rows pasted are the whole frame's."""
+        height_px = self.size_px[1]
+        if self._clean is None or self._clean_apex_px is None:
+            return None, (0, height_px)
+        rows = [
+            dome_rows(
+                apex,
+                pipe_radius_m=self.pipe_radius_m,
+                metres_per_pixel=self.metres_per_pixel,
+                height_px=height_px,
+                tilt_rad=self.scene.tilt_rad,
+                cut_line_px=self.scene.cut_line_px,
+            )
+            for apex in (apex_px, self._clean_apex_px)
+        ]
+        margin = blur_margin_px(self.scene.blur_px)
+        paste = (max(0, min(r[0] for r in rows) - margin), min(height_px, max(r[1] for r in rows) + margin))
+        window = (max(0, paste[0] - margin), min(height_px, paste[1] + margin))
+        return window, paste
 
     def _profile_with_noise(self, profile: tuple[np.ndarray, np.ndarray] | None) -> tuple[np.ndarray, np.ndarray]:
         plant = self._plant

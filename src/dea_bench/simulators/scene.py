@@ -156,11 +156,17 @@ def render_clean(
     rng: np.random.Generator | None = None,
     size: tuple[int, int] | None = None,
     blur: float | None = None,
+    rows: tuple[int, int] | None = None,
+    cut_line_level: float | None = None,
 ) -> np.ndarray:
     """Return the scene before the sensor (float32 grey levels, blurred, lit): see `render_side_view`.
 
     The parts of a frame that do not change between frames of one state; `expose` adds
-    each frame's own noise and compression.
+    each frame's own noise and compression. `rows` (r0, r1): only those rows of the frame,
+    drawn as in the whole frame, then blurred on their own: within `blur_margin_px` of an
+    edge of the window that is not the frame's they differ from the whole frame's (a
+    camera pastes only the rows inside). Not with a random background or clutter.
+    `cut_line_level`: the cut line's grey level (default `cut_line_grey` of the backdrop).
     """
     width_px, height_px = size if size is not None else size_px
     blur_px = blur if blur is not None else blur_px
@@ -175,23 +181,37 @@ def render_clean(
     if not (0.0 < cut_line_px < 100.0):
         raise ValueError(f"cut_line_px {cut_line_px!r} must lie in (0, 100)")
     rng = rng if rng is not None else np.random.default_rng()
-    outer_m = pipe_outer_radius_m if pipe_outer_radius_m is not None else 1.2 * pipe_radius_m
     a_px = pipe_radius_m / metres_per_pixel
-    outer_px = outer_m / metres_per_pixel
+    outer_px = _outer_radius_m(pipe_radius_m, pipe_outer_radius_m) / metres_per_pixel
     cx = width_px / 2.0 if centre_col_px is None else float(centre_col_px)
-    cy = 0.72 * height_px if rim_row_px is None else float(rim_row_px)
+    cy = _rim_row_px(height_px, rim_row_px)
 
+    row0, row1 = (0, height_px) if rows is None else rows
+    if not (0 <= row0 < row1 <= height_px):
+        raise ValueError(f"rows {rows!r} are not a window of the frame's {height_px} rows")
+    if rows is not None and (isinstance(background, str) or clutter):
+        raise ValueError("rows: not with a random background or clutter (drawn for the whole frame)")
+    full_background = None
+    if isinstance(background, np.ndarray) and rows is not None:
+        if background.shape != (height_px, width_px):
+            raise ValueError(f"background of shape {background.shape} is not the frame's {(height_px, width_px)}")
+        full_background, background = background, background[row0:row1]
+    cy -= row0  # the window's own rows: every coordinate is relative to the rim
     height_table, inv_norm_table = _profile_tables(radius_m, deflection_m, metres_per_pixel, a_px)
-    image = _background(background, width_px, height_px, rng)
+    image = _background(background, width_px, row1 - row0, rng)
     if clutter:
         image = _add_clutter(image, clutter, cx, outer_px, cy, rng)
+    if full_background is None and cut_line == "bright" and cut_line_level is None:
+        full_background = image.copy()  # the backdrop before the object: the line's reference
     levels = _Levels(dome_level, wall_level, bore_level, highlight)
     backdrop = image.copy() if pipe == "transparent" else None
     _draw_object(image, height_table, inv_norm_table, a_px, outer_px, cx, cy, tilt_rad, levels, backdrop)
     if cut_line != "none":
-        line_level = min(float(np.median(image)) + 50.0, 250.0) if cut_line == "bright" else 55.0
-        _draw_cut_line(image, outer_px, cx, cy, tilt_rad, cut_line_px, line_level)
-    image *= _illumination(lighting, width_px, height_px)
+        if cut_line_level is None:  # bright: 50 above the backdrop's median (the whole frame's, not a window's)
+            cut_line_level = cut_line_grey(cut_line, full_background if full_background is not None else image)
+        _draw_cut_line(image, outer_px, cx, cy, tilt_rad, cut_line_px, cut_line_level)
+    light = _illumination(lighting, width_px, height_px)
+    image *= light[row0:row1] if isinstance(light, np.ndarray) else light
     if blur_px > 0:
         image = cv2.GaussianBlur(image, (0, 0), sigmaX=float(blur_px))
     return image
@@ -255,6 +275,56 @@ def expose(
     return frame
 
 
+def _outer_radius_m(pipe_radius_m: float, pipe_outer_radius_m: float | None) -> float:
+    return pipe_outer_radius_m if pipe_outer_radius_m is not None else 1.2 * pipe_radius_m
+
+
+def _rim_row_px(height_px: int, rim_row_px: float | None) -> float:
+    return 0.72 * height_px if rim_row_px is None else float(rim_row_px)
+
+
+def dome_rows(
+    apex_px: float,
+    *,
+    pipe_radius_m: float,
+    metres_per_pixel: float,
+    height_px: int,
+    tilt_rad: float = 0.0,
+    cut_line_px: float = 1.5,
+    rim_row_px: float | None = None,
+    pipe_outer_radius_m: float | None = None,
+) -> tuple[int, int]:
+    """Return the rows (r0, r1) of a frame that a dome of apex `apex_px` and the rim band can
+    touch, before the blur: outside them a scene does not depend on the profile (above:
+    background; below: the pipe), so two states' scenes differ only inside both's rows."""
+    outer_px = _outer_radius_m(pipe_radius_m, pipe_outer_radius_m) / metres_per_pixel
+    cy = _rim_row_px(height_px, rim_row_px)
+    tan_t = abs(math.tan(tilt_rad))
+    reach = outer_px + 4.0  # as _draw_object's object box; the cut line's band is inside it
+    top = math.floor(cy - (max(apex_px, 0.0) + 4.0) / math.cos(tilt_rad) - reach * tan_t) - 1
+    bottom = math.ceil(cy + 4.0 + cut_line_px + reach * tan_t) + 2
+    return max(0, top), min(height_px, bottom)
+
+
+def cut_line_grey(cut_line: CutLine, backdrop: np.ndarray | float) -> float:
+    """Return the cut line's grey level: "bright" 50 above the backdrop's median (at most 250),
+    "dark" 55."""
+    if cut_line == "bright":
+        return min(float(np.median(backdrop)) + 50.0, 250.0)
+    return 55.0
+
+
+def blur_margin_px(blur_px: float) -> int:
+    """Return the rows (px) beyond which a Gaussian blur of sigma `blur_px` does not reach.
+
+    OpenCV's kernel for float images spans 8 sigma + 1 (odd); its half-width, plus one.
+    """
+    if not blur_px > 0:
+        return 0
+    size = int(round(blur_px * 8.0 + 1.0)) | 1
+    return size // 2 + 1
+
+
 def _profile_tables(
     radius_m: np.ndarray, deflection_m: np.ndarray, metres_per_pixel: float, a_px: float
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -307,8 +377,11 @@ def _draw_object(
     apex_px = float(height_table.max())
     tan_t = abs(math.tan(tilt_rad))
     reach = outer_px + 4.0
-    c0 = max(0, int(math.floor(cx - reach - (apex_px + 4.0) * tan_t)))
-    c1 = min(width_px, int(math.ceil(cx + reach + (apex_px + 4.0) * tan_t)) + 1)
+    # Tilted, the object leans sideways by its height above the rim (the dome) or below it
+    # (the pipe, down to the frame's bottom row): the box of columns holds both.
+    lean_px = max(apex_px + 4.0, height_px - cy) * tan_t
+    c0 = max(0, int(math.floor(cx - reach - lean_px)))
+    c1 = min(width_px, int(math.ceil(cx + reach + lean_px)) + 1)
     r0 = max(0, int(math.floor(cy - (apex_px + 4.0) / math.cos(tilt_rad) - reach * tan_t)))
     r1 = min(height_px, int(math.ceil(cy + 4.0 + reach * tan_t)) + 1)
     if c0 >= c1:
