@@ -191,14 +191,15 @@ def test_simulated_camera_rehearses_a_hard_view(tmp_path) -> None:
         bench.close()
 
 
-def test_a_noise_bank_gives_each_frame_independent_noise_that_averages_down() -> None:
+@pytest.mark.parametrize("bank_std", [1.0, 4.0])  # scaled per frame, or once (one saturating add)
+def test_a_noise_bank_gives_each_frame_independent_noise_that_averages_down(bank_std: float) -> None:
     """The camera's noise comes from windows of one field: per frame it must look like fresh
     noise (its sigma), and five frames must average down as independent draws do."""
     from dea_bench.simulators.scene import NoiseBank, expose
 
     rng = np.random.default_rng(3)
     flat = np.full((240, 320), 120.0, np.float32)
-    bank = NoiseBank(flat.shape, np.random.default_rng(4))
+    bank = NoiseBank(flat.shape, np.random.default_rng(4), std=bank_std)
     frames = [expose(flat, noise_std=4.0, jpeg_quality=None, rng=rng, noise=bank).astype(float) for _ in range(5)]
     assert all(float(np.std(f - 120.0)) == pytest.approx(4.0, rel=0.05) for f in frames)
     mean_std = float(np.std(np.mean(frames, axis=0) - 120.0))

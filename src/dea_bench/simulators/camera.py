@@ -88,7 +88,7 @@ class SimulatedCamera:
         if self._work is None or self._work.shape != clean.shape:
             self._work = np.empty(clean.shape, np.float32)
         if self._noise is None or self._noise.shape != clean.shape:
-            self._noise = NoiseBank(clean.shape, rng)
+            self._noise = NoiseBank(clean.shape, rng, std=self.scene.noise_std)
         image = expose(
             clean,
             noise_std=self.scene.noise_std,

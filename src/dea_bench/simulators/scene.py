@@ -228,13 +228,16 @@ class NoiseBank:
     1280x960 draw costs ~6 ms: the simulated camera's largest cost per frame.
     """
 
-    def __init__(self, shape: tuple[int, int], rng: np.random.Generator, margin_px: int = 64) -> None:
+    def __init__(self, shape: tuple[int, int], rng: np.random.Generator, margin_px: int = 64, std: float = 1.0) -> None:
         self.shape = shape
         self.margin_px = margin_px
+        self.std = float(std)  # the field is scaled once: a frame is then one saturating add
         self._field = rng.standard_normal((shape[0] + margin_px, shape[1] + margin_px), dtype=np.float32)
+        if self.std != 1.0:
+            self._field *= np.float32(self.std)
 
     def window(self, rng: np.random.Generator) -> np.ndarray:
-        """Return one frame's unit normal noise (a view of the field), float32."""
+        """Return one frame's normal noise of std `std` (a view of the field), float32."""
         row, col = (int(v) for v in rng.integers(0, self.margin_px, size=2))
         return self._field[row : row + self.shape[0], col : col + self.shape[1]]
 
@@ -255,8 +258,12 @@ def expose(
     take the noise from (a camera keeps one); without it the noise is drawn afresh.
     """
     image: np.ndarray = work if work is not None and work.shape == clean.shape else np.empty(clean.shape, np.float32)
+    if noise_std > 0 and noise is not None and noise.shape == clean.shape and noise.std == noise_std:
+        # one pass: the sum rounded to nearest and saturated at 0 and 255 (as the steps below)
+        frame = np.asarray(cv2.add(clean, noise.window(rng), dtype=cv2.CV_8U))
+        return _jpeg(frame, jpeg_quality)
     if noise_std > 0 and noise is not None and noise.shape == clean.shape:
-        cv2.scaleAdd(noise.window(rng), float(noise_std), clean, dst=image)
+        cv2.scaleAdd(noise.window(rng), float(noise_std) / noise.std, clean, dst=image)
     elif noise_std > 0:
         # cv2.randn is ~7x faster than numpy's normals; seed it from `rng` to stay reproducible.
         cv2.setRNGSeed(int(rng.integers(0, 2**31 - 1)))
@@ -266,13 +273,18 @@ def expose(
         image[...] = clean
     cv2.max(image, 0.0, dst=image)
     frame = np.asarray(cv2.convertScaleAbs(image))  # round to nearest, saturate at 255
-    if jpeg_quality is not None:
-        ok, encoded = cv2.imencode(".jpg", frame, [cv2.IMWRITE_JPEG_QUALITY, int(jpeg_quality)])
-        decoded = cv2.imdecode(encoded, cv2.IMREAD_GRAYSCALE) if ok else None
-        if decoded is None:
-            raise RuntimeError("JPEG encoding failed")
-        frame = np.asarray(decoded)
-    return frame
+    return _jpeg(frame, jpeg_quality)
+
+
+def _jpeg(frame: np.ndarray, quality: int | None) -> np.ndarray:
+    """Return `frame` through JPEG at `quality` (None: as it is)."""
+    if quality is None:
+        return frame
+    ok, encoded = cv2.imencode(".jpg", frame, [cv2.IMWRITE_JPEG_QUALITY, int(quality)])
+    decoded = cv2.imdecode(encoded, cv2.IMREAD_GRAYSCALE) if ok else None
+    if decoded is None:
+        raise RuntimeError("JPEG encoding failed")
+    return np.asarray(decoded)
 
 
 def _outer_radius_m(pipe_radius_m: float, pipe_outer_radius_m: float | None) -> float:
