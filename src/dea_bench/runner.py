@@ -29,6 +29,10 @@ from dea_bench.roles import BenchRole, LiveRole
 from dea_bench.signals import Terminated, install_sigterm_handler, sigterm_stops
 from dea_bench.timing import BenchTiming
 
+# Vision (cv2, scipy.optimize) with the runner, not at a run's first frame: the first step
+# of a run should cost what the others do (a run imports the runner only to run).
+from dea_bench.vision import measure_frames
+
 log = logging.getLogger(__name__)
 
 __all__ = [
@@ -134,8 +138,6 @@ class TrackingVision:
         self._radius_m: float | None = None
 
     def __call__(self, images: list[Any], *, pipe_radius_m: float) -> Any:
-        from dea_bench.vision import measure_frames
-
         if pipe_radius_m != self._radius_m:
             self._last, self._radius_m = None, pipe_radius_m
         result = measure_frames(images, pipe_radius_m=pipe_radius_m, hints=self.hints, previous=self._last)

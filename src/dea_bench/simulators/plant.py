@@ -23,8 +23,10 @@ import numpy as np
 
 from dea_bench.clock import Clock
 from dea_bench.constants import STANDARD_GRAVITY_M_S2, WATER_DENSITY_KG_M3
+from dea_bench.model import neo_hookean as nh  # the frames' shapes (scipy.integrate): loaded with the plant
 from dea_bench.model import predict
 from dea_bench.model.fast import state_scalar
+from dea_bench.model.groups import groups, water_group
 from dea_bench.model.membrane import Membrane
 from dea_bench.simulators.config import FaultSpec, SimulationConfig
 from dea_bench.simulators.faults import FaultInjector, InstrumentGate
@@ -107,9 +109,6 @@ def profile_shape(
     PROFILE_RTOL: the shape to ~2e-8 of the apex (1e-10 m here), a third of the reference
     tolerance's cost (a camera's pixel is ~25 um).
     """
-    from dea_bench.model import neo_hookean as nh
-    from dea_bench.model.groups import groups, water_group
-
     apex_m, stretch, status = state_scalar(membrane, pressure_pa, voltage_v, water_column)
     if status != "ok" or not (apex_m > 0.0):
         return None
