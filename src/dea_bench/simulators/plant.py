@@ -52,7 +52,7 @@ PROFILE_POINTS = 96  # profile samples from the axis to the clamp, for the camer
 PROFILE_GRID_PA = 5.0  # the frames' shape: solved once per cell of this pressure ...
 PROFILE_NODE_V = 500.0  # ... at voltage nodes this far apart, interpolated between them
 PROFILE_GRID_V = 25.0  # ... (or once per cell of this voltage where a node has no taut state)
-PROFILE_RTOL = 1e-8  # the ODE's relative tolerance for a frame's shape (tighter buys nothing a camera sees)
+PROFILE_RTOL = 1e-7  # the ODE's relative tolerance for a frame's shape: 1.5e-7 of the apex (1 nm; a pixel is ~25-50 um)
 _NO_EQUILIBRIUM = ("beyond_snap_through", "beyond_limit_pressure")
 
 
@@ -106,8 +106,8 @@ def profile_shape(
     """Return (radius_m, deflection / apex) from the axis to the clamp, or None (no taut dome).
 
     One branch integration at the fast path's pole stretch, instead of the full solve, at
-    PROFILE_RTOL: the shape to ~2e-8 of the apex (1e-10 m here), a third of the reference
-    tolerance's cost (a camera's pixel is ~25 um).
+    PROFILE_RTOL: the shape to ~1.5e-7 of the apex (1e-9 m here), a quarter of the reference
+    tolerance's cost (a camera's pixel is ~25-50 um).
     """
     apex_m, stretch, status = state_scalar(membrane, pressure_pa, voltage_v, water_column)
     if status != "ok" or not (apex_m > 0.0):
