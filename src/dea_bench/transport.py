@@ -350,7 +350,9 @@ class SerialTransport(BaseTransport):
         if not first or most <= 1:
             return bytes(first)
         sock = getattr(self._port, "_socket", None)
-        if isinstance(sock, socket.socket):  # socket://: in_waiting only says "some"
+        # socket:// only (in_waiting there says "some", not how many); never rfc2217://,
+        # whose socket carries telnet escapes that only its own read() undoes.
+        if isinstance(sock, socket.socket) and type(self._port).__module__.endswith("protocol_socket"):
             try:
                 return bytes(first) + sock.recv(most - 1, socket.MSG_DONTWAIT)
             except (BlockingIOError, InterruptedError):
