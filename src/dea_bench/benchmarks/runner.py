@@ -4,7 +4,9 @@
    package so an installed copy runs it from any folder) on the built-in simulated bench,
    through the real stack (drivers -> pyvisa/pyserial -> simulators on loopback, rendered
    frames -> vision), on the virtual clock: its wall time, the bench time it represents,
-   their ratio (speedup) and the wall time per step.
+   their ratio (speedup) and the wall time per step. The modules a run loads on top of
+   the runner (the simulators, scipy.integrate) are imported first and timed apart: a
+   process pays them once, whatever the protocol's length.
 2. The watchdog in that run: the sample rate it achieved in bench time, and the wall time
    one sample costs on its own sessions (the rate it could sustain on a real clock).
 3. A breakdown during a ramp, a dwell and a measurement (the camera's frames; here a
@@ -292,7 +294,10 @@ def main(json_output: bool, out_dir: Path) -> int:
         tempfile.TemporaryDirectory(prefix="dea-bench-runner-") as tmp,
         _quiet("dea_bench"),
     ):
+        imports_s = import_run_modules()
         figures = dry_run(protocol, Path(tmp) / "dry-run")
+        figures["imports_s"] = imports_s
+        figures["speedup_with_imports"] = figures["bench_s"] / (figures["wall_s"] + imports_s)
         timed = dry_run(protocol, Path(tmp) / "dry-run-split", split_parts=True)
         figures["wall_split_s"], figures["split_wall_s"] = timed["wall_split_s"], timed["wall_s"]
         times = phase_times(protocol, Path(tmp) / "timeline")
@@ -305,6 +310,17 @@ def main(json_output: bool, out_dir: Path) -> int:
         return 0
     _print(figures)
     return 0
+
+
+def import_run_modules() -> float:
+    """Import what a dry run loads on top of the runner (the simulators with their plant,
+    scene and the frames' integrator, scipy.integrate) and return the seconds it took:
+    once per process, like Python's own start-up, so outside the run's wall time (and
+    printed beside it)."""
+    start = time.perf_counter()
+    import dea_bench.simulators.bench  # noqa: F401  (the runner has brought vision already)
+
+    return time.perf_counter() - start
 
 
 @contextmanager
@@ -333,6 +349,11 @@ def _print(figures: dict[str, Any]) -> None:
     print(f"  wall time                   {figures['wall_s']:.2f} s (bench opening {figures['open_s']:.2f} s)")
     print(f"  bench time represented      {figures['bench_s']:.1f} s")
     print(f"  speedup                     {figures['speedup']:.1f}x")
+    if "imports_s" in figures:
+        print(
+            f"  imports before the run      {figures['imports_s']:.2f} s (once per process: simulators, plant, scipy; "
+            f"with them {figures['speedup_with_imports']:.1f}x)"
+        )
     print(f"  per-step overhead           {figures['per_step_wall_s'] * 1e3:.0f} ms wall per step")
     steps = max(figures["steps"], 1)
     print(f"  per step, by part (wall; a second run with the part timer on, {figures['split_wall_s']:.2f} s):")
