@@ -320,6 +320,13 @@ class ScpiDevice:
     # ---- message handling ------------------------------------------------------------
     def handle_line(self, line: str) -> str | None:
         """Execute one message; return the replies joined by `;`, or None if no query."""
+        parsed = self._parsed.get((line, ()))
+        if parsed is not None:  # a one-unit message parsed before (the watchdog's scan): run it
+            try:
+                return self._run(parsed, [])[0]
+            except ScpiError as exc:
+                self.push_error(exc.code, exc.detail)
+                return None
         replies: list[str] = []
         try:
             units = split_units(line.strip())
@@ -351,6 +358,10 @@ class ScpiDevice:
             parsed = self._parse(unit, previous_path)
             if len(self._parsed) < 4096:  # a fuzzing client cannot grow it without bound
                 self._parsed[key] = parsed
+        return self._run(parsed, previous_path)
+
+    def _run(self, parsed: _Parsed, previous_path: list[str]) -> tuple[str | None, list[str]]:
+        """Call a parsed unit's handler; return its reply and the path after it."""
         handler, suffixes, params, path = parsed
         if suffixes is None:  # a common command: handler is the upper-cased header
             return self._common(str(handler), list(params)), previous_path
