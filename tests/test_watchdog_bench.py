@@ -337,3 +337,22 @@ def test_a_bench_without_monitors_runs_without_a_watchdog_and_says_so(tmp_path: 
     assert len(absent) == 1 and "no meter or monitor" in absent[0]["detail"]
     assert "absent" in read_run(tmp_path / "run")["watchdog"]
     assert not (tmp_path / "run" / "monitor.csv").exists()
+
+
+def test_while_the_watchdog_samples_the_step_loops_polls_take_its_sample_not_a_scan(
+    tmp_path: Path, api: ModelApi, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # one scan of the meter per 5 ms is the watchdog's; a poll must not add its own
+    from dea_bench.drivers.hv_amplifier import HVAmplifier
+    from dea_bench.guard import BenchGuard
+
+    polls, scans = [], []
+    poll, scan = BenchGuard.poll, HVAmplifier.measured_monitors
+    monkeypatch.setattr(BenchGuard, "poll", lambda self: polls.append(1) or poll(self))
+    monkeypatch.setattr(HVAmplifier, "measured_monitors", lambda self: scans.append(1) or scan(self))
+    result, _, run_dir = run(tmp_path, api)
+    assert result.status == "completed"
+    assert len(polls) >= 10  # ramps and dwells poll as before ...
+    assert len(scans) <= 2  # ... but scan only before the watchdog's first sample (and at the HV-off check)
+    rows = read_steps(run_dir)
+    assert all(float(r["voltage_monitor_v"]) > 0.0 for r in rows)  # the readings are still recorded
