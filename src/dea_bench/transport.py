@@ -323,14 +323,13 @@ class SerialTransport(BaseTransport):
                         f"without a terminator: {buffer[:80]!r}..."
                     )
                 chunk = self._read_chunk(limit + len(term) - len(buffer))
-                if not chunk or (time.monotonic() > deadline_s and term not in chunk):
-                    buffer += chunk
+                buffer += chunk
+                if not chunk or (time.monotonic() > deadline_s and term not in buffer):
                     if buffer:
                         raise InstrumentTimeout(
                             f"{self.name}: incomplete reply to {command!r} within {self.timeout_s} s: {buffer!r}"
                         )
                     raise TimeoutError
-                buffer += chunk
         except serial.SerialException as exc:
             raise InstrumentError(
                 f"{self.name}: port disconnected while waiting for the reply to {command!r}: {exc}"
