@@ -79,6 +79,10 @@ def pytest_configure(config: pytest.Config) -> None:
         for flag in ("--energize", "--move-stage"):
             if config.getoption(flag):
                 raise pytest.UsageError(f"{flag} needs --bench FILE (the bench to run the device tests on)")
+    elif getattr(config.option, "numprocesses", None):  # pytest-xdist's -n: worker processes
+        raise pytest.UsageError(
+            "--bench: the device tests talk to one real bench, one test at a time; run them without -n"
+        )
 
 
 def pytest_report_header(config: pytest.Config) -> str | None:
