@@ -125,6 +125,13 @@ class FaultInjector:
         with self._lock:
             return instrument in self._timed_out
 
+    def refusal(self, instrument: str) -> str | None:
+        """Return "disconnected" or "timed_out" for an instrument that gets no answer, else None."""
+        with self._lock:
+            if instrument in self._disconnected:
+                return "disconnected"
+            return "timed_out" if instrument in self._timed_out else None
+
     def disconnected(self, instrument: str) -> bool:
         with self._lock:
             return instrument in self._disconnected
@@ -155,6 +162,12 @@ class InstrumentGate:
     def before_command(self) -> None:
         """Bring the plant up to now (real clock), then count this command."""
         self._plant.count_command(self.instrument)
+
+    def admit(self) -> str | None:
+        """Count this command (`before_command`) and return why it gets no answer:
+        "disconnected", "timed_out", or None (one look at the faults for both)."""
+        self._plant.count_command(self.instrument)
+        return self._injector.refusal(self.instrument)
 
     def disconnected(self) -> bool:
         return self._injector.disconnected(self.instrument)

@@ -27,10 +27,10 @@ class InProcessTransport(BaseTransport):
     def _write(self, message: str) -> None:
         gate = self._gate
         if gate is not None:
-            gate.before_command()
-            if gate.disconnected():
+            refusal = gate.admit()
+            if refusal == "disconnected":
                 raise OSError("the simulated instrument dropped the connection")
-            if gate.timed_out():
+            if refusal == "timed_out":
                 return  # a hung instrument neither acts nor answers
         reply = self._handler.handle_line(message)
         if reply is not None:

@@ -321,13 +321,16 @@ class Plant:
     def _idle(self) -> bool:
         """True when no part of the plant changes with time on its own: the output at its
         target, nothing pending or in flight (a trip, a spike), the stage still, no leak."""
+        return self._still() and not self._changing()
+
+    def _still(self) -> bool:
+        """True when nothing is pending or in flight (a trip, a spike), the stage is still and nothing leaks."""
         return (
             not self._pending
             and self._stage_target is None
             and not self._homing
             and self._leak_rate_pa_per_s == 0.0
             and not self._t_s < self._spike_until_s
-            and not self._changing()
         )
 
     def _state_signature(self) -> tuple[object, ...]:
@@ -352,9 +355,13 @@ class Plant:
         """True when the last step left the plant idle and nothing has changed it since, and
         no after_s fault is due before the next step ends (a step would then change nothing)."""
         settled = self._settled_state
-        if settled is None or self.faults.due_times():
+        if settled is None or self.faults.due_times() or settled != self._state_signature():
             return False
-        return self._idle() and settled == self._state_signature()
+        if self._waveform is None:
+            # Everything `_changing` reads is in the signature (the settings by identity), and
+            # it was False when the plant settled: only what lies outside it is asked again.
+            return self._still()
+        return self._idle()
 
     def _check_overcurrent(self) -> None:
         """An amplifier in "trip" mode whose current reaches its limit switches its HV off."""

@@ -39,9 +39,8 @@ class LineHandler(Protocol):
 class LineGate(Protocol):
     """An instrument's fault state as the line servers see it (see faults.InstrumentGate)."""
 
-    def before_command(self) -> None: ...
+    def admit(self) -> str | None: ...
     def disconnected(self) -> bool: ...
-    def timed_out(self) -> bool: ...
     def filter_reply(self, reply: str) -> str: ...
 
 
@@ -77,10 +76,10 @@ class _Session:
         out = b""
         for line in lines:
             if self.gate is not None:
-                self.gate.before_command()
-                if self.gate.disconnected():
+                refusal = self.gate.admit()
+                if refusal == "disconnected":
                     return out, False
-                if self.gate.timed_out():
+                if refusal == "timed_out":
                     continue  # a hung instrument neither acts nor answers
             try:
                 reply = self.handler.handle_line(line)
