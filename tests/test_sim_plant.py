@@ -130,9 +130,11 @@ def test_no_equilibrium_snaps_then_breaks_down(monkeypatch: pytest.MonkeyPatch) 
     real = plant_module.true_state
     snap_v = 1500.0
 
-    def fake_truth(membrane: Membrane, pressure_pa: float, voltage_v: float, profile_points: int = 0) -> MembraneState:
+    def fake_truth(
+        membrane: Membrane, pressure_pa: float, voltage_v: float, water_column: bool = False
+    ) -> MembraneState:
         if voltage_v < snap_v:
-            return real(membrane, pressure_pa, voltage_v, profile_points)
+            return real(membrane, pressure_pa, voltage_v, water_column)
         return MembraneState(math.nan, "beyond_snap_through", 1.0)
 
     monkeypatch.setattr(plant_module, "true_state", fake_truth)

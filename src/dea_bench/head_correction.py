@@ -24,11 +24,11 @@ What is never corrected, so that a real leak still aborts (leak, pressure_not_se
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Any
 
 from dea_bench.constants import STANDARD_GRAVITY_M_S2, WATER_DENSITY_KG_M3
+from dea_bench.model.hydrostatics import cap_volume_m3, pa_per_m3
 
 # Without a declared reservoir, the largest total correction, as a fraction of the target.
 MAX_CORRECTION_FRACTION = 0.10
@@ -65,9 +65,8 @@ def correction_limit_pa(
     """
     limit_pa = MAX_CORRECTION_FRACTION * abs(target_pa)
     if reservoir_diameter_m and clamp_radius_m and apex_max_m and apex_max_m > 0.0:
-        cap_m3 = _cap_m3(apex_max_m, clamp_radius_m)
-        area_m2 = math.pi * reservoir_diameter_m**2 / 4.0
-        limit_pa = max(limit_pa, RESERVOIR_BOUND_MARGIN * water_density_kg_m3 * gravity_m_s2 * cap_m3 / area_m2)
+        k_pa_per_m3 = pa_per_m3(reservoir_diameter_m, water_density_kg_m3, gravity_m_s2)
+        limit_pa = max(limit_pa, RESERVOIR_BOUND_MARGIN * k_pa_per_m3 * cap_volume_m3(apex_max_m, clamp_radius_m))
     return limit_pa
 
 
@@ -116,10 +115,6 @@ def next_command(
     return Correction(command_pa, "corrected")
 
 
-def _cap_m3(apex_m: float, clamp_radius_m: float) -> float:
-    return math.pi * apex_m * (3.0 * clamp_radius_m**2 + apex_m**2) / 6.0
-
-
 def step_allowance_pa(
     bench_config: Any, clamp_radius_m: float, apex_from_m: float | None, apex_to_m: float | None, tolerance_pa: float
 ) -> float | None:
@@ -130,11 +125,9 @@ def step_allowance_pa(
     diameter_m = getattr(head, "reservoir_diameter", None)
     if not diameter_m or apex_from_m is None or apex_to_m is None:
         return None
-    rho_g = float(getattr(head, "water_density_kg_m3", WATER_DENSITY_KG_M3)) * float(
-        getattr(head, "gravity_m_s2", STANDARD_GRAVITY_M_S2)
-    )
-    change_m3 = abs(_cap_m3(apex_to_m, clamp_radius_m) - _cap_m3(apex_from_m, clamp_radius_m))
-    return tolerance_pa + RESERVOIR_BOUND_MARGIN * rho_g * change_m3 / (math.pi * diameter_m**2 / 4.0)
+    density, gravity = _hydrostatics(head)
+    change_m3 = abs(cap_volume_m3(apex_to_m, clamp_radius_m) - cap_volume_m3(apex_from_m, clamp_radius_m))
+    return tolerance_pa + RESERVOIR_BOUND_MARGIN * pa_per_m3(diameter_m, density, gravity) * change_m3
 
 
 def case_limit_pa(bench_config: Any, step: Any, checks: list[Any]) -> float:
@@ -151,6 +144,13 @@ def case_limit_pa(bench_config: Any, step: Any, checks: list[Any]) -> float:
         getattr(head, "reservoir_diameter", None),
         step.radius_m,
         max(apexes, default=None),
+        *_hydrostatics(head),
+    )
+
+
+def _hydrostatics(head: Any) -> tuple[float, float]:
+    """(water density kg/m^3, gravity m/s^2) of a bench file's [pressure_head] (the constants without one)."""
+    return (
         float(getattr(head, "water_density_kg_m3", WATER_DENSITY_KG_M3)),
         float(getattr(head, "gravity_m_s2", STANDARD_GRAVITY_M_S2)),
     )

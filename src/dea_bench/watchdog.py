@@ -182,13 +182,12 @@ class MonitorLog:
         self._fsync_due = threading.Event()
         self._fsync_lock = threading.Lock()  # one fsync at a time, none after the close
         self._fsyncer: threading.Thread | None = None
-        self._lines: list[str] = []
-        self._samples: list[Sample] = []
+        self._samples: list[Sample] = []  # kept since the last block was written
         self._oldest_s: float | None = None  # bench time of the oldest unsynced sample
         self._oldest_wall_s = 0.0
         self.rows = 0
         if new:
-            self._lines.append(",".join(MONITOR_COLUMNS) + "\n")
+            self._handle.write(",".join(MONITOR_COLUMNS) + "\n")
             self.sync(wait=True)
 
     def add(self, sample: Sample) -> None:
@@ -203,13 +202,10 @@ class MonitorLog:
     def sync(self, wait: bool = False) -> None:
         """Write what is kept and flush it; fsync it now with `wait`, else on the log's thread."""
         if self._samples:
-            self._lines.extend(
+            self._handle.writelines(
                 f"{s.time_s!r},{s.setpoint_v!r},{_cell(s.monitor_v)},{_cell(s.current_a)}\n" for s in self._samples
             )
             self._samples = []
-        if self._lines:
-            self._handle.writelines(self._lines)
-            self._lines = []
         self._handle.flush()
         self._oldest_s = None
         if wait:

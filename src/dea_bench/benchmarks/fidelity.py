@@ -26,7 +26,6 @@ import sys
 import time
 from collections.abc import Iterator
 from dataclasses import replace
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
@@ -180,7 +179,9 @@ def dry_run() -> dict[str, Any]:
 @contextlib.contextmanager
 def packaged_bench() -> Iterator[Path]:
     """Yield the path of the shipped copy of benches/simulated.toml."""
-    with resources.as_file(resources.files("dea_bench") / "data" / DRY_RUN_BENCH_FILE) as path:
+    from dea_bench.benchmarks.runner import packaged_file
+
+    with packaged_file(DRY_RUN_BENCH_FILE) as path:
         yield path
 
 

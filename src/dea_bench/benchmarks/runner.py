@@ -50,9 +50,16 @@ ZERO_BELOW_V = 1.0
 
 
 @contextmanager
+def packaged_file(name: str) -> Iterator[Path]:
+    """Yield the path of `name` in the installed package's data (dea_bench/data)."""
+    with resources.as_file(resources.files("dea_bench") / "data" / name) as path:
+        yield path
+
+
+@contextmanager
 def packaged_protocol() -> Iterator[Protocol]:
     """Yield the shipped Fig. 7 protocol, loaded from the installed package's data."""
-    with resources.as_file(resources.files("dea_bench") / "data" / PROTOCOL_FILE) as path:
+    with packaged_file(PROTOCOL_FILE) as path:
         yield load_protocol(path)
 
 

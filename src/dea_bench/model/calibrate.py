@@ -32,9 +32,9 @@ from dea_bench.model.fast import load_table
 from dea_bench.model.groups import group_scales, water_group
 from dea_bench.model.inputs import check_membrane, check_nonnegative
 from dea_bench.model.membrane import Membrane
-from dea_bench.model.result import BEYOND_LIMIT_PRESSURE, BEYOND_SNAP_THROUGH, OK, WRINKLED, Prediction
+from dea_bench.model.result import BEYOND_LIMIT_PRESSURE, BEYOND_SNAP_THROUGH, WRINKLED, Prediction
 from dea_bench.model.validity import flag_bending
-from dea_bench.model.water import water_limit
+from dea_bench.model.water import band_status, beyond_status, water_limit
 
 # States that end the taut branch on the soft side (bending_dominated is a validity flag on
 # the stiff side, where the membrane number still exists; it is reported, not refused).
@@ -220,16 +220,13 @@ def _residual_along_modulus(
 
     def wet(ratio: float, target: float) -> tuple[float, str]:
         p, f, g = pressure / ratio, phi2 / ratio, water / ratio  # G scales like P: 1/k
-        if p >= water_limit(table, f, g):
-            above = f == 0.0 or not water_limit(table, 0.0, g) > p
-            return -target, BEYOND_LIMIT_PRESSURE if above else BEYOND_SNAP_THROUGH
+        beyond = beyond_status(table, p, f, g, water_limit(table, f, g))
+        if beyond is not None:
+            return -target, beyond
         k0, k1 = table.kappa_scalar(p, f)
         p_eff = max(p - (k0 + k1 * beta * target) * g * target, 0.0)
         values = table.evaluate_scalar(min(p_eff, table.p_top * (1.0 - 1e-12)), f)
-        status = values[2]
-        if status in (BEYOND_LIMIT_PRESSURE, BEYOND_SNAP_THROUGH):
-            status = OK  # the column holds a state the dry map cannot reach (as water.py)
-        return values[0] - target, status
+        return values[0] - target, band_status(values[2])
 
     return wet
 

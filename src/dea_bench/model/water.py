@@ -127,9 +127,20 @@ def evaluate_water_scalar(
         return apex, l0, status, fold, limit, 0.0
     p_eff, beta = effective_pressure(table, pressure, phi2, water)
     apex, l0, status, _, _ = table.evaluate_scalar(p_eff, phi2)
-    if pressure >= limit:
-        above = phi2 == 0.0 or not water_limit(table, 0.0, water) > pressure
-        status = BEYOND_LIMIT_PRESSURE if above else BEYOND_SNAP_THROUGH
-    elif status in (BEYOND_LIMIT_PRESSURE, BEYOND_SNAP_THROUGH):
-        status = OK  # the second-order band: the column holds a state the dry map cannot reach
-    return apex, l0, status, fold, limit, beta
+    return apex, l0, beyond_status(table, pressure, phi2, water, limit) or band_status(status), fold, limit, beta
+
+
+def beyond_status(table: Any, pressure: float, phi2: float, water: float, limit: float) -> str | None:
+    """Return the status of a clamp-plane P at or past the column's limit `limit` (`water_limit`
+    at Phi^2): beyond the limit pressure, or beyond the fold at a voltage; None within it."""
+    if pressure < limit:
+        return None
+    above = phi2 == 0.0 or not water_limit(table, 0.0, water) > pressure
+    return BEYOND_LIMIT_PRESSURE if above else BEYOND_SNAP_THROUGH
+
+
+def band_status(dry_status: str) -> str:
+    """Return the status of a state within the column's limit from the dry table's at P_eff:
+    "ok" where the dry map says beyond (the second-order band: the column holds a state the
+    dry map cannot reach), else the dry status."""
+    return OK if dry_status in (BEYOND_LIMIT_PRESSURE, BEYOND_SNAP_THROUGH) else dry_status

@@ -24,13 +24,13 @@ import numpy as np
 from dea_bench.clock import Clock
 from dea_bench.constants import STANDARD_GRAVITY_M_S2, WATER_DENSITY_KG_M3
 from dea_bench.model import neo_hookean as nh  # the frames' shapes (scipy.integrate): loaded with the plant
-from dea_bench.model import predict
 from dea_bench.model.fast import state_scalar
 from dea_bench.model.groups import groups, water_group
+from dea_bench.model.hydrostatics import pa_per_m3
 from dea_bench.model.membrane import Membrane
 from dea_bench.simulators.config import FaultSpec, SimulationConfig
 from dea_bench.simulators.faults import FaultInjector, InstrumentGate
-from dea_bench.simulators.reservoir import DomeVolume, membrane_pressure, pa_per_m3
+from dea_bench.simulators.reservoir import DomeVolume, membrane_pressure
 
 if TYPE_CHECKING:
     from dea_bench.simulators.waveform import Waveform
@@ -58,14 +58,11 @@ _NO_EQUILIBRIUM = ("beyond_snap_through", "beyond_limit_pressure")
 
 @dataclass(frozen=True)
 class MembraneState:
-    """The true membrane at one (pressure, voltage): apex (m), pole area stretch, and the
-    profile (m) when it was asked for (else None)."""
+    """The true membrane at one (pressure, voltage): apex (m), its status and the pole's area stretch."""
 
     apex_m: float
     status: str
     area_stretch: float  # lambda1 * lambda2 at the pole
-    radius_m: np.ndarray | None = None
-    deflection_m: np.ndarray | None = None
 
     @property
     def exists(self) -> bool:
@@ -73,31 +70,15 @@ class MembraneState:
         return self.status not in _NO_EQUILIBRIUM
 
 
-def true_state(
-    membrane: Membrane, pressure_pa: float, voltage_v: float, profile_points: int = 0, water_column: bool = False
-) -> MembraneState:
-    """Return the true membrane state from the project's most accurate model (the default);
-    with `profile_points` > 0 also its profile from the axis to the clamp; with
-    `water_column` the pressure falls with height inside the dome (a water-filled pipe)."""
-    if profile_points == 0:  # the plant's hot path: the state without V_c or warnings
-        apex_m, stretch, status = state_scalar(membrane, pressure_pa, voltage_v, water_column)
-        if status in _NO_EQUILIBRIUM or not math.isfinite(apex_m):
-            return MembraneState(math.nan, status if status in _NO_EQUILIBRIUM else "beyond_snap_through", 1.0)
-        return MembraneState(apex_m, status, stretch * stretch)
-    prediction = predict(membrane, pressure_pa, voltage_v, profile_points=profile_points, water_column=water_column)
-    apex_raw = prediction.apex_deflection_m
-    apex_m = float(apex_raw) if apex_raw is not None else math.nan
-    status = str(prediction.status)
+def true_state(membrane: Membrane, pressure_pa: float, voltage_v: float, water_column: bool = False) -> MembraneState:
+    """Return the true membrane state from the project's default model's table path (the state
+    only, no V_c or warnings: the plant's hot path); with `water_column` the pressure falls
+    with height inside the dome (a water-filled pipe). The frames' profile: `profile_shape`."""
+    apex_m, stretch, status = state_scalar(membrane, pressure_pa, voltage_v, water_column)
     if status in _NO_EQUILIBRIUM or not math.isfinite(apex_m):
         # No state exists: the plant makes the membrane fail, the numbers are not used.
         return MembraneState(math.nan, status if status in _NO_EQUILIBRIUM else "beyond_snap_through", 1.0)
-    strain = float(prediction.pole_thickness_strain)
-    area_stretch = 1.0 / (1.0 - strain) if 0.0 <= strain < 1.0 else 1.0
-    radius_m = deflection_m = None
-    if profile_points > 0 and prediction.radius_m is not None:
-        radius_m = np.asarray(prediction.radius_m, dtype=float)
-        deflection_m = np.maximum(np.asarray(prediction.deflection_m, dtype=float), 0.0)
-    return MembraneState(apex_m, status, area_stretch, radius_m, deflection_m)
+    return MembraneState(apex_m, status, stretch * stretch)
 
 
 def profile_shape(
@@ -541,10 +522,7 @@ class Plant:
     def _truth_now(self) -> MembraneState:
         key = (round(self.pressure_at_membrane_pa(), 6), round(self._v_out, 6))
         if key != self._truth_key or self._truth is None:
-            if self.settings.water_column:
-                self._truth = true_state(self.settings.membrane, key[0], key[1], water_column=True)
-            else:
-                self._truth = true_state(self.settings.membrane, key[0], key[1])
+            self._truth = true_state(self.settings.membrane, key[0], key[1], water_column=self.settings.water_column)
             self._truth_key = key
         return self._truth
 

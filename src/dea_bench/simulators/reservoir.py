@@ -35,6 +35,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from scipy.optimize import brentq
 
+from dea_bench.model.hydrostatics import cap_volume_m3
+
 if TYPE_CHECKING:
     from dea_bench.model.membrane import Membrane
 
@@ -69,11 +71,6 @@ class ReservoirState:
     volume_m3: float
     method: str
     converged: bool = True
-
-
-def pa_per_m3(diameter_m: float, water_density_kg_m3: float, gravity_m_s2: float) -> float:
-    """Return k = rho g / A, Pa per m^3 drawn from a reservoir of inner diameter `diameter_m` (m)."""
-    return water_density_kg_m3 * gravity_m_s2 / (math.pi * diameter_m**2 / 4.0)
 
 
 def membrane_pressure(
@@ -149,22 +146,13 @@ def shape_volume_factor(radius_m: np.ndarray, shape: np.ndarray, clamp_radius_m:
     return float(np.trapezoid(2.0 * r * s, r)) / clamp_radius_m**2
 
 
-def cap_volume_factor(apex_m: float, clamp_radius_m: float) -> float:
-    """Return V / (pi a^2 d0) of the spherical cap through apex and rim: 1/2 + d0^2 / (6 a^2).
-
-    Only where the model gives no taut shape (a wrinkled dome); it is 4-5 % below the
-    neo-Hookean profile's volume at a = 16 mm, 1.37 kPa, 0-3 kV.
-    """
-    return 0.5 + apex_m**2 / (6.0 * clamp_radius_m**2)
-
-
 class DomeVolume:
     """The dome's volume above the clamp plane, m^3, at (pressure Pa, voltage V); None where
     no equilibrium exists.
 
     `true_state(membrane, p, v, water_column=...)` gives the apex (the plant's truth);
     `profile_shape(membrane, p, v, points)` the shape (radius m, deflection / apex) or None
-    (no taut dome: the spherical cap through apex and rim is used instead).
+    (no taut dome: the spherical cap through apex and rim, `cap_volume_m3`, is used instead).
     """
 
     def __init__(
@@ -194,7 +182,7 @@ class DomeVolume:
                     continue
                 node_factor = self._factor(c, n)
                 if node_factor is None:  # no taut shape there (wrinkled, past the fold)
-                    return math.pi * a_m**2 * apex_m * cap_volume_factor(apex_m, a_m)
+                    return cap_volume_m3(apex_m, a_m)
                 factor += p_weight * v_weight * node_factor
         return math.pi * a_m**2 * apex_m * factor
 
