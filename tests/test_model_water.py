@@ -161,3 +161,33 @@ def test_the_effective_pressure_by_secant_steps_is_the_bracketed_root(monkeypatc
     for case, (p_secant, beta_secant), (p_root, beta_root) in zip(cases, secant, bracketed):
         assert p_secant == pytest.approx(p_root, rel=1e-11, abs=1e-14), case
         assert beta_secant == pytest.approx(beta_root, rel=1e-9, abs=1e-14), case
+
+
+@pytest.mark.parametrize("voltage_v", [0.0, 3000.0])
+def test_the_state_at_a_given_pole_pressure_is_the_pole_search_s_state(voltage_v: float) -> None:
+    """`water_state_at_pole` solves the other way round from `integrate_branch(water=...)`: the
+    pole stretch for a pole pressure. Given the pole pressure of a state, it finds that state's
+    stretch from a start 1e-3 off, within its accepted mismatch; with no steps it gives None."""
+    from dea_bench.model import neo_hookean as nh
+
+    pressure, phi2 = (float(g) for g in groups(PAPER, 1370.0, voltage_v))
+    water = water_group(PAPER)
+    state = nh.integrate_branch(1.25, phi2, water=water, rtol=1e-10)
+    assert state is not None
+    table = load_table()
+    step = 1e-4 * state.pole_pressure
+    slope = (
+        table.evaluate_scalar(state.pole_pressure + step, phi2)[1]
+        - table.evaluate_scalar(state.pole_pressure - step, phi2)[1]
+    ) / (2 * step)
+    found = nh.water_state_at_pole(
+        1.25 * (1 + 1e-3), phi2, water, state.pole_pressure, slope, rtol=1e-10, mismatch=1e-8
+    )
+    assert found is not None and found.solution is not None
+    assert found.l0 == pytest.approx(1.25, rel=1e-7)
+    assert found.pressure == pytest.approx(state.pressure, rel=1e-7)  # the clamp-plane pressure
+    assert found.apex == pytest.approx(state.apex, rel=1e-6)
+    assert (
+        nh.water_state_at_pole(1.25, phi2, water, state.pole_pressure, slope, rtol=1e-10, mismatch=1e-8, max_steps=0)
+        is None
+    )

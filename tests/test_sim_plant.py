@@ -273,6 +273,47 @@ def test_the_frames_shape_at_its_looser_tolerance_matches_the_reference_integrat
     assert 0.0 < shape_error < 1e-6  # the two differ (the tolerance is used), by < 1e-6 of the apex
 
 
+@pytest.mark.parametrize(
+    ("membrane", "pressure_pa", "voltage_v"),
+    [(SPECIMEN, 1370.0, 3000.0), (SPECIMEN, 800.0, 0.0), (Membrane(16e-3, 100e-6, 0.5e6), 1200.0, 2500.0)],
+)
+def test_the_frames_water_column_shape_is_the_column_state_at_the_applied_pressure(
+    membrane: Membrane, pressure_pa: float, voltage_v: float
+) -> None:
+    """With the water column the frame's shape is the column's state at the applied pressure
+    (the pole stretch solved so that the clamp-plane pressure is P), to < 1e-4 of the apex;
+    the column state at the fast path's own stretch (the dry table's) is ~5e-4 off."""
+    from scipy.optimize import brentq
+
+    from dea_bench.model import neo_hookean as nh
+    from dea_bench.model.fast import state_scalar
+    from dea_bench.model.groups import groups, water_group
+
+    _, stretch, _ = state_scalar(membrane, pressure_pa, voltage_v, True)
+    pressure, phi2 = (float(g) for g in groups(membrane, pressure_pa, voltage_v))
+    water = water_group(membrane)
+
+    def clamp_pressure_error(l0: float) -> float:
+        state = nh.integrate_branch(l0, phi2, water=water, rtol=1e-10)
+        assert state is not None
+        return state.pressure - pressure
+
+    exact_l0 = brentq(clamp_pressure_error, stretch * 0.98, stretch * 1.02, xtol=1e-13)
+    grid = np.linspace(0.0, 1.0, 400)
+
+    def normalised(state: nh.BranchState | None) -> np.ndarray:
+        assert state is not None
+        prof = nh.profile(state, 400)
+        return np.interp(grid, prof.radius, prof.deflection / prof.deflection.max())
+
+    exact = normalised(nh.integrate_branch(exact_l0, phi2, water=water, rtol=1e-10, dense=True))
+    shape = plant_module.profile_shape(membrane, pressure_pa, voltage_v, 400, True)
+    assert shape is not None
+    assert np.max(np.abs(np.interp(grid, shape[0] / membrane.radius_m, shape[1]) - exact)) < 1e-4
+    at_stretch = normalised(nh.integrate_branch(stretch, phi2, water=water, rtol=1e-7, dense=True))
+    assert np.max(np.abs(at_stretch - exact)) > 2e-4  # what the shape was before: the test can tell
+
+
 def test_an_idle_plant_skips_its_steps_and_reads_the_same(monkeypatch: pytest.MonkeyPatch) -> None:
     """Idle stretches (output at its target, stage still) take no step; the readings every
     5 ms through a ramp, a hold, a stage move and back are those of a plant that steps."""

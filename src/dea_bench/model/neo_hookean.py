@@ -423,6 +423,49 @@ def _water_bracketed(
 _WATER_RATIO: dict[tuple[float, float], float] = {}  # last pole/dry pressure ratio per (Phi^2, G)
 
 
+def water_state_at_pole(
+    l0: float,
+    phi2: float,
+    water: float,
+    pole: float,
+    dl0_dpole: float,
+    *,
+    rtol: float,
+    mismatch: float,
+    max_steps: int = 4,
+) -> BranchState | None:
+    """The water-column state of pole pressure `pole`: the pole stretch near `l0` whose clamp
+    lands at R = a, with its dense solution; None when the steps do not settle.
+
+    The other way round from `integrate_branch(water=...)`, which fixes l0 and searches the
+    pole pressure. Here the frame's depth group G / pole^2 is fixed, so each trial l0 is one
+    integration whose clamp radius R* must equal `pole`: a Newton step from `l0` on the
+    slope `dl0_dpole` (dl0/dP of the dry branch, a table look-up: the column changes it by
+    a few per cent), then secant steps. Accepted at |R*/pole - 1| <= `mismatch`: the state
+    then has the pole pressure and the water group G to that relative accuracy. For a
+    caller that knows the state's pole pressure well (P - G d0/a from a fast apex) and
+    needs its shape (a camera): two integrations, where the l0 -> pole search takes five.
+    """
+    frame_water = water / (pole * pole)
+    first = _integrate_frame(l0, phi2, frame_water, rtol, START_FRACTION, False, False)
+    if first is None:
+        return None
+    trials = [(l0, first.pressure)]
+    l0_next = l0 + (pole - first.pressure) * dl0_dpole
+    for _ in range(max_steps):
+        state = _integrate_frame(l0_next, phi2, frame_water, rtol, START_FRACTION, True, False)
+        if state is None:
+            return None
+        if abs(state.pressure / pole - 1.0) <= mismatch:
+            return replace(state, pressure=state.pressure + water * state.apex, water=water)
+        (l0_a, r_a), (l0_b, r_b) = trials[-1], (l0_next, state.pressure)
+        trials.append((l0_b, r_b))
+        if r_b == r_a:
+            return None
+        l0_next = l0_b + (pole - r_b) * (l0_b - l0_a) / (r_b - r_a)
+    return None
+
+
 def _integrate_frame(
     l0: float,
     phi2: float,

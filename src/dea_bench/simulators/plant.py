@@ -24,7 +24,7 @@ import numpy as np
 from dea_bench.clock import Clock
 from dea_bench.constants import STANDARD_GRAVITY_M_S2, WATER_DENSITY_KG_M3
 from dea_bench.model import neo_hookean as nh  # the frames' shapes (scipy.integrate): loaded with the plant
-from dea_bench.model.fast import state_scalar
+from dea_bench.model.fast import load_table, state_scalar
 from dea_bench.model.groups import groups, water_group
 from dea_bench.model.hydrostatics import pa_per_m3
 from dea_bench.model.membrane import Membrane
@@ -53,6 +53,7 @@ PROFILE_GRID_PA = 5.0  # the frames' shape: solved once per cell of this pressur
 PROFILE_NODE_V = 500.0  # ... at voltage nodes this far apart, interpolated between them
 PROFILE_GRID_V = 25.0  # ... (or once per cell of this voltage where a node has no taut state)
 PROFILE_RTOL = 1e-7  # the ODE's relative tolerance for a frame's shape: 1.5e-7 of the apex (1 nm; a pixel is ~25-50 um)
+PROFILE_MISMATCH = 5e-4  # with the water column: |R*/pole - 1| accepted, ~1e-5 of the apex (0.003 px)
 _NO_EQUILIBRIUM = ("beyond_snap_through", "beyond_limit_pressure")
 
 
@@ -88,14 +89,31 @@ def profile_shape(
 
     One branch integration at the fast path's pole stretch, instead of the full solve, at
     PROFILE_RTOL: the shape to ~1.5e-7 of the apex (1e-9 m here), a quarter of the reference
-    tolerance's cost (a camera's pixel is ~25-50 um).
+    tolerance's cost (a camera's pixel is ~25-50 um). With the water column the fast path's
+    stretch is the dry table's at the effective pressure, ~1e-3 off the column's own, and
+    its shape ~4e-4 of the apex off (0.07 px at a 165 px apex). Its apex is good to ~5e-5,
+    and so is the pole pressure P - G d0/a: the shape is the state of that pole pressure
+    (`nh.water_state_at_pole`, two integrations from the stretch), to PROFILE_MISMATCH.
     """
     apex_m, stretch, status = state_scalar(membrane, pressure_pa, voltage_v, water_column)
     if status != "ok" or not (apex_m > 0.0):
         return None
-    _, phi2 = (float(g) for g in groups(membrane, pressure_pa, voltage_v))
-    water = water_group(membrane) if water_column else 0.0
-    state = nh.integrate_branch(stretch, phi2, dense=True, water=water, rtol=PROFILE_RTOL)
+    pressure, phi2 = (float(g) for g in groups(membrane, pressure_pa, voltage_v))
+    state = None
+    if water_column:
+        water = water_group(membrane)
+        pole = pressure - water * apex_m / membrane.radius_m
+        table, step = load_table(), 1e-4 * pole
+        dl0_dpole = (table.evaluate_scalar(pole + step, phi2)[1] - table.evaluate_scalar(pole - step, phi2)[1]) / (
+            2.0 * step
+        )
+        state = nh.water_state_at_pole(
+            stretch, phi2, water, pole, dl0_dpole, rtol=PROFILE_RTOL, mismatch=PROFILE_MISMATCH
+        )
+        if state is None:  # next to the fold, where the slope runs away: the pole pressure's search
+            state = nh.integrate_branch(stretch, phi2, dense=True, water=water, rtol=PROFILE_RTOL)
+    else:
+        state = nh.integrate_branch(stretch, phi2, dense=True, rtol=PROFILE_RTOL)
     if state is None:
         return None
     prof = nh.profile(state, points)
