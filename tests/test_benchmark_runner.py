@@ -32,3 +32,31 @@ def test_the_shipped_bench_is_the_one_in_benches() -> None:
     assert shipped.read_bytes() == (REPO / "benches" / "simulated.toml").read_bytes()
     with packaged_bench() as path:
         assert path.read_bytes() == shipped.read_bytes()
+
+
+def test_a_dry_run_after_the_benchmarks_imports_loads_nothing_more(tmp_path: Path) -> None:
+    """The runner benchmark times the imports a dry run needs apart from the run (once per
+    process): after `import_run_modules` a dry run (here of 3 steps) must import no module of
+    the project, its drivers' libraries or the numerics, or the run's wall time would hide some."""
+    import subprocess
+    import sys
+
+    protocol = tmp_path / "short.toml"
+    text = (REPO / "protocols" / PROTOCOL_FILE).read_text()
+    protocol.write_text(text.replace('stop = "3kV"', 'stop = "0.2kV"'))
+    script = f"""
+import sys
+from pathlib import Path
+from dea_bench.benchmarks.runner import dry_run, import_run_modules
+from dea_bench.protocol import load_protocol
+import_run_modules()
+protocol = load_protocol(Path({str(protocol)!r}))
+before = set(sys.modules)
+figures = dry_run(protocol, Path({str(tmp_path / "run")!r}))
+assert figures["status"] == "completed" and figures["steps"] == 3, figures
+roots = ("dea_bench", "pyvisa", "pyvisa_py", "serial", "scipy", "numpy", "cv2", "pydantic")
+print(sorted(m for m in set(sys.modules) - before if m.split(".")[0] in roots))
+"""
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip().splitlines()[-1] == "[]"

@@ -19,6 +19,7 @@
 from __future__ import annotations
 
 import dataclasses
+import importlib
 import io
 import json
 import logging
@@ -47,6 +48,16 @@ FRAME_INTERVAL_S = 1 / 30  # the latency runs' camera: 30 frames per second of b
 FAULT_STEP = 10  # the step whose ramp, dwell or frames the breakdown falls in
 TARGET_S = 10e-3  # fault to output off, in each phase
 ZERO_BELOW_V = 1.0
+# What a dry run imports on top of the runner (the runner has brought vision already).
+RUN_MODULES = (
+    "dea_bench.simulators.bench",
+    "pyvisa",
+    "pyvisa_py",
+    "serial.urlhandler.protocol_socket",
+    "dea_bench.model.calibrate",
+    "dea_bench.model.stability",
+    "dea_bench.model.ritz_shape",
+)
 
 
 @contextmanager
@@ -321,12 +332,13 @@ def main(json_output: bool, out_dir: Path) -> int:
 
 def import_run_modules() -> float:
     """Import what a dry run loads on top of the runner (the simulators with their plant,
-    scene and the frames' integrator, scipy.integrate) and return the seconds it took:
+    scene and the frames' integrator, scipy.integrate; the drivers' pyvisa, pyvisa-py and
+    pyserial; the model's calibration and validity checks) and return the seconds it took:
     once per process, like Python's own start-up, so outside the run's wall time (and
-    printed beside it)."""
+    printed beside it). A test runs a dry run after it and finds nothing left to load."""
     start = time.perf_counter()
-    import dea_bench.simulators.bench  # noqa: F401  (the runner has brought vision already)
-
+    for name in RUN_MODULES:
+        importlib.import_module(name)
     return time.perf_counter() - start
 
 
@@ -358,8 +370,8 @@ def _print(figures: dict[str, Any]) -> None:
     print(f"  speedup                     {figures['speedup']:.1f}x")
     if "imports_s" in figures:
         print(
-            f"  imports before the run      {figures['imports_s']:.2f} s (once per process: simulators, plant, scipy; "
-            f"with them {figures['speedup_with_imports']:.1f}x)"
+            f"  imports before the run      {figures['imports_s']:.2f} s (once per process: simulators, plant, "
+            f"pyvisa, pyserial, scipy; with them {figures['speedup_with_imports']:.1f}x)"
         )
     print(f"  per-step overhead           {figures['per_step_wall_s'] * 1e3:.0f} ms wall per step")
     steps = max(figures["steps"], 1)
