@@ -59,9 +59,8 @@ class VirtualClock:
         self._tickers: list[_Ticker] = []
 
     def now(self) -> float:
-        """Return the current virtual time in s."""
-        with self._lock:
-            return self._now_s
+        """Return the current virtual time in s (one attribute read: atomic, no lock needed)."""
+        return self._now_s
 
     def sleep(self, seconds: float, until: Callable[[], bool] | None = None) -> None:
         """Advance virtual time by `seconds` at once (nothing for zero or negative), stopping

@@ -35,7 +35,7 @@ import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any, NamedTuple, Protocol
 
 from dea_bench.clock import Clock
 from dea_bench.errors import InstrumentError, InstrumentTimeout
@@ -87,9 +87,10 @@ class WatchdogLimits:
     slew_rate_v_per_s: float
 
 
-@dataclass(frozen=True)
-class Sample:
-    """One watchdog sample: bench time (s), setpoint (V), voltage monitor (V), current (A)."""
+class Sample(NamedTuple):
+    """One watchdog sample: bench time (s), setpoint (V), voltage monitor (V), current (A).
+
+    A named tuple: 200 of them a second, and a frozen dataclass costs 5x to build."""
 
     time_s: float
     setpoint_v: float
@@ -203,7 +204,9 @@ class MonitorLog:
         """Write what is kept and flush it; fsync it now with `wait`, else on the log's thread."""
         if self._samples:
             self._handle.writelines(
-                f"{s.time_s!r},{s.setpoint_v!r},{_cell(s.monitor_v)},{_cell(s.current_a)}\n" for s in self._samples
+                f"{t!r},{v!r},{'' if m is None or not -math.inf < m < math.inf else repr(float(m))},"
+                f"{'' if a is None or not -math.inf < a < math.inf else repr(float(a))}\n"
+                for t, v, m, a in self._samples  # an empty cell for a missing or non-finite value
             )
             self._samples = []
         self._handle.flush()
@@ -238,10 +241,6 @@ class MonitorLog:
             self._fsync_due.set()  # the thread sees the close and ends
             if self._fsyncer is not None:
                 self._fsyncer.join(timeout=5.0)
-
-
-def _cell(value: float | None) -> str:
-    return "" if value is None or not math.isfinite(value) else repr(float(value))
 
 
 class Watchdog:

@@ -132,7 +132,7 @@ def timed_parts() -> Iterator[PartTimer]:
     timer.wrap(runner, "check_steps", "model (predictions)")
     for name in ("step", "event", "save_frame"):
         timer.wrap(RecorderClass, name, "record")
-    timer.wrap(Plant, "_advance_locked", "simulated physics")
+    timer.wrap(Plant, "_advance", "simulated physics")
     try:
         yield timer
     finally:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import functools
 import logging
+import math
 
 from dea_bench.drivers.scpi import Identity, parse_float_reply, parse_idn
 from dea_bench.errors import InstrumentError, LimitError
@@ -67,6 +68,12 @@ class ScpiMeter:
         parts = reply.split(",")
         if len(parts) != len(channels):
             raise InstrumentError(f"{self.name}: {command!r} -> {reply!r}: expected {len(channels)} readings")
+        try:  # float() as parse_float_reply has it; a reply it refuses goes there for the error
+            values = [float(part) for part in parts]
+            if all(map(math.isfinite, values)):
+                return values
+        except ValueError:
+            pass
         try:
             return [parse_float_reply(part, command) for part in parts]
         except InstrumentError as exc:

@@ -50,7 +50,8 @@ class FaultInjector:
     def __init__(self, specs: list[FaultSpec], lock: threading.RLock, start_s: float) -> None:
         self._lock = lock
         self._start_s = start_s
-        self._armed: list[FaultSpec] = list(specs)
+        # The faults not fired yet (public: a plant's idle step looks at it before asking more).
+        self.armed: list[FaultSpec] = list(specs)
         self.fired: list[tuple[float, FaultSpec]] = []
         self._commands: dict[str, int] = {}
         self._timed_out: set[str] = set()
@@ -62,7 +63,9 @@ class FaultInjector:
     # ---- triggers ---------------------------------------------------------------------
     def due_times(self) -> list[float]:
         """Return the absolute bench times (s) of armed after_s faults (for the integrator)."""
-        return [self._start_s + spec.after_s for spec in self._armed if spec.after_s is not None]
+        if not self.armed:
+            return []
+        return [self._start_s + spec.after_s for spec in self.armed if spec.after_s is not None]
 
     def check_plant(self, t_s: float, hv_output_v: float) -> list[FaultSpec]:
         """Fire the armed faults whose after_s or at_voltage trigger is met at bench time `t_s`.
@@ -70,8 +73,10 @@ class FaultInjector:
         Returns the faults that fired (the plant applies breakdown, rupture and leak, and
         logs them all). Called with the plant's lock held.
         """
+        if not self.armed:
+            return []
         due = []
-        for spec in list(self._armed):
+        for spec in list(self.armed):
             if spec.after_s is not None and t_s - self._start_s >= spec.after_s - 1e-12:
                 due.append(spec)
             elif spec.at_voltage is not None and hv_output_v >= spec.at_voltage:
@@ -88,9 +93,11 @@ class FaultInjector:
         with self._lock:
             count = self._commands.get(instrument, 0) + 1
             self._commands[instrument] = count
+            if not self.armed:  # the usual case: nothing left to fire
+                return []
             due = [
                 spec
-                for spec in self._armed
+                for spec in self.armed
                 if spec.after_commands is not None and spec.instrument == instrument and count > spec.after_commands
             ]
             for spec in due:
@@ -99,7 +106,7 @@ class FaultInjector:
 
     def _fire(self, spec: FaultSpec, t_s: float) -> None:
         """Disarm and record `spec`; set the instrument-side state of the kinds that have one."""
-        self._armed.remove(spec)
+        self.armed.remove(spec)
         self.fired.append((t_s, spec))
         log.info("fault fires: %s (%s)", spec.kind, spec.trigger)
         target = spec.target
@@ -127,6 +134,8 @@ class FaultInjector:
 
     def refusal(self, instrument: str) -> str | None:
         """Return "disconnected" or "timed_out" for an instrument that gets no answer, else None."""
+        if not (self._disconnected or self._timed_out):  # no such fault has fired (a set's truth: atomic)
+            return None
         with self._lock:
             if instrument in self._disconnected:
                 return "disconnected"
@@ -138,6 +147,8 @@ class FaultInjector:
 
     def take_garble(self, instrument: str) -> bool:
         """Return True (and use it up) if the next reply of `instrument` is to be garbled."""
+        if not self._garble_left:  # no garbled fault has fired
+            return False
         with self._lock:
             left = self._garble_left.get(instrument, 0)
             if left <= 0:

@@ -11,8 +11,13 @@ loop's own sessions, and every session on the real clock, stay on the real stack
 
 from __future__ import annotations
 
+import logging
+
+from dea_bench.errors import InstrumentError, InstrumentTimeout
 from dea_bench.simulators.serial_server import LineGate, LineHandler
 from dea_bench.transport import BaseTransport
+
+log = logging.getLogger("dea_bench.transport")  # the messages a real transport logs, under its name
 
 
 class InProcessTransport(BaseTransport):
@@ -23,6 +28,35 @@ class InProcessTransport(BaseTransport):
         self._handler = handler
         self._gate = gate
         self._replies: list[str] = []
+
+    def query(self, message: str) -> str:
+        """Send `message` and return its reply: write and read in one call (the watchdog's
+        scan, 200 times a second), with the base class's errors and DEBUG lines. A reply
+        left unread by an earlier `write` is dropped first, as the serial transport flushes
+        stale input."""
+        self._require_open(message)
+        self._last_command = message
+        self._replies.clear()
+        debug = log.isEnabledFor(logging.DEBUG)
+        if debug:
+            log.debug("%s <- %r", self.name, message)
+        gate = self._gate
+        if gate is not None:
+            refusal = gate.admit()
+            if refusal == "disconnected":
+                raise InstrumentError(
+                    f"{self.name}: link failed sending {message!r}: the simulated instrument dropped the connection"
+                )
+            if refusal == "timed_out":
+                raise InstrumentTimeout(f"{self.name}: no reply to {message!r} within {self.timeout_s} s")
+        reply = self._handler.handle_line(message)
+        if reply is None:
+            raise InstrumentTimeout(f"{self.name}: no reply to {message!r} within {self.timeout_s} s")
+        if gate is not None:
+            reply = gate.filter_reply(reply)
+        if debug:
+            log.debug("%s -> %r", self.name, reply)
+        return reply
 
     def _write(self, message: str) -> None:
         gate = self._gate

@@ -114,5 +114,5 @@ class SimulatedDaq:
         for setting in params[:-1]:  # range and resolution: accepted, as AUTO does
             if setting.strip().upper() not in ("AUTO", "DEF", "DEFAULT"):
                 parse_number(setting, minimum=0.0, maximum=1000.0, units={"V": 1.0})
-        channels = parse_channel_list(params[-1])
+        channels = scpi_channel_list(params[-1], CHANNEL_RANGE)
         return ",".join([f"{value:+.8E}" for value in self.read_inputs_v(channels)])
