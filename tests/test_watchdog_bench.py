@@ -348,7 +348,7 @@ def test_while_the_watchdog_samples_the_step_loops_polls_take_its_sample_not_a_s
 
     polls, scans = [], []
     poll, scan = BenchGuard.poll, HVAmplifier.measured_monitors
-    monkeypatch.setattr(BenchGuard, "poll", lambda self: polls.append(1) or poll(self))
+    monkeypatch.setattr(BenchGuard, "poll", lambda self, **kw: polls.append(1) or poll(self, **kw))
     monkeypatch.setattr(HVAmplifier, "measured_monitors", lambda self: scans.append(1) or scan(self))
     result, _, run_dir = run(tmp_path, api)
     assert result.status == "completed"
@@ -356,3 +356,45 @@ def test_while_the_watchdog_samples_the_step_loops_polls_take_its_sample_not_a_s
     assert len(scans) <= 2  # ... but scan only before the watchdog's first sample (and at the HV-off check)
     rows = read_steps(run_dir)
     assert all(float(r["voltage_monitor_v"]) > 0.0 for r in rows)  # the readings are still recorded
+
+
+def test_the_polls_read_the_pressure_once_per_poll_interval_and_afresh_for_a_steps_record(
+    tmp_path: Path, api: ModelApi, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # A ramp polls before each increment (here every 0.25 s), a dwell every poll_interval
+    # (0.5 s): the pressure moves slowly and is read at most once per poll_interval, except
+    # for the step's own record, read when its frames are measured.
+    from dea_bench.drivers.pressure_head import PressureTransducer
+    from dea_bench.guard import BenchGuard
+
+    polls: list[bool] = []
+    reads: list[tuple[float, bool]] = []  # (bench time, in a fresh poll) of each read in a poll
+    poll, read = BenchGuard.poll, PressureTransducer.read_pressure_pa
+
+    def counted_poll(self: BenchGuard, fresh_pressure: bool = False) -> Any:
+        polls.append(fresh_pressure)
+        try:
+            return poll(self, fresh_pressure=fresh_pressure)
+        finally:
+            polls.pop()
+
+    def counted_read(self: PressureTransducer) -> float:
+        if polls:
+            reads.append((guard_clock[0].now(), polls[-1]))
+        return read(self)
+
+    guard_clock: list[Any] = []
+    start = BenchGuard.__init__
+
+    def init(self: BenchGuard, *args: Any, **kwargs: Any) -> None:
+        start(self, *args, **kwargs)
+        guard_clock.append(self.clock)
+
+    monkeypatch.setattr(BenchGuard, "__init__", init)
+    monkeypatch.setattr(BenchGuard, "poll", counted_poll)
+    monkeypatch.setattr(PressureTransducer, "read_pressure_pa", counted_read)
+    result, _, run_dir = run(tmp_path, api)
+    assert result.status == "completed"
+    plain = [t for t, fresh in reads if not fresh]
+    assert len(plain) >= 4 and min(b - a for a, b in zip(plain, plain[1:])) >= 0.5 * (1 - 1e-9)
+    assert sum(fresh for _, fresh in reads) == len(read_steps(run_dir)) == 3

@@ -172,6 +172,7 @@ class BenchGuard:
         self._watchdog_stats: list[dict[str, Any]] = []  # one per watchdog (a remount opens another)
         self._monitor_log: MonitorLog | None = None
         self._next_slow_check_s = -math.inf
+        self._pressure: tuple[float, float] | None = None  # the polls' last reading: (bench time s, Pa)
         self.setpoint_v = 0.0  # the last HV level commanded in a ramp, V (for the abort event)
         self.current_max_a: float | None = None  # highest current the polls read since start_step
 
@@ -300,6 +301,7 @@ class BenchGuard:
         head for a finite reservoir up to `correction_limit_pa` (`correct_head`). Leak checks
         stop until `hold_pressure` is called again."""
         self.leak = None
+        self._pressure = None  # the head moves: the next poll reads anew
         self.call("pressure head", self.bench.pressure_head.set_pressure_pa, pressure_pa, self.clock)
         self.head_command_pa = pressure_pa
         transducer = getattr(self.bench, "transducer", None)
@@ -380,6 +382,7 @@ class BenchGuard:
                 )
                 return
             self.call("pressure head", head.set_pressure_pa, decision.command_pa, self.clock)
+            self._pressure = None
             self.head_command_pa = decision.command_pa
             moves += 1
             self.event("head_corrected", pressure_commanded_pa=decision.command_pa, move=moves, **data)
@@ -395,8 +398,12 @@ class BenchGuard:
         self.leak = leak
 
     # ---- safety -----------------------------------------------------------------------
-    def poll(self) -> Readings:
-        """Check the watchdog, the stop request, the current, the monitor and the pressure; abort on a fault."""
+    def poll(self, fresh_pressure: bool = False) -> Readings:
+        """Check the watchdog, the stop request, the current, the monitor and the pressure; abort on a fault.
+
+        The pressure is read at most once per poll_interval (it moves slowly, and the leak
+        check judges it at that rate in a dwell as in a ramp, whose increments poll every
+        few tens of ms), or now with `fresh_pressure` (a step's record)."""
         self._check_watchdog()
         if self.stop_event.is_set():
             self.abort("stop_requested", "the stop event was set")
@@ -422,7 +429,7 @@ class BenchGuard:
                 f"voltage monitor collapsed to {monitor_v:.0f} V at setpoint {setpoint_v:.0f} V "
                 f"(below {collapse_below_v:.0f} V)",
             )
-        pressure_pa = self._check_pressure()
+        pressure_pa = self._check_pressure(fresh_pressure)
         if self.clock.now() >= self._next_slow_check_s:
             self._next_slow_check_s = self.clock.now() + self.safety.stage_check_interval
             self._check_slow_instruments()
@@ -442,11 +449,16 @@ class BenchGuard:
         )
         return result
 
-    def _check_pressure(self) -> float | None:
+    def _check_pressure(self, fresh: bool) -> float | None:
         transducer = getattr(self.bench, "transducer", None)
         if transducer is None:
             return None
-        pressure_pa: float = self.call("pressure transducer", transducer.read_pressure_pa)
+        now_s, last = self.clock.now(), self._pressure
+        if not fresh and last is not None and now_s - last[0] < self.safety.poll_interval * (1.0 - 1e-9):
+            pressure_pa = last[1]
+        else:
+            pressure_pa = float(self.call("pressure transducer", transducer.read_pressure_pa))
+            self._pressure = (now_s, pressure_pa)
         leak = self.leak
         if leak is not None and not (leak.target_pa - pressure_pa <= leak.threshold_pa):
             self.hv_off_now()

@@ -328,7 +328,7 @@ class BalloonLoop:
         """Capture, measure, compare with the prediction, record; abort on a safety fault."""
         guard = self.guard
         images = guard.grab(step.frames)
-        readings = guard.poll()
+        readings = guard.poll(fresh_pressure=True)
         measurement = self.measure(images, pipe_radius_m=step.radius_m)
         quality = str(measurement.quality)
         if quality == "ok" and self.metres_per_pixel is None:
