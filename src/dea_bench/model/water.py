@@ -58,9 +58,10 @@ def effective_pressure(table: Any, pressure: float, phi2: float, water: float) -
         d = apex(p)
         return p - pressure + kappa(d) * water * d, d
 
-    low = max(pressure - water * apex(min(pressure, top)), 0.0)
     high = min(pressure, top)
-    r0, d0 = residual(high)
+    d0 = apex(high)
+    low = max(pressure - water * d0, 0.0)
+    r0 = high - pressure + kappa(d0) * water * d0  # residual(high), from its one look-up
     if r0 <= 0.0:  # even at the dry limit the column is not enough: beyond
         return high, water * d0 / pressure
     # Secant steps on r from P and one fixed-point step g(P), one table look-up each: ~4
