@@ -315,10 +315,14 @@ class FrameWriter:
     def _work(self) -> None:
         import cv2
 
-        # Level 1, Huffman coding only: a camera's noise leaves deflate's string matching
-        # almost nothing to find, so it only costs time. A 1280x960 frame of the simulated
-        # bench: 520 kB in 38 ms, against 620 kB in 48 ms with matching (lossless either way).
-        options = [cv2.IMWRITE_PNG_COMPRESSION, 1, cv2.IMWRITE_PNG_STRATEGY, cv2.IMWRITE_PNG_STRATEGY_HUFFMAN_ONLY]
+        # Huffman coding only, after the one "sub" filter: a camera's noise leaves deflate's
+        # string matching almost nothing to find, and trying every filter per row buys 5 %.
+        # A 1280x960 frame of the simulated bench: 548 kB in 21 ms, against 620 kB in 48 ms
+        # with OpenCV's defaults at level 1 (lossless either way).
+        options = [
+            *(cv2.IMWRITE_PNG_COMPRESSION, 1, cv2.IMWRITE_PNG_STRATEGY, cv2.IMWRITE_PNG_STRATEGY_HUFFMAN_ONLY),
+            *(cv2.IMWRITE_PNG_FILTER, cv2.IMWRITE_PNG_FILTER_SUB),
+        ]
         while True:
             item = self._queue.get()
             try:
