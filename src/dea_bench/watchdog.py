@@ -313,7 +313,7 @@ class Watchdog:
         every = getattr(self.clock, "every", None)
         if callable(every):  # a virtual clock: sampled as bench time passes
             self.mode = "bench time (virtual clock)"
-            self._cancel_ticks = every(self.period_s, self._tick)
+            self._cancel_ticks = every(self.period_s, self.sample)
         else:
             self.mode = "thread (real clock)"
             self._thread = threading.Thread(target=self._run_thread, name="hv-watchdog", daemon=True)
@@ -409,12 +409,11 @@ class Watchdog:
         }
 
     # ---- the sampler -----------------------------------------------------------------------
-    def _tick(self, t_s: float) -> None:
-        if self._running:
-            self.sample(t_s)
-
     def sample(self, t_s: float) -> None:
-        """Take one sample at bench time `t_s`: read, log, judge, trip. Never raises an Exception."""
+        """Take one sample at bench time `t_s`: read, log, judge, trip (nothing once stopped or
+        released). Never raises an Exception."""
+        if not self._running:
+            return
         if not self._io.acquire(blocking=False):  # a sample already under way (another thread)
             with self._state:
                 self.missed += 1

@@ -34,7 +34,8 @@ class InProcessTransport(BaseTransport):
         scan, 200 times a second), with the base class's errors and DEBUG lines. A reply
         left unread by an earlier `write` is dropped first, as the serial transport flushes
         stale input."""
-        self._require_open(message)
+        if self._closed:
+            self._require_open(message)  # raises, with the base class's message
         self._last_command = message
         self._replies.clear()
         debug = log.isEnabledFor(logging.DEBUG)

@@ -511,7 +511,9 @@ class Plant:
 
     def monitor_outputs(self) -> tuple[float, float]:
         """Return (true HV output V, true output current A) at one instant (a meter's scan)."""
-        self.update()
+        now = self._clock.now()  # `update`, inline: 200 scans a second
+        if now > self._t_s:
+            self._advance_locked(now)
         with self._lock:
             current_a = self._spike_a if self._t_s < self._spike_until_s else self._current_a
             return self._v_out, current_a
@@ -645,7 +647,9 @@ class Plant:
 
     def count_command(self, instrument: str) -> None:
         """Bring the plant up to now (real clock), count one command to `instrument`, apply what fires."""
-        self.update()
+        now = self._clock.now()  # `update`, inline: every command of every instrument passes here
+        if now > self._t_s:
+            self._advance_locked(now)
         with self._lock:
             fired = self.faults.count_command(instrument, self._t_s)
             if fired:
