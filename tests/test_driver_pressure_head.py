@@ -30,7 +30,17 @@ def busy(steps: int) -> str:
     return f"@01 0 OK BUSY -- {steps}"
 
 
-def head(script: list, settings: HeadSettings = SETTINGS) -> tuple[PressureHead, ScriptedTransport]:
+# The head reads the stage's top speed (`get maxspeed`) before its first move, to start
+# polling near the end of a long move. A stage this fast leaves no wait before the polls.
+FAST_MAXSPEED = "@01 0 OK IDLE -- 1638400000"  # 1e9 microsteps/s
+
+
+def head(
+    script: list, settings: HeadSettings = SETTINGS, maxspeed: str = FAST_MAXSPEED
+) -> tuple[PressureHead, ScriptedTransport]:
+    moves = [i for i, (sent, _) in enumerate(script) if sent.startswith("/1 move abs")]
+    if moves:
+        script = [*script[: moves[0]], ("/1 get maxspeed", maxspeed), *script[moves[0] :]]
     transport = ScriptedTransport(script)
     return PressureHead(ZaberStage(transport, 1, METRES_PER_STEP), settings), transport
 
@@ -337,3 +347,45 @@ def test_transducer_garbled_reply_names_it():
 def test_transducer_unknown_unit_refused():
     with pytest.raises(ConfigError, match="furlong"):
         PressureTransducer(ScriptedTransport([]), "furlong")
+
+
+def test_a_long_move_is_polled_from_one_interval_before_its_least_travel_time():
+    # 1e5 microsteps/s: the move of `target` steps takes at least target / 1e5 s; the head
+    # sleeps until one poll interval before that, then polls as before.
+    target = expected_steps(1370.0)
+    ph, transport = head(
+        [
+            ("/1 get pos", idle(SETTINGS.head_zero_steps)),
+            (f"/1 move abs {target}", busy(SETTINGS.head_zero_steps)),
+            ("/1 get pos", busy(target - 3)),
+            ("/1 get pos", idle(target)),
+        ],
+        maxspeed="@01 0 OK IDLE -- 163840",
+    )
+    clock = VirtualClock()
+    ph.set_pressure_pa(1370.0, clock)
+    transport.assert_all_used()
+    travel_s = (target - SETTINGS.head_zero_steps) / 1e5
+    assert 2 * SETTINGS.poll_interval_s < travel_s < SETTINGS.move_timeout_s
+    # asleep until one interval before the travel time, one busy poll and its interval, the settle
+    assert clock.now() == pytest.approx(
+        travel_s - SETTINGS.poll_interval_s + SETTINGS.poll_interval_s + SETTINGS.settle_time_s
+    )
+
+
+def test_a_stage_that_does_not_tell_its_speed_is_polled_from_the_start(caplog: pytest.LogCaptureFixture):
+    target = expected_steps(1370.0)
+    ph, transport = head(
+        [
+            ("/1 get pos", idle(SETTINGS.head_zero_steps)),
+            (f"/1 move abs {target}", busy(SETTINGS.head_zero_steps)),
+            ("/1 get pos", busy(target // 2)),
+            ("/1 get pos", idle(target)),
+        ],
+        maxspeed="@01 0 RJ IDLE -- BADCOMMAND",
+    )
+    clock = VirtualClock()
+    ph.set_pressure_pa(1370.0, clock)
+    transport.assert_all_used()
+    assert clock.now() == pytest.approx(SETTINGS.poll_interval_s + SETTINGS.settle_time_s)  # one busy poll
+    assert "no top speed" in caplog.text

@@ -26,6 +26,9 @@ from dea_bench.units import TRANSDUCER_UNITS_PA  # one table for the bench file,
 
 log = logging.getLogger(__name__)
 
+# Zaber ASCII's speed unit: a `maxspeed` of 1.6384 is 1 microstep/s (the protocol manual).
+MAXSPEED_UNITS_PER_STEP_S = 1.6384
+
 
 @dataclass(frozen=True)
 class ZaberReply:
@@ -174,6 +177,17 @@ class ZaberStage:
         except ValueError:
             raise InstrumentError(f"{self.name}: garbled position {reply.data!r} in reply to 'get pos'") from None
 
+    def max_speed_steps_per_s(self) -> float:
+        """Read the speed moves run at (`get maxspeed`), in microsteps/s."""
+        data = self.command("get maxspeed").data
+        try:
+            speed = float(data) / MAXSPEED_UNITS_PER_STEP_S
+        except ValueError:
+            raise InstrumentError(f"{self.name}: garbled speed {data!r} in reply to 'get maxspeed'") from None
+        if not (speed > 0 and math.isfinite(speed)):
+            raise InstrumentError(f"{self.name}: speed {data!r} in reply to 'get maxspeed' is not positive")
+        return speed
+
     def home(self) -> ZaberReply:
         """Start homing (clears the WR 'no reference position' flag when done)."""
         return self.command("home")
@@ -194,9 +208,15 @@ class ZaberStage:
         """Clear the clearable warnings; return the flags that were set before."""
         return parse_warning_flags(self.command("warnings clear").data, "warnings clear")
 
-    def wait_until_idle(self, clock: Clock, timeout_s: float, poll_interval_s: float) -> ZaberReply:
-        """Poll `get pos` every `poll_interval_s` until IDLE; InstrumentTimeout after `timeout_s`."""
+    def wait_until_idle(
+        self, clock: Clock, timeout_s: float, poll_interval_s: float, travel_s: float = 0.0
+    ) -> ZaberReply:
+        """Poll `get pos` every `poll_interval_s` until IDLE; InstrumentTimeout after `timeout_s`.
+
+        `travel_s`: the least time the move can take (its distance at the top speed): the
+        polls start one interval before it (a 28 s move: 3 polls, not 280)."""
         start_s = clock.now()
+        clock.sleep(min(travel_s - poll_interval_s, timeout_s))  # nothing for a short or unknown move
         while True:
             reply = self.poll()
             if not reply.busy:
@@ -267,6 +287,7 @@ class PressureHead:
         self.stage = stage
         self.settings = settings
         self.commanded_pressure_pa: float | None = None
+        self._speed_steps_per_s: float | None = None  # the stage's top speed, read at the first move
 
     def steps_for_pressure(self, pressure_pa: float) -> int:
         """Stage position (microsteps) that gives `pressure_pa`, rounded to a whole step."""
@@ -295,10 +316,11 @@ class PressureHead:
                 f"{self.stage.name}: {pressure_pa!r} Pa needs position {target_steps} steps, outside the "
                 f"travel [{s.min_position_steps}, {s.max_position_steps}]; nothing sent"
             )
-        self._prepare(clock)
+        start_steps = self._prepare(clock)
+        travel_s = self._travel_s(abs(target_steps - start_steps))
         self.commanded_pressure_pa = None  # unknown while moving
         self.stage.move_abs_steps(target_steps)
-        final = self._wait(clock)
+        final = self._wait(clock, travel_s)
         if final.has_warning:
             raise InstrumentError(
                 f"{self.stage.name}: move to {target_steps} steps ended with warning {final.warning} "
@@ -312,8 +334,20 @@ class PressureHead:
         log.info("pressure head: %.1f Pa (%d steps)", self.commanded_pressure_pa, target_steps)
         return self.commanded_pressure_pa
 
-    def _prepare(self, clock: Clock) -> None:
-        """Deal with the flags left from before: home if unreferenced, clear an interruption."""
+    def _travel_s(self, distance_steps: int) -> float:
+        """The least time a move of `distance_steps` takes: at the stage's top speed (read once;
+        0, so polled from the start, when the stage does not tell it)."""
+        if self._speed_steps_per_s is None:
+            try:
+                self._speed_steps_per_s = self.stage.max_speed_steps_per_s()
+            except InstrumentError as exc:
+                log.warning("%s: no top speed (%s): a move is polled from its start", self.stage.name, exc)
+                self._speed_steps_per_s = math.inf
+        return distance_steps / self._speed_steps_per_s
+
+    def _prepare(self, clock: Clock) -> int:
+        """Deal with the flags left from before: home if unreferenced, clear an interruption.
+        Return the position the move starts from, microsteps."""
         reply = self.stage.poll()
         if reply.warning.startswith("F"):  # F* flags are faults (FS stall, FQ encoder...)
             raise InstrumentError(f"{self.stage.name}: fault flag {reply.warning} before moving: {reply}")
@@ -328,11 +362,12 @@ class PressureHead:
         if reply.has_warning:
             log.info("%s: clearing warning %s before moving", self.stage.name, reply.warning)
             self.stage.clear_warnings()
+        return self.stage.position_from_reply(reply)
 
-    def _wait(self, clock: Clock) -> ZaberReply:
+    def _wait(self, clock: Clock, travel_s: float = 0.0) -> ZaberReply:
         s = self.settings
         try:
-            return self.stage.wait_until_idle(clock, s.move_timeout_s, s.poll_interval_s)
+            return self.stage.wait_until_idle(clock, s.move_timeout_s, s.poll_interval_s, travel_s)
         except InstrumentTimeout:
             self.stage.make_safe()  # a move that never ends is stopped where it is
             raise
