@@ -60,3 +60,20 @@ print(sorted(m for m in set(sys.modules) - before if m.split(".")[0] in roots))
     done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr
     assert done.stdout.strip().splitlines()[-1] == "[]"
+
+
+def test_a_fresh_process_s_dry_run_prints_its_timings_as_one_json_line(tmp_path: Path) -> None:
+    """The runner benchmark's headline is the fastest of three first runs in fresh processes;
+    each child (`python -m dea_bench.benchmarks.runner`) prints its run's figures on one line."""
+    import json
+    import subprocess
+    import sys
+
+    done = subprocess.run(
+        [sys.executable, "-m", "dea_bench.benchmarks.runner"], capture_output=True, text=True, timeout=300, cwd=tmp_path
+    )
+    assert done.returncode == 0, done.stderr
+    figures = json.loads(done.stdout.strip().splitlines()[-1])
+    assert figures["status"] == "completed" and figures["steps"] == 31
+    assert figures["speedup"] == figures["bench_s"] / figures["wall_s"] > 1.0
+    assert figures["imports_s"] > 0.0 and figures["speedup_with_imports"] < figures["speedup"]

@@ -316,10 +316,7 @@ def main(json_output: bool, out_dir: Path) -> int:
         tempfile.TemporaryDirectory(prefix="dea-bench-runner-") as tmp,
         _quiet("dea_bench"),
     ):
-        imports_s = import_run_modules()
-        figures = dry_run(protocol, Path(tmp) / "dry-run")
-        figures["imports_s"] = imports_s
-        figures["speedup_with_imports"] = figures["bench_s"] / (figures["wall_s"] + imports_s)
+        figures = first_dry_run(protocol, Path(tmp) / "dry-run")
         _fastest_of_fresh_runs(figures)
         timed = dry_run(protocol, Path(tmp) / "dry-run-split", split_parts=True)
         figures["wall_split_s"], figures["split_wall_s"] = timed["wall_split_s"], timed["wall_s"]
@@ -359,6 +356,15 @@ def _child_dry_run() -> dict[str, Any]:
     return figures
 
 
+def first_dry_run(protocol: Protocol, folder: Path) -> dict[str, Any]:
+    """A process's first dry run (`dry_run`), its imports timed apart (`import_run_modules`)."""
+    imports_s = import_run_modules()
+    figures = dry_run(protocol, folder)
+    figures["imports_s"] = imports_s
+    figures["speedup_with_imports"] = figures["bench_s"] / (figures["wall_s"] + imports_s)
+    return figures
+
+
 def _child_main() -> None:
     """A fresh process's one dry run: its timings as one line of JSON on stdout."""
     with (
@@ -366,10 +372,7 @@ def _child_main() -> None:
         tempfile.TemporaryDirectory(prefix="dea-bench-runner-") as tmp,
         _quiet("dea_bench"),
     ):
-        imports_s = import_run_modules()
-        figures = dry_run(protocol, Path(tmp) / "dry-run")
-    figures["imports_s"] = imports_s
-    figures["speedup_with_imports"] = figures["bench_s"] / (figures["wall_s"] + imports_s)
+        figures = first_dry_run(protocol, Path(tmp) / "dry-run")
     print(json.dumps({k: v for k, v in figures.items() if isinstance(v, (int, float, str)) or v is None}))
 
 
