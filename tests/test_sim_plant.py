@@ -348,3 +348,25 @@ def test_an_idle_plant_skips_its_steps_and_reads_the_same(monkeypatch: pytest.Mo
     assert np.allclose(skipping, stepping, rtol=0.0, atol=1e-9)
     # The slews (0.3 s of substeps) step in both; of the 200 ticks, the idle ones skip.
     assert steps["stepping"] - steps["skipping"] > 100
+
+
+def test_the_daq_remembers_only_a_plain_scan_that_ran_without_error() -> None:
+    """A watchdog's scan line, run once through the SCPI layer, is measured again without it:
+    the same reply as the SCPI path gives; a compound line, a scan with a range or a bad
+    channel list goes through the SCPI layer every time (its replies and errors as before)."""
+    from dea_bench.simulators.meter import MonitorWiring, SimulatedDaq
+
+    plant = make_plant(monitor_noise_v=0.0)
+    pressurise(plant, 1370.0)
+    plant.set_generator(2.0, True, math.inf)
+    plant.clock.sleep(0.1)
+    daq = SimulatedDaq(plant, MonitorWiring())
+    scan = "MEAS:VOLT:DC? (@101,102)"
+    first = daq.handle_line(scan)
+    assert daq._scans == {scan: [101, 102]}
+    assert daq.handle_line(scan) == first == daq.scpi.handle_line(scan)
+    assert daq.handle_line(scan + ";*OPC?") == first + ";1"
+    assert daq.handle_line("MEAS:VOLT:DC? AUTO,(@101)") == first.split(",")[0]
+    assert daq.handle_line("MEAS:VOLT:DC? (@999)") is None and daq.handle_line("SYST:ERR?").startswith("-222")
+    assert daq.handle_line("MEAS:VOLT:DC? (@999)") is None and daq.handle_line("SYST:ERR?").startswith("-222")
+    assert list(daq._scans) == [scan]

@@ -55,7 +55,7 @@ class VirtualClock:
     def __init__(self, start_s: float = 0.0) -> None:
         self._now_s = float(start_s)
         self._lock = threading.RLock()
-        self._listeners: list[Callable[[float, float], None]] = []
+        self._listeners: tuple[Callable[[float, float], None], ...] = ()  # replaced, never changed in place
         self._tickers: list[_Ticker] = []
 
     def now(self) -> float:
@@ -77,7 +77,7 @@ class VirtualClock:
                     return
                 ticker, t_to = self._next_tick(t_from, end_s)
                 self._now_s = t_to
-                for listener in list(self._listeners):
+                for listener in self._listeners:
                     listener(t_from, t_to)
             if ticker is None:
                 return
@@ -88,7 +88,7 @@ class VirtualClock:
     def add_listener(self, listener: Callable[[float, float], None]) -> None:
         """Call `listener(t_from_s, t_to_s)` after every advance."""
         with self._lock:
-            self._listeners.append(listener)
+            self._listeners = (*self._listeners, listener)
 
     def every(self, period_s: float, callback: Callable[[float], None]) -> Callable[[], None]:
         """Call `callback(t_s)` at every t = now + k * period_s (k = 1, 2, ...) that bench time

@@ -58,6 +58,8 @@ class SimulatedDaq:
         self._serial = serial
         self._noise = noise  # None: the plant's generator
         self._normals: list[float] = []  # this session's next standard normals
+        self._scans: dict[str, list[int]] = {}  # plain scan lines run before -> their channels
+        self._scanned: list[int] | None = None  # the channels of the plain scan just run
         self._sessions = 0
         self._sessions_lock = threading.Lock()
         self.scpi = ScpiDevice(f"DEA-BENCH,SIMDAQ,{serial},1.0")
@@ -83,8 +85,20 @@ class SimulatedDaq:
         return sigma * self._normals.pop()
 
     def handle_line(self, line: str) -> str | None:
-        """Execute one SCPI message line; return the reply line or None."""
-        return self.scpi.handle_line(line)
+        """Execute one SCPI message line; return the reply line or None.
+
+        A line that was a plain scan before (`MEAS:VOLT:DC? (@...)` alone, run without
+        error) is remembered with its channels and measured again without the SCPI layer:
+        the same reply for the same text (a watchdog sends one line 200 times a second)."""
+        channels = self._scans.get(line)
+        if channels is not None:
+            return self._scan_reply(channels)
+        self._scanned = None
+        reply = self.scpi.handle_line(line)
+        scanned, self._scanned = self._scanned, None
+        if scanned is not None and self.scpi.is_one_unit(line) and len(self._scans) < 64:
+            self._scans[line] = scanned
+        return reply
 
     def read_input_v(self, channel: int) -> float:
         """Return the voltage at DAQ input `channel`, V (monitor output plus noise)."""
@@ -115,4 +129,9 @@ class SimulatedDaq:
             if setting.strip().upper() not in ("AUTO", "DEF", "DEFAULT"):
                 parse_number(setting, minimum=0.0, maximum=1000.0, units={"V": 1.0})
         channels = scpi_channel_list(params[-1], CHANNEL_RANGE)
+        if len(params) == 1:  # the plain form: `handle_line` may remember it
+            self._scanned = channels
+        return self._scan_reply(channels)
+
+    def _scan_reply(self, channels: list[int]) -> str:
         return ",".join([f"{value:+.8E}" for value in self.read_inputs_v(channels)])

@@ -353,6 +353,10 @@ class ScpiDevice:
                 replies.append(reply)
         return ";".join(replies) if replies else None
 
+    def is_one_unit(self, line: str) -> bool:
+        """True when `line` has been parsed as one whole message unit (no `;`, no path before it)."""
+        return (line, ()) in self._parsed
+
     def _execute(self, unit: str, previous_path: list[str]) -> tuple[str | None, list[str]]:
         # A message unit's parse depends only on its text and the path before it; remembered
         # (a client sends the same few units thousands of times: the watchdog's scan at 200 Hz).
