@@ -336,7 +336,7 @@ def _fastest_of_fresh_runs(figures: dict[str, Any]) -> None:
     """Take the headline (wall time, speedup) from the fastest of FRESH_RUNS first dry runs,
     each in a fresh process (this one's and FRESH_RUNS - 1 children's): each is still the
     ratio in one run, with a process's first-run costs; the fastest filters out the other
-    load of a shared machine, which only ever slows a run (±20 % here). All are kept."""
+    load of a shared machine, which only ever slows a run (+-25 % here). All are kept."""
     runs = [figures] + [_child_dry_run() for _ in range(FRESH_RUNS - 1)]
     figures["fresh_speedups"] = [run["speedup"] for run in runs]
     best = max(runs, key=lambda run: run["speedup"])

@@ -178,10 +178,7 @@ class InstrumentGate:
         """Count this command (`before_command`) and return why it gets no answer:
         "disconnected", "timed_out", or None (one look at the faults for both)."""
         self._plant.count_command(self.instrument)
-        injector = self._injector
-        if not (injector._disconnected or injector._timed_out):  # none fired: no call for the usual case
-            return None
-        return injector.refusal(self.instrument)
+        return self._injector.refusal(self.instrument)
 
     def disconnected(self) -> bool:
         return self._injector.disconnected(self.instrument)
@@ -190,6 +187,4 @@ class InstrumentGate:
         return self._injector.timed_out(self.instrument)
 
     def filter_reply(self, reply: str) -> str:
-        if not self._injector._garble_left:  # no garbled fault has fired
-            return reply
         return garble(reply) if self._injector.take_garble(self.instrument) else reply

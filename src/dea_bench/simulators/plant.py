@@ -53,7 +53,7 @@ PROFILE_GRID_PA = 5.0  # the frames' shape: solved once per cell of this pressur
 PROFILE_NODE_V = 500.0  # ... at voltage nodes this far apart, interpolated between them
 PROFILE_GRID_V = 25.0  # ... (or once per cell of this voltage where a node has no taut state)
 PROFILE_RTOL = 1e-7  # the ODE's relative tolerance for a frame's shape: 1.5e-7 of the apex (1 nm; a pixel is ~25-50 um)
-PROFILE_MISMATCH = 5e-4  # with the water column: |R*/pole - 1| accepted, ~1e-5 of the apex (0.003 px)
+PROFILE_MISMATCH = 5e-4  # with the water column: |R*/pole - 1| accepted (the shape within 1e-4 of the apex)
 _NO_EQUILIBRIUM = ("beyond_snap_through", "beyond_limit_pressure")
 
 
