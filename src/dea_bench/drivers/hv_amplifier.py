@@ -46,9 +46,6 @@ def read_monitors(
 ) -> tuple[float | None, float | None]:
     """Read both monitors in one scan of `meter` (`read_voltages_v`); (V, A), None for a
     monitor that is not fitted (and no query when neither is)."""
-    if voltage is not None and current is not None and voltage.channel != current.channel:
-        monitor_v, current_v = meter.read_voltages_v([voltage.channel, current.channel])  # the usual wiring
-        return voltage_from_monitor_v(voltage, monitor_v), current_from_monitor_a(current, current_v)
     channels = [m.channel for m in (voltage, current) if m is not None]
     if not channels:
         return None, None

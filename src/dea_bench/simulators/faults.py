@@ -50,8 +50,7 @@ class FaultInjector:
     def __init__(self, specs: list[FaultSpec], lock: threading.RLock, start_s: float) -> None:
         self._lock = lock
         self._start_s = start_s
-        # The faults not fired yet (public: a plant's idle step looks at it before asking more).
-        self.armed: list[FaultSpec] = list(specs)
+        self._armed: list[FaultSpec] = list(specs)
         self.fired: list[tuple[float, FaultSpec]] = []
         self._commands: dict[str, int] = {}
         self._timed_out: set[str] = set()
@@ -63,9 +62,9 @@ class FaultInjector:
     # ---- triggers ---------------------------------------------------------------------
     def due_times(self) -> list[float]:
         """Return the absolute bench times (s) of armed after_s faults (for the integrator)."""
-        if not self.armed:
+        if not self._armed:
             return []
-        return [self._start_s + spec.after_s for spec in self.armed if spec.after_s is not None]
+        return [self._start_s + spec.after_s for spec in self._armed if spec.after_s is not None]
 
     def check_plant(self, t_s: float, hv_output_v: float) -> list[FaultSpec]:
         """Fire the armed faults whose after_s or at_voltage trigger is met at bench time `t_s`.
@@ -73,10 +72,10 @@ class FaultInjector:
         Returns the faults that fired (the plant applies breakdown, rupture and leak, and
         logs them all). Called with the plant's lock held.
         """
-        if not self.armed:
+        if not self._armed:
             return []
         due = []
-        for spec in list(self.armed):
+        for spec in list(self._armed):
             if spec.after_s is not None and t_s - self._start_s >= spec.after_s - 1e-12:
                 due.append(spec)
             elif spec.at_voltage is not None and hv_output_v >= spec.at_voltage:
@@ -93,11 +92,11 @@ class FaultInjector:
         with self._lock:
             count = self._commands.get(instrument, 0) + 1
             self._commands[instrument] = count
-            if not self.armed:  # the usual case: nothing left to fire
+            if not self._armed:  # the usual case: nothing left to fire
                 return []
             due = [
                 spec
-                for spec in self.armed
+                for spec in self._armed
                 if spec.after_commands is not None and spec.instrument == instrument and count > spec.after_commands
             ]
             for spec in due:
@@ -106,7 +105,7 @@ class FaultInjector:
 
     def _fire(self, spec: FaultSpec, t_s: float) -> None:
         """Disarm and record `spec`; set the instrument-side state of the kinds that have one."""
-        self.armed.remove(spec)
+        self._armed.remove(spec)
         self.fired.append((t_s, spec))
         log.info("fault fires: %s (%s)", spec.kind, spec.trigger)
         target = spec.target
@@ -127,10 +126,6 @@ class FaultInjector:
     def register_server(self, instrument: str, server: Droppable) -> None:
         """Let a serial_disconnect fault drop `server`'s connections when it fires."""
         self._servers[instrument] = server
-
-    def timed_out(self, instrument: str) -> bool:
-        with self._lock:
-            return instrument in self._timed_out
 
     def refusal(self, instrument: str) -> str | None:
         """Return "disconnected" or "timed_out" for an instrument that gets no answer, else None."""
@@ -170,21 +165,14 @@ class InstrumentGate:
         self._injector = plant.faults
         self.instrument = instrument
 
-    def before_command(self) -> None:
-        """Bring the plant up to now (real clock), then count this command."""
-        self._plant.count_command(self.instrument)
-
     def admit(self) -> str | None:
-        """Count this command (`before_command`) and return why it gets no answer:
-        "disconnected", "timed_out", or None (one look at the faults for both)."""
+        """Bring the plant up to now (real clock), count this command, and return why it gets
+        no answer: "disconnected", "timed_out", or None (one look at the faults for both)."""
         self._plant.count_command(self.instrument)
         return self._injector.refusal(self.instrument)
 
     def disconnected(self) -> bool:
         return self._injector.disconnected(self.instrument)
-
-    def timed_out(self) -> bool:
-        return self._injector.timed_out(self.instrument)
 
     def filter_reply(self, reply: str) -> str:
         return garble(reply) if self._injector.take_garble(self.instrument) else reply

@@ -41,35 +41,35 @@ class InProcessTransport(BaseTransport):
         debug = log.isEnabledFor(logging.DEBUG)
         if debug:
             log.debug("%s <- %r", self.name, message)
-        gate = self._gate
-        if gate is not None:
-            refusal = gate.admit()
-            if refusal == "disconnected":
-                raise InstrumentError(
-                    f"{self.name}: link failed sending {message!r}: the simulated instrument dropped the connection"
-                )
-            if refusal == "timed_out":
-                raise InstrumentTimeout(f"{self.name}: no reply to {message!r} within {self.timeout_s} s")
-        reply = self._handler.handle_line(message)
+        try:
+            reply = self._exchange(message)
+        except OSError as exc:
+            raise InstrumentError(f"{self.name}: link failed sending {message!r}: {exc}") from exc
         if reply is None:
             raise InstrumentTimeout(f"{self.name}: no reply to {message!r} within {self.timeout_s} s")
-        if gate is not None:
-            reply = gate.filter_reply(reply)
         if debug:
             log.debug("%s -> %r", self.name, reply)
         return reply
 
     def _write(self, message: str) -> None:
+        reply = self._exchange(message)
+        if reply is not None:
+            self._replies.append(reply)
+
+    def _exchange(self, message: str) -> str | None:
+        """Hand `message` through the gate to the instrument; its reply, or None (no reply, or a
+        hung instrument, which neither acts nor answers); OSError for a dropped connection."""
         gate = self._gate
         if gate is not None:
             refusal = gate.admit()
             if refusal == "disconnected":
                 raise OSError("the simulated instrument dropped the connection")
             if refusal == "timed_out":
-                return  # a hung instrument neither acts nor answers
+                return None
         reply = self._handler.handle_line(message)
-        if reply is not None:
-            self._replies.append(gate.filter_reply(reply) if gate is not None else reply)
+        if reply is not None and gate is not None:
+            reply = gate.filter_reply(reply)
+        return reply
 
     def _read(self) -> str:
         if not self._replies:

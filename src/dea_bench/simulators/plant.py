@@ -254,7 +254,7 @@ class Plant:
         self.faults = FaultInjector(settings.sim.faults, self._lock, self.start_s)
         add_listener = getattr(clock, "add_listener", None)
         if add_listener is not None:
-            add_listener(self._on_clock)
+            add_listener(lambda t_from, t_to: self._advance_locked(t_to))
         # The model's first answer loads its table (and, with the water column, scipy's root
         # finder: ~0.3 s): here, not later under the lock while an instrument's reply waits.
         self._truth_now()
@@ -286,18 +286,12 @@ class Plant:
         with self._lock:
             self._advance(t_to)
 
-    def _on_clock(self, t_from: float, t_to: float) -> None:
-        """A virtual clock's listener: integrate up to its new time."""
-        with self._lock:
-            self._advance(t_to)
-
     def _advance(self, t_to: float) -> None:
         if self._t_s < t_to and self._settled():
             # Nothing moves: a step would give the same state. Time passes, the faults' own
             # triggers are still checked (an after_s fault lands on a step boundary, below).
             self._t_s = t_to
-            if self.faults.armed:
-                self._apply_faults(self.faults.check_plant(self._t_s, self._v_out))
+            self._apply_faults(self.faults.check_plant(self._t_s, self._v_out))
             return
         before = None
         while self._t_s < t_to:
@@ -360,7 +354,7 @@ class Plant:
         """True when the last step left the plant idle and nothing has changed it since, and
         no after_s fault is due before the next step ends (a step would then change nothing)."""
         settled = self._settled_state
-        if settled is None or (self.faults.armed and self.faults.due_times()) or settled != self._state_signature():
+        if settled is None or self.faults.due_times() or settled != self._state_signature():
             return False
         if self._waveform is None:
             # Everything `_changing` reads is in the signature (the settings by identity), and
@@ -511,9 +505,7 @@ class Plant:
 
     def monitor_outputs(self) -> tuple[float, float]:
         """Return (true HV output V, true output current A) at one instant (a meter's scan)."""
-        now = self._clock.now()  # `update`, inline: 200 scans a second
-        if now > self._t_s:
-            self._advance_locked(now)
+        self.update()
         with self._lock:
             current_a = self._spike_a if self._t_s < self._spike_until_s else self._current_a
             return self._v_out, current_a
@@ -647,9 +639,7 @@ class Plant:
 
     def count_command(self, instrument: str) -> None:
         """Bring the plant up to now (real clock), count one command to `instrument`, apply what fires."""
-        now = self._clock.now()  # `update`, inline: every command of every instrument passes here
-        if now > self._t_s:
-            self._advance_locked(now)
+        self.update()
         with self._lock:
             fired = self.faults.count_command(instrument, self._t_s)
             if fired:

@@ -322,12 +322,8 @@ class ScpiDevice:
         """Execute one message; return the replies joined by `;`, or None if no query."""
         parsed = self._parsed.get((line, ()))
         if parsed is not None:  # a one-unit message parsed before (the watchdog's scan): run it
-            handler, suffixes, params, _ = parsed
             try:
-                if suffixes is None:
-                    return self._common(str(handler), list(params))
-                assert callable(handler)
-                return handler(list(suffixes), list(params))
+                return self._run(parsed, [])[0]
             except ScpiError as exc:
                 self.push_error(exc.code, exc.detail)
                 return None
