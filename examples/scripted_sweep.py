@@ -22,7 +22,7 @@ from pathlib import Path
 from typing import Any
 
 import dea_bench as db
-from dea_bench.ramp import ramp_points
+from dea_bench.core.ramp import ramp_points
 
 PRESSURE_PA = 1370.0
 VOLTAGES_V = [0.0, 500.0, 1000.0, 1500.0, 2000.0]

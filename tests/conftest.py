@@ -18,7 +18,7 @@ import pytest
 from hypothesis import settings
 
 from dea_bench.bench import Bench, load_bench, open_bench
-from dea_bench.clock import RealClock
+from dea_bench.core.clock import RealClock
 
 # Property tests draw the same examples on every run (CI included): a failure is then a
 # regression, reproducible from the test alone, not luck of the draw.

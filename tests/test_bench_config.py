@@ -5,8 +5,8 @@ from pathlib import Path
 import pytest
 
 from dea_bench.bench import Bench, BenchConfig, HvOffUnverified, load_bench, open_bench
-from dea_bench.clock import VirtualClock
-from dea_bench.errors import ConfigError, InstrumentError
+from dea_bench.core.clock import VirtualClock
+from dea_bench.core.errors import ConfigError, InstrumentError
 from dea_bench.simulators.config import FaultSpec, SimulationConfig
 
 BENCHES = Path(__file__).resolve().parents[1] / "benches"

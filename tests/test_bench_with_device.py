@@ -18,7 +18,8 @@ import numpy as np
 import pytest
 
 from dea_bench.bench import Bench
-from dea_bench.clock import Clock
+from dea_bench.core.clock import Clock
+from dea_bench.core.ramp import ramp_points
 from dea_bench.drivers.function_generator import (
     HIGH_Z_REPLY_MIN_OHM,
     LEVEL_TOLERANCE_V,
@@ -26,7 +27,6 @@ from dea_bench.drivers.function_generator import (
     parse_float_reply,
 )
 from dea_bench.drivers.pressure_head import PressureHead
-from dea_bench.ramp import ramp_points
 
 pytestmark = pytest.mark.device
 

@@ -9,7 +9,7 @@ import pytest
 
 from dea_bench.bench import load_bench
 from dea_bench.cli import main
-from dea_bench.errors import ConfigError
+from dea_bench.core.errors import ConfigError
 
 ROOT = Path(__file__).resolve().parents[1]
 

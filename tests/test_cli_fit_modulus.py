@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from dea_bench.cli import main
-from dea_bench.constants import VACUUM_PERMITTIVITY_F_PER_M
+from dea_bench.core.constants import VACUUM_PERMITTIVITY_F_PER_M
 
 EPS = 2.72 * VACUUM_PERMITTIVITY_F_PER_M
 TRUE_E_PA = 1.1e6

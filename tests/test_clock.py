@@ -2,7 +2,7 @@ import threading
 
 import pytest
 
-from dea_bench.clock import VirtualClock
+from dea_bench.core.clock import VirtualClock
 
 
 def test_virtual_clock_advances_at_once_and_tells_listeners():

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from dea_bench import constants
+from dea_bench.core import constants
 
 SRC = Path(__file__).parents[1] / "src" / "dea_bench"
 HOME = SRC / "constants.py"
@@ -47,7 +47,7 @@ def test_the_constants_are_the_standard_values() -> None:
 @pytest.mark.parametrize("path", sorted(p for p in SRC.rglob("*.py") if p != HOME), ids=lambda p: p.name)
 def test_no_other_module_writes_a_constant(path: Path) -> None:
     copies = copies_in(path.read_text(encoding="utf-8"))
-    assert not copies, f"{path.relative_to(SRC)}: import these from dea_bench.constants: {'; '.join(copies)}"
+    assert not copies, f"{path.relative_to(SRC)}: import these from dea_bench.core.constants: {'; '.join(copies)}"
 
 
 def test_the_finder_sees_a_copy() -> None:

@@ -2,9 +2,9 @@ import cv2
 import numpy as np
 import pytest
 
-from dea_bench.clock import VirtualClock
+from dea_bench.core.clock import VirtualClock
+from dea_bench.core.errors import InstrumentError
 from dea_bench.drivers.camera import OpenCVCamera, ReplayCamera, as_frame_image, open_camera
-from dea_bench.errors import InstrumentError
 
 
 def write_pngs(folder, count: int, gray: bool = True) -> list[np.ndarray]:

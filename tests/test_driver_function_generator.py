@@ -2,6 +2,7 @@ import math
 
 import pytest
 
+from dea_bench.core.errors import InstrumentError, InstrumentTimeout, LimitError
 from dea_bench.drivers.function_generator import AFG3000
 from dea_bench.drivers.scpi import (
     format_number,
@@ -10,7 +11,6 @@ from dea_bench.drivers.scpi import (
     parse_float_reply,
     parse_idn,
 )
-from dea_bench.errors import InstrumentError, InstrumentTimeout, LimitError
 from scripted_transport import ScriptedTransport
 
 IDN = "TEKTRONIX,AFG3022C,C012345,SCPI:99.0 FV:1.0.9"

@@ -4,11 +4,11 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
+from dea_bench.core.errors import InstrumentError, InstrumentTimeout, LimitError
 from dea_bench.drivers.function_generator import AFG3000
 from dea_bench.drivers.hv_amplifier import AmplifierSettings, HVAmplifier, Monitor
 from dea_bench.drivers.meter import ScpiMeter
 from dea_bench.drivers.scpi import format_number
-from dea_bench.errors import InstrumentError, InstrumentTimeout, LimitError
 from scripted_transport import ScriptedTransport
 from test_driver_function_generator import LEVEL, NO_ERROR, configure_script
 

@@ -1,7 +1,7 @@
 import pytest
 
+from dea_bench.core.errors import InstrumentError, InstrumentTimeout, LimitError
 from dea_bench.drivers.meter import ScpiMeter, measure_command
-from dea_bench.errors import InstrumentError, InstrumentTimeout, LimitError
 from scripted_transport import ScriptedTransport
 
 

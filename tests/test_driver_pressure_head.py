@@ -2,7 +2,8 @@ import math
 
 import pytest
 
-from dea_bench.clock import VirtualClock
+from dea_bench.core.clock import VirtualClock
+from dea_bench.core.errors import ConfigError, InstrumentError, InstrumentTimeout, LimitError, SafetyAbort
 from dea_bench.drivers.pressure_head import (
     TRANSDUCER_UNITS_PA,
     HeadSettings,
@@ -15,7 +16,6 @@ from dea_bench.drivers.pressure_head import (
     parse_warning_flags,
     parse_zaber_reply,
 )
-from dea_bench.errors import ConfigError, InstrumentError, InstrumentTimeout, LimitError, SafetyAbort
 from scripted_transport import ScriptedTransport
 
 METRES_PER_STEP = 1.984375e-7

@@ -10,8 +10,8 @@ import pytest
 import pyvisa
 
 from dea_bench.bench import Bench, BenchConfig, open_bench
-from dea_bench.clock import VirtualClock
-from dea_bench.errors import InstrumentError, InstrumentTimeout
+from dea_bench.core.clock import VirtualClock
+from dea_bench.core.errors import InstrumentError, InstrumentTimeout
 from dea_bench.model.membrane import Membrane
 from dea_bench.vision import measure_frame
 

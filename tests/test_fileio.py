@@ -1,9 +1,9 @@
 import pytest
 from pydantic import BaseModel, ConfigDict
 
-from dea_bench.errors import ConfigError
-from dea_bench.fileio import load_model
-from dea_bench.units import Voltage
+from dea_bench.core.errors import ConfigError
+from dea_bench.core.fileio import load_model
+from dea_bench.core.units import Voltage
 
 
 class _Example(BaseModel):

@@ -19,8 +19,8 @@ from hypothesis import strategies as st
 
 from dea_bench import cli
 from dea_bench.bench import load_bench, open_bench
-from dea_bench.clock import VirtualClock
-from dea_bench.errors import UsageError
+from dea_bench.core.clock import VirtualClock
+from dea_bench.core.errors import UsageError
 from dea_bench.preflight import ModelApi
 from dea_bench.protocol import FramePolicy, load_protocol
 from dea_bench.record import Recorder, claim_run_dir, read_run, read_steps

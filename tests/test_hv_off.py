@@ -9,8 +9,8 @@ from __future__ import annotations
 
 import pytest
 
-from dea_bench.clock import VirtualClock
-from dea_bench.errors import InstrumentTimeout
+from dea_bench.core.clock import VirtualClock
+from dea_bench.core.errors import InstrumentTimeout
 from dea_bench.hv_off import remove_hv
 
 SLEW_V_PER_S = 1.0e4

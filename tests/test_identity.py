@@ -9,7 +9,7 @@ import pytest
 
 from dea_bench.bench import load_bench, open_bench
 from dea_bench.cli import main
-from dea_bench.clock import VirtualClock
+from dea_bench.core.clock import VirtualClock
 from dea_bench.identity import describe_instruments, run_record_fields
 from dea_bench.model.membrane import Membrane
 from dea_bench.record import read_run

@@ -20,19 +20,9 @@ LAYERS: list[tuple[str, tuple[str, ...]]] = [
     (
         "leaves",
         (
-            "errors",
-            "units",
-            "clock",
-            "fileio",
-            "ranges",
-            "constants",
-            "bounded",
-            "signals",
-            "ramp",
-            "addresses",
+            "core",
             "reference",
             "safety",
-            "timing",
             "uniaxial$",  # the package's own __init__ (a docstring); `$`: this name only
         ),
     ),

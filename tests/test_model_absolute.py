@@ -12,7 +12,7 @@ from collections.abc import Callable
 
 import pytest
 
-from dea_bench.errors import ModelInputError
+from dea_bench.core.errors import ModelInputError
 from dea_bench.model import Membrane, predict
 from dea_bench.model import fast as fast_module
 from dea_bench.model import groups as groups_module

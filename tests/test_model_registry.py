@@ -7,7 +7,7 @@ import sys
 import numpy as np
 import pytest
 
-from dea_bench.errors import ModelInputError
+from dea_bench.core.errors import ModelInputError
 from dea_bench.model import DEFAULT_MODEL, MODEL_NAMES, Membrane, predict, registry
 
 WORKED = Membrane(radius_m=0.016, thickness_m=100e-6, youngs_modulus_pa=0.80e6)

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from scipy import integrate, optimize
 
-from dea_bench.errors import ModelInputError
+from dea_bench.core.errors import ModelInputError
 from dea_bench.model import Membrane, predict
 from dea_bench.model.result import BENDING_DOMINATED, OK, OUTSIDE_VALIDITY
 from dea_bench.model.ritz import (

@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from dea_bench.constants import VACUUM_PERMITTIVITY_F_PER_M
-from dea_bench.errors import ModelInputError
+from dea_bench.core.constants import VACUUM_PERMITTIVITY_F_PER_M
+from dea_bench.core.errors import ModelInputError
 from dea_bench.model.uniaxial import (
     fit_youngs_modulus,
     head_for_pressure_m,

@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from dea_bench.constants import STANDARD_GRAVITY_M_S2, WATER_DENSITY_KG_M3
-from dea_bench.errors import ModelInputError
+from dea_bench.core.constants import STANDARD_GRAVITY_M_S2, WATER_DENSITY_KG_M3
+from dea_bench.core.errors import ModelInputError
 from dea_bench.model import Membrane, calibrate_modulus, predict, stability
 from dea_bench.model.fast import ERROR_BOUND, load_table
 from dea_bench.model.groups import groups, water_group

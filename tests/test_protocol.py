@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from dea_bench.errors import ConfigError
+from dea_bench.core.errors import ConfigError
 from dea_bench.protocol import DEFAULT_BREAKDOWN_FIELD_V_PER_M, load_protocol
 
 REPO = Path(__file__).resolve().parents[1]

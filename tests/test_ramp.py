@@ -6,7 +6,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from dea_bench.ramp import ramp_points
+from dea_bench.core.ramp import ramp_points
 
 volts = st.floats(min_value=0.0, max_value=5000.0, allow_nan=False)
 

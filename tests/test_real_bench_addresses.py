@@ -12,8 +12,8 @@ import pytest
 
 from dea_bench.bench import BenchConfig, load_bench, open_bench
 from dea_bench.cli import main
-from dea_bench.clock import VirtualClock
-from dea_bench.errors import ConfigError, InstrumentError, InstrumentTimeout
+from dea_bench.core.clock import VirtualClock
+from dea_bench.core.errors import ConfigError, InstrumentError, InstrumentTimeout
 from dea_bench.simulators.serial_server import TcpLineServer
 
 REPO = Path(__file__).resolve().parents[1]

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from dea_bench.cli import main
-from dea_bench.errors import ConfigError
+from dea_bench.core.errors import ConfigError
 from dea_bench.model import Membrane, predict
 from dea_bench.record import Recorder
 from dea_bench.reference import read_reference

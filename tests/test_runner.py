@@ -16,8 +16,8 @@ from typing import Any
 import numpy as np
 import pytest
 
-from dea_bench.clock import VirtualClock
-from dea_bench.errors import ConfigError, InstrumentError, InstrumentTimeout
+from dea_bench.core.clock import VirtualClock
+from dea_bench.core.errors import ConfigError, InstrumentError, InstrumentTimeout
 from dea_bench.hv_off import HvOffResult, remove_hv
 from dea_bench.preflight import ModelApi
 from dea_bench.protocol import load_protocol

@@ -12,7 +12,7 @@ from types import SimpleNamespace
 import pytest
 import pyvisa
 
-from dea_bench.clock import VirtualClock
+from dea_bench.core.clock import VirtualClock
 from dea_bench.simulators.afg import ChannelState
 from dea_bench.simulators.bench import SimulatedBench, start_simulated_bench
 from dea_bench.simulators.config import SimulationConfig

@@ -10,7 +10,7 @@ import cv2
 import numpy as np
 import pytest
 
-from dea_bench.clock import VirtualClock
+from dea_bench.core.clock import VirtualClock
 from dea_bench.simulators.bench import SimulatedBench, start_simulated_bench
 from dea_bench.simulators.config import SimulationConfig
 from dea_bench.vision import measure_frame

@@ -11,9 +11,9 @@ import pytest
 import pyvisa
 import serial
 
-from dea_bench.clock import VirtualClock
-from dea_bench.errors import ConfigError, InstrumentError
-from dea_bench.fileio import load_model
+from dea_bench.core.clock import VirtualClock
+from dea_bench.core.errors import ConfigError, InstrumentError
+from dea_bench.core.fileio import load_model
 from dea_bench.simulators.bench import SimulatedBench, start_simulated_bench
 from dea_bench.simulators.config import FaultSpec, SimulationConfig
 from dea_bench.simulators.faults import GARBLE_JUNK, garble

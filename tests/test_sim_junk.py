@@ -13,7 +13,7 @@ import socket
 import pytest
 
 from dea_bench.bench import simulated_bench_config
-from dea_bench.clock import VirtualClock
+from dea_bench.core.clock import VirtualClock
 from dea_bench.simulators import start_simulated_bench
 
 BIG = "9" * 5000  # past Python's int-string limit (4300 digits)

@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from dea_bench.clock import VirtualClock
+from dea_bench.core.clock import VirtualClock
 from dea_bench.model import predict
 from dea_bench.model.membrane import Membrane
 from dea_bench.simulators import plant as plant_module

@@ -8,7 +8,7 @@ from types import SimpleNamespace
 import pytest
 import serial
 
-from dea_bench.clock import VirtualClock
+from dea_bench.core.clock import VirtualClock
 from dea_bench.simulators.bench import SimulatedBench, start_simulated_bench
 from dea_bench.simulators.config import SimulationConfig
 from dea_bench.simulators.transducer import PA_PER_UNIT

@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from dea_bench.clock import VirtualClock
-from dea_bench.constants import STANDARD_GRAVITY_M_S2, VACUUM_PERMITTIVITY_F_PER_M
+from dea_bench.core.clock import VirtualClock
+from dea_bench.core.constants import STANDARD_GRAVITY_M_S2, VACUUM_PERMITTIVITY_F_PER_M
 from dea_bench.simulators.uniaxial import (
     SimulatedUniaxialCamera,
     UniaxialPlant,

@@ -11,7 +11,7 @@ from zaber_motion import Units
 from zaber_motion.ascii import Connection
 from zaber_motion.exceptions import CommandFailedException
 
-from dea_bench.clock import VirtualClock
+from dea_bench.core.clock import VirtualClock
 from dea_bench.drivers.pressure_head import ZaberReply, parse_zaber_reply
 from dea_bench.simulators.bench import SimulatedBench, start_simulated_bench
 from dea_bench.simulators.zaber import SPEED_UNITS_PER_STEP_S

@@ -7,7 +7,7 @@ import threading
 import pytest
 import serial
 
-from dea_bench.errors import InstrumentError, InstrumentTimeout
+from dea_bench.core.errors import InstrumentError, InstrumentTimeout
 from dea_bench.transport import SerialTransport, is_serial_address, open_serial, open_transport, open_visa
 
 SHORT_TIMEOUT_S = 0.15  # real sockets: the only waiting in these tests is this timeout

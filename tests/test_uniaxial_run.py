@@ -10,8 +10,8 @@ from typing import Any
 
 import pytest
 
-from dea_bench.clock import VirtualClock
-from dea_bench.errors import InstrumentError, LimitError
+from dea_bench.core.clock import VirtualClock
+from dea_bench.core.errors import InstrumentError, LimitError
 from dea_bench.hv_off import HvOffResult, remove_hv
 from dea_bench.protocol import load_protocol
 from dea_bench.record import Recorder, read_events, read_run, read_steps

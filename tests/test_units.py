@@ -3,7 +3,7 @@ import math
 import pytest
 from pydantic import BaseModel, ValidationError
 
-from dea_bench.units import Length, Pressure, parse_quantity
+from dea_bench.core.units import Length, Pressure, parse_quantity
 
 
 @pytest.mark.parametrize(

@@ -11,10 +11,10 @@ import pytest
 
 from dea_bench.bench import TransducerConfig, load_bench, open_bench
 from dea_bench.cli import main
-from dea_bench.clock import VirtualClock
-from dea_bench.errors import ConfigError
+from dea_bench.core.clock import VirtualClock
+from dea_bench.core.errors import ConfigError
+from dea_bench.core.units import PRESSURE_UNITS_PA, TRANSDUCER_UNITS_PA, name_carries_unit, parse_quantity
 from dea_bench.protocol import load_protocol
-from dea_bench.units import PRESSURE_UNITS_PA, TRANSDUCER_UNITS_PA, name_carries_unit, parse_quantity
 
 ROOT = Path(__file__).resolve().parents[1]
 

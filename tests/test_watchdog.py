@@ -14,8 +14,8 @@ from pathlib import Path
 import pytest
 
 from dea_bench import watchdog as watchdog_module
-from dea_bench.clock import VirtualClock
-from dea_bench.errors import InstrumentError, InstrumentTimeout
+from dea_bench.core.clock import VirtualClock
+from dea_bench.core.errors import InstrumentError, InstrumentTimeout
 from dea_bench.watchdog import MONITOR_COLUMNS, MonitorLog, Sample, Watchdog, WatchdogLimits, judge
 
 LIMITS = WatchdogLimits(

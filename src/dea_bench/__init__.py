@@ -45,8 +45,8 @@ _API: dict[str, str] = {
     "run_protocol": "dea_bench.api",
     "RunOutcome": "dea_bench.api",
     "PreflightRefused": "dea_bench.api",
-    "VirtualClock": "dea_bench.clock",
-    "RealClock": "dea_bench.clock",
+    "VirtualClock": "dea_bench.core.clock",
+    "RealClock": "dea_bench.core.clock",
     "measure_frame": "dea_bench.vision",
     "measure_frames": "dea_bench.vision",
     "ProfileMeasurement": "dea_bench.vision",
@@ -55,7 +55,7 @@ _API: dict[str, str] = {
     "make_report": "dea_bench.report",
     "load_run": "dea_bench.rundata",
     "list_runs": "dea_bench.rundata",
-    "parse_quantity": "dea_bench.units",
+    "parse_quantity": "dea_bench.core.units",
 }
 
 __all__ = ["__version__", *sorted(_API)]

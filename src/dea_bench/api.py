@@ -15,8 +15,8 @@ from pathlib import Path
 from typing import Any
 
 from dea_bench.bench import Bench, BenchConfig, load_bench
-from dea_bench.clock import Clock, RealClock, VirtualClock
-from dea_bench.errors import ConfigError, UsageError
+from dea_bench.core.clock import Clock, RealClock, VirtualClock
+from dea_bench.core.errors import ConfigError, UsageError
 from dea_bench.preflight import StepCheck, preflight
 from dea_bench.protocol import Protocol, load_protocol
 
@@ -112,10 +112,10 @@ def run_protocol(
     `stop_event`: set it (from another thread) to stop the run; SIGTERM sets it too when
     called from the main thread. However the run ends, the bench is made safe and closed.
     """
+    from dea_bench.core.interrupts import sigterm_stops
     from dea_bench.record import claim_run_dir, default_run_dir, release_run_dir
     from dea_bench.runner import run_protocol as _run_protocol
     from dea_bench.session import BenchSession, run_recorder
-    from dea_bench.signals import sigterm_stops
 
     path = None if isinstance(protocol, Protocol) else Path(protocol)
     if path is not None:

@@ -17,10 +17,14 @@ from typing import TYPE_CHECKING, Annotated, Any, Literal
 
 from pydantic import AfterValidator, BaseModel, Field, ValidationInfo, field_validator
 
-from dea_bench.addresses import placeholder_problems
-from dea_bench.bounded import call_bounded
-from dea_bench.clock import Clock, VirtualClock
-from dea_bench.constants import STANDARD_GRAVITY_M_S2, WATER_DENSITY_KG_M3
+from dea_bench.core.addresses import placeholder_problems
+from dea_bench.core.bounded import call_bounded
+from dea_bench.core.clock import Clock, VirtualClock
+from dea_bench.core.constants import STANDARD_GRAVITY_M_S2, WATER_DENSITY_KG_M3
+from dea_bench.core.errors import ConfigError, InstrumentError
+from dea_bench.core.fileio import FILE_MODEL_CONFIG, load_model
+from dea_bench.core.timing import BenchTiming
+from dea_bench.core.units import Acceleration, Current, Density, Duration, Length, Pressure, Speed, Voltage, VoltageRate
 from dea_bench.drivers.camera import Camera, open_camera
 from dea_bench.drivers.function_generator import AFG3000, MAX_LEVEL_HIGH_Z_V
 from dea_bench.drivers.hv_amplifier import AmplifierSettings, HVAmplifier, Monitor
@@ -34,15 +38,11 @@ from dea_bench.drivers.pressure_head import (
     PressureTransducer,
     ZaberStage,
 )
-from dea_bench.errors import ConfigError, InstrumentError
-from dea_bench.fileio import FILE_MODEL_CONFIG, load_model
 from dea_bench.hv_off import HvOffResult, remove_hv
 from dea_bench.identity import bench_identities, identify_at_open
 from dea_bench.model.membrane import Membrane
 from dea_bench.simulators.config import SimulationConfig
-from dea_bench.timing import BenchTiming
 from dea_bench.transport import open_serial, open_visa
-from dea_bench.units import Acceleration, Current, Density, Duration, Length, Pressure, Speed, Voltage, VoltageRate
 from dea_bench.watchdog import WatchdogSessions
 
 if TYPE_CHECKING:

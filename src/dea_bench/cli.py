@@ -18,7 +18,7 @@ import sys
 from collections.abc import Sequence
 
 from dea_bench import __version__
-from dea_bench.errors import ConfigError, DeaBenchError, UsageError
+from dea_bench.core.errors import ConfigError, DeaBenchError, UsageError
 
 # command name: (module in dea_bench.commands, one-line help shown by `dea-bench --help`)
 COMMANDS = {

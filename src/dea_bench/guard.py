@@ -34,17 +34,17 @@ from typing import Any, NoReturn
 
 import numpy as np
 
-from dea_bench.bounded import call_bounded
-from dea_bench.clock import Clock, VirtualClock
-from dea_bench.errors import InstrumentError, InstrumentTimeout, RecordLost, SafetyAbort
+from dea_bench.core.bounded import call_bounded
+from dea_bench.core.clock import Clock, VirtualClock
+from dea_bench.core.errors import InstrumentError, InstrumentTimeout, RecordLost, SafetyAbort
+from dea_bench.core.interrupts import signals_deferred
+from dea_bench.core.ramp import ramp_points
 from dea_bench.head_correction import CORRECT_BEYOND, MAX_MOVES, next_command
 from dea_bench.hv_off import HvOffResult
 from dea_bench.live import safe_live
-from dea_bench.ramp import ramp_points
 from dea_bench.record import Recorder
 from dea_bench.roles import BenchRole, LiveRole
 from dea_bench.safety import RunSafety
-from dea_bench.signals import signals_deferred
 from dea_bench.watchdog import DEFAULT_RATE_HZ, MonitorLog, Watchdog, WatchdogLimits
 
 log = logging.getLogger(__name__)

@@ -22,7 +22,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
-from dea_bench.clock import Clock
+from dea_bench.core.clock import Clock
 
 log = logging.getLogger(__name__)
 

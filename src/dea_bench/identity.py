@@ -15,7 +15,7 @@ from collections.abc import Callable
 from dataclasses import asdict, is_dataclass
 from typing import Any, TypeVar
 
-from dea_bench.errors import InstrumentError, InstrumentTimeout
+from dea_bench.core.errors import InstrumentError, InstrumentTimeout
 
 log = logging.getLogger(__name__)
 T = TypeVar("T")

@@ -16,10 +16,9 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator, model_validator
 
-from dea_bench.errors import ConfigError
-from dea_bench.fileio import FILE_MODEL_CONFIG, load_model, read_toml
-from dea_bench.model.membrane import Membrane
-from dea_bench.ranges import (
+from dea_bench.core.errors import ConfigError
+from dea_bench.core.fileio import FILE_MODEL_CONFIG, load_model, read_toml
+from dea_bench.core.ranges import (
     MAX_PRESSURE_PA,
     MAX_STEPS,
     MAX_VOLTAGE_V,
@@ -28,10 +27,11 @@ from dea_bench.ranges import (
     RADIUS_RANGE_M,
     THICKNESS_RANGE_M,
 )
+from dea_bench.core.timing import BenchTiming
+from dea_bench.core.units import Duration, Fraction, Length, Pressure, Voltage, VoltageRate
+from dea_bench.core.units import Field as ElectricField
+from dea_bench.model.membrane import Membrane
 from dea_bench.safety import RunSafety
-from dea_bench.timing import BenchTiming
-from dea_bench.units import Duration, Fraction, Length, Pressure, Voltage, VoltageRate
-from dea_bench.units import Field as ElectricField
 
 _STRICT = FILE_MODEL_CONFIG
 

@@ -29,8 +29,8 @@ from typing import Any, TextIO
 
 import numpy as np
 
-from dea_bench.errors import RecordLost, UsageError
-from dea_bench.fileio import write_text_atomic
+from dea_bench.core.errors import RecordLost, UsageError
+from dea_bench.core.fileio import write_text_atomic
 
 log = logging.getLogger(__name__)
 

@@ -25,10 +25,10 @@ from pathlib import Path
 
 import numpy as np
 
-from dea_bench.errors import ConfigError
-from dea_bench.units import UNITS
+from dea_bench.core.errors import ConfigError
+from dea_bench.core.units import UNITS
 
-# quantity in the header -> its SI dimension (a key of dea_bench.units.UNITS)
+# quantity in the header -> its SI dimension (a key of dea_bench.core.units.UNITS)
 _QUANTITIES = {
     "voltage": "V",
     "radius": "m",

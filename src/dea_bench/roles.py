@@ -11,7 +11,7 @@ from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any, Protocol
 
 if TYPE_CHECKING:
-    from dea_bench.clock import Clock
+    from dea_bench.core.clock import Clock
     from dea_bench.hv_off import HvOffResult
 
 

@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from dea_bench.errors import RecordLost
+from dea_bench.core.errors import RecordLost
 from dea_bench.record import BUILT_IN_BENCH, read_events, read_run, read_steps
 
 # The apex columns, by stem: steps.csv has <stem>_m (older folders <stem>_mm).
@@ -234,8 +234,8 @@ class RunData:
         """
         text = (self.info.get("protocol") or {}).get("content") or ""
         try:
+            from dea_bench.core.units import FILE_CONTEXT
             from dea_bench.protocol import Protocol, ProtocolFile
-            from dea_bench.units import FILE_CONTEXT
 
             spec = ProtocolFile.model_validate(tomllib.loads(text), context=FILE_CONTEXT)
             modulus_pa = float((self.info.get("specimen") or {}).get("youngs_modulus_pa") or 1e6)

@@ -15,8 +15,10 @@ from dataclasses import dataclass
 from enum import Enum
 from typing import Any
 
-from dea_bench.clock import Clock
-from dea_bench.errors import ConfigError
+from dea_bench.core.clock import Clock
+from dea_bench.core.errors import ConfigError
+from dea_bench.core.interrupts import Terminated, install_sigterm_handler, sigterm_stops
+from dea_bench.core.timing import BenchTiming
 from dea_bench.guard import BenchGuard, LeakCheck, Readings, RunResult, calibration_record
 from dea_bench.head_correction import apex_at_rest_m, case_limit_pa, step_allowance_pa
 from dea_bench.identity import run_record_fields
@@ -26,8 +28,6 @@ from dea_bench.preflight import ModelApi, StepCheck, check_steps, prediction_wat
 from dea_bench.protocol import FramePolicy, Protocol, Step
 from dea_bench.record import Recorder
 from dea_bench.roles import BenchRole, LiveRole
-from dea_bench.signals import Terminated, install_sigterm_handler, sigterm_stops
-from dea_bench.timing import BenchTiming
 
 # Vision (cv2, scipy.optimize) with the runner, not at a run's first frame: the first step
 # of a run should cost what the others do (a run imports the runner only to run).

@@ -9,8 +9,8 @@ from __future__ import annotations
 
 from pydantic import BaseModel, Field
 
-from dea_bench.fileio import FILE_MODEL_CONFIG
-from dea_bench.units import Current, Duration, Fraction, Voltage
+from dea_bench.core.fileio import FILE_MODEL_CONFIG
+from dea_bench.core.units import Current, Duration, Fraction, Voltage
 
 
 class RunSafety(BaseModel):

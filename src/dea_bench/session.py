@@ -14,8 +14,9 @@ from pathlib import Path
 from typing import Any
 
 from dea_bench.bench import Bench, BenchConfig, load_bench, open_bench
-from dea_bench.clock import Clock, RealClock, VirtualClock
-from dea_bench.errors import InstrumentError, UsageError
+from dea_bench.core.clock import Clock, RealClock, VirtualClock
+from dea_bench.core.errors import InstrumentError, UsageError
+from dea_bench.core.interrupts import sigterm_stops
 from dea_bench.guard import RunResult
 from dea_bench.model.membrane import Membrane
 from dea_bench.preflight import StepCheck, preflight
@@ -28,7 +29,6 @@ from dea_bench.record import (
     estimated_run_bytes,
     release_run_dir,
 )
-from dea_bench.signals import sigterm_stops
 from dea_bench.watchdog_check import current_monitor_problems, measure_rate, rate_problems, watchdog_rate_check
 
 log = logging.getLogger(__name__)

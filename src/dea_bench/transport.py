@@ -17,7 +17,7 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from typing import Any, Protocol
 
-from dea_bench.errors import InstrumentError, InstrumentTimeout
+from dea_bench.core.errors import InstrumentError, InstrumentTimeout
 
 log = logging.getLogger(__name__)
 

@@ -37,8 +37,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, NamedTuple, Protocol
 
-from dea_bench.clock import Clock
-from dea_bench.errors import InstrumentError, InstrumentTimeout
+from dea_bench.core.clock import Clock
+from dea_bench.core.errors import InstrumentError, InstrumentTimeout
 
 log = logging.getLogger(__name__)
 

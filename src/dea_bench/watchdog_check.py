@@ -15,7 +15,7 @@ import time
 from dataclasses import dataclass
 from typing import Any
 
-from dea_bench.errors import InstrumentError
+from dea_bench.core.errors import InstrumentError
 from dea_bench.watchdog import WatchdogSessions
 
 log = logging.getLogger(__name__)
@@ -121,7 +121,7 @@ def watchdog_rate_check(config: Any, open_sessions: Any = None) -> tuple[list[st
 
 def _open_for_check(config: Any) -> tuple[WatchdogSessions | None, Any]:
     """Open the watchdog's sessions on the bench file's instruments (its simulators first, if simulated)."""
-    from dea_bench.clock import RealClock
+    from dea_bench.core.clock import RealClock
     from dea_bench.watchdog_sessions import open_watchdog_sessions
 
     addresses: dict[str, str | None] = {

@@ -35,7 +35,7 @@ from pathlib import Path
 from typing import Any
 
 from dea_bench.bench import BenchConfig, load_bench, open_bench, simulated_bench_config
-from dea_bench.clock import VirtualClock
+from dea_bench.core.clock import VirtualClock
 from dea_bench.live import PlainLive
 from dea_bench.preflight import preflight
 from dea_bench.protocol import Protocol, load_protocol

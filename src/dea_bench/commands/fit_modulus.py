@@ -18,7 +18,7 @@ import math
 from pathlib import Path
 
 from dea_bench.commands.paths import existing_file
-from dea_bench.errors import ConfigError, ModelInputError, UsageError
+from dea_bench.core.errors import ConfigError, ModelInputError, UsageError
 from dea_bench.model.uniaxial import ModulusFit, fit_youngs_modulus, thickness_strain_from_widths
 
 _LENGTH_UNITS = {"m": 1.0, "cm": 1e-2, "mm": 1e-3, "um": 1e-6}

@@ -11,9 +11,9 @@ import cv2
 import numpy as np
 
 from dea_bench.commands.paths import existing_file
-from dea_bench.errors import UsageError
-from dea_bench.ranges import RADIUS_RANGE_M
-from dea_bench.units import name_carries_unit, parse_quantity
+from dea_bench.core.errors import UsageError
+from dea_bench.core.ranges import RADIUS_RANGE_M
+from dea_bench.core.units import name_carries_unit, parse_quantity
 from dea_bench.vision import ProfileMeasurement, ViewHints, calibrate_reference, measure_frame
 from dea_bench.vision.overlay import save_overlay
 

@@ -13,10 +13,10 @@ import json
 import re
 from typing import Any
 
-from dea_bench.errors import ModelInputError, UsageError
+from dea_bench.core.errors import ModelInputError, UsageError
+from dea_bench.core.ranges import MAX_PRESSURE_PA, MAX_VOLTAGE_V, MODULUS_RANGE_PA, RADIUS_RANGE_M, THICKNESS_RANGE_M
+from dea_bench.core.units import parse_quantity
 from dea_bench.model import DEFAULT_MODEL, MODEL_NAMES, Membrane, Prediction, predict
-from dea_bench.ranges import MAX_PRESSURE_PA, MAX_VOLTAGE_V, MODULUS_RANGE_PA, RADIUS_RANGE_M, THICKNESS_RANGE_M
-from dea_bench.units import parse_quantity
 
 # flag -> (SI unit, lowest allowed value, whether the lowest value itself is allowed)
 # flag: (SI unit, lowest, lowest allowed, highest): the same bounds as the protocol file's.

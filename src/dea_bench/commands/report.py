@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 
 from dea_bench.commands.paths import existing_dir, existing_file
-from dea_bench.errors import UsageError
+from dea_bench.core.errors import UsageError
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -27,7 +27,7 @@ def _report(args: argparse.Namespace) -> int:
         raise UsageError(f"RUN_DIR {str(args.run_dir)!r} has no run.json: not a run folder")
     if not (1 <= args.profiles <= 20):
         raise UsageError(f"--profiles {args.profiles} must be between 1 and 20")
-    from dea_bench.errors import RecordLost
+    from dea_bench.core.errors import RecordLost
     from dea_bench.record import check_record
 
     try:

@@ -15,8 +15,8 @@ import sys
 import threading
 from types import FrameType
 
-from dea_bench.clock import RealClock
 from dea_bench.commands.paths import existing_file
+from dea_bench.core.clock import RealClock
 
 log = logging.getLogger(__name__)
 
@@ -45,7 +45,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def _serve(args: argparse.Namespace) -> int:
     from dea_bench.bench import load_bench
-    from dea_bench.errors import UsageError
+    from dea_bench.core.errors import UsageError
     from dea_bench.simulators import start_simulated_bench
 
     if not (0 < args.camera_fps <= 60):

@@ -14,8 +14,8 @@ from typing import Any, Protocol
 import cv2
 import numpy as np
 
-from dea_bench.clock import Clock
-from dea_bench.errors import InstrumentError
+from dea_bench.core.clock import Clock
+from dea_bench.core.errors import InstrumentError
 
 log = logging.getLogger(__name__)
 

@@ -20,6 +20,7 @@ import math
 from collections.abc import Callable
 from typing import TypeVar
 
+from dea_bench.core.errors import InstrumentError, LimitError
 from dea_bench.drivers.scpi import (
     Identity,
     format_number,
@@ -28,7 +29,6 @@ from dea_bench.drivers.scpi import (
     parse_float_reply,
     parse_idn,
 )
-from dea_bench.errors import InstrumentError, LimitError
 from dea_bench.transport import Transport
 
 log = logging.getLogger(__name__)

@@ -12,10 +12,10 @@ import logging
 import math
 from dataclasses import dataclass
 
+from dea_bench.core.errors import InstrumentError, LimitError
 from dea_bench.drivers.function_generator import AFG3000
 from dea_bench.drivers.interlock import RelayInterlock
 from dea_bench.drivers.meter import ScpiMeter
-from dea_bench.errors import InstrumentError, LimitError
 
 log = logging.getLogger(__name__)
 

@@ -14,8 +14,8 @@ from __future__ import annotations
 
 import logging
 
+from dea_bench.core.errors import InstrumentError, LimitError
 from dea_bench.drivers.scpi import Identity, parse_bool_reply, parse_idn
-from dea_bench.errors import InstrumentError, LimitError
 from dea_bench.transport import Transport
 
 log = logging.getLogger(__name__)

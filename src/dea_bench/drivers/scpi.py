@@ -10,7 +10,7 @@ import math
 import re
 from dataclasses import dataclass
 
-from dea_bench.errors import InstrumentError
+from dea_bench.core.errors import InstrumentError
 
 _ERROR_REPLY = re.compile(r'^\s*([-+]?\d+)\s*,\s*"(.*)"\s*$')
 

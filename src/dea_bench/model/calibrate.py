@@ -27,7 +27,7 @@ from typing import Any
 
 from scipy.optimize import brentq
 
-from dea_bench.errors import ModelInputError
+from dea_bench.core.errors import ModelInputError
 from dea_bench.model.fast import load_table
 from dea_bench.model.groups import group_scales, water_group
 from dea_bench.model.inputs import check_membrane, check_nonnegative

@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from dea_bench.errors import ModelInputError
+from dea_bench.core.errors import ModelInputError
 from dea_bench.model.assemble import assemble, status_warnings
 from dea_bench.model.groups import group_scales, groups, poisson_warning, water_group
 from dea_bench.model.membrane import Membrane

@@ -15,7 +15,7 @@ import numpy as np
 
 import dea_bench.model.budget as budget
 import dea_bench.model.stability as stability
-from dea_bench.errors import ModelInputError
+from dea_bench.core.errors import ModelInputError
 from dea_bench.model.assemble import assemble
 from dea_bench.model.groups import group_scales, groups, shear_modulus_pa, water_group
 from dea_bench.model.membrane import Membrane

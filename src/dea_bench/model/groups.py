@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from dea_bench.constants import STANDARD_GRAVITY_M_S2, WATER_DENSITY_KG_M3
+from dea_bench.core.constants import STANDARD_GRAVITY_M_S2, WATER_DENSITY_KG_M3
 from dea_bench.model.membrane import Membrane
 
 

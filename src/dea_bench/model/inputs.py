@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from dea_bench.errors import ModelInputError
+from dea_bench.core.errors import ModelInputError
 from dea_bench.model.membrane import Membrane
 
 

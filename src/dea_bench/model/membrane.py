@@ -5,8 +5,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from dea_bench.constants import VACUUM_PERMITTIVITY_F_PER_M
-from dea_bench.errors import ModelInputError
+from dea_bench.core.constants import VACUUM_PERMITTIVITY_F_PER_M
+from dea_bench.core.errors import ModelInputError
 
 
 @dataclass(frozen=True)

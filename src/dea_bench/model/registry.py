@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from dea_bench.errors import ModelInputError
+from dea_bench.core.errors import ModelInputError
 from dea_bench.model.inputs import check_membrane, check_profile_points, check_tolerance, validate_loads
 from dea_bench.model.membrane import Membrane
 from dea_bench.model.result import Prediction

@@ -64,7 +64,7 @@ from typing import Any
 
 import numpy as np
 
-from dea_bench.errors import ModelInputError
+from dea_bench.core.errors import ModelInputError
 from dea_bench.model.membrane import Membrane
 from dea_bench.model.result import (
     BENDING_DOMINATED,

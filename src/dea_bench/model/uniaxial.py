@@ -20,8 +20,8 @@ from typing import Any
 
 import numpy as np
 
-from dea_bench.constants import STANDARD_GRAVITY_M_S2, VACUUM_PERMITTIVITY_F_PER_M, WATER_DENSITY_KG_M3
-from dea_bench.errors import ModelInputError
+from dea_bench.core.constants import STANDARD_GRAVITY_M_S2, VACUUM_PERMITTIVITY_F_PER_M, WATER_DENSITY_KG_M3
+from dea_bench.core.errors import ModelInputError
 
 
 @dataclass(frozen=True)

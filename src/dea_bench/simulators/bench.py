@@ -13,7 +13,7 @@ import threading
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Literal
 
-from dea_bench.clock import Clock
+from dea_bench.core.clock import Clock
 from dea_bench.model.membrane import Membrane
 from dea_bench.simulators.afg import SimulatedAFG3000
 from dea_bench.simulators.camera import SimulatedCamera

@@ -16,9 +16,9 @@ import logging
 
 import numpy as np
 
-from dea_bench.clock import Clock
+from dea_bench.core.clock import Clock
+from dea_bench.core.errors import InstrumentError
 from dea_bench.drivers.camera import Frame
-from dea_bench.errors import InstrumentError
 from dea_bench.simulators.config import CameraSceneConfig
 from dea_bench.simulators.plant import Plant
 from dea_bench.simulators.scene import (

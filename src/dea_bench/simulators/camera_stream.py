@@ -16,7 +16,7 @@ from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 
 import cv2
 
-from dea_bench.errors import InstrumentError
+from dea_bench.core.errors import InstrumentError
 from dea_bench.simulators.camera import SimulatedCamera
 
 log = logging.getLogger(__name__)

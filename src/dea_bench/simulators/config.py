@@ -1,7 +1,7 @@
 """The `[simulation]` section of a bench file: how the simulated bench deviates and fails.
 
 All quantities are SI floats inside; in the file they may be written with units
-("5kV", "2mm/s", "30s") through the `dea_bench.units` field types.
+("5kV", "2mm/s", "30s") through the `dea_bench.core.units` field types.
 """
 
 from __future__ import annotations
@@ -11,8 +11,8 @@ from typing import Literal, get_args
 
 from pydantic import BaseModel, Field, ValidationInfo, field_validator, model_validator
 
-from dea_bench.fileio import FILE_MODEL_CONFIG
-from dea_bench.units import Current, Duration, Length, Pressure, PressureRate, Speed, Voltage, VoltageRate
+from dea_bench.core.fileio import FILE_MODEL_CONFIG
+from dea_bench.core.units import Current, Duration, Length, Pressure, PressureRate, Speed, Voltage, VoltageRate
 
 FaultKind = Literal["breakdown", "leak", "rupture", "timeout", "garbled", "camera_loss", "serial_disconnect"]
 InstrumentName = Literal["function_generator", "meter", "interlock", "pressure_head", "transducer", "camera"]

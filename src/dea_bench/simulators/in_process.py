@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import logging
 
-from dea_bench.errors import InstrumentError, InstrumentTimeout
+from dea_bench.core.errors import InstrumentError, InstrumentTimeout
 from dea_bench.simulators.serial_server import LineGate, LineHandler
 from dea_bench.transport import BaseTransport
 

@@ -21,8 +21,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from dea_bench.clock import Clock
-from dea_bench.constants import STANDARD_GRAVITY_M_S2, WATER_DENSITY_KG_M3
+from dea_bench.core.clock import Clock
+from dea_bench.core.constants import STANDARD_GRAVITY_M_S2, WATER_DENSITY_KG_M3
 from dea_bench.model import neo_hookean as nh  # the frames' shapes (scipy.integrate): loaded with the plant
 from dea_bench.model.fast import load_table, state_scalar
 from dea_bench.model.groups import groups, water_group

@@ -8,8 +8,8 @@ this unit gets `A ?`.
 
 from __future__ import annotations
 
+from dea_bench.core.units import TRANSDUCER_UNITS_PA
 from dea_bench.simulators.plant import Plant
-from dea_bench.units import TRANSDUCER_UNITS_PA
 
 # The same table as the driver's and the bench file's (a unit one accepts, all accept).
 PA_PER_UNIT = TRANSDUCER_UNITS_PA

@@ -26,8 +26,8 @@ import numpy as np
 from scipy.optimize import brentq
 from scipy.special import erf
 
-from dea_bench.clock import Clock
-from dea_bench.constants import STANDARD_GRAVITY_M_S2
+from dea_bench.core.clock import Clock
+from dea_bench.core.constants import STANDARD_GRAVITY_M_S2
 from dea_bench.drivers.camera import Frame
 from dea_bench.model.uniaxial import uniaxial_thickness_strain
 

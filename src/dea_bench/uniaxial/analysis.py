@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from dea_bench.errors import ModelInputError
+from dea_bench.core.errors import ModelInputError
 from dea_bench.model.uniaxial import ModulusFit, fit_youngs_modulus, thickness_strain_from_widths
 
 log = logging.getLogger(__name__)

@@ -28,8 +28,8 @@ from typing import Any
 
 from pydantic import BaseModel, Field
 
-from dea_bench.fileio import FILE_MODEL_CONFIG, load_model, write_text_atomic
-from dea_bench.units import Length, Pressure
+from dea_bench.core.fileio import FILE_MODEL_CONFIG, load_model, write_text_atomic
+from dea_bench.core.units import Length, Pressure
 
 
 class StudyFitRecord(BaseModel):

@@ -20,11 +20,11 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, Field, model_validator
 
-from dea_bench.fileio import FILE_MODEL_CONFIG, load_model, read_toml
+from dea_bench.core.fileio import FILE_MODEL_CONFIG, load_model, read_toml
+from dea_bench.core.units import Field as ElectricField
+from dea_bench.core.units import Length, Mass
 from dea_bench.protocol import DEFAULT_BREAKDOWN_FIELD_V_PER_M, MetadataSpec, VoltageSpec
 from dea_bench.safety import RunSafety
-from dea_bench.units import Field as ElectricField
-from dea_bench.units import Length, Mass
 
 _STRICT = FILE_MODEL_CONFIG
 

@@ -23,8 +23,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, Protocol
 
-from dea_bench.clock import Clock
-from dea_bench.errors import ModelInputError
+from dea_bench.core.clock import Clock
+from dea_bench.core.errors import ModelInputError
 from dea_bench.guard import BenchGuard, Readings, RunResult, calibration_record
 from dea_bench.identity import run_record_fields
 from dea_bench.record import Recorder
@@ -445,7 +445,7 @@ def simulated_rig(bench: Any, clock: Clock) -> tuple[Any, Operator]:
     The strip sees the bench plant's true HV output (its slew and faults included); the
     bench file's [simulation] gives the truth's modulus, deviations, noise and seed.
     """
-    from dea_bench.errors import InstrumentError
+    from dea_bench.core.errors import InstrumentError
     from dea_bench.simulators.uniaxial import (
         SimulatedOperator,
         SimulatedUniaxialCamera,

@@ -13,7 +13,7 @@ import threading
 from collections.abc import Callable
 from typing import TypeVar
 
-from dea_bench.errors import InstrumentTimeout
+from dea_bench.core.errors import InstrumentTimeout
 
 T = TypeVar("T")
 

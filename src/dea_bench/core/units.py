@@ -14,7 +14,7 @@ The rule at the edges: a dimensional value carries its unit. A bare number is re
   a percentage ("10%").
 
 Python code constructing the pydantic models directly passes SI floats, as everywhere
-inside; only the file loaders (`dea_bench.fileio.load_model`) ask for units.
+inside; only the file loaders (`dea_bench.core.fileio.load_model`) ask for units.
 """
 
 from __future__ import annotations
@@ -23,7 +23,7 @@ import math
 import re
 from typing import TYPE_CHECKING, Annotated, Any, TypeAlias
 
-from dea_bench.constants import CONVENTIONAL_WATER_DENSITY_KG_M3, STANDARD_GRAVITY_M_S2
+from dea_bench.core.constants import CONVENTIONAL_WATER_DENSITY_KG_M3, STANDARD_GRAVITY_M_S2
 
 if TYPE_CHECKING:
     from pydantic import ValidationInfo
@@ -176,7 +176,7 @@ def quantity(unit: str) -> Any:
     return Annotated[float, BeforeValidator(_parse)]
 
 
-# The pydantic field types, built on first use (`from dea_bench.units import Length`), so
+# The pydantic field types, built on first use (`from dea_bench.core.units import Length`), so
 # that the command line's parsing of flags does not import pydantic.
 _FIELD_TYPES = {
     "Length": "m",

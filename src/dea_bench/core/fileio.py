@@ -12,8 +12,8 @@ from typing import Any, TypeVar
 
 from pydantic import BaseModel, ConfigDict, ValidationError
 
-from dea_bench.errors import ConfigError
-from dea_bench.units import FILE_CONTEXT
+from dea_bench.core.errors import ConfigError
+from dea_bench.core.units import FILE_CONTEXT
 
 ModelT = TypeVar("ModelT", bound=BaseModel)
 
