@@ -27,7 +27,6 @@ LAYERS: list[tuple[str, tuple[str, ...]]] = [
         ),
     ),
     ("model", ("model",)),
-    ("transport", ("transport",)),
     ("drivers", ("drivers",)),
     ("simulators", ("simulators",)),
     ("bench", ("bench", "roles", "hv_off", "identity", "watchdog", "watchdog_sessions", "watchdog_check")),

@@ -8,7 +8,7 @@ import pytest
 import serial
 
 from dea_bench.core.errors import InstrumentError, InstrumentTimeout
-from dea_bench.transport import SerialTransport, is_serial_address, open_serial, open_transport, open_visa
+from dea_bench.drivers.transport import SerialTransport, is_serial_address, open_serial, open_transport, open_visa
 
 SHORT_TIMEOUT_S = 0.15  # real sockets: the only waiting in these tests is this timeout
 
@@ -84,7 +84,7 @@ def visa(server: LineServer, timeout_s: float = 1.0):
 
 def test_visa_round_trip_through_pyvisa_py(scpi_server, caplog):
     transport = visa(scpi_server)
-    with caplog.at_level(logging.DEBUG, logger="dea_bench.transport"):
+    with caplog.at_level(logging.DEBUG, logger="dea_bench.drivers.transport"):
         assert transport.query("*IDN?") == "TEKTRONIX,AFG3022C,C012345,SCPI:99.0 FV:3.1.2"
         transport.write("OUTPut1:IMPedance INFinity")
         assert transport.query("OUTPut1:IMPedance?") == "9.9E+37"

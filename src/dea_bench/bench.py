@@ -38,11 +38,11 @@ from dea_bench.drivers.pressure_head import (
     PressureTransducer,
     ZaberStage,
 )
+from dea_bench.drivers.transport import open_serial, open_visa
 from dea_bench.hv_off import HvOffResult, remove_hv
 from dea_bench.identity import bench_identities, identify_at_open
 from dea_bench.model.membrane import Membrane
 from dea_bench.simulators.config import SimulationConfig
-from dea_bench.transport import open_serial, open_visa
 from dea_bench.watchdog import WatchdogSessions
 
 if TYPE_CHECKING:

@@ -19,7 +19,7 @@ from dea_bench.drivers.function_generator import AFG3000
 from dea_bench.drivers.hv_amplifier import AmplifierSettings, read_monitors
 from dea_bench.drivers.interlock import RelayInterlock
 from dea_bench.drivers.meter import ScpiMeter
-from dea_bench.transport import Transport, open_visa
+from dea_bench.drivers.transport import Transport, open_visa
 
 log = logging.getLogger(__name__)
 

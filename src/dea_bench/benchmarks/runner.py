@@ -120,7 +120,8 @@ class PartTimer:
 @contextmanager
 def timed_parts() -> Iterator[PartTimer]:
     """Split the run's wall time: instrument I/O, watchdog, frames, vision, model, record, plant."""
-    from dea_bench import runner, transport
+    from dea_bench import runner
+    from dea_bench.drivers import transport
     from dea_bench.record import Recorder as RecorderClass
     from dea_bench.simulators.camera import SimulatedCamera
     from dea_bench.simulators.plant import Plant

@@ -29,7 +29,7 @@ from dea_bench.drivers.scpi import (
     parse_float_reply,
     parse_idn,
 )
-from dea_bench.transport import Transport
+from dea_bench.drivers.transport import Transport
 
 log = logging.getLogger(__name__)
 T = TypeVar("T")

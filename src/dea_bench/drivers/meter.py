@@ -8,7 +8,7 @@ import math
 
 from dea_bench.core.errors import InstrumentError, LimitError
 from dea_bench.drivers.scpi import Identity, parse_float_reply, parse_idn
-from dea_bench.transport import Transport
+from dea_bench.drivers.transport import Transport
 
 log = logging.getLogger(__name__)
 

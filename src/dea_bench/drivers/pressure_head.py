@@ -21,8 +21,8 @@ from dea_bench.core.clock import Clock
 from dea_bench.core.constants import STANDARD_GRAVITY_M_S2, WATER_DENSITY_KG_M3
 from dea_bench.core.errors import ConfigError, InstrumentError, InstrumentTimeout, LimitError, SafetyAbort
 from dea_bench.core.units import TRANSDUCER_UNITS_PA  # one table for the bench file, this driver and the simulator
+from dea_bench.drivers.transport import Transport
 from dea_bench.drivers.zaber_ascii import split_checksum
-from dea_bench.transport import Transport
 
 log = logging.getLogger(__name__)
 

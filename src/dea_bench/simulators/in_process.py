@@ -14,10 +14,10 @@ from __future__ import annotations
 import logging
 
 from dea_bench.core.errors import InstrumentError, InstrumentTimeout
+from dea_bench.drivers.transport import BaseTransport
 from dea_bench.simulators.serial_server import LineGate, LineHandler
-from dea_bench.transport import BaseTransport
 
-log = logging.getLogger("dea_bench.transport")  # the messages a real transport logs, under its name
+log = logging.getLogger("dea_bench.drivers.transport")  # the messages a real transport logs, under its name
 
 
 class InProcessTransport(BaseTransport):
