@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 from dea_bench.cli import main
-from dea_bench.record import read_run, read_steps
+from dea_bench.run.record import read_run, read_steps
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -201,7 +201,7 @@ def test_a_real_bench_always_runs_on_real_time(tmp_path: Path) -> None:
 def test_live_lines_plain_when_piped_and_rich_on_a_terminal() -> None:
     import io
 
-    from dea_bench.live import PlainLive, RichLive, make_live
+    from dea_bench.run.live import PlainLive, RichLive, make_live
 
     row = {
         "step": 3,
@@ -247,7 +247,7 @@ def test_live_lines_plain_when_piped_and_rich_on_a_terminal() -> None:
 
 
 def test_a_zero_error_shows_without_a_minus_sign() -> None:
-    from dea_bench.live import format_step
+    from dea_bench.run.live import format_step
 
     row = {"step": 0, "case": 0, "apex_measured_m": 7.376e-3, "apex_calibrated_m": 7.376e-3 + 1e-12, "error_m": -4e-7}
     line = format_step(row)

@@ -23,7 +23,7 @@ from dea_bench.core.clock import VirtualClock
 from dea_bench.core.errors import UsageError
 from dea_bench.preflight import ModelApi
 from dea_bench.protocol import FramePolicy, load_protocol
-from dea_bench.record import Recorder, claim_run_dir, read_run, read_steps
+from dea_bench.run.record import Recorder, claim_run_dir, read_run, read_steps
 from dea_bench.runner import run_protocol
 from dea_bench.simulators.plant import Plant, PlantSettings
 
@@ -234,7 +234,7 @@ def test_a_run_that_would_not_fit_on_the_disk_is_refused(
     class Usage:
         free = 1_000_000  # 1 MB: less than the frames of four 640 x 480 steps, twice
 
-    monkeypatch.setattr("dea_bench.record.shutil.disk_usage", lambda path: Usage())
+    monkeypatch.setattr("dea_bench.run.record.shutil.disk_usage", lambda path: Usage())
     protocol = write(tmp_path, "p.toml", PROTOCOL)
     bench = write(tmp_path, "bench.toml", BENCH)
     code, _, err = cli_run(capsys, "run", str(protocol), "--bench", str(bench), "--out", str(tmp_path / "run"))
@@ -333,7 +333,7 @@ def test_ctrl_c_while_the_record_starts_still_ends_safe_with_a_record(
     def interrupted() -> dict:
         raise KeyboardInterrupt
 
-    monkeypatch.setattr("dea_bench.record.software_versions", interrupted)
+    monkeypatch.setattr("dea_bench.run.record.software_versions", interrupted)
     result, run_dir = _library_run(tmp_path, api, PROTOCOL)
     assert (result.status, result.reason) == ("aborted", "interrupted")
     assert read_run(run_dir)["status"] == "aborted"
@@ -529,7 +529,7 @@ def test_measure_refuses_an_image_whose_header_claims_40000_by_40000(
 def test_a_live_display_that_fails_cannot_stop_the_run(tmp_path: Path, api: ModelApi) -> None:
     """The terminal goes away mid-run (SSH dropped, `| head` closed the pipe): the run goes on,
     finishes its record and ends with the bench safe."""
-    from dea_bench.live import PlainLive
+    from dea_bench.run.live import PlainLive
 
     class ClosedTerminal(io.StringIO):
         def write(self, text: str) -> int:

@@ -8,7 +8,7 @@ from types import SimpleNamespace
 
 import pytest
 
-from dea_bench.head_correction import (
+from dea_bench.run.head_correction import (
     apex_at_rest_m,
     case_limit_pa,
     correction_limit_pa,

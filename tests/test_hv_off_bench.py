@@ -21,7 +21,7 @@ from dea_bench.core.clock import VirtualClock
 from dea_bench.hv_off import OPERATOR_ACTION
 from dea_bench.preflight import ModelApi
 from dea_bench.protocol import load_protocol
-from dea_bench.record import Recorder, read_events, read_run, read_steps
+from dea_bench.run.record import Recorder, read_events, read_run, read_steps
 from dea_bench.runner import run_protocol
 
 PROTOCOL = """

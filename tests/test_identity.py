@@ -12,7 +12,7 @@ from dea_bench.cli import main
 from dea_bench.core.clock import VirtualClock
 from dea_bench.identity import describe_instruments, run_record_fields
 from dea_bench.model.membrane import Membrane
-from dea_bench.record import read_run
+from dea_bench.run.record import read_run
 from dea_bench.simulators.zaber import DeviceIdentity
 
 SPECIMEN = Membrane(radius_m=16e-3, thickness_m=100e-6, youngs_modulus_pa=0.8e6)

@@ -23,7 +23,8 @@ LAYERS: list[tuple[str, tuple[str, ...]]] = [
             "core",
             "reference",
             "safety",
-            "uniaxial$",  # the package's own __init__ (a docstring); `$`: this name only
+            "uniaxial$",
+            "run$",  # the package's own __init__ (a docstring); `$`: this name only
         ),
     ),
     ("model", ("model",)),
@@ -33,8 +34,8 @@ LAYERS: list[tuple[str, tuple[str, ...]]] = [
     ("vision", ("vision",)),
     ("protocol", ("protocol", "uniaxial.protocol", "uniaxial.material", "uniaxial.analysis")),
     ("preflight", ("preflight", "live_calibration")),
-    ("record", ("record",)),
-    ("guard", ("guard", "head_correction", "live")),
+    ("record", ("run.record",)),
+    ("guard", ("guard", "run.head_correction", "run.live")),
     ("loops", ("runner", "uniaxial.runner")),
     ("report", ("rundata", "report", "report_calibration", "report_plots", "live_plot", "uniaxial.report")),
     ("session", ("session", "api")),

@@ -21,7 +21,7 @@ from dea_bench.live_calibration import (
 from dea_bench.model import Membrane, calibrate_modulus, predict
 from dea_bench.preflight import ModelApi, check_steps
 from dea_bench.protocol import load_protocol
-from dea_bench.record import read_events, read_steps
+from dea_bench.run.record import read_events, read_steps
 from test_runner_endings import Run
 
 NOMINAL = Membrane(0.016, 100e-6, 0.8e6)

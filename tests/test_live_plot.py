@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 
 from dea_bench.cli import main
-from dea_bench.live import guarded_callback
+from dea_bench.run.live import guarded_callback
 
 ROOT = Path(__file__).resolve().parents[1]
 PROTOCOL = """

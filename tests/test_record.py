@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from dea_bench.record import STEP_COLUMNS, Recorder, default_run_dir, read_events, read_run, read_steps
+from dea_bench.run.record import STEP_COLUMNS, Recorder, default_run_dir, read_events, read_run, read_steps
 
 
 def make(tmp_path: Path) -> Recorder:
@@ -120,7 +120,7 @@ WRITER = textwrap.dedent(
     """
     import sys
     from pathlib import Path
-    from dea_bench.record import Recorder
+    from dea_bench.run.record import Recorder
     recorder = Recorder(Path(sys.argv[1]), protocol_path=None, protocol_text="", bench_path=None, bench_text=None)
     recorder.start(protocol_name="killed")
     for i in range(1000):

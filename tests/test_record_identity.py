@@ -13,9 +13,9 @@ from pathlib import Path
 import pytest
 
 from dea_bench.cli import main
-from dea_bench.live import end_line
 from dea_bench.protocol import load_protocol
-from dea_bench.record import Recorder, git_commit, read_run
+from dea_bench.run.live import end_line
+from dea_bench.run.record import Recorder, git_commit, read_run
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -13,9 +13,9 @@ import pytest
 from dea_bench.cli import main
 from dea_bench.core.errors import ConfigError
 from dea_bench.model import Membrane, predict
-from dea_bench.record import Recorder
 from dea_bench.reference import read_reference
 from dea_bench.report import choose_profile_steps, make_report, prediction_curve, summarize
+from dea_bench.run.record import Recorder
 from dea_bench.rundata import load_run
 from dea_bench.simulators.scene import render_side_view
 

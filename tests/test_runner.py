@@ -21,7 +21,7 @@ from dea_bench.core.errors import ConfigError, InstrumentError, InstrumentTimeou
 from dea_bench.hv_off import HvOffResult, remove_hv
 from dea_bench.preflight import ModelApi
 from dea_bench.protocol import load_protocol
-from dea_bench.record import Recorder, read_events, read_run, read_steps
+from dea_bench.run.record import Recorder, read_events, read_run, read_steps
 from dea_bench.runner import run_protocol
 
 # ---- a fake model: apex grows with p^(1/3) and with V^2; snap-through at FAKE_VC_V ----

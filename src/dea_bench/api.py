@@ -108,12 +108,12 @@ def run_protocol(
     Raises PreflightRefused (every problem listed, nothing opened or energized) when the
     pre-flight refuses. `out`: the run folder (default runs/<time>-<name>). `on_step(row)`
     is called with each recorded steps.csv row (a dict, SI) as it is written: a
-    notebook's live plot. `live`: a live display (`dea_bench.live`), e.g. a LivePlot.
+    notebook's live plot. `live`: a live display (`dea_bench.run.live`), e.g. a LivePlot.
     `stop_event`: set it (from another thread) to stop the run; SIGTERM sets it too when
     called from the main thread. However the run ends, the bench is made safe and closed.
     """
     from dea_bench.core.interrupts import sigterm_stops
-    from dea_bench.record import claim_run_dir, default_run_dir, release_run_dir
+    from dea_bench.run.record import claim_run_dir, default_run_dir, release_run_dir
     from dea_bench.runner import run_protocol as _run_protocol
     from dea_bench.session import BenchSession, run_recorder
 

@@ -39,11 +39,11 @@ from dea_bench.core.clock import Clock, VirtualClock
 from dea_bench.core.errors import InstrumentError, InstrumentTimeout, RecordLost, SafetyAbort
 from dea_bench.core.interrupts import signals_deferred
 from dea_bench.core.ramp import ramp_points
-from dea_bench.head_correction import CORRECT_BEYOND, MAX_MOVES, next_command
 from dea_bench.hv_off import HvOffResult
-from dea_bench.live import safe_live
-from dea_bench.record import Recorder
 from dea_bench.roles import BenchRole, LiveRole
+from dea_bench.run.head_correction import CORRECT_BEYOND, MAX_MOVES, next_command
+from dea_bench.run.live import safe_live
+from dea_bench.run.record import Recorder
 from dea_bench.safety import RunSafety
 from dea_bench.watchdog import DEFAULT_RATE_HZ, MonitorLog, Watchdog, WatchdogLimits
 
@@ -336,7 +336,7 @@ class BenchGuard:
         two readings a poll apart agree (the head has settled), move it by the measured deficit
         (Pa) when that is beyond half `tolerance_pa`, at most MAX_MOVES times and `max_move_pa`
         in all (None: no bound but `limit_pa` off the target), each an event `head_corrected`. A deficit a reservoir
-        cannot explain (`dea_bench.head_correction.next_command`) is left as it is, for the
+        cannot explain (`dea_bench.run.head_correction.next_command`) is left as it is, for the
         leak check and the settling timeout to judge, with an event `head_not_corrected`."""
         transducer = getattr(self.bench, "transducer", None)
         head = self.bench.pressure_head

@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from dea_bench.live import apex_m
+from dea_bench.run.live import apex_m
 from dea_bench.rundata import SweepAxis, choose_axis
 
 log = logging.getLogger(__name__)

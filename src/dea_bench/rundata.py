@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from dea_bench.core.errors import RecordLost
-from dea_bench.record import BUILT_IN_BENCH, read_events, read_run, read_steps
+from dea_bench.run.record import BUILT_IN_BENCH, read_events, read_run, read_steps
 
 # The apex columns, by stem: steps.csv has <stem>_m (older folders <stem>_mm).
 APEX_STEMS = (

@@ -20,14 +20,14 @@ from dea_bench.core.errors import ConfigError
 from dea_bench.core.interrupts import Terminated, install_sigterm_handler, sigterm_stops
 from dea_bench.core.timing import BenchTiming
 from dea_bench.guard import BenchGuard, LeakCheck, Readings, RunResult, calibration_record
-from dea_bench.head_correction import apex_at_rest_m, case_limit_pa, step_allowance_pa
 from dea_bench.identity import run_record_fields
-from dea_bench.live import guarded_callback
 from dea_bench.live_calibration import MARGIN_REASON, OUTSIDE_BAND, CaseCalibration, outside_band
 from dea_bench.preflight import ModelApi, StepCheck, check_steps, prediction_water_column, preflight
 from dea_bench.protocol import FramePolicy, Protocol, Step
-from dea_bench.record import Recorder
 from dea_bench.roles import BenchRole, LiveRole
+from dea_bench.run.head_correction import apex_at_rest_m, case_limit_pa, step_allowance_pa
+from dea_bench.run.live import guarded_callback
+from dea_bench.run.record import Recorder
 
 # Vision (cv2, scipy.optimize) with the runner, not at a run's first frame: the first step
 # of a run should cost what the others do (a run imports the runner only to run).
@@ -180,7 +180,7 @@ class BalloonLoop:
         self.cases_ended: dict[int, dict[str, Any]] = {}  # case -> its case_ended event (margin_after_calibration)
         self.steps_skipped: list[dict[str, Any]] = []  # the steps of ended cases, for run.json
         self.on_step: Callable[[dict[str, Any]], None] | None = None  # gets each recorded row
-        self.head_limit_pa = 0.0  # the case's largest head correction (dea_bench.head_correction)
+        self.head_limit_pa = 0.0  # the case's largest head correction (dea_bench.run.head_correction)
         self.head_apex_m: float | None = None  # the last step's predicted apex, for the next correction
         timing = getattr(getattr(bench, "config", None), "timing", None)
         self.timing: BenchTiming | None = timing() if callable(timing) else None  # the bench's part of the plan

@@ -21,7 +21,7 @@ from dea_bench.guard import RunResult
 from dea_bench.model.membrane import Membrane
 from dea_bench.preflight import StepCheck, preflight
 from dea_bench.protocol import Protocol, load_protocol
-from dea_bench.record import (
+from dea_bench.run.record import (
     Recorder,
     check_free_space,
     claim_run_dir,
@@ -164,7 +164,7 @@ def execute_balloon(
     plot: bool = False,
 ) -> RunOutcome | Refused:
     """Run a balloon protocol; `Refused` when the pre-flight refuses (nothing opened)."""
-    from dea_bench.live import LiveGroup, make_live
+    from dea_bench.run.live import LiveGroup, make_live
     from dea_bench.runner import run_protocol
 
     protocol = load_protocol(protocol_path)
@@ -224,7 +224,7 @@ def execute_uniaxial(
     A simulated bench writes the material file only into the run folder (a dry run must
     not overwrite a measured material); a real bench also writes the protocol's `material`.
     """
-    from dea_bench.live import make_live
+    from dea_bench.run.live import make_live
     from dea_bench.uniaxial.protocol import load_uniaxial
     from dea_bench.uniaxial.runner import (
         COLUMNS,

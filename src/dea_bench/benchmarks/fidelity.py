@@ -192,8 +192,8 @@ def _dry_run(protocol: Any, bench_path: Path, folder: Path) -> dict[str, Any]:
 
     from dea_bench.bench import load_bench, open_bench
     from dea_bench.core.clock import VirtualClock
-    from dea_bench.live import PlainLive
-    from dea_bench.record import Recorder, read_run, read_steps
+    from dea_bench.run.live import PlainLive
+    from dea_bench.run.record import Recorder, read_run, read_steps
     from dea_bench.runner import run_protocol
 
     config = load_bench(bench_path)

@@ -36,10 +36,10 @@ from typing import Any
 
 from dea_bench.bench import BenchConfig, load_bench, open_bench, simulated_bench_config
 from dea_bench.core.clock import VirtualClock
-from dea_bench.live import PlainLive
 from dea_bench.preflight import preflight
 from dea_bench.protocol import Protocol, load_protocol
-from dea_bench.record import Recorder, read_events, read_run, read_steps
+from dea_bench.run.live import PlainLive
+from dea_bench.run.record import Recorder, read_events, read_run, read_steps
 from dea_bench.runner import run_protocol
 from dea_bench.simulators.config import FaultSpec
 from dea_bench.watchdog_check import measure_rate
@@ -122,7 +122,7 @@ def timed_parts() -> Iterator[PartTimer]:
     """Split the run's wall time: instrument I/O, watchdog, frames, vision, model, record, plant."""
     from dea_bench import runner
     from dea_bench.drivers import transport
-    from dea_bench.record import Recorder as RecorderClass
+    from dea_bench.run.record import Recorder as RecorderClass
     from dea_bench.simulators.camera import SimulatedCamera
     from dea_bench.simulators.plant import Plant
     from dea_bench.watchdog import Watchdog

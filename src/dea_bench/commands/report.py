@@ -28,7 +28,7 @@ def _report(args: argparse.Namespace) -> int:
     if not (1 <= args.profiles <= 20):
         raise UsageError(f"--profiles {args.profiles} must be between 1 and 20")
     from dea_bench.core.errors import RecordLost
-    from dea_bench.record import check_record
+    from dea_bench.run.record import check_record
 
     try:
         damage = check_record(args.run_dir)
@@ -48,7 +48,7 @@ def _report(args: argparse.Namespace) -> int:
         report = make_report(args.run_dir, profile_steps=args.profiles, reference=args.reference)
     print(report.summary)
     from dea_bench.identity import describe_instruments
-    from dea_bench.record import read_run
+    from dea_bench.run.record import read_run
 
     for line in describe_instruments(read_run(args.run_dir)):  # what the run talked to
         print(line)

@@ -27,8 +27,8 @@ from dea_bench.core.clock import Clock
 from dea_bench.core.errors import ModelInputError
 from dea_bench.guard import BenchGuard, Readings, RunResult, calibration_record
 from dea_bench.identity import run_record_fields
-from dea_bench.record import Recorder
 from dea_bench.roles import BenchRole, LiveRole
+from dea_bench.run.record import Recorder
 from dea_bench.uniaxial.analysis import StudyFit, analyse_study, loaded_thickness_m, points_from_rows, step_strain
 from dea_bench.uniaxial.material import (
     MaterialRecord,

@@ -1,0 +1,1 @@
+"""The run's own machinery under the guard: the record, the live display, the head's correction rules."""
