@@ -1,4 +1,4 @@
-"""HV off is verified, not assumed: `dea_bench.hv_off.remove_hv` with in-memory instruments.
+"""HV off is verified, not assumed: `dea_bench.safety.hv_off.remove_hv` with in-memory instruments.
 
 The amplifier below discharges at a finite rate once its input is off or its interlock
 opens, like the real one; the generator and the interlock can be told to ignore
@@ -11,7 +11,7 @@ import pytest
 
 from dea_bench.core.clock import VirtualClock
 from dea_bench.core.errors import InstrumentTimeout
-from dea_bench.hv_off import remove_hv
+from dea_bench.safety.hv_off import remove_hv
 
 SLEW_V_PER_S = 1.0e4
 

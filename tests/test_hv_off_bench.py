@@ -18,11 +18,11 @@ import pytest
 from dea_bench import cli
 from dea_bench.bench import Bench, load_bench, open_bench
 from dea_bench.core.clock import VirtualClock
-from dea_bench.hv_off import OPERATOR_ACTION
 from dea_bench.preflight import ModelApi
 from dea_bench.protocol import load_protocol
 from dea_bench.run.record import Recorder, read_events, read_run, read_steps
 from dea_bench.runner import run_protocol
+from dea_bench.safety.hv_off import OPERATOR_ACTION
 
 PROTOCOL = """
 name = "hv-off"

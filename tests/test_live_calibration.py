@@ -192,7 +192,7 @@ def test_when_the_last_case_ends_early_its_steps_are_skipped_and_the_run_ends(tm
 
 
 def test_a_case_end_whose_hv_off_is_not_verified_stops_the_run(tmp_path: Path) -> None:
-    from dea_bench.hv_off import HvOffResult, PathCheck
+    from dea_bench.safety.hv_off import HvOffResult, PathCheck
 
     run = Run(tmp_path, ModelApi.default(), simulation=SOFT, protocol_extra=KEEP_GOING + TWO_CASES)
     real_remove_hv = run.bench.remove_hv

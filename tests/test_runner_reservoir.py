@@ -11,11 +11,11 @@ import pytest
 
 from dea_bench.bench import load_bench, open_bench
 from dea_bench.core.clock import VirtualClock
-from dea_bench.guard import BenchGuard
 from dea_bench.preflight import ModelApi
 from dea_bench.protocol import load_protocol
 from dea_bench.run.record import Recorder, read_events, read_run, read_steps
 from dea_bench.runner import run_protocol
+from dea_bench.safety.guard import BenchGuard
 from membrane_energy import Disc, dome_volume_m3
 
 TARGET_PA = 1370.0

@@ -13,10 +13,10 @@ from pathlib import Path
 
 import pytest
 
-from dea_bench import watchdog as watchdog_module
 from dea_bench.core.clock import VirtualClock
 from dea_bench.core.errors import InstrumentError, InstrumentTimeout
-from dea_bench.watchdog import MONITOR_COLUMNS, MonitorLog, Sample, Watchdog, WatchdogLimits, judge
+from dea_bench.safety import watchdog as watchdog_module
+from dea_bench.safety.watchdog import MONITOR_COLUMNS, MonitorLog, Sample, Watchdog, WatchdogLimits, judge
 
 LIMITS = WatchdogLimits(
     current_limit_a=800e-6,

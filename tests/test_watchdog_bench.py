@@ -283,7 +283,7 @@ def test_a_watchdog_rate_the_meter_cannot_sustain_is_refused_with_the_measured_r
 
 
 def test_the_rate_check_measures_the_sessions_it_is_given(monkeypatch: pytest.MonkeyPatch) -> None:
-    from dea_bench import watchdog_check
+    from dea_bench.safety import watchdog_check
 
     wall = {"t": 0.0}
     monkeypatch.setattr(watchdog_check.time, "perf_counter", lambda: wall["t"])
@@ -344,7 +344,7 @@ def test_while_the_watchdog_samples_the_step_loops_polls_take_its_sample_not_a_s
 ) -> None:
     # one scan of the meter per 5 ms is the watchdog's; a poll must not add its own
     from dea_bench.drivers.hv_amplifier import HVAmplifier
-    from dea_bench.guard import BenchGuard
+    from dea_bench.safety.guard import BenchGuard
 
     polls, scans = [], []
     poll, scan = BenchGuard.poll, HVAmplifier.measured_monitors
@@ -365,7 +365,7 @@ def test_the_polls_read_the_pressure_once_per_poll_interval_and_afresh_for_a_ste
     # (0.5 s): the pressure moves slowly and is read at most once per poll_interval, except
     # for the step's own record, read when its frames are measured.
     from dea_bench.drivers.pressure_head import PressureTransducer
-    from dea_bench.guard import BenchGuard
+    from dea_bench.safety.guard import BenchGuard
 
     polls: list[bool] = []
     reads: list[tuple[float, bool]] = []  # (bench time, in a fresh poll) of each read in a poll

@@ -39,11 +39,11 @@ from dea_bench.drivers.pressure_head import (
     ZaberStage,
 )
 from dea_bench.drivers.transport import open_serial, open_visa
-from dea_bench.hv_off import HvOffResult, remove_hv
 from dea_bench.identity import bench_identities, identify_at_open
 from dea_bench.model.membrane import Membrane
+from dea_bench.safety.hv_off import HvOffResult, remove_hv
+from dea_bench.safety.watchdog import WatchdogSessions
 from dea_bench.simulators.config import SimulationConfig
-from dea_bench.watchdog import WatchdogSessions
 
 if TYPE_CHECKING:
     from dea_bench.simulators.bench import SimulatedBench
@@ -430,9 +430,9 @@ class Bench:
     def open_watchdog(self) -> WatchdogSessions | None:
         """Open the watchdog's own sessions (meter, generator, interlock); None without a monitor to watch.
 
-        See `dea_bench.watchdog_sessions`.
+        See `dea_bench.safety.watchdog_sessions`.
         """
-        from dea_bench.watchdog_sessions import open_watchdog_sessions
+        from dea_bench.safety.watchdog_sessions import open_watchdog_sessions
 
         meter_transport = None
         if self.sim is not None and isinstance(self.clock, VirtualClock) and self.config.meter is not None:
@@ -444,7 +444,7 @@ class Bench:
     def remove_hv(self) -> HvOffResult:
         """Remove the HV now (generator, then interlock if needed) and verify it; never raises.
 
-        The result is kept as `last_hv_off`. See `dea_bench.hv_off`.
+        The result is kept as `last_hv_off`. See `dea_bench.safety.hv_off`.
         """
         settings = self.amplifier.settings
         self.last_hv_off = remove_hv(

@@ -31,7 +31,7 @@ from dea_bench.core.timing import BenchTiming
 from dea_bench.core.units import Duration, Fraction, Length, Pressure, Voltage, VoltageRate
 from dea_bench.core.units import Field as ElectricField
 from dea_bench.model.membrane import Membrane
-from dea_bench.safety import RunSafety
+from dea_bench.safety.settings import RunSafety
 
 _STRICT = FILE_MODEL_CONFIG
 

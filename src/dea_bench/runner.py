@@ -1,6 +1,6 @@
 """Run a balloon protocol on a bench: for each step ramp, dwell, capture, measure, compare, record.
 
-The step loop here says what to do; the `BenchGuard` (`dea_bench.guard`) does everything
+The step loop here says what to do; the `BenchGuard` (`dea_bench.safety.guard`) does everything
 that touches the HV or decides to stop (ramps, polls, retries, HV off, aborts), and owns
 the one `finally` that makes every instrument safe. A normal end ramps down.
 """
@@ -19,15 +19,15 @@ from dea_bench.core.clock import Clock
 from dea_bench.core.errors import ConfigError
 from dea_bench.core.interrupts import Terminated, install_sigterm_handler, sigterm_stops
 from dea_bench.core.timing import BenchTiming
-from dea_bench.guard import BenchGuard, LeakCheck, Readings, RunResult, calibration_record
 from dea_bench.identity import run_record_fields
 from dea_bench.live_calibration import MARGIN_REASON, OUTSIDE_BAND, CaseCalibration, outside_band
 from dea_bench.preflight import ModelApi, StepCheck, check_steps, prediction_water_column, preflight
 from dea_bench.protocol import FramePolicy, Protocol, Step
-from dea_bench.roles import BenchRole, LiveRole
 from dea_bench.run.head_correction import apex_at_rest_m, case_limit_pa, step_allowance_pa
 from dea_bench.run.live import guarded_callback
 from dea_bench.run.record import Recorder
+from dea_bench.safety.guard import BenchGuard, LeakCheck, Readings, RunResult, calibration_record
+from dea_bench.safety.roles import BenchRole, LiveRole
 
 # Vision (cv2, scipy.optimize) with the runner, not at a run's first frame: the first step
 # of a run should cost what the others do (a run imports the runner only to run).

@@ -17,7 +17,6 @@ from dea_bench.bench import Bench, BenchConfig, load_bench, open_bench
 from dea_bench.core.clock import Clock, RealClock, VirtualClock
 from dea_bench.core.errors import InstrumentError, UsageError
 from dea_bench.core.interrupts import sigterm_stops
-from dea_bench.guard import RunResult
 from dea_bench.model.membrane import Membrane
 from dea_bench.preflight import StepCheck, preflight
 from dea_bench.protocol import Protocol, load_protocol
@@ -29,7 +28,8 @@ from dea_bench.run.record import (
     estimated_run_bytes,
     release_run_dir,
 )
-from dea_bench.watchdog_check import current_monitor_problems, measure_rate, rate_problems, watchdog_rate_check
+from dea_bench.safety.guard import RunResult
+from dea_bench.safety.watchdog_check import current_monitor_problems, measure_rate, rate_problems, watchdog_rate_check
 
 log = logging.getLogger(__name__)
 

@@ -41,9 +41,9 @@ from dea_bench.protocol import Protocol, load_protocol
 from dea_bench.run.live import PlainLive
 from dea_bench.run.record import Recorder, read_events, read_run, read_steps
 from dea_bench.runner import run_protocol
+from dea_bench.safety.watchdog_check import measure_rate
+from dea_bench.safety.watchdog_sessions import open_watchdog_sessions
 from dea_bench.simulators.config import FaultSpec
-from dea_bench.watchdog_check import measure_rate
-from dea_bench.watchdog_sessions import open_watchdog_sessions
 
 PROTOCOL_FILE = "paper-fig7-voltage-sweep.toml"  # in dea_bench/data: a copy of protocols/ (a test keeps them equal)
 FRAME_INTERVAL_S = 1 / 30  # the latency runs' camera: 30 frames per second of bench time
@@ -123,9 +123,9 @@ def timed_parts() -> Iterator[PartTimer]:
     from dea_bench import runner
     from dea_bench.drivers import transport
     from dea_bench.run.record import Recorder as RecorderClass
+    from dea_bench.safety.watchdog import Watchdog
     from dea_bench.simulators.camera import SimulatedCamera
     from dea_bench.simulators.plant import Plant
-    from dea_bench.watchdog import Watchdog
 
     timer = PartTimer()
     for owner in (transport.VisaTransport, transport.SerialTransport):

@@ -15,7 +15,7 @@ import sys
 
 from dea_bench.commands.check import print_refused
 from dea_bench.commands.paths import existing_file, output_dir
-from dea_bench.hv_off import OPERATOR_ACTION
+from dea_bench.safety.hv_off import OPERATOR_ACTION
 from dea_bench.session import Refused, execute_run
 
 RUN_REFUSED = "dea-bench run: REFUSED by the pre-flight, nothing energized; "

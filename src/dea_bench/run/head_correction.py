@@ -3,7 +3,7 @@
 The water a dome holds comes out of the reservoir, so the pressure at the membrane falls
 below the commanded head as the dome fills (first when a case sets its pressure, then as
 the voltage grows it) and rises again as it shrinks. With a transducer the guard moves the
-head by the measured deficit (`dea_bench.guard.BenchGuard.correct_head`); this module says
+head by the measured deficit (`dea_bench.safety.guard.BenchGuard.correct_head`); this module says
 whether a deficit may be taken for a reservoir's and where the head goes.
 
 What is never corrected, so that a real leak still aborts (leak, pressure_not_settled):

@@ -7,7 +7,7 @@ strain, and the slope of s_t against V^2/t^2 gives E by Eq. 1. One file is one s
 several thicknesses and samples, each mounted by the operator in turn. `load_uniaxial`
 reports every problem at once as `FILE: field = VALUE: message`.
 
-Its `[safety]` extends the run-time safety every HV run shares (`dea_bench.safety`), which
+Its `[safety]` extends the run-time safety every HV run shares (`dea_bench.safety.settings`), which
 the bench guard reads; `dea_bench.uniaxial.runner` is the study's step loop.
 """
 
@@ -24,7 +24,7 @@ from dea_bench.core.fileio import FILE_MODEL_CONFIG, load_model, read_toml
 from dea_bench.core.units import Field as ElectricField
 from dea_bench.core.units import Length, Mass
 from dea_bench.protocol import DEFAULT_BREAKDOWN_FIELD_V_PER_M, MetadataSpec, VoltageSpec
-from dea_bench.safety import RunSafety
+from dea_bench.safety.settings import RunSafety
 
 _STRICT = FILE_MODEL_CONFIG
 

@@ -7,7 +7,7 @@ rate-limited ramp and held for the dwell). Each step is one row of steps.csv wit
 widths off and on, the strain (Eq. 2) and V^2/t^2. At the end the study is fitted
 (`analysis`) and the material file written (`material`).
 
-The loop says what to do; the `BenchGuard` (`dea_bench.guard`), shared with the balloon
+The loop says what to do; the `BenchGuard` (`dea_bench.safety.guard`), shared with the balloon
 runner, does the ramps, the safety polls (current, voltage monitor, stop request,
 SIGTERM), the immediate HV-off on any abort and the `finally` that makes the whole bench
 safe.
@@ -25,10 +25,11 @@ from typing import Any, Protocol
 
 from dea_bench.core.clock import Clock
 from dea_bench.core.errors import ModelInputError
-from dea_bench.guard import BenchGuard, Readings, RunResult, calibration_record
 from dea_bench.identity import run_record_fields
-from dea_bench.roles import BenchRole, LiveRole
 from dea_bench.run.record import Recorder
+from dea_bench.safety.guard import BenchGuard, Readings, RunResult, calibration_record
+from dea_bench.safety.roles import BenchRole, LiveRole
+from dea_bench.safety.watchdog_check import current_monitor_problems
 from dea_bench.uniaxial.analysis import StudyFit, analyse_study, loaded_thickness_m, points_from_rows, step_strain
 from dea_bench.uniaxial.material import (
     MaterialRecord,
@@ -39,7 +40,6 @@ from dea_bench.uniaxial.material import (
 )
 from dea_bench.uniaxial.protocol import Sample, UniaxialProtocol, UniaxialStep
 from dea_bench.vision.electrode import ElectrodeMeasurement, measure_electrode_frames
-from dea_bench.watchdog_check import current_monitor_problems
 
 log = logging.getLogger(__name__)
 

@@ -10,7 +10,7 @@ the HV or decides to stop:
   the pressure against its setpoint (leak, rupture), and now and then the instruments
   that hold a state between moves (the pressure-head stage, the interlock);
 - instrument calls with bounded retries (`call`), the camera's frames (`grab`);
-- the watchdog (`dea_bench.watchdog`): from the HV enable until the HV is off it samples
+- the watchdog (`dea_bench.safety.watchdog`): from the HV enable until the HV is off it samples
   the monitors on sessions of its own at a fixed rate and switches the HV off on a
   breakdown signature; the guard starts it, tells it each setpoint, sleeps in chunks no
   longer than its period and aborts with its reason as soon as it has tripped;
@@ -39,13 +39,13 @@ from dea_bench.core.clock import Clock, VirtualClock
 from dea_bench.core.errors import InstrumentError, InstrumentTimeout, RecordLost, SafetyAbort
 from dea_bench.core.interrupts import signals_deferred
 from dea_bench.core.ramp import ramp_points
-from dea_bench.hv_off import HvOffResult
-from dea_bench.roles import BenchRole, LiveRole
 from dea_bench.run.head_correction import CORRECT_BEYOND, MAX_MOVES, next_command
 from dea_bench.run.live import safe_live
 from dea_bench.run.record import Recorder
-from dea_bench.safety import RunSafety
-from dea_bench.watchdog import DEFAULT_RATE_HZ, MonitorLog, Watchdog, WatchdogLimits
+from dea_bench.safety.hv_off import HvOffResult
+from dea_bench.safety.roles import BenchRole, LiveRole
+from dea_bench.safety.settings import RunSafety
+from dea_bench.safety.watchdog import DEFAULT_RATE_HZ, MonitorLog, Watchdog, WatchdogLimits
 
 log = logging.getLogger(__name__)
 
@@ -263,7 +263,7 @@ class BenchGuard:
         """Remove the HV at once (not a ramp) and verify it; the shutdown verifies again.
 
         Once per run: the record says `hv_off` only when a path's read-back and the voltage
-        monitor agree (see `dea_bench.hv_off`), else `hv_off_unverified`.
+        monitor agree (see `dea_bench.safety.hv_off`), else `hv_off_unverified`.
         """
         if self.emergency_off is not None:
             return

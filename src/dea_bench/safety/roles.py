@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING, Any, Protocol
 
 if TYPE_CHECKING:
     from dea_bench.core.clock import Clock
-    from dea_bench.hv_off import HvOffResult
+    from dea_bench.safety.hv_off import HvOffResult
 
 
 class AmplifierSettingsRole(Protocol):

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from dea_bench.core.errors import InstrumentError
-from dea_bench.watchdog import WatchdogSessions
+from dea_bench.safety.watchdog import WatchdogSessions
 
 log = logging.getLogger(__name__)
 
@@ -122,7 +122,7 @@ def watchdog_rate_check(config: Any, open_sessions: Any = None) -> tuple[list[st
 def _open_for_check(config: Any) -> tuple[WatchdogSessions | None, Any]:
     """Open the watchdog's sessions on the bench file's instruments (its simulators first, if simulated)."""
     from dea_bench.core.clock import RealClock
-    from dea_bench.watchdog_sessions import open_watchdog_sessions
+    from dea_bench.safety.watchdog_sessions import open_watchdog_sessions
 
     addresses: dict[str, str | None] = {
         "function_generator": config.function_generator.address,
