@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from dea_bench.bench import load_bench
+from dea_bench.bench.config import load_bench
 from dea_bench.cli import main
 from dea_bench.core.errors import ConfigError
 

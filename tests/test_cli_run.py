@@ -186,7 +186,7 @@ def test_sigterm_to_a_running_command_aborts_it_safely(tmp_path: Path) -> None:
 
 
 def test_a_real_bench_always_runs_on_real_time(tmp_path: Path) -> None:
-    from dea_bench.bench import BenchConfig, load_bench
+    from dea_bench.bench.config import BenchConfig, load_bench
     from dea_bench.core.clock import RealClock, VirtualClock
     from dea_bench.session import choose_clock
 

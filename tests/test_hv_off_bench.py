@@ -16,7 +16,7 @@ from typing import Any
 import pytest
 
 from dea_bench import cli
-from dea_bench.bench import Bench, load_bench, open_bench
+from dea_bench.bench.config import Bench, load_bench, open_bench
 from dea_bench.core.clock import VirtualClock
 from dea_bench.preflight import ModelApi
 from dea_bench.protocol import load_protocol

@@ -31,7 +31,17 @@ LAYERS: list[tuple[str, tuple[str, ...]]] = [
     ("model", ("model",)),
     ("drivers", ("drivers",)),
     ("simulators", ("simulators",)),
-    ("bench", ("bench", "safety.roles", "safety.hv_off", "identity", "safety.watchdog", "safety.watchdog_sessions", "safety.watchdog_check")),
+    (
+        "bench",
+        (
+            "bench",
+            "safety.roles",
+            "safety.hv_off",
+            "safety.watchdog",
+            "safety.watchdog_sessions",
+            "safety.watchdog_check",
+        ),
+    ),
     ("vision", ("vision",)),
     ("protocol", ("protocol", "uniaxial.protocol", "uniaxial.material", "uniaxial.analysis")),
     ("preflight", ("preflight", "live_calibration")),

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from dea_bench.bench import load_bench
+from dea_bench.bench.config import load_bench
 from dea_bench.live_calibration import (
     BAND_SIGMAS,
     MARGIN_REASON,

@@ -9,7 +9,7 @@ from typing import Any
 
 import pytest
 
-from dea_bench.bench import load_bench, open_bench
+from dea_bench.bench.config import load_bench, open_bench
 from dea_bench.core.clock import VirtualClock
 from dea_bench.preflight import ModelApi
 from dea_bench.protocol import load_protocol

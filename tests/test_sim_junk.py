@@ -12,7 +12,7 @@ import socket
 
 import pytest
 
-from dea_bench.bench import simulated_bench_config
+from dea_bench.bench.config import simulated_bench_config
 from dea_bench.core.clock import VirtualClock
 from dea_bench.simulators import start_simulated_bench
 

@@ -6,7 +6,7 @@ import math
 
 import pytest
 
-from dea_bench.bench import BenchConfig, PressureHeadConfig
+from dea_bench.bench.config import BenchConfig, PressureHeadConfig
 from dea_bench.core.clock import VirtualClock
 from dea_bench.model.membrane import Membrane
 from dea_bench.simulators.config import SimulationConfig

@@ -277,7 +277,7 @@ def test_cli_runs_checks_and_reports_on_the_built_in_simulated_bench(tmp_path: P
     assert "E = " in out and f"material: {run_dir / 'material.toml'}" in out
     material = read_material(run_dir / "material.toml")
     # The built-in bench's truth is its [simulation] modulus; 2 points give a rough E only.
-    from dea_bench.bench import simulated_bench_config
+    from dea_bench.bench.config import simulated_bench_config
 
     sim = simulated_bench_config().simulation
     assert sim is not None

@@ -9,7 +9,7 @@ import cv2
 import numpy as np
 import pytest
 
-from dea_bench.bench import TransducerConfig, load_bench, open_bench
+from dea_bench.bench.config import TransducerConfig, load_bench, open_bench
 from dea_bench.cli import main
 from dea_bench.core.clock import VirtualClock
 from dea_bench.core.errors import ConfigError

@@ -15,11 +15,11 @@ from dataclasses import dataclass
 from enum import Enum
 from typing import Any
 
+from dea_bench.bench.identity import run_record_fields
 from dea_bench.core.clock import Clock
 from dea_bench.core.errors import ConfigError
 from dea_bench.core.interrupts import Terminated, install_sigterm_handler, sigterm_stops
 from dea_bench.core.timing import BenchTiming
-from dea_bench.identity import run_record_fields
 from dea_bench.live_calibration import MARGIN_REASON, OUTSIDE_BAND, CaseCalibration, outside_band
 from dea_bench.preflight import ModelApi, StepCheck, check_steps, prediction_water_column, preflight
 from dea_bench.protocol import FramePolicy, Protocol, Step

@@ -190,7 +190,7 @@ def _dry_run(protocol: Any, bench_path: Path, folder: Path) -> dict[str, Any]:
     import logging
     import threading
 
-    from dea_bench.bench import load_bench, open_bench
+    from dea_bench.bench.config import load_bench, open_bench
     from dea_bench.core.clock import VirtualClock
     from dea_bench.run.live import PlainLive
     from dea_bench.run.record import Recorder, read_run, read_steps

@@ -116,7 +116,7 @@ def _hints(args: argparse.Namespace) -> ViewHints:
     """The view's hints: the bench file's [camera], overridden by the options given."""
     base: Any = None
     if args.bench is not None:
-        from dea_bench.bench import load_bench
+        from dea_bench.bench.config import load_bench
 
         base = load_bench(args.bench).camera
     roi = getattr(base, "roi_px", None)

@@ -47,7 +47,7 @@ def _report(args: argparse.Namespace) -> int:
 
         report = make_report(args.run_dir, profile_steps=args.profiles, reference=args.reference)
     print(report.summary)
-    from dea_bench.identity import describe_instruments
+    from dea_bench.bench.identity import describe_instruments
     from dea_bench.run.record import read_run
 
     for line in describe_instruments(read_run(args.run_dir)):  # what the run talked to

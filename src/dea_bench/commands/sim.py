@@ -44,7 +44,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _serve(args: argparse.Namespace) -> int:
-    from dea_bench.bench import load_bench
+    from dea_bench.bench.config import load_bench
     from dea_bench.core.errors import UsageError
     from dea_bench.simulators import start_simulated_bench
 

@@ -1,6 +1,6 @@
 """Simulated instruments and the plant behind them, serving the real instruments' bytes.
 
-Exports are loaded lazily, so that `dea_bench.bench` can import
+Exports are loaded lazily, so that `dea_bench.bench.config` can import
 `dea_bench.simulators.config` without pulling in the servers (and without import cycles).
 """
 

@@ -27,7 +27,7 @@ from dea_bench.simulators.transducer import SimulatedPressureTransducer
 from dea_bench.simulators.zaber import SimulatedZaberStage
 
 if TYPE_CHECKING:
-    from dea_bench.bench import BenchConfig
+    from dea_bench.bench.config import BenchConfig
 
 log = logging.getLogger(__name__)
 

@@ -23,9 +23,9 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, Protocol
 
+from dea_bench.bench.identity import run_record_fields
 from dea_bench.core.clock import Clock
 from dea_bench.core.errors import ModelInputError
-from dea_bench.identity import run_record_fields
 from dea_bench.run.record import Recorder
 from dea_bench.safety.guard import BenchGuard, Readings, RunResult, calibration_record
 from dea_bench.safety.roles import BenchRole, LiveRole

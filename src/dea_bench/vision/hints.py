@@ -1,7 +1,7 @@
 """What the bench already knows about its view, for a frame that cannot decide alone.
 
 A bench file may give, under `[camera]`, a region of interest, the rim's row and tilt,
-and the scale (`dea_bench.bench.CameraConfig`); `measure_frame` takes them as keyword
+and the scale (`dea_bench.bench.config.CameraConfig`); `measure_frame` takes them as keyword
 arguments or as any object with these attributes (a CameraConfig, a `ViewHints`).
 """
 

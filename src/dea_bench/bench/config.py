@@ -17,6 +17,7 @@ from typing import TYPE_CHECKING, Annotated, Any, Literal
 
 from pydantic import AfterValidator, BaseModel, Field, ValidationInfo, field_validator
 
+from dea_bench.bench.identity import bench_identities, identify_at_open
 from dea_bench.core.addresses import placeholder_problems
 from dea_bench.core.bounded import call_bounded
 from dea_bench.core.clock import Clock, VirtualClock
@@ -39,7 +40,6 @@ from dea_bench.drivers.pressure_head import (
     ZaberStage,
 )
 from dea_bench.drivers.transport import open_serial, open_visa
-from dea_bench.identity import bench_identities, identify_at_open
 from dea_bench.model.membrane import Membrane
 from dea_bench.safety.hv_off import HvOffResult, remove_hv
 from dea_bench.safety.watchdog import WatchdogSessions
