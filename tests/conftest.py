@@ -17,7 +17,8 @@ from pathlib import Path
 import pytest
 from hypothesis import settings
 
-from dea_bench.bench.config import Bench, load_bench, open_bench
+from dea_bench.bench.config import load_bench
+from dea_bench.bench.open import Bench, open_bench
 from dea_bench.core.clock import RealClock
 
 # Property tests draw the same examples on every run (CI included): a failure is then a

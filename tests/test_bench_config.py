@@ -4,7 +4,8 @@ from pathlib import Path
 
 import pytest
 
-from dea_bench.bench.config import Bench, BenchConfig, HvOffUnverified, load_bench, open_bench
+from dea_bench.bench.config import BenchConfig, load_bench
+from dea_bench.bench.open import Bench, HvOffUnverified, open_bench
 from dea_bench.core.clock import VirtualClock
 from dea_bench.core.errors import ConfigError, InstrumentError
 from dea_bench.simulators.config import FaultSpec, SimulationConfig
@@ -403,7 +404,7 @@ def test_each_instrument_fault_ends_in_a_clear_driver_error(kind, instrument, re
 
 
 def test_a_failure_late_in_opening_makes_safe_and_closes_what_was_opened(monkeypatch):
-    import dea_bench.bench.config as bench_module
+    import dea_bench.bench.open as bench_module
     from dea_bench.drivers.function_generator import AFG3000
 
     calls = []

@@ -17,7 +17,7 @@ from collections.abc import Callable
 import numpy as np
 import pytest
 
-from dea_bench.bench.config import Bench
+from dea_bench.bench.open import Bench
 from dea_bench.core.clock import Clock
 from dea_bench.core.ramp import ramp_points
 from dea_bench.drivers.function_generator import (

@@ -1,4 +1,4 @@
-"""One home per physical constant: dea_bench/constants.py, imported everywhere else.
+"""One home per physical constant: dea_bench/core/constants.py, imported everywhere else.
 
 Every number literal in the package's source is read with `ast`; one within 0.1 % of a
 constant's value (9.81 for g, 998 for water, 8.85e-12 for eps0 included) outside
@@ -16,7 +16,7 @@ import pytest
 from dea_bench.core import constants
 
 SRC = Path(__file__).parents[1] / "src" / "dea_bench"
-HOME = SRC / "constants.py"
+HOME = SRC / "core" / "constants.py"
 # The values whose copies are refused (CONVENTIONAL_WATER_DENSITY_KG_M3, 1000.0, is also
 # a voltage, a field range and a count: its literal cannot be told apart and is not checked).
 VALUES = {

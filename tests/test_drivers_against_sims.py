@@ -9,7 +9,8 @@ from collections.abc import Iterator
 import pytest
 import pyvisa
 
-from dea_bench.bench.config import Bench, BenchConfig, open_bench
+from dea_bench.bench.config import BenchConfig
+from dea_bench.bench.open import Bench, open_bench
 from dea_bench.core.clock import VirtualClock
 from dea_bench.core.errors import InstrumentError, InstrumentTimeout
 from dea_bench.model.membrane import Membrane

@@ -18,7 +18,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from dea_bench import cli
-from dea_bench.bench.config import load_bench, open_bench
+from dea_bench.bench.config import load_bench
+from dea_bench.bench.open import open_bench
 from dea_bench.core.clock import VirtualClock
 from dea_bench.core.errors import UsageError
 from dea_bench.preflight import ModelApi

@@ -7,8 +7,9 @@ from pathlib import Path
 
 import pytest
 
-from dea_bench.bench.config import load_bench, open_bench
+from dea_bench.bench.config import load_bench
 from dea_bench.bench.identity import describe_instruments, run_record_fields
+from dea_bench.bench.open import open_bench
 from dea_bench.cli import main
 from dea_bench.core.clock import VirtualClock
 from dea_bench.model.membrane import Membrane

@@ -15,7 +15,8 @@ from typing import Any
 
 import pytest
 
-from dea_bench.bench.config import load_bench, open_bench
+from dea_bench.bench.config import load_bench
+from dea_bench.bench.open import open_bench
 from dea_bench.core.clock import VirtualClock
 from dea_bench.model import Membrane
 from dea_bench.preflight import ModelApi

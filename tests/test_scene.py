@@ -156,7 +156,8 @@ def test_cut_line_is_centred_on_the_rim(shade: str) -> None:
 
 
 def test_simulated_camera_rehearses_a_hard_view(tmp_path) -> None:
-    from dea_bench.bench.config import BenchConfig, open_bench
+    from dea_bench.bench.config import BenchConfig
+    from dea_bench.bench.open import open_bench
     from dea_bench.core.clock import VirtualClock
     from dea_bench.model import Membrane
     from dea_bench.vision import measure_frame
@@ -218,7 +219,8 @@ def test_a_noise_bank_gives_each_frame_independent_noise_that_averages_down(bank
 def test_the_cameras_scene_of_a_new_state_redrawn_in_its_rows_is_the_whole_frames(camera: dict) -> None:
     # A new state re-renders only the rows the old and the new dome touch (and the blur's
     # margin): the result must be the scene drawn whole for that state, at every pixel.
-    from dea_bench.bench.config import BenchConfig, open_bench
+    from dea_bench.bench.config import BenchConfig
+    from dea_bench.bench.open import open_bench
     from dea_bench.core.clock import VirtualClock
     from dea_bench.model import Membrane
     from dea_bench.simulators.scene import render_clean

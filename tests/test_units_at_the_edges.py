@@ -9,7 +9,8 @@ import cv2
 import numpy as np
 import pytest
 
-from dea_bench.bench.config import TransducerConfig, load_bench, open_bench
+from dea_bench.bench.config import TransducerConfig, load_bench
+from dea_bench.bench.open import open_bench
 from dea_bench.cli import main
 from dea_bench.core.clock import VirtualClock
 from dea_bench.core.errors import ConfigError

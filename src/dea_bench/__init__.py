@@ -38,7 +38,7 @@ _API: dict[str, str] = {
     "predict": "dea_bench.model",
     "MODEL_NAMES": "dea_bench.model",
     "load_bench": "dea_bench.bench.config",
-    "Bench": "dea_bench.bench.config",
+    "Bench": "dea_bench.bench.open",
     "BenchConfig": "dea_bench.bench.config",
     "open_bench": "dea_bench.api",
     "check_protocol": "dea_bench.api",

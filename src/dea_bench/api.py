@@ -14,7 +14,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from dea_bench.bench.config import Bench, BenchConfig, load_bench
+from dea_bench.bench.config import BenchConfig, load_bench
+from dea_bench.bench.open import Bench
 from dea_bench.core.clock import Clock, RealClock, VirtualClock
 from dea_bench.core.errors import ConfigError, UsageError
 from dea_bench.preflight import StepCheck, preflight
@@ -76,7 +77,7 @@ def open_bench(
     same clock to `bench.pressure_head.set_pressure_pa(p, clock)`); `specimen` is the
     simulated membrane (a `Membrane`; default the paper's).
     """
-    from dea_bench.bench.config import open_bench as _open_bench
+    from dea_bench.bench.open import open_bench as _open_bench
 
     config = bench_config(bench)
     return _open_bench(config, clock or default_clock(config), specimen)

@@ -13,7 +13,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from dea_bench.bench.config import Bench, BenchConfig, load_bench, open_bench
+from dea_bench.bench.config import BenchConfig, load_bench
+from dea_bench.bench.open import Bench, open_bench
 from dea_bench.core.clock import Clock, RealClock, VirtualClock
 from dea_bench.core.errors import InstrumentError, UsageError
 from dea_bench.core.interrupts import sigterm_stops

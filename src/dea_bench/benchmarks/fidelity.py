@@ -190,7 +190,8 @@ def _dry_run(protocol: Any, bench_path: Path, folder: Path) -> dict[str, Any]:
     import logging
     import threading
 
-    from dea_bench.bench.config import load_bench, open_bench
+    from dea_bench.bench.config import load_bench
+    from dea_bench.bench.open import open_bench
     from dea_bench.core.clock import VirtualClock
     from dea_bench.run.live import PlainLive
     from dea_bench.run.record import Recorder, read_run, read_steps

@@ -34,7 +34,8 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from dea_bench.bench.config import BenchConfig, load_bench, open_bench, simulated_bench_config
+from dea_bench.bench.config import BenchConfig, load_bench, simulated_bench_config
+from dea_bench.bench.open import open_bench
 from dea_bench.core.clock import VirtualClock
 from dea_bench.preflight import preflight
 from dea_bench.protocol import Protocol, load_protocol

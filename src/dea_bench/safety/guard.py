@@ -121,7 +121,7 @@ def current_limit_a(safety: RunSafety, bench_config: Any) -> float:
 class BenchGuard:
     """Owns the HV and the safety of one run on `bench` (see the module docstring).
 
-    `bench` is an open `dea_bench.bench.config.Bench` or a double with its interface
+    `bench` is an open `dea_bench.bench.open.Bench` or a double with its interface
     (`amplifier`, `pressure_head`, `camera`, `remove_hv()`, `make_safe()`, and optionally
     `transducer`, `interlock`, `config`).
     """

@@ -1,6 +1,6 @@
 """The seams between a run and its bench: what the guard and the step loops need of each role.
 
-`typing.Protocol` classes, so that the open `dea_bench.bench.config.Bench`, a simulated bench
+`typing.Protocol` classes, so that the open `dea_bench.bench.open.Bench`, a simulated bench
 and the tests' in-memory doubles all fit without inheriting from anything. The guard,
 the step loops and the session are typed against these, not against `Any`.
 """
@@ -98,7 +98,7 @@ class InterlockRole(Protocol):
 
 
 class BenchRole(Protocol):
-    """An open bench as a run uses it (`dea_bench.bench.config.Bench` is one).
+    """An open bench as a run uses it (`dea_bench.bench.open.Bench` is one).
 
     `config` is the bench file's model (or None for a double); `transducer` and
     `interlock` are None when not fitted; `remove_hv` verifies the HV off and keeps the
@@ -131,6 +131,6 @@ class LiveRole(Protocol):
 
 
 if TYPE_CHECKING:  # the type checker proves that the open bench fits the role
-    from dea_bench.bench.config import Bench
+    from dea_bench.bench.open import Bench
 
     _OPEN_BENCH_FITS: type[BenchRole] = Bench
