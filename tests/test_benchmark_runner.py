@@ -48,7 +48,7 @@ def test_a_dry_run_after_the_benchmarks_imports_loads_nothing_more(tmp_path: Pat
 import sys
 from pathlib import Path
 from dea_bench.benchmarks.runner import dry_run, import_run_modules
-from dea_bench.protocol import load_protocol
+from dea_bench.protocols.balloon.protocol import load_protocol
 import_run_modules()
 protocol = load_protocol(Path({str(protocol)!r}))
 before = set(sys.modules)

@@ -1,9 +1,10 @@
-"""The package's layers only point down (docs/INTERFACES.md, "Layers").
+"""The package's folders and the one rule each states (docs/INTERFACES.md, "The tree").
 
 Every `import` of a dea_bench module, at the top of a file or inside a function, is
 read from the source with `ast` (imports under `if TYPE_CHECKING:` are for the type
-checker only and are left out). A module may import its own layer and the layers
-below it, never one above.
+checker only and are left out). A folder may import itself and the folders its rule
+names, nothing else; a protocol kind may import run/, safety/ and bench/ but never
+another kind (what two kinds share lives in `protocols.common`).
 """
 
 from __future__ import annotations
@@ -15,56 +16,55 @@ import pytest
 
 SRC = Path(__file__).parents[1] / "src"
 
-# Bottom to top. A module's layer is the first entry whose prefix names it.
-LAYERS: list[tuple[str, tuple[str, ...]]] = [
-    (
-        "leaves",
-        (
-            "core",
-            "reference",
-            "safety.settings",
-            "safety$",
-            "uniaxial$",
-            "run$",  # the package's own __init__ (a docstring); `$`: this name only
-        ),
-    ),
-    ("model", ("model",)),
-    ("drivers", ("drivers",)),
-    ("simulators", ("simulators",)),
+# Bottom to top: each folder, what it is, and the folders below it that it may import.
+FOLDERS: list[tuple[str, str, tuple[str, ...]]] = [
+    ("core", "errors, units, clocks, files, constants: nothing of the bench", ()),
+    ("model", "physics only: no I/O, no clock", ("core",)),
+    ("drivers", "one instrument each, over an injected transport", ("core",)),
+    ("simulators", "the plant and the simulated instruments (the drivers' pure parsers)", ("core", "model", "drivers")),
+    ("vision", "frames in, measurements out", ("core", "model")),
+    ("analysis", "statistics and reference data over recorded numbers", ("core", "model")),
+    ("run", "the run folder, the live display, the head's correction rules", ("core", "model")),
+    ("safety", "everything that can switch HV off", ("core", "model", "drivers", "simulators", "run")),
     (
         "bench",
-        (
-            "bench",
-            "safety.roles",
-            "safety.hv_off",
-            "safety.watchdog",
-            "safety.watchdog_sessions",
-            "safety.watchdog_check",
-        ),
+        "the bench file, the instruments it names, the open bench",
+        ("core", "model", "drivers", "simulators", "safety"),
     ),
-    ("vision", ("vision",)),
-    ("protocol", ("protocol", "uniaxial.protocol", "uniaxial.material", "uniaxial.analysis")),
-    ("preflight", ("preflight", "live_calibration")),
-    ("record", ("run.record",)),
-    ("guard", ("safety.guard", "run.head_correction", "run.live")),
-    ("loops", ("runner", "uniaxial.runner")),
-    ("report", ("rundata", "report", "report_calibration", "report_plots", "live_plot", "uniaxial.report")),
-    ("session", ("session", "api")),
-    ("commands", ("commands", "cli", "__main__", "benchmarks", "")),
+    (
+        "protocols",
+        "the kinds: each validates, checks, loops and reports",
+        ("core", "model", "drivers", "simulators", "vision", "analysis", "run", "safety", "bench"),
+    ),
+    ("session", "the one path a run or check takes, for the CLI and the Python API", ("*",)),
+    ("faces", "the command line, the Python API and the benchmarks", ("*",)),
 ]
+TOP_LEVEL = {"session": "session", "api": "faces", "cli": "faces", "__main__": "faces", "": "faces"}
+FACE_FOLDERS = {"commands", "benchmarks"}
 
 
-def layer_of(module: str) -> int:
-    """Return the layer index of `dea_bench.<module>` (the package itself is the top)."""
-    name = module.removeprefix("dea_bench").lstrip(".")
-    for index, (_, prefixes) in enumerate(LAYERS):
-        for prefix in prefixes:
-            if prefix.endswith("$"):
-                if name == prefix[:-1]:
-                    return index
-            elif prefix and (name == prefix or name.startswith(prefix + ".")):
-                return index
-    return len(LAYERS) - 1  # the package's own __init__: the public face, on top
+def folder_of(module: str) -> str:
+    """Return the folder rule that `dea_bench.<module>` answers to."""
+    parts = module.removeprefix("dea_bench").lstrip(".").split(".")
+    if len(parts) == 1 and parts[0] in TOP_LEVEL:
+        return TOP_LEVEL[parts[0]]
+    if parts[0] in FACE_FOLDERS:
+        return "faces"
+    return parts[0]
+
+
+def kind_of(module: str) -> str | None:
+    """Return the protocol kind a module belongs to (`protocols.<kind>...`), or None."""
+    parts = module.split(".")
+    if len(parts) > 3 and parts[1] == "protocols":
+        return parts[2]
+    return None
+
+
+def allowed(importer: str, imported: str) -> bool:
+    mine, theirs = folder_of(importer), folder_of(imported)
+    rule = {name: below for name, _, below in FOLDERS}[mine]
+    return mine == theirs or "*" in rule or theirs in rule
 
 
 def _module_name(path: Path) -> str:
@@ -104,23 +104,27 @@ def imports_of(path: Path) -> set[str]:
 MODULES = {_module_name(path): path for path in sorted((SRC / "dea_bench").rglob("*.py"))}
 
 
-def test_every_module_has_a_layer_below_the_top_or_is_a_command() -> None:
-    top = len(LAYERS) - 1
-    unplaced = [
-        m for m in MODULES if layer_of(m) == top and not m.startswith(("dea_bench.commands", "dea_bench.benchmarks"))
-    ]
-    assert sorted(unplaced) == ["dea_bench", "dea_bench.__main__", "dea_bench.cli"]
+def test_every_module_is_in_a_folder_with_a_rule() -> None:
+    names = {name for name, _, _ in FOLDERS}
+    unplaced = sorted(m for m in MODULES if folder_of(m) not in names)
+    assert not unplaced, f"modules outside every folder rule: {unplaced}"
 
 
 @pytest.mark.parametrize("module", sorted(MODULES))
-def test_imports_only_point_down(module: str) -> None:
-    mine = layer_of(module)
-    upward = sorted(
-        f"{imported} ({LAYERS[layer_of(imported)][0]})"
+def test_imports_follow_the_folder_rules(module: str) -> None:
+    bad = sorted(
+        f"{imported} ({folder_of(imported)})"
         for imported in imports_of(MODULES[module])
-        if layer_of(imported) > mine
+        if not allowed(module, imported)
     )
-    assert not upward, f"{module} ({LAYERS[mine][0]}) imports upward: {', '.join(upward)}"
+    assert not bad, f"{module} ({folder_of(module)}) may not import: {', '.join(bad)}"
+
+
+@pytest.mark.parametrize("module", sorted(m for m in MODULES if kind_of(m)))
+def test_a_protocol_kind_imports_no_other_kind(module: str) -> None:
+    mine = kind_of(module)
+    others = sorted(i for i in imports_of(MODULES[module]) if kind_of(i) not in (None, mine, "common"))
+    assert not others, f"{module} (kind {mine}) imports another kind: {', '.join(others)}"
 
 
 def model_graph() -> dict[str, set[str]]:
@@ -172,6 +176,8 @@ def test_the_circle_finder_sees_the_old_circle(tmp_path: Path) -> None:
 def test_the_checker_sees_an_upward_import(tmp_path: Path) -> None:
     """The test above could not fail if imports_of missed lazy imports: it must see them."""
     source = tmp_path / "probe.py"
-    source.write_text("def f():\n    from dea_bench.runner import run_protocol\n")
-    assert "dea_bench.runner" in imports_of(source)
-    assert layer_of("dea_bench.runner") > layer_of("dea_bench.model.fast")
+    source.write_text("def f():\n    from dea_bench.protocols.balloon.loop import run_protocol\n")
+    assert "dea_bench.protocols.balloon.loop" in imports_of(source)
+    assert not allowed("dea_bench.model.fast", "dea_bench.protocols.balloon.loop")
+    assert not allowed("dea_bench.safety.guard", "dea_bench.bench.open")
+    assert kind_of("dea_bench.protocols.uniaxial.loop") == "uniaxial"

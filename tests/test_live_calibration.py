@@ -8,7 +8,8 @@ from pathlib import Path
 import pytest
 
 from dea_bench.bench.config import load_bench
-from dea_bench.live_calibration import (
+from dea_bench.model import Membrane, calibrate_modulus, predict
+from dea_bench.protocols.balloon.calibration import (
     BAND_SIGMAS,
     MARGIN_REASON,
     OUTSIDE_BAND,
@@ -18,9 +19,8 @@ from dea_bench.live_calibration import (
     outside_band,
     water_column_for,
 )
-from dea_bench.model import Membrane, calibrate_modulus, predict
-from dea_bench.preflight import ModelApi, check_steps
-from dea_bench.protocol import load_protocol
+from dea_bench.protocols.balloon.preflight import ModelApi, check_steps
+from dea_bench.protocols.balloon.protocol import load_protocol
 from dea_bench.run.record import read_events, read_steps
 from test_runner_endings import Run
 
@@ -299,7 +299,7 @@ def test_the_band_is_about_the_protocols_own_model(tmp_path: Path) -> None:
 # ---- which rows are fit points (the report marks them) -------------------------------------
 @pytest.mark.parametrize(("mode", "fit_steps"), [("first-step", {0, 4}), ("running", set(range(8)))])
 def test_fit_rows_are_the_steps_the_fits_used(tmp_path: Path, mode: str, fit_steps: set[int]) -> None:
-    from dea_bench.rundata import load_run
+    from dea_bench.protocols.balloon.rundata import load_run
 
     run = Run(tmp_path, ModelApi.default(), header=f'calibrate = "{mode}"\n', protocol_extra=TWO_CASES)
     assert run.go().exit_code == 0

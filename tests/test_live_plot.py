@@ -42,7 +42,7 @@ SCRIPT = textwrap.dedent(
     """
     import json, os, sys
     import dea_bench as db
-    from dea_bench.live_plot import LivePlot, display_problem
+    from dea_bench.protocols.balloon.live_plot import LivePlot, display_problem
     from matplotlib.colors import to_hex
     from PIL import ImageGrab
 
@@ -211,8 +211,8 @@ def test_the_calibrated_prediction_is_a_dashed_line_in_the_case_colour() -> None
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from dea_bench.live_plot import LivePlot
-    from dea_bench.rundata import AXES
+    from dea_bench.protocols.balloon.live_plot import LivePlot
+    from dea_bench.protocols.balloon.rundata import AXES
 
     plot = LivePlot(AXES["voltage"], "t")
     plot.start(3, 10.0, 0.0)

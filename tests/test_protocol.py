@@ -7,7 +7,8 @@ from pathlib import Path
 import pytest
 
 from dea_bench.core.errors import ConfigError
-from dea_bench.protocol import DEFAULT_BREAKDOWN_FIELD_V_PER_M, load_protocol
+from dea_bench.protocols.balloon.protocol import load_protocol
+from dea_bench.protocols.common import DEFAULT_BREAKDOWN_FIELD_V_PER_M
 
 REPO = Path(__file__).resolve().parents[1]
 

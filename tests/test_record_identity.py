@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 from dea_bench.cli import main
-from dea_bench.protocol import load_protocol
+from dea_bench.protocols.balloon.protocol import load_protocol
 from dea_bench.run.live import end_line
 from dea_bench.run.record import Recorder, git_commit, read_run
 
@@ -122,7 +122,7 @@ def test_runs_in_an_empty_or_missing_folder(tmp_path: Path, capsys) -> None:
 
 def test_a_run_keeps_metadata_peak_current_and_where_it_aborted(tmp_path: Path) -> None:
     import dea_bench as db
-    from dea_bench.rundata import load_run
+    from dea_bench.protocols.balloon.rundata import load_run
 
     protocol = tmp_path / "p.toml"
     protocol.write_text(

@@ -10,13 +10,13 @@ import cv2
 import numpy as np
 import pytest
 
+from dea_bench.analysis.reference import read_reference
 from dea_bench.cli import main
 from dea_bench.core.errors import ConfigError
 from dea_bench.model import Membrane, predict
-from dea_bench.reference import read_reference
-from dea_bench.report import choose_profile_steps, make_report, prediction_curve, summarize
+from dea_bench.protocols.balloon.report import choose_profile_steps, make_report, prediction_curve, summarize
+from dea_bench.protocols.balloon.rundata import load_run
 from dea_bench.run.record import Recorder
-from dea_bench.rundata import load_run
 from dea_bench.simulators.scene import render_side_view
 
 RADIUS_M = 16e-3
@@ -281,7 +281,7 @@ def test_the_shipped_reference_reads_as_the_papers_two_points() -> None:
 
 
 def test_the_measured_profile_comes_from_the_saved_frame(tmp_path: Path) -> None:
-    from dea_bench.report import measured_profile
+    from dea_bench.protocols.balloon.report import measured_profile
 
     run_dir = recorded_run(tmp_path, [0.0])
     row = {"frame": "frames/step-0000.png", "radius_m": str(RADIUS_M)}
@@ -292,7 +292,7 @@ def test_the_measured_profile_comes_from_the_saved_frame(tmp_path: Path) -> None
 
 
 def test_the_planned_steps_come_from_the_protocol_in_the_record(tmp_path: Path) -> None:
-    from dea_bench.protocol import load_protocol
+    from dea_bench.protocols.balloon.protocol import load_protocol
 
     path = Path(__file__).resolve().parents[1] / "protocols" / "default-sweep.toml"
     run_dir = recorded_run(tmp_path, [0.0] * 2, end=("aborted", "leak"), frames=False)

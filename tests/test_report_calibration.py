@@ -17,10 +17,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from dea_bench.preflight import ModelApi
-from dea_bench.report import calibration_view, make_report, summarize
-from dea_bench.report_calibration import band_label, calibrated_curve, calibrated_error_m, summary_lines
-from dea_bench.rundata import load_run
+from dea_bench.protocols.balloon.preflight import ModelApi
+from dea_bench.protocols.balloon.report import calibration_view, make_report, summarize
+from dea_bench.protocols.balloon.report_calibration import (
+    band_label,
+    calibrated_curve,
+    calibrated_error_m,
+    summary_lines,
+)
+from dea_bench.protocols.balloon.rundata import load_run
 from test_runner_endings import Run
 
 DEPARTING = "modulus_factor = 1.05\nthickness_factor = 0.97"

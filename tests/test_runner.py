@@ -18,10 +18,10 @@ import pytest
 
 from dea_bench.core.clock import VirtualClock
 from dea_bench.core.errors import ConfigError, InstrumentError, InstrumentTimeout
-from dea_bench.preflight import ModelApi
-from dea_bench.protocol import load_protocol
+from dea_bench.protocols.balloon.loop import run_protocol
+from dea_bench.protocols.balloon.preflight import ModelApi
+from dea_bench.protocols.balloon.protocol import load_protocol
 from dea_bench.run.record import Recorder, read_events, read_run, read_steps
-from dea_bench.runner import run_protocol
 from dea_bench.safety.hv_off import HvOffResult, remove_hv
 
 # ---- a fake model: apex grows with p^(1/3) and with V^2; snap-through at FAKE_VC_V ----

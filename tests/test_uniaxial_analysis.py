@@ -9,7 +9,7 @@ import pytest
 
 from dea_bench.core.constants import VACUUM_PERMITTIVITY_F_PER_M
 from dea_bench.core.errors import ModelInputError
-from dea_bench.uniaxial.analysis import (
+from dea_bench.protocols.uniaxial.analysis import (
     StudyPoint,
     analyse_study,
     loaded_thickness_m,

@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 
 from dea_bench.core.errors import ConfigError
-from dea_bench.uniaxial.protocol import load_uniaxial, protocol_kind
+from dea_bench.protocols.uniaxial.protocol import load_uniaxial, protocol_kind
 
 PAPER = Path(__file__).resolve().parents[1] / "protocols" / "paper-fig2-uniaxial.toml"
 

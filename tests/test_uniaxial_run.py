@@ -12,14 +12,14 @@ import pytest
 
 from dea_bench.core.clock import VirtualClock
 from dea_bench.core.errors import InstrumentError, LimitError
-from dea_bench.protocol import load_protocol
+from dea_bench.protocols.balloon.protocol import load_protocol
+from dea_bench.protocols.uniaxial.loop import COLUMNS, UniaxialRunResult, run_uniaxial
+from dea_bench.protocols.uniaxial.material import read_material
+from dea_bench.protocols.uniaxial.protocol import load_uniaxial
+from dea_bench.protocols.uniaxial.report import make_uniaxial_report
 from dea_bench.run.record import Recorder, read_events, read_run, read_steps
 from dea_bench.safety.hv_off import HvOffResult, remove_hv
 from dea_bench.simulators.uniaxial import SimulatedOperator, SimulatedUniaxialCamera, UniaxialPlant, UniaxialSimConfig
-from dea_bench.uniaxial.material import read_material
-from dea_bench.uniaxial.protocol import load_uniaxial
-from dea_bench.uniaxial.report import make_uniaxial_report
-from dea_bench.uniaxial.runner import COLUMNS, UniaxialRunResult, run_uniaxial
 
 STUDY = """
 kind = "uniaxial"

@@ -15,7 +15,7 @@ from dea_bench.cli import main
 from dea_bench.core.clock import VirtualClock
 from dea_bench.core.errors import ConfigError
 from dea_bench.core.units import PRESSURE_UNITS_PA, TRANSDUCER_UNITS_PA, name_carries_unit, parse_quantity
-from dea_bench.protocol import load_protocol
+from dea_bench.protocols.balloon.protocol import load_protocol
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -145,7 +145,7 @@ def test_a_water_column_on_the_command_line():
 @pytest.mark.parametrize("name", sorted(p.name for p in (ROOT / "protocols").glob("*.toml")))
 def test_every_shipped_protocol_writes_its_units(name):
     # The shipped files load under the rule they teach (no bare dimensional number).
-    from dea_bench.uniaxial.protocol import load_uniaxial, protocol_kind
+    from dea_bench.protocols.uniaxial.protocol import load_uniaxial, protocol_kind
 
     path = ROOT / "protocols" / name
     (load_uniaxial if protocol_kind(path) == "uniaxial" else load_protocol)(path)

@@ -50,11 +50,11 @@ _API: dict[str, str] = {
     "measure_frame": "dea_bench.vision",
     "measure_frames": "dea_bench.vision",
     "ProfileMeasurement": "dea_bench.vision",
-    "load_protocol": "dea_bench.protocol",
-    "Protocol": "dea_bench.protocol",
-    "make_report": "dea_bench.report",
-    "load_run": "dea_bench.rundata",
-    "list_runs": "dea_bench.rundata",
+    "load_protocol": "dea_bench.protocols.balloon.protocol",
+    "Protocol": "dea_bench.protocols.balloon.protocol",
+    "make_report": "dea_bench.protocols.balloon.report",
+    "load_run": "dea_bench.protocols.balloon.rundata",
+    "list_runs": "dea_bench.protocols.balloon.rundata",
     "parse_quantity": "dea_bench.core.units",
 }
 

@@ -18,8 +18,8 @@ from dea_bench.bench.config import BenchConfig, load_bench
 from dea_bench.bench.open import Bench
 from dea_bench.core.clock import Clock, RealClock, VirtualClock
 from dea_bench.core.errors import ConfigError, UsageError
-from dea_bench.preflight import StepCheck, preflight
-from dea_bench.protocol import Protocol, load_protocol
+from dea_bench.protocols.balloon.preflight import StepCheck, preflight
+from dea_bench.protocols.balloon.protocol import Protocol, load_protocol
 
 
 class PreflightRefused(ConfigError):
@@ -45,7 +45,7 @@ class RunOutcome:
 
     def report(self, **kwargs: Any) -> Any:
         """Write the run's plots and summary (`make_report`) and return them."""
-        from dea_bench.report import make_report
+        from dea_bench.protocols.balloon.report import make_report
 
         return make_report(self.run_dir, **kwargs)
 
@@ -114,13 +114,13 @@ def run_protocol(
     called from the main thread. However the run ends, the bench is made safe and closed.
     """
     from dea_bench.core.interrupts import sigterm_stops
+    from dea_bench.protocols.balloon.loop import run_protocol as _run_protocol
     from dea_bench.run.record import claim_run_dir, default_run_dir, release_run_dir
-    from dea_bench.runner import run_protocol as _run_protocol
     from dea_bench.session import BenchSession, run_recorder
 
     path = None if isinstance(protocol, Protocol) else Path(protocol)
     if path is not None:
-        from dea_bench.uniaxial.protocol import protocol_kind
+        from dea_bench.protocols.uniaxial.protocol import protocol_kind
 
         if protocol_kind(path) == "uniaxial":
             raise UsageError(f"{path}: a uniaxial study runs from the command line: dea-bench run {path}")

@@ -19,8 +19,8 @@ from dea_bench.core.clock import Clock, RealClock, VirtualClock
 from dea_bench.core.errors import InstrumentError, UsageError
 from dea_bench.core.interrupts import sigterm_stops
 from dea_bench.model.membrane import Membrane
-from dea_bench.preflight import StepCheck, preflight
-from dea_bench.protocol import Protocol, load_protocol
+from dea_bench.protocols.balloon.preflight import StepCheck, preflight
+from dea_bench.protocols.balloon.protocol import Protocol, load_protocol
 from dea_bench.run.record import (
     Recorder,
     check_free_space,
@@ -48,9 +48,9 @@ class RunOutcome:
 
     result: RunResult
     run_dir: Path
-    fit: Any = None  # dea_bench.uniaxial.analysis.StudyFit of a completed study
+    fit: Any = None  # dea_bench.protocols.uniaxial.analysis.StudyFit of a completed study
     material_paths: list[str] = field(default_factory=list)
-    window: Any = None  # the live plot (dea_bench.live_plot.LivePlot), still open after the run
+    window: Any = None  # the live plot (dea_bench.protocols.balloon.live_plot.LivePlot), still open after the run
 
 
 @dataclass(frozen=True)
@@ -68,7 +68,7 @@ class BalloonCheck:
 class UniaxialCheck:
     """`check` of a uniaxial study: the study, every problem, and notes on the bench."""
 
-    protocol: Any  # dea_bench.uniaxial.protocol.UniaxialProtocol
+    protocol: Any  # dea_bench.protocols.uniaxial.protocol.UniaxialProtocol
     problems: list[str]
     notes: list[str] = field(default_factory=list)
 
@@ -147,7 +147,7 @@ def execute_run(
 
     `plot`: a live plot window of apex measured and predicted (balloon protocols only).
     """
-    from dea_bench.uniaxial.protocol import protocol_kind
+    from dea_bench.protocols.uniaxial.protocol import protocol_kind
 
     if protocol_kind(protocol_path) == "uniaxial":  # its own schema and step loop, the same guard
         if plot:
@@ -165,8 +165,8 @@ def execute_balloon(
     plot: bool = False,
 ) -> RunOutcome | Refused:
     """Run a balloon protocol; `Refused` when the pre-flight refuses (nothing opened)."""
+    from dea_bench.protocols.balloon.loop import run_protocol
     from dea_bench.run.live import LiveGroup, make_live
-    from dea_bench.runner import run_protocol
 
     protocol = load_protocol(protocol_path)
     config = load_bench(bench_path)
@@ -184,7 +184,7 @@ def execute_balloon(
     live: Any = make_live(stream)
     window = None
     if plot:
-        from dea_bench.live_plot import open_live_plot
+        from dea_bench.protocols.balloon.live_plot import open_live_plot
 
         window = open_live_plot(protocol)
         live = LiveGroup(live, window)
@@ -225,9 +225,7 @@ def execute_uniaxial(
     A simulated bench writes the material file only into the run folder (a dry run must
     not overwrite a measured material); a real bench also writes the protocol's `material`.
     """
-    from dea_bench.run.live import make_live
-    from dea_bench.uniaxial.protocol import load_uniaxial
-    from dea_bench.uniaxial.runner import (
+    from dea_bench.protocols.uniaxial.loop import (
         COLUMNS,
         Operator,
         PromptOperator,
@@ -235,6 +233,8 @@ def execute_uniaxial(
         run_uniaxial,
         simulated_rig,
     )
+    from dea_bench.protocols.uniaxial.protocol import load_uniaxial
+    from dea_bench.run.live import make_live
 
     protocol = load_uniaxial(protocol_path)
     config = load_bench(bench_path)
@@ -281,8 +281,8 @@ def check_protocol(protocol_path: Path, bench_path: Path | None) -> BalloonCheck
     When the bench runs on a real clock, the watchdog's achievable sample rate is measured
     on a meter session of its own (a simulated bench's simulators are started for it).
     """
-    from dea_bench.uniaxial.protocol import load_uniaxial, protocol_kind
-    from dea_bench.uniaxial.runner import preflight_problems
+    from dea_bench.protocols.uniaxial.loop import preflight_problems
+    from dea_bench.protocols.uniaxial.protocol import load_uniaxial, protocol_kind
 
     if protocol_kind(protocol_path) == "uniaxial":
         study = load_uniaxial(protocol_path)

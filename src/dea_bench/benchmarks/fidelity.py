@@ -193,9 +193,9 @@ def _dry_run(protocol: Any, bench_path: Path, folder: Path) -> dict[str, Any]:
     from dea_bench.bench.config import load_bench
     from dea_bench.bench.open import open_bench
     from dea_bench.core.clock import VirtualClock
+    from dea_bench.protocols.balloon.loop import run_protocol
     from dea_bench.run.live import PlainLive
     from dea_bench.run.record import Recorder, read_run, read_steps
-    from dea_bench.runner import run_protocol
 
     config = load_bench(bench_path)
     clock = VirtualClock()

@@ -37,11 +37,11 @@ from typing import Any
 from dea_bench.bench.config import BenchConfig, load_bench, simulated_bench_config
 from dea_bench.bench.open import open_bench
 from dea_bench.core.clock import VirtualClock
-from dea_bench.preflight import preflight
-from dea_bench.protocol import Protocol, load_protocol
+from dea_bench.protocols.balloon.loop import run_protocol
+from dea_bench.protocols.balloon.preflight import preflight
+from dea_bench.protocols.balloon.protocol import Protocol, load_protocol
 from dea_bench.run.live import PlainLive
 from dea_bench.run.record import Recorder, read_events, read_run, read_steps
-from dea_bench.runner import run_protocol
 from dea_bench.safety.watchdog_check import measure_rate
 from dea_bench.safety.watchdog_sessions import open_watchdog_sessions
 from dea_bench.simulators.config import FaultSpec
@@ -121,8 +121,8 @@ class PartTimer:
 @contextmanager
 def timed_parts() -> Iterator[PartTimer]:
     """Split the run's wall time: instrument I/O, watchdog, frames, vision, model, record, plant."""
-    from dea_bench import runner
     from dea_bench.drivers import transport
+    from dea_bench.protocols.balloon import loop as runner
     from dea_bench.run.record import Recorder as RecorderClass
     from dea_bench.safety.watchdog import Watchdog
     from dea_bench.simulators.camera import SimulatedCamera

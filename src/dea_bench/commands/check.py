@@ -11,7 +11,7 @@ import sys
 from typing import Any
 
 from dea_bench.commands.paths import existing_file
-from dea_bench.preflight import StepCheck
+from dea_bench.protocols.balloon.preflight import StepCheck
 from dea_bench.session import BalloonCheck, check_protocol
 
 

@@ -3,7 +3,7 @@
 Without --bench the built-in simulated bench runs on a virtual clock (a 0-3 kV dry run
 takes seconds); --realtime keeps real time. A real bench always runs on real time.
 --plot opens a window that follows apex measured and predicted as rows arrive (without
-a display it says so and runs on; the live-plot logic is `dea_bench.live_plot`). The
+a display it says so and runs on; the live-plot logic is `dea_bench.protocols.balloon.live_plot`). The
 pre-flight runs first and refuses before anything is energized. Exit 0 completed,
 3 aborted (the reason printed and recorded), 2 invalid input, 1 failed or not made safe.
 """

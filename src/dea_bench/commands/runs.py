@@ -27,7 +27,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def _runs(args: argparse.Namespace) -> int:
     import logging
 
-    from dea_bench.rundata import list_runs
+    from dea_bench.protocols.balloon.rundata import list_runs
 
     runs, problems = list_runs(args.folder)
     for problem in problems:

@@ -3,7 +3,7 @@
 On a terminal it uses rich; otherwise (a pipe, a log file, a test) it prints plain
 lines, one per step and one per warning, so the output stays greppable. A live display
 is any object with start, tick, step, event and stop; `LiveGroup` runs several (the
-lines and the plot window of `dea_bench.live_plot`); `guarded_callback` wraps a
+lines and the plot window of `dea_bench.protocols.balloon.live_plot`); `guarded_callback` wraps a
 notebook's `on_step`.
 """
 

@@ -55,7 +55,7 @@ STEP_COLUMNS = (
     "vision_quality",
     "step_status",
     "frame",
-    # live calibration and the tolerance band (dea_bench.live_calibration), SI
+    # live calibration and the tolerance band (dea_bench.protocols.balloon.calibration), SI
     "apex_calibrated_m",
     "apex_predicted_low_m",
     "apex_predicted_high_m",

@@ -1,7 +1,7 @@
 """The bench guard: the one owner of HV state and run-time safety for a run.
 
-A step loop (the balloon sweep in `dea_bench.runner`, the uniaxial study in
-`dea_bench.uniaxial.runner`) says *what* to do; the guard does everything that touches
+A step loop (the balloon sweep in `dea_bench.protocols.balloon.loop`, the uniaxial study in
+`dea_bench.protocols.uniaxial.loop`) says *what* to do; the guard does everything that touches
 the HV or decides to stop:
 
 - HV on and off (`enable`, `disable`), rate-limited ramps (`ramp_to`, polled between

@@ -26,19 +26,25 @@ from typing import Any, Protocol
 from dea_bench.bench.identity import run_record_fields
 from dea_bench.core.clock import Clock
 from dea_bench.core.errors import ModelInputError
-from dea_bench.run.record import Recorder
-from dea_bench.safety.guard import BenchGuard, Readings, RunResult, calibration_record
-from dea_bench.safety.roles import BenchRole, LiveRole
-from dea_bench.safety.watchdog_check import current_monitor_problems
-from dea_bench.uniaxial.analysis import StudyFit, analyse_study, loaded_thickness_m, points_from_rows, step_strain
-from dea_bench.uniaxial.material import (
+from dea_bench.protocols.uniaxial.analysis import (
+    StudyFit,
+    analyse_study,
+    loaded_thickness_m,
+    points_from_rows,
+    step_strain,
+)
+from dea_bench.protocols.uniaxial.material import (
     MaterialRecord,
     SourceSummary,
     StudyFitRecord,
     StudyRecord,
     write_material,
 )
-from dea_bench.uniaxial.protocol import Sample, UniaxialProtocol, UniaxialStep
+from dea_bench.protocols.uniaxial.protocol import Sample, UniaxialProtocol, UniaxialStep
+from dea_bench.run.record import Recorder
+from dea_bench.safety.guard import BenchGuard, Readings, RunResult, calibration_record
+from dea_bench.safety.roles import BenchRole, LiveRole
+from dea_bench.safety.watchdog_check import current_monitor_problems
 from dea_bench.vision.electrode import ElectrodeMeasurement, measure_electrode_frames
 
 log = logging.getLogger(__name__)
@@ -424,7 +430,9 @@ def run_uniaxial(
     `material_paths` (default: the run folder's material.toml); `simulated` marks its source.
     """
     if tuple(recorder.columns) != COLUMNS:
-        raise ValueError("the uniaxial run needs a Recorder made with columns=dea_bench.uniaxial.runner.COLUMNS")
+        raise ValueError(
+            "the uniaxial run needs a Recorder made with columns=dea_bench.protocols.uniaxial.loop.COLUMNS"
+        )
     paths = material_paths if material_paths is not None else [recorder.run_dir / "material.toml"]
     run = UniaxialLoop(protocol, bench, recorder, clock, stop_event, live, operator, measure, simulated, paths)
     result = run.run()

@@ -19,8 +19,8 @@ from typing import Any
 
 import numpy as np
 
-from dea_bench.report_plots import Curve
-from dea_bench.rundata import RunData
+from dea_bench.protocols.balloon.report_plots import Curve
+from dea_bench.protocols.balloon.rundata import RunData
 
 log = logging.getLogger(__name__)
 

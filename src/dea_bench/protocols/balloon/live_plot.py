@@ -19,8 +19,8 @@ from typing import Any
 
 import numpy as np
 
+from dea_bench.protocols.balloon.rundata import SweepAxis, choose_axis
 from dea_bench.run.live import apex_m
-from dea_bench.rundata import SweepAxis, choose_axis
 
 log = logging.getLogger(__name__)
 

@@ -23,14 +23,13 @@ from __future__ import annotations
 
 import logging
 import math
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from dea_bench.reference import ReferenceData, read_reference
-from dea_bench.report_calibration import (
+from dea_bench.analysis.reference import ReferenceData, read_reference
+from dea_bench.protocols.balloon.report_calibration import (
     band_label,
     calibrated_curve,
     calibrated_error_m,
@@ -39,8 +38,16 @@ from dea_bench.report_calibration import (
     has_calibration,
     summary_lines,
 )
-from dea_bench.report_plots import CalibrationView, Curve, plot_apex, plot_error, plot_monitor, plot_profiles
-from dea_bench.rundata import RunData, load_run
+from dea_bench.protocols.balloon.report_plots import (
+    CalibrationView,
+    Curve,
+    plot_apex,
+    plot_error,
+    plot_monitor,
+    plot_profiles,
+)
+from dea_bench.protocols.balloon.rundata import RunData, load_run
+from dea_bench.protocols.common import Report
 
 log = logging.getLogger(__name__)
 
@@ -48,18 +55,10 @@ PROFILE_POINTS = 60
 CURVE_POINTS = 80
 
 
-@dataclass(frozen=True)
-class Report:
-    """What `make_report` wrote: the summary text and the plot files."""
-
-    summary: str
-    plots: list[Path]
-
-
 def make_report(run_dir: Path | str, profile_steps: int = 3, reference: Path | str | None = None) -> Report:
     """Write the plots and summary.txt into `run_dir`; return what was written.
 
-    `reference`: a CSV of reference points (`dea_bench.reference`) to overlay.
+    `reference`: a CSV of reference points (`dea_bench.analysis.reference`) to overlay.
     """
     import matplotlib
 

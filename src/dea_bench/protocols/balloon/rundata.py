@@ -235,7 +235,7 @@ class RunData:
         text = (self.info.get("protocol") or {}).get("content") or ""
         try:
             from dea_bench.core.units import FILE_CONTEXT
-            from dea_bench.protocol import Protocol, ProtocolFile
+            from dea_bench.protocols.balloon.protocol import Protocol, ProtocolFile
 
             spec = ProtocolFile.model_validate(tomllib.loads(text), context=FILE_CONTEXT)
             modulus_pa = float((self.info.get("specimen") or {}).get("youngs_modulus_pa") or 1e6)

@@ -8,7 +8,7 @@ several thicknesses and samples, each mounted by the operator in turn. `load_uni
 reports every problem at once as `FILE: field = VALUE: message`.
 
 Its `[safety]` extends the run-time safety every HV run shares (`dea_bench.safety.settings`), which
-the bench guard reads; `dea_bench.uniaxial.runner` is the study's step loop.
+the bench guard reads; `dea_bench.protocols.uniaxial.loop` is the study's step loop.
 """
 
 from __future__ import annotations
@@ -23,7 +23,7 @@ from pydantic import BaseModel, Field, model_validator
 from dea_bench.core.fileio import FILE_MODEL_CONFIG, load_model, read_toml
 from dea_bench.core.units import Field as ElectricField
 from dea_bench.core.units import Length, Mass
-from dea_bench.protocol import DEFAULT_BREAKDOWN_FIELD_V_PER_M, MetadataSpec, VoltageSpec
+from dea_bench.protocols.common import DEFAULT_BREAKDOWN_FIELD_V_PER_M, MetadataSpec, VoltageSpec
 from dea_bench.safety.settings import RunSafety
 
 _STRICT = FILE_MODEL_CONFIG

@@ -20,9 +20,9 @@ from dea_bench.core.clock import Clock
 from dea_bench.core.errors import ConfigError
 from dea_bench.core.interrupts import Terminated, install_sigterm_handler, sigterm_stops
 from dea_bench.core.timing import BenchTiming
-from dea_bench.live_calibration import MARGIN_REASON, OUTSIDE_BAND, CaseCalibration, outside_band
-from dea_bench.preflight import ModelApi, StepCheck, check_steps, prediction_water_column, preflight
-from dea_bench.protocol import FramePolicy, Protocol, Step
+from dea_bench.protocols.balloon.calibration import MARGIN_REASON, OUTSIDE_BAND, CaseCalibration, outside_band
+from dea_bench.protocols.balloon.preflight import ModelApi, StepCheck, check_steps, prediction_water_column, preflight
+from dea_bench.protocols.balloon.protocol import FramePolicy, Protocol, Step
 from dea_bench.run.head_correction import apex_at_rest_m, case_limit_pa, step_allowance_pa
 from dea_bench.run.live import guarded_callback
 from dea_bench.run.record import Recorder
@@ -364,7 +364,7 @@ class BalloonLoop:
         if measured_m is not None and predicted_m is not None:
             self.previous = (measured_m, predicted_m)
 
-    # ---- live calibration (dea_bench.live_calibration) -------------------------------------
+    # ---- live calibration (dea_bench.protocols.balloon.calibration) -------------------------------------
     def _calibrate(self, step: Step, measured_m: float | None, measurement: Any) -> dict[str, Any]:
         """Fit the specimen on this step if the protocol says so; return the row's calibrated fields."""
         if self.calibration is None:

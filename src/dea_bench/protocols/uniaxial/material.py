@@ -1,7 +1,7 @@
 """Material files: Young's modulus, its uncertainty and where it came from (TOML).
 
 A balloon protocol names one as `[specimen] material = "..."` instead of a typed modulus;
-`dea_bench.protocol` reads its `[material] youngs_modulus`, `youngs_modulus_uncertainty`
+`dea_bench.protocols.balloon.protocol` reads its `[material] youngs_modulus`, `youngs_modulus_uncertainty`
 (each a quantity with its unit, such as "1.23e6Pa" or "1.23MPa") and `source` (one line of text).
 The structured provenance (study, date, run folder, thicknesses, samples, points, fits)
 is in `[material.study]`, which the balloon side ignores.

@@ -1,4 +1,4 @@
-"""The report's figures, one function each; `dea_bench.report` decides what to draw.
+"""The report's figures, one function each; `dea_bench.protocols.balloon.report` decides what to draw.
 
 Conventions every figure keeps, so a reader learns them once: one colour per series
 (a case, or a fixed radius/pressure), measured points as markers (filled on the way up,
@@ -19,8 +19,8 @@ from typing import Any
 
 import numpy as np
 
-from dea_bench.reference import ReferenceData
-from dea_bench.rundata import AXES, RunData
+from dea_bench.analysis.reference import ReferenceData
+from dea_bench.protocols.balloon.rundata import AXES, RunData
 
 FIGSIZE = (8.0, 4.6)
 DPI = 120
@@ -45,7 +45,7 @@ class Curve:
 
 @dataclass(frozen=True)
 class CalibrationView:
-    """What the plots draw of a live calibration and a band (`dea_bench.report_calibration`)."""
+    """What the plots draw of a live calibration and a band (`dea_bench.protocols.balloon.report_calibration`)."""
 
     curves: list[Curve | None]  # per series: the calibrated model's curve, or None: join the rows
     fit_note: str  # how the modulus was fitted, e.g. "fitted at step 0"

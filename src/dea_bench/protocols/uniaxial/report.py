@@ -11,9 +11,9 @@ from pathlib import Path
 from typing import Any
 
 from dea_bench.core.errors import ModelInputError
-from dea_bench.report import Report
+from dea_bench.protocols.common import Report
+from dea_bench.protocols.uniaxial.analysis import StudyFit, StudyPoint, analyse_study, points_from_rows
 from dea_bench.run.record import read_run, read_steps
-from dea_bench.uniaxial.analysis import StudyFit, StudyPoint, analyse_study, points_from_rows
 
 log = logging.getLogger(__name__)
 

@@ -1,0 +1,138 @@
+"""What every protocol kind shares: the voltage steps, the metadata table, the breakdown field's default, the report."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator, model_validator
+
+from dea_bench.core.fileio import FILE_MODEL_CONFIG
+from dea_bench.core.ranges import (
+    MAX_STEPS,
+    MAX_VOLTAGE_V,
+    MAX_WAIT_S,
+)
+from dea_bench.core.units import Duration, Voltage, VoltageRate
+
+# Default breakdown field at the pole: PDMS is usually quoted at 80-100 V/um for thin
+# pre-stretched films, but the balloon's membrane is hand-cast (defects), the grease
+# electrode's edge concentrates the field, and the true field grows as the pole thins.
+# 60 V/um leaves a third below the low end of the quoted range.
+DEFAULT_BREAKDOWN_FIELD_V_PER_M = 60e6
+
+
+class VoltageSpec(BaseModel):
+    """`[voltage]`: the steps (a list, or start/stop/step), the sweep shape and the timing."""
+
+    model_config = FILE_MODEL_CONFIG
+
+    steps: list[Voltage] | None = Field(default=None, max_length=MAX_STEPS)
+    start: Voltage | None = Field(default=None, le=MAX_VOLTAGE_V)
+    stop: Voltage | None = Field(default=None, le=MAX_VOLTAGE_V)
+    step: Voltage | None = Field(default=None, gt=0, le=MAX_VOLTAGE_V)
+    sweep: Literal["up", "up-down"] = "up"
+    repeats: int = Field(default=1, ge=1, le=1000)
+    dwell: Duration = Field(default=2.0, ge=0, le=MAX_WAIT_S, description="wait at each step before the frames, s")
+    # 1 V/s is a 50-minute ramp to 3 kV; the bench's slew rate caps the top (pre-flight).
+    ramp_rate: VoltageRate = Field(default=500.0, ge=1.0, le=1e6, description="V/s between steps")
+    ramp_step: Voltage = Field(default=50.0, ge=1.0, le=MAX_VOLTAGE_V, description="largest ramp increment, V")
+
+    @field_validator("steps")
+    @classmethod
+    def _steps_valid(cls, steps: list[float] | None) -> list[float] | None:
+        if steps is None:
+            return None
+        if not steps:
+            raise ValueError("steps must list at least one voltage")
+        bad = [v for v in steps if not (0.0 <= v <= MAX_VOLTAGE_V)]
+        if bad:
+            raise ValueError(
+                f"voltages must be >= 0 V (the amplifier is positive only) and <= {MAX_VOLTAGE_V:g} V, got {bad[:5]}"
+            )
+        return steps
+
+    @field_validator("start", "stop")
+    @classmethod
+    def _non_negative(cls, value: float | None, info: ValidationInfo) -> float | None:
+        if value is not None and not (0.0 <= value < math.inf):
+            raise ValueError(f"{info.field_name} must be >= 0 V, got {value!r}")
+        return value
+
+    @model_validator(mode="after")
+    def _one_form(self) -> VoltageSpec:
+        ranged = (self.start, self.stop, self.step)
+        if self.steps is not None:
+            if any(v is not None for v in ranged):
+                raise ValueError("give either steps = [...] or start/stop/step, not both")
+            return self
+        if any(v is None for v in ranged):
+            raise ValueError("give steps = [...] or all of start, stop and step")
+        assert self.start is not None and self.stop is not None and self.step is not None
+        if not (self.start <= self.stop):
+            raise ValueError(f"start {self.start} V must not exceed stop {self.stop} V")
+        count = (self.stop - self.start) / self.step
+        if not (count < MAX_STEPS):  # before anything builds the list
+            raise ValueError(
+                f"step {self.step:g} V from {self.start:g} V to {self.stop:g} V makes {count:.3g} steps, "
+                f"more than {MAX_STEPS}"
+            )
+        if abs(count - round(count)) > 1e-6:
+            raise ValueError(f"step {self.step} V does not divide stop - start = {self.stop - self.start} V evenly")
+        return self
+
+    def step_count(self) -> int:
+        """Return how many steps one pass of `sequence_v` has, without building it."""
+        if self.steps is not None:
+            levels = len(self.steps)
+        else:
+            assert self.start is not None and self.stop is not None and self.step is not None
+            levels = round((self.stop - self.start) / self.step) + 1
+        per_sweep = 2 * levels - 1 if self.sweep == "up-down" else levels
+        return per_sweep * self.repeats
+
+    def levels_v(self) -> list[float]:
+        """Return one sweep's voltages in V (before up-down and repeats)."""
+        if self.steps is not None:
+            return list(self.steps)
+        assert self.start is not None and self.stop is not None and self.step is not None
+        count = round((self.stop - self.start) / self.step)
+        # Round to the microvolt so 0.1 kV steps read 300.0, not 300.00000000000006.
+        return [round(self.start + i * self.step, 6) for i in range(count + 1)]
+
+    def sequence_v(self) -> list[float]:
+        """Return every step voltage in V in run order (sweep shape and repeats applied)."""
+        levels = self.levels_v()
+        one = levels + levels[-2::-1] if self.sweep == "up-down" else levels
+        return one * self.repeats
+
+
+class MetadataSpec(BaseModel):
+    """`[metadata]` (optional): who ran it, on which sample; copied into run.json as written.
+
+    `operator`, `sample` and `notes` are named; any other key (`batch = "B7"`,
+    `cured = 2026-12-01`) is kept too, as its TOML value.
+    """
+
+    model_config = ConfigDict(extra="allow", frozen=True)
+
+    operator: str = ""
+    sample: str = ""
+    notes: str = ""
+
+    def to_json(self) -> dict[str, object]:
+        """Return every field, the extra ones included (dates as ISO text)."""
+        return {
+            key: value if isinstance(value, (str, int, float, bool)) else str(value)
+            for key, value in self.model_dump().items()
+        }
+
+
+@dataclass(frozen=True)
+class Report:
+    """What a kind's report wrote: the summary text and the plot files."""
+
+    summary: str
+    plots: list[Path]
