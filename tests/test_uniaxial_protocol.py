@@ -7,7 +7,8 @@ from pathlib import Path
 import pytest
 
 from dea_bench.core.errors import ConfigError
-from dea_bench.protocols.uniaxial.protocol import load_uniaxial, protocol_kind
+from dea_bench.protocols.registry import declared_kind
+from dea_bench.protocols.uniaxial.protocol import load_uniaxial
 
 PAPER = Path(__file__).resolve().parents[1] / "protocols" / "paper-fig2-uniaxial.toml"
 
@@ -38,7 +39,7 @@ def test_paper_protocol_is_the_papers_study() -> None:
     assert voltages[0] == 0.0 and max(voltages) == 3000.0
     assert len(protocol.steps()) == len(samples) * len(voltages)
     assert protocol.max_field_problems(max_output_v=3000.0) == []
-    assert protocol_kind(PAPER) == "uniaxial"
+    assert declared_kind(PAPER) == "uniaxial"
 
 
 def test_steps_expand_counts_repeats_and_off_reference(tmp_path: Path) -> None:
@@ -74,7 +75,7 @@ def test_each_bad_field_is_named_with_its_value(tmp_path: Path) -> None:
 def test_kind_is_required_and_must_be_uniaxial(tmp_path: Path) -> None:
     with pytest.raises(ConfigError, match="kind"):
         load_uniaxial(_write(tmp_path, MINIMAL.replace('kind = "uniaxial"', 'kind = "balloon"')))
-    assert protocol_kind(_write(tmp_path, MINIMAL.replace('kind = "uniaxial"\n', ""))) == "balloon"
+    assert declared_kind(_write(tmp_path, MINIMAL.replace('kind = "uniaxial"\n', ""))) == "balloon"
 
 
 def test_duplicate_ids_and_zero_only_voltages_are_refused(tmp_path: Path) -> None:

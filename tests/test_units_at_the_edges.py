@@ -145,10 +145,9 @@ def test_a_water_column_on_the_command_line():
 @pytest.mark.parametrize("name", sorted(p.name for p in (ROOT / "protocols").glob("*.toml")))
 def test_every_shipped_protocol_writes_its_units(name):
     # The shipped files load under the rule they teach (no bare dimensional number).
-    from dea_bench.protocols.uniaxial.protocol import load_uniaxial, protocol_kind
+    from dea_bench.protocols.registry import load_any
 
-    path = ROOT / "protocols" / name
-    (load_uniaxial if protocol_kind(path) == "uniaxial" else load_protocol)(path)
+    load_any(ROOT / "protocols" / name)
 
 
 def test_the_transducer_table_is_the_pressure_table():

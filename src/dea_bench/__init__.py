@@ -52,7 +52,7 @@ _API: dict[str, str] = {
     "ProfileMeasurement": "dea_bench.vision",
     "load_protocol": "dea_bench.protocols.balloon.protocol",
     "Protocol": "dea_bench.protocols.balloon.protocol",
-    "make_report": "dea_bench.protocols.balloon.report",
+    "make_report": "dea_bench.session",
     "load_run": "dea_bench.protocols.balloon.rundata",
     "list_runs": "dea_bench.protocols.balloon.rundata",
     "parse_quantity": "dea_bench.core.units",

@@ -36,16 +36,9 @@ def _report(args: argparse.Namespace) -> int:
         raise UsageError(str(exc)) from None
     for line in damage:  # said first: what follows is drawn from what is left
         print(f"record: {line}")
-    from dea_bench.protocols.uniaxial.report import is_uniaxial_run, make_uniaxial_report
+    from dea_bench.session import make_report
 
-    if is_uniaxial_run(args.run_dir):  # the uniaxial study's own plot (Fig. 2)
-        if args.reference is not None:
-            raise UsageError("--reference: a uniaxial study's report has no apex or profile plot to overlay")
-        report = make_uniaxial_report(args.run_dir)
-    else:
-        from dea_bench.protocols.balloon.report import make_report
-
-        report = make_report(args.run_dir, profile_steps=args.profiles, reference=args.reference)
+    report = make_report(args.run_dir, profile_steps=args.profiles, reference=args.reference)
     print(report.summary)
     from dea_bench.bench.identity import describe_instruments
     from dea_bench.run.record import read_run

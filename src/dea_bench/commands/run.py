@@ -41,7 +41,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
-    outcome = execute_run(args.protocol, args.bench, args.out, args.realtime, plot=args.plot)
+    outcome = execute_run(args.protocol, args.bench, args.out, realtime=args.realtime, plot=args.plot)
     if isinstance(outcome, Refused):
         print_refused(outcome.problems, RUN_REFUSED)
         return 2

@@ -1,11 +1,17 @@
-"""What every protocol kind shares: the voltage steps, the metadata table, the breakdown field's default, the report."""
+"""What every protocol kind shares: the voltage steps, the metadata table, the report, the kind's shape.
+
+`ProtocolKind` is what a kind gives the session (`dea_bench.session`), the commands and the
+Python API; `dea_bench.protocols.registry` finds the kind of a file, an object or a run.
+"""
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+import threading
+from collections.abc import Callable
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Literal
+from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator, model_validator
 
@@ -136,3 +142,72 @@ class Report:
 
     summary: str
     plots: list[Path]
+
+
+@dataclass(frozen=True)
+class ProtocolCheck:
+    """`check` of a protocol on a bench file: every problem, notes on the bench, the plan.
+
+    `checks`: the kind's per-step verdicts (the balloon kind's `StepCheck`s; empty for a
+    kind without a model prediction per step). An empty `problems` means the protocol may run.
+    """
+
+    protocol: Any
+    problems: list[str]
+    notes: list[str] = field(default_factory=list)
+    checks: list[Any] = field(default_factory=list)
+    estimated_duration_s: float = 0.0  # on this bench: its stage moves and frames included
+
+
+@dataclass
+class RunContext:
+    """What the session hands a kind's `execute`: everything decided before the bench opens.
+
+    `make_recorder(columns)` makes the run folder's Recorder (None: the balloon's steps.csv
+    columns); `bench_record` is what run.json says of a bench given as a BenchConfig.
+    """
+
+    protocol: Any
+    config: Any  # dea_bench.bench.config.BenchConfig
+    clock: Any  # dea_bench.core.clock.Clock
+    run_dir: Path
+    stop_event: threading.Event
+    make_recorder: Callable[..., Any]
+    live: Any = None
+    on_step: Callable[[dict[str, Any]], None] | None = None
+    check: ProtocolCheck | None = None
+    refuse: Callable[[Any], list[str]] = lambda bench: []  # the open bench's own refusals (the watchdog's rate)
+
+
+@dataclass
+class KindOutcome:
+    """What a kind's `execute` returns: the guard's RunResult (None: refused once open), and extras."""
+
+    result: Any  # dea_bench.safety.guard.RunResult
+    run_id: str = ""
+    refused: list[str] = field(default_factory=list)
+    fit: Any = None  # a uniaxial study's StudyFit
+    material_paths: list[str] = field(default_factory=list)
+
+
+@dataclass(frozen=True)
+class ProtocolKind:
+    """One protocol kind, as the session, the commands and the Python API use it.
+
+    `load(path)` validates a file; `check(protocol, config)` pre-flights it (nothing opened);
+    `plan(check)` is what `dea-bench check` prints (lines, and the line it ends on when
+    nothing is refused); `run_size_bytes(protocol, config)` the run folder's estimate;
+    `execute(context)` opens the bench, runs the step loop over a guard and closes it;
+    `report(run_dir, profile_steps, reference)` draws a recorded run; `is_run(run_dir)`
+    says whether a run folder holds this kind; `protocol_type` is its protocol's class.
+    """
+
+    name: str
+    protocol_type: type
+    load: Callable[[Path], Any]
+    check: Callable[[Any, Any], ProtocolCheck]
+    plan: Callable[[ProtocolCheck], tuple[list[str], str]]
+    run_size_bytes: Callable[[Any, Any], int]
+    execute: Callable[[RunContext], KindOutcome]
+    report: Callable[..., Report]
+    is_run: Callable[[Path], bool]

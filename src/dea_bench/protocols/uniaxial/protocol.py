@@ -251,13 +251,6 @@ class UniaxialProtocol:
         }
 
 
-def protocol_kind(path: Path | str) -> str:
-    """Return the `kind` a protocol file declares ("balloon" when it has none)."""
-    raw = read_toml(Path(path))
-    kind = raw.get("kind", "balloon")
-    return kind if isinstance(kind, str) else repr(kind)
-
-
 def load_uniaxial(path: Path | str) -> UniaxialProtocol:
     """Load and validate a uniaxial study file; ConfigError lists every problem (file, field, value)."""
     path = Path(path)

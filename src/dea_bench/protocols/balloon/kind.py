@@ -1,0 +1,159 @@
+"""The balloon kind as the session runs it: check, plan, open the bench, loop, report.
+
+A real bench stays open for the whole run (the operator remounts the pipe between
+cases); a simulated bench's plant holds the specimen, so a remount reopens it with the
+new membrane (`BenchSession`).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from dea_bench.bench.config import BenchConfig
+from dea_bench.bench.open import Bench, open_bench
+from dea_bench.core.clock import Clock
+from dea_bench.model.membrane import Membrane
+from dea_bench.protocols.balloon.preflight import StepCheck, preflight
+from dea_bench.protocols.balloon.protocol import Protocol, load_protocol
+from dea_bench.protocols.common import KindOutcome, ProtocolCheck, ProtocolKind, Report, RunContext
+from dea_bench.run.record import estimated_run_bytes
+
+OK_LINE = "pre-flight ok: every step is within the bench's limits and the safety margins"
+
+
+def check(protocol: Protocol, config: BenchConfig) -> ProtocolCheck:
+    """Pre-flight every step against the model and the bench (nothing opened)."""
+    checks, problems = preflight(protocol, config)
+    return ProtocolCheck(
+        protocol, problems, checks=checks, estimated_duration_s=protocol.estimated_duration_s(config.timing())
+    )
+
+
+def _opt(value: float | None, scale: float, fmt: str) -> str:
+    return "-" if value is None else f"{value * scale:{fmt}}"
+
+
+def format_table(checks: list[StepCheck]) -> str:
+    """Return the step table: setpoints, prediction and safety figures per step."""
+    lines = [
+        f"{'step':>4} {'case':>4} {'a mm':>6} {'p kPa':>6} {'V kV':>6} {'apex mm':>8} {'strain':>7} "
+        f"{'E V/um':>7} {'Vc kV':>7} {'plim kPa':>8}  status"
+    ]
+    for c in checks:
+        s = c.step
+        verdict = "ok" if c.ok else f"REFUSED ({len(c.problems)})"
+        lines.append(
+            f"{s.index:>4} {s.case:>4} {s.radius_m * 1e3:>6.1f} {s.pressure_pa / 1e3:>6.3f} {s.voltage_v / 1e3:>6.2f} "
+            f"{_opt(c.apex_predicted_m, 1e3, '8.3f'):>8} {_opt(c.pole_thickness_strain, 1.0, '7.3f'):>7} "
+            f"{_opt(c.field_true_v_per_m, 1e-6, '7.1f'):>7} {_opt(c.snap_through_voltage_v, 1e-3, '7.3f'):>7} "
+            f"{_opt(c.limit_pressure_pa, 1e-3, '8.3f'):>8}  {c.status}, {verdict}"
+        )
+    return "\n".join(lines)
+
+
+def plan(result: ProtocolCheck) -> tuple[list[str], str]:
+    """What `dea-bench check` prints: the protocol's line and the step table; the ok line."""
+    protocol = result.protocol
+    head = (
+        f"protocol {protocol.name}: {len(result.checks)} steps, model {protocol.model}, "
+        f"about {result.estimated_duration_s:.0f} s of bench time"
+    )
+    return [head, format_table(result.checks)], OK_LINE
+
+
+def run_size_bytes(protocol: Protocol, config: BenchConfig) -> int:
+    """Estimate the run folder's size in bytes from the step count, the frame policy and the camera."""
+    n_steps = len(protocol.cases()) * protocol.spec.voltage.step_count()
+    camera = config.camera
+    width, height = camera.width or 1280, camera.height or 960  # the simulated camera's default
+    frames = protocol.frame_policy().planned_frames(n_steps)
+    return estimated_run_bytes(n_steps, frames, width * height, colour=not config.simulated)
+
+
+class BenchSession:
+    """The open bench of a balloon run, and how its specimen is changed between cases.
+
+    A real bench stays open for the whole run: the operator remounts the pipe. A simulated
+    bench's plant holds the specimen, so a remount closes it and opens a new one with the
+    new membrane: `remount` then returns that bench, which the run goes on with.
+    """
+
+    def __init__(self, config: BenchConfig, clock: Clock, protocol: Protocol) -> None:
+        self.config = config
+        self.clock = clock
+        self.protocol = protocol
+        self.bench: Bench = open_bench(config, clock, protocol.membrane(protocol.cases()[0].radius_m))
+
+    def remount(self, membrane: Membrane) -> Bench | None:
+        """Mount another pipe (HV is off): ask the operator, or reopen a simulated bench and return it."""
+        if not self.config.simulated:
+            input(f"HV is off. Mount the pipe with a = {membrane.radius_m * 1e3:g} mm, then press Enter: ")
+            return None
+        old = self.bench
+        failures = old.make_safe()
+        old.close()
+        if failures:
+            raise RuntimeError(f"the simulated bench could not be made safe before reopening: {failures}")
+        self.bench = open_bench(self.config, self.clock, membrane)
+        return self.bench
+
+    def close(self) -> None:
+        """Close the bench now open."""
+        self.bench.close()
+
+
+def execute(context: RunContext) -> KindOutcome:
+    """Open the bench (its first case's specimen), run the step loop, close the bench."""
+    from dea_bench.protocols.balloon.loop import run_protocol
+
+    protocol: Protocol = context.protocol
+    session = BenchSession(context.config, context.clock, protocol)
+    try:
+        refused = context.refuse(session.bench)
+        if refused:
+            return KindOutcome(None, refused=refused)
+        recorder = context.make_recorder()
+        result = run_protocol(
+            protocol,
+            session.bench,
+            recorder,
+            context.clock,
+            context.stop_event,
+            live=context.live,
+            change_specimen=session.remount,
+            checks=context.check.checks if context.check is not None else None,
+            on_step=context.on_step,
+        )
+        return KindOutcome(result, run_id=recorder.run_id)
+    finally:
+        session.close()
+
+
+def report(run_dir: Path, profile_steps: int = 3, reference: Path | str | None = None) -> Report:
+    """Draw a balloon run: apex, error, profiles, monitor trace; the summary."""
+    from dea_bench.protocols.balloon.report import make_report
+
+    return make_report(run_dir, profile_steps=profile_steps, reference=reference)
+
+
+def is_run(run_dir: Path) -> bool:
+    """Every run that is not another kind's is a balloon run (the default kind)."""
+    return True
+
+
+def _load(path: Path) -> Any:
+    return load_protocol(path)
+
+
+KIND = ProtocolKind(
+    name="balloon",
+    protocol_type=Protocol,
+    load=_load,
+    check=check,
+    plan=plan,
+    run_size_bytes=run_size_bytes,
+    execute=execute,
+    report=report,
+    is_run=is_run,
+)
