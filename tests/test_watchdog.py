@@ -16,15 +16,22 @@ import pytest
 from dea_bench.core.clock import VirtualClock
 from dea_bench.core.errors import InstrumentError, InstrumentTimeout
 from dea_bench.safety import watchdog as watchdog_module
-from dea_bench.safety.watchdog import MONITOR_COLUMNS, MonitorLog, Sample, Watchdog, WatchdogLimits, judge
+from dea_bench.safety.signature import SignatureLimits
+from dea_bench.safety.signature import judge as judge_monitors
+from dea_bench.safety.watchdog import MONITOR_COLUMNS, MonitorLog, Sample, Watchdog
 
-LIMITS = WatchdogLimits(
+LIMITS = SignatureLimits(
     current_limit_a=800e-6,
     monitor_collapse=0.5,
     monitor_check_above_v=200.0,
     monitor_over=0.2,
     slew_rate_v_per_s=1e4,
 )
+
+
+def judge(sample: Sample, expected_v: float, limits: SignatureLimits) -> tuple[str, str] | None:
+    """The watchdog's verdict on one sample (the signature module's, seen by the watchdog)."""
+    return judge_monitors(sample.setpoint_v, expected_v, sample.monitor_v, sample.current_a, limits, "the watchdog")
 
 
 class Sessions:

@@ -45,7 +45,8 @@ from dea_bench.run.record import Recorder
 from dea_bench.safety.hv_off import HvOffResult
 from dea_bench.safety.roles import BenchRole, LiveRole
 from dea_bench.safety.settings import RunSafety
-from dea_bench.safety.watchdog import DEFAULT_RATE_HZ, MonitorLog, Watchdog, WatchdogLimits
+from dea_bench.safety.signature import OutputTrajectory, SignatureLimits, judge
+from dea_bench.safety.watchdog import DEFAULT_RATE_HZ, MonitorLog, Watchdog
 
 log = logging.getLogger(__name__)
 
@@ -168,6 +169,7 @@ class BenchGuard:
         self.emergency_off: HvOffResult | None = None  # the first HV off of an abort (verified or not)
         self.watchdog: Watchdog | None = None
         self._watchdog_absent = False  # the bench has nothing for a watchdog to read
+        self._output: OutputTrajectory | None = None  # what the amplifier should put out now
         self._watchdog_reported = False  # its trip has been turned into the run's abort
         self._watchdog_stats: list[dict[str, Any]] = []  # one per watchdog (a remount opens another)
         self._monitor_log: MonitorLog | None = None
@@ -181,6 +183,32 @@ class BenchGuard:
         self.current_max_a = None
 
     # ---- HV ---------------------------------------------------------------------------
+    @property
+    def output(self) -> OutputTrajectory:
+        """The output the amplifier should have (V over bench time): what the poll and the watchdog judge against."""
+        if self._output is None:
+            settings = getattr(self.bench.amplifier, "settings", None)
+            self._output = OutputTrajectory(float(getattr(settings, "slew_rate_v_per_s", math.inf)))
+        return self._output
+
+    def signature_limits(self) -> SignatureLimits:
+        """The breakdown and overvoltage thresholds of this run (`dea_bench.safety.signature`)."""
+        safety = self.safety
+        return SignatureLimits(
+            current_limit_a=self.current_limit_a,
+            monitor_collapse=safety.monitor_collapse,
+            monitor_check_above_v=safety.monitor_check_above,
+            monitor_over=safety.monitor_over,
+            slew_rate_v_per_s=self.output.slew_v_per_s,
+        )
+
+    def _expect(self, setpoint_v: float) -> None:
+        """The setpoint is now `setpoint_v`: tell the watchdog (it holds the shared output's lock), or set it."""
+        if self.watchdog is not None:
+            self.watchdog.expect(setpoint_v)
+        else:
+            self.output.set(setpoint_v, self.clock.now())
+
     def enable(self) -> None:
         """Start the watchdog, then switch the HV on at the present setpoint."""
         self._start_watchdog()
@@ -195,6 +223,8 @@ class BenchGuard:
             self.event("hv_disabled")
             if self.watchdog is not None:
                 self.watchdog.release(self.bench.amplifier.settings.hv_off_threshold_v)
+            else:
+                self.output.set(0.0, self.clock.now())
 
     def change_bench(self, remount: Callable[[Any], Any], specimen: Any) -> None:
         """With HV off, have `remount(specimen)` change the specimen; go on with the bench it
@@ -219,8 +249,7 @@ class BenchGuard:
             self.poll()
             self.call("amplifier", amplifier.set_voltage_v, point_v)
             self.setpoint_v = point_v
-            if self.watchdog is not None:
-                self.watchdog.expect(point_v)
+            self._expect(point_v)
             self.sleep(abs(point_v - previous_v) / self.ramp.rate_v_per_s)
             previous_v = point_v
         if points:
@@ -267,8 +296,7 @@ class BenchGuard:
         """
         if self.emergency_off is not None:
             return
-        if self.watchdog is not None:
-            self.watchdog.expect(0.0)  # it watches the output fall (and records it)
+        self._expect(0.0)  # the watchdog watches the output fall (and records it)
         result = self.emergency_off = self.bench.remove_hv()
         if result.verified:
             self.event("hv_off", level="warning", **result.event())
@@ -281,8 +309,7 @@ class BenchGuard:
         Not the once-per-run emergency off: the next case may enable again. When no path
         verifies it, the run aborts with `reason` (and the abort's HV off tries again).
         """
-        if self.watchdog is not None:
-            self.watchdog.expect(0.0)
+        self._expect(0.0)
         result = self.bench.remove_hv()
         if not result.verified:
             self.event("hv_off_unverified", level="error", at="case_end", detail=result.summary(), **result.event())
@@ -412,23 +439,9 @@ class BenchGuard:
         monitor_v, current_a = self._monitors()
         if current_a is not None:
             self.current_max_a = current_a if self.current_max_a is None else max(self.current_max_a, current_a)
-        if current_a is not None and not (current_a <= self.current_limit_a):
-            self.abort(
-                "breakdown",
-                f"current {current_a * 1e6:.2f} uA is over the limit {self.current_limit_a * 1e6:.2f} uA "
-                f"at setpoint {setpoint_v:.0f} V",
-            )
-        collapse_below_v = (1.0 - self.safety.monitor_collapse) * setpoint_v
-        if (
-            monitor_v is not None
-            and setpoint_v >= self.safety.monitor_check_above
-            and not (monitor_v >= collapse_below_v)
-        ):
-            self.abort(
-                "breakdown",
-                f"voltage monitor collapsed to {monitor_v:.0f} V at setpoint {setpoint_v:.0f} V "
-                f"(below {collapse_below_v:.0f} V)",
-            )
+        verdict = judge(setpoint_v, self.output.at(self.clock.now()), monitor_v, current_a, self.signature_limits())
+        if verdict is not None:
+            self.abort(*verdict)
         pressure_pa = self._check_pressure(fresh_pressure)
         if self.clock.now() >= self._next_slow_check_s:
             self._next_slow_check_s = self.clock.now() + self.safety.stage_check_interval
@@ -528,20 +541,16 @@ class BenchGuard:
                 return
             if self._monitor_log is None:
                 self._monitor_log = MonitorLog(self.recorder.run_dir / "monitor.csv")
-            safety = self.safety
-            limits = WatchdogLimits(
-                current_limit_a=self.current_limit_a,
-                monitor_collapse=safety.monitor_collapse,
-                monitor_check_above_v=safety.monitor_check_above,
-                monitor_over=safety.monitor_over,
-                slew_rate_v_per_s=self.bench.amplifier.settings.slew_rate_v_per_s,
-            )
+            limits = self.signature_limits()
             rate_hz = float(getattr(self.bench.config, "watchdog_rate_hz", DEFAULT_RATE_HZ))
-            self.watchdog = Watchdog(sessions, self.clock, limits, rate_hz, self._monitor_log)
+            self.watchdog = Watchdog(sessions, self.clock, limits, rate_hz, self._monitor_log, self.output)
             self._watchdog_reported = False
+        setpoint_v = float(self.bench.amplifier.setpoint_v or 0.0)
         if self.watchdog is not None:
-            self.watchdog.start(float(self.bench.amplifier.setpoint_v or 0.0))
+            self.watchdog.start(setpoint_v)
             self._check_watchdog()  # its first sample, taken before the HV goes on
+        else:
+            self.output.set(setpoint_v, self.clock.now(), from_v=0.0)  # the output is off until now
 
     def _check_watchdog(self) -> None:
         """Abort with the watchdog's reason once it has tripped (it has switched the HV off already)."""

@@ -7,13 +7,9 @@ reads the current and voltage monitors through sessions of its own (a second met
 session, a second generator session: `WatchdogSessions`) every `1 / rate_hz` s of bench
 time, and on a breakdown signature switches the generator's output off and its level to
 0 at once, through its own generator session (the interlock if that fails), then holds
-the `Trip` for the run to read and abort on. The signatures, against the output the
-amplifier should have (the setpoint, reached at the amplifier's slew rate):
-
-- current over the run's limit (`breakdown`);
-- voltage monitor collapsed below (1 - monitor_collapse) x the expected output, once that is
-  above monitor_check_above (`breakdown`);
-- voltage monitor above (1 + monitor_over) x the setpoint + monitor_check_above (`overvoltage`).
+the `Trip` for the run to read and abort on. The signatures are the step loop's poll's
+(`dea_bench.safety.signature`), against the same expected output (`OutputTrajectory`,
+shared with the guard).
 
 A watchdog whose meter session times out, fails three times in a row, or whose thread
 dies or stalls is `watchdog_lost`: it tries its own HV off, and the run aborts.
@@ -39,6 +35,7 @@ from typing import Any, NamedTuple, Protocol
 
 from dea_bench.core.clock import Clock
 from dea_bench.core.errors import InstrumentError, InstrumentTimeout
+from dea_bench.safety.signature import OutputTrajectory, SignatureLimits, judge
 
 log = logging.getLogger(__name__)
 
@@ -76,17 +73,6 @@ class WatchdogSessions(Protocol):
         ...
 
 
-@dataclass(frozen=True)
-class WatchdogLimits:
-    """The breakdown signatures' thresholds (see the module docstring), SI."""
-
-    current_limit_a: float
-    monitor_collapse: float
-    monitor_check_above_v: float
-    monitor_over: float
-    slew_rate_v_per_s: float
-
-
 class Sample(NamedTuple):
     """One watchdog sample: bench time (s), setpoint (V), voltage monitor (V), current (A).
 
@@ -116,56 +102,6 @@ class Trip:
             "watchdog_output_off": self.output_off,
             "watchdog_hv_off": self.how,
         }
-
-
-def judge(sample: Sample, expected_v: float, limits: WatchdogLimits) -> tuple[str, str] | None:
-    """Return (reason, detail) when `sample` shows a breakdown signature, else None.
-
-    `expected_v`: the output the amplifier should have now (the setpoint, approached at
-    its slew rate). NaN never passes a check (`not (x <= limit)`).
-    """
-    current_a, monitor_v = sample.current_a, sample.monitor_v
-    if current_a is not None and not (current_a <= limits.current_limit_a):
-        return "breakdown", (
-            f"current {current_a * 1e6:.2f} uA is over the limit {limits.current_limit_a * 1e6:.2f} uA "
-            f"at setpoint {sample.setpoint_v:.0f} V (seen by the watchdog)"
-        )
-    if monitor_v is None:
-        return None
-    low_v = (1.0 - limits.monitor_collapse) * expected_v
-    if expected_v >= limits.monitor_check_above_v and not (monitor_v >= low_v):
-        return "breakdown", (
-            f"voltage monitor collapsed to {monitor_v:.0f} V where the output should be "
-            f"{expected_v:.0f} V (below {low_v:.0f} V) at setpoint {sample.setpoint_v:.0f} V (seen by the watchdog)"
-        )
-    high_v = (1.0 + limits.monitor_over) * max(expected_v, sample.setpoint_v) + limits.monitor_check_above_v
-    if not (monitor_v <= high_v):
-        return "overvoltage", (
-            f"voltage monitor {monitor_v:.0f} V is far above the setpoint {sample.setpoint_v:.0f} V "
-            f"(above {high_v:.0f} V; seen by the watchdog)"
-        )
-    return None
-
-
-class _Trajectory:
-    """The output the amplifier should have: the last setpoint, approached at the slew rate."""
-
-    def __init__(self, slew_rate_v_per_s: float) -> None:
-        self.slew_v_per_s = slew_rate_v_per_s
-        self.setpoint_v = 0.0
-        self._from_v = 0.0
-        self._since_s = 0.0
-
-    def set(self, setpoint_v: float, t_s: float, from_v: float | None = None) -> None:
-        self._from_v = self.at(t_s) if from_v is None else from_v
-        self._since_s = t_s
-        self.setpoint_v = setpoint_v
-
-    def at(self, t_s: float) -> float:
-        reach_v = self.slew_v_per_s * max(t_s - self._since_s, 0.0)
-        if self.setpoint_v >= self._from_v:
-            return min(self.setpoint_v, self._from_v + reach_v)
-        return max(self.setpoint_v, self._from_v - reach_v)
 
 
 class MonitorLog:
@@ -251,10 +187,12 @@ class Watchdog:
         self,
         sessions: WatchdogSessions,
         clock: Clock,
-        limits: WatchdogLimits,
+        limits: SignatureLimits,
         rate_hz: float = DEFAULT_RATE_HZ,
         monitor_log: MonitorLog | None = None,
+        output: OutputTrajectory | None = None,
     ) -> None:
+        """`output`: the expected output to judge against, shared with the guard (default: its own)."""
         if not (0.0 < rate_hz < math.inf):
             raise ValueError(f"watchdog rate_hz must be > 0 and finite, got {rate_hz!r}")
         self.sessions = sessions
@@ -265,7 +203,7 @@ class Watchdog:
         self.monitor_log = monitor_log
         self._state = threading.Lock()  # the trajectory, the trip and the counters
         self._io = threading.Lock()  # the sessions: one sample (or trip) at a time
-        self._trajectory = _Trajectory(limits.slew_rate_v_per_s)
+        self.output = output if output is not None else OutputTrajectory(limits.slew_rate_v_per_s)
         self._trip: Trip | None = None
         self._last: Sample | None = None  # the last good sample, for the step loop's polls
         self._bad_samples = 0
@@ -300,7 +238,7 @@ class Watchdog:
         """Sample now, then every period: the HV is about to be enabled at `setpoint_v` (V)."""
         now_s = self.clock.now()
         with self._state:
-            self._trajectory.set(setpoint_v, now_s, from_v=0.0)  # the output is off until now
+            self.output.set(setpoint_v, now_s, from_v=0.0)  # the output is off until now
             self._release_below_v = None
         if self._running:
             return
@@ -323,7 +261,7 @@ class Watchdog:
         """The setpoint is now `setpoint_v` (V): the output moves there at the slew rate."""
         now_s = self.clock.now()
         with self._state:
-            self._trajectory.set(setpoint_v, now_s)
+            self.output.set(setpoint_v, now_s)
 
     def release(self, below_v: float) -> None:
         """HV switched off (setpoint 0): stop once a sample reads the monitor at or below `below_v`
@@ -442,8 +380,8 @@ class Watchdog:
             return
         with self._state:
             self._bad_samples = 0
-            expected_v = self._trajectory.at(t_s)
-            sample = Sample(t_s, self._trajectory.setpoint_v, monitor_v, current_a)
+            expected_v = self.output.at(t_s)
+            sample = Sample(t_s, self.output.setpoint_v, monitor_v, current_a)
             self.samples += 1
             self._last = sample
             self._span = (t_s, t_s) if self._span is None else (self._span[0], t_s)
@@ -453,7 +391,7 @@ class Watchdog:
         if self.monitor_log is not None:
             self.monitor_log.add(sample)
         if not already:
-            verdict = judge(sample, expected_v, self.limits)
+            verdict = judge(sample.setpoint_v, expected_v, monitor_v, current_a, self.limits, "the watchdog")
             if verdict is not None:
                 self._trip_locked(verdict[0], verdict[1], t_s)
                 return
@@ -489,7 +427,7 @@ class Watchdog:
         except Exception as exc:  # the run's own HV off (generator, interlock) follows
             how, off = f"own HV off failed: {type(exc).__name__}: {exc}", False
         with self._state:
-            self._trajectory.set(0.0, t_s)
+            self.output.set(0.0, t_s)
             self._trip = Trip(reason, detail, t_s, off, how)
         (log.error if off else log.critical)("watchdog trip at %.4f s: %s; %s", t_s, detail, how)
         if self.monitor_log is not None:
