@@ -107,9 +107,10 @@ def test_small_pressure_follows_the_small_strain_limit() -> None:
     assert apex[0] == pytest.approx(hencky_coefficient(0.5) * (pressure / 3) ** (1 / 3), rel=1e-4)
 
 
-def test_profile_is_solved_in_full_when_asked() -> None:
+def test_profile_is_the_fast_shape_at_the_tables_apex_when_asked() -> None:
+    """Against the full solve: tests/test_model_shape.py."""
     r = predict(PAPER, 1370.0, 0.0, model="neo-hookean", profile_points=11)
-    assert r.deflection_m[0] == pytest.approx(r.apex_deflection_m, rel=ERROR_BOUND)
+    assert r.deflection_m[0] == pytest.approx(r.apex_deflection_m, rel=1e-12)
     assert r.deflection_m[-1] == 0.0
 
 

@@ -9,7 +9,9 @@ import numpy as np
 import pytest
 
 from dea_bench.core.clock import VirtualClock
-from dea_bench.model import predict
+from dea_bench.model import neo_hookean as nh
+from dea_bench.model import predict, stability
+from dea_bench.model.groups import groups, water_group
 from dea_bench.model.membrane import Membrane
 from dea_bench.simulators import plant as plant_module
 from dea_bench.simulators.config import SimulationConfig
@@ -196,17 +198,17 @@ def test_profile_is_the_model_profile_scaled_to_the_exact_apex(water_column: boo
     plant.set_generator(voltage_v / gain, True, math.inf)
     plant.clock.sleep(1.0)
     radius_m, deflection_m = plant.profile()
-    model = predict(
-        plant.settings.membrane,
-        plant.pressure_pa,
-        plant.hv_output_v,
-        profile_points=plant_module.PROFILE_POINTS,
-        water_column=water_column,
-    )
+    membrane, pressure_pa, voltage_v = plant.settings.membrane, plant.pressure_pa, plant.hv_output_v
+    model = predict(membrane, pressure_pa, voltage_v, water_column=water_column)
     assert float(np.max(deflection_m)) == pytest.approx(model.apex_deflection_m, rel=1e-9)
+    # the full solve's state (no V_c search): the model's fast shape is this to < 1 um
+    group_p, group_phi2 = (float(g) for g in groups(membrane, pressure_pa, voltage_v))
+    state = stability.equilibrium(group_p, group_phi2, dense=True, water=water_group(membrane) if water_column else 0.0)
+    assert state.state is not None
+    full = nh.profile(state.state, plant_module.PROFILE_POINTS)
     grid_m = np.linspace(0.0, SPECIMEN.radius_m, 200)
     ours = np.interp(grid_m, radius_m, deflection_m)
-    exact = np.interp(grid_m, model.radius_m, model.deflection_m)
+    exact = np.interp(grid_m, full.radius * membrane.radius_m, full.deflection * membrane.radius_m)
     metres_per_pixel = plant.settings.sim.camera.metres_per_pixel
     assert float(np.max(np.abs(ours - exact))) < 0.1 * metres_per_pixel  # a tenth of a pixel
 
@@ -241,77 +243,6 @@ def test_past_the_models_snap_through_voltage_the_membrane_fails() -> None:
     assert len(snap_events) == 1
     plant.clock.sleep(1.0)
     assert plant.membrane_state == "ruptured" and plant.hv_output_v < 0.01 * snap_v
-
-
-@pytest.mark.parametrize("voltage_v", [0.0, 1500.0, 3000.0])
-def test_the_camera_profile_from_one_integration_matches_the_full_solve(voltage_v: float) -> None:
-    """The shape the simulated camera draws: one branch integration at the fast path's pole
-    stretch, not the full solve; the two must agree far below a pixel (1e-5 of the apex)."""
-    from dea_bench.simulators.plant import profile_shape
-
-    membrane = Membrane(0.016, 100e-6, 0.8e6)
-    shape = profile_shape(membrane, 1370.0, voltage_v, 64)
-    assert shape is not None
-    full = predict(membrane, 1370.0, voltage_v, model="neo-hookean-full", profile_points=64)
-    deflection = np.asarray(full.deflection_m)
-    assert np.max(np.abs(shape[1] - deflection / deflection.max())) < 1e-5
-    assert np.max(np.abs(shape[0] - np.asarray(full.radius_m))) < 1e-5 * membrane.radius_m
-    assert profile_shape(membrane, 1e5, voltage_v, 64) is None  # beyond the limit pressure: no dome
-
-
-@pytest.mark.parametrize("water_column", [False, True])
-def test_the_frames_shape_at_its_looser_tolerance_matches_the_reference_integration(
-    water_column: bool, monkeypatch: pytest.MonkeyPatch
-) -> None:
-    """The camera's shape is integrated at PROFILE_RTOL, not the reference 1e-10: still far below a pixel."""
-    fast = plant_module.profile_shape(SPECIMEN, 1370.0, 2500.0, 200, water_column)
-    monkeypatch.setattr(plant_module, "PROFILE_RTOL", 1e-10)
-    tight = plant_module.profile_shape(SPECIMEN, 1370.0, 2500.0, 200, water_column)
-    assert fast is not None and tight is not None
-    grid_m = np.linspace(0.0, SPECIMEN.radius_m, 300)
-    shape_error = np.max(np.abs(np.interp(grid_m, *fast) - np.interp(grid_m, *tight)))  # in apex units
-    assert 0.0 < shape_error < 1e-6  # the two differ (the tolerance is used), by < 1e-6 of the apex
-
-
-@pytest.mark.parametrize(
-    ("membrane", "pressure_pa", "voltage_v"),
-    [(SPECIMEN, 1370.0, 3000.0), (SPECIMEN, 800.0, 0.0), (Membrane(16e-3, 100e-6, 0.5e6), 1200.0, 2500.0)],
-)
-def test_the_frames_water_column_shape_is_the_column_state_at_the_applied_pressure(
-    membrane: Membrane, pressure_pa: float, voltage_v: float
-) -> None:
-    """With the water column the frame's shape is the column's state at the applied pressure
-    (the pole stretch solved so that the clamp-plane pressure is P), to < 1e-4 of the apex;
-    the column state at the fast path's own stretch (the dry table's) is ~5e-4 off."""
-    from scipy.optimize import brentq
-
-    from dea_bench.model import neo_hookean as nh
-    from dea_bench.model.fast import state_scalar
-    from dea_bench.model.groups import groups, water_group
-
-    _, stretch, _ = state_scalar(membrane, pressure_pa, voltage_v, True)
-    pressure, phi2 = (float(g) for g in groups(membrane, pressure_pa, voltage_v))
-    water = water_group(membrane)
-
-    def clamp_pressure_error(l0: float) -> float:
-        state = nh.integrate_branch(l0, phi2, water=water, rtol=1e-10)
-        assert state is not None
-        return state.pressure - pressure
-
-    exact_l0 = brentq(clamp_pressure_error, stretch * 0.98, stretch * 1.02, xtol=1e-13)
-    grid = np.linspace(0.0, 1.0, 400)
-
-    def normalised(state: nh.BranchState | None) -> np.ndarray:
-        assert state is not None
-        prof = nh.profile(state, 400)
-        return np.interp(grid, prof.radius, prof.deflection / prof.deflection.max())
-
-    exact = normalised(nh.integrate_branch(exact_l0, phi2, water=water, rtol=1e-10, dense=True))
-    shape = plant_module.profile_shape(membrane, pressure_pa, voltage_v, 400, True)
-    assert shape is not None
-    assert np.max(np.abs(np.interp(grid, shape[0] / membrane.radius_m, shape[1]) - exact)) < 1e-4
-    at_stretch = normalised(nh.integrate_branch(stretch, phi2, water=water, rtol=1e-7, dense=True))
-    assert np.max(np.abs(at_stretch - exact)) > 2e-4  # what the shape was before: the test can tell
 
 
 def test_an_idle_plant_skips_its_steps_and_reads_the_same(monkeypatch: pytest.MonkeyPatch) -> None:

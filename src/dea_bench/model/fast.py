@@ -53,6 +53,8 @@ _THIRD = 1.0 / 3.0
 FINE_POINTS = 257  # the bicubic table resampled for bilinear lookup (error ~1e-6)
 KAPPA_POINTS = 65  # the water correction is smooth: a coarser lookup grid will do
 CURVE_POINTS = 4097  # 1-D curves resampled for linear lookup
+PROFILE_RTOL = 1e-7  # the ODE's relative tolerance for a shape: 1.5e-7 of the apex (1 nm; a pixel is ~25-50 um)
+PROFILE_MISMATCH = 5e-4  # with the water column: |R*/pole - 1| accepted (the shape within 1e-4 of the apex)
 
 
 @dataclass(frozen=True)
@@ -290,7 +292,9 @@ def predict_neo_hookean_fast(
     """Predict the neo-Hookean balloon from the table (within ERROR_BOUND of the full solve).
 
     Same fields and statuses as the full solve ("neo-hookean-full"); a profile, when
-    asked for, is re-solved in full (profiles are not on the hot path). With
+    asked for, is `profile_shape` scaled to the table's apex (one branch integration,
+    ~5-30 ms, within 1 um of the full solve's profile), re-solved in full only where
+    the table gives no taut dome (flat, wrinkled: not on the hot path). With
     `water_column` the pressure is the clamp plane's and falls with height inside the
     dome (model/water.py): ~0.1 ms per element instead of ~20 us.
     """
@@ -308,10 +312,9 @@ def predict_neo_hookean_fast(
     apex, stretch, status, fold, limit = load_table().evaluate(pressure * scale_p, voltage * voltage * scale_phi2)
     radius_m = deflection_m = None
     if profile_points:
-        from dea_bench.model.full import predict_neo_hookean
-
-        full = predict_neo_hookean(membrane, pressure[:1], voltage[:1], profile_points=profile_points)
-        radius_m, deflection_m = full.radius_m, full.deflection_m
+        radius_m, deflection_m = _profile(
+            membrane, float(pressure[0]), float(voltage[0]), profile_points, False, apex[0] * membrane.radius_m
+        )
     with np.errstate(invalid="ignore"):  # NaN fold above p_lim(0) stays NaN
         v_c = np.sqrt(fold / scale_phi2)
     return assemble(
@@ -406,7 +409,9 @@ def _predict_water(membrane: Membrane, pressure_pa: Any, voltage_v: Any, profile
     status[wide] = OUTSIDE_VALIDITY
     radius_m = deflection_m = None
     if profile_points and status[0] in (OK, WRINKLED):
-        radius_m, deflection_m = _water_profile(membrane, float(pressure[0]), float(voltage[0]), water, profile_points)
+        radius_m, deflection_m = _profile(
+            membrane, float(pressure[0]), float(voltage[0]), profile_points, True, apex[0] * membrane.radius_m
+        )
     with np.errstate(invalid="ignore"):
         v_c = np.sqrt(fold / scale_phi2)
     notes = {}
@@ -430,6 +435,68 @@ def _predict_water(membrane: Membrane, pressure_pa: Any, voltage_v: Any, profile
         extra={"water_column_drop": beta},
         notes=notes,
     )
+
+
+def profile_shape(
+    membrane: Membrane, pressure_pa: float, voltage_v: float, points: int, water_column: bool = False
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """Return (radius_m, deflection / apex) from the axis to the clamp, or None (no taut dome).
+
+    One branch integration at the fast path's pole stretch, instead of the full solve, at
+    PROFILE_RTOL: the shape to ~1.5e-7 of the apex (1e-9 m here), a quarter of the reference
+    tolerance's cost (a camera's pixel is ~25-50 um). With the water column the fast path's
+    stretch is the dry table's at the effective pressure, ~1e-3 off the column's own, and
+    its shape ~4e-4 of the apex off (0.07 px at a 165 px apex). Its apex is good to ~5e-5,
+    and so is the pole pressure P - G d0/a: the shape is the state of that pole pressure
+    (`nh.water_state_at_pole`, two integrations from the stretch), to PROFILE_MISMATCH.
+    The simulated camera's frames (simulators/plant.py) and `predict(..., profile_points=N)`
+    on this model both draw this shape; ~5-70 ms where the full solve takes 0.3-13 s.
+    """
+    from dea_bench.model import neo_hookean as nh  # scipy.integrate: loaded by a shape only
+
+    apex_m, stretch, status = state_scalar(membrane, pressure_pa, voltage_v, water_column)
+    if status != "ok" or not (apex_m > 0.0):
+        return None
+    pressure, phi2 = (float(g) for g in groups(membrane, pressure_pa, voltage_v))
+    state = None
+    if water_column:
+        water = water_group(membrane)
+        pole = pressure - water * apex_m / membrane.radius_m
+        table, step = load_table(), 1e-4 * pole
+        dl0_dpole = (table.evaluate_scalar(pole + step, phi2)[1] - table.evaluate_scalar(pole - step, phi2)[1]) / (
+            2.0 * step
+        )
+        state = nh.water_state_at_pole(
+            stretch, phi2, water, pole, dl0_dpole, rtol=PROFILE_RTOL, mismatch=PROFILE_MISMATCH
+        )
+        if state is None:  # next to the fold, where the slope runs away: the pole pressure's search
+            state = nh.integrate_branch(stretch, phi2, dense=True, water=water, rtol=PROFILE_RTOL)
+    else:
+        state = nh.integrate_branch(stretch, phi2, dense=True, rtol=PROFILE_RTOL)
+    if state is None:
+        return None
+    prof = nh.profile(state, points)
+    deflection = np.maximum(prof.deflection, 0.0)
+    return prof.radius * membrane.radius_m, deflection / float(np.max(deflection))
+
+
+def _profile(
+    membrane: Membrane, pressure_pa: float, voltage_v: float, points: int, water_column: bool, apex_m: float
+) -> tuple[Any, Any]:
+    """Return (radius_m, deflection_m) of one state: `profile_shape` scaled to the table's `apex_m`.
+
+    Where it gives none (no taut dome: flat, wrinkled, no equilibrium) the full solve's
+    profile instead, as before the shape was fast.
+    """
+    shape = profile_shape(membrane, pressure_pa, voltage_v, points, water_column)
+    if shape is not None:
+        return shape[0], shape[1] * apex_m
+    if water_column:
+        return _water_profile(membrane, pressure_pa, voltage_v, water_group(membrane), points)
+    from dea_bench.model.full import predict_neo_hookean
+
+    full = predict_neo_hookean(membrane, np.array([pressure_pa]), np.array([voltage_v]), profile_points=points)
+    return full.radius_m, full.deflection_m
 
 
 def _water_profile(

@@ -23,9 +23,11 @@ import numpy as np
 
 from dea_bench.core.clock import Clock
 from dea_bench.core.constants import STANDARD_GRAVITY_M_S2, WATER_DENSITY_KG_M3
-from dea_bench.model import neo_hookean as nh  # the frames' shapes (scipy.integrate): loaded with the plant
-from dea_bench.model.fast import load_table, state_scalar
-from dea_bench.model.groups import groups, water_group
+
+# The frames' shapes (model/fast.py `profile_shape`) need scipy.integrate: loaded with the
+# plant, not at the first frame under its lock.
+from dea_bench.model import neo_hookean  # noqa: F401
+from dea_bench.model.fast import profile_shape, state_scalar
 from dea_bench.model.hydrostatics import pa_per_m3
 from dea_bench.model.membrane import Membrane
 from dea_bench.simulators.config import FaultSpec, SimulationConfig
@@ -52,8 +54,6 @@ PROFILE_POINTS = 96  # profile samples from the axis to the clamp, for the camer
 PROFILE_GRID_PA = 5.0  # the frames' shape: solved once per cell of this pressure ...
 PROFILE_NODE_V = 500.0  # ... at voltage nodes this far apart, interpolated between them
 PROFILE_GRID_V = 25.0  # ... (or once per cell of this voltage where a node has no taut state)
-PROFILE_RTOL = 1e-7  # the ODE's relative tolerance for a frame's shape: 1.5e-7 of the apex (1 nm; a pixel is ~25-50 um)
-PROFILE_MISMATCH = 5e-4  # with the water column: |R*/pole - 1| accepted (the shape within 1e-4 of the apex)
 _NO_EQUILIBRIUM = ("beyond_snap_through", "beyond_limit_pressure")
 
 
@@ -74,51 +74,13 @@ class MembraneState:
 def true_state(membrane: Membrane, pressure_pa: float, voltage_v: float, water_column: bool = False) -> MembraneState:
     """Return the true membrane state from the project's default model's table path (the state
     only, no V_c or warnings: the plant's hot path); with `water_column` the pressure falls
-    with height inside the dome (a water-filled pipe). The frames' profile: `profile_shape`."""
+    with height inside the dome (a water-filled pipe). The frames' profile: `profile_shape`
+    (model/fast.py: one branch integration at the table's pole stretch)."""
     apex_m, stretch, status = state_scalar(membrane, pressure_pa, voltage_v, water_column)
     if status in _NO_EQUILIBRIUM or not math.isfinite(apex_m):
         # No state exists: the plant makes the membrane fail, the numbers are not used.
         return MembraneState(math.nan, status if status in _NO_EQUILIBRIUM else "beyond_snap_through", 1.0)
     return MembraneState(apex_m, status, stretch * stretch)
-
-
-def profile_shape(
-    membrane: Membrane, pressure_pa: float, voltage_v: float, points: int, water_column: bool = False
-) -> tuple[np.ndarray, np.ndarray] | None:
-    """Return (radius_m, deflection / apex) from the axis to the clamp, or None (no taut dome).
-
-    One branch integration at the fast path's pole stretch, instead of the full solve, at
-    PROFILE_RTOL: the shape to ~1.5e-7 of the apex (1e-9 m here), a quarter of the reference
-    tolerance's cost (a camera's pixel is ~25-50 um). With the water column the fast path's
-    stretch is the dry table's at the effective pressure, ~1e-3 off the column's own, and
-    its shape ~4e-4 of the apex off (0.07 px at a 165 px apex). Its apex is good to ~5e-5,
-    and so is the pole pressure P - G d0/a: the shape is the state of that pole pressure
-    (`nh.water_state_at_pole`, two integrations from the stretch), to PROFILE_MISMATCH.
-    """
-    apex_m, stretch, status = state_scalar(membrane, pressure_pa, voltage_v, water_column)
-    if status != "ok" or not (apex_m > 0.0):
-        return None
-    pressure, phi2 = (float(g) for g in groups(membrane, pressure_pa, voltage_v))
-    state = None
-    if water_column:
-        water = water_group(membrane)
-        pole = pressure - water * apex_m / membrane.radius_m
-        table, step = load_table(), 1e-4 * pole
-        dl0_dpole = (table.evaluate_scalar(pole + step, phi2)[1] - table.evaluate_scalar(pole - step, phi2)[1]) / (
-            2.0 * step
-        )
-        state = nh.water_state_at_pole(
-            stretch, phi2, water, pole, dl0_dpole, rtol=PROFILE_RTOL, mismatch=PROFILE_MISMATCH
-        )
-        if state is None:  # next to the fold, where the slope runs away: the pole pressure's search
-            state = nh.integrate_branch(stretch, phi2, dense=True, water=water, rtol=PROFILE_RTOL)
-    else:
-        state = nh.integrate_branch(stretch, phi2, dense=True, rtol=PROFILE_RTOL)
-    if state is None:
-        return None
-    prof = nh.profile(state, points)
-    deflection = np.maximum(prof.deflection, 0.0)
-    return prof.radius * membrane.radius_m, deflection / float(np.max(deflection))
 
 
 @dataclass(frozen=True)
