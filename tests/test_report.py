@@ -258,6 +258,18 @@ def test_reference_points_from_a_csv(tmp_path: Path, capsys) -> None:
     assert "reference: 2 apex points" in capsys.readouterr().out
 
 
+def test_report_profiles_0_draws_no_profiles_and_out_of_range_exits_2(tmp_path: Path, capsys) -> None:
+    """Issue 25 item 6: `--profiles 0` is the CLI's `profile_steps=0` (docs/python.md)."""
+    run_dir = recorded_run(tmp_path, [0.01, -0.02, 0.0])
+    assert main(["report", str(run_dir), "--profiles", "0"]) == 0
+    out = capsys.readouterr().out
+    assert "max |error|" in out and "profiles.png" not in out
+    assert not (run_dir / "profiles.png").exists() and (run_dir / "apex_vs_voltage.png").is_file()
+    for bad in ("-1", "21"):
+        assert main(["report", str(run_dir), "--profiles", bad]) == 2
+        assert f"--profiles {bad} must be between 0 and 20" in capsys.readouterr().err
+
+
 def test_a_reference_profile_and_bad_reference_files(tmp_path: Path) -> None:
     good = tmp_path / "profile.csv"
     good.write_text("r_mm,deflection_mm\n0,7.8\n8,5.9\n16,0\n")

@@ -11,7 +11,12 @@ from dea_bench.core.errors import UsageError
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser("report", help="plot a recorded run and summarise its errors")
     parser.add_argument("run_dir", type=existing_dir("run folder"), help="a run folder (with run.json and steps.csv)")
-    parser.add_argument("--profiles", type=int, default=3, help="how many steps to draw profiles for (default 3)")
+    parser.add_argument(
+        "--profiles",
+        type=int,
+        default=3,
+        help="how many steps to draw profiles for, 0 to 20 (default 3; 0: no profiles.png)",
+    )
     parser.add_argument(
         "--reference",
         type=existing_file("reference file", (".csv",)),
@@ -25,8 +30,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def _report(args: argparse.Namespace) -> int:
     if not (args.run_dir / "run.json").is_file():
         raise UsageError(f"RUN_DIR {str(args.run_dir)!r} has no run.json: not a run folder")
-    if not (1 <= args.profiles <= 20):
-        raise UsageError(f"--profiles {args.profiles} must be between 1 and 20")
+    if not (0 <= args.profiles <= 20):
+        raise UsageError(f"--profiles {args.profiles} must be between 0 and 20 (0: no profiles)")
     from dea_bench.core.errors import RecordLost
     from dea_bench.run.record import check_record
 
