@@ -258,6 +258,18 @@ def test_reference_points_from_a_csv(tmp_path: Path, capsys) -> None:
     assert "reference: 2 apex points" in capsys.readouterr().out
 
 
+def test_a_frame_in_the_profiles_and_an_overlay_is_measured_once(tmp_path: Path, monkeypatch) -> None:
+    import dea_bench.vision as vision
+
+    run_dir = recorded_run(tmp_path, [0.0, 0.01, -0.01])
+    calls = []
+    measure = vision.measure_frame
+    monkeypatch.setattr(vision, "measure_frame", lambda image, **kw: calls.append(kw) or measure(image, **kw))
+    report = make_report(run_dir, profile_steps=3)
+    assert {"profiles.png", "overlay_first.png", "overlay_last.png"} <= {p.name for p in report.plots}
+    assert len(calls) == 3  # three frames: the first and the last step's overlays are the profiles' own
+
+
 def test_report_profiles_0_draws_no_profiles_and_out_of_range_exits_2(tmp_path: Path, capsys) -> None:
     """Issue 25 item 6: `--profiles 0` is the CLI's `profile_steps=0` (docs/python.md)."""
     run_dir = recorded_run(tmp_path, [0.01, -0.02, 0.0])

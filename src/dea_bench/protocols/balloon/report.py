@@ -72,6 +72,7 @@ def make_report(run_dir: Path | str, profile_steps: int = 3, reference: Path | s
         summary += "\n" + reference_note(data, ref)
     (data.run_dir / "summary.txt").write_text(summary + "\n", encoding="utf-8")
     plots: list[Path] = []
+    frames = SavedFrames(data.run_dir)  # a frame the profiles and an overlay both show is measured once
     if data.rows:
         swept = data.axis.name
         curves = [prediction_curve(data, k) for k in range(len(data.series))]
@@ -85,7 +86,7 @@ def make_report(run_dir: Path | str, profile_steps: int = 3, reference: Path | s
                     plt,
                     data,
                     chosen,
-                    lambda row: measured_profile(data.run_dir, row),
+                    frames.profile,
                     lambda row: predicted_profile(data.info, row),
                     ref,
                     data.run_dir / "profiles.png",
@@ -93,7 +94,7 @@ def make_report(run_dir: Path | str, profile_steps: int = 3, reference: Path | s
             )
     if data.monitor is not None or np.isfinite(data.columns["voltage_monitor_v"]).any():
         plots.append(plot_monitor(plt, data, data.run_dir / "monitor.png"))
-    plots.extend(_overlays(data))
+    plots.extend(_overlays(data, frames))
     return Report(summary=summary, plots=plots)
 
 
@@ -110,19 +111,75 @@ def calibration_view(data: RunData) -> CalibrationView | None:
     )
 
 
-def _overlays(data: RunData) -> list[Path]:
+def _overlays(data: RunData, frames: SavedFrames) -> list[Path]:
     """What the vision found on the first and the last step's frame (overlay_first/last.png)."""
-    from dea_bench.vision.overlay import overlay_file
-
     with_frames = [row for row in data.rows if row.get("frame")]
     written = []
     for name, row in (("first", with_frames[0]), ("last", with_frames[-1])) if with_frames else ():
-        path = overlay_file(
-            data.run_dir / row["frame"], data.run_dir / f"overlay_{name}.png", pipe_radius_m=float(row["radius_m"])
-        )
+        path = frames.overlay(row, data.run_dir / f"overlay_{name}.png")
         if path is not None:
             written.append(path)
     return written
+
+
+class SavedFrames:
+    """The run's saved frames, each read and measured once (~0.1 s a frame): the profile plot
+    (`profile`) and the overlays (`overlay`) of the same step share one measurement.
+
+    As `measured_profile` and `vision.overlay.overlay_file` do each: the overlay measures the
+    frame as stored (BGRA made BGR), the profile its grayscale reading; for an 8-bit grayscale
+    frame (the simulated camera's) the two are the same image, measured once with its profile.
+    """
+
+    def __init__(self, run_dir: Path) -> None:
+        self.run_dir = run_dir
+        self._images: dict[tuple[str, str], np.ndarray | None] = {}  # (frame, "stored" or "gray")
+        self._measured: dict[tuple[str, str, float], Any] = {}
+
+    def _image(self, frame: str, kind: str) -> tuple[np.ndarray | None, str]:
+        """Return the frame as stored or in grayscale, and which of the two it is."""
+        import cv2
+
+        if (frame, "stored") not in self._images:
+            image = cv2.imread(str(self.run_dir / frame), cv2.IMREAD_UNCHANGED)
+            if image is not None and image.ndim == 3 and image.shape[2] == 4:
+                image = cv2.cvtColor(image, cv2.COLOR_BGRA2BGR)
+            self._images[frame, "stored"] = image
+        stored = self._images[frame, "stored"]
+        if kind == "stored" or (stored is not None and stored.ndim == 2 and stored.dtype == np.uint8):
+            return stored, "stored"  # an 8-bit grayscale frame: what IMREAD_GRAYSCALE reads of it
+        if (frame, "gray") not in self._images:
+            self._images[frame, "gray"] = cv2.imread(str(self.run_dir / frame), cv2.IMREAD_GRAYSCALE)
+        return self._images[frame, "gray"], "gray"
+
+    def _measure(self, row: dict[str, str], kind: str) -> tuple[np.ndarray | None, Any]:
+        """Return the frame (as `_image`) and its measurement with the profile (None: unreadable)."""
+        from dea_bench.vision import measure_frame
+
+        image, kind = self._image(row["frame"], kind)
+        if image is None or image.ndim not in (2, 3):
+            return None, None
+        key = (row["frame"], kind, float(row["radius_m"]))
+        if key not in self._measured:
+            self._measured[key] = measure_frame(image, pipe_radius_m=key[2], profile_points=PROFILE_POINTS)
+        return image, self._measured[key]
+
+    def profile(self, row: dict[str, str]) -> tuple[np.ndarray, np.ndarray] | None:
+        """Return the profile measured from the step's saved frame (r, deflection in m), or None."""
+        image, measured = self._measure(row, "gray")
+        if image is None:
+            log.warning("frame %s is missing or unreadable", self.run_dir / row["frame"])
+            return None
+        if measured.quality != "ok" or measured.radius_m is None or measured.deflection_m is None:
+            return None
+        return np.asarray(measured.radius_m), np.asarray(measured.deflection_m)
+
+    def overlay(self, row: dict[str, str], out_path: Path) -> Path | None:
+        """Write what the vision found on the step's frame to `out_path`; None when it cannot be read."""
+        from dea_bench.vision.overlay import save_overlay
+
+        image, measured = self._measure(row, "stored")
+        return None if image is None else save_overlay(out_path, image, measured)
 
 
 def summarize(data: RunData) -> str:
@@ -304,19 +361,7 @@ def _water(info: dict[str, Any]) -> dict[str, bool]:
 
 def measured_profile(run_dir: Path, row: dict[str, str]) -> tuple[np.ndarray, np.ndarray] | None:
     """Return the profile measured from the step's saved frame (r, deflection in m), or None."""
-    import cv2
-
-    from dea_bench.vision import measure_frame
-
-    path = run_dir / row["frame"]
-    image = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
-    if image is None:
-        log.warning("frame %s is missing or unreadable", path)
-        return None
-    measured = measure_frame(image, pipe_radius_m=float(row["radius_m"]), profile_points=PROFILE_POINTS)
-    if measured.quality != "ok" or measured.radius_m is None or measured.deflection_m is None:
-        return None
-    return np.asarray(measured.radius_m), np.asarray(measured.deflection_m)
+    return SavedFrames(run_dir).profile(row)
 
 
 def predicted_profile(info: dict[str, Any], row: dict[str, str]) -> tuple[np.ndarray, np.ndarray] | None:
