@@ -121,7 +121,8 @@ def save(fig: Any, path: Path) -> Path:
     """Save at the report's resolution with the outside legend inside the canvas; close."""
     import matplotlib.pyplot as plt
 
-    fig.savefig(path, dpi=DPI, bbox_inches="tight", pad_inches=0.15)
+    # zlib level 1, not PIL's 6: the same pixels, a tenth larger, written in half the time
+    fig.savefig(path, dpi=DPI, bbox_inches="tight", pad_inches=0.15, pil_kwargs={"compress_level": 1})
     plt.close(fig)
     return path
 
