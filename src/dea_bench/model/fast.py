@@ -16,6 +16,11 @@ status can differ from the full solve's.
 
 For a wrinkled input the deflection is the state at the wrinkling boundary (same
 pressure, the largest taut voltage): the last valid state, flagged by the status.
+
+The fast dome shape (`profile_shape`): one branch integration of model/neo_hookean.py
+at the table's pole stretch, what the simulated camera draws and what a profile asked of
+this model is (scaled to the table's apex; within 1 um of the full solve's profile,
+tests/test_model_shape.py). It imports scipy.integrate on first use only.
 """
 
 from __future__ import annotations
