@@ -258,6 +258,30 @@ def test_reference_points_from_a_csv(tmp_path: Path, capsys) -> None:
     assert "reference: 2 apex points" in capsys.readouterr().out
 
 
+def test_a_frame_in_the_profiles_and_an_overlay_is_measured_once(tmp_path: Path, monkeypatch) -> None:
+    import dea_bench.vision as vision
+
+    run_dir = recorded_run(tmp_path, [0.0, 0.01, -0.01])
+    calls = []
+    measure = vision.measure_frame
+    monkeypatch.setattr(vision, "measure_frame", lambda image, **kw: calls.append(kw) or measure(image, **kw))
+    report = make_report(run_dir, profile_steps=3)
+    assert {"profiles.png", "overlay_first.png", "overlay_last.png"} <= {p.name for p in report.plots}
+    assert len(calls) == 3  # three frames: the first and the last step's overlays are the profiles' own
+
+
+def test_report_profiles_0_draws_no_profiles_and_out_of_range_exits_2(tmp_path: Path, capsys) -> None:
+    """Issue 25 item 6: `--profiles 0` is the CLI's `profile_steps=0` (docs/python.md)."""
+    run_dir = recorded_run(tmp_path, [0.01, -0.02, 0.0])
+    assert main(["report", str(run_dir), "--profiles", "0"]) == 0
+    out = capsys.readouterr().out
+    assert "max |error|" in out and "profiles.png" not in out
+    assert not (run_dir / "profiles.png").exists() and (run_dir / "apex_vs_voltage.png").is_file()
+    for bad in ("-1", "21"):
+        assert main(["report", str(run_dir), "--profiles", bad]) == 2
+        assert f"--profiles {bad} must be between 0 and 20" in capsys.readouterr().err
+
+
 def test_a_reference_profile_and_bad_reference_files(tmp_path: Path) -> None:
     good = tmp_path / "profile.csv"
     good.write_text("r_mm,deflection_mm\n0,7.8\n8,5.9\n16,0\n")
