@@ -296,6 +296,11 @@ class _Generator(_Device):
 
 
 class _Amplifier(_Device):
+    off_path = "generator"
+
+    def output_reads_off(self) -> bool:
+        return not self.generator.output_enabled()
+
     def __init__(self, log: list, generator: _Generator, fail: bool) -> None:
         super().__init__(log, "amplifier", fail)
         self.generator = generator

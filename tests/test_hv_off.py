@@ -44,9 +44,14 @@ class Generator:
 
 
 class Amplifier:
+    off_path = "generator"
+
     def __init__(self, hv: Hv, generator: Generator, *, monitor: str = "ok") -> None:
         self.hv, self.generator, self.monitor = hv, generator, monitor
         self.monitor_reads = 0
+
+    def output_reads_off(self) -> bool:
+        return not self.generator.output_enabled()
 
     def make_safe(self) -> None:
         if not self.generator.ignores_commands:

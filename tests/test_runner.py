@@ -83,6 +83,11 @@ class Plant:
 
 
 class Amplifier:
+    off_path = "generator"
+
+    def output_reads_off(self) -> bool:
+        return not self.generator.output_enabled()
+
     def __init__(self, plant: Plant, log: list) -> None:
         self.plant, self.log = plant, log
         self.setpoint_v = 0.0

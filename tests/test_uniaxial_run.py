@@ -44,6 +44,11 @@ ramp_step = "250V"
 class FakeAmplifier:
     """The HVAmplifier's interface, in memory: the strip sees its output when enabled."""
 
+    off_path = "generator"
+
+    def output_reads_off(self) -> bool:
+        return not self.generator.output_enabled()
+
     def __init__(self, max_output_v: float = 3000.0) -> None:
         self.max_output_v = max_output_v
         self.setpoint_v: float | None = 0.0

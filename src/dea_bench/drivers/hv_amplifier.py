@@ -93,7 +93,10 @@ class AmplifierSettings:
 
 
 class HVAmplifier:
-    """The HV output, in volts at the HV terminal (0 to max_output_v)."""
+    """The HV output, in volts at the HV terminal (0 to max_output_v): an `HvOutput`
+    (`dea_bench.drivers.hv_output`) whose own off path is the generator's output."""
+
+    off_path = "generator"
 
     def __init__(
         self,
@@ -137,6 +140,10 @@ class HVAmplifier:
         self.generator.set_output(False)
         if self.interlock is not None:
             self.interlock.open()
+
+    def output_reads_off(self) -> bool:
+        """Read the generator's output state back: True when it reports the output off."""
+        return not self.generator.output_enabled()
 
     def ramp_time_s(self, from_v: float, to_v: float) -> float:
         """Time the amplifier needs to slew from `from_v` to `to_v`, in s."""

@@ -1,8 +1,9 @@
-"""Remove the HV and prove it: the generator path first, the interlock path if that fails.
+"""Remove the HV and prove it: the HV output's own path first, the interlock path if that fails.
 
 Writing `OUTPut OFF` proves nothing: a generator that stopped answering ignores it too.
-So HV off is *verified*: the path's own state is read back (the generator's output
-reads off, or the interlock relay reads open) and the amplifier's voltage monitor falls
+So HV off is *verified*: the path's own state is read back (the HV output's
+`output_reads_off`, on this bench the generator's output state; or the interlock relay
+reads open) and the amplifier's voltage monitor falls
 below a threshold within a bounded time. Only then does the record say `hv_off`. When
 the generator path cannot be verified, the interlock (an independent relay in the
 amplifier's HV-enable loop, on its own instrument session) is opened and verified the
@@ -23,6 +24,7 @@ from dataclasses import dataclass, field
 from typing import Any, Protocol
 
 from dea_bench.core.clock import Clock
+from dea_bench.drivers.hv_output import HvOutput
 
 log = logging.getLogger(__name__)
 
@@ -39,13 +41,6 @@ OPERATOR_ACTION = (
     "HV OFF NOT VERIFIED: SWITCH THE HV AMPLIFIER OFF AT ITS POWER SWITCH NOW, "
     "and treat the membrane and the water as live until an HV probe reads 0 V"
 )
-
-
-class _Amplifier(Protocol):
-    generator: Any
-
-    def make_safe(self) -> None: ...
-    def measured_voltage_v(self) -> float | None: ...
 
 
 class _Interlock(Protocol):
@@ -102,14 +97,14 @@ class HvOffResult:
 
 
 def remove_hv(
-    amplifier: _Amplifier,
+    amplifier: HvOutput,
     interlock: _Interlock | None,
     clock: Clock,
     *,
     threshold_v: float,
     timeout_s: float,
 ) -> HvOffResult:
-    """Remove the HV through the generator, then the interlock if needed; verify each.
+    """Remove the HV through the output's own path, then the interlock if needed; verify each.
 
     Never raises for an instrument failure: the result carries every error. Bounded in
     time (see the module docstring).
@@ -118,8 +113,8 @@ def remove_hv(
     attempts = []
     errors = _attempt(amplifier.make_safe, "output off and level 0")
     check = _verify(
-        "generator",
-        lambda: not amplifier.generator.output_enabled(),
+        amplifier.off_path,
+        amplifier.output_reads_off,
         "output reads off",
         amplifier,
         clock,
@@ -130,7 +125,10 @@ def remove_hv(
     attempts.append(check)
     if not check.verified and interlock is not None:
         log.error(
-            "HV off through the generator not verified (%s, %s): opening the interlock", check.readback, check.monitor
+            "HV off through the %s not verified (%s, %s): opening the interlock",
+            check.path,
+            check.readback,
+            check.monitor,
         )
         errors = _attempt(interlock.open, "relay open")
         check = _verify(
@@ -159,7 +157,7 @@ def _verify(
     path: str,
     reads_off: Callable[[], bool],
     off_text: str,
-    amplifier: _Amplifier,
+    amplifier: HvOutput,
     clock: Clock,
     threshold_v: float,
     timeout_s: float,
@@ -179,7 +177,7 @@ def _verify(
 
 
 def _watch_monitor(
-    amplifier: _Amplifier, clock: Clock, threshold_v: float, timeout_s: float
+    amplifier: HvOutput, clock: Clock, threshold_v: float, timeout_s: float
 ) -> tuple[bool, str, float | None]:
     """Read the voltage monitor until it is below `threshold_v`; return (ok, text, last V)."""
     deadline_s = clock.now() + timeout_s

@@ -1,5 +1,8 @@
 """The seams between a run and its bench: what the guard and the step loops need of each role.
 
+The HV output's role is `dea_bench.drivers.hv_output.HvOutput` (the HV seam, one page:
+docs/hv-seam.md); the others are here.
+
 `typing.Protocol` classes, so that the open `dea_bench.bench.open.Bench`, a simulated bench
 and the tests' in-memory doubles all fit without inheriting from anything. The guard,
 the step loops and the session are typed against these, not against `Any`.
@@ -10,52 +13,11 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any, Protocol
 
+from dea_bench.drivers.hv_output import HvOutput
+
 if TYPE_CHECKING:
     from dea_bench.core.clock import Clock
     from dea_bench.safety.hv_off import HvOffResult
-
-
-class AmplifierSettingsRole(Protocol):
-    """The amplifier's calibration the run reads (SI: V, V/V, V/s, A, s)."""
-
-    @property
-    def gain_v_per_v(self) -> float: ...
-    @property
-    def max_output_v(self) -> float: ...
-    @property
-    def slew_rate_v_per_s(self) -> float: ...
-    @property
-    def current_limit_a(self) -> float: ...
-    @property
-    def hv_off_threshold_v(self) -> float: ...
-    @property
-    def hv_off_timeout_s(self) -> float: ...
-
-
-class GeneratorRole(Protocol):
-    """The generator channel that programs the amplifier, as the HV-off check reads it."""
-
-    def output_enabled(self) -> bool: ...
-
-
-class AmplifierRole(Protocol):
-    """The HV output, in volts at the HV terminal; monitors read None when not fitted."""
-
-    @property
-    def generator(self) -> GeneratorRole: ...
-    @property
-    def settings(self) -> AmplifierSettingsRole: ...
-
-    enabled: bool
-    setpoint_v: float | None
-
-    def enable(self) -> None: ...
-    def disable(self) -> None: ...
-    def set_voltage_v(self, voltage_v: float) -> None: ...
-    def measured_voltage_v(self) -> float | None: ...
-    def measured_current_a(self) -> float | None: ...
-    def measured_monitors(self) -> tuple[float | None, float | None]: ...
-    def make_safe(self) -> None: ...
 
 
 class PressureHeadRole(Protocol):
@@ -108,7 +70,7 @@ class BenchRole(Protocol):
     @property
     def config(self) -> Any: ...
     @property
-    def amplifier(self) -> AmplifierRole: ...
+    def amplifier(self) -> HvOutput: ...
     @property
     def pressure_head(self) -> PressureHeadRole: ...
     @property
