@@ -151,3 +151,13 @@ def test_a_run_keeps_metadata_peak_current_and_where_it_aborted(tmp_path: Path) 
     abort = next(e for e in events if e["kind"] == "abort")
     assert 1200.0 <= abort["voltage_set_v"] <= 1300.0  # the ramp's setpoint when the current tripped
     assert load_run(outcome.run_dir).abort().x == abort["voltage_set_v"]
+
+
+def test_runs_with_no_folder_where_there_is_no_runs_folder(tmp_path: Path, monkeypatch, capsys) -> None:
+    monkeypatch.chdir(tmp_path)
+    assert main(["runs"]) == 0
+    captured = capsys.readouterr()
+    assert captured.out.strip() == f"no runs here (no folder runs/ in {tmp_path})" and captured.err == ""
+    (tmp_path / "runs").mkdir()
+    assert main(["runs"]) == 0
+    assert capsys.readouterr().out.strip() == "no runs in runs"

@@ -3,7 +3,8 @@
 One line per run folder (a subfolder with a run.json), oldest first: the folder, how it
 ended ("did not finish (killed or crashed)" for a run whose record still says running),
 the protocol, the steps recorded of those planned, the largest apex error, and whether
-the bench was simulated. Exit 0; 2 when FOLDER is not a folder.
+the bench was simulated. Exit 0; 2 when FOLDER is not a folder. With no FOLDER, the
+folder runs/ here; where there is none, "no runs here" and exit 0.
 """
 
 from __future__ import annotations
@@ -18,7 +19,11 @@ from dea_bench.commands.paths import existing_dir
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser("runs", help="list the recorded runs in a folder")
     parser.add_argument(
-        "folder", nargs="?", type=existing_dir("runs folder"), default=Path("runs"), help="default: runs"
+        "folder",
+        nargs="?",
+        type=existing_dir("runs folder"),
+        default=None,
+        help="a folder of run folders, or one run folder (default: runs, here)",
     )
     parser.add_argument("--json", action="store_true", help="print one JSON object per run, one a line")
     parser.set_defaults(handler=_runs)
@@ -29,6 +34,11 @@ def _runs(args: argparse.Namespace) -> int:
 
     from dea_bench.protocols.balloon.rundata import list_runs
 
+    if args.folder is None:  # argparse does not check a default: a missing runs/ here is no error
+        args.folder = Path("runs")
+        if not args.folder.is_dir():
+            print(f"no runs here (no folder runs/ in {Path.cwd()})")
+            return 0
     runs, problems = list_runs(args.folder)
     for problem in problems:
         logging.getLogger(__name__).warning("%s", problem)
