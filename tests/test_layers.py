@@ -39,7 +39,15 @@ FOLDERS: list[tuple[str, str, tuple[str, ...]]] = [
     ("session", "the one path a run or check takes, for the CLI and the Python API", ("*",)),
     ("faces", "the command line, the Python API and the benchmarks", ("*",)),
 ]
-TOP_LEVEL = {"session": "session", "api": "faces", "cli": "faces", "__main__": "faces", "": "faces"}
+# _build_stamp: written by setuptools-scm when the package is built (not tracked); imports nothing.
+TOP_LEVEL = {
+    "session": "session",
+    "api": "faces",
+    "cli": "faces",
+    "__main__": "faces",
+    "": "faces",
+    "_build_stamp": "core",
+}
 FACE_FOLDERS = {"commands", "benchmarks"}
 
 

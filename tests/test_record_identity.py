@@ -15,7 +15,8 @@ import pytest
 from dea_bench.cli import main
 from dea_bench.protocols.balloon.protocol import load_protocol
 from dea_bench.run.live import end_line
-from dea_bench.run.record import Recorder, git_commit, read_run
+from dea_bench.run.provenance import git_commit
+from dea_bench.run.record import Recorder, read_run
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -46,9 +47,9 @@ def test_the_git_commit_is_the_checkouts_when_there_is_one(tmp_path: Path) -> No
     except (OSError, subprocess.CalledProcessError):
         pytest.skip("git is not available")
     head = subprocess.run([*git, "rev-parse", "HEAD"], capture_output=True, text=True, check=True).stdout.strip()
-    assert git_commit(folder) == {"commit": head, "dirty": False}
+    assert git_commit(folder) == {"commit": head, "dirty": False, "from": "checkout"}
     (folder / "__init__.py").write_text("x = 1\n")
-    assert git_commit(folder) == {"commit": head, "dirty": True}
+    assert git_commit(folder) == {"commit": head, "dirty": True, "from": "checkout"}
     untracked = folder / "pkg"
     untracked.mkdir()
     (untracked / "__init__.py").write_text("")

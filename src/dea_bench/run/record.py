@@ -19,7 +19,6 @@ import os
 import platform
 import queue
 import shutil
-import subprocess
 import threading
 import traceback
 import uuid
@@ -31,6 +30,7 @@ import numpy as np
 
 from dea_bench.core.errors import RecordLost, UsageError
 from dea_bench.core.fileio import write_text_atomic
+from dea_bench.run.provenance import code_commit, content_sha256
 
 log = logging.getLogger(__name__)
 
@@ -78,37 +78,6 @@ def software_versions() -> dict[str, str]:
         except metadata.PackageNotFoundError:
             versions[name] = "not installed"
     return versions
-
-
-def git_commit(folder: Path | None = None) -> dict[str, Any] | None:
-    """Return the git commit of the source tree dea-bench runs from, or None outside a checkout.
-
-    {"commit": hex, "dirty": bool}: an editable install in a working copy records which
-    code ran, uncommitted changes included as a flag. An installed wheel has no checkout.
-    """
-    folder = folder or Path(__file__).resolve().parent
-    try:
-        # The package's own files must be tracked: an installed copy under a venv that
-        # sits inside some other checkout is not that checkout's code.
-        subprocess.run(
-            ["git", "-C", str(folder), "ls-files", "--error-unmatch", "__init__.py"],
-            capture_output=True,
-            timeout=5,
-            check=True,
-        )
-        commit = subprocess.run(
-            ["git", "-C", str(folder), "rev-parse", "HEAD"], capture_output=True, text=True, timeout=5, check=True
-        ).stdout.strip()
-        status = subprocess.run(
-            ["git", "-C", str(folder), "status", "--porcelain", "--untracked-files=no", "."],
-            capture_output=True,
-            text=True,
-            timeout=5,
-            check=True,
-        ).stdout
-    except (OSError, subprocess.SubprocessError):
-        return None
-    return {"commit": commit, "dirty": bool(status.strip())} if commit else None
 
 
 def host_info() -> dict[str, str]:
@@ -357,10 +326,15 @@ class Recorder:
         self.run_id = str(uuid.uuid4())  # names this run wherever its folder is copied to
         self._info: dict[str, Any] = {
             "run_id": self.run_id,
-            "protocol": {"path": str(protocol_path) if protocol_path else None, "content": protocol_text},
+            "protocol": {
+                "path": str(protocol_path) if protocol_path else None,
+                "content": protocol_text,
+                "sha256": content_sha256(protocol_text),
+            },
             "bench": {
                 "path": str(bench_path) if bench_path else BUILT_IN_BENCH,
                 "content": bench_text,
+                "sha256": content_sha256(bench_text),
             },
             "status": "created",
         }
@@ -386,7 +360,7 @@ class Recorder:
             start_time=utc_now(),
             end_time=None,
             software=software_versions(),
-            git=git_commit(),
+            git=code_commit(),
             host=host_info(),
         )
         self._info.setdefault("metadata", {})
