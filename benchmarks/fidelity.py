@@ -1,17 +1,15 @@
-"""The models against the paper's measurements, nominal, with the water column and calibrated
-(wraps dea_bench.benchmarks.fidelity)."""
+"""The models against the paper's measurements, nominal, with the water column and calibrated.
+
+`python benchmarks/fidelity.py [--json] [--out DIR]` is `dea-bench benchmark fidelity [--json] [--out DIR]`
+(the figures in dea_bench.benchmarks.fidelity): the same expected duration at the start, the same
+temporary folder by default, JSON only on stdout with --json, the same exit codes (--help).
+"""
 
 from __future__ import annotations
 
-import argparse
 import sys
-from pathlib import Path
 
-from dea_bench.benchmarks.fidelity import main
+from dea_bench.cli import main
 
 if __name__ == "__main__":
-    parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("--json", action="store_true", help="print JSON instead of a table")
-    parser.add_argument("--out", type=Path, default=Path("."), help="unused (no plot); kept like the others")
-    args = parser.parse_args()
-    sys.exit(main(json_output=args.json, out_dir=args.out))
+    sys.exit(main(["benchmark", "fidelity", *sys.argv[1:]]))

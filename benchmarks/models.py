@@ -1,16 +1,15 @@
-"""Speed against error of every balloon model (wraps dea_bench.benchmarks.models)."""
+"""Speed against error of every balloon model.
+
+`python benchmarks/models.py [--json] [--out DIR]` is `dea-bench benchmark models [--json] [--out DIR]`
+(the figures in dea_bench.benchmarks.models): the same expected duration at the start, the same
+temporary folder by default, JSON only on stdout with --json, the same exit codes (--help).
+"""
 
 from __future__ import annotations
 
-import argparse
 import sys
-from pathlib import Path
 
-from dea_bench.benchmarks.models import main
+from dea_bench.cli import main
 
 if __name__ == "__main__":
-    parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("--json", action="store_true", help="print JSON instead of a table")
-    parser.add_argument("--out", type=Path, default=Path("."), help="folder for the plot (default .)")
-    args = parser.parse_args()
-    sys.exit(main(json_output=args.json, out_dir=args.out))
+    sys.exit(main(["benchmark", "models", *sys.argv[1:]]))

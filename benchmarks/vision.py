@@ -1,14 +1,15 @@
-"""Vision benchmark: `python benchmarks/vision.py [--json]` (same as `dea-bench benchmark vision`)."""
+"""Vision benchmark: speed on one core and apex error against exact truth.
 
-import argparse
+`python benchmarks/vision.py [--json] [--out DIR]` is `dea-bench benchmark vision [--json] [--out DIR]`
+(the figures in dea_bench.benchmarks.vision): the same expected duration at the start, the same
+temporary folder by default, JSON only on stdout with --json, the same exit codes (--help).
+"""
+
+from __future__ import annotations
+
 import sys
-from pathlib import Path
 
-from dea_bench.benchmarks.vision import main
+from dea_bench.cli import main
 
 if __name__ == "__main__":
-    parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("--json", action="store_true", help="print JSON instead of a table")
-    parser.add_argument("--out", type=Path, default=Path("."), help="folder for outputs (unused)")
-    args = parser.parse_args()
-    sys.exit(main(json_output=args.json, out_dir=args.out))
+    sys.exit(main(["benchmark", "vision", *sys.argv[1:]]))
