@@ -181,7 +181,7 @@ def test_rho_g_dh_conversion_round_trips():
     assert ph.steps_for_pressure(ph.pressure_for_steps(steps)) == steps
 
 
-def test_not_homed_stage_is_homed_before_the_first_move():
+def test_not_homed_stage_is_homed_before_the_first_move(caplog):
     target = expected_steps(500.0)
     ph, transport = head(
         [
@@ -193,8 +193,12 @@ def test_not_homed_stage_is_homed_before_the_first_move():
             ("/1 get pos", idle(target)),
         ]
     )
-    ph.set_pressure_pa(500.0, VirtualClock())
+    with caplog.at_level("INFO", logger="dea_bench.drivers.pressure_head"):
+        ph.set_pressure_pa(500.0, VirtualClock())
     transport.assert_all_used()
+    # A real bench's stage (the driver's default) warns: the reservoir moves on its own.
+    (homing,) = [r for r in caplog.records if "not homed" in r.getMessage()]
+    assert homing.levelname == "WARNING"
 
 
 def test_not_homed_is_refused_when_homing_is_not_allowed():

@@ -270,7 +270,9 @@ def _connect(
         interlock.make_safe()  # open until HV is enabled
     amplifier = HVAmplifier(generator, config.amplifier.settings(), meter, interlock)
     amplifier.configure()  # output off, high-Z checked, hardware limit max_output_v / gain
-    pressure_head = _open_pressure_head(config.pressure_head, addresses["pressure_head"], ask)
+    pressure_head = _open_pressure_head(
+        config.pressure_head, addresses["pressure_head"], ask, simulated=config.simulation is not None
+    )
     opened.add("pressure head", pressure_head, has_energy=True)
     if isinstance(pressure_head, PressureHead):
         identify_at_open("pressure-head stage", addresses["pressure_head"], pressure_head.stage.identify)
@@ -314,7 +316,7 @@ def _connect(
 
 
 def _open_pressure_head(
-    config: PressureHeadConfig, address: str | None, ask: Callable[[str], str]
+    config: PressureHeadConfig, address: str | None, ask: Callable[[str], str], *, simulated: bool
 ) -> PressureHead | ManualPressureHead:
     if config.mode == "manual":
         return ManualPressureHead(ask, config.settings())
@@ -328,4 +330,5 @@ def _open_pressure_head(
         read_termination="\r\n",
     )
     stage = ZaberStage(transport, device=config.device, metres_per_step=config.metres_per_step)
-    return PressureHead(stage, config.settings())
+    # A simulated stage is unhomed at every start: its homing is routine, not a warning.
+    return PressureHead(stage, config.settings(), homing_log_level=logging.INFO if simulated else logging.WARNING)

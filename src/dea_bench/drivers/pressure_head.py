@@ -283,9 +283,12 @@ class HeadSettings:
 class PressureHead:
     """A motorized pressure head: set a gauge pressure in Pa, wait until the stage is idle."""
 
-    def __init__(self, stage: ZaberStage, settings: HeadSettings) -> None:
+    def __init__(self, stage: ZaberStage, settings: HeadSettings, *, homing_log_level: int = logging.WARNING) -> None:
         self.stage = stage
         self.settings = settings
+        # Homing before the first move is worth a warning on a real bench (the reservoir
+        # moves on its own); a simulated stage starts unhomed every time, so there it is info.
+        self.homing_log_level = homing_log_level
         self.commanded_pressure_pa: float | None = None
         self._speed_steps_per_s: float | None = None  # the stage's top speed, read at the first move
 
@@ -354,7 +357,7 @@ class PressureHead:
         if reply.warning == "WR":
             if not self.settings.home_if_needed:
                 raise InstrumentError(f"{self.stage.name}: not homed (WR) and home_if_needed is false")
-            log.warning("%s: not homed (WR): homing before the first move", self.stage.name)
+            log.log(self.homing_log_level, "%s: not homed (WR): homing before the first move", self.stage.name)
             self.stage.home()
             reply = self._wait(clock)
             if reply.warning == "WR":
