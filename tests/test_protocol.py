@@ -105,7 +105,7 @@ snap_through_margin = 1.5
         ("name", "bad name!"),
         ("frames_per_step", "0"),
         ("specimen.radius", "16 furlongs"),
-        ("specimen.thickness", "greater than or equal to 0.000001"),  # the value is shown in SI once parsed
+        ("specimen.thickness", "= -0.0001 m: must be at least 1e-06 m"),  # the value is shown in SI once parsed
         ("specimen.colour", "red"),
         ("voltage.ramp_rate", "fast"),
         ("safety.snap_through_margin", "1.5"),

@@ -5,15 +5,18 @@ Also the one atomic text write (synced temporary file, rename, synced folder).
 
 from __future__ import annotations
 
+import difflib
 import os
 import tomllib
+import typing
 from pathlib import Path
 from typing import Any, TypeVar
 
 from pydantic import BaseModel, ConfigDict, ValidationError
+from pydantic.fields import FieldInfo
 
 from dea_bench.core.errors import ConfigError
-from dea_bench.core.units import FILE_CONTEXT
+from dea_bench.core.units import FILE_CONTEXT, SIUnit
 
 ModelT = TypeVar("ModelT", bound=BaseModel)
 
@@ -88,26 +91,190 @@ def read_toml(path: Path) -> dict[str, Any]:
         raise ConfigError(f"{shown}: not valid TOML: nested too deep to read") from None
 
 
-def validation_problems(path: Path | str, error: ValidationError) -> list[str]:
-    """Turn a pydantic ValidationError into lines 'FILE: field.path = VALUE: message'."""
+def validation_problems(path: Path | str, error: ValidationError, model: type[BaseModel] | None = None) -> list[str]:
+    """Turn a pydantic ValidationError into lines 'FILE: field.path = VALUE: message'.
+
+    The messages are the project's words, not pydantic's (`_message`); a value is shown
+    as the file writes it, a table by its name only, and cut short (`_shown`); an
+    unknown field or table gets "did you mean ..." from `model`'s field names there.
+    """
     problems = []
     for item in error.errors():
-        field = ".".join(str(part) for part in item["loc"]) or "(top level)"
-        message = item["msg"].removeprefix("Value error, ")
-        value = _shown(item.get("input"))
+        loc = tuple(item["loc"])
+        field = ".".join(str(part) for part in loc) or "(top level)"
+        value = item.get("input")
         if item["type"] == "missing":
             problems.append(f"{path}: {field}: required field is missing")
         elif item["type"] == "extra_forbidden":
-            problems.append(f"{path}: {field}: unknown field (value {value})")
+            table = isinstance(value, dict)
+            what = f"unknown table [{field}]" if table else f"unknown field (value {_shown(value)})"
+            hint = _did_you_mean(model, loc, table)
+            problems.append(f"{path}: {field}: {what}{hint}")
         else:
-            problems.append(f"{path}: {field} = {value}: {message}")
+            unit = _unit_at(model, loc)
+            shown = _shown(value)
+            if unit and isinstance(value, float):  # a quantity parsed to SI: say in which unit
+                shown = f"{shown} {unit}"
+            problems.append(f"{path}: {field} = {shown}: {_message(item, unit)}")
     return problems
 
 
+# pydantic's error types in the project's words (their `msg` says "Input should be ...").
+_MESSAGES = {
+    "int_type": "not a whole number",
+    "int_parsing": "not a whole number",
+    "int_from_float": "not a whole number",
+    "float_type": "not a number",
+    "float_parsing": "not a number",
+    "finite_number": "not a finite number",
+    "string_type": "not text (write it in quotes)",
+    "bool_type": "not true or false",
+    "bool_parsing": "not true or false",
+    "list_type": "not a list (write it in brackets: [...])",
+    "tuple_type": "not a list (write it in brackets: [...])",
+    "dict_type": "not a table",
+    "model_type": "not a table",
+    "model_attributes_type": "not a table",
+    "greater_than": "must be greater than {gt}",
+    "greater_than_equal": "must be at least {ge}",
+    "less_than": "must be less than {lt}",
+    "less_than_equal": "must be at most {le}",
+    "too_short": "must have at least {min_length} item(s)",
+    "too_long": "must have at most {max_length} item(s)",
+    "string_too_short": "must have at least {min_length} character(s)",
+    "string_too_long": "must have at most {max_length} character(s)",
+    "multiple_of": "must be a multiple of {multiple_of}",
+    "literal_error": "must be one of {expected}",
+    "enum": "must be one of {expected}",
+    "union_tag_invalid": "must be one of {expected_tags}",
+    "frozen_instance": "cannot be changed",
+    "string_pattern_mismatch": "must match the pattern {pattern}",
+}
+
+
+_LIMITS = {"gt", "ge", "lt", "le"}
+
+
+def _message(item: Any, unit: str = "") -> str:
+    """One validation error's message, in the project's words (a limit with its SI `unit`)."""
+    ctx = item.get("ctx") or {}
+    template = _MESSAGES.get(item["type"])
+    if template is not None:
+        try:
+            return template.format(
+                **{key: _plain(value) + (f" {unit}" if unit and key in _LIMITS else "") for key, value in ctx.items()}
+            )
+        except (KeyError, IndexError, ValueError):
+            pass
+    message = str(item["msg"]).removeprefix("Value error, ").removeprefix("Assertion failed, ")
+    return message.replace("Input should be", "must be")  # any other pydantic wording
+
+
+def _plain(value: Any) -> str:
+    """A limit from pydantic's context (a number, or the choices as pydantic lists them)."""
+    return f"{value:g}" if isinstance(value, float) else str(value)
+
+
+def _did_you_mean(model: type[BaseModel] | None, loc: tuple[Any, ...], table: bool = False) -> str:
+    """'; did you mean 'NAME'?' (or [TABLE]) for the field or table at `loc`, from the model's names there."""
+    if model is None or not loc or not isinstance(loc[-1], str):
+        return ""
+    names = sorted(_field_names(model, loc[:-1]))
+    close = difflib.get_close_matches(loc[-1], names, n=1, cutoff=0.6)
+    if not close:
+        close = [name for name in names if name.lower() == loc[-1].lower()]
+    if not close:
+        return ""
+    if table:
+        return f"; did you mean [{'.'.join([*(str(part) for part in loc[:-1]), close[0]])}]?"
+    return f"; did you mean {close[0]!r}?"
+
+
+def _models_at(model: type[BaseModel], loc: tuple[Any, ...]) -> list[type[BaseModel]]:
+    """The models of the table at `loc` below `model` (several, for a union)."""
+    models: list[type[BaseModel]] = [model]
+    for part in loc:
+        if isinstance(part, int):  # an item of a list of tables: the list's annotation named its model
+            continue
+        below: list[type[BaseModel]] = []
+        for current in models:
+            field = _field_of(current, str(part))
+            if field is not None:
+                below.extend(_models_in(field.annotation))
+        models = below
+    return models
+
+
+def _field_of(model: type[BaseModel], name: str) -> FieldInfo | None:
+    return model.model_fields.get(name) or next((f for f in model.model_fields.values() if f.alias == name), None)
+
+
+def _field_names(model: type[BaseModel], loc: tuple[Any, ...]) -> set[str]:
+    """The field names (and aliases) of the table at `loc` below `model`."""
+    return {field.alias or name for current in _models_at(model, loc) for name, field in current.model_fields.items()}
+
+
+def _unit_at(model: type[BaseModel] | None, loc: tuple[Any, ...]) -> str:
+    """The SI unit of the quantity field at `loc` ("" for a plain number, text or a fraction)."""
+    if model is None or not loc or not isinstance(loc[-1], str):
+        return ""
+    for current in _models_at(model, loc[:-1]):
+        field = _field_of(current, loc[-1])
+        for marker in field.metadata if field is not None else ():
+            if isinstance(marker, SIUnit) and marker.unit != "1":
+                return marker.unit
+    return ""
+
+
+def _models_in(annotation: Any, depth: int = 0) -> list[type[BaseModel]]:
+    """The pydantic models an annotation names: X, X | None, list[X], dict[str, X], Annotated[X, ...]."""
+    if depth > 5 or annotation is None:
+        return []
+    if isinstance(annotation, type) and issubclass(annotation, BaseModel):
+        return [annotation]
+    found: list[type[BaseModel]] = []
+    for argument in typing.get_args(annotation):
+        found.extend(_models_in(argument, depth + 1))
+    return found
+
+
 def _shown(value: Any, limit: int = 80) -> str:
-    """The value as the file holds it, cut to `limit` characters (a mutated file can hold megabytes)."""
-    text = repr(value)
+    """The value as the file writes it (true, [1, 2], {a = 1}), cut to `limit` characters
+    (a mutated file can hold megabytes)."""
+    text = _toml_like(value, limit + 1)
     return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def _toml_like(value: Any, budget: int) -> str:
+    """`value` written about as TOML writes it, stopping once `budget` characters are out."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, dict):
+        items = [(f"{_key(str(key))} = ", item) for key, item in value.items()]
+        return "{" + _joined(items, budget) + "}"
+    if isinstance(value, list | tuple):
+        return "[" + _joined([("", item) for item in value], budget) + "]"
+    text = f"{value:.6g}" if isinstance(value, float) else repr(value)  # a parsed quantity: not 9.999999999999999e-05
+    return text if len(text) <= budget else text[:budget]
+
+
+def _joined(items: list[tuple[str, Any]], budget: int) -> str:
+    """The items of a table or list, comma-separated, "..." for those past `budget` characters."""
+    parts: list[str] = []
+    used = 2
+    for prefix, item in items:
+        if used > budget:
+            parts.append("...")
+            break
+        part = prefix + _toml_like(item, budget - used)
+        parts.append(part)
+        used += len(part) + 2
+    return ", ".join(parts)
+
+
+def _key(key: str) -> str:
+    shown = key if key.replace("_", "").replace("-", "").isalnum() else repr(key)
+    return shown if len(shown) <= 40 else shown[:37] + "..."
 
 
 def load_model(path: Path | str, model: type[ModelT], data: dict[str, Any] | None = None) -> ModelT:
@@ -118,4 +285,4 @@ def load_model(path: Path | str, model: type[ModelT], data: dict[str, Any] | Non
         # A file must write its units (`FILE_CONTEXT`); Python callers pass SI floats.
         return model.model_validate(raw, context=FILE_CONTEXT)
     except ValidationError as exc:
-        raise ConfigError(validation_problems(path, exc)) from None
+        raise ConfigError(validation_problems(path, exc, model)) from None

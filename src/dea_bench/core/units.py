@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import math
 import re
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, Annotated, Any, TypeAlias
 
 from dea_bench.core.constants import CONVENTIONAL_WATER_DENSITY_KG_M3, STANDARD_GRAVITY_M_S2
@@ -173,7 +174,14 @@ def quantity(unit: str) -> Any:
         strict = (info.context or {}).get("units") == FILE_CONTEXT["units"]
         return _to_si(value, unit, bare=not strict or name_carries_unit(info.field_name or "", unit))
 
-    return Annotated[float, BeforeValidator(_parse)]
+    return Annotated[float, BeforeValidator(_parse), SIUnit(unit)]
+
+
+@dataclass(frozen=True)
+class SIUnit:
+    """Marks a quantity field with its SI unit, so that a message can say it (`core.fileio`)."""
+
+    unit: str
 
 
 # The pydantic field types, built on first use (`from dea_bench.core.units import Length`), so
