@@ -34,6 +34,19 @@ COMMANDS = {
 }
 
 
+EPILOG = """\
+`dea-bench COMMAND --help` says what a command does, its units and its exit codes.
+Every dimensional value is written with its unit (16mm, 0.8MPa, 1.37kPa, 3kV, 2s).
+
+exit codes:
+  0   done
+  2   invalid input: one line naming the flag, or the file, field and value (nothing energized)
+  3   a run aborted by a safety check, Ctrl-C or SIGTERM (the reason printed and recorded)
+  1   failed (printed; a run that could not verify HV off says DANGER)
+  130 Ctrl-C before anything started; 141 the reader of stdout went away (| head)
+"""
+
+
 class Parser(argparse.ArgumentParser):
     """ArgumentParser whose errors are one line on stderr and exit 2."""
 
@@ -46,7 +59,12 @@ def build_parser(argv: Sequence[str] | None = None) -> Parser:
 
     `argv=None` registers every command in full (for tools that inspect the parser).
     """
-    parser = Parser(prog="dea-bench", description="Bench controller for balloon-type dielectric elastomer actuators.")
+    parser = Parser(
+        prog="dea-bench",
+        description="Bench controller for balloon-type dielectric elastomer actuators.",
+        epilog=EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     parser.add_argument("-v", "--verbose", action="count", default=0, help="more log output")
     parser.add_argument("--version", action="version", version=f"dea-bench {__version__}")
     subparsers = parser.add_subparsers(dest="command", required=True, parser_class=Parser)

@@ -10,13 +10,16 @@ import argparse
 import sys
 from typing import Any
 
+from dea_bench.commands.about import about
 from dea_bench.commands.paths import existing_file
 from dea_bench.protocols.balloon.preflight import StepCheck
 from dea_bench.session import BalloonCheck, check_protocol
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    parser = subparsers.add_parser("check", help="validate a protocol and run the pre-flight safety check")
+    parser = subparsers.add_parser(
+        "check", help="validate a protocol and run the pre-flight safety check", **about("check")
+    )
     parser.add_argument("protocol", type=existing_file("protocol file", (".toml",)), help="protocol file (TOML)")
     parser.add_argument(
         "--bench",

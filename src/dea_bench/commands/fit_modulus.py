@@ -17,6 +17,7 @@ import json
 import math
 from pathlib import Path
 
+from dea_bench.commands.about import about
 from dea_bench.commands.paths import existing_file
 from dea_bench.core.errors import ConfigError, ModelInputError, UsageError
 from dea_bench.model.uniaxial import ModulusFit, fit_youngs_modulus, thickness_strain_from_widths
@@ -40,7 +41,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "fit-modulus",
         help="fit Young's modulus to uniaxial test data",
         description=__doc__.split("\n\n", 1)[1],
-        formatter_class=argparse.RawDescriptionHelpFormatter,
+        **about("fit-modulus"),
     )
     parser.add_argument(
         "file", type=existing_file("CSV file", (".csv",)), help="CSV file with the columns listed above"

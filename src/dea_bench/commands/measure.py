@@ -10,6 +10,7 @@ from typing import Any
 import cv2
 import numpy as np
 
+from dea_bench.commands.about import about, measure_epilog
 from dea_bench.commands.paths import existing_file
 from dea_bench.core.errors import UsageError
 from dea_bench.core.ranges import RADIUS_RANGE_M
@@ -27,13 +28,16 @@ _IMAGES = (".png", ".jpg", ".jpeg", ".tif", ".tiff", ".bmp")
 
 EPILOG = """\
 Several images are measured as a series (each from the previous one), like a run's frames.
-Exit status: 0 when a result was written for every image, a quality flag included (a frame
-where nothing can be measured is a result: "dark", "no_rim", "clipped", ... with its reason);
-2 (one line on stderr, nothing on stdout) when a file is missing, empty, not an image or
-smaller than 32x32 px, or a value is wrong.
 --overlay OUT: with one image OUT is the PNG to write; with several, a folder (made if
 missing) that gets IMAGE-overlay.png for each. --bench FILE takes the hints of its [camera]
 section (roi_px, rim_row_px, tilt_rad, metres_per_pixel); the options given here win.
+
+exit codes:
+  0   a result was written for every image, a quality flag included (a frame where
+      nothing can be measured is a result: "dark", "no_rim", "clipped", ... with its reason)
+  2   a file is missing, empty, not an image or smaller than 32x32 px, or a value is wrong
+      (one line on stderr, nothing on stdout)
+  130 Ctrl-C; 141 the reader of stdout went away (| head)
 """
 
 
@@ -41,8 +45,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
         "measure",
         help="measure the dome's apex (and profile) in side-view images",
-        epilog=EPILOG,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
+        **{**about("measure"), "epilog": measure_epilog(EPILOG)},
     )
     parser.add_argument(
         "images",

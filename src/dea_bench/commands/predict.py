@@ -13,6 +13,7 @@ import json
 import re
 from typing import Any
 
+from dea_bench.commands.about import about
 from dea_bench.core.errors import ModelInputError, UsageError
 from dea_bench.core.ranges import MAX_PRESSURE_PA, MAX_VOLTAGE_V, MODULUS_RANGE_PA, RADIUS_RANGE_M, THICKNESS_RANGE_M
 from dea_bench.core.units import parse_quantity
@@ -36,7 +37,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
         "predict",
         help="predict the dome for a pressure and voltage",
-        description="Predict the balloon DEA's apex deflection, pole thickness strain and field.",
+        **about("predict"),
     )
     parser.add_argument("--radius", required=True, help="clamp (pipe inner) radius a, e.g. 16mm")
     parser.add_argument("--thickness", required=True, help="membrane thickness t, e.g. 100um")

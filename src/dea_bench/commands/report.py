@@ -4,12 +4,13 @@ from __future__ import annotations
 
 import argparse
 
+from dea_bench.commands.about import about
 from dea_bench.commands.paths import existing_dir, existing_file
 from dea_bench.core.errors import UsageError
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    parser = subparsers.add_parser("report", help="plot a recorded run and summarise its errors")
+    parser = subparsers.add_parser("report", help="plot a recorded run and summarise its errors", **about("report"))
     parser.add_argument("run_dir", type=existing_dir("run folder"), help="a run folder (with run.json and steps.csv)")
     parser.add_argument("--profiles", type=int, default=3, help="how many steps to draw profiles for (default 3)")
     parser.add_argument(

@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import sys
 
+from dea_bench.commands.about import about
 from dea_bench.commands.check import print_refused
 from dea_bench.commands.paths import existing_file, output_dir
 from dea_bench.safety.hv_off import OPERATOR_ACTION
@@ -22,7 +23,9 @@ RUN_REFUSED = "dea-bench run: REFUSED by the pre-flight, nothing energized; "
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    parser = subparsers.add_parser("run", help="run a protocol (default: on the built-in simulated bench)")
+    parser = subparsers.add_parser(
+        "run", help="run a protocol (default: on the built-in simulated bench)", **about("run")
+    )
     parser.add_argument("protocol", type=existing_file("protocol file", (".toml",)), help="protocol file (TOML)")
     parser.add_argument(
         "--bench",

@@ -13,11 +13,12 @@ import argparse
 import json
 from pathlib import Path
 
+from dea_bench.commands.about import about
 from dea_bench.commands.paths import existing_dir
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    parser = subparsers.add_parser("runs", help="list the recorded runs in a folder")
+    parser = subparsers.add_parser("runs", help="list the recorded runs in a folder", **about("runs"))
     parser.add_argument(
         "folder",
         nargs="?",

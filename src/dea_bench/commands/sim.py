@@ -15,6 +15,7 @@ import sys
 import threading
 from types import FrameType
 
+from dea_bench.commands.about import about
 from dea_bench.commands.paths import existing_file
 from dea_bench.core.clock import RealClock
 
@@ -22,9 +23,9 @@ log = logging.getLogger(__name__)
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    parser = subparsers.add_parser("sim", help="the simulated bench")
+    parser = subparsers.add_parser("sim", help="the simulated bench", **about("sim"))
     actions = parser.add_subparsers(dest="sim_command", required=True)
-    serve = actions.add_parser("serve", help="serve the simulated instruments on 127.0.0.1")
+    serve = actions.add_parser("serve", help="serve the simulated instruments on 127.0.0.1", **about("sim serve"))
     serve.add_argument(
         "--bench",
         type=existing_file("bench file", (".toml",)),
