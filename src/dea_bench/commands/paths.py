@@ -7,31 +7,49 @@ file where a folder is wanted is one line and exit 2 before anything is opened.
 from __future__ import annotations
 
 import argparse
+import errno
+import os
 from collections.abc import Callable
 from pathlib import Path
 
+from dea_bench.core.pathnames import NAME_MAX, path_problem, shown_path
+
 _SHOWN = 4  # how many of a folder's candidate files to name in the message
+
+
+def _quoted(text: str) -> str:
+    """The argument as typed, quoted, and bounded (a 5,000-character path is not echoed whole)."""
+    return shown_path(text, quoted=True)
+
+
+def _refuse(what: str, text: str, exc: BaseException) -> argparse.ArgumentTypeError:
+    """The one line for an argument whose path the system refuses (too long, a NUL byte, ...)."""
+    return argparse.ArgumentTypeError(f"{what} {_quoted(text)}: {path_problem(exc)}")
 
 
 def existing_file(what: str, suffixes: tuple[str, ...] = ()) -> Callable[[str], Path]:
     """Return an argparse type: an existing regular file (`what` names it in the message).
 
-    A folder given instead is refused, naming up to four files in it with `suffixes`.
+    A folder given instead is refused, naming up to four files in it with `suffixes`; so
+    is a FIFO, device or socket (never opened), and a path the system refuses.
     """
 
     def check(text: str) -> Path:
         path = Path(text)
-        if path.is_dir():
-            candidates = sorted(p.name for p in path.iterdir() if p.is_file() and p.suffix in suffixes)
-            hint = ""
-            if candidates:
-                more = ", ..." if len(candidates) > _SHOWN else ""
-                hint = f" (it holds {', '.join(candidates[:_SHOWN])}{more})"
-            raise argparse.ArgumentTypeError(f"{text!r} is a folder, not a {what}{hint}")
-        if not path.exists():
-            raise argparse.ArgumentTypeError(f"{what} {text!r} does not exist")
-        if not path.is_file():
-            raise argparse.ArgumentTypeError(f"{what} {text!r} is not a regular file")
+        try:
+            if path.is_dir():
+                candidates = sorted(p.name for p in path.iterdir() if p.is_file() and p.suffix in suffixes)
+                hint = ""
+                if candidates:
+                    more = ", ..." if len(candidates) > _SHOWN else ""
+                    hint = f" (it holds {', '.join(candidates[:_SHOWN])}{more})"
+                raise argparse.ArgumentTypeError(f"{_quoted(text)} is a folder, not a {what}{hint}")
+            if not path.exists():
+                raise argparse.ArgumentTypeError(f"{what} {_quoted(text)} does not exist")
+            if not path.is_file():
+                raise argparse.ArgumentTypeError(f"{what} {_quoted(text)} is not a regular file")
+        except (OSError, ValueError) as exc:
+            raise _refuse(what, text, exc) from None
         return path
 
     return check
@@ -42,22 +60,31 @@ def existing_dir(what: str) -> Callable[[str], Path]:
 
     def check(text: str) -> Path:
         path = Path(text)
-        if not path.exists():
-            raise argparse.ArgumentTypeError(f"{what} {text!r} does not exist")
-        if not path.is_dir():
-            raise argparse.ArgumentTypeError(f"{what} {text!r} is a file, not a folder")
+        try:
+            if not path.exists():
+                raise argparse.ArgumentTypeError(f"{what} {_quoted(text)} does not exist")
+            if not path.is_dir():
+                raise argparse.ArgumentTypeError(f"{what} {_quoted(text)} is a file, not a folder")
+        except (OSError, ValueError) as exc:
+            raise _refuse(what, text, exc) from None
         return path
 
     return check
 
 
 def output_dir(what: str) -> Callable[[str], Path]:
-    """Return an argparse type: a folder to write into (it may not exist yet, but is not a file)."""
+    """Return an argparse type: a folder to write into (it may not exist yet, but is not a file),
+    with a name the system accepts (each part at most 255 bytes)."""
 
     def check(text: str) -> Path:
         path = Path(text)
-        if path.exists() and not path.is_dir():
-            raise argparse.ArgumentTypeError(f"{what} {text!r} is a file, not a folder")
+        try:
+            if path.exists() and not path.is_dir():
+                raise argparse.ArgumentTypeError(f"{what} {_quoted(text)} is a file, not a folder")
+        except (OSError, ValueError) as exc:
+            raise _refuse(what, text, exc) from None
+        if any(len(os.fsencode(part)) > NAME_MAX for part in path.parts):
+            raise _refuse(what, text, OSError(errno.ENAMETOOLONG, "File name too long", text))
         return path
 
     return check

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import difflib
 import os
+import stat
 import tomllib
 import typing
 from pathlib import Path
@@ -16,6 +17,7 @@ from pydantic import BaseModel, ConfigDict, ValidationError
 from pydantic.fields import FieldInfo
 
 from dea_bench.core.errors import ConfigError
+from dea_bench.core.pathnames import path_problem, shown_path
 from dea_bench.core.units import FILE_CONTEXT, SIUnit
 
 ModelT = TypeVar("ModelT", bound=BaseModel)
@@ -55,40 +57,59 @@ def _fsync_dir(folder: Path) -> None:
 MAX_FILE_BYTES = 10_000_000
 
 
-def read_toml(path: Path) -> dict[str, Any]:
-    """Read a TOML file; raise ConfigError naming the file for anything that is not one.
+class FileUnusable(ConfigError):
+    """A file that cannot be read as a TOML file at all: `reason` says why, without the path."""
 
-    Missing, a folder, unreadable, not UTF-8 (a binary file), too large, bad TOML
-    syntax, or nested too deep to parse: each is one line naming the file.
+    def __init__(self, path: Path | str, reason: str) -> None:
+        self.reason = reason
+        super().__init__(f"{shown_path(path)}: {reason}")
+
+
+def read_toml(path: Path) -> dict[str, Any]:
+    """Read a TOML file; raise FileUnusable (a ConfigError) naming the file for anything that is not one.
+
+    Missing, a folder, a FIFO, device or socket (never opened: a FIFO would block), a
+    path with a NUL byte or too long, unreadable, not UTF-8 (a binary file), too large,
+    bad TOML syntax, or nested too deep to parse: each is one line naming the file.
     """
-    shown = repr(str(path)) if "\x00" in str(path) else str(path)
     try:
-        with open(path, "rb") as handle:
+        kind = os.stat(path).st_mode
+        if stat.S_ISDIR(kind):
+            raise FileUnusable(path, "is a folder, not a TOML file")
+        if not stat.S_ISREG(kind):
+            raise FileUnusable(path, f"is {_special(kind)}, not a regular file: not read")
+        # O_NONBLOCK: should the path become a FIFO after the check, opening it does not wait for a writer.
+        descriptor = os.open(path, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_NOCTTY", 0))
+        with os.fdopen(descriptor, "rb") as handle:
+            if not stat.S_ISREG(os.fstat(handle.fileno()).st_mode):
+                raise FileUnusable(path, "is not a regular file: not read")
             data = handle.read(MAX_FILE_BYTES + 1)
-    except FileNotFoundError:
-        raise ConfigError(f"{shown}: file not found") from None
-    except IsADirectoryError:
-        raise ConfigError(f"{shown}: is a folder, not a TOML file") from None
-    except PermissionError:
-        raise ConfigError(f"{shown}: permission denied") from None
-    except ValueError as exc:  # a NUL byte in the path
-        raise ConfigError(f"{shown}: not a usable path ({exc})") from None
-    except OSError as exc:
-        raise ConfigError(f"{shown}: cannot be read ({exc.strerror or exc})") from None
+    except (OSError, ValueError) as exc:
+        raise FileUnusable(path, path_problem(exc)) from None
     if len(data) > MAX_FILE_BYTES:
-        raise ConfigError(f"{shown}: larger than {MAX_FILE_BYTES // 1_000_000} MB: not a protocol or bench file")
+        raise FileUnusable(path, f"larger than {MAX_FILE_BYTES // 1_000_000} MB: not a protocol or bench file")
     try:
         text = data.decode("utf-8")
     except UnicodeDecodeError as exc:
-        raise ConfigError(
-            f"{shown}: not a UTF-8 text file (byte {exc.start}: {data[exc.start : exc.start + 1]!r})"
+        raise FileUnusable(
+            path, f"not a UTF-8 text file (byte {exc.start}: {data[exc.start : exc.start + 1]!r})"
         ) from None
     try:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{shown}: not valid TOML: {exc}") from None
+        raise FileUnusable(path, f"not valid TOML: {exc}") from None
     except RecursionError:
-        raise ConfigError(f"{shown}: not valid TOML: nested too deep to read") from None
+        raise FileUnusable(path, "not valid TOML: nested too deep to read") from None
+
+
+def _special(mode: int) -> str:
+    if stat.S_ISFIFO(mode):
+        return "a FIFO (named pipe)"
+    if stat.S_ISCHR(mode) or stat.S_ISBLK(mode):
+        return "a device"
+    if stat.S_ISSOCK(mode):
+        return "a socket"
+    return "not a regular file"
 
 
 def validation_problems(path: Path | str, error: ValidationError, model: type[BaseModel] | None = None) -> list[str]:
@@ -99,6 +120,7 @@ def validation_problems(path: Path | str, error: ValidationError, model: type[Ba
     unknown field or table gets "did you mean ..." from `model`'s field names there.
     """
     problems = []
+    path = shown_path(path)
     for item in error.errors():
         loc = tuple(item["loc"])
         field = ".".join(str(part) for part in loc) or "(top level)"

@@ -17,7 +17,8 @@ from typing import Literal
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from dea_bench.core.errors import ConfigError
-from dea_bench.core.fileio import FILE_MODEL_CONFIG, load_model, read_toml
+from dea_bench.core.fileio import FILE_MODEL_CONFIG, FileUnusable, load_model, read_toml
+from dea_bench.core.pathnames import path_problem, shown_path
 from dea_bench.core.ranges import (
     MAX_PRESSURE_PA,
     MAX_STEPS,
@@ -394,13 +395,16 @@ def load_protocol(path: Path | str) -> Protocol:
     if material is None:
         assert spec.specimen.modulus is not None
         return Protocol(spec, path, text, spec.specimen.modulus, None, "protocol file")
-    material_path = (path.parent / material).resolve()
+    field = f"{shown_path(path)}: specimen.material = {shown_path(material, quoted=True)}"
     try:
+        material_path = (path.parent / material).resolve()
         loaded = load_model(material_path, MaterialFile)
-    except ConfigError as exc:
-        raise ConfigError(
-            [f"{path}: specimen.material = {material!r}: material file is not usable"] + exc.problems
-        ) from None
+    except FileUnusable as exc:  # not a TOML file at all: one line, naming the protocol's field
+        raise ConfigError(f"{field}: {exc.reason}") from None
+    except (OSError, ValueError) as exc:  # a NUL byte, a name too long for the system
+        raise ConfigError(f"{field}: {path_problem(exc)}") from None
+    except ConfigError as exc:  # a material file with wrong fields: each named in it
+        raise ConfigError([f"{field}: material file is not usable"] + exc.problems) from None
     m = loaded.material
     source = f"{material_path}" + (f" ({m.source})" if m.source else "")
     return Protocol(spec, path, text, m.youngs_modulus, m.youngs_modulus_uncertainty, source)

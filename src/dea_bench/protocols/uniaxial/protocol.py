@@ -13,14 +13,19 @@ the bench guard reads; `dea_bench.protocols.uniaxial.loop` is the study's step l
 
 from __future__ import annotations
 
+import errno
 import math
+import os
+import stat
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
 
 from pydantic import BaseModel, Field, model_validator
 
+from dea_bench.core.errors import ConfigError
 from dea_bench.core.fileio import FILE_MODEL_CONFIG, load_model, read_toml
+from dea_bench.core.pathnames import NAME_MAX, PATH_MAX, path_problem, shown_path
 from dea_bench.core.units import Field as ElectricField
 from dea_bench.core.units import Length, Mass
 from dea_bench.protocols.common import DEFAULT_BREAKDOWN_FIELD_V_PER_M, MetadataSpec, VoltageSpec
@@ -263,4 +268,24 @@ def load_uniaxial(path: Path | str) -> UniaxialProtocol:
     path = Path(path)
     raw = read_toml(path)
     spec = load_model(path, UniaxialFile, raw)
-    return UniaxialProtocol(spec, path, path.read_text(encoding="utf-8"))
+    protocol = UniaxialProtocol(spec, path, path.read_text(encoding="utf-8"))
+    problem = output_file_problem(protocol.material_path)
+    if problem:  # found now, not after the study when the file is written
+        raise ConfigError(f"{shown_path(path)}: material = {shown_path(spec.material, quoted=True)}: {problem}")
+    return protocol
+
+
+def output_file_problem(path: Path) -> str:
+    """Why `path` cannot be a file to write, or "": a NUL byte, a name or path too long, or
+    something there already that is not a regular file (a folder, a FIFO, a device)."""
+    try:
+        if any(len(os.fsencode(part)) > NAME_MAX for part in path.parts) or len(os.fsencode(path)) > PATH_MAX:
+            raise OSError(errno.ENAMETOOLONG, "File name too long", str(path))
+        mode = os.stat(path).st_mode
+    except FileNotFoundError:
+        return ""  # to be written: its folder is made then
+    except (OSError, ValueError) as exc:
+        if isinstance(exc, OSError) and exc.errno == errno.ENOTDIR:
+            return "not a usable path (a part of it is a file, not a folder)"
+        return path_problem(exc)
+    return "" if stat.S_ISREG(mode) else "there is something there that is not a regular file: not written"
