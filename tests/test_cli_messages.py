@@ -81,7 +81,7 @@ def _problems(capsys: pytest.CaptureFixture[str], argv: list[str]) -> list[str]:
     lines = captured.err.strip().splitlines()
     for line in lines:
         assert not any(word in line for word in LIBRARY_WORDS), line
-        assert "{'" not in line and len(line) < 300, line  # no dictionary printed whole
+        assert "{'" not in line and len(line) < 400, line  # no dictionary printed whole, no value whole
     return lines
 
 
@@ -129,3 +129,35 @@ def test_a_table_where_a_value_belongs_is_shown_as_toml_and_cut_short(
     (line,) = _problems(capsys, ["check", str(path)])
     assert line.startswith(f"dea-bench check: error: {path}: pressure = {{k0 = 0, k1 = 1, ")
     assert len(line) < 300 and "...: not a number with a unit" in line
+
+
+# From the input fuzz of issue 25 (item 11): the field is named, the line bounded.
+DEFAULT = Path(__file__).resolve().parents[1] / "protocols" / "default-sweep.toml"
+
+
+@pytest.mark.parametrize(
+    ("extra", "expected"),
+    [
+        ("x = " + "[" * 1000 + "]" * 1000, "not valid TOML: x (line"),
+        ("[metadata]\nnotes = " + "[" * 1000 + "1" + "]" * 1000, "not valid TOML: metadata.notes (line"),
+        ("k" * 1_000_000 + " = 1", " (1000008 characters): unknown field (value 1)"),
+        (".".join(["k"] * 20_000) + " = 1", "unknown table"),
+    ],
+    ids=["nested-1000", "nested-in-a-table", "key-1MB", "dotted-20000"],
+)
+def test_deep_nesting_and_huge_keys_are_one_bounded_line_naming_the_field(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], extra: str, expected: str
+) -> None:
+    path = tmp_path / "fuzz.toml"
+    text = DEFAULT.read_text(encoding="utf-8")
+    path.write_text(extra + "\n" + text if extra.startswith("x =") else text + "\n" + extra + "\n", encoding="utf-8")
+    (line,) = _problems(capsys, ["check", str(path)])
+    assert expected in line and len(line) < 300, line
+
+
+def test_a_gain_that_cannot_reach_max_output_names_gain_v_per_v(tmp_path: Path, capsys) -> None:
+    bench = tmp_path / "bench.toml"
+    bench.write_text('[amplifier]\nmax_output_v = "3kV"\ngain_v_per_v = 1\n[simulation]\n')
+    (line,) = _problems(capsys, ["check", str(DEFAULT), "--bench", str(bench)])
+    assert f"{bench}: amplifier.max_output_v = '3kV': max_output_v = 3000 V with gain_v_per_v = 1 needs" in line
+    assert "check gain_v_per_v" in line

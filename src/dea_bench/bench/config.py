@@ -108,8 +108,9 @@ class AmplifierConfig(_Section):
         gain = info.data.get("gain_v_per_v")
         if gain is not None and not (value / gain <= MAX_LEVEL_HIGH_Z_V):
             raise ValueError(
-                f"max_output_v = {value:g} V needs a generator level of {value / gain:g} V at gain "
-                f"{gain:g} V/V, above the AFG3000's {MAX_LEVEL_HIGH_Z_V:g} V into high-Z"
+                f"max_output_v = {value:g} V with gain_v_per_v = {gain:g} needs a generator level of "
+                f"{value / gain:g} V, above the AFG3000's {MAX_LEVEL_HIGH_Z_V:g} V into high-Z: "
+                "check gain_v_per_v (the amplifier's volts out per volt in) or lower max_output_v"
             )
         return value
 

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import difflib
 import os
+import re
 import stat
 import tomllib
 import typing
@@ -99,7 +100,36 @@ def read_toml(path: Path) -> dict[str, Any]:
     except tomllib.TOMLDecodeError as exc:
         raise FileUnusable(path, f"not valid TOML: {exc}") from None
     except RecursionError:
-        raise FileUnusable(path, "not valid TOML: nested too deep to read") from None
+        raise FileUnusable(path, f"not valid TOML: {_too_deep(text)} nested too deep to read") from None
+
+
+# Brackets or braces open at once beyond which a line is the one that nested too deep.
+_DEEP = 100
+_TABLE_HEADER = re.compile(r"^\s*\[\[?([^\[\]=]+)\]\]?\s*(#.*)?$")
+
+
+def _too_deep(text: str) -> str:
+    """Where a file nests too deep for the TOML reader: "KEY (line N)", or "a value" when no line shows it."""
+    depth, table = 0, ""
+    for number, line in enumerate(text.splitlines(), start=1):
+        header = _TABLE_HEADER.match(line) if depth == 0 else None
+        if header:
+            table = header.group(1).strip()
+            continue
+        in_string = False
+        for char in line:
+            if char == '"':
+                in_string = not in_string
+            elif not in_string and char in "[{":
+                depth += 1
+                if depth > _DEEP:
+                    key = line.split("=", 1)[0].strip() if "=" in line else ""
+                    if not key or "[" in key:
+                        return f"line {number}"
+                    return f"{_bounded('.'.join(filter(None, (table, key))))} (line {number})"
+            elif not in_string and char in "]}":
+                depth = max(0, depth - 1)
+    return "a value"
 
 
 def _special(mode: int) -> str:
@@ -123,7 +153,7 @@ def validation_problems(path: Path | str, error: ValidationError, model: type[Ba
     path = shown_path(path)
     for item in error.errors():
         loc = tuple(item["loc"])
-        field = ".".join(str(part) for part in loc) or "(top level)"
+        field = _bounded(".".join(str(part) for part in loc) or "(top level)")
         value = item.get("input")
         if item["type"] == "missing":
             problems.append(f"{path}: {field}: required field is missing")
@@ -195,6 +225,11 @@ def _message(item: Any, unit: str = "") -> str:
 def _plain(value: Any) -> str:
     """A limit from pydantic's context (a number, or the choices as pydantic lists them)."""
     return f"{value:g}" if isinstance(value, float) else str(value)
+
+
+def _bounded(text: str, limit: int = 120) -> str:
+    """A field's dotted name for a message, cut in the middle past `limit` characters (a key may be 1 MB)."""
+    return text if len(text) <= limit else f"{text[:70]}...{text[-30:]} ({len(text)} characters)"
 
 
 def _did_you_mean(model: type[BaseModel] | None, loc: tuple[Any, ...], table: bool = False) -> str:
