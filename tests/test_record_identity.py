@@ -159,6 +159,13 @@ def test_runs_with_no_folder_where_there_is_no_runs_folder(tmp_path: Path, monke
     assert main(["runs"]) == 0
     captured = capsys.readouterr()
     assert captured.out.strip() == f"no runs here (no folder runs/ in {tmp_path})" and captured.err == ""
+    (tmp_path / "runs").write_text("")
+    assert main(["runs"]) == 2
+    assert (
+        capsys.readouterr().err.strip()
+        == f"dea-bench runs: error: 'runs' here ({tmp_path}) is a file, not a folder of runs"
+    )
+    (tmp_path / "runs").unlink()
     (tmp_path / "runs").mkdir()
     assert main(["runs"]) == 0
     assert capsys.readouterr().out.strip() == "no runs in runs"

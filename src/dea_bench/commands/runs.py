@@ -15,6 +15,7 @@ from pathlib import Path
 
 from dea_bench.commands.about import about
 from dea_bench.commands.paths import existing_dir
+from dea_bench.core.errors import UsageError
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -37,6 +38,8 @@ def _runs(args: argparse.Namespace) -> int:
 
     if args.folder is None:  # argparse does not check a default: a missing runs/ here is no error
         args.folder = Path("runs")
+        if args.folder.exists() and not args.folder.is_dir():
+            raise UsageError(f"'runs' here ({Path.cwd()}) is a file, not a folder of runs")
         if not args.folder.is_dir():
             print(f"no runs here (no folder runs/ in {Path.cwd()})")
             return 0
