@@ -15,7 +15,8 @@ import pytest
 from dea_bench.cli import main
 from dea_bench.protocols.balloon.protocol import load_protocol
 from dea_bench.run.live import end_line
-from dea_bench.run.record import Recorder, git_commit, read_run
+from dea_bench.run.provenance import git_commit
+from dea_bench.run.record import Recorder, read_run
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -46,9 +47,9 @@ def test_the_git_commit_is_the_checkouts_when_there_is_one(tmp_path: Path) -> No
     except (OSError, subprocess.CalledProcessError):
         pytest.skip("git is not available")
     head = subprocess.run([*git, "rev-parse", "HEAD"], capture_output=True, text=True, check=True).stdout.strip()
-    assert git_commit(folder) == {"commit": head, "dirty": False}
+    assert git_commit(folder) == {"commit": head, "dirty": False, "from": "checkout"}
     (folder / "__init__.py").write_text("x = 1\n")
-    assert git_commit(folder) == {"commit": head, "dirty": True}
+    assert git_commit(folder) == {"commit": head, "dirty": True, "from": "checkout"}
     untracked = folder / "pkg"
     untracked.mkdir()
     (untracked / "__init__.py").write_text("")
@@ -151,3 +152,20 @@ def test_a_run_keeps_metadata_peak_current_and_where_it_aborted(tmp_path: Path) 
     abort = next(e for e in events if e["kind"] == "abort")
     assert 1200.0 <= abort["voltage_set_v"] <= 1300.0  # the ramp's setpoint when the current tripped
     assert load_run(outcome.run_dir).abort().x == abort["voltage_set_v"]
+
+
+def test_runs_with_no_folder_where_there_is_no_runs_folder(tmp_path: Path, monkeypatch, capsys) -> None:
+    monkeypatch.chdir(tmp_path)
+    assert main(["runs"]) == 0
+    captured = capsys.readouterr()
+    assert captured.out.strip() == f"no runs here (no folder runs/ in {tmp_path})" and captured.err == ""
+    (tmp_path / "runs").write_text("")
+    assert main(["runs"]) == 2
+    assert (
+        capsys.readouterr().err.strip()
+        == f"dea-bench runs: error: 'runs' here ({tmp_path}) is a file, not a folder of runs"
+    )
+    (tmp_path / "runs").unlink()
+    (tmp_path / "runs").mkdir()
+    assert main(["runs"]) == 0
+    assert capsys.readouterr().out.strip() == "no runs in runs"
