@@ -409,7 +409,7 @@ def test_each_instrument_fault_ends_in_a_clear_driver_error(kind, instrument, re
 
 
 def test_a_failure_late_in_opening_makes_safe_and_closes_what_was_opened(monkeypatch):
-    import dea_bench.bench.open as bench_module
+    import dea_bench.bench.registry as bench_module
     from dea_bench.drivers.function_generator import AFG3000
 
     calls = []

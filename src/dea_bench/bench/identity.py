@@ -3,9 +3,9 @@
 `identify_at_open(name, address, identify)` runs a driver's identify call and turns any
 failure (no reply within the open timeout, a reply that is no identity) into one
 InstrumentError naming the instrument, its address and what came back, so a wrong or
-unconfigured address reads as what it is. `bench_identities(bench)` gathers what each
-driver kept; `run_record_fields(bench)` is what run.json records: the identities, whether
-the bench was simulated and, if so, its `[simulation]` settings.
+unconfigured address reads as what it is. `dea_bench.bench.registry.identities(bench)`
+gathers what each driver kept; `run_record_fields(bench)` is what run.json records: the
+identities, whether the bench was simulated and, if so, its `[simulation]` settings.
 """
 
 from __future__ import annotations
@@ -64,37 +64,18 @@ def camera_identity(camera: Any) -> dict[str, Any]:
     return {"source": type(camera).__name__}
 
 
-def bench_identities(bench: Any) -> dict[str, Any]:
-    """Every instrument's identity as the drivers kept it at open (None: not fitted or not read).
-
-    Read duck-typed, so a test double of a bench gives Nones rather than an error."""
-
-    def kept(device: Any) -> dict[str, Any] | None:
-        return as_record(getattr(device, "identity", None)) if device is not None else None
-
-    head = getattr(bench, "pressure_head", None)
-    stage = getattr(head, "stage", None)
-    camera = getattr(bench, "camera", None)
-    return {
-        "function_generator": kept(getattr(bench, "generator", None)),
-        "meter": kept(getattr(bench, "meter", None)),
-        "pressure_head": kept(stage) if stage is not None else {"kind": "manual"} if head is not None else None,
-        "transducer": kept(getattr(bench, "transducer", None)),
-        "camera": camera_identity(camera) if camera is not None else None,
-        "interlock": kept(getattr(bench, "interlock", None)),
-    }
-
-
 def run_record_fields(bench: Any) -> dict[str, Any]:
     """The run.json fields about the bench: `simulated`, `simulation` (its settings or None),
     `instruments` (every identity)."""
+    from dea_bench.bench.registry import identities  # the registry builds on this module's helpers
+
     simulation = getattr(getattr(bench, "config", None), "simulation", None)
     if simulation is not None and not hasattr(simulation, "model_dump"):
         simulation = None  # not a bench file's [simulation] section (a test double)
     return {
         "simulated": simulation is not None,
         "simulation": simulation.model_dump(mode="json") if simulation is not None else None,
-        "instruments": bench_identities(bench),
+        "instruments": identities(bench),
     }
 
 

@@ -13,11 +13,11 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
-from dea_bench.bench.identity import bench_identities, identify_at_open
+from dea_bench.bench.registry import INSTRUMENTS, Instrument, Opening, addresses_of, identities, make_safe_order
 from dea_bench.core.bounded import call_bounded
 from dea_bench.core.clock import Clock, VirtualClock
 from dea_bench.core.errors import ConfigError, InstrumentError
-from dea_bench.drivers.camera import Camera, open_camera
+from dea_bench.drivers.camera import Camera
 from dea_bench.drivers.function_generator import AFG3000
 from dea_bench.drivers.hv_amplifier import HVAmplifier
 from dea_bench.drivers.interlock import RelayInterlock
@@ -26,9 +26,7 @@ from dea_bench.drivers.pressure_head import (
     ManualPressureHead,
     PressureHead,
     PressureTransducer,
-    ZaberStage,
 )
-from dea_bench.drivers.transport import open_serial, open_visa
 from dea_bench.model.membrane import Membrane
 from dea_bench.safety.hv_off import HvOffResult, remove_hv
 from dea_bench.safety.watchdog import WatchdogSessions
@@ -39,7 +37,6 @@ if TYPE_CHECKING:
 from dea_bench.bench.config import (
     CAMERA_CALL_TIMEOUT_S,
     BenchConfig,
-    PressureHeadConfig,
 )
 
 log = logging.getLogger(__name__)
@@ -74,7 +71,7 @@ class Bench:
 
     def identities(self) -> dict[str, Any]:
         """Every instrument's identity as read at open (IDN, device id, firmware, serial...)."""
-        return bench_identities(self)
+        return identities(self)
 
     def open_watchdog(self) -> WatchdogSessions | None:
         """Open the watchdog's own sessions (meter, generator, interlock); None without a monitor to watch.
@@ -112,16 +109,12 @@ class Bench:
         returned, never raised, so the caller decides. HV off that no path verified is
         returned as HvOffUnverified (also kept as `last_hv_off`).
         """
-        steps: list[tuple[str, Callable[[], None]]] = [
-            ("HV", self._remove_hv_or_raise),
-            ("function generator", self.generator.make_safe),
-        ]
-        if self.interlock is not None:
-            steps.append(("interlock", self.interlock.make_safe))
-        steps += [
-            ("pressure head", self.pressure_head.make_safe),
-            ("camera", lambda: call_bounded(self.camera.make_safe, CAMERA_CALL_TIMEOUT_S, "camera make_safe")),
-        ]
+        steps: list[tuple[str, Callable[[], None]]] = [("HV", self._remove_hv_or_raise)]
+        for entry in make_safe_order():
+            driver = getattr(self, entry.attr, None)
+            if driver is None:
+                continue
+            steps.append((entry.label, _step(entry, driver, "make_safe")))
         return _run_guarded(steps, "make_safe")
 
     def _remove_hv_or_raise(self) -> None:
@@ -134,17 +127,12 @@ class Bench:
         if self._closed:
             return
         self._closed = True
-        steps: list[tuple[str, Callable[[], None]]] = [
-            ("function generator", self.generator.close),
-            ("pressure head", self.pressure_head.close),
-            ("camera", lambda: call_bounded(self.camera.close, CAMERA_CALL_TIMEOUT_S, "camera close")),
-        ]
-        if self.meter is not None:
-            steps.append(("meter", self.meter.close))
-        if self.interlock is not None:
-            steps.append(("interlock", self.interlock.close))
-        if self.transducer is not None:
-            steps.append(("transducer", self.transducer.close))
+        steps: list[tuple[str, Callable[[], None]]] = []
+        for entry in INSTRUMENTS:
+            driver = getattr(self, entry.attr, None)
+            if driver is None or entry.name == "amplifier":  # the amplifier is its generator, meter and interlock
+                continue
+            steps.append((entry.label, _step(entry, driver, "close")))
         if self.sim is not None:
             steps.append(("simulators", self.sim.stop))
         _run_guarded(steps, "close")
@@ -157,6 +145,18 @@ class Bench:
             self.make_safe()
         finally:
             self.close()
+
+
+def _step(entry: Instrument, driver: Any, method: str) -> Callable[[], None]:
+    """`driver.method`, bounded in time for the camera (a camera call can hang)."""
+    call: Callable[[], None] = getattr(driver, method)
+    if entry.name != "camera":
+        return call
+
+    def bounded() -> None:
+        call_bounded(call, CAMERA_CALL_TIMEOUT_S, f"camera {method}")
+
+    return bounded
 
 
 def _run_guarded(steps: list[tuple[str, Callable[[], None]]], what: str) -> list[Exception]:
@@ -188,23 +188,17 @@ def open_bench(
     if problems:
         raise ConfigError(problems)
     sim = None
-    addresses = {
-        "function_generator": config.function_generator.address,
-        "meter": config.meter.address if config.meter else None,
-        "interlock": config.interlock.address if config.interlock else None,
-        "pressure_head": config.pressure_head.address,
-        "transducer": config.transducer.address if config.transducer else None,
-    }
+    addresses = addresses_of(config)
     if config.simulation is not None:
         from dea_bench.simulators import start_simulated_bench
 
         sim = start_simulated_bench(config, clock, specimen)
         addresses.update(sim.addresses)
-    opened = _Opened()
+    opening = Opening(config, clock, addresses, sim, ask, {})
     try:
-        bench = _connect(config, clock, addresses, sim, ask, opened)
+        bench = _connect(opening)
     except BaseException:
-        opened.undo()
+        _undo(opening.devices)
         if sim is not None:
             _run_guarded([("simulators", sim.stop)], "cleanup after a failed open")
         raise
@@ -212,123 +206,35 @@ def open_bench(
     return bench
 
 
-class _Opened:
-    """What `open_bench` has opened so far, to make safe and close if a later step fails."""
-
-    def __init__(self) -> None:
-        self.make_safe: list[tuple[str, Callable[[], None]]] = []
-        self.close: list[tuple[str, Callable[[], None]]] = []
-
-    def add(self, name: str, device: Any, has_energy: bool = False) -> None:
-        if has_energy:
-            self.make_safe.append((name, device.make_safe))
-        self.close.append((name, device.close))
-
-    def undo(self) -> None:
-        _run_guarded(self.make_safe + self.close, "cleanup after a failed open")
+def _undo(devices: dict[str, Any]) -> None:
+    """Make safe what holds energy and close everything `open_bench` opened before it failed."""
+    steps: list[tuple[str, Callable[[], None]]] = []
+    entries = [e for e in INSTRUMENTS if e.name in devices and e.name != "amplifier"]
+    steps += [(e.label, devices[e.name].make_safe) for e in entries if e.has_energy]
+    steps += [(e.label, devices[e.name].close) for e in entries]
+    _run_guarded(steps, "cleanup after a failed open")
 
 
-def _connect(
-    config: BenchConfig,
-    clock: Clock,
-    addresses: dict[str, str | None],
-    sim: SimulatedBench | None,
-    ask: Callable[[str], str],
-    opened: _Opened,
-) -> Bench:
-    meter = None
-    if config.meter is not None:
-        mc = config.meter
-        meter = ScpiMeter(
-            open_visa(addresses["meter"] or "", name="meter", visa_library=mc.visa_library, timeout_s=mc.timeout_s)
-        )
-        opened.add("meter", meter)
-        identify_at_open("meter", addresses["meter"], meter.identify)
-    fg = config.function_generator
-    generator = AFG3000(
-        open_visa(
-            addresses["function_generator"] or "",
-            name="function generator",
-            visa_library=fg.visa_library,
-            timeout_s=fg.timeout_s,
-        ),
-        channel=fg.channel,
-    )
-    opened.add("function generator", generator, has_energy=True)
-    identify_at_open("function generator", addresses["function_generator"], generator.identify)
-    interlock = None
-    if config.interlock is not None:
-        ic = config.interlock
-        interlock = RelayInterlock(
-            open_visa(
-                addresses["interlock"] or "", name="interlock", visa_library=ic.visa_library, timeout_s=ic.timeout_s
-            ),
-            channel=ic.channel,
-        )
-        opened.add("interlock", interlock, has_energy=True)
-        identify_at_open("interlock", addresses["interlock"], interlock.identify)
-        interlock.make_safe()  # open until HV is enabled
-    amplifier = HVAmplifier(generator, config.amplifier.settings(), meter, interlock)
-    amplifier.configure()  # output off, high-Z checked, hardware limit max_output_v / gain
-    pressure_head = _open_pressure_head(
-        config.pressure_head, addresses["pressure_head"], ask, simulated=config.simulation is not None
-    )
-    opened.add("pressure head", pressure_head, has_energy=True)
-    if isinstance(pressure_head, PressureHead):
-        identify_at_open("pressure-head stage", addresses["pressure_head"], pressure_head.stage.identify)
-    transducer = None
-    if config.transducer is not None:
-        tc = config.transducer
-        transducer = PressureTransducer(
-            open_serial(
-                addresses["transducer"] or "",
-                name="transducer",
-                baudrate=tc.baudrate,
-                timeout_s=tc.timeout_s,
-                write_termination="\r",
-                read_termination="\r",
-            ),
-            unit=tc.unit,
-            unit_id=tc.unit_id,
-        )
-        opened.add("transducer", transducer)
-        identify_at_open("transducer", addresses["transducer"], transducer.identify)
-    camera: Camera
-    if sim is not None:
-        camera = sim.camera
-    else:
-        camera = open_camera(config.camera.source, clock, config.camera.width, config.camera.height)
-    opened.add("camera", camera)
+def _connect(opening: Opening) -> Bench:
+    """Open every instrument of the registry that the bench file has, in the registry's order."""
+    config = opening.config
+    for entry in INSTRUMENTS:
+        section = entry.section(config)
+        if section is not None:
+            opening.devices[entry.name] = entry.open(opening, section)
+    devices = opening.devices
+    sim = opening.sim
     return Bench(
         config=config,
-        generator=generator,
-        amplifier=amplifier,
-        meter=meter,
-        pressure_head=pressure_head,
-        transducer=transducer,
-        camera=camera,
-        clock=clock,
-        interlock=interlock,
+        generator=devices["function_generator"],
+        amplifier=devices["amplifier"],
+        meter=devices.get("meter"),
+        pressure_head=devices["pressure_head"],
+        transducer=devices.get("transducer"),
+        camera=devices["camera"],
+        clock=opening.clock,
+        interlock=devices.get("interlock"),
         plant=getattr(sim, "plant", None),
         sim=sim,
-        addresses=dict(addresses),
+        addresses=dict(opening.addresses),
     )
-
-
-def _open_pressure_head(
-    config: PressureHeadConfig, address: str | None, ask: Callable[[str], str], *, simulated: bool
-) -> PressureHead | ManualPressureHead:
-    if config.mode == "manual":
-        return ManualPressureHead(ask, config.settings())
-    # Zaber ASCII: commands end with LF, replies with CR LF.
-    transport = open_serial(
-        address or "",
-        name="pressure-head stage",
-        baudrate=config.baudrate,
-        timeout_s=config.timeout_s,
-        write_termination="\n",
-        read_termination="\r\n",
-    )
-    stage = ZaberStage(transport, device=config.device, metres_per_step=config.metres_per_step)
-    # A simulated stage is unhomed at every start: its homing is routine, not a warning.
-    return PressureHead(stage, config.settings(), homing_log_level=logging.INFO if simulated else logging.WARNING)
