@@ -25,6 +25,7 @@ from dea_bench.core.errors import UsageError
 from dea_bench.protocols.balloon.loop import run_protocol
 from dea_bench.protocols.balloon.preflight import ModelApi
 from dea_bench.protocols.balloon.protocol import FramePolicy, load_protocol
+from dea_bench.protocols.balloon.row import COLUMNS
 from dea_bench.run.record import Recorder, claim_run_dir, read_run, read_steps
 from dea_bench.simulators.plant import Plant, PlantSettings
 
@@ -266,7 +267,12 @@ def _library_run(tmp_path: Path, api: ModelApi, protocol_text: str, during: Any 
     bench = open_bench(load_bench(tmp_path / "bench.toml"), clock, protocol.membrane(0.016))
     run_dir = claim_run_dir(tmp_path / "run")
     recorder = Recorder(
-        run_dir, protocol_path=protocol_path, protocol_text=protocol.text, bench_path=None, bench_text=None
+        run_dir,
+        protocol_path=protocol_path,
+        protocol_text=protocol.text,
+        bench_path=None,
+        bench_text=None,
+        columns=COLUMNS,
     )
     if during is not None:
         fired: list[bool] = []
@@ -545,7 +551,12 @@ def test_a_live_display_that_fails_cannot_stop_the_run(tmp_path: Path, api: Mode
     bench = open_bench(load_bench(tmp_path / "bench.toml"), clock, protocol.membrane(0.016))
     run_dir = claim_run_dir(tmp_path / "run")
     recorder = Recorder(
-        run_dir, protocol_path=protocol_path, protocol_text=protocol.text, bench_path=None, bench_text=None
+        run_dir,
+        protocol_path=protocol_path,
+        protocol_text=protocol.text,
+        bench_path=None,
+        bench_text=None,
+        columns=COLUMNS,
     )
     try:
         result = run_protocol(

@@ -22,6 +22,7 @@ from dea_bench.core.clock import VirtualClock
 from dea_bench.protocols.balloon.loop import run_protocol
 from dea_bench.protocols.balloon.preflight import ModelApi
 from dea_bench.protocols.balloon.protocol import load_protocol
+from dea_bench.protocols.balloon.row import COLUMNS
 from dea_bench.run.record import Recorder, read_events, read_run, read_steps
 from dea_bench.safety.hv_off import OPERATOR_ACTION
 
@@ -104,7 +105,12 @@ def run_on_simulated_bench(tmp_path: Path, api: ModelApi, bench_text: str, proto
     bench = open_bench(load_bench(tmp_path / "bench.toml"), clock, protocol.membrane(0.016))
     run_dir = tmp_path / "run"
     recorder = Recorder(
-        run_dir, protocol_path=tmp_path / "p.toml", protocol_text=protocol.text, bench_path=None, bench_text=None
+        run_dir,
+        protocol_path=tmp_path / "p.toml",
+        protocol_text=protocol.text,
+        bench_path=None,
+        bench_text=None,
+        columns=COLUMNS,
     )
     try:
         result = run_protocol(protocol, bench, recorder, clock, threading.Event(), api=api)

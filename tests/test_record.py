@@ -15,7 +15,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from dea_bench.run.record import STEP_COLUMNS, Recorder, default_run_dir, read_events, read_run, read_steps
+from dea_bench.protocols.balloon.row import COLUMNS
+from dea_bench.run.record import Recorder, default_run_dir, read_events, read_run, read_steps
 
 
 def make(tmp_path: Path) -> Recorder:
@@ -25,6 +26,7 @@ def make(tmp_path: Path) -> Recorder:
         protocol_text="name = 'p'\n",
         bench_path=None,
         bench_text=None,
+        columns=COLUMNS,
     )
 
 
@@ -66,7 +68,7 @@ def test_steps_csv_has_unit_columns_and_empty_cells_for_missing_values(tmp_path:
     recorder.finish("completed", "completed")
     with open(recorder.run_dir / "steps.csv", newline="") as handle:
         rows = list(csv.DictReader(handle))
-    assert tuple(rows[0]) == STEP_COLUMNS
+    assert tuple(rows[0]) == COLUMNS
     assert rows[0]["current_a"] == "" and rows[0]["error_rel"] == ""
     assert rows == read_steps(recorder.run_dir)
     # numpy reads it as it is: named columns, missing numbers as NaN
@@ -120,8 +122,11 @@ WRITER = textwrap.dedent(
     """
     import sys
     from pathlib import Path
+    from dea_bench.protocols.balloon.row import COLUMNS
     from dea_bench.run.record import Recorder
-    recorder = Recorder(Path(sys.argv[1]), protocol_path=None, protocol_text="", bench_path=None, bench_text=None)
+    recorder = Recorder(
+        Path(sys.argv[1]), protocol_path=None, protocol_text="", bench_path=None, bench_text=None, columns=COLUMNS
+    )
     recorder.start(protocol_name="killed")
     for i in range(1000):
         recorder.step({"time_s": float(i), "step": i, "voltage_set_v": 100.0 * i, "step_status": "ok"})

@@ -14,6 +14,7 @@ import pytest
 
 from dea_bench.cli import main
 from dea_bench.protocols.balloon.protocol import load_protocol
+from dea_bench.protocols.balloon.row import COLUMNS
 from dea_bench.run.live import end_line
 from dea_bench.run.provenance import git_commit
 from dea_bench.run.record import Recorder, read_run
@@ -22,7 +23,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def _recorder(folder: Path) -> Recorder:
-    return Recorder(folder, protocol_path=None, protocol_text="", bench_path=None, bench_text=None)
+    return Recorder(folder, protocol_path=None, protocol_text="", bench_path=None, bench_text=None, columns=COLUMNS)
 
 
 def test_every_run_has_its_own_uuid_host_and_software(tmp_path: Path) -> None:
@@ -86,7 +87,9 @@ def test_the_end_line_never_repeats_the_status(status, reason, detail, line):
 
 
 def _run_folder(base: Path, name: str, status: str, steps: int, errors_m: list[float]) -> Path:
-    recorder = Recorder(base / name, protocol_path=None, protocol_text="", bench_path=None, bench_text=None)
+    recorder = Recorder(
+        base / name, protocol_path=None, protocol_text="", bench_path=None, bench_text=None, columns=COLUMNS
+    )
     recorder.start(protocol_name=f"proto-{name}", steps_planned=steps)
     for i, error_m in enumerate(errors_m):
         recorder.step({"step": i, "case": 0, "voltage_set_v": 100.0 * i, "error_m": error_m})

@@ -21,6 +21,7 @@ from dea_bench.core.errors import ConfigError, InstrumentError, InstrumentTimeou
 from dea_bench.protocols.balloon.loop import run_protocol
 from dea_bench.protocols.balloon.preflight import ModelApi
 from dea_bench.protocols.balloon.protocol import load_protocol
+from dea_bench.protocols.balloon.row import COLUMNS
 from dea_bench.run.record import Recorder, read_events, read_run, read_steps
 from dea_bench.safety.hv_off import HvOffResult, remove_hv
 
@@ -262,7 +263,12 @@ def setup(tmp_path: Path):  # type: ignore[no-untyped-def]
         clock = VirtualClock()
         bench = FakeBench(clock, transducer=transducer)
         recorder = Recorder(
-            tmp_path / "run", protocol_path=path, protocol_text=protocol.text, bench_path=None, bench_text=None
+            tmp_path / "run",
+            protocol_path=path,
+            protocol_text=protocol.text,
+            bench_path=None,
+            bench_text=None,
+            columns=COLUMNS,
         )
         return protocol, bench, recorder, clock
 

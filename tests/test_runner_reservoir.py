@@ -15,6 +15,7 @@ from dea_bench.core.clock import VirtualClock
 from dea_bench.protocols.balloon.loop import run_protocol
 from dea_bench.protocols.balloon.preflight import ModelApi
 from dea_bench.protocols.balloon.protocol import load_protocol
+from dea_bench.protocols.balloon.row import COLUMNS
 from dea_bench.run.record import Recorder, read_events, read_run, read_steps
 from dea_bench.safety.guard import BenchGuard
 from membrane_energy import Disc, dome_volume_m3
@@ -85,6 +86,7 @@ def run(
         protocol_text=protocol.text,
         bench_path=tmp_path / "bench.toml",
         bench_text=(tmp_path / "bench.toml").read_text(),
+        columns=COLUMNS,
     )
     clock = VirtualClock()
     bench = open_bench(load_bench(tmp_path / "bench.toml"), clock, protocol.membrane(0.016))

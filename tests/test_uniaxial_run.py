@@ -13,6 +13,7 @@ import pytest
 from dea_bench.core.clock import VirtualClock
 from dea_bench.core.errors import InstrumentError, LimitError
 from dea_bench.protocols.balloon.protocol import load_protocol
+from dea_bench.protocols.balloon.row import COLUMNS as BALLOON_COLUMNS
 from dea_bench.protocols.uniaxial.loop import COLUMNS, UniaxialRunResult, run_uniaxial
 from dea_bench.protocols.uniaxial.material import read_material
 from dea_bench.protocols.uniaxial.protocol import load_uniaxial
@@ -243,7 +244,12 @@ def test_recorder_without_the_uniaxial_columns_is_refused(tmp_path: Path) -> Non
     protocol_path = tmp_path / "study.toml"
     protocol_path.write_text(STUDY, encoding="utf-8")
     recorder = Recorder(
-        tmp_path / "run", protocol_path=protocol_path, protocol_text="", bench_path=None, bench_text=None
+        tmp_path / "run",
+        protocol_path=protocol_path,
+        protocol_text="",
+        bench_path=None,
+        bench_text=None,
+        columns=BALLOON_COLUMNS,
     )
     with pytest.raises(ValueError, match="columns"):
         run_uniaxial(

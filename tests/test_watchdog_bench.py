@@ -24,6 +24,7 @@ from dea_bench.model import Membrane
 from dea_bench.protocols.balloon.loop import run_protocol
 from dea_bench.protocols.balloon.preflight import ModelApi
 from dea_bench.protocols.balloon.protocol import load_protocol
+from dea_bench.protocols.balloon.row import COLUMNS
 from dea_bench.run.record import Recorder, read_events, read_run, read_steps
 from dea_bench.simulators.config import SimulationConfig
 from dea_bench.simulators.plant import Plant, PlantSettings
@@ -79,7 +80,12 @@ def run(tmp_path: Path, api: ModelApi, faults: str = "", amplifier: str = "") ->
     bench = open_bench(load_bench(tmp_path / "bench.toml"), clock, protocol.membrane(0.016))
     run_dir = tmp_path / "run"
     recorder = Recorder(
-        run_dir, protocol_path=tmp_path / "p.toml", protocol_text=protocol.text, bench_path=None, bench_text=None
+        run_dir,
+        protocol_path=tmp_path / "p.toml",
+        protocol_text=protocol.text,
+        bench_path=None,
+        bench_text=None,
+        columns=COLUMNS,
     )
     try:
         result = run_protocol(protocol, bench, recorder, clock, threading.Event(), api=api)

@@ -33,6 +33,7 @@ import numpy as np
 from scipy.optimize import brentq
 
 from dea_bench.model import Membrane, calibrate_modulus, predict
+from dea_bench.protocols.balloon.row import COLUMNS
 
 RADIUS_M, THICKNESS_M, MODULUS_PA, PRESSURE_PA = 0.016, 100e-6, 0.80e6, 1370.0
 MEASURED_M = {0.0: 7.84e-3, 3000.0: 8.99e-3}  # the paper's Fig. 5a/6a text
@@ -206,6 +207,7 @@ def _dry_run(protocol: Any, bench_path: Path, folder: Path) -> dict[str, Any]:
         protocol_text=protocol.text,
         bench_path=bench_path,
         bench_text=bench_path.read_text(),
+        columns=COLUMNS,
     )
     start = time.perf_counter()
     quiet = logging.getLogger("dea_bench")

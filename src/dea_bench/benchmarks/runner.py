@@ -40,6 +40,7 @@ from dea_bench.core.clock import VirtualClock
 from dea_bench.protocols.balloon.loop import run_protocol
 from dea_bench.protocols.balloon.preflight import preflight
 from dea_bench.protocols.balloon.protocol import Protocol, load_protocol
+from dea_bench.protocols.balloon.row import COLUMNS
 from dea_bench.run.live import PlainLive
 from dea_bench.run.record import Recorder, read_events, read_run, read_steps
 from dea_bench.safety.watchdog_check import measure_rate
@@ -80,7 +81,14 @@ def packaged_protocol() -> Iterator[Protocol]:
 
 
 def _recorder(folder: Path, protocol: Protocol) -> Recorder:
-    return Recorder(folder, protocol_path=protocol.path, protocol_text=protocol.text, bench_path=None, bench_text=None)
+    return Recorder(
+        folder,
+        protocol_path=protocol.path,
+        protocol_text=protocol.text,
+        bench_path=None,
+        bench_text=None,
+        columns=COLUMNS,
+    )
 
 
 class PartTimer:

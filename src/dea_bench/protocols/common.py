@@ -163,8 +163,8 @@ class ProtocolCheck:
 class RunContext:
     """What the session hands a kind's `execute`: everything decided before the bench opens.
 
-    `make_recorder(columns)` makes the run folder's Recorder (None: the balloon's steps.csv
-    columns); `bench_record` is what run.json says of a bench given as a BenchConfig.
+    `make_recorder(columns=...)` makes the run folder's Recorder with the kind's steps.csv
+    columns; `bench_record` is what run.json says of a bench given as a BenchConfig.
     """
 
     protocol: Any

@@ -34,35 +34,6 @@ from dea_bench.run.provenance import code_commit, content_sha256
 
 log = logging.getLogger(__name__)
 
-STEP_COLUMNS = (
-    "time_s",
-    "step",
-    "case",
-    "voltage_set_v",
-    "voltage_monitor_v",
-    "current_a",
-    "current_max_a",
-    "pressure_set_pa",
-    "pressure_measured_pa",
-    "radius_m",
-    "apex_predicted_m",
-    "apex_measured_m",
-    "apex_uncertainty_m",
-    "error_m",
-    "error_rel",
-    "model",
-    "prediction_status",
-    "vision_quality",
-    "step_status",
-    "frame",
-    # live calibration and the tolerance band (dea_bench.protocols.balloon.calibration), SI
-    "apex_calibrated_m",
-    "apex_predicted_low_m",
-    "apex_predicted_high_m",
-    "calibrated_modulus_pa",
-    "calibrated_modulus_sigma_pa",
-)
-
 BUILT_IN_BENCH = "built-in simulated bench"
 # How long the end of a run waits for the frames still being written (wall time).
 FRAME_FLUSH_TIMEOUT_S = 30.0
@@ -317,10 +288,10 @@ class Recorder:
         protocol_text: str,
         bench_path: Path | None,
         bench_text: str | None,
-        columns: tuple[str, ...] = STEP_COLUMNS,
+        columns: tuple[str, ...],
     ) -> None:
         self.run_dir = Path(run_dir)
-        self.columns = tuple(columns)  # another protocol kind (uniaxial) has its own
+        self.columns = tuple(columns)  # the kind's own (dea_bench.protocols.balloon.row.COLUMNS, ...)
         self.frames_dir = self.run_dir / "frames"
         self.frames_dir.mkdir(parents=True, exist_ok=True)
         self.run_id = str(uuid.uuid4())  # names this run wherever its folder is copied to

@@ -32,17 +32,12 @@ from scipy.optimize import minimize_scalar
 
 from dea_bench.core.errors import ModelInputError
 from dea_bench.protocols.balloon.preflight import prediction_water_column, water_column_for
+from dea_bench.protocols.balloon.row import CALIBRATION_COLUMNS
 
 log = logging.getLogger(__name__)
 
 MODES = ("first-step", "none", "running")
-ROW_COLUMNS = (
-    "apex_calibrated_m",
-    "apex_predicted_low_m",
-    "apex_predicted_high_m",
-    "calibrated_modulus_pa",
-    "calibrated_modulus_sigma_pa",
-)
+ROW_COLUMNS = CALIBRATION_COLUMNS  # the steps.csv columns it fills (dea_bench.protocols.balloon.row)
 MARGIN_REASON = "margin_after_calibration"
 # A measured apex warns `outside_band` when it lies outside the prediction band by more
 # than this many of its own one-sigma uncertainties: at 1 sigma one point in six lying

@@ -16,6 +16,7 @@ from dea_bench.core.clock import Clock
 from dea_bench.model.membrane import Membrane
 from dea_bench.protocols.balloon.preflight import StepCheck, preflight
 from dea_bench.protocols.balloon.protocol import Protocol, load_protocol
+from dea_bench.protocols.balloon.row import COLUMNS
 from dea_bench.protocols.common import KindOutcome, ProtocolCheck, ProtocolKind, Report, RunContext
 from dea_bench.run.record import estimated_run_bytes
 
@@ -113,7 +114,7 @@ def execute(context: RunContext) -> KindOutcome:
         refused = context.refuse(session.bench)
         if refused:
             return KindOutcome(None, refused=refused)
-        recorder = context.make_recorder()
+        recorder = context.make_recorder(columns=COLUMNS)
         result = run_protocol(
             protocol,
             session.bench,

@@ -11,7 +11,7 @@ import logging
 import math
 import threading
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from enum import Enum
 from typing import Any
 
@@ -23,6 +23,7 @@ from dea_bench.core.timing import BenchTiming
 from dea_bench.protocols.balloon.calibration import MARGIN_REASON, OUTSIDE_BAND, CaseCalibration, outside_band
 from dea_bench.protocols.balloon.preflight import ModelApi, StepCheck, check_steps, prediction_water_column, preflight
 from dea_bench.protocols.balloon.protocol import FramePolicy, Protocol, Step
+from dea_bench.protocols.balloon.row import StepRow
 from dea_bench.run.head_correction import apex_at_rest_m, case_limit_pa, step_allowance_pa
 from dea_bench.run.live import guarded_callback
 from dea_bench.run.record import Recorder
@@ -341,9 +342,11 @@ class BalloonLoop:
         verdict = self._count_unmeasured(step, quality, verdict)
         frame_name = f"step-{step.index:04d}"
         keep_frame = self.frame_policy.keep(step.index, verdict.status)
-        row = self._row(step, check, readings, measurement, quality, predicted_m, measured_m, verdict)
-        row.update(self._calibrate(step, measured_m, measurement if quality == "ok" else None))
-        row["frame"] = f"frames/{frame_name}.png" if keep_frame else None
+        row = replace(
+            self._row(step, check, readings, measurement, quality, predicted_m, measured_m, verdict),
+            frame=f"frames/{frame_name}.png" if keep_frame else None,
+            **self._calibrate(step, measured_m, measurement if quality == "ok" else None),
+        ).as_record()
         if verdict.level is Level.ABORT:
             guard.hv_off_now()  # HV first; the record of the step follows
         if keep_frame and guard.last_image is not None:
@@ -406,31 +409,31 @@ class BalloonLoop:
         predicted_m: float | None,
         measured_m: float | None,
         verdict: Verdict,
-    ) -> dict[str, Any]:
-        """The steps.csv row of a measured step."""
+    ) -> StepRow:
+        """The steps.csv row of a measured step (its frame and calibration columns added after)."""
         error_m = _difference(measured_m, predicted_m)
         error_rel = error_m / predicted_m if error_m is not None and predicted_m else None
-        return {
-            "time_s": self.guard.now(),
-            "step": step.index,
-            "case": step.case,
-            "voltage_set_v": step.voltage_v,
-            "voltage_monitor_v": readings.monitor_v,
-            "current_a": readings.current_a,
-            "current_max_a": self.guard.current_max_a,
-            "pressure_set_pa": step.pressure_pa,
-            "pressure_measured_pa": readings.pressure_pa,
-            "radius_m": step.radius_m,
-            "apex_predicted_m": predicted_m,
-            "apex_measured_m": measured_m,
-            "apex_uncertainty_m": _float_or_none(measurement.apex_uncertainty_m) if quality == "ok" else None,
-            "error_m": error_m,
-            "error_rel": error_rel,
-            "model": check.model,
-            "prediction_status": check.status,
-            "vision_quality": quality,
-            "step_status": verdict.status,
-        }
+        return StepRow(
+            time_s=self.guard.now(),
+            step=step.index,
+            case=step.case,
+            voltage_set_v=step.voltage_v,
+            voltage_monitor_v=readings.monitor_v,
+            current_a=readings.current_a,
+            current_max_a=self.guard.current_max_a,
+            pressure_set_pa=step.pressure_pa,
+            pressure_measured_pa=readings.pressure_pa,
+            radius_m=step.radius_m,
+            apex_predicted_m=predicted_m,
+            apex_measured_m=measured_m,
+            apex_uncertainty_m=_float_or_none(measurement.apex_uncertainty_m) if quality == "ok" else None,
+            error_m=error_m,
+            error_rel=error_rel,
+            model=check.model,
+            prediction_status=check.status,
+            vision_quality=quality,
+            step_status=verdict.status,
+        )
 
     def _judge(
         self,

@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 
 from dea_bench.core.errors import RecordLost
+from dea_bench.protocols.balloon.row import COLUMNS, TEXT_COLUMNS
 from dea_bench.run.record import BUILT_IN_BENCH, read_events, read_run, read_steps
 
 # The apex columns, by stem: steps.csv has <stem>_m (older folders <stem>_mm).
@@ -35,20 +36,8 @@ APEX_STEMS = (
     "apex_predicted_low",
     "apex_predicted_high",
 )
-NUMBER_COLUMNS = (
-    "time_s",
-    "step",
-    "case",
-    "voltage_set_v",
-    "voltage_monitor_v",
-    "current_a",
-    "current_max_a",
-    "pressure_set_pa",
-    "pressure_measured_pa",
-    "radius_m",
-    "error_rel",
-    "calibrated_modulus_pa",
-)
+# The number columns read back as floats (the apex columns apart: an old folder has them in mm).
+NUMBER_COLUMNS = tuple(c for c in COLUMNS if c not in TEXT_COLUMNS and not any(c == f"{stem}_m" for stem in APEX_STEMS))
 UNFINISHED = ("running", "created", "claimed")  # run.json never got its final status
 # A run whose only early ends were cases ended after a live calibration (see live_calibration).
 CASE_END_REASON = "margin_after_calibration"
