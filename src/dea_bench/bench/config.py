@@ -13,6 +13,7 @@ from typing import TYPE_CHECKING, Annotated, Literal
 from pydantic import AfterValidator, BaseModel, Field, ValidationInfo, field_validator
 
 from dea_bench.core.addresses import placeholder_problems
+from dea_bench.core.bench_defaults import AMPLIFIER_GAIN_V_PER_V, AMPLIFIER_SLEW_RATE_V_PER_S, STAGE_METRES_PER_STEP
 from dea_bench.core.constants import STANDARD_GRAVITY_M_S2, WATER_DENSITY_KG_M3
 from dea_bench.core.errors import ConfigError
 from dea_bench.core.fileio import FILE_MODEL_CONFIG, load_model
@@ -82,10 +83,10 @@ class CurrentMonitorConfig(_Section):
 class AmplifierConfig(_Section):
     """`[amplifier]`: the analog-programmed HV amplifier, calibrated against an HV probe."""
 
-    gain_v_per_v: float = Field(default=500.0, gt=0, le=1e5, allow_inf_nan=False)
+    gain_v_per_v: float = Field(default=AMPLIFIER_GAIN_V_PER_V, gt=0, le=1e5, allow_inf_nan=False)
     allow_above_3kv: bool = False
     max_output_v: Voltage = Field(default=DEFAULT_MAX_OUTPUT_V, validate_default=True)
-    slew_rate_v_per_s: VoltageRate = Field(default=1.0e4, ge=1.0, le=1e9)
+    slew_rate_v_per_s: VoltageRate = Field(default=AMPLIFIER_SLEW_RATE_V_PER_S, ge=1.0, le=1e9)
     current_limit_a: Current = Field(default=1.0e-3, gt=0, le=1.0)
     # At its current limit the amplifier holds the current there ("limit") or switches
     # its HV off until the HV enable is cycled ("trip"): set it as the amplifier is set.
@@ -158,7 +159,7 @@ class PressureHeadConfig(_Section):
     baudrate: int = Field(default=115200, ge=300, le=10_000_000)
     device: int = Field(default=1, ge=1, le=99)
     timeout_s: Duration = Field(default=2.0, gt=0, le=60)
-    metres_per_step: Length = Field(default=1.984375e-7, ge=1e-10, le=1e-2)
+    metres_per_step: Length = Field(default=STAGE_METRES_PER_STEP, ge=1e-10, le=1e-2)
     head_zero_steps: int = Field(default=0, ge=-(10**9), le=10**9)
     min_position_steps: int = Field(default=0, ge=-(10**9), le=10**9)
     max_position_steps: int = Field(default=2_000_000, ge=-(10**9), le=10**9, validate_default=True)

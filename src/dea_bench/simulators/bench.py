@@ -13,6 +13,7 @@ import threading
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Literal
 
+from dea_bench.core.bench_defaults import CAMERA_HEIGHT_PX, CAMERA_WIDTH_PX
 from dea_bench.core.clock import Clock
 from dea_bench.model.membrane import Membrane
 from dea_bench.simulators.afg import SimulatedAFG3000
@@ -141,8 +142,8 @@ def start_simulated_bench(
     camera = SimulatedCamera(
         plant,
         clock,
-        width_px=int(_section_value(camera_section, ("width", "width_px"), 1280)),
-        height_px=int(_section_value(camera_section, ("height", "height_px"), 960)),
+        width_px=int(_section_value(camera_section, ("width", "width_px"), CAMERA_WIDTH_PX)),
+        height_px=int(_section_value(camera_section, ("height", "height_px"), CAMERA_HEIGHT_PX)),
     )
     relay_unit = None
     scpi_devices: list[tuple[str, Any]] = [("function_generator", generator), ("meter", meter)]

@@ -16,6 +16,7 @@ import logging
 
 import numpy as np
 
+from dea_bench.core.bench_defaults import CAMERA_HEIGHT_PX, CAMERA_WIDTH_PX
 from dea_bench.core.clock import Clock
 from dea_bench.core.errors import InstrumentError
 from dea_bench.drivers.camera import Frame
@@ -42,8 +43,8 @@ class SimulatedCamera:
         plant: Plant,
         clock: Clock,
         *,
-        width_px: int = 1280,
-        height_px: int = 960,
+        width_px: int = CAMERA_WIDTH_PX,
+        height_px: int = CAMERA_HEIGHT_PX,
         scene: CameraSceneConfig | None = None,
     ) -> None:
         self._plant = plant

@@ -21,6 +21,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from dea_bench.core.bench_defaults import AMPLIFIER_GAIN_V_PER_V, AMPLIFIER_SLEW_RATE_V_PER_S, STAGE_METRES_PER_STEP
 from dea_bench.core.clock import Clock
 from dea_bench.core.constants import STANDARD_GRAVITY_M_S2, WATER_DENSITY_KG_M3
 
@@ -89,16 +90,16 @@ class PlantSettings:
 
     membrane: Membrane
     sim: SimulationConfig = field(default_factory=SimulationConfig)
-    gain_v_per_v: float = 500.0
+    gain_v_per_v: float = AMPLIFIER_GAIN_V_PER_V
     rating_v: float = 5000.0
-    slew_rate_v_per_s: float = 1.0e4
+    slew_rate_v_per_s: float = AMPLIFIER_SLEW_RATE_V_PER_S
     current_limit_a: float = 1.0e-3
     # At the current limit the amplifier either holds the current there ("limit") or
     # switches its HV off, latched until the HV enable is cycled ("trip").
     overcurrent: str = "limit"
     bandwidth_hz: float = math.inf  # small-signal -3 dB bandwidth (one pole); inf: slew rate only
     leakage_resistance_ohm: float = 1.0e11
-    metres_per_step: float = 1.984375e-7
+    metres_per_step: float = STAGE_METRES_PER_STEP
     stage_speed_m_per_s: float = 5e-3  # [simulation] stage_speed_m_per_s, else [pressure_head] speed_m_per_s
     head_zero_steps: int = 0
     water_density_kg_m3: float = WATER_DENSITY_KG_M3

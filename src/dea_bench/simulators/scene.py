@@ -27,6 +27,8 @@ from typing import Literal
 import cv2
 import numpy as np
 
+from dea_bench.core.bench_defaults import CAMERA_HEIGHT_PX, CAMERA_WIDTH_PX
+
 Lighting = Literal["uniform", "gradient", "vignette"]
 LIGHTINGS = ("uniform", "gradient", "vignette")
 Pipe = Literal["opaque", "transparent"]
@@ -60,7 +62,7 @@ def render_side_view(
     *,
     pipe_radius_m: float,
     metres_per_pixel: float,
-    size_px: tuple[int, int] = (1280, 960),
+    size_px: tuple[int, int] = (CAMERA_WIDTH_PX, CAMERA_HEIGHT_PX),
     rim_row_px: float | None = None,
     centre_col_px: float | None = None,
     tilt_rad: float = 0.0,
@@ -137,7 +139,7 @@ def render_clean(
     *,
     pipe_radius_m: float,
     metres_per_pixel: float,
-    size_px: tuple[int, int] = (1280, 960),
+    size_px: tuple[int, int] = (CAMERA_WIDTH_PX, CAMERA_HEIGHT_PX),
     rim_row_px: float | None = None,
     centre_col_px: float | None = None,
     tilt_rad: float = 0.0,

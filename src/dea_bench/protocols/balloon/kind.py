@@ -12,6 +12,7 @@ from typing import Any
 
 from dea_bench.bench.config import BenchConfig
 from dea_bench.bench.open import Bench, open_bench
+from dea_bench.core.bench_defaults import CAMERA_HEIGHT_PX, CAMERA_WIDTH_PX
 from dea_bench.core.clock import Clock
 from dea_bench.model.membrane import Membrane
 from dea_bench.protocols.balloon.preflight import StepCheck, preflight
@@ -67,7 +68,7 @@ def run_size_bytes(protocol: Protocol, config: BenchConfig) -> int:
     """Estimate the run folder's size in bytes from the step count, the frame policy and the camera."""
     n_steps = len(protocol.cases()) * protocol.spec.voltage.step_count()
     camera = config.camera
-    width, height = camera.width or 1280, camera.height or 960  # the simulated camera's default
+    width, height = camera.width or CAMERA_WIDTH_PX, camera.height or CAMERA_HEIGHT_PX
     frames = protocol.frame_policy().planned_frames(n_steps)
     return estimated_run_bytes(n_steps, frames, width * height, colour=not config.simulated)
 

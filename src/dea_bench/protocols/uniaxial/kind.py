@@ -11,6 +11,7 @@ from typing import Any
 
 from dea_bench.bench.config import BenchConfig
 from dea_bench.bench.open import open_bench
+from dea_bench.core.bench_defaults import CAMERA_HEIGHT_PX, CAMERA_WIDTH_PX
 from dea_bench.protocols.common import KindOutcome, ProtocolCheck, ProtocolKind, Report, RunContext
 from dea_bench.protocols.uniaxial.protocol import UniaxialProtocol, load_uniaxial
 from dea_bench.run.record import estimated_run_bytes
@@ -55,7 +56,7 @@ def plan(result: ProtocolCheck) -> tuple[list[str], str]:
 def run_size_bytes(protocol: UniaxialProtocol, config: BenchConfig) -> int:
     """Estimate the run folder's size: the rows (the strips' frames are measured, not kept)."""
     camera = config.camera
-    width, height = camera.width or 1280, camera.height or 960
+    width, height = camera.width or CAMERA_WIDTH_PX, camera.height or CAMERA_HEIGHT_PX
     return estimated_run_bytes(len(protocol.steps()), 0, width * height, colour=not config.simulated)
 
 
