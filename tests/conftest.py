@@ -34,6 +34,9 @@ MARKERS = {
     "device": "talks to the bench of --bench FILE (skipped without it)",
     "energize": "puts HV on the amplifier output (skipped without --bench and --energize)",
     "move_stage": "moves the pressure-head stage (skipped without --bench and --move-stage)",
+    # The quick inner loop: `python -m pytest -m "not slow and not e2e" -n 2` (about a minute).
+    "slow": "takes seconds on its own (a full solve, a built wheel, a 4k frame): left out of the quick loop",
+    "e2e": "runs the command line or a whole dry run end to end (subprocesses, simulators, run folders)",
 }
 
 

@@ -4,7 +4,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import pytest
+
 from dea_bench.benchmarks.runner import PROTOCOL_FILE, packaged_protocol
+
+pytestmark = pytest.mark.e2e  # the command line or whole dry runs (conftest.py: MARKERS)
 
 REPO = Path(__file__).resolve().parents[1]
 

@@ -18,6 +18,8 @@ import pytest
 from dea_bench.cli import main
 from dea_bench.commands.benchmark import BENCHMARKS, EXPECTED_S, split_json
 
+pytestmark = pytest.mark.e2e  # the command line or whole dry runs (conftest.py: MARKERS)
+
 
 def _stand_in(monkeypatch: pytest.MonkeyPatch, name: str) -> list[Path]:
     """Put a module in place of dea_bench.benchmarks.<name> that writes a plot and prints like the real ones."""
@@ -84,6 +86,7 @@ def test_out_is_the_named_folder_and_the_table_stays_on_stdout(
 def test_a_missed_vision_target_is_reported_and_exits_0_like_every_benchmark(
     monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
+
     from dea_bench.benchmarks import vision
 
     monkeypatch.setattr(vision, "run", lambda: [{"row": 1}])

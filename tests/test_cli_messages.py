@@ -145,6 +145,7 @@ DEFAULT = Path(__file__).resolve().parents[1] / "protocols" / "default-sweep.tom
     ],
     ids=["nested-1000", "nested-in-a-table", "key-1MB", "dotted-20000"],
 )
+@pytest.mark.slow
 def test_deep_nesting_and_huge_keys_are_one_bounded_line_naming_the_field(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], extra: str, expected: str
 ) -> None:

@@ -15,6 +15,9 @@ import pytest
 from dea_bench.cli import main
 from dea_bench.run.record import read_run, read_steps
 
+pytestmark = pytest.mark.e2e  # the command line or whole dry runs (conftest.py: MARKERS)
+
+
 REPO = Path(__file__).resolve().parents[1]
 
 # Short and coarse, so a run costs about a second of wall time.

@@ -11,6 +11,8 @@ import pytest
 
 import dea_bench
 
+pytestmark = pytest.mark.e2e  # the command line or whole dry runs (conftest.py: MARKERS)
+
 # __main__ runs the command line on import; the rest are plain modules.
 MODULES = sorted(
     info.name

@@ -11,6 +11,9 @@ import pytest
 
 import dea_bench as db
 
+pytestmark = pytest.mark.e2e  # the command line or whole dry runs (conftest.py: MARKERS)
+
+
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "scripted_sweep.py"
 
 

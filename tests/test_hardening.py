@@ -29,6 +29,8 @@ from dea_bench.protocols.balloon.row import COLUMNS
 from dea_bench.run.record import Recorder, claim_run_dir, read_run, read_steps
 from dea_bench.simulators.plant import Plant, PlantSettings
 
+pytestmark = pytest.mark.e2e  # the command line or whole dry runs (conftest.py: MARKERS)
+
 ROOT = Path(__file__).parents[1]
 PROTOCOL = """
 name = "hardening"
@@ -528,6 +530,7 @@ def test_measure_flags_are_bounded(
 def test_measure_refuses_an_image_whose_header_claims_40000_by_40000(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
+
     path = _png_header_only(tmp_path / "huge.png", 40_000, 40_000)
     code, _, err = cli_run(capsys, "measure", str(path), "--pipe-radius", "16mm")
     assert_one_line_refusal(code, err, str(path), "larger than any camera frame")

@@ -26,6 +26,8 @@ from dea_bench.protocols.balloon.row import COLUMNS
 from dea_bench.run.record import Recorder, read_events, read_run, read_steps
 from dea_bench.safety.hv_off import OPERATOR_ACTION
 
+pytestmark = pytest.mark.e2e  # the command line or whole dry runs (conftest.py: MARKERS)
+
 PROTOCOL = """
 name = "hv-off"
 pressure = "1.37kPa"

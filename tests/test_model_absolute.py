@@ -35,6 +35,7 @@ def _errors(reference_m: dict[float, float], model: str) -> list[float]:
     return [predict(membrane, PRESSURE_PA, v, model=model).apex_deflection_m / reference_m[v] - 1.0 for v in VOLTAGES_V]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("model", ["neo-hookean", "neo-hookean-full"])
 def test_large_strain_models_match_the_energy_minimum(reference_m: dict[float, float], model: str) -> None:
     assert max(abs(e) for e in _errors(reference_m, model)) < TOLERANCE

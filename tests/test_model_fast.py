@@ -35,6 +35,7 @@ def _branch_sample(seed: int) -> np.ndarray:
     return np.array(rows)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("seed", [20261214, 5])
 def test_error_bound_holds_against_the_full_solve_near_the_fold_included(seed: int) -> None:
     rows = _branch_sample(seed=seed)

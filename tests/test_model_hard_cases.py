@@ -61,6 +61,7 @@ def test_below_the_float_resolution_the_solve_says_not_converged() -> None:
     assert eq.status == NOT_CONVERGED and "float resolution" in eq.note
 
 
+@pytest.mark.slow
 def test_wrinkled_input_gives_the_boundary_state_in_the_full_solve_and_the_table() -> None:
     # one meaning for "wrinkled": the taut state on the wrinkling boundary at this pressure
     full = predict(PAPER, 20.0, 2000.0, model="neo-hookean-full")

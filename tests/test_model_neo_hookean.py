@@ -63,6 +63,7 @@ def test_energy_balance_free_energy_changes_by_p_dvolume(phi2: float) -> None:
     assert d_energy == pytest.approx(mid.pressure * d_volume, rel=1e-6)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("m_group", [0.0, 0.2])
 def test_small_strain_limit_is_hencky_at_nu_half(m_group: float) -> None:
     """As P -> 0 (E = 3 mu, nu = 1/2) d0/a -> K(m) (P/3)^(1/3); the gap shrinks like P^(2/3)."""
@@ -115,6 +116,7 @@ def test_zero_pressure_is_flat_and_wrinkled_with_voltage() -> None:
     assert np.all(r.pole_stretch == 1.0)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("radius_m, thickness_m", [(1e-6, 1e-9), (1e3, 1.0), (0.016, 100e-6)])
 def test_extreme_sizes_scale_through_the_groups(radius_m: float, thickness_m: float) -> None:
     """Same groups, any size: the apex scales with a, no overflow or NaN."""

@@ -41,6 +41,7 @@ def full_profile(
         (PAPER, 2500.0, 0.0, True),
     ],
 )
+@pytest.mark.slow
 def test_the_fast_models_profile_is_within_a_micrometre_of_the_full_solve(
     membrane: Membrane, pressure_pa: float, voltage_v: float, water_column: bool
 ) -> None:
@@ -74,6 +75,7 @@ def test_a_flat_membrane_still_has_its_flat_profile() -> None:
     assert result.radius_m is not None and result.radius_m[-1] == pytest.approx(PAPER.radius_m)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("voltage_v", [0.0, 1500.0, 3000.0])
 def test_the_shape_from_one_integration_matches_the_full_solve(voltage_v: float) -> None:
     """The shape the simulated camera draws: one branch integration at the fast path's pole

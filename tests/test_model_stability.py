@@ -52,6 +52,7 @@ def test_pressure_near_the_limit_pressure() -> None:
     assert "no equilibrium" in r.warnings[0]
 
 
+@pytest.mark.slow
 def test_wrinkling_boundary_separates_taut_from_wrinkled() -> None:
     phi2 = 0.1
     p_wr = stability.wrinkle_pressure_group(phi2)

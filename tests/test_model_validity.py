@@ -63,6 +63,7 @@ def test_a_wrinkled_input_gets_the_state_on_the_wrinkling_boundary(model: str) -
         assert np.all(beyond.extra["hoop_tension_clamp_n_per_m"] == 0.0)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("model", ["paper", "ritz-maxwell", "hencky", "neo-hookean", "neo-hookean-full"])
 def test_a_thick_small_membrane_is_bending_dominated(model: str) -> None:
     r = predict(THICK, 1370.0, 0.0, model=model)

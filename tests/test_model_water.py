@@ -37,6 +37,7 @@ def test_the_group_is_rho_g_a2_over_mu_h() -> None:
     assert water_group(PAPER) == pytest.approx(RHO_G * 0.016**2 / (0.8e6 / 3 * 100e-6), rel=1e-12)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("voltage", [0.0, 3000.0])
 def test_full_solve_with_the_column_is_the_energy_minimum_with_the_waters_potential(
     wet_states: dict[float, float], voltage: float
@@ -58,6 +59,7 @@ def test_fast_path_with_the_column_is_within_its_bound(wet_states: dict[float, f
 @pytest.mark.parametrize(
     ("pressure", "phi2", "water"), [(0.3, 0.05, 0.094), (1.5, 0.0, 0.2)]
 )  # more states, and the fold band, in `dea-bench benchmark fidelity`
+@pytest.mark.slow
 def test_fast_path_across_the_domain(pressure: float, phi2: float, water: float) -> None:
     eq = stability.equilibrium(pressure, phi2, water=water)
     apex, _, status, _, _, beta = evaluate_water_scalar(load_table(), pressure, phi2, water)

@@ -22,6 +22,8 @@ import pytest
 from dea_bench.cli import main
 from dea_bench.run.provenance import parse_build_stamp
 
+pytestmark = pytest.mark.e2e  # the command line or whole dry runs (conftest.py: MARKERS)
+
 ROOT = Path(__file__).resolve().parents[1]
 
 QUICK = """

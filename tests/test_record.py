@@ -159,6 +159,7 @@ def test_sigkill_mid_run_keeps_every_completed_step_and_says_running(tmp_path: P
     assert info["status"] == "running" and info["end_time"] is None
 
 
+@pytest.mark.slow
 def test_sigkill_of_a_real_dry_run_keeps_the_steps_it_showed(tmp_path: Path) -> None:
     """The same through `dea-bench run`: a step's live line is printed after its row is synced."""
     repo = Path(__file__).resolve().parents[1]

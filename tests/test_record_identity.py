@@ -19,6 +19,8 @@ from dea_bench.run.live import end_line
 from dea_bench.run.provenance import git_commit
 from dea_bench.run.record import Recorder, read_run
 
+pytestmark = pytest.mark.e2e  # the command line or whole dry runs (conftest.py: MARKERS)
+
 ROOT = Path(__file__).resolve().parents[1]
 
 

@@ -27,6 +27,8 @@ from dea_bench.run.record import Recorder, read_events, read_run, read_steps
 from dea_bench.simulators.plant import true_state
 from dea_bench.vision import measure_frames
 
+pytestmark = pytest.mark.e2e  # the command line or whole dry runs (conftest.py: MARKERS)
+
 PROTOCOL = """
 name = "endings"
 model = "neo-hookean"

@@ -20,6 +20,8 @@ from dea_bench.run.record import Recorder, read_events, read_run, read_steps
 from dea_bench.safety.guard import BenchGuard
 from membrane_energy import Disc, dome_volume_m3
 
+pytestmark = pytest.mark.e2e  # the command line or whole dry runs (conftest.py: MARKERS)
+
 TARGET_PA = 1370.0
 TOLERANCE_PA = 20.0  # the protocol's [settling] tolerance (its default)
 PROTOCOL = """
@@ -118,6 +120,7 @@ def test_the_head_is_corrected_for_the_drop_and_the_record_shows_it(tmp_path: Pa
 def test_without_the_steps_correction_the_pressure_falls_by_what_the_dome_draws(
     tmp_path: Path, api: ModelApi, monkeypatch: pytest.MonkeyPatch
 ) -> None:
+
     only_at_set = BenchGuard.correct_head
 
     def correct_only_at_set(self: BenchGuard, *args: Any, at: str, **kwargs: Any) -> None:

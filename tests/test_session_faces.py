@@ -18,6 +18,8 @@ from dea_bench import cli
 from dea_bench.core.clock import RealClock
 from dea_bench.core.errors import ConfigError, UsageError
 
+pytestmark = pytest.mark.e2e  # the command line or whole dry runs (conftest.py: MARKERS)
+
 PROTOCOL = """
 name = "faces"
 pressure = "1.37kPa"

@@ -186,6 +186,7 @@ def test_noise_is_reproducible_from_the_seed() -> None:
 @pytest.mark.parametrize(
     ("water_column", "voltage_v"), [(False, 2250.0), (True, 2250.0), (True, 150.0), (True, 2900.0)]
 )
+@pytest.mark.slow
 def test_profile_is_the_model_profile_scaled_to_the_exact_apex(water_column: bool, voltage_v: float) -> None:
     """Between two voltage nodes (the shape interpolated; in the first cell, and next to the
     last node of a sweep) the profile is the model's own to a tenth of a pixel, and its

@@ -17,6 +17,9 @@ import serial
 from zaber_motion import Units
 from zaber_motion.ascii import Connection
 
+pytestmark = pytest.mark.e2e  # the command line or whole dry runs (conftest.py: MARKERS)
+
+
 BENCH_TOML = """
 description = "simulated bench for the sim serve test"
 [transducer]

@@ -22,6 +22,8 @@ from dea_bench.run.record import Recorder, read_events, read_run, read_steps
 from dea_bench.safety.hv_off import HvOffResult, remove_hv
 from dea_bench.simulators.uniaxial import SimulatedOperator, SimulatedUniaxialCamera, UniaxialPlant, UniaxialSimConfig
 
+pytestmark = pytest.mark.e2e  # the command line or whole dry runs (conftest.py: MARKERS)
+
 STUDY = """
 kind = "uniaxial"
 name = "test-study"
@@ -210,6 +212,7 @@ def test_study_recovers_e_within_its_uncertainty_and_writes_the_material(tmp_pat
 def test_field_over_the_limit_on_the_thinned_strip_aborts_before_the_ramp(
     tmp_path: Path, steps: str, peak_before_v: float
 ) -> None:
+
     # 3 kV on 80 um is 37.5 V/um nominal: allowed by the plan; the 5 g load thins the strip
     # to ~77 um (38.9 V/um), measured at run time: refused there, with the HV at 0, even
     # when 3 kV is the strip's first step.

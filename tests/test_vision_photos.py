@@ -46,6 +46,7 @@ def test_each_phenomenon_alone_and_combined(case: str, size_name: str) -> None:
     assert np.max(errors) <= 2.0 and np.median(errors) <= 0.5, errors
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("case", ["transparent pipe", "bright cut line", "dark cut line", "texture +-12", "combined"])
 def test_4k_frames(case: str) -> None:
     errors = np.abs(_errors((3840, 2160), CASES[case], 1, seed=7))

@@ -29,6 +29,8 @@ from dea_bench.run.record import Recorder, read_events, read_run, read_steps
 from dea_bench.simulators.config import SimulationConfig
 from dea_bench.simulators.plant import Plant, PlantSettings
 
+pytestmark = pytest.mark.e2e  # the command line or whole dry runs (conftest.py: MARKERS)
+
 PROTOCOL = """
 name = "watchdog"
 pressure = "1.37kPa"
@@ -368,6 +370,7 @@ def test_while_the_watchdog_samples_the_step_loops_polls_take_its_sample_not_a_s
 def test_the_polls_read_the_pressure_once_per_poll_interval_and_afresh_for_a_steps_record(
     tmp_path: Path, api: ModelApi, monkeypatch: pytest.MonkeyPatch
 ) -> None:
+
     # A ramp polls before each increment (here every 0.25 s), a dwell every poll_interval
     # (0.5 s): the pressure moves slowly and is read at most once per poll_interval, except
     # for the step's own record, read when its frames are measured.

@@ -25,7 +25,13 @@ from dea_bench.protocols.common import ProtocolCheck, ProtocolKind, Report, RunC
 from dea_bench.protocols.registry import kind_of_run, load_any
 from dea_bench.run.record import Recorder, check_free_space, claim_run_dir, default_run_dir, release_run_dir
 from dea_bench.safety.guard import RunResult
-from dea_bench.safety.watchdog_check import current_monitor_problems, measure_rate, rate_problems, watchdog_rate_check
+from dea_bench.safety.watchdog_check import (
+    current_monitor_problems,
+    measure_rate,
+    rate_problems,
+    runs_on_real_clock,
+    watchdog_rate_check,
+)
 
 log = logging.getLogger(__name__)
 
@@ -97,11 +103,8 @@ def bench_config(bench: BenchConfig | Path | str | None) -> BenchConfig:
 
 
 def choose_clock(config: BenchConfig, realtime: bool) -> Clock:
-    """Return the virtual clock for a simulated dry run, else the real one."""
-    simulation = config.simulation
-    if simulation is None or realtime or simulation.realtime:
-        return RealClock()
-    return VirtualClock()
+    """Return the virtual clock for a simulated dry run, else the real one (one rule: runs_on_real_clock)."""
+    return RealClock() if runs_on_real_clock(config, realtime) else VirtualClock()
 
 
 def run_recorder(run_dir: Path, protocol_path: Any, protocol_text: str, bench_path: Any, **kwargs: Any) -> Recorder:
