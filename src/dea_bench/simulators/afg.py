@@ -81,16 +81,31 @@ class SimulatedAFG3000:
             self.scpi.add(pattern, write=write, query=query)
 
     def handle_line(self, line: str) -> str | None:
-        """Execute one SCPI message line; return the reply line or None."""
+        """Execute one SCPI message line; return the reply line or None.
+
+        A `reset` fault that fired since the last line is applied first (the defaults, as
+        after a power glitch). A change of frequency or phase restarts the channel's phase
+        at 0 now; a change of shape, levels or duty keeps it running, so with the output
+        on the new shape appears at once at the running phase, as on the real generator.
+        """
+        if self._plant is not None and self._plant.faults.take_reset("function_generator"):
+            self.reset()
+        before = {n: (ch.frequency_hz, ch.phase_rad) for n, ch in self.channels.items()}
         reply = self.scpi.handle_line(line)
+        for n, ch in self.channels.items():
+            if before.get(n) != (ch.frequency_hz, ch.phase_rad):
+                ch.phase_origin_s = self._now_s()
         self._report()
         return reply
 
     def reset(self) -> None:
         """*RST: the manual's default setup on both channels (50 ohm load setting, output off,
         1 MHz 1 Vpp sine, limits +-5 V) and the trigger system's defaults."""
-        self.channels = {n: ChannelState() for n in CHANNELS}
+        self.channels = {n: ChannelState(phase_origin_s=self._now_s()) for n in CHANNELS}
         self._reset_trigger()
+
+    def _now_s(self) -> float:
+        return self._plant.time_s if self._plant is not None else 0.0
 
     def trigger(self) -> None:
         """*TRG or TRIGger[:SEQuence][:IMMediate]: start a triggered burst now."""

@@ -108,6 +108,9 @@ class ChannelState:
     burst_cycles: float = 5.0  # math.inf for INFinity
     burst_delay_s: float = 0.0
     extras: dict[str, bool] = field(default_factory=dict)  # modulation etc. states (all OFF)
+    # Bench time at which the phase accumulator was at 0: set at *RST and at each change of
+    # frequency or phase, kept through a change of shape, levels or duty (the AFG's DDS runs on).
+    phase_origin_s: float = 0.0
 
     # ---- ranges --------------------------------------------------------------------
     def peak_v(self) -> float:
@@ -245,4 +248,5 @@ class ChannelState:
             burst_timer_s=trigger_timer_s if burst else None,
             burst_delay_s=self.burst_delay_s if burst else 0.0,
             trigger_s=trigger_s if burst else None,
+            origin_s=None if burst else self.phase_origin_s,
         )

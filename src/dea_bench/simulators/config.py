@@ -14,7 +14,7 @@ from pydantic import BaseModel, Field, ValidationInfo, field_validator, model_va
 from dea_bench.core.fileio import FILE_MODEL_CONFIG
 from dea_bench.core.units import Current, Duration, Length, Pressure, PressureRate, Speed, Voltage, VoltageRate
 
-FaultKind = Literal["breakdown", "leak", "rupture", "timeout", "garbled", "camera_loss", "serial_disconnect"]
+FaultKind = Literal["breakdown", "leak", "rupture", "timeout", "garbled", "camera_loss", "serial_disconnect", "reset"]
 InstrumentName = Literal["function_generator", "meter", "interlock", "pressure_head", "transducer", "camera"]
 
 TRIGGERS = ("at_voltage", "after_s", "after_commands")
@@ -24,6 +24,7 @@ _KIND_INSTRUMENTS: dict[str, tuple[str, ...]] = {
     "garbled": ("function_generator", "meter", "interlock", "pressure_head", "transducer"),
     "serial_disconnect": ("pressure_head", "transducer"),
     "camera_loss": ("camera",),
+    "reset": ("function_generator",),
 }
 
 
@@ -98,6 +99,8 @@ class FaultSpec(BaseModel):
         """Return the instrument this fault acts on (camera for camera_loss), or None."""
         if self.kind == "camera_loss":
             return self.instrument or "camera"
+        if self.kind == "reset":
+            return self.instrument or "function_generator"
         return self.instrument
 
 

@@ -10,7 +10,10 @@ or one camera grab each; the fault acts from the next one on). Effects:
 - timeout: the instrument neither acts on nor answers anything any more;
 - garbled: the next `garbled_replies` replies are corrupted (truncated, junk appended);
 - camera_loss: the camera delivers no more frames;
-- serial_disconnect: the serial server drops the connection and refuses new ones.
+- serial_disconnect: the serial server drops the connection and refuses new ones;
+- reset: the function generator reverts to its *RST defaults (50 ohm, 1 MHz sine, output
+  off) as after a power glitch: the plant sees the output off at once, the instrument
+  applies the rest before it handles its next command (`take_reset`).
 
 The injector decides *when* a fault fires and keeps the instrument-side fault state
 (timed out, garbled, disconnected, camera lost); it never touches the plant. The plant
@@ -57,6 +60,7 @@ class FaultInjector:
         self._disconnected: set[str] = set()
         self._garble_left: dict[str, int] = {}
         self._camera_lost = False
+        self._reset_pending: set[str] = set()
         self._servers: dict[str, Droppable] = {}
 
     # ---- triggers ---------------------------------------------------------------------
@@ -116,6 +120,8 @@ class FaultInjector:
             self._garble_left[key] = self._garble_left.get(key, 0) + spec.garbled_replies
         elif spec.kind == "camera_loss":
             self._camera_lost = True
+        elif spec.kind == "reset":
+            self._reset_pending.add(target or "function_generator")
         elif spec.kind == "serial_disconnect":
             self._disconnected.add(target or "")
             server = self._servers.get(target or "")
@@ -149,6 +155,16 @@ class FaultInjector:
             if left <= 0:
                 return False
             self._garble_left[instrument] = left - 1
+            return True
+
+    def take_reset(self, instrument: str) -> bool:
+        """Return True (once) if a reset fault has fired on `instrument` since the last call."""
+        if not self._reset_pending:  # no reset has fired (a set's truth: atomic)
+            return False
+        with self._lock:
+            if instrument not in self._reset_pending:
+                return False
+            self._reset_pending.discard(instrument)
             return True
 
     @property

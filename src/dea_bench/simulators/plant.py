@@ -374,6 +374,8 @@ class Plant:
             self._gen_load_ohm = float(load_ohm)
             if waveform != self._waveform:
                 self._wave_origin_s = self._t_s
+            if waveform is not None and waveform.origin_s is not None:  # the generator's running phase
+                self._wave_origin_s = waveform.origin_s
             self._waveform = waveform
 
     def set_interlock(self, closed: bool) -> None:
@@ -618,6 +620,14 @@ class Plant:
             elif spec.kind == "leak":
                 assert spec.leak_rate_pa_per_s is not None  # the schema requires it
                 self.start_leak(spec.leak_rate_pa_per_s)
+            elif spec.kind == "reset":  # the generator's *RST state: output off, 50 ohm, level 0
+                if self._gen_on:
+                    self._log("generator output off")
+                self._gen_on = False
+                self._gen_load_ohm = 50.0
+                self._gen_level_v = 0.0
+                self._waveform = None
+                self._log("function generator reset to its defaults (output off)")
 
     def breakdown(self, spike_current_a: float | None = None) -> None:
         """Break the membrane down: discharge spike over the limit, HV collapses, rupture."""

@@ -67,6 +67,10 @@ class Waveform:
     burst_timer_s: float | None = None  # internal trigger period; None: manual triggers only
     burst_delay_s: float = 0.0
     trigger_s: float | None = None  # bench time of the last manual trigger (*TRG), if any
+    # Bench time at which the generator's phase accumulator was at 0 (a continuous
+    # waveform keeps running through a change of shape, levels or duty); None: the plant
+    # counts the phase from the change (bursts, and callers that do not say).
+    origin_s: float | None = None
 
     @property
     def time_varying(self) -> bool:
