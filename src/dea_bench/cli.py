@@ -29,6 +29,7 @@ COMMANDS = {
     "run": ("run", "run a protocol (default: on the built-in simulated bench)"),
     "report": ("report", "plot a recorded run and summarise its errors"),
     "runs": ("runs", "list the recorded runs in a folder"),
+    "lifetime": ("lifetime", "Weibull statistics of breakdown across runs"),
     "sim": ("sim", "the simulated bench"),
     "benchmark": ("benchmark", "print speed and error figures"),
 }

@@ -110,6 +110,22 @@ exit codes:
   2   FOLDER does not exist or is a file
 {COMMON_CODES}""",
     ),
+    "lifetime": (
+        "Gather the runs of one condition, one specimen each: failed (a breakdown) or "
+        "right-censored (survived to its run's end), with its time at voltage and cycles; "
+        "print the table, fit a two-parameter Weibull (lifelines, maximum likelihood) with "
+        "confidence intervals and draw the Weibull probability plot (docs/lifetime.md: which "
+        "fields of run.json and steps.csv are read).",
+        f"""\
+units: times in s, cycles counted; the shape is dimensionless, the scale in s (or cycles,
+--by cycles); --confidence is a fraction (0.95). --json: SI.
+
+exit codes:
+  0   the table, the fit and the plot
+  2   a RUN_DIR is no run folder (nor a folder of them), a run did not finish, a value is
+      unreadable, or fewer than 2 failures (no fit; the table is printed first)
+{COMMON_CODES}""",
+    ),
     "sim": (
         "The simulated bench: its instruments (function generator, meter, interlock, Zaber "
         "stage, transducer, camera) served on 127.0.0.1 for any client.",
