@@ -13,6 +13,7 @@ from pydantic import BaseModel, Field, ValidationInfo, field_validator, model_va
 
 from dea_bench.core.fileio import FILE_MODEL_CONFIG
 from dea_bench.core.units import Current, Duration, Length, Pressure, PressureRate, Speed, Voltage, VoltageRate
+from dea_bench.core.units import Field as ElectricField
 
 FaultKind = Literal["breakdown", "leak", "rupture", "timeout", "garbled", "camera_loss", "serial_disconnect", "reset"]
 InstrumentName = Literal["function_generator", "meter", "interlock", "pressure_head", "transducer", "camera"]
@@ -127,6 +128,23 @@ class CameraSceneConfig(BaseModel):
     jpeg_quality: int | None = Field(default=None, ge=1, le=100)
 
 
+class LifetimeConfig(BaseModel):
+    """`[simulation.lifetime]`: a stochastic dielectric lifetime (dea_bench.simulators.lifetime).
+
+    At a constant true field E the specimen breaks down after a Weibull time of shape
+    `shape` and scale `scale` x (E / `reference_field`)^-`exponent`; under a changing field
+    the damage accumulates as cumulative exposure. The specimen's draw comes from the
+    simulation's `seed` (a stream of its own: the noise of a seeded run is unchanged).
+    """
+
+    model_config = FILE_MODEL_CONFIG
+
+    shape: float = Field(gt=0, le=100, allow_inf_nan=False)
+    scale: Duration = Field(gt=0, le=1e9)
+    reference_field: ElectricField = Field(gt=0, le=1e10)
+    exponent: float = Field(default=8.0, gt=0, le=100, allow_inf_nan=False)
+
+
 class SimulationConfig(BaseModel):
     """`[simulation]`: a simulated bench, its true specimen deviations, noise, and faults.
 
@@ -168,6 +186,7 @@ class SimulationConfig(BaseModel):
 
     camera: CameraSceneConfig = Field(default_factory=CameraSceneConfig)
     faults: list[FaultSpec] = Field(default_factory=list)
+    lifetime: LifetimeConfig | None = None  # None: the specimen does not age
 
     @field_validator(
         "modulus_factor",

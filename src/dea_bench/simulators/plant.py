@@ -32,6 +32,7 @@ from dea_bench.model.hydrostatics import pa_per_m3
 from dea_bench.model.membrane import Membrane
 from dea_bench.simulators.config import FaultSpec, SimulationConfig
 from dea_bench.simulators.faults import FaultInjector, InstrumentGate
+from dea_bench.simulators.lifetime import LifetimeLaw, damage_threshold
 from dea_bench.simulators.reservoir import DomeVolume, membrane_pressure
 
 if TYPE_CHECKING:
@@ -55,6 +56,10 @@ PROFILE_GRID_PA = 5.0  # the frames' shape: solved once per cell of this pressur
 PROFILE_NODE_V = 500.0  # ... at voltage nodes this far apart, interpolated between them
 PROFILE_GRID_V = 25.0  # ... (or once per cell of this voltage where a node has no taut state)
 _NO_EQUILIBRIUM = ("beyond_snap_through", "beyond_limit_pressure")
+
+
+# The lifetime's random stream: (seed, this), apart from the plant's noise stream.
+LIFETIME_STREAM = 23
 
 
 @dataclass(frozen=True)
@@ -214,6 +219,16 @@ class Plant:
         self._dome_volume = DomeVolume(settings.membrane, settings.water_column, true_state, profile_shape)
         self.dome_volume_m3 = 0.0  # the water the dome holds above the clamp plane (with a finite reservoir)
         self.faults = FaultInjector(settings.sim.faults, self._lock, self.start_s)
+        # A stochastic lifetime ([simulation.lifetime]): damage accumulated at the true field
+        # until it reaches this specimen's threshold, drawn from a stream of its own.
+        self.lifetime_law: LifetimeLaw | None = None
+        self.lifetime_threshold = math.inf
+        self.lifetime_damage = 0.0
+        life = getattr(settings.sim, "lifetime", None)
+        if life is not None:
+            self.lifetime_law = LifetimeLaw(life.shape, life.scale, life.reference_field, life.exponent)
+            stream = np.random.default_rng([settings.sim.seed, LIFETIME_STREAM])
+            self.lifetime_threshold = damage_threshold(self.lifetime_law, stream)
         add_listener = getattr(clock, "add_listener", None)
         if add_listener is not None:
             add_listener(lambda t_from, t_to: self._advance_locked(t_to))
@@ -263,11 +278,12 @@ class Plant:
                 t_next = min(t_next, self._t_s + self._substep_s())
                 if not (t_next > self._t_s):  # t + substep == t at huge bench times: one step
                     t_next = t_to
-            for when in [p[0] for p in self._pending] + self.faults.due_times():
+            for when in [p[0] for p in self._pending] + self.faults.due_times() + self._lifetime_due():
                 if self._t_s < when < t_next:
                     t_next = when
             self._step(t_next - self._t_s)
             self._t_s = t_next
+            self._check_lifetime()
             self._fire_pending()
             self._apply_faults(self.faults.check_plant(self._t_s, self._v_out))
             self._check_membrane()
@@ -314,7 +330,10 @@ class Plant:
 
     def _settled(self) -> bool:
         """True when the last step left the plant idle and nothing has changed it since, and
-        no after_s fault is due before the next step ends (a step would then change nothing)."""
+        no after_s fault is due before the next step ends (a step would then change nothing).
+        An ageing specimen under a field is never settled: its damage grows."""
+        if self._ageing():
+            return False
         settled = self._settled_state
         if settled is None or self.faults.due_times() or settled != self._state_signature():
             return False
@@ -349,11 +368,56 @@ class Plant:
             return self._waveform.step_s(MAX_SUBSTEP_S)
         return MAX_SUBSTEP_S
 
+    # ---- ageing ------------------------------------------------------------------------
+    def _ageing(self) -> bool:
+        return (
+            self.lifetime_law is not None
+            and self._membrane_state == "intact"
+            and not self._shorted
+            and self._v_out > 0.0
+        )
+
+    def true_field_v_per_m(self) -> float:
+        """The true field at the pole, V/m: the HV output over the stretched thickness H / (l1 l2)."""
+        with self._lock:
+            if self._membrane_state != "intact" or self._v_out <= 0.0:
+                return 0.0
+            return self._v_out * self._truth_now().area_stretch / self.settings.membrane.thickness_m
+
+    def _lifetime_due(self) -> list[float]:
+        """The bench time the damage reaches the threshold at the present field (a step ends there)."""
+        if not self._ageing():
+            return []
+        assert self.lifetime_law is not None
+        rate = self._damage_rate_per_s()
+        if rate <= 0.0:
+            return []
+        return [self._t_s + max(self.lifetime_threshold - self.lifetime_damage, 0.0) / rate]
+
+    def _damage_rate_per_s(self) -> float:
+        if not self._ageing():
+            return 0.0
+        assert self.lifetime_law is not None
+        return self.lifetime_law.damage_rate_per_s(self.true_field_v_per_m())
+
+    def _age(self, rate_per_s: float, dt_s: float) -> None:
+        """Add a step's damage (at the field at its start)."""
+        if rate_per_s > 0.0 and self._ageing():
+            self.lifetime_damage += rate_per_s * dt_s
+
+    def _check_lifetime(self) -> None:
+        """Break down once the damage has reached the specimen's threshold (after a step)."""
+        if self._ageing() and self.lifetime_damage >= self.lifetime_threshold * (1.0 - 1e-12):
+            self._log(f"lifetime reached: damage {self.lifetime_damage:.6g} at {self._v_out:.0f} V")
+            self.breakdown()
+
     def _step(self, dt_s: float) -> None:
+        damage_rate_per_s = self._damage_rate_per_s()
         self._step_amplifier(dt_s)
         self._step_stage(dt_s)
         if self._leak_rate_pa_per_s > 0 and self._head_pa() - self._leak_loss_pa > 0:
             self._leak_loss_pa = min(self._head_pa(), self._leak_loss_pa + self._leak_rate_pa_per_s * dt_s)
+        self._age(damage_rate_per_s, dt_s)
 
     # ---- generator and amplifier ------------------------------------------------------
     def set_generator(self, level_v: float, output_on: bool, load_ohm: float, waveform: Waveform | None = None) -> None:
