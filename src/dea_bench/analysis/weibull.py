@@ -237,6 +237,11 @@ def plot_weibull(
         ax.set_yticklabels([f"{p:g}" for p in percents])
         ax.set_ylim(float(weibull_y(0.003)), float(weibull_y(0.999)))
         ax.set_xlim(low_t, high_t)
+        from matplotlib.ticker import FuncFormatter, NullFormatter
+
+        plain = FuncFormatter(lambda value, _: f"{value:g}")
+        ax.xaxis.set_major_formatter(plain)  # 30, 40, 100, not 3 x 10^1
+        ax.xaxis.set_minor_formatter(plain if high_t / low_t < 20.0 else NullFormatter())
         ax.axhline(0.0, color="0.7", lw=0.6)  # 63.2 %: t = scale
         ax.set_xlabel(f"time to failure ({unit}, log scale: ln t)")
         ax.set_ylabel("failed, % (scale: ln(-ln(1 - F)))")
