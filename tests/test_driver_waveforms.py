@@ -328,3 +328,23 @@ def test_a_reset_after_commands_acts_before_the_next_command() -> None:
         assert len(sim.plant.faults.fired) == 1
     finally:
         sim.stop()
+
+
+def test_a_reset_while_a_waveform_runs_is_caught_by_read_back() -> None:
+    """*RST's sine is a sine too: the levels, the frequency and the load setting give it away."""
+    sim = simulated([{"kind": "reset", "after_s": 5.0}])
+    try:
+        gen, _ = generator(sim)
+        gen.configure_waveform(WaveformSetup("SIN", 2.0, 0.0, 3.0))
+        gen.set_output(True)
+        sim.plant.clock.sleep(1.0)
+        gen.verify_configuration()
+        sim.plant.clock.sleep(5.0)
+        assert sim.plant.hv_output_v == 0.0
+        with pytest.raises(InstrumentError) as info:
+            gen.verify_configuration()
+        text = str(info.value)
+        assert "HIGH? reads 0.5" in text and "FREQuency:FIXed? reads 1000000.0" in text and "not high-Z" in text
+        assert not gen.configured
+    finally:
+        sim.stop()

@@ -45,6 +45,7 @@ class LifetimeRow:
     status: str
     reason: str
     protocol: str
+    detail: str = ""  # run.json's detail: what the signature saw (current over the limit, a collapse)
 
     @property
     def ended(self) -> str:
@@ -62,6 +63,7 @@ class LifetimeRow:
             "status": self.status,
             "reason": self.reason,
             "protocol": self.protocol,
+            "detail": self.detail,
         }
 
 
@@ -157,6 +159,7 @@ def read_lifetime(run_dir: Path) -> LifetimeRow:
         status=status,
         reason=reason,
         protocol=str(info.get("protocol_name", "") or ""),
+        detail=str(info.get("detail", "") or ""),
     )
 
 
