@@ -19,11 +19,11 @@ from dea_bench.bench.identity import as_record, camera_identity, identify_at_ope
 from dea_bench.core.clock import Clock
 from dea_bench.drivers.camera import open_camera
 from dea_bench.drivers.function_generator import AFG3000
-from dea_bench.drivers.hv_amplifier import HVAmplifier
+from dea_bench.drivers.hv_amplifier import HVAmplifier, read_monitors
 from dea_bench.drivers.interlock import RelayInterlock
 from dea_bench.drivers.meter import ScpiMeter
 from dea_bench.drivers.pressure_head import ManualPressureHead, PressureHead, PressureTransducer, ZaberStage
-from dea_bench.drivers.transport import open_serial, open_visa
+from dea_bench.drivers.transport import SAFETY_POOL, open_serial, open_visa
 
 if TYPE_CHECKING:
     from dea_bench.bench.config import BenchConfig
@@ -68,8 +68,10 @@ class Instrument:
     addressed: bool = True
 
 
-def _visa(opening: Opening, name: str, label: str, section: Any) -> Any:
-    return open_visa(opening.address(name), name=label, visa_library=section.visa_library, timeout_s=section.timeout_s)
+def _visa(opening: Opening, name: str, label: str, section: Any, pool: str | None = None) -> Any:
+    return open_visa(
+        opening.address(name), name=label, visa_library=section.visa_library, timeout_s=section.timeout_s, pool=pool
+    )
 
 
 def _open_meter(opening: Opening, section: Any) -> ScpiMeter:
@@ -87,8 +89,17 @@ def _open_generator(opening: Opening, section: Any) -> AFG3000:
 
 
 def _open_interlock(opening: Opening, section: Any) -> RelayInterlock:
-    interlock = RelayInterlock(_visa(opening, "interlock", "interlock", section), channel=section.channel)
+    # The second HV-off path shares no session pool with the generator's: the relay and the
+    # meter session that verifies it are on the safety pool (docs/hv-seam.md).
+    interlock = RelayInterlock(_visa(opening, "interlock", "interlock", section, SAFETY_POOL), channel=section.channel)
     opening.devices["interlock"] = interlock
+    meter_section = opening.config.meter
+    voltage = opening.config.amplifier.settings().voltage_monitor
+    if meter_section is not None and voltage is not None:
+        meter = ScpiMeter(
+            _visa(opening, "meter", "interlock-path meter", meter_section, SAFETY_POOL), name="interlock-path meter"
+        )
+        interlock.attach_monitor(lambda: read_monitors(meter, voltage, None)[0], meter.close)
     identify_at_open("interlock", opening.addresses.get("interlock"), interlock.identify)
     interlock.make_safe()  # open until HV is enabled
     return interlock

@@ -13,6 +13,7 @@ the relay state back. `make_safe()` opens it and checks the read-back.
 from __future__ import annotations
 
 import logging
+from collections.abc import Callable
 
 from dea_bench.core.errors import InstrumentError, LimitError
 from dea_bench.drivers.scpi import Identity, parse_bool_reply, parse_idn
@@ -37,6 +38,19 @@ class RelayInterlock:
         self.channel = channel
         self.name = name
         self.identity: Identity | None = None
+        self._monitor: Callable[[], float | None] | None = None
+        self._monitor_close: Callable[[], None] | None = None
+
+    def attach_monitor(self, read_voltage_v: Callable[[], float | None], close: Callable[[], None]) -> None:
+        """Give this path a voltage-monitor reading of its own (a meter session on the interlock's
+        session pool), so that verifying the relay's HV off does not need the generator path's
+        sessions; `close` releases it with the interlock."""
+        self._monitor, self._monitor_close = read_voltage_v, close
+
+    @property
+    def monitor(self) -> Callable[[], float | None] | None:
+        """The path's own voltage-monitor reading (V), None when it has none."""
+        return self._monitor
 
     def identify(self) -> Identity:
         """Ask `*IDN?`; any maker is accepted (the relay commands are plain SCPI)."""
@@ -73,5 +87,9 @@ class RelayInterlock:
             raise InstrumentError(f"{self.name}: relay {self.channel} still reads closed after ROUTe:OPEN")
 
     def close(self) -> None:
-        """Release the transport (does not make safe)."""
-        self._transport.close()
+        """Release the transport and the attached monitor's (does not make safe)."""
+        try:
+            self._transport.close()
+        finally:
+            if self._monitor_close is not None:
+                self._monitor_close()

@@ -219,6 +219,9 @@ def _release_manager(manager: Any) -> None:
             _MANAGER_USERS[id(manager)] = users
             return
         _MANAGER_USERS.pop(id(manager), None)
+        for key, pooled in list(_POOLS.items()):
+            if pooled is manager:
+                del _POOLS[key]
     manager.close()
 
 
@@ -375,14 +378,65 @@ class SerialTransport(BaseTransport):
         self._port.close()
 
 
+# The session pool of the second HV-off path (the interlock, the watchdog's sessions):
+# a VISA library instance and ResourceManager of its own, so that closing the shared one
+# (`pyvisa.ResourceManager("@py").close()`, the step loop's) does not close these.
+SAFETY_POOL = "safety"
+_POOLS: dict[tuple[str, str], Any] = {}
+
+
+def resource_manager(visa_library: str, pool: str | None = None) -> Any:
+    """The ResourceManager for `visa_library`: pyvisa's shared one, or `pool`'s own.
+
+    pyvisa keeps one library wrapper per (backend, library path) and one ResourceManager
+    per wrapper, so `pyvisa.ResourceManager("@py")` anywhere in the process returns (and
+    may close) the same one. A pool gets a second wrapper of the same backend and library,
+    made outside that cache, with its own ResourceManager session and (pyvisa-py) its own
+    session table: closing either manager leaves the other's sessions open. A pool's
+    manager is made again once every transport of it was closed (or it was closed).
+    """
+    import pyvisa
+    from pyvisa import highlevel
+
+    if pool is None:
+        return pyvisa.ResourceManager(visa_library) if visa_library else pyvisa.ResourceManager()
+    key = (visa_library, pool)
+    with _MANAGER_LOCK:
+        manager = _POOLS.get(key)
+        if manager is not None and getattr(manager, "_session", None) is not None:
+            return manager
+        shared = highlevel.open_visa_library(visa_library)
+        cls, path = type(shared), shared.library_path
+        registry = cls._registry
+        cached = registry.pop((cls, path), None)
+        try:
+            library = cls(path)  # not in the cache: a new wrapper, its own sessions
+        finally:
+            registry.pop((cls, path), None)
+            if cached is not None:
+                registry[(cls, path)] = cached
+        manager = pyvisa.ResourceManager(library)
+        _POOLS[key] = manager
+        return manager
+
+
 def open_visa(
-    address: str, *, name: str = "instrument", visa_library: str = "@py", timeout_s: float = 2.0
+    address: str,
+    *,
+    name: str = "instrument",
+    visa_library: str = "@py",
+    timeout_s: float = 2.0,
+    pool: str | None = None,
 ) -> VisaTransport:
-    """Open a VISA resource (`visa_library` "@py" = pyvisa-py, "" = the system VISA, e.g. NI)."""
+    """Open a VISA resource (`visa_library` "@py" = pyvisa-py, "" = the system VISA, e.g. NI).
+
+    `pool`: None for pyvisa's shared ResourceManager; a name (`SAFETY_POOL`) for a library
+    instance and ResourceManager of that pool's own (see `resource_manager`).
+    """
     import pyvisa
 
     try:
-        manager = pyvisa.ResourceManager(visa_library) if visa_library else pyvisa.ResourceManager()
+        manager = resource_manager(visa_library, pool)
     except (OSError, ValueError, pyvisa.errors.Error) as exc:
         raise InstrumentError(f"{name}: cannot load VISA library {visa_library!r}: {exc}") from exc
     _hold_manager(manager)

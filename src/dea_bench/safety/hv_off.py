@@ -6,8 +6,9 @@ So HV off is *verified*: the path's own state is read back (the HV output's
 reads open) and the amplifier's voltage monitor falls
 below a threshold within a bounded time. Only then does the record say `hv_off`. When
 the generator path cannot be verified, the interlock (an independent relay in the
-amplifier's HV-enable loop, on its own instrument session) is opened and verified the
-same way. If neither is verified the result says so, and the operator must switch the
+amplifier's HV-enable loop, on its own session pool) is opened and verified the same way,
+with the interlock's own meter session when it has one (`RelayInterlock.monitor`), so
+that neither path needs the other's sessions (docs/hv-seam.md). If neither is verified the result says so, and the operator must switch the
 amplifier off by hand.
 
 Every step is bounded: each instrument call by its transport timeout, the monitor
@@ -116,7 +117,7 @@ def remove_hv(
         amplifier.off_path,
         amplifier.output_reads_off,
         "output reads off",
-        amplifier,
+        amplifier.measured_voltage_v,
         clock,
         threshold_v,
         timeout_s,
@@ -131,8 +132,10 @@ def remove_hv(
             check.monitor,
         )
         errors = _attempt(interlock.open, "relay open")
+        # The interlock path's own monitor session when it has one (not the generator path's).
+        monitor = getattr(interlock, "monitor", None) or amplifier.measured_voltage_v
         check = _verify(
-            "interlock", interlock.is_open, "relay reads open", amplifier, clock, threshold_v, timeout_s, errors
+            "interlock", interlock.is_open, "relay reads open", monitor, clock, threshold_v, timeout_s, errors
         )
         attempts.append(check)
     result = HvOffResult(
@@ -157,7 +160,7 @@ def _verify(
     path: str,
     reads_off: Callable[[], bool],
     off_text: str,
-    amplifier: HvOutput,
+    monitor: Callable[[], float | None],
     clock: Clock,
     threshold_v: float,
     timeout_s: float,
@@ -170,14 +173,14 @@ def _verify(
         readback_ok = False
         readback = f"no read-back ({type(exc).__name__}: {exc})"
         errors = [*errors, readback]
-    monitor_ok, monitor, monitor_v = _watch_monitor(amplifier, clock, threshold_v, timeout_s)
-    if not monitor_ok and "unreadable" in monitor:
-        errors = [*errors, monitor]
-    return PathCheck(path, readback_ok and monitor_ok, readback, monitor, monitor_v, tuple(errors))
+    monitor_ok, monitor_text, monitor_v = _watch_monitor(monitor, clock, threshold_v, timeout_s)
+    if not monitor_ok and "unreadable" in monitor_text:
+        errors = [*errors, monitor_text]
+    return PathCheck(path, readback_ok and monitor_ok, readback, monitor_text, monitor_v, tuple(errors))
 
 
 def _watch_monitor(
-    amplifier: HvOutput, clock: Clock, threshold_v: float, timeout_s: float
+    read_voltage_v: Callable[[], float | None], clock: Clock, threshold_v: float, timeout_s: float
 ) -> tuple[bool, str, float | None]:
     """Read the voltage monitor until it is below `threshold_v`; return (ok, text, last V)."""
     deadline_s = clock.now() + timeout_s
@@ -186,7 +189,7 @@ def _watch_monitor(
     last_v: float | None = None
     while True:
         try:
-            reading = amplifier.measured_voltage_v()
+            reading = read_voltage_v()
             failures = 0
         except Exception as exc:
             failures += 1

@@ -19,7 +19,7 @@ from dea_bench.drivers.function_generator import AFG3000
 from dea_bench.drivers.hv_amplifier import AmplifierSettings, read_monitors
 from dea_bench.drivers.interlock import RelayInterlock
 from dea_bench.drivers.meter import ScpiMeter
-from dea_bench.drivers.transport import Transport, open_visa
+from dea_bench.drivers.transport import SAFETY_POOL, Transport, open_visa
 
 log = logging.getLogger(__name__)
 
@@ -115,6 +115,7 @@ def open_watchdog_sessions(
             name=f"watchdog {role.split('_')[-1]}",
             visa_library=section.visa_library,
             timeout_s=section.timeout_s,
+            pool=SAFETY_POOL,  # not the step loop's ResourceManager: closing that leaves these open
         )
 
     try:
