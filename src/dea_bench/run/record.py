@@ -205,24 +205,47 @@ def _cell(value: Any) -> str:
 class SyncedLog:
     """An append-only text file of whole lines, each flushed and fsync'ed as it is written.
 
-    Every line is also kept in memory. Before each write the file on disk is compared
-    with the one held open (inode and device): if it was deleted or replaced, it is
-    written anew from memory, so nothing logged is lost, and `damage` says what happened.
+    Every line is also kept in memory, with the file's size and its last line. Before each
+    write the file on disk is checked against them: the same file (inode and device), the
+    size written so far, and the last line read back. A file deleted, replaced, truncated
+    or overwritten in place is written anew from memory, so nothing logged is lost, and
+    `damage` says what happened. `verify()` compares the whole file (at the end). A write
+    that fails (a full disk, an I/O error) raises RecordLost and is kept in `damage`.
     """
 
     def __init__(self, path: Path) -> None:
         self.path = Path(path)
         self._lines: list[str] = []
+        self._size = 0  # bytes written (UTF-8)
         self.damage: list[str] = []
         self._handle: TextIO = open(self.path, "w", encoding="utf-8", newline="")
 
     def append(self, line: str) -> str | None:
-        """Write one line (with its newline) and sync it; return what was wrong with the file, if anything."""
+        """Write one line (with its newline) and sync it; return what was wrong with the file, if anything.
+
+        Raises RecordLost when the write itself fails (the line is kept in memory)."""
         problem = self._check()
         self._lines.append(line)
-        self._handle.write(line)
-        Recorder._sync(self._handle)
+        self._size += len(line.encode("utf-8"))
+        try:
+            self._handle.write(line)
+            Recorder._sync(self._handle)
+        except OSError as exc:
+            failure = f"{self.path.name}: write failed ({exc.strerror or exc})"
+            self.damage.append(failure)
+            log.error("record: %s", failure)
+            raise RecordLost(f"{self.path.parent}: {failure}") from exc
         return problem
+
+    def verify(self) -> str | None:
+        """Compare the whole file with what was written; restore it from memory if it differs."""
+        try:
+            on_disk = self.path.read_bytes()
+        except OSError:
+            on_disk = None
+        if on_disk == "".join(self._lines).encode("utf-8"):
+            return None
+        return self._restore(f"{self.path.name} {'is gone' if on_disk is None else 'differs from what was written'}")
 
     def _check(self) -> str | None:
         try:
@@ -230,24 +253,53 @@ class SyncedLog:
         except FileNotFoundError:
             on_disk = None
         held = os.fstat(self._handle.fileno())
-        if on_disk is not None and (on_disk.st_ino, on_disk.st_dev) == (held.st_ino, held.st_dev):
-            return None
-        problem = f"{self.path.name} was {'deleted' if on_disk is None else 'replaced'} during the run"
-        self._handle.close()
+        if on_disk is None or (on_disk.st_ino, on_disk.st_dev) != (held.st_ino, held.st_dev):
+            return self._restore(f"{self.path.name} was {'deleted' if on_disk is None else 'replaced'} during the run")
+        if on_disk.st_size != self._size:
+            return self._restore(
+                f"{self.path.name} was truncated or rewritten during the run "
+                f"({on_disk.st_size} bytes on disk, {self._size} written)"
+            )
+        if self._lines:
+            last = self._lines[-1].encode("utf-8")
+            try:
+                with open(self.path, "rb") as handle:
+                    handle.seek(self._size - len(last))
+                    tail = handle.read(len(last))
+            except OSError:
+                tail = b""
+            if tail != last:
+                return self._restore(
+                    f"{self.path.name} was overwritten in place during the run (its last line differs)"
+                )
+        return None
+
+    def _restore(self, problem: str) -> str:
+        try:
+            self._handle.close()
+        except OSError:
+            pass
         tmp = self.path.with_name(self.path.name + ".restore")
-        with open(tmp, "w", encoding="utf-8", newline="") as handle:
-            handle.writelines(self._lines)
-            Recorder._sync(handle)
-        os.replace(tmp, self.path)
+        try:
+            with open(tmp, "w", encoding="utf-8", newline="") as handle:
+                handle.writelines(self._lines)
+                Recorder._sync(handle)
+            os.replace(tmp, self.path)
+            problem += f"; rewritten from memory ({len(self._lines)} lines)"
+        except OSError as exc:
+            problem += f"; could not be rewritten ({exc.strerror or exc})"
         self._handle = open(self.path, "a", encoding="utf-8", newline="")
-        problem += f"; rewritten from memory ({len(self._lines)} lines)"
+        self._size = os.fstat(self._handle.fileno()).st_size
         self.damage.append(problem)
         log.error("record: %s", problem)
         return problem
 
     def close(self) -> None:
         """Close the file."""
-        self._handle.close()
+        try:
+            self._handle.close()
+        except OSError as exc:  # the last flush failed: verify() has said so
+            log.error("record: closing %s failed: %s", self.path.name, exc)
 
 
 class FrameWriter:
@@ -342,6 +394,7 @@ class Recorder:
         self._events: SyncedLog | None = None
         self._frames: FrameWriter | None = None
         self.rows_written = 0
+        self.write_failures: list[str] = []  # writes that failed (events, monitor.csv): the run is lost
 
     @property
     def info(self) -> dict[str, Any]:
@@ -385,11 +438,38 @@ class Recorder:
         unknown = set(row) - set(self.columns)
         if unknown:
             raise KeyError(f"steps.csv has no column(s) {sorted(unknown)}")
-        problem = self._steps.append(_csv_line([_cell(row.get(name)) for name in self.columns]))
-        self.rows_written += 1
+        try:
+            problem = self._steps.append(_csv_line([_cell(row.get(name)) for name in self.columns]))
+        finally:
+            self.rows_written += 1  # kept in memory, and rewritten with the file if it can be
+        if problem is None and self.write_failures:
+            problem = "; ".join(self.write_failures)
+        if problem is None and self._frames is not None and self._frames.failures:
+            problem = "frames: " + "; ".join(self._frames.failures)
         if problem is not None:  # the row is kept; the run must not go on writing into a folder being emptied
             self.update(record_damage=self.damage)
             raise RecordLost(f"{self.run_dir}: {problem}")
+
+    def note_write_failure(self, what: str) -> None:
+        """Keep a failed write of another part of the record (monitor.csv, the watchdog's
+        thread): the next step raises RecordLost, and the run's end says so."""
+        if what not in self.write_failures:
+            self.write_failures.append(what)
+            log.error("record: %s", what)
+
+    def verify(self) -> list[str]:
+        """At the end: every file against what was written to it (steps.csv and events.jsonl
+        in full), every frame written, every other write failure; return the problems."""
+        problems = list(self.write_failures)
+        for handle in (self._steps, self._events):
+            if handle is not None:
+                damage = handle.verify()
+                if damage is not None:
+                    problems.append(damage)
+        problems += [f"frames: {failure}" for failure in self.flush_frames()]
+        for handle in (self._steps, self._events):
+            problems += [d for d in (handle.damage if handle else []) if d not in problems]
+        return problems
 
     def event(self, kind: str, bench_time_s: float | None, level: str = "info", **data: Any) -> None:
         """Append one event (kind, level, bench and wall time, data) to events.jsonl, synced."""
@@ -400,7 +480,12 @@ class Recorder:
             return
         # Never raises for a replaced file (events are written on the way out too): the
         # file is rewritten and the damage is in run.json at the end.
-        if self._events.append(text + "\n") is not None:
+        try:
+            damaged = self._events.append(text + "\n") is not None
+        except RecordLost as exc:  # never raises: the next step does, and the end says so
+            self.note_write_failure(self._events.damage[-1] if self._events.damage else str(exc))
+            damaged = True
+        if damaged:
             self.update(record_damage=self.damage)
 
     def exception(self, kind: str, bench_time_s: float | None, exc: BaseException) -> None:
@@ -440,11 +525,23 @@ class Recorder:
         frame_failures = self.flush_frames()
         if frame_failures:
             fields = {**fields, "frame_failures": frame_failures}
-        if self.damage:
-            fields = {**fields, "record_damage": self.damage}
+        damage = [*self.damage, *(f for f in self.write_failures if f not in self.damage)]
+        if damage:
+            fields = {**fields, "record_damage": damage}
         self._info.update(fields)
         self._info.update(status=status, reason=reason, end_time=utc_now(), steps_recorded=self.rows_written)
-        write_json_atomic(self.run_dir / "run.json", self._info)
+        path = self.run_dir / "run.json"
+        try:
+            write_json_atomic(path, self._info)
+        except OSError as exc:  # a full disk has no room for the temporary file: rewrite in place
+            log.error("record: run.json could not be replaced (%s): rewriting it in place", exc)
+            text = json.dumps(self._info, indent=2, default=_json_default) + "\n"
+            try:
+                with open(path, "w", encoding="utf-8") as out:
+                    out.write(text)
+                    Recorder._sync(out)
+            except OSError as again:
+                raise RecordLost(f"{path}: the run's end could not be written ({again.strerror or again})") from again
         for handle in (self._steps, self._events):
             if handle is not None:
                 handle.close()

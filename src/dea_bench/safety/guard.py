@@ -636,7 +636,9 @@ class BenchGuard:
                 status, reason = "completed", "completed"
             except SafetyAbort as exc:
                 self.hv_off_now()
-                status, reason, detail = "aborted", exc.reason, exc.detail
+                # A lost record (the watchdog's monitor.csv) fails the run, as a lost steps.csv does.
+                status = "failed" if exc.reason == "record_lost" else "aborted"
+                reason, detail = exc.reason, exc.detail
                 self.look()
             except KeyboardInterrupt as exc:
                 self.hv_off_now()
@@ -667,6 +669,9 @@ class BenchGuard:
                 self._monitor_log.close()
         except Exception as exc:  # the figures are evidence, not safety: the record must still finish
             log.warning("could not close the watchdog: %s", exc)
+        failure = None if self._monitor_log is None else self._monitor_log.failure
+        if failure is not None:
+            self.recorder.note_write_failure(failure)
         if self._watchdog_stats:
             self.recorder.update(watchdog=self._watchdog_stats[-1] | {"runs": len(self._watchdog_stats)})
 
@@ -710,6 +715,12 @@ class BenchGuard:
                 self.recorder.save_frame(self.last_image, "abort")
             except Exception as exc:  # the frame is evidence, not safety: keep finishing
                 log.warning("could not save the abort frame: %s", exc)
+        lost = self.recorder.verify()  # every file against what was written, every failed write
+        if lost:
+            self.event("record_lost", level="error", problems=lost)
+            if reason not in ("hv_off_unverified", "make_safe_failed", "record_lost"):
+                detail = f"{reason}: {detail}; RECORD LOST: {'; '.join(lost)}"
+                status, reason = "failed", "record_lost"
         self.recorder.finish(
             status,
             reason,

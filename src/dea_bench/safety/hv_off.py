@@ -8,8 +8,8 @@ below a threshold within a bounded time. Only then does the record say `hv_off`.
 the generator path cannot be verified, the interlock (an independent relay in the
 amplifier's HV-enable loop, on its own session pool) is opened and verified the same way,
 with the interlock's own meter session when it has one (`RelayInterlock.monitor`), so
-that neither path needs the other's sessions (docs/hv-seam.md). If neither is verified the result says so, and the operator must switch the
-amplifier off by hand.
+that neither path needs the other's sessions (docs/hv-seam.md). If neither is verified
+the result says so, and the operator must switch the amplifier off by hand.
 
 Every step is bounded: each instrument call by its transport timeout, the monitor
 watch by `timeout_s` of bench time and a wall-clock limit, and an unreadable monitor is

@@ -88,7 +88,7 @@ class Sample(NamedTuple):
 class Trip:
     """Why and when the watchdog switched the HV off, and whether its own HV off read back off."""
 
-    reason: str  # "breakdown", "overvoltage" or "watchdog_lost"
+    reason: str  # "breakdown", "overvoltage", "watchdog_lost" or "record_lost" (monitor.csv)
     detail: str
     time_s: float
     output_off: bool
@@ -123,9 +123,18 @@ class MonitorLog:
         self._oldest_s: float | None = None  # bench time of the oldest unsynced sample
         self._oldest_wall_s = 0.0
         self.rows = 0
+        self.failure: str | None = None  # the first write that failed (a full disk): nothing more is written
         if new:
-            self._handle.write(",".join(MONITOR_COLUMNS) + "\n")
+            try:
+                self._handle.write(",".join(MONITOR_COLUMNS) + "\n")
+            except OSError as exc:
+                self._failed(exc)
             self.sync(wait=True)
+
+    def _failed(self, exc: OSError) -> None:
+        if self.failure is None:
+            self.failure = f"{self.path.name}: write failed ({exc.strerror or exc})"
+            log.error("watchdog: %s", self.failure)
 
     def add(self, sample: Sample) -> None:
         """Keep one sample; write and sync the block once its oldest sample is SYNC_EVERY_S old."""
@@ -137,7 +146,18 @@ class MonitorLog:
             self.sync()
 
     def sync(self, wait: bool = False) -> None:
-        """Write what is kept and flush it; fsync it now with `wait`, else on the log's thread."""
+        """Write what is kept and flush it; fsync it now with `wait`, else on the log's thread.
+
+        Never raises for a failed write: `failure` says what failed (the watchdog trips on it)."""
+        try:
+            self._sync(wait)
+        except OSError as exc:
+            self._failed(exc)
+
+    def _sync(self, wait: bool) -> None:
+        if self.failure is not None or self._handle.closed:
+            self._samples = []
+            return
         if self._samples:
             self._handle.writelines(
                 f"{t!r},{v!r},{'' if m is None or not -math.inf < m < math.inf else repr(float(m))},"
@@ -158,7 +178,10 @@ class MonitorLog:
     def _fsync(self) -> None:
         with self._fsync_lock:
             if not self._handle.closed:
-                os.fsync(self._handle.fileno())
+                try:
+                    os.fsync(self._handle.fileno())
+                except OSError as exc:
+                    self._failed(exc)
 
     def _fsync_loop(self) -> None:
         while True:
@@ -173,7 +196,10 @@ class MonitorLog:
         if not self._handle.closed:
             self.sync(wait=True)
             with self._fsync_lock:
-                self._handle.close()
+                try:
+                    self._handle.close()
+                except OSError as exc:  # its last flush failed
+                    self._failed(exc)
             self._fsync_due.set()  # the thread sees the close and ends
             if self._fsyncer is not None:
                 self._fsyncer.join(timeout=5.0)
@@ -390,6 +416,10 @@ class Watchdog:
             release_v = self._release_below_v
         if self.monitor_log is not None:
             self.monitor_log.add(sample)
+            if self.monitor_log.failure is not None and not already:
+                # The record of what the HV did is being lost: HV off now, the run fails.
+                self._trip_locked("record_lost", f"the watchdog's {self.monitor_log.failure}", t_s)
+                return
         if not already:
             verdict = judge(sample.setpoint_v, expected_v, monitor_v, current_a, self.limits, "the watchdog")
             if verdict is not None:
