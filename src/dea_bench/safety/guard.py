@@ -436,10 +436,14 @@ class BenchGuard:
             self.abort("stop_requested", "the stop event was set")
         amplifier = self.bench.amplifier
         setpoint_v = float(amplifier.setpoint_v or 0.0)  # None (unknown) only before configure
-        monitor_v, current_a = self._monitors()
+        monitor_v, current_a, read_s, sample_setpoint_v = self._monitors()
+        if sample_setpoint_v is not None:
+            setpoint_v = sample_setpoint_v
         if current_a is not None:
             self.current_max_a = current_a if self.current_max_a is None else max(self.current_max_a, current_a)
-        verdict = judge(setpoint_v, self.output.at(self.clock.now()), monitor_v, current_a, self.signature_limits())
+        # Judged against the output expected when the monitors were read, not now: a sample
+        # a slow watchdog took a period ago, mid-ramp, is no collapse (issue 27: 1-2 Hz).
+        verdict = judge(setpoint_v, self.output.at(read_s), monitor_v, current_a, self.signature_limits())
         if verdict is not None:
             self.abort(*verdict)
         pressure_pa = self._check_pressure(fresh_pressure)
@@ -448,19 +452,18 @@ class BenchGuard:
             self._check_slow_instruments()
         return Readings(current_a, monitor_v, pressure_pa)
 
-    def _monitors(self) -> tuple[float | None, float | None]:
-        """(voltage monitor V, current A): the watchdog's last sample while it samples (it read
-        them within one period, on its own session: a second query would tell nothing new),
-        else one scan of the step loop's own meter session."""
+    def _monitors(self) -> tuple[float | None, float | None, float, float | None]:
+        """(voltage monitor V, current A, bench time read, the setpoint then or None): the
+        watchdog's last sample while it samples (it read them within one period, on its own
+        session: a second query would tell nothing new) if it was taken since the setpoint
+        last changed, else one scan of the step loop's own meter session."""
         watchdog = self.watchdog
         if watchdog is not None:
             sample = watchdog.latest(max_age_s=watchdog.period_s)
-            if sample is not None:
-                return sample.monitor_v, sample.current_a
-        result: tuple[float | None, float | None] = self.call(
-            "amplifier monitors", self.bench.amplifier.measured_monitors
-        )
-        return result
+            if sample is not None and sample.time_s >= self.output.since_s:
+                return sample.monitor_v, sample.current_a, sample.time_s, sample.setpoint_v
+        monitor_v, current_a = self.call("amplifier monitors", self.bench.amplifier.measured_monitors)
+        return monitor_v, current_a, self.clock.now(), None
 
     def _check_pressure(self, fresh: bool) -> float | None:
         transducer = getattr(self.bench, "transducer", None)

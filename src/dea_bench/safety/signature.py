@@ -82,8 +82,13 @@ class OutputTrajectory:
         self._since_s = t_s
         self.setpoint_v = setpoint_v
 
+    @property
+    def since_s(self) -> float:
+        """Bench time of the last `set` (`at` is exact from then on, not before it)."""
+        return self._since_s
+
     def at(self, t_s: float) -> float:
-        """Return the output expected at bench time `t_s` (V)."""
+        """Return the output expected at bench time `t_s` (V), for `t_s` at or after `since_s`."""
         elapsed_s = t_s - self._since_s
         reach_v = self.slew_v_per_s * elapsed_s if elapsed_s > 0.0 else 0.0  # an infinite slew: 0 at the set
         if self.setpoint_v >= self._from_v:

@@ -18,6 +18,10 @@ FaultKind = Literal["breakdown", "leak", "rupture", "timeout", "garbled", "camer
 InstrumentName = Literal["function_generator", "meter", "interlock", "pressure_head", "transducer", "camera"]
 
 TRIGGERS = ("at_voltage", "after_s", "after_commands")
+# The simulated camera's bench time per grab, at most: a camera slower than one frame a
+# second is none a run can use (every step grabs its frames, and the run, the watchdog's
+# samples included, waits through each grab: "1h" made a 9-step dry run take 30 min).
+MAX_FRAME_INTERVAL_S = 1.0
 # Kinds that act on one instrument, and which instruments they may act on.
 _KIND_INSTRUMENTS: dict[str, tuple[str, ...]] = {
     "timeout": ("function_generator", "meter", "interlock", "pressure_head", "transducer"),
@@ -122,6 +126,16 @@ class CameraSceneConfig(BaseModel):
     texture_px: float = Field(default=8.0, ge=1, le=500, description="backdrop texture blotch size, px")
     highlight_grey: float = Field(default=90.0, ge=0, le=255, description="peak of the dome's specular highlight")
     jpeg_quality: int | None = Field(default=None, ge=1, le=100)
+
+    @field_validator("frame_interval_s")
+    @classmethod
+    def _bounded_grab(cls, value: float) -> float:
+        if not (0.0 <= value <= MAX_FRAME_INTERVAL_S):
+            raise ValueError(
+                f"must be 0 to {MAX_FRAME_INTERVAL_S:g} s (bench time per grab: a run waits through every "
+                "grab, so a slower camera is none a run can use)"
+            )
+        return value
 
 
 class SimulationConfig(BaseModel):
