@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import threading
 from pathlib import Path
+from types import SimpleNamespace
 from typing import Any
 
 import pytest
@@ -95,7 +96,9 @@ def api() -> ModelApi:
     return ModelApi.default()
 
 
-def run_on_simulated_bench(tmp_path: Path, api: ModelApi, bench_text: str, protocol_text: str = PROTOCOL) -> Any:
+def run_on_simulated_bench(
+    tmp_path: Path, api: ModelApi, bench_text: str, protocol_text: str = PROTOCOL, measure: Any = None
+) -> Any:
     """Run the protocol; return (result, plant state at the end, run folder)."""
     (tmp_path / "p.toml").write_text(protocol_text)
     (tmp_path / "bench.toml").write_text(bench_text)
@@ -107,7 +110,7 @@ def run_on_simulated_bench(tmp_path: Path, api: ModelApi, bench_text: str, proto
         run_dir, protocol_path=tmp_path / "p.toml", protocol_text=protocol.text, bench_path=None, bench_text=None
     )
     try:
-        result = run_protocol(protocol, bench, recorder, clock, threading.Event(), api=api)
+        result = run_protocol(protocol, bench, recorder, clock, threading.Event(), api=api, measure=measure)
         clock.sleep(0.5)  # let a live output show itself: 1.5 kV slews down in 0.15 s
         plant = bench.plant
         end = {"hv_v": plant.hv_output_v, "generator_on": plant.hv_output_enabled, "interlock": plant.interlock_closed}
@@ -159,14 +162,23 @@ def test_a_pressure_head_that_stops_answering_mid_run_aborts(tmp_path: Path, api
     assert end["hv_v"] <= THRESHOLD_V and read_run(run_dir)["hv_off"]["verified"]
 
 
-def test_a_camera_that_never_measures_aborts_after_three_energized_steps(tmp_path: Path, api: ModelApi) -> None:
+def test_a_camera_that_stops_measuring_aborts_after_three_energized_steps(tmp_path: Path, api: ModelApi) -> None:
+    """The 0 kV look before the HV is measurable (a 1x1 camera is refused there: see
+    tests/test_no_blind_energizing.py); every frame after it is not."""
     protocol = PROTOCOL.replace(
         'steps = ["0.5kV", "1kV", "1.5kV"]', 'steps = ["0kV", "0.25kV", "0.5kV", "0.75kV", "1kV"]'
     )
-    one_pixel = BENCH.format(interlock=INTERLOCK, faults="").replace(
-        "width = 640\nheight = 480", "width = 1\nheight = 1"
-    )
-    result, end, run_dir = run_on_simulated_bench(tmp_path, api, one_pixel, protocol)
+    calls: list[int] = []
+
+    def measure(images: list[Any], *, pipe_radius_m: float) -> Any:
+        calls.append(len(images))
+        quality = "ok" if len(calls) == 1 else "dark"
+        return SimpleNamespace(
+            quality=quality, detail="", apex_deflection_m=1e-3, apex_uncertainty_m=1e-5, metres_per_pixel=1e-4
+        )
+
+    bench_text = BENCH.format(interlock=INTERLOCK, faults="")
+    result, end, run_dir = run_on_simulated_bench(tmp_path, api, bench_text, protocol, measure)
     assert (result.status, result.reason, result.exit_code) == ("aborted", "vision_lost", 3)
     rows = read_steps(run_dir)
     assert [float(r["voltage_set_v"]) for r in rows] == [0.0, 250.0, 500.0, 750.0]  # 0 V is not counted

@@ -74,6 +74,8 @@ class Verdict:
 
 
 OK = Verdict(Level.OK)
+# The reason a case stops before its HV is enabled: its frame at 0 kV cannot be measured.
+VISION_BLIND = "vision_blind"
 
 
 def run_protocol(
@@ -278,6 +280,30 @@ class BalloonLoop:
         readings = guard.wait(settling.settle)
         guard.hold_pressure(LeakCheck(step.pressure_pa, self.safety.leak_threshold, self._dome_gone))
         guard.event("pressure_settled", pressure_set_pa=step.pressure_pa, pressure_measured_pa=readings.pressure_pa)
+        self._look_before_energizing(step)
+
+    def _look_before_energizing(self, step: Step) -> None:
+        """No energizing blind: with the pressure set and the HV off, one frame at 0 kV must be
+        measurable, or the run stops here (`vision_blind`) before the case's HV is enabled.
+
+        A flat membrane (no dome where the model predicts none at rest) is a measurable scene."""
+        guard = self.guard
+        images = guard.grab(1)
+        measurement = self.measure(images, pipe_radius_m=step.radius_m)
+        quality = str(measurement.quality)
+        detail = str(getattr(measurement, "detail", "") or "")
+        guard.event("frame_at_0kv", case=step.case, vision_quality=quality, detail=detail)
+        if quality == "ok":
+            return
+        at_rest_m = apex_at_rest_m(step, self.checks)
+        if quality == "no_dome" and (at_rest_m is None or at_rest_m <= self.safety.max_jump):
+            return
+        shape = "x".join(str(n) for n in reversed(getattr(images[-1], "shape", ())[:2])) or "?"
+        guard.abort(
+            VISION_BLIND,
+            f"the camera's frame at 0 kV ({shape} px) cannot be measured (vision quality {quality!r}"
+            f"{': ' + detail if detail else ''}): HV not enabled; fix the view or the [camera] section",
+        )
 
     def _correct_head(self, step: Step, check: StepCheck, from_v: float) -> None:
         """After a step's ramp, before its dwell: the dome grew (or shrank) with the voltage, and
