@@ -19,6 +19,7 @@ from collections.abc import Sequence
 
 from dea_bench import __version__
 from dea_bench.core.errors import ConfigError, DeaBenchError, UsageError
+from dea_bench.core.interrupts import Terminated
 
 # command name: (module in dea_bench.commands, one-line help shown by `dea-bench --help`)
 COMMANDS = {
@@ -78,9 +79,12 @@ def build_parser(argv: Sequence[str] | None = None) -> Parser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run `dea-bench` with `argv`; return the exit code (130 for a Ctrl-C before a run started)."""
+    """Run `dea-bench` with `argv`; return the exit code (130 for a Ctrl-C, 143 for a SIGTERM, before a run started)."""
     try:
         return _main(argv)
+    except Terminated:  # SIGTERM before a run started (a claimed folder's run.json says so)
+        print("dea-bench: terminated (SIGTERM) before the run started; nothing was energized", file=sys.stderr)
+        return 143
     except KeyboardInterrupt:  # a started run handles its own Ctrl-C and returns its result
         print("dea-bench: interrupted (Ctrl-C); no run was in progress", file=sys.stderr)
         return 130

@@ -19,11 +19,18 @@ from typing import Any
 from dea_bench.bench.config import BenchConfig, load_bench
 from dea_bench.bench.open import Bench
 from dea_bench.core.clock import Clock, RealClock, VirtualClock
-from dea_bench.core.errors import InstrumentError, UsageError
+from dea_bench.core.errors import InstrumentError
 from dea_bench.core.interrupts import sigterm_stops
 from dea_bench.protocols.common import ProtocolCheck, ProtocolKind, Report, RunContext
 from dea_bench.protocols.registry import kind_of_run, load_any
-from dea_bench.run.record import Recorder, check_free_space, claim_run_dir, default_run_dir, release_run_dir
+from dea_bench.run.record import (
+    Recorder,
+    check_free_space,
+    claim_run_dir,
+    default_run_dir,
+    release_run_dir,
+    stopped_before_start,
+)
 from dea_bench.safety.guard import RunResult
 from dea_bench.safety.watchdog_check import current_monitor_problems, measure_rate, rate_problems, watchdog_rate_check
 
@@ -162,34 +169,33 @@ def execute_run(
     if check.problems:
         return Refused(check.problems)
     clock = clock or choose_clock(config, realtime)
-    # Claimed before anything opens: an unwritable, busy or non-empty folder is found now.
-    run_dir = claim_run_dir(Path(out_dir) if out_dir is not None else default_run_dir(Path("runs"), protocol.name))
-    try:
-        check_free_space(run_dir, kind.run_size_bytes(protocol, config))
-    except UsageError:
-        release_run_dir(run_dir)
-        raise
-    display, window = _live_display(kind, protocol, stream if table else None, live, plot, table)
     made: list[Recorder] = []
-
-    def make_recorder(**kwargs: Any) -> Recorder:
-        recorder = run_recorder(run_dir, protocol.path, protocol.text, _bench_path(bench), **kwargs)
-        if isinstance(bench, BenchConfig):  # not a file: record the configuration itself
-            recorder.update(bench={"path": BENCH_GIVEN_IN_PYTHON, "content": bench.model_dump_json()})
-        made.append(recorder)
-        return recorder
-
     on_main = threading.current_thread() is threading.main_thread()
     stops: Any = sigterm_stops() if stop_event is None and on_main else nullcontext(stop_event or threading.Event())
+    # SIGTERM stops from before the claim on: the folder is never left "claimed" (issue 27).
     with stops as event:
-        context = RunContext(
-            protocol, config, clock, run_dir, event, make_recorder, display, on_step, check, _refuse_on(clock)
-        )
+        # Claimed before anything opens: an unwritable, busy or non-empty folder is found now.
+        run_dir = claim_run_dir(Path(out_dir) if out_dir is not None else default_run_dir(Path("runs"), protocol.name))
         try:
+            check_free_space(run_dir, kind.run_size_bytes(protocol, config))
+            display, window = _live_display(kind, protocol, stream if table else None, live, plot, table)
+
+            def make_recorder(**kwargs: Any) -> Recorder:
+                recorder = run_recorder(run_dir, protocol.path, protocol.text, _bench_path(bench), **kwargs)
+                if isinstance(bench, BenchConfig):  # not a file: record the configuration itself
+                    recorder.update(bench={"path": BENCH_GIVEN_IN_PYTHON, "content": bench.model_dump_json()})
+                made.append(recorder)
+                return recorder
+
+            context = RunContext(
+                protocol, config, clock, run_dir, event, make_recorder, display, on_step, check, _refuse_on(clock)
+            )
             outcome = kind.execute(context)
+        except KeyboardInterrupt as exc:  # Ctrl-C or SIGTERM before the run started: run.json says so
+            stopped_before_start(run_dir, getattr(exc, "reason", "interrupted"))
+            raise
         except BaseException:
-            if not made:
-                release_run_dir(run_dir)  # a bench that cannot open leaves no run folder
+            release_run_dir(run_dir)  # a bench that cannot open leaves no run folder
             raise
     if outcome.result is None:
         release_run_dir(run_dir)

@@ -158,15 +158,51 @@ def claim_run_dir(run_dir: Path) -> Path:
     return run_dir
 
 
+def _claimed(run_dir: Path) -> dict[str, Any] | None:
+    """run.json's claim when no run has started in the folder (status "claimed"), else None."""
+    try:
+        info = json.loads((run_dir / "run.json").read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+    return info if isinstance(info, dict) and info.get("status") == "claimed" else None
+
+
 def release_run_dir(run_dir: Path) -> None:
     """Give back a claimed folder that no run started in (the bench did not open)."""
     run_dir = Path(run_dir)
+    if _claimed(run_dir) is None:
+        return
     try:
-        if json.loads((run_dir / "run.json").read_text(encoding="utf-8")).get("status") == "claimed":
-            (run_dir / "run.json").unlink()
-            run_dir.rmdir()  # only if empty: anything else in it stays
-    except (OSError, ValueError):
+        (run_dir / "run.json").unlink()
+        if (run_dir / "frames").is_dir():
+            (run_dir / "frames").rmdir()  # only if empty
+        run_dir.rmdir()  # only if empty: anything else in it stays
+    except OSError:
         pass
+
+
+def stopped_before_start(run_dir: Path, reason: str) -> None:
+    """A claimed folder whose run a Ctrl-C or SIGTERM stopped before it started: run.json says
+    so (status "aborted", nothing energized), never "claimed" for ever."""
+    run_dir = Path(run_dir)
+    claim = _claimed(run_dir)
+    if claim is None:
+        return
+    what = "SIGTERM" if reason == "sigterm" else "Ctrl-C"
+    try:
+        write_json_atomic(
+            run_dir / "run.json",
+            claim
+            | {
+                "status": "aborted",
+                "reason": reason,
+                "detail": f"{what} before the run started: nothing was energized, no step recorded",
+                "end_time": utc_now(),
+                "steps_recorded": 0,
+            },
+        )
+    except OSError as exc:
+        log.error("run folder %s: could not record the stop before the start: %s", run_dir, exc)
 
 
 def write_json_atomic(path: Path, data: dict[str, Any]) -> None:

@@ -637,25 +637,26 @@ class BenchGuard:
                 start()
                 detail = body()
                 status, reason = "completed", "completed"
+            # Each ending is named first, then the HV removed with a second Ctrl-C or SIGTERM
+            # deferred: the first stop's reason is the record's (issue 27).
             except SafetyAbort as exc:
-                self.hv_off_now()
                 # A lost record (the watchdog's monitor.csv) fails the run, as a lost steps.csv does.
                 status = "failed" if exc.reason == "record_lost" else "aborted"
                 reason, detail = exc.reason, exc.detail
-                self.look()
+                self._stop_now(look=True)
             except KeyboardInterrupt as exc:
-                self.hv_off_now()
                 status, reason = "aborted", getattr(exc, "reason", "interrupted")
                 detail = "SIGTERM received" if reason == "sigterm" else "Ctrl-C (KeyboardInterrupt)"
-                self.look()
+                self._stop_now(look=True)
             except RecordLost as exc:
-                self.hv_off_now()
                 status, reason, detail = "failed", "record_lost", str(exc)
+                self._stop_now(look=False)
             except Exception as exc:
-                self.hv_off_now()
                 status, reason, detail = "failed", "exception", f"{type(exc).__name__}: {exc}"
+                self._stop_now(look=False)
                 self.recorder.exception("exception", self.now(), exc)
-                self.look()
+                with signals_deferred():
+                    self.look()
         finally:
             self.stop_event.set()  # a late SIGTERM now finds the run stopping and is ignored
             with signals_deferred():  # nor may Ctrl-C cut the shutdown or the record short
@@ -663,6 +664,18 @@ class BenchGuard:
                 self._finish_watchdog()
                 result = finish(status, reason, detail, failures)
         return result
+
+    def _stop_now(self, look: bool) -> None:
+        """HV off now (and one look, with `look`), a second Ctrl-C or SIGTERM ignored meanwhile;
+        one that came before the deferral took hold is dropped: the shutdown follows anyway."""
+        self.stop_event.set()  # a SIGTERM now finds the run stopping and is ignored
+        try:
+            with signals_deferred():
+                self.hv_off_now()
+                if look:
+                    self.look()
+        except KeyboardInterrupt:
+            log.warning("a second stop while the HV was being removed: ignored (the first one's record stands)")
 
     def _finish_watchdog(self) -> None:
         """After the bench is safe (its discharge recorded): stop the watchdog, record its figures."""
