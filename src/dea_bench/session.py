@@ -20,7 +20,7 @@ from dea_bench.bench.config import BenchConfig, load_bench
 from dea_bench.bench.open import Bench
 from dea_bench.core.clock import Clock, RealClock, VirtualClock
 from dea_bench.core.errors import InstrumentError
-from dea_bench.core.interrupts import sigterm_stops
+from dea_bench.core.interrupts import Terminated, sigterm_stops
 from dea_bench.protocols.common import ProtocolCheck, ProtocolKind, Report, RunContext
 from dea_bench.protocols.registry import kind_of_run, load_any
 from dea_bench.run.record import (
@@ -191,11 +191,11 @@ def execute_run(
                 protocol, config, clock, run_dir, event, make_recorder, display, on_step, check, _refuse_on(clock)
             )
             outcome = kind.execute(context)
-        except KeyboardInterrupt as exc:  # Ctrl-C or SIGTERM before the run started: run.json says so
-            stopped_before_start(run_dir, getattr(exc, "reason", "interrupted"))
+        except Terminated:  # SIGTERM before the run started: run.json says so, for whoever sent it
+            stopped_before_start(run_dir, Terminated.reason)
             raise
         except BaseException:
-            release_run_dir(run_dir)  # a bench that cannot open leaves no run folder
+            release_run_dir(run_dir)  # a bench that cannot open (or a Ctrl-C) leaves no run folder
             raise
     if outcome.result is None:
         release_run_dir(run_dir)

@@ -182,7 +182,7 @@ def release_run_dir(run_dir: Path) -> None:
 
 
 def stopped_before_start(run_dir: Path, reason: str) -> None:
-    """A claimed folder whose run a Ctrl-C or SIGTERM stopped before it started: run.json says
+    """A claimed folder whose run a signal (SIGTERM) stopped before it started: run.json says
     so (status "aborted", nothing energized), never "claimed" for ever."""
     run_dir = Path(run_dir)
     claim = _claimed(run_dir)
