@@ -160,14 +160,23 @@ def _step(entry: Instrument, driver: Any, method: str) -> Callable[[], None]:
 
 
 def _run_guarded(steps: list[tuple[str, Callable[[], None]]], what: str) -> list[Exception]:
+    """Run each step whatever the others did; return what failed. One readable line per failure
+    on the terminal (the record keeps them too); the traceback at DEBUG only (`-vv`)."""
     failures: list[Exception] = []
     for name, step in steps:
         try:
             step()
         except Exception as exc:  # keep going: the next instrument matters as much
-            log.exception("%s failed for %s", what, name)
+            log.error("%s failed for %s: %s", what, name, one_line(exc))
+            log.debug("%s failed for %s: the traceback", what, name, exc_info=True)
             failures.append(exc)
     return failures
+
+
+def one_line(exc: BaseException) -> str:
+    """`Type: message` on one line (an instrument's reply may hold line breaks)."""
+    text = " ".join(str(exc).split())
+    return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
 
 
 def open_bench(
