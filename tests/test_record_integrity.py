@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import errno
 import os
+import threading
 from pathlib import Path
 from typing import Any
 
@@ -16,6 +17,11 @@ import dea_bench as db
 from dea_bench.run import record
 from dea_bench.run.record import check_record, read_events, read_run, read_steps
 from dea_bench.safety import watchdog
+from dea_bench.safety.signature import SignatureLimits
+
+LIMITS = SignatureLimits(
+    current_limit_a=800e-6, monitor_collapse=0.5, monitor_check_above_v=200.0, monitor_over=0.2, slew_rate_v_per_s=1e4
+)
 
 PROTOCOL = """
 name = "record-integrity"
@@ -165,3 +171,61 @@ def test_a_monitor_log_write_that_fails_never_raises_into_the_watchdog(
     log.sync(wait=True)  # would raise into the sampler's thread before
     log.close()
     assert log.failure == "monitor.csv: write failed (No space left on device)"
+
+
+def test_a_failed_monitor_csv_write_trips_the_watchdog_thread_which_stays_alive(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """On a real clock the watchdog samples in a thread: a full disk under monitor.csv is a
+    trip with reason record_lost (HV off on its own sessions), not a dead thread."""
+
+    class Clock:  # no `every`: the watchdog samples in its thread
+        t = 0.0
+
+        def now(self) -> float:
+            return self.t
+
+        def sleep(self, seconds: float) -> None:
+            self.t += max(seconds, 0.0)
+
+    class Sessions:
+        timeout_s = 0.2
+
+        def __init__(self) -> None:
+            self.tripped = threading.Event()
+
+        def read(self) -> tuple[float, float]:
+            return 0.0, 1e-8
+
+        def trip(self) -> str:
+            self.tripped.set()
+            return "output reads off (test)"
+
+        def describe(self) -> dict[str, Any]:
+            return {}
+
+        def close(self) -> None:
+            pass
+
+    log = watchdog.MonitorLog(tmp_path / "monitor.csv")
+    real = watchdog.MonitorLog._sync
+
+    def sync(self: watchdog.MonitorLog, wait: bool) -> None:
+        if self.rows > 1:
+            raise enospc()
+        real(self, wait)
+
+    monkeypatch.setattr(watchdog.MonitorLog, "_sync", sync)
+    clock, sessions = Clock(), Sessions()
+    dog = watchdog.Watchdog(sessions, clock, LIMITS, monitor_log=log)
+    try:
+        dog.start(0.0)
+        clock.sleep(2.0)  # the thread is behind its grid: it samples at once, and its block is due
+        assert sessions.tripped.wait(5.0)
+        trip = dog.check()
+        assert trip is not None and trip.reason == "record_lost" and trip.output_off
+        assert "monitor.csv: write failed (No space left on device)" in trip.detail
+        assert dog._thread is not None and dog._thread.is_alive()  # not a silent death
+    finally:
+        dog.stop()
+        log.close()
