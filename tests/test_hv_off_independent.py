@@ -83,11 +83,13 @@ def api() -> ModelApi:
     return ModelApi.default()
 
 
-def run_breaking_at_2kv(tmp_path: Path, api: ModelApi, breaker: Callable[[], None]) -> tuple[Any, dict, Path]:
+def run_breaking_at_2kv(
+    tmp_path: Path, api: ModelApi, breaker: Callable[[], None], bench_text: str = BENCH
+) -> tuple[Any, dict, Path]:
     """Run to 2 kV, call `breaker` from the step's callback with the HV at 2 kV; return
     (result, the plant's true state after the run, the run folder)."""
     (tmp_path / "p.toml").write_text(PROTOCOL)
-    (tmp_path / "bench.toml").write_text(BENCH)
+    (tmp_path / "bench.toml").write_text(bench_text)
     protocol = load_protocol(tmp_path / "p.toml")
     clock = VirtualClock()
     bench = open_bench(load_bench(tmp_path / "bench.toml"), clock, protocol.membrane(0.016))
@@ -175,3 +177,22 @@ def test_the_shared_and_the_safety_managers_are_separate_libraries() -> None:
     safety = resource_manager("@py", SAFETY_POOL)
     assert shared is not safety and shared.visalib is not safety.visalib
     assert pyvisa.ResourceManager("@py") is shared  # pyvisa's cache still hands out the shared one
+
+
+def test_without_an_interlock_the_watchdogs_sessions_switch_the_hv_off_when_the_shared_manager_is_closed(
+    tmp_path: Path, api: ModelApi
+) -> None:
+    """No relay: the generator path is the bench's only one, and it is gone with the shared
+    manager. The watchdog's own generator session (the safety pool) still switches the HV
+    off; the record says so, and honestly `hv_off_unverified` (the voltage monitor that would
+    verify it was on the closed manager too): exit 1."""
+    no_relay = BENCH.replace('[interlock]\ntimeout_s = "0.2s"\n', "")
+    assert no_relay != BENCH
+    result, end, run_dir = run_breaking_at_2kv(tmp_path, api, close_shared_manager, no_relay)
+    assert end["broken_at_v"] is not None and end["broken_at_v"] > 1900.0
+    assert end["hv_v"] <= THRESHOLD_V and not end["generator_on"], end  # truly off, by the watchdog's session
+    events = read_events(run_dir)
+    switched = [e for e in events if e["kind"] == "watchdog_hv_off"]
+    assert switched and "generator output reads off (watchdog session)" in switched[0]["how"]
+    info = read_run(run_dir)
+    assert (info["status"], info["reason"], result.exit_code) == ("failed", "hv_off_unverified", 1)

@@ -302,6 +302,21 @@ class BenchGuard:
             self.event("hv_off", level="warning", **result.event())
         else:
             self.event("hv_off_unverified", level="error", detail=result.summary(), **result.event())
+            self._watchdog_switch_off()
+
+    def _watchdog_switch_off(self) -> None:
+        """The bench's own paths did not verify the HV off: the watchdog's sessions (a session pool
+        of their own) switch it off too. Recorded, not a verification: the record still says
+        `hv_off_unverified` unless the shutdown's own check verifies it."""
+        watchdog = self.watchdog
+        if watchdog is None:
+            return
+        try:
+            how = watchdog.switch_off()
+        except Exception as exc:  # nothing more this software can do: the operator must act
+            self.event("watchdog_hv_off_failed", level="error", detail=f"{type(exc).__name__}: {exc}")
+            return
+        self.event("watchdog_hv_off", level="error", how=how)
 
     def hv_off_and_go_on(self, reason: str, detail: str) -> None:
         """Remove the HV at once and verify it, for a run that goes on (a case ended early).

@@ -329,6 +329,17 @@ class Watchdog:
             return not thread.is_alive()
         return True
 
+    def switch_off(self) -> str:
+        """The watchdog's own HV off (its generator session, then its relay) asked by the run:
+        the last path when the bench's own HV off was not verified. Return what read back off;
+        InstrumentError when nothing did or its sessions are stuck in a call."""
+        if not self._io.acquire(timeout=LOSE_WAIT_S):
+            raise InstrumentError("the watchdog's sessions are stuck in a call")
+        try:
+            return self.sessions.trip()
+        finally:
+            self._io.release()
+
     def check(self) -> Trip | None:
         """Return the trip, if any; a thread that died or stalls counts as lost (HV off tried)."""
         trip = self.tripped
