@@ -229,3 +229,14 @@ def test_a_failed_monitor_csv_write_trips_the_watchdog_thread_which_stays_alive(
     finally:
         dog.stop()
         log.close()
+
+
+def test_a_frame_the_writer_thread_cannot_write_fails_the_run(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import cv2
+
+    monkeypatch.setattr(cv2, "imwrite", lambda *args, **kwargs: False)  # a full disk, as OpenCV reports it
+    outcome = run(tmp_path)
+    info = read_run(outcome.run_dir)
+    assert (info["status"], info["reason"], outcome.exit_code) == ("failed", "record_lost", 1), info["detail"]
+    assert "frames: could not write step-000" in info["detail"]
+    assert info["hv_off"]["verified"] is True
