@@ -260,14 +260,21 @@ class SyncedLog:
         """Write one line (with its newline) and sync it; return what was wrong with the file, if anything.
 
         Raises RecordLost when the write itself fails (the line is kept in memory)."""
-        problem = self._check()
+        problem = None
+        try:
+            problem = self._check()  # the file as it was before this line
+        except OSError as exc:  # the file could not even be looked at, or reopened
+            problem = f"{self.path.name} could not be checked ({exc.strerror or exc})"
+            self.damage.append(problem)
         self._lines.append(line)
         self._size += len(line.encode("utf-8"))
         try:
+            if self._handle.closed:
+                raise OSError(f"{self.path.name} is not open")
             self._handle.write(line)
             Recorder._sync(self._handle)
-        except OSError as exc:
-            failure = f"{self.path.name}: write failed ({exc.strerror or exc})"
+        except (OSError, ValueError) as exc:
+            failure = f"{self.path.name}: write failed ({getattr(exc, 'strerror', None) or exc})"
             self.damage.append(failure)
             log.error("record: %s", failure)
             raise RecordLost(f"{self.path.parent}: {failure}") from exc
