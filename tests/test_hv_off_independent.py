@@ -196,3 +196,19 @@ def test_without_an_interlock_the_watchdogs_sessions_switch_the_hv_off_when_the_
     assert switched and "generator output reads off (watchdog session)" in switched[0]["how"]
     info = read_run(run_dir)
     assert (info["status"], info["reason"], result.exit_code) == ("failed", "hv_off_unverified", 1)
+
+
+def test_without_an_interlock_closing_the_safety_pool_at_2kv_the_generator_path_removes_the_hv_verified(
+    tmp_path: Path, api: ModelApi
+) -> None:
+    """Nothing of the step loop's needs the safety pool here, so only the watchdog's own check of
+    its HV-off sessions (once a second) notices: watchdog_lost, and the generator path removes the HV."""
+    no_relay = BENCH.replace('[interlock]\ntimeout_s = "0.2s"\n', "")
+    result, end, run_dir = run_breaking_at_2kv(tmp_path, api, close_safety_pool, no_relay)
+    assert end["broken_at_v"] is not None and end["broken_at_v"] > 1900.0
+    assert end["hv_v"] <= THRESHOLD_V and not end["generator_on"], end
+    info = read_run(run_dir)
+    assert info["hv_off"]["verified"] and info["hv_off"]["path"] == "generator", info["hv_off"]
+    # The watchdog's HV-off session died with its pool: found within a second, not at a trip.
+    assert (result.status, result.reason, result.exit_code) == ("aborted", "watchdog_lost", 3), result.detail
+    assert "HV-off session does not answer" in result.detail

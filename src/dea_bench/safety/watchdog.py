@@ -47,6 +47,10 @@ MAX_BAD_SAMPLES = 3
 SYNC_EVERY_S = 1.0
 # How long the run waits for a stuck watchdog's sessions before it declares it lost without them.
 LOSE_WAIT_S = 0.5
+# How often (bench time) the watchdog asks its HV-off sessions whether they still answer
+# (`WatchdogSessions.check_trip_path`, when the sessions have one): a trip path that died
+# silently (its ResourceManager closed) is a lost watchdog, not found at the trip (issue 27).
+TRIP_PATH_CHECK_S = 1.0
 MONITOR_COLUMNS = ("time_s", "voltage_set_v", "voltage_monitor_v", "current_a")
 
 
@@ -233,6 +237,7 @@ class Watchdog:
         self._trip: Trip | None = None
         self._last: Sample | None = None  # the last good sample, for the step loop's polls
         self._bad_samples = 0
+        self._trip_path_checked_s: float | None = None  # bench time its HV-off sessions last answered
         self._release_below_v: float | None = None
         self._running = False
         self._cancel_ticks: Any = None
@@ -436,8 +441,24 @@ class Watchdog:
             if verdict is not None:
                 self._trip_locked(verdict[0], verdict[1], t_s)
                 return
+        if not already and not self._trip_path_answers(t_s):
+            return
         if release_v is not None and (monitor_v is None or abs(monitor_v) <= release_v):
             self._halt()  # HV off and seen off: nothing left to watch until the next start
+
+    def _trip_path_answers(self, t_s: float) -> bool:
+        """Every TRIP_PATH_CHECK_S, ask the HV-off sessions whether they answer; lost if not."""
+        check = getattr(self.sessions, "check_trip_path", None)
+        last_s = self._trip_path_checked_s
+        if check is None or (last_s is not None and t_s - last_s < TRIP_PATH_CHECK_S):
+            return True
+        try:
+            check()
+        except Exception as exc:  # a dead HV-off session: the run's own HV off must act now
+            self._lose_locked(t_s, f"its HV-off session does not answer ({type(exc).__name__}: {exc})")
+            return False
+        self._trip_path_checked_s = t_s
+        return True
 
     def _lose(self, t_s: float, why: str) -> Trip | None:
         """Declare the watchdog lost from the run's side (its thread died or stalls)."""

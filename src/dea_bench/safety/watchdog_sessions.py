@@ -71,6 +71,14 @@ class BenchWatchdogSessions:
                 problems.append(f"interlock: {exc}")
         raise InstrumentError("watchdog HV off not read back: " + "; ".join(problems))
 
+    def check_trip_path(self) -> None:
+        """Ask the generator session (and the relay's) for its state: InstrumentError when one
+        does not answer. The watchdog asks once a second: its HV off must not be found dead
+        only when it is needed."""
+        self.generator.output_enabled()
+        if self.interlock is not None:
+            self.interlock.is_open()
+
     def describe(self) -> dict[str, Any]:
         """The sessions' addresses and the meter channels scanned."""
         return {
