@@ -302,6 +302,21 @@ class BenchGuard:
             self.event("hv_off", level="warning", **result.event())
         else:
             self.event("hv_off_unverified", level="error", detail=result.summary(), **result.event())
+            self._watchdog_switch_off()
+
+    def _watchdog_switch_off(self) -> None:
+        """The bench's own paths did not verify the HV off: the watchdog's sessions (a session pool
+        of their own) switch it off too. Recorded, not a verification: the record still says
+        `hv_off_unverified` unless the shutdown's own check verifies it."""
+        watchdog = self.watchdog
+        if watchdog is None:
+            return
+        try:
+            how = watchdog.switch_off()
+        except Exception as exc:  # nothing more this software can do: the operator must act
+            self.event("watchdog_hv_off_failed", level="error", detail=f"{type(exc).__name__}: {exc}")
+            return
+        self.event("watchdog_hv_off", level="error", how=how)
 
     def hv_off_and_go_on(self, reason: str, detail: str) -> None:
         """Remove the HV at once and verify it, for a run that goes on (a case ended early).
@@ -436,10 +451,14 @@ class BenchGuard:
             self.abort("stop_requested", "the stop event was set")
         amplifier = self.bench.amplifier
         setpoint_v = float(amplifier.setpoint_v or 0.0)  # None (unknown) only before configure
-        monitor_v, current_a = self._monitors()
+        monitor_v, current_a, read_s, sample_setpoint_v = self._monitors()
+        if sample_setpoint_v is not None:
+            setpoint_v = sample_setpoint_v
         if current_a is not None:
             self.current_max_a = current_a if self.current_max_a is None else max(self.current_max_a, current_a)
-        verdict = judge(setpoint_v, self.output.at(self.clock.now()), monitor_v, current_a, self.signature_limits())
+        # Judged against the output expected when the monitors were read, not now: a sample
+        # a slow watchdog took a period ago, mid-ramp, is no collapse (issue 27: 1-2 Hz).
+        verdict = judge(setpoint_v, self.output.at(read_s), monitor_v, current_a, self.signature_limits())
         if verdict is not None:
             self.abort(*verdict)
         pressure_pa = self._check_pressure(fresh_pressure)
@@ -448,19 +467,18 @@ class BenchGuard:
             self._check_slow_instruments()
         return Readings(current_a, monitor_v, pressure_pa)
 
-    def _monitors(self) -> tuple[float | None, float | None]:
-        """(voltage monitor V, current A): the watchdog's last sample while it samples (it read
-        them within one period, on its own session: a second query would tell nothing new),
-        else one scan of the step loop's own meter session."""
+    def _monitors(self) -> tuple[float | None, float | None, float, float | None]:
+        """(voltage monitor V, current A, bench time read, the setpoint then or None): the
+        watchdog's last sample while it samples (it read them within one period, on its own
+        session: a second query would tell nothing new) if it was taken since the setpoint
+        last changed, else one scan of the step loop's own meter session."""
         watchdog = self.watchdog
         if watchdog is not None:
             sample = watchdog.latest(max_age_s=watchdog.period_s)
-            if sample is not None:
-                return sample.monitor_v, sample.current_a
-        result: tuple[float | None, float | None] = self.call(
-            "amplifier monitors", self.bench.amplifier.measured_monitors
-        )
-        return result
+            if sample is not None and sample.time_s >= self.output.since_s:
+                return sample.monitor_v, sample.current_a, sample.time_s, sample.setpoint_v
+        monitor_v, current_a = self.call("amplifier monitors", self.bench.amplifier.measured_monitors)
+        return monitor_v, current_a, self.clock.now(), None
 
     def _check_pressure(self, fresh: bool) -> float | None:
         transducer = getattr(self.bench, "transducer", None)
@@ -634,23 +652,26 @@ class BenchGuard:
                 start()
                 detail = body()
                 status, reason = "completed", "completed"
+            # Each ending is named first, then the HV removed with a second Ctrl-C or SIGTERM
+            # deferred: the first stop's reason is the record's (issue 27).
             except SafetyAbort as exc:
-                self.hv_off_now()
-                status, reason, detail = "aborted", exc.reason, exc.detail
-                self.look()
+                # A lost record (the watchdog's monitor.csv) fails the run, as a lost steps.csv does.
+                status = "failed" if exc.reason == "record_lost" else "aborted"
+                reason, detail = exc.reason, exc.detail
+                self._stop_now(look=True)
             except KeyboardInterrupt as exc:
-                self.hv_off_now()
                 status, reason = "aborted", getattr(exc, "reason", "interrupted")
                 detail = "SIGTERM received" if reason == "sigterm" else "Ctrl-C (KeyboardInterrupt)"
-                self.look()
+                self._stop_now(look=True)
             except RecordLost as exc:
-                self.hv_off_now()
                 status, reason, detail = "failed", "record_lost", str(exc)
+                self._stop_now(look=False)
             except Exception as exc:
-                self.hv_off_now()
                 status, reason, detail = "failed", "exception", f"{type(exc).__name__}: {exc}"
+                self._stop_now(look=False)
                 self.recorder.exception("exception", self.now(), exc)
-                self.look()
+                with signals_deferred():
+                    self.look()
         finally:
             self.stop_event.set()  # a late SIGTERM now finds the run stopping and is ignored
             with signals_deferred():  # nor may Ctrl-C cut the shutdown or the record short
@@ -658,6 +679,18 @@ class BenchGuard:
                 self._finish_watchdog()
                 result = finish(status, reason, detail, failures)
         return result
+
+    def _stop_now(self, look: bool) -> None:
+        """HV off now (and one look, with `look`), a second Ctrl-C or SIGTERM ignored meanwhile;
+        one that came before the deferral took hold is dropped: the shutdown follows anyway."""
+        self.stop_event.set()  # a SIGTERM now finds the run stopping and is ignored
+        try:
+            with signals_deferred():
+                self.hv_off_now()
+                if look:
+                    self.look()
+        except KeyboardInterrupt:
+            log.warning("a second stop while the HV was being removed: ignored (the first one's record stands)")
 
     def _finish_watchdog(self) -> None:
         """After the bench is safe (its discharge recorded): stop the watchdog, record its figures."""
@@ -667,6 +700,9 @@ class BenchGuard:
                 self._monitor_log.close()
         except Exception as exc:  # the figures are evidence, not safety: the record must still finish
             log.warning("could not close the watchdog: %s", exc)
+        failure = None if self._monitor_log is None else self._monitor_log.failure
+        if failure is not None:
+            self.recorder.note_write_failure(failure)
         if self._watchdog_stats:
             self.recorder.update(watchdog=self._watchdog_stats[-1] | {"runs": len(self._watchdog_stats)})
 
@@ -710,6 +746,12 @@ class BenchGuard:
                 self.recorder.save_frame(self.last_image, "abort")
             except Exception as exc:  # the frame is evidence, not safety: keep finishing
                 log.warning("could not save the abort frame: %s", exc)
+        lost = self.recorder.verify()  # every file against what was written, every failed write
+        if lost:
+            self.event("record_lost", level="error", problems=lost)
+            if reason not in ("hv_off_unverified", "make_safe_failed", "record_lost"):
+                detail = f"{reason}: {detail}; RECORD LOST: {'; '.join(lost)}"
+                status, reason = "failed", "record_lost"
         self.recorder.finish(
             status,
             reason,

@@ -47,6 +47,10 @@ MAX_BAD_SAMPLES = 3
 SYNC_EVERY_S = 1.0
 # How long the run waits for a stuck watchdog's sessions before it declares it lost without them.
 LOSE_WAIT_S = 0.5
+# How often (bench time) the watchdog asks its HV-off sessions whether they still answer
+# (`WatchdogSessions.check_trip_path`, when the sessions have one): a trip path that died
+# silently (its ResourceManager closed) is a lost watchdog, not found at the trip (issue 27).
+TRIP_PATH_CHECK_S = 1.0
 MONITOR_COLUMNS = ("time_s", "voltage_set_v", "voltage_monitor_v", "current_a")
 
 
@@ -88,7 +92,7 @@ class Sample(NamedTuple):
 class Trip:
     """Why and when the watchdog switched the HV off, and whether its own HV off read back off."""
 
-    reason: str  # "breakdown", "overvoltage" or "watchdog_lost"
+    reason: str  # "breakdown", "overvoltage", "watchdog_lost" or "record_lost" (monitor.csv)
     detail: str
     time_s: float
     output_off: bool
@@ -123,9 +127,18 @@ class MonitorLog:
         self._oldest_s: float | None = None  # bench time of the oldest unsynced sample
         self._oldest_wall_s = 0.0
         self.rows = 0
+        self.failure: str | None = None  # the first write that failed (a full disk): nothing more is written
         if new:
-            self._handle.write(",".join(MONITOR_COLUMNS) + "\n")
+            try:
+                self._handle.write(",".join(MONITOR_COLUMNS) + "\n")
+            except OSError as exc:
+                self._failed(exc)
             self.sync(wait=True)
+
+    def _failed(self, exc: OSError) -> None:
+        if self.failure is None:
+            self.failure = f"{self.path.name}: write failed ({exc.strerror or exc})"
+            log.error("watchdog: %s", self.failure)
 
     def add(self, sample: Sample) -> None:
         """Keep one sample; write and sync the block once its oldest sample is SYNC_EVERY_S old."""
@@ -137,7 +150,18 @@ class MonitorLog:
             self.sync()
 
     def sync(self, wait: bool = False) -> None:
-        """Write what is kept and flush it; fsync it now with `wait`, else on the log's thread."""
+        """Write what is kept and flush it; fsync it now with `wait`, else on the log's thread.
+
+        Never raises for a failed write: `failure` says what failed (the watchdog trips on it)."""
+        try:
+            self._sync(wait)
+        except OSError as exc:
+            self._failed(exc)
+
+    def _sync(self, wait: bool) -> None:
+        if self.failure is not None or self._handle.closed:
+            self._samples = []
+            return
         if self._samples:
             self._handle.writelines(
                 f"{t!r},{v!r},{'' if m is None or not -math.inf < m < math.inf else repr(float(m))},"
@@ -158,7 +182,10 @@ class MonitorLog:
     def _fsync(self) -> None:
         with self._fsync_lock:
             if not self._handle.closed:
-                os.fsync(self._handle.fileno())
+                try:
+                    os.fsync(self._handle.fileno())
+                except OSError as exc:
+                    self._failed(exc)
 
     def _fsync_loop(self) -> None:
         while True:
@@ -173,7 +200,10 @@ class MonitorLog:
         if not self._handle.closed:
             self.sync(wait=True)
             with self._fsync_lock:
-                self._handle.close()
+                try:
+                    self._handle.close()
+                except OSError as exc:  # its last flush failed
+                    self._failed(exc)
             self._fsync_due.set()  # the thread sees the close and ends
             if self._fsyncer is not None:
                 self._fsyncer.join(timeout=5.0)
@@ -207,6 +237,7 @@ class Watchdog:
         self._trip: Trip | None = None
         self._last: Sample | None = None  # the last good sample, for the step loop's polls
         self._bad_samples = 0
+        self._trip_path_checked_s: float | None = None  # bench time its HV-off sessions last answered
         self._release_below_v: float | None = None
         self._running = False
         self._cancel_ticks: Any = None
@@ -303,6 +334,17 @@ class Watchdog:
             return not thread.is_alive()
         return True
 
+    def switch_off(self) -> str:
+        """The watchdog's own HV off (its generator session, then its relay) asked by the run:
+        the last path when the bench's own HV off was not verified. Return what read back off;
+        InstrumentError when nothing did or its sessions are stuck in a call."""
+        if not self._io.acquire(timeout=LOSE_WAIT_S):
+            raise InstrumentError("the watchdog's sessions are stuck in a call")
+        try:
+            return self.sessions.trip()
+        finally:
+            self._io.release()
+
     def check(self) -> Trip | None:
         """Return the trip, if any; a thread that died or stalls counts as lost (HV off tried)."""
         trip = self.tripped
@@ -390,13 +432,33 @@ class Watchdog:
             release_v = self._release_below_v
         if self.monitor_log is not None:
             self.monitor_log.add(sample)
+            if self.monitor_log.failure is not None and not already:
+                # The record of what the HV did is being lost: HV off now, the run fails.
+                self._trip_locked("record_lost", f"the watchdog's {self.monitor_log.failure}", t_s)
+                return
         if not already:
             verdict = judge(sample.setpoint_v, expected_v, monitor_v, current_a, self.limits, "the watchdog")
             if verdict is not None:
                 self._trip_locked(verdict[0], verdict[1], t_s)
                 return
+        if not already and not self._trip_path_answers(t_s):
+            return
         if release_v is not None and (monitor_v is None or abs(monitor_v) <= release_v):
             self._halt()  # HV off and seen off: nothing left to watch until the next start
+
+    def _trip_path_answers(self, t_s: float) -> bool:
+        """Every TRIP_PATH_CHECK_S, ask the HV-off sessions whether they answer; lost if not."""
+        check = getattr(self.sessions, "check_trip_path", None)
+        last_s = self._trip_path_checked_s
+        if check is None or (last_s is not None and t_s - last_s < TRIP_PATH_CHECK_S):
+            return True
+        try:
+            check()
+        except Exception as exc:  # a dead HV-off session: the run's own HV off must act now
+            self._lose_locked(t_s, f"its HV-off session does not answer ({type(exc).__name__}: {exc})")
+            return False
+        self._trip_path_checked_s = t_s
+        return True
 
     def _lose(self, t_s: float, why: str) -> Trip | None:
         """Declare the watchdog lost from the run's side (its thread died or stalls)."""

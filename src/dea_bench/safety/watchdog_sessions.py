@@ -19,7 +19,7 @@ from dea_bench.drivers.function_generator import AFG3000
 from dea_bench.drivers.hv_amplifier import AmplifierSettings, read_monitors
 from dea_bench.drivers.interlock import RelayInterlock
 from dea_bench.drivers.meter import ScpiMeter
-from dea_bench.drivers.transport import Transport, open_visa
+from dea_bench.drivers.transport import SAFETY_POOL, Transport, open_visa
 
 log = logging.getLogger(__name__)
 
@@ -71,6 +71,14 @@ class BenchWatchdogSessions:
                 problems.append(f"interlock: {exc}")
         raise InstrumentError("watchdog HV off not read back: " + "; ".join(problems))
 
+    def check_trip_path(self) -> None:
+        """Ask the generator session (and the relay's) for its state: InstrumentError when one
+        does not answer. The watchdog asks once a second: its HV off must not be found dead
+        only when it is needed."""
+        self.generator.output_enabled()
+        if self.interlock is not None:
+            self.interlock.is_open()
+
     def describe(self) -> dict[str, Any]:
         """The sessions' addresses and the meter channels scanned."""
         return {
@@ -115,6 +123,7 @@ def open_watchdog_sessions(
             name=f"watchdog {role.split('_')[-1]}",
             visa_library=section.visa_library,
             timeout_s=section.timeout_s,
+            pool=SAFETY_POOL,  # not the step loop's ResourceManager: closing that leaves these open
         )
 
     try:
