@@ -1,7 +1,7 @@
 """The `--help` texts of the commands: what each does, its units and its exit codes.
 
 Each command's `register` passes `**about(NAME)` to `add_parser`, so its help page has a
-description and an epilog ending in "exit codes:"; tests/test_cli_help.py checks that every
+description and an epilog ending in "exit codes:"; tests/faces/test_cli_help.py checks that every
 subcommand's help has them. Kept here, apart from the commands' code, so that a help text
 is changed without touching a command.
 """

@@ -1,6 +1,6 @@
 """The physical constants of the bench, each defined here once and imported everywhere else.
 
-`tests/test_constants.py` fails if another module of the package writes one of these
+`tests/core/test_constants.py` fails if another module of the package writes one of these
 values as a literal, so a second, drifting copy cannot creep back.
 """
 

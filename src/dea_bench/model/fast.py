@@ -9,7 +9,7 @@ load in numpy (model/spline.py), without scipy, whose import alone would cost mo
 a `dea-bench predict`.
 
 Stated error bound: |d0_fast / d0_full - 1| <= ERROR_BOUND over the valid domain,
-checked by tests/test_model_fast.py against the full solve at random states, near the
+checked by tests/model/test_model_fast.py against the full solve at random states, near the
 fold included. The status boundaries (fold, limit pressure, wrinkling) come from the
 same splines, to about 1e-5 relative in Phi^2; within that band of a boundary the
 status can differ from the full solve's.
@@ -20,7 +20,7 @@ pressure, the largest taut voltage): the last valid state, flagged by the status
 The fast dome shape (`profile_shape`): one branch integration of model/neo_hookean.py
 at the table's pole stretch, what the simulated camera draws and what a profile asked of
 this model is (scaled to the table's apex; within 1 um of the full solve's profile,
-tests/test_model_shape.py). It imports scipy.integrate on first use only.
+tests/model/test_model_shape.py). It imports scipy.integrate on first use only.
 """
 
 from __future__ import annotations

@@ -12,7 +12,7 @@ costs more to import than the whole answer. The splines the table needs are smal
   the weighted harmonic mean, Moler's one-sided ends), as `PchipInterpolator`.
 
 The curves extrapolate with their end pieces; the surface is held at its edges.
-tests/test_model_spline.py checks them against scipy over the table's whole domain.
+tests/model/test_model_spline.py checks them against scipy over the table's whole domain.
 """
 
 from __future__ import annotations

@@ -52,7 +52,7 @@ MAX_FIXED_POINT_STEPS = 25  # the plain step, contracting by 0.18, reaches 1e-6 
 # integration, not the water's ~6; the column changes the factor by -0.4 to +0.6 % over
 # 0.5-2 kPa, 0-3 kV (a = 16 mm), nearly alike at 0 and 3 kV. The volume is within 0.3 % of
 # the energy minimisation's (tests/membrane_energy.py) at 1.1-1.4 kPa, the drop 0 -> 3 kV
-# within 0.3 % (tests/test_sim_reservoir.py).
+# within 0.3 % (tests/simulators/test_sim_reservoir.py).
 VOLUME_GRID_PA = 50.0
 VOLUME_NODE_V = 250.0
 VOLUME_POINTS = 96  # the trapezoid rule on these: 1.1e-4 of V
