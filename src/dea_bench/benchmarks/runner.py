@@ -395,6 +395,9 @@ def import_run_modules() -> float:
     start = time.perf_counter()
     for name in RUN_MODULES:
         importlib.import_module(name)
+    from dea_bench.run.provenance import build_stamp
+
+    build_stamp()  # an installed package's stamp module (none in a source tree), read at the record's start
     return time.perf_counter() - start
 
 
