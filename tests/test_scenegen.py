@@ -5,7 +5,19 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from dea_bench.benchmarks.scenegen import N_WATER, Stage, View, dome_height, pipe_optics, shoot
+from dea_bench.benchmarks.scenegen import (
+    N_WATER,
+    REAL_CAMERA,
+    CameraStage,
+    Pinhole,
+    Stage,
+    View,
+    dome_height,
+    make_stage,
+    pipe_optics,
+    real_camera_view,
+    shoot,
+)
 
 PLAIN = View(noise_std=0.0, blur_px=0.0, pipe="opaque", backdrop_grey=200.0, shape="plate")
 
@@ -101,3 +113,73 @@ def test_bad_settings_are_refused() -> None:
         View(shape="egg").check()
     with pytest.raises(ValueError, match="apex_m"):
         View(apex_m=0.0).check()
+
+
+# ---- the real camera (camera="pinhole") ---------------------------------------------------
+
+CAMERA = View(camera="pinhole", noise_std=0.0, blur_px=0.0, pipe="opaque", shape="cap", width_px=640, height_px=480)
+
+
+def test_pinhole_projects_and_casts_rays_back_with_distortion() -> None:
+    view = View(**{**CAMERA.__dict__, "elevation_deg": 5.0, "tilt_rad": 0.02, "k1": 0.08, "centre_col": 0.35})
+    camera = Pinhole(view)
+    # The clamp circle's centre lands where asked; a ray through a pixel meets the point it came from.
+    x, y = camera.project(np.zeros(3))
+    assert (float(x), float(y)) == pytest.approx((0.35 * 640, 0.7 * 480), abs=1e-6)
+    points = np.array([[0.01, 0.002, 0.004], [-0.012, -0.003, 0.0], [0.0, 0.0, 0.006]])
+    px, py = camera.project(points)
+    rays = camera.rays(px, py)
+    to_points = points - camera.position
+    to_points /= np.linalg.norm(to_points, axis=1, keepdims=True)
+    assert np.allclose(rays, to_points, atol=1e-9)
+    ux, uy = camera.undistort(*camera.distort(np.array([10.0, 600.0]), np.array([20.0, 400.0])))
+    assert np.allclose(ux, [10.0, 600.0]) and np.allclose(uy, [20.0, 400.0])
+
+
+@pytest.mark.parametrize("elevation_deg", [-8.0, -3.0, 0.0, 4.0, 8.0])
+def test_the_silhouettes_top_at_an_elevation_is_the_spheres(elevation_deg: float) -> None:
+    """Far away (orthographic), a spherical cap's silhouette top over the clamp centre is
+    Rs - (Rs - a) cos e above it, seen at elevation e while its tangent point is on the cap."""
+    view = View(**{**CAMERA.__dict__, "elevation_deg": elevation_deg, "camera_distance_m": 500.0, "apex_m": 5e-3})
+    stage = CameraStage(view, np.random.default_rng(0))
+    _, truth = stage.frame(np.random.default_rng(1))
+    x, top, covered = stage._top_curve
+    r, a = view.pipe_radius_m / stage.mpp, view.apex_m / stage.mpp
+    sphere = (r * r + a * a) / (2 * a)
+    e = np.radians(elevation_deg)
+    expected = sphere - (sphere - a) * np.cos(e)
+    centre_x, centre_y = stage.camera.project(np.zeros(3))
+    seen = float(centre_y) - float(np.min(top[covered]))
+    assert seen == pytest.approx(expected, abs=0.02)
+    assert truth.rim_row_px == pytest.approx(float(centre_y), abs=1e-6)  # the line through the feet
+    assert truth.apex_px == pytest.approx(a)
+
+
+def test_level_only_and_camera_only_settings_are_kept_apart() -> None:
+    with pytest.raises(ValueError, match="pinhole"):
+        View(elevation_deg=2.0).check()
+    with pytest.raises(ValueError, match="occluder"):
+        View(camera="pinhole", occluder="hand").check()
+    assert isinstance(make_stage(View(), np.random.default_rng(0)), Stage)
+
+
+@pytest.mark.parametrize("name", list(REAL_CAMERA))
+def test_each_real_camera_condition_draws_a_finite_frame(name: str) -> None:
+    rng = np.random.default_rng(3)
+    view = real_camera_view(rng, (480, 360), REAL_CAMERA[name])
+    image, truth = make_stage(view, rng).frame(rng)
+    assert image.dtype == np.uint8 and image.shape[:2] == (360, 480)
+    assert truth.apex_px == pytest.approx(view.apex_m / view.metres_per_pixel)
+    # The dome is there: darker than the backdrop just under the apex's image.
+    x, y = int(truth.apex_x_px), int(truth.apex_y_px)
+    gray = image if image.ndim == 2 else image.mean(axis=2)
+    assert float(gray[y + 3 : y + 8, x - 2 : x + 3].mean()) < 0.6 * view.backdrop_grey * view.exposure
+
+
+def test_a_tone_curve_keeps_flat_levels_and_moves_the_blurred_edge() -> None:
+    """gamma changes nothing where the scene is flat; a blurred step's half-grey moves towards the dark."""
+    base = {**CAMERA.__dict__, "defocus_px": 4.0}
+    linear = shoot(View(**base), seed=2)[0].astype(float)
+    toned = shoot(View(**{**base, "gamma": 2.2}), seed=2)[0].astype(float)
+    assert abs(float(linear[20, 20]) - float(toned[20, 20])) <= 1.0
+    assert float(toned.mean()) > float(linear.mean())  # the dark dome's blurred edge brightens

@@ -22,6 +22,7 @@ failed and are left out of the error statistics.
 from __future__ import annotations
 
 import json
+import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -30,7 +31,16 @@ from typing import Any
 import cv2
 import numpy as np
 
-from dea_bench.benchmarks.scenegen import COMBINED, PHENOMENA, Stage, Truth, random_view
+from dea_bench.benchmarks.scenegen import (
+    COMBINED,
+    PHENOMENA,
+    REAL_CAMERA,
+    Stage,
+    Truth,
+    make_stage,
+    random_view,
+    real_camera_view,
+)
 from dea_bench.simulators.scene import DEFAULT_BLUR_PX, DEFAULT_NOISE_STD, render_side_view, truth_apex_px
 from dea_bench.vision import ProfileMeasurement, measure_frame
 
@@ -164,6 +174,66 @@ def photo_rows() -> list[dict[str, Any]]:
     return rows
 
 
+# ---- the real camera: single frames from scratch, honesty ----------------------------------
+
+CAMERA_SIZES = (((1280, 960), 12),)
+# A frame reported with an apex (in metres) off by more than this is dishonest (issue 26).
+HONEST_PX, HONEST_REL = 2.0, 0.01
+OK_SHARE_TARGET = 0.85
+
+
+def camera_rows(sizes: tuple = CAMERA_SIZES, names: tuple[str, ...] | None = None) -> list[dict[str, Any]]:
+    """One row per resolution and real-camera condition (scenegen.REAL_CAMERA): single frames
+    of fresh random views, each measured from scratch. The error is in metres, as px at the
+    pipe axis' depth: (apex_deflection_m - truth) / true m/px."""
+    rows = []
+    for size, count in sizes:
+        for number, (name, settings) in enumerate(REAL_CAMERA.items()):
+            if names is not None and name not in names:
+                continue
+            rows.append(_camera_row(size, count, name, settings, _SEED + 100 + number))
+    return rows
+
+
+def _camera_row(size: tuple[int, int], count: int, name: str, settings: dict[str, Any], seed: int) -> dict:
+    rng = np.random.default_rng(seed)
+    errors: list[float] = []
+    scale_errors: list[float] = []
+    cpu_s = 0.0
+    ok = flagged = dishonest = 0
+    qualities: dict[str, int] = {}
+    for _ in range(count):
+        view = real_camera_view(rng, size, settings)
+        image, truth = make_stage(view, rng).frame(rng)
+        start = time.thread_time()
+        m = measure_frame(image, pipe_radius_m=view.pipe_radius_m)
+        cpu_s += time.thread_time() - start
+        qualities[m.quality] = qualities.get(m.quality, 0) + 1
+        if m.apex_deflection_m is not None:
+            error_px = (m.apex_deflection_m - truth.apex_m) / truth.metres_per_pixel
+            if abs(error_px) > max(HONEST_PX, HONEST_REL * truth.apex_px):
+                dishonest += 1
+        if m.quality == "ok" and m.apex_deflection_m is not None:
+            ok += 1
+            errors.append(error_px)
+            if m.metres_per_pixel is not None:
+                scale_errors.append(abs(m.metres_per_pixel / truth.metres_per_pixel - 1.0))
+        elif m.quality != "ok":
+            flagged += 1
+    return {
+        "resolution": f"{size[0]}x{size[1]}",
+        "condition": f"camera: {name}",
+        "frames_per_second": count / max(cpu_s, 1e-9),
+        "frames_per_second_wall": None,
+        "first_frame_ms": 1e3 * cpu_s / count,
+        "ok_share": ok / count,
+        "flagged_share": flagged / count,
+        "dishonest": dishonest,
+        "qualities": qualities,
+        **_statistics(errors, scale_errors, count, flagged),
+    }
+
+
 # ---- the simulated camera's frames -------------------------------------------------------
 
 
@@ -275,14 +345,21 @@ def sim_rows() -> list[dict[str, Any]]:
 def run() -> list[dict[str, Any]]:
     """Run the benchmark on one core: the photographs' rows, then the simulated camera's."""
     cv2.setNumThreads(1)
-    return photo_rows() + sim_rows()
+    return photo_rows() + camera_rows() + sim_rows()
 
 
 def misses(rows: list[dict[str, Any]]) -> list[str]:
     """Return the targets a row misses, as 'resolution condition: what' lines."""
     out = []
+    camera = [row for row in rows if row["condition"].startswith("camera:")]
     for row in rows:
         where = f"{row['resolution']} {row['condition']}"
+        if row in camera:
+            if row["dishonest"]:
+                out.append(
+                    f"{where}: {row['dishonest']} of {row['frames']} frames reported an apex off by > 2 px (1 %)"
+                )
+            continue
         target = FPS_TARGETS.get(row["resolution"])
         photo = not row["condition"].startswith("sim camera")
         if photo and target is not None and not (row["frames_per_second"] >= target):
@@ -296,7 +373,27 @@ def misses(rows: list[dict[str, Any]]) -> list[str]:
             )
         if photo and not (row["scale_error_rel_p95"] <= SCALE_TARGET):
             out.append(f"{where}: scale error p95 {row['scale_error_rel_p95']:.2%}")
+    if camera:
+        summary = camera_summary(camera)
+        if summary["ok_share"] < OK_SHARE_TARGET:
+            out.append(f"real camera: {summary['ok_share']:.0%} of single frames ok < {OK_SHARE_TARGET:.0%}")
+        if not (summary["apex_error_px_median"] <= MEDIAN_TARGET_PX):
+            out.append(f"real camera: apex error median {summary['apex_error_px_median']:.2f} px")
     return out
+
+
+def camera_summary(camera: list[dict[str, Any]]) -> dict[str, Any]:
+    """Over all real-camera rows: shares of frames ok and flagged, dishonest frames, the median error."""
+    frames = sum(row["frames"] for row in camera)
+    ok = sum(round(row["ok_share"] * row["frames"]) for row in camera)
+    medians = [row["apex_error_px_median"] for row in camera if math.isfinite(row["apex_error_px_median"])]
+    return {
+        "frames": frames,
+        "ok_share": ok / max(frames, 1),
+        "flagged_share": sum(round(row["flagged_share"] * row["frames"]) for row in camera) / max(frames, 1),
+        "dishonest": sum(row["dishonest"] for row in camera),
+        "apex_error_px_median": float(np.median(medians)) if medians else math.inf,
+    }
 
 
 def main(json_output: bool, out_dir: Path) -> int:
@@ -317,12 +414,14 @@ def _number(value: float | None, spec: str, width: int) -> str:
 
 
 def _table(rows: list[dict[str, Any]]) -> str:
+    camera = [row for row in rows if row["condition"].startswith("camera:")]
+    others = [row for row in rows if row not in camera]
     header = (
         f"{'resolution':<10} {'condition':<44} {'fps':>6} {'first ms':>8} {'median px':>9} {'p95 px':>7}"
         f" {'max px':>7} {'bias px':>8} {'scale p95':>9} {'failed':>7}"
     )
     lines = [header, "-" * len(header)]
-    for row in rows:
+    for row in others:
         lines.append(
             f"{row['resolution']:<10} {row['condition']:<44} {_number(row['frames_per_second'], '.0f', 6)}"
             f" {_number(row['first_frame_ms'], '.1f', 8)} {row['apex_error_px_median']:9.3f}"
@@ -338,5 +437,34 @@ def _table(rows: list[dict[str, Any]]) -> str:
     lines.append(
         "targets: >= 500 fps at 1280x960 and >= 60 at 3840x2160 in a run; every condition: median <= 0.5 px,"
         " every frame <= 2 px, scale within 1 %, no failed frame"
+    )
+    if camera:
+        lines += ["", _camera_table(camera)]
+    return "\n".join(lines)
+
+
+def _camera_table(camera: list[dict[str, Any]]) -> str:
+    header = (
+        f"{'resolution':<10} {'real camera (single frames)':<44} {'fps':>6} {'ms':>6} {'ok':>5} {'flagged':>7}"
+        f" {'wrong':>5} {'median px':>9} {'p95 px':>7} {'max px':>7} {'scale p95':>9}  flags"
+    )
+    lines = [header, "-" * len(header)]
+    for row in camera:
+        flags = ", ".join(f"{k} {v}" for k, v in sorted(row["qualities"].items()) if k != "ok")
+        lines.append(
+            f"{row['resolution']:<10} {row['condition'][len('camera: ') :]:<44} {row['frames_per_second']:6.1f}"
+            f" {row['first_frame_ms']:6.1f} {row['ok_share']:5.0%} {row['flagged_share']:7.0%}"
+            f" {row['dishonest']:>5} {row['apex_error_px_median']:9.3f} {row['apex_error_px_p95']:7.3f}"
+            f" {row['apex_error_px_max']:7.3f} {row['scale_error_rel_p95']:9.2%}  {flags}"
+        )
+    summary = camera_summary(camera)
+    lines.append(
+        f"all {summary['frames']} frames: {summary['ok_share']:.0%} ok, {summary['flagged_share']:.0%} flagged"
+        f" (honest-flag rate), {summary['dishonest']} wrong (an apex reported off by > 2 px or 1 %),"
+        f" median of the rows' median errors {summary['apex_error_px_median']:.3f} px"
+    )
+    lines.append(
+        "fps, ms: one frame from scratch on one core (thread CPU time); error: (apex_deflection_m - truth) /"
+        " true m/px, over the frames reported ok; targets: no wrong frame, >= 85 % ok, median <= 0.5 px"
     )
     return "\n".join(lines)
