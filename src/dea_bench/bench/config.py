@@ -239,7 +239,8 @@ class CameraConfig(_Section):
     roi_px = [x0, y0, x1, y1] (px of the full frame, x1 and y1 exclusive), the region the
     dome stays in; rim_row_px, the rim's row at the frame's middle column, and tilt_rad
     (the rim's angle, y growing with x for a positive tilt); metres_per_pixel, the scale
-    (a length per pixel, e.g. "25.4um").
+    (a length per pixel, e.g. "25.4um"); elevation_rad, the camera's elevation above the
+    clamp plane (negative below); distance_m, the camera's distance from the pipe's axis.
     """
 
     source: int | str = 0
@@ -249,6 +250,10 @@ class CameraConfig(_Section):
     rim_row_px: float | None = Field(default=None, ge=0, le=20_000)
     tilt_rad: float | None = Field(default=None, ge=-0.5, le=0.5)
     metres_per_pixel: Length | None = Field(default=None, gt=0, le=1e-2)
+    # The camera's elevation above the clamp plane (negative: below), checked against the
+    # frame's own estimate; its distance from the pipe's axis (perspective). Optional.
+    elevation_rad: float | None = Field(default=None, ge=-0.5, le=0.5)
+    distance_m: Length | None = Field(default=None, gt=0, le=100.0)
     # One frame's grab, in the plan: a video camera's frame period (30 fps by default).
     frame_interval_s: Duration = Field(default=1.0 / 30.0, ge=0, le=60)
 

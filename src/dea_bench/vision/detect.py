@@ -20,7 +20,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
 
-from dea_bench.vision import edges, locate
+from dea_bench.vision import edges, locate, perspective
 from dea_bench.vision.profile import (
     ApexFit,
     Footprint,
@@ -63,6 +63,8 @@ class Setting:
     rim_hint: RimLine | None = None
     reference: np.ndarray | None = None
     known_rim: RimLine | None = None
+    camera_distance_m: float | None = None
+    elevation_hint_rad: float | None = None
 
     def border(self, side: str) -> str:
         """Name the border the dome ran into: of the frame, or of the region of interest."""
@@ -125,7 +127,22 @@ def _measure_region(gray: np.ndarray, region: locate.Region, setting: Setting) -
     if foot is None:
         return ProfileMeasurement("no_rim", detail="the dome's foot on the rim is not seen")
     rim, rim_method = foot.line, "given" if setting.rim_hint is not None else "foot"
-    if setting.rim_hint is None:
+    elevation = _elevation(gray, foot.line, x_top, y_top, half, contrast) if setting.rim_hint is None else None
+    if elevation is not None:
+        rim, rim_method = elevation.clamp, "feet"
+        # The dark region's bottom: the dome's own (first rise going down from its top edge).
+        # From below, the pipe's near wall ends the dome above the ellipse fitted (the grease's
+        # underside seen through the bore, a second dark band): the elevation is negative. A
+        # column whose dome ends within a few px of its top edge sees no flank.
+        bottom = _dark_bottom(gray, x_top, y_top, elevation.lower_edge(x_top), region.dome_grey, contrast)
+        middle = np.abs(x_top - elevation.centre_px) < 0.2 * elevation.half_axis_px
+        if np.count_nonzero(middle) >= 5:
+            gap = float(np.median((elevation.lower_edge(x_top) - bottom)[middle]))
+            if elevation.bow_px > 0 and gap > 3.0:
+                elevation = replace(elevation, elevation_rad=-elevation.elevation_rad)
+        clear = bottom - y_top > 3.0
+        x_top, y_top, step_top = x_top[clear], y_top[clear], step_top[clear]
+    elif setting.rim_hint is None:
         # The foot may be half a cut line off the rim: look for the line beside the feet,
         # found with the foot as the rim (an error of half a line moves them ~1 px).
         feet = _feet_x(rim, x_top, y_top)
@@ -145,6 +162,22 @@ def _measure_region(gray: np.ndarray, region: locate.Region, setting: Setting) -
     apex = fit_apex(u, v)
     if apex is None:
         return replace(base, quality="weak_edge", detail="the top of the dome has no clear maximum")
+    if elevation is not None:
+        base = replace(base, elevation_rad=elevation.elevation_rad, elevation_std_rad=elevation.elevation_std_rad)
+    hinted = setting.elevation_hint_rad
+    if hinted is not None:
+        seen = elevation.elevation_rad if elevation is not None else 0.0
+        seen_std = (
+            elevation.elevation_std_rad
+            if elevation is not None
+            else math.asin(min(1.0, 0.5 / max(0.5 * float(np.ptp(x_top)), 1.0)))
+        )  # a straight foot: the bow is below 0.5 px
+        if abs(seen - hinted) > 3.0 * seen_std + math.radians(0.5):
+            warning = (
+                f"the camera's elevation given ({math.degrees(hinted):+.2f} deg) disagrees with the frame's"
+                f" ({math.degrees(seen):+.2f} +- {math.degrees(seen_std):.2f} deg): the frame's is used"
+            )
+            base = replace(base, detail=warning)
     band = v >= apex.height_px - max(0.15 * apex.height_px, 6.0)
     left, right = np.count_nonzero(band & (u < apex.u_px)), np.count_nonzero(band & (u > apex.u_px))
     if min(left, right) < _MIN_SIDE_POINTS:
@@ -153,7 +186,11 @@ def _measure_region(gray: np.ndarray, region: locate.Region, setting: Setting) -
     if hidden:
         return replace(base, quality="weak_edge", detail=hidden)
     footprint = fit_footprint(u, v, apex, _steep_flanks(gray, rim, u, v, apex))
-    result = _with_scale(base, apex, rim, footprint, setting)
+    if elevation is not None and footprint is not None and elevation.bow_px > 0 and elevation.elevation_rad > 0:
+        # (From below the feet are behind the pipe's near wall: the flanks are fitted higher up.)
+        footprint = _footprint_seen_from(footprint, u, v, apex, elevation.elevation_rad)
+    footprint_px = footprint.width_px if footprint is not None else None
+    result = _with_scale(base, seen_from(apex, elevation, footprint_px, setting), rim, footprint, setting)
     if setting.profile_points > 0 and result.metres_per_pixel is not None:
         mpp = result.metres_per_pixel
         axis = footprint.centre_u_px if footprint is not None else apex.u_px
@@ -167,6 +204,8 @@ def _measure_region(gray: np.ndarray, region: locate.Region, setting: Setting) -
     track = _track(
         setting, rim, rim_method, check, x_top - 0.5, y_top, step_top, u, v, apex, half, contrast, result, footprint
     )
+    if track is not None and elevation is not None:
+        track = replace(track, elevation=elevation)
     return replace(result, geometry=_geometry(setting, rim, x_top - 0.5, y_top, apex, footprint), track=track)
 
 
@@ -188,6 +227,97 @@ def _foot(gray: np.ndarray, region: locate.Region, setting: Setting, half: int, 
         checks = (foot.check_x_px, foot.check_y_px) if foot is not None else (empty, np.zeros(0))
         return Foot(setting.rim_hint, *checks)
     return foot
+
+
+def _elevation(
+    gray: np.ndarray, foot: RimLine, x_top: np.ndarray, y_top: np.ndarray, half: int, contrast: float
+) -> perspective.Elevation | None:
+    """The camera's elevation and the clamp line from the foot's bow (None: the foot is straight).
+
+    The footprint's ends depend on the line they are extrapolated to, and the bow's fit on
+    the footprint: a few rounds, each from the last clamp line.
+    """
+    line = foot
+    found = None
+    for _ in range(4):
+        feet = _feet_x(line, x_top, y_top)
+        if feet is None:
+            return found
+        estimate = perspective.estimate(gray, foot, feet, max(2 * half, 10), contrast)
+        if estimate is None:
+            return found
+        moved = abs(float(estimate.clamp.row_at(estimate.clamp.x0_px)) - float(line.row_at(estimate.clamp.x0_px)))
+        found, line = estimate, estimate.clamp
+        if moved < 0.05:
+            break
+    return found
+
+
+def _footprint_seen_from(footprint: Footprint, u: np.ndarray, v: np.ndarray, apex: ApexFit, e: float) -> Footprint:
+    """The footprint without the far side's rise near the feet (perspective.py): seen at e, the
+    silhouette near a foot stands |u| sin^2 e / (2 m cos e) above the meridian (m its slope
+    there), so each flank extrapolates |u| sin^2 e / (2 m^2) too far out."""
+    ends = []
+    for end, left in ((footprint.left_u_px, True), (footprint.right_u_px, False)):
+        slope = flank_slope(u, v, apex, left)
+        if not (math.isfinite(slope) and slope > 0.2):
+            return footprint
+        ends.append(end - (end - apex.u_px) * math.sin(e) ** 2 / (2.0 * slope**2))
+    shift = abs((ends[1] - ends[0]) - footprint.width_px)
+    return Footprint(ends[0], ends[1], math.hypot(footprint.width_std_px, 0.25 * shift))
+
+
+def _dark_bottom(
+    gray: np.ndarray, x: np.ndarray, top: np.ndarray, lower: np.ndarray, dome_grey: float, contrast: float
+) -> np.ndarray:
+    """Per top-edge point, the first row below it (whole px) where the dome's darkness ends:
+    the first pixel brighter than the dome by 40 % of the contrast, from 2 px under its top
+    edge down to 3 px under the fitted lower edge (that row + 1 when none)."""
+    height = gray.shape[0]
+    lower = np.where(np.isfinite(lower), lower, top + 3.0)
+    start = np.clip(np.floor(top).astype(np.int64) + 2, 0, height - 1)
+    stop = np.clip(np.ceil(np.maximum(lower, top + 3.0)).astype(np.int64) + 3, 1, height)
+    span = int(np.max(stop - start)) if x.size else 0
+    if span <= 0:
+        return stop.astype(np.float64)
+    rows = start[:, None] + np.arange(span)[None, :]
+    inside = rows < stop[:, None]
+    columns = np.broadcast_to(np.clip(np.floor(x).astype(np.int64), 0, gray.shape[1] - 1)[:, None], rows.shape)
+    values = edges.to_gray(gray)[np.minimum(rows, height - 1), columns].astype(np.float64)
+    bright = inside & (values > dome_grey + 0.4 * contrast)
+    first = np.where(bright.any(axis=1), np.argmax(bright, axis=1), stop - start)
+    return (start + first).astype(np.float64)
+
+
+def seen_from(
+    apex: ApexFit, elevation: perspective.Elevation | None, footprint_px: float | None, setting: Setting
+) -> ApexFit:
+    """The apex above the clamp plane from the silhouette's top seen at the elevation (perspective.py).
+
+    The camera's distance (unknown here) moves the feet's line by (R / D) R sin e: its
+    range goes into the uncertainty, with the elevation's.
+    """
+    if elevation is None:
+        return apex
+    e, e_std = elevation.elevation_rad, elevation.elevation_std_rad
+    curvature = -apex_curvature(apex)
+    height = perspective.apex_from_silhouette(apex.height_px, curvature, e)
+    step = max(e_std, 1e-4)
+    slope = (perspective.apex_from_silhouette(apex.height_px, curvature, e + step) - height) / step
+    radius_px = 0.5 * footprint_px if footprint_px is not None else elevation.half_axis_px
+    near, far = perspective.distance_range_over_radius(setting.pipe_radius_m, setting.camera_distance_m)
+    offsets = [perspective.perspective_offset_px(elevation.half_axis_px, radius_px, height, e, d) for d in (near, far)]
+    offset = 0.5 * (offsets[0] + offsets[1])
+    offset_std = abs(offsets[0] - offsets[1]) / math.sqrt(12.0)  # uniform over the range
+    std = math.sqrt(apex.height_std_px**2 + (slope * e_std) ** 2 + offset_std**2)
+    return replace(apex, height_px=height - offset, height_std_px=std)
+
+
+def apex_curvature(apex: ApexFit) -> float:
+    """d2v/du2 of the fitted top at its maximum (1/px; negative for a dome)."""
+    t = (apex.u_px - apex.centre_px) / apex.half_px
+    second = sum(k * (k - 1) * c * t ** (k - 2) for k, c in enumerate(apex.coef) if k >= 2)
+    return float(second) / apex.half_px**2
 
 
 def _feet_x(rim: RimLine, x: np.ndarray, y: np.ndarray) -> tuple[float, float] | None:
@@ -291,7 +421,8 @@ def _with_scale(
     if footprint is not None and source != "pipe":
         implied = 2.0 * setting.pipe_radius_m / footprint.width_px
         if not (0.9 <= implied / mpp <= 1.1):  # a wrong pipe radius or scale: say so, keep the flag
-            result = replace(result, detail=f"footprint implies {implied:.4g} m/px, {implied / mpp - 1:+.1%} off")
+            note = f"footprint implies {implied:.4g} m/px, {implied / mpp - 1:+.1%} off"
+            result = replace(result, detail="; ".join(part for part in (result.detail, note) if part))
     return result
 
 

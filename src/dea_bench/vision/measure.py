@@ -151,6 +151,8 @@ def _setting(
         roi_px=roi,
         rim_hint=rim_hint,
         reference=reference_region,
+        camera_distance_m=view.distance_m,
+        elevation_hint_rad=view.elevation_rad,
     )
     return setting, region
 

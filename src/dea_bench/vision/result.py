@@ -24,6 +24,7 @@ from typing import Any
 
 import numpy as np
 
+from dea_bench.vision.perspective import Elevation
 from dea_bench.vision.profile import ApexFit
 from dea_bench.vision.rim import RimLine
 
@@ -112,6 +113,7 @@ class Track:
     scale_source: str | None
     footprint_px: float | None
     feet_u_px: tuple[float, float] | None
+    elevation: Elevation | None = None  # the camera's elevation: the apex is corrected for it
 
 
 @dataclass(frozen=True)
@@ -123,7 +125,11 @@ class ProfileMeasurement:
     metres_per_pixel: the scale used (None if unknown); scale_source: "pipe" (the
     footprint = 2 pipe_radius_m) or "given". rim_source: how the rim was found ("foot":
     the dome's lower edge; "cut line": the pipe's cut top beside the dome; "bright line":
-    that line under the dome; "given": a hint; "flat": a flat membrane or pipe top).
+    that line under the dome; "feet": the clamp ellipse's major axis, the line through the
+    footprint's ends, when the foot bows (a camera above or below the clamp plane); "given":
+    a hint; "flat": a flat membrane or pipe top). elevation_rad / elevation_std_rad: the
+    camera's elevation above the clamp plane (negative: below) from the foot's bow, when seen
+    (None: level, or given).
     tilt_rad: rim angle in the image (y grows with x for tilt > 0). rim_row_px: the rim's
     row at the frame's middle column; apex_col_px: the apex's column; footprint_px: the
     dome's base width (px). radius_m, deflection_m: the profile delta(r), when asked for.
@@ -143,6 +149,8 @@ class ProfileMeasurement:
     rim_row_px: float | None = None
     apex_col_px: float | None = None
     footprint_px: float | None = None
+    elevation_rad: float | None = None
+    elevation_std_rad: float | None = None
     radius_m: np.ndarray | None = None
     deflection_m: np.ndarray | None = None
     frames: int = 1
@@ -173,6 +181,8 @@ class ProfileMeasurement:
             "rim_row_px",
             "apex_col_px",
             "footprint_px",
+            "elevation_rad",
+            "elevation_std_rad",
             "frames",
             "rejected",
             "tracked",

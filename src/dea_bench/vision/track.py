@@ -17,7 +17,7 @@ from dataclasses import replace
 import numpy as np
 
 from dea_bench.vision import edges
-from dea_bench.vision.detect import SYSTEMATIC_PX, Setting
+from dea_bench.vision.detect import SYSTEMATIC_PX, Setting, seen_from
 from dea_bench.vision.profile import fit_apex
 from dea_bench.vision.result import NO_DOME_PX, Geometry, ProfileMeasurement, Track
 
@@ -70,6 +70,8 @@ def measure_tracked(image: np.ndarray, track: Track, setting: Setting) -> Profil
     ratio = float(np.median(strength[valid][band])) / max(track.top_step, 1e-9)
     if not _TOP_STEP_CHANGE[0] <= ratio <= _TOP_STEP_CHANGE[1]:  # something came in front of the top
         return None
+    raw = apex
+    apex = seen_from(apex, track.elevation, track.footprint_px, setting)  # a camera above or below the rim
     apex_x, _ = rim.from_rim(apex.u_px, apex.height_px)
     apex_std_px = math.sqrt(apex.height_std_px**2 + rim.std_at(apex_x) ** 2 + SYSTEMATIC_PX**2)
     dx, dy = setting.offset_px
@@ -89,14 +91,16 @@ def measure_tracked(image: np.ndarray, track: Track, setting: Setting) -> Profil
         rim_row_px=float(rim.row_at(setting.frame_width_px / 2.0 - dx)) + dy,
         apex_col_px=float(apex_x) + dx,
         footprint_px=track.footprint_px,
+        elevation_rad=track.elevation.elevation_rad if track.elevation is not None else None,
+        elevation_std_rad=track.elevation.elevation_std_rad if track.elevation is not None else None,
         tracked=True,
         detail="" if mpp is not None else "no scale: the series started without one",
-        geometry=Geometry(rim, xv + 0.5, yv, apex, track.feet_u_px, setting.offset_px, setting.roi_px),
+        geometry=Geometry(rim, xv + 0.5, yv, raw, track.feet_u_px, setting.offset_px, setting.roi_px),
         track=replace(
             track,
             top_y_px=np.interp(x, xv, yv),
-            apex_px=apex.height_px,
-            apex_step_px=apex.height_px - track.apex_px,
+            apex_px=raw.height_px,
+            apex_step_px=raw.height_px - track.apex_px,
         ),
     )
 

@@ -1,0 +1,191 @@
+"""The camera's elevation from the dome's foot, the clamp plane's line, and the apex seen from it.
+
+A camera at elevation e above the clamp plane (below: e < 0) sees the clamp circle (radius
+R px) as an ellipse: semi-axes R along the rim and R |sin e| across it. Its major axis, the
+line through the ellipse's two ends, is the clamp plane's trace at the pipe's axis; the
+dome's two feet (the ends of its footprint) lie on it. What the dome's lower edge shows:
+
+- from above (e > 0), the clamp ellipse's near half: the foot bows below the major axis by
+  R sin e sqrt(1 - (x - xc)^2 / R^2) (R sin e at the apex column);
+- from below (e < 0), the dome's foot is hidden behind the pipe's near wall, whose top edge
+  (the outer circle, radius R_out, concentric) bows above the same axis by R_out |sin e|.
+
+So the lower edge, measured per column under most of the footprint, is fitted by
+    y = y0 + s (x - xc) + c sqrt(1 - ((x - xc) / A)^2)
+(linear in y0, s, c for a given A; A = the footprint's half width for c > 0, scanned up to
+1.5 times it for c < 0). The clamp line is y = y0 + s (x - xc) and sin e = c / A.
+
+The apex: the silhouette's top above the clamp line at the axis is not the apex. In the
+vertical plane through the axis and the camera, the dome's meridian z = h(y) seen at e is
+s(y) = y sin e + h(y) cos e (image height above the clamp centre, orthographic), whose
+maximum, near the top where h = a - k y^2 / 2 (k the curvature at the apex), is at
+y* = tan e / k:
+    s_top = a cos e + sin^2 e / (2 k cos e),  so  a = s_top / cos e - tan^2 e / (2 k).
+The image's silhouette near its top has the same curvature k (to first order in e), which
+the apex fit measures. A finite camera distance D adds terms of order (R / D) sin e: the
+feet are the tangent points of the rays, R^2 / D nearer than the axis (the clamp line at the
+axis seen R (R / D) sin e low), and the apex is a sin e nearer: these go into the
+uncertainty unless [camera] distance_m is given.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from dea_bench.vision.edges import column_edges
+from dea_bench.vision.rim import RimLine
+
+_SPAN = 0.9  # the lower edge is measured over this share of the footprint
+_COLUMNS = 160
+_MIN_BOW_PX = 0.5  # a lower edge bowing less than this is straight: a level camera
+_DEFAULT_DISTANCE_RANGE_M = (0.12, 0.6)  # a bench camera's distance to the pipe when not given
+
+
+@dataclass(frozen=True)
+class Elevation:
+    """The camera's elevation from the foot's ellipse, and the clamp line it gives."""
+
+    elevation_rad: float
+    elevation_std_rad: float
+    clamp: RimLine
+    bow_px: float  # c: how far the lower edge bows from the clamp line at the axis (px, + down)
+    half_axis_px: float  # A
+    residual_px: float
+    points: int
+    centre_px: float = 0.0  # xc
+
+    def lower_edge(self, x_px: np.ndarray) -> np.ndarray:
+        """The fitted lower edge's row at columns x_px (nan beyond its ends)."""
+        t = (np.asarray(x_px, dtype=np.float64) - self.centre_px) / self.half_axis_px
+        bow = np.sqrt(np.where(np.abs(t) < 1.0, 1.0 - t * t, np.nan))
+        return np.asarray(self.clamp.row_at(x_px), dtype=np.float64) + self.bow_px * bow
+
+
+def fit_ellipse_foot(
+    x: np.ndarray, y: np.ndarray, centre_x: float, half_px: float
+) -> tuple[float, float, float, np.ndarray, float, float] | None:
+    """Fit y = y0 + s (x - xc) + c sqrt(1 - ((x - xc) / A)^2); return (y0, s, c, covariance, A, rms)."""
+    best = None
+    for factor in np.linspace(1.0, 1.5, 26):
+        half = half_px * float(factor)
+        t = (x - centre_x) / half
+        if np.any(np.abs(t) >= 1.0):
+            continue
+        design = np.stack([np.ones_like(x), x - centre_x, np.sqrt(1.0 - t * t)], axis=1)
+        normal = design.T @ design
+        try:
+            inverse = np.linalg.inv(normal)
+        except np.linalg.LinAlgError:
+            continue
+        coef = inverse @ (design.T @ y)
+        if coef[2] > 0 and factor > 1.0:
+            continue  # from above, the foot is the clamp circle itself: A is the footprint's half
+        residual = y - design @ coef
+        ssr = float(residual @ residual)
+        if best is None or ssr < best[0]:
+            best = (ssr, coef, inverse, half)
+    if best is None:
+        return None
+    ssr, coef, inverse, half = best
+    dof = max(x.size - 3, 1)
+    sigma2 = ssr / dof
+    return float(coef[0]), float(coef[1]), float(coef[2]), inverse * sigma2, half, math.sqrt(sigma2)
+
+
+def estimate(
+    gray: np.ndarray,
+    foot: RimLine,
+    feet_x: tuple[float, float],
+    half_band_px: int,
+    contrast: float,
+) -> Elevation | None:
+    """The elevation from the dome's lower edge under _SPAN of its footprint, or None (level, or not seen).
+
+    foot: the straight line fitted to the lower edge under the middle of the dome (the
+    search starts there); feet_x: the footprint's ends found with it.
+    """
+    left, right = feet_x
+    centre, half = 0.5 * (left + right), 0.5 * (right - left)
+    if not half > 10.0:
+        return None
+    x_all = np.linspace(centre - _SPAN * half, centre + _SPAN * half, _COLUMNS)
+    columns = np.unique(np.clip(np.rint(x_all - 0.5).astype(np.int64), 0, gray.shape[1] - 1))
+    x_c = columns + 0.5
+    bow = 0.0
+    guess_half = half
+    fit = None
+    # Follow the bow outwards: the middle first (where the straight line is close), then wider.
+    for span in (0.6, 0.8, _SPAN):
+        use = np.abs(x_c - centre) <= span * half
+        t = np.clip((x_c[use] - centre) / guess_half, -0.999, 0.999)
+        guess = np.asarray(foot.row_at(x_c[use]), dtype=np.float64) + bow * (np.sqrt(1.0 - t * t) - 0.9)
+        # The first rise going down: from below, the pipe's near wall ends the dome, and the
+        # grease's underside seen through the bore is a second dark band under it.
+        y, strength, whole = column_edges(
+            gray, columns[use], guess, half_band_px, darker_below=False, threshold=0.4 * contrast
+        )
+        ok = whole & (strength > 0.25 * contrast) & (np.abs(y - guess) < half_band_px - 1)
+        if np.count_nonzero(ok) < 20:
+            return None
+        xs, ys = x_c[use][ok], y[ok]
+        keep = np.ones(xs.size, dtype=bool)
+        for _ in range(3):
+            fit = fit_ellipse_foot(xs[keep], ys[keep], centre, half)
+            if fit is None:
+                return None
+            y0, s, c, cov, a_half, rms = fit
+            t_all = np.clip((xs - centre) / a_half, -0.999, 0.999)
+            residual = ys - (y0 + s * (xs - centre) + c * np.sqrt(1.0 - t_all * t_all))
+            new = np.abs(residual) <= max(3.0 * 1.4826 * float(np.median(np.abs(residual[keep]))), 0.3)
+            if np.array_equal(new, keep) or np.count_nonzero(new) < 20:
+                break
+            keep = new
+        bow, guess_half = c, a_half
+    if fit is None:
+        return None
+    y0, s, c, cov, a_half, rms = fit
+    c_std = math.sqrt(max(float(cov[2, 2]), 0.0))
+    if not (abs(c) > max(_MIN_BOW_PX, 3.0 * c_std)):
+        return None
+    sin_e = max(-0.5, min(0.5, c / a_half))
+    elevation = math.asin(sin_e)
+    elevation_std = c_std / (a_half * math.cos(elevation))
+    clamp = RimLine(
+        centre,
+        y0,
+        s,
+        math.sqrt(max(float(cov[0, 0]), 0.0)),
+        math.sqrt(max(float(cov[1, 1]), 0.0)),
+        int(np.count_nonzero(keep)),
+    )
+    return Elevation(elevation, elevation_std, clamp, c, a_half, rms, int(np.count_nonzero(keep)), centre)
+
+
+def apex_from_silhouette(top_px: float, curvature_per_px: float, elevation_rad: float) -> float:
+    """The apex's height above the clamp plane (px) from the silhouette's top above the clamp
+    line at the axis (px), the top's curvature (1/px) and the elevation (see the module)."""
+    if not curvature_per_px > 0:
+        return top_px / math.cos(elevation_rad)
+    return top_px / math.cos(elevation_rad) - math.tan(elevation_rad) ** 2 / (2.0 * curvature_per_px)
+
+
+def perspective_offset_px(
+    ellipse_half_px: float, radius_px: float, apex_px: float, elevation_rad: float, distance_over_radius: float
+) -> float:
+    """How much too high the apex looks above the fitted ellipse's major axis (px) for a camera
+    at distance_over_radius clamp radii: an ellipse of a circle of radius A (the clamp's, or the
+    pipe's outer edge from below) is centred A (A / D) sin e below the circle's centre, and the
+    apex, a sin e nearer than the axis, is seen a (a / D) sin e high."""
+    per_px = 1.0 / (distance_over_radius * radius_px)  # 1 / D in px
+    return (ellipse_half_px**2 + apex_px**2) * per_px * math.sin(elevation_rad)
+
+
+def distance_range_over_radius(pipe_radius_m: float, distance_m: float | None) -> tuple[float, float]:
+    """The camera's distance in pipe radii: the given one, else the range a bench camera is at."""
+    if distance_m is not None:
+        return distance_m / pipe_radius_m, distance_m / pipe_radius_m
+    low, high = _DEFAULT_DISTANCE_RANGE_M
+    return low / pipe_radius_m, high / pipe_radius_m

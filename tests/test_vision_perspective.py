@@ -1,0 +1,78 @@
+"""A camera above or below the clamp plane (issue 26): the elevation from the foot's bow,
+the clamp line through the feet, the apex above the clamp plane on the pipe's axis."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from dea_bench.benchmarks.scenegen import make_stage, random_view
+from dea_bench.vision import ViewHints, measure_frame
+from dea_bench.vision.perspective import apex_from_silhouette
+
+
+def _frame(elevation_deg: float, seed: int, **changes):
+    rng = np.random.default_rng(seed)
+    view = random_view(rng, (1280, 960), camera="pinhole", elevation_deg=elevation_deg, **changes)
+    image, truth = make_stage(view, rng).frame(rng)
+    return view, image, truth
+
+
+_FROM_BELOW = pytest.mark.xfail(
+    strict=True,
+    reason="from below, the feet are behind the pipe's near wall: the flanks extrapolated from higher up give a"
+    " footprint ~0.5 % narrow (docs/vision.md, Limits)",
+)
+
+
+@pytest.mark.parametrize(
+    "elevation_deg, pipe",
+    [
+        (-1.5, "opaque"),
+        pytest.param(-3.0, "opaque", marks=_FROM_BELOW),
+        (1.5, "transparent"),
+        (4.5, "opaque"),
+        (8.0, "transparent"),
+    ],
+)
+def test_the_elevation_and_the_apex_above_the_clamp_plane(elevation_deg: float, pipe: str) -> None:
+    view, image, truth = _frame(elevation_deg, seed=11, camera_distance_m=0.3, pipe=pipe, apex_m=6.6e-3)
+    m = measure_frame(image, pipe_radius_m=view.pipe_radius_m, hints=ViewHints(distance_m=0.3))
+    assert m.quality == "ok", m.detail
+    assert m.rim_source == "feet" and m.elevation_rad is not None
+    assert math.degrees(m.elevation_rad) == pytest.approx(elevation_deg, abs=0.15)
+    error_px = (m.apex_deflection_m - truth.apex_m) / truth.metres_per_pixel
+    assert abs(error_px) <= max(0.6, 0.004 * truth.apex_px)
+    assert abs(error_px) <= 3.0 * m.apex_uncertainty_m / truth.metres_per_pixel + 0.3
+
+
+def test_without_the_distance_the_perspective_is_in_the_uncertainty() -> None:
+    for elevation_deg, seed in ((6.0, 3), (3.0, 4)):
+        view, image, truth = _frame(elevation_deg, seed=seed, camera_distance_m=0.3)
+        m = measure_frame(image, pipe_radius_m=view.pipe_radius_m)
+        assert m.quality == "ok" and m.elevation_rad is not None
+        error_m = m.apex_deflection_m - truth.apex_m
+        assert abs(error_m) <= 3.0 * m.apex_uncertainty_m
+
+
+def test_a_level_camera_keeps_the_straight_rim() -> None:
+    view, image, truth = _frame(0.0, seed=5, camera_distance_m=0.3)
+    m = measure_frame(image, pipe_radius_m=view.pipe_radius_m)
+    assert m.quality == "ok" and m.elevation_rad is None and m.rim_source != "feet"
+    assert abs(m.apex_px - truth.apex_px) < 0.3
+
+
+def test_a_given_elevation_that_the_frame_contradicts_is_a_warning() -> None:
+    view, image, _ = _frame(5.0, seed=6, camera_distance_m=0.3)
+    m = measure_frame(image, pipe_radius_m=view.pipe_radius_m, hints=ViewHints(elevation_rad=math.radians(-2.0)))
+    assert "disagrees" in m.detail and m.elevation_rad is not None and m.elevation_rad > 0
+
+
+def test_the_silhouettes_top_of_a_sphere_gives_its_apex() -> None:
+    """s_top = Rs - (Rs - a) cos e for a spherical cap; the formula inverts it (to e^4)."""
+    sphere, apex = 400.0, 150.0
+    for e in np.radians([-8.0, -3.0, 2.0, 8.0]):
+        top = sphere - (sphere - apex) * math.cos(e)
+        assert apex_from_silhouette(top, 1.0 / sphere, float(e)) == pytest.approx(apex, abs=0.05)
