@@ -76,3 +76,33 @@ def test_the_silhouettes_top_of_a_sphere_gives_its_apex() -> None:
     for e in np.radians([-8.0, -3.0, 2.0, 8.0]):
         top = sphere - (sphere - apex) * math.cos(e)
         assert apex_from_silhouette(top, 1.0 / sphere, float(e)) == pytest.approx(apex, abs=0.05)
+
+
+# ---- honest flags: something crossing the dome -----------------------------------------------
+
+
+@pytest.mark.parametrize("seed", [1, 3, 5, 8])
+def test_a_cable_behind_the_top_is_never_a_flat_membrane(seed: int) -> None:
+    view, image, truth = _frame(0.0, seed=seed, cable=True)
+    m = measure_frame(image, pipe_radius_m=view.pipe_radius_m)
+    assert m.quality != "no_dome"
+    if m.quality == "ok":
+        assert abs(m.apex_deflection_m - truth.apex_m) / truth.metres_per_pixel <= max(2.0, 0.01 * truth.apex_px)
+    else:
+        assert m.apex_deflection_m is None and m.detail
+
+
+def test_a_cable_across_the_top_is_occluded_with_where() -> None:
+    view, image, truth = _frame(0.0, seed=8, cable=True)  # the cable over the dome's top (seen: kink)
+    m = measure_frame(image, pipe_radius_m=view.pipe_radius_m)
+    assert m.quality == "occluded" and "px" in m.detail and m.apex_deflection_m is None
+
+
+@pytest.mark.parametrize("occluder", ["finger", "tweezers"])
+def test_a_finger_or_tweezers_on_a_flank_gives_no_wrong_apex(occluder: str) -> None:
+    for seed in range(4):
+        view, image, truth = _frame(0.0, seed=seed, occluder=occluder)
+        m = measure_frame(image, pipe_radius_m=view.pipe_radius_m)
+        if m.apex_deflection_m is not None:
+            error_px = (m.apex_deflection_m - truth.apex_m) / truth.metres_per_pixel
+            assert abs(error_px) <= max(2.0, 0.01 * truth.apex_px), (seed, m.quality, m.detail)

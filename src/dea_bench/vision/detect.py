@@ -41,6 +41,15 @@ _CONTINUITY_PX = 3.0
 _MIN_SIDE_POINTS = 3  # the top must be seen on both sides of the apex
 # The top's edge step over the flanks': light falloff and vignetting keep it within this.
 _TOP_STEP_RANGE = (0.7, 1.4)
+# Something crossing the outline (outline_kink): the smooth-curve test's band and limit.
+_KINK_BAND = 0.4
+_KINK_PX = 1.0
+# A flat dark top this far above the rim (px, or share of its width) is no membrane on it.
+_FLAT_ABOVE_RIM_PX = 12.0
+# A dome is symmetric: a footprint whose centre strays this far from the apex has a hidden flank.
+_LOPSIDED_PX = 2.0
+_LOPSIDED_SHARE = 0.01
+_FLAT_ABOVE_RIM_SHARE = 0.05
 
 
 @dataclass(frozen=True)
@@ -158,6 +167,15 @@ def _measure_region(gray: np.ndarray, region: locate.Region, setting: Setting) -
     u, v = rim.to_rim(x_top, y_top)
     rise = _rise(u, v)
     if rise < NO_DOME_PX:
+        # A flat membrane lies on the rim; a flat dark thing well above it is something else.
+        lying = float(np.median(v))
+        if lying > max(_FLAT_ABOVE_RIM_PX, _FLAT_ABOVE_RIM_SHARE * float(np.ptp(x_top))):
+            x_mid = float(np.median(x_top)) + setting.offset_px[0]
+            why = (
+                f"a flat dark line {lying:.0f} px above the rim (near column {x_mid:.0f}), not a membrane lying on"
+                " it: something crosses the view (a cable?)"
+            )
+            return replace(base, quality="occluded", detail=why)
         return _flat_result(base, max(rise, 0.0), setting)
     apex = fit_apex(u, v)
     if apex is None:
@@ -185,10 +203,28 @@ def _measure_region(gray: np.ndarray, region: locate.Region, setting: Setting) -
     hidden = _hidden_top(v, step_top, apex)
     if hidden:
         return replace(base, quality="weak_edge", detail=hidden)
+    crossed = outline_kink(u, v, apex)
+    if crossed is not None:
+        kink_px, at_u = crossed
+        x_at, y_at = rim.from_rim(at_u, float(apex.predict(np.array([at_u]))[0]))
+        why = (
+            f"the dome's outline has a kink of {kink_px:.1f} px near ({x_at + setting.offset_px[0]:.0f},"
+            f" {y_at + setting.offset_px[1]:.0f}) px: something crosses it (a cable behind, a tool in front)"
+        )
+        return replace(base, quality="occluded", detail=why)
     footprint = fit_footprint(u, v, apex, _steep_flanks(gray, rim, u, v, apex))
     if elevation is not None and footprint is not None and elevation.bow_px > 0 and elevation.elevation_rad > 0:
         # (From below the feet are behind the pipe's near wall: the flanks are fitted higher up.)
         footprint = _footprint_seen_from(footprint, u, v, apex, elevation.elevation_rad)
+    if footprint is not None:
+        lopsided = footprint.centre_u_px - apex.u_px
+        if abs(lopsided) > max(_LOPSIDED_PX, _LOPSIDED_SHARE * footprint.width_px):
+            side = "right" if lopsided < 0 else "left"
+            why = (
+                f"the footprint's centre is {lopsided:+.1f} px from the apex: its {side} flank is hidden or"
+                " bent (a finger or a tool in front of it?)"
+            )
+            return replace(base, quality="occluded", detail=why)
     footprint_px = footprint.width_px if footprint is not None else None
     result = _with_scale(base, seen_from(apex, elevation, footprint_px, setting), rim, footprint, setting)
     if setting.profile_points > 0 and result.metres_per_pixel is not None:
@@ -372,6 +408,28 @@ def _hidden_top(v: np.ndarray, step: np.ndarray, apex: ApexFit) -> str:
         f"the dome's top is seen against something other than the backdrop beside it (its edge steps "
         f"{ratio:.0%} of the flanks'): hidden, or a dark object right behind it"
     )
+
+
+def outline_kink(u: np.ndarray, v: np.ndarray, apex: ApexFit) -> tuple[float, float] | None:
+    """(kink px, where u px) when the outline's upper 40 % is not one smooth curve, else None.
+
+    A dome's top (cap, plate, membrane) follows a quartic over its upper 40 % to ~0.3 px; a
+    cable or a tool crossing the outline leaves a straight run and a corner: the running
+    median of the residuals (11 columns: noise and JPEG average out) strays by > 1 px.
+    """
+    band = v >= (1.0 - _KINK_BAND) * apex.height_px
+    if np.count_nonzero(band) < 30:
+        return None
+    order = np.argsort(u[band])
+    uu, vv = u[band][order], v[band][order]
+    half = max(float(np.ptp(uu)) / 2.0, 1e-9)
+    t = (uu - float(uu.mean())) / half
+    coef = np.polynomial.polynomial.polyfit(t, vv, 4)
+    residual = running_median(vv - np.polynomial.polynomial.polyval(t, coef), 11)
+    worst = int(np.argmax(np.abs(residual)))
+    if abs(float(residual[worst])) <= _KINK_PX:
+        return None
+    return abs(float(residual[worst])), float(uu[worst])
 
 
 def _rise(u: np.ndarray, v: np.ndarray) -> float:

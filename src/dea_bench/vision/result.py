@@ -10,6 +10,9 @@ Quality flags (only "ok" and "no_dome" carry an apex in metres; never a NaN):
   the rim is not seen.
 - "weak_edge": a dome is found but its top is not seen well enough to fit (hidden, or
   cut by something in front of it).
+- "occluded": something crosses the dome's outline (a cable behind its top, a tool or a
+  finger in front of it): the outline has a kink, or a dark line stands above the rim where
+  a flat membrane would lie on it; `detail` says where.
 - "dark": the frame is too dark to see anything (lens cap, light off, exposure).
 - "bad_scale": the apex in px, but no scale: the footprint could not be extrapolated
   (a very low dome) and no metres_per_pixel was given.
@@ -29,7 +32,7 @@ from dea_bench.vision.profile import ApexFit
 from dea_bench.vision.rim import RimLine
 
 NO_DOME_PX = 2.0  # a top that rises less than this above its own ends is a flat membrane
-QUALITIES = ("ok", "no_dome", "clipped", "no_rim", "weak_edge", "dark", "bad_scale", "bad_reference")
+QUALITIES = ("ok", "no_dome", "clipped", "no_rim", "weak_edge", "occluded", "dark", "bad_scale", "bad_reference")
 
 
 @dataclass(frozen=True)
