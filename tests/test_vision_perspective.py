@@ -106,3 +106,15 @@ def test_a_finger_or_tweezers_on_a_flank_gives_no_wrong_apex(occluder: str) -> N
         if m.apex_deflection_m is not None:
             error_px = (m.apex_deflection_m - truth.apex_m) / truth.metres_per_pixel
             assert abs(error_px) <= max(2.0, 0.01 * truth.apex_px), (seed, m.quality, m.detail)
+
+
+@pytest.mark.parametrize("electrode", [0.72, 0.8, 0.9])
+def test_an_electrode_short_of_the_clamp_is_not_taken_for_the_dome(electrode: float) -> None:
+    """The grease's lower edge is no rim: the clear membrane's outline goes on below it."""
+    view, image, truth = _frame(0.0, seed=21, electrode=electrode, apex_m=6e-3)
+    m = measure_frame(image, pipe_radius_m=view.pipe_radius_m)
+    if m.apex_deflection_m is not None:
+        error_px = (m.apex_deflection_m - truth.apex_m) / truth.metres_per_pixel
+        assert abs(error_px) <= max(2.0, 0.01 * truth.apex_px), (m.quality, m.detail)
+    else:
+        assert m.quality == "no_rim" and "short of the clamp" in m.detail

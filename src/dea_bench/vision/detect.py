@@ -216,6 +216,13 @@ def _measure_region(gray: np.ndarray, region: locate.Region, setting: Setting) -
     if elevation is not None and footprint is not None and elevation.bow_px > 0 and elevation.elevation_rad > 0:
         # (From below the feet are behind the pipe's near wall: the flanks are fitted higher up.)
         footprint = _footprint_seen_from(footprint, u, v, apex, elevation.elevation_rad)
+    margin = clear_margin(gray, rim, footprint) if footprint is not None and setting.rim_hint is None else None
+    if margin is not None:
+        why = (
+            f"the grease stops short of the clamp: a clear membrane's outline goes on {margin:.0f} px below the"
+            " grease's lower edge beside it (an electrode short of the clamp); give rim_row_px and metres_per_pixel"
+        )
+        return replace(base, quality="no_rim", detail=why)
     if footprint is not None:
         lopsided = footprint.centre_u_px - apex.u_px
         if abs(lopsided) > max(_LOPSIDED_PX, _LOPSIDED_SHARE * footprint.width_px):
@@ -408,6 +415,69 @@ def _hidden_top(v: np.ndarray, step: np.ndarray, apex: ApexFit) -> str:
         f"the dome's top is seen against something other than the backdrop beside it (its edge steps "
         f"{ratio:.0%} of the flanks'): hidden, or a dark object right behind it"
     )
+
+
+def clear_margin(gray: np.ndarray, rim: RimLine, footprint: Footprint) -> float | None:
+    """How far (px) a clear membrane's outline goes on below the rim found, beyond both feet; None if not.
+
+    Where the grease stops short of the clamp, its lower edge (a ring's trace) is taken for
+    the rim, and beyond its feet the see-through membrane's outline, a thin dark line, goes
+    on down to the real clamp. Per column beyond a foot (to half a half-width out), the first
+    thin dip (12 % under the column's own level, at most 5 px wide) below the rim; on both
+    sides these must descend away from the foot, steadily.
+    """
+    half = 0.5 * footprint.width_px
+    height = gray.shape[0]
+    found = []
+    for end, side in ((footprint.left_u_px, -1.0), (footprint.right_u_px, 1.0)):
+        u = end + side * np.arange(3.0, max(0.5 * half, 12.0), 2.0)
+        x, y_rim = rim.from_rim_many(u, np.zeros_like(u))
+        columns = np.rint(x - 0.5).astype(np.int64)
+        keep = (columns >= 0) & (columns < gray.shape[1])
+        reach = int(0.5 * half) + 4
+        top = np.floor(y_rim).astype(np.int64) - 2
+        keep &= (top >= 0) & (top + reach < height)
+        if np.count_nonzero(keep) < 8:
+            return None
+        columns, top, u = columns[keep], top[keep], u[keep]
+        rows = top[:, None] + np.arange(reach)[None, :]
+        profile = edges.to_gray(gray)[rows, columns[:, None]].astype(np.float64)
+        profile = (profile[:, :-2] + profile[:, 1:-1] + profile[:, 2:]) / 3.0
+        # A thin dip: darker than both the level above it and the level below it.
+        above, below = running_max_rows(profile, 6, -1), running_max_rows(profile, 6, 1)
+        level = np.minimum(above, below)
+        dip = (level - profile) > 0.12 * level
+        first = np.where(dip.any(axis=1), np.argmax(dip, axis=1), -1)
+        width = np.array([_run_length(dip[k], first[k]) if first[k] >= 0 else 99 for k in range(first.size)])
+        seen = (first >= 1) & (width <= 5)
+        # The outline runs from the foot out to the real clamp: the columns nearest the foot.
+        misses = np.cumsum(~seen)
+        run = seen & (misses <= 2)
+        if np.count_nonzero(run) < 5:
+            return None
+        depth = (top[run] + first[run] + 1.0) - np.asarray(rim.row_at(columns[run] + 0.5))
+        distance = np.abs(u[run] - end)
+        slope, intercept = np.polyfit(distance, depth, 1)
+        spread = float(np.std(depth - (slope * distance + intercept)))
+        if not (slope > 0.2 and spread < 2.0 and float(np.max(depth)) > 4.0):
+            return None
+        found.append(float(np.max(depth)))
+    return min(found)
+
+
+def running_max_rows(values: np.ndarray, size: int, direction: int) -> np.ndarray:
+    """Per row of a 2-D array, the maximum over the `size` columns before (direction -1) or after (+1) each."""
+    padded = np.pad(values, ((0, 0), (size, size)), mode="edge")
+    windows = sliding_window_view(padded, size, axis=1)  # windows[:, k] covers padded[k : k + size]
+    start = 0 if direction < 0 else size + 1
+    return np.asarray(windows[:, start : start + values.shape[1]].max(axis=2))
+
+
+def _run_length(mask: np.ndarray, start: int) -> int:
+    """The length of the run of True in mask from start."""
+    rest = mask[start:]
+    stop = np.flatnonzero(~rest)
+    return int(stop[0]) if stop.size else int(rest.size)
 
 
 def outline_kink(u: np.ndarray, v: np.ndarray, apex: ApexFit) -> tuple[float, float] | None:
