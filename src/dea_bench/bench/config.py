@@ -240,7 +240,8 @@ class CameraConfig(_Section):
     dome stays in; rim_row_px, the rim's row at the frame's middle column, and tilt_rad
     (the rim's angle, y growing with x for a positive tilt); metres_per_pixel, the scale
     (a length per pixel, e.g. "25.4um"); elevation_rad, the camera's elevation above the
-    clamp plane (negative below); distance_m, the camera's distance from the pipe's axis.
+    clamp plane (negative below); distance_m, the camera's distance from the pipe's axis;
+    gamma, the camera's tone curve (edges are located in linear light).
     """
 
     source: int | str = 0
@@ -254,6 +255,8 @@ class CameraConfig(_Section):
     # frame's own estimate; its distance from the pipe's axis (perspective). Optional.
     elevation_rad: float | None = Field(default=None, ge=-0.5, le=0.5)
     distance_m: Length | None = Field(default=None, gt=0, le=100.0)
+    # The camera's tone curve, grey = linear^(1/gamma) (1: linear, ~2.2: sRGB); else estimated.
+    gamma: float | None = Field(default=None, ge=0.5, le=3.0)
     # One frame's grab, in the plan: a video camera's frame period (30 fps by default).
     frame_interval_s: Duration = Field(default=1.0 / 30.0, ge=0, le=60)
 

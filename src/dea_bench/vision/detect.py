@@ -20,7 +20,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
 
-from dea_bench.vision import edges, locate, perspective
+from dea_bench.vision import blur, edges, locate, perspective
 from dea_bench.vision.profile import (
     ApexFit,
     Footprint,
@@ -44,6 +44,10 @@ _TOP_STEP_RANGE = (0.7, 1.4)
 # Something crossing the outline (outline_kink): the smooth-curve test's band and limit.
 _KINK_BAND = 0.4
 _KINK_PX = 1.0
+_KINK_PER_WIDTH = 0.35
+_KINK_PER_HEIGHT = 0.006  # the quartic's own misfit grows with the dome's size in px
+# The tone curve is estimated from the top's profile when its edge is at least this wide (10-90 %).
+_GAMMA_MIN_WIDTH_PX = 4.0
 # A flat dark top this far above the rim (px, or share of its width) is no membrane on it.
 _FLAT_ABOVE_RIM_PX = 12.0
 # A dome is symmetric: a footprint whose centre strays this far from the apex has a hidden flank.
@@ -74,6 +78,7 @@ class Setting:
     known_rim: RimLine | None = None
     camera_distance_m: float | None = None
     elevation_hint_rad: float | None = None
+    gamma: float | None = None
 
     def border(self, side: str) -> str:
         """Name the border the dome ran into: of the frame, or of the region of interest."""
@@ -132,6 +137,16 @@ def _measure_region(gray: np.ndarray, region: locate.Region, setting: Setting) -
     if np.count_nonzero(valid) < 12:
         return ProfileMeasurement("weak_edge", detail=f"only {np.count_nonzero(valid)} columns show the top edge")
     x_top, y_top, step_top = x[valid] + 0.5, y[valid], strength[valid]
+    # The tone curve and a wide blur pull the edge into the dark (blur.py): measured at the top.
+    # With the camera's gamma given, always; else estimated, on a wide edge only (a sharp edge
+    # has too few samples across it to tell the tone curve, and a small bias).
+    flat = blur.apex_band(x_top, y_top)
+    top_bias, gamma, edge_width = blur.edge_profile(
+        gray, x_top[flat], y_top[flat], darker_below=True, gamma=setting.gamma
+    )
+    if setting.gamma is None and edge_width < _GAMMA_MIN_WIDTH_PX:
+        top_bias, gamma = 0.0, 1.0
+    y_top = blur.shift_along_normal(x_top, y_top, top_bias)
     foot = _foot(gray, region, setting, half, contrast)
     if foot is None:
         return ProfileMeasurement("no_rim", detail="the dome's foot on the rim is not seen")
@@ -158,6 +173,8 @@ def _measure_region(gray: np.ndarray, region: locate.Region, setting: Setting) -
         if feet is not None:
             length = min(max(0.07 * 0.5 * (feet[1] - feet[0]), 6.0), 60.0)
             rim, rim_method = rim_from_foot(gray, foot.line, feet, length, max(8, 2 * half))
+    if rim_method in ("foot", "feet") and (setting.gamma is not None or edge_width >= _GAMMA_MIN_WIDTH_PX):
+        rim = _unbiased_rim(gray, rim, elevation, x_top, gamma)
     base = ProfileMeasurement(
         "ok",
         rim_source=rim_method,
@@ -203,7 +220,7 @@ def _measure_region(gray: np.ndarray, region: locate.Region, setting: Setting) -
     hidden = _hidden_top(v, step_top, apex)
     if hidden:
         return replace(base, quality="weak_edge", detail=hidden)
-    crossed = outline_kink(u, v, apex)
+    crossed = outline_kink(u, v, apex, max(_KINK_PX, _KINK_PER_WIDTH * edge_width, _KINK_PER_HEIGHT * apex.height_px))
     if crossed is not None:
         kink_px, at_u = crossed
         x_at, y_at = rim.from_rim(at_u, float(apex.predict(np.array([at_u]))[0]))
@@ -294,6 +311,22 @@ def _elevation(
         if moved < 0.05:
             break
     return found
+
+
+def _unbiased_rim(
+    gray: np.ndarray, rim: RimLine, elevation: perspective.Elevation | None, x_top: np.ndarray, gamma: float
+) -> RimLine:
+    """The rim moved by the foot's own edge bias (blur.py), measured under the dome's middle
+    along the lower edge (the ellipse's near half, or the straight foot), with the top's gamma."""
+    if x_top.size < 12:
+        return rim
+    centre = elevation.centre_px if elevation is not None else 0.5 * (float(x_top.min()) + float(x_top.max()))
+    reach = 0.3 * (float(x_top.max()) - float(x_top.min()))
+    x = np.arange(int(centre - reach), int(centre + reach) + 1, 2) + 0.5
+    y = elevation.lower_edge(x) if elevation is not None else np.asarray(rim.row_at(x), dtype=np.float64)
+    ok = np.isfinite(y)
+    bias, _ = blur.edge_bias(gray, x[ok], y[ok], darker_below=False, gamma=gamma)
+    return rim.lowered(bias) if bias != 0.0 else rim
 
 
 def _footprint_seen_from(footprint: Footprint, u: np.ndarray, v: np.ndarray, apex: ApexFit, e: float) -> Footprint:
@@ -480,24 +513,39 @@ def _run_length(mask: np.ndarray, start: int) -> int:
     return int(stop[0]) if stop.size else int(rest.size)
 
 
-def outline_kink(u: np.ndarray, v: np.ndarray, apex: ApexFit) -> tuple[float, float] | None:
+def outline_kink(u: np.ndarray, v: np.ndarray, apex: ApexFit, limit_px: float = 1.0) -> tuple[float, float] | None:
     """(kink px, where u px) when the outline's upper 40 % is not one smooth curve, else None.
 
     A dome's top (cap, plate, membrane) follows a quartic over its upper 40 % to ~0.3 px; a
     cable or a tool crossing the outline leaves a straight run and a corner: the running
-    median of the residuals (11 columns: noise and JPEG average out) strays by > 1 px.
+    median of the residuals (11 columns: noise and JPEG average out) strays by > limit_px (1 px;
+    more for a blurred edge, a third of its 10-90 % width, and for a large dome, 0.6 % of its
+    height: the quartic's own misfit).
     """
     band = v >= (1.0 - _KINK_BAND) * apex.height_px
     if np.count_nonzero(band) < 30:
         return None
     order = np.argsort(u[band])
     uu, vv = u[band][order], v[band][order]
+    # Where the outline is steep (a tall dome's sides) a quartic in u no longer follows it:
+    # the part sloping less than 1 (by the apex fit, then by this band's own fit).
+    for _ in range(2):
+        half = max(float(np.ptp(uu)) / 2.0, 1e-9)
+        t = (uu - float(uu.mean())) / half
+        coef = np.polynomial.polynomial.polyfit(t, vv, 4)
+        slope = np.polynomial.polynomial.polyval(t, np.polynomial.polynomial.polyder(coef)) / half
+        gentle = np.abs(slope) <= 1.0
+        if np.count_nonzero(gentle) < 30:
+            return None
+        if np.all(gentle):
+            break
+        uu, vv = uu[gentle], vv[gentle]
     half = max(float(np.ptp(uu)) / 2.0, 1e-9)
     t = (uu - float(uu.mean())) / half
     coef = np.polynomial.polynomial.polyfit(t, vv, 4)
     residual = running_median(vv - np.polynomial.polynomial.polyval(t, coef), 11)
     worst = int(np.argmax(np.abs(residual)))
-    if abs(float(residual[worst])) <= _KINK_PX:
+    if abs(float(residual[worst])) <= limit_px:
         return None
     return abs(float(residual[worst])), float(uu[worst])
 

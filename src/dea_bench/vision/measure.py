@@ -153,6 +153,7 @@ def _setting(
         reference=reference_region,
         camera_distance_m=view.distance_m,
         elevation_hint_rad=view.elevation_rad,
+        gamma=view.gamma,
     )
     return setting, region
 
