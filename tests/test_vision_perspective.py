@@ -118,3 +118,22 @@ def test_an_electrode_short_of_the_clamp_is_not_taken_for_the_dome(electrode: fl
         assert abs(error_px) <= max(2.0, 0.01 * truth.apex_px), (m.quality, m.detail)
     else:
         assert m.quality == "no_rim" and "short of the clamp" in m.detail
+
+
+def test_a_steady_sweep_of_10_px_a_frame_is_tracked() -> None:
+    """The next apex is predicted from the last two: tracking engages from the third frame."""
+    from dea_bench.benchmarks.scenegen import Stage
+
+    rng = np.random.default_rng(3)
+    view = random_view(rng, (1280, 960))
+    stage = Stage(view, rng)
+    start_px = view.apex_m / view.metres_per_pixel - 40.0
+    previous = None
+    tracked = []
+    for k in range(8):
+        image, truth = stage.frame(rng, (start_px + 10.0 * k) * view.metres_per_pixel)
+        m = measure_frame(image, pipe_radius_m=view.pipe_radius_m, previous=previous)
+        assert m.quality == "ok" and abs(m.apex_px - truth.apex_px) < 0.1
+        previous = m if m.track is not None else previous
+        tracked.append(m.tracked)
+    assert all(tracked[2:])

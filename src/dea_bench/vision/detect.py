@@ -48,6 +48,8 @@ _KINK_PER_WIDTH = 0.35
 _KINK_PER_HEIGHT = 0.006  # the quartic's own misfit grows with the dome's size in px
 # The tone curve is estimated from the top's profile when its edge is at least this wide (10-90 %).
 _GAMMA_MIN_WIDTH_PX = 4.0
+# A bowed lower edge must be one ellipse to this rms (px): else features are mixed in it.
+_ELLIPSE_RMS_PX = 1.0
 # A flat dark top this far above the rim (px, or share of its width) is no membrane on it.
 _FLAT_ABOVE_RIM_PX = 12.0
 # A dome is symmetric: a footprint whose centre strays this far from the apex has a hidden flank.
@@ -152,6 +154,13 @@ def _measure_region(gray: np.ndarray, region: locate.Region, setting: Setting) -
         return ProfileMeasurement("no_rim", detail="the dome's foot on the rim is not seen")
     rim, rim_method = foot.line, "given" if setting.rim_hint is not None else "foot"
     elevation = _elevation(gray, foot.line, x_top, y_top, half, contrast) if setting.rim_hint is None else None
+    if elevation is not None and elevation.residual_px > _ELLIPSE_RMS_PX:
+        why = (
+            f"the dome's lower edge bows by {elevation.bow_px:+.1f} px but is not one ellipse (rms"
+            f" {elevation.residual_px:.1f} px): the pipe's top, a band or the grease's underside mixed in; give"
+            " rim_row_px"
+        )
+        return ProfileMeasurement("no_rim", detail=why)
     if elevation is not None:
         rim, rim_method = elevation.clamp, "feet"
         # The dark region's bottom: the dome's own (first rise going down from its top edge).

@@ -97,9 +97,19 @@ def measure_frame(
         measured = track.measure_tracked(region_image, last, setting)
         if measured is not None:
             return measured
-    if last is not None and last.image_shape == setting.image_shape and last.roi_px == setting.roi_px:
+    same_view = last is not None and last.image_shape == setting.image_shape and last.roi_px == setting.roi_px
+    if same_view:
+        assert last is not None
         setting = replace(setting, known_rim=last.rim)
-    return detect(region_image, setting)
+    result = detect(region_image, setting)
+    if same_view and result.track is not None:
+        # Measured afresh (the top moved out of the band): the next frame is predicted from
+        # the last two, so that a steady sweep is tracked from the frame after this one.
+        assert last is not None
+        step = result.track.apex_px - last.apex_px
+        if abs(step) <= track.MAX_STEP_PX:
+            result = replace(result, track=replace(result.track, apex_step_px=step))
+    return result
 
 
 def _setting(

@@ -23,7 +23,7 @@ from dea_bench.vision.result import NO_DOME_PX, Geometry, ProfileMeasurement, Tr
 
 _MAX_FOOT_SHIFT_PX = 0.5  # the foot moved more than this: the camera moved, start again
 _MIN_VALID_SHARE = 0.7  # of the top columns that must show the edge
-_MAX_STEP_PX = 30.0  # a larger change between frames is a new state: measured from scratch
+MAX_STEP_PX = 30.0  # a larger change between frames is a new state: measured from scratch
 _TOP_STEP_CHANGE = (0.75, 1.33)  # the top's edge step against the first frame's (auto exposure: +-10 %)
 
 
@@ -46,7 +46,7 @@ def measure_tracked(image: np.ndarray, track: Track, setting: Setting) -> Profil
     x = track.top_x_px
     contrast = track.contrast
     # Expect the top to move on as it did (a sweep), and widen the band by that much.
-    step = float(np.clip(track.apex_step_px, -_MAX_STEP_PX, _MAX_STEP_PX))
+    step = float(np.clip(track.apex_step_px, -MAX_STEP_PX, MAX_STEP_PX))
     guess = track.top_y_px - step * math.cos(track.rim.tilt_rad)
     half = track.half_px + int(math.ceil(abs(step)))
     y, strength, whole = edges.column_edges(image, x, guess, half, darker_below=True, threshold=0.4 * contrast)
