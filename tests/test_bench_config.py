@@ -125,9 +125,24 @@ def test_camera_hints_for_the_vision_are_parsed_with_units(tmp_path):
     assert camera.metres_per_pixel == pytest.approx(25.4e-6)
 
 
+def test_the_cameras_elevation_distance_and_tone_curve_are_hints_too(tmp_path):
+    config = load_bench(
+        write(tmp_path, '[camera]\nelevation_rad = -0.05\ndistance_m = "250mm"\ngamma = 2.2\n[simulation]\n')
+    )
+    camera = config.camera
+    assert camera.elevation_rad == -0.05 and camera.distance_m == pytest.approx(0.25) and camera.gamma == 2.2
+    from dea_bench.vision.hints import resolve_hints
+
+    hints = resolve_hints(camera)
+    assert (hints.elevation_rad, hints.distance_m, hints.gamma) == (-0.05, pytest.approx(0.25), 2.2)
+
+
 @pytest.mark.parametrize(
     "lines, field",
     [
+        ("elevation_rad = 0.9", "camera.elevation_rad"),
+        ("gamma = 4", "camera.gamma"),
+        ('distance_m = "-1m"', "camera.distance_m"),
         ("roi_px = [0, 0, 10, 10]", "camera.roi_px"),
         ("roi_px = [0, 0, 100]", "camera.roi_px"),
         ("width = 640\nroi_px = [0, 0, 700, 400]", "camera.roi_px"),

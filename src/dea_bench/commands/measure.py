@@ -139,7 +139,16 @@ def _hints(args: argparse.Namespace) -> ViewHints:
     from dea_bench.vision.hints import resolve_hints
 
     try:
-        return resolve_hints(None, roi_px=roi, rim_row_px=rim_row, tilt_rad=tilt, metres_per_pixel=metres_per_pixel)
+        return resolve_hints(
+            None,
+            roi_px=roi,
+            rim_row_px=rim_row,
+            tilt_rad=tilt,
+            metres_per_pixel=metres_per_pixel,
+            elevation_rad=getattr(base, "elevation_rad", None),
+            distance_m=getattr(base, "distance_m", None),
+            gamma=getattr(base, "gamma", None),
+        )
     except ValueError as exc:
         raise UsageError(f"hint {exc}") from None
 
