@@ -48,6 +48,9 @@ _KINK_PER_WIDTH = 0.35
 _KINK_PER_HEIGHT = 0.006  # the quartic's own misfit grows with the dome's size in px
 # The tone curve is estimated from the top's profile when its edge is at least this wide (10-90 %).
 _GAMMA_MIN_WIDTH_PX = 4.0
+# ...and taken only when clearly a tone curve (sRGB ~2.2): a linear camera's noisy profile
+# gives 1-1.2, whose small corrections would only add noise.
+_GAMMA_SEEN = 1.5
 # A bowed lower edge must be one ellipse to this rms (px): else features are mixed in it.
 _ELLIPSE_RMS_PX = 1.0
 # A flat dark top this far above the rim (px, or share of its width) is no membrane on it.
@@ -146,7 +149,7 @@ def _measure_region(gray: np.ndarray, region: locate.Region, setting: Setting) -
     top_bias, gamma, edge_width = blur.edge_profile(
         gray, x_top[flat], y_top[flat], darker_below=True, gamma=setting.gamma
     )
-    if setting.gamma is None and edge_width < _GAMMA_MIN_WIDTH_PX:
+    if setting.gamma is None and not (edge_width >= _GAMMA_MIN_WIDTH_PX and gamma >= _GAMMA_SEEN):
         top_bias, gamma = 0.0, 1.0
     y_top = blur.shift_along_normal(x_top, y_top, top_bias)
     foot = _foot(gray, region, setting, half, contrast)
@@ -182,7 +185,7 @@ def _measure_region(gray: np.ndarray, region: locate.Region, setting: Setting) -
         if feet is not None:
             length = min(max(0.07 * 0.5 * (feet[1] - feet[0]), 6.0), 60.0)
             rim, rim_method = rim_from_foot(gray, foot.line, feet, length, max(8, 2 * half))
-    if rim_method in ("foot", "feet") and (setting.gamma is not None or edge_width >= _GAMMA_MIN_WIDTH_PX):
+    if rim_method in ("foot", "feet") and (setting.gamma is not None or gamma >= _GAMMA_SEEN):
         rim = _unbiased_rim(gray, rim, elevation, x_top, gamma)
     base = ProfileMeasurement(
         "ok",
