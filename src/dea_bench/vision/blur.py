@@ -65,6 +65,7 @@ def edge_profile(
     else:
         flip = 1.0
     best = None
+    linear_asymmetry = None
     for gamma_try in _GAMMAS if gamma is None else np.array([gamma]):
         linear = (np.maximum(mean, 0.0) / 255.0) ** gamma_try
         bright = float(np.median(linear[:8]))
@@ -80,13 +81,20 @@ def edge_profile(
         plus = np.interp(crossing + t, offsets, level)
         minus = np.interp(crossing - t, offsets, level)
         asymmetry = float(np.mean((plus + minus - 1.0) ** 2))
+        if gamma_try == 1.0:
+            linear_asymmetry = asymmetry
         if best is None or asymmetry < best[0]:
             high, low = _crossing(offsets, level, 0.9), _crossing(offsets, level, 0.1)
             width = (low - high) if high is not None and low is not None else 0.0
             best = (asymmetry, crossing, float(gamma_try), width)
     if best is None:
         return 0.0, 1.0, 0.0
-    _, crossing, used, width = best
+    asymmetry, crossing, used, width = best
+    if gamma is None and linear_asymmetry is not None and used > 1.0:
+        # A tone curve must explain the lopsidedness well, from inside the range: else the
+        # profile is lopsided for another reason (light, a neighbour) and nothing is taken off.
+        if used >= _GAMMAS[-1] or asymmetry > 0.5 * linear_asymmetry:
+            return 0.0, 1.0, width
     return flip * crossing, used, width
 
 
