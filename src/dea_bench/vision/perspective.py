@@ -70,6 +70,8 @@ def fit_ellipse_foot(
     """Fit y = y0 + s (x - xc) + c sqrt(1 - ((x - xc) / A)^2); return (y0, s, c, covariance, A, rms)."""
     best = None
     for factor in np.linspace(1.0, 1.5, 26):
+        if factor > 1.0 and best is not None and best[1][2] > 0:
+            break  # from above the foot is the clamp circle itself: no other A to try
         half = half_px * float(factor)
         t = (x - centre_x) / half
         if np.any(np.abs(t) >= 1.0):
