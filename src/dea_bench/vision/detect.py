@@ -20,7 +20,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
 
-from dea_bench.vision import edges, locate
+from dea_bench.vision import blur, edges, locate, perspective
 from dea_bench.vision.profile import (
     ApexFit,
     Footprint,
@@ -41,6 +41,24 @@ _CONTINUITY_PX = 3.0
 _MIN_SIDE_POINTS = 3  # the top must be seen on both sides of the apex
 # The top's edge step over the flanks': light falloff and vignetting keep it within this.
 _TOP_STEP_RANGE = (0.7, 1.4)
+# Something crossing the outline (outline_kink): the smooth-curve test's band and limit.
+_KINK_BAND = 0.4
+_KINK_PX = 1.0
+_KINK_PER_WIDTH = 0.35
+_KINK_PER_HEIGHT = 0.006  # the quartic's own misfit grows with the dome's size in px
+# The tone curve is estimated from the top's profile when its edge is at least this wide (10-90 %).
+_GAMMA_MIN_WIDTH_PX = 4.0
+# ...and taken only when clearly a tone curve (sRGB ~2.2): a linear camera's noisy profile
+# gives 1-1.2, whose small corrections would only add noise.
+_GAMMA_SEEN = 1.5
+# A bowed lower edge must be one ellipse to this rms (px): else features are mixed in it.
+_ELLIPSE_RMS_PX = 1.0
+# A flat dark top this far above the rim (px, or share of its width) is no membrane on it.
+_FLAT_ABOVE_RIM_PX = 12.0
+# A dome is symmetric: a footprint whose centre strays this far from the apex has a hidden flank.
+_LOPSIDED_PX = 2.0
+_LOPSIDED_SHARE = 0.01
+_FLAT_ABOVE_RIM_SHARE = 0.05
 
 
 @dataclass(frozen=True)
@@ -63,6 +81,9 @@ class Setting:
     rim_hint: RimLine | None = None
     reference: np.ndarray | None = None
     known_rim: RimLine | None = None
+    camera_distance_m: float | None = None
+    elevation_hint_rad: float | None = None
+    gamma: float | None = None
 
     def border(self, side: str) -> str:
         """Name the border the dome ran into: of the frame, or of the region of interest."""
@@ -121,17 +142,51 @@ def _measure_region(gray: np.ndarray, region: locate.Region, setting: Setting) -
     if np.count_nonzero(valid) < 12:
         return ProfileMeasurement("weak_edge", detail=f"only {np.count_nonzero(valid)} columns show the top edge")
     x_top, y_top, step_top = x[valid] + 0.5, y[valid], strength[valid]
+    # The tone curve and a wide blur pull the edge into the dark (blur.py): measured at the top.
+    # With the camera's gamma given, always; else estimated, on a wide edge only (a sharp edge
+    # has too few samples across it to tell the tone curve, and a small bias).
+    flat = blur.apex_band(x_top, y_top)
+    top_bias, gamma, edge_width = blur.edge_profile(
+        gray, x_top[flat], y_top[flat], darker_below=True, gamma=setting.gamma
+    )
+    if setting.gamma is None and not (edge_width >= _GAMMA_MIN_WIDTH_PX and gamma >= _GAMMA_SEEN):
+        top_bias, gamma = 0.0, 1.0
+    y_top = blur.shift_along_normal(x_top, y_top, top_bias)
     foot = _foot(gray, region, setting, half, contrast)
     if foot is None:
         return ProfileMeasurement("no_rim", detail="the dome's foot on the rim is not seen")
     rim, rim_method = foot.line, "given" if setting.rim_hint is not None else "foot"
-    if setting.rim_hint is None:
+    elevation = _elevation(gray, foot.line, x_top, y_top, half, contrast) if setting.rim_hint is None else None
+    if elevation is not None and elevation.residual_px > _ELLIPSE_RMS_PX:
+        why = (
+            f"the dome's lower edge bows by {elevation.bow_px:+.1f} px but is not one ellipse (rms"
+            f" {elevation.residual_px:.1f} px): the pipe's top, a band or the grease's underside mixed in; give"
+            " rim_row_px"
+        )
+        return ProfileMeasurement("no_rim", detail=why)
+    if elevation is not None:
+        rim, rim_method = elevation.clamp, "feet"
+        # The dark region's bottom: the dome's own (first rise going down from its top edge).
+        # From below, the pipe's near wall ends the dome above the ellipse fitted (the grease's
+        # underside seen through the bore, a second dark band): the elevation is negative. A
+        # column whose dome ends within a few px of its top edge sees no flank.
+        bottom = _dark_bottom(gray, x_top, y_top, elevation.lower_edge(x_top), region.dome_grey, contrast)
+        middle = np.abs(x_top - elevation.centre_px) < 0.2 * elevation.half_axis_px
+        if np.count_nonzero(middle) >= 5:
+            gap = float(np.median((elevation.lower_edge(x_top) - bottom)[middle]))
+            if elevation.bow_px > 0 and gap > 3.0:
+                elevation = replace(elevation, elevation_rad=-elevation.elevation_rad)
+        clear = bottom - y_top > 3.0
+        x_top, y_top, step_top = x_top[clear], y_top[clear], step_top[clear]
+    elif setting.rim_hint is None:
         # The foot may be half a cut line off the rim: look for the line beside the feet,
         # found with the foot as the rim (an error of half a line moves them ~1 px).
         feet = _feet_x(rim, x_top, y_top)
         if feet is not None:
             length = min(max(0.07 * 0.5 * (feet[1] - feet[0]), 6.0), 60.0)
             rim, rim_method = rim_from_foot(gray, foot.line, feet, length, max(8, 2 * half))
+    if rim_method in ("foot", "feet") and (setting.gamma is not None or gamma >= _GAMMA_SEEN):
+        rim = _unbiased_rim(gray, rim, elevation, x_top, gamma)
     base = ProfileMeasurement(
         "ok",
         rim_source=rim_method,
@@ -141,10 +196,35 @@ def _measure_region(gray: np.ndarray, region: locate.Region, setting: Setting) -
     u, v = rim.to_rim(x_top, y_top)
     rise = _rise(u, v)
     if rise < NO_DOME_PX:
+        # A flat membrane lies on the rim; a flat dark thing well above it is something else.
+        lying = float(np.median(v))
+        if lying > max(_FLAT_ABOVE_RIM_PX, _FLAT_ABOVE_RIM_SHARE * float(np.ptp(x_top))):
+            x_mid = float(np.median(x_top)) + setting.offset_px[0]
+            why = (
+                f"a flat dark line {lying:.0f} px above the rim (near column {x_mid:.0f}), not a membrane lying on"
+                " it: something crosses the view (a cable?)"
+            )
+            return replace(base, quality="occluded", detail=why)
         return _flat_result(base, max(rise, 0.0), setting)
     apex = fit_apex(u, v)
     if apex is None:
         return replace(base, quality="weak_edge", detail="the top of the dome has no clear maximum")
+    if elevation is not None:
+        base = replace(base, elevation_rad=elevation.elevation_rad, elevation_std_rad=elevation.elevation_std_rad)
+    hinted = setting.elevation_hint_rad
+    if hinted is not None:
+        seen = elevation.elevation_rad if elevation is not None else 0.0
+        seen_std = (
+            elevation.elevation_std_rad
+            if elevation is not None
+            else math.asin(min(1.0, 0.5 / max(0.5 * float(np.ptp(x_top)), 1.0)))
+        )  # a straight foot: the bow is below 0.5 px
+        if abs(seen - hinted) > 3.0 * seen_std + math.radians(0.5):
+            warning = (
+                f"the camera's elevation given ({math.degrees(hinted):+.2f} deg) disagrees with the frame's"
+                f" ({math.degrees(seen):+.2f} +- {math.degrees(seen_std):.2f} deg): the frame's is used"
+            )
+            base = replace(base, detail=warning)
     band = v >= apex.height_px - max(0.15 * apex.height_px, 6.0)
     left, right = np.count_nonzero(band & (u < apex.u_px)), np.count_nonzero(band & (u > apex.u_px))
     if min(left, right) < _MIN_SIDE_POINTS:
@@ -152,8 +232,37 @@ def _measure_region(gray: np.ndarray, region: locate.Region, setting: Setting) -
     hidden = _hidden_top(v, step_top, apex)
     if hidden:
         return replace(base, quality="weak_edge", detail=hidden)
+    crossed = outline_kink(u, v, apex, max(_KINK_PX, _KINK_PER_WIDTH * edge_width, _KINK_PER_HEIGHT * apex.height_px))
+    if crossed is not None:
+        kink_px, at_u = crossed
+        x_at, y_at = rim.from_rim(at_u, float(apex.predict(np.array([at_u]))[0]))
+        why = (
+            f"the dome's outline has a kink of {kink_px:.1f} px near ({x_at + setting.offset_px[0]:.0f},"
+            f" {y_at + setting.offset_px[1]:.0f}) px: something crosses it (a cable behind, a tool in front)"
+        )
+        return replace(base, quality="occluded", detail=why)
     footprint = fit_footprint(u, v, apex, _steep_flanks(gray, rim, u, v, apex))
-    result = _with_scale(base, apex, rim, footprint, setting)
+    if elevation is not None and footprint is not None and elevation.bow_px > 0 and elevation.elevation_rad > 0:
+        # (From below the feet are behind the pipe's near wall: the flanks are fitted higher up.)
+        footprint = _footprint_seen_from(footprint, u, v, apex, elevation.elevation_rad)
+    margin = clear_margin(gray, rim, footprint) if footprint is not None and setting.rim_hint is None else None
+    if margin is not None:
+        why = (
+            f"the grease stops short of the clamp: a clear membrane's outline goes on {margin:.0f} px below the"
+            " grease's lower edge beside it (an electrode short of the clamp); give rim_row_px and metres_per_pixel"
+        )
+        return replace(base, quality="no_rim", detail=why)
+    if footprint is not None:
+        lopsided = footprint.centre_u_px - apex.u_px
+        if abs(lopsided) > max(_LOPSIDED_PX, _LOPSIDED_SHARE * footprint.width_px):
+            side = "right" if lopsided < 0 else "left"
+            why = (
+                f"the footprint's centre is {lopsided:+.1f} px from the apex: its {side} flank is hidden or"
+                " bent (a finger or a tool in front of it?)"
+            )
+            return replace(base, quality="occluded", detail=why)
+    footprint_px = footprint.width_px if footprint is not None else None
+    result = _with_scale(base, seen_from(apex, elevation, footprint_px, setting), rim, footprint, setting)
     if setting.profile_points > 0 and result.metres_per_pixel is not None:
         mpp = result.metres_per_pixel
         axis = footprint.centre_u_px if footprint is not None else apex.u_px
@@ -167,6 +276,8 @@ def _measure_region(gray: np.ndarray, region: locate.Region, setting: Setting) -
     track = _track(
         setting, rim, rim_method, check, x_top - 0.5, y_top, step_top, u, v, apex, half, contrast, result, footprint
     )
+    if track is not None and elevation is not None:
+        track = replace(track, elevation=elevation)
     return replace(result, geometry=_geometry(setting, rim, x_top - 0.5, y_top, apex, footprint), track=track)
 
 
@@ -188,6 +299,113 @@ def _foot(gray: np.ndarray, region: locate.Region, setting: Setting, half: int, 
         checks = (foot.check_x_px, foot.check_y_px) if foot is not None else (empty, np.zeros(0))
         return Foot(setting.rim_hint, *checks)
     return foot
+
+
+def _elevation(
+    gray: np.ndarray, foot: RimLine, x_top: np.ndarray, y_top: np.ndarray, half: int, contrast: float
+) -> perspective.Elevation | None:
+    """The camera's elevation and the clamp line from the foot's bow (None: the foot is straight).
+
+    The footprint's ends depend on the line they are extrapolated to, and the bow's fit on
+    the footprint: a few rounds, each from the last clamp line.
+    """
+    line = foot
+    found = None
+    for _ in range(4):
+        feet = _feet_x(line, x_top, y_top)
+        if feet is None:
+            return found
+        estimate = perspective.estimate(gray, foot, feet, max(2 * half, 10), contrast)
+        if estimate is None:
+            return found
+        moved = abs(float(estimate.clamp.row_at(estimate.clamp.x0_px)) - float(line.row_at(estimate.clamp.x0_px)))
+        found, line = estimate, estimate.clamp
+        if moved < 0.05:
+            break
+    return found
+
+
+def _unbiased_rim(
+    gray: np.ndarray, rim: RimLine, elevation: perspective.Elevation | None, x_top: np.ndarray, gamma: float
+) -> RimLine:
+    """The rim moved by the foot's own edge bias (blur.py), measured under the dome's middle
+    along the lower edge (the ellipse's near half, or the straight foot), with the top's gamma."""
+    if x_top.size < 12:
+        return rim
+    centre = elevation.centre_px if elevation is not None else 0.5 * (float(x_top.min()) + float(x_top.max()))
+    reach = 0.3 * (float(x_top.max()) - float(x_top.min()))
+    x = np.arange(int(centre - reach), int(centre + reach) + 1, 2) + 0.5
+    y = elevation.lower_edge(x) if elevation is not None else np.asarray(rim.row_at(x), dtype=np.float64)
+    ok = np.isfinite(y)
+    bias, _ = blur.edge_bias(gray, x[ok], y[ok], darker_below=False, gamma=gamma)
+    return rim.lowered(bias) if bias != 0.0 else rim
+
+
+def _footprint_seen_from(footprint: Footprint, u: np.ndarray, v: np.ndarray, apex: ApexFit, e: float) -> Footprint:
+    """The footprint without the far side's rise near the feet (perspective.py): seen at e, the
+    silhouette near a foot stands |u| sin^2 e / (2 m cos e) above the meridian (m its slope
+    there), so each flank extrapolates |u| sin^2 e / (2 m^2) too far out."""
+    ends = []
+    for end, left in ((footprint.left_u_px, True), (footprint.right_u_px, False)):
+        slope = flank_slope(u, v, apex, left)
+        if not (math.isfinite(slope) and slope > 0.2):
+            return footprint
+        ends.append(end - (end - apex.u_px) * math.sin(e) ** 2 / (2.0 * slope**2))
+    shift = abs((ends[1] - ends[0]) - footprint.width_px)
+    return Footprint(ends[0], ends[1], math.hypot(footprint.width_std_px, 0.25 * shift))
+
+
+def _dark_bottom(
+    gray: np.ndarray, x: np.ndarray, top: np.ndarray, lower: np.ndarray, dome_grey: float, contrast: float
+) -> np.ndarray:
+    """Per top-edge point, the first row below it (whole px) where the dome's darkness ends:
+    the first pixel brighter than the dome by 40 % of the contrast, from 2 px under its top
+    edge down to 3 px under the fitted lower edge (that row + 1 when none)."""
+    height = gray.shape[0]
+    lower = np.where(np.isfinite(lower), lower, top + 3.0)
+    start = np.clip(np.floor(top).astype(np.int64) + 2, 0, height - 1)
+    stop = np.clip(np.ceil(np.maximum(lower, top + 3.0)).astype(np.int64) + 3, 1, height)
+    span = int(np.max(stop - start)) if x.size else 0
+    if span <= 0:
+        return stop.astype(np.float64)
+    rows = start[:, None] + np.arange(span)[None, :]
+    inside = rows < stop[:, None]
+    columns = np.broadcast_to(np.clip(np.floor(x).astype(np.int64), 0, gray.shape[1] - 1)[:, None], rows.shape)
+    values = edges.to_gray(gray)[np.minimum(rows, height - 1), columns].astype(np.float64)
+    bright = inside & (values > dome_grey + 0.4 * contrast)
+    first = np.where(bright.any(axis=1), np.argmax(bright, axis=1), stop - start)
+    return (start + first).astype(np.float64)
+
+
+def seen_from(
+    apex: ApexFit, elevation: perspective.Elevation | None, footprint_px: float | None, setting: Setting
+) -> ApexFit:
+    """The apex above the clamp plane from the silhouette's top seen at the elevation (perspective.py).
+
+    The camera's distance (unknown here) moves the feet's line by (R / D) R sin e: its
+    range goes into the uncertainty, with the elevation's.
+    """
+    if elevation is None:
+        return apex
+    e, e_std = elevation.elevation_rad, elevation.elevation_std_rad
+    curvature = -apex_curvature(apex)
+    height = perspective.apex_from_silhouette(apex.height_px, curvature, e)
+    step = max(e_std, 1e-4)
+    slope = (perspective.apex_from_silhouette(apex.height_px, curvature, e + step) - height) / step
+    radius_px = 0.5 * footprint_px if footprint_px is not None else elevation.half_axis_px
+    near, far = perspective.distance_range_over_radius(setting.pipe_radius_m, setting.camera_distance_m)
+    offsets = [perspective.perspective_offset_px(elevation.half_axis_px, radius_px, height, e, d) for d in (near, far)]
+    offset = 0.5 * (offsets[0] + offsets[1])
+    offset_std = abs(offsets[0] - offsets[1]) / math.sqrt(12.0)  # uniform over the range
+    std = math.sqrt(apex.height_std_px**2 + (slope * e_std) ** 2 + offset_std**2)
+    return replace(apex, height_px=height - offset, height_std_px=std)
+
+
+def apex_curvature(apex: ApexFit) -> float:
+    """d2v/du2 of the fitted top at its maximum (1/px; negative for a dome)."""
+    t = (apex.u_px - apex.centre_px) / apex.half_px
+    second = sum(k * (k - 1) * c * t ** (k - 2) for k, c in enumerate(apex.coef) if k >= 2)
+    return float(second) / apex.half_px**2
 
 
 def _feet_x(rim: RimLine, x: np.ndarray, y: np.ndarray) -> tuple[float, float] | None:
@@ -244,6 +462,106 @@ def _hidden_top(v: np.ndarray, step: np.ndarray, apex: ApexFit) -> str:
     )
 
 
+def clear_margin(gray: np.ndarray, rim: RimLine, footprint: Footprint) -> float | None:
+    """How far (px) a clear membrane's outline goes on below the rim found, beyond both feet; None if not.
+
+    Where the grease stops short of the clamp, its lower edge (a ring's trace) is taken for
+    the rim, and beyond its feet the see-through membrane's outline, a thin dark line, goes
+    on down to the real clamp. Per column beyond a foot (to half a half-width out), the first
+    thin dip (12 % under the column's own level, at most 5 px wide) below the rim; on both
+    sides these must descend away from the foot, steadily.
+    """
+    half = 0.5 * footprint.width_px
+    height = gray.shape[0]
+    found = []
+    for end, side in ((footprint.left_u_px, -1.0), (footprint.right_u_px, 1.0)):
+        u = end + side * np.arange(3.0, max(0.5 * half, 12.0), 2.0)
+        x, y_rim = rim.from_rim_many(u, np.zeros_like(u))
+        columns = np.rint(x - 0.5).astype(np.int64)
+        keep = (columns >= 0) & (columns < gray.shape[1])
+        reach = int(0.5 * half) + 4
+        top = np.floor(y_rim).astype(np.int64) - 2
+        keep &= (top >= 0) & (top + reach < height)
+        if np.count_nonzero(keep) < 8:
+            return None
+        columns, top, u = columns[keep], top[keep], u[keep]
+        rows = top[:, None] + np.arange(reach)[None, :]
+        profile = edges.to_gray(gray)[rows, columns[:, None]].astype(np.float64)
+        profile = (profile[:, :-2] + profile[:, 1:-1] + profile[:, 2:]) / 3.0
+        # A thin dip: darker than both the level above it and the level below it.
+        above, below = running_max_rows(profile, 6, -1), running_max_rows(profile, 6, 1)
+        level = np.minimum(above, below)
+        dip = (level - profile) > 0.12 * level
+        first = np.where(dip.any(axis=1), np.argmax(dip, axis=1), -1)
+        width = np.array([_run_length(dip[k], first[k]) if first[k] >= 0 else 99 for k in range(first.size)])
+        seen = (first >= 1) & (width <= 5)
+        # The outline runs from the foot out to the real clamp: the columns nearest the foot.
+        misses = np.cumsum(~seen)
+        run = seen & (misses <= 2)
+        if np.count_nonzero(run) < 5:
+            return None
+        depth = (top[run] + first[run] + 1.0) - np.asarray(rim.row_at(columns[run] + 0.5))
+        distance = np.abs(u[run] - end)
+        slope, intercept = np.polyfit(distance, depth, 1)
+        spread = float(np.std(depth - (slope * distance + intercept)))
+        if not (slope > 0.2 and spread < 2.0 and float(np.max(depth)) > 4.0):
+            return None
+        found.append(float(np.max(depth)))
+    return min(found)
+
+
+def running_max_rows(values: np.ndarray, size: int, direction: int) -> np.ndarray:
+    """Per row of a 2-D array, the maximum over the `size` columns before (direction -1) or after (+1) each."""
+    padded = np.pad(values, ((0, 0), (size, size)), mode="edge")
+    windows = sliding_window_view(padded, size, axis=1)  # windows[:, k] covers padded[k : k + size]
+    start = 0 if direction < 0 else size + 1
+    return np.asarray(windows[:, start : start + values.shape[1]].max(axis=2))
+
+
+def _run_length(mask: np.ndarray, start: int) -> int:
+    """The length of the run of True in mask from start."""
+    rest = mask[start:]
+    stop = np.flatnonzero(~rest)
+    return int(stop[0]) if stop.size else int(rest.size)
+
+
+def outline_kink(u: np.ndarray, v: np.ndarray, apex: ApexFit, limit_px: float = 1.0) -> tuple[float, float] | None:
+    """(kink px, where u px) when the outline's upper 40 % is not one smooth curve, else None.
+
+    A dome's top (cap, plate, membrane) follows a quartic over its upper 40 % to ~0.3 px; a
+    cable or a tool crossing the outline leaves a straight run and a corner: the running
+    median of the residuals (11 columns: noise and JPEG average out) strays by > limit_px (1 px;
+    more for a blurred edge, a third of its 10-90 % width, and for a large dome, 0.6 % of its
+    height: the quartic's own misfit).
+    """
+    band = v >= (1.0 - _KINK_BAND) * apex.height_px
+    if np.count_nonzero(band) < 30:
+        return None
+    order = np.argsort(u[band])
+    uu, vv = u[band][order], v[band][order]
+    # Where the outline is steep (a tall dome's sides) a quartic in u no longer follows it:
+    # the part sloping less than 1 (by the apex fit, then by this band's own fit).
+    for _ in range(2):
+        half = max(float(np.ptp(uu)) / 2.0, 1e-9)
+        t = (uu - float(uu.mean())) / half
+        coef = np.polynomial.polynomial.polyfit(t, vv, 4)
+        slope = np.polynomial.polynomial.polyval(t, np.polynomial.polynomial.polyder(coef)) / half
+        gentle = np.abs(slope) <= 1.0
+        if np.count_nonzero(gentle) < 30:
+            return None
+        if np.all(gentle):
+            break
+        uu, vv = uu[gentle], vv[gentle]
+    half = max(float(np.ptp(uu)) / 2.0, 1e-9)
+    t = (uu - float(uu.mean())) / half
+    coef = np.polynomial.polynomial.polyfit(t, vv, 4)
+    residual = running_median(vv - np.polynomial.polynomial.polyval(t, coef), 11)
+    worst = int(np.argmax(np.abs(residual)))
+    if abs(float(residual[worst])) <= limit_px:
+        return None
+    return abs(float(residual[worst])), float(uu[worst])
+
+
 def _rise(u: np.ndarray, v: np.ndarray) -> float:
     """How far the top rises above its own flanks (px): ~0 for a flat membrane of whatever
     thickness (flat to its ends), most of the height for a dome (which tapers to the rim).
@@ -291,7 +609,8 @@ def _with_scale(
     if footprint is not None and source != "pipe":
         implied = 2.0 * setting.pipe_radius_m / footprint.width_px
         if not (0.9 <= implied / mpp <= 1.1):  # a wrong pipe radius or scale: say so, keep the flag
-            result = replace(result, detail=f"footprint implies {implied:.4g} m/px, {implied / mpp - 1:+.1%} off")
+            note = f"footprint implies {implied:.4g} m/px, {implied / mpp - 1:+.1%} off"
+            result = replace(result, detail="; ".join(part for part in (result.detail, note) if part))
     return result
 
 

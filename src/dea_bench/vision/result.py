@@ -10,6 +10,9 @@ Quality flags (only "ok" and "no_dome" carry an apex in metres; never a NaN):
   the rim is not seen.
 - "weak_edge": a dome is found but its top is not seen well enough to fit (hidden, or
   cut by something in front of it).
+- "occluded": something crosses the dome's outline (a cable behind its top, a tool or a
+  finger in front of it): the outline has a kink, or a dark line stands above the rim where
+  a flat membrane would lie on it; `detail` says where.
 - "dark": the frame is too dark to see anything (lens cap, light off, exposure).
 - "bad_scale": the apex in px, but no scale: the footprint could not be extrapolated
   (a very low dome) and no metres_per_pixel was given.
@@ -24,11 +27,12 @@ from typing import Any
 
 import numpy as np
 
+from dea_bench.vision.perspective import Elevation
 from dea_bench.vision.profile import ApexFit
 from dea_bench.vision.rim import RimLine
 
 NO_DOME_PX = 2.0  # a top that rises less than this above its own ends is a flat membrane
-QUALITIES = ("ok", "no_dome", "clipped", "no_rim", "weak_edge", "dark", "bad_scale", "bad_reference")
+QUALITIES = ("ok", "no_dome", "clipped", "no_rim", "weak_edge", "occluded", "dark", "bad_scale", "bad_reference")
 
 
 @dataclass(frozen=True)
@@ -112,6 +116,7 @@ class Track:
     scale_source: str | None
     footprint_px: float | None
     feet_u_px: tuple[float, float] | None
+    elevation: Elevation | None = None  # the camera's elevation: the apex is corrected for it
 
 
 @dataclass(frozen=True)
@@ -123,7 +128,11 @@ class ProfileMeasurement:
     metres_per_pixel: the scale used (None if unknown); scale_source: "pipe" (the
     footprint = 2 pipe_radius_m) or "given". rim_source: how the rim was found ("foot":
     the dome's lower edge; "cut line": the pipe's cut top beside the dome; "bright line":
-    that line under the dome; "given": a hint; "flat": a flat membrane or pipe top).
+    that line under the dome; "feet": the clamp ellipse's major axis, the line through the
+    footprint's ends, when the foot bows (a camera above or below the clamp plane); "given":
+    a hint; "flat": a flat membrane or pipe top). elevation_rad / elevation_std_rad: the
+    camera's elevation above the clamp plane (negative: below) from the foot's bow, when seen
+    (None: level, or given).
     tilt_rad: rim angle in the image (y grows with x for tilt > 0). rim_row_px: the rim's
     row at the frame's middle column; apex_col_px: the apex's column; footprint_px: the
     dome's base width (px). radius_m, deflection_m: the profile delta(r), when asked for.
@@ -143,6 +152,8 @@ class ProfileMeasurement:
     rim_row_px: float | None = None
     apex_col_px: float | None = None
     footprint_px: float | None = None
+    elevation_rad: float | None = None
+    elevation_std_rad: float | None = None
     radius_m: np.ndarray | None = None
     deflection_m: np.ndarray | None = None
     frames: int = 1
@@ -173,6 +184,8 @@ class ProfileMeasurement:
             "rim_row_px",
             "apex_col_px",
             "footprint_px",
+            "elevation_rad",
+            "elevation_std_rad",
             "frames",
             "rejected",
             "tracked",

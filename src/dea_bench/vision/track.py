@@ -17,13 +17,13 @@ from dataclasses import replace
 import numpy as np
 
 from dea_bench.vision import edges
-from dea_bench.vision.detect import SYSTEMATIC_PX, Setting
+from dea_bench.vision.detect import SYSTEMATIC_PX, Setting, seen_from
 from dea_bench.vision.profile import fit_apex
 from dea_bench.vision.result import NO_DOME_PX, Geometry, ProfileMeasurement, Track
 
 _MAX_FOOT_SHIFT_PX = 0.5  # the foot moved more than this: the camera moved, start again
 _MIN_VALID_SHARE = 0.7  # of the top columns that must show the edge
-_MAX_STEP_PX = 30.0  # a larger change between frames is a new state: measured from scratch
+MAX_STEP_PX = 30.0  # a larger change between frames is a new state: measured from scratch
 _TOP_STEP_CHANGE = (0.75, 1.33)  # the top's edge step against the first frame's (auto exposure: +-10 %)
 
 
@@ -46,7 +46,7 @@ def measure_tracked(image: np.ndarray, track: Track, setting: Setting) -> Profil
     x = track.top_x_px
     contrast = track.contrast
     # Expect the top to move on as it did (a sweep), and widen the band by that much.
-    step = float(np.clip(track.apex_step_px, -_MAX_STEP_PX, _MAX_STEP_PX))
+    step = float(np.clip(track.apex_step_px, -MAX_STEP_PX, MAX_STEP_PX))
     guess = track.top_y_px - step * math.cos(track.rim.tilt_rad)
     half = track.half_px + int(math.ceil(abs(step)))
     y, strength, whole = edges.column_edges(image, x, guess, half, darker_below=True, threshold=0.4 * contrast)
@@ -70,6 +70,8 @@ def measure_tracked(image: np.ndarray, track: Track, setting: Setting) -> Profil
     ratio = float(np.median(strength[valid][band])) / max(track.top_step, 1e-9)
     if not _TOP_STEP_CHANGE[0] <= ratio <= _TOP_STEP_CHANGE[1]:  # something came in front of the top
         return None
+    raw = apex
+    apex = seen_from(apex, track.elevation, track.footprint_px, setting)  # a camera above or below the rim
     apex_x, _ = rim.from_rim(apex.u_px, apex.height_px)
     apex_std_px = math.sqrt(apex.height_std_px**2 + rim.std_at(apex_x) ** 2 + SYSTEMATIC_PX**2)
     dx, dy = setting.offset_px
@@ -89,14 +91,16 @@ def measure_tracked(image: np.ndarray, track: Track, setting: Setting) -> Profil
         rim_row_px=float(rim.row_at(setting.frame_width_px / 2.0 - dx)) + dy,
         apex_col_px=float(apex_x) + dx,
         footprint_px=track.footprint_px,
+        elevation_rad=track.elevation.elevation_rad if track.elevation is not None else None,
+        elevation_std_rad=track.elevation.elevation_std_rad if track.elevation is not None else None,
         tracked=True,
         detail="" if mpp is not None else "no scale: the series started without one",
-        geometry=Geometry(rim, xv + 0.5, yv, apex, track.feet_u_px, setting.offset_px, setting.roi_px),
+        geometry=Geometry(rim, xv + 0.5, yv, raw, track.feet_u_px, setting.offset_px, setting.roi_px),
         track=replace(
             track,
             top_y_px=np.interp(x, xv, yv),
-            apex_px=apex.height_px,
-            apex_step_px=apex.height_px - track.apex_px,
+            apex_px=raw.height_px,
+            apex_step_px=raw.height_px - track.apex_px,
         ),
     )
 

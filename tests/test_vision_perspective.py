@@ -1,0 +1,139 @@
+"""A camera above or below the clamp plane (issue 26): the elevation from the foot's bow,
+the clamp line through the feet, the apex above the clamp plane on the pipe's axis."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from dea_bench.benchmarks.scenegen import make_stage, random_view
+from dea_bench.vision import ViewHints, measure_frame
+from dea_bench.vision.perspective import apex_from_silhouette
+
+
+def _frame(elevation_deg: float, seed: int, **changes):
+    rng = np.random.default_rng(seed)
+    view = random_view(rng, (1280, 960), camera="pinhole", elevation_deg=elevation_deg, **changes)
+    image, truth = make_stage(view, rng).frame(rng)
+    return view, image, truth
+
+
+_FROM_BELOW = pytest.mark.xfail(
+    strict=True,
+    reason="from below, the feet are behind the pipe's near wall: the flanks extrapolated from higher up give a"
+    " footprint ~0.5 % narrow (docs/vision.md, Limits)",
+)
+
+
+@pytest.mark.parametrize(
+    "elevation_deg, pipe",
+    [
+        (-1.5, "opaque"),
+        pytest.param(-3.0, "opaque", marks=_FROM_BELOW),
+        (1.5, "transparent"),
+        (4.5, "opaque"),
+        (8.0, "transparent"),
+    ],
+)
+def test_the_elevation_and_the_apex_above_the_clamp_plane(elevation_deg: float, pipe: str) -> None:
+    view, image, truth = _frame(elevation_deg, seed=11, camera_distance_m=0.3, pipe=pipe, apex_m=6.6e-3)
+    m = measure_frame(image, pipe_radius_m=view.pipe_radius_m, hints=ViewHints(distance_m=0.3))
+    assert m.quality == "ok", m.detail
+    assert m.rim_source == "feet" and m.elevation_rad is not None
+    assert math.degrees(m.elevation_rad) == pytest.approx(elevation_deg, abs=0.15)
+    error_px = (m.apex_deflection_m - truth.apex_m) / truth.metres_per_pixel
+    assert abs(error_px) <= max(0.6, 0.004 * truth.apex_px)
+    assert abs(error_px) <= 3.0 * m.apex_uncertainty_m / truth.metres_per_pixel + 0.3
+
+
+def test_without_the_distance_the_perspective_is_in_the_uncertainty() -> None:
+    for elevation_deg, seed in ((6.0, 3), (3.0, 4)):
+        view, image, truth = _frame(elevation_deg, seed=seed, camera_distance_m=0.3)
+        m = measure_frame(image, pipe_radius_m=view.pipe_radius_m)
+        assert m.quality == "ok" and m.elevation_rad is not None
+        error_m = m.apex_deflection_m - truth.apex_m
+        assert abs(error_m) <= 3.0 * m.apex_uncertainty_m
+
+
+def test_a_level_camera_keeps_the_straight_rim() -> None:
+    view, image, truth = _frame(0.0, seed=5, camera_distance_m=0.3)
+    m = measure_frame(image, pipe_radius_m=view.pipe_radius_m)
+    assert m.quality == "ok" and m.elevation_rad is None and m.rim_source != "feet"
+    assert abs(m.apex_px - truth.apex_px) < 0.3
+
+
+def test_a_given_elevation_that_the_frame_contradicts_is_a_warning() -> None:
+    view, image, _ = _frame(5.0, seed=6, camera_distance_m=0.3)
+    m = measure_frame(image, pipe_radius_m=view.pipe_radius_m, hints=ViewHints(elevation_rad=math.radians(-2.0)))
+    assert "disagrees" in m.detail and m.elevation_rad is not None and m.elevation_rad > 0
+
+
+def test_the_silhouettes_top_of_a_sphere_gives_its_apex() -> None:
+    """s_top = Rs - (Rs - a) cos e for a spherical cap; the formula inverts it (to e^4)."""
+    sphere, apex = 400.0, 150.0
+    for e in np.radians([-8.0, -3.0, 2.0, 8.0]):
+        top = sphere - (sphere - apex) * math.cos(e)
+        assert apex_from_silhouette(top, 1.0 / sphere, float(e)) == pytest.approx(apex, abs=0.05)
+
+
+# ---- honest flags: something crossing the dome -----------------------------------------------
+
+
+@pytest.mark.parametrize("seed", [1, 3, 5, 8])
+def test_a_cable_behind_the_top_is_never_a_flat_membrane(seed: int) -> None:
+    view, image, truth = _frame(0.0, seed=seed, cable=True)
+    m = measure_frame(image, pipe_radius_m=view.pipe_radius_m)
+    assert m.quality != "no_dome"
+    if m.quality == "ok":
+        assert abs(m.apex_deflection_m - truth.apex_m) / truth.metres_per_pixel <= max(2.0, 0.01 * truth.apex_px)
+    else:
+        assert m.apex_deflection_m is None and m.detail
+
+
+def test_a_cable_across_the_top_is_occluded_with_where() -> None:
+    view, image, truth = _frame(0.0, seed=8, cable=True)  # the cable over the dome's top (seen: kink)
+    m = measure_frame(image, pipe_radius_m=view.pipe_radius_m)
+    assert m.quality == "occluded" and "px" in m.detail and m.apex_deflection_m is None
+
+
+@pytest.mark.parametrize("occluder", ["finger", "tweezers"])
+def test_a_finger_or_tweezers_on_a_flank_gives_no_wrong_apex(occluder: str) -> None:
+    for seed in range(4):
+        view, image, truth = _frame(0.0, seed=seed, occluder=occluder)
+        m = measure_frame(image, pipe_radius_m=view.pipe_radius_m)
+        if m.apex_deflection_m is not None:
+            error_px = (m.apex_deflection_m - truth.apex_m) / truth.metres_per_pixel
+            assert abs(error_px) <= max(2.0, 0.01 * truth.apex_px), (seed, m.quality, m.detail)
+
+
+@pytest.mark.parametrize("electrode", [0.72, 0.8, 0.9])
+def test_an_electrode_short_of_the_clamp_is_not_taken_for_the_dome(electrode: float) -> None:
+    """The grease's lower edge is no rim: the clear membrane's outline goes on below it."""
+    view, image, truth = _frame(0.0, seed=21, electrode=electrode, apex_m=6e-3)
+    m = measure_frame(image, pipe_radius_m=view.pipe_radius_m)
+    if m.apex_deflection_m is not None:
+        error_px = (m.apex_deflection_m - truth.apex_m) / truth.metres_per_pixel
+        assert abs(error_px) <= max(2.0, 0.01 * truth.apex_px), (m.quality, m.detail)
+    else:
+        assert m.quality == "no_rim" and "short of the clamp" in m.detail
+
+
+def test_a_steady_sweep_of_10_px_a_frame_is_tracked() -> None:
+    """The next apex is predicted from the last two: tracking engages from the third frame."""
+    from dea_bench.benchmarks.scenegen import Stage
+
+    rng = np.random.default_rng(3)
+    view = random_view(rng, (1280, 960))
+    stage = Stage(view, rng)
+    start_px = view.apex_m / view.metres_per_pixel - 40.0
+    previous = None
+    tracked = []
+    for k in range(8):
+        image, truth = stage.frame(rng, (start_px + 10.0 * k) * view.metres_per_pixel)
+        m = measure_frame(image, pipe_radius_m=view.pipe_radius_m, previous=previous)
+        assert m.quality == "ok" and abs(m.apex_px - truth.apex_px) < 0.1
+        previous = m if m.track is not None else previous
+        tracked.append(m.tracked)
+    assert all(tracked[2:])
