@@ -172,7 +172,6 @@ def execute_run(
     if check.problems:
         return Refused(check.problems)
     clock = clock or choose_clock(config, realtime)
-    made: list[Recorder] = []
     on_main = threading.current_thread() is threading.main_thread()
     stops: Any = sigterm_stops() if stop_event is None and on_main else nullcontext(stop_event or threading.Event())
     # SIGTERM stops from before the claim on: the folder is never left "claimed" (issue 27).
@@ -187,7 +186,6 @@ def execute_run(
                 recorder = run_recorder(run_dir, protocol.path, protocol.text, _bench_path(bench), **kwargs)
                 if isinstance(bench, BenchConfig):  # not a file: record the configuration itself
                     recorder.update(bench={"path": BENCH_GIVEN_IN_PYTHON, "content": bench.model_dump_json()})
-                made.append(recorder)
                 return recorder
 
             context = RunContext(
@@ -198,7 +196,7 @@ def execute_run(
             stopped_before_start(run_dir, Terminated.reason)
             raise
         except BaseException:
-            release_run_dir(run_dir)  # a bench that cannot open (or a Ctrl-C) leaves no run folder
+            release_run_dir(run_dir)  # only a folder still merely claimed: a bench that did not open, a Ctrl-C
             raise
     if outcome.result is None:
         release_run_dir(run_dir)
