@@ -407,7 +407,14 @@ def resource_manager(visa_library: str, pool: str | None = None) -> Any:
             return manager
         shared = highlevel.open_visa_library(visa_library)
         cls, path = type(shared), shared.library_path
-        registry = cls._registry
+        registry = getattr(cls, "_registry", None)  # pyvisa's cache of wrappers (not public API)
+        if not isinstance(registry, dict):
+            log.warning(
+                "this pyvisa keeps no wrapper cache dea-bench knows: the %s pool shares pyvisa's "
+                "ResourceManager (closing it would close both HV-off paths' sessions)",
+                pool,
+            )
+            return pyvisa.ResourceManager(visa_library) if visa_library else pyvisa.ResourceManager()
         cached = registry.pop((cls, path), None)
         try:
             library = cls(path)  # not in the cache: a new wrapper, its own sessions
