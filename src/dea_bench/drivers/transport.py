@@ -13,7 +13,7 @@ import select
 import socket
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Iterator, MutableMapping
 from contextlib import contextmanager
 from typing import Any, Protocol
 
@@ -408,7 +408,7 @@ def resource_manager(visa_library: str, pool: str | None = None) -> Any:
         shared = highlevel.open_visa_library(visa_library)
         cls, path = type(shared), shared.library_path
         registry = getattr(cls, "_registry", None)  # pyvisa's cache of wrappers (not public API)
-        if not isinstance(registry, dict):
+        if not isinstance(registry, MutableMapping):
             log.warning(
                 "this pyvisa keeps no wrapper cache dea-bench knows: the %s pool shares pyvisa's "
                 "ResourceManager (closing it would close both HV-off paths' sessions)",
