@@ -1,4 +1,4 @@
-"""Serial-port helpers shared by the simulated-bench tests."""
+"""Helpers shared by the simulated-bench tests: serial ports, and the quick sweep and small bench."""
 
 from __future__ import annotations
 
@@ -27,3 +27,45 @@ def open_port(address: str, baudrate: int) -> Iterator[serial.SerialBase]:
         yield port
     finally:
         close_port(port)
+
+
+def quick_protocol(name: str, steps: str) -> str:
+    """A balloon protocol (TOML text) of the paper's membrane at 1.37 kPa, one frame a step.
+
+    `steps`: the `[voltage] steps` array as TOML, e.g. '"0.5kV", "1kV"'.
+    """
+    return f"""
+name = "{name}"
+pressure = "1.37kPa"
+frames_per_step = 1
+[specimen]
+radius = "16mm"
+thickness = "100um"
+modulus = "0.8MPa"
+[voltage]
+steps = [{steps}]
+dwell = "1s"
+ramp_rate = "1kV/s"
+ramp_step = "250V"
+[settling]
+settle = "0.5s"
+"""
+
+
+# A simulated bench with every monitor, the interlock and the transducer, and a small
+# frame (640 x 480 at 100 um/px still holds the 32 mm pipe) that keeps a dry run fast.
+SMALL_BENCH = """
+[amplifier.voltage_monitor]
+[amplifier.current_monitor]
+[meter]
+[interlock]
+[pressure_head]
+[transducer]
+[camera]
+width = 640
+height = 480
+[simulation]
+seed = 5
+[simulation.camera]
+metres_per_pixel = "100um"
+"""

@@ -11,43 +11,14 @@ import pytest
 
 import dea_bench as db
 from dea_bench.run.record import read_run
+from sim_helpers import SMALL_BENCH, quick_protocol
 
 ROOT = Path(__file__).resolve().parents[2]
 SRC = ROOT / "src"
 
-PROTOCOL = """
-name = "slow-watchdog"
-pressure = "1.37kPa"
-frames_per_step = 1
-[specimen]
-radius = "16mm"
-thickness = "100um"
-modulus = "0.8MPa"
-[voltage]
-steps = ["0.5kV", "1kV", "1.5kV", "2kV"]
-dwell = "1s"
-ramp_rate = "1kV/s"
-ramp_step = "250V"
-[settling]
-settle = "0.5s"
-"""
+PROTOCOL = quick_protocol("slow-watchdog", '"0.5kV", "1kV", "1.5kV", "2kV"')
 
-BENCH = """
-watchdog_rate_hz = {rate}
-[amplifier.voltage_monitor]
-[amplifier.current_monitor]
-[meter]
-[interlock]
-[pressure_head]
-[transducer]
-[camera]
-width = 640
-height = 480
-[simulation]
-seed = 5
-[simulation.camera]
-metres_per_pixel = "100um"
-"""
+BENCH = "\nwatchdog_rate_hz = {rate}" + SMALL_BENCH
 
 
 def cli(*args: str) -> subprocess.CompletedProcess[str]:

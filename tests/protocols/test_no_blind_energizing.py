@@ -9,23 +9,9 @@ import pytest
 
 import dea_bench as db
 from dea_bench.run.record import read_events, read_run, read_steps
+from sim_helpers import quick_protocol
 
-PROTOCOL = """
-name = "blind"
-pressure = "1.37kPa"
-frames_per_step = 1
-[specimen]
-radius = "16mm"
-thickness = "100um"
-modulus = "0.8MPa"
-[voltage]
-steps = ["0.5kV", "1kV", "1.5kV"]
-dwell = "1s"
-ramp_rate = "1kV/s"
-ramp_step = "250V"
-[settling]
-settle = "0.5s"
-"""
+PROTOCOL = quick_protocol("blind", '"0.5kV", "1kV", "1.5kV"')
 
 BENCH = """
 [amplifier.voltage_monitor]

@@ -18,43 +18,15 @@ from dea_bench.run import record
 from dea_bench.run.record import check_record, read_events, read_run, read_steps
 from dea_bench.safety import watchdog
 from dea_bench.safety.signature import SignatureLimits
+from sim_helpers import SMALL_BENCH, quick_protocol
 
 LIMITS = SignatureLimits(
     current_limit_a=800e-6, monitor_collapse=0.5, monitor_check_above_v=200.0, monitor_over=0.2, slew_rate_v_per_s=1e4
 )
 
-PROTOCOL = """
-name = "record-integrity"
-pressure = "1.37kPa"
-frames_per_step = 1
-[specimen]
-radius = "16mm"
-thickness = "100um"
-modulus = "0.8MPa"
-[voltage]
-steps = ["0.5kV", "1kV", "1.5kV", "2kV"]
-dwell = "1s"
-ramp_rate = "1kV/s"
-ramp_step = "250V"
-[settling]
-settle = "0.5s"
-"""
+PROTOCOL = quick_protocol("record-integrity", '"0.5kV", "1kV", "1.5kV", "2kV"')
 
-BENCH = """
-[amplifier.voltage_monitor]
-[amplifier.current_monitor]
-[meter]
-[interlock]
-[pressure_head]
-[transducer]
-[camera]
-width = 640
-height = 480
-[simulation]
-seed = 5
-[simulation.camera]
-metres_per_pixel = "100um"
-"""
+BENCH = SMALL_BENCH
 
 
 def files(tmp_path: Path) -> tuple[Path, Path]:

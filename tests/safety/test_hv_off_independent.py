@@ -27,23 +27,9 @@ from dea_bench.protocols.balloon.preflight import ModelApi
 from dea_bench.protocols.balloon.protocol import load_protocol
 from dea_bench.protocols.balloon.row import COLUMNS
 from dea_bench.run.record import Recorder, read_events, read_run
+from sim_helpers import quick_protocol
 
-PROTOCOL = """
-name = "independent-paths"
-pressure = "1.37kPa"
-frames_per_step = 1
-[specimen]
-radius = "16mm"
-thickness = "100um"
-modulus = "0.8MPa"
-[voltage]
-steps = ["1kV", "2kV", "2.5kV"]
-dwell = "1s"
-ramp_rate = "1kV/s"
-ramp_step = "250V"
-[settling]
-settle = "0.5s"
-"""
+PROTOCOL = quick_protocol("independent-paths", '"1kV", "2kV", "2.5kV"')
 
 BENCH = """
 [function_generator]

@@ -17,39 +17,11 @@ import dea_bench as db
 from dea_bench import cli, session
 from dea_bench.bench import open as bench_open
 from dea_bench.run.record import read_events, read_run
+from sim_helpers import SMALL_BENCH, quick_protocol
 
-PROTOCOL = """
-name = "stops"
-pressure = "1.37kPa"
-frames_per_step = 1
-[specimen]
-radius = "16mm"
-thickness = "100um"
-modulus = "0.8MPa"
-[voltage]
-steps = ["0.5kV", "1kV", "1.5kV"]
-dwell = "1s"
-ramp_rate = "1kV/s"
-ramp_step = "250V"
-[settling]
-settle = "0.5s"
-"""
+PROTOCOL = quick_protocol("stops", '"0.5kV", "1kV", "1.5kV"')
 
-BENCH = """
-[amplifier.voltage_monitor]
-[amplifier.current_monitor]
-[meter]
-[interlock]
-[pressure_head]
-[transducer]
-[camera]
-width = 640
-height = 480
-[simulation]
-seed = 5
-[simulation.camera]
-metres_per_pixel = "100um"
-"""
+BENCH = SMALL_BENCH
 
 
 @pytest.fixture
