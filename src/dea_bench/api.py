@@ -18,7 +18,7 @@ from dea_bench.bench.config import BenchConfig
 from dea_bench.bench.open import Bench
 from dea_bench.core.clock import Clock
 from dea_bench.core.errors import ConfigError
-from dea_bench.protocols.balloon.preflight import StepCheck
+from dea_bench.protocols.preflight import StepCheck
 from dea_bench.session import RunOutcome, bench_config, choose_clock, execute_run
 from dea_bench.session import check_protocol as _check_protocol
 

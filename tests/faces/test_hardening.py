@@ -23,9 +23,10 @@ from dea_bench.bench.open import open_bench
 from dea_bench.core.clock import VirtualClock
 from dea_bench.core.errors import UsageError
 from dea_bench.protocols.balloon.loop import run_protocol
-from dea_bench.protocols.balloon.preflight import ModelApi
-from dea_bench.protocols.balloon.protocol import FramePolicy, load_protocol
+from dea_bench.protocols.balloon.protocol import load_protocol
 from dea_bench.protocols.balloon.row import COLUMNS
+from dea_bench.protocols.preflight import ModelApi
+from dea_bench.protocols.specimen import FramePolicy
 from dea_bench.run.record import Recorder, claim_run_dir, read_run, read_steps
 from dea_bench.simulators.plant import Plant, PlantSettings
 

@@ -12,8 +12,8 @@ from dea_bench.model import Membrane, predict
 from dea_bench.model.result import BENDING_DOMINATED, OK, WRINKLED
 from dea_bench.model.ritz_shape import ritz_coefficients
 from dea_bench.model.validity import BENDING_TOLERANCE, min_membrane_apex_m
-from dea_bench.protocols.balloon.preflight import preflight
 from dea_bench.protocols.balloon.protocol import load_protocol
+from dea_bench.protocols.preflight import preflight
 
 PAPER = Membrane(radius_m=0.016, thickness_m=100e-6, youngs_modulus_pa=0.8e6)
 THICK = Membrane(radius_m=0.002, thickness_m=1e-3, youngs_modulus_pa=0.8e6)  # a = 2 t

@@ -20,8 +20,8 @@ from dea_bench.protocols.balloon.calibration import (
     outside_band,
     water_column_for,
 )
-from dea_bench.protocols.balloon.preflight import ModelApi, check_steps
 from dea_bench.protocols.balloon.protocol import load_protocol
+from dea_bench.protocols.preflight import ModelApi, check_steps
 from dea_bench.run.record import read_events, read_steps
 
 NOMINAL = Membrane(0.016, 100e-6, 0.8e6)

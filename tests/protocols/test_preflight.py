@@ -9,8 +9,8 @@ from typing import Any
 import numpy as np
 import pytest
 
-from dea_bench.protocols.balloon.preflight import ModelApi, preflight
 from dea_bench.protocols.balloon.protocol import load_protocol
+from dea_bench.protocols.preflight import ModelApi, preflight
 
 VC_V = 2500.0  # the fake model's snap-through voltage at every pressure
 PLIM_PA = 2000.0  # its limit pressure at 0 V, falling with V^2

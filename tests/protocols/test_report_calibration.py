@@ -18,7 +18,6 @@ import numpy as np
 import pytest
 from test_runner_endings import Run
 
-from dea_bench.protocols.balloon.preflight import ModelApi
 from dea_bench.protocols.balloon.report import calibration_view, make_report, summarize
 from dea_bench.protocols.balloon.report_calibration import (
     band_label,
@@ -27,6 +26,7 @@ from dea_bench.protocols.balloon.report_calibration import (
     summary_lines,
 )
 from dea_bench.protocols.balloon.rundata import load_run
+from dea_bench.protocols.preflight import ModelApi
 
 DEPARTING = "modulus_factor = 1.05\nthickness_factor = 0.97"
 # Narrow enough that the departing specimen lies outside the band at some steps.

@@ -19,9 +19,9 @@ import pytest
 from dea_bench.core.clock import VirtualClock
 from dea_bench.core.errors import ConfigError, InstrumentError, InstrumentTimeout
 from dea_bench.protocols.balloon.loop import run_protocol
-from dea_bench.protocols.balloon.preflight import ModelApi
 from dea_bench.protocols.balloon.protocol import load_protocol
 from dea_bench.protocols.balloon.row import COLUMNS
+from dea_bench.protocols.preflight import ModelApi
 from dea_bench.run.record import Recorder, read_events, read_run, read_steps
 from dea_bench.safety.hv_off import HvOffResult, remove_hv
 

@@ -13,9 +13,9 @@ from dea_bench.bench.config import load_bench
 from dea_bench.bench.open import open_bench
 from dea_bench.core.clock import VirtualClock
 from dea_bench.protocols.balloon.loop import run_protocol
-from dea_bench.protocols.balloon.preflight import ModelApi
 from dea_bench.protocols.balloon.protocol import load_protocol
 from dea_bench.protocols.balloon.row import COLUMNS
+from dea_bench.protocols.preflight import ModelApi
 from dea_bench.run.record import Recorder, read_events, read_run, read_steps
 from dea_bench.safety.guard import BenchGuard
 from membrane_energy import Disc, dome_volume_m3

@@ -23,9 +23,9 @@ from dea_bench.core.clock import VirtualClock
 from dea_bench.core.errors import InstrumentError
 from dea_bench.drivers.transport import SAFETY_POOL, resource_manager
 from dea_bench.protocols.balloon.loop import run_protocol
-from dea_bench.protocols.balloon.preflight import ModelApi
 from dea_bench.protocols.balloon.protocol import load_protocol
 from dea_bench.protocols.balloon.row import COLUMNS
+from dea_bench.protocols.preflight import ModelApi
 from dea_bench.run.record import Recorder, read_events, read_run
 from sim_helpers import quick_protocol
 

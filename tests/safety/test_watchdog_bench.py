@@ -22,9 +22,9 @@ from dea_bench.bench.open import open_bench
 from dea_bench.core.clock import VirtualClock
 from dea_bench.model import Membrane
 from dea_bench.protocols.balloon.loop import run_protocol
-from dea_bench.protocols.balloon.preflight import ModelApi
 from dea_bench.protocols.balloon.protocol import load_protocol
 from dea_bench.protocols.balloon.row import COLUMNS
+from dea_bench.protocols.preflight import ModelApi
 from dea_bench.run.record import Recorder, read_events, read_run, read_steps
 from dea_bench.simulators.config import SimulationConfig
 from dea_bench.simulators.plant import Plant, PlantSettings

@@ -38,9 +38,9 @@ from dea_bench.bench.config import BenchConfig, load_bench, simulated_bench_conf
 from dea_bench.bench.open import open_bench
 from dea_bench.core.clock import VirtualClock
 from dea_bench.protocols.balloon.loop import run_protocol
-from dea_bench.protocols.balloon.preflight import preflight
 from dea_bench.protocols.balloon.protocol import Protocol, load_protocol
 from dea_bench.protocols.balloon.row import COLUMNS
+from dea_bench.protocols.preflight import preflight
 from dea_bench.run.live import PlainLive
 from dea_bench.run.record import Recorder, read_events, read_run, read_steps
 from dea_bench.safety.watchdog_check import measure_rate
@@ -135,6 +135,7 @@ def timed_parts() -> Iterator[PartTimer]:
     from dea_bench.safety.watchdog import Watchdog
     from dea_bench.simulators.camera import SimulatedCamera
     from dea_bench.simulators.plant import Plant
+    from dea_bench.vision import tracking
 
     timer = PartTimer()
     for owner in (transport.VisaTransport, transport.SerialTransport):
@@ -142,7 +143,7 @@ def timed_parts() -> Iterator[PartTimer]:
         timer.wrap(owner, "write", "instrument I/O")
     timer.wrap(Watchdog, "_sample", "watchdog samples")
     timer.wrap(SimulatedCamera, "grab", "frames (rendering)")
-    timer.wrap(runner.TrackingVision, "__call__", "vision")
+    timer.wrap(tracking.TrackingVision, "__call__", "vision")
     timer.wrap(runner, "check_steps", "model (predictions)")
     for name in ("step", "event", "save_frame"):
         timer.wrap(RecorderClass, name, "record")

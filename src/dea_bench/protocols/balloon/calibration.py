@@ -31,8 +31,8 @@ import numpy as np
 from scipy.optimize import minimize_scalar
 
 from dea_bench.core.errors import ModelInputError
-from dea_bench.protocols.balloon.preflight import prediction_water_column, water_column_for
 from dea_bench.protocols.balloon.row import CALIBRATION_COLUMNS
+from dea_bench.protocols.preflight import prediction_water_column, water_column_for
 
 log = logging.getLogger(__name__)
 
@@ -257,7 +257,7 @@ class CaseCalibration:
 
     def _margin_problems(self, remaining: list[Any]) -> dict[int, str]:
         """Re-run the pre-flight's per-step checks with the fitted modulus; problems by step."""
-        from dea_bench.protocols.balloon.preflight import ModelApi, check_steps
+        from dea_bench.protocols.preflight import ModelApi, check_steps
 
         calibrated = replace(self.protocol, youngs_modulus_pa=self.fit.modulus_pa)
         wanted = {s.index for s in remaining}

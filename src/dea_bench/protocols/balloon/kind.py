@@ -15,10 +15,10 @@ from dea_bench.bench.open import Bench, open_bench
 from dea_bench.core.bench_defaults import CAMERA_HEIGHT_PX, CAMERA_WIDTH_PX
 from dea_bench.core.clock import Clock
 from dea_bench.model.membrane import Membrane
-from dea_bench.protocols.balloon.preflight import StepCheck, preflight
 from dea_bench.protocols.balloon.protocol import Protocol, load_protocol
 from dea_bench.protocols.balloon.row import COLUMNS
 from dea_bench.protocols.common import KindOutcome, ProtocolCheck, ProtocolKind, Report, RunContext
+from dea_bench.protocols.preflight import StepCheck, preflight
 from dea_bench.run.record import estimated_run_bytes
 
 OK_LINE = "pre-flight ok: every step is within the bench's limits and the safety margins"

@@ -21,9 +21,10 @@ from dea_bench.core.errors import ConfigError
 from dea_bench.core.interrupts import Terminated, install_sigterm_handler, sigterm_stops
 from dea_bench.core.timing import BenchTiming
 from dea_bench.protocols.balloon.calibration import MARGIN_REASON, OUTSIDE_BAND, CaseCalibration, outside_band
-from dea_bench.protocols.balloon.preflight import ModelApi, StepCheck, check_steps, prediction_water_column, preflight
-from dea_bench.protocols.balloon.protocol import FramePolicy, Protocol, Step
+from dea_bench.protocols.balloon.protocol import Protocol
 from dea_bench.protocols.balloon.row import StepRow
+from dea_bench.protocols.preflight import ModelApi, StepCheck, check_steps, prediction_water_column, preflight
+from dea_bench.protocols.specimen import FramePolicy, Step
 from dea_bench.run.head_correction import apex_at_rest_m, case_limit_pa, step_allowance_pa
 from dea_bench.run.live import guarded_callback
 from dea_bench.run.record import Recorder
@@ -32,7 +33,7 @@ from dea_bench.safety.roles import BenchRole, LiveRole
 
 # Vision (cv2, scipy.optimize) with the runner, not at a run's first frame: the first step
 # of a run should cost what the others do (a run imports the runner only to run).
-from dea_bench.vision import measure_frames
+from dea_bench.vision.tracking import TrackingVision
 
 log = logging.getLogger(__name__)
 
@@ -124,28 +125,6 @@ def run_protocol(
     loop = BalloonLoop(protocol, bench, recorder, clock, stop_event, live, change_specimen, checks, measure)
     loop.on_step = guarded_callback(on_step)
     return loop.run()
-
-
-class TrackingVision:
-    """The run's default vision: `measure_frames` with the bench's [camera] hints, each step's
-    frames tracked from the last step's (one case, one pipe: a new radius starts afresh).
-
-    Tracking reuses the dome's region found before instead of searching the whole frame
-    again (~20 ms against ~1 ms a frame); a frame whose dome is not where the track says
-    is measured from scratch (`dea_bench.vision.track`), so a rupture is still seen.
-    """
-
-    def __init__(self, hints: Any) -> None:
-        self.hints = hints
-        self._last: Any = None
-        self._radius_m: float | None = None
-
-    def __call__(self, images: list[Any], *, pipe_radius_m: float) -> Any:
-        if pipe_radius_m != self._radius_m:
-            self._last, self._radius_m = None, pipe_radius_m
-        result = measure_frames(images, pipe_radius_m=pipe_radius_m, hints=self.hints, previous=self._last)
-        self._last = result if result.track is not None else None
-        return result
 
 
 class BalloonLoop:

@@ -9,116 +9,39 @@ list of steps the pre-flight checks and the runner executes.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+from pydantic import BaseModel, Field, field_validator, model_validator
 
-from dea_bench.core.errors import ConfigError
-from dea_bench.core.fileio import FILE_MODEL_CONFIG, FileUnusable, load_model, read_toml
-from dea_bench.core.pathnames import path_problem, shown_path
+from dea_bench.core.fileio import FILE_MODEL_CONFIG, load_model, read_toml
 from dea_bench.core.ranges import (
     MAX_PRESSURE_PA,
     MAX_STEPS,
-    MAX_WAIT_S,
-    MODULUS_RANGE_PA,
-    RADIUS_RANGE_M,
-    THICKNESS_RANGE_M,
 )
 from dea_bench.core.timing import BenchTiming
-from dea_bench.core.units import Duration, Fraction, Length, Pressure
-from dea_bench.core.units import Field as ElectricField
+from dea_bench.core.units import Pressure
 from dea_bench.model.membrane import Membrane
-from dea_bench.protocols.common import DEFAULT_BREAKDOWN_FIELD_V_PER_M, MetadataSpec, VoltageSpec
-from dea_bench.safety.settings import RunSafety
-
-_STRICT = FILE_MODEL_CONFIG
-
-
-class SpecimenSpec(BaseModel):
-    """`[specimen]`: the membrane. Either `modulus` or `material` (a material file)."""
-
-    model_config = _STRICT
-
-    radius: Length | None = Field(
-        default=None, ge=RADIUS_RANGE_M[0], le=RADIUS_RANGE_M[1], description="pipe (clamp) radius a, m"
-    )
-    thickness: Length = Field(ge=THICKNESS_RANGE_M[0], le=THICKNESS_RANGE_M[1], description="undeformed thickness t, m")
-    modulus: Pressure | None = Field(
-        default=None, ge=MODULUS_RANGE_PA[0], le=MODULUS_RANGE_PA[1], description="Young's modulus E, Pa"
-    )
-    material: str | None = Field(default=None, description="material file, relative to the protocol")
-    poisson_ratio: float = Field(default=0.5, ge=0.0, le=0.5)
-    permittivity_rel: float = Field(default=2.72, gt=0, lt=1000)
-    thickness_tolerance: Fraction | None = Field(default=None, ge=0, lt=1, description="relative, for the band")
-    modulus_tolerance: Fraction | None = Field(default=None, ge=0, lt=1, description="relative, for the band")
-
-    @model_validator(mode="after")
-    def _modulus_or_material(self) -> SpecimenSpec:
-        if (self.modulus is None) == (self.material is None):
-            raise ValueError('give exactly one of modulus (e.g. "0.8MPa") or material (a material file)')
-        return self
-
-
-class CaseSpec(BaseModel):
-    """One `[[cases]]` table: a pipe radius and/or a pressure that override the defaults."""
-
-    model_config = _STRICT
-
-    radius: Length | None = Field(default=None, ge=RADIUS_RANGE_M[0], le=RADIUS_RANGE_M[1])
-    pressure: Pressure | None = Field(default=None, gt=0, le=MAX_PRESSURE_PA)
-    label: str | None = None
-
-
-class Tolerances(BaseModel):
-    """`[tolerances]`: measured-vs-predicted apex deviation that warns and that aborts.
-
-    A level trips when the deviation exceeds every threshold given for it (relative to
-    the predicted apex, and absolute); a level with neither threshold never trips.
-    Requiring both by default keeps a tiny apex from tripping on a relative error alone.
-    """
-
-    model_config = _STRICT
-
-    warn_rel: Fraction | None = Field(default=0.10, gt=0, le=100)
-    warn_abs: Length | None = Field(default=0.3e-3, gt=0, le=1.0)
-    abort_rel: Fraction | None = Field(default=0.30, gt=0, le=100)
-    abort_abs: Length | None = Field(default=1.0e-3, gt=0, le=1.0)
-
-
-class SafetySpec(RunSafety):
-    """`[safety]`: the margins the pre-flight enforces and the run-time abort thresholds."""
-
-    snap_through_margin: Fraction = Field(default=0.15, ge=0, lt=1, description="fraction below V_c")
-    limit_pressure_margin: Fraction = Field(default=0.10, ge=0, lt=1, description="fraction below p_lim")
-    breakdown_field: ElectricField = Field(default=DEFAULT_BREAKDOWN_FIELD_V_PER_M, gt=0, le=1e10)
-    max_jump: Length = Field(default=1.5e-3, gt=0, le=1.0, description="unexplained apex jump between steps")
-    leak_threshold: Pressure = Field(
-        default=100.0, gt=0, le=MAX_PRESSURE_PA, description="pressure loss below setpoint"
-    )
-    max_unmeasured_steps: int = Field(
-        default=3, ge=1, le=1000, description="consecutive energized steps without a measurement before abort"
-    )
-
-
-class PressureSpec(BaseModel):
-    """`[pressure]`: how long to wait for the head to settle, and how close is settled."""
-
-    model_config = _STRICT
-
-    settle: Duration = Field(default=2.0, ge=0, le=MAX_WAIT_S, description="extra wait after the head arrives")
-    tolerance: Pressure = Field(
-        default=20.0, gt=0, le=MAX_PRESSURE_PA, description="transducer within this of setpoint"
-    )
-    timeout: Duration = Field(default=120.0, gt=0, le=MAX_WAIT_S, description="give up settling after this")
+from dea_bench.protocols.common import MetadataSpec, VoltageSpec
+from dea_bench.protocols.specimen import (
+    Case,
+    CaseSpec,
+    FramePolicy,
+    PressureSpec,
+    SafetySpec,
+    SpecimenSpec,
+    Step,
+    Tolerances,
+    model_names,
+    resolve_modulus,
+)
 
 
 class ProtocolFile(BaseModel):
     """The whole protocol file, as written (units parsed to SI)."""
 
-    model_config = _STRICT
+    model_config = FILE_MODEL_CONFIG
 
     name: str = Field(min_length=1, max_length=100, pattern=r"^[A-Za-z0-9._-]+$")
     description: str = Field(default="", max_length=10_000)
@@ -150,7 +73,7 @@ class ProtocolFile(BaseModel):
     @field_validator("model")
     @classmethod
     def _known_model(cls, value: str) -> str:
-        names = _model_names()
+        names = model_names()
         if names is not None and value not in names:
             raise ValueError(f"unknown model {value!r}; use one of {', '.join(names)}")
         return value
@@ -173,99 +96,6 @@ class ProtocolFile(BaseModel):
                 f"more than {MAX_STEPS} in one protocol"
             )
         return self
-
-
-class MaterialSpec(BaseModel):
-    """`[material]` of a material file: the modulus, its uncertainty and where it came from."""
-
-    model_config = ConfigDict(extra="allow", frozen=True)
-
-    youngs_modulus: Pressure = Field(gt=0)
-    youngs_modulus_uncertainty: Pressure | None = Field(default=None, ge=0)
-    source: str = ""
-
-
-class MaterialFile(BaseModel):
-    """A material file; only its `[material]` table is read here."""
-
-    model_config = ConfigDict(extra="allow", frozen=True)
-
-    material: MaterialSpec
-
-
-def _model_names() -> tuple[str, ...] | None:
-    """Return the model registry's names, or None while the model package is missing."""
-    try:
-        from dea_bench.model import MODEL_NAMES
-    except ImportError:
-        return None
-    return tuple(MODEL_NAMES)
-
-
-# Frames a long run keeps at most by default ("auto"): enough to look at any part of the
-# run, far from the 6 GB a 10,000-step soak wrote with one PNG a step.
-MAX_AUTO_FRAMES = 1000
-
-
-@dataclass(frozen=True)
-class FramePolicy:
-    """Which steps keep their frame: every `every`-th step (None: none), and every step that warned.
-
-    Written in a protocol as `frames = "all" | "every N" | "on_warning" | "none" | "auto"`
-    (auto: all for up to MAX_AUTO_FRAMES steps, else every N to stay near that many).
-    The abort frame is always kept: it is the evidence of why the run ended.
-    """
-
-    every: int | None
-    on_warning: bool
-
-    @classmethod
-    def parse(cls, text: str, n_steps: int) -> FramePolicy:
-        """Return the policy that `text` names, for a run of `n_steps` steps."""
-        if text == "all":
-            return cls(1, True)
-        if text == "none":
-            return cls(None, False)
-        if text == "on_warning":
-            return cls(None, True)
-        if text.startswith("every "):
-            return cls(int(text.removeprefix("every ")), True)
-        if text == "auto":
-            return cls(max(1, math.ceil(n_steps / MAX_AUTO_FRAMES)), True)
-        raise ValueError(f"unknown frames policy {text!r}")
-
-    def keep(self, step_index: int, step_status: str) -> bool:
-        """True when the frame of this step is to be written."""
-        if self.every is not None and step_index % self.every == 0:
-            return True
-        return self.on_warning and step_status != "ok"
-
-    def planned_frames(self, n_steps: int) -> int:
-        """Frames written if no step warns (each warning adds one)."""
-        return 0 if self.every is None else math.ceil(n_steps / self.every)
-
-
-@dataclass(frozen=True)
-class Case:
-    """One pipe radius and pressure, in SI."""
-
-    index: int
-    radius_m: float
-    pressure_pa: float
-    label: str
-
-
-@dataclass(frozen=True)
-class Step:
-    """One voltage step of a run: what to set, how long to wait, how many frames."""
-
-    index: int
-    case: int
-    radius_m: float
-    pressure_pa: float
-    voltage_v: float
-    dwell_s: float
-    frames: int
 
 
 @dataclass(frozen=True)
@@ -391,20 +221,5 @@ def load_protocol(path: Path | str) -> Protocol:
     raw = read_toml(path)
     text = path.read_text(encoding="utf-8")
     spec = load_model(path, ProtocolFile, raw)
-    material = spec.specimen.material
-    if material is None:
-        assert spec.specimen.modulus is not None
-        return Protocol(spec, path, text, spec.specimen.modulus, None, "protocol file")
-    field = f"{shown_path(path)}: specimen.material = {shown_path(material, quoted=True)}"
-    try:
-        material_path = (path.parent / material).resolve()
-        loaded = load_model(material_path, MaterialFile)
-    except FileUnusable as exc:  # not a TOML file at all: one line, naming the protocol's field
-        raise ConfigError(f"{field}: {exc.reason}") from None
-    except (OSError, ValueError) as exc:  # a NUL byte, a name too long for the system
-        raise ConfigError(f"{field}: {path_problem(exc)}") from None
-    except ConfigError as exc:  # a material file with wrong fields: each named in it
-        raise ConfigError([f"{field}: material file is not usable"] + exc.problems) from None
-    m = loaded.material
-    source = f"{material_path}" + (f" ({m.source})" if m.source else "")
-    return Protocol(spec, path, text, m.youngs_modulus, m.youngs_modulus_uncertainty, source)
+    modulus_pa, uncertainty_pa, source = resolve_modulus(path, spec.specimen)
+    return Protocol(spec, path, text, modulus_pa, uncertainty_pa, source)

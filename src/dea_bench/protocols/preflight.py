@@ -20,7 +20,8 @@ from typing import Any
 
 import numpy as np
 
-from dea_bench.protocols.balloon.protocol import Protocol, Step
+from dea_bench.protocols.balloon.protocol import Protocol
+from dea_bench.protocols.specimen import Step
 from dea_bench.safety.watchdog_check import current_monitor_problems
 
 log = logging.getLogger(__name__)
