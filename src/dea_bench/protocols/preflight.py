@@ -16,17 +16,35 @@ import logging
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from pathlib import Path
+from typing import Any, Protocol
 
 import numpy as np
 
-from dea_bench.protocols.balloon.protocol import Protocol
-from dea_bench.protocols.specimen import Step
+from dea_bench.protocols.specimen import Case, Step
 from dea_bench.safety.watchdog_check import current_monitor_problems
 
 log = logging.getLogger(__name__)
 
 SAFETY_MODEL = "neo-hookean"
+
+
+class MembraneProtocol(Protocol):
+    """What the pre-flight reads of a protocol on an inflated membrane (the balloon's, the cyclic kind's).
+
+    `spec` has `safety` (`SafetySpec`), `voltage` (`ramp_rate`) and optionally `water_column`;
+    `steps()` lists each step at the highest voltage it reaches.
+    """
+
+    @property
+    def path(self) -> Path: ...
+    @property
+    def spec(self) -> Any: ...
+    @property
+    def model(self) -> str: ...
+    def steps(self) -> list[Step]: ...
+    def cases(self) -> list[Case]: ...
+    def membrane(self, radius_m: float) -> Any: ...
 
 
 @dataclass(frozen=True)
@@ -86,7 +104,9 @@ def _describe(step: Step) -> str:
     )
 
 
-def predict_case(protocol: Protocol, steps: list[Step], model: str, api: ModelApi, water_column: bool = False) -> Any:
+def predict_case(
+    protocol: MembraneProtocol, steps: list[Step], model: str, api: ModelApi, water_column: bool = False
+) -> Any:
     """Return one vectorised Prediction for `steps` (all of one case) with `model`."""
     membrane = protocol.membrane(steps[0].radius_m)
     voltages_v = np.array([s.voltage_v for s in steps], dtype=float)
@@ -106,7 +126,11 @@ def _group_by_case(steps: list[Step]) -> list[list[Step]]:
 
 
 def check_steps(
-    protocol: Protocol, bench_config: Any = None, api: ModelApi | None = None, *, water_column: bool | None = None
+    protocol: MembraneProtocol,
+    bench_config: Any = None,
+    api: ModelApi | None = None,
+    *,
+    water_column: bool | None = None,
 ) -> list[StepCheck]:
     """Return a StepCheck for every step of `protocol` (problems included).
 
@@ -176,12 +200,12 @@ def water_column_for(protocol: Any, bench_config: Any) -> bool:
     return getattr(head, "medium", "water") == "water"
 
 
-def prediction_water_column(protocol: Protocol, bench_config: Any, water_column: bool | None = None) -> bool:
+def prediction_water_column(protocol: MembraneProtocol, bench_config: Any, water_column: bool | None = None) -> bool:
     """Return whether the protocol model's predictions carry the water column (its model must have one)."""
     return _water_column(protocol, bench_config, water_column)
 
 
-def _water_column(protocol: Protocol, bench_config: Any, water_column: bool | None) -> bool:
+def _water_column(protocol: MembraneProtocol, bench_config: Any, water_column: bool | None) -> bool:
     from dea_bench.model.registry import WATER_MODELS
 
     water = water_column_for(protocol, bench_config) if water_column is None else water_column
@@ -233,7 +257,7 @@ def _limit_problems(
     return problems
 
 
-def _settle_problems(protocol: Protocol, group: list[Step], membrane: Any, api: ModelApi) -> list[str]:
+def _settle_problems(protocol: MembraneProtocol, group: list[Step], membrane: Any, api: ModelApi) -> list[str]:
     """Check the case's pressure at 0 V, where the runner sets it, if no step checks it."""
     if any(step.voltage_v == 0.0 for step in group):
         return []
@@ -255,7 +279,7 @@ def _bench_value(bench_config: Any, name: str) -> float | None:
     return None if value is None else float(value)
 
 
-def bench_problems(protocol: Protocol, bench_config: Any) -> list[str]:
+def bench_problems(protocol: MembraneProtocol, bench_config: Any) -> list[str]:
     """Return the problems between the protocol and the bench that no single step shows."""
     problems = []
     voltage = protocol.spec.voltage
@@ -278,7 +302,7 @@ def bench_problems(protocol: Protocol, bench_config: Any) -> list[str]:
     return problems
 
 
-def _pressure_head_problems(protocol: Protocol, head: Any) -> list[str]:
+def _pressure_head_problems(protocol: MembraneProtocol, head: Any) -> list[str]:
     """Each case's pressure within the head's range, and its stage position within the travel."""
     if head is None or not hasattr(head, "settings"):
         return []
@@ -303,7 +327,7 @@ def _pressure_head_problems(protocol: Protocol, head: Any) -> list[str]:
 
 
 def preflight(
-    protocol: Protocol, bench_config: Any = None, api: ModelApi | None = None
+    protocol: MembraneProtocol, bench_config: Any = None, api: ModelApi | None = None
 ) -> tuple[list[StepCheck], list[str]]:
     """Return (the step table, every problem). An empty problem list means go."""
     checks = check_steps(protocol, bench_config, api)

@@ -11,10 +11,8 @@ from pathlib import Path
 from typing import Any
 
 from dea_bench.bench.config import BenchConfig
-from dea_bench.bench.open import Bench, open_bench
+from dea_bench.bench.specimen_change import BenchSession
 from dea_bench.core.bench_defaults import CAMERA_HEIGHT_PX, CAMERA_WIDTH_PX
-from dea_bench.core.clock import Clock
-from dea_bench.model.membrane import Membrane
 from dea_bench.protocols.balloon.protocol import Protocol, load_protocol
 from dea_bench.protocols.balloon.row import COLUMNS
 from dea_bench.protocols.common import KindOutcome, ProtocolCheck, ProtocolKind, Report, RunContext
@@ -73,44 +71,12 @@ def run_size_bytes(protocol: Protocol, config: BenchConfig) -> int:
     return estimated_run_bytes(n_steps, frames, width * height, colour=not config.simulated)
 
 
-class BenchSession:
-    """The open bench of a balloon run, and how its specimen is changed between cases.
-
-    A real bench stays open for the whole run: the operator remounts the pipe. A simulated
-    bench's plant holds the specimen, so a remount closes it and opens a new one with the
-    new membrane: `remount` then returns that bench, which the run goes on with.
-    """
-
-    def __init__(self, config: BenchConfig, clock: Clock, protocol: Protocol) -> None:
-        self.config = config
-        self.clock = clock
-        self.protocol = protocol
-        self.bench: Bench = open_bench(config, clock, protocol.membrane(protocol.cases()[0].radius_m))
-
-    def remount(self, membrane: Membrane) -> Bench | None:
-        """Mount another pipe (HV is off): ask the operator, or reopen a simulated bench and return it."""
-        if not self.config.simulated:
-            input(f"HV is off. Mount the pipe with a = {membrane.radius_m * 1e3:g} mm, then press Enter: ")
-            return None
-        old = self.bench
-        failures = old.make_safe()
-        old.close()
-        if failures:
-            raise RuntimeError(f"the simulated bench could not be made safe before reopening: {failures}")
-        self.bench = open_bench(self.config, self.clock, membrane)
-        return self.bench
-
-    def close(self) -> None:
-        """Close the bench now open."""
-        self.bench.close()
-
-
 def execute(context: RunContext) -> KindOutcome:
     """Open the bench (its first case's specimen), run the step loop, close the bench."""
     from dea_bench.protocols.balloon.loop import run_protocol
 
     protocol: Protocol = context.protocol
-    session = BenchSession(context.config, context.clock, protocol)
+    session = BenchSession(context.config, context.clock, protocol.membrane(protocol.cases()[0].radius_m))
     try:
         refused = context.refuse(session.bench)
         if refused:
