@@ -256,7 +256,8 @@ def test_level_v_reads_the_offset():
 
 # -- make_safe ------------------------------------------------------------------------
 
-SAFE = [("OUTPut1:STATe OFF", None), (f"{LEVEL} 0", None), ("OUTPut1:STATe?", "0")]
+# Output off, then DC (whatever the driver believes is loaded), then level 0, then the read-back.
+SAFE = [("OUTPut1:STATe OFF", None), ("SOURce1:FUNCtion:SHAPe DC", None), (f"{LEVEL} 0", None), ("OUTPut1:STATe?", "0")]
 
 
 def test_make_safe_turns_output_off_first_then_zero_and_is_idempotent():
@@ -268,9 +269,7 @@ def test_make_safe_turns_output_off_first_then_zero_and_is_idempotent():
 
 
 def test_make_safe_still_zeroes_after_output_off_failed():
-    transport = ScriptedTransport(
-        [("OUTPut1:STATe OFF", InstrumentTimeout("no reply")), (f"{LEVEL} 0", None), ("OUTPut1:STATe?", "0")] + SAFE
-    )
+    transport = ScriptedTransport([("OUTPut1:STATe OFF", InstrumentTimeout("no reply"))] + SAFE[1:] + SAFE)
     generator = AFG3000(transport)
     with pytest.raises(InstrumentError, match="make_safe incomplete.*no reply"):
         generator.make_safe()
@@ -279,7 +278,7 @@ def test_make_safe_still_zeroes_after_output_off_failed():
 
 
 def test_make_safe_raises_if_output_still_reads_on():
-    transport = ScriptedTransport(SAFE[:2] + [("OUTPut1:STATe?", "1")])
+    transport = ScriptedTransport(SAFE[:3] + [("OUTPut1:STATe?", "1")])
     with pytest.raises(InstrumentError, match="still reads on"):
         AFG3000(transport).make_safe()
 

@@ -119,7 +119,7 @@ def test_ramp_time_from_slew_rate():
     assert amp.ramp_time_s(500.0, 2500.0) == pytest.approx(2000.0 / SETTINGS.slew_rate_v_per_s)
 
 
-SAFE = [("OUTPut1:STATe OFF", None), (f"{LEVEL} 0", None)]
+SAFE = [("OUTPut1:STATe OFF", None), ("SOURce1:FUNCtion:SHAPe DC", None), (f"{LEVEL} 0", None)]
 
 
 def test_make_safe_output_off_first_then_zero_idempotent():
@@ -131,7 +131,7 @@ def test_make_safe_output_off_first_then_zero_idempotent():
 
 
 def test_make_safe_zeroes_even_when_output_off_timed_out_and_recovers():
-    amp, transport, _ = amplifier([("OUTPut1:STATe OFF", InstrumentTimeout("link down")), (f"{LEVEL} 0", None)] + SAFE)
+    amp, transport, _ = amplifier([("OUTPut1:STATe OFF", InstrumentTimeout("link down"))] + SAFE[1:] + SAFE)
     with pytest.raises(InstrumentError, match="link down"):
         amp.make_safe()
     assert transport.sent[-1] == f"{LEVEL} 0"  # the second barrier was still sent
@@ -141,7 +141,7 @@ def test_make_safe_zeroes_even_when_output_off_timed_out_and_recovers():
 
 def test_make_safe_reports_both_failures():
     amp, _, _ = amplifier(
-        [("OUTPut1:STATe OFF", InstrumentTimeout("first")), (f"{LEVEL} 0", InstrumentError("second"))]
+        [("OUTPut1:STATe OFF", InstrumentTimeout("first")), ("SOURce1:FUNCtion:SHAPe DC", InstrumentError("second"))]
     )
     with pytest.raises(InstrumentError, match="first.*second"):
         amp.make_safe()

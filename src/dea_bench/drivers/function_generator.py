@@ -455,6 +455,13 @@ class AFG3000:
                 problems.append(f"{command} reads {got!r}, expected {want!r}")
         return problems
 
+    def reset_signs(self) -> list[str]:
+        """Read the settings a *RST undoes and the driver's waveform or DC switch does not (the
+        load setting, LIMit:HIGH/LOW); return each that differs (empty: they hold)."""
+        if self.limit_high_v is None:
+            return ["not configured"]
+        return self._base_readbacks()
+
     def verify_configuration(self) -> None:
         """Read back everything this driver set; on any difference send output off, unconfigure,
         and raise InstrumentError naming each difference.
@@ -506,14 +513,14 @@ class AFG3000:
         self._transport.write(f"OUTPut{self.channel}:STATe OFF")
 
     def zero_level(self) -> None:
-        """Send level 0 V, configured or not (0 lies inside any limits this driver sets).
+        """Send shape DC, then level 0 V, configured or not (0 lies inside any limits this driver sets).
 
-        After a waveform the channel is first set to DC (a waveform's offset cannot be 0
-        with LIMit:LOW 0): the driver is then in DC mode at level 0.
+        DC first whatever this driver believes: a waveform's offset cannot be 0 with
+        LIMit:LOW 0 (error -222), and a second session (the watchdog's) does not know that
+        the run's session loaded one. The driver is then in DC mode at level 0.
         """
-        if self.waveform is not None:
-            self.waveform = None
-            self._transport.write(f"SOURce{self.channel}:FUNCtion:SHAPe DC")
+        self.waveform = None
+        self._transport.write(f"SOURce{self.channel}:FUNCtion:SHAPe DC")
         self._level_v = 0.0
         self._transport.write(self._offset_command(0.0))
 

@@ -13,7 +13,8 @@ import math
 from dataclasses import dataclass
 
 from dea_bench.core.errors import InstrumentError, LimitError
-from dea_bench.drivers.function_generator import AFG3000
+from dea_bench.drivers.function_generator import AFG3000, WaveformSetup
+from dea_bench.drivers.hv_output import Wave
 from dea_bench.drivers.interlock import RelayInterlock
 from dea_bench.drivers.meter import ScpiMeter
 
@@ -126,6 +127,40 @@ class HVAmplifier:
         # Division rounds monotonically, so voltage_v <= max_v keeps the level <= the clamp.
         self.generator.set_level_v(voltage_v / self.settings.gain_v_per_v)
         self.setpoint_v = voltage_v
+
+    def set_waveform(self, wave: Wave) -> None:
+        """Program `wave` (V at the HV terminal) through 0 V: the generator's output goes off
+        first and stays off (enable it after). LimitError, nothing sent, outside [0, max_output_v]."""
+        max_v = self.settings.max_output_v
+        if not (0.0 <= wave.low_v < wave.high_v <= max_v):
+            raise LimitError(
+                f"HV wave {wave.low_v!r}..{wave.high_v!r} V is outside [0, {max_v}] V (or not rising); nothing sent"
+            )
+        gain = self.settings.gain_v_per_v
+        setup = WaveformSetup(
+            shape=wave.shape,
+            frequency_hz=wave.frequency_hz,
+            low_v=wave.low_v / gain,
+            high_v=wave.high_v / gain,
+            duty_pct=wave.duty * 100.0,
+            symmetry_pct=wave.symmetry * 100.0,
+            burst_cycles=wave.cycles,
+        )
+        self.enabled = False  # the switch goes through output off
+        self.generator.configure_waveform(setup)
+        self.setpoint_v = wave.high_v
+
+    def trigger(self) -> None:
+        """Start one burst of the programmed wave."""
+        self.generator.trigger_burst()
+
+    def verify_configuration(self) -> None:
+        """Read back the generator's whole configuration; InstrumentError (output off) on a difference."""
+        self.generator.verify_configuration()
+
+    def configuration_lost(self) -> list[str]:
+        """The generator's settings a reset would undo that no longer hold (empty: none)."""
+        return self.generator.reset_signs()
 
     def enable(self) -> None:
         """Switch the HV on at the present setpoint: close the interlock (if fitted), then output on."""

@@ -39,6 +39,7 @@ from dea_bench.core.clock import Clock, VirtualClock
 from dea_bench.core.errors import InstrumentError, InstrumentTimeout, RecordLost, SafetyAbort
 from dea_bench.core.interrupts import signals_deferred
 from dea_bench.core.ramp import ramp_points
+from dea_bench.drivers.hv_output import Wave
 from dea_bench.run.head_correction import CORRECT_BEYOND, MAX_MOVES, next_command
 from dea_bench.run.live import safe_live
 from dea_bench.run.record import Recorder
@@ -56,6 +57,8 @@ DEFAULT_CURRENT_LIMIT_A = 20e-6
 # An amplifier that limits its own current reads at most that limit, so the run's
 # limit must sit below it to see a breakdown.
 BENCH_CURRENT_LIMIT_FRACTION = 0.8
+# The abort reason of a run whose generator was reset behind its back (not a breakdown).
+INSTRUMENT_RESET = "instrument_reset"
 # A frame grabbed on the way out (HV already off) is evidence: never worth a hang.
 ABORT_GRAB_TIMEOUT_S = 2.0
 
@@ -209,9 +212,10 @@ class BenchGuard:
         else:
             self.output.set(setpoint_v, self.clock.now())
 
-    def enable(self) -> None:
-        """Start the watchdog, then switch the HV on at the present setpoint."""
-        self._start_watchdog()
+    def enable(self, wave: Wave | None = None) -> None:
+        """Start the watchdog, then switch the HV on at the present setpoint (or with `wave`
+        programmed, at rest until its burst is triggered: `dea_bench.safety.waves`)."""
+        self._start_watchdog(wave)
         self.call("amplifier", self.bench.amplifier.enable)
         self.event("hv_enabled")
 
@@ -458,9 +462,20 @@ class BenchGuard:
             self.current_max_a = current_a if self.current_max_a is None else max(self.current_max_a, current_a)
         # Judged against the output expected when the monitors were read, not now: a sample
         # a slow watchdog took a period ago, mid-ramp, is no collapse (issue 27: 1-2 Hz).
-        verdict = judge(setpoint_v, self.output.at(read_s), monitor_v, current_a, self.signature_limits())
+        limits = self.signature_limits()
+        low_v, high_v = self.output.expected_range(read_s, limits.phase_window_s)
+        verdict = judge(
+            setpoint_v,
+            low_v,
+            monitor_v,
+            current_a,
+            limits,
+            expected_high_v=high_v if self.output.wave is not None else None,
+            charging_a=self.output.charging_a(read_s, limits.phase_window_s),
+        )
         if verdict is not None:
-            self.abort(*verdict)
+            self.hv_off_now()  # HV first: the read-back that names the cause follows
+            self.abort(*self._name_collapse(*verdict))
         pressure_pa = self._check_pressure(fresh_pressure)
         if self.clock.now() >= self._next_slow_check_s:
             self._next_slow_check_s = self.clock.now() + self.safety.stage_check_interval
@@ -542,7 +557,7 @@ class BenchGuard:
         raise SafetyAbort(reason, detail)
 
     # ---- the watchdog -------------------------------------------------------------------
-    def _start_watchdog(self) -> None:
+    def _start_watchdog(self, wave: Wave | None = None) -> None:
         """Open the watchdog on the bench's own sessions (once) and start it; abort if it cannot."""
         if self.watchdog is None and not self._watchdog_absent:
             open_watchdog = getattr(self.bench, "open_watchdog", None)
@@ -565,8 +580,10 @@ class BenchGuard:
             self._watchdog_reported = False
         setpoint_v = float(self.bench.amplifier.setpoint_v or 0.0)
         if self.watchdog is not None:
-            self.watchdog.start(setpoint_v)
+            self.watchdog.start(setpoint_v, wave)
             self._check_watchdog()  # its first sample, taken before the HV goes on
+        elif wave is not None:
+            self.output.set_wave(wave, self.clock.now(), from_v=0.0)
         else:
             self.output.set(setpoint_v, self.clock.now(), from_v=0.0)  # the output is off until now
 
@@ -578,7 +595,24 @@ class BenchGuard:
         trip = watchdog.check()
         if trip is not None:
             self._watchdog_reported = True
-            self.abort(trip.reason, trip.detail, **trip.event())
+            reason, detail = self._name_collapse(trip.reason, trip.detail)
+            self.abort(reason, detail, **trip.event())
+
+    def _name_collapse(self, reason: str, detail: str) -> tuple[str, str]:
+        """A monitor collapse with no current over the limit may be the generator reset behind
+        the run's back (*RST: 50 ohm, limits gone, output off), not a breakdown: read back the
+        settings a reset undoes, and call it `instrument_reset` when they no longer hold."""
+        lost = getattr(self.bench.amplifier, "configuration_lost", None)
+        if reason != "breakdown" or "collapsed" not in detail or lost is None:
+            return reason, detail
+        try:
+            signs = list(lost())
+        except Exception as exc:  # the generator does not answer: the collapse stays a breakdown
+            log.warning("could not read the generator back after a collapse: %s", exc)
+            return reason, detail
+        if not signs:
+            return reason, detail
+        return INSTRUMENT_RESET, f"{detail}; the generator reads reset: " + "; ".join(signs)
 
     def _close_watchdog(self) -> None:
         """Stop the watchdog, keep its figures for run.json, close its sessions; idempotent."""

@@ -35,6 +35,7 @@ from typing import Any, NamedTuple, Protocol
 
 from dea_bench.core.clock import Clock
 from dea_bench.core.errors import InstrumentError, InstrumentTimeout
+from dea_bench.drivers.hv_output import Wave
 from dea_bench.safety.signature import OutputTrajectory, SignatureLimits, judge
 
 log = logging.getLogger(__name__)
@@ -265,11 +266,15 @@ class Watchdog:
         with self._state:
             return self._trip
 
-    def start(self, setpoint_v: float) -> None:
-        """Sample now, then every period: the HV is about to be enabled at `setpoint_v` (V)."""
+    def start(self, setpoint_v: float, wave: Wave | None = None) -> None:
+        """Sample now, then every period: the HV is about to be enabled at `setpoint_v` (V),
+        or with `wave` programmed (at rest at its low level until `wave_started`)."""
         now_s = self.clock.now()
         with self._state:
-            self.output.set(setpoint_v, now_s, from_v=0.0)  # the output is off until now
+            if wave is None:
+                self.output.set(setpoint_v, now_s, from_v=0.0)  # the output is off until now
+            else:
+                self.output.set_wave(wave, now_s, from_v=0.0)
             self._release_below_v = None
         if self._running:
             return
@@ -293,6 +298,18 @@ class Watchdog:
         now_s = self.clock.now()
         with self._state:
             self.output.set(setpoint_v, now_s)
+
+    def expect_wave(self, wave: Wave, start_s: float | None = None) -> None:
+        """The output is now `wave` (V): at rest at its low level until `start_s` (None: until
+        `wave_started`), then following it."""
+        now_s = self.clock.now()
+        with self._state:
+            self.output.set_wave(wave, now_s, start_s)
+
+    def wave_started(self, start_s: float) -> None:
+        """The wave's burst was triggered at bench time `start_s`."""
+        with self._state:
+            self.output.start_wave(start_s)
 
     def release(self, below_v: float) -> None:
         """HV switched off (setpoint 0): stop once a sample reads the monitor at or below `below_v`
@@ -422,7 +439,10 @@ class Watchdog:
             return
         with self._state:
             self._bad_samples = 0
-            expected_v = self.output.at(t_s)
+            window_s = self.limits.phase_window_s
+            expected_v, expected_high_v = self.output.expected_range(t_s, window_s)
+            charging_a = self.output.charging_a(t_s, window_s)
+            in_wave = self.output.wave is not None
             sample = Sample(t_s, self.output.setpoint_v, monitor_v, current_a)
             self.samples += 1
             self._last = sample
@@ -437,7 +457,16 @@ class Watchdog:
                 self._trip_locked("record_lost", f"the watchdog's {self.monitor_log.failure}", t_s)
                 return
         if not already:
-            verdict = judge(sample.setpoint_v, expected_v, monitor_v, current_a, self.limits, "the watchdog")
+            verdict = judge(
+                sample.setpoint_v,
+                expected_v,
+                monitor_v,
+                current_a,
+                self.limits,
+                "the watchdog",
+                expected_high_v=expected_high_v if in_wave else None,
+                charging_a=charging_a,
+            )
             if verdict is not None:
                 self._trip_locked(verdict[0], verdict[1], t_s)
                 return
