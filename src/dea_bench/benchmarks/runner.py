@@ -14,6 +14,9 @@
    from the timeline of the same run without the fault: the bench time and wall time from
    the fault to the generator's output off, and the bench time until the simulated
    amplifier's true output is below 1 V (its slew included). Target: <= 10 ms each.
+4. A breakdown in a wave (`dea_bench.benchmarks.wave_latency`): on a square's rising edge,
+   top and falling edge at 0.1, 1 and 10 Hz, and in a DC hold, through the cyclic loop:
+   the bench time to the generator's output off. Target: within one watchdog period.
 """
 
 from __future__ import annotations
@@ -36,6 +39,7 @@ from typing import Any
 
 from dea_bench.bench.config import BenchConfig, load_bench, simulated_bench_config
 from dea_bench.bench.open import open_bench
+from dea_bench.benchmarks.wave_latency import print_latencies, wave_latencies
 from dea_bench.core.clock import VirtualClock
 from dea_bench.protocols.balloon.loop import run_protocol
 from dea_bench.protocols.balloon.protocol import Protocol, load_protocol
@@ -333,9 +337,14 @@ def main(json_output: bool, out_dir: Path) -> int:
         figures["wall_split_s"], figures["split_wall_s"] = timed["wall_split_s"], timed["wall_s"]
         times = phase_times(protocol, Path(tmp) / "timeline")
         latencies = [fault_latency(protocol, phase, t, Path(tmp) / phase) for phase, t in times.items()]
+        figures["wave_latency"] = wave_latencies(Path(tmp) / "waves")
     figures["latency"] = latencies
     figures["latency_target_s"] = TARGET_S
     figures["latency_met"] = all(f["fault_to_off_bench_s"] <= TARGET_S for f in latencies)
+    period_s = 1.0 / figures["watchdog_rate_hz"]
+    figures["wave_latency_met"] = all(
+        f["fault_to_off_bench_s"] <= period_s + 1e-9 and f["reason"] == "breakdown" for f in figures["wave_latency"]
+    )
     if json_output:
         print(json.dumps(figures, indent=2))
         return 0
@@ -476,6 +485,7 @@ def _print(figures: dict[str, Any]) -> None:
         f"  worst {worst * 1e3:.2f} ms of bench time (target <= {TARGET_S * 1e3:g} ms in each phase): {verdict}; "
         f"a fault waits at most one sample period ({period_ms:g} ms) for the watchdog"
     )
+    print_latencies(figures["wave_latency"], 1.0 / figures["watchdog_rate_hz"])
 
 
 if __name__ == "__main__":  # a child of `_child_dry_run`

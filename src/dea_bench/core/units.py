@@ -67,6 +67,7 @@ UNITS: dict[str, dict[str, float]] = {
     "m/s2": {"m/s2": 1.0, "m/s^2": 1.0},
     "m/s": {"m/s": 1.0, "mm/s": 1e-3},
     "kg": {"kg": 1.0, "g": 1e-3, "mg": 1e-6},
+    "Hz": {"Hz": 1.0, "mHz": 1e-3, "kHz": 1e3},
     "1": {"": 1.0, "%": 1e-2},
 }
 
@@ -84,6 +85,7 @@ EXAMPLES: dict[str, str] = {
     "m/s2": '"9.81m/s2"',
     "m/s": '"5mm/s"',
     "kg": '"5g"',
+    "Hz": '"1Hz" or "100mHz"',
     "1": '"0.1" or "10%"',
 }
 
@@ -101,6 +103,7 @@ SI_SUFFIXES: dict[str, tuple[str, ...]] = {
     "m/s2": ("_m_s2",),
     "m/s": ("_m_per_s", "_m_s"),
     "kg": ("_kg",),
+    "Hz": ("_hz",),
 }
 
 # The pydantic validation context of a file: bare numbers refused where the name has no unit.
@@ -199,6 +202,7 @@ _FIELD_TYPES = {
     "Acceleration": "m/s2",
     "Speed": "m/s",
     "Mass": "kg",
+    "Frequency": "Hz",
     "Fraction": "1",
 }
 
@@ -215,6 +219,7 @@ if TYPE_CHECKING:  # what the checkers see: SI floats
     Acceleration: TypeAlias = float
     Speed: TypeAlias = float
     Mass: TypeAlias = float
+    Frequency: TypeAlias = float
     Fraction: TypeAlias = float
 
 

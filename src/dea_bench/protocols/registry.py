@@ -18,6 +18,7 @@ from dea_bench.protocols.common import ProtocolKind
 KINDS = {
     "balloon": "dea_bench.protocols.balloon.kind",
     "uniaxial": "dea_bench.protocols.uniaxial.kind",
+    "cyclic": "dea_bench.protocols.cyclic.kind",
 }
 DEFAULT_KIND = "balloon"
 
