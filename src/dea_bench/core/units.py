@@ -15,6 +15,11 @@ The rule at the edges: a dimensional value carries its unit. A bare number is re
 
 Python code constructing the pydantic models directly passes SI floats, as everywhere
 inside; only the file loaders (`dea_bench.core.fileio.load_model`) ask for units.
+
+Files the bench writes for people (material files) use `format_quantity` and
+`format_uncertainty`: a value with the digits its uncertainty justifies ("0.790MPa"), the
+uncertainty with two significant digits in steps of 1000 ("79kPa"), both readable by
+`parse_quantity`.
 """
 
 from __future__ import annotations
@@ -158,6 +163,105 @@ def _to_si(value: Any, unit: str, bare: bool) -> float:
     if scale is None:
         raise ValueError(f"unit {suffix!r} is not one of {', '.join(k for k in UNITS[unit] if k)}")
     return number * scale
+
+
+def unit_scale(name: str) -> tuple[str, float]:
+    """Return (the SI unit, the scale to it) of a unit spelling in the tables, e.g. "MPa" -> ("Pa", 1e6).
+
+    KeyError for a spelling no table has.
+    """
+    for si_unit, table in UNITS.items():
+        if name in table:
+            return si_unit, table[name]
+    raise KeyError(f"unknown unit {name!r}")
+
+
+def engineering_unit(value: float, si_unit: str) -> str:
+    """Return the spelling of `si_unit` in steps of 1000 (ASCII: "um", not "µm") that puts
+    |value| (SI) in [1, 1000), or the nearest end of the table ("Pa" for 0.5 Pa).
+
+    >>> engineering_unit(79e3, "Pa"), engineering_unit(80e-6, "m"), engineering_unit(0.0, "V")
+    ('kPa', 'um', 'V')
+    """
+    steps = sorted(
+        (scale, name)
+        for name, scale in UNITS[si_unit].items()
+        if name.isascii() and name and math.isclose(math.log(scale, 1000.0), round(math.log(scale, 1000.0)))
+    )
+    if not steps:  # a table without steps of 1000 ("1"): its first spelling
+        return next(iter(UNITS[si_unit]))
+    magnitude = abs(float(value))
+    if not (magnitude > 0.0 and math.isfinite(magnitude)):
+        return si_unit
+    chosen = steps[0][1]
+    for scale, name in steps:
+        if magnitude >= scale * (1.0 - 1e-12):
+            chosen = name
+    return chosen
+
+
+def _quantum(uncertainty: float, significant: int = 2) -> tuple[float, float]:
+    """Return (the uncertainty rounded to `significant` digits, the place of its last digit), SI."""
+    place = 10.0 ** (math.floor(math.log10(uncertainty)) - (significant - 1))
+    rounded = round(uncertainty / place) * place
+    if rounded >= 10.0**significant * place * (1.0 - 1e-12):  # 0.0996 -> 0.10: one digit fewer
+        place *= 10.0
+        rounded = round(uncertainty / place) * place
+    return rounded, place
+
+
+def _digits_text(number: float, place: float) -> str:
+    """Return `number` rounded to a multiple of `place` (both in the written unit), no exponent."""
+    decimals = max(0, math.ceil(-math.log10(place) - 1e-9))
+    text = f"{round(number / place) * place:.{decimals}f}"
+    return "0" if text.lstrip("-").strip("0.") == "" else text  # no "-0" nor "0.000"
+
+
+def format_quantity(value: float, unit: str, uncertainty: float | None = None, *, digits: int = 6) -> str:
+    """Return `value` (SI) as text in the unit spelling `unit` that `parse_quantity` reads back.
+
+    With an `uncertainty` (SI, > 0) the value keeps the digits down to the uncertainty's
+    second significant digit (the uncertainty itself is written by `format_uncertainty`);
+    without one, `digits` significant digits. No exponent, no trailing zeros without an
+    uncertainty to justify them.
+
+    >>> format_quantity(790341.396, "MPa", 79034.1), format_quantity(7.999999999999999e-05, "um")
+    ('0.790MPa', '80um')
+    >>> format_quantity(0.05, "%")
+    '5%'
+    """
+    number = float(value)
+    if not math.isfinite(number):
+        raise ValueError(f"cannot write the non-finite number {value!r} as a quantity")
+    _, scale = unit_scale(unit)
+    shown = number / scale
+    if uncertainty is not None and math.isfinite(uncertainty) and uncertainty > 0.0:
+        _, place = _quantum(float(uncertainty))
+        return _digits_text(shown, place / scale) + unit
+    if shown == 0.0:
+        return "0" + unit
+    import numpy as np
+
+    text = np.format_float_positional(shown, precision=digits, unique=False, fractional=False, trim="-")
+    return text + unit
+
+
+def format_uncertainty(uncertainty: float, si_unit: str, *, significant: int = 2) -> str:
+    """Return a standard uncertainty (SI, >= 0) with `significant` digits, in steps of 1000 of
+    `si_unit` ("79kPa", "4.0um"); zero is "0" with the unit.
+
+    >>> format_uncertainty(79034.1, "Pa"), format_uncertainty(4e-6, "m"), format_uncertainty(0.0995, "Pa")
+    ('79kPa', '4.0um', '0.10Pa')
+    """
+    number = float(uncertainty)
+    if not (math.isfinite(number) and number >= 0.0):
+        raise ValueError(f"an uncertainty is finite and >= 0, got {uncertainty!r}")
+    if number == 0.0:
+        return "0" + si_unit
+    rounded, place = _quantum(number, significant)
+    unit = engineering_unit(rounded, si_unit)
+    _, scale = unit_scale(unit)
+    return _digits_text(rounded / scale, place / scale) + unit
 
 
 def quantity(unit: str) -> Any:
