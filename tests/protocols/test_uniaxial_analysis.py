@@ -21,15 +21,37 @@ EPS_R = 2.72
 
 
 def _points(
-    slope_by_sample: dict[str, tuple[float, float]], voltages_v: np.ndarray, noise: float = 0.0, seed: int = 0
+    slope_by_sample: dict[str, tuple[float, float]],
+    voltages_v: np.ndarray,
+    noise: float = 0.0,
+    seed: int = 0,
+    tolerance_by_sample: dict[str, float] | None = None,
+    true_factor_by_sample: dict[str, float] | None = None,
 ) -> list[StudyPoint]:
-    """Points on s = slope V^2/t^2 per sample (slope, thickness), strain noise optional."""
+    """Points on s = slope V^2/t_true^2 per sample (slope, stated thickness), strain noise optional.
+
+    `tolerance_by_sample`: each strip's stated relative thickness uncertainty (else none
+    recorded); `true_factor_by_sample`: the true thickness over the stated one (else 1).
+    """
     rng = np.random.default_rng(seed)
     points = []
     for sample, (slope, thickness_m) in slope_by_sample.items():
+        true_m = thickness_m * (true_factor_by_sample or {}).get(sample, 1.0)
+        relative = (tolerance_by_sample or {}).get(sample, math.nan)
         for voltage_v in voltages_v:
-            strain = slope * (voltage_v / thickness_m) ** 2 + noise * rng.standard_normal()
-            points.append(StudyPoint(len(points), sample, thickness_m, thickness_m, float(voltage_v), strain, "ok"))
+            strain = slope * (voltage_v / true_m) ** 2 + noise * rng.standard_normal()
+            points.append(
+                StudyPoint(
+                    len(points),
+                    sample,
+                    thickness_m,
+                    thickness_m,
+                    float(voltage_v),
+                    strain,
+                    "ok",
+                    thickness_uncertainty_m=relative * thickness_m,
+                )
+            )
     return points
 
 
@@ -145,3 +167,61 @@ def test_points_from_csv_rows() -> None:
     assert points[0].thickness_off_m == pytest.approx(97.5e-6)
     assert points[0].v2_over_t2_v2_per_m2 == pytest.approx((2000.0 / 97.5e-6) ** 2)
     assert math.isnan(points[1].thickness_strain) and points[1].quality == "clipped"
+
+
+def test_thickness_tolerance_enters_the_uncertainty_as_twice_its_relative_size() -> None:
+    # By hand: one strip, 5 % thickness at 1 sigma, a noisy fit. E goes as 1/t^2, so the
+    # thickness gives 2 x 5 % = 10 % of E, combined in quadrature with the fit's own SE.
+    eps = EPS_R * VACUUM_PERMITTIVITY_F_PER_M
+    points = _points({"a": (eps / 0.84e6, 100e-6)}, np.linspace(0, 3000, 13), 5e-4, 3, {"a": 0.05})
+    fit = analyse_study(points, EPS_R)
+    e_pa, se_pa = fit.youngs_modulus_pa, fit.overall.standard_error_pa
+    assert fit.between_sample_sem_pa is None and fit.statistical_uncertainty_pa == se_pa
+    assert fit.thickness_tolerance == pytest.approx(0.05, rel=1e-12)
+    assert fit.thickness_uncertainty_pa == pytest.approx(0.10 * e_pa, rel=1e-12)
+    hand = e_pa * math.sqrt((se_pa / e_pa) ** 2 + (2 * 0.05) ** 2)
+    assert fit.uncertainty_pa == pytest.approx(hand, rel=1e-12)
+    assert fit.uncertainty_pa > fit.statistical_uncertainty_pa
+    assert "2 x the strips' 5 % thickness uncertainty" in fit.uncertainty_text()
+
+
+def test_a_thinner_strip_than_stated_is_covered_by_its_thickness_tolerance() -> None:
+    # The simulated bench's case: strips 3 % thinner than stated read E low by 0.97^2,
+    # hundreds of fit SEs off; the stated 5 % thickness brings the truth inside 1 sigma.
+    eps = EPS_R * VACUUM_PERMITTIVITY_F_PER_M
+    samples = {f"s{i}": (eps / 0.84e6, t) for i, t in enumerate((80e-6, 100e-6, 120e-6))}
+    thinner = dict.fromkeys(samples, 0.97)
+    points = _points(samples, np.linspace(0, 3000, 13), 2e-5, 5, dict.fromkeys(samples, 0.05), thinner)
+    fit = analyse_study(points, EPS_R)
+    assert fit.youngs_modulus_pa == pytest.approx(0.84e6 * 0.97**2, rel=2e-3)
+    assert abs(fit.youngs_modulus_pa - 0.84e6) > 20 * fit.statistical_uncertainty_pa
+    assert abs(fit.youngs_modulus_pa - 0.84e6) < fit.uncertainty_pa
+
+
+def test_each_strips_share_of_the_thickness_follows_its_weight_in_the_fit() -> None:
+    # Two strips, 80 and 120 um, 2 % and 8 %: the thinner strip's V^2/t^2 is larger, so it
+    # weighs more, w = sum(x^2) of the strip / sum(x^2) = 1 / (1 + (80/120)^4).
+    eps = EPS_R * VACUUM_PERMITTIVITY_F_PER_M
+    samples = {"thin": (eps / 1e6, 80e-6), "thick": (eps / 1e6, 120e-6)}
+    voltages_v = np.linspace(0, 3000, 7)
+    tolerances = {"thin": 0.02, "thick": 0.08}
+    fit = analyse_study(_points(samples, voltages_v, tolerance_by_sample=tolerances), EPS_R)
+    w_thin = 1.0 / (1.0 + (80.0 / 120.0) ** 4)
+    assert fit.thickness_tolerance == pytest.approx(w_thin * 0.02 + (1 - w_thin) * 0.08, rel=1e-12)
+    assert fit.per_sample_tolerance == pytest.approx(tolerances)
+    assert fit.per_thickness_tolerance == pytest.approx({80e-6: 0.02, 120e-6: 0.08})
+    # The weight is the fit's own: a "thick" strip 1 % thicker than stated strains less than
+    # its stated V^2/t^2 says, and raises E by 2 x w_thick x 1 % (first order), as the
+    # propagation assumes. (Noise-free lines: nothing to flag as an outlier.)
+    moved = analyse_study(
+        _points(samples, voltages_v, true_factor_by_sample={"thick": 1.01}), EPS_R, outlier_sigma=math.inf
+    )
+    assert moved.youngs_modulus_pa / 1e6 - 1.0 == pytest.approx(2 * (1 - w_thin) * 0.01, rel=0.02)
+
+
+def test_a_record_without_thickness_uncertainties_says_it_left_them_out() -> None:
+    eps = EPS_R * VACUUM_PERMITTIVITY_F_PER_M
+    fit = analyse_study(_points({"a": (eps / 1e6, 100e-6)}, np.linspace(0, 3000, 7), 1e-4, 1), EPS_R)
+    assert fit.thickness_tolerance == 0.0 and fit.thickness_unstated == ["a"]
+    assert fit.uncertainty_pa == fit.statistical_uncertainty_pa
+    assert "no thickness uncertainty recorded for a" in fit.uncertainty_text()

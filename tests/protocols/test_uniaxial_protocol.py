@@ -8,7 +8,7 @@ import pytest
 
 from dea_bench.core.errors import ConfigError
 from dea_bench.protocols.registry import declared_kind
-from dea_bench.protocols.uniaxial.protocol import load_uniaxial
+from dea_bench.protocols.uniaxial.protocol import DEFAULT_THICKNESS_TOLERANCE, load_uniaxial
 
 PAPER = Path(__file__).resolve().parents[2] / "protocols" / "paper-fig2-uniaxial.toml"
 
@@ -104,3 +104,51 @@ def test_material_path_is_relative_to_the_protocol(tmp_path: Path) -> None:
     assert protocol.material_path == tmp_path / "material.toml"
     text = MINIMAL.replace('name = "mini"', 'name = "mini"\nmaterial = "out/pdms.toml"')
     assert load_uniaxial(_write(tmp_path, text)).material_path == tmp_path / "out" / "pdms.toml"
+
+
+def test_each_strip_has_a_thickness_uncertainty_its_own_or_the_studys(tmp_path: Path) -> None:
+    text = MINIMAL.replace('name = "mini"', 'name = "mini"\nthickness_tolerance = "3%"') + (
+        '\n[[samples]]\nthickness = "80um"\nid = "rel"\nthickness_tolerance = 0.1\n'
+        '\n[[samples]]\nthickness = "120um"\nid = "measured"\nthickness_uncertainty = "2.4um"\n'
+    )
+    samples = {s.sample_id: s for s in load_uniaxial(_write(tmp_path, text)).samples()}
+    assert samples["t100um"].thickness_uncertainty_m == pytest.approx(3e-6)  # the study's 3 %
+    assert samples["rel"].thickness_uncertainty_m == pytest.approx(8e-6)
+    assert samples["measured"].thickness_uncertainty_m == pytest.approx(2.4e-6)
+    assert samples["measured"].thickness_tolerance == pytest.approx(0.02)
+    # No tolerance anywhere: the default, 5 % of t0.
+    default = load_uniaxial(_write(tmp_path, MINIMAL)).samples()[0]
+    assert default.thickness_tolerance == pytest.approx(DEFAULT_THICKNESS_TOLERANCE) == 0.05
+    record = load_uniaxial(_write(tmp_path, MINIMAL)).specimen_json()["samples"][0]
+    assert record["thickness_uncertainty_m"] == pytest.approx(5e-6)
+
+
+def test_the_paper_study_states_its_thickness_tolerance() -> None:
+    protocol = load_uniaxial(PAPER)
+    assert "\nthickness_tolerance = " in protocol.text  # stated in the file, not left to the default
+    assert all(s.thickness_tolerance == pytest.approx(protocol.spec.thickness_tolerance) for s in protocol.samples())
+    assert protocol.spec.thickness_tolerance == pytest.approx(0.05)
+
+
+@pytest.mark.parametrize(
+    ("insert", "expected"),
+    [
+        (
+            'thickness_tolerance = "5um"',
+            "thickness_tolerance = '5um': '5um' is a length; thickness_tolerance is relative",
+        ),
+        ('thickness_tolerance = "60%"', "thickness_tolerance = '60%': must be at most 0.5"),
+        ("thickness_tolerance = -0.01", "thickness_tolerance = -0.01: must be at least 0"),
+        ('thickness_uncertainty = "3"', "thickness_uncertainty = '3': a bare number has no unit"),
+        ('thickness_uncertainty = "3kV"', "thickness_uncertainty = '3kV': unit 'kV' is not one of"),
+        ('thickness_uncertainty = "60um"', "thickness_uncertainty 60 um is more than half the thickness 100 um"),
+        ('thickness_uncertainty = "2um"\nthickness_tolerance = 0.02', "not both"),
+    ],
+)
+def test_a_bad_thickness_uncertainty_is_named_with_its_value(tmp_path: Path, insert: str, expected: str) -> None:
+    with pytest.raises(ConfigError) as info:
+        load_uniaxial(_write(tmp_path, MINIMAL.replace('thickness = "100um"', f'thickness = "100um"\n{insert}')))
+    joined = "\n".join(info.value.problems)
+    assert joined.startswith(f"{tmp_path / 'study.toml'}: samples.0") and expected in joined, joined
+    with pytest.raises(ConfigError, match="thickness_tolerance = '5um': '5um' is a length"):
+        load_uniaxial(_write(tmp_path, MINIMAL.replace('name = "mini"', 'name = "mini"\nthickness_tolerance = "5um"')))

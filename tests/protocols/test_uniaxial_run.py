@@ -168,7 +168,12 @@ def test_study_recovers_e_within_its_uncertainty_and_writes_the_material(tmp_pat
     fit = outcome.fit
     assert fit is not None
     assert abs(fit.youngs_modulus_pa - 0.9e6) < 3 * fit.uncertainty_pa
-    assert fit.uncertainty_pa < 0.05 * 0.9e6
+    assert fit.statistical_uncertainty_pa < 0.05 * 0.9e6
+    # No tolerance in the file: the default 5 % of every strip's t0, twice that on E, in quadrature.
+    assert fit.thickness_tolerance == pytest.approx(0.05, rel=1e-12)
+    assert fit.uncertainty_pa == pytest.approx(
+        ((fit.statistical_uncertainty_pa) ** 2 + (0.10 * fit.youngs_modulus_pa) ** 2) ** 0.5, rel=1e-12
+    )
     assert set(fit.per_sample) == {"t80um", "t120um-1", "t120um-2"}
     # The ramp never jumped more than ramp_step, HV ended off at 0 V, the bench was made safe.
     assert bench.amplifier.largest_jump_v <= 250.0 + 1e-9 and bench.amplifier.peak_v == 3000.0
@@ -182,8 +187,14 @@ def test_study_recovers_e_within_its_uncertainty_and_writes_the_material(tmp_pat
 
     material = read_material(tmp_path / "pdms.toml")
     assert material == read_material(run_dir / "material.toml")
-    assert material.youngs_modulus == fit.youngs_modulus_pa  # lossless round trip
-    assert material.youngs_modulus_uncertainty == fit.uncertainty_pa
+    # Written with the digits the uncertainty justifies: back within half the uncertainty's
+    # second significant digit (<= 5 % of it), and the uncertainty within that of itself.
+    assert material.youngs_modulus_uncertainty is not None
+    assert abs(material.youngs_modulus_uncertainty - fit.uncertainty_pa) <= 0.05 * fit.uncertainty_pa
+    assert abs(material.youngs_modulus - fit.youngs_modulus_pa) <= 0.05 * fit.uncertainty_pa
+    assert material.thickness == pytest.approx([80e-6, 120e-6]) and material.thickness_tolerance == 0.05
+    text = (tmp_path / "pdms.toml").read_text()
+    assert 'thickness = ["80um", "120um"]' in text and 'thickness_tolerance = "5.0%"' in text
     assert material.study is not None and material.study.simulated and material.study.n_points == 15
     assert "SIMULATED" in material.source and "test-study" in material.source
     info = read_run(run_dir)
@@ -198,8 +209,8 @@ def test_study_recovers_e_within_its_uncertainty_and_writes_the_material(tmp_pat
         encoding="utf-8",
     )
     protocol = load_protocol(balloon)
-    assert protocol.youngs_modulus_pa == fit.youngs_modulus_pa
-    assert protocol.youngs_modulus_uncertainty_pa == fit.uncertainty_pa
+    assert protocol.youngs_modulus_pa == material.youngs_modulus
+    assert protocol.youngs_modulus_uncertainty_pa == material.youngs_modulus_uncertainty
 
     report = make_uniaxial_report(run_dir)
     assert report.plots == [run_dir / "fig2_uniaxial.png"] and report.plots[0].stat().st_size > 10_000

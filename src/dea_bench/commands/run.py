@@ -52,7 +52,8 @@ def _run(args: argparse.Namespace) -> int:
     if fit is not None:  # a uniaxial study: its modulus and material files
         print(
             f"E = {fit.youngs_modulus_pa / 1e6:.4f} MPa +- {fit.uncertainty_pa / 1e6:.4f} MPa "
-            f"({fit.n_points_used} points, {len(fit.outliers)} outliers flagged, {len(fit.excluded)} excluded)"
+            f"({fit.n_points_used} points, {len(fit.outliers)} outliers flagged, {len(fit.excluded)} excluded)\n"
+            f"  {fit.uncertainty_text()}"
         )
         for path in outcome.material_paths:
             print(f"material: {path}")

@@ -11,9 +11,20 @@ Outliers are flagged, never silently dropped: a point further than `outlier_sigm
 sigmas from its own sample's line (the spread of the other points, or the point's own
 strain error if larger; flagged one at a time, worst first) is listed and left out of
 the fits; points whose vision quality is not "ok" are listed as excluded.
-The study's uncertainty is the larger of the overall fit's standard error and the
-standard error of the mean of the per-sample moduli (the strips differ by more than
+The study's statistical uncertainty is the larger of the overall fit's standard error and
+the standard error of the mean of the per-sample moduli (the strips differ by more than
 the noise: curing, thickness errors, as the paper says).
+
+The thickness is not measured by the camera: every V^2/t^2 rests on the stated t0 (t_off
+is t0 times a ratio of widths), and E goes as 1/t^2 (Eq. 1). A strip whose true t0 is
+(1 + d) times the stated one strains as if its x = V^2/t^2 were (1 + d)^-2 times the
+stated one, and moves the slope through the origin by its share of sum(x^2),
+w_j = sum_j(x^2) / sum(x^2): to first order d(ln E) = 2 sum_j w_j d_j. The
+thickness errors are taken as common to the strips (one applicator, one micrometer: they
+do not average out over strips), so the relative uncertainty of E from the thickness is
+2 sum_j w_j r_j for the strips' relative 1-sigma thickness uncertainties r_j: 2 r when
+they share one. It is combined with the statistical one in quadrature:
+sigma_E / E = sqrt((sigma_stat / E)^2 + (2 sigma_t / t)^2).
 """
 
 from __future__ import annotations
@@ -77,6 +88,7 @@ class StudyPoint:
     thickness_strain: float  # NaN when not measured
     quality: str
     strain_uncertainty: float = math.nan  # 1 sigma from the widths' errors, NaN if unknown
+    thickness_uncertainty_m: float = math.nan  # 1 sigma of thickness_m, NaN if the record states none
 
     @property
     def v2_over_t2_v2_per_m2(self) -> float:
@@ -97,6 +109,12 @@ class StudyFit:
     n_points_used: int
     residual_scale: float = 0.0  # the spread of the kept strain residuals at the last check
     notes: list[str] = field(default_factory=list)
+    # The strips' relative 1-sigma thickness uncertainty, weighted as it moves E (see the module):
+    # overall, per thickness and per sample; E's share is twice it.
+    thickness_tolerance: float = 0.0
+    per_thickness_tolerance: dict[float, float] = field(default_factory=dict)
+    per_sample_tolerance: dict[str, float] = field(default_factory=dict)
+    thickness_unstated: list[str] = field(default_factory=list)  # samples whose record states none
 
     @property
     def youngs_modulus_pa(self) -> float:
@@ -104,10 +122,38 @@ class StudyFit:
         return self.overall.youngs_modulus_pa
 
     @property
-    def uncertainty_pa(self) -> float:
+    def statistical_uncertainty_pa(self) -> float:
         """Return the larger of the overall fit's standard error and the between-sample SEM, Pa."""
         sem = self.between_sample_sem_pa or 0.0
         return max(self.overall.standard_error_pa, sem)
+
+    @property
+    def thickness_uncertainty_pa(self) -> float:
+        """Return E's 1-sigma uncertainty from the strips' stated thickness, 2 (sigma_t / t) E, Pa."""
+        return 2.0 * self.thickness_tolerance * self.youngs_modulus_pa
+
+    @property
+    def uncertainty_pa(self) -> float:
+        """Return E's 1-sigma uncertainty, Pa: the statistical and the thickness's in quadrature."""
+        return math.hypot(self.statistical_uncertainty_pa, self.thickness_uncertainty_pa)
+
+    def uncertainty_text(self) -> str:
+        """Return what the 1-sigma interval is made of: the statistics and the thickness, in MPa."""
+        se = self.overall.standard_error_pa / 1e6
+        if self.between_sample_sem_pa:
+            sem = self.between_sample_sem_pa / 1e6
+            statistical = f"the larger of the fit's SE {se:.4f} MPa and the between-sample SEM {sem:.4f} MPa"
+        else:
+            statistical = f"the fit's SE {se:.4f} MPa"
+        tolerance = f"{self.thickness_tolerance * 100:.3g} %"
+        text = (
+            f"1 sigma = sqrt(statistical^2 + thickness^2): statistical {self.statistical_uncertainty_pa / 1e6:.4f} MPa "
+            f"({statistical}), thickness {self.thickness_uncertainty_pa / 1e6:.4f} MPa "
+            f"(2 x the strips' {tolerance} thickness uncertainty: E goes as 1/t^2)"
+        )
+        if self.thickness_unstated:
+            text += f"; no thickness uncertainty recorded for {', '.join(self.thickness_unstated)}: left out"
+        return text
 
 
 def _floats(row: Mapping[str, object], name: str) -> float:
@@ -131,6 +177,7 @@ def points_from_rows(rows: Iterable[Mapping[str, object]]) -> list[StudyPoint]:
                 thickness_strain=_floats(row, "thickness_strain"),
                 quality=str(row.get("quality") or ""),
                 strain_uncertainty=_floats(row, "thickness_strain_uncertainty"),
+                thickness_uncertainty_m=_floats(row, "thickness_uncertainty_um") * 1e-6,
             )
         )
     return points
@@ -148,6 +195,22 @@ def _fit(points: Sequence[StudyPoint], permittivity_rel: float) -> ModulusFit | 
     except ModelInputError as exc:
         log.info("no fit for %d points: %s", len(points), exc)
         return None
+
+
+def thickness_tolerance_of(points: Sequence[StudyPoint]) -> float:
+    """Return the relative 1-sigma thickness uncertainty that moves a fit of `points` as the
+    strips' own do: sum_j w_j r_j, w_j the sample's share of sum(x^2) (see the module); E's
+    relative uncertainty from the thickness is twice it. A point without one counts 0.
+    """
+    total = sum(p.v2_over_t2_v2_per_m2**2 for p in points)
+    if not total > 0.0:
+        return 0.0
+    weighted = 0.0
+    for p in points:
+        relative = p.thickness_uncertainty_m / p.thickness_m
+        if math.isfinite(relative):
+            weighted += p.v2_over_t2_v2_per_m2**2 * relative
+    return weighted / total
 
 
 def _flag_outliers(
@@ -236,4 +299,20 @@ def analyse_study(points: Sequence[StudyPoint], permittivity_rel: float = 2.72, 
             per_sample[sample] = fit
     moduli = [fit.youngs_modulus_pa for fit in per_sample.values()]
     sem = float(np.std(moduli, ddof=1) / math.sqrt(len(moduli))) if len(moduli) >= 2 else None
-    return StudyFit(overall, per_thickness, per_sample, outliers, excluded, sem, len(kept), scale)
+    unstated = list(dict.fromkeys(p.sample for p in kept if not math.isfinite(p.thickness_uncertainty_m)))
+    return StudyFit(
+        overall,
+        per_thickness,
+        per_sample,
+        outliers,
+        excluded,
+        sem,
+        len(kept),
+        scale,
+        thickness_tolerance=thickness_tolerance_of(kept),
+        per_thickness_tolerance={
+            t: thickness_tolerance_of([p for p in kept if p.thickness_m == t]) for t in per_thickness
+        },
+        per_sample_tolerance={s: thickness_tolerance_of([p for p in kept if p.sample == s]) for s in per_sample},
+        thickness_unstated=unstated,
+    )

@@ -56,6 +56,7 @@ COLUMNS = (
     "sample",
     "repeat",
     "thickness_um",
+    "thickness_uncertainty_um",  # the stated 1-sigma uncertainty of thickness_um
     "thickness_off_um",
     "voltage_set_v",
     "voltage_monitor_v",
@@ -290,6 +291,7 @@ class UniaxialLoop:
             "sample": self.sample.sample_id,
             "repeat": step.repeat,
             "thickness_um": self.sample.thickness_m * 1e6,
+            "thickness_uncertainty_um": self.sample.thickness_uncertainty_m * 1e6,
             "thickness_off_um": thickness_off_m * 1e6,
             "voltage_set_v": step.voltage_v,
             "voltage_monitor_v": readings.monitor_v,
@@ -335,6 +337,8 @@ class UniaxialLoop:
             paths=self.material_paths,
             youngs_modulus_pa=fit.youngs_modulus_pa,
             uncertainty_pa=fit.uncertainty_pa,
+            statistical_uncertainty_pa=fit.statistical_uncertainty_pa,
+            thickness_uncertainty_pa=fit.thickness_uncertainty_pa,
         )
 
 
@@ -356,20 +360,25 @@ def material_record(protocol: UniaxialProtocol, fit: StudyFit, run_dir: str, sim
             thickness=None,
             youngs_modulus=fit.overall.youngs_modulus_pa,
             standard_error=fit.overall.standard_error_pa,
+            uncertainty=fit.uncertainty_pa,
+            thickness_tolerance=fit.thickness_tolerance,
             slope_m2_per_v2=fit.overall.slope_m2_per_v2,
             n_points=fit.overall.n_points,
         )
     ]
-    fits += [
-        StudyFitRecord(
-            thickness=t,
-            youngs_modulus=f.youngs_modulus_pa,
-            standard_error=f.standard_error_pa,
-            slope_m2_per_v2=f.slope_m2_per_v2,
-            n_points=f.n_points,
+    for t, f in fit.per_thickness.items():
+        tolerance = fit.per_thickness_tolerance.get(t, 0.0)
+        fits.append(
+            StudyFitRecord(
+                thickness=t,
+                youngs_modulus=f.youngs_modulus_pa,
+                standard_error=f.standard_error_pa,
+                uncertainty=math.hypot(f.standard_error_pa, 2.0 * tolerance * f.youngs_modulus_pa),
+                thickness_tolerance=tolerance,
+                slope_m2_per_v2=f.slope_m2_per_v2,
+                n_points=f.n_points,
+            )
         )
-        for t, f in fit.per_thickness.items()
-    ]
     study = StudyRecord(
         name=protocol.name,
         date=date,
@@ -383,6 +392,8 @@ def material_record(protocol: UniaxialProtocol, fit: StudyFit, run_dir: str, sim
         thickness_basis=basis,
         fit="least squares of s_t on V^2/t^2 through the origin; E = eps_r eps0 / slope",
         between_sample_sem=fit.between_sample_sem_pa,
+        statistical_uncertainty=fit.statistical_uncertainty_pa,
+        thickness_uncertainty=fit.thickness_uncertainty_pa,
         fits=fits,
     )
     source = SourceSummary(protocol.name, date, run_dir, thicknesses, len(samples), fit.n_points_used, simulated)
@@ -390,6 +401,8 @@ def material_record(protocol: UniaxialProtocol, fit: StudyFit, run_dir: str, sim
         name=protocol.spec.material_name,
         youngs_modulus=fit.youngs_modulus_pa,
         youngs_modulus_uncertainty=fit.uncertainty_pa,
+        thickness=thicknesses,
+        thickness_tolerance=fit.thickness_tolerance,
         permittivity_rel=protocol.spec.permittivity_rel,
         source=source.text(),
         study=study,
@@ -401,9 +414,19 @@ def fit_json(fit: StudyFit) -> dict[str, Any]:
     return {
         "youngs_modulus_pa": fit.youngs_modulus_pa,
         "uncertainty_pa": fit.uncertainty_pa,
+        "statistical_uncertainty_pa": fit.statistical_uncertainty_pa,
+        "thickness_uncertainty_pa": fit.thickness_uncertainty_pa,
+        "thickness_tolerance": fit.thickness_tolerance,
+        "uncertainty": fit.uncertainty_text(),
         "overall": fit.overall.to_json(),
-        "per_thickness": [{"thickness_m": t, **f.to_json()} for t, f in fit.per_thickness.items()],
-        "per_sample": [{"sample": s, **f.to_json()} for s, f in fit.per_sample.items()],
+        "per_thickness": [
+            {"thickness_m": t, "thickness_tolerance": fit.per_thickness_tolerance.get(t), **f.to_json()}
+            for t, f in fit.per_thickness.items()
+        ],
+        "per_sample": [
+            {"sample": s, "thickness_tolerance": fit.per_sample_tolerance.get(s), **f.to_json()}
+            for s, f in fit.per_sample.items()
+        ],
         "between_sample_sem_pa": fit.between_sample_sem_pa,
         "outlier_steps": fit.outliers,
         "excluded": {str(k): v for k, v in fit.excluded.items()},

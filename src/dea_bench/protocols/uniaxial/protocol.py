@@ -21,13 +21,13 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
 
-from pydantic import BaseModel, Field, model_validator
+from pydantic import BaseModel, Field, field_validator, model_validator
 
 from dea_bench.core.errors import ConfigError
 from dea_bench.core.fileio import FILE_MODEL_CONFIG, load_model, read_toml
 from dea_bench.core.pathnames import NAME_MAX, PATH_MAX, path_problem, shown_path
+from dea_bench.core.units import UNITS, Fraction, Length, Mass
 from dea_bench.core.units import Field as ElectricField
-from dea_bench.core.units import Length, Mass
 from dea_bench.protocols.common import DEFAULT_BREAKDOWN_FIELD_V_PER_M, MetadataSpec, VoltageSpec
 from dea_bench.safety.settings import RunSafety
 
@@ -36,9 +36,29 @@ _STRICT = FILE_MODEL_CONFIG
 KIND = "uniaxial"
 MODEL_NAME = "uniaxial-eq1"
 
+# The thickness a study assumes when its file states no tolerance: one standard uncertainty
+# of 5 % of t0 (5 um on 100 um). A hand-cast PDMS film whose thickness was not measured
+# carries the applicator's gap (set to a few um), its levelling on the plate and the ~1 %
+# cure shrinkage: the films of one batch scatter by a few percent, and 5 % at one sigma is
+# the customary +-10 % at two that an experimentalist would state for an unmeasured film.
+# A film measured with a micrometer or profilometer states its own, smaller, uncertainty.
+DEFAULT_THICKNESS_TOLERANCE = 0.05
+
+
+def _not_a_length(value: object) -> object:
+    """Refuse a length where a relative tolerance is asked, naming the field that takes one."""
+    if isinstance(value, str):
+        unit = value.strip().lstrip("0123456789.eE+- ")
+        if unit and unit in UNITS["m"]:
+            raise ValueError(
+                f'{value.strip()!r} is a length; thickness_tolerance is relative (e.g. "5%" or 0.05): '
+                "an absolute one is [[samples]] thickness_uncertainty"
+            )
+    return value
+
 
 class SampleSpec(BaseModel):
-    """One `[[samples]]` table: a strip thickness, its id, how many strips and sweeps."""
+    """One `[[samples]]` table: a strip thickness (and its uncertainty), its id, how many strips and sweeps."""
 
     model_config = _STRICT
 
@@ -46,6 +66,25 @@ class SampleSpec(BaseModel):
     id: str | None = Field(default=None, pattern=r"^[A-Za-z0-9._-]+$", description="default t<um>um")
     count: int = Field(default=1, ge=1, le=100, description="strips of this thickness (ids get -1, -2, ...)")
     repeats: int = Field(default=1, ge=1, le=100, description="voltage sweeps on each strip")
+    thickness_tolerance: Fraction | None = Field(
+        default=None, ge=0, le=0.5, description="relative 1-sigma uncertainty of t0 (default: the study's)"
+    )
+    thickness_uncertainty: Length | None = Field(
+        default=None, ge=0, lt=5e-3, description="absolute 1-sigma uncertainty of t0 (a measured strip), m"
+    )
+
+    _length_refused = field_validator("thickness_tolerance", mode="before")(_not_a_length)
+
+    @model_validator(mode="after")
+    def _one_uncertainty(self) -> SampleSpec:
+        if self.thickness_tolerance is not None and self.thickness_uncertainty is not None:
+            raise ValueError("give thickness_tolerance (relative) or thickness_uncertainty (a length), not both")
+        if self.thickness_uncertainty is not None and not (self.thickness_uncertainty <= 0.5 * self.thickness):
+            raise ValueError(
+                f"thickness_uncertainty {self.thickness_uncertainty * 1e6:g} um is more than half the thickness "
+                f"{self.thickness * 1e6:g} um: no thickness is known"
+            )
+        return self
 
 
 class LoadSpec(BaseModel):
@@ -94,6 +133,12 @@ class UniaxialFile(BaseModel):
     material: str = Field(default="material.toml", min_length=1, description="material file to write")
     material_name: str = "PDMS"
     permittivity_rel: float = Field(default=2.72, gt=0, lt=1000)
+    thickness_tolerance: Fraction = Field(
+        default=DEFAULT_THICKNESS_TOLERANCE,
+        ge=0,
+        le=0.5,
+        description="relative 1-sigma uncertainty of every strip's t0 that states none",
+    )
     frames_per_step: int = Field(default=3, ge=1, le=100)
     off_reference: Literal["each-step", "sweep-start"] = "each-step"
     samples: list[SampleSpec] = Field(min_length=1, max_length=100)
@@ -103,9 +148,11 @@ class UniaxialFile(BaseModel):
     analysis: AnalysisSpec = Field(default_factory=AnalysisSpec)
     metadata: MetadataSpec = Field(default_factory=MetadataSpec)
 
+    _length_refused = field_validator("thickness_tolerance", mode="before")(_not_a_length)
+
     @model_validator(mode="after")
     def _unique_ids(self) -> UniaxialFile:
-        ids = [sample.sample_id for sample in expand_samples(self.samples)]
+        ids = [sample.sample_id for sample in expand_samples(self.samples, self.thickness_tolerance)]
         duplicates = sorted({i for i in ids if ids.count(i) > 1})
         if duplicates:
             raise ValueError(f"sample ids must be unique; repeated: {', '.join(duplicates)}")
@@ -122,6 +169,12 @@ class Sample:
     sample_id: str
     thickness_m: float
     repeats: int
+    thickness_uncertainty_m: float = 0.0  # one standard uncertainty of thickness_m, m
+
+    @property
+    def thickness_tolerance(self) -> float:
+        """Return the relative 1-sigma uncertainty of the strip's t0 (dimensionless)."""
+        return self.thickness_uncertainty_m / self.thickness_m
 
 
 @dataclass(frozen=True)
@@ -137,14 +190,21 @@ class UniaxialStep:
     measure_off: bool  # False: reuse the sweep's first off measurement ("sweep-start")
 
 
-def expand_samples(specs: list[SampleSpec]) -> list[Sample]:
-    """Return every strip in mounting order (each `count` expanded to ids -1, -2, ...)."""
+def expand_samples(specs: list[SampleSpec], thickness_tolerance: float = DEFAULT_THICKNESS_TOLERANCE) -> list[Sample]:
+    """Return every strip in mounting order (each `count` expanded to ids -1, -2, ...), each
+    with its thickness uncertainty: its own, absolute or relative, else the study's
+    `thickness_tolerance` (relative)."""
     out: list[Sample] = []
     for spec in specs:
         base = spec.id or f"t{spec.thickness * 1e6:g}um"
+        if spec.thickness_uncertainty is not None:
+            uncertainty_m = spec.thickness_uncertainty
+        else:
+            relative = spec.thickness_tolerance if spec.thickness_tolerance is not None else thickness_tolerance
+            uncertainty_m = relative * spec.thickness
         for n in range(spec.count):
             sample_id = base if spec.count == 1 else f"{base}-{n + 1}"
-            out.append(Sample(len(out), sample_id, spec.thickness, spec.repeats))
+            out.append(Sample(len(out), sample_id, spec.thickness, spec.repeats, uncertainty_m))
     return out
 
 
@@ -174,7 +234,7 @@ class UniaxialProtocol:
 
     def samples(self) -> list[Sample]:
         """Return the strips in mounting order."""
-        return expand_samples(self.spec.samples)
+        return expand_samples(self.spec.samples, self.spec.thickness_tolerance)
 
     def steps(self) -> list[UniaxialStep]:
         """Return every step in run order: each strip, each sweep, each voltage."""
@@ -248,7 +308,13 @@ class UniaxialProtocol:
             "material_name": self.spec.material_name,
             "permittivity_rel": self.spec.permittivity_rel,
             "samples": [
-                {"id": s.sample_id, "thickness_m": s.thickness_m, "repeats": s.repeats} for s in self.samples()
+                {
+                    "id": s.sample_id,
+                    "thickness_m": s.thickness_m,
+                    "thickness_uncertainty_m": s.thickness_uncertainty_m,
+                    "repeats": s.repeats,
+                }
+                for s in self.samples()
             ],
             "load": {"mass_kg": load.mass, "prestretch": load.prestretch, "reference": load.reference},
             "off_reference": self.spec.off_reference,

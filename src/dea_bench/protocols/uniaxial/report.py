@@ -7,10 +7,12 @@ the run itself fitted it. Writes fig2_uniaxial.png and summary.txt into the run 
 from __future__ import annotations
 
 import logging
+import math
 from pathlib import Path
 from typing import Any
 
 from dea_bench.core.errors import ModelInputError
+from dea_bench.model.uniaxial import ModulusFit
 from dea_bench.protocols.common import Report
 from dea_bench.protocols.uniaxial.analysis import StudyFit, StudyPoint, analyse_study, points_from_rows
 from dea_bench.run.record import read_run, read_steps
@@ -31,19 +33,24 @@ def summary_text(name: str, fit: StudyFit | None, points: list[StudyPoint], prob
     lines = [f"uniaxial study {name}: {len(points)} steps recorded"]
     if fit is None:
         return "\n".join(lines + [f"no fit: {problem}"])
+    e_mpa, sigma_mpa = fit.youngs_modulus_pa / 1e6, fit.uncertainty_pa / 1e6
     lines.append(
-        f"E = {fit.youngs_modulus_pa / 1e6:.4f} MPa +- {fit.uncertainty_pa / 1e6:.4f} MPa "
-        f"(fit SE {fit.overall.standard_error_pa / 1e6:.4f} MPa"
-        + (f", between-sample SEM {fit.between_sample_sem_pa / 1e6:.4f} MPa" if fit.between_sample_sem_pa else "")
-        + f"; {fit.n_points_used} points)"
+        f"E = {e_mpa:.4f} MPa +- {sigma_mpa:.4f} MPa ({e_mpa - sigma_mpa:.4f} .. {e_mpa + sigma_mpa:.4f} MPa; "
+        f"{fit.n_points_used} points)"
     )
+    lines.append(f"  {fit.uncertainty_text()}")
     for thickness_m, f in fit.per_thickness.items():
         lines.append(
             f"  t = {thickness_m * 1e6:g} um: slope {f.slope_m2_per_v2:.3e} m^2/V^2, "
-            f"E = {f.youngs_modulus_pa / 1e6:.4f} +- {f.standard_error_pa / 1e6:.4f} MPa ({f.n_points} points)"
+            f"E = {f.youngs_modulus_pa / 1e6:.4f} MPa, fit SE {f.standard_error_pa / 1e6:.4f} MPa, "
+            f"+- {_with_thickness(f, fit.per_thickness_tolerance.get(thickness_m, 0.0)) / 1e6:.4f} MPa "
+            f"with the thickness ({f.n_points} points)"
         )
     for sample, f in fit.per_sample.items():
-        lines.append(f"  sample {sample}: E = {f.youngs_modulus_pa / 1e6:.4f} +- {f.standard_error_pa / 1e6:.4f} MPa")
+        lines.append(
+            f"  sample {sample}: E = {f.youngs_modulus_pa / 1e6:.4f} MPa, fit SE {f.standard_error_pa / 1e6:.4f} MPa, "
+            f"+- {_with_thickness(f, fit.per_sample_tolerance.get(sample, 0.0)) / 1e6:.4f} MPa with the thickness"
+        )
     for i in fit.outliers:
         p = points[i]
         lines.append(
@@ -53,6 +60,11 @@ def summary_text(name: str, fit: StudyFit | None, points: list[StudyPoint], prob
     for i, why in fit.excluded.items():
         lines.append(f"  excluded step {points[i].step} (sample {points[i].sample}): {why}")
     return "\n".join(lines)
+
+
+def _with_thickness(fit: ModulusFit, thickness_tolerance: float) -> float:
+    """Return a fit's 1-sigma uncertainty with its strips' thickness share, Pa."""
+    return math.hypot(fit.standard_error_pa, 2.0 * thickness_tolerance * fit.youngs_modulus_pa)
 
 
 def plot_fig2(points: list[StudyPoint], fit: StudyFit | None, path: Path, title: str = "") -> Path:
