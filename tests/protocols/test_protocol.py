@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import pytest
 
 from dea_bench.core.errors import ConfigError
+from dea_bench.core.units import parse_quantity
 from dea_bench.protocols.balloon.protocol import load_protocol
 from dea_bench.protocols.common import DEFAULT_BREAKDOWN_FIELD_V_PER_M
 
@@ -158,6 +160,42 @@ def test_a_bad_material_file_names_both_files(tmp_path: Path) -> None:
         load_protocol(write(tmp_path, text))
     joined = "\n".join(info.value.problems)
     assert "specimen.material" in joined and "m.toml: material.youngs_modulus = 'soft'" in joined
+
+
+@pytest.mark.parametrize(
+    ("lines", "thickness", "expected"),
+    [
+        ("", "100um", None),  # an old file: no thickness, nothing to compare
+        ('thickness = "100um"\nthickness_tolerance = "5.0%"', "100um", None),
+        ('thickness = ["80um", "100um", "120um"]', "100.0um", None),  # one of the strips'
+        ('thickness = "80.0um"\nthickness_tolerance = "5.0%"', "100um", "80 um thick strips, stated to 5 %"),
+        ('thickness = ["80um", "120um"]', "100um", "80/120 um thick strips;"),
+    ],
+)
+def test_a_material_file_says_the_thickness_its_modulus_assumed(
+    tmp_path: Path, lines: str, thickness: str, expected: str | None
+) -> None:
+    (tmp_path / "m.toml").write_text(f'[material]\nyoungs_modulus = "0.790MPa"\n{lines}\n')
+    text = BASE.format(voltage='steps = ["0V"]').replace('modulus = "0.8MPa"', 'material = "m.toml"')
+    protocol = load_protocol(write(tmp_path, text.replace('thickness = "100um"', f'thickness = "{thickness}"')))
+    notes = protocol.notes()
+    if expected is None:
+        assert notes == []
+    else:
+        assert len(notes) == 1 and expected in notes[0], notes
+        assert "specimen.material = 'm.toml'" in notes[0] and "[specimen] thickness is 100 um" in notes[0]
+    assert protocol.material_thicknesses_m == pytest.approx(
+        [parse_quantity(t, "m") for t in re.findall(r'"([0-9.]+um)"', lines)]
+    )
+
+
+def test_a_bad_thickness_in_a_material_file_names_the_file_and_field(tmp_path: Path) -> None:
+    (tmp_path / "m.toml").write_text('[material]\nyoungs_modulus = "0.79MPa"\nthickness = "100"\n')
+    text = BASE.format(voltage='steps = ["0V"]').replace('modulus = "0.8MPa"', 'material = "m.toml"')
+    with pytest.raises(ConfigError) as info:
+        load_protocol(write(tmp_path, text))
+    joined = "\n".join(info.value.problems)
+    assert "specimen.material" in joined and "m.toml: material.thickness.0 = '100': a bare number has no unit" in joined
 
 
 def test_modulus_and_material_are_exclusive(tmp_path: Path) -> None:

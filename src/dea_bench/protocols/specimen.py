@@ -1,7 +1,8 @@
 """The membrane on its pipe as protocol files give it, for every kind that inflates one.
 
 The `[specimen]`, `[[cases]]`, `[tolerances]`, `[safety]` and `[settling]` tables, the
-material file a specimen may name (`resolve_modulus`), one case and one step in SI, and
+material file a specimen may name (`resolve_modulus`, `resolve_material`, and the note when its
+assumed thickness is not the specimen's), one case and one step in SI, and
 which steps keep a frame. The balloon sweep and the cyclic kind read the same tables.
 """
 
@@ -11,7 +12,7 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from dea_bench.core.errors import ConfigError
 from dea_bench.core.fileio import FILE_MODEL_CONFIG, FileUnusable, load_model
@@ -109,14 +110,25 @@ class PressureSpec(BaseModel):
     timeout: Duration = Field(default=120.0, gt=0, le=MAX_WAIT_S, description="give up settling after this")
 
 
+def _one_or_list(value: object) -> object:
+    """Read one thickness ("100um") as the tuple of one it means."""
+    return (value,) if isinstance(value, (str, int, float)) and not isinstance(value, bool) else value
+
+
 class MaterialSpec(BaseModel):
-    """`[material]` of a material file: the modulus, its uncertainty and where it came from."""
+    """`[material]` of a material file: the modulus, its uncertainty, the thickness it assumed
+    (optional: the nominal t0 of the strips it was measured on, one or a list, with their
+    relative 1-sigma `thickness_tolerance`) and where it came from."""
 
     model_config = ConfigDict(extra="allow", frozen=True)
 
     youngs_modulus: Pressure = Field(gt=0)
     youngs_modulus_uncertainty: Pressure | None = Field(default=None, ge=0)
+    thickness: tuple[Length, ...] | None = Field(default=None, min_length=1, description="assumed t0, m")
+    thickness_tolerance: Fraction | None = Field(default=None, ge=0, lt=1, description="relative, 1 sigma")
     source: str = ""
+
+    _one_thickness = field_validator("thickness", mode="before")(_one_or_list)
 
 
 class MaterialFile(BaseModel):
@@ -202,16 +214,63 @@ class Step:
     frames: int
 
 
+@dataclass(frozen=True)
+class ResolvedModulus:
+    """A specimen's modulus as resolved: E and its uncertainty (Pa), where it came from, and
+    the thickness the material file says E assumed (m, empty when it says none) with its
+    relative tolerance."""
+
+    modulus_pa: float
+    uncertainty_pa: float | None
+    source: str
+    material_thicknesses_m: tuple[float, ...] = ()
+    material_thickness_tolerance: float | None = None
+
+
+# Thicknesses closer than this (relative) are the same: a material file writes t0 to six
+# digits, far below any stated thickness tolerance.
+SAME_THICKNESS_REL = 1e-3
+
+
+def material_thickness_note(
+    specimen: SpecimenSpec, thicknesses_m: tuple[float, ...], tolerance: float | None
+) -> str | None:
+    """Return a note when the specimen's thickness is none of those its material file's E
+    assumed (None when they agree, or the file says none): E from a uniaxial study rests on
+    the strips' stated t0 (it goes as 1/t^2), so a membrane of another thickness is likely
+    another film, whose thickness error the modulus does not share."""
+    if specimen.material is None or not thicknesses_m:
+        return None
+    if any(abs(t - specimen.thickness) <= SAME_THICKNESS_REL * t for t in thicknesses_m):
+        return None
+    assumed = "/".join(f"{t * 1e6:g}" for t in thicknesses_m)
+    stated = "" if tolerance is None else f", stated to {tolerance * 100:.2g} %"
+    return (
+        f"note: specimen.material = {shown_path(specimen.material, quoted=True)} measured E assuming "
+        f"{assumed} um thick strips{stated}; this membrane's [specimen] thickness is "
+        f"{specimen.thickness * 1e6:g} um, none of them: the modulus and the membrane are likely "
+        "different films, and the material's uncertainty does not cover this membrane's own thickness "
+        "(give [specimen] thickness_tolerance for that)"
+    )
+
+
 def resolve_modulus(path: Path, specimen: SpecimenSpec) -> tuple[float, float | None, str]:
     """Return (E Pa, its uncertainty Pa or None, where it came from) for the `[specimen]` of
     the protocol file `path`: its `modulus`, or its `material` file's (read relative to it).
 
     ConfigError naming the protocol's field for a material file that is missing or unusable.
     """
+    resolved = resolve_material(path, specimen)
+    return resolved.modulus_pa, resolved.uncertainty_pa, resolved.source
+
+
+def resolve_material(path: Path, specimen: SpecimenSpec) -> ResolvedModulus:
+    """Return the `[specimen]`'s modulus as `resolve_modulus` does, with the thickness its
+    material file says E assumed."""
     material = specimen.material
     if material is None:
         assert specimen.modulus is not None
-        return specimen.modulus, None, "protocol file"
+        return ResolvedModulus(specimen.modulus, None, "protocol file")
     field = f"{shown_path(path)}: specimen.material = {shown_path(material, quoted=True)}"
     try:
         material_path = (path.parent / material).resolve()
@@ -224,4 +283,6 @@ def resolve_modulus(path: Path, specimen: SpecimenSpec) -> tuple[float, float | 
         raise ConfigError([f"{field}: material file is not usable"] + exc.problems) from None
     m = loaded.material
     source = f"{material_path}" + (f" ({m.source})" if m.source else "")
-    return m.youngs_modulus, m.youngs_modulus_uncertainty, source
+    return ResolvedModulus(
+        m.youngs_modulus, m.youngs_modulus_uncertainty, source, m.thickness or (), m.thickness_tolerance
+    )

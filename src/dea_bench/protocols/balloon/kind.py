@@ -28,7 +28,11 @@ def check(protocol: Protocol, config: BenchConfig) -> ProtocolCheck:
     """Pre-flight every step against the model and the bench (nothing opened)."""
     checks, problems = preflight(protocol, config)
     return ProtocolCheck(
-        protocol, problems, checks=checks, estimated_duration_s=protocol.estimated_duration_s(config.timing())
+        protocol,
+        problems,
+        notes=protocol.notes(),
+        checks=checks,
+        estimated_duration_s=protocol.estimated_duration_s(config.timing()),
     )
 
 

@@ -33,8 +33,9 @@ from dea_bench.protocols.specimen import (
     SpecimenSpec,
     Step,
     Tolerances,
+    material_thickness_note,
     model_names,
-    resolve_modulus,
+    resolve_material,
 )
 
 
@@ -108,6 +109,8 @@ class Protocol:
     youngs_modulus_pa: float
     youngs_modulus_uncertainty_pa: float | None = None
     modulus_source: str = ""
+    material_thicknesses_m: tuple[float, ...] = ()  # the t0 its material file's E assumed, m
+    material_thickness_tolerance: float | None = None  # their relative 1 sigma
 
     @property
     def name(self) -> str:
@@ -118,6 +121,14 @@ class Protocol:
     def model(self) -> str:
         """Return the prediction model's name."""
         return self.spec.model
+
+    def notes(self) -> list[str]:
+        """Return what `dea-bench check` should say about the protocol beyond its problems:
+        a material file whose E assumed another thickness than the specimen's."""
+        note = material_thickness_note(
+            self.spec.specimen, self.material_thicknesses_m, self.material_thickness_tolerance
+        )
+        return [note] if note else []
 
     def cases(self) -> list[Case]:
         """Return the cases in run order, defaults filled in."""
@@ -209,6 +220,9 @@ class Protocol:
             "youngs_modulus_pa": self.youngs_modulus_pa,
             "youngs_modulus_uncertainty_pa": self.youngs_modulus_uncertainty_pa,
             "modulus_source": self.modulus_source,
+            "material_thickness_m": list(self.material_thicknesses_m) or None,
+            "material_thickness_tolerance": self.material_thickness_tolerance,
+            "notes": self.notes(),
             "poisson_ratio": specimen.poisson_ratio,
             "permittivity_rel": specimen.permittivity_rel,
             "cases": [{"radius_m": c.radius_m, "pressure_pa": c.pressure_pa, "label": c.label} for c in self.cases()],
@@ -221,5 +235,14 @@ def load_protocol(path: Path | str) -> Protocol:
     raw = read_toml(path)
     text = path.read_text(encoding="utf-8")
     spec = load_model(path, ProtocolFile, raw)
-    modulus_pa, uncertainty_pa, source = resolve_modulus(path, spec.specimen)
-    return Protocol(spec, path, text, modulus_pa, uncertainty_pa, source)
+    resolved = resolve_material(path, spec.specimen)
+    return Protocol(
+        spec,
+        path,
+        text,
+        resolved.modulus_pa,
+        resolved.uncertainty_pa,
+        resolved.source,
+        resolved.material_thicknesses_m,
+        resolved.material_thickness_tolerance,
+    )
