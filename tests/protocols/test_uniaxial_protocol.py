@@ -8,6 +8,7 @@ import pytest
 
 from dea_bench.core.errors import ConfigError
 from dea_bench.protocols.registry import declared_kind
+from dea_bench.protocols.uniaxial.kind import format_plan
 from dea_bench.protocols.uniaxial.protocol import DEFAULT_THICKNESS_TOLERANCE, load_uniaxial
 
 PAPER = Path(__file__).resolve().parents[2] / "protocols" / "paper-fig2-uniaxial.toml"
@@ -128,6 +129,7 @@ def test_the_paper_study_states_its_thickness_tolerance() -> None:
     assert "\nthickness_tolerance = " in protocol.text  # stated in the file, not left to the default
     assert all(s.thickness_tolerance == pytest.approx(protocol.spec.thickness_tolerance) for s in protocol.samples())
     assert protocol.spec.thickness_tolerance == pytest.approx(0.05)
+    assert "t80um-1: t0 = 80 +- 4 um (5 %, 1 sigma)" in format_plan(protocol)  # what `check` prints
 
 
 @pytest.mark.parametrize(

@@ -37,7 +37,8 @@ def format_plan(protocol: UniaxialProtocol) -> str:
     for sample in samples:
         field = max(voltages) / sample.thickness_m
         lines.append(
-            f"  {sample.sample_id}: t0 = {sample.thickness_m * 1e6:g} um, {sample.repeats} sweep(s), "
+            f"  {sample.sample_id}: t0 = {sample.thickness_m * 1e6:g} +- {sample.thickness_uncertainty_m * 1e6:.2g} um "
+            f"({sample.thickness_tolerance * 100:.2g} %, 1 sigma), {sample.repeats} sweep(s), "
             f"peak nominal field {field / 1e6:.1f} V/um"
         )
     return "\n".join(lines)
