@@ -222,16 +222,29 @@ def plot_weibull(
             )
         ax.plot(times, weibull_y(fractions), "o", color="tab:red", label=f"failed ({fit.failures})")
         survivors = t[~event]
-        y_floor = float(weibull_y(0.005))
-        if survivors.size:
+        if survivors.size:  # a survivor has no rank: a tick on the time axis where its test ended
             ax.plot(
                 survivors,
-                np.full(survivors.size, y_floor),
-                marker="^",
+                np.full(survivors.size, 0.02),
+                marker="|",
+                ms=16,
+                mew=2,
                 ls="none",
                 color="tab:green",
-                label=f"survived, censored ({survivors.size})",
+                transform=ax.get_xaxis_transform(),
+                label=f"survived, censored ({survivors.size}): ticks at the end of each test",
             )
+            ends, counts = np.unique(survivors, return_counts=True)
+            for end, count in zip(ends, counts):
+                if count > 1:  # tied ends (a test's fixed length) draw one tick: say how many
+                    ax.annotate(
+                        f"x{count}",
+                        (end, 0.05),
+                        xycoords=("data", "axes fraction"),
+                        color="tab:green",
+                        fontsize=8,
+                        ha="center",
+                    )
         percents = np.array([0.5, 1, 2, 5, 10, 20, 30, 50, 63.2, 80, 90, 95, 99, 99.9])
         ax.set_yticks(weibull_y(percents / 100.0))
         ax.set_yticklabels([f"{p:g}" for p in percents])

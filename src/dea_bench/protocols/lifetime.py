@@ -13,7 +13,7 @@ What is read, and in this order (docs/lifetime.md; the cyclic kind writes the fi
   (for a breakdown, run.json's `bench_time_end_s` where later: the run ended at the
   breakdown) minus run.json's `bench_time_start_s` (0 if absent). Bench time counts
   everything from the run's start (filling the dome included), so it is an upper bound on
-  the time at voltage: the cyclic kind is to write `time_at_voltage_s`.
+  the time at voltage; the cyclic kind writes `time_at_voltage_s` (docs/cyclic.md).
 - the cycles: run.json `cycles`, else the last non-empty `cycles` of steps.csv; else none.
 - the specimen's name: run.json `metadata.sample` if given, else the run folder's name;
   the condition: run.json `protocol_name` (a mix is reported, not refused).
