@@ -71,6 +71,7 @@ def run_protocol(
     live: Any = None,
     clock: Clock | None = None,
     stop_event: threading.Event | None = None,
+    pause_event: threading.Event | None = None,
 ) -> RunOutcome:
     """Pre-flight, open the bench, run the protocol, record it; return how it ended.
 
@@ -79,11 +80,20 @@ def run_protocol(
     runs/<time>-<name>). `on_step(row)` is called with each recorded steps.csv row (a dict,
     SI) as it is written: a notebook's live plot. `live`: a live display
     (`dea_bench.run.live`), e.g. a LivePlot (none by default). `stop_event`: set it (from another thread) to stop
-    the run; SIGTERM sets it too when called from the main thread. However the run ends,
-    the bench is made safe and closed.
+    the run; SIGTERM sets it too when called from the main thread. `pause_event`: set it to
+    pause a cyclic run (HV off, verified), clear it to resume (docs/cyclic.md). However the
+    run ends, the bench is made safe and closed.
     """
     outcome = execute_run(
-        protocol, bench, out, clock=clock, live=live, table=False, on_step=on_step, stop_event=stop_event
+        protocol,
+        bench,
+        out,
+        clock=clock,
+        live=live,
+        table=False,
+        on_step=on_step,
+        stop_event=stop_event,
+        pause_event=pause_event,
     )
     if not isinstance(outcome, RunOutcome):
         raise PreflightRefused(outcome.problems)

@@ -20,7 +20,7 @@ from dea_bench.bench.config import BenchConfig, load_bench
 from dea_bench.bench.open import Bench
 from dea_bench.core.clock import Clock, RealClock, VirtualClock
 from dea_bench.core.errors import InstrumentError
-from dea_bench.core.interrupts import Terminated, sigterm_stops
+from dea_bench.core.interrupts import Terminated, sigterm_stops, sigusr1_pauses
 from dea_bench.protocols.common import ProtocolCheck, ProtocolKind, Report, RunContext
 from dea_bench.protocols.registry import kind_of_run, load_any
 from dea_bench.run.record import (
@@ -155,6 +155,7 @@ def execute_run(
     table: bool = True,
     on_step: Any = None,
     stop_event: threading.Event | None = None,
+    pause_event: threading.Event | None = None,
 ) -> RunOutcome | Refused:
     """Validate, pre-flight, claim the run folder, open the bench, run, close: any kind, any face.
 
@@ -164,7 +165,8 @@ def execute_run(
     `stream`: where the live table goes (None: the terminal); `live`: a live display of
     the caller's instead; `table=False`: no live table (the Python API's default);
     `plot`: the live plot window (balloon runs). `stop_event`: set it to stop the run;
-    without one, SIGTERM stops a run started on the main thread.
+    without one, SIGTERM stops a run started on the main thread. `pause_event`: set it to
+    pause a cyclic run (HV off, verified), clear it to resume; without one, SIGUSR1 toggles it.
     """
     kind, protocol = load_any(protocol)
     config = bench_config(bench)
@@ -174,6 +176,8 @@ def execute_run(
     clock = clock or choose_clock(config, realtime)
     on_main = threading.current_thread() is threading.main_thread()
     stops: Any = sigterm_stops() if stop_event is None and on_main else nullcontext(stop_event or threading.Event())
+    # SIGUSR1 pauses and resumes a kind that can (the cyclic kind); `pause_event` is the Python API's.
+    pauses: Any = sigusr1_pauses() if pause_event is None and on_main else nullcontext(pause_event or threading.Event())
     # SIGTERM stops from before the claim on: the folder is never left "claimed" (issue 27).
     with stops as event:
         # Claimed before anything opens: an unwritable, busy or non-empty folder is found now.
@@ -191,7 +195,9 @@ def execute_run(
             context = RunContext(
                 protocol, config, clock, run_dir, event, make_recorder, display, on_step, check, _refuse_on(clock)
             )
-            outcome = kind.execute(context)
+            with pauses as pause:
+                context.pause_event = pause
+                outcome = kind.execute(context)
         except Terminated:  # SIGTERM before the run started: run.json says so, for whoever sent it
             stopped_before_start(run_dir, Terminated.reason)
             raise

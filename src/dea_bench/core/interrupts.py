@@ -72,3 +72,31 @@ def signals_deferred() -> Iterator[None]:
         yield
     finally:
         signal.signal(signal.SIGINT, previous)
+
+
+@contextmanager
+def sigusr1_pauses() -> Iterator[threading.Event]:
+    """Yield a pause event that each SIGUSR1 toggles (`kill -USR1 PID`: pause, again: resume).
+
+    Only on the main thread of a system that has SIGUSR1; elsewhere the event is yielded
+    and nothing toggles it but the caller (the Python API's `pause_event`).
+    """
+    pause_event = threading.Event()
+    usr1 = getattr(signal, "SIGUSR1", None)
+    if usr1 is None or threading.current_thread() is not threading.main_thread():
+        yield pause_event
+        return
+
+    def handler(signum: int, frame: Any) -> None:
+        if pause_event.is_set():
+            pause_event.clear()
+            log.warning("SIGUSR1: resume asked")
+        else:
+            pause_event.set()
+            log.warning("SIGUSR1: pause asked (HV off at the next frame or step; SIGUSR1 again resumes)")
+
+    previous = signal.signal(usr1, handler)
+    try:
+        yield pause_event
+    finally:
+        signal.signal(usr1, previous)

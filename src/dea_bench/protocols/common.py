@@ -177,6 +177,7 @@ class RunContext:
     on_step: Callable[[dict[str, Any]], None] | None = None
     check: ProtocolCheck | None = None
     refuse: Callable[[Any], list[str]] = lambda bench: []  # the open bench's own refusals (the watchdog's rate)
+    pause_event: threading.Event | None = None  # set: pause (HV off, verified), cleared: resume (kinds that can)
 
 
 @dataclass

@@ -171,3 +171,38 @@ def test_the_run_record_says_how_phases_were_sampled(tmp_path):
     planned = next(e for e in read_events(outcome.run_dir) if e["kind"] == "frames_planned")
     assert planned["sampling"].startswith("timed grabs: 4 phases")
     assert json.loads((outcome.run_dir / "run.json").read_text())["prediction"].startswith("quasi-static")
+
+
+def test_a_pause_turns_hv_off_waits_and_resumes_the_cycles_left(tmp_path):
+    from dea_bench.core.clock import VirtualClock
+
+    clock, pause = VirtualClock(), __import__("threading").Event()
+    marks: dict = {}
+
+    def operator(t_s: float) -> None:  # pauses in the wave's second cycle, resumes 20 s later
+        start_s = marks.setdefault("start_s", None)
+        if start_s is None or "resumed" in marks:
+            return
+        if "paused" not in marks and t_s >= start_s + 1.3:
+            marks["paused"] = t_s
+            pause.set()
+        elif "paused" in marks and t_s >= marks["paused"] + 20.0:
+            marks["resumed"] = t_s
+            pause.clear()
+
+    def on_step(row: dict) -> None:
+        marks["start_s"] = marks.get("start_s") or float(row["time_s"]) - 0.125
+
+    clock.every(0.01, operator)
+    outcome = session.execute_run(
+        write(tmp_path, "square", SQUARE), bench(), tmp_path / "run", clock=clock, pause_event=pause, on_step=on_step
+    )
+    assert outcome.status == "completed", outcome.result
+    info, events = read_run(outcome.run_dir), read_events(outcome.run_dir)
+    kinds = [e["kind"] for e in events]
+    paused = kinds.index("paused")
+    assert kinds[paused - 1] == "hv_off" and events[paused - 1]["verified"]  # HV off and verified first
+    assert kinds.index("resumed") > paused and kinds.count("wave_started") == 2
+    assert info["cycles"] == 3  # 1 done before the pause, 2 in the burst after it
+    assert info["time_at_voltage_s"] < 3 * 0.32 + 0.5  # the 20 s pause is not at voltage
+    assert len(info["pauses"]) == 1 and info["pauses"][0]["resumed_s"] - info["pauses"][0]["paused_s"] >= 19.9

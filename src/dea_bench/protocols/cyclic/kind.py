@@ -73,6 +73,8 @@ def execute(context: RunContext) -> KindOutcome:
             live=context.live,
             remount=session.remount,
             on_step=context.on_step,
+            pause_event=context.pause_event,
+            recheck=lambda: check(protocol, context.config).problems,
         )
         return KindOutcome(result, run_id=recorder.run_id)
     finally:

@@ -41,6 +41,8 @@ log = logging.getLogger(__name__)
 
 # Voltages the case's quasi-static apex table is solved at (0 V to the case's highest peak).
 PREDICTION_POINTS = 65
+# How often a paused run looks for the resume (and polls), s of bench time.
+PAUSE_POLL_S = 0.5
 VISION_BLIND = "vision_blind"
 
 
@@ -94,6 +96,8 @@ class CyclicLoop:
         measure: Callable[..., Any] | None = None,
         on_step: Callable[[dict[str, Any]], None] | None = None,
         api: ModelApi | None = None,
+        pause_event: threading.Event | None = None,
+        recheck: Callable[[], list[str]] | None = None,
     ) -> None:
         spec = protocol.spec
         ramp = Ramp(spec.voltage.ramp_step, spec.voltage.ramp_rate)
@@ -120,6 +124,9 @@ class CyclicLoop:
         self.unmeasured = 0  # consecutive energized frames without a measurement
         self.previous: tuple[float, float] | None = None  # (measured, predicted) apex of the last frame, m
         self._rows: list[FrameRow] = []  # the step's rows, for its cycles and summary
+        self.pause_event = pause_event
+        self.recheck = recheck  # the pre-flight again, before a resume
+        self.pauses: list[dict[str, Any]] = []
 
     def run(self) -> RunResult:
         """Execute every step; always end with the bench made safe and the record closed."""
@@ -245,44 +252,88 @@ class CyclicLoop:
 
     # ---- a step -------------------------------------------------------------------------
     def _wave(self, step: CyclicStep) -> None:
-        """Switch to the wave, take its planned frames, wait out its burst, back to DC 0 V."""
+        """Switch to the wave, take its planned frames, wait out its burst, back to DC 0 V; a
+        pause ends the burst (HV off) and the resume starts one of the cycles still to run."""
         guard, wave = self.guard, step.wave
         assert wave is not None and wave.cycles is not None
         apex_peak_m = self.table.at(wave.high_v) if self.table is not None else None
         if apex_peak_m is not None:  # the charging current C dV/dt is expected, not a breakdown
             guard.output.capacitance_f = membrane_capacitance_f(self.protocol.membrane(step.radius_m), apex_peak_m)
-        start_s = start_wave(guard, wave)
-        self.count.start(WaveCount(wave, start_s))
-        plan = plan_frames(wave, start_s, self.frame_s, step.frames_per_cycle, step.measure_every)
-        guard.event("frames_planned", step=step.index, frames=len(plan.times_s), sampling=plan.describe())
-        self._take_frames(step, plan.times_s, plan, start_s)
-        end_s = start_s + wave.cycles * wave.period_s
-        left_s = end_s - guard.now()
-        if left_s > 0.0:
-            guard.wait(left_s)
-        check_configuration(guard)
-        self.count.close(end_s)
-        end_wave(guard)
+        remaining = wave.cycles
+        while remaining > 0:
+            burst = replace(wave, cycles=remaining)
+            start_s = start_wave(guard, burst)
+            count = WaveCount(burst, start_s)
+            self.count.start(count)
+            plan = plan_frames(burst, start_s, self.frame_s, step.frames_per_cycle, step.measure_every)
+            guard.event("frames_planned", step=step.index, frames=len(plan.times_s), sampling=plan.describe())
+            if not self._take_frames(step, plan.times_s, plan, start_s):
+                now_s = guard.now()
+                done = count.cycles_at(now_s)
+                self.count.close(now_s)
+                end_wave(guard)
+                self._pause(step, f"{done} of the burst's {remaining} cycles done")
+                remaining -= done
+                continue
+            end_s = start_s + remaining * wave.period_s
+            left_s = end_s - guard.now()
+            if left_s > 0.0:
+                guard.wait(left_s)
+            check_configuration(guard)
+            self.count.close(end_s)
+            end_wave(guard)
+            remaining = 0
         guard.output.capacitance_f = 0.0
 
     def _hold(self, step: CyclicStep) -> None:
-        """Ramp to the hold's level, take a frame every frame_interval, hold for the duration."""
+        """Ramp to the hold's level, take a frame every frame_interval, hold for the duration; a
+        pause ramps down (HV off) and the resume ramps back for the time still to hold."""
         guard = self.guard
-        guard.ramp_to(step.level_v)
-        reached_s = guard.now()
-        self.count.start(HoldCount(step.level_v, reached_s))
-        count = math.floor(step.duration_s / step.frame_interval_s + 1e-9)
-        times = [reached_s + k * step.frame_interval_s + self.frame_s for k in range(count + 1)]
-        self._take_frames(step, [t for t in times if t <= reached_s + step.duration_s], None, None)
-        left_s = reached_s + step.duration_s - guard.now()
-        if left_s > 0.0:
-            guard.wait(left_s)
-        self.count.close(guard.now())
+        left_s = step.duration_s
+        while left_s > 1e-9:
+            guard.ramp_to(step.level_v)
+            reached_s = guard.now()
+            self.count.start(HoldCount(step.level_v, reached_s))
+            count = math.floor(left_s / step.frame_interval_s + 1e-9)
+            times = [reached_s + k * step.frame_interval_s + self.frame_s for k in range(count + 1)]
+            if not self._take_frames(step, [t for t in times if t <= reached_s + left_s], None, None):
+                self.count.close(guard.now())
+                left_s -= guard.now() - reached_s
+                guard.ramp_to(0.0)
+                self._pause(step, f"{step.duration_s - left_s:.1f} s of the {step.duration_s:g} s hold done")
+                continue
+            end_s = reached_s + left_s
+            if end_s - guard.now() > 0.0:
+                guard.wait(end_s - guard.now())
+            self.count.close(guard.now())
+            left_s = 0.0
+
+    def _pause_asked(self) -> bool:
+        return self.pause_event is not None and self.pause_event.is_set()
+
+    def _pause(self, step: CyclicStep, detail: str) -> None:
+        """HV off (verified, or the run stops), wait with the pressure watched until the resume,
+        then the pre-flight again (a problem stops the run) before going on."""
+        guard = self.guard
+        guard.hv_off_and_go_on("paused", f"paused in step {step.index}: {detail}")
+        cycles, time_s = self.count.totals(guard.now())
+        guard.event("paused", level="warning", step=step.index, detail=detail, cycles=cycles, time_at_voltage_s=time_s)
+        paused_s = guard.now()
+        while self._pause_asked():
+            guard.wait(PAUSE_POLL_S)  # the stop request, the leak check and the slow instruments still polled
+        problems = self.recheck() if self.recheck is not None else []
+        if problems:
+            guard.abort("preflight_on_resume", "the pre-flight refuses the resume: " + "; ".join(problems[:3]))
+        pause = {"step": step.index, "paused_s": paused_s, "resumed_s": guard.now(), "detail": detail}
+        self.pauses.append(pause)
+        self.recorder.update(pauses=list(self.pauses))
+        guard.event("resumed", step=step.index, paused_for_s=guard.now() - paused_s)
 
     def _take_frames(
         self, step: CyclicStep, times_s: list[float], plan: FramePlan | None, start_s: float | None
-    ) -> None:
-        """Grab a frame at each time in `times_s` (waiting, polled, for each), measure and record it."""
+    ) -> bool:
+        """Grab a frame at each time in `times_s` (waiting, polled, for each), measure and record
+        it; False as soon as a pause is asked (before the frame it would have taken)."""
         guard = self.guard
         interval_s = self.protocol.spec.safety.stage_check_interval
         next_check_s = guard.now() + interval_s
@@ -290,6 +341,8 @@ class CyclicLoop:
             lead_s = frame_time_s - self.frame_s - guard.now()
             if lead_s > 0.0:
                 guard.wait(lead_s)
+            if self._pause_asked():
+                return False
             if step.wave is not None and guard.now() >= next_check_s:
                 check_configuration(guard)  # a generator reset mid-wave is caught here, HV off
                 next_check_s = guard.now() + interval_s
@@ -297,6 +350,7 @@ class CyclicLoop:
             t_s = guard.now()
             readings = guard.poll(fresh_pressure=True)
             self._frame(step, index, t_s, images[-1], readings, plan, start_s)
+        return not self._pause_asked()
 
     def _frame(
         self,
