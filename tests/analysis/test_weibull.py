@@ -11,18 +11,10 @@ from scipy import stats
 
 from dea_bench.analysis.weibull import fit_weibull, median_ranks, plot_weibull, weibull_y
 from dea_bench.simulators.lifetime import LifetimeLaw, damage_threshold, sample_lifetimes
+from lifetime_study import FIELD_V_PER_M, LAW, study
+
 
 # A DEA lifetime law: 1 h at 50 V/um, inverse power law n = 8, Weibull shape 2.
-LAW = LifetimeLaw(shape=2.0, scale_s=3600.0, reference_field_v_per_m=50e6, exponent=8.0)
-FIELD_V_PER_M = 55e6  # the true field of the study: scale 3600 x 1.1^-8 = 1679 s
-TEST_END_S = 2000.0  # the survivors are right-censored here
-
-
-def study(seed: int) -> tuple[np.ndarray, np.ndarray]:
-    t = sample_lifetimes(LAW, FIELD_V_PER_M, 10, seed=seed)
-    return np.minimum(t, TEST_END_S), t <= TEST_END_S
-
-
 def test_ten_simulated_specimens_recover_the_simulated_law_within_the_intervals(tmp_path) -> None:
     durations, failed = study(seed=1)
     assert 2 <= failed.sum() < 10  # some failed, some survived to the test's end

@@ -8,11 +8,11 @@ import json
 from pathlib import Path
 
 import pytest
-from test_weibull import FIELD_V_PER_M, LAW, TEST_END_S, study
 
 from dea_bench.analysis.weibull import fit_weibull
 from dea_bench.cli import main
 from dea_bench.protocols.lifetime import lifetime_table, read_lifetime
+from lifetime_study import FIELD_V_PER_M, LAW, TEST_END_S, study
 
 ROOT = Path(__file__).resolve().parents[2]
 START_S = 30.0  # the bench time at which each run started

@@ -5,15 +5,16 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-from test_cli_run import quick  # the same short dry run, steps 0 and 1 kV
 
 from dea_bench.cli import main
+from sim_helpers import quick_protocol
 
 pandas = pytest.importorskip("pandas")
 
 
 def test_steps_csv_reads_with_pandas_as_written(tmp_path: Path) -> None:
-    protocol = quick(tmp_path)
+    protocol = tmp_path / "quick.toml"
+    protocol.write_text(quick_protocol("quick", '"0kV", "1kV"'), encoding="utf-8")  # a short dry run
     out = tmp_path / "run"
     assert main(["run", str(protocol), "--out", str(out)]) == 0
 
