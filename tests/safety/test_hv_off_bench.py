@@ -156,7 +156,7 @@ def test_the_record_says_hv_off_only_when_it_is(
     if verified and interlock and end["generator_on"]:
         assert info["hv_off"]["path"] == "interlock" and not end["interlock"]
     # The sweep did not go on energizing after the fault (at 0.9 kV, on the way to 1 kV).
-    assert max(float(r["voltage_set_v"]) for r in read_steps(run_dir)) <= 1000.0
+    assert max((float(r["voltage_set_v"]) for r in read_steps(run_dir)), default=0.0) <= 1000.0
 
 
 @pytest.mark.parametrize("kind", ["timeout", "garbled", "serial_disconnect"])
