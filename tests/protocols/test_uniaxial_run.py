@@ -8,6 +8,7 @@ from pathlib import Path
 from types import SimpleNamespace
 from typing import Any
 
+import numpy as np
 import pytest
 
 from dea_bench.core.clock import VirtualClock
@@ -116,6 +117,7 @@ def _run(
     modulus_pa: float = 0.9e6,
     stop: threading.Event | None = None,
     camera_fails_after: int | None = None,
+    camera: Any = None,
 ) -> tuple[UniaxialRunResult, FakeBench, Path]:
     protocol_path = tmp_path / "study.toml"
     protocol_path.write_text(study, encoding="utf-8")
@@ -139,7 +141,7 @@ def _run(
         if camera_fails_after is not None and grabs["n"] > camera_fails_after:
             raise InstrumentError("camera unplugged")
 
-    bench = FakeBench(amplifier, SimulatedUniaxialCamera(plant, clock, before_grab), clock)
+    bench = FakeBench(amplifier, camera or SimulatedUniaxialCamera(plant, clock, before_grab), clock)
     run_dir = tmp_path / "run"
     recorder = Recorder(
         run_dir,
@@ -252,6 +254,21 @@ def test_camera_loss_aborts_after_the_retries(tmp_path: Path) -> None:
     assert outcome.result.status == "aborted" and outcome.result.reason == "camera_loss"
     assert not bench.amplifier.enabled and bench.amplifier.setpoint_v == 0.0
     assert (run_dir / "frames" / "abort.png").exists()
+
+
+class BlankCamera:
+    """A camera looking at nothing: a flat grey frame (a lens cap, a strip out of view)."""
+
+    def grab(self) -> Any:
+        return SimpleNamespace(image=np.full((320, 360), 128, np.uint8))
+
+
+def test_a_frame_without_a_measurable_electrode_at_0kv_stops_before_any_hv(tmp_path: Path) -> None:
+    outcome, bench, run_dir = _run(tmp_path, camera=BlankCamera())
+    assert (outcome.result.status, outcome.result.reason) == ("aborted", "vision_blind")
+    kinds = [e["kind"] for e in read_events(run_dir)]
+    assert "frame_at_0kv" in kinds and "hv_enabled" not in kinds  # never energized
+    assert bench.amplifier.setpoint_v == 0.0 and not bench.amplifier.enabled
 
 
 def test_recorder_without_the_uniaxial_columns_is_refused(tmp_path: Path) -> None:

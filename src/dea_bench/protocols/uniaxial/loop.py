@@ -238,6 +238,20 @@ class UniaxialLoop:
         self.operator.hang_load(spec.load.mass, spec.load.prestretch)
         guard.event("load_hung", sample=sample.sample_id, mass_kg=spec.load.mass, prestretch=spec.load.prestretch)
         guard.wait(spec.voltage.dwell)
+        self._look_before_energizing(sample)
+
+    def _look_before_energizing(self, sample: Sample) -> None:
+        """No energizing blind: with the strip loaded and the HV off, one frame at 0 kV must show
+        a measurable electrode, or the run stops here (`vision_blind`) before any HV."""
+        guard = self.guard
+        look = self.measure(guard.grab(1))
+        guard.event("frame_at_0kv", sample=sample.sample_id, vision_quality=look.quality)
+        if not look.ok:
+            guard.abort(
+                "vision_blind",
+                f"the camera's frame at 0 kV shows no measurable electrode on {sample.sample_id} "
+                f"(quality {look.quality!r}): HV not enabled; fix the view or the [camera] section",
+            )
 
     def _measure_state(self, frames: int) -> tuple[ElectrodeMeasurement, Readings]:
         """Grab `frames`, poll safety, measure the electrode; return it and the poll's readings."""
