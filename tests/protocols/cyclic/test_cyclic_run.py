@@ -87,6 +87,11 @@ def test_a_square_and_a_hold_are_measured_counted_and_reported(tmp_path):
     assert float(rows[-1]["time_at_voltage_s"]) <= info["time_at_voltage_s"]
     summaries = info["step_summaries"]
     assert summaries[0]["cycles_measured"] == 3 and summaries[0]["amplitude_m"] > 0
+    # the simulated membrane is quasi-static: its loop is the prediction's at the same phases,
+    # within the area's uncertainty (few phases of noisy apexes: the area is mostly noise)
+    s = summaries[0]
+    assert s["hysteresis_excess_sigma_m_v"] > 0
+    assert abs(s["hysteresis_excess_m_v"]) < 3.0 * s["hysteresis_excess_sigma_m_v"]
     assert summaries[1]["waveform"] == "dc" and summaries[1]["creep_m"] is not None
     kinds = [e["kind"] for e in read_events(outcome.run_dir)]
     assert kinds.index("wave_programmed") < kinds.index("wave_started") < kinds.index("wave_ended")

@@ -172,7 +172,9 @@ def summary_text(info: dict[str, Any]) -> str:
                 f"{_fmt(s.get('amplitude_m'), 1e6, 'um')} (sd {_fmt(s.get('amplitude_sd_m'), 1e6, 'um')}; "
                 f"predicted {_fmt(s.get('amplitude_predicted_m'), 1e6, 'um')}), mean drift "
                 f"{_fmt(s.get('drift_m_per_s'), 1e9, 'nm/s')}, "
-                f"loop area {_fmt(s.get('hysteresis_area_m_v'), 1e3, 'mm V')}"
+                f"loop area {_fmt(s.get('hysteresis_area_m_v'), 1e3, 'mm V')} "
+                f"({_fmt(s.get('hysteresis_excess_m_v'), 1e3, 'mm V')} +- "
+                f"{_fmt(s.get('hysteresis_excess_sigma_m_v'), 1e3, 'mm V')} over the quasi-static loop)"
             )
     if info.get("evidence_frames"):
         lines.append(f"  evidence kept: {len(info['evidence_frames'])} last frames, and monitor.csv")

@@ -6,9 +6,11 @@ number it is made of), once the step ends.
   spread over the step's cycles, and the quasi-static prediction's);
 - drift: the least-squares slope of the cycles' mean apex against bench time, m/s (creep
   under a wave), with the first and last cycle's mean;
-- hysteresis: the area the apex-against-voltage loop of each measured cycle encloses,
-  m V (0 for a membrane that follows the wave quasi-statically; its sign says which way
-  round the loop goes), ordered by phase;
+- hysteresis: the area the apex-against-voltage loop of each measured cycle encloses
+  (frames ordered by phase; the sign says which way round), m V, and its excess over the
+  same loop drawn through the quasi-static prediction at the same phases (a few phases on
+  a curved apex(V) enclose an area even without hysteresis): the excess is the hysteresis,
+  with its uncertainty from the frames' apex uncertainties (the area is linear in them);
 - a DC hold's creep: the last measured apex minus the first, m, and its slope against
   the logarithm of the time since the hold's level was reached, m per decade.
 """
@@ -30,14 +32,28 @@ def _slope(x: list[float], y: list[float]) -> float | None:
     return float(np.polyfit(np.asarray(x, float), np.asarray(y, float), 1)[0])
 
 
-def loop_area_m_v(rows: list[FrameRow]) -> float | None:
+def loop_area_m_v(rows: list[FrameRow], column: str = "apex_measured_m") -> float | None:
     """The area of one cycle's apex-against-voltage loop (shoelace, frames ordered by phase), m V."""
-    points = sorted((r.phase, r.voltage_set_v, r.apex_measured_m) for r in rows if r.phase is not None)
+    points = sorted((r.phase, r.voltage_set_v, getattr(r, column)) for r in rows if r.phase is not None)
     if len(points) < 3 or any(p[2] is None for p in points):
         return None
     v = np.array([p[1] for p in points], float)
     w = np.array([p[2] for p in points], float)
     return float(0.5 * (np.dot(v, np.roll(w, -1)) - np.dot(w, np.roll(v, -1))))
+
+
+def loop_area_sigma_m_v(rows: list[FrameRow]) -> float | None:
+    """The standard uncertainty of `loop_area_m_v` from each frame's apex uncertainty, m V.
+
+    The shoelace area is 1/2 sum w_i (v_(i-1) - v_(i+1)) (cyclic), linear in the apexes, so
+    sigma^2 = 1/4 sum sigma_i^2 (v_(i-1) - v_(i+1))^2 (the voltages are the expected output: exact).
+    """
+    points = sorted((r.phase, r.voltage_set_v, r.apex_uncertainty_m) for r in rows if r.phase is not None)
+    if len(points) < 3 or any(p[2] is None for p in points):
+        return None
+    v = np.array([p[1] for p in points], float)
+    s = np.array([p[2] for p in points], float)
+    return float(0.5 * np.sqrt(np.sum((s * (np.roll(v, 1) - np.roll(v, -1))) ** 2)))
 
 
 def step_summary(step: CyclicStep, rows: list[FrameRow]) -> dict[str, Any]:
@@ -69,12 +85,19 @@ def step_summary(step: CyclicStep, rows: list[FrameRow]) -> dict[str, Any]:
     amplitudes = [r.cycle_amplitude_m for r in closing if r.cycle_amplitude_m is not None]
     predicted = [r.cycle_amplitude_predicted_m for r in closing if r.cycle_amplitude_predicted_m is not None]
     means = [(r.time_s, r.cycle_mean_m) for r in closing if r.cycle_mean_m is not None]
-    areas = []
+    areas, excess, sigmas = [], [], []
     per_cycle = len(rows) // max(len(closing), 1) if closing else 0
     for k, _ in enumerate(closing):
-        area = loop_area_m_v(rows[k * per_cycle : (k + 1) * per_cycle])
+        cycle_rows = rows[k * per_cycle : (k + 1) * per_cycle]
+        area = loop_area_m_v(cycle_rows)
+        quasi_static = loop_area_m_v(cycle_rows, "apex_predicted_m")
         if area is not None:
             areas.append(area)
+            if quasi_static is not None:
+                excess.append(area - quasi_static)
+                sigma = loop_area_sigma_m_v(cycle_rows)
+                if sigma is not None:
+                    sigmas.append(sigma)
     out.update(
         frequency_hz=step.wave.frequency_hz,
         low_v=step.wave.low_v,
@@ -88,5 +111,8 @@ def step_summary(step: CyclicStep, rows: list[FrameRow]) -> dict[str, Any]:
         mean_last_m=means[-1][1] if means else None,
         drift_m_per_s=_slope([t for t, _ in means], [m for _, m in means]),
         hysteresis_area_m_v=float(np.mean(areas)) if areas else None,
+        hysteresis_excess_m_v=float(np.mean(excess)) if excess else None,
+        # the mean's uncertainty: each cycle's from its frames' apex uncertainties, over sqrt(cycles)
+        hysteresis_excess_sigma_m_v=float(np.sqrt(np.sum(np.square(sigmas))) / len(sigmas)) if sigmas else None,
     )
     return out
