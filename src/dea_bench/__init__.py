@@ -51,12 +51,16 @@ _API: dict[str, str] = {
     "measure_frames": "dea_bench.vision",
     "ProfileMeasurement": "dea_bench.vision",
     "load_protocol": "dea_bench.protocols.balloon.protocol",
-    "Protocol": "dea_bench.protocols.balloon.protocol",
+    "BalloonProtocol": "dea_bench.protocols.balloon.protocol",
+    "Protocol": "dea_bench.protocols.balloon.protocol",  # the older name of BalloonProtocol, kept for db.Protocol
     "make_report": "dea_bench.session",
     "load_run": "dea_bench.protocols.balloon.rundata",
     "list_runs": "dea_bench.protocols.balloon.rundata",
     "parse_quantity": "dea_bench.core.units",
 }
+
+# public names whose object was renamed in its module (typing.Protocol is not shadowed there)
+_RENAMED = {"Protocol": "BalloonProtocol"}
 
 __all__ = ["__version__", *sorted(_API)]
 
@@ -65,7 +69,7 @@ def __getattr__(name: str) -> Any:
     module = _API.get(name)
     if module is None:
         raise AttributeError(f"module 'dea_bench' has no attribute {name!r}")
-    value = getattr(importlib.import_module(module), name)
+    value = getattr(importlib.import_module(module), _RENAMED.get(name, name))
     globals()[name] = value  # the next lookup is a plain attribute
     return value
 

@@ -42,7 +42,7 @@ from dea_bench.bench.open import open_bench
 from dea_bench.benchmarks.wave_latency import print_latencies, wave_latencies
 from dea_bench.core.clock import VirtualClock
 from dea_bench.protocols.balloon.loop import run_protocol
-from dea_bench.protocols.balloon.protocol import Protocol, load_protocol
+from dea_bench.protocols.balloon.protocol import BalloonProtocol, load_protocol
 from dea_bench.protocols.balloon.row import COLUMNS
 from dea_bench.protocols.preflight import preflight
 from dea_bench.run.live import PlainLive
@@ -78,13 +78,13 @@ def packaged_file(name: str) -> Iterator[Path]:
 
 
 @contextmanager
-def packaged_protocol() -> Iterator[Protocol]:
+def packaged_protocol() -> Iterator[BalloonProtocol]:
     """Yield the shipped Fig. 7 protocol, loaded from the installed package's data."""
     with packaged_file(PROTOCOL_FILE) as path:
         yield load_protocol(path)
 
 
-def _recorder(folder: Path, protocol: Protocol) -> Recorder:
+def _recorder(folder: Path, protocol: BalloonProtocol) -> Recorder:
     return Recorder(
         folder,
         protocol_path=protocol.path,
@@ -158,7 +158,7 @@ def timed_parts() -> Iterator[PartTimer]:
         timer.restore()
 
 
-def dry_run(protocol: Protocol, folder: Path, split_parts: bool = False) -> dict[str, Any]:
+def dry_run(protocol: BalloonProtocol, folder: Path, split_parts: bool = False) -> dict[str, Any]:
     """Run `protocol` on the built-in simulated bench; return its timings and the watchdog's figures.
 
     With `split_parts` the wall time is also split by part (`wall_split_s`); the timer's own
@@ -235,7 +235,7 @@ def _latency_bench(fault_after_s: float | None) -> BenchConfig:
     return base.model_copy(update={"simulation": simulation})
 
 
-def _first_steps(protocol: Protocol, count: int) -> Protocol:
+def _first_steps(protocol: BalloonProtocol, count: int) -> BalloonProtocol:
     """The protocol cut after its first `count` steps (the timeline up to the fault's step)."""
     voltage = protocol.spec.voltage
     levels = voltage.sequence_v()[:count]
@@ -243,7 +243,7 @@ def _first_steps(protocol: Protocol, count: int) -> Protocol:
     return dataclasses.replace(protocol, spec=protocol.spec.model_copy(update={"voltage": short}))
 
 
-def phase_times(protocol: Protocol, folder: Path) -> dict[str, float]:
+def phase_times(protocol: BalloonProtocol, folder: Path) -> dict[str, float]:
     """Run up to FAULT_STEP without a fault; return a bench time inside its ramp, dwell and frames, s."""
     rows, _ = _run(_first_steps(protocol, FAULT_STEP + 1), _latency_bench(None), folder)
     before_s, end_s = float(rows[FAULT_STEP - 1]["time_s"]), float(rows[FAULT_STEP]["time_s"])
@@ -262,7 +262,7 @@ def phase_times(protocol: Protocol, folder: Path) -> dict[str, float]:
     }
 
 
-def _run(protocol: Protocol, config: BenchConfig, folder: Path, marks: dict[str, Any] | None = None) -> Any:
+def _run(protocol: BalloonProtocol, config: BenchConfig, folder: Path, marks: dict[str, Any] | None = None) -> Any:
     """Run `protocol` on `config` (virtual clock); with `marks`, time the fault and the HV off."""
     clock = VirtualClock()
     bench = open_bench(config, clock, protocol.membrane(protocol.cases()[0].radius_m))
@@ -302,7 +302,7 @@ def _watch(plant: Any, clock: VirtualClock, marks: dict[str, Any]) -> None:
     plant.set_generator = watched  # the simulated generator calls it on every change
 
 
-def fault_latency(protocol: Protocol, phase: str, fault_after_s: float, folder: Path) -> dict[str, Any]:
+def fault_latency(protocol: BalloonProtocol, phase: str, fault_after_s: float, folder: Path) -> dict[str, Any]:
     """Break the membrane down at `fault_after_s` (in `phase`); time the watchdog's HV off."""
     marks: dict[str, Any] = {}
     rows, result = _run(protocol, _latency_bench(fault_after_s), folder, marks)
@@ -376,7 +376,7 @@ def _child_dry_run() -> dict[str, Any]:
     return figures
 
 
-def first_dry_run(protocol: Protocol, folder: Path) -> dict[str, Any]:
+def first_dry_run(protocol: BalloonProtocol, folder: Path) -> dict[str, Any]:
     """A process's first dry run (`dry_run`), its imports timed apart (`import_run_modules`)."""
     imports_s = import_run_modules()
     figures = dry_run(protocol, folder)

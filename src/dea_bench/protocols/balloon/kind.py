@@ -13,7 +13,7 @@ from typing import Any
 from dea_bench.bench.config import BenchConfig
 from dea_bench.bench.specimen_change import BenchSession
 from dea_bench.core.bench_defaults import CAMERA_HEIGHT_PX, CAMERA_WIDTH_PX
-from dea_bench.protocols.balloon.protocol import Protocol, load_protocol
+from dea_bench.protocols.balloon.protocol import BalloonProtocol, load_protocol
 from dea_bench.protocols.balloon.row import COLUMNS
 from dea_bench.protocols.common import KindOutcome, ProtocolCheck, ProtocolKind, Report, RunContext
 from dea_bench.protocols.preflight import StepCheck, preflight
@@ -22,7 +22,7 @@ from dea_bench.run.record import estimated_run_bytes
 OK_LINE = "pre-flight ok: every step is within the bench's limits and the safety margins"
 
 
-def check(protocol: Protocol, config: BenchConfig) -> ProtocolCheck:
+def check(protocol: BalloonProtocol, config: BenchConfig) -> ProtocolCheck:
     """Pre-flight every step against the model and the bench (nothing opened)."""
     checks, problems = preflight(protocol, config)
     return ProtocolCheck(
@@ -66,7 +66,7 @@ def plan(result: ProtocolCheck) -> tuple[list[str], str]:
     return [head, format_table(result.checks)], OK_LINE
 
 
-def run_size_bytes(protocol: Protocol, config: BenchConfig) -> int:
+def run_size_bytes(protocol: BalloonProtocol, config: BenchConfig) -> int:
     """Estimate the run folder's size in bytes from the step count, the frame policy and the camera."""
     n_steps = len(protocol.cases()) * protocol.spec.voltage.step_count()
     camera = config.camera
@@ -79,7 +79,7 @@ def execute(context: RunContext) -> KindOutcome:
     """Open the bench (its first case's specimen), run the step loop, close the bench."""
     from dea_bench.protocols.balloon.loop import run_protocol
 
-    protocol: Protocol = context.protocol
+    protocol: BalloonProtocol = context.protocol
     session = BenchSession(context.config, context.clock, protocol.membrane(protocol.cases()[0].radius_m))
     try:
         refused = context.refuse(session.bench)
@@ -120,7 +120,7 @@ def _load(path: Path) -> Any:
 
 KIND = ProtocolKind(
     name="balloon",
-    protocol_type=Protocol,
+    protocol_type=BalloonProtocol,
     load=_load,
     check=check,
     plan=plan,

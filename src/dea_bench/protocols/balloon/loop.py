@@ -21,7 +21,7 @@ from dea_bench.core.errors import ConfigError
 from dea_bench.core.interrupts import Terminated, install_sigterm_handler, sigterm_stops
 from dea_bench.core.timing import BenchTiming
 from dea_bench.protocols.balloon.calibration import MARGIN_REASON, OUTSIDE_BAND, CaseCalibration, outside_band
-from dea_bench.protocols.balloon.protocol import Protocol
+from dea_bench.protocols.balloon.protocol import BalloonProtocol
 from dea_bench.protocols.balloon.row import StepRow
 from dea_bench.protocols.preflight import ModelApi, StepCheck, check_steps, prediction_water_column, preflight
 from dea_bench.protocols.specimen import FramePolicy, Step
@@ -81,7 +81,7 @@ VISION_BLIND = "vision_blind"
 
 
 def run_protocol(
-    protocol: Protocol,
+    protocol: BalloonProtocol,
     bench: BenchRole,
     recorder: Recorder,
     clock: Clock,
@@ -132,7 +132,7 @@ class BalloonLoop:
 
     def __init__(
         self,
-        protocol: Protocol,
+        protocol: BalloonProtocol,
         bench: BenchRole,
         recorder: Recorder,
         clock: Clock,
@@ -151,7 +151,7 @@ class BalloonLoop:
         self.measure = measure
         self.safety = protocol.spec.safety
         self.tolerances = protocol.spec.tolerances
-        self.frame_policy = protocol.frame_policy() if isinstance(protocol, Protocol) else FramePolicy(1, True)
+        self.frame_policy = protocol.frame_policy() if isinstance(protocol, BalloonProtocol) else FramePolicy(1, True)
         self.steps_completed = 0
         self.radius_m: float | None = None
         self.previous: tuple[float, float] | None = None  # (measured, predicted) apex of the last step, m

@@ -100,7 +100,7 @@ class ProtocolFile(BaseModel):
 
 
 @dataclass(frozen=True)
-class Protocol:
+class BalloonProtocol:
     """A validated protocol, with its file text and the resolved modulus."""
 
     spec: ProtocolFile
@@ -229,14 +229,14 @@ class Protocol:
         }
 
 
-def load_protocol(path: Path | str) -> Protocol:
+def load_protocol(path: Path | str) -> BalloonProtocol:
     """Load and validate a protocol file; ConfigError lists every problem (file, field, value)."""
     path = Path(path)
     raw = read_toml(path)
     text = path.read_text(encoding="utf-8")
     spec = load_model(path, ProtocolFile, raw)
     resolved = resolve_material(path, spec.specimen)
-    return Protocol(
+    return BalloonProtocol(
         spec,
         path,
         text,

@@ -224,11 +224,11 @@ class RunData:
         text = (self.info.get("protocol") or {}).get("content") or ""
         try:
             from dea_bench.core.units import FILE_CONTEXT
-            from dea_bench.protocols.balloon.protocol import Protocol, ProtocolFile
+            from dea_bench.protocols.balloon.protocol import BalloonProtocol, ProtocolFile
 
             spec = ProtocolFile.model_validate(tomllib.loads(text), context=FILE_CONTEXT)
             modulus_pa = float((self.info.get("specimen") or {}).get("youngs_modulus_pa") or 1e6)
-            steps = Protocol(spec, Path("protocol.toml"), text, modulus_pa).steps()
+            steps = BalloonProtocol(spec, Path("protocol.toml"), text, modulus_pa).steps()
         except Exception:  # not a balloon protocol we can read: nothing planned to show
             return None
         by_axis = {"voltage": "voltage_v", "radius": "radius_m", "pressure": "pressure_pa", "step": "index"}
