@@ -227,7 +227,7 @@ def _live_display(
     """Return (the live display, the plot window or None): the table on `stream`, or the caller's `live`."""
     from dea_bench.run.live import LiveGroup, make_live
 
-    display: Any = live if live is not None else (make_live(stream) if table else None)
+    display: Any = live if live is not None else (make_live(stream, kind.name) if table else None)
     if not plot:
         return display, None
     if kind.name != "balloon":

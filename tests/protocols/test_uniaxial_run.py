@@ -184,7 +184,7 @@ def test_study_recovers_e_within_its_uncertainty_and_writes_the_material(tmp_pat
     rows = read_steps(run_dir)
     assert len(rows) == 15 and list(rows[0]) == list(COLUMNS)
     assert all(row["quality"] == "ok" for row in rows)
-    loaded = [float(r["thickness_off_um"]) for r in rows if r["sample"] == "t80um"]
+    loaded = [float(r["thickness_off_m"]) * 1e6 for r in rows if r["sample"] == "t80um"]
     assert all(70.0 < t < 80.0 for t in loaded)  # the weight thinned the strip, measured by Eq. 2
 
     material = read_material(tmp_path / "pdms.toml")

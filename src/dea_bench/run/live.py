@@ -49,6 +49,44 @@ def format_step(row: dict[str, Any]) -> str:
     )
 
 
+UNIAXIAL_HEADER = (
+    f"{'step':>4} {'sample':>10} {'V set':>8} {'V mon':>8} {'I':>9} {'t off':>9} {'s_t':>10} {'V2/t2':>10}  status"
+)
+# a cyclic run: one line a step (its last frame): the wave's peak, the run's cycles and time at voltage
+CYCLIC_HEADER = (
+    f"{'step':>4} {'case':>4} {'wave':>8} {'V peak':>8} {'V mon':>8} {'I':>9} {'p':>9} {'pred':>8} {'meas':>8} "
+    f"{'cycles':>8} {'at V':>8}  status"
+)
+
+
+def format_uniaxial_step(row: dict[str, Any]) -> str:
+    """One live line for a uniaxial study's row (steps.csv columns of `protocols.uniaxial`)."""
+    return (
+        f"{row['step']:>4} {str(row.get('sample', ''))[:10]:>10} "
+        f"{_num(row.get('voltage_set_v'), 1e-3, '6.2f', 'kV'):>8} "
+        f"{_num(row.get('voltage_monitor_v'), 1e-3, '6.2f', 'kV'):>8} "
+        f"{_num(row.get('current_a'), 1e6, '6.2f', 'uA'):>9} "
+        f"{_num(row.get('thickness_off_m'), 1e6, '6.1f', 'um'):>9} "
+        f"{_num(row.get('thickness_strain'), 1.0, '+9.5f', ''):>10} "
+        f"{_num(row.get('v2_over_t2_v2_per_m2'), 1e-15, '6.2f', 'e15'):>10}  {row.get('step_status', '')}"
+    )
+
+
+def format_cyclic_step(row: dict[str, Any]) -> str:
+    """One live line for a cyclic step (its last frame's row, `protocols.cyclic.row`)."""
+    time_s = row.get("time_at_voltage_s")
+    return (
+        f"{row['step']:>4} {row['case']:>4} {str(row.get('waveform', ''))[:8]:>8} "
+        f"{_num(row.get('voltage_peak_v'), 1e-3, '6.2f', 'kV'):>8} "
+        f"{_num(row.get('voltage_monitor_v'), 1e-3, '6.2f', 'kV'):>8} "
+        f"{_num(row.get('current_a'), 1e6, '6.2f', 'uA'):>9} "
+        f"{_num(row.get('pressure_measured_pa') or row.get('pressure_set_pa'), 1e-3, '6.3f', 'kPa'):>9} "
+        f"{_num(row.get('apex_predicted_m'), 1e3, '6.3f', 'mm'):>8} "
+        f"{_num(row.get('apex_measured_m'), 1e3, '6.3f', 'mm'):>8} "
+        f"{row.get('cycles', '-')!s:>8} {_num(time_s, 1.0, '6.1f', 's'):>8}  {row.get('step_status', '')}"
+    )
+
+
 def calibrated_error_m(row: dict[str, Any]) -> float | None:
     """Return measured minus calibrated apex of a row, m (None where either is missing)."""
     measured, calibrated = apex_m(row, "apex_measured"), apex_m(row, "apex_calibrated")
@@ -91,10 +129,12 @@ def end_line(status: str, reason: str, detail: str) -> str:
 
 
 class PlainLive:
-    """Plain lines on `stream`: a header, one line per step, warnings, the end."""
+    """Plain lines on `stream`: a header, one line per step, warnings, the end; the columns
+    are the protocol kind's (`kind`: "balloon", "uniaxial" or "cyclic")."""
 
-    def __init__(self, stream: TextIO | None = None) -> None:
+    def __init__(self, stream: TextIO | None = None, kind: str = "balloon") -> None:
         self.stream = stream or sys.stdout
+        self.header, self.format_step = LAYOUTS.get(kind, LAYOUTS["balloon"])
         self.total_steps = 0
         self.duration_s = 0.0
         self.start_s = 0.0
@@ -112,7 +152,7 @@ class PlainLive:
         self.total_steps, self.duration_s, self.start_s = total_steps, duration_s, now_s
         self.planned_ends_s = planned_ends_s
         self._print(f"{total_steps} steps, about {duration_s:.0f} s of bench time")
-        self._print(HEADER)
+        self._print(self.header)
 
     def time_left_s(self, now_s: float) -> float:
         """Return the planned bench time left, s (from the steps done, or the time elapsed)."""
@@ -127,7 +167,7 @@ class PlainLive:
     def step(self, row: dict[str, Any], now_s: float) -> None:
         """Show one measured step."""
         self.done += 1
-        self._print(f"{format_step(row)}  [{self.done}/{self.total_steps}, ~{self.time_left_s(now_s):.0f} s left]")
+        self._print(f"{self.format_step(row)}  [{self.done}/{self.total_steps}, ~{self.time_left_s(now_s):.0f} s left]")
 
     def event(self, kind: str, data: dict[str, Any], now_s: float) -> None:
         """Show a warning or safety event; a case ended early counts its skipped steps as done."""
@@ -142,8 +182,8 @@ class PlainLive:
 class RichLive(PlainLive):
     """A rich progress bar (steps, bench time left) above the scrolling step lines."""
 
-    def __init__(self, stream: TextIO | None = None) -> None:
-        super().__init__(stream)
+    def __init__(self, stream: TextIO | None = None, kind: str = "balloon") -> None:
+        super().__init__(stream, kind)
         from rich.console import Console
         from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
 
@@ -174,7 +214,7 @@ class RichLive(PlainLive):
 
     def step(self, row: dict[str, Any], now_s: float) -> None:
         self.done += 1
-        self._print(format_step(row))
+        self._print(self.format_step(row))
         self._update(now_s)
 
     def event(self, kind: str, data: dict[str, Any], now_s: float) -> None:
@@ -192,10 +232,18 @@ class RichLive(PlainLive):
         self.progress.stop()
 
 
-def make_live(stream: TextIO | None = None) -> PlainLive:
-    """Return a RichLive on a terminal, else a PlainLive."""
+def make_live(stream: TextIO | None = None, kind: str = "balloon") -> PlainLive:
+    """Return a RichLive on a terminal, else a PlainLive, with the columns of the protocol `kind`."""
     stream = stream or sys.stdout
-    return RichLive(stream) if stream.isatty() else PlainLive(stream)
+    return RichLive(stream, kind) if stream.isatty() else PlainLive(stream, kind)
+
+
+# The header and the line of each protocol kind's live table.
+LAYOUTS: dict[str, tuple[str, Callable[[dict[str, Any]], str]]] = {
+    "balloon": (HEADER, format_step),
+    "uniaxial": (UNIAXIAL_HEADER, format_uniaxial_step),
+    "cyclic": (CYCLIC_HEADER, format_cyclic_step),
+}
 
 
 def guarded_callback(on_step: Callable[[dict[str, Any]], None] | None) -> Callable[[dict[str, Any]], None] | None:

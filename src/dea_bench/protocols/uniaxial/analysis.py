@@ -163,6 +163,13 @@ def _floats(row: Mapping[str, object], name: str) -> float:
     return float(value)  # type: ignore[arg-type]
 
 
+def _metres(row: Mapping[str, object], stem: str) -> float:
+    """`<stem>_m`, or an older record's `<stem>_um` in metres (NaN where neither is given)."""
+    if row.get(f"{stem}_m") not in (None, ""):
+        return _floats(row, f"{stem}_m")
+    return _floats(row, f"{stem}_um") * 1e-6
+
+
 def points_from_rows(rows: Iterable[Mapping[str, object]]) -> list[StudyPoint]:
     """Return the study points of steps.csv rows (strings or numbers; empty = missing)."""
     points = []
@@ -171,13 +178,13 @@ def points_from_rows(rows: Iterable[Mapping[str, object]]) -> list[StudyPoint]:
             StudyPoint(
                 step=int(float(row["step"])),  # type: ignore[arg-type]
                 sample=str(row["sample"]),
-                thickness_m=_floats(row, "thickness_um") * 1e-6,
-                thickness_off_m=_floats(row, "thickness_off_um") * 1e-6,
+                thickness_m=_metres(row, "thickness"),
+                thickness_off_m=_metres(row, "thickness_off"),
                 voltage_v=_floats(row, "voltage_set_v"),
                 thickness_strain=_floats(row, "thickness_strain"),
                 quality=str(row.get("quality") or ""),
                 strain_uncertainty=_floats(row, "thickness_strain_uncertainty"),
-                thickness_uncertainty_m=_floats(row, "thickness_uncertainty_um") * 1e-6,
+                thickness_uncertainty_m=_metres(row, "thickness_uncertainty"),
             )
         )
     return points

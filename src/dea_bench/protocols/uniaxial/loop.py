@@ -55,9 +55,9 @@ COLUMNS = (
     "case",  # the sample's index (the live display's column)
     "sample",
     "repeat",
-    "thickness_um",
-    "thickness_uncertainty_um",  # the stated 1-sigma uncertainty of thickness_um
-    "thickness_off_um",
+    "thickness_m",
+    "thickness_uncertainty_m",  # the stated 1-sigma uncertainty of thickness_m
+    "thickness_off_m",
     "voltage_set_v",
     "voltage_monitor_v",
     "current_a",
@@ -304,9 +304,9 @@ class UniaxialLoop:
             "case": self.sample.index,
             "sample": self.sample.sample_id,
             "repeat": step.repeat,
-            "thickness_um": self.sample.thickness_m * 1e6,
-            "thickness_uncertainty_um": self.sample.thickness_uncertainty_m * 1e6,
-            "thickness_off_um": thickness_off_m * 1e6,
+            "thickness_m": self.sample.thickness_m,
+            "thickness_uncertainty_m": self.sample.thickness_uncertainty_m,
+            "thickness_off_m": thickness_off_m,
             "voltage_set_v": step.voltage_v,
             "voltage_monitor_v": readings.monitor_v,
             "current_a": readings.current_a,
