@@ -226,7 +226,13 @@ def test_measure_frames_takes_the_median_and_rejects_outliers() -> None:
     assert m.frames == 5 and m.rejected == 2
     assert m.apex_deflection_m == pytest.approx(float(d.max()), rel=3e-3)
     single = measure_frame(frames[0], pipe_radius_m=12e-3)
-    assert m.apex_uncertainty_m <= single.apex_uncertainty_m
+    # Only the fit's term averages over the frames of one state: the floor and the scale are
+    # in each of them alike, so several frames are about as uncertain as one, not sqrt(n) less.
+    assert m.budget is not None and single.budget is not None
+    assert m.budget.floor_m == pytest.approx(single.budget.floor_m, rel=0.01)
+    assert m.budget.scale_m == pytest.approx(single.budget.scale_m, rel=0.05)
+    assert m.apex_uncertainty_m == pytest.approx(m.budget.total_m)
+    assert 0.9 * single.apex_uncertainty_m <= m.apex_uncertainty_m <= 1.05 * single.apex_uncertainty_m
 
 
 def test_measure_frames_of_only_bad_frames_reports_their_flag() -> None:

@@ -4,6 +4,7 @@ from dea_bench.vision.hints import ViewHints
 from dea_bench.vision.measure import (
     NO_DOME_PX,
     QUALITIES,
+    ApexBudget,
     Geometry,
     ProfileMeasurement,
     Reference,
@@ -17,6 +18,7 @@ from dea_bench.vision.measure import (
 __all__ = [
     "NO_DOME_PX",
     "QUALITIES",
+    "ApexBudget",
     "Geometry",
     "ProfileMeasurement",
     "Reference",

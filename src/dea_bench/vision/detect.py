@@ -30,11 +30,17 @@ from dea_bench.vision.profile import (
     foot_band_px,
     symmetric_profile,
 )
-from dea_bench.vision.result import NO_DOME_PX, Geometry, ProfileMeasurement, Track
+from dea_bench.vision.result import NO_DOME_PX, ApexBudget, Geometry, ProfileMeasurement, Track
 from dea_bench.vision.rim import Foot, RimLine, find_foot, rim_from_foot
 
 DARK_GREY = 30.0  # a frame whose brightest 1 % is below this grey level shows nothing
-SYSTEMATIC_PX = 0.08  # floor on the apex uncertainty: pixel-phase, JPEG and texture biases
+# The edge locator's floor: what a frame of the same state repeats, and so what no number of
+# its frames averages away (pixel phase, the blur's and the tone curve's pull left after
+# blur.py's correction, compression, the backdrop's texture under the edge). See docs/vision.md.
+SYSTEMATIC_PX = 0.08
+# A stated +- tolerance (the pipe's radius, a given scale) is read as a uniform
+# distribution between its limits: its standard uncertainty is the tolerance / sqrt(3).
+UNIFORM_SIGMA = 1.0 / math.sqrt(3.0)
 _STEEP_SLOPE = 1.0  # flanks steeper than this (dv/du) are measured along rows
 _CONTINUITY_COLUMNS = 11
 _CONTINUITY_PX = 3.0
@@ -84,6 +90,8 @@ class Setting:
     camera_distance_m: float | None = None
     elevation_hint_rad: float | None = None
     gamma: float | None = None
+    pipe_radius_tolerance: float = 0.0  # relative, +-: the scale from the footprint
+    metres_per_pixel_tolerance: float = 0.0  # relative, +-: a given scale's
 
     def border(self, side: str) -> str:
         """Name the border the dome ran into: of the frame, or of the region of interest."""
@@ -262,7 +270,8 @@ def _measure_region(gray: np.ndarray, region: locate.Region, setting: Setting) -
             )
             return replace(base, quality="occluded", detail=why)
     footprint_px = footprint.width_px if footprint is not None else None
-    result = _with_scale(base, seen_from(apex, elevation, footprint_px, setting), rim, footprint, setting)
+    apex_seen, view_px = seen_from(apex, elevation, footprint_px, setting)
+    result = _with_scale(base, apex_seen, view_px, rim, footprint, setting)
     if setting.profile_points > 0 and result.metres_per_pixel is not None:
         mpp = result.metres_per_pixel
         axis = footprint.centre_u_px if footprint is not None else apex.u_px
@@ -379,14 +388,15 @@ def _dark_bottom(
 
 def seen_from(
     apex: ApexFit, elevation: perspective.Elevation | None, footprint_px: float | None, setting: Setting
-) -> ApexFit:
-    """The apex above the clamp plane from the silhouette's top seen at the elevation (perspective.py).
+) -> tuple[ApexFit, float]:
+    """The apex above the clamp plane from the silhouette's top seen at the elevation
+    (perspective.py), and the standard uncertainty this view adds (px; 0 for a level camera).
 
     The camera's distance (unknown here) moves the feet's line by (R / D) R sin e: its
-    range goes into the uncertainty, with the elevation's.
+    range goes into the view's uncertainty, with the elevation's.
     """
     if elevation is None:
-        return apex
+        return apex, 0.0
     e, e_std = elevation.elevation_rad, elevation.elevation_std_rad
     curvature = -apex_curvature(apex)
     height = perspective.apex_from_silhouette(apex.height_px, curvature, e)
@@ -397,8 +407,7 @@ def seen_from(
     offsets = [perspective.perspective_offset_px(elevation.half_axis_px, radius_px, height, e, d) for d in (near, far)]
     offset = 0.5 * (offsets[0] + offsets[1])
     offset_std = abs(offsets[0] - offsets[1]) / math.sqrt(12.0)  # uniform over the range
-    std = math.sqrt(apex.height_std_px**2 + (slope * e_std) ** 2 + offset_std**2)
-    return replace(apex, height_px=height - offset, height_std_px=std)
+    return replace(apex, height_px=height - offset), math.hypot(slope * e_std, offset_std)
 
 
 def apex_curvature(apex: ApexFit) -> float:
@@ -582,11 +591,12 @@ def _rise(u: np.ndarray, v: np.ndarray) -> float:
 
 
 def _with_scale(
-    base: ProfileMeasurement, apex: ApexFit, rim: RimLine, footprint: Footprint | None, setting: Setting
+    base: ProfileMeasurement, apex: ApexFit, view_px: float, rim: RimLine, footprint: Footprint | None, setting: Setting
 ) -> ProfileMeasurement:
-    """Attach the scale, the apex in metres and its uncertainty."""
+    """Attach the scale, the apex in metres and its uncertainty (`apex_budget`)."""
     apex_x, _ = rim.from_rim(apex.u_px, 0.0)
-    apex_std_px = math.sqrt(apex.height_std_px**2 + rim.std_at(apex_x) ** 2 + SYSTEMATIC_PX**2)
+    rim_px = rim.std_at(apex_x)
+    apex_std_px = math.sqrt(apex.height_std_px**2 + rim_px**2 + view_px**2 + SYSTEMATIC_PX**2)
     measured = replace(
         base,
         apex_px=apex.height_px,
@@ -599,12 +609,14 @@ def _with_scale(
         detail = "the dome's footprint could not be extrapolated to the rim and no metres_per_pixel was given"
         return replace(measured, quality="bad_scale", detail=detail)
     mpp, mpp_std, source = scale
+    budget = apex_budget(apex.height_px, apex.height_std_px, rim_px, view_px, mpp, mpp_std)
     result = replace(
         measured,
         apex_deflection_m=apex.height_px * mpp,
-        apex_uncertainty_m=math.hypot(apex_std_px * mpp, apex.height_px * mpp_std),
+        apex_uncertainty_m=budget.total_m,
         metres_per_pixel=mpp,
         scale_source=source,
+        budget=budget,
     )
     if footprint is not None and source != "pipe":
         implied = 2.0 * setting.pipe_radius_m / footprint.width_px
@@ -614,24 +626,47 @@ def _with_scale(
     return result
 
 
+def apex_budget(
+    apex_px: float, fit_std_px: float, rim_std_px: float, view_std_px: float, mpp: float, mpp_std: float
+) -> ApexBudget:
+    """The apex's uncertainty by source (m) for an apex of apex_px (px) at mpp +- mpp_std (m/px):
+    the fit's, the floor (SYSTEMATIC_PX), the rim's and the view's (px), and the scale's."""
+    return ApexBudget(
+        fit_m=fit_std_px * mpp,
+        floor_m=SYSTEMATIC_PX * mpp,
+        rim_m=rim_std_px * mpp,
+        view_m=view_std_px * mpp,
+        scale_m=abs(apex_px) * mpp_std,
+    )
+
+
 def _scale(footprint: Footprint | None, setting: Setting) -> tuple[float, float, str] | None:
-    """Return (m/px, its standard error, source): the given scale, else the footprint's."""
+    """Return (m/px, its standard uncertainty, source): the given scale, else the footprint's.
+
+    The footprint's: 2 pipe_radius_m / its width, uncertain by the width's error (the flanks'
+    extrapolation) and the pipe radius's stated tolerance; a given scale by its own tolerance.
+    """
     if setting.metres_per_pixel is not None:
-        return setting.metres_per_pixel, 0.0, "given"
+        mpp = setting.metres_per_pixel
+        return mpp, mpp * setting.metres_per_pixel_tolerance * UNIFORM_SIGMA, "given"
     if footprint is None:
         return None
     mpp = 2.0 * setting.pipe_radius_m / footprint.width_px
-    return mpp, mpp * footprint.width_std_px / footprint.width_px, "pipe"
+    relative = math.hypot(footprint.width_std_px / footprint.width_px, setting.pipe_radius_tolerance * UNIFORM_SIGMA)
+    return mpp, mpp * relative, "pipe"
 
 
 def _flat_result(base: ProfileMeasurement, rise_px: float, setting: Setting) -> ProfileMeasurement:
     """A flat membrane: apex 0 m, uncertain by the detection limit when the scale is known."""
     mpp = setting.metres_per_pixel
+    # The detection limit: a flat membrane is "no dome" up to NO_DOME_PX, in every frame alike.
+    budget = ApexBudget(0.0, NO_DOME_PX * mpp, 0.0, 0.0, 0.0) if mpp is not None else None
     return replace(
         base,
         quality="no_dome",
         apex_deflection_m=0.0,
-        apex_uncertainty_m=NO_DOME_PX * mpp if mpp is not None else None,
+        apex_uncertainty_m=budget.total_m if budget is not None else None,
+        budget=budget,
         apex_px=rise_px,
         apex_uncertainty_px=NO_DOME_PX,
         metres_per_pixel=mpp,

@@ -21,7 +21,8 @@ class ViewHints:
     (y grows with x for tilt > 0); metres_per_pixel: the scale, m/px; elevation_rad: the
     camera's elevation above the clamp plane (below: negative), checked against the foot's
     bow; distance_m: the camera's distance from the pipe's axis (the perspective's size);
-    gamma: the camera's tone curve (grey = linear^(1/gamma); 1 for a linear camera, ~2.2 sRGB).
+    gamma: the camera's tone curve (grey = linear^(1/gamma); 1 for a linear camera, ~2.2 sRGB);
+    metres_per_pixel_tolerance: the given scale's relative +- tolerance (its uncertainty).
     """
 
     roi_px: tuple[int, int, int, int] | None = None
@@ -31,13 +32,26 @@ class ViewHints:
     elevation_rad: float | None = None
     distance_m: float | None = None
     gamma: float | None = None
+    metres_per_pixel_tolerance: float | None = None
+
+
+_NAMES = (
+    "roi_px",
+    "rim_row_px",
+    "tilt_rad",
+    "metres_per_pixel",
+    "elevation_rad",
+    "distance_m",
+    "gamma",
+    "metres_per_pixel_tolerance",
+)
 
 
 def resolve_hints(hints: Any = None, **given: Any) -> ViewHints:
     """Merge `hints` (any object with ViewHints' attributes, or None) and keyword values
     (which win where not None); raise ValueError naming the first bad value."""
     values = {}
-    for name in ("roi_px", "rim_row_px", "tilt_rad", "metres_per_pixel", "elevation_rad", "distance_m", "gamma"):
+    for name in _NAMES:
         value = given.get(name)
         if value is None and hints is not None:
             value = getattr(hints, name, None)
@@ -49,7 +63,7 @@ def resolve_hints(hints: Any = None, **given: Any) -> ViewHints:
         roi = tuple(int(v) for v in roi)
         if not (roi[2] - roi[0] >= 32 and roi[3] - roi[1] >= 32 and roi[0] >= 0 and roi[1] >= 0):
             raise ValueError(f"roi_px {roi!r}: needs x0, y0 >= 0 and at least 32 px between x0, x1 and y0, y1")
-    for name in ("rim_row_px", "tilt_rad", "metres_per_pixel", "elevation_rad", "distance_m", "gamma"):
+    for name in _NAMES[1:]:
         value = values[name]
         if value is not None and not math.isfinite(float(value)):
             raise ValueError(f"{name} {value!r} must be finite")
@@ -63,6 +77,9 @@ def resolve_hints(hints: Any = None, **given: Any) -> ViewHints:
         raise ValueError(f"gamma {values['gamma']!r} must lie within 0.5..3")
     if values["distance_m"] is not None and not values["distance_m"] > 0:
         raise ValueError(f"distance_m {values['distance_m']!r} must be positive")
+    tolerance = values["metres_per_pixel_tolerance"]
+    if tolerance is not None and not 0.0 <= tolerance < 1.0:
+        raise ValueError(f"metres_per_pixel_tolerance {tolerance!r} must lie within 0..1 (relative)")
     if values["tilt_rad"] is not None and values["rim_row_px"] is None:
         raise ValueError("tilt_rad is a hint only together with rim_row_px")
     return ViewHints(
@@ -73,6 +90,7 @@ def resolve_hints(hints: Any = None, **given: Any) -> ViewHints:
         elevation_rad=None if values["elevation_rad"] is None else float(values["elevation_rad"]),
         distance_m=None if values["distance_m"] is None else float(values["distance_m"]),
         gamma=None if values["gamma"] is None else float(values["gamma"]),
+        metres_per_pixel_tolerance=None if tolerance is None else float(tolerance),
     )
 
 

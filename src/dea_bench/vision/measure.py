@@ -24,13 +24,17 @@ import numpy as np
 from dea_bench.vision import edges, track
 from dea_bench.vision.detect import Setting, detect
 from dea_bench.vision.hints import ViewHints, fit_roi, resolve_hints
-from dea_bench.vision.result import NO_DOME_PX, QUALITIES, Geometry, ProfileMeasurement, Track
+from dea_bench.vision.result import NO_DOME_PX, QUALITIES, ApexBudget, Geometry, ProfileMeasurement, Track
 from dea_bench.vision.rim import line_from_hint
 
 log = logging.getLogger(__name__)
 
+# The median of n normal samples scatters sqrt(pi / 2) = 1.2533 times their mean's standard error.
+_MEDIAN_EFFICIENCY = math.sqrt(math.pi / 2.0)
+
 __all__ = [
     "NO_DOME_PX",
+    "ApexBudget",
     "QUALITIES",
     "Geometry",
     "ProfileMeasurement",
@@ -74,6 +78,7 @@ def measure_frame(
     tilt_rad: float | None = None,
     hints: Any = None,
     previous: ProfileMeasurement | None = None,
+    pipe_radius_tolerance: float = 0.0,
 ) -> ProfileMeasurement:
     """Measure the apex deflection (m) and, with profile_points > 0, delta(r) of one frame.
 
@@ -84,10 +89,22 @@ def measure_frame(
     tilt_rad: what the bench knows of its view; `hints` gives any of these (and
     metres_per_pixel) as attributes, e.g. the bench file's CameraConfig; keyword values
     win. previous: the previous frame's measurement of the same series (tracking).
+    pipe_radius_tolerance: the pipe radius's stated relative +- tolerance (0: exact), which
+    the scale from the footprint carries (the budget's scale_m; a given scale's tolerance is
+    the hints' metres_per_pixel_tolerance).
     Raises ValueError for a bad argument, never for an unmeasurable frame.
     """
     setting, region_image = _setting(
-        image, pipe_radius_m, metres_per_pixel, reference, profile_points, roi_px, rim_row_px, tilt_rad, hints
+        image,
+        pipe_radius_m,
+        metres_per_pixel,
+        reference,
+        profile_points,
+        roi_px,
+        rim_row_px,
+        tilt_rad,
+        hints,
+        pipe_radius_tolerance,
     )
     if isinstance(setting, ProfileMeasurement):
         return setting
@@ -122,10 +139,13 @@ def _setting(
     rim_row_px: float | None,
     tilt_rad: float | None,
     hints: Any,
+    pipe_radius_tolerance: float = 0.0,
 ) -> tuple[Setting | ProfileMeasurement, np.ndarray]:
     """Validate the arguments; return the measurement's setting and the region to search."""
     if not (pipe_radius_m > 0 and math.isfinite(pipe_radius_m)):
         raise ValueError(f"pipe_radius_m {pipe_radius_m!r} must be positive")
+    if not 0.0 <= pipe_radius_tolerance < 1.0:
+        raise ValueError(f"pipe_radius_tolerance {pipe_radius_tolerance!r} must lie within 0..1 (relative)")
     if not (isinstance(profile_points, (int, np.integer)) and profile_points >= 0):
         raise ValueError(f"profile_points {profile_points!r} must be 0 or a positive number of radii")
     view: ViewHints = resolve_hints(
@@ -164,6 +184,8 @@ def _setting(
         camera_distance_m=view.distance_m,
         elevation_hint_rad=view.elevation_rad,
         gamma=view.gamma,
+        pipe_radius_tolerance=float(pipe_radius_tolerance),
+        metres_per_pixel_tolerance=float(view.metres_per_pixel_tolerance or 0.0),
     )
     return setting, region
 
@@ -180,6 +202,7 @@ def measure_frames(
     tilt_rad: float | None = None,
     hints: Any = None,
     previous: ProfileMeasurement | None = None,
+    pipe_radius_tolerance: float = 0.0,
 ) -> ProfileMeasurement:
     """Measure several frames of one state (each tracked from the last) and return the
     median, outliers rejected (see `combine`). Arguments as `measure_frame`."""
@@ -202,6 +225,7 @@ def measure_frames(
             tilt_rad=tilt_rad,
             hints=hints,
             previous=previous,
+            pipe_radius_tolerance=pipe_radius_tolerance,
         )
         singles.append(single)
         if single.track is not None:
@@ -213,8 +237,12 @@ def combine(singles: Sequence[ProfileMeasurement]) -> ProfileMeasurement:
     """Return the robust median of single-frame measurements.
 
     Frames whose apex is more than 4 robust sigmas (and more than 3 combined frame
-    uncertainties) from the median are dropped. The uncertainty is the larger of the
-    scatter's standard error and the median single-frame uncertainty / sqrt(n).
+    uncertainties) from the median are dropped. The budget (`ApexBudget`): only the fit's
+    term averages over the frames of one state, to the larger of the kept frames'
+    scatter's standard error (of the median) and their median fit term / sqrt(n); the
+    floor, the rim's, the view's and the scale's terms are the same in each frame (the
+    same pixels, the same rim and scale carried from frame to frame), their median is kept
+    whole. The uncertainty is the budget's total.
     """
     good = [m for m in singles if m.ok and m.apex_deflection_m is not None]
     if not good:
@@ -232,11 +260,21 @@ def combine(singles: Sequence[ProfileMeasurement]) -> ProfileMeasurement:
     values = apex[keep]
     n = len(kept)
     scatter = float(np.std(values, ddof=1)) / math.sqrt(n) if n > 1 else 0.0
-    uncertainty = max(scatter * 1.2533, float(np.median(sigma[keep])) / math.sqrt(n))  # 1.2533: median's efficiency
     centre = kept[int(np.argsort(values)[n // 2])]
+    budgets = [m.budget for m in kept]
+    if all(b is not None for b in budgets):
+        terms = np.array([[b.fit_m, b.floor_m, b.rim_m, b.view_m, b.scale_m] for b in budgets if b is not None])
+        typical = np.median(terms, axis=0)
+        fit_m = max(scatter * _MEDIAN_EFFICIENCY, float(typical[0]) / math.sqrt(n))
+        budget: ApexBudget | None = ApexBudget(fit_m, *(float(t) for t in typical[1:]))
+        uncertainty = budget.total_m if budget is not None else 0.0
+    else:  # frames without a budget (another measurer's): their uncertainty as a whole
+        budget = None
+        uncertainty = max(scatter * _MEDIAN_EFFICIENCY, float(np.median(sigma[keep])) / math.sqrt(n))
     fields: dict[str, Any] = {
         "apex_deflection_m": float(np.median(values)),
         "apex_uncertainty_m": uncertainty,
+        "budget": budget,
         "frames": len(singles),
         "rejected": len(singles) - n,
     }

@@ -120,6 +120,44 @@ class Track:
 
 
 @dataclass(frozen=True)
+class ApexBudget:
+    """The apex's standard uncertainty by source, m (docs/vision.md, "The apex's uncertainty").
+
+    fit_m: the top edge's fit (its residuals' statistical error; independent from frame to
+    frame, so it averages over a state's frames); floor_m: the edge locator's floor, what
+    a frame of the same state repeats (pixel phase, the blur's and the tone curve's pull,
+    compression, the backdrop's texture under the edge); rim_m: the rim line's error at
+    the apex's column (its row and its tilt); view_m: the camera's elevation and distance
+    (the apex seen from above or below the clamp plane; 0 for a level camera); scale_m:
+    the apex times the scale's relative error (the footprint's extrapolation and the pipe
+    radius's tolerance, or a given metres-per-pixel's tolerance). Only fit_m averages over
+    the frames of one state: the rest is the same in each of them.
+    """
+
+    fit_m: float
+    floor_m: float
+    rim_m: float
+    view_m: float
+    scale_m: float
+
+    @property
+    def total_m(self) -> float:
+        """The terms in quadrature, m."""
+        return math.sqrt(self.fit_m**2 + self.floor_m**2 + self.rim_m**2 + self.view_m**2 + self.scale_m**2)
+
+    def to_json(self) -> dict[str, float]:
+        """The terms by name (m), and their total."""
+        return {
+            "fit_m": self.fit_m,
+            "floor_m": self.floor_m,
+            "rim_m": self.rim_m,
+            "view_m": self.view_m,
+            "scale_m": self.scale_m,
+            "total_m": self.total_m,
+        }
+
+
+@dataclass(frozen=True)
 class ProfileMeasurement:
     """One measurement of the dome (SI; px where the name says so).
 
@@ -137,7 +175,9 @@ class ProfileMeasurement:
     row at the frame's middle column; apex_col_px: the apex's column; footprint_px: the
     dome's base width (px). radius_m, deflection_m: the profile delta(r), when asked for.
     frames / rejected: counts for `measure_frames`. tracked: measured from the previous
-    frame's track. detail: why the quality is not "ok", or a warning.
+    frame's track. detail: why the quality is not "ok", or a warning. budget: the apex's
+    uncertainty by source (`ApexBudget`, m; apex_uncertainty_m is its total), when the
+    apex is in metres.
     """
 
     quality: str
@@ -160,6 +200,7 @@ class ProfileMeasurement:
     rejected: int = 0
     tracked: bool = False
     detail: str = ""
+    budget: ApexBudget | None = None
     geometry: Geometry | None = field(default=None, compare=False, repr=False)
     track: Track | None = field(default=None, compare=False, repr=False)
 
@@ -192,6 +233,7 @@ class ProfileMeasurement:
             "detail",
         ):
             out[key] = _plain(getattr(self, key))
+        out["budget"] = self.budget.to_json() if self.budget is not None else None
         if self.radius_m is not None and self.deflection_m is not None:
             out["radius_m"] = [float(x) for x in self.radius_m]
             out["deflection_m"] = [float(x) for x in self.deflection_m]

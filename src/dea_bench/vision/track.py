@@ -17,7 +17,7 @@ from dataclasses import replace
 import numpy as np
 
 from dea_bench.vision import edges
-from dea_bench.vision.detect import SYSTEMATIC_PX, Setting, seen_from
+from dea_bench.vision.detect import SYSTEMATIC_PX, Setting, apex_budget, seen_from
 from dea_bench.vision.profile import fit_apex
 from dea_bench.vision.result import NO_DOME_PX, Geometry, ProfileMeasurement, Track
 
@@ -71,17 +71,22 @@ def measure_tracked(image: np.ndarray, track: Track, setting: Setting) -> Profil
     if not _TOP_STEP_CHANGE[0] <= ratio <= _TOP_STEP_CHANGE[1]:  # something came in front of the top
         return None
     raw = apex
-    apex = seen_from(apex, track.elevation, track.footprint_px, setting)  # a camera above or below the rim
+    apex, view_px = seen_from(apex, track.elevation, track.footprint_px, setting)  # a camera above or below the rim
     apex_x, _ = rim.from_rim(apex.u_px, apex.height_px)
-    apex_std_px = math.sqrt(apex.height_std_px**2 + rim.std_at(apex_x) ** 2 + SYSTEMATIC_PX**2)
+    rim_px = rim.std_at(apex_x)
+    apex_std_px = math.sqrt(apex.height_std_px**2 + rim_px**2 + view_px**2 + SYSTEMATIC_PX**2)
     dx, dy = setting.offset_px
     mpp = track.metres_per_pixel
+    budget = (
+        apex_budget(apex.height_px, apex.height_std_px, rim_px, view_px, mpp, track.metres_per_pixel_std)
+        if mpp is not None
+        else None
+    )
     return ProfileMeasurement(
         "ok" if mpp is not None else "bad_scale",
         apex_deflection_m=apex.height_px * mpp if mpp is not None else None,
-        apex_uncertainty_m=math.hypot(apex_std_px * mpp, apex.height_px * track.metres_per_pixel_std)
-        if mpp is not None
-        else None,
+        apex_uncertainty_m=budget.total_m if budget is not None else None,
+        budget=budget,
         apex_px=apex.height_px,
         apex_uncertainty_px=apex_std_px,
         metres_per_pixel=mpp,
