@@ -302,3 +302,28 @@ def test_the_daq_remembers_only_a_plain_scan_that_ran_without_error() -> None:
     assert daq.handle_line("MEAS:VOLT:DC? (@999)") is None and daq.handle_line("SYST:ERR?").startswith("-222")
     assert daq.handle_line("MEAS:VOLT:DC? (@999)") is None and daq.handle_line("SYST:ERR?").startswith("-222")
     assert list(daq._scans) == [scan]
+
+
+def test_a_jittering_head_takes_a_new_offset_every_period_and_the_dome_follows() -> None:
+    still = make_plant(seed=4)
+    jitter = make_plant(seed=4, head_jitter_pa=3.0, head_jitter_period_s=1.0)
+    for plant in (still, jitter):
+        pressurise(plant, 1370.0)
+    base_pa, base_apex_m = still.pressure_pa, still.apex_m
+    offsets, apexes = [], []
+    for _ in range(200):
+        jitter.clock.sleep(0.5)
+        offsets.append(jitter.pressure_pa - base_pa)
+        apexes.append(jitter.apex_m)
+    offsets_pa = np.array(offsets)
+    # Two samples a period: each offset held for its period, then a new one.
+    assert np.count_nonzero(np.diff(offsets_pa)) <= 101 and len(set(offsets_pa.round(9))) > 80
+    assert float(np.std(offsets_pa)) == pytest.approx(3.0, rel=0.25) and abs(float(np.mean(offsets_pa))) < 0.8
+    # The dome follows: a higher head, a higher dome.
+    assert np.corrcoef(offsets_pa, np.array(apexes) - base_apex_m)[0, 1] > 0.99
+    # Its own stream: the plant's other noise is the same draw for draw.
+    assert jitter.gauss(1.0) == still.gauss(1.0)
+    again = make_plant(seed=4, head_jitter_pa=3.0, head_jitter_period_s=1.0)
+    pressurise(again, 1370.0)
+    again.clock.sleep(0.5)
+    assert again.pressure_pa - base_pa == offsets[0]  # seeded: the same offsets again

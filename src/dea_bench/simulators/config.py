@@ -182,6 +182,11 @@ class SimulationConfig(BaseModel):
     apex_noise_m: Length = Field(default=5e-6, ge=0, le=1e-2)
     monitor_noise_v: Voltage = Field(default=1e-3, ge=0, le=10.0)
     pressure_noise_pa: Pressure = Field(default=1.0, ge=0, le=1e4)
+    # The true head wanders (the water's surface, the stage's vibration): every
+    # head_jitter_period_s of bench time it takes a new offset, normal of this rms; the dome
+    # follows it and the transducer reads it (plus its own noise). 0: a still head.
+    head_jitter_pa: Pressure = Field(default=0.0, ge=0, le=1e3)
+    head_jitter_period_s: Duration = Field(default=1.0, gt=0, le=1e6)
 
     amplifier_rating_v: Voltage = Field(default=5000.0, gt=0, le=1e5)
     amplifier_gain_v_per_v: float | None = Field(default=None, gt=0, le=1e5)
@@ -207,6 +212,7 @@ class SimulationConfig(BaseModel):
         "thickness_factor",
         "specimen_youngs_modulus_pa",
         "pressure_noise_pa",
+        "head_jitter_pa",
         "leakage_resistance_ohm",
     )
     @classmethod

@@ -61,6 +61,8 @@ _NO_EQUILIBRIUM = ("beyond_snap_through", "beyond_limit_pressure")
 
 # The lifetime's random stream: (seed, this), apart from the plant's noise stream.
 LIFETIME_STREAM = 23
+# The head's jitter: (seed, this, period index), apart from the others (a seeded run's noise is unchanged).
+JITTER_STREAM = 29
 
 
 @dataclass(frozen=True)
@@ -211,6 +213,7 @@ class Plant:
         self.warnings: set[str] = {"WR"}
         self._leak_rate_pa_per_s = 0.0
         self._leak_loss_pa = 0.0
+        self._jitter: tuple[int, float] | None = None  # (period index, offset Pa) of the head's jitter
         # A finite reservoir: k = rho g / A (None: its level does not move), and the last
         # solution of the pressure at the membrane for (supply, HV output).
         d_m = settings.reservoir_diameter_m
@@ -764,10 +767,25 @@ class Plant:
         head_m = (self._stage_true - s.head_zero_steps) * s.metres_per_step
         return s.water_density_kg_m3 * s.gravity_m_s2 * head_m
 
+    def _jitter_pa(self) -> float:
+        """The head's jitter now, Pa: a new normal offset (rms head_jitter_pa) every
+        head_jitter_period_s of bench time, drawn from its own stream (0 without jitter)."""
+        sim = self.settings.sim
+        sigma_pa = float(getattr(sim, "head_jitter_pa", 0.0) or 0.0)
+        if not sigma_pa > 0.0:
+            return 0.0
+        index = max(math.floor((self._t_s - self.start_s) / sim.head_jitter_period_s), 0)
+        if self._jitter is None or self._jitter[0] != index:
+            stream = np.random.default_rng([sim.seed, JITTER_STREAM, index])
+            self._jitter = (index, float(stream.normal(0.0, sigma_pa)))
+        return self._jitter[1]
+
     def _pressure_pa(self) -> float:
         if self._membrane_state == "ruptured":
             return 0.0  # the water runs out through the hole
         head = self._head_pa()
+        if head > 0:
+            head += self._jitter_pa()
         supply = max(head - self._leak_loss_pa, 0.0) if head > 0 else head
         if self._reservoir_k is None or not (supply > 0.0):
             return supply
