@@ -373,7 +373,7 @@ def test_the_polls_read_the_pressure_once_per_poll_interval_and_afresh_for_a_ste
 
     # A ramp polls before each increment (here every 0.25 s), a dwell every poll_interval
     # (0.5 s): the pressure moves slowly and is read at most once per poll_interval, except
-    # for the step's own record, read when its frames are measured.
+    # for the step's own record, read (twice) when its frames are measured.
     from dea_bench.drivers.pressure_head import PressureTransducer
     from dea_bench.safety.guard import BenchGuard
 
@@ -407,4 +407,8 @@ def test_the_polls_read_the_pressure_once_per_poll_interval_and_afresh_for_a_ste
     assert result.status == "completed"
     plain = [t for t, fresh in reads if not fresh]
     assert len(plain) >= 4 and min(b - a for a, b in zip(plain, plain[1:])) >= 0.5 * (1 - 1e-9)
-    assert sum(fresh for _, fresh in reads) == len(read_steps(run_dir)) == 3
+    # Two fresh reads a step, back to back: the record's, and a second whose difference from it
+    # is the transducer's own noise (the apex's uncertainty budget, docs/runs.md).
+    fresh_times = [t for t, fresh in reads if fresh]
+    assert len(fresh_times) == 2 * len(read_steps(run_dir)) == 6
+    assert fresh_times[0::2] == fresh_times[1::2]

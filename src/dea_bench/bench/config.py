@@ -18,7 +18,18 @@ from dea_bench.core.constants import STANDARD_GRAVITY_M_S2, WATER_DENSITY_KG_M3
 from dea_bench.core.errors import ConfigError
 from dea_bench.core.fileio import FILE_MODEL_CONFIG, load_model
 from dea_bench.core.timing import BenchTiming
-from dea_bench.core.units import Acceleration, Current, Density, Duration, Length, Pressure, Speed, Voltage, VoltageRate
+from dea_bench.core.units import (
+    Acceleration,
+    Current,
+    Density,
+    Duration,
+    Fraction,
+    Length,
+    Pressure,
+    Speed,
+    Voltage,
+    VoltageRate,
+)
 from dea_bench.drivers.function_generator import MAX_LEVEL_HIGH_Z_V
 from dea_bench.drivers.hv_amplifier import AmplifierSettings, Monitor
 from dea_bench.drivers.pressure_head import (
@@ -243,7 +254,8 @@ class CameraConfig(_Section):
     (the rim's angle, y growing with x for a positive tilt); metres_per_pixel, the scale
     (a length per pixel, e.g. "25.4um"); elevation_rad, the camera's elevation above the
     clamp plane (negative below); distance_m, the camera's distance from the pipe's axis;
-    gamma, the camera's tone curve (edges are located in linear light).
+    gamma, the camera's tone curve (edges are located in linear light);
+    metres_per_pixel_tolerance, the given scale's relative +- tolerance (e.g. "0.2%").
     """
 
     source: int | str = 0
@@ -253,6 +265,8 @@ class CameraConfig(_Section):
     rim_row_px: float | None = Field(default=None, ge=0, le=20_000)
     tilt_rad: float | None = Field(default=None, ge=-0.5, le=0.5)
     metres_per_pixel: Length | None = Field(default=None, gt=0, le=1e-2)
+    # A given scale's stated relative +- tolerance (its uncertainty in the apex's budget).
+    metres_per_pixel_tolerance: Fraction | None = Field(default=None, ge=0, lt=1)
     # The camera's elevation above the clamp plane (negative: below), checked against the
     # frame's own estimate; its distance from the pipe's axis (perspective). Optional.
     elevation_rad: float | None = Field(default=None, ge=-0.5, le=0.5)

@@ -48,6 +48,9 @@ class SpecimenSpec(BaseModel):
     permittivity_rel: float = Field(default=2.72, gt=0, lt=1000)
     thickness_tolerance: Fraction | None = Field(default=None, ge=0, lt=1, description="relative, for the band")
     modulus_tolerance: Fraction | None = Field(default=None, ge=0, lt=1, description="relative, for the band")
+    radius_tolerance: Fraction | None = Field(
+        default=None, ge=0, lt=1, description="the pipe radius's, relative +-: the vision's scale from the footprint"
+    )
 
     @model_validator(mode="after")
     def _modulus_or_material(self) -> SpecimenSpec:

@@ -23,7 +23,15 @@ from dea_bench.core.timing import BenchTiming
 from dea_bench.protocols.balloon.calibration import MARGIN_REASON, OUTSIDE_BAND, CaseCalibration, outside_band
 from dea_bench.protocols.balloon.protocol import Protocol
 from dea_bench.protocols.balloon.row import StepRow
-from dea_bench.protocols.preflight import ModelApi, StepCheck, check_steps, prediction_water_column, preflight
+from dea_bench.protocols.balloon.uncertainty import RunBudget
+from dea_bench.protocols.preflight import (
+    ModelApi,
+    StepCheck,
+    check_steps,
+    prediction_water_column,
+    preflight,
+    water_column_for,
+)
 from dea_bench.protocols.specimen import FramePolicy, Step
 from dea_bench.run.head_correction import apex_at_rest_m, case_limit_pa, step_allowance_pa
 from dea_bench.run.live import guarded_callback
@@ -121,7 +129,11 @@ def run_protocol(
             if problems:
                 raise ConfigError(problems)
     if measure is None:  # the vision, with the bench file's [camera] hints for a hard view
-        measure = TrackingVision(getattr(getattr(bench, "config", None), "camera", None))
+        specimen = getattr(getattr(protocol, "spec", None), "specimen", None)
+        measure = TrackingVision(
+            getattr(getattr(bench, "config", None), "camera", None),
+            pipe_radius_tolerance=float(getattr(specimen, "radius_tolerance", None) or 0.0),
+        )
     loop = BalloonLoop(protocol, bench, recorder, clock, stop_event, live, change_specimen, checks, measure)
     loop.on_step = guarded_callback(on_step)
     return loop.run()
@@ -166,6 +178,8 @@ class BalloonLoop:
         self.head_apex_m: float | None = None  # the last step's predicted apex, for the next correction
         timing = getattr(getattr(bench, "config", None), "timing", None)
         self.timing: BenchTiming | None = timing() if callable(timing) else None  # the bench's part of the plan
+        config = getattr(bench, "config", None)
+        self.budget = RunBudget(protocol, config, water_column_for(protocol, config))  # the apex's uncertainty
 
     def run(self) -> RunResult:
         """Execute every step; always end with the bench made safe and the record closed."""
@@ -249,6 +263,7 @@ class BalloonLoop:
             self._change_pipe(step)
         self.radius_m = step.radius_m
         self.previous = None  # a new case starts a new deflection history
+        self.budget.start_case([c.step for c in self.checks if c.step.case == step.case])
         self.calibration = CaseCalibration.start(self.protocol, guard.bench.config, step)
         self.recorder.update(prediction_band=self.calibration.band_record())
         self.recorder.update(water_column=prediction_water_column(self.protocol, guard.bench.config))
@@ -335,13 +350,17 @@ class BalloonLoop:
         guard = self.guard
         images = guard.grab(step.frames)
         readings = guard.poll(fresh_pressure=True)
+        # A second reading at once: the pair's difference is the transducer's own noise (the budget's).
+        again = guard.poll(fresh_pressure=True).pressure_pa if readings.pressure_pa is not None else None
         measurement = self.measure(images, pipe_radius_m=step.radius_m)
         quality = str(measurement.quality)
         if quality == "ok" and self.metres_per_pixel is None:
             self.metres_per_pixel = _float_or_none(measurement.metres_per_pixel)
         predicted_m = check.apex_predicted_m if check.status == "ok" else None
         measured_m = _float_or_none(measurement.apex_deflection_m) if quality == "ok" else None
-        sigma_m = _float_or_none(measurement.apex_uncertainty_m) if quality == "ok" else None
+        # The apex's uncertainty by source (protocols/balloon/uncertainty.py): its total is the sigma.
+        budget = self.budget.step(step, measurement, measured_m, predicted_m, (readings.pressure_pa, again))
+        sigma_m = budget.total_m if budget is not None else None
         band = self.calibration.band_m(step) if self.calibration is not None else (None, None)
         verdict = self._judge(quality, predicted_m, measured_m, sigma_m, band)
         verdict = self._count_unmeasured(step, quality, verdict)
@@ -350,7 +369,8 @@ class BalloonLoop:
         row = replace(
             self._row(step, check, readings, measurement, quality, predicted_m, measured_m, verdict),
             frame=f"frames/{frame_name}.png" if keep_frame else None,
-            **self._calibrate(step, measured_m, measurement if quality == "ok" else None),
+            **(budget.row_fields() if budget is not None else {}),
+            **self._calibrate(step, measured_m, sigma_m),
         ).as_record()
         if verdict.level is Level.ABORT:
             guard.hv_off_now()  # HV first; the record of the step follows
@@ -373,11 +393,11 @@ class BalloonLoop:
             self.previous = (measured_m, predicted_m)
 
     # ---- live calibration (dea_bench.protocols.balloon.calibration) -------------------------------------
-    def _calibrate(self, step: Step, measured_m: float | None, measurement: Any) -> dict[str, Any]:
-        """Fit the specimen on this step if the protocol says so; return the row's calibrated fields."""
+    def _calibrate(self, step: Step, measured_m: float | None, sigma_m: float | None) -> dict[str, Any]:
+        """Fit the specimen on this step if the protocol says so (sigma_m: the apex's total
+        uncertainty, m); return the row's calibrated fields."""
         if self.calibration is None:
             return {}
-        sigma_m = _float_or_none(measurement.apex_uncertainty_m) if measurement is not None else None
         fitted = self.calibration.observe(step, measured_m, sigma_m)
         if fitted is not None:
             self.specimen_fits.append(fitted)

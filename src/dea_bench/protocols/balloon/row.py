@@ -35,6 +35,15 @@ class StepRow:
     vision_quality: str
     step_status: str
     frame: str | None = None
+    # the apex's uncertainty by source, m (dea_bench.protocols.balloon.uncertainty); the total
+    # in quadrature is apex_uncertainty_m
+    apex_sigma_fit_m: float | None = None
+    apex_sigma_floor_m: float | None = None
+    apex_sigma_rim_m: float | None = None
+    apex_sigma_view_m: float | None = None
+    apex_sigma_scale_m: float | None = None
+    apex_sigma_pressure_m: float | None = None
+    apex_sigma_repeat_m: float | None = None
     # live calibration and the tolerance band (dea_bench.protocols.balloon.calibration), SI
     apex_calibrated_m: float | None = None
     apex_predicted_low_m: float | None = None
@@ -50,5 +59,7 @@ class StepRow:
 COLUMNS: tuple[str, ...] = tuple(f.name for f in fields(StepRow))
 # What the live calibration fills in (its `row_values`), the last five columns.
 CALIBRATION_COLUMNS: tuple[str, ...] = COLUMNS[COLUMNS.index("apex_calibrated_m") :]
+# The apex uncertainty's terms (the budget's `ROW_COLUMNS`).
+BUDGET_COLUMNS: tuple[str, ...] = COLUMNS[COLUMNS.index("apex_sigma_fit_m") : COLUMNS.index("apex_sigma_repeat_m") + 1]
 # Text columns; every other column reads back as a float (an empty cell: not measured).
 TEXT_COLUMNS: tuple[str, ...] = ("model", "prediction_status", "vision_quality", "step_status", "frame")
