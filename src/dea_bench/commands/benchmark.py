@@ -25,10 +25,10 @@ from pathlib import Path
 from dea_bench.commands.paths import output_dir
 from dea_bench.core.errors import DeaBenchError
 
-BENCHMARKS = ("models", "vision", "runner", "fidelity")
+BENCHMARKS = ("models", "vision", "runner", "fidelity", "uncertainty")
 
 # Wall time of a whole benchmark on the project's 2-core machine (measured; printed at the start).
-EXPECTED_S = {"models": 313, "vision": 347, "runner": 25, "fidelity": 195}
+EXPECTED_S = {"models": 313, "vision": 347, "runner": 25, "fidelity": 195, "uncertainty": 60}
 
 # What each benchmark writes into its folder (the others write nothing).
 WRITES = {"models": "the speed/error plot"}
@@ -43,6 +43,10 @@ what each measures:
             and fault-to-HV-off latency in each phase of a run (about 25 s)
   fidelity  the models against the paper's measured apex, in mm and %, nominal, with
             the water column and calibrated at 0 kV (about 3 min)
+  uncertainty  chi2/dof of a dry run's measured apex against the simulator's truth with
+            its recorded uncertainty, per condition (default, camera noise, blur, a
+            jittering head), with the median sigma, the rms error and the wall time
+            per run (about 1 min)
 
 Figures are SI or say their unit (s, ms, px, mm, %, kV). The expected duration and
 where files go are printed to stderr at the start. Files (the models plot) go to --out,
