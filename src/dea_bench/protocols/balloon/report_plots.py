@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 
 from dea_bench.analysis.reference import ReferenceData
+from dea_bench.protocols.balloon.row import BUDGET_COLUMNS
 from dea_bench.protocols.balloon.rundata import AXES, RunData
 
 FIGSIZE = (8.0, 4.6)
@@ -222,10 +223,26 @@ def _uncertainty_note(data: RunData, span_m: float) -> str:
     if unc.size == 0:
         return "no uncertainty recorded"
     median = float(np.median(unc))
-    text = f"error bars ±1σ (median {_length_text(median)})"
+    text = f"error bars ±1σ (median {_length_text(median)}{_largest_terms(data)})"
     if span_m > 0 and median < 0.025 * span_m:  # a bar this short hardly shows past a marker
         text += ",\nhidden by the markers: see the error plot"
     return text
+
+
+def _largest_terms(data: RunData, count: int = 2) -> str:
+    """ ", most from: scale 4.8, floor 4.0 µm": the budget's largest terms by their medians
+    (protocols/balloon/uncertainty.py), or "" for a run recorded without them."""
+    medians = []
+    for column in BUDGET_COLUMNS:
+        values = data.columns.get(column)
+        if values is None or not np.isfinite(values).any():
+            continue
+        medians.append((float(np.nanmedian(values)), column.removeprefix("apex_sigma_").removesuffix("_m")))
+    largest = [(value, name) for value, name in sorted(medians, reverse=True)[:count] if value > 0.0]
+    if not largest:
+        return ""
+    unit, scale = ("µm", 1e6) if largest[0][0] < 1e-4 else ("mm", 1e3)
+    return ", most from: " + ", ".join(f"{name} {value * scale:.1f}" for value, name in largest) + f" {unit}"
 
 
 def _length_text(value_m: float) -> str:
