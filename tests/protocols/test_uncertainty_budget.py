@@ -101,7 +101,7 @@ def test_blur_grows_the_fit_and_the_scale_terms_and_leaves_the_floor_and_the_pre
 @E2E
 def test_a_jittering_head_grows_the_pressure_term_and_leaves_the_frames_terms(runs: Any) -> None:
     base, jitter = medians(runs("base")), medians(runs("jitter", {"head_jitter_pa": 3.0}))
-    # 3 Pa at ~2.8 um/Pa (the model's d(apex)/dp at 1.37 kPa with the water column).
+    # 3 Pa at 2.9-3.4 um/Pa (the model's d(apex)/dp at 1.37 kPa with the water column).
     assert 4e-6 < jitter["pressure"] < 14e-6 and jitter["pressure"] > 3.0 * base["pressure"] + 2e-6
     for name in ("fit", "floor", "rim", "scale"):
         assert jitter[name] == pytest.approx(base[name], rel=0.3), name
@@ -192,3 +192,27 @@ def test_the_tolerances_are_read_from_the_files_as_fractions(tmp_path: Path) -> 
         short_protocol(tmp_path, specimen='radius_tolerance = "150%"\n')
     camera = BenchConfig.model_validate({"camera": {"metres_per_pixel": "50um", "metres_per_pixel_tolerance": "1%"}})
     assert camera.camera.metres_per_pixel_tolerance == pytest.approx(0.01)
+
+
+def test_the_pressure_term_takes_the_transducers_own_noise_off() -> None:
+    """Readings 2 Pa off the set pressure, the pairs' halves 1 Pa apart: the transducer's noise
+    (from the pairs) is taken off, and what is left goes through the model's d(apex)/dp."""
+    from types import SimpleNamespace
+
+    from dea_bench.protocols.balloon.uncertainty import RunBudget, apex_slopes_m_per_pa
+
+    protocol = load_protocol(REPO / "protocols" / "paper-fig7-voltage-sweep.toml")
+    steps = protocol.steps()[:3]
+    budget = RunBudget(protocol, SimpleNamespace(transducer=object()), water_column=True)
+    budget.start_case(steps)
+    measurement = SimpleNamespace(apex_uncertainty_m=3e-6, budget=None)
+    for step, sign in zip(steps, (1.0, -1.0, 1.0), strict=True):
+        p = step.pressure_pa + sign * 2.0
+        found = budget.step(step, measurement, 7.4e-3, 7.4e-3, (p + 0.5, p - 0.5))
+    noise_pa2 = 0.5 * 1.0**2  # half the pairs' squared difference
+    assert budget.transducer_noise_pa() == pytest.approx(math.sqrt(noise_pa2))
+    assert budget.pressure_sigma_pa() == pytest.approx(math.sqrt(4.0 - 0.5 * noise_pa2))
+    slope = apex_slopes_m_per_pa(protocol, steps, True)[2]
+    assert slope is not None and 2.5e-6 < slope < 3.5e-6  # m/Pa at 1.37 kPa, 0.2 kV, the water column
+    assert found is not None and found.pressure_m == pytest.approx(slope * budget.pressure_sigma_pa())
+    assert found.total_m == pytest.approx(math.hypot(3e-6, found.pressure_m))  # no repeat term yet

@@ -37,11 +37,16 @@ uncertainty".
 
 from __future__ import annotations
 
+import logging
 import math
 from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
+
+from dea_bench.core.errors import ModelInputError
+
+log = logging.getLogger(__name__)
 
 COMPONENTS = ("fit", "floor", "rim", "view", "scale", "pressure", "repeat")
 ROW_COLUMNS: tuple[str, ...] = tuple(f"apex_sigma_{name}_m" for name in COMPONENTS)
@@ -252,7 +257,11 @@ def apex_slopes_m_per_pa(protocol: Any, steps: list[Any], water_column: bool) ->
     dp = SLOPE_STEP * pressure_pa
     sides = []
     for p in (pressure_pa + dp, pressure_pa - dp):
-        result = predict(membrane, p, voltages_v, water_column=water_column)
+        try:
+            result = predict(membrane, p, voltages_v, water_column=water_column)
+        except ModelInputError as exc:  # outside the model's inputs: no slope, no pressure term
+            log.warning("d(apex)/dp at %.0f Pa: %s; the steps get no pressure term", pressure_pa, exc)
+            return [None] * len(steps)
         apex = np.asarray(result.apex_deflection_m, dtype=float).reshape(-1)
         status = np.asarray(result.status).reshape(-1)
         sides.append(np.where(status == "ok", apex, np.nan))
