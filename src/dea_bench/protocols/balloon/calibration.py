@@ -1,8 +1,11 @@
 """Live calibration: the run learns the specimen's modulus and predicts with it.
 
 A protocol's `calibrate` says when: "first-step" (the default: after the first measured
-step of each case, normally 0 kV), "running" (refit on every measured step so far, by
-least squares over them) or "none". The fit is `dea_bench.model.calibrate_modulus`
+step of each case, normally 0 kV), "first-case" (once for the study, on the first case's
+first measured step, the fitted modulus carried to every later case: a study whose cases
+have one step each, like a sweep of pipe radii or pressures, then tests the calibration on
+every case but the first instead of fitting each point to itself), "running" (refit on
+every measured step so far, by least squares over them) or "none". The fit is `dea_bench.model.calibrate_modulus`
 (thickness held at its nominal value, see docs/model-large.md), with the water column
 when the run has one (`water_column`: the protocol's, else the bench's
 `pressure_head.medium`). Every later step of the case is then predicted with the fitted
@@ -36,7 +39,7 @@ from dea_bench.protocols.preflight import prediction_water_column, water_column_
 
 log = logging.getLogger(__name__)
 
-MODES = ("first-step", "none", "running")
+MODES = ("first-step", "first-case", "none", "running")
 ROW_COLUMNS = CALIBRATION_COLUMNS  # the steps.csv columns it fills (dea_bench.protocols.balloon.row)
 MARGIN_REASON = "margin_after_calibration"
 # A measured apex warns `outside_band` when it lies outside the prediction band by more
@@ -106,10 +109,13 @@ class CaseCalibration:
     _bands: dict[int, tuple[float | None, float | None]] = field(default_factory=dict, repr=False)
 
     @classmethod
-    def start(cls, protocol: Any, bench_config: Any, step: Any, api: Any = None) -> CaseCalibration:
-        """Begin a case: the nominal specimen at the case's radius and pressure."""
+    def start(
+        cls, protocol: Any, bench_config: Any, step: Any, api: Any = None, carried: Any = None
+    ) -> CaseCalibration:
+        """Begin a case: the nominal specimen at the case's radius and pressure; in mode
+        "first-case", an earlier case's fit (`carried`) is this case's from its start."""
         mode = getattr(protocol.spec, "calibrate", "first-step")
-        return cls(
+        case = cls(
             protocol=protocol,
             bench_config=bench_config,
             membrane=protocol.membrane(step.radius_m),
@@ -119,13 +125,20 @@ class CaseCalibration:
             tolerances=Tolerances.of(protocol, bench_config),
             api=api,
         )
+        if mode == "first-case" and carried is not None:
+            # The study's modulus on this case's pipe and pressure; its margins are re-run
+            # before this case's first energized step, as after any fit.
+            membrane = replace(case.membrane, youngs_modulus_pa=carried.modulus_pa)
+            case.fit = replace(carried, membrane=membrane, pressure_pa=step.pressure_pa)
+            case.unchecked = True
+        return case
 
     # ---- the hooks ------------------------------------------------------------------------
     def observe(self, step: Any, measured_m: float | None, sigma_m: float | None) -> dict[str, Any] | None:
         """Record a measured step; fit when the mode says so. Return the new fit's record, or None."""
         if self.mode == "none" or measured_m is None or not measured_m > 0.0:
             return None
-        if self.mode == "first-step" and self.fit is not None:
+        if self.mode in ("first-step", "first-case") and self.fit is not None:
             return None
         self.observations.append((step.voltage_v, measured_m, sigma_m))
         try:

@@ -264,7 +264,8 @@ class BalloonLoop:
         self.radius_m = step.radius_m
         self.previous = None  # a new case starts a new deflection history
         self.budget.start_case([c.step for c in self.checks if c.step.case == step.case])
-        self.calibration = CaseCalibration.start(self.protocol, guard.bench.config, step)
+        carried = self.calibration.fit if self.calibration is not None else None  # "first-case" carries it
+        self.calibration = CaseCalibration.start(self.protocol, guard.bench.config, step, carried=carried)
         self.recorder.update(prediction_band=self.calibration.band_record())
         self.recorder.update(water_column=prediction_water_column(self.protocol, guard.bench.config))
         settling = self.protocol.spec.settling

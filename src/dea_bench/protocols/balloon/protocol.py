@@ -53,8 +53,9 @@ class ProtocolFile(BaseModel):
     )
     frames_per_step: int = Field(default=5, ge=1, le=1000)
     # Live calibration (dea_bench.protocols.balloon.calibration): fit the specimen's modulus after the
-    # first measured step of each case ("first-step"), after every one ("running"), or never.
-    calibrate: Literal["first-step", "none", "running"] = "first-step"
+    # first measured step of each case ("first-step"), once on the first case and carried to the
+    # others ("first-case"), after every one ("running"), or never.
+    calibrate: Literal["first-step", "first-case", "none", "running"] = "first-step"
     # The water column inside the dome (model/water.py); None: from the bench's pressure_head.medium.
     water_column: bool | None = None
     frames: str = Field(
@@ -124,11 +125,18 @@ class BalloonProtocol:
 
     def notes(self) -> list[str]:
         """Return what `dea-bench check` should say about the protocol beyond its problems:
-        a material file whose E assumed another thickness than the specimen's."""
+        a material file whose E assumed another thickness than the specimen's; a live
+        calibration per case where each case has one step (each point would be its own fit)."""
         note = material_thickness_note(
             self.spec.specimen, self.material_thicknesses_m, self.material_thickness_tolerance
         )
-        return [note] if note else []
+        notes = [note] if note else []
+        if self.spec.calibrate == "first-step" and self.spec.voltage.step_count() == 1 and len(self.cases()) > 1:
+            notes.append(
+                f'{self.path}: calibrate = "first-step" fits each case on its one step, so no case tests the '
+                'calibration: calibrate = "first-case" fits the first case and tests the others'
+            )
+        return notes
 
     def cases(self) -> list[Case]:
         """Return the cases in run order, defaults filled in."""

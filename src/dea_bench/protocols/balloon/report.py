@@ -70,6 +70,9 @@ def make_report(run_dir: Path | str, profile_steps: int = 3, reference: Path | s
     summary = summarize(data)
     if ref is not None:
         summary += "\n" + reference_note(data, ref)
+    hv_applied = hv_was_applied(data)
+    if not hv_applied:  # a trace of noise on a kV axis tells nothing: said, not drawn
+        summary += "\nno HV applied (every setpoint 0 V): no monitor plot"
     (data.run_dir / "summary.txt").write_text(summary + "\n", encoding="utf-8")
     plots: list[Path] = []
     frames = SavedFrames(data.run_dir)  # a frame the profiles and an overlay both show is measured once
@@ -92,7 +95,7 @@ def make_report(run_dir: Path | str, profile_steps: int = 3, reference: Path | s
                     data.run_dir / "profiles.png",
                 )
             )
-    if data.monitor is not None or np.isfinite(data.columns["voltage_monitor_v"]).any():
+    if hv_applied and (data.monitor is not None or np.isfinite(data.columns["voltage_monitor_v"]).any()):
         plots.append(plot_monitor(plt, data, data.run_dir / "monitor.png"))
     plots.extend(_overlays(data, frames))
     return Report(summary=summary, plots=plots)
@@ -109,6 +112,14 @@ def calibration_view(data: RunData) -> CalibrationView | None:
         band_label=band_label(data) if band else None,
         calibrated_error_m=calibrated_error_m(data),
     )
+
+
+def hv_was_applied(data: RunData) -> bool:
+    """True when any step, or the watchdog's trace, had a setpoint above 0 V."""
+    setpoints = [data.columns["voltage_set_v"]]
+    if data.monitor is not None and "voltage_set_v" in data.monitor:
+        setpoints.append(data.monitor["voltage_set_v"])
+    return any(bool(np.any(np.nan_to_num(s) > 0.0)) for s in setpoints)
 
 
 def _overlays(data: RunData, frames: SavedFrames) -> list[Path]:
