@@ -493,8 +493,9 @@ def profile_label(data: RunData, i: int) -> str:
     return f"step {step}: " + ", ".join(parts)
 
 
-def plot_monitor(plt: Any, data: RunData, path: Path, window_s: float = 10.0) -> Path:
-    """The HV setpoint, voltage monitor and current against bench time; zoomed around an abort.
+def plot_monitor(plt: Any, data: RunData, path: Path, window_s: float = 1.0) -> Path:
+    """The HV setpoint, voltage monitor and current against bench time; zoomed on the last
+    `window_s` before an abort (the watchdog samples at 200 Hz: a second shows the fault).
 
     From monitor.csv when the run folder has one, else from each step's readings.
     """
@@ -510,7 +511,7 @@ def plot_monitor(plt: Any, data: RunData, path: Path, window_s: float = 10.0) ->
     panels: list[tuple[Any, Any, tuple[float, float] | None]] = [(axes[0][0], axes[1][0], None)]
     if zoom:
         assert t_abort is not None
-        panels.append((axes[0][1], axes[1][1], (t_abort - window_s, t_abort + 0.2 * window_s)))
+        panels.append((axes[0][1], axes[1][1], (t_abort - window_s, t_abort + 0.25 * window_s)))
     handles: list[Any] = []
     for top, bottom, limits in panels:
         handles = _monitor_panel(top, bottom, trace, limits, data.monitor is not None)
