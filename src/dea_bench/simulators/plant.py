@@ -35,6 +35,7 @@ from dea_bench.simulators.config import FaultSpec, SimulationConfig
 from dea_bench.simulators.faults import FaultInjector, InstrumentGate
 from dea_bench.simulators.lifetime import LifetimeLaw, damage_threshold
 from dea_bench.simulators.reservoir import DomeVolume, membrane_pressure
+from dea_bench.simulators.stage import StageKinematics
 
 if TYPE_CHECKING:
     from dea_bench.simulators.waveform import Waveform
@@ -204,13 +205,9 @@ class Plant:
         # Reservoir stage, in microsteps; reported = true - offset until homed.
         sim = settings.sim
         start = settings.head_zero_steps if sim.start_steps is None else sim.start_steps
-        self._stage_true = float(min(max(start, 0), sim.stage_travel_steps))
-        self._stage_offset = self._stage_true  # the controller powers up reading 0
-        self._stage_target: float | None = None
-        self._homing = False
-        self._max_speed_steps_per_s: float | None = None  # `set maxspeed`; None: the configured speed
-        self._move_speed_steps_per_s: float | None = None  # this move's speed (`move vel`)
-        self.warnings: set[str] = {"WR"}
+        self._stage = StageKinematics(
+            start, sim.stage_travel_steps, settings.stage_speed_m_per_s / settings.metres_per_step
+        )
         self._leak_rate_pa_per_s = 0.0
         self._leak_loss_pa = 0.0
         self._jitter: tuple[int, float] | None = None  # (period index, offset Pa) of the head's jitter
@@ -308,8 +305,7 @@ class Plant:
         """True when nothing is pending or in flight (a trip, a spike), the stage is still and nothing leaks."""
         return (
             not self._pending
-            and self._stage_target is None
-            and not self._homing
+            and not self._stage.moving
             and self._leak_rate_pa_per_s == 0.0
             and not self._t_s < self._spike_until_s
         )
@@ -327,7 +323,7 @@ class Plant:
             self._tripped,
             self._shorted,
             self._membrane_state,
-            self._stage_true,
+            self._stage.true_steps,
             self._leak_loss_pa,
             id(self.settings),
         )
@@ -764,7 +760,7 @@ class Plant:
     # ---- reservoir stage -----------------------------------------------------------------
     def _head_pa(self) -> float:
         s = self.settings
-        head_m = (self._stage_true - s.head_zero_steps) * s.metres_per_step
+        head_m = (self._stage.true_steps - s.head_zero_steps) * s.metres_per_step
         return s.water_density_kg_m3 * s.gravity_m_s2 * head_m
 
     def _jitter_pa(self) -> float:
@@ -816,104 +812,81 @@ class Plant:
             return self._pressure_pa()
 
     @property
+    def warnings(self) -> set[str]:
+        """The stage controller's warning flags, as they are now (WR, NI, FS)."""
+        return self._stage.warnings
+
+    @property
     def stage_speed_steps_per_s(self) -> float:
         """Return the speed of the present (or next) move, microsteps/s."""
-        return self._move_speed_steps_per_s or self.stage_max_speed_steps_per_s
+        return self._stage.speed
 
     @property
     def stage_max_speed_steps_per_s(self) -> float:
         """Return the stage's maximum speed (moves and homing), microsteps/s."""
-        configured = self.settings.stage_speed_m_per_s / self.settings.metres_per_step
-        return self._max_speed_steps_per_s or configured
+        return self._stage.max_speed
 
     def set_stage_max_speed(self, steps_per_s: float) -> None:
         """Set the maximum speed, microsteps/s (> 0), as the controller's `maxspeed` does."""
         self.update()
         with self._lock:
-            self._max_speed_steps_per_s = float(steps_per_s)
-            self._move_speed_steps_per_s = None
+            self._stage.max_speed_steps_per_s = float(steps_per_s)
+            self._stage.move_speed_steps_per_s = None
 
     def set_stage_speed(self, steps_per_s: float) -> None:
         """Set the speed of the move about to start, microsteps/s (> 0)."""
         self.update()
         with self._lock:
-            self._move_speed_steps_per_s = float(steps_per_s)
+            self._stage.move_speed_steps_per_s = float(steps_per_s)
 
     def _step_stage(self, dt_s: float) -> None:
-        target = 0.0 if self._homing else self._stage_target
-        if target is None:
-            return
-        travel = self.settings.sim.stage_travel_steps
-        step = self.stage_speed_steps_per_s * dt_s
-        stop_at = min(max(target, 0.0), float(travel))
-        delta = stop_at - self._stage_true
-        if abs(delta) <= step:
-            self._stage_true = stop_at
-            if self._homing:
-                self._homing = False
-                self._stage_offset = 0.0
-                self.warnings.discard("WR")
-            elif stop_at != target:  # ran into the end of travel: a stall
-                self.warnings.add("FS")
-                self._log("stage stalls at the end of its travel")
-            self._stage_target = None
-        else:
-            self._stage_true += math.copysign(step, delta)
+        stalled = self._stage.step(dt_s)
+        if stalled is not None:
+            self._log(stalled)
 
     def stage_move_abs(self, steps: int) -> bool:
         """Start a move to reported position `steps`; False if outside the travel."""
         self.update()
         with self._lock:
-            if not (0 <= steps <= self.settings.sim.stage_travel_steps):
-                return False
-            self._homing = False
-            self._stage_target = float(steps) + self._stage_offset
-            return True
+            return self._stage.move_abs(steps)
 
     def stage_home(self) -> None:
         """Start homing: move to the home sensor at 0, then positions are referenced."""
         self.update()
         with self._lock:
-            self._stage_target = None
-            self._homing = True
-            self._move_speed_steps_per_s = None
+            self._stage.home()
 
     def stage_stop(self, emergency: bool = False) -> None:
         """Stop the stage; a motion cut short sets NI."""
         self.update()
         with self._lock:
-            if self._stage_target is not None or self._homing:
-                self.warnings.add("NI")
-            self._stage_target = None
-            self._homing = False
+            self._stage.stop()
 
     @property
     def stage_position_steps(self) -> int:
         """Return the position the controller reports, microsteps."""
         self.update()
         with self._lock:
-            return round(self._stage_true - self._stage_offset)
+            return self._stage.position_steps
 
     @property
     def stage_busy(self) -> bool:
         """Return True while the stage moves or homes."""
         self.update()
         with self._lock:
-            return self._stage_target is not None or self._homing
+            return self._stage.moving
 
     @property
     def stage_warnings(self) -> frozenset[str]:
         """Return the stage's warning flags (WR not homed, NI interrupted, FS stalled)."""
         self.update()
         with self._lock:
-            return frozenset(self.warnings)
+            return frozenset(self._stage.warnings)
 
     def clear_warnings(self) -> set[str]:
         """Clear the clearable warnings (not WR); return those that were set."""
         with self._lock:
-            before = set(self.warnings)
-            self.warnings &= {"WR"}
-            return before
+            return self._stage.clear_warnings()
 
     def start_leak(self, rate_pa_per_s: float) -> None:
         """Start a leak: the pressure at the membrane falls at `rate_pa_per_s` Pa/s."""
