@@ -117,3 +117,18 @@ def test_a_compressible_poisson_ratio_is_not_used_by_the_incompressible_model_an
     warning = next(w for w in r.warnings if "incompressible" in w)
     assert "nu = 0.5" in warning and "mu = E/3 = 0.2667 MPa" in warning and "0.3" in warning
     assert not any("incompressible" in w for w in predict(PAPER, 1370.0, 2000.0, model=model).warnings)
+
+
+def test_a_full_solve_that_fails_gives_a_status_and_never_an_exception(monkeypatch):
+    """A root finder without a bracket or a log outside its domain (seen at p <= 1 Pa with
+    voltage, and for large columns) is the element's "not_converged", with the note."""
+    from dea_bench.model import stability
+    from dea_bench.model.result import NOT_CONVERGED
+
+    def failing(*args, **kwargs):
+        raise ValueError("math domain error")
+
+    monkeypatch.setattr(stability, "equilibrium", failing)
+    result = predict(PAPER, 1.0, 3000.0, model="neo-hookean-full", water_column=True)
+    assert result.status == NOT_CONVERGED
+    assert any("math domain error" in w for w in result.warnings)

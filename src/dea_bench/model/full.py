@@ -63,7 +63,13 @@ def predict_neo_hookean(
     last_state = None
     notes: dict[str, str] = {}  # status -> what the first such element said
     for i, (p, f) in enumerate(zip(group_p.ravel(), group_phi2.ravel())):
-        eq = stability.equilibrium(float(p), float(f), dense=profile_points > 0, water=water, prestretch=prestretch)
+        try:
+            eq = stability.equilibrium(float(p), float(f), dense=profile_points > 0, water=water, prestretch=prestretch)
+        except (ValueError, ArithmeticError, RuntimeError) as exc:  # a root finder or a log outside its domain
+            # A status, never an exception: the element is "not converged", the note says why.
+            status[i] = NOT_CONVERGED
+            notes.setdefault(NOT_CONVERGED, f"the full solve failed at this state: {type(exc).__name__}: {exc}")
+            continue
         status[i] = eq.status
         if eq.note:
             notes.setdefault(eq.status, eq.note)
@@ -73,7 +79,11 @@ def predict_neo_hookean(
             p_lim[i] = 0.0  # no taut state at any pressure at this voltage
         fold = eq.fold
         if water and prestretch == 1.0 and eq.status != NOT_CONVERGED:
-            fold = _water_fold(float(p), water, notes)
+            try:
+                fold = _water_fold(float(p), water, notes)
+            except (ValueError, ArithmeticError, RuntimeError) as exc:
+                fold = None
+                notes.setdefault("fold", f"no V_c with the column: {type(exc).__name__}: {exc}")
         if fold is not None:
             v_c[i] = math.sqrt(fold.phi2 / scale_phi2)
         elif p == 0.0 and prestretch == 1.0:
