@@ -283,3 +283,20 @@ def test_the_running_median_is_scipys_median_filter_with_nearest_ends(size: int)
     values = np.random.default_rng(size).normal(size=200) * 10.0
     for n in (size, size + 1, 200):
         assert np.array_equal(running_median(values[:n], size), median_filter(values[:n], size=size, mode="nearest"))
+
+
+@pytest.mark.parametrize(
+    "pipe_radius_m, scale, quality",
+    [
+        (12e-3, 1.0, "ok"),  # the pipe and the scale agree
+        (12e-3, 1.01, "ok"),  # 1 % off: within what the footprint can tell
+        (9e-3, 1.0, "scale_mismatch"),  # the wrong pipe: the footprint says 25 % smaller
+        (12e-3, 1.2, "scale_mismatch"),  # a wrong metres_per_pixel
+    ],
+)
+def test_a_given_scale_that_the_footprint_contradicts_is_not_ok(pipe_radius_m, scale, quality) -> None:
+    image, mpp, _, _ = scene()
+    m = measure_frame(image, pipe_radius_m=pipe_radius_m, metres_per_pixel=scale * mpp)
+    assert m.quality == quality, m.detail
+    if quality != "ok":
+        assert "m/px" in m.detail and "pipe" in m.detail

@@ -620,10 +620,33 @@ def _with_scale(
     )
     if footprint is not None and source != "pipe":
         implied = 2.0 * setting.pipe_radius_m / footprint.width_px
-        if not (0.9 <= implied / mpp <= 1.1):  # a wrong pipe radius or scale: say so, keep the flag
-            note = f"footprint implies {implied:.4g} m/px, {implied / mpp - 1:+.1%} off"
-            result = replace(result, detail="; ".join(part for part in (result.detail, note) if part))
+        off = implied / mpp - 1.0
+        # What the two scales may differ by: the footprint's width, the pipe radius's and the
+        # given scale's tolerances (uniform), and the extrapolated feet's few-tenths of a percent.
+        allowed = max(
+            SCALE_MISMATCH_SIGMAS
+            * math.hypot(
+                footprint.width_std_px / footprint.width_px,
+                setting.pipe_radius_tolerance * UNIFORM_SIGMA,
+                setting.metres_per_pixel_tolerance * UNIFORM_SIGMA,
+            ),
+            SCALE_MISMATCH_MIN,
+        )
+        if not (abs(off) <= allowed):  # a wrong pipe radius or a wrong metres_per_pixel: not "ok"
+            note = (
+                f"the footprint ({footprint.width_px:.1f} px across a {setting.pipe_radius_m * 1e3:g} mm pipe) "
+                f"implies {implied:.4g} m/px, {off:+.1%} off the given {mpp:.4g} m/px (allowed {allowed:.1%}): "
+                "a wrong pipe radius or metres_per_pixel"
+            )
+            result = replace(result, quality="scale_mismatch", detail="; ".join(p for p in (result.detail, note) if p))
     return result
+
+
+# A given scale and the one the footprint implies disagree when they differ by more than
+# this many standard uncertainties of their difference, and by at least this much (the
+# feet's extrapolation: ~0.5 % narrow seen from below the clamp plane, docs/vision.md).
+SCALE_MISMATCH_SIGMAS = 4.0
+SCALE_MISMATCH_MIN = 0.03
 
 
 def apex_budget(

@@ -17,6 +17,8 @@ Quality flags (only "ok" and "no_dome" carry an apex in metres; never a NaN):
 - "bad_scale": the apex in px, but no scale: the footprint could not be extrapolated
   (a very low dome) and no metres_per_pixel was given.
 - "bad_reference": the reference frame is unusable (blank, or not the frame's size).
+- "scale_mismatch": a given metres_per_pixel and the one the footprint implies with the
+  pipe radius disagree beyond both tolerances: one of them is wrong; `detail` gives both.
 """
 
 from __future__ import annotations
@@ -32,7 +34,18 @@ from dea_bench.vision.profile import ApexFit
 from dea_bench.vision.rim import RimLine
 
 NO_DOME_PX = 2.0  # a top that rises less than this above its own ends is a flat membrane
-QUALITIES = ("ok", "no_dome", "clipped", "no_rim", "weak_edge", "occluded", "dark", "bad_scale", "bad_reference")
+QUALITIES = (
+    "ok",
+    "no_dome",
+    "clipped",
+    "no_rim",
+    "weak_edge",
+    "occluded",
+    "dark",
+    "bad_scale",
+    "bad_reference",
+    "scale_mismatch",
+)
 
 
 @dataclass(frozen=True)
