@@ -156,6 +156,7 @@ def execute_run(
     on_step: Any = None,
     stop_event: threading.Event | None = None,
     pause_event: threading.Event | None = None,
+    view: int | None = None,
 ) -> RunOutcome | Refused:
     """Validate, pre-flight, claim the run folder, open the bench, run, close: any kind, any face.
 
@@ -167,6 +168,7 @@ def execute_run(
     `plot`: the live plot window (balloon runs). `stop_event`: set it to stop the run;
     without one, SIGTERM stops a run started on the main thread. `pause_event`: set it to
     pause a cyclic run (HV off, verified), clear it to resume; without one, SIGUSR1 toggles it.
+    `view`: serve the live page (balloon runs) on 127.0.0.1 at this port (0: any free one).
     """
     kind, protocol = load_any(protocol)
     config = bench_config(bench)
@@ -185,6 +187,8 @@ def execute_run(
         try:
             check_free_space(run_dir, kind.run_size_bytes(protocol, config))
             display, window = _live_display(kind, protocol, stream if table else None, live, plot, table)
+            if view is not None:  # the live page, beside whatever else shows the run
+                display, window = _live_page(kind, protocol, run_dir, event, view, display)
 
             def make_recorder(**kwargs: Any) -> Recorder:
                 recorder = run_recorder(run_dir, protocol.path, protocol.text, _bench_path(bench), **kwargs)
@@ -237,6 +241,19 @@ def _live_display(
 
     window = open_live_plot(protocol)
     return LiveGroup(display, window), window
+
+
+def _live_page(kind: ProtocolKind, protocol: Any, run_dir: Path, stop: Any, port: int, display: Any) -> tuple[Any, Any]:
+    """Return (the display with the live page added, the page): a balloon run's only."""
+    from dea_bench.run.live import LiveGroup
+
+    if kind.name != "balloon":
+        log.warning("--view: a %s run has no live page yet; running without it", kind.name)
+        return display, None
+    from dea_bench.protocols.balloon.live_page import LivePage
+
+    page = LivePage(protocol.name, run_dir, stop, port)
+    return LiveGroup(display, page), page
 
 
 def _refuse_on(clock: Clock) -> Any:

@@ -1,9 +1,12 @@
-"""`dea-bench run PROTOCOL [--bench FILE] [--out DIR] [--realtime] [--plot]`: run a protocol.
+"""`dea-bench run PROTOCOL [--bench FILE] [--out DIR] [--realtime] [--plot] [--view [PORT]]`: run a protocol.
 
 Without --bench the built-in simulated bench runs on a virtual clock (a 0-3 kV dry run
 takes seconds); --realtime keeps real time. A real bench always runs on real time.
 --plot opens a window that follows apex measured and predicted as rows arrive (without
-a display it says so and runs on; the live-plot logic is `dea_bench.protocols.balloon.live_plot`). The
+a display it says so and runs on; the live-plot logic is `dea_bench.protocols.balloon.live_plot`).
+--view serves a live page on 127.0.0.1 (the latest frame with its overlay, the apex with the
+prediction, the HV trace, a Stop button that stops the run as Ctrl-C does:
+`dea_bench.protocols.balloon.live_page`) while the command runs. The
 pre-flight runs first and refuses before anything is energized. Exit 0 completed,
 3 aborted (the reason printed and recorded), 2 invalid input, 1 failed or not made safe.
 """
@@ -40,11 +43,35 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument(
         "--plot", action="store_true", help="a live plot window of apex measured and predicted (needs a display)"
     )
+    parser.add_argument(
+        "--view",
+        type=_port,
+        nargs="?",
+        const=DEFAULT_VIEW_PORT,
+        default=None,
+        metavar="PORT",
+        help=f"a live page on http://127.0.0.1:PORT/ (default {DEFAULT_VIEW_PORT}): the frame, apex and HV trace, "
+        "and a Stop button (balloon runs)",
+    )
     parser.set_defaults(handler=_run)
 
 
+DEFAULT_VIEW_PORT = 8765
+
+
+def _port(text: str) -> int:
+    """A TCP port for --view: 0 (any free one) to 65535."""
+    try:
+        port = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--view PORT must be a whole number, got {text!r}") from None
+    if not 0 <= port <= 65535:
+        raise argparse.ArgumentTypeError(f"--view PORT must be 0..65535, got {port}")
+    return port
+
+
 def _run(args: argparse.Namespace) -> int:
-    outcome = execute_run(args.protocol, args.bench, args.out, realtime=args.realtime, plot=args.plot)
+    outcome = execute_run(args.protocol, args.bench, args.out, realtime=args.realtime, plot=args.plot, view=args.view)
     if isinstance(outcome, Refused):
         print_refused(outcome.problems, RUN_REFUSED)
         return 2

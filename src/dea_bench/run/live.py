@@ -174,6 +174,9 @@ class PlainLive:
         self._print(format_event(kind, data))
         self.done += len(data.get("skipped_steps") or ()) if kind == "case_ended" else 0
 
+    def frame(self, image: Any, measurement: Any) -> None:
+        """A step's last frame and what the vision found on it (lines show none)."""
+
     def stop(self, status: str, reason: str, detail: str) -> None:
         """Show how the run ended ("run completed: all 9 steps measured", "run aborted: leak (...)")."""
         self._print(end_line(status, reason, detail))
@@ -288,6 +291,11 @@ class LiveGroup:
         for live in self.lives:
             live.event(kind, data, now_s)
 
+    def frame(self, image: Any, measurement: Any) -> None:
+        for live in self.lives:
+            if hasattr(live, "frame"):
+                live.frame(image, measurement)
+
     def stop(self, status: str, reason: str, detail: str) -> None:
         for live in self.lives:
             live.stop(status, reason, detail)
@@ -326,6 +334,10 @@ class SafeLive:
 
     def event(self, kind: str, data: dict[str, Any], now_s: float) -> None:
         self._call("event", kind, data, now_s)
+
+    def frame(self, image: Any, measurement: Any) -> None:
+        if hasattr(self._live, "frame"):
+            self._call("frame", image, measurement)
 
     def stop(self, status: str, reason: str, detail: str) -> None:
         self._call("stop", status, reason, detail)

@@ -371,7 +371,8 @@ class BenchGuard:
         few tens of ms), or now with `fresh_pressure` (a step's record)."""
         self._check_watchdog()
         if self.stop_event.is_set():
-            self.abort("stop_requested", "the stop event was set")
+            by = getattr(self.stop_event, "stopped_by", None)  # e.g. the live page's Stop
+            self.abort("stop_requested", f"stopped by {by}" if by else "the stop event was set")
         amplifier = self.bench.amplifier
         setpoint_v = float(amplifier.setpoint_v or 0.0)  # None (unknown) only before configure
         monitor_v, current_a, read_s, sample_setpoint_v = self._monitors()

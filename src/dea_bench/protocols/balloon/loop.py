@@ -383,6 +383,7 @@ class BalloonLoop:
                 self.recorder.save_frame(draw_overlay(guard.last_image, measurement), f"{frame_name}-overlay")
         self.recorder.step(row)
         if self.live is not None:
+            self.live.frame(guard.last_image, measurement)  # a reference kept: a live page draws it
             self.live.step(row, guard.now())
         if self.on_step is not None:
             self.on_step(dict(row))
