@@ -326,3 +326,18 @@ def test_the_planned_steps_come_from_the_protocol_in_the_record(tmp_path: Path) 
     planned = load_run(run_dir).planned_x()
     assert list(planned) == [s.voltage_v for s in load_protocol(path).steps()]
     assert load_run(recorded_run(tmp_path, [0.0] * 2, frames=False, name="no-text")).planned_x() is None
+
+
+def test_an_overlay_says_its_step_voltage_and_time() -> None:
+    from dea_bench.protocols.balloon.report import overlay_label
+
+    assert (
+        overlay_label({"step": "4", "voltage_set_v": "2000.0", "time_s": "39.21"}) == "step 4, 2.00 kV set, t = 39.2 s"
+    )
+
+
+def test_an_up_down_sweep_overlays_its_first_and_its_highest_state(tmp_path: Path) -> None:
+    volts = [0.0, 1000.0, 2000.0, 3000.0, 2000.0, 1000.0, 0.0]
+    report = make_report(recorded_run(tmp_path, [0.0] * 7, voltages_v=volts, frames=True), profile_steps=0)
+    names = {p.name for p in report.plots}
+    assert {"overlay_first.png", "overlay_peak.png"} <= names and "overlay_last.png" not in names

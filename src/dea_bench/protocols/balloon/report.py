@@ -123,14 +123,34 @@ def hv_was_applied(data: RunData) -> bool:
 
 
 def _overlays(data: RunData, frames: SavedFrames) -> list[Path]:
-    """What the vision found on the first and the last step's frame (overlay_first/last.png)."""
+    """What the vision found on the first step's frame and on the last's (overlay_first/last.png);
+    for a sweep that comes back (up-down: its last state is its first) the highest voltage's
+    instead of the last (overlay_peak.png). Each is labelled with its step, voltage and time."""
     with_frames = [row for row in data.rows if row.get("frame")]
+    if not with_frames:
+        return []
+    first, last = with_frames[0], with_frames[-1]
+    chosen = [("first", first), ("last", last)]
+    if len(with_frames) > 2 and _voltage(last) == _voltage(first):
+        chosen[1] = ("peak", max(with_frames, key=_voltage))
     written = []
-    for name, row in (("first", with_frames[0]), ("last", with_frames[-1])) if with_frames else ():
+    for name, row in chosen:
         path = frames.overlay(row, data.run_dir / f"overlay_{name}.png")
         if path is not None:
             written.append(path)
     return written
+
+
+def _voltage(row: dict[str, str]) -> float:
+    value = row.get("voltage_set_v")
+    return float(value) if value not in (None, "") else 0.0
+
+
+def overlay_label(row: dict[str, str]) -> str:
+    """What an overlay says of its frame: the step, the voltage set and the bench time."""
+    time_s = row.get("time_s")
+    when = f", t = {float(time_s):.1f} s" if time_s not in (None, "") else ""
+    return f"step {row.get('step', '?')}, {_voltage(row) / 1e3:.2f} kV set{when}"
 
 
 class SavedFrames:
@@ -190,7 +210,9 @@ class SavedFrames:
         from dea_bench.vision.overlay import save_overlay
 
         image, measured = self._measure(row, "stored")
-        return None if image is None else save_overlay(out_path, image, measured)
+        if image is None:
+            return None
+        return save_overlay(out_path, _labelled(image, overlay_label(row)), measured)
 
 
 def summarize(data: RunData) -> str:
@@ -394,3 +416,19 @@ def predicted_profile(info: dict[str, Any], row: dict[str, str]) -> tuple[np.nda
     if prediction.status != "ok" or prediction.radius_m is None:
         return None
     return np.asarray(prediction.radius_m), np.asarray(prediction.deflection_m)
+
+
+def _labelled(image: np.ndarray, text: str) -> np.ndarray:
+    """A BGR copy of `image` with `text` in its bottom-left corner (the overlay's own text is at the top)."""
+    import cv2
+
+    array = np.asarray(image)
+    canvas = cv2.cvtColor(array.astype(np.uint8), cv2.COLOR_GRAY2BGR) if array.ndim == 2 else array[:, :, :3].copy()
+    height, width = canvas.shape[:2]
+    size = max(0.6, max(width, height) / 1600.0)
+    thick = max(1, round(1.5 * size))
+    (text_w, text_h), base = cv2.getTextSize(text, cv2.FONT_HERSHEY_SIMPLEX, size, thick)
+    y = height - 10
+    cv2.rectangle(canvas, (6, y - text_h - 8), (14 + text_w, y + base), (40, 40, 40), -1)
+    cv2.putText(canvas, text, (10, y - 4), cv2.FONT_HERSHEY_SIMPLEX, size, (255, 255, 255), thick, cv2.LINE_AA)
+    return canvas
