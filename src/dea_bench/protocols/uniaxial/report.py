@@ -67,8 +67,11 @@ def _with_thickness(fit: ModulusFit, thickness_tolerance: float) -> float:
     return math.hypot(fit.standard_error_pa, 2.0 * thickness_tolerance * fit.youngs_modulus_pa)
 
 
-def plot_fig2(points: list[StudyPoint], fit: StudyFit | None, path: Path, title: str = "") -> Path:
-    """Plot s_t against V^2/t^2 per thickness with each thickness's fit line; save a PNG at `path`."""
+def plot_fig2(
+    points: list[StudyPoint], fit: StudyFit | None, path: Path, title: str = "", simulated: bool = False
+) -> Path:
+    """Plot s_t (with its 1-sigma error bars from the widths) against V^2/t^2 per thickness, with
+    each thickness's fit line; `simulated` says so in the title. Save a PNG at `path`."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -82,11 +85,14 @@ def plot_fig2(points: list[StudyPoint], fit: StudyFit | None, path: Path, title:
         colour = _COLOURS[k % len(_COLOURS)]
         chosen = [(i, p) for i, p in enumerate(points) if p.thickness_m == thickness_m and i not in excluded]
         kept = [p for i, p in chosen if i not in outliers]
-        ax.plot(
+        sigma = [p.strain_uncertainty if math.isfinite(p.strain_uncertainty) else 0.0 for p in kept]
+        ax.errorbar(
             [p.v2_over_t2_v2_per_m2 for p in kept],
             [p.thickness_strain for p in kept],
-            "x",
+            yerr=sigma,
+            fmt="x",
             color=colour,
+            capsize=2,
             label=f"{thickness_m * 1e6:g} um",
         )
         flagged = [p for i, p in chosen if i in outliers]
@@ -112,11 +118,16 @@ def plot_fig2(points: list[StudyPoint], fit: StudyFit | None, path: Path, title:
             )
     ax.set_xlabel("V$^2$/t$^2$ (V$^2$/m$^2$)")
     ax.set_ylabel("thickness strain s$_t$")
-    heading = title or "uniaxial study"
+    heading = (title or "uniaxial study") + (" (simulated bench)" if simulated else "")
     if fit is not None:
         heading += f": E = {fit.youngs_modulus_pa / 1e6:.4f} +- {fit.uncertainty_pa / 1e6:.2g} MPa"
     ax.set_title(heading, fontsize=10)
     ax.grid(True, alpha=0.3)
+    sigmas = [p.strain_uncertainty for p in points if math.isfinite(p.strain_uncertainty)]
+    span = max((abs(p.thickness_strain) for p in points), default=0.0)
+    small = bool(sigmas) and max(sigmas) < 0.01 * span  # say it, or the reader sees no bars
+    note = ", smaller than the markers" if small else ""
+    ax.plot([], [], ls="none", label=f"error bars: 1 sigma of s_t (the widths' errors{note})")
     ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
@@ -139,7 +150,8 @@ def make_uniaxial_report(run_dir: Path) -> Report:
         problem = str(exc)
     summary = summary_text(name, fit, points, problem)
     (run_dir / "summary.txt").write_text(summary + "\n", encoding="utf-8")
-    plots = [plot_fig2(points, fit, run_dir / "fig2_uniaxial.png", name)] if points else []
+    simulated = bool(info.get("simulated"))
+    plots = [plot_fig2(points, fit, run_dir / "fig2_uniaxial.png", name, simulated)] if points else []
     return Report(summary=summary, plots=plots)
 
 
