@@ -73,7 +73,8 @@ exit codes:
         "simulated bench runs on a virtual clock (a dry run takes seconds).",
         f"""\
 {UNITS} The record (run.json, steps.csv) is SI with the unit in every column's name; the
-live table prints kV, uA, kPa and mm.
+live table prints kV, uA, kPa and mm. --view serves a live page on 127.0.0.1 whose Stop
+stops the run as Ctrl-C does; kill -USR1 PID pauses a cyclic run (HV off) and resumes it.
 
 exit codes:
   0   completed: every planned step measured
