@@ -107,3 +107,16 @@ def test_a_real_browser_draws_the_page(tmp_path: Path, pages: list) -> None:
     subprocess.run([*command, pages[0].url], check=True, timeout=60, capture_output=True)
     assert shot.read_bytes().startswith(PNG) and shot.stat().st_size > 20_000
     outcome.window.close()
+
+
+def test_the_command_serves_the_page_and_says_where(tmp_path: Path, caplog: pytest.LogCaptureFixture) -> None:
+    from dea_bench.cli import main
+
+    protocol = tmp_path / "p.toml"
+    protocol.write_text(quick_protocol("page", '"0kV", "1kV"'), encoding="utf-8")
+    with caplog.at_level("WARNING", logger="dea_bench.protocols.balloon.live_page"):
+        assert main(["run", str(protocol), "--out", str(tmp_path / "run"), "--view", "0"]) == 0
+    assert any("live page: http://127.0.0.1:" in record.getMessage() for record in caplog.records)
+    with pytest.raises(SystemExit) as refused:  # argparse's usage error
+        main(["run", str(protocol), "--out", str(tmp_path / "run2"), "--view", "70000"])
+    assert refused.value.code == 2

@@ -91,6 +91,7 @@ def _run(args: argparse.Namespace) -> int:
     if result.status != "completed" or not result.safe:
         print(f"dea-bench run: {result.status}: {result.reason}: {result.detail}", file=sys.stderr)
     if outcome.window is not None:  # the bench is closed and the record finished: now wait for the user
-        print(f"record: {outcome.run_dir} (close the plot window to finish)", file=sys.stderr)
+        note = getattr(outcome.window, "closing_note", "close the plot window to finish")
+        print(f"record: {outcome.run_dir} ({note})", file=sys.stderr)
         outcome.window.wait_closed()
     return result.exit_code

@@ -102,10 +102,16 @@ class LivePage:
         with self._lock:
             self.status = f"run {status}: {reason}: {detail}"
 
+    closing_note = "the live page stops with this command"
+
     def close(self) -> None:
-        """Stop serving (the tests; a command lets the process end instead)."""
+        """Stop serving."""
         self._server.shutdown()
         self._server.server_close()
+
+    def wait_closed(self) -> None:
+        """The command's end: the run is over and recorded, the page stops (nothing to wait for)."""
+        self.close()
 
     # ---- what the page asks for (the server's threads) ----------------------------------------
     def stop_run(self) -> None:
