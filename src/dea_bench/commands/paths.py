@@ -27,6 +27,22 @@ def _refuse(what: str, text: str, exc: BaseException) -> argparse.ArgumentTypeEr
     return argparse.ArgumentTypeError(f"{what} {_quoted(text)}: {path_problem(exc)}")
 
 
+def _missing(what: str, text: str, path: Path) -> argparse.ArgumentTypeError:
+    """The one line for a path that `Path.exists()` calls missing: missing, a symbolic link to
+    nothing, or a loop of symbolic links (a -> b -> a), which `exists()` does not tell apart."""
+    try:
+        os.stat(path)
+    except FileNotFoundError:
+        if os.path.islink(path):
+            target = shown_path(os.readlink(path), quoted=True)
+            return argparse.ArgumentTypeError(
+                f"{what} {_quoted(text)} is a symbolic link to {target}, which does not exist"
+            )
+    except (OSError, ValueError) as exc:  # a loop of links, a part of it not a folder, ...
+        return _refuse(what, text, exc)
+    return argparse.ArgumentTypeError(f"{what} {_quoted(text)} does not exist")
+
+
 def existing_file(what: str, suffixes: tuple[str, ...] = ()) -> Callable[[str], Path]:
     """Return an argparse type: an existing regular file (`what` names it in the message).
 
@@ -45,7 +61,7 @@ def existing_file(what: str, suffixes: tuple[str, ...] = ()) -> Callable[[str], 
                     hint = f" (it holds {', '.join(candidates[:_SHOWN])}{more})"
                 raise argparse.ArgumentTypeError(f"{_quoted(text)} is a folder, not a {what}{hint}")
             if not path.exists():
-                raise argparse.ArgumentTypeError(f"{what} {_quoted(text)} does not exist")
+                raise _missing(what, text, path)
             if not path.is_file():
                 raise argparse.ArgumentTypeError(f"{what} {_quoted(text)} is not a regular file")
         except (OSError, ValueError) as exc:
@@ -62,7 +78,7 @@ def existing_dir(what: str) -> Callable[[str], Path]:
         path = Path(text)
         try:
             if not path.exists():
-                raise argparse.ArgumentTypeError(f"{what} {_quoted(text)} does not exist")
+                raise _missing(what, text, path)
             if not path.is_dir():
                 raise argparse.ArgumentTypeError(f"{what} {_quoted(text)} is a file, not a folder")
         except (OSError, ValueError) as exc:

@@ -71,7 +71,8 @@ def read_toml(path: Path) -> dict[str, Any]:
 
     Missing, a folder, a FIFO, device or socket (never opened: a FIFO would block), a
     path with a NUL byte or too long, unreadable, not UTF-8 (a binary file), too large,
-    bad TOML syntax, or nested too deep to parse: each is one line naming the file.
+    bad TOML syntax, nested too deep to parse, or tables and lists nested more than
+    MAX_NESTING deep (a dotted key of 20,000 parts): each is one line naming the file.
     """
     try:
         kind = os.stat(path).st_mode
@@ -95,12 +96,78 @@ def read_toml(path: Path) -> dict[str, Any]:
         raise FileUnusable(
             path, f"not a UTF-8 text file (byte {exc.start}: {data[exc.start : exc.start + 1]!r})"
         ) from None
+    long_key = _long_dotted_key(text)
+    if long_key is not None:  # tomllib would take seconds to read it, and the check below refuse it
+        raise FileUnusable(path, f"{long_key}: {_TOO_NESTED}")
     try:
-        return tomllib.loads(text)
+        parsed = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise FileUnusable(path, f"not valid TOML: {exc}") from None
     except RecursionError:
         raise FileUnusable(path, f"not valid TOML: {_too_deep(text)} nested too deep to read") from None
+    deep = _nested_too_deep(parsed)
+    if deep is not None:
+        raise FileUnusable(path, f"{_key_path(deep[:3])}...: {_TOO_NESTED}")
+    return parsed
+
+
+# Tables and lists inside one another beyond which a file is no dea-bench file: the deepest a
+# protocol or bench file goes is 3 or 4 (a list of tables of lists). tomllib reads a dotted
+# key of any length (`a.a.a....a = 1`, 20,000 parts) without recursing, and every reader after
+# it (pydantic, str(), json.dumps of the [metadata] kept in run.json) would recurse on it.
+MAX_NESTING = 32
+_TOO_NESTED = (
+    f"more than {MAX_NESTING} tables or lists inside one another: no protocol, bench or material file nests so deep"
+)
+# A bare key, dotted or not, before a line's `=` or in a table's header.
+_BARE_KEY = re.compile(r"^\s*([A-Za-z0-9_\-. \t]+)=")
+_BARE_HEADER = re.compile(r"^\s*\[\[?([A-Za-z0-9_\-. \t]+)\]\]?\s*(#.*)?$")
+
+
+def _long_dotted_key(text: str) -> str | None:
+    """ "TABLE.a.b... (line N)" (its first three parts) for the first bare key of more than
+    MAX_NESTING + 1 parts, or None.
+
+    tomllib's time grows as the square of a dotted key's parts (20,000 parts: 6 s); such a
+    key nests tables deeper than MAX_NESTING, so the file is refused before it is read. Only
+    bare keys outside multi-line strings are counted (a quoted part may hold a dot).
+    """
+    table: list[str] = []
+    in_string = ""
+    for number, line in enumerate(text.splitlines(), start=1):
+        for quote in ('"""', "'''"):
+            if (not in_string or in_string == quote) and line.count(quote) % 2:
+                in_string = "" if in_string else quote
+        if in_string:
+            continue
+        header = _BARE_HEADER.match(line)
+        match = header or _BARE_KEY.match(line)
+        if match is None:
+            continue
+        parts = [part.strip() for part in match.group(1).split(".")]
+        if len(parts) > MAX_NESTING + 1:
+            whole = parts if header else [*table, *parts]  # a header names its table from the top
+            return f"{_bounded('.'.join(whole[:3]))}... (line {number})"
+        if header:
+            table = parts
+    return None
+
+
+def _nested_too_deep(data: dict[str, Any]) -> tuple[Any, ...] | None:
+    """The keys to the first table or list nested more than MAX_NESTING deep, or None (no recursion)."""
+    stack: list[tuple[tuple[Any, ...], Any]] = [((), data)]
+    while stack:
+        keys, value = stack.pop()
+        if len(keys) > MAX_NESTING:
+            return keys
+        items = value.items() if isinstance(value, dict) else enumerate(value)
+        stack.extend(((*keys, key), item) for key, item in items if isinstance(item, (dict, list)))
+    return None
+
+
+def _key_path(keys: tuple[Any, ...]) -> str:
+    """`metadata.a.b[0]`, as a message shows a key (bounded)."""
+    return _bounded("".join(f"[{key}]" if isinstance(key, int) else f".{key}" for key in keys).lstrip("."))
 
 
 # Brackets or braces open at once beyond which a line is the one that nested too deep.

@@ -9,10 +9,13 @@ import errno
 import os
 from pathlib import Path
 
-__all__ = ["MAX_SHOWN_PATH", "NAME_MAX", "PATH_MAX", "path_problem", "shown_path"]
+__all__ = ["LINK_LOOP", "MAX_SHOWN_PATH", "NAME_MAX", "PATH_MAX", "path_problem", "shown_path"]
 
 NAME_MAX = 255  # bytes in one file or folder name (Linux, macOS; Windows counts characters)
 PATH_MAX = 4096  # bytes in a whole path (Linux)
+
+# Why a path whose symbolic links lead back to themselves (a -> b -> a) was not used.
+LINK_LOOP = "not a usable path (a loop of symbolic links: it leads back to itself)"
 
 # A path is shown whole up to this many characters, else its start and end with its length.
 MAX_SHOWN_PATH = 120
@@ -30,12 +33,17 @@ def shown_path(path: Path | str, *, quoted: bool = False) -> str:
 
 
 def path_problem(exc: BaseException) -> str:
-    """Why a path could not be used, in words (a NUL byte, a name too long, the OS's reason)."""
+    """Why a path could not be used, in words (a NUL byte, a name too long, a loop of
+    symbolic links, the OS's reason)."""
     if isinstance(exc, ValueError):  # os.fspath/open refuse an embedded NUL byte
         return "not a usable path (it holds a NUL byte)"
+    if isinstance(exc, RuntimeError) and "Symlink loop" in str(exc):  # pathlib's resolve() (Python < 3.13)
+        return LINK_LOOP
     if isinstance(exc, OSError):
         if exc.errno == errno.ENAMETOOLONG:
             return _too_long(exc.filename)
+        if exc.errno == errno.ELOOP:
+            return LINK_LOOP
         if isinstance(exc, FileNotFoundError):
             return "file not found"
         if isinstance(exc, PermissionError):

@@ -277,7 +277,7 @@ def resolve_material(path: Path, specimen: SpecimenSpec) -> ResolvedModulus:
         loaded = load_model(material_path, MaterialFile)
     except FileUnusable as exc:  # not a TOML file at all: one line, naming the protocol's field
         raise ConfigError(f"{field}: {exc.reason}") from None
-    except (OSError, ValueError) as exc:  # a NUL byte, a name too long for the system
+    except (OSError, ValueError, RuntimeError) as exc:  # a NUL byte, a name too long, a loop of links
         raise ConfigError(f"{field}: {path_problem(exc)}") from None
     except ConfigError as exc:  # a material file with wrong fields: each named in it
         raise ConfigError([f"{field}: material file is not usable"] + exc.problems) from None
