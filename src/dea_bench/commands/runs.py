@@ -3,14 +3,19 @@
 One line per run folder (a subfolder with a run.json), oldest first: the folder, how it
 ended ("did not finish (killed or crashed)" for a run whose record still says running),
 the protocol, the steps recorded of those planned, the largest apex error, and whether
-the bench was simulated. Exit 0; 2 when FOLDER is not a folder. With no FOLDER, the
-folder runs/ here; where there is none, "no runs here" and exit 0.
+the bench was simulated. A damaged run folder is one line on stderr: left out when its
+record cannot be read (run.json missing beside a steps.csv, a folder, not JSON, a field of
+the wrong type, steps.csv a folder, ...), listed from what is left when it can (a torn
+row, an unreadable event line, missing frames). Exit 0, damaged folders or not; 2 when
+FOLDER is not a folder. With no FOLDER, the folder runs/ here; where there is none, "no
+runs here" and exit 0.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 
 from dea_bench.commands.about import about
@@ -32,8 +37,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _runs(args: argparse.Namespace) -> int:
-    import logging
-
     from dea_bench.protocols.balloon.rundata import list_runs
 
     if args.folder is None:  # argparse does not check a default: a missing runs/ here is no error
@@ -44,8 +47,11 @@ def _runs(args: argparse.Namespace) -> int:
             print(f"no runs here (no folder runs/ in {Path.cwd()})")
             return 0
     runs, problems = list_runs(args.folder)
-    for problem in problems:
-        logging.getLogger(__name__).warning("%s", problem)
+    for problem in problems:  # stderr: stdout stays the table (or one JSON object a line) of what could be read
+        print(f"dea-bench runs: not listed: {problem}", file=sys.stderr)
+    for run in runs:
+        if run.damage:
+            print(f"dea-bench runs: {run.folder}: {'; '.join(run.damage)} (listed from what is left)", file=sys.stderr)
     if args.json:
         for run in runs:
             print(json.dumps(run.to_json()))

@@ -113,6 +113,8 @@ def read_lifetime(run_dir: Path) -> LifetimeRow:
         info = json.loads(info_path.read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise ValueError(f"{info_path}: not readable JSON ({exc})") from None
+    except RecursionError:
+        raise ValueError(f"{info_path}: not readable JSON (nested too deep to read)") from None
     if not isinstance(info, dict):
         raise ValueError(f"{info_path}: not a JSON object")
     status, reason = str(info.get("status", "")), str(info.get("reason", "") or "")

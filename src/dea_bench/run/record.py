@@ -19,6 +19,7 @@ import os
 import platform
 import queue
 import shutil
+import stat
 import threading
 import traceback
 import uuid
@@ -30,6 +31,7 @@ import numpy as np
 
 from dea_bench.core.errors import RecordLost, UsageError
 from dea_bench.core.fileio import write_text_atomic
+from dea_bench.core.pathnames import path_problem
 from dea_bench.run.provenance import code_commit, content_sha256
 
 log = logging.getLogger(__name__)
@@ -567,24 +569,78 @@ class Recorder:
         os.fsync(handle.fileno())
 
 
-def read_steps(run_dir: Path) -> list[dict[str, str]]:
-    """Return steps.csv's whole rows as dicts of strings (empty cell = missing).
+DAMAGED = "the run's record is damaged"
 
-    A row with too few or too many cells (a file cut short, or mangled) is left out:
-    `check_record` names it.
+
+def _record_file(run_dir: Path, name: str) -> Path | None:
+    """The path of a record file that is there (None when it is not); RecordLost, naming it,
+    for a folder, a FIFO or device (never opened: a FIFO would block) or a path that cannot be read."""
+    path = Path(run_dir) / name
+    try:
+        mode = os.stat(path).st_mode
+    except FileNotFoundError:
+        return None
+    except (OSError, ValueError) as exc:
+        raise RecordLost(f"{path}: {path_problem(exc)}: {DAMAGED}") from None
+    if stat.S_ISDIR(mode):
+        raise RecordLost(f"{path}: is a folder, not a file: {DAMAGED}")
+    if not stat.S_ISREG(mode):
+        raise RecordLost(f"{path}: is not a regular file: not read: {DAMAGED}")
+    return path
+
+
+def _text(path: Path) -> str:
+    """A record file's text (bytes that are not UTF-8 replaced); RecordLost naming it when it cannot be read."""
+    try:
+        return path.read_text(encoding="utf-8", errors="replace")
+    except OSError as exc:
+        raise RecordLost(f"{path}: {path_problem(exc)}: {DAMAGED}") from None
+
+
+def read_steps(run_dir: Path) -> list[dict[str, str]]:
+    """Return steps.csv's whole rows as dicts of strings (empty cell = missing; no file: none).
+
+    A row with too few or too many cells (a file cut short, or mangled), or with a NUL
+    byte (the zeros a crash can leave at a file's end), is left out: `check_record` names it.
+    RecordLost when steps.csv is a folder or cannot be read.
     """
     return _split_steps(run_dir)[0]
 
 
+def read_csv_rows(run_dir: Path, name: str) -> list[dict[str, str]]:
+    """Return a CSV file of the record (steps.csv, monitor.csv) as `read_steps` does: its whole
+    rows (none when there is no such file); RecordLost when it is a folder or cannot be read."""
+    return _split_csv(run_dir, name)[0]
+
+
 def _split_steps(run_dir: Path) -> tuple[list[dict[str, str]], list[int]]:
+    return _split_csv(run_dir, "steps.csv", required="step")
+
+
+def _split_csv(run_dir: Path, name: str, required: str = "") -> tuple[list[dict[str, str]], list[int]]:
+    """The whole rows of a CSV record file and the line numbers of those left out; RecordLost
+    when its first line is no header (a NUL byte in it, or no column `required`: every kind's
+    steps.csv has a column "step"), since no row can then be read."""
+    path = _record_file(run_dir, name)
+    if path is None:
+        return [], []
     rows, torn = [], []
-    with open(Path(run_dir) / "steps.csv", encoding="utf-8", newline="", errors="replace") as handle:
-        reader = csv.DictReader(handle, restkey="__extra__")
+    reader = csv.DictReader(io.StringIO(_text(path), newline=""), restkey="__extra__")
+    try:
+        header = reader.fieldnames or []
+    except csv.Error:
+        header = ["\x00"]
+    if header and (any("\x00" in column for column in header) or (required and required not in header)):
+        why = "a NUL byte in it" if any("\x00" in column for column in header) else f"no column {required!r}"
+        raise RecordLost(f"{path}: its first line is no header ({why}): no row can be read: {DAMAGED}")
+    try:
         for row in reader:
-            if None in row.values() or "__extra__" in row:
+            if None in row.values() or "__extra__" in row or any("\x00" in cell for cell in row.values()):
                 torn.append(reader.line_num)
             else:
                 rows.append(row)
+    except csv.Error:  # an unclosed quote swallowed the rest into one cell past the csv module's limit
+        torn.append(reader.line_num)
     return rows, torn
 
 
@@ -594,16 +650,16 @@ def read_events(run_dir: Path) -> list[dict[str, Any]]:
 
 
 def _split_events(run_dir: Path) -> tuple[list[dict[str, Any]], list[int]]:
-    path = Path(run_dir) / "events.jsonl"
-    if not path.exists():
+    path = _record_file(run_dir, "events.jsonl")
+    if path is None:
         return [], []
     events, bad = [], []
-    for number, line in enumerate(path.read_text(encoding="utf-8", errors="replace").splitlines(), start=1):
+    for number, line in enumerate(_text(path).splitlines(), start=1):
         if not line.strip():
             continue
         try:
             event = json.loads(line)
-        except ValueError:
+        except (ValueError, RecursionError):  # not JSON, or nested too deep to read
             bad.append(number)
             continue
         if isinstance(event, dict):
@@ -613,33 +669,86 @@ def _split_events(run_dir: Path) -> tuple[list[dict[str, Any]], list[int]]:
     return events, bad
 
 
+# What a reader of run.json relies on (`report`, `runs`, `lifetime`), by field (a dotted name
+# is a field of a table), and the JSON type each must be; null stands for a field not written.
+_TEXT, _WHOLE, _NUMBER = ((str,), "not text"), ((int,), "not a whole number"), ((int, float), "not a number")
+_TABLE, _LIST, _FLAG = ((dict,), "not a JSON object"), ((list,), "not a list"), ((bool,), "not true or false")
+RUN_FIELDS: dict[str, tuple[tuple[type, ...], str]] = {
+    **dict.fromkeys(
+        ("run_id", "status", "reason", "detail", "kind", "protocol_name", "model", "start_time", "end_time"), _TEXT
+    ),
+    **dict.fromkeys(("protocol.path", "protocol.content", "bench.path", "bench.content", "specimen.kind"), _TEXT),
+    **dict.fromkeys(("steps_planned", "steps_recorded", "steps_completed", "cycles"), _WHOLE),
+    **dict.fromkeys(
+        ("estimated_duration_s", "bench_time_start_s", "bench_time_end_s", "time_at_voltage_s", "peak_band"), _NUMBER
+    ),
+    **dict.fromkeys(
+        ("protocol", "bench", "specimen", "calibration", "limits", "tolerances", "metadata", "simulation"), _TABLE
+    ),
+    **dict.fromkeys(("instruments", "software", "git", "host", "watchdog", "hv_off", "analysis"), _TABLE),
+    **dict.fromkeys(
+        ("record_damage", "frame_failures", "step_summaries", "specimen_fit", "steps_skipped", "make_safe_failures"),
+        _LIST,
+    ),
+    **dict.fromkeys(("material_files", "evidence_frames"), _LIST),
+    **dict.fromkeys(("simulated", "safe", "water_column"), _FLAG),
+}
+
+
+def run_field_problems(info: dict[str, Any]) -> list[str]:
+    """Return "FIELD = VALUE: not text" for each field of run.json (RUN_FIELDS) of the wrong type."""
+    problems = []
+    for name, (types, words) in RUN_FIELDS.items():
+        table, _, field = name.rpartition(".")
+        holder = info.get(table) if table else info
+        value = holder.get(field) if isinstance(holder, dict) else None
+        if value is not None and (not isinstance(value, types) or (isinstance(value, bool) and bool not in types)):
+            shown = json.dumps(value)
+            problems.append(f"{name} = {shown if len(shown) <= 40 else shown[:37] + '...'}: {words}")
+    return problems
+
+
 def read_run(run_dir: Path) -> dict[str, Any]:
-    """Return run.json as a dict; RecordLost (naming the file) when it is missing or not a JSON object."""
-    path = Path(run_dir) / "run.json"
+    """Return run.json as a dict; RecordLost (naming the file and what is wrong) when it is
+    missing, a folder, not JSON, not a JSON object, or a field of RUN_FIELDS has the wrong type."""
+    path = _record_file(run_dir, "run.json")
+    if path is None:
+        raise RecordLost(f"{Path(run_dir) / 'run.json'}: missing: this is not a run folder, or its record was lost")
     try:
-        info = json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise RecordLost(f"{path}: missing: this is not a run folder, or its record was lost") from None
-    except (OSError, ValueError) as exc:
-        raise RecordLost(f"{path}: unreadable ({exc}): the run's record is damaged") from None
+        info = json.loads(path.read_bytes().decode("utf-8"))
+    except OSError as exc:
+        raise RecordLost(f"{path}: {path_problem(exc)}: {DAMAGED}") from None
+    except RecursionError:
+        raise RecordLost(f"{path}: unreadable (nested too deep to read): {DAMAGED}") from None
+    except ValueError as exc:  # not JSON, or not UTF-8
+        raise RecordLost(f"{path}: unreadable ({_bounded_text(str(exc))}): {DAMAGED}") from None
     if not isinstance(info, dict):
-        raise RecordLost(f"{path}: not a JSON object: the run's record is damaged")
+        raise RecordLost(f"{path}: not a JSON object: {DAMAGED}")
+    problems = run_field_problems(info)
+    if problems:
+        raise RecordLost(f"{path}: {'; '.join(problems[:3])}{'; ...' if len(problems) > 3 else ''}: {DAMAGED}")
     return info
 
 
-def check_record(run_dir: Path) -> list[str]:
+def _bounded_text(text: str, limit: int = 120) -> str:
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def check_record(run_dir: Path, *, unfinished: bool = True) -> list[str]:
     """Return what is missing or damaged in a run folder, one line each (empty when whole).
 
-    run.json must be readable (else RecordLost); steps.csv present, with whole rows
+    run.json must be readable (else RecordLost), and so must steps.csv and events.jsonl
+    where they are (a folder in their place: RecordLost); steps.csv present, with whole rows
     and as many as run.json says were recorded; events.jsonl lines JSON; every frame a
-    row names present.
+    row names present. With `unfinished=False` a run.json that still says "running" is no
+    problem here (`dea-bench runs` says "did not finish" in its status).
     """
     run_dir = Path(run_dir)
     info = read_run(run_dir)
     problems = [f"run.json: {damage}" for damage in info.get("record_damage") or []]
-    if info.get("status") in ("running", "claimed"):
+    if unfinished and info.get("status") in ("running", "claimed"):
         problems.append("run.json says the run is still running: it did not finish (killed or crashed)")
-    if not (run_dir / "steps.csv").is_file():
+    if _record_file(run_dir, "steps.csv") is None:
         problems.append("steps.csv is missing: no step of this run can be shown")
         rows: list[dict[str, str]] = []
     else:
@@ -649,6 +758,11 @@ def check_record(run_dir: Path) -> list[str]:
         recorded = info.get("steps_recorded")
         if isinstance(recorded, int) and recorded != len(rows):
             problems.append(f"steps.csv holds {len(rows)} whole rows, run.json says {recorded} were recorded")
+    _, torn_monitor = _split_csv(run_dir, "monitor.csv")
+    if torn_monitor:
+        problems.append(
+            f"monitor.csv: {len(torn_monitor)} damaged row(s) left out (line {', '.join(map(str, torn_monitor[:5]))})"
+        )
     _, bad = _split_events(run_dir)
     if bad:
         problems.append(f"events.jsonl: {len(bad)} unreadable line(s) left out (line {', '.join(map(str, bad[:5]))})")

@@ -13,8 +13,8 @@ before the apex columns were in metres (`apex_measured_mm`) are read too.
 
 from __future__ import annotations
 
-import csv
 import math
+import os
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -23,8 +23,17 @@ from typing import Any
 import numpy as np
 
 from dea_bench.core.errors import RecordLost
+from dea_bench.core.pathnames import path_problem
 from dea_bench.protocols.balloon.row import COLUMNS, TEXT_COLUMNS
-from dea_bench.run.record import BUILT_IN_BENCH, read_events, read_run, read_steps
+from dea_bench.run.record import (
+    BUILT_IN_BENCH,
+    DAMAGED,
+    check_record,
+    read_csv_rows,
+    read_events,
+    read_run,
+    read_steps,
+)
 
 # The apex columns, by stem: steps.csv has <stem>_m (older folders <stem>_mm).
 APEX_STEMS = (
@@ -133,7 +142,7 @@ class RunData:
             return True
         try:
             return "simulation" in tomllib.loads(bench.get("content") or "")
-        except tomllib.TOMLDecodeError:
+        except (tomllib.TOMLDecodeError, RecursionError):  # a bench text in run.json that does not read
             return False
 
     def status_line(self) -> str:
@@ -250,7 +259,7 @@ def load_run(run_dir: Path | str) -> RunData:
     """Read a run folder (run.json, steps.csv, events.jsonl, monitor.csv if any)."""
     run_dir = Path(run_dir)
     info = read_run(run_dir)
-    rows = read_steps(run_dir) if (run_dir / "steps.csv").exists() else []
+    rows = read_steps(run_dir)
     return RunData(run_dir, info, rows, si_columns(rows), read_events(run_dir), read_monitor(run_dir))
 
 
@@ -340,13 +349,10 @@ def read_monitor(run_dir: Path) -> dict[str, np.ndarray] | None:
     """Return monitor.csv (bench time, setpoint, voltage monitor, current) as SI arrays, or None.
 
     The column names follow steps.csv (`time_s`, `voltage_set_v`, `voltage_monitor_v`,
-    `current_a`); a file without a time column, or with no rows, is treated as absent.
+    `current_a`); a file without a time column, or with no rows, is treated as absent; its
+    torn rows are left out; RecordLost when it is a folder or cannot be read.
     """
-    path = Path(run_dir) / "monitor.csv"
-    if not path.is_file():
-        return None
-    with open(path, encoding="utf-8", newline="") as handle:
-        rows = list(csv.DictReader(handle))
+    rows = read_csv_rows(Path(run_dir), "monitor.csv")
     if not rows:
         return None
     header = list(rows[0])
@@ -402,6 +408,7 @@ class RunSummary:
     max_abs_error_m: float | None
     start_time: str
     simulated: bool
+    damage: tuple[str, ...] = ()  # what `check_record` found missing or damaged (what is listed is what is left)
 
     def to_json(self) -> dict[str, Any]:
         """Return the summary as JSON-ready values (the folder as text)."""
@@ -415,38 +422,63 @@ class RunSummary:
             "max_abs_error_m": self.max_abs_error_m,
             "start_time": self.start_time,
             "simulated": self.simulated,
+            "damage": list(self.damage),
         }
 
 
 def summarize_run(run_dir: Path) -> RunSummary:
-    """Return the `runs` line of one run folder (ValueError if its run.json is unreadable)."""
+    """Return the `runs` line of one run folder; RecordLost naming the file and what is wrong
+    when its record cannot be read (run.json missing, a folder, not JSON, a field of the wrong
+    type; steps.csv or events.jsonl a folder), ValueError for anything else it cannot read."""
     try:
         data = load_run(run_dir)
-    except (OSError, ValueError) as exc:
-        raise ValueError(f"{run_dir}: unreadable record: {exc}") from None
-    error = data.columns["error_m"]
-    planned = data.info.get("steps_planned")
-    return RunSummary(
-        folder=Path(run_dir),
-        run_id=str(data.info.get("run_id") or ""),
-        status=data.short_status(),
-        protocol=str(data.info.get("protocol_name") or "?"),
-        steps_recorded=len(data.rows),
-        steps_planned=int(planned) if isinstance(planned, int) else None,
-        max_abs_error_m=float(np.nanmax(np.abs(error))) if np.isfinite(error).any() else None,
-        start_time=str(data.info.get("start_time") or ""),
-        simulated=data.simulated,
-    )
+        damage = tuple(check_record(Path(run_dir), unfinished=False))
+        error = data.columns["error_m"]
+        planned = data.info.get("steps_planned")
+        return RunSummary(
+            folder=Path(run_dir),
+            run_id=str(data.info.get("run_id") or ""),
+            status=data.short_status(),
+            protocol=str(data.info.get("protocol_name") or "?"),
+            steps_recorded=len(data.rows),
+            steps_planned=int(planned) if isinstance(planned, int) else None,
+            max_abs_error_m=float(np.nanmax(np.abs(error))) if np.isfinite(error).any() else None,
+            start_time=str(data.info.get("start_time") or ""),
+            simulated=data.simulated,
+            damage=damage,
+        )
+    except (OSError, ValueError, TypeError, KeyError, AttributeError, IndexError) as exc:
+        raise ValueError(f"{run_dir}: unreadable record: {type(exc).__name__}: {exc}") from None
+
+
+# The files of a run folder besides run.json: a folder that holds one of them and no run.json
+# is a run folder whose run.json was lost; a folder with none of them is no run's, passed by.
+RECORD_FILES = ("steps.csv", "events.jsonl", "monitor.csv")
+
+
+def _holds(folder: Path, name: str) -> bool:
+    return os.path.lexists(folder / name)  # a run.json that is a folder or a broken link is there, damaged
 
 
 def list_runs(folder: Path | str) -> tuple[list[RunSummary], list[str]]:
-    """Return the runs in `folder` (its subfolders with a run.json, oldest first) and the
-    problems with folders whose record cannot be read. A run folder itself lists alone."""
+    """Return the runs in `folder` (its subfolders with a run.json, oldest first) and one line
+    for each folder whose record cannot be read: its run.json missing where the folder holds
+    steps.csv, events.jsonl or monitor.csv, a folder, not JSON, a field of the wrong type, ...
+    A run folder itself lists alone."""
     folder = Path(folder)
-    candidates = [folder] if (folder / "run.json").is_file() else sorted(p for p in folder.iterdir() if p.is_dir())
+    if any(_holds(folder, name) for name in ("run.json", *RECORD_FILES)):
+        candidates = [folder]
+    else:
+        try:
+            candidates = sorted(p for p in folder.iterdir() if p.is_dir())
+        except OSError as exc:
+            return [], [f"{folder}: {path_problem(exc)}: its runs cannot be listed"]
     runs, problems = [], []
     for path in candidates:
-        if not (path / "run.json").is_file():
+        if not _holds(path, "run.json"):
+            found = [name for name in RECORD_FILES if _holds(path, name)]
+            if found:
+                problems.append(f"{path / 'run.json'}: missing, where the folder holds {', '.join(found)}: {DAMAGED}")
             continue
         try:
             runs.append(summarize_run(path))

@@ -8,33 +8,38 @@ apex at the output expected at each frame's time); the plots say so.
 
 from __future__ import annotations
 
-import csv
-import json
+import math
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from dea_bench.core.errors import RecordLost
 from dea_bench.protocols.common import Report
-from dea_bench.run.record import read_run, read_steps
+from dea_bench.run.record import read_csv_rows, read_run, read_steps
 
 FIGSIZE = (9.0, 5.0)
 
 
 def _column(rows: list[dict[str, str]], name: str) -> np.ndarray:
-    """A steps.csv column as floats, NaN where empty (for plotting only)."""
-    return np.array([float(r[name]) if r.get(name) not in (None, "") else np.nan for r in rows], dtype=float)
+    """A steps.csv column as floats, NaN where empty or not a number (for plotting only)."""
+    return np.array([_number(r.get(name)) for r in rows], dtype=float)
+
+
+def _number(cell: str | None) -> float:
+    try:
+        return float(cell) if cell is not None and cell != "" else math.nan
+    except ValueError:  # a damaged cell (a NUL byte, a torn number): no point
+        return math.nan
 
 
 def _monitor(run_dir: Path) -> dict[str, np.ndarray] | None:
-    path = run_dir / "monitor.csv"
-    if not path.exists():
-        return None
-    with open(path, newline="", encoding="utf-8") as handle:
-        rows = list(csv.DictReader(handle))
+    """monitor.csv's columns as floats (None without one, or without rows); RecordLost when it
+    is a folder or cannot be read."""
+    rows = read_csv_rows(run_dir, "monitor.csv")
     if not rows:
         return None
-    return {name: _column(rows, name) for name in rows[0]}
+    return {name: _column(rows, name) for name in rows[0] if name is not None}
 
 
 def _pyplot() -> Any:
@@ -107,10 +112,10 @@ def plot_hysteresis(plt: Any, rows: list[dict[str, str]], info: dict[str, Any], 
     if not waves:
         return None
     fig, ax = plt.subplots(figsize=FIGSIZE)
-    for step in sorted({int(r["step"]) for r in waves}):
-        mine = [r for r in waves if int(r["step"]) == step]
+    for step in sorted({n for n in (_number(r.get("step")) for r in waves) if math.isfinite(n)}):
+        mine = [r for r in waves if _number(r.get("step")) == step]
         v, w = _column(mine, "voltage_set_v") / 1e3, _column(mine, "apex_measured_m") * 1e3
-        ax.plot(v, w, ".", ms=3, label=f"step {step} measured")
+        ax.plot(v, w, ".", ms=3, label=f"step {step:g} measured")
         order = np.argsort(v)
         ax.plot(v[order], _column(mine, "apex_predicted_m")[order] * 1e3, "-", color="0.4", lw=1)
     ax.plot([], [], "-", color="0.4", label="predicted (quasi-static)")
@@ -159,16 +164,18 @@ def summary_text(info: dict[str, Any]) -> str:
         f"  prediction: {info.get('prediction', 'quasi-static')}",
     ]
     for s in info.get("step_summaries") or []:
+        if not isinstance(s, dict):  # a damaged entry: no line
+            continue
         if s.get("waveform") == "dc":
             lines.append(
-                f"  step {s['step']} {s['label']}: apex {_fmt(s.get('apex_first_m'), 1e3, 'mm', 4)} -> "
+                f"  step {s.get('step')} {s.get('label')}: apex {_fmt(s.get('apex_first_m'), 1e3, 'mm', 4)} -> "
                 f"{_fmt(s.get('apex_last_m'), 1e3, 'mm', 4)} (creep {_fmt(s.get('creep_m'), 1e6, 'um')}, "
                 f"{_fmt(s.get('creep_m_per_decade'), 1e6, 'um/decade')}), predicted "
                 f"{_fmt(s.get('apex_predicted_m'), 1e3, 'mm', 4)}"
             )
         else:
             lines.append(
-                f"  step {s['step']} {s['label']}: {s.get('cycles_measured')} cycles measured, amplitude "
+                f"  step {s.get('step')} {s.get('label')}: {s.get('cycles_measured')} cycles measured, amplitude "
                 f"{_fmt(s.get('amplitude_m'), 1e6, 'um')} (sd {_fmt(s.get('amplitude_sd_m'), 1e6, 'um')}; "
                 f"predicted {_fmt(s.get('amplitude_predicted_m'), 1e6, 'um')}), mean drift "
                 f"{_fmt(s.get('drift_m_per_s'), 1e9, 'nm/s')}, "
@@ -201,8 +208,8 @@ def make_report(run_dir: Path, profile_steps: int = 3, reference: Path | str | N
 
 
 def is_cyclic_run(run_dir: Path) -> bool:
-    """True when the run folder's run.json says its kind is cyclic."""
+    """True when the run folder's run.json says its kind is cyclic (False when it cannot be read)."""
     try:
-        return json.loads((Path(run_dir) / "run.json").read_text(encoding="utf-8")).get("kind") == "cyclic"
-    except (OSError, ValueError):
+        return read_run(Path(run_dir)).get("kind") == "cyclic"
+    except RecordLost:
         return False

@@ -150,5 +150,5 @@ def _outlier_sigma(info: dict[str, Any]) -> float:
     text = (info.get("protocol") or {}).get("content") or ""
     try:
         return float(tomllib.loads(text).get("analysis", {}).get("outlier_sigma", 4.0))
-    except (tomllib.TOMLDecodeError, TypeError, ValueError):
-        return 4.0
+    except (tomllib.TOMLDecodeError, TypeError, ValueError, AttributeError, RecursionError):
+        return 4.0  # a protocol text in run.json that does not read: the default
