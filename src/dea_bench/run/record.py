@@ -669,8 +669,10 @@ def _split_events(run_dir: Path) -> tuple[list[dict[str, Any]], list[int]]:
     return events, bad
 
 
-# What a reader of run.json relies on (`report`, `runs`, `lifetime`), by field (a dotted name
+# What the readers of run.json rely on (`report` of each kind, `runs`), by field (a dotted name
 # is a field of a table), and the JSON type each must be; null stands for a field not written.
+# The fields no reader reads (software, host, git, the watchdog's figures) are not checked:
+# a record is refused only for what would stop it being read.
 _TEXT, _WHOLE, _NUMBER = ((str,), "not text"), ((int,), "not a whole number"), ((int, float), "not a number")
 _TABLE, _LIST, _FLAG = ((dict,), "not a JSON object"), ((list,), "not a list"), ((bool,), "not true or false")
 RUN_FIELDS: dict[str, tuple[tuple[type, ...], str]] = {
@@ -678,20 +680,14 @@ RUN_FIELDS: dict[str, tuple[tuple[type, ...], str]] = {
         ("run_id", "status", "reason", "detail", "kind", "protocol_name", "model", "start_time", "end_time"), _TEXT
     ),
     **dict.fromkeys(("protocol.path", "protocol.content", "bench.path", "bench.content", "specimen.kind"), _TEXT),
-    **dict.fromkeys(("steps_planned", "steps_recorded", "steps_completed", "cycles"), _WHOLE),
+    **dict.fromkeys(("steps_planned", "steps_recorded", "cycles"), _WHOLE),
+    **dict.fromkeys(("bench_time_start_s", "bench_time_end_s", "time_at_voltage_s", "peak_band"), _NUMBER),
     **dict.fromkeys(
-        ("estimated_duration_s", "bench_time_start_s", "bench_time_end_s", "time_at_voltage_s", "peak_band"), _NUMBER
+        ("protocol", "bench", "specimen", "calibration", "limits", "metadata", "simulation", "instruments"), _TABLE
     ),
-    **dict.fromkeys(
-        ("protocol", "bench", "specimen", "calibration", "limits", "tolerances", "metadata", "simulation"), _TABLE
-    ),
-    **dict.fromkeys(("instruments", "software", "git", "host", "watchdog", "hv_off", "analysis"), _TABLE),
-    **dict.fromkeys(
-        ("record_damage", "frame_failures", "step_summaries", "specimen_fit", "steps_skipped", "make_safe_failures"),
-        _LIST,
-    ),
-    **dict.fromkeys(("material_files", "evidence_frames"), _LIST),
-    **dict.fromkeys(("simulated", "safe", "water_column"), _FLAG),
+    **dict.fromkeys(("prediction_band",), _TABLE),
+    **dict.fromkeys(("record_damage", "step_summaries", "specimen_fit", "evidence_frames"), _LIST),
+    **dict.fromkeys(("simulated", "water_column"), _FLAG),
 }
 
 
