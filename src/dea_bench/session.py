@@ -21,7 +21,7 @@ from dea_bench.bench.open import Bench
 from dea_bench.core.clock import Clock, RealClock, VirtualClock
 from dea_bench.core.errors import InstrumentError
 from dea_bench.core.interrupts import Terminated, sigterm_stops, sigusr1_pauses
-from dea_bench.protocols.common import ProtocolCheck, ProtocolKind, Report, RunContext
+from dea_bench.protocols.common import CheckProgress, ProtocolCheck, ProtocolKind, Report, RunContext
 from dea_bench.protocols.registry import kind_of_run, load_any
 from dea_bench.run.record import (
     Recorder,
@@ -127,15 +127,18 @@ def run_recorder(run_dir: Path, protocol_path: Any, protocol_text: str, bench_pa
     )
 
 
-def check_protocol(protocol: Any, bench: BenchConfig | Path | str | None = None) -> ProtocolCheck:
+def check_protocol(
+    protocol: Any, bench: BenchConfig | Path | str | None = None, *, progress: CheckProgress | None = None
+) -> ProtocolCheck:
     """Validate and pre-flight a protocol (a path or a protocol object) against a bench; nothing energized.
 
     When the bench runs on a real clock, the watchdog's achievable sample rate is measured
     on a meter session of its own (a simulated bench's simulators are started for it).
+    `progress` hears of a pre-flight that will take long (a model of the slow cost class).
     """
     kind, protocol = load_any(protocol)
     config = bench_config(bench)
-    result = kind.check(protocol, config)
+    result = kind.check(protocol, config, progress=progress)
     rate, notes = watchdog_rate_check(config)
     result.problems.extend(rate)
     result.notes.extend(current_monitor_problems(config)[1] + notes)
@@ -156,6 +159,7 @@ def execute_run(
     on_step: Any = None,
     stop_event: threading.Event | None = None,
     pause_event: threading.Event | None = None,
+    progress: CheckProgress | None = None,
 ) -> RunOutcome | Refused:
     """Validate, pre-flight, claim the run folder, open the bench, run, close: any kind, any face.
 
@@ -167,10 +171,11 @@ def execute_run(
     `plot`: the live plot window (balloon runs). `stop_event`: set it to stop the run;
     without one, SIGTERM stops a run started on the main thread. `pause_event`: set it to
     pause a cyclic run (HV off, verified), clear it to resume; without one, SIGUSR1 toggles it.
+    `progress`: hears of a pre-flight that will take long (`check_protocol`).
     """
     kind, protocol = load_any(protocol)
     config = bench_config(bench)
-    check = kind.check(protocol, config)
+    check = kind.check(protocol, config, progress=progress)
     if check.problems:
         return Refused(check.problems)
     clock = clock or choose_clock(config, realtime)

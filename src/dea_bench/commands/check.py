@@ -1,7 +1,9 @@
 """`dea-bench check PROTOCOL [--bench FILE]`: validate, pre-flight, print the steps.
 
 Exit 0 when the protocol may run on the bench, 2 when it is invalid or refused (every
-problem listed, not only the first).
+problem listed, not only the first). A pre-flight that will take more than a few seconds
+(model "neo-hookean-full": about a minute for the default sweep) says so on stderr before
+it starts and shows each step as it is solved; what stdout prints is the same either way.
 """
 
 from __future__ import annotations
@@ -12,6 +14,7 @@ import sys
 from dea_bench.commands.about import about
 from dea_bench.commands.paths import existing_file
 from dea_bench.protocols.registry import kind_of_protocol
+from dea_bench.run.live import make_check_progress
 from dea_bench.session import check_protocol
 
 
@@ -37,7 +40,8 @@ def print_refused(problems: list[str], lead: str = "\nREFUSED: ") -> None:
 
 
 def _check(args: argparse.Namespace) -> int:
-    report = check_protocol(args.protocol, args.bench)
+    # A slow pre-flight (the full solve: a minute) says so and shows each step on stderr; stdout unchanged.
+    report = check_protocol(args.protocol, args.bench, progress=make_check_progress(sys.stderr))
     lines, ok_line = kind_of_protocol(report.protocol).plan(report)
     for line in lines:
         print(line)

@@ -4,7 +4,8 @@ Without --bench the built-in simulated bench runs on a virtual clock (a 0-3 kV d
 takes seconds); --realtime keeps real time. A real bench always runs on real time.
 --plot opens a window that follows apex measured and predicted as rows arrive (without
 a display it says so and runs on; the live-plot logic is `dea_bench.protocols.balloon.live_plot`). The
-pre-flight runs first and refuses before anything is energized. Exit 0 completed,
+pre-flight runs first and refuses before anything is energized (a slow one, the full solve,
+says so and shows its progress on stderr). Exit 0 completed,
 3 aborted (the reason printed and recorded), 2 invalid input, 1 failed or not made safe.
 """
 
@@ -16,6 +17,7 @@ import sys
 from dea_bench.commands.about import about
 from dea_bench.commands.check import print_refused
 from dea_bench.commands.paths import existing_file, output_dir
+from dea_bench.run.live import make_check_progress
 from dea_bench.safety.hv_off import OPERATOR_ACTION
 from dea_bench.session import Refused, execute_run
 
@@ -44,7 +46,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
-    outcome = execute_run(args.protocol, args.bench, args.out, realtime=args.realtime, plot=args.plot)
+    outcome = execute_run(
+        args.protocol,
+        args.bench,
+        args.out,
+        realtime=args.realtime,
+        plot=args.plot,
+        progress=make_check_progress(sys.stderr),  # a slow pre-flight says so, on stderr
+    )
     if isinstance(outcome, Refused):
         print_refused(outcome.problems, RUN_REFUSED)
         return 2

@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 
 import dea_bench.model.budget as budget
+import dea_bench.model.progress as progress
 import dea_bench.model.stability as stability
 from dea_bench.core.errors import ModelInputError
 from dea_bench.model.assemble import assemble
@@ -88,6 +89,7 @@ def predict_neo_hookean(
             apex[i], l0[i], pole_n[i], hoop_n[i] = 0.0, prestretch, 0.0, 0.0
             if prestretch != 1.0:  # the pre-stretched flat membrane keeps its tension
                 pole_n[i] = hoop_n[i] = mu_h * pole_tension(prestretch, float(f)) / prestretch
+        progress.element_done(i + 1, n)  # a caller that shows progress (the pre-flight) hears of each element
     radius_m = deflection_m = None
     if profile_points and last_state is not None:
         prof = profile(last_state, profile_points)

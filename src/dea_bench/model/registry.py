@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import importlib
 from collections.abc import Callable
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -41,6 +41,48 @@ _MODELS: dict[str, str] = {
     "auto": "dea_bench.model.select:predict_auto",
 }
 MODEL_NAMES: tuple[str, ...] = tuple(_MODELS)
+
+
+@dataclass(frozen=True)
+class Cost:
+    """What a slow model's call costs, s: each element, each element with the water column,
+    and once per pressure with the water column (the snap-through fold's own search, cached)."""
+
+    element_s: float
+    element_water_s: float
+    pressure_water_s: float
+
+
+# The models whose calls take seconds, and roughly how many (one core of a 2020s laptop; the
+# default sweep's 9 steps at one pressure with the water column: 55 s). The closed forms and
+# the table ("paper", "ritz-maxwell", "hencky", "neo-hookean", "auto" without a tolerance)
+# answer a whole sweep in milliseconds and are not here. A caller that must say up front that
+# a call will be slow (the pre-flight, before a minute without output) reads this cost class
+# before any solve: timing the first element instead would leave that element's 1-20 s
+# silent, and could not tell a slow model from a fast one's first call paying its imports.
+MODEL_COST: dict[str, Cost] = {"neo-hookean-full": Cost(element_s=0.6, element_water_s=4.0, pressure_water_s=20.0)}
+
+
+def expected_seconds(name: str | None, elements: int, *, water_column: bool = False, pressures: int = 1) -> float:
+    """Return about how long a call of model `name` on `elements` states at `pressures`
+    pressures takes, s (0 for a fast model: see MODEL_COST)."""
+    cost = MODEL_COST.get(DEFAULT_MODEL if name is None else name)
+    if cost is None or elements <= 0:
+        return 0.0
+    if water_column:
+        return elements * cost.element_water_s + pressures * cost.pressure_water_s
+    return elements * cost.element_s
+
+
+def element_seconds(name: str | None, elements: int, *, water_column: bool = False) -> list[float]:
+    """Return about how long each element of a call at one pressure takes, s: `expected_seconds`
+    element by element, the fold's search charged to the first (where the solve caches it)."""
+    each = [expected_seconds(name, 1, water_column=water_column, pressures=0)] * max(0, elements)
+    if each:
+        each[0] += expected_seconds(name, elements, water_column=water_column) - sum(each)
+    return each
+
+
 DEFAULT_MODEL = "neo-hookean"
 WATER_MODELS = ("neo-hookean", "neo-hookean-full", "auto")  # the models with a water column
 

@@ -11,7 +11,7 @@ import threading
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, Literal, Protocol
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator, model_validator
 
@@ -144,6 +144,19 @@ class Report:
     plots: list[Path]
 
 
+class CheckProgress(Protocol):
+    """Who hears how a slow pre-flight goes (the command line's stderr): `begin` once, before
+    any solve, with what will take long (`what`: "model neo-hookean-full solves each of the 9
+    steps in full") and about how long, s; `advance` after each step solved (`done` of the
+    `total` announced, `label` that step, `share` the part of the expected time its steps so
+    far account for: the first step of a case carries a search of its own); `end` once. A
+    fast pre-flight calls none of them."""
+
+    def begin(self, what: str, total: int, expected_s: float) -> None: ...
+    def advance(self, done: int, label: str, share: float) -> None: ...
+    def end(self) -> None: ...
+
+
 @dataclass(frozen=True)
 class ProtocolCheck:
     """`check` of a protocol on a bench file: every problem, notes on the bench, the plan.
@@ -195,7 +208,8 @@ class KindOutcome:
 class ProtocolKind:
     """One protocol kind, as the session, the commands and the Python API use it.
 
-    `load(path)` validates a file; `check(protocol, config)` pre-flights it (nothing opened);
+    `load(path)` validates a file; `check(protocol, config, progress=None)` pre-flights it
+    (nothing opened; a `CheckProgress` hears how a slow pre-flight goes);
     `plan(check)` is what `dea-bench check` prints (lines, and the line it ends on when
     nothing is refused); `run_size_bytes(protocol, config)` the run folder's estimate;
     `execute(context)` opens the bench, runs the step loop over a guard and closes it;
@@ -206,7 +220,7 @@ class ProtocolKind:
     name: str
     protocol_type: type
     load: Callable[[Path], Any]
-    check: Callable[[Any, Any], ProtocolCheck]
+    check: Callable[..., ProtocolCheck]  # (protocol, config, progress: CheckProgress | None = None)
     plan: Callable[[ProtocolCheck], tuple[list[str], str]]
     run_size_bytes: Callable[[Any, Any], int]
     execute: Callable[[RunContext], KindOutcome]

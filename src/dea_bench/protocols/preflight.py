@@ -14,13 +14,15 @@ from __future__ import annotations
 
 import logging
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
 
 import numpy as np
 
+from dea_bench.protocols.common import CheckProgress
 from dea_bench.protocols.specimen import Case, Step
 from dea_bench.safety.watchdog_check import current_monitor_problems
 
@@ -125,31 +127,42 @@ def _group_by_case(steps: list[Step]) -> list[list[Step]]:
     return groups
 
 
+# A pre-flight expected to take longer than this (s) says so before it starts and shows each
+# step solved (`CheckProgress`); a shorter one stays silent, as every fast model's is.
+SLOW_CHECK_S = 3.0
+
+
 def check_steps(
     protocol: MembraneProtocol,
     bench_config: Any = None,
     api: ModelApi | None = None,
     *,
     water_column: bool | None = None,
+    progress: CheckProgress | None = None,
 ) -> list[StepCheck]:
     """Return a StepCheck for every step of `protocol` (problems included).
 
     The protocol model's prediction includes the water column where the run has one
     (`water_column`, default from the protocol and the bench: `water_column_for`);
     the safety reference's margins stay without it, whose V_c and p_lim are the lower.
+    `progress` hears of a pre-flight that will be slow (its model's cost class: `SlowCheck`).
     """
     api = api or ModelApi.default()
     water = _water_column(protocol, bench_config, water_column)
     safety = protocol.spec.safety
     max_output_v = _bench_value(bench_config, "max_output_v")
     checks: list[StepCheck] = []
-    for group in _group_by_case(protocol.steps()):
+    groups = _group_by_case(protocol.steps())
+    second = protocol.model != SAFETY_MODEL or water  # the protocol model's own prediction, besides the reference
+    slow = SlowCheck.start(progress, protocol.model, groups if second else [], water)
+    for group in groups:
         membrane = protocol.membrane(group[0].radius_m)
         pressure_pa = group[0].pressure_pa
         ref = predict_case(protocol, group, SAFETY_MODEL, api)
         pred = ref
-        if protocol.model != SAFETY_MODEL or water:
-            pred = predict_case(protocol, group, protocol.model, api, water_column=water)
+        if second:
+            with slow.case(group):
+                pred = predict_case(protocol, group, protocol.model, api, water_column=water)
         snap_v = _element(ref.snap_through_voltage_v, 0)
         if snap_v is None:
             snap_v = api.snap_through_voltage(membrane, pressure_pa)
@@ -184,7 +197,73 @@ def check_steps(
                     problems=tuple(problems),
                 )
             )
+    slow.end()
     return checks
+
+
+class SlowCheck:
+    """The pre-flight's side of `CheckProgress`: whether it is slow, and each step solved.
+
+    Slow is known before any solve, from the model registry's cost class
+    (`dea_bench.model.registry.expected_seconds`: only the full shooting solve costs seconds
+    an element), so the line that says so comes first, not after a silent first step. The
+    steps are counted by the model's own element hook (`dea_bench.model.progress`), inside
+    the one vectorised call per case whose statuses and warnings the check reads. A display
+    that fails is left out, never the check.
+    """
+
+    def __init__(self, progress: CheckProgress | None, each_s: list[float] | None = None) -> None:
+        self.progress, self.each_s, self.done = progress, each_s or [], 0
+
+    @classmethod
+    def start(cls, progress: CheckProgress | None, model: str, groups: list[list[Step]], water: bool) -> SlowCheck:
+        """Announce a slow pre-flight to `progress` (and return the counter); a fast one: a silent counter."""
+        from dea_bench.model.registry import element_seconds
+
+        each_s = [s for group in groups for s in element_seconds(model, len(group), water_column=water)]
+        expected_s = sum(each_s)
+        if progress is None or not expected_s > SLOW_CHECK_S:
+            return cls(None)
+        slow = cls(progress, each_s)
+        column = " with the water column" if water else ""
+        what = f"model {model} solves each of the {len(each_s)} steps in full{column}"
+        slow._call("begin", what, len(each_s), expected_s)
+        return slow
+
+    @contextmanager
+    def case(self, group: list[Step]) -> Iterator[None]:
+        """Count the steps of `group` as the model solves them."""
+        if self.progress is None:
+            yield
+            return
+        from dea_bench.model.progress import observe
+
+        first = self.done
+
+        def solved(done: int, total: int) -> None:
+            if total == len(group) and 1 <= done <= total:
+                self.done = first + done
+                share = sum(self.each_s[: self.done]) / sum(self.each_s)
+                self._call("advance", self.done, _label(group[done - 1]), share)
+
+        with observe(solved):
+            yield
+        self.done = first + len(group)
+
+    def end(self) -> None:
+        if self.progress is not None:
+            self._call("end")
+
+    def _call(self, name: str, *args: Any) -> None:
+        try:
+            getattr(self.progress, name)(*args)
+        except Exception:  # the terminal went away, a display's bug: the check goes on without it
+            log.warning("pre-flight progress display failed; the check goes on without it", exc_info=True)
+            self.progress = None
+
+
+def _label(step: Step) -> str:
+    return f"step {step.index}: case {step.case}, V = {step.voltage_v / 1e3:g} kV"
 
 
 def water_column_for(protocol: Any, bench_config: Any) -> bool:
@@ -327,10 +406,14 @@ def _pressure_head_problems(protocol: MembraneProtocol, head: Any) -> list[str]:
 
 
 def preflight(
-    protocol: MembraneProtocol, bench_config: Any = None, api: ModelApi | None = None
+    protocol: MembraneProtocol,
+    bench_config: Any = None,
+    api: ModelApi | None = None,
+    progress: CheckProgress | None = None,
 ) -> tuple[list[StepCheck], list[str]]:
-    """Return (the step table, every problem). An empty problem list means go."""
-    checks = check_steps(protocol, bench_config, api)
+    """Return (the step table, every problem). An empty problem list means go. `progress`
+    hears of a pre-flight that will take long (`check_steps`)."""
+    checks = check_steps(protocol, bench_config, api, progress=progress)
     problems = bench_problems(protocol, bench_config)
     for check in checks:
         problems.extend(check.problems)

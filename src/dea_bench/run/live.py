@@ -5,12 +5,17 @@ lines, one per step and one per warning, so the output stays greppable. A live d
 is any object with start, tick, step, event and stop; `LiveGroup` runs several (the
 lines and the plot window of `dea_bench.protocols.balloon.live_plot`); `guarded_callback` wraps a
 notebook's `on_step`.
+
+A slow pre-flight's progress (`make_check_progress`, a `protocols.common.CheckProgress`) is
+shown the same two ways, on stderr: what will take long and about how long first, then each
+step solved with the wall time so far and an estimate of the rest.
 """
 
 from __future__ import annotations
 
 import logging
 import sys
+import time
 from collections.abc import Callable
 from typing import Any, TextIO
 
@@ -286,3 +291,101 @@ class SafeLive:
 def safe_live(live: Any) -> SafeLive | None:
     """Wrap `live` in a SafeLive (None stays None)."""
     return None if live is None or isinstance(live, SafeLive) else SafeLive(live)
+
+
+# The wall clock of a pre-flight's progress (replaced in tests; a run's lines count bench time).
+monotonic = time.monotonic
+
+
+def duration_text(seconds: float) -> str:
+    """Return a wall-clock duration for a person: "8 s", "56 s", "2 min 5 s"."""
+    seconds = max(0.0, seconds)
+    if seconds < 59.5:
+        return f"{seconds:.0f} s"
+    minutes, rest = divmod(round(seconds), 60)
+    return f"{minutes} min" + (f" {rest} s" if rest else "")
+
+
+class PlainCheckProgress:
+    """A slow pre-flight in plain lines on `stream` (stderr): what and how long, each step, the end."""
+
+    def __init__(self, stream: TextIO | None = None, prefix: str = "pre-flight") -> None:
+        self.stream = stream or sys.stderr
+        self.prefix = prefix
+        self.total = 0
+        self.done = 0
+        self.share = 0.0
+        self.expected_s = 0.0
+        self.start_s = 0.0
+
+    def _print(self, text: str) -> None:
+        self.stream.write(f"{self.prefix}: {text}\n")
+        self.stream.flush()
+
+    def begin(self, what: str, total: int, expected_s: float) -> None:
+        """Say what will take long and about how long, before it starts."""
+        self.total, self.expected_s, self.start_s = total, expected_s, monotonic()
+        self._print(f"{what}: about {duration_text(expected_s)}; each step is shown as it is solved")
+
+    def elapsed_s(self) -> float:
+        return monotonic() - self.start_s
+
+    def left_s(self) -> float:
+        """The wall time still to go: the estimate's part still to do at the pace so far
+        (`share`: the part done, by the estimate; before the first step, the estimate)."""
+        if not self.done or not self.share > 0.0:
+            return self.expected_s
+        return self.elapsed_s() * (1.0 - self.share) / self.share
+
+    def advance(self, done: int, label: str, share: float) -> None:
+        """One more step solved: `done` of the total, `label` that step, `share` of the estimate done."""
+        self.done, self.share = done, min(1.0, share)
+        self._print(
+            f"{done}/{self.total} solved ({label}), {duration_text(self.elapsed_s())} so far, "
+            f"about {duration_text(self.left_s())} to go"
+        )
+
+    def end(self) -> None:
+        self._print(f"{self.done} of {self.total} steps solved in {duration_text(self.elapsed_s())}")
+
+
+class RichCheckProgress(PlainCheckProgress):
+    """A slow pre-flight on a terminal: the line that says so, a progress bar, the end line."""
+
+    def __init__(self, stream: TextIO | None = None, prefix: str = "pre-flight") -> None:
+        super().__init__(stream, prefix)
+        from rich.console import Console
+        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
+
+        self.console = Console(file=self.stream)
+        self.bar = Progress(
+            TextColumn(f"[bold]{prefix}"),
+            BarColumn(),
+            MofNCompleteColumn(),
+            TextColumn("{task.fields[note]}"),
+            console=self.console,
+            transient=True,
+        )
+        self.task: Any = None
+
+    def _print(self, text: str) -> None:
+        self.console.print(f"{self.prefix}: {text}", highlight=False, markup=False, soft_wrap=True)
+
+    def begin(self, what: str, total: int, expected_s: float) -> None:
+        super().begin(what, total, expected_s)
+        self.bar.start()
+        self.task = self.bar.add_task(self.prefix, total=total, note=f"about {duration_text(expected_s)} to go")
+
+    def advance(self, done: int, label: str, share: float) -> None:
+        self.done, self.share = done, min(1.0, share)
+        self.bar.update(self.task, completed=done, note=f"{label}; about {duration_text(self.left_s())} to go")
+
+    def end(self) -> None:
+        self.bar.stop()
+        super().end()
+
+
+def make_check_progress(stream: TextIO | None = None, prefix: str = "pre-flight") -> PlainCheckProgress:
+    """Return a RichCheckProgress on a terminal, else a PlainCheckProgress (default: stderr)."""
+    stream = stream or sys.stderr
+    return RichCheckProgress(stream, prefix) if stream.isatty() else PlainCheckProgress(stream, prefix)

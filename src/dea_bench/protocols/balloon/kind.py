@@ -15,16 +15,17 @@ from dea_bench.bench.specimen_change import BenchSession
 from dea_bench.core.bench_defaults import CAMERA_HEIGHT_PX, CAMERA_WIDTH_PX
 from dea_bench.protocols.balloon.protocol import Protocol, load_protocol
 from dea_bench.protocols.balloon.row import COLUMNS
-from dea_bench.protocols.common import KindOutcome, ProtocolCheck, ProtocolKind, Report, RunContext
+from dea_bench.protocols.common import CheckProgress, KindOutcome, ProtocolCheck, ProtocolKind, Report, RunContext
 from dea_bench.protocols.preflight import StepCheck, preflight
 from dea_bench.run.record import estimated_run_bytes
 
 OK_LINE = "pre-flight ok: every step is within the bench's limits and the safety margins"
 
 
-def check(protocol: Protocol, config: BenchConfig) -> ProtocolCheck:
-    """Pre-flight every step against the model and the bench (nothing opened)."""
-    checks, problems = preflight(protocol, config)
+def check(protocol: Protocol, config: BenchConfig, progress: CheckProgress | None = None) -> ProtocolCheck:
+    """Pre-flight every step against the model and the bench (nothing opened); `progress`
+    hears of a slow one (the full solve)."""
+    checks, problems = preflight(protocol, config, progress=progress)
     return ProtocolCheck(
         protocol,
         problems,

@@ -27,7 +27,7 @@ from typing import Any
 from dea_bench.core.constants import WATER_DENSITY_KG_M3
 from dea_bench.drivers.function_generator import WaveformSetup
 from dea_bench.model.dynamics import column_resonance_hz, membrane_capacitance_f
-from dea_bench.protocols.common import ProtocolCheck
+from dea_bench.protocols.common import CheckProgress, ProtocolCheck
 from dea_bench.protocols.cyclic.protocol import CyclicProtocol, CyclicStep
 from dea_bench.protocols.cyclic.sampling import plan_frames
 from dea_bench.protocols.preflight import check_steps, preflight
@@ -163,9 +163,10 @@ def wave_notes(protocol: CyclicProtocol, step: CyclicStep, config: Any) -> tuple
     return problems, notes
 
 
-def check(protocol: CyclicProtocol, config: Any) -> ProtocolCheck:
-    """Pre-flight every step of `protocol` on the bench `config` (nothing opened)."""
-    checks, problems = preflight(protocol, config)
+def check(protocol: CyclicProtocol, config: Any, progress: CheckProgress | None = None) -> ProtocolCheck:
+    """Pre-flight every step of `protocol` on the bench `config` (nothing opened); `progress`
+    hears of a slow one (the membrane's checks with the full solve)."""
+    checks, problems = preflight(protocol, config, progress=progress)
     notes: list[str] = []
     apex_by_step = {c.step.index: c.apex_predicted_m for c in checks}
     slew = _amplifier(config, "slew_rate_v_per_s", math.inf)

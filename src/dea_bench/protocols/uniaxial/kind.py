@@ -12,13 +12,14 @@ from typing import Any
 from dea_bench.bench.config import BenchConfig
 from dea_bench.bench.open import open_bench
 from dea_bench.core.bench_defaults import CAMERA_HEIGHT_PX, CAMERA_WIDTH_PX
-from dea_bench.protocols.common import KindOutcome, ProtocolCheck, ProtocolKind, Report, RunContext
+from dea_bench.protocols.common import CheckProgress, KindOutcome, ProtocolCheck, ProtocolKind, Report, RunContext
 from dea_bench.protocols.uniaxial.protocol import UniaxialProtocol, load_uniaxial
 from dea_bench.run.record import estimated_run_bytes
 
 
-def check(protocol: UniaxialProtocol, config: BenchConfig) -> ProtocolCheck:
-    """Every reason the study may not run on the bench (field, amplifier range, current monitor)."""
+def check(protocol: UniaxialProtocol, config: BenchConfig, progress: CheckProgress | None = None) -> ProtocolCheck:
+    """Every reason the study may not run on the bench (field, amplifier range, current monitor);
+    never slow (the strips' model is a closed form): `progress` hears nothing."""
     from dea_bench.protocols.uniaxial.loop import preflight_problems
 
     return ProtocolCheck(protocol, preflight_problems(protocol, config))
