@@ -91,6 +91,7 @@ def test_a_material_that_links_to_a_device_is_not_read(capsys: pytest.CaptureFix
         (["check", str(PROTOCOL), "--bench", "{p}"], "argument --bench: bench file"),
         (["report", "{p}"], "argument run_dir: run folder"),
         (["runs", "{p}"], "argument folder: runs folder"),
+        (["run", str(PROTOCOL), "--out", "{p}"], "argument --out: run folder"),
     ],
 )
 def test_an_argument_that_is_a_link_loop_says_so(

@@ -97,6 +97,8 @@ def output_dir(what: str) -> Callable[[str], Path]:
         try:
             if path.exists() and not path.is_dir():
                 raise argparse.ArgumentTypeError(f"{what} {_quoted(text)} is a file, not a folder")
+            if os.path.lexists(path) and not path.exists():  # a link to nothing, or a loop: no folder can be made there
+                raise _missing(what, text, path)
         except (OSError, ValueError) as exc:
             raise _refuse(what, text, exc) from None
         if any(len(os.fsencode(part)) > NAME_MAX for part in path.parts):
