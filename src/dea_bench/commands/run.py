@@ -7,7 +7,8 @@ a display it says so and runs on; the live-plot logic is `dea_bench.protocols.ba
 --view serves a live page on 127.0.0.1 (the latest frame with its overlay, the apex with the
 prediction, the HV trace, a Stop button that stops the run as Ctrl-C does:
 `dea_bench.protocols.balloon.live_page`) while the command runs. The
-pre-flight runs first and refuses before anything is energized. Exit 0 completed,
+pre-flight runs first and refuses before anything is energized (a slow one, the full solve,
+says so and shows its progress on stderr). Exit 0 completed,
 3 aborted (the reason printed and recorded), 2 invalid input, 1 failed or not made safe.
 """
 
@@ -19,6 +20,7 @@ import sys
 from dea_bench.commands.about import about
 from dea_bench.commands.check import print_refused
 from dea_bench.commands.paths import existing_file, output_dir
+from dea_bench.run.live import make_check_progress
 from dea_bench.safety.hv_off import OPERATOR_ACTION
 from dea_bench.session import Refused, execute_run
 
@@ -71,7 +73,15 @@ def _port(text: str) -> int:
 
 
 def _run(args: argparse.Namespace) -> int:
-    outcome = execute_run(args.protocol, args.bench, args.out, realtime=args.realtime, plot=args.plot, view=args.view)
+    outcome = execute_run(
+        args.protocol,
+        args.bench,
+        args.out,
+        realtime=args.realtime,
+        plot=args.plot,
+        view=args.view,
+        progress=make_check_progress(sys.stderr),  # a slow pre-flight says so, on stderr
+    )
     if isinstance(outcome, Refused):
         print_refused(outcome.problems, RUN_REFUSED)
         return 2
