@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
@@ -26,6 +27,7 @@ from dea_bench.core.ranges import (
 )
 from dea_bench.core.units import Duration, Fraction, Length, Pressure
 from dea_bench.core.units import Field as ElectricField
+from dea_bench.model.membrane import Membrane
 from dea_bench.protocols.common import DEFAULT_BREAKDOWN_FIELD_V_PER_M
 from dea_bench.safety.settings import RunSafety
 
@@ -288,4 +290,28 @@ def resolve_material(path: Path, specimen: SpecimenSpec) -> ResolvedModulus:
     source = f"{material_path}" + (f" ({m.source})" if m.source else "")
     return ResolvedModulus(
         m.youngs_modulus, m.youngs_modulus_uncertainty, source, m.thickness or (), m.thickness_tolerance
+    )
+
+
+def cases_of(spec: Any) -> list[Case]:
+    """The cases of a protocol file's `spec` (its `cases`, `specimen.radius` and `pressure`)
+    in run order, defaults filled in (the file's validator has checked that each has both)."""
+    out = []
+    for i, case in enumerate(spec.cases or [CaseSpec()]):
+        radius_m = case.radius if case.radius is not None else spec.specimen.radius
+        pressure_pa = case.pressure if case.pressure is not None else spec.pressure
+        assert radius_m is not None and pressure_pa is not None  # checked by the file's validator
+        label = case.label or f"a = {radius_m * 1e3:g} mm, p = {pressure_pa / 1e3:g} kPa"
+        out.append(Case(i, radius_m, pressure_pa, label))
+    return out
+
+
+def specimen_membrane(specimen: SpecimenSpec, youngs_modulus_pa: float, radius_m: float) -> Membrane:
+    """The `[specimen]` with modulus `youngs_modulus_pa` (Pa) as a Membrane clamped at `radius_m` (m)."""
+    return Membrane(
+        radius_m=radius_m,
+        thickness_m=specimen.thickness,
+        youngs_modulus_pa=youngs_modulus_pa,
+        poisson_ratio=specimen.poisson_ratio,
+        permittivity_rel=specimen.permittivity_rel,
     )

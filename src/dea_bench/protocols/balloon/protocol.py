@@ -33,9 +33,11 @@ from dea_bench.protocols.specimen import (
     SpecimenSpec,
     Step,
     Tolerances,
+    cases_of,
     material_thickness_note,
     model_names,
     resolve_material,
+    specimen_membrane,
 )
 
 
@@ -139,27 +141,12 @@ class BalloonProtocol:
         return notes
 
     def cases(self) -> list[Case]:
-        """Return the cases in run order, defaults filled in."""
-        specs = self.spec.cases or [CaseSpec()]
-        out = []
-        for i, case in enumerate(specs):
-            radius_m = case.radius if case.radius is not None else self.spec.specimen.radius
-            pressure_pa = case.pressure if case.pressure is not None else self.spec.pressure
-            assert radius_m is not None and pressure_pa is not None  # checked by ProtocolFile
-            label = case.label or f"a = {radius_m * 1e3:g} mm, p = {pressure_pa / 1e3:g} kPa"
-            out.append(Case(i, radius_m, pressure_pa, label))
-        return out
+        """The cases in run order, defaults filled in."""
+        return cases_of(self.spec)
 
     def membrane(self, radius_m: float) -> Membrane:
-        """Return the specimen as a Membrane clamped at `radius_m` (m)."""
-        specimen = self.spec.specimen
-        return Membrane(
-            radius_m=radius_m,
-            thickness_m=specimen.thickness,
-            youngs_modulus_pa=self.youngs_modulus_pa,
-            poisson_ratio=specimen.poisson_ratio,
-            permittivity_rel=specimen.permittivity_rel,
-        )
+        """The specimen as a Membrane clamped at `radius_m` (m)."""
+        return specimen_membrane(self.spec.specimen, self.youngs_modulus_pa, radius_m)
 
     def steps(self) -> list[Step]:
         """Return every step of the run in order: each case, then its voltage sequence."""

@@ -34,8 +34,10 @@ from dea_bench.protocols.specimen import (
     SpecimenSpec,
     Step,
     Tolerances,
+    cases_of,
     model_names,
     resolve_modulus,
+    specimen_membrane,
 )
 
 # The frequencies a cyclic step may ask for, Hz: DEA actuation and lifetime tests run at
@@ -216,25 +218,11 @@ class CyclicProtocol:
 
     def cases(self) -> list[Case]:
         """The cases in run order, defaults filled in."""
-        out = []
-        for i, case in enumerate(self.spec.cases or [CaseSpec()]):
-            radius_m = case.radius if case.radius is not None else self.spec.specimen.radius
-            pressure_pa = case.pressure if case.pressure is not None else self.spec.pressure
-            assert radius_m is not None and pressure_pa is not None  # checked by CyclicFile
-            label = case.label or f"a = {radius_m * 1e3:g} mm, p = {pressure_pa / 1e3:g} kPa"
-            out.append(Case(i, radius_m, pressure_pa, label))
-        return out
+        return cases_of(self.spec)
 
     def membrane(self, radius_m: float) -> Membrane:
         """The specimen as a Membrane clamped at `radius_m` (m)."""
-        specimen = self.spec.specimen
-        return Membrane(
-            radius_m=radius_m,
-            thickness_m=specimen.thickness,
-            youngs_modulus_pa=self.youngs_modulus_pa,
-            poisson_ratio=specimen.poisson_ratio,
-            permittivity_rel=specimen.permittivity_rel,
-        )
+        return specimen_membrane(self.spec.specimen, self.youngs_modulus_pa, radius_m)
 
     def cyclic_steps(self, slew_v_per_s: float = math.inf) -> list[CyclicStep]:
         """Every step in run order: each case, then the step list `repeats` times. A square's
