@@ -95,6 +95,9 @@ def test_a_square_and_a_hold_are_measured_counted_and_reported(tmp_path):
     assert summaries[1]["waveform"] == "dc" and summaries[1]["creep_m"] is not None
     kinds = [e["kind"] for e in read_events(outcome.run_dir)]
     assert kinds.index("wave_programmed") < kinds.index("wave_started") < kinds.index("wave_ended")
+    from dea_bench.protocols.balloon.rundata import summarize_run
+
+    assert summarize_run(outcome.run_dir).steps_recorded == 2  # `runs` counts steps, not frames
     report = session.make_report(outcome.run_dir)
     names = sorted(p.name for p in report.plots)
     assert names == ["apex_time.png", "cycles.png", "hysteresis.png", "monitor.png"]

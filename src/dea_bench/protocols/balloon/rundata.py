@@ -440,7 +440,10 @@ def summarize_run(run_dir: Path) -> RunSummary:
             run_id=str(data.info.get("run_id") or ""),
             status=data.short_status(),
             protocol=str(data.info.get("protocol_name") or "?"),
-            steps_recorded=len(data.rows),
+            # a cyclic run records a row per frame: its steps are the distinct step numbers
+            steps_recorded=len({r.get("step") for r in data.rows})
+            if data.info.get("kind") == "cyclic"
+            else len(data.rows),
             steps_planned=int(planned) if isinstance(planned, int) else None,
             max_abs_error_m=float(np.nanmax(np.abs(error))) if np.isfinite(error).any() else None,
             start_time=str(data.info.get("start_time") or ""),
