@@ -156,6 +156,45 @@ def test_bad_camera_hints_are_refused_naming_the_field(tmp_path, lines, field):
     assert any(field in problem for problem in problems), problems
 
 
+def test_the_cameras_lens_is_read_as_calibrate_camera_prints_it(tmp_path):
+    lines = "width = 1280\nheight = 960\nfx_px = 1100.5\ncy_px = 470.25\nk1 = -0.2\nk2 = 0.05\np1 = 0.001\n"
+    config = load_bench(write(tmp_path, f"[camera]\n{lines}[simulation]\n"))
+    lens = config.camera.lens(1280, 960)
+    assert lens is not None and (lens.fx_px, lens.fy_px, lens.cx_px, lens.cy_px) == (1100.5, 1100.5, 639.5, 470.25)
+    assert (lens.k1, lens.k2, lens.p1, lens.p2, lens.k3) == (-0.2, 0.05, 0.001, 0.0, 0.0)
+    from dea_bench.vision.hints import lens_of, resolve_hints
+
+    hints = resolve_hints(config.camera)
+    assert hints.lens_size_px == (1280, 960) and lens_of(hints, 1280, 960) == lens
+    with pytest.raises(ValueError, match="calibrated on 1280x960 frames, this frame is 640x480"):
+        lens_of(hints, 640, 480)
+
+
+@pytest.mark.parametrize(
+    "lines, problem",
+    [
+        ("k1 = -0.2", "camera.k1 = -0.2: a lens is calibrated for one frame size; give camera.width"),
+        ("width = 1280\nheight = 960\nk1 = -0.2", "camera.k1 = -0.2: the distortion coefficients are in units"),
+        ("width = 1280\nheight = 960\nfx_px = 900\ncx_px = 1500\nk1 = -0.1", "camera.cx_px = 1500.0: the principal"),
+        ("width = 1280\nheight = 960\nfx_px = 900\nk1 = 0.6\nk2 = -3", "camera.k1 = 0.6: the lens model folds over"),
+        ("k1 = 80", "camera.k1 = 80: must be at most 50"),
+        ("p2 = 1.5", "camera.p2 = 1.5: must be at most 1"),
+        ("fx_px = 0.5", "camera.fx_px = 0.5: must be at least 1"),
+        ('k3 = "big"', "camera.k3 = 'big': not a number"),
+    ],
+)
+def test_an_impossible_lens_is_refused_naming_file_field_and_value(tmp_path, lines, problem):
+    path = write(tmp_path, f"[camera]\n{lines}\n[simulation]\n")
+    problems = problems_of(path)
+    assert any(line.startswith(f"{path}: {problem}") for line in problems), problems
+
+
+def test_the_simulated_cameras_own_lens_is_checked_at_the_cameras_size(tmp_path):
+    path = write(tmp_path, "[simulation.camera]\nfx_px = 900\nk1 = 0.6\nk2 = -3\n")
+    says = "simulation.camera.k1 = 0.6: the lens model folds over within the 1280x960"
+    assert any(says in problem for problem in problems_of(path))
+
+
 @pytest.mark.parametrize("value", ["nan", "inf", "-3.0"])
 def test_nan_inf_and_negative_voltages_are_refused(tmp_path, value):
     problems = problems_of(write(tmp_path, f"[amplifier]\nmax_output_v = {value}\n[simulation]\n"))

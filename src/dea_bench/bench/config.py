@@ -13,7 +13,13 @@ from typing import TYPE_CHECKING, Annotated, Literal
 from pydantic import AfterValidator, BaseModel, Field, ValidationInfo, field_validator
 
 from dea_bench.core.addresses import placeholder_problems
-from dea_bench.core.bench_defaults import AMPLIFIER_GAIN_V_PER_V, AMPLIFIER_SLEW_RATE_V_PER_S, STAGE_METRES_PER_STEP
+from dea_bench.core.bench_defaults import (
+    AMPLIFIER_GAIN_V_PER_V,
+    AMPLIFIER_SLEW_RATE_V_PER_S,
+    CAMERA_HEIGHT_PX,
+    CAMERA_WIDTH_PX,
+    STAGE_METRES_PER_STEP,
+)
 from dea_bench.core.constants import STANDARD_GRAVITY_M_S2, WATER_DENSITY_KG_M3
 from dea_bench.core.errors import ConfigError
 from dea_bench.core.fileio import FILE_MODEL_CONFIG, load_model
@@ -25,7 +31,7 @@ from dea_bench.drivers.pressure_head import (
     TRANSDUCER_UNITS_PA,
     HeadSettings,
 )
-from dea_bench.simulators.config import SimulationConfig
+from dea_bench.simulators.config import LensFields, SimulationConfig
 
 if TYPE_CHECKING:
     pass
@@ -234,7 +240,7 @@ class TransducerConfig(_Section):
         return value
 
 
-class CameraConfig(_Section):
+class CameraConfig(LensFields):
     """`[camera]`: a device index, a stream URL, or a folder of images / a video to replay.
 
     Optional hints for a view the vision cannot decide alone (`dea_bench.vision.hints`):
@@ -243,7 +249,9 @@ class CameraConfig(_Section):
     (the rim's angle, y growing with x for a positive tilt); metres_per_pixel, the scale
     (a length per pixel, e.g. "25.4um"); elevation_rad, the camera's elevation above the
     clamp plane (negative below); distance_m, the camera's distance from the pipe's axis;
-    gamma, the camera's tone curve (edges are located in linear light).
+    gamma, the camera's tone curve (edges are located in linear light); the lens (fx_px, fy_px,
+    cx_px, cy_px, k1, k2, p1, p2, k3: `LensFields`, as `dea-bench calibrate-camera` prints them,
+    with the width and height it was calibrated at), which the vision corrects every frame for.
     """
 
     source: int | str = 0
@@ -329,6 +337,11 @@ class BenchConfig(_Section):
     def problems(self) -> list[str]:
         """Return the cross-section problems as 'field: message' lines (empty when none)."""
         problems = []
+        camera = self.camera
+        problems += camera.lens_problems("camera", (camera.width, camera.height))
+        if self.simulation is not None:
+            size = (camera.width or CAMERA_WIDTH_PX, camera.height or CAMERA_HEIGHT_PX)
+            problems += self.simulation.camera.lens_problems("simulation.camera", size)
         amp = self.amplifier
         for name, monitor in (("voltage_monitor", amp.voltage_monitor), ("current_monitor", amp.current_monitor)):
             if monitor is not None and self.meter is None:

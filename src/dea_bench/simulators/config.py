@@ -12,6 +12,7 @@ from typing import Literal, get_args
 from pydantic import BaseModel, Field, ValidationInfo, field_validator, model_validator
 
 from dea_bench.core.fileio import FILE_MODEL_CONFIG
+from dea_bench.core.lens import COEFFICIENTS, MAX_RADIAL, MAX_TANGENTIAL, Lens, LensError, lens_from
 from dea_bench.core.units import Current, Duration, Length, Pressure, PressureRate, Speed, Voltage, VoltageRate
 from dea_bench.core.units import Field as ElectricField
 
@@ -109,10 +110,56 @@ class FaultSpec(BaseModel):
         return self.instrument
 
 
-class CameraSceneConfig(BaseModel):
-    """`[simulation.camera]`: how the simulated camera renders the side view."""
+class LensFields(BaseModel):
+    """A camera's lens in OpenCV's model (`dea_bench.core.lens`), all optional: the focal
+    length fx_px, fy_px (px; fy_px defaults to fx_px), the principal point cx_px, cy_px (px,
+    OpenCV's pixel coordinates; default the frame's centre) and the distortion coefficients
+    k1, k2, p1, p2, k3 (dimensionless), as `dea-bench calibrate-camera` prints them."""
 
     model_config = FILE_MODEL_CONFIG
+
+    fx_px: float | None = Field(default=None, ge=1.0, le=1e6, allow_inf_nan=False)
+    fy_px: float | None = Field(default=None, ge=1.0, le=1e6, allow_inf_nan=False)
+    cx_px: float | None = Field(default=None, ge=-0.5, le=20_000, allow_inf_nan=False)
+    cy_px: float | None = Field(default=None, ge=-0.5, le=20_000, allow_inf_nan=False)
+    k1: float | None = Field(default=None, ge=-MAX_RADIAL, le=MAX_RADIAL, allow_inf_nan=False)
+    k2: float | None = Field(default=None, ge=-MAX_RADIAL, le=MAX_RADIAL, allow_inf_nan=False)
+    p1: float | None = Field(default=None, ge=-MAX_TANGENTIAL, le=MAX_TANGENTIAL, allow_inf_nan=False)
+    p2: float | None = Field(default=None, ge=-MAX_TANGENTIAL, le=MAX_TANGENTIAL, allow_inf_nan=False)
+    k3: float | None = Field(default=None, ge=-MAX_RADIAL, le=MAX_RADIAL, allow_inf_nan=False)
+
+    @property
+    def distorts(self) -> bool:
+        """True when a distortion coefficient other than 0 is given."""
+        return any(getattr(self, name) not in (None, 0.0) for name in COEFFICIENTS)
+
+    def lens(self, width_px: int, height_px: int) -> Lens | None:
+        """The lens for frames of width x height px (None: no distortion given); LensError if impossible."""
+        return lens_from(self, width_px, height_px)
+
+    def lens_problems(self, section: str, size_px: tuple[int | None, int | None]) -> list[str]:
+        """'section.field = VALUE: message' for a lens no camera of frames size_px (w, h) has."""
+        if not self.distorts:
+            return []
+        width, height = size_px
+        if width is None or height is None:
+            first = next(name for name in COEFFICIENTS if getattr(self, name) not in (None, 0.0))
+            return [
+                f"{section}.{first} = {getattr(self, first)!r}: a lens is calibrated for one frame size; give"
+                f" {section}.width and {section}.height (as `dea-bench calibrate-camera` prints them)"
+            ]
+        try:
+            self.lens(width, height)
+        except LensError as exc:
+            return [f"{section}.{exc}"]
+        return []
+
+
+class CameraSceneConfig(LensFields):
+    """`[simulation.camera]`: how the simulated camera renders the side view. The lens fields
+    (`LensFields`) are the true lens the frames are drawn through; without them the camera
+    draws the bench's [camera] lens, when that section gives one (a dry run then rehearses the
+    vision's correction)."""
 
     metres_per_pixel: Length = Field(default=50e-6, ge=1e-7, le=1e-2)
     noise_std: float = Field(default=2.0, ge=0, le=255, description="grey-level noise sigma")
