@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING, Any, Literal
 
 from dea_bench.core.bench_defaults import CAMERA_HEIGHT_PX, CAMERA_WIDTH_PX
 from dea_bench.core.clock import Clock
+from dea_bench.core.lens import Lens
 from dea_bench.model.membrane import Membrane
 from dea_bench.simulators.afg import SimulatedAFG3000
 from dea_bench.simulators.camera import SimulatedCamera
@@ -115,6 +116,16 @@ def monitor_wiring(config: Any) -> MonitorWiring:
     )
 
 
+def true_lens(scene: Any, camera_section: Any, size_px: tuple[int, int]) -> Lens | None:
+    """The lens the simulated camera draws: [simulation.camera]'s, else the bench's [camera]'s
+    (the camera the bench file describes), else None (an ideal lens)."""
+    for section in (scene, camera_section):
+        if section is not None and getattr(section, "distorts", False):
+            lens: Lens | None = section.lens(*size_px)
+            return lens
+    return None
+
+
 def start_simulated_bench(
     config: BenchConfig | Any | None,
     clock: Clock,
@@ -139,11 +150,16 @@ def start_simulated_bench(
         unit_id=str(_section_value(transducer_section, ("unit_id",), "A")),
     )
     camera_section = getattr(config, "camera", None)
+    size_px = (
+        int(_section_value(camera_section, ("width", "width_px"), CAMERA_WIDTH_PX)),
+        int(_section_value(camera_section, ("height", "height_px"), CAMERA_HEIGHT_PX)),
+    )
     camera = SimulatedCamera(
         plant,
         clock,
-        width_px=int(_section_value(camera_section, ("width", "width_px"), CAMERA_WIDTH_PX)),
-        height_px=int(_section_value(camera_section, ("height", "height_px"), CAMERA_HEIGHT_PX)),
+        width_px=size_px[0],
+        height_px=size_px[1],
+        lens=true_lens(plant.settings.sim.camera, camera_section, size_px),
     )
     relay_unit = None
     scpi_devices: list[tuple[str, Any]] = [("function_generator", generator), ("meter", meter)]
@@ -181,7 +197,7 @@ def start_simulated_bench(
         # A camera of its own, rendering on demand: no bench time passes per frame.
         scene = camera.scene.model_copy(update={"frame_interval_s": 0.0})
         stream_camera = SimulatedCamera(
-            plant, clock, width_px=camera.size_px[0], height_px=camera.size_px[1], scene=scene
+            plant, clock, width_px=camera.size_px[0], height_px=camera.size_px[1], scene=scene, lens=camera.lens
         )
         try:
             stream = MjpegServer(stream_camera, fps=camera_fps).start()

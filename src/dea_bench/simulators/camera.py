@@ -7,18 +7,22 @@ drawn once per true state of the membrane and kept; every frame then gets its ow
 sensor noise (a window of one noise field drawn once: `NoiseBank`) and compression
 (`expose`). So the frames of one step share one apex noise draw (the dome's scatter
 from step to step) and differ by their sensor noise, and a five-frame step costs one
-rendering. Faults: camera_loss ends the frames.
+rendering. A lens (`dea_bench.core.lens`: [simulation.camera]'s, else the bench's
+[camera]'s) distorts the scene as the real camera's would: the scene is drawn whole and
+resampled through the lens (`LensWarp`). Faults: camera_loss ends the frames.
 """
 
 from __future__ import annotations
 
 import logging
 
+import cv2
 import numpy as np
 
 from dea_bench.core.bench_defaults import CAMERA_HEIGHT_PX, CAMERA_WIDTH_PX
 from dea_bench.core.clock import Clock
 from dea_bench.core.errors import InstrumentError
+from dea_bench.core.lens import Lens
 from dea_bench.drivers.camera import Frame
 from dea_bench.simulators.config import CameraSceneConfig
 from dea_bench.simulators.plant import Plant
@@ -35,8 +39,28 @@ from dea_bench.simulators.scene import (
 log = logging.getLogger(__name__)
 
 
+class LensWarp:
+    """Draw a scene through a lens: each pixel of the camera's frame shows the scene where the
+    lens takes it from (`Lens.undistort` of the pixel; maps made once, bilinear)."""
+
+    def __init__(self, lens: Lens, width_px: int, height_px: int) -> None:
+        self.lens = lens
+        v, u = np.mgrid[0:height_px, 0:width_px].astype(np.float64)
+        ideal_u, ideal_v = lens.undistort(u.ravel(), v.ravel())
+        self.map_xy, self.map_fraction = cv2.convertMaps(
+            ideal_u.reshape(u.shape).astype(np.float32), ideal_v.reshape(v.shape).astype(np.float32), cv2.CV_16SC2
+        )
+
+    def __call__(self, scene: np.ndarray) -> np.ndarray:
+        """The camera's frame of an ideal (undistorted) scene of the same size."""
+        return np.asarray(
+            cv2.remap(scene, self.map_xy, self.map_fraction, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        )
+
+
 class SimulatedCamera:
-    """A camera (the drivers' Camera protocol) looking at the plant's membrane from the side."""
+    """A camera (the drivers' Camera protocol) looking at the plant's membrane from the side,
+    through `lens` when given (None: an ideal lens)."""
 
     def __init__(
         self,
@@ -46,6 +70,7 @@ class SimulatedCamera:
         width_px: int = CAMERA_WIDTH_PX,
         height_px: int = CAMERA_HEIGHT_PX,
         scene: CameraSceneConfig | None = None,
+        lens: Lens | None = None,
     ) -> None:
         self._plant = plant
         self._clock = clock
@@ -61,6 +86,8 @@ class SimulatedCamera:
         self._clean_apex_px: float | None = None  # the apex (px) the scene above was drawn with
         self._work: np.ndarray | None = None  # scratch for each frame's noise
         self._noise: NoiseBank | None = None  # every frame's sensor noise, drawn once
+        self.lens = lens if lens is not None and not lens.identity else None
+        self._warp = LensWarp(self.lens, *self.size_px) if self.lens is not None else None
 
     @property
     def metres_per_pixel(self) -> float:
@@ -137,6 +164,8 @@ class SimulatedCamera:
                 rng=rng,
                 rows=window,
             )
+            if self._warp is not None:  # through the lens: the whole scene, resampled
+                clean = self._warp(clean)
             if window is None or self._clean is None:
                 self._clean = clean
             else:  # the rows the new and the old dome touch, blurred; the rest is as it was
@@ -146,11 +175,11 @@ class SimulatedCamera:
 
     def _changed_rows(self, apex_px: float) -> tuple[tuple[int, int] | None, tuple[int, int]]:
         """Return (rows to render, rows to paste) for a new state of apex `apex_px` (px), or
-        (None, all rows) for the first scene: a new dome changes only the rows it or the old
+        (None, all rows) for the first scene or through a lens: a new dome changes only the rows it or the old
         one touches (`dome_rows`), and the blur spreads that by its margin; the window
         rendered is one margin wider again, so the rows pasted are the whole frame's."""
         height_px = self.size_px[1]
-        if self._clean is None or self._clean_apex_px is None:
+        if self._clean is None or self._clean_apex_px is None or self._warp is not None:
             return None, (0, height_px)
         rows = [
             dome_rows(

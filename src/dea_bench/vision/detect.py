@@ -20,6 +20,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
 
+from dea_bench.core.lens import Lens
 from dea_bench.vision import blur, edges, locate, perspective
 from dea_bench.vision.profile import (
     ApexFit,
@@ -68,7 +69,8 @@ class Setting:
     offset_px: the region's (x, y) in the frame; frame_width_px: the frame's width (the
     rim row is reported at its middle column); rim_hint: the rim from the bench file;
     reference: the reference frame's region, gray; known_rim: the rim of the previous
-    frame (so that a vanished dome is "no_dome", not "no_rim").
+    frame (so that a vanished dome is "no_dome", not "no_rim"); lens: the lens the frame is
+    corrected for (the image measured is the corrected one), or None.
     """
 
     pipe_radius_m: float
@@ -84,6 +86,7 @@ class Setting:
     camera_distance_m: float | None = None
     elevation_hint_rad: float | None = None
     gamma: float | None = None
+    lens: Lens | None = None
 
     def border(self, side: str) -> str:
         """Name the border the dome ran into: of the frame, or of the region of interest."""
@@ -700,7 +703,7 @@ def _geometry(
 ) -> Geometry:
     """The overlay's geometry (coordinates of the searched region, and its offset)."""
     feet = (footprint.left_u_px, footprint.right_u_px) if footprint is not None else None
-    return Geometry(rim, x + 0.5, y, apex, feet, setting.offset_px, setting.roi_px)
+    return Geometry(rim, x + 0.5, y, apex, feet, setting.offset_px, setting.roi_px, setting.lens)
 
 
 def _track(
@@ -748,6 +751,7 @@ def _track(
         scale_source=result.scale_source,
         footprint_px=result.footprint_px,
         feet_u_px=(footprint.left_u_px, footprint.right_u_px) if footprint is not None else None,
+        lens=setting.lens,
     )
 
 

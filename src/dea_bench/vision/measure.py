@@ -16,14 +16,16 @@ from __future__ import annotations
 import logging
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
 
+from dea_bench.core.lens import Lens
 from dea_bench.vision import edges, track
 from dea_bench.vision.detect import Setting, detect
-from dea_bench.vision.hints import ViewHints, fit_roi, resolve_hints
+from dea_bench.vision.hints import ViewHints, fit_roi, lens_of, resolve_hints
+from dea_bench.vision.lens import correction
 from dea_bench.vision.result import NO_DOME_PX, QUALITIES, Geometry, ProfileMeasurement, Track
 from dea_bench.vision.rim import line_from_hint
 
@@ -48,6 +50,15 @@ class Reference:
     """A frame of the same view without the dome (zero pressure, or before filling), gray."""
 
     gray: np.ndarray
+    _corrected: dict[Lens, np.ndarray] = field(default_factory=dict, compare=False, repr=False)
+
+    def corrected(self, lens: Lens | None) -> np.ndarray:
+        """The reference corrected for `lens` (made once per lens), or as it is without one."""
+        if lens is None:
+            return self.gray
+        if lens not in self._corrected:
+            self._corrected[lens] = correction(lens, self.gray.shape[1], self.gray.shape[0]).frame(self.gray)
+        return self._corrected[lens]
 
 
 def calibrate_reference(image: np.ndarray, *, pipe_radius_m: float | None = None) -> Reference | None:
@@ -82,9 +93,11 @@ def measure_frame(
     reference: a frame of the same view without the dome (or its `calibrate_reference`).
     roi_px (x0, y0, x1, y1), rim_row_px (the rim's row at the frame's middle column),
     tilt_rad: what the bench knows of its view; `hints` gives any of these (and
-    metres_per_pixel) as attributes, e.g. the bench file's CameraConfig; keyword values
-    win. previous: the previous frame's measurement of the same series (tracking).
-    Raises ValueError for a bad argument, never for an unmeasurable frame.
+    metres_per_pixel, the camera's elevation, distance, tone curve and lens) as attributes,
+    e.g. the bench file's CameraConfig; keyword values win. With a lens the frame is
+    corrected first (vision/lens.py): every pixel position taken and reported is the
+    corrected frame's. previous: the previous frame's measurement of the same series
+    (tracking). Raises ValueError for a bad argument, never for an unmeasurable frame.
     """
     setting, region_image = _setting(
         image, pipe_radius_m, metres_per_pixel, reference, profile_points, roi_px, rim_row_px, tilt_rad, hints
@@ -94,9 +107,14 @@ def measure_frame(
     last = previous.track if previous is not None else None
     if track.usable(last, setting):
         assert last is not None
-        measured = track.measure_tracked(region_image, last, setting)
+        tracked_image = region_image
+        if setting.lens is not None:  # only the boxes the track reads are corrected
+            tracked_image = _corrected_region(image, setting, last)
+        measured = track.measure_tracked(tracked_image, last, setting)
         if measured is not None:
             return measured
+    if setting.lens is not None:
+        region_image = _corrected_region(image, setting)
     same_view = last is not None and last.image_shape == setting.image_shape and last.roi_px == setting.roi_px
     if same_view:
         assert last is not None
@@ -134,6 +152,7 @@ def _setting(
     array = np.asarray(image)
     if array.ndim not in (2, 3) or array.shape[0] == 0 or array.shape[1] == 0:
         raise ValueError(f"image of shape {array.shape} is neither grayscale nor BGR")
+    lens = lens_of(view, array.shape[1], array.shape[0])
     roi = fit_roi(view.roi_px, array.shape)
     x0, y0, x1, y1 = roi if roi is not None else (0, 0, array.shape[1], array.shape[0])
     region = array[y0:y1, x0:x1]
@@ -147,7 +166,7 @@ def _setting(
                 else f"is {ref.gray.shape[1]}x{ref.gray.shape[0]} px, not the frame's size"
             )
             return ProfileMeasurement("bad_reference", detail=f"the reference frame {why}"), region
-        reference_region = ref.gray[y0:y1, x0:x1]
+        reference_region = ref.corrected(lens)[y0:y1, x0:x1]
     rim_hint = None
     if view.rim_row_px is not None:
         rim_hint = line_from_hint(view.rim_row_px - y0, view.tilt_rad or 0.0, array.shape[1] / 2.0 - x0)
@@ -164,8 +183,27 @@ def _setting(
         camera_distance_m=view.distance_m,
         elevation_hint_rad=view.elevation_rad,
         gamma=view.gamma,
+        lens=lens,
     )
     return setting, region
+
+
+def _corrected_region(image: np.ndarray, setting: Setting, last: Track | None = None) -> np.ndarray:
+    """The searched region of the frame corrected for the setting's lens: whole, or (given the
+    track it is measured from) only the boxes the track reads (track.read_boxes)."""
+    assert setting.lens is not None
+    array = np.asarray(image)
+    height, width = array.shape[:2]
+    fix = correction(setting.lens, width, height)
+    x0, y0 = setting.offset_px
+    if setting.roi_px is not None:
+        x1, y1 = setting.roi_px[2], setting.roi_px[3]
+    else:
+        x1, y1 = width, height
+    if last is None:
+        return fix.frame(edges.to_gray(array))[y0:y1, x0:x1]
+    boxes = [(r0 + y0, r1 + y0, c0 + x0, c1 + x0) for r0, r1, c0, c1 in track.read_boxes(last, (y1 - y0, x1 - x0))]
+    return fix.boxes(array, boxes)[y0:y1, x0:x1]
 
 
 def measure_frames(

@@ -14,6 +14,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from dea_bench.vision.lens import corrected
 from dea_bench.vision.result import ProfileMeasurement
 
 _RIM = (255, 200, 0)  # BGR: light blue
@@ -34,8 +35,11 @@ _ONE = 1 << _SHIFT
 
 
 def draw_overlay(image: np.ndarray, measurement: ProfileMeasurement) -> np.ndarray:
-    """Return a BGR copy of `image` (gray or BGR) with the measurement drawn on it."""
+    """Return a BGR copy of `image` (gray or BGR) with the measurement drawn on it (on the frame
+    corrected for the lens, when the measurement was made on that: every position is its)."""
     array = np.asarray(image)
+    if measurement.geometry is not None and measurement.geometry.lens is not None:
+        array = corrected(array, measurement.geometry.lens)
     if array.ndim == 2:
         canvas = cv2.cvtColor(array.astype(np.uint8), cv2.COLOR_GRAY2BGR)
     else:

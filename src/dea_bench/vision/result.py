@@ -27,6 +27,7 @@ from typing import Any
 
 import numpy as np
 
+from dea_bench.core.lens import Lens
 from dea_bench.vision.perspective import Elevation
 from dea_bench.vision.profile import ApexFit
 from dea_bench.vision.rim import RimLine
@@ -43,7 +44,8 @@ class Geometry:
     rim: the rim line; edge_x_px / edge_y_px: the dome's top edge points used; apex: the
     fitted top (rim coordinates); feet_u_px: where the footprint meets the rim (along the
     rim, left and right), when measured; offset_px: the region's (x, y) in the frame;
-    roi_px: the region searched, when not the whole frame.
+    roi_px: the region searched, when not the whole frame; lens: the lens the frame was
+    corrected for (every position here is the corrected frame's), or None.
     """
 
     rim: RimLine
@@ -53,6 +55,7 @@ class Geometry:
     feet_u_px: tuple[float, float] | None
     offset_px: tuple[int, int]
     roi_px: tuple[int, int, int, int] | None
+    lens: Lens | None = None
 
     @property
     def frame_rim(self) -> RimLine:
@@ -95,7 +98,7 @@ class Track:
     a sweep goes on the way it went). top_step: the edge's step at the top (grey levels):
     much less or more later means something came in front of it. check_x_px / check_y_px:
     the dome's foot, re-measured to see that the
-    view did not move. image_shape and roi_px must match for the track to be used.
+    view did not move. image_shape, roi_px and lens must match for the track to be used.
     """
 
     image_shape: tuple[int, ...]
@@ -117,6 +120,7 @@ class Track:
     footprint_px: float | None
     feet_u_px: tuple[float, float] | None
     elevation: Elevation | None = None  # the camera's elevation: the apex is corrected for it
+    lens: Lens | None = None  # the lens the frames are corrected for
 
 
 @dataclass(frozen=True)

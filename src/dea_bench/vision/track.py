@@ -22,6 +22,7 @@ from dea_bench.vision.profile import fit_apex
 from dea_bench.vision.result import NO_DOME_PX, Geometry, ProfileMeasurement, Track
 
 _MAX_FOOT_SHIFT_PX = 0.5  # the foot moved more than this: the camera moved, start again
+_FOOT_HALF_PX = 8  # the foot is re-measured within this of where it was
 _MIN_VALID_SHARE = 0.7  # of the top columns that must show the edge
 MAX_STEP_PX = 30.0  # a larger change between frames is a new state: measured from scratch
 _TOP_STEP_CHANGE = (0.75, 1.33)  # the top's edge step against the first frame's (auto exposure: +-10 %)
@@ -36,6 +37,7 @@ def usable(track: Track | None, setting: Setting) -> bool:
         and setting.profile_points == 0
         and (setting.metres_per_pixel is None or track.scale_source == "given")
         and (setting.rim_hint is None or track.rim_method == "given")
+        and track.lens == setting.lens
     )
 
 
@@ -95,7 +97,7 @@ def measure_tracked(image: np.ndarray, track: Track, setting: Setting) -> Profil
         elevation_std_rad=track.elevation.elevation_std_rad if track.elevation is not None else None,
         tracked=True,
         detail="" if mpp is not None else "no scale: the series started without one",
-        geometry=Geometry(rim, xv + 0.5, yv, raw, track.feet_u_px, setting.offset_px, setting.roi_px),
+        geometry=Geometry(rim, xv + 0.5, yv, raw, track.feet_u_px, setting.offset_px, setting.roi_px, setting.lens),
         track=replace(
             track,
             top_y_px=np.interp(x, xv, yv),
@@ -105,11 +107,37 @@ def measure_tracked(image: np.ndarray, track: Track, setting: Setting) -> Profil
     )
 
 
+def read_boxes(track: Track, shape: tuple[int, ...]) -> list[tuple[int, int, int, int]]:
+    """The boxes (row0, row1, col0, col1; ends exclusive) of a region of `shape` that
+    `measure_tracked` reads: the foot's check columns and the top's band (as column_edges
+    takes them, 2 px wider). A frame corrected for its lens needs only these corrected."""
+    height, width = shape[0], shape[1]
+    step = float(np.clip(track.apex_step_px, -MAX_STEP_PX, MAX_STEP_PX))
+    guess = track.top_y_px - step * math.cos(track.rim.tilt_rad)
+    searches = [(track.top_x_px, guess, track.half_px + int(math.ceil(abs(step))))]
+    if track.check_x_px.size:
+        searches.append((track.check_x_px, track.check_y_px, _FOOT_HALF_PX))
+    boxes = []
+    for x, guess, half in searches:
+        if x.size == 0:
+            continue
+        span = 2 * half + 1
+        rows = np.rint(guess).astype(np.int64)
+        r0 = max(0, min(int(rows.min()) - half, height - span) - 2)
+        r1 = min(height, int(rows.max()) + half + 3)
+        c0 = max(0, int(x.min()) - edges.SMOOTH_COLUMNS - 2)
+        c1 = min(width, int(x.max()) + edges.SMOOTH_COLUMNS + 3)
+        boxes.append((r0, r1, c0, c1))
+    return boxes
+
+
 def _foot_in_place(image: np.ndarray, track: Track) -> bool:
     """Re-measure the dome's foot at the track's check columns: True when it did not move."""
     if track.check_x_px.size == 0:
         return True
-    y, strength, whole = edges.column_edges(image, track.check_x_px, track.check_y_px, 8, darker_below=False)
+    y, strength, whole = edges.column_edges(
+        image, track.check_x_px, track.check_y_px, _FOOT_HALF_PX, darker_below=False
+    )
     good = whole & (strength > 0.25 * track.contrast)
     if np.count_nonzero(good) < 0.6 * track.check_x_px.size:
         return False

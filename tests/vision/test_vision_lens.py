@@ -1,0 +1,133 @@
+"""The camera's lens (issue 26): the simulated camera draws it, the vision takes it out of the
+frame before measuring (`dea_bench.vision.lens`), tracked frames correct only what they read."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from dea_bench.benchmarks.scenegen import make_stage, random_view
+from dea_bench.core.lens import LENS_FIELDS, Lens
+from dea_bench.vision import ViewHints, measure_frame
+from dea_bench.vision import track as track_module
+from dea_bench.vision.lens import corrected
+from dea_bench.vision.overlay import draw_overlay
+
+RADIUS_M = 16e-3
+# A webcam-like lens on the simulated camera's 1280 x 960 frames: barrel, a little decentred.
+LENS = {"fx_px": 1100.0, "cx_px": 645.0, "cy_px": 470.0, "k1": -0.22, "k2": 0.08, "p1": 0.0015, "p2": -0.001}
+
+
+def _simulated_frame(config: dict) -> tuple[np.ndarray, float, object]:
+    """One frame of the simulated bench of `config` at 1.37 kPa, its true apex (m) and [camera]."""
+    from dea_bench.bench.config import BenchConfig
+    from dea_bench.bench.open import open_bench
+    from dea_bench.core.clock import VirtualClock
+    from dea_bench.model import Membrane
+
+    bench_config = BenchConfig.model_validate(config)
+    assert bench_config.problems() == []
+    clock = VirtualClock()
+    bench = open_bench(bench_config, clock, Membrane(radius_m=RADIUS_M, thickness_m=100e-6, youngs_modulus_pa=0.8e6))
+    try:
+        bench.pressure_head.set_pressure_pa(1370.0, clock)
+        image = bench.camera.grab().image
+        assert bench.plant is not None
+        return image, bench.plant.apex_m, bench_config.camera
+    finally:
+        bench.make_safe()
+        bench.close()
+
+
+def test_a_distorting_lens_uncorrected_is_off_and_corrected_is_within_the_uncertainty() -> None:
+    # The simulated camera draws the lens of [simulation.camera]; the vision does not know it.
+    image, apex_m, camera = _simulated_frame({"simulation": {"apex_noise_m": 0.0, "camera": LENS}})
+    wrong = measure_frame(image, pipe_radius_m=RADIUS_M, hints=camera)
+    assert wrong.quality == "ok" and wrong.apex_deflection_m is not None and wrong.apex_uncertainty_m is not None
+    off_m = wrong.apex_deflection_m - apex_m
+    assert abs(off_m) > 1.0 * 50e-6 and abs(off_m) > 4.0 * wrong.apex_uncertainty_m  # measurably off
+    # The bench's [camera] gives the lens: the simulated camera draws it, the vision takes it out.
+    camera_lens = {"width": 1280, "height": 960, **LENS}
+    image, apex_m, camera = _simulated_frame({"camera": camera_lens, "simulation": {"apex_noise_m": 0.0}})
+    right = measure_frame(image, pipe_radius_m=RADIUS_M, hints=camera)
+    assert right.quality == "ok", right.detail
+    assert right.apex_deflection_m is not None and right.apex_uncertainty_m is not None
+    assert abs(right.apex_deflection_m - apex_m) <= 2.0 * right.apex_uncertainty_m
+    assert right.geometry is not None and right.geometry.lens is not None
+
+
+def _pinhole(seed: int, k1: float, centre_col: float) -> tuple:
+    rng = np.random.default_rng(seed)
+    view = random_view(rng, (1280, 960), camera="pinhole", k1=k1, centre_col=centre_col)
+    stage = make_stage(view, rng)
+    # scenegen's lens: r -> r (1 + k1 (r / half diagonal)^2) about the frame's centre.
+    hints = ViewHints(fx_px=math.hypot(640.0, 480.0), cx_px=639.5, cy_px=479.5, k1=k1)
+    return view, stage, rng, hints
+
+
+@pytest.mark.parametrize("seed, k1, centre_col", [(1, 0.09, 0.35), (2, -0.09, 0.65), (3, 0.06, 0.6)])
+def test_the_real_cameras_distortion_given_is_taken_out(seed: int, k1: float, centre_col: float) -> None:
+    view, stage, rng, hints = _pinhole(seed, k1, centre_col)
+    image, truth = stage.frame(rng)
+    m = measure_frame(image, pipe_radius_m=view.pipe_radius_m, hints=hints)
+    assert m.quality == "ok", m.detail
+    assert m.apex_deflection_m is not None and m.apex_uncertainty_m is not None
+    error_px = (m.apex_deflection_m - truth.apex_m) / truth.metres_per_pixel
+    assert abs(error_px) <= 3.0 * m.apex_uncertainty_m / truth.metres_per_pixel + 0.3
+
+
+def test_a_tracked_frame_corrects_only_what_it_reads_and_measures_as_the_whole_corrected_frame() -> None:
+    view, stage, rng, hints = _pinhole(5, -0.08, 0.4)
+    frames = [stage.frame(rng, view.apex_m * (1.0 + 0.004 * i))[0] for i in range(3)]
+    first = measure_frame(frames[0], pipe_radius_m=view.pipe_radius_m, hints=hints)
+    assert first.quality == "ok" and first.track is not None and first.track.lens is not None
+    second = measure_frame(frames[1], pipe_radius_m=view.pipe_radius_m, hints=hints, previous=first)
+    assert second.tracked and second.quality == "ok"
+    lens = first.track.lens
+    from dea_bench.vision.measure import _setting
+
+    setting, _ = _setting(frames[1], view.pipe_radius_m, None, None, 0, None, None, None, hints)
+    whole = track_module.measure_tracked(corrected(frames[1], lens), first.track, setting)
+    assert whole is not None and whole.apex_px == second.apex_px
+    # Without the lens the same frames measure otherwise (the correction is in effect).
+    plain = measure_frame(frames[0], pipe_radius_m=view.pipe_radius_m)
+    assert plain.apex_px is not None and first.apex_px is not None and abs(plain.apex_px - first.apex_px) > 0.2
+    # A track made without the lens is not used with it (its positions are the raw frame's).
+    assert not measure_frame(frames[1], pipe_radius_m=view.pipe_radius_m, hints=hints, previous=plain).tracked
+
+
+def test_the_overlay_of_a_corrected_measurement_is_drawn_on_the_corrected_frame() -> None:
+    view, stage, rng, hints = _pinhole(1, 0.09, 0.35)
+    image, _ = stage.frame(rng)
+    m = measure_frame(image, pipe_radius_m=view.pipe_radius_m, hints=hints)
+    assert m.geometry is not None and m.geometry.lens is not None
+    plain = replace(m, geometry=replace(m.geometry, lens=None))
+    assert np.array_equal(draw_overlay(image, m), draw_overlay(corrected(image, m.geometry.lens), plain))
+
+
+def test_the_simulated_camera_draws_its_own_lens_else_the_benchs() -> None:
+    from dea_bench.bench.config import BenchConfig
+    from dea_bench.simulators.bench import true_lens
+
+    own = {"fx_px": 900.0, "k1": -0.1}
+    config = BenchConfig.model_validate(
+        {"camera": {"width": 1280, "height": 960, **LENS}, "simulation": {"camera": own}}
+    )
+    assert config.simulation is not None
+    assert true_lens(config.simulation.camera, config.camera, (1280, 960)) == Lens(900.0, 900.0, 639.5, 479.5, k1=-0.1)
+    bench_lens = true_lens(BenchConfig.model_validate({"simulation": {}}).camera, config.camera, (1280, 960))
+    assert bench_lens is not None and bench_lens.k1 == LENS["k1"] and bench_lens.cx_px == LENS["cx_px"]
+    assert true_lens(config.simulation.camera.model_copy(update={"k1": None}), None, (1280, 960)) is None
+
+
+def test_a_lens_for_another_frame_size_or_without_its_focal_length_is_a_bad_argument() -> None:
+    view, stage, rng, hints = _pinhole(1, 0.09, 0.35)
+    image, _ = stage.frame(rng)
+    with pytest.raises(ValueError, match="calibrated on 640x480 frames"):
+        measure_frame(image, pipe_radius_m=view.pipe_radius_m, hints=replace(hints, lens_size_px=(640, 480)))
+    with pytest.raises(ValueError, match="give fx_px"):
+        measure_frame(image, pipe_radius_m=view.pipe_radius_m, hints=replace(hints, fx_px=None))
+    assert set(LENS_FIELDS) <= set(ViewHints.__dataclass_fields__)
