@@ -26,6 +26,7 @@ COMMANDS = {
     "predict": ("predict", "predict the dome for a pressure and voltage"),
     "fit-modulus": ("fit_modulus", "fit Young's modulus to uniaxial test data"),
     "measure": ("measure", "measure the dome's apex (and profile) in side-view images"),
+    "calibrate-camera": ("calibrate_camera", "fit the camera's lens distortion to checkerboard frames"),
     "check": ("check", "validate a protocol and run the pre-flight safety check"),
     "run": ("run", "run a protocol (default: on the built-in simulated bench)"),
     "report": ("report", "plot a recorded run and summarise its errors"),
@@ -69,7 +70,7 @@ def build_parser(argv: Sequence[str] | None = None) -> Parser:
     )
     parser.add_argument("-v", "--verbose", action="count", default=0, help="more log output")
     parser.add_argument("--version", action="version", version=f"dea-bench {__version__}")
-    subparsers = parser.add_subparsers(dest="command", required=True, parser_class=Parser)
+    subparsers = parser.add_subparsers(dest="command", required=True, parser_class=Parser, metavar="COMMAND")
     chosen = None if argv is None else next((word for word in argv if word in COMMANDS), "")
     for name, (module_name, help_text) in COMMANDS.items():
         if chosen is None or name == chosen:

@@ -175,3 +175,31 @@ def test_hints_from_the_options_and_from_a_bench_file(tmp_path: Path, frames, ca
     assert main([*argv, "--tilt", "0.01"]) == 2
     assert "--rim-row" in capsys.readouterr().err
     assert main([*argv, "--roi", "1,2,3"]) == 2
+
+
+def test_the_bench_files_lens_corrects_the_frames(tmp_path, capsys) -> None:
+    import math
+
+    from dea_bench.benchmarks.scenegen import make_stage, random_view
+
+    rng = np.random.default_rng(2)
+    view = random_view(rng, (1280, 960), camera="pinhole", k1=-0.09, centre_col=0.65)
+    image, truth = make_stage(view, rng).frame(rng)
+    frame = tmp_path / "frame.png"
+    cv2.imwrite(str(frame), image)
+    bench = tmp_path / "bench.toml"
+    half_diagonal = math.hypot(640.0, 480.0)  # scenegen's lens, in OpenCV's model
+    bench.write_text(f"[camera]\nwidth = 1280\nheight = 960\nfx_px = {half_diagonal}\nk1 = -0.09\n[simulation]\n")
+    radius = f"{view.pipe_radius_m * 1e3:g}mm"
+    results = []
+    for extra in ([], ["--bench", str(bench), "--overlay", str(tmp_path / "overlay.png")]):
+        assert main(["measure", str(frame), "--pipe-radius", radius, "--json", *extra]) == 0
+        results.append(json.loads(capsys.readouterr().out))
+    plain, corrected = results
+    assert corrected["quality"] == "ok", corrected["detail"]
+    error_px = abs(corrected["apex_deflection_m"] - truth.apex_m) / truth.metres_per_pixel
+    assert error_px < 0.5
+    # Uncorrected, the lens makes the dome lopsided (flagged) or its apex measurably off.
+    if plain["quality"] == "ok":
+        assert abs(plain["apex_deflection_m"] - truth.apex_m) / truth.metres_per_pixel > error_px + 0.5
+    assert cv2.imread(str(tmp_path / "overlay.png")).shape == (960, 1280, 3)

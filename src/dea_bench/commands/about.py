@@ -55,6 +55,27 @@ exit codes:
 the scale in m/px, the quality flag per image (--json: SI).
 """,
     ),
+    "calibrate-camera": (
+        "Fit the camera's lens (focal length, principal point, radial and tangential distortion "
+        "k1, k2, p1, p2, k3: OpenCV's model) to frames of a flat checkerboard, and print the "
+        "[camera] lines to paste into the bench file; the vision then corrects every frame for it.",
+        f"""\
+{UNITS} --board counts the board's inner corners (a board of 10x7 squares has 9x6). Take
+10-20 frames at the size the camera measures at, the board tilted by up to ~30 degrees
+and moved so that, between the frames, it reaches every part of the frame, the corners
+most of all (where the distortion is largest). Printed: the frame size, fx_px, fy_px,
+cx_px, cy_px (px, OpenCV's pixel coordinates) and k1, k2, p1, p2, k3, with the fit's
+reprojection error in px (--json: the same numbers, px and m). An image without the board
+is left out, with a warning.
+
+exit codes:
+  0   fitted: the [camera] lines were printed
+  2   an image is missing, unreadable or of another size than the first, or --board or
+      --square is wrong
+  1   the board is in fewer than 3 images, the fit misses its corners by more than 1 px,
+      or the lens it gives folds over within the frame (more views near the corners)
+{COMMON_CODES}""",
+    ),
     "check": (
         "Validate a protocol (and bench file) and run the pre-flight safety check: every step "
         "with its setpoint and prediction, every problem listed, nothing opened or energized.",

@@ -13,6 +13,7 @@ import numpy as np
 from dea_bench.commands.about import about, measure_epilog
 from dea_bench.commands.paths import existing_file
 from dea_bench.core.errors import UsageError
+from dea_bench.core.lens import LENS_FIELDS
 from dea_bench.core.ranges import RADIUS_RANGE_M
 from dea_bench.core.units import name_carries_unit, parse_quantity
 from dea_bench.vision import ProfileMeasurement, ViewHints, calibrate_reference, measure_frame
@@ -24,13 +25,16 @@ MAX_IMAGE_PIXELS = 40_000_000
 MAX_PROFILE_POINTS = 10_000
 # 0.1 um to 10 mm a pixel: a microscope to a wide shot of the whole bench.
 METRES_PER_PIXEL_RANGE = (1e-7, 1e-2)
-_IMAGES = (".png", ".jpg", ".jpeg", ".tif", ".tiff", ".bmp")
+IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".tif", ".tiff", ".bmp")
 
 EPILOG = """\
 Several images are measured as a series (each from the previous one), like a run's frames.
 --overlay OUT: with one image OUT is the PNG to write; with several, a folder (made if
 missing) that gets IMAGE-overlay.png for each. --bench FILE takes the hints of its [camera]
-section (roi_px, rim_row_px, tilt_rad, metres_per_pixel); the options given here win.
+section (roi_px, rim_row_px, tilt_rad, metres_per_pixel, elevation_rad, distance_m, gamma)
+and its lens (fx_px ... k3, from `dea-bench calibrate-camera`): the frames are then corrected
+for the lens first, and every pixel position (--roi, --rim-row, the overlay, the printed rows
+and columns) is the corrected frame's. The options given here win.
 
 exit codes:
   0   a result was written for every image, a quality flag included (a frame where
@@ -50,7 +54,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument(
         "images",
         nargs="+",
-        type=existing_file("image", _IMAGES),
+        type=existing_file("image", IMAGE_SUFFIXES),
         metavar="IMAGE",
         help="side-view frames (PNG, JPEG, ...)",
     )
@@ -60,7 +64,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     parser.add_argument(
         "--reference",
-        type=existing_file("reference frame", _IMAGES),
+        type=existing_file("reference frame", IMAGE_SUFFIXES),
         help="a frame of the same view without the dome (zero pressure): the dome is the change",
     )
     parser.add_argument("--roi", metavar="X0,Y0,X1,Y1", help="the region (px) the dome stays in")
@@ -80,10 +84,10 @@ def _run(args: argparse.Namespace) -> int:
     hints = _hints(args)
     reference = None
     if args.reference is not None:
-        reference = calibrate_reference(_read(args.reference))
+        reference = calibrate_reference(read_image(args.reference))
         if reference is None:
             raise UsageError(f"--reference {args.reference}: the frame is blank (no contrast)")
-    images = [_read(path) for path in args.images]  # every file is checked before any output
+    images = [read_image(path) for path in args.images]  # every file is checked before any output
     overlays = _overlay_paths(args.overlay, args.images)
     results: list[ProfileMeasurement] = []
     previous = None
@@ -141,6 +145,10 @@ def _hints(args: argparse.Namespace) -> ViewHints:
         tilt = 0.0
     from dea_bench.vision.hints import resolve_hints
 
+    lens_size = None
+    if base is not None and base.width is not None and base.height is not None:
+        lens_size = (base.width, base.height)
+
     try:
         return resolve_hints(
             None,
@@ -151,6 +159,8 @@ def _hints(args: argparse.Namespace) -> ViewHints:
             elevation_rad=getattr(base, "elevation_rad", None),
             distance_m=getattr(base, "distance_m", None),
             gamma=getattr(base, "gamma", None),
+            **{name: getattr(base, name, None) for name in LENS_FIELDS},
+            lens_size_px=lens_size,
         )
     except ValueError as exc:
         raise UsageError(f"hint {exc}") from None
@@ -182,7 +192,7 @@ def _positive(text: str, option: str, unit: str, bounds: tuple[float, float]) ->
     return value
 
 
-def _read(path: Path) -> np.ndarray:
+def read_image(path: Path) -> np.ndarray:
     """Read an image (8-bit gray or BGR), or raise UsageError naming the file."""
     if not path.is_file():
         raise UsageError(f"{path}: no such file")
