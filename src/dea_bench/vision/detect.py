@@ -14,6 +14,7 @@ Coordinates here are those of the searched region (the frame, or its region of i
 
 from __future__ import annotations
 
+import logging
 import math
 from dataclasses import dataclass, replace
 
@@ -22,6 +23,7 @@ from numpy.lib.stride_tricks import sliding_window_view
 
 from dea_bench.core.lens import Lens
 from dea_bench.vision import blur, edges, locate, perspective
+from dea_bench.vision.margin import clear_margin
 from dea_bench.vision.profile import (
     ApexFit,
     Footprint,
@@ -33,6 +35,8 @@ from dea_bench.vision.profile import (
 )
 from dea_bench.vision.result import NO_DOME_PX, Geometry, ProfileMeasurement, Track
 from dea_bench.vision.rim import Foot, RimLine, find_foot, rim_from_foot
+
+log = logging.getLogger(__name__)
 
 DARK_GREY = 30.0  # a frame whose brightest 1 % is below this grey level shows nothing
 SYSTEMATIC_PX = 0.08  # floor on the apex uncertainty: pixel-phase, JPEG and texture biases
@@ -120,7 +124,7 @@ def detect(image: np.ndarray, setting: Setting) -> ProfileMeasurement:
     if region.touches_left or region.touches_right:
         side = "left side" if region.touches_left else "right side"
         return ProfileMeasurement("clipped", detail=f"the dome runs off {setting.border(side)}")
-    return _measure_region(gray, region, setting)
+    return _measure_region(gray, region, setting, noise)
 
 
 def _locate(gray: np.ndarray, small: np.ndarray, factor: int, setting: Setting) -> locate.Region | None:
@@ -129,8 +133,8 @@ def _locate(gray: np.ndarray, small: np.ndarray, factor: int, setting: Setting) 
     return locate.find_dome(small, ratio, light, factor, thresholds)
 
 
-def _measure_region(gray: np.ndarray, region: locate.Region, setting: Setting) -> ProfileMeasurement:
-    """The sub-pixel stages on a located dome."""
+def _measure_region(gray: np.ndarray, region: locate.Region, setting: Setting, noise: float) -> ProfileMeasurement:
+    """The sub-pixel stages on a located dome (noise: the pixel noise, grey levels)."""
     f = region.factor
     half = f + 6
     contrast = max(region.backdrop_grey - region.dome_grey, 10.0)
@@ -158,36 +162,18 @@ def _measure_region(gray: np.ndarray, region: locate.Region, setting: Setting) -
     foot = _foot(gray, region, setting, half, contrast)
     if foot is None:
         return ProfileMeasurement("no_rim", detail="the dome's foot on the rim is not seen")
-    rim, rim_method = foot.line, "given" if setting.rim_hint is not None else "foot"
-    elevation = _elevation(gray, foot.line, x_top, y_top, half, contrast) if setting.rim_hint is None else None
-    if elevation is not None and elevation.residual_px > _ELLIPSE_RMS_PX:
-        why = (
-            f"the dome's lower edge bows by {elevation.bow_px:+.1f} px but is not one ellipse (rms"
-            f" {elevation.residual_px:.1f} px): the pipe's top, a band or the grease's underside mixed in; give"
-            " rim_row_px"
-        )
-        return ProfileMeasurement("no_rim", detail=why)
-    if elevation is not None:
-        rim, rim_method = elevation.clamp, "feet"
-        # The dark region's bottom: the dome's own (first rise going down from its top edge).
-        # From below, the pipe's near wall ends the dome above the ellipse fitted (the grease's
-        # underside seen through the bore, a second dark band): the elevation is negative. A
-        # column whose dome ends within a few px of its top edge sees no flank.
-        bottom = _dark_bottom(gray, x_top, y_top, elevation.lower_edge(x_top), region.dome_grey, contrast)
-        middle = np.abs(x_top - elevation.centre_px) < 0.2 * elevation.half_axis_px
-        if np.count_nonzero(middle) >= 5:
-            gap = float(np.median((elevation.lower_edge(x_top) - bottom)[middle]))
-            if elevation.bow_px > 0 and gap > 3.0:
-                elevation = replace(elevation, elevation_rad=-elevation.elevation_rad)
-        clear = bottom - y_top > 3.0
-        x_top, y_top, step_top = x_top[clear], y_top[clear], step_top[clear]
-    elif setting.rim_hint is None:
-        # The foot may be half a cut line off the rim: look for the line beside the feet,
-        # found with the foot as the rim (an error of half a line moves them ~1 px).
-        feet = _feet_x(rim, x_top, y_top)
-        if feet is not None:
-            length = min(max(0.07 * 0.5 * (feet[1] - feet[0]), 6.0), 60.0)
-            rim, rim_method = rim_from_foot(gray, foot.line, feet, length, max(8, 2 * half))
+    if setting.rim_hint is None:
+        own = _own_rim(gray, region, foot.line, x_top, y_top, step_top, half, contrast)
+        if isinstance(own, ProfileMeasurement):
+            return own
+        rim, rim_method, elevation, (x_top, y_top, step_top) = own
+    else:
+        # The bench's rim, checked against the frame's own: a hint the frame contradicts (the
+        # camera moved since it was written) is not trusted.
+        checked = _check_hint(gray, region, setting, (x_top, y_top, step_top), half, contrast, noise, edge_width)
+        if isinstance(checked, str):
+            return ProfileMeasurement("bad_hint", detail=checked)
+        rim, rim_method, elevation = foot.line, "given", checked
     if rim_method in ("foot", "feet") and (setting.gamma is not None or gamma >= _GAMMA_SEEN):
         rim = _unbiased_rim(gray, rim, elevation, x_top, gamma)
     base = ProfileMeasurement(
@@ -248,7 +234,10 @@ def _measure_region(gray: np.ndarray, region: locate.Region, setting: Setting) -
     if elevation is not None and footprint is not None and elevation.bow_px > 0 and elevation.elevation_rad > 0:
         # (From below the feet are behind the pipe's near wall: the flanks are fitted higher up.)
         footprint = _footprint_seen_from(footprint, u, v, apex, elevation.elevation_rad)
-    margin = clear_margin(gray, rim, footprint) if footprint is not None and setting.rim_hint is None else None
+    margin = None
+    if footprint is not None and setting.rim_hint is None:
+        slopes = (flank_slope(u, v, apex, True), flank_slope(u, v, apex, False))
+        margin = clear_margin(gray, rim, footprint, slopes, noise, edge_width)
     if margin is not None:
         why = (
             f"the grease stops short of the clamp: a clear membrane's outline goes on {margin:.0f} px below the"
@@ -282,6 +271,132 @@ def _measure_region(gray: np.ndarray, region: locate.Region, setting: Setting) -
     if track is not None and elevation is not None:
         track = replace(track, elevation=elevation)
     return replace(result, geometry=_geometry(setting, rim, x_top - 0.5, y_top, apex, footprint), track=track)
+
+
+Edge = tuple[np.ndarray, np.ndarray, np.ndarray]  # the top edge's columns, rows and steps
+
+
+def _own_rim(
+    gray: np.ndarray,
+    region: locate.Region,
+    foot: RimLine,
+    x_top: np.ndarray,
+    y_top: np.ndarray,
+    step_top: np.ndarray,
+    half: int,
+    contrast: float,
+) -> tuple[RimLine, str, perspective.Elevation | None, Edge] | ProfileMeasurement:
+    """The rim the frame shows by itself: the clamp line through the feet when the foot bows
+    (the camera's elevation), else the foot, corrected by a cut line beside the feet; with the
+    top edge's points that see a flank. A ProfileMeasurement ("no_rim") when the bowed foot is
+    not one ellipse."""
+    elevation = _elevation(gray, foot, x_top, y_top, half, contrast)
+    if elevation is not None and elevation.residual_px > _ELLIPSE_RMS_PX:
+        why = (
+            f"the dome's lower edge bows by {elevation.bow_px:+.1f} px but is not one ellipse (rms"
+            f" {elevation.residual_px:.1f} px): the pipe's top, a band or the grease's underside mixed in; give"
+            " rim_row_px"
+        )
+        return ProfileMeasurement("no_rim", detail=why)
+    if elevation is not None:
+        # The dark region's bottom: the dome's own (first rise going down from its top edge).
+        # From below, the pipe's near wall ends the dome above the ellipse fitted (the grease's
+        # underside seen through the bore, a second dark band): the elevation is negative. A
+        # column whose dome ends within a few px of its top edge sees no flank.
+        bottom = _dark_bottom(gray, x_top, y_top, elevation.lower_edge(x_top), region.dome_grey, contrast)
+        middle = np.abs(x_top - elevation.centre_px) < 0.2 * elevation.half_axis_px
+        if np.count_nonzero(middle) >= 5:
+            gap = float(np.median((elevation.lower_edge(x_top) - bottom)[middle]))
+            if elevation.bow_px > 0 and gap > 3.0:
+                elevation = replace(elevation, elevation_rad=-elevation.elevation_rad)
+        clear = bottom - y_top > 3.0
+        return elevation.clamp, "feet", elevation, (x_top[clear], y_top[clear], step_top[clear])
+    # The foot may be half a cut line off the rim: look for the line beside the feet,
+    # found with the foot as the rim (an error of half a line moves them ~1 px).
+    rim, method = foot, "foot"
+    feet = _feet_x(rim, x_top, y_top)
+    if feet is not None:
+        length = min(max(0.07 * 0.5 * (feet[1] - feet[0]), 6.0), 60.0)
+        rim, method = rim_from_foot(gray, foot, feet, length, max(8, 2 * half))
+    return rim, method, None, (x_top, y_top, step_top)
+
+
+def _check_hint(
+    gray: np.ndarray,
+    region: locate.Region,
+    setting: Setting,
+    edge: Edge,
+    half: int,
+    contrast: float,
+    noise: float,
+    edge_width: float,
+) -> perspective.Elevation | None | str:
+    """Why the bench's rim hint does not match the frame (str), or the frame's elevation when its
+    foot bows (None: level, or the frame cannot tell its rim by itself, which is what a hint is for).
+
+    The frame's own rim (`_own_rim`, found without the hint) must lie on the hint at the feet
+    and under the apex, within 3 of its standard errors and what the frame cannot tell: half a
+    cut line's width when the rim is the bare foot (max(1.5 px, 0.3 % of the footprint)), the
+    perspective's largest shift of the clamp line for a camera 0.12 m away when it is the
+    clamp line through bowed feet (`perspective.py`), and 1 px at least (a hint closer than
+    that moves the apex by less than the frame's own biases). A hint well below the
+    frame's rim is right only where the grease stops short of the clamp: a clear membrane's
+    outline then goes on from the grease's feet down to it (`margin.py`).
+    """
+    hint = setting.rim_hint
+    assert hint is not None
+    x_top = edge[0]
+    foot = _foot(gray, region, replace(setting, rim_hint=None), half, contrast)
+    if foot is None:
+        return None
+    own = _own_rim(gray, region, foot.line, *edge, half, contrast)
+    if isinstance(own, ProfileMeasurement):
+        return None
+    rim, method, elevation, (xt, yt, _) = own
+    feet = _feet_x(rim, xt, yt) or (float(x_top.min()), float(x_top.max()))
+    at = np.array([feet[0], 0.5 * (feet[0] + feet[1]), feet[1]])
+    delta = np.asarray(hint.row_at(at), dtype=np.float64) - np.asarray(rim.row_at(at), dtype=np.float64)
+    width = feet[1] - feet[0]
+    sigma = max(rim.std_at(float(x)) for x in at)
+    if method == "foot":
+        unknown = max(1.5, 0.003 * width)
+    elif elevation is not None:
+        near, _ = perspective.distance_range_over_radius(setting.pipe_radius_m, setting.camera_distance_m)
+        unknown = 1.0 + perspective.perspective_offset_px(
+            elevation.half_axis_px, 0.5 * width, 0.0, abs(elevation.elevation_rad), near
+        )
+    else:
+        unknown = 0.0
+    allowed = 3.0 * sigma + max(unknown, 1.0)
+    if float(np.max(np.abs(delta))) <= allowed:
+        return elevation
+    x_mid = float(at[1]) + setting.offset_px[0]
+    seen = float(rim.row_at(at[1])) + setting.offset_px[1]
+    given = float(hint.row_at(at[1])) + setting.offset_px[1]
+    if float(np.min(delta)) > allowed:  # the hint below the frame's rim: an electrode short of the clamp?
+        u, v = rim.to_rim(xt, yt)
+        apex = fit_apex(u, v)
+        footprint = fit_footprint(u, v, apex) if apex is not None else None
+        if apex is not None and footprint is not None:
+            slopes = (flank_slope(u, v, apex, True), flank_slope(u, v, apex, False))
+            reached = clear_margin(gray, rim, footprint, slopes, noise, edge_width)
+            # The outline ends where the membrane meets the pipe: seen level or from above at the
+            # clamp line (within the perspective's shift); seen from below of the grease's ring, the
+            # pipe's near wall hides its end, up to its outer radius x sin e higher. (From below the
+            # clamp plane but above the ring's, that is not told: such a hint is refused.)
+            below = elevation is not None and elevation.elevation_rad < 0.0
+            hidden = 1.5 * 0.5 * width * abs(math.sin(elevation.elevation_rad)) if below and elevation else 0.0
+            expected = float(np.median(delta))
+            log.debug("hint check: the clear outline reaches %s px, the hint %.1f px below", reached, expected)
+            if reached is not None and expected - allowed - hidden <= reached <= expected + allowed:
+                return elevation
+    source = {"feet": "the clamp line through its feet", "foot": "its foot"}.get(method, f"the pipe's {method}")
+    return (
+        f"the rim given (row {given:.1f} px at column {x_mid:.0f}) does not match the frame: the dome stands on"
+        f" {source} at row {seen:.1f} px, {float(np.max(np.abs(delta))):.1f} px off at the feet or under the apex"
+        f" (more than the {allowed:.1f} px the frame cannot tell): has the camera moved? Correct or remove"
+        " rim_row_px and tilt_rad"
+    )
 
 
 def _foot(gray: np.ndarray, region: locate.Region, setting: Setting, half: int, contrast: float) -> Foot | None:
@@ -386,7 +501,9 @@ def seen_from(
     """The apex above the clamp plane from the silhouette's top seen at the elevation (perspective.py).
 
     The camera's distance (unknown here) moves the feet's line by (R / D) R sin e: its
-    range goes into the uncertainty, with the elevation's.
+    range goes into the uncertainty, with the elevation's. A rim given by the bench is the
+    line through the feet itself, not the clamp ellipse's major axis: only the apex's own
+    shift, a (a / D) sin e, is taken off.
     """
     if elevation is None:
         return apex
@@ -397,7 +514,8 @@ def seen_from(
     slope = (perspective.apex_from_silhouette(apex.height_px, curvature, e + step) - height) / step
     radius_px = 0.5 * footprint_px if footprint_px is not None else elevation.half_axis_px
     near, far = perspective.distance_range_over_radius(setting.pipe_radius_m, setting.camera_distance_m)
-    offsets = [perspective.perspective_offset_px(elevation.half_axis_px, radius_px, height, e, d) for d in (near, far)]
+    ellipse_half_px = elevation.half_axis_px if setting.rim_hint is None else 0.0
+    offsets = [perspective.perspective_offset_px(ellipse_half_px, radius_px, height, e, d) for d in (near, far)]
     offset = 0.5 * (offsets[0] + offsets[1])
     offset_std = abs(offsets[0] - offsets[1]) / math.sqrt(12.0)  # uniform over the range
     std = math.sqrt(apex.height_std_px**2 + (slope * e_std) ** 2 + offset_std**2)
@@ -463,69 +581,6 @@ def _hidden_top(v: np.ndarray, step: np.ndarray, apex: ApexFit) -> str:
         f"the dome's top is seen against something other than the backdrop beside it (its edge steps "
         f"{ratio:.0%} of the flanks'): hidden, or a dark object right behind it"
     )
-
-
-def clear_margin(gray: np.ndarray, rim: RimLine, footprint: Footprint) -> float | None:
-    """How far (px) a clear membrane's outline goes on below the rim found, beyond both feet; None if not.
-
-    Where the grease stops short of the clamp, its lower edge (a ring's trace) is taken for
-    the rim, and beyond its feet the see-through membrane's outline, a thin dark line, goes
-    on down to the real clamp. Per column beyond a foot (to half a half-width out), the first
-    thin dip (12 % under the column's own level, at most 5 px wide) below the rim; on both
-    sides these must descend away from the foot, steadily.
-    """
-    half = 0.5 * footprint.width_px
-    height = gray.shape[0]
-    found = []
-    for end, side in ((footprint.left_u_px, -1.0), (footprint.right_u_px, 1.0)):
-        u = end + side * np.arange(3.0, max(0.5 * half, 12.0), 2.0)
-        x, y_rim = rim.from_rim_many(u, np.zeros_like(u))
-        columns = np.rint(x - 0.5).astype(np.int64)
-        keep = (columns >= 0) & (columns < gray.shape[1])
-        reach = int(0.5 * half) + 4
-        top = np.floor(y_rim).astype(np.int64) - 2
-        keep &= (top >= 0) & (top + reach < height)
-        if np.count_nonzero(keep) < 8:
-            return None
-        columns, top, u = columns[keep], top[keep], u[keep]
-        rows = top[:, None] + np.arange(reach)[None, :]
-        profile = edges.to_gray(gray)[rows, columns[:, None]].astype(np.float64)
-        profile = (profile[:, :-2] + profile[:, 1:-1] + profile[:, 2:]) / 3.0
-        # A thin dip: darker than both the level above it and the level below it.
-        above, below = running_max_rows(profile, 6, -1), running_max_rows(profile, 6, 1)
-        level = np.minimum(above, below)
-        dip = (level - profile) > 0.12 * level
-        first = np.where(dip.any(axis=1), np.argmax(dip, axis=1), -1)
-        width = np.array([_run_length(dip[k], first[k]) if first[k] >= 0 else 99 for k in range(first.size)])
-        seen = (first >= 1) & (width <= 5)
-        # The outline runs from the foot out to the real clamp: the columns nearest the foot.
-        misses = np.cumsum(~seen)
-        run = seen & (misses <= 2)
-        if np.count_nonzero(run) < 5:
-            return None
-        depth = (top[run] + first[run] + 1.0) - np.asarray(rim.row_at(columns[run] + 0.5))
-        distance = np.abs(u[run] - end)
-        slope, intercept = np.polyfit(distance, depth, 1)
-        spread = float(np.std(depth - (slope * distance + intercept)))
-        if not (slope > 0.2 and spread < 2.0 and float(np.max(depth)) > 4.0):
-            return None
-        found.append(float(np.max(depth)))
-    return min(found)
-
-
-def running_max_rows(values: np.ndarray, size: int, direction: int) -> np.ndarray:
-    """Per row of a 2-D array, the maximum over the `size` columns before (direction -1) or after (+1) each."""
-    padded = np.pad(values, ((0, 0), (size, size)), mode="edge")
-    windows = sliding_window_view(padded, size, axis=1)  # windows[:, k] covers padded[k : k + size]
-    start = 0 if direction < 0 else size + 1
-    return np.asarray(windows[:, start : start + values.shape[1]].max(axis=2))
-
-
-def _run_length(mask: np.ndarray, start: int) -> int:
-    """The length of the run of True in mask from start."""
-    rest = mask[start:]
-    stop = np.flatnonzero(~rest)
-    return int(stop[0]) if stop.size else int(rest.size)
 
 
 def outline_kink(u: np.ndarray, v: np.ndarray, apex: ApexFit, limit_px: float = 1.0) -> tuple[float, float] | None:

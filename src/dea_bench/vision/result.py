@@ -17,6 +17,8 @@ Quality flags (only "ok" and "no_dome" carry an apex in metres; never a NaN):
 - "bad_scale": the apex in px, but no scale: the footprint could not be extrapolated
   (a very low dome) and no metres_per_pixel was given.
 - "bad_reference": the reference frame is unusable (blank, or not the frame's size).
+- "bad_hint": the bench's rim (rim_row_px, tilt_rad) does not match the frame (the camera
+  moved since it was written): the frame's own rim is elsewhere; `detail` says where.
 """
 
 from __future__ import annotations
@@ -33,7 +35,18 @@ from dea_bench.vision.profile import ApexFit
 from dea_bench.vision.rim import RimLine
 
 NO_DOME_PX = 2.0  # a top that rises less than this above its own ends is a flat membrane
-QUALITIES = ("ok", "no_dome", "clipped", "no_rim", "weak_edge", "occluded", "dark", "bad_scale", "bad_reference")
+QUALITIES = (
+    "ok",
+    "no_dome",
+    "clipped",
+    "no_rim",
+    "weak_edge",
+    "occluded",
+    "dark",
+    "bad_scale",
+    "bad_reference",
+    "bad_hint",
+)
 
 
 @dataclass(frozen=True)
