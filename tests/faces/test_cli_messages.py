@@ -141,7 +141,7 @@ DEFAULT = Path(__file__).resolve().parents[2] / "protocols" / "default-sweep.tom
         ("x = " + "[" * 1000 + "]" * 1000, "not valid TOML: x (line"),
         ("[metadata]\nnotes = " + "[" * 1000 + "1" + "]" * 1000, "not valid TOML: metadata.notes (line"),
         ("k" * 1_000_000 + " = 1", " (1000008 characters): unknown field (value 1)"),
-        (".".join(["k"] * 20_000) + " = 1", "unknown table"),
+        (".".join(["k"] * 20_000) + " = 1", "more than 32 tables or lists inside one another"),
     ],
     ids=["nested-1000", "nested-in-a-table", "key-1MB", "dotted-20000"],
 )

@@ -80,7 +80,8 @@ def resolve_hints(hints: Any = None, **given: Any) -> ViewHints:
         if value is None and hints is not None:
             value = getattr(hints, name, None)
         values[name] = value
-    if values["lens_size_px"] is None and hints is not None:
+    has_lens = any(values[name] is not None for name in LENS_FIELDS)
+    if values["lens_size_px"] is None and hints is not None and has_lens:  # a camera without a lens needs no size
         width, height = getattr(hints, "width", None), getattr(hints, "height", None)  # a CameraConfig's
         if width is not None and height is not None:
             values["lens_size_px"] = (int(width), int(height))
