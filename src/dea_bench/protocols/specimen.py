@@ -315,3 +315,22 @@ def specimen_membrane(specimen: SpecimenSpec, youngs_modulus_pa: float, radius_m
         poisson_ratio=specimen.poisson_ratio,
         permittivity_rel=specimen.permittivity_rel,
     )
+
+
+def known_model(value: str) -> str:
+    """A protocol file's `model`, checked against the model registry (ValueError naming them)."""
+    names = model_names()
+    if names is not None and value not in names:
+        raise ValueError(f"unknown model {value!r}; use one of {', '.join(names)}")
+    return value
+
+
+def case_gaps(spec: Any) -> list[str]:
+    """What each of a protocol file's cases lacks: a radius (its own or [specimen]'s), a pressure."""
+    missing = []
+    for i, case in enumerate(spec.cases or [CaseSpec()]):
+        if case.radius is None and spec.specimen.radius is None:
+            missing.append(f"cases[{i}] has no radius and [specimen] has none")
+        if case.pressure is None and spec.pressure is None:
+            missing.append(f"cases[{i}] has no pressure and there is no top-level pressure")
+    return missing

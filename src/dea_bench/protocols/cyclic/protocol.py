@@ -34,8 +34,9 @@ from dea_bench.protocols.specimen import (
     SpecimenSpec,
     Step,
     Tolerances,
+    case_gaps,
     cases_of,
-    model_names,
+    known_model,
     resolve_modulus,
     specimen_membrane,
 )
@@ -133,19 +134,11 @@ class CyclicFile(BaseModel):
     @field_validator("model")
     @classmethod
     def _known_model(cls, value: str) -> str:
-        names = model_names()
-        if names is not None and value not in names:
-            raise ValueError(f"unknown model {value!r}; use one of {', '.join(names)}")
-        return value
+        return known_model(value)
 
     @model_validator(mode="after")
     def _cases_complete(self) -> CyclicFile:
-        missing = []
-        for i, case in enumerate(self.cases or [CaseSpec()]):
-            if case.radius is None and self.specimen.radius is None:
-                missing.append(f"cases[{i}] has no radius and [specimen] has none")
-            if case.pressure is None and self.pressure is None:
-                missing.append(f"cases[{i}] has no pressure and there is no top-level pressure")
+        missing = case_gaps(self)
         if missing:
             raise ValueError("; ".join(missing))
         total = max(1, len(self.cases)) * len(self.steps) * self.repeats
