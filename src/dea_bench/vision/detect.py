@@ -230,7 +230,7 @@ def _measure_region(gray: np.ndarray, region: locate.Region, setting: Setting, n
             f" {y_at + setting.offset_px[1]:.0f}) px: something crosses it (a cable behind, a tool in front)"
         )
         return replace(base, quality="occluded", detail=why)
-    footprint = fit_footprint(u, v, apex, _steep_flanks(gray, rim, u, v, apex))
+    footprint = fit_footprint(u, v, apex, _steep_flanks(gray, rim, u, v, apex, top_bias), blur_px=edge_width)
     if elevation is not None and footprint is not None and elevation.bow_px > 0 and elevation.elevation_rad > 0:
         # (From below the feet are behind the pipe's near wall: the flanks are fitted higher up.)
         footprint = _footprint_seen_from(footprint, u, v, apex, elevation.elevation_rad)
@@ -719,12 +719,14 @@ def _no_dome(gray: np.ndarray, setting: Setting) -> ProfileMeasurement:
 
 
 def _steep_flanks(
-    gray: np.ndarray, rim: RimLine, u: np.ndarray, v: np.ndarray, apex: ApexFit
+    gray: np.ndarray, rim: RimLine, u: np.ndarray, v: np.ndarray, apex: ApexFit, bias_px: float = 0.0
 ) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """Return row-wise edge points (u, v) for each flank steeper than _STEEP_SLOPE.
 
     Columns cross a steep flank over many rows and their centroid window cuts it; rows
-    cross it within a pixel or two, so the foot is extrapolated from rows there.
+    cross it within a pixel or two, so the foot is extrapolated from rows there. bias_px:
+    the edge's blur and tone-curve bias measured at the top (blur.py, px into the dark; < 0
+    when the edges found lie too far in), taken off the rows' edges as off the top's.
     """
     band = foot_band_px(apex)
     flanks: dict[str, tuple[np.ndarray, np.ndarray]] = {}
@@ -748,6 +750,7 @@ def _steep_flanks(
         rows = np.arange(int(math.floor(float(y_col.min()))), int(math.ceil(bottom)) + 1)
         x_guess = np.interp(rows + 0.5, y_col[order], x_col[order])
         x_edge, ok = edges.find_row_edges(gray, rows, x_guess, dark_on_right=left)
+        x_edge = x_edge + bias_px if left else x_edge - bias_px  # the dark is to the right of a left flank
         if np.count_nonzero(ok) >= 6:
             flanks[name] = rim.to_rim(x_edge[ok], rows[ok] + 0.5)
     return flanks

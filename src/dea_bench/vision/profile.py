@@ -230,6 +230,7 @@ def fit_footprint(
     v_px: np.ndarray,
     apex: ApexFit,
     flanks: dict[str, tuple[np.ndarray, np.ndarray]] | None = None,
+    blur_px: float = 0.0,
 ) -> Footprint | None:
     """Extrapolate each flank of the dome down to the rim; None when a flank is too short.
 
@@ -238,6 +239,9 @@ def fit_footprint(
     "right") -> (u, v) points to use for that flank instead (the row-wise edges of a
     steep flank). Where the grease stops short of the clamp (a clear margin), the edge
     ends above the rim with a vertical cut: the fit starts 2 px above the edge's end.
+    blur_px: the edges' 10-90 % width: a blur wider than the 4 px the kink at the clamp is
+    rounded over pulls the flank's lowest edges in towards the dome (a defocus disk of radius
+    r spreads the kink over r, some 0.7 of that width): the fit starts above 1.25 widths.
     """
     band_px = foot_band_px(apex)
     if band_px is None:
@@ -246,7 +250,7 @@ def fit_footprint(
     feet = []
     for name, side in (("left", u_px < apex.u_px), ("right", u_px > apex.u_px)):
         end = grease_end_px(u_px[side], v_px[side])
-        low, high = max(band_px[0], end + 2.0), band_px[1]
+        low, high = max(band_px[0], end + 2.0, 1.25 * blur_px), band_px[1]
         if not (high - low >= 6.0):
             return None
         u, v = flanks.get(name, (u_px[side], v_px[side]))
