@@ -20,18 +20,11 @@ def _frame(elevation_deg: float, seed: int, **changes):
     return view, image, truth
 
 
-_FROM_BELOW = pytest.mark.xfail(
-    strict=True,
-    reason="from below, the feet are behind the pipe's near wall: the flanks extrapolated from higher up give a"
-    " footprint ~0.5 % narrow (docs/vision.md, Limits)",
-)
-
-
 @pytest.mark.parametrize(
     "elevation_deg, pipe",
     [
         (-1.5, "opaque"),
-        pytest.param(-3.0, "opaque", marks=_FROM_BELOW),
+        (-3.0, "opaque"),
         (1.5, "transparent"),
         (4.5, "opaque"),
         (8.0, "transparent"),
@@ -137,3 +130,28 @@ def test_a_steady_sweep_of_10_px_a_frame_is_tracked() -> None:
         previous = m if m.track is not None else previous
         tracked.append(m.tracked)
     assert all(tracked[2:])
+
+
+def test_from_below_the_pipes_outer_radius_settles_the_clamp_line() -> None:
+    """Over the footprint the near wall's ellipse is nearly a parabola: its A (the pipe's outer
+    radius) and the clamp line trade off; the walls beside the dome give A, and with it the line."""
+    from dea_bench.vision.perspective import fit_ellipse_foot, outer_half_width
+
+    rng = np.random.default_rng(103)
+    view = random_view(rng, (1280, 960), camera="pinhole", elevation_deg=-4.0, camera_distance_m=0.3, pipe="opaque")
+    image, truth = make_stage(view, rng).frame(rng)
+    gray = image if image.ndim == 2 else image.mean(axis=2)
+    centre = truth.apex_x_px
+    outer = outer_half_width(gray, centre, truth.rim_row_px + 3.0, math.tan(truth.tilt_rad), truth.pipe_radius_px)
+    assert outer is not None
+    assert outer[0] == pytest.approx(truth.pipe_outer_radius_px, rel=0.01)
+    # Without A the fit's line is uncertain by what A's range moves it: far more than with A.
+    x = np.linspace(centre - 0.9 * truth.pipe_radius_px, centre + 0.9 * truth.pipe_radius_px, 120)
+    t = (x - centre) / truth.pipe_outer_radius_px
+    y = truth.rim_row_px - 12.0 * np.sqrt(1.0 - t * t)  # the wall's top, bowing up
+    scanned = fit_ellipse_foot(x, y, centre, truth.pipe_radius_px)
+    given = fit_ellipse_foot(x, y, centre, truth.pipe_radius_px, truth.pipe_outer_radius_px)
+    assert scanned is not None and given is not None
+    assert given[0] == pytest.approx(truth.rim_row_px, abs=1e-6)
+    assert math.sqrt(scanned[3][0, 0]) > 2.0 and math.sqrt(given[3][0, 0]) < 0.1
+

@@ -64,37 +64,117 @@ class Elevation:
         return np.asarray(self.clamp.row_at(x_px), dtype=np.float64) + self.bow_px * bow
 
 
+def _fit_at(x: np.ndarray, y: np.ndarray, centre_x: float, half: float) -> tuple[float, np.ndarray, np.ndarray] | None:
+    """(ssr, coefficients y0, s, c, unscaled covariance) of the ellipse foot with A = half, or None."""
+    t = (x - centre_x) / half
+    if np.any(np.abs(t) >= 1.0):
+        return None
+    design = np.stack([np.ones_like(x), x - centre_x, np.sqrt(1.0 - t * t)], axis=1)
+    try:
+        inverse = np.linalg.inv(design.T @ design)
+    except np.linalg.LinAlgError:
+        return None
+    coef = inverse @ (design.T @ y)
+    residual = y - design @ coef
+    return float(residual @ residual), coef, inverse
+
+
 def fit_ellipse_foot(
-    x: np.ndarray, y: np.ndarray, centre_x: float, half_px: float
+    x: np.ndarray, y: np.ndarray, centre_x: float, half_px: float, outer_half_px: float | None = None
 ) -> tuple[float, float, float, np.ndarray, float, float] | None:
-    """Fit y = y0 + s (x - xc) + c sqrt(1 - ((x - xc) / A)^2); return (y0, s, c, covariance, A, rms)."""
-    best = None
-    for factor in np.linspace(1.0, 1.5, 26):
-        if factor > 1.0 and best is not None and best[1][2] > 0:
-            break  # from above the foot is the clamp circle itself: no other A to try
-        half = half_px * float(factor)
-        t = (x - centre_x) / half
-        if np.any(np.abs(t) >= 1.0):
-            continue
-        design = np.stack([np.ones_like(x), x - centre_x, np.sqrt(1.0 - t * t)], axis=1)
-        normal = design.T @ design
-        try:
-            inverse = np.linalg.inv(normal)
-        except np.linalg.LinAlgError:
-            continue
-        coef = inverse @ (design.T @ y)
-        if coef[2] > 0 and factor > 1.0:
-            continue  # from above, the foot is the clamp circle itself: A is the footprint's half
-        residual = y - design @ coef
-        ssr = float(residual @ residual)
-        if best is None or ssr < best[0]:
-            best = (ssr, coef, inverse, half)
+    """Fit y = y0 + s (x - xc) + c sqrt(1 - ((x - xc) / A)^2); return (y0, s, c, covariance, A, rms).
+
+    From above (c > 0) A is the footprint's half, half_px. From below (c < 0) the lower edge is
+    the pipe's near wall, A its outer radius: outer_half_px when measured (`outer_half_width`),
+    else the best of 1 to 1.5 half_px. Over the dome's footprint the wall's ellipse is nearly a
+    parabola, so A and y0 trade off (y0 moves by ~0.4 px per 1 % of A with the fit hardly
+    worse): without A measured, the covariance's y0 variance gets the spread of y0 over that
+    range (uniform), which is what the frame does not tell.
+    """
+    first = _fit_at(x, y, centre_x, half_px)
+    best = None if first is None else (first[0], first[1], first[2], half_px)
+    spread = 0.0
+    if best is not None and best[1][2] <= 0:  # from below: the pipe's outer radius
+        if outer_half_px is not None:
+            fixed = _fit_at(x, y, centre_x, outer_half_px)
+            best = None if fixed is None else (fixed[0], fixed[1], fixed[2], outer_half_px)
+        else:
+            tried = []
+            for factor in np.linspace(1.0, 1.5, 26):
+                fit = _fit_at(x, y, centre_x, half_px * float(factor))
+                if fit is not None and fit[1][2] <= 0:
+                    tried.append((fit[0], fit[1], fit[2], half_px * float(factor)))
+            if tried:
+                best = min(tried, key=lambda item: item[0])
+                starts = [float(item[1][0]) for item in tried]
+                spread = (max(starts) - min(starts)) / math.sqrt(12.0)
     if best is None:
         return None
     ssr, coef, inverse, half = best
     dof = max(x.size - 3, 1)
     sigma2 = ssr / dof
-    return float(coef[0]), float(coef[1]), float(coef[2]), inverse * sigma2, half, math.sqrt(sigma2)
+    covariance = inverse * sigma2
+    covariance[0, 0] += spread**2
+    return float(coef[0]), float(coef[1]), float(coef[2]), covariance, half, math.sqrt(sigma2)
+
+
+def outer_half_width(
+    gray: np.ndarray, centre_x: float, row_px: float, slope: float, half_px: float
+) -> tuple[float, float, float] | None:
+    """The pipe's outer silhouette's half width (px), its standard error, and the pipe's axis
+    (the column midway between its two walls, at row_px), measured beside the dome just below
+    the clamp line; None when it does not show on both sides alike.
+
+    Seen from below, the pipe's near wall hides the dome's foot; its top edge is the pipe's
+    outer circle seen as an ellipse whose ends are where the pipe's outer silhouette (vertical
+    in the image, perpendicular to the rim) meets the clamp line. So the silhouette's half width
+    under the clamp line is that ellipse's A. row_px: a row at or below the clamp line at the
+    axis, slope: the rim's; the rows from there to 40 px lower (at most 0.15 half_px) are
+    averaged along the silhouette, and each side's strongest step between 0.9 and 1.7 half_px
+    out is located to a fraction of a pixel. The half width is half the walls' distance (the
+    dome's footprint centre may be a few px off the axis seen from below); their midpoint must
+    lie within 4 % of it of centre_x.
+    """
+    height, width = gray.shape
+    rows = np.arange(0.0, float(np.clip(0.15 * half_px, 10.0, 40.0)))
+    room = min(centre_x - 3.0, width - 4.0 - centre_x) * math.hypot(1.0, slope) - abs(slope) * rows[-1]
+    out = np.arange(0.9 * half_px, min(1.7 * half_px, room), 0.5)  # as far out as the frame goes
+    if out.size < 12:
+        return None
+    found = []
+    for side in (-1.0, 1.0):
+        # Along the rim u = side * out, below it by rows (perpendicular to the rim).
+        norm = math.hypot(1.0, slope)
+        cos_t, sin_t = 1.0 / norm, slope / norm
+        u = side * out[None, :]
+        v = rows[:, None]
+        x = centre_x + u * cos_t - v * sin_t
+        y = row_px + u * sin_t + v * cos_t
+        inside = (x >= 1) & (x < width - 2) & (y >= 1) & (y < height - 2)
+        if not np.all(inside):
+            return None
+        x0, y0 = np.floor(x - 0.5).astype(np.int64), np.floor(y - 0.5).astype(np.int64)
+        fx, fy = (x - 0.5) - x0, (y - 0.5) - y0
+        value = (
+            gray[y0, x0] * (1 - fx) * (1 - fy)
+            + gray[y0, x0 + 1] * fx * (1 - fy)
+            + gray[y0 + 1, x0] * (1 - fx) * fy
+            + gray[y0 + 1, x0 + 1] * fx * fy
+        )  # only the pixels sampled are read (a whole frame to float costs ~10 ms at 1280x960)
+        profile = value.mean(axis=0)
+        step = np.abs(np.diff(profile))
+        peak = int(np.argmax(step))
+        if not (2 <= peak < step.size - 2) or step[peak] < 4.0 * float(np.median(step)) + 2.0:
+            return None
+        window = step[peak - 2 : peak + 3]
+        where = float(np.sum(window * np.arange(peak - 2, peak + 3)) / np.sum(window)) + 0.5
+        found.append(float(out[0] + 0.5 * where))
+    left, right = found  # distances out from centre_x along the rim
+    half = 0.5 * (left + right)
+    shift = 0.5 * (right - left)  # the axis, along the rim from centre_x
+    if abs(shift) > 0.04 * half:
+        return None
+    return half, 0.25, centre_x + shift / math.hypot(1.0, slope)
 
 
 def estimate(
@@ -149,6 +229,21 @@ def estimate(
     if fit is None:
         return None
     y0, s, c, cov, a_half, rms = fit
+    if c < 0:  # from below: the pipe's outer radius, measured beside the dome, settles A (and y0)
+        # The clamp line lies at most where A = 1.5 half puts it: the silhouette is measured below.
+        deepest = _fit_at(xs[keep], ys[keep], centre, 1.5 * half)
+        start = max(y0, float(deepest[1][0]) if deepest is not None else y0) + 3.0
+        outer = outer_half_width(gray, centre, start, s, half)
+        if outer is not None and half < outer[0] <= 1.6 * half:
+            # The wall's ellipse is centred on the pipe's axis, found between the walls.
+            axis = outer[2]
+            fixed = fit_ellipse_foot(xs[keep], ys[keep], axis, half, outer[0])
+            wider = fit_ellipse_foot(xs[keep], ys[keep], axis, half, outer[0] + 1.0)
+            if fixed is not None and fixed[2] < 0 and wider is not None:
+                y0, s, c, cov, a_half, rms = fixed
+                centre = axis
+                cov = cov.copy()
+                cov[0, 0] += ((wider[0] - y0) * outer[1]) ** 2  # A's own error, through dy0/dA
     c_std = math.sqrt(max(float(cov[2, 2]), 0.0))
     if not (abs(c) > max(_MIN_BOW_PX, 3.0 * c_std)):
         return None
