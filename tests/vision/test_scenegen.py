@@ -15,6 +15,7 @@ from dea_bench.benchmarks.scenegen import (
     dome_height,
     make_stage,
     pipe_optics,
+    random_view,
     real_camera_view,
     shoot,
 )
@@ -183,3 +184,20 @@ def test_a_tone_curve_keeps_flat_levels_and_moves_the_blurred_edge() -> None:
     toned = shoot(View(**{**base, "gamma": 2.2}), seed=2)[0].astype(float)
     assert abs(float(linear[20, 20]) - float(toned[20, 20])) <= 1.0
     assert float(toned.mean()) > float(linear.mean())  # the dark dome's blurred edge brightens
+
+
+def test_the_pipes_walls_go_on_to_the_frames_bottom_through_a_pincushion_lens() -> None:
+    """A pincushion lens (and a camera below the clamp plane) spreads the walls lower down beyond
+    the clamp plane's corners: the pipe is drawn out to its silhouette there, not cut off."""
+    rng = np.random.default_rng(201)
+    view = random_view(rng, (1280, 960), camera="pinhole", k1=0.1, pipe="opaque", centre_col=0.5)
+    image, _ = make_stage(view, rng).frame(rng)
+    camera = Pinhole(view)
+    outer_m = view.pipe_radius_m + view.wall_m
+    depth = np.linspace(0.0, -0.03, 3000)
+    x, y = camera.project(np.stack([np.full_like(depth, outer_m), np.zeros_like(depth), depth], axis=1))
+    for row in (800, 940):
+        expected = float(np.interp(row + 0.5, y, x))
+        profile = image[row, int(expected) - 12 : int(expected) + 12].astype(float)
+        edge = int(expected) - 12 + int(np.argmax(np.abs(np.diff(profile)))) + 1
+        assert abs(edge - expected) < 1.5, (row, edge, expected)

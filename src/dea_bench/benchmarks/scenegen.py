@@ -922,8 +922,15 @@ class CameraStage:
             [[s * self.outer_m, 0.0, 0.0] for s in (-1.0, 1.0)] + [[0.0, s * self.outer_m, 0.0] for s in (-1.0, 1.0)]
         )
         cx, cy = cam.project(corners)
-        c0 = max(0, int(math.floor(cx.min())) - 3)
-        c1 = min(view.width_px, int(math.ceil(cx.max())) + 4)
+        # The walls lower down: perspective (a camera below) and a pincushion lens spread them out
+        # beyond the clamp plane's corners, so the box takes their silhouettes to the frame's bottom.
+        depth = np.linspace(0.0, -2.0 * view.height_px * self.mpp, 41)
+        wall = np.array([[s * self.outer_m, 0.0, z] for s in (-1.0, 1.0) for z in depth])
+        wx, wy = cam.project(wall)
+        seen = wy <= view.height_px + 2.0
+        wall_x = np.concatenate([cx, wx[seen]])
+        c0 = max(0, int(math.floor(wall_x.min())) - 3)
+        c1 = min(view.width_px, int(math.ceil(wall_x.max())) + 4)
         r0 = max(0, int(math.floor(cy.min())) - 3)
         if c0 >= c1 or r0 >= view.height_px:
             return image
