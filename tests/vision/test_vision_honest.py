@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from dea_bench.benchmarks.scenegen import make_stage, random_view
-from dea_bench.vision import measure_frame
+from dea_bench.vision import ViewHints, measure_frame
 
 
 def _frame(seed: int, **changes):
@@ -47,11 +47,15 @@ def test_the_same_view_with_the_electrode_to_the_clamp_has_no_clear_margin(name:
 
 
 def _hints(truth, row_off_px: float = 0.0, tilt_off_rad: float = 0.0) -> dict:
-    return {
-        "rim_row_px": truth.rim_row_px + row_off_px,
-        "tilt_rad": truth.tilt_rad + tilt_off_rad,
-        "metres_per_pixel": truth.metres_per_pixel,
-    }
+    # The camera's distance too: out of the clamp plane, the perspective's shift of the clamp
+    # line is what a hint may differ by from the frame's own, unknown without it.
+    hints = ViewHints(
+        rim_row_px=truth.rim_row_px + row_off_px,
+        tilt_rad=truth.tilt_rad + tilt_off_rad,
+        metres_per_pixel=truth.metres_per_pixel,
+        distance_m=truth.view["camera_distance_m"],
+    )
+    return {"hints": hints}
 
 
 @pytest.mark.parametrize("elevation_deg", [0.0, 4.0, -3.0])

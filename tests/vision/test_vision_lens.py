@@ -46,9 +46,11 @@ def test_a_distorting_lens_uncorrected_is_off_and_corrected_is_within_the_uncert
     # The simulated camera draws the lens of [simulation.camera]; the vision does not know it.
     image, apex_m, camera = _simulated_frame({"simulation": {"apex_noise_m": 0.0, "camera": LENS}})
     wrong = measure_frame(image, pipe_radius_m=RADIUS_M, hints=camera)
-    assert wrong.quality == "ok" and wrong.apex_deflection_m is not None and wrong.apex_uncertainty_m is not None
-    off_m = wrong.apex_deflection_m - apex_m
-    assert abs(off_m) > 1.0 * 50e-6 and abs(off_m) > 4.0 * wrong.apex_uncertainty_m  # measurably off
+    # The pipe's walls bend: never "ok"; the apex it would have given is measurably off.
+    assert wrong.quality == "distorted" and "calibrate-camera" in wrong.detail and wrong.apex_deflection_m is None
+    assert wrong.apex_px is not None and wrong.metres_per_pixel is not None and wrong.apex_uncertainty_px is not None
+    off_m = wrong.apex_px * wrong.metres_per_pixel - apex_m
+    assert abs(off_m) > 1.0 * 50e-6 and abs(off_m) > 4.0 * wrong.apex_uncertainty_px * wrong.metres_per_pixel
     # The bench's [camera] gives the lens: the simulated camera draws it, the vision takes it out.
     camera_lens = {"width": 1280, "height": 960, **LENS}
     image, apex_m, camera = _simulated_frame({"camera": camera_lens, "simulation": {"apex_noise_m": 0.0}})
@@ -95,8 +97,8 @@ def test_a_tracked_frame_corrects_only_what_it_reads_and_measures_as_the_whole_c
     # Without the lens the same frames measure otherwise (the correction is in effect).
     plain = measure_frame(frames[0], pipe_radius_m=view.pipe_radius_m)
     assert plain.apex_px is not None and first.apex_px is not None and abs(plain.apex_px - first.apex_px) > 0.2
-    # A track made without the lens is not used with it (its positions are the raw frame's).
-    assert not measure_frame(frames[1], pipe_radius_m=view.pipe_radius_m, hints=hints, previous=plain).tracked
+    # A track is used only with the lens it was made with (its positions are that frame's).
+    assert not track_module.usable(first.track, replace(setting, lens=None))
 
 
 def test_the_overlay_of_a_corrected_measurement_is_drawn_on_the_corrected_frame() -> None:

@@ -155,3 +155,15 @@ def test_from_below_the_pipes_outer_radius_settles_the_clamp_line() -> None:
     assert given[0] == pytest.approx(truth.rim_row_px, abs=1e-6)
     assert math.sqrt(scanned[3][0, 0]) > 2.0 and math.sqrt(given[3][0, 0]) < 0.1
 
+
+def test_an_apex_too_uncertain_for_ok_says_which_hint_would_settle_it() -> None:
+    rng = np.random.default_rng(301)
+    view = random_view(rng, (1280, 960), camera="pinhole", elevation_deg=-6.0, camera_distance_m=0.35)
+    image, truth = make_stage(view, rng).frame(rng)
+    m = measure_frame(image, pipe_radius_m=view.pipe_radius_m)
+    assert m.quality == "uncertain" and m.apex_deflection_m is None and "give" in m.detail
+    assert m.apex_px is not None and m.apex_uncertainty_px is not None
+    hints = ViewHints(metres_per_pixel=truth.metres_per_pixel, distance_m=0.35)
+    given = measure_frame(image, pipe_radius_m=view.pipe_radius_m, hints=hints)
+    assert given.quality == "ok", given.detail
+    assert abs(given.apex_deflection_m - truth.apex_m) / truth.metres_per_pixel < 2.0

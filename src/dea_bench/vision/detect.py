@@ -33,8 +33,9 @@ from dea_bench.vision.profile import (
     foot_band_px,
     symmetric_profile,
 )
-from dea_bench.vision.result import NO_DOME_PX, Geometry, ProfileMeasurement, Track
+from dea_bench.vision.result import NO_DOME_PX, Geometry, ProfileMeasurement, Track, uncertainty_limit_px
 from dea_bench.vision.rim import Foot, RimLine, find_foot, rim_from_foot
+from dea_bench.vision.walls import wall_bend
 
 log = logging.getLogger(__name__)
 
@@ -255,6 +256,9 @@ def _measure_region(gray: np.ndarray, region: locate.Region, setting: Setting, n
             return replace(base, quality="occluded", detail=why)
     footprint_px = footprint.width_px if footprint is not None else None
     result = _with_scale(base, seen_from(apex, elevation, footprint_px, setting), rim, footprint, setting)
+    bent = _bent_walls(gray, rim, footprint, setting) if footprint is not None else ""
+    if bent:  # the apex in px and the scale stay, for the record; no apex in metres
+        result = replace(result, quality="distorted", apex_deflection_m=None, apex_uncertainty_m=None, detail=bent)
     if setting.profile_points > 0 and result.metres_per_pixel is not None:
         mpp = result.metres_per_pixel
         axis = footprint.centre_u_px if footprint is not None else apex.u_px
@@ -399,6 +403,22 @@ def _check_hint(
     )
 
 
+def _bent_walls(gray: np.ndarray, rim: RimLine, footprint: Footprint, setting: Setting) -> str:
+    """Why the pipe's walls say the lens distorts (walls.py), or ""."""
+    centre_x, _ = rim.from_rim(footprint.centre_u_px, 0.0)
+    frame_centre_x = setting.frame_width_px / 2.0 - setting.offset_px[0]
+    bend = wall_bend(gray, rim, centre_x, 0.5 * footprint.width_px, frame_centre_x)
+    if bend is None or not bend.distorted:
+        return ""
+    corrected = "even in the frame corrected for the lens given, " if setting.lens is not None else ""
+    return (
+        f"{corrected}the pipe's straight walls bow by {bend.bow_px:+.1f} and {bend.other_bow_px:+.1f} px (away"
+        f" from the frame's centre; +- {bend.bow_std_px:.2f}) over {bend.rows_px} rows: the camera's lens distorts,"
+        " and moves the apex against the footprint by as much or more; give the [camera] lens"
+        " (dea-bench calibrate-camera)"
+    )
+
+
 def _foot(gray: np.ndarray, region: locate.Region, setting: Setting, half: int, contrast: float) -> Foot | None:
     """The dome's lower edge under its middle 60 %; with a rim hint, the hint (and the foot's
     columns, to check in later frames that the view did not move)."""
@@ -518,8 +538,9 @@ def seen_from(
     offsets = [perspective.perspective_offset_px(ellipse_half_px, radius_px, height, e, d) for d in (near, far)]
     offset = 0.5 * (offsets[0] + offsets[1])
     offset_std = abs(offsets[0] - offsets[1]) / math.sqrt(12.0)  # uniform over the range
-    std = math.sqrt(apex.height_std_px**2 + (slope * e_std) ** 2 + offset_std**2)
-    return replace(apex, height_px=height - offset, height_std_px=std)
+    view_std = math.hypot(slope * e_std, offset_std)
+    std = math.hypot(apex.height_std_px, view_std)
+    return replace(apex, height_px=height - offset, height_std_px=std, view_std_px=view_std)
 
 
 def apex_curvature(apex: ApexFit) -> float:
@@ -669,7 +690,38 @@ def _with_scale(
         if not (0.9 <= implied / mpp <= 1.1):  # a wrong pipe radius or scale: say so, keep the flag
             note = f"footprint implies {implied:.4g} m/px, {implied / mpp - 1:+.1%} off"
             result = replace(result, detail="; ".join(part for part in (result.detail, note) if part))
-    return result
+    parts = {
+        "the perspective at this elevation, the camera's distance unknown (give [camera] distance_m)": apex.view_std_px,
+        "the footprint's extrapolation to the rim, the scale (give metres_per_pixel)": apex.height_px * mpp_std / mpp,
+        "the rim line (give rim_row_px)": rim.std_at(apex_x),
+        "the top's fit (noise, blur, something on the outline)": math.sqrt(
+            max(apex.height_std_px**2 - apex.view_std_px**2, 0.0) + SYSTEMATIC_PX**2
+        ),
+    }
+    return uncertain(result, parts)
+
+
+def uncertain(result: ProfileMeasurement, parts: dict[str, float]) -> ProfileMeasurement:
+    """`result` as "uncertain" when its apex's standard uncertainty is above what an "ok" apex may
+    have (result.uncertainty_limit_px), naming the largest of `parts` (px); else as it is."""
+    if (
+        result.apex_deflection_m is None
+        or result.apex_uncertainty_m is None
+        or result.metres_per_pixel is None
+        or result.apex_px is None
+    ):
+        return result
+    total_px = result.apex_uncertainty_m / result.metres_per_pixel
+    limit_px = uncertainty_limit_px(result.apex_px)
+    if total_px <= limit_px:
+        return result
+    largest = max(parts, key=lambda name: parts[name])
+    why = (
+        f"the apex, {result.apex_deflection_m * 1e3:.3f} mm ({result.apex_px:.1f} px), is uncertain by"
+        f" {total_px:.2f} px (1 sigma), more than the {limit_px:.2f} px an ok apex may be: mostly"
+        f" {largest}, {parts[largest]:.2f} px"
+    )
+    return replace(result, quality="uncertain", apex_deflection_m=None, apex_uncertainty_m=None, detail=why)
 
 
 def _scale(footprint: Footprint | None, setting: Setting) -> tuple[float, float, str] | None:

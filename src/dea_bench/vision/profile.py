@@ -38,6 +38,8 @@ class ApexFit:
     coef: tuple[float, ...] = ()
     centre_px: float = 0.0
     half_px: float = 1.0
+    # The part of height_std_px from the camera's elevation and unknown distance (detect.seen_from).
+    view_std_px: float = 0.0
 
     def predict(self, u_px: np.ndarray) -> np.ndarray:
         """Return the fitted top's height (px) at u_px."""

@@ -19,6 +19,12 @@ Quality flags (only "ok" and "no_dome" carry an apex in metres; never a NaN):
 - "bad_reference": the reference frame is unusable (blank, or not the frame's size).
 - "bad_hint": the bench's rim (rim_row_px, tilt_rad) does not match the frame (the camera
   moved since it was written): the frame's own rim is elsewhere; `detail` says where.
+- "uncertain": the apex is measured (apex_px, apex_uncertainty_px) but its standard
+  uncertainty is above UNCERTAIN_SHARE of the accuracy it is held to (`uncertainty_limit_px`):
+  `detail` names the largest part and the hint that takes it away.
+- "distorted": the pipe's straight walls bend in the frame: the lens distorts (and the
+  apex with it); give the [camera] lens (`dea-bench calibrate-camera`). apex_px and the
+  scale are kept, for the record.
 """
 
 from __future__ import annotations
@@ -35,6 +41,11 @@ from dea_bench.vision.profile import ApexFit
 from dea_bench.vision.rim import RimLine
 
 NO_DOME_PX = 2.0  # a top that rises less than this above its own ends is a flat membrane
+# The accuracy a measurement is held to (issue 26): its apex within 2 px or 1 % of the truth.
+ACCURACY_PX, ACCURACY_SHARE = 2.0, 0.01
+# A standard uncertainty above this share of that accuracy leaves even a right answer beyond it
+# one time in five or more (|error| > 1.33 sigma): such an apex is "uncertain", not "ok".
+UNCERTAIN_SHARE = 0.75
 QUALITIES = (
     "ok",
     "no_dome",
@@ -46,7 +57,14 @@ QUALITIES = (
     "bad_scale",
     "bad_reference",
     "bad_hint",
+    "uncertain",
+    "distorted",
 )
+
+
+def uncertainty_limit_px(apex_px: float) -> float:
+    """The largest standard uncertainty (px) an "ok" apex of apex_px (px) may have."""
+    return UNCERTAIN_SHARE * max(ACCURACY_PX, ACCURACY_SHARE * abs(apex_px))
 
 
 @dataclass(frozen=True)

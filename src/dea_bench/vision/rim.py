@@ -161,7 +161,11 @@ def rim_from_foot(
     under = _fit_profile(*_profile(image, foot, middle[:: max(1, middle.size // 32)], reach_px))
     ridge = under.bright and under.level - under.below > 0.15 * abs(under.below - under.above)
     if ridge and under.is_line(max_width) and abs(under.centre_px - 0.5 * under.width_px) <= 1.0:
-        return foot.lowered(under.centre_px, 0.2), "bright line"
+        # A cut face seen edge-on is centred on the clamp plane; a bright chamfer or bevel on the
+        # wall's edge hangs below it, its top at the clamp: which, the frame does not tell. The
+        # centre is taken, the rest of the way to the top (half the width) goes into the error.
+        ambiguity = 0.5 * under.width_px / math.sqrt(3.0)
+        return foot.lowered(under.centre_px, math.hypot(0.2, ambiguity)), "bright line"
     # Beside the dome, on the pipe's wall, a line of either shade shows against the
     # backdrop above and the wall below.
     beside = []

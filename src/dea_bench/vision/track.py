@@ -19,7 +19,7 @@ import numpy as np
 from dea_bench.vision import edges
 from dea_bench.vision.detect import SYSTEMATIC_PX, Setting, seen_from
 from dea_bench.vision.profile import fit_apex
-from dea_bench.vision.result import NO_DOME_PX, Geometry, ProfileMeasurement, Track
+from dea_bench.vision.result import NO_DOME_PX, Geometry, ProfileMeasurement, Track, uncertainty_limit_px
 
 _MAX_FOOT_SHIFT_PX = 0.5  # the foot moved more than this: the camera moved, start again
 _FOOT_HALF_PX = 8  # the foot is re-measured within this of where it was
@@ -78,6 +78,9 @@ def measure_tracked(image: np.ndarray, track: Track, setting: Setting) -> Profil
     apex_std_px = math.sqrt(apex.height_std_px**2 + rim.std_at(apex_x) ** 2 + SYSTEMATIC_PX**2)
     dx, dy = setting.offset_px
     mpp = track.metres_per_pixel
+    scale_px = apex.height_px * track.metres_per_pixel_std / mpp if mpp is not None else 0.0
+    if math.hypot(apex_std_px, scale_px) > uncertainty_limit_px(apex.height_px):
+        return None  # measured afresh: that frame's flag says why
     return ProfileMeasurement(
         "ok" if mpp is not None else "bad_scale",
         apex_deflection_m=apex.height_px * mpp if mpp is not None else None,

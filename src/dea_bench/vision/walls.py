@@ -1,0 +1,119 @@
+"""The pipe's straight walls: a lens that bends straight lines is seen in the frame itself.
+
+Perspective keeps straight lines straight, and the pipe's outer silhouette below the clamp
+(its two walls, the tangents of a cylinder) is straight in 3-D: in a frame from a lens
+without distortion (or corrected for the bench's lens), each wall is a straight line. A
+lens's radial distortion bends it, by k1 x L^2 / (4 r^2) over L rows at x from the principal
+point (r the normalisation radius): a wall 400 px off the centre over 300 rows bows ~0.7 px
+at k1 = 0.05, where the same lens moves the apex (against the footprint's scale) by a few px.
+So each wall is followed down from the clamp line (its edge per row, to a fraction of a pixel),
+fitted by a parabola, and its bow (sagitta) compared with the fit's own error. A radial lens
+bends both walls the same way about the frame's centre (barrel: away from it; pincushion:
+towards it): both walls bowing so, by more than 3 standard errors, the larger by more than
+0.5 px and 5 of its standard errors, say the lens distorts (a wall bowing alone, or the two
+opposite ways, is something else: a tube against it, light falling off).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from dea_bench.vision.edges import find_row_edges
+from dea_bench.vision.perspective import outer_half_width
+from dea_bench.vision.rim import RimLine
+
+MIN_BOW_PX = 0.5  # a bow below this is no lens's worth noting (edge jitter, light falloff)
+_SIGMAS = 5.0
+_MIN_ROWS = 60
+_SEARCH_PX = 6  # each row's edge within this of where the rows above put it
+_BLOCK = 40
+
+
+@dataclass(frozen=True)
+class Bend:
+    """The walls' bows (px, sagitta over their rows; > 0 away from the frame's centre column)
+    and standard errors, the larger first."""
+
+    bow_px: float
+    bow_std_px: float
+    rows_px: int
+    other_bow_px: float
+    other_bow_std_px: float
+
+    @property
+    def distorted(self) -> bool:
+        """True when both walls bend as a radial lens bends them (see the module)."""
+        alike = self.bow_px * self.other_bow_px > 0 and abs(self.other_bow_px) > 3.0 * self.other_bow_std_px
+        return alike and abs(self.bow_px) > max(MIN_BOW_PX, _SIGMAS * self.bow_std_px)
+
+
+def _follow(
+    gray: np.ndarray, rows: np.ndarray, guess: np.ndarray, dark_on_right: bool
+) -> tuple[np.ndarray, np.ndarray]:
+    """The wall's edge per row, followed down in blocks of _BLOCK rows, each searched around the
+    line through the last found edges (a bending wall drifts off the straight guess)."""
+    x_edge = np.zeros(rows.size)
+    ok = np.zeros(rows.size, dtype=bool)
+    correction = np.zeros(2)  # (slope, offset) of the found edges against the straight guess
+    for start in range(0, rows.size, _BLOCK):
+        block = slice(start, min(start + _BLOCK, rows.size))
+        expected = guess[block] + np.polyval(correction, rows[block])
+        found, good = find_row_edges(gray, rows[block], expected, dark_on_right=dark_on_right, half_px=_SEARCH_PX)
+        good &= np.abs(found - expected) < _SEARCH_PX - 1
+        x_edge[block], ok[block] = found, good
+        seen = np.flatnonzero(ok[: block.stop])[-2 * _BLOCK :]
+        if seen.size >= 8:
+            correction = np.polyfit(rows[seen], x_edge[seen] - guess[seen], 1)
+    return x_edge, ok
+
+
+def wall_bend(gray: np.ndarray, rim: RimLine, centre_x: float, half_px: float, frame_centre_x: float) -> Bend | None:
+    """How the pipe's walls bow below the rim (None: they do not show on both sides well enough).
+
+    rim: the clamp line; centre_x, half_px: the dome's footprint (its axis and half width);
+    frame_centre_x: the frame's centre column (where a lens's distortion centres, near enough)."""
+    start = float(rim.row_at(centre_x)) + 3.0
+    outer = outer_half_width(gray, centre_x, start, rim.slope, half_px)
+    if outer is None:
+        return None
+    centre_x = outer[2]  # the pipe's axis, between its walls
+    height = gray.shape[0]
+    rows = np.arange(int(math.ceil(start)) + 2, min(height - 2, int(start + 4.0 * half_px)))
+    if rows.size < _MIN_ROWS:
+        return None
+    bows = []
+    for side in (-1.0, 1.0):
+        # The straight wall: perpendicular to the rim, outer[0] from the axis at the clamp line.
+        x0 = centre_x + side * outer[0] / math.sqrt(1.0 + rim.slope**2)
+        guess = x0 - rim.slope * (rows + 0.5 - float(rim.row_at(x0)))
+        # The wall darker or lighter than what is beside it: the step's sign from a few rows.
+        middle = rows[rows.size // 4 : rows.size // 4 + 20]
+        columns = np.rint(guess[rows.size // 4 : rows.size // 4 + 20]).astype(np.int64)
+        inner = gray[middle, np.clip(columns - int(side) * 4, 0, gray.shape[1] - 1)].astype(np.float64)
+        beyond = gray[middle, np.clip(columns + int(side) * 4, 0, gray.shape[1] - 1)].astype(np.float64)
+        dark_inside = float(np.mean(inner)) < float(np.mean(beyond))
+        dark_on_right = dark_inside if side < 0 else not dark_inside
+        x_edge, ok = _follow(gray, rows, guess, dark_on_right)
+        if np.count_nonzero(ok) < _MIN_ROWS:
+            return None
+        y, x = rows[ok] + 0.5, x_edge[ok]
+        keep = np.ones(y.size, dtype=bool)
+        for _ in range(3):  # a few rows caught by something else are left out
+            t = (y - y[keep].mean()) / max(float(np.ptp(y[keep])), 1.0)
+            coef, cov = np.polyfit(t[keep], x[keep], 2, cov=True)
+            residual = x - np.polyval(coef, t)
+            spread = 1.4826 * float(np.median(np.abs(residual[keep])))
+            new = np.abs(residual) <= max(3.0 * spread, 0.3)
+            if np.array_equal(new, keep) or np.count_nonzero(new) < _MIN_ROWS:
+                break
+            keep = new
+        # x = c2 t^2 + c1 t + c0 over t in [-1/2, 1/2]: its middle is c2 / 4 inside the chord.
+        away = 1.0 if x0 >= frame_centre_x else -1.0
+        bow = -away * float(coef[0]) / 4.0  # > 0: the middle lies away from the frame's centre
+        bow_std = math.sqrt(max(float(cov[0, 0]), 0.0)) / 4.0
+        bows.append((bow, bow_std, int(np.count_nonzero(keep))))
+    first, second = sorted(bows, key=lambda item: abs(item[0]), reverse=True)
+    return Bend(first[0], first[1], first[2], second[0], second[1])
