@@ -10,11 +10,13 @@ same smooth surface: the same slope at the foot), down to the real clamp, where 
 pipe and levels off.
 
 So from each foot the line is followed outwards column by column: each column's darkest
-thin dip (darker than the levels on both sides of it by 4 standard errors of the pixel noise,
-and by 3 % of the level: a clear membrane's outline darkens the backdrop by tens of %, its
-blurred trace by several) near where the last two found it would go, as wide as the blur
-lets a thin line be (the top edge's 10-90 % width + 3 px, more on a steep outline), starting
-at the foot with the flank's slope. The part that goes down is kept. Beyond a dome that
+thin dip (darker than the levels on both sides of it by 4 standard errors of the pixel noise
+and 4 of the spread of the dips around it, JPEG's blocks and texture, and by 3 % of the
+level: a clear membrane's outline darkens the backdrop by tens of %, its blurred trace by
+several) near where the last points found it would go, as wide as the blur lets a thin line
+be (the top edge's 10-90 % width + 2 px, more on a steep outline), starting at the foot with
+the flank's slope. The part that goes down is kept, if it is one smooth curve (its slope from
+point to point changing by 1 px/px rms or less, more for a blurred line). Beyond a dome that
 stands on the clamp there is no such line: the pipe's top, a cut line or a chamfer band are
 level, the near half of the pipe's outer edge (seen from above) rises towards its end, and
 texture makes no line that goes down steadily from the foot.
@@ -105,7 +107,10 @@ def follow_outline(
     window = max(6, int(math.ceil(1.5 * edge_width_px)))
     level = np.minimum(_running_max(profile, window, -1), _running_max(profile, window, 1))
     dip = level - profile
-    threshold = np.maximum(_NOISE_SIGMAS * noise_grey / math.sqrt(3.0), _MIN_DIP_SHARE * level)
+    # The clutter of dips that are no line (JPEG's blocks, texture): their spread beside the line.
+    clutter = 1.4826 * float(np.median(np.abs(dip - np.median(dip))))
+    floor = max(_NOISE_SIGMAS * noise_grey / math.sqrt(3.0), _NOISE_SIGMAS * clutter)
+    threshold = np.maximum(floor, _MIN_DIP_SHARE * level)
     deep = dip > threshold
     offset = np.asarray(rim.row_at(columns + 0.5), dtype=np.float64) - (top + 1.5)  # the rim in profile rows
     steep = slope if math.isfinite(slope) else 4.0
@@ -157,6 +162,17 @@ def follow_outline(
     smooth = _running_median(depth, 5)
     back = float(np.min(smooth - np.maximum.accumulate(smooth)))
     if depth[0] > 2.0 * steep * d[0] + 3.0 + edge_width_px or back < -max(1.5, 0.3 * line_px):
+        return None
+    # One smooth curve (the membrane's silhouette), not a chain of separate dips (JPEG's blocks
+    # make staircases): its slope from point to point changes by no more than a blurred line's
+    # centre wanders (~0.3 px a point: 0.7 px/px rms, more for a wide line); where it levels
+    # off on the pipe, the level end is left out.
+    level = np.flatnonzero(depth < depth[-1] - 0.5)
+    last = int(level[-1]) + 2 if level.size else depth.size
+    dd, dp = d[:last], depth[:last]
+    slopes = np.diff(dp) / np.diff(dd)
+    wobble = float(np.sqrt(np.mean(np.diff(slopes) ** 2))) if slopes.size > 1 else 0.0
+    if wobble > max(1.0, 0.3 * line_px):
         return None
     return Outline(d, depth)
 
