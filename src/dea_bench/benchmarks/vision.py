@@ -42,7 +42,7 @@ from dea_bench.benchmarks.scenegen import (
     real_camera_view,
 )
 from dea_bench.simulators.scene import DEFAULT_BLUR_PX, DEFAULT_NOISE_STD, render_side_view, truth_apex_px
-from dea_bench.vision import ProfileMeasurement, measure_frame
+from dea_bench.vision import ProfileMeasurement, ViewHints, measure_frame
 
 _SEED = 20211
 # Photographs: (size, series per condition, frames per series)
@@ -148,15 +148,16 @@ def _tracked_speed(series: list) -> float:
 
 
 def _statistics(errors: list[float], scale_errors: list[float], frames: int, failed: int) -> dict[str, Any]:
+    """The error statistics (inf where no frame was measured: a row of flags only)."""
     absolute = np.abs(np.array(errors)) if errors else np.array([np.inf])
     scale = np.array(scale_errors) if scale_errors else np.array([np.inf])
     return {
         "apex_error_px_median": float(np.median(absolute)),
-        "apex_error_px_p95": float(np.percentile(absolute, 95)),
+        "apex_error_px_p95": float(np.percentile(absolute, 95)) if errors else math.inf,
         "apex_error_px_max": float(np.max(absolute)),
         "apex_bias_px": float(np.mean(errors)) if errors else None,
         "scale_error_rel_median": float(np.median(scale)),
-        "scale_error_rel_p95": float(np.percentile(scale, 95)),
+        "scale_error_rel_p95": float(np.percentile(scale, 95)) if scale_errors else math.inf,
         "frames": frames,
         "failed": failed,
     }
@@ -182,20 +183,47 @@ HONEST_PX, HONEST_REL = 2.0, 0.01
 OK_SHARE_TARGET = 0.85
 
 
+# Rows of the same frames as a REAL_CAMERA row, measured with what the bench file would say:
+# name -> (the row whose frames, the hints). "lens": the true lens, as [camera] fx_px .. k1.
+GIVEN = {"the distortion row, [camera] lens given": ("distortion |k1| <= 0.1, off-centre", "lens")}
+
+
 def camera_rows(sizes: tuple = CAMERA_SIZES, names: tuple[str, ...] | None = None) -> list[dict[str, Any]]:
     """One row per resolution and real-camera condition (scenegen.REAL_CAMERA): single frames
     of fresh random views, each measured from scratch. The error is in metres, as px at the
-    pipe axis' depth: (apex_deflection_m - truth) / true m/px."""
+    pipe axis' depth: (apex_deflection_m - truth) / true m/px. Then the GIVEN rows: a row's
+    frames again, measured with the bench file's hints."""
     rows = []
+    conditions = list(REAL_CAMERA)
     for size, count in sizes:
         for number, (name, settings) in enumerate(REAL_CAMERA.items()):
             if names is not None and name not in names:
                 continue
             rows.append(_camera_row(size, count, name, settings, _SEED + 100 + number))
+        for name, (base, given) in GIVEN.items():
+            if names is not None and name not in names:
+                continue
+            number = conditions.index(base)
+            rows.append(_camera_row(size, count, name, REAL_CAMERA[base], _SEED + 100 + number, given))
     return rows
 
 
-def _camera_row(size: tuple[int, int], count: int, name: str, settings: dict[str, Any], seed: int) -> dict:
+def _given_hints(view: Any, given: str | None) -> ViewHints | None:
+    """What the bench file says of `view`: its lens ("lens"; scenegen's r (1 + k1 (r / half
+    diagonal)^2) about the frame's centre, in OpenCV's model), or nothing (None)."""
+    if given is None:
+        return None
+    if given == "lens":
+        half_diagonal = math.hypot(view.width_px / 2.0, view.height_px / 2.0)
+        return ViewHints(
+            fx_px=half_diagonal, cx_px=view.width_px / 2.0 - 0.5, cy_px=view.height_px / 2.0 - 0.5, k1=view.k1
+        )
+    raise ValueError(f"no hints {given!r}")
+
+
+def _camera_row(
+    size: tuple[int, int], count: int, name: str, settings: dict[str, Any], seed: int, given: str | None = None
+) -> dict:
     rng = np.random.default_rng(seed)
     errors: list[float] = []
     scale_errors: list[float] = []
@@ -205,8 +233,9 @@ def _camera_row(size: tuple[int, int], count: int, name: str, settings: dict[str
     for _ in range(count):
         view = real_camera_view(rng, size, settings)
         image, truth = make_stage(view, rng).frame(rng)
+        hints = _given_hints(view, given)
         start = time.thread_time()
-        m = measure_frame(image, pipe_radius_m=view.pipe_radius_m)
+        m = measure_frame(image, pipe_radius_m=view.pipe_radius_m, hints=hints)
         cpu_s += time.thread_time() - start
         qualities[m.quality] = qualities.get(m.quality, 0) + 1
         if m.apex_deflection_m is not None:
@@ -230,6 +259,7 @@ def _camera_row(size: tuple[int, int], count: int, name: str, settings: dict[str
         "flagged_share": flagged / count,
         "dishonest": dishonest,
         "qualities": qualities,
+        "hints": given,
         **_statistics(errors, scale_errors, count, flagged),
     }
 
@@ -373,8 +403,9 @@ def misses(rows: list[dict[str, Any]]) -> list[str]:
             )
         if photo and not (row["scale_error_rel_p95"] <= SCALE_TARGET):
             out.append(f"{where}: scale error p95 {row['scale_error_rel_p95']:.2%}")
-    if camera:
-        summary = camera_summary(camera)
+    blind = [row for row in camera if row.get("hints") is None]  # the held-out scenes, as the frame shows them
+    if blind:
+        summary = camera_summary(blind)
         if summary["ok_share"] < OK_SHARE_TARGET:
             out.append(f"real camera: {summary['ok_share']:.0%} of single frames ok < {OK_SHARE_TARGET:.0%}")
         if not (summary["apex_error_px_median"] <= MEDIAN_TARGET_PX):
@@ -458,12 +489,20 @@ def _camera_table(camera: list[dict[str, Any]]) -> str:
             f" {row['dishonest']:>5} {row['apex_error_px_median']:9.3f} {row['apex_error_px_p95']:7.3f}"
             f" {row['apex_error_px_max']:7.3f} {row['scale_error_rel_p95']:9.2%}  {flags}"
         )
-    summary = camera_summary(camera)
+    blind = [row for row in camera if row.get("hints") is None]
+    summary = camera_summary(blind)
     lines.append(
         f"all {summary['frames']} frames: {summary['ok_share']:.0%} ok, {summary['flagged_share']:.0%} flagged"
         f" (honest-flag rate), {summary['dishonest']} wrong (an apex reported off by > 2 px or 1 %),"
         f" median of the rows' median errors {summary['apex_error_px_median']:.3f} px"
     )
+    hinted = [row for row in camera if row.get("hints") is not None]
+    if hinted:
+        told = camera_summary(hinted)
+        lines.append(
+            f"with the bench file's hints (rows of the same frames, not in the line above): {told['frames']} frames,"
+            f" {told['ok_share']:.0%} ok, {told['dishonest']} wrong"
+        )
     lines.append(
         "fps, ms: one frame from scratch on one core (thread CPU time); error: (apex_deflection_m - truth) /"
         " true m/px, over the frames reported ok; targets: no wrong frame, >= 85 % ok, median <= 0.5 px"
