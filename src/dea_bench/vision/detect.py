@@ -33,8 +33,9 @@ from dea_bench.vision.profile import (
     foot_band_px,
     symmetric_profile,
 )
-from dea_bench.vision.result import NO_DOME_PX, ApexBudget, Geometry, ProfileMeasurement, Track
+from dea_bench.vision.result import NO_DOME_PX, ApexBudget, Geometry, ProfileMeasurement, Track, uncertainty_limit_px
 from dea_bench.vision.rim import Foot, RimLine, find_foot, rim_from_foot
+from dea_bench.vision.walls import wall_bend
 
 log = logging.getLogger(__name__)
 
@@ -238,7 +239,7 @@ def _measure_region(gray: np.ndarray, region: locate.Region, setting: Setting, n
             f" {y_at + setting.offset_px[1]:.0f}) px: something crosses it (a cable behind, a tool in front)"
         )
         return replace(base, quality="occluded", detail=why)
-    footprint = fit_footprint(u, v, apex, _steep_flanks(gray, rim, u, v, apex))
+    footprint = fit_footprint(u, v, apex, _steep_flanks(gray, rim, u, v, apex, top_bias), blur_px=edge_width)
     if elevation is not None and footprint is not None and elevation.bow_px > 0 and elevation.elevation_rad > 0:
         # (From below the feet are behind the pipe's near wall: the flanks are fitted higher up.)
         footprint = _footprint_seen_from(footprint, u, v, apex, elevation.elevation_rad)
@@ -264,6 +265,9 @@ def _measure_region(gray: np.ndarray, region: locate.Region, setting: Setting, n
     footprint_px = footprint.width_px if footprint is not None else None
     apex_seen, view_px = seen_from(apex, elevation, footprint_px, setting)
     result = _with_scale(base, apex_seen, view_px, rim, footprint, setting)
+    bent = _bent_walls(gray, rim, footprint, setting) if footprint is not None else ""
+    if bent:  # the apex in px and the scale stay, for the record; no apex in metres
+        result = replace(result, quality="distorted", apex_deflection_m=None, apex_uncertainty_m=None, detail=bent)
     if setting.profile_points > 0 and result.metres_per_pixel is not None:
         mpp = result.metres_per_pixel
         axis = footprint.centre_u_px if footprint is not None else apex.u_px
@@ -405,6 +409,22 @@ def _check_hint(
         f" {source} at row {seen:.1f} px, {float(np.max(np.abs(delta))):.1f} px off at the feet or under the apex"
         f" (more than the {allowed:.1f} px the frame cannot tell): has the camera moved? Correct or remove"
         " rim_row_px and tilt_rad"
+    )
+
+
+def _bent_walls(gray: np.ndarray, rim: RimLine, footprint: Footprint, setting: Setting) -> str:
+    """Why the pipe's walls say the lens distorts (walls.py), or ""."""
+    centre_x, _ = rim.from_rim(footprint.centre_u_px, 0.0)
+    frame_centre_x = setting.frame_width_px / 2.0 - setting.offset_px[0]
+    bend = wall_bend(gray, rim, centre_x, 0.5 * footprint.width_px, frame_centre_x)
+    if bend is None or not bend.distorted:
+        return ""
+    corrected = "even in the frame corrected for the lens given, " if setting.lens is not None else ""
+    return (
+        f"{corrected}the pipe's straight walls bow by {bend.bow_px:+.1f} and {bend.other_bow_px:+.1f} px (away"
+        f" from the frame's centre; +- {bend.bow_std_px:.2f}) over {bend.rows_px} rows: the camera's lens distorts,"
+        " and moves the apex against the footprint by as much or more; give the [camera] lens"
+        " (dea-bench calibrate-camera)"
     )
 
 
@@ -697,7 +717,38 @@ def _with_scale(
                 "a wrong pipe radius or metres_per_pixel"
             )
             result = replace(result, quality="scale_mismatch", detail="; ".join(p for p in (result.detail, note) if p))
-    return result
+    parts = {  # the budget's terms, px
+        "the perspective at this elevation, the camera's distance unknown (give [camera] distance_m)": view_px,
+        "the footprint's extrapolation to the rim, the scale (give metres_per_pixel)": budget.scale_m / mpp,
+        "the rim line (give rim_row_px)": budget.rim_m / mpp,
+        "the top's fit (noise, blur, something on the outline)": math.hypot(budget.fit_m, budget.floor_m) / mpp,
+    }
+    if result.quality != "ok":
+        return result
+    return uncertain(result, parts)
+
+
+def uncertain(result: ProfileMeasurement, parts: dict[str, float]) -> ProfileMeasurement:
+    """`result` as "uncertain" when its apex's standard uncertainty is above what an "ok" apex may
+    have (result.uncertainty_limit_px), naming the largest of `parts` (px); else as it is."""
+    if (
+        result.apex_deflection_m is None
+        or result.apex_uncertainty_m is None
+        or result.metres_per_pixel is None
+        or result.apex_px is None
+    ):
+        return result
+    total_px = result.apex_uncertainty_m / result.metres_per_pixel
+    limit_px = uncertainty_limit_px(result.apex_px)
+    if total_px <= limit_px:
+        return result
+    largest = max(parts, key=lambda name: parts[name])
+    why = (
+        f"the apex, {result.apex_deflection_m * 1e3:.3f} mm ({result.apex_px:.1f} px), is uncertain by"
+        f" {total_px:.2f} px (1 sigma), more than the {limit_px:.2f} px an ok apex may be: mostly"
+        f" {largest}, {parts[largest]:.2f} px"
+    )
+    return replace(result, quality="uncertain", apex_deflection_m=None, apex_uncertainty_m=None, detail=why)
 
 
 # A given scale and the one the footprint implies disagree when they differ by more than
@@ -777,12 +828,14 @@ def _no_dome(gray: np.ndarray, setting: Setting) -> ProfileMeasurement:
 
 
 def _steep_flanks(
-    gray: np.ndarray, rim: RimLine, u: np.ndarray, v: np.ndarray, apex: ApexFit
+    gray: np.ndarray, rim: RimLine, u: np.ndarray, v: np.ndarray, apex: ApexFit, bias_px: float = 0.0
 ) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """Return row-wise edge points (u, v) for each flank steeper than _STEEP_SLOPE.
 
     Columns cross a steep flank over many rows and their centroid window cuts it; rows
-    cross it within a pixel or two, so the foot is extrapolated from rows there.
+    cross it within a pixel or two, so the foot is extrapolated from rows there. bias_px:
+    the edge's blur and tone-curve bias measured at the top (blur.py, px into the dark; < 0
+    when the edges found lie too far in), taken off the rows' edges as off the top's.
     """
     band = foot_band_px(apex)
     flanks: dict[str, tuple[np.ndarray, np.ndarray]] = {}
@@ -806,6 +859,7 @@ def _steep_flanks(
         rows = np.arange(int(math.floor(float(y_col.min()))), int(math.ceil(bottom)) + 1)
         x_guess = np.interp(rows + 0.5, y_col[order], x_col[order])
         x_edge, ok = edges.find_row_edges(gray, rows, x_guess, dark_on_right=left)
+        x_edge = x_edge + bias_px if left else x_edge - bias_px  # the dark is to the right of a left flank
         if np.count_nonzero(ok) >= 6:
             flanks[name] = rim.to_rim(x_edge[ok], rows[ok] + 0.5)
     return flanks

@@ -38,6 +38,8 @@ class ApexFit:
     coef: tuple[float, ...] = ()
     centre_px: float = 0.0
     half_px: float = 1.0
+    # The part of height_std_px from the camera's elevation and unknown distance (detect.seen_from).
+    view_std_px: float = 0.0
 
     def predict(self, u_px: np.ndarray) -> np.ndarray:
         """Return the fitted top's height (px) at u_px."""
@@ -230,6 +232,7 @@ def fit_footprint(
     v_px: np.ndarray,
     apex: ApexFit,
     flanks: dict[str, tuple[np.ndarray, np.ndarray]] | None = None,
+    blur_px: float = 0.0,
 ) -> Footprint | None:
     """Extrapolate each flank of the dome down to the rim; None when a flank is too short.
 
@@ -238,6 +241,9 @@ def fit_footprint(
     "right") -> (u, v) points to use for that flank instead (the row-wise edges of a
     steep flank). Where the grease stops short of the clamp (a clear margin), the edge
     ends above the rim with a vertical cut: the fit starts 2 px above the edge's end.
+    blur_px: the edges' 10-90 % width: a blur wider than the 4 px the kink at the clamp is
+    rounded over pulls the flank's lowest edges in towards the dome (a defocus disk of radius
+    r spreads the kink over r, some 0.7 of that width): the fit starts above 1.25 widths.
     """
     band_px = foot_band_px(apex)
     if band_px is None:
@@ -246,7 +252,7 @@ def fit_footprint(
     feet = []
     for name, side in (("left", u_px < apex.u_px), ("right", u_px > apex.u_px)):
         end = grease_end_px(u_px[side], v_px[side])
-        low, high = max(band_px[0], end + 2.0), band_px[1]
+        low, high = max(band_px[0], end + 2.0, 1.25 * blur_px), band_px[1]
         if not (high - low >= 6.0):
             return None
         u, v = flanks.get(name, (u_px[side], v_px[side]))
