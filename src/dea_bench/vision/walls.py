@@ -29,7 +29,7 @@ MIN_BOW_PX = 0.5  # a bow below this is no lens's worth noting (edge jitter, lig
 _SIGMAS = 5.0
 _MIN_ROWS = 60
 _SEARCH_PX = 6  # each row's edge within this of where the rows above put it
-_BLOCK = 40
+_BLOCK = 80
 
 
 @dataclass(frozen=True)
