@@ -10,16 +10,19 @@ head and on the camera end the run before the sweep goes on energizing.
 from __future__ import annotations
 
 import threading
+from collections.abc import Callable
 from pathlib import Path
 from types import SimpleNamespace
 from typing import Any
 
 import pytest
+import pyvisa
 
 from dea_bench import cli
 from dea_bench.bench.config import load_bench
 from dea_bench.bench.open import Bench, open_bench
 from dea_bench.core.clock import VirtualClock
+from dea_bench.drivers.transport import SAFETY_POOL, resource_manager
 from dea_bench.protocols.balloon.loop import run_protocol
 from dea_bench.protocols.balloon.protocol import load_protocol
 from dea_bench.protocols.balloon.row import COLUMNS
@@ -100,14 +103,32 @@ def api() -> ModelApi:
 
 
 def run_on_simulated_bench(
-    tmp_path: Path, api: ModelApi, bench_text: str, protocol_text: str = PROTOCOL, measure: Any = None
+    tmp_path: Path,
+    api: ModelApi,
+    bench_text: str,
+    protocol_text: str = PROTOCOL,
+    measure: Any = None,
+    at_fault: Callable[[], None] | None = None,
 ) -> Any:
-    """Run the protocol; return (result, plant state at the end, run folder)."""
+    """Run the protocol; return (result, plant state at the end, run folder). With `at_fault`,
+    call it once, within 10 ms of bench time after the simulated fault fired."""
     (tmp_path / "p.toml").write_text(protocol_text)
     (tmp_path / "bench.toml").write_text(bench_text)
     protocol = load_protocol(tmp_path / "p.toml")
     clock = VirtualClock()
     bench = open_bench(load_bench(tmp_path / "bench.toml"), clock, protocol.membrane(0.016))
+    done: list[bool] = []
+    if at_fault is not None:
+        plant = bench.plant
+
+        def break_after_the_fault(_t_s: float) -> None:
+            # A clock tick runs outside the plant's lock, so closing sessions here is what any
+            # other code in the process could do at that moment.
+            if not done and any(text.startswith("fault ") for _, text in plant.events):
+                done.append(True)
+                at_fault()
+
+        clock.every(0.01, break_after_the_fault)
     run_dir = tmp_path / "run"
     recorder = Recorder(
         run_dir,
@@ -121,7 +142,12 @@ def run_on_simulated_bench(
         result = run_protocol(protocol, bench, recorder, clock, threading.Event(), api=api, measure=measure)
         clock.sleep(0.5)  # let a live output show itself: 1.5 kV slews down in 0.15 s
         plant = bench.plant
-        end = {"hv_v": plant.hv_output_v, "generator_on": plant.hv_output_enabled, "interlock": plant.interlock_closed}
+        end = {
+            "hv_v": plant.hv_output_v,
+            "generator_on": plant.hv_output_enabled,
+            "interlock": plant.interlock_closed,
+            "broken": at_fault is not None and bool(done),
+        }
     finally:
         bench.close()
     return result, end, run_dir
@@ -157,6 +183,54 @@ def test_the_record_says_hv_off_only_when_it_is(
         assert info["hv_off"]["path"] == "interlock" and not end["interlock"]
     # The sweep did not go on energizing after the fault (at 0.9 kV, on the way to 1 kV).
     assert max((float(r["voltage_set_v"]) for r in read_steps(run_dir)), default=0.0) <= 1000.0
+
+
+def close_shared_manager() -> None:
+    """What any code in the process can do: close pyvisa's shared pyvisa-py ResourceManager
+    (the step loop's generator and meter sessions)."""
+    pyvisa.ResourceManager("@py").close()
+
+
+def close_safety_pool() -> None:
+    """Close the safety pool (the relay, its meter session, the watchdog's sessions)."""
+    resource_manager("@py", SAFETY_POOL).close()
+
+
+BROKEN = {"shared_manager": close_shared_manager, "safety_pool": close_safety_pool}
+# Each fault whose HV-off a second path must still verify, with the interlock fitted.
+MATRIX = [
+    pytest.param(kind, name, broken, id=f"{kind}-{name or 'plant'}-{broken}")
+    for kind, name in FAULTS
+    for broken in BROKEN
+]
+
+
+@pytest.mark.parametrize("kind, instrument, broken", MATRIX)
+def test_the_matrix_holds_with_each_shared_session_pool_broken_at_the_fault(
+    tmp_path: Path, api: ModelApi, kind: str, instrument: str | None, broken: str
+) -> None:
+    """The fault matrix again, with one of the two session pools closed just after the fault:
+    the record still says hv_off only when it is; with the shared manager gone the relay
+    must remove the HV (verified by its own meter session) unless the fault is on the relay
+    or on the meter itself, and with the safety pool gone the generator path must, unless
+    the fault is on the generator or the meter."""
+    extra = "garbled_replies = 10\n" if kind == "garbled" else ""
+    bench_text = BENCH.format(interlock=INTERLOCK, faults=fault(kind, instrument, extra))
+    result, end, run_dir = run_on_simulated_bench(tmp_path, api, bench_text, at_fault=BROKEN[broken])
+    assert end["broken"]  # the pool was closed, after the fault
+    info = read_run(run_dir)
+    verified = info["hv_off"]["verified"]
+    assert result.hv_off_verified is verified
+    if verified:
+        assert end["hv_v"] <= THRESHOLD_V, (end, info["hv_off"])
+    else:
+        assert (info["status"], info["reason"], result.exit_code) == ("failed", "hv_off_unverified", 1)
+    # The faults that leave the surviving path whole: that path removes the HV, verified.
+    survivor = ("interlock", "meter") if broken == "shared_manager" else ("function_generator", "meter")
+    survivor_hit = instrument in survivor
+    if kind != "garbled" and not survivor_hit:
+        assert verified and end["hv_v"] <= THRESHOLD_V, (end, info["hv_off"], result.reason)
+    assert info["status"] not in ("running", "claimed")
 
 
 @pytest.mark.parametrize("kind", ["timeout", "garbled", "serial_disconnect"])
