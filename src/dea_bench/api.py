@@ -9,6 +9,7 @@ run here takes the same path as `dea-bench check` and `dea-bench run`
 
 from __future__ import annotations
 
+import sys
 import threading
 from collections.abc import Callable
 from pathlib import Path
@@ -18,7 +19,9 @@ from dea_bench.bench.config import BenchConfig
 from dea_bench.bench.open import Bench
 from dea_bench.core.clock import Clock
 from dea_bench.core.errors import ConfigError
+from dea_bench.protocols.common import CheckProgress
 from dea_bench.protocols.preflight import StepCheck
+from dea_bench.run.live import make_check_progress
 from dea_bench.session import RunOutcome, bench_config, choose_clock, execute_run
 from dea_bench.session import check_protocol as _check_protocol
 
@@ -52,13 +55,25 @@ def open_bench(
     return _open_bench(config, clock or default_clock(config), specimen)
 
 
-def check_protocol(protocol: Any, bench: BenchConfig | Path | str | None = None) -> tuple[list[StepCheck], list[str]]:
+def _progress(progress: CheckProgress | bool) -> CheckProgress | None:
+    """True: a slow pre-flight says so and shows each step on stderr, as `dea-bench check` does
+    (a fast one prints nothing); False: nothing; else the caller's own CheckProgress."""
+    if progress is True:
+        return make_check_progress(sys.stderr)
+    return None if progress is False else progress
+
+
+def check_protocol(
+    protocol: Any, bench: BenchConfig | Path | str | None = None, *, progress: CheckProgress | bool = True
+) -> tuple[list[StepCheck], list[str]]:
     """Validate and pre-flight a protocol on a bench: (every step's check, every problem).
 
     An empty problem list means the protocol may run on that bench. The problems are
-    `dea-bench check`'s: the model's, the bench's and the watchdog's.
+    `dea-bench check`'s: the model's, the bench's and the watchdog's. `progress`: a
+    pre-flight that will take long (the full solve) says so and shows each step on stderr
+    (True), stays silent (False), or tells a `dea_bench.protocols.common.CheckProgress` of yours.
     """
-    result = _check_protocol(protocol, bench)
+    result = _check_protocol(protocol, bench, progress=_progress(progress))
     return result.checks, result.problems
 
 
@@ -72,6 +87,7 @@ def run_protocol(
     clock: Clock | None = None,
     stop_event: threading.Event | None = None,
     pause_event: threading.Event | None = None,
+    progress: CheckProgress | bool = True,
 ) -> RunOutcome:
     """Pre-flight, open the bench, run the protocol, record it; return how it ended.
 
@@ -81,8 +97,9 @@ def run_protocol(
     SI) as it is written: a notebook's live plot. `live`: a live display
     (`dea_bench.run.live`), e.g. a LivePlot (none by default). `stop_event`: set it (from another thread) to stop
     the run; SIGTERM sets it too when called from the main thread. `pause_event`: set it to
-    pause a cyclic run (HV off, verified), clear it to resume (docs/cyclic.md). However the
-    run ends, the bench is made safe and closed.
+    pause a cyclic run (HV off, verified), clear it to resume (docs/cyclic.md). `progress`:
+    the slow pre-flight's progress, as in `check_protocol`. However the run ends, the bench
+    is made safe and closed.
     """
     outcome = execute_run(
         protocol,
@@ -94,6 +111,7 @@ def run_protocol(
         on_step=on_step,
         stop_event=stop_event,
         pause_event=pause_event,
+        progress=_progress(progress),
     )
     if not isinstance(outcome, RunOutcome):
         raise PreflightRefused(outcome.problems)

@@ -229,3 +229,36 @@ def test_the_real_full_solve_calls_the_hook_once_a_step(
     ]
     assert heard.calls[0][:3] == ("begin", "model neo-hookean-full solves each of the 3 steps in full", 3)
     assert heard.calls[-1] == ("end",)
+
+
+def test_the_python_api_shows_a_slow_pre_flight_on_stderr_as_the_cli_does(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], slow_full: list[int]
+) -> None:
+    """`db.check_protocol` takes the CLI's path and its progress: the same stderr lines, the
+    same verdicts; `progress=False` is silent and a CheckProgress of the caller's hears it."""
+    import dea_bench as db
+
+    protocol = _protocol(tmp_path)
+    _, _, cli_err = _cli(capsys, "check", str(protocol))
+    checks, problems = db.check_protocol(protocol)
+    api_err = capsys.readouterr().err
+    assert api_err == cli_err and api_err.startswith("pre-flight: model neo-hookean-full solves each of the 9 steps")
+    assert db.check_protocol(protocol, progress=False) == (checks, problems)
+    assert capsys.readouterr().err == ""
+    heard = Heard()
+    db.check_protocol(protocol, progress=heard)
+    assert [c[0] for c in heard.calls] == ["begin", *["advance"] * 9, "end"]
+    assert capsys.readouterr().err == ""
+
+
+@pytest.mark.e2e
+def test_the_python_apis_run_shows_its_slow_pre_flight_on_stderr(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], slow_full: list[int]
+) -> None:
+    import dea_bench as db
+
+    outcome = db.run_protocol(_protocol(tmp_path), out=tmp_path / "run")
+    err = capsys.readouterr().err
+    assert outcome.exit_code == 0
+    assert err.splitlines()[0].startswith("pre-flight: model neo-hookean-full solves each of the 9 steps in full")
+    assert "pre-flight: 9 of 9 steps solved in 1 min 14 s" in err.splitlines()
