@@ -262,3 +262,21 @@ def test_the_python_apis_run_shows_its_slow_pre_flight_on_stderr(
     assert outcome.exit_code == 0
     assert err.splitlines()[0].startswith("pre-flight: model neo-hookean-full solves each of the 9 steps in full")
     assert "pre-flight: 9 of 9 steps solved in 1 min 14 s" in err.splitlines()
+
+
+@pytest.mark.e2e
+def test_the_report_of_a_full_solve_run_draws_with_the_table_and_says_so(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], slow_full: list[int]
+) -> None:
+    """80 curve points and the profiles in full would take minutes: the report draws them with
+    the table of the same physics, calls the full solve for none of them, and says so."""
+    code, _, err = _cli(capsys, "run", str(_protocol(tmp_path)), "--out", str(tmp_path / "run"))
+    assert code == 0, err
+    solved = list(slow_full)
+    code, out, err = _cli(capsys, "report", str(tmp_path / "run"))
+    assert code == 0, err
+    assert slow_full == solved  # no full solve for the drawing
+    assert "drawn with neo-hookean (the table of the same physics): neo-hookean-full would take minutes" in out
+    quick = tmp_path / "quick"
+    assert _cli(capsys, "run", str(SWEEP), "--out", str(quick))[0] == 0
+    assert "drawn with" not in _cli(capsys, "report", str(quick), "--profiles", "0")[1]

@@ -53,6 +53,18 @@ log = logging.getLogger(__name__)
 
 PROFILE_POINTS = 60
 CURVE_POINTS = 80
+# A model whose curve would take longer than this (the full solve: about 5 min for 80
+# points with the water column) is drawn with the table of the same physics, and the
+# summary says so: a report is a minute's tool, not a second solve of the run.
+SLOW_DRAWING_S = 10.0
+DRAWING_MODEL = "neo-hookean"
+
+
+def drawing_model(model: str | None, water_column: bool) -> str | None:
+    """Return the model the report draws `model`'s curve and profiles with (see SLOW_DRAWING_S)."""
+    from dea_bench.model.registry import expected_seconds
+
+    return DRAWING_MODEL if expected_seconds(model, CURVE_POINTS, water_column=water_column) > SLOW_DRAWING_S else model
 
 
 def make_report(run_dir: Path | str, profile_steps: int = 3, reference: Path | str | None = None) -> Report:
@@ -227,6 +239,12 @@ def summarize(data: RunData) -> str:
         f"steps measured: {len(rows)} of {info.get('steps_planned', '?')}; model {info.get('model', '?')}; "
         f"swept: {_swept_text(data)}",
     ]
+    drawn = drawing_model(info.get("model"), bool(info.get("water_column")))
+    if drawn != info.get("model"):
+        lines.append(
+            f"the predicted curve and profiles are drawn with {drawn} (the table of the same physics): "
+            f"{info.get('model')} would take minutes; the steps' own predictions are the run's"
+        )
     error_m, error_rel = c["error_m"], c["error_rel"]
     compared = np.isfinite(error_m)
     if compared.any():
@@ -363,8 +381,8 @@ def prediction_curve(data: RunData, k: int) -> Curve | None:
     else:  # a radius or pressure sweep has a few points: draw the curve a little beyond them
         pad = 0.08 * (high - low) if high > low else 0.1 * high
         grid = np.linspace(max(low - pad, 0.25 * low), high + pad, CURVE_POINTS)
-    model = data.rows[series.rows[0]].get("model") or data.info.get("model")
     water = _water(data.info)  # the run's predictions carried the water column
+    model = drawing_model(data.rows[series.rows[0]].get("model") or data.info.get("model"), bool(water))
     try:
         if axis.name == "radius":
             results = [
@@ -406,7 +424,7 @@ def predicted_profile(info: dict[str, Any], row: dict[str, str]) -> tuple[np.nda
             _membrane(info, float(row["radius_m"])),
             float(row["pressure_set_pa"]),
             float(row["voltage_set_v"]),
-            model=row.get("model") or info.get("model"),
+            model=drawing_model(row.get("model") or info.get("model"), bool(_water(info))),
             profile_points=PROFILE_POINTS,
             **_water(info),
         )
