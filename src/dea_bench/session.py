@@ -172,7 +172,7 @@ def execute_run(
     `plot`: the live plot window (balloon runs). `stop_event`: set it to stop the run;
     without one, SIGTERM stops a run started on the main thread. `pause_event`: set it to
     pause a cyclic run (HV off, verified), clear it to resume; without one, SIGUSR1 toggles it.
-    `view`: serve the live page (balloon runs) on 127.0.0.1 at this port (0: any free one).
+    `view`: serve the live page (every kind: its panel) on 127.0.0.1 at this port (0: any free one).
     `progress`: hears of a pre-flight that will take long (`check_protocol`).
     """
     kind, protocol = load_any(protocol)
@@ -249,15 +249,14 @@ def _live_display(
 
 
 def _live_page(kind: ProtocolKind, protocol: Any, run_dir: Path, stop: Any, port: int, display: Any) -> tuple[Any, Any]:
-    """Return (the display with the live page added, the page): a balloon run's only."""
+    """Return (the display with the live page added, the page), the page drawing the kind's panel."""
+    from dea_bench.run import live_page
     from dea_bench.run.live import LiveGroup
 
-    if kind.name != "balloon":
-        log.warning("--view: a %s run has no live page yet; running without it", kind.name)
+    if kind.live_panel is None:
+        log.warning("--view: a %s run has no live page; running without it", kind.name)
         return display, None
-    from dea_bench.protocols.balloon.live_page import LivePage
-
-    page = LivePage(protocol.name, run_dir, stop, port)
+    page = live_page.LivePage(protocol.name, run_dir, stop, kind.live_panel(), port)
     return LiveGroup(display, page), page
 
 

@@ -4,9 +4,10 @@ Without --bench the built-in simulated bench runs on a virtual clock (a 0-3 kV d
 takes seconds); --realtime keeps real time. A real bench always runs on real time.
 --plot opens a window that follows apex measured and predicted as rows arrive (without
 a display it says so and runs on; the live-plot logic is `dea_bench.protocols.balloon.live_plot`).
---view serves a live page on 127.0.0.1 (the latest frame with its overlay, the apex with the
-prediction, the HV trace, a Stop button that stops the run as Ctrl-C does:
-`dea_bench.protocols.balloon.live_page`) while the command runs. The
+--view serves a live page on 127.0.0.1 (the latest frame with its overlay, the kind's panel:
+a sweep's apex against voltage with the prediction, a wave's apex against time, a strip's
+thickness strain; the HV trace; a Stop button that stops the run as Ctrl-C does:
+`dea_bench.run.live_page`) while the command runs. The
 pre-flight runs first and refuses before anything is energized (a slow one, the full solve,
 says so and shows its progress on stderr). Exit 0 completed,
 3 aborted (the reason printed and recorded), 2 invalid input, 1 failed or not made safe.
@@ -52,8 +53,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         const=DEFAULT_VIEW_PORT,
         default=None,
         metavar="PORT",
-        help=f"a live page on http://127.0.0.1:PORT/ (default {DEFAULT_VIEW_PORT}): the frame, apex and HV trace, "
-        "and a Stop button (balloon runs)",
+        help=f"a live page on http://127.0.0.1:PORT/ (default {DEFAULT_VIEW_PORT}): the frame, the kind's panel "
+        "(apex against voltage or time, or thickness strain), the HV trace and a Stop button",
     )
     parser.set_defaults(handler=_run)
 

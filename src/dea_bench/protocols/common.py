@@ -214,7 +214,8 @@ class ProtocolKind:
     nothing is refused); `run_size_bytes(protocol, config)` the run folder's estimate;
     `execute(context)` opens the bench, runs the step loop over a guard and closes it;
     `report(run_dir, profile_steps, reference)` draws a recorded run; `is_run(run_dir)`
-    says whether a run folder holds this kind; `protocol_type` is its protocol's class.
+    says whether a run folder holds this kind; `protocol_type` is its protocol's class;
+    `live_panel()` what its live page draws.
     """
 
     name: str
@@ -226,3 +227,5 @@ class ProtocolKind:
     execute: Callable[[RunContext], KindOutcome]
     report: Callable[..., Report]
     is_run: Callable[[Path], bool]
+    # The kind's panel on the live page (`run --view`): returns a dea_bench.run.live_page.LivePanel.
+    live_panel: Callable[[], Any] | None = None

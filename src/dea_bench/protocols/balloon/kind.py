@@ -119,6 +119,13 @@ def _load(path: Path) -> Any:
     return load_protocol(path)
 
 
+def _live_panel() -> Any:
+    """The balloon kind's panel on the live page (imported only for `run --view`)."""
+    from dea_bench.protocols.balloon.live_page import PANEL
+
+    return PANEL
+
+
 KIND = ProtocolKind(
     name="balloon",
     protocol_type=BalloonProtocol,
@@ -129,4 +136,5 @@ KIND = ProtocolKind(
     execute=execute,
     report=report,
     is_run=is_run,
+    live_panel=_live_panel,
 )

@@ -92,6 +92,13 @@ def _load(path: Path) -> Any:
     return load_cyclic(path)
 
 
+def _live_panel() -> Any:
+    """The cyclic kind's panel on the live page (imported only for `run --view`)."""
+    from dea_bench.protocols.cyclic.live_page import PANEL
+
+    return PANEL
+
+
 KIND = ProtocolKind(
     name="cyclic",
     protocol_type=CyclicProtocol,
@@ -102,4 +109,5 @@ KIND = ProtocolKind(
     execute=execute,
     report=report,
     is_run=is_cyclic_run,
+    live_panel=_live_panel,
 )

@@ -411,6 +411,8 @@ class CyclicLoop:
             self.recorder.save_frame(image, name)
         record = row.as_record()
         self.recorder.step(record)
+        if self.live is not None:
+            self.live.frame(image, measurement)  # a reference kept: a live page draws it
         self._rows.append(row)
         if self.on_step is not None:
             self.on_step(dict(record))

@@ -90,6 +90,7 @@ def execute(context: RunContext) -> KindOutcome:
             live=context.live,
             simulated=simulated,
             material_paths=paths,
+            on_step=context.on_step,
         )
         return KindOutcome(outcome.result, recorder.run_id, fit=outcome.fit, material_paths=outcome.material_paths)
     finally:
@@ -117,6 +118,13 @@ def _load(path: Path) -> Any:
     return load_uniaxial(path)
 
 
+def _live_panel() -> Any:
+    """The uniaxial kind's panel on the live page (imported only for `run --view`)."""
+    from dea_bench.protocols.uniaxial.live_page import PANEL
+
+    return PANEL
+
+
 KIND = ProtocolKind(
     name="uniaxial",
     protocol_type=UniaxialProtocol,
@@ -127,4 +135,5 @@ KIND = ProtocolKind(
     execute=execute,
     report=report,
     is_run=is_run,
+    live_panel=_live_panel,
 )

@@ -41,6 +41,7 @@ from dea_bench.protocols.uniaxial.material import (
     write_material,
 )
 from dea_bench.protocols.uniaxial.protocol import Sample, UniaxialProtocol, UniaxialStep
+from dea_bench.run.live import guarded_callback
 from dea_bench.run.record import Recorder
 from dea_bench.safety.guard import BenchGuard, Readings, RunResult, calibration_record
 from dea_bench.safety.roles import BenchRole, LiveRole
@@ -142,8 +143,10 @@ class UniaxialLoop:
         measure: Callable[[list[Any]], ElectrodeMeasurement],
         simulated: bool,
         material_paths: list[Any],
+        on_step: Callable[[dict[str, Any]], None] | None = None,
     ) -> None:
         self.guard = BenchGuard.for_protocol(bench, clock, recorder, stop_event, protocol.spec, live)
+        self.on_step = guarded_callback(on_step)
         self.protocol = protocol
         self.recorder = recorder
         self.live = self.guard.live  # the guard's safe wrapper of the display
@@ -257,7 +260,10 @@ class UniaxialLoop:
         """Grab `frames`, poll safety, measure the electrode; return it and the poll's readings."""
         images = self.guard.grab(frames)
         readings = self.guard.poll()
-        return self.measure(images), readings
+        measurement = self.measure(images)
+        if self.live is not None:
+            self.live.frame(images[-1], None)  # the strip as grabbed: a live page shows it
+        return measurement, readings
 
     def _save_last_frame(self, name: str) -> None:
         image = self.guard.last_image
@@ -329,6 +335,8 @@ class UniaxialLoop:
         self.rows.append(row)
         if self.live is not None:
             self.live.step(row, self.guard.now())
+        if self.on_step is not None:
+            self.on_step(dict(row))
         if quality != "ok":
             self.guard.event("step_warning", level="warning", step=step.index, status=row["step_status"])
 
@@ -460,8 +468,10 @@ def run_uniaxial(
     measure: Callable[[list[Any]], ElectrodeMeasurement] = measure_electrode_frames,
     simulated: bool = False,
     material_paths: list[Any] | None = None,
+    on_step: Callable[[dict[str, Any]], None] | None = None,
 ) -> UniaxialRunResult:
-    """Run the study on `bench`, recording into `recorder` (made with `columns=COLUMNS`).
+    """Run the study on `bench`, recording into `recorder` (made with `columns=COLUMNS`);
+    `on_step(row)` hears each recorded row (a dict, SI) as it is written.
 
     On completion the study is fitted and the material file written to each of
     `material_paths` (default: the run folder's material.toml); `simulated` marks its source.
@@ -471,7 +481,7 @@ def run_uniaxial(
             "the uniaxial run needs a Recorder made with columns=dea_bench.protocols.uniaxial.loop.COLUMNS"
         )
     paths = material_paths if material_paths is not None else [recorder.run_dir / "material.toml"]
-    run = UniaxialLoop(protocol, bench, recorder, clock, stop_event, live, operator, measure, simulated, paths)
+    run = UniaxialLoop(protocol, bench, recorder, clock, stop_event, live, operator, measure, simulated, paths, on_step)
     result = run.run()
     return UniaxialRunResult(result, run.fit, run.material_paths)
 

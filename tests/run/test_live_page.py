@@ -1,6 +1,7 @@
-"""The live page of a balloon run (dea_bench.protocols.balloon.live_page), headless: a dry run on
-the built-in simulated bench serves its state, frame, apex and trace on 127.0.0.1 while it
-runs, and its Stop stops the run as Ctrl-C does (HV off verified, the record says who)."""
+"""The live page (dea_bench.run.live_page), headless: a dry run on the built-in simulated bench
+serves its state, frame, the kind's panel and the trace on 127.0.0.1 while it runs, for a
+balloon sweep, a wave and a strip study alike, and its Stop stops the run as Ctrl-C does
+(HV off verified, the record says who)."""
 
 from __future__ import annotations
 
@@ -29,7 +30,7 @@ def get(url: str) -> bytes:
 @pytest.fixture
 def pages(monkeypatch: pytest.MonkeyPatch) -> list:
     """Every LivePage the session makes during the test, in order."""
-    import dea_bench.protocols.balloon.live_page as module
+    import dea_bench.run.live_page as module
 
     made: list = []
     original = module.LivePage
@@ -59,12 +60,13 @@ def test_the_page_shows_the_run_while_it_runs(tmp_path: Path, pages: list) -> No
             url = pages[0].url
             seen["state"] = json.loads(get(url + "state.json"))
             seen["html"] = get(url).decode()
-            seen["pngs"] = [get(url + name) for name in ("frame.png", "apex.png", "trace.png")]
+            seen["pngs"] = [get(url + name) for name in ("frame.png", "panel.png", "trace.png")]
 
     outcome = run_with_page(tmp_path, on_step)
     assert outcome.status == "completed"
     assert seen["state"]["steps"] >= 2 and seen["state"]["total"] == 5
-    assert "Stop" in seen["html"] and "no substitute for" in seen["html"]
+    assert "Stop" in seen["html"] and "no substitute for" in seen["html"] and "apex against voltage" in seen["html"]
+    assert seen["state"]["text"].splitlines()[1].startswith("last step 2: V set 1.00 kV")
     assert all(png.startswith(PNG) and len(png) > 2000 for png in seen["pngs"])
     outcome.window.close()
 
@@ -114,9 +116,83 @@ def test_the_command_serves_the_page_and_says_where(tmp_path: Path, caplog: pyte
 
     protocol = tmp_path / "p.toml"
     protocol.write_text(quick_protocol("page", '"0kV", "1kV"'), encoding="utf-8")
-    with caplog.at_level("WARNING", logger="dea_bench.protocols.balloon.live_page"):
+    with caplog.at_level("WARNING", logger="dea_bench.run.live_page"):
         assert main(["run", str(protocol), "--out", str(tmp_path / "run"), "--view", "0"]) == 0
     assert any("live page: http://127.0.0.1:" in record.getMessage() for record in caplog.records)
     with pytest.raises(SystemExit) as refused:  # argparse's usage error
         main(["run", str(protocol), "--out", str(tmp_path / "run2"), "--view", "70000"])
     assert refused.value.code == 2
+
+
+CYCLIC = """
+kind = "cyclic"
+name = "page-wave"
+pressure = "1.37kPa"
+[specimen]
+radius = "16mm"
+thickness = "100um"
+modulus = "0.8MPa"
+[[steps]]
+waveform = "square"
+low = "0kV"
+high = "1.5kV"
+frequency = "1Hz"
+cycles = 3
+frames_per_cycle = 4
+"""
+
+UNIAXIAL = """
+kind = "uniaxial"
+name = "page-strips"
+frames_per_step = 1
+[[samples]]
+thickness = "100um"
+[load]
+mass = "5g"
+[voltage]
+steps = ["0kV", "1kV", "2kV"]
+dwell = "1s"
+ramp_rate = "1kV/s"
+ramp_step = "250V"
+"""
+
+
+@pytest.mark.parametrize(
+    "text, title, line",
+    [
+        (CYCLIC, "apex against time", "last step 0 (square at 1 Hz, peak 1.50 kV): apex measured"),
+        (UNIAXIAL, "thickness strain against (V/t)^2", "last step 2: sample t100um, repeat 0, V set 2.00 kV"),
+    ],
+    ids=["cyclic", "uniaxial"],
+)
+def test_every_kind_has_its_page(tmp_path: Path, pages: list, text: str, title: str, line: str) -> None:
+    """A wave's and a strip study's page: the frame, the kind's own panel, the trace, the state."""
+    seen: dict = {}
+
+    def on_step(row: dict) -> None:
+        if "state" not in seen and (row["step"] >= 1 or "cycle" in row):
+            url = pages[0].url
+            seen["html"] = get(url).decode()
+            seen["pngs"] = [get(url + name) for name in ("frame.png", "panel.png", "trace.png")]
+            seen["state"] = json.loads(get(url + "state.json"))
+
+    protocol = tmp_path / "p.toml"
+    protocol.write_text(text, encoding="utf-8")
+    outcome = execute_run(protocol, None, tmp_path / "run", clock=VirtualClock(), view=0, on_step=on_step)
+    assert isinstance(outcome, RunOutcome) and outcome.status == "completed", outcome
+    assert title in seen["html"]
+    assert all(png.startswith(PNG) and len(png) > 2000 for png in seen["pngs"])
+    state = json.loads(get(pages[0].url + "state.json"))  # after the run: the last step's line
+    assert any(text.startswith(line) for text in state["text"].splitlines()), state["text"]
+    outcome.window.close()
+
+
+def test_the_panel_reads_only_whole_rows_of_the_record(tmp_path: Path) -> None:
+    from dea_bench.run.live_page import _steps_tail
+
+    path = tmp_path / "steps.csv"
+    path.write_text("step,apex_measured_m\n0,0.001\n1,0.002\n2,0.00", encoding="utf-8")  # row 2 being written
+    assert [r["step"] for r in _steps_tail(path)] == ["0", "1"]
+    assert [r["apex_measured_m"] for r in _steps_tail(path, max_bytes=16)] == ["0.002"]  # row 0 cut: left out
+    assert [r["step"] for r in _steps_tail(path, max_bytes=14)] == ["1"]  # starts on row 1: nothing cut
+    assert _steps_tail(tmp_path / "none.csv") == []
