@@ -196,3 +196,17 @@ def test_the_panel_reads_only_whole_rows_of_the_record(tmp_path: Path) -> None:
     assert [r["apex_measured_m"] for r in _steps_tail(path, max_bytes=16)] == ["0.002"]  # row 0 cut: left out
     assert [r["step"] for r in _steps_tail(path, max_bytes=14)] == ["1"]  # starts on row 1: nothing cut
     assert _steps_tail(tmp_path / "none.csv") == []
+
+
+def test_the_trace_reads_the_tail_of_the_monitor_log_only(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import dea_bench.run.live_page as module
+
+    path = tmp_path / "monitor.csv"
+    rows = "".join(f"{t * 0.01:.2f},1000.0,999.0,1e-7\n" for t in range(20000))  # 200 s at 100 Hz
+    path.write_text("time_s,voltage_set_v,voltage_monitor_v,current_a\n" + rows + "200.00,10", encoding="utf-8")
+    trace = module._monitor_tail(path, window_s=60.0)
+    assert trace is not None and trace["time_s"][-1] == pytest.approx(199.99)  # the row being written left out
+    assert trace["time_s"][0] == pytest.approx(139.99)  # the last minute
+    monkeypatch.setattr(module, "MONITOR_TAIL_BYTES", 10 * 26)
+    short = module._monitor_tail(path, window_s=60.0)
+    assert short is not None and 8 <= short["time_s"].size <= 10  # only the tail was read

@@ -26,6 +26,7 @@ import importlib
 import io
 import json
 import logging
+import math
 import subprocess
 import sys
 import tempfile
@@ -36,6 +37,8 @@ from contextlib import contextmanager, nullcontext
 from importlib import resources
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from dea_bench.bench.config import BenchConfig, load_bench, simulated_bench_config
 from dea_bench.bench.open import open_bench
@@ -158,11 +161,12 @@ def timed_parts() -> Iterator[PartTimer]:
         timer.restore()
 
 
-def dry_run(protocol: BalloonProtocol, folder: Path, split_parts: bool = False) -> dict[str, Any]:
+def dry_run(protocol: BalloonProtocol, folder: Path, split_parts: bool = False, live: Any = None) -> dict[str, Any]:
     """Run `protocol` on the built-in simulated bench; return its timings and the watchdog's figures.
 
     With `split_parts` the wall time is also split by part (`wall_split_s`); the timer's own
     cost (~100,000 wrapped calls) then slows the run, so the speedup comes from a run without it.
+    `live`: the run's live display (default: the plain table, into a string).
     """
     config = load_bench(None)
     _, problems = preflight(protocol, config)
@@ -181,7 +185,7 @@ def dry_run(protocol: BalloonProtocol, folder: Path, split_parts: bool = False) 
                 _recorder(folder, protocol),
                 clock,
                 threading.Event(),
-                live=PlainLive(io.StringIO()),
+                live=live if live is not None else PlainLive(io.StringIO()),
                 force=True,
             )
             run_s = time.perf_counter() - run0
@@ -222,6 +226,63 @@ def dry_run(protocol: BalloonProtocol, folder: Path, split_parts: bool = False) 
         "watchdog_sample_wall_s": 1.0 / rate.achievable_hz,
         "watchdog_achievable_hz": rate.achievable_hz,
         "wall_split_s": split,
+    }
+
+
+def live_page_cost(protocol: BalloonProtocol, folder: Path) -> dict[str, Any]:
+    """What the live page (`run --view`) costs the step loop: its hooks' wall time per step,
+    one refresh (state, frame, panel, trace) drawn on the server's thread, and the dry run's
+    wall time with a client refreshing the page back to back (the worst case: a browser
+    refreshes once a second) against the same run without the page."""
+    import urllib.request
+
+    from dea_bench.protocols.balloon.live_page import PANEL
+    from dea_bench.run.live import LiveGroup
+    from dea_bench.run.live_page import LivePage
+
+    folder.mkdir(parents=True, exist_ok=True)
+    without = dry_run(protocol, folder / "without-page")
+    page = LivePage(protocol.name, folder / "with-page", threading.Event(), PANEL, port=0)
+    hooks_s = [0.0]
+
+    def timed(hook: Any) -> Any:
+        def call(*args: Any) -> None:
+            start = time.perf_counter()
+            hook(*args)
+            hooks_s[0] += time.perf_counter() - start
+
+        return call
+
+    page.step, page.frame = timed(page.step), timed(page.frame)  # type: ignore[method-assign]
+    refreshes: list[float] = []
+    done = threading.Event()
+
+    def browser() -> None:
+        while not done.is_set():
+            start = time.perf_counter()
+            try:
+                for name in ("state.json", "frame.png", "panel.png", "trace.png"):
+                    with urllib.request.urlopen(page.url + name, timeout=10) as reply:  # noqa: S310 (127.0.0.1)
+                        reply.read()
+            except OSError:
+                continue  # the page before its first row: asked again
+            refreshes.append(time.perf_counter() - start)
+
+    client = threading.Thread(target=browser, name="benchmark-browser", daemon=True)
+    client.start()
+    try:
+        with_page = dry_run(protocol, folder / "with-page", live=LiveGroup(PlainLive(io.StringIO()), page))
+    finally:
+        done.set()
+        client.join(timeout=30)
+        page.close()
+    return {
+        "hooks_per_step_s": hooks_s[0] / max(with_page["steps"], 1),
+        "refresh_s": float(np.median(refreshes)) if refreshes else math.nan,
+        "refreshes": len(refreshes),
+        "wall_without_s": without["wall_s"],
+        "wall_with_s": with_page["wall_s"],
+        "bench_s": with_page["bench_s"],
     }
 
 
@@ -338,6 +399,7 @@ def main(json_output: bool, out_dir: Path) -> int:
         times = phase_times(protocol, Path(tmp) / "timeline")
         latencies = [fault_latency(protocol, phase, t, Path(tmp) / phase) for phase, t in times.items()]
         figures["wave_latency"] = wave_latencies(Path(tmp) / "waves")
+        figures["live_page"] = live_page_cost(protocol, Path(tmp) / "live-page")
     figures["latency"] = latencies
     figures["latency_target_s"] = TARGET_S
     figures["latency_met"] = all(f["fault_to_off_bench_s"] <= TARGET_S for f in latencies)
@@ -486,6 +548,22 @@ def _print(figures: dict[str, Any]) -> None:
         f"a fault waits at most one sample period ({period_ms:g} ms) for the watchdog"
     )
     print_latencies(figures["wave_latency"], 1.0 / figures["watchdog_rate_hz"])
+    page = figures["live_page"]
+    print("the live page (run --view), the same dry run")
+    print(
+        f"  its hooks in the step loop  {page['hooks_per_step_s'] * 1e6:.1f} us wall per step "
+        "(a row appended, a frame's reference kept)"
+    )
+    print(
+        f"  one refresh                 {page['refresh_s'] * 1e3:.0f} ms wall on the server's thread "
+        "(state, frame with its overlay, panel, trace); a browser asks once a second"
+    )
+    slower = page["wall_with_s"] / page["wall_without_s"] - 1.0
+    print(
+        f"  refreshed back to back      {page['refreshes']} refreshes during the run: {page['wall_with_s']:.2f} s "
+        f"wall against {page['wall_without_s']:.2f} s without the page ({slower:+.0%}: the worst case, "
+        f"a refresh every {page['refresh_s'] * 1e3:.0f} ms instead of every 1000 ms)"
+    )
 
 
 if __name__ == "__main__":  # a child of `_child_dry_run`

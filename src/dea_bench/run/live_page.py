@@ -36,6 +36,7 @@ log = logging.getLogger(__name__)
 
 REFRESH_MS = 1000
 TAIL_BYTES = 1 << 20  # the panel reads the last MiB of steps.csv: a lifetime test's rows stay cheap
+MONITOR_TAIL_BYTES = 4 << 20  # about a minute of the watchdog's trace at 1 kHz
 TRACE_WINDOW_S = 60.0  # the trace panel's last minute of bench time
 STOPPED_BY = "the live page's Stop button"
 PAGE = """<!doctype html>
@@ -267,8 +268,13 @@ def column(rows: list[dict[str, Any]], name: str) -> np.ndarray:
 
 
 def _steps_tail(path: Path, max_bytes: int = TAIL_BYTES) -> list[dict[str, str]]:
-    """The complete rows in the last `max_bytes` of a steps.csv (its header from the first line);
-    a row still being written (no newline yet) is left for the next refresh."""
+    """The complete rows in the last `max_bytes` of a steps.csv (see `_csv_tail`)."""
+    return _csv_tail(path, "step", max_bytes)
+
+
+def _csv_tail(path: Path, key: str, max_bytes: int) -> list[dict[str, str]]:
+    """The complete rows with a `key` in the last `max_bytes` of a CSV file (its header from the
+    first line); a row still being written (no newline yet) is left for the next refresh."""
     try:
         with open(path, "rb") as handle:
             header = handle.readline()
@@ -281,16 +287,13 @@ def _steps_tail(path: Path, max_bytes: int = TAIL_BYTES) -> list[dict[str, str]]
     body = body[body.find(b"\n") + 1 :]  # the end of the header, or of a cut row
     body = body[: body.rfind(b"\n") + 1]
     text = (header + body).decode("utf-8", errors="replace")
-    return [row for row in csv.DictReader(io.StringIO(text, newline="")) if row.get("step")]
+    return [row for row in csv.DictReader(io.StringIO(text, newline="")) if row.get(key)]
 
 
 def _monitor_tail(path: Path, window_s: float) -> dict[str, np.ndarray] | None:
-    """The trace's last `window_s` of bench time (None: no trace yet)."""
-    try:
-        with open(path, newline="", encoding="utf-8") as handle:
-            rows = [r for r in csv.DictReader(handle) if r.get("time_s")]
-    except OSError:
-        return None
+    """The trace's last `window_s` of bench time (None: no trace yet), from the file's tail:
+    a lifetime test's monitor.csv grows by megabytes an hour and is never read whole."""
+    rows = _csv_tail(path, "time_s", MONITOR_TAIL_BYTES)
     if not rows:
         return None
     trace = {name: column(rows, name) for name in ("time_s", "voltage_set_v", "voltage_monitor_v", "current_a")}
