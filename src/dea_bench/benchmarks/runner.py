@@ -560,9 +560,9 @@ def _print(figures: dict[str, Any]) -> None:
     )
     slower = page["wall_with_s"] / page["wall_without_s"] - 1.0
     print(
-        f"  refreshed back to back      {page['refreshes']} refreshes during the run: {page['wall_with_s']:.2f} s "
-        f"wall against {page['wall_without_s']:.2f} s without the page ({slower:+.0%}: the worst case, "
-        f"a refresh every {page['refresh_s'] * 1e3:.0f} ms instead of every 1000 ms)"
+        f"  refreshed back to back      {page['refreshes']} refreshes during the run (as fast as the page "
+        f"answers): {page['wall_with_s']:.2f} s wall against {page['wall_without_s']:.2f} s without the page "
+        f"({slower:+.0%}: a dry run never waits for the bench, so it shares the CPU with the drawing)"
     )
 
 
