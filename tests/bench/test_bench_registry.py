@@ -43,6 +43,14 @@ def test_the_simulators_serve_every_addressed_instrument() -> None:
         sim.stop()
 
 
+def test_the_simulators_table_and_the_registry_name_the_same_addressed_instruments() -> None:
+    """A new instrument is an entry in each: the simulated start-up iterates its own table,
+    which must name exactly the registry's instruments that have an address."""
+    from dea_bench.simulators.bench import SIMULATED
+
+    assert {e.name for e in SIMULATED} == {e.name for e in INSTRUMENTS if e.addressed}
+
+
 def test_the_record_names_every_instrument_but_the_amplifier_it_is_built_from() -> None:
     recorded = identities(object())  # a double without drivers: every identity None, none missing
     assert set(recorded) == {e.name for e in INSTRUMENTS} - {"amplifier"}

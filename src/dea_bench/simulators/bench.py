@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import logging
 import threading
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Literal
 
@@ -126,6 +127,61 @@ def true_lens(scene: Any, camera_section: Any, size_px: tuple[int, int]) -> Lens
     return None
 
 
+@dataclass(frozen=True)
+class SimulatedInstrument:
+    """One simulated instrument served on loopback: `name` (its bench-file section and its key in
+    the addresses, as in the bench's instrument registry, `dea_bench.bench.registry`);
+    `make(plant, config)` the device that answers its lines, reading its section of the bench
+    config (duck-typed; None for the built-in bench); `line` how a driver reaches it ("visa": a
+    VISA TCPIP socket resource; "serial": a serial port, here a TCP socket or a pty);
+    `terminator` the end of its replies; `fitted(plant)` whether this bench has one."""
+
+    name: str
+    make: Callable[[Plant, Any], Any]
+    line: Literal["visa", "serial"]
+    terminator: bytes
+    fitted: Callable[[Plant], bool] = lambda plant: True
+
+
+def _setting(config: Any, section: str, names: tuple[str, ...], default: Any) -> Any:
+    return _section_value(getattr(config, section, None), names, default)
+
+
+def _make_transducer(plant: Plant, config: Any) -> SimulatedPressureTransducer:
+    return SimulatedPressureTransducer(
+        plant,
+        unit=str(_setting(config, "transducer", ("unit",), "kPa")),
+        unit_id=str(_setting(config, "transducer", ("unit_id",), "A")),
+    )
+
+
+# Every simulated instrument with an address. A new instrument is one entry here beside its
+# entry in the registry (a test holds the two lists equal); the camera is in-process.
+SIMULATED: tuple[SimulatedInstrument, ...] = (
+    SimulatedInstrument(
+        "function_generator",
+        lambda plant, c: SimulatedAFG3000(plant, drive_channel=int(_setting(c, "function_generator", ("channel",), 1))),
+        "visa",
+        b"\n",
+    ),
+    SimulatedInstrument("meter", lambda plant, c: SimulatedDaq(plant, monitor_wiring(c)), "visa", b"\n"),
+    SimulatedInstrument(
+        "interlock",
+        lambda plant, c: SimulatedRelayUnit(plant, wired_channel=int(_setting(c, "interlock", ("channel",), 201))),
+        "visa",
+        b"\n",
+        fitted=lambda plant: plant.settings.interlock_fitted,
+    ),
+    SimulatedInstrument(
+        "pressure_head",
+        lambda plant, c: SimulatedZaberStage(plant, device=int(_setting(c, "pressure_head", ("device",), 1))),
+        "serial",
+        b"\r\n",
+    ),
+    SimulatedInstrument("transducer", _make_transducer, "serial", b"\r"),
+)
+
+
 def start_simulated_bench(
     config: BenchConfig | Any | None,
     clock: Clock,
@@ -138,17 +194,7 @@ def start_simulated_bench(
     """Start the plant and every simulated instrument; serial devices on TCP or a pty; with
     `camera_stream` also the camera as an MJPEG stream (`addresses["camera"]`, an http URL)."""
     plant = Plant(PlantSettings.from_bench(config, specimen), clock)
-    generator_section = getattr(config, "function_generator", None)
-    generator = SimulatedAFG3000(plant, drive_channel=int(_section_value(generator_section, ("channel",), 1)))
-    meter = SimulatedDaq(plant, monitor_wiring(config))
-    head_section = getattr(config, "pressure_head", None)
-    stage = SimulatedZaberStage(plant, device=int(_section_value(head_section, ("device",), 1)))
-    transducer_section = getattr(config, "transducer", None)
-    transducer = SimulatedPressureTransducer(
-        plant,
-        unit=str(_section_value(transducer_section, ("unit",), "kPa")),
-        unit_id=str(_section_value(transducer_section, ("unit_id",), "A")),
-    )
+    devices = {entry.name: entry.make(plant, config) for entry in SIMULATED if entry.fitted(plant)}
     camera_section = getattr(config, "camera", None)
     size_px = (
         int(_section_value(camera_section, ("width", "width_px"), CAMERA_WIDTH_PX)),
@@ -161,37 +207,31 @@ def start_simulated_bench(
         height_px=size_px[1],
         lens=true_lens(plant.settings.sim.camera, camera_section, size_px),
     )
-    relay_unit = None
-    scpi_devices: list[tuple[str, Any]] = [("function_generator", generator), ("meter", meter)]
-    if plant.settings.interlock_fitted:
-        interlock_section = getattr(config, "interlock", None)
-        relay_unit = SimulatedRelayUnit(plant, wired_channel=int(_section_value(interlock_section, ("channel",), 201)))
-        scpi_devices.append(("interlock", relay_unit))
-    faults = plant.faults
     servers: dict[str, TcpLineServer | PtyLineServer] = {}
+    addresses: dict[str, str] = {}
     try:
-        for name, device in scpi_devices:
-            servers[name] = TcpLineServer(device, name=name, out_terminator=b"\n", gate=plant.gate(name)).start()
-        for name, device, terminator in (("pressure_head", stage, b"\r\n"), ("transducer", transducer, b"\r")):
+        for entry in SIMULATED:
+            if entry.name not in devices:
+                continue
+            device, gate = devices[entry.name], plant.gate(entry.name)
             server: TcpLineServer | PtyLineServer
-            if serial_mode == "pty":
-                server = PtyLineServer(device, name=name, out_terminator=terminator, gate=plant.gate(name))
+            if entry.line == "serial" and serial_mode == "pty":
+                server = PtyLineServer(device, name=entry.name, out_terminator=entry.terminator, gate=gate)
             else:
-                server = TcpLineServer(device, name=name, out_terminator=terminator, gate=plant.gate(name))
-            servers[name] = server.start()
-            faults.register_server(name, server)
+                server = TcpLineServer(device, name=entry.name, out_terminator=entry.terminator, gate=gate)
+            servers[entry.name] = server.start()
+            if entry.line == "serial":  # a serial fault (a dropped line) acts on the server
+                plant.faults.register_server(entry.name, server)
+            if isinstance(server, PtyLineServer):
+                addresses[entry.name] = server.address
+            elif entry.line == "visa":
+                addresses[entry.name] = f"TCPIP0::127.0.0.1::{server.port}::SOCKET"
+            else:
+                addresses[entry.name] = f"socket://127.0.0.1:{server.port}"
     except BaseException:
-        for server in servers.values():
-            server.stop()
+        for started in servers.values():
+            started.stop()
         raise
-    addresses = {}
-    for name, server in servers.items():
-        if isinstance(server, PtyLineServer):
-            addresses[name] = server.address
-        elif name in ("function_generator", "meter", "interlock"):
-            addresses[name] = f"TCPIP0::127.0.0.1::{server.port}::SOCKET"
-        else:
-            addresses[name] = f"socket://127.0.0.1:{server.port}"
     stream = None
     if camera_stream:
         # A camera of its own, rendering on demand: no bench time passes per frame.
@@ -202,8 +242,8 @@ def start_simulated_bench(
         try:
             stream = MjpegServer(stream_camera, fps=camera_fps).start()
         except BaseException:
-            for server in servers.values():
-                server.stop()
+            for started in servers.values():
+                started.stop()
             raise
         addresses["camera"] = stream.url
     log.info("simulated bench up: %s", addresses)
@@ -211,11 +251,11 @@ def start_simulated_bench(
         plant=plant,
         camera=camera,
         addresses=addresses,
-        generator=generator,
-        meter=meter,
-        stage=stage,
-        transducer=transducer,
-        relay_unit=relay_unit,
+        generator=devices["function_generator"],
+        meter=devices["meter"],
+        stage=devices["pressure_head"],
+        transducer=devices["transducer"],
+        relay_unit=devices.get("interlock"),
         servers=servers,
         camera_stream=stream,
     )
