@@ -2,8 +2,9 @@
 
 One object, one lock. It holds the membrane (the project's most accurate model with the
 configured deviations), the HV amplifier (driven by the generator's channel, slew- and
-current-limited, charging and leakage current), the reservoir on its stage (finite speed,
-head -> pressure, leaks) and the faults. Time comes from the bench clock: a VirtualClock
+current-limited, charging and leakage current: `amplifier.HvStage`, `plant.hv`), the
+reservoir on its stage (finite speed, head -> pressure, leaks: `stage.py`, `reservoir.py`)
+and the faults (`faults.py`). Time comes from the bench clock: a VirtualClock
 calls the plant's listener on every advance; with a real clock the plant integrates
 lazily up to `clock.now()` on every access.
 
@@ -31,6 +32,7 @@ from dea_bench.model import neo_hookean  # noqa: F401
 from dea_bench.model.fast import profile_shape, state_scalar
 from dea_bench.model.hydrostatics import pa_per_m3
 from dea_bench.model.membrane import Membrane
+from dea_bench.simulators.amplifier import MAX_SUBSTEP_S, SHORT_RESISTANCE_OHM, HvStage
 from dea_bench.simulators.config import FaultSpec, SimulationConfig
 from dea_bench.simulators.faults import FaultInjector, InstrumentGate
 from dea_bench.simulators.lifetime import LifetimeLaw, damage_threshold
@@ -42,14 +44,9 @@ if TYPE_CHECKING:
 
 log = logging.getLogger(__name__)
 
-SOURCE_IMPEDANCE_OHM = 50.0  # the generator's output impedance
 SNAP_TO_BREAKDOWN_S = 0.05  # a snapped membrane thins until it breaks down
 RUPTURE_FLASH_S = 0.1  # how long a rupturing membrane is seen blown out before it is gone
 BREAKDOWN_SPIKE_S = 1.0  # how long the monitors show the discharge spike
-SHORT_RESISTANCE_OHM = 1.0e3  # the burnt-through membrane between the electrodes
-# Integration substep while anything the faults or the monitors see changes (the HV output
-# slewing, a waveform): short against the watchdog's 5 ms, so a fault's onset is exact.
-MAX_SUBSTEP_S = 0.002
 # An amplifier in "trip" mode switches its HV off this long after its current reaches the
 # limit (its own protection circuit, far faster than any software watchdog).
 OVERCURRENT_TRIP_S = 1e-4
@@ -180,21 +177,8 @@ class Plant:
         self._t_s = clock.now()
         self.start_s = self._t_s
         self.events: list[tuple[float, str]] = []
-        # Generator channel as the amplifier input sees it.
-        self._gen_level_v = 0.0
-        self._gen_on = False
-        self._gen_load_ohm = 50.0
-        self._waveform: Waveform | None = None  # None: a DC level (_gen_level_v)
-        self._wave_origin_s = self._t_s
-        # The interlock loop (open at power-up: the bench closes it to permit HV).
-        self._interlock_closed = False
-        # Amplifier.
-        self._v_out = 0.0
-        self._current_a = 0.0
-        self._shorted = False
-        self._spike_a = 0.0
-        self._spike_until_s = -math.inf
-        self._tripped = False  # the amplifier's own over-current trip, latched
+        # The generator channel, the interlock loop and the amplifier's output.
+        self.hv = HvStage(wave_origin_s=self._t_s)
         # Membrane: "intact", "snapped" (blown out, about to fail) or "ruptured" (gone).
         self._membrane_state = "intact"
         self._pending: list[tuple[float, str]] = []
@@ -269,7 +253,7 @@ class Plant:
             # Nothing moves: a step would give the same state. Time passes, the faults' own
             # triggers are still checked (an after_s fault lands on a step boundary, below).
             self._t_s = t_to
-            self._apply_faults(self.faults.check_plant(self._t_s, self._v_out))
+            self._apply_faults(self.faults.check_plant(self._t_s, self.hv.v_out))
             return
         before = None
         while self._t_s < t_to:
@@ -286,7 +270,7 @@ class Plant:
             self._t_s = t_next
             self._check_lifetime()
             self._fire_pending()
-            self._apply_faults(self.faults.check_plant(self._t_s, self._v_out))
+            self._apply_faults(self.faults.check_plant(self._t_s, self.hv.v_out))
             self._check_membrane()
             self._check_overcurrent()
         # Settled only after a step that changed nothing (the step after a slew still drops
@@ -307,21 +291,21 @@ class Plant:
             not self._pending
             and not self._stage.moving
             and self._leak_rate_pa_per_s == 0.0
-            and not self._t_s < self._spike_until_s
+            and not self._t_s < self.hv.spike_until_s
         )
 
     def _state_signature(self) -> tuple[object, ...]:
         """Everything a step reads (and the current it writes): equal signatures, equal steps."""
         return (
-            self._v_out,
-            self._current_a,
-            self._gen_on,
-            self._gen_level_v,
-            self._gen_load_ohm,
-            self._waveform,
-            self._interlock_closed,
-            self._tripped,
-            self._shorted,
+            self.hv.v_out,
+            self.hv.current_a,
+            self.hv.gen_on,
+            self.hv.gen_level_v,
+            self.hv.gen_load_ohm,
+            self.hv.waveform,
+            self.hv.interlock_closed,
+            self.hv.tripped,
+            self.hv.shorted,
             self._membrane_state,
             self._stage.true_steps,
             self._leak_loss_pa,
@@ -337,7 +321,7 @@ class Plant:
         settled = self._settled_state
         if settled is None or self.faults.due_times() or settled != self._state_signature():
             return False
-        if self._waveform is None:
+        if self.hv.waveform is None:
             # Everything `_changing` reads is in the signature (the settings by identity), and
             # it was False when the plant settled: only what lies outside it is asked again.
             return self._still()
@@ -346,43 +330,41 @@ class Plant:
     def _check_overcurrent(self) -> None:
         """An amplifier in "trip" mode whose current reaches its limit switches its HV off."""
         s = self.settings
-        if s.overcurrent != "trip" or self._tripped or any(a == "trip" for _, a in self._pending):
+        if s.overcurrent != "trip" or self.hv.tripped or any(a == "trip" for _, a in self._pending):
             return
-        demand_a = self._spike_a if self._t_s < self._spike_until_s else self._current_a
-        if demand_a >= s.current_limit_a * (1.0 - 1e-9) or self._shorted:
+        demand_a = self.hv.demand_a(self._t_s)
+        if demand_a >= s.current_limit_a * (1.0 - 1e-9) or self.hv.shorted:
             self._pending.append((self._t_s + OVERCURRENT_TRIP_S, "trip"))
 
     def _changing(self) -> bool:
         # Stage motion and leaks are linear in time and integrate exactly in one step; a
         # slewing HV output is substepped because the load capacitance and the at_voltage
         # triggers depend on it along the way.
-        if self._shorted and not self._tripped:  # pinned at the current limit: nothing left to resolve
+        if self.hv.shorted and not self.hv.tripped:  # pinned at the current limit: nothing left to resolve
             return False
-        waveform = self._waveform
-        if self._gen_on and waveform is not None and waveform.changes_with_time(MAX_SUBSTEP_S) and self._hv_permitted():
+        hv, waveform = self.hv, self.hv.waveform
+        if hv.gen_on and waveform is not None and waveform.changes_with_time(MAX_SUBSTEP_S) and self._hv_permitted():
             return True
-        return abs(self._amplifier_target_v() - self._v_out) > 1e-9
+        return abs(self._amplifier_target_v() - self.hv.v_out) > 1e-9
 
     def _substep_s(self) -> float:
-        if self._gen_on and self._waveform is not None:
-            return self._waveform.step_s(MAX_SUBSTEP_S)
-        return MAX_SUBSTEP_S
+        return self.hv.substep_s()
 
     # ---- ageing ------------------------------------------------------------------------
     def _ageing(self) -> bool:
         return (
             self.lifetime_law is not None
             and self._membrane_state == "intact"
-            and not self._shorted
-            and self._v_out > 0.0
+            and not self.hv.shorted
+            and self.hv.v_out > 0.0
         )
 
     def true_field_v_per_m(self) -> float:
         """The true field at the pole, V/m: the HV output over the stretched thickness H / (l1 l2)."""
         with self._lock:
-            if self._membrane_state != "intact" or self._v_out <= 0.0:
+            if self._membrane_state != "intact" or self.hv.v_out <= 0.0:
                 return 0.0
-            return self._v_out * self._truth_now().area_stretch / self.settings.membrane.thickness_m
+            return self.hv.v_out * self._truth_now().area_stretch / self.settings.membrane.thickness_m
 
     def _lifetime_due(self) -> list[float]:
         """The bench time the damage reaches the threshold at the present field (a step ends there)."""
@@ -408,7 +390,7 @@ class Plant:
     def _check_lifetime(self) -> None:
         """Break down once the damage has reached the specimen's threshold (after a step)."""
         if self._ageing() and self.lifetime_damage >= self.lifetime_threshold * (1.0 - 1e-12):
-            self._log(f"lifetime reached: damage {self.lifetime_damage:.6g} at {self._v_out:.0f} V")
+            self._log(f"lifetime reached: damage {self.lifetime_damage:.6g} at {self.hv.v_out:.0f} V")
             self.breakdown()
 
     def _step(self, dt_s: float) -> None:
@@ -428,37 +410,37 @@ class Plant:
         """
         self.update()
         with self._lock:
-            if not output_on and self._tripped:  # the HV enable cycled: the trip resets
-                self._tripped = False
+            if not output_on and self.hv.tripped:  # the HV enable cycled: the trip resets
+                self.hv.tripped = False
                 self._log("amplifier over-current trip reset (HV enable off)")
-            if bool(output_on) != self._gen_on:  # when HV went on and off, for latency figures
+            if bool(output_on) != self.hv.gen_on:  # when HV went on and off, for latency figures
                 self._log(f"generator output {'on' if output_on else 'off'}")
-            self._gen_level_v = float(level_v)
-            self._gen_on = bool(output_on)
-            self._gen_load_ohm = float(load_ohm)
-            if waveform != self._waveform:
-                self._wave_origin_s = self._t_s
+            self.hv.gen_level_v = float(level_v)
+            self.hv.gen_on = bool(output_on)
+            self.hv.gen_load_ohm = float(load_ohm)
+            if waveform != self.hv.waveform:
+                self.hv.wave_origin_s = self._t_s
             if waveform is not None and waveform.origin_s is not None:  # the generator's running phase
-                self._wave_origin_s = waveform.origin_s
-            self._waveform = waveform
+                self.hv.wave_origin_s = waveform.origin_s
+            self.hv.waveform = waveform
 
     def set_interlock(self, closed: bool) -> None:
         """Open or close the amplifier's interlock loop (no effect without an interlock fitted)."""
         self.update()
         with self._lock:
-            if not closed and self._tripped and self.settings.interlock_fitted:
-                self._tripped = False
+            if not closed and self.hv.tripped and self.settings.interlock_fitted:
+                self.hv.tripped = False
                 self._log("amplifier over-current trip reset (interlock open)")
-            self._interlock_closed = bool(closed)
+            self.hv.interlock_closed = bool(closed)
 
     @property
     def interlock_closed(self) -> bool:
         """Return True while the interlock loop is closed (HV permitted)."""
         with self._lock:
-            return self._interlock_closed
+            return self.hv.interlock_closed
 
     def _hv_permitted(self) -> bool:
-        return self._interlock_closed or not self.settings.interlock_fitted
+        return self.hv.permitted(self.settings)
 
     @property
     def amplifier_input_v(self) -> float:
@@ -468,28 +450,10 @@ class Plant:
             return self._amplifier_input_v()
 
     def _amplifier_input_v(self, t_s: float | None = None) -> float:
-        if not self._gen_on:
-            return 0.0
-        level_v = self._gen_level_v
-        if self._waveform is not None:
-            at_s = self._t_s if t_s is None else t_s
-            level_v = self._waveform.level_v(at_s, self._wave_origin_s, self._substep_s())
-        # The generator scales its source so that the programmed level appears across the
-        # load it was told about; across a high-Z input the real level is (R + 50)/R times
-        # that: 2x for the default 50 ohm setting, 1x for INFinity.
-        if math.isinf(self._gen_load_ohm):
-            return level_v
-        factor = (self._gen_load_ohm + SOURCE_IMPEDANCE_OHM) / self._gen_load_ohm
-        return level_v * factor
+        return self.hv.input_v(self._t_s if t_s is None else t_s)
 
     def _amplifier_target_v(self, t_s: float | None = None) -> float:
-        # An open interlock, or the amplifier's own over-current trip, disables the HV stage:
-        # the output discharges whatever the input.
-        if not self._hv_permitted() or self._tripped:
-            return 0.0
-        # Positive output only, clamped to the amplifier's own rating (not the bench limit).
-        target = self.settings.gain_v_per_v * self._amplifier_input_v(t_s)
-        return min(max(target, 0.0), self.settings.rating_v)
+        return self.hv.target_v(self.settings, self._t_s if t_s is None else t_s)
 
     def _capacitance_f(self) -> float:
         m = self.settings.membrane
@@ -500,50 +464,23 @@ class Plant:
         return m.permittivity_f_per_m * math.pi * m.radius_m**2 * area_stretch**2 / m.thickness_m
 
     def _step_amplifier(self, dt_s: float) -> None:
-        s = self.settings
-        target = self._amplifier_target_v(self._t_s + dt_s)  # the input at the end of the step
-        if self._shorted:
-            self._v_out = min(target, s.current_limit_a * SHORT_RESISTANCE_OHM)
-            self._current_a = self._v_out / SHORT_RESISTANCE_OHM
-            return
-        leak_r = s.leakage_resistance_ohm if self._membrane_state != "ruptured" else math.inf
-        target = min(target, s.current_limit_a * leak_r)  # leakage alone can hit the limit
-        cap = self._capacitance_f() if self._membrane_state != "ruptured" else 1e-12
-        headroom_a = max(s.current_limit_a - max(target, self._v_out) / leak_r, 0.0)
-        rate = min(s.slew_rate_v_per_s, headroom_a / cap)
-        if math.isfinite(s.bandwidth_hz):  # one pole: the output lags the input, then slews
-            previous_v = self._v_out
-            follow = 1.0 - math.exp(-2.0 * math.pi * s.bandwidth_hz * dt_s)
-            target = target if abs(target - previous_v) < 1e-6 else previous_v + (target - previous_v) * follow
-            step = rate * dt_s
-            self._v_out = (
-                target if abs(target - previous_v) <= step else previous_v + math.copysign(step, target - previous_v)
-            )
-            self._current_a = cap * (self._v_out - previous_v) / dt_s + self._v_out / leak_r
-            return
-        delta = target - self._v_out
-        step = rate * dt_s
-        if abs(delta) <= step:
-            self._v_out = target
-            charging_a = 0.0
-        else:
-            self._v_out += math.copysign(step, delta)
-            charging_a = math.copysign(cap * rate, delta)
-        self._current_a = charging_a + self._v_out / leak_r
+        ruptured = self._membrane_state == "ruptured"
+        leak_r = self.settings.leakage_resistance_ohm if not ruptured else math.inf
+        self.hv.step(self.settings, self._t_s, dt_s, lambda: 1e-12 if ruptured else self._capacitance_f(), leak_r)
 
     def monitor_outputs(self) -> tuple[float, float]:
         """Return (true HV output V, true output current A) at one instant (a meter's scan)."""
         self.update()
         with self._lock:
-            current_a = self._spike_a if self._t_s < self._spike_until_s else self._current_a
-            return self._v_out, current_a
+            current_a = self.hv.demand_a(self._t_s)
+            return self.hv.v_out, current_a
 
     @property
     def hv_output_v(self) -> float:
         """Return the true HV output, V."""
         self.update()
         with self._lock:
-            return self._v_out
+            return self.hv.v_out
 
     @property
     def hv_current_a(self) -> float:
@@ -555,18 +492,18 @@ class Plant:
         """Return True while the amplifier's own over-current trip holds its HV off."""
         self.update()
         with self._lock:
-            return self._tripped
+            return self.hv.tripped
 
     @property
     def hv_output_enabled(self) -> bool:
         """Return True while the generator drives the amplifier (its output is on)."""
         self.update()
         with self._lock:
-            return self._gen_on
+            return self.hv.gen_on
 
     # ---- membrane -------------------------------------------------------------------
     def _truth_now(self) -> MembraneState:
-        key = (round(self.pressure_at_membrane_pa(), 6), round(self._v_out, 6))
+        key = (round(self.pressure_at_membrane_pa(), 6), round(self.hv.v_out, 6))
         if key != self._truth_key or self._truth is None:
             self._truth = true_state(self.settings.membrane, key[0], key[1], water_column=self.settings.water_column)
             self._truth_key = key
@@ -637,11 +574,11 @@ class Plant:
         state = self._truth_now()
         if not state.exists:
             self._log(
-                f"membrane snaps through ({state.status}) at {self._v_out:.0f} V, "
+                f"membrane snaps through ({state.status}) at {self.hv.v_out:.0f} V, "
                 f"{self.pressure_at_membrane_pa():.0f} Pa"
             )
             self._membrane_state = "snapped"
-            follow = "breakdown" if self._v_out > 0 else "rupture"
+            follow = "breakdown" if self.hv.v_out > 0 else "rupture"
             self._pending.append((self._t_s + SNAP_TO_BREAKDOWN_S, follow))
 
     def _fire_pending(self) -> None:
@@ -649,9 +586,9 @@ class Plant:
         self._pending = [p for p in self._pending if p[0] > self._t_s]
         for _, action in due:
             if action == "trip":
-                self._tripped = True
-                self._spike_until_s = min(self._spike_until_s, self._t_s)  # it no longer feeds the arc
-                self._log(f"amplifier over-current trip at {self._v_out:.0f} V: HV off (latched)")
+                self.hv.tripped = True
+                self.hv.spike_until_s = min(self.hv.spike_until_s, self._t_s)  # it no longer feeds the arc
+                self._log(f"amplifier over-current trip at {self.hv.v_out:.0f} V: HV off (latched)")
             elif action == "breakdown":
                 self.breakdown()
             elif action == "gone":
@@ -685,25 +622,25 @@ class Plant:
                 assert spec.leak_rate_pa_per_s is not None  # the schema requires it
                 self.start_leak(spec.leak_rate_pa_per_s)
             elif spec.kind == "reset":  # the generator's *RST state: output off, 50 ohm, level 0
-                if self._gen_on:
+                if self.hv.gen_on:
                     self._log("generator output off")
-                self._gen_on = False
-                self._gen_load_ohm = 50.0
-                self._gen_level_v = 0.0
-                self._waveform = None
+                self.hv.gen_on = False
+                self.hv.gen_load_ohm = 50.0
+                self.hv.gen_level_v = 0.0
+                self.hv.waveform = None
                 self._log("function generator reset to its defaults (output off)")
 
     def breakdown(self, spike_current_a: float | None = None) -> None:
         """Break the membrane down: discharge spike over the limit, HV collapses, rupture."""
         with self._lock:
-            if self._shorted:
+            if self.hv.shorted:
                 return
             limit = self.settings.current_limit_a
-            self._spike_a = spike_current_a if spike_current_a is not None else 10.0 * limit
-            self._spike_until_s = self._t_s + BREAKDOWN_SPIKE_S
-            self._shorted = True
-            self._v_out = min(self._v_out, limit * SHORT_RESISTANCE_OHM)
-            self._log(f"electrical breakdown: spike {self._spike_a:.3g} A, HV collapses")
+            self.hv.spike_a = spike_current_a if spike_current_a is not None else 10.0 * limit
+            self.hv.spike_until_s = self._t_s + BREAKDOWN_SPIKE_S
+            self.hv.shorted = True
+            self.hv.v_out = min(self.hv.v_out, limit * SHORT_RESISTANCE_OHM)
+            self._log(f"electrical breakdown: spike {self.hv.spike_a:.3g} A, HV collapses")
             self._check_overcurrent()  # the spike is over the limit: a tripping amplifier trips now
             self.rupture()
 
@@ -793,9 +730,9 @@ class Plant:
         assert k is not None
         if self._membrane_state != "intact":  # failing: it holds what it held
             return max(supply_pa - k * self.dome_volume_m3, 0.0)
-        key = (supply_pa, self._v_out)
+        key = (supply_pa, self.hv.v_out)
         if key != self._reservoir_key:
-            voltage_v = self._v_out
+            voltage_v = self.hv.v_out
             start = self._reservoir_pa if self._reservoir_key is not None else None
             state = membrane_pressure(supply_pa, k, lambda p: self._dome_volume(p, voltage_v), start)
             if not state.converged:
