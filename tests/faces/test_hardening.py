@@ -216,7 +216,7 @@ def test_an_unusable_out_folder_is_refused_before_the_bench_opens(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch, kind: str
 ) -> None:
     opened = []
-    monkeypatch.setattr("dea_bench.protocols.balloon.kind.BenchSession", lambda *a: opened.append(a))
+    monkeypatch.setattr("dea_bench.bench.specimen_change.BenchSession", lambda *a: opened.append(a))
     out: Path | str = tmp_path / "out"
     if kind == "old_events":
         out.mkdir()  # type: ignore[union-attr]
@@ -331,7 +331,7 @@ def test_ctrl_c_while_the_bench_opens_is_one_line_and_leaves_no_folder(
     def interrupted(*args: Any) -> None:
         raise KeyboardInterrupt
 
-    monkeypatch.setattr("dea_bench.protocols.balloon.kind.BenchSession", interrupted)
+    monkeypatch.setattr("dea_bench.bench.specimen_change.BenchSession", interrupted)
     code, _, err = cli_run(capsys, "run", str(write(tmp_path, "p.toml", PROTOCOL)), "--out", str(tmp_path / "run"))
     assert code == 130 and "Traceback" not in err and "interrupted" in err
     assert not (tmp_path / "run").exists()

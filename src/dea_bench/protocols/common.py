@@ -204,6 +204,28 @@ class KindOutcome:
     material_paths: list[str] = field(default_factory=list)
 
 
+def run_on_specimen_bench(
+    context: RunContext, columns: tuple[str, ...], loop: Callable[[Any, Any], Any]
+) -> KindOutcome:
+    """Open the bench with the protocol's first case's specimen (a `BenchSession`: its
+    `remount(membrane)` changes the specimen), stop at the open bench's own refusals, else
+    make the recorder with `columns`, run `loop(session, recorder)` and return its result;
+    the bench is closed however this ends."""
+    from dea_bench.bench import specimen_change  # the bench layer, loaded when a run opens one
+
+    protocol = context.protocol
+    specimen = protocol.membrane(protocol.cases()[0].radius_m)
+    session = specimen_change.BenchSession(context.config, context.clock, specimen)
+    try:
+        refused = context.refuse(session.bench)
+        if refused:
+            return KindOutcome(None, refused=refused)
+        recorder = context.make_recorder(columns=columns)
+        return KindOutcome(loop(session, recorder), run_id=recorder.run_id)
+    finally:
+        session.close()
+
+
 @dataclass(frozen=True)
 class ProtocolKind:
     """One protocol kind, as the session, the commands and the Python API use it.

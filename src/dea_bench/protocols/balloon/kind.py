@@ -11,11 +11,18 @@ from pathlib import Path
 from typing import Any
 
 from dea_bench.bench.config import BenchConfig
-from dea_bench.bench.specimen_change import BenchSession
 from dea_bench.core.bench_defaults import CAMERA_HEIGHT_PX, CAMERA_WIDTH_PX
 from dea_bench.protocols.balloon.protocol import BalloonProtocol, load_protocol
 from dea_bench.protocols.balloon.row import COLUMNS
-from dea_bench.protocols.common import CheckProgress, KindOutcome, ProtocolCheck, ProtocolKind, Report, RunContext
+from dea_bench.protocols.common import (
+    CheckProgress,
+    KindOutcome,
+    ProtocolCheck,
+    ProtocolKind,
+    Report,
+    RunContext,
+    run_on_specimen_bench,
+)
 from dea_bench.protocols.preflight import StepCheck, preflight
 from dea_bench.run.record import estimated_run_bytes
 
@@ -81,13 +88,9 @@ def execute(context: RunContext) -> KindOutcome:
     from dea_bench.protocols.balloon.loop import run_protocol
 
     protocol: BalloonProtocol = context.protocol
-    session = BenchSession(context.config, context.clock, protocol.membrane(protocol.cases()[0].radius_m))
-    try:
-        refused = context.refuse(session.bench)
-        if refused:
-            return KindOutcome(None, refused=refused)
-        recorder = context.make_recorder(columns=COLUMNS)
-        result = run_protocol(
+
+    def loop(session: Any, recorder: Any) -> Any:
+        return run_protocol(
             protocol,
             session.bench,
             recorder,
@@ -98,9 +101,8 @@ def execute(context: RunContext) -> KindOutcome:
             checks=context.check.checks if context.check is not None else None,
             on_step=context.on_step,
         )
-        return KindOutcome(result, run_id=recorder.run_id)
-    finally:
-        session.close()
+
+    return run_on_specimen_bench(context, COLUMNS, loop)
 
 
 def report(run_dir: Path, profile_steps: int = 3, reference: Path | str | None = None) -> Report:

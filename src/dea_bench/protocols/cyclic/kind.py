@@ -6,9 +6,15 @@ from pathlib import Path
 from typing import Any
 
 from dea_bench.bench.config import BenchConfig
-from dea_bench.bench.specimen_change import BenchSession
 from dea_bench.core.bench_defaults import CAMERA_HEIGHT_PX, CAMERA_WIDTH_PX
-from dea_bench.protocols.common import KindOutcome, ProtocolCheck, ProtocolKind, Report, RunContext
+from dea_bench.protocols.common import (
+    KindOutcome,
+    ProtocolCheck,
+    ProtocolKind,
+    Report,
+    RunContext,
+    run_on_specimen_bench,
+)
 from dea_bench.protocols.cyclic.preflight import check
 from dea_bench.protocols.cyclic.protocol import CyclicProtocol, load_cyclic
 from dea_bench.protocols.cyclic.report import is_cyclic_run
@@ -58,13 +64,9 @@ def execute(context: RunContext) -> KindOutcome:
     from dea_bench.protocols.cyclic.loop import run_cyclic
 
     protocol: CyclicProtocol = context.protocol
-    session = BenchSession(context.config, context.clock, protocol.membrane(protocol.cases()[0].radius_m))
-    try:
-        refused = context.refuse(session.bench)
-        if refused:
-            return KindOutcome(None, refused=refused)
-        recorder = context.make_recorder(columns=COLUMNS)
-        result = run_cyclic(
+
+    def loop(session: Any, recorder: Any) -> Any:
+        return run_cyclic(
             protocol,
             session.bench,
             recorder,
@@ -76,9 +78,8 @@ def execute(context: RunContext) -> KindOutcome:
             pause_event=context.pause_event,
             recheck=lambda: check(protocol, context.config).problems,
         )
-        return KindOutcome(result, run_id=recorder.run_id)
-    finally:
-        session.close()
+
+    return run_on_specimen_bench(context, COLUMNS, loop)
 
 
 def report(run_dir: Path, profile_steps: int = 3, reference: Path | str | None = None) -> Report:
