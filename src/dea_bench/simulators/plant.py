@@ -3,7 +3,7 @@
 One object, one lock. It holds the membrane (the project's most accurate model with the
 configured deviations), the HV amplifier (driven by the generator's channel, slew- and
 current-limited, charging and leakage current: `amplifier.HvStage`, `plant.hv`), the
-reservoir on its stage (finite speed, head -> pressure, leaks: `stage.py`, `reservoir.py`)
+reservoir on its stage (finite speed, head -> pressure, leaks: `stage.py`, `water_supply.py`)
 and the faults (`faults.py`). Time comes from the bench clock: a VirtualClock
 calls the plant's listener on every advance; with a real clock the plant integrates
 lazily up to `clock.now()` on every access.
@@ -30,14 +30,14 @@ from dea_bench.core.constants import STANDARD_GRAVITY_M_S2, WATER_DENSITY_KG_M3
 # plant, not at the first frame under its lock.
 from dea_bench.model import neo_hookean  # noqa: F401
 from dea_bench.model.fast import profile_shape, state_scalar
-from dea_bench.model.hydrostatics import pa_per_m3
 from dea_bench.model.membrane import Membrane
 from dea_bench.simulators.amplifier import MAX_SUBSTEP_S, SHORT_RESISTANCE_OHM, HvStage
 from dea_bench.simulators.config import FaultSpec, SimulationConfig
 from dea_bench.simulators.faults import FaultInjector, InstrumentGate
 from dea_bench.simulators.lifetime import LifetimeLaw, damage_threshold
-from dea_bench.simulators.reservoir import DomeVolume, membrane_pressure
+from dea_bench.simulators.reservoir import DomeVolume
 from dea_bench.simulators.stage import StageKinematics
+from dea_bench.simulators.water_supply import WaterSupply
 
 if TYPE_CHECKING:
     from dea_bench.simulators.waveform import Waveform
@@ -59,8 +59,6 @@ _NO_EQUILIBRIUM = ("beyond_snap_through", "beyond_limit_pressure")
 
 # The lifetime's random stream: (seed, this), apart from the plant's noise stream.
 LIFETIME_STREAM = 23
-# The head's jitter: (seed, this, period index), apart from the others (a seeded run's noise is unchanged).
-JITTER_STREAM = 29
 
 
 @dataclass(frozen=True)
@@ -192,17 +190,9 @@ class Plant:
         self._stage = StageKinematics(
             start, sim.stage_travel_steps, settings.stage_speed_m_per_s / settings.metres_per_step
         )
-        self._leak_rate_pa_per_s = 0.0
-        self._leak_loss_pa = 0.0
-        self._jitter: tuple[int, float] | None = None  # (period index, offset Pa) of the head's jitter
-        # A finite reservoir: k = rho g / A (None: its level does not move), and the last
-        # solution of the pressure at the membrane for (supply, HV output).
-        d_m = settings.reservoir_diameter_m
-        self._reservoir_k = None if d_m is None else pa_per_m3(d_m, settings.water_density_kg_m3, settings.gravity_m_s2)
-        self._reservoir_key: tuple[float, float] | None = None
-        self._reservoir_pa = 0.0
-        self._dome_volume = DomeVolume(settings.membrane, settings.water_column, true_state, profile_shape)
-        self.dome_volume_m3 = 0.0  # the water the dome holds above the clamp plane (with a finite reservoir)
+        self.water = WaterSupply(
+            settings, self.start_s, DomeVolume(settings.membrane, settings.water_column, true_state, profile_shape)
+        )
         self.faults = FaultInjector(settings.sim.faults, self._lock, self.start_s)
         # A stochastic lifetime ([simulation.lifetime]): damage accumulated at the true field
         # until it reaches this specimen's threshold, drawn from a stream of its own.
@@ -290,7 +280,7 @@ class Plant:
         return (
             not self._pending
             and not self._stage.moving
-            and self._leak_rate_pa_per_s == 0.0
+            and self.water.leak_rate_pa_per_s == 0.0
             and not self._t_s < self.hv.spike_until_s
         )
 
@@ -308,7 +298,7 @@ class Plant:
             self.hv.shorted,
             self._membrane_state,
             self._stage.true_steps,
-            self._leak_loss_pa,
+            self.water.leak_loss_pa,
             id(self.settings),
         )
 
@@ -397,8 +387,7 @@ class Plant:
         damage_rate_per_s = self._damage_rate_per_s()
         self._step_amplifier(dt_s)
         self._step_stage(dt_s)
-        if self._leak_rate_pa_per_s > 0 and self._head_pa() - self._leak_loss_pa > 0:
-            self._leak_loss_pa = min(self._head_pa(), self._leak_loss_pa + self._leak_rate_pa_per_s * dt_s)
+        self.water.step_leak(self._stage.true_steps, dt_s)
         self._age(damage_rate_per_s, dt_s)
 
     # ---- generator and amplifier ------------------------------------------------------
@@ -695,51 +684,13 @@ class Plant:
             return rho * m.radius_m, plate * apex_m
 
     # ---- reservoir stage -----------------------------------------------------------------
-    def _head_pa(self) -> float:
-        s = self.settings
-        head_m = (self._stage.true_steps - s.head_zero_steps) * s.metres_per_step
-        return s.water_density_kg_m3 * s.gravity_m_s2 * head_m
-
-    def _jitter_pa(self) -> float:
-        """The head's jitter now, Pa: a new normal offset (rms head_jitter_pa) every
-        head_jitter_period_s of bench time, drawn from its own stream (0 without jitter)."""
-        sim = self.settings.sim
-        sigma_pa = float(getattr(sim, "head_jitter_pa", 0.0) or 0.0)
-        if not sigma_pa > 0.0:
-            return 0.0
-        index = max(math.floor((self._t_s - self.start_s) / sim.head_jitter_period_s), 0)
-        if self._jitter is None or self._jitter[0] != index:
-            stream = np.random.default_rng([sim.seed, JITTER_STREAM, index])
-            self._jitter = (index, float(stream.normal(0.0, sigma_pa)))
-        return self._jitter[1]
-
     def _pressure_pa(self) -> float:
-        if self._membrane_state == "ruptured":
-            return 0.0  # the water runs out through the hole
-        head = self._head_pa()
-        if head > 0:
-            head += self._jitter_pa()
-        supply = max(head - self._leak_loss_pa, 0.0) if head > 0 else head
-        if self._reservoir_k is None or not (supply > 0.0):
-            return supply
-        return self._reservoir_pressure_pa(supply)
+        return self.water.pressure_pa(self._stage.true_steps, self._t_s, self._membrane_state, self.hv.v_out, self._log)
 
-    def _reservoir_pressure_pa(self, supply_pa: float) -> float:
-        """The pressure at the membrane below a finite reservoir: supply - k V_dome (solved)."""
-        k = self._reservoir_k
-        assert k is not None
-        if self._membrane_state != "intact":  # failing: it holds what it held
-            return max(supply_pa - k * self.dome_volume_m3, 0.0)
-        key = (supply_pa, self.hv.v_out)
-        if key != self._reservoir_key:
-            voltage_v = self.hv.v_out
-            start = self._reservoir_pa if self._reservoir_key is not None else None
-            state = membrane_pressure(supply_pa, k, lambda p: self._dome_volume(p, voltage_v), start)
-            if not state.converged:
-                self._log(f"reservoir: no converged pressure at supply {supply_pa:.1f} Pa ({state.method})")
-            self._reservoir_key, self._reservoir_pa = key, state.pressure_pa
-            self.dome_volume_m3 = state.volume_m3 if math.isfinite(state.volume_m3) else self.dome_volume_m3
-        return self._reservoir_pa
+    @property
+    def dome_volume_m3(self) -> float:
+        """The water the dome holds above the clamp plane, m^3 (solved with a finite reservoir only)."""
+        return self.water.dome_volume_m3
 
     @property
     def pressure_pa(self) -> float:
@@ -828,7 +779,7 @@ class Plant:
     def start_leak(self, rate_pa_per_s: float) -> None:
         """Start a leak: the pressure at the membrane falls at `rate_pa_per_s` Pa/s."""
         with self._lock:
-            self._leak_rate_pa_per_s += rate_pa_per_s
+            self.water.leak_rate_pa_per_s += rate_pa_per_s
             self._log(f"leak starts: {rate_pa_per_s:g} Pa/s")
 
     # ---- noise and log ---------------------------------------------------------------------
