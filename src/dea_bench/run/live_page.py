@@ -85,7 +85,8 @@ class LivePage:
         self.run_dir = Path(run_dir)
         self.stop_event = stop_event
         self._lock = threading.Lock()
-        self.rows: list[dict[str, Any]] = []
+        self.steps = 0  # rows the step hook has seen (the panel reads the record itself)
+        self.last_row: dict[str, Any] | None = None
         self.events: deque[str] = deque(maxlen=8)
         self.total_steps = 0
         self.status = "running"
@@ -107,7 +108,8 @@ class LivePage:
 
     def step(self, row: dict[str, Any], now_s: float) -> None:
         with self._lock:
-            self.rows.append(dict(row))
+            self.steps += 1
+            self.last_row = dict(row)
 
     def event(self, kind: str, data: dict[str, Any], now_s: float) -> None:
         with self._lock:
@@ -141,12 +143,12 @@ class LivePage:
 
     def state(self) -> dict[str, Any]:
         with self._lock:
-            last = self.rows[-1] if self.rows else None
-            lines = [f"{self.name}: {len(self.rows)} of {self.total_steps} steps; {self.status}"]
+            last = self.last_row
+            lines = [f"{self.name}: {self.steps} of {self.total_steps} steps; {self.status}"]
             if last is not None:
                 lines.append(self.panel.describe(last))
             lines += list(self.events)
-            return {"steps": len(self.rows), "total": self.total_steps, "status": self.status, "text": "\n".join(lines)}
+            return {"steps": self.steps, "total": self.total_steps, "status": self.status, "text": "\n".join(lines)}
 
     def frame_png(self) -> bytes:
         import cv2
