@@ -75,3 +75,35 @@ def test_profile_runs_from_apex_to_clamp() -> None:
     assert r.deflection_m[-1] == pytest.approx(0.0, abs=1e-15)
     assert np.all(np.diff(r.deflection_m) < 0)
     assert r.radius_m[-1] == pytest.approx(PAPER.radius_m, rel=1e-12)
+
+
+def test_an_absurd_pressure_is_outside_the_small_strain_range_not_ok() -> None:
+    r = predict(PAPER, 1e300, 0.0, model="hencky")
+    assert r.status == "outside_validity" and np.isfinite(r.apex_deflection_m)
+    assert "small-strain range (0.2" in r.warnings[0]
+
+
+def test_the_strain_flag_is_at_a_pole_strain_of_20_percent() -> None:
+    """At nu = 0.3 the Hencky pole strain reaches 0.20 below the neo-Hookean limit pressure
+    (which uses mu = E/3 whatever nu says): the flag there is the strain's alone."""
+    soft = Membrane(radius_m=0.016, thickness_m=100e-6, youngs_modulus_pa=0.8e6, poisson_ratio=0.3)
+    low, high = 100.0, 3000.0
+    for _ in range(60):  # the pressure where the pole strain is 0.20, to 1e-12
+        mid = 0.5 * (low + high)
+        low, high = (mid, high) if predict(soft, mid, 0.0, model="hencky").pole_stretch < 1.20 else (low, mid)
+    assert predict(soft, low * (1 - 1e-6), 0.0, model="neo-hookean").status == OK  # a state exists there
+    assert predict(soft, low * (1 - 1e-6), 0.0, model="hencky").status == OK
+    strained = predict(soft, high * (1 + 1e-6), 0.0, model="hencky")
+    assert strained.status == "outside_validity" and "pole strain up to 0.2" in strained.warnings[0]
+
+
+def test_where_no_large_strain_state_exists_hencky_is_not_ok() -> None:
+    """Beyond the neo-Hookean fold (V_c = 4.85 kV at 1.37 kPa) or its limit pressure there is
+    no balloon to describe: a finite Hencky number there would be a wrong ok."""
+    v_c = predict(PAPER, 1370.0, 0.0).snap_through_voltage_v
+    r = predict(PAPER, 1370.0, np.array([0.99 * v_c, 1.01 * v_c]), model="hencky")
+    assert list(r.status) == [OK, "outside_validity"] and np.isfinite(r.apex_deflection_m).all()
+    assert "no large-strain equilibrium" in r.warnings[0]
+    p_lim = predict(PAPER, 1370.0, 0.0).limit_pressure_pa  # 3.13 kPa; Hencky's strain there 0.17
+    assert predict(PAPER, 0.99 * p_lim, 0.0, model="hencky").status == OK
+    assert predict(PAPER, 1.01 * p_lim, 0.0, model="hencky").status == "outside_validity"

@@ -29,8 +29,17 @@ from scipy.optimize import brentq
 
 from dea_bench.model.membrane import Membrane
 from dea_bench.model.ode_events import terminal_event
-from dea_bench.model.result import OK, WRINKLED, WRINKLED_WARNING, Prediction, counted
-from dea_bench.model.validity import flag_bending
+from dea_bench.model.result import (
+    BEYOND_LIMIT_PRESSURE,
+    BEYOND_SNAP_THROUGH,
+    OK,
+    OUTSIDE_VALIDITY,
+    WRINKLED,
+    WRINKLED_WARNING,
+    Prediction,
+    counted,
+)
+from dea_bench.model.validity import flag_bending, flag_strain
 
 _X_START = 1e-3  # series start of the universal function
 _GRID_POINTS = 4000
@@ -183,7 +192,10 @@ def predict_hencky(
 
     Linear elastic (small strains, any rotation): it has no snap-through, so it must not
     be the safety reference. Status "wrinkled" where the clamp hoop tension is <= 0; every
-    value there is the boundary state's (its hoop tension in `extra` is 0).
+    value there is the boundary state's (its hoop tension in `extra` is 0). Status
+    "outside_validity" where its pole strain exceeds the small-strain range
+    (validity.MAX_POLE_STRAIN) or where the large-strain (neo-Hookean) balloon has no
+    equilibrium at all, beyond its fold or limit pressure (`_without_large_strain_state`).
     """
     voltage = np.asarray(voltage_v, dtype=np.float64)
     apex, pole_strain, hoop_n, m = apex_hencky_m(membrane, pressure_pa, voltage)
@@ -198,6 +210,12 @@ def predict_hencky(
     hoop_n = np.where(wrinkled, 0.0, hoop_n)
     if wrinkled.any():
         warnings.append(counted(WRINKLED_WARNING, int(wrinkled.sum()), status.size))
+    # Hooke's law stops holding at large strain, and where the real (large-strain) balloon
+    # has no equilibrium a finite small-strain answer would be a wrong "ok": both refused.
+    status, strained = flag_strain(status, pole_strain, "hencky")
+    warnings += strained
+    status, gone = _without_large_strain_state(membrane, pressure_pa, voltage, status)
+    warnings += gone
     status, bending = flag_bending(status, apex, pressure_pa, voltage, membrane.thickness_m, nu)
     warnings += bending
     radius_m = deflection_m = None
@@ -218,6 +236,27 @@ def predict_hencky(
         warnings=tuple(warnings),
         extra={"hoop_tension_clamp_n_per_m": hoop_n},
     )
+
+
+def _without_large_strain_state(
+    membrane: Membrane, pressure_pa: Any, voltage_v: np.ndarray, status: np.ndarray
+) -> tuple[np.ndarray, list[str]]:
+    """Return (status, warnings) with "ok" elements where the neo-Hookean balloon has no
+    equilibrium (beyond its fold or limit pressure, from the table: microseconds) re-flagged
+    "outside_validity"."""
+    from dea_bench.model.fast import load_table  # the table's statuses: no solve, no cycle
+    from dea_bench.model.groups import groups
+
+    pressure, phi2 = (np.ravel(np.broadcast_to(g, status.shape)) for g in groups(membrane, pressure_pa, voltage_v))
+    large = load_table().evaluate(pressure.astype(np.float64), phi2.astype(np.float64))[2].reshape(status.shape)
+    mask = (status == OK) & ((large == BEYOND_SNAP_THROUGH) | (large == BEYOND_LIMIT_PRESSURE))
+    if not mask.any():
+        return status, []
+    text = (
+        "no large-strain equilibrium at this load (the neo-Hookean balloon is beyond its snap-through "
+        "fold or limit pressure there): the small-strain answer describes no state, outside_validity"
+    )
+    return np.where(mask, OUTSIDE_VALIDITY, status).astype("<U24"), [counted(text, int(mask.sum()), mask.size)]
 
 
 def _profile(membrane: Membrane, pressure_pa: float, m: float, points: int) -> tuple[np.ndarray, np.ndarray]:

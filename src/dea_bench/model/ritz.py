@@ -76,8 +76,8 @@ from dea_bench.model.result import (
     pole_fields,
 )
 from dea_bench.model.ritz_shape import RitzCoefficients, deflection_shape, radial_shape, ritz_coefficients
+from dea_bench.model.validity import MAX_POLE_STRAIN
 
-MAX_POLE_STRAIN = 0.20
 MIN_APEX_TO_THICKNESS = 2.0
 
 # Loads whose dimensionless groups p a/(E t) or eps V^2/(E t^2) exceed this are refused:

@@ -10,6 +10,11 @@ bending lowers d0 by the fraction
 and bending equals stretching at d0 = 0.74 t. A membrane model's answer is flagged
 "bending_dominated" where this estimate exceeds BENDING_TOLERANCE (1 %: d0 < 4.3 t at
 nu = 1/2). Without pressure the membrane is flat (d0 = 0), exactly: that stays as it is.
+
+The linear (small-strain) models, ritz-maxwell and hencky, hold Hooke's law: beyond an
+in-plane pole strain of MAX_POLE_STRAIN (0.20) the equibiaxial neo-Hookean stress is 20 %
+below Hooke's, so their answer is "outside_validity" there (`flag_strain`; ritz.py has its
+own flags, with the same limit).
 """
 
 from __future__ import annotations
@@ -20,9 +25,13 @@ from typing import Any
 
 import numpy as np
 
-from dea_bench.model.result import BENDING_DOMINATED, OK, counted
+from dea_bench.model.result import BENDING_DOMINATED, OK, OUTSIDE_VALIDITY, counted
 
 BENDING_TOLERANCE = 0.01  # relative change of d0 that bending may make in a membrane model
+# In-plane pole strain beyond which a linear elastic model is not a fair description: the
+# equibiaxial neo-Hookean Cauchy stress mu (l^2 - l^-4) is 20 % below Hooke's 6 mu (l - 1)
+# there (tests/model/test_model_ritz.py checks it).
+MAX_POLE_STRAIN = 0.20
 
 
 @functools.lru_cache(maxsize=16)
@@ -72,4 +81,21 @@ def flag_bending(
         return status, []
     status = np.where(mask, BENDING_DOMINATED, status).astype("<U24")
     text = bending_warning(float(np.min(apex[mask])), thickness_m, poisson_ratio)
+    return status, [counted(text, int(mask.sum()), mask.size)]
+
+
+def flag_strain(status: np.ndarray, pole_strain: Any, model: str) -> tuple[np.ndarray, list[str]]:
+    """Return (status, warnings) with "ok" elements strained beyond MAX_POLE_STRAIN re-flagged
+    "outside_validity" (a NaN strain counts as strained: no number is claimed there)."""
+    strain = np.broadcast_to(np.asarray(pole_strain, dtype=np.float64), status.shape)
+    mask = (status == OK) & ~(strain <= MAX_POLE_STRAIN)
+    if not mask.any():
+        return status, []
+    status = np.where(mask, OUTSIDE_VALIDITY, status).astype("<U24")
+    largest = float(np.max(np.where(np.isnan(strain[mask]), np.inf, strain[mask])))
+    text = (
+        f"pole strain up to {largest:.3g} exceeds the {model} model's small-strain range "
+        f"({MAX_POLE_STRAIN:g}, where Hooke's law overstates the neo-Hookean stress by 20 %): "
+        "outside_validity, use a large-strain model"
+    )
     return status, [counted(text, int(mask.sum()), mask.size)]
