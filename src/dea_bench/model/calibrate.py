@@ -32,13 +32,22 @@ from dea_bench.model.fast import load_table
 from dea_bench.model.groups import group_scales, water_group
 from dea_bench.model.inputs import check_membrane, check_nonnegative
 from dea_bench.model.membrane import Membrane
-from dea_bench.model.result import BEYOND_LIMIT_PRESSURE, BEYOND_SNAP_THROUGH, WRINKLED, Prediction
+from dea_bench.model.result import (
+    BEYOND_LIMIT_PRESSURE,
+    BEYOND_SNAP_THROUGH,
+    OK,
+    OUTSIDE_VALIDITY,
+    WRINKLED,
+    Prediction,
+)
 from dea_bench.model.validity import flag_bending
-from dea_bench.model.water import band_status, beyond_status, water_limit
+from dea_bench.model.water import water_limit, water_status
 
 # States that end the taut branch on the soft side (bending_dominated is a validity flag on
-# the stiff side, where the membrane number still exists; it is reported, not refused).
-_BRANCH_ENDS = (BEYOND_SNAP_THROUGH, BEYOND_LIMIT_PRESSURE, WRINKLED)
+# the stiff side, where the membrane number still exists; it is reported, not refused). With
+# the column, outside_validity is on the soft side too (next to its limit pressure, a large
+# drop): the fast path is not within its bound there, so no modulus is fitted from it.
+_BRANCH_ENDS = (BEYOND_SNAP_THROUGH, BEYOND_LIMIT_PRESSURE, WRINKLED, OUTSIDE_VALIDITY)
 _RATIO_XTOL = 1e-12  # relative, on the modulus ratio k
 _BISECTIONS = 30  # on log k for the soft end: k to 1e-9, the largest apex to ~1e-5
 _STEPS = 40  # factor-of-two steps from nominal before giving up (2^40: no specimen)
@@ -220,13 +229,13 @@ def _residual_along_modulus(
 
     def wet(ratio: float, target: float) -> tuple[float, str]:
         p, f, g = pressure / ratio, phi2 / ratio, water / ratio  # G scales like P: 1/k
-        beyond = beyond_status(table, p, f, g, water_limit(table, f, g))
-        if beyond is not None:
-            return -target, beyond
+        limit = water_limit(table, f, g)
+        if p >= limit:
+            return -target, water_status(table, p, f, g, limit, beta * target, OK)
         k0, k1 = table.kappa_scalar(p, f)
         p_eff = max(p - (k0 + k1 * beta * target) * g * target, 0.0)
         values = table.evaluate_scalar(min(p_eff, table.p_top * (1.0 - 1e-12)), f)
-        return values[0] - target, band_status(values[2])
+        return values[0] - target, water_status(table, p, f, g, limit, beta * target, values[2])
 
     return wet
 

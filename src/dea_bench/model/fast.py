@@ -345,25 +345,32 @@ def state_scalar(
     The hot path of a simulated plant, which asks for the state at every change of its
     output voltage: no V_c search (with the water column that is a root of its own, ~1 ms),
     no validity flags, no warnings (`predict` gives those). Statuses as the table has them;
-    beyond the fold or the limit pressure the apex is NaN; with the column past its
-    range (BETA_MAX) the status is outside_validity.
+    beyond the fold or the limit pressure the apex is NaN; with the column, where the fast
+    path is not within its bound (model/water.py `water_status`: past BETA_MAX, next to the
+    column's limit pressure) the status is outside_validity, the apex the map's.
     """
+    return _state(membrane, pressure_pa, voltage_v, water_column)[:3]
+
+
+def _state(
+    membrane: Membrane, pressure_pa: float, voltage_v: float, water_column: bool
+) -> tuple[float, float, str, float]:
+    """Return `state_scalar`'s (apex m, pole stretch, status) and the column's drop beta (0 without)."""
     scale_p, scale_phi2 = group_scales(membrane)
     pressure, phi2 = pressure_pa * scale_p, voltage_v * voltage_v * scale_phi2
     table = load_table()
+    beta = 0.0
     if water_column:
-        from dea_bench.model.water import BETA_MAX, evaluate_water_scalar
+        from dea_bench.model.water import evaluate_water_scalar
 
         apex, stretch, status, _, _, beta = evaluate_water_scalar(
             table, pressure, phi2, water_group(membrane), with_fold=False
         )
-        if status == OK and beta > BETA_MAX:
-            status = OUTSIDE_VALIDITY
     else:
         apex, stretch, status, _, _ = table.evaluate_scalar(pressure, phi2)
     if status in (BEYOND_SNAP_THROUGH, BEYOND_LIMIT_PRESSURE):
-        return math.nan, math.nan, status
-    return apex * membrane.radius_m, stretch, status
+        return math.nan, math.nan, status, beta
+    return apex * membrane.radius_m, stretch, status, beta
 
 
 def _predict_scalar(
@@ -401,7 +408,7 @@ def _predict_scalar(
 
 def _predict_water(membrane: Membrane, pressure_pa: Any, voltage_v: Any, profile_points: int) -> Prediction:
     """The table path with the water column, element by element (model/water.py)."""
-    from dea_bench.model.water import BETA_MAX, evaluate_water_scalar
+    from dea_bench.model.water import BETA_MAX, evaluate_water_scalar, outside_note
 
     scale_p, scale_phi2 = group_scales(membrane)
     pressure, voltage = (a.ravel() for a in np.broadcast_arrays(np.asarray(pressure_pa, float), voltage_v))
@@ -410,21 +417,19 @@ def _predict_water(membrane: Membrane, pressure_pa: Any, voltage_v: Any, profile
     rows = [evaluate_water_scalar(table, p * scale_p, v * v * scale_phi2, water) for p, v in zip(pressure, voltage)]
     apex, stretch, status, fold, limit, beta = (np.array(column) for column in zip(*rows))
     status = status.astype("<U24")
-    wide = (beta > BETA_MAX) & (status == OK)
-    status[wide] = OUTSIDE_VALIDITY
     radius_m = deflection_m = None
-    if profile_points and status[0] in (OK, WRINKLED):
+    drawn = status[0] in (OK, WRINKLED) or (status[0] == OUTSIDE_VALIDITY and beta[0] <= BETA_MAX)
+    if profile_points and drawn:  # next to the column's limit: the map's shape, as `profile_shape` says
         radius_m, deflection_m = _profile(
             membrane, float(pressure[0]), float(voltage[0]), profile_points, True, apex[0] * membrane.radius_m
         )
     with np.errstate(invalid="ignore"):
         v_c = np.sqrt(fold / scale_phi2)
     notes = {}
-    if wide.any():
-        notes[OUTSIDE_VALIDITY] = (
-            f"the water column's pressure drop over the dome reaches {float(beta.max()):.0%} of p, beyond the "
-            f"fast path's range ({BETA_MAX:.0%}): use model neo-hookean-full"
-        )
+    outside = np.flatnonzero(status == OUTSIDE_VALIDITY)
+    if outside.size:  # what the first such element is outside of
+        i = int(outside[0])
+        notes[OUTSIDE_VALIDITY] = outside_note(float(pressure[i] * scale_p), float(limit[i]), float(beta[i]))
     return assemble(
         "neo-hookean",
         membrane,
@@ -458,9 +463,14 @@ def profile_shape(
     on this model both draw this shape; ~5-70 ms where the full solve takes 0.3-13 s.
     """
     from dea_bench.model import neo_hookean as nh  # scipy.integrate: loaded by a shape only
+    from dea_bench.model.water import BETA_MAX
 
-    apex_m, stretch, status = state_scalar(membrane, pressure_pa, voltage_v, water_column)
-    if status != "ok" or not (apex_m > 0.0):
+    apex_m, stretch, status, beta = _state(membrane, pressure_pa, voltage_v, water_column)
+    # With the column, next to its limit pressure (outside_validity within BETA_MAX) the map's
+    # taut state is still the best the table has: its shape is drawn (the simulated camera's
+    # frames there are as they were before that state was flagged), its apex flagged.
+    drawn = status == OK or (status == OUTSIDE_VALIDITY and beta <= BETA_MAX)
+    if not drawn or not (apex_m > 0.0):
         return None
     pressure, phi2 = (float(g) for g in groups(membrane, pressure_pa, voltage_v))
     state = None

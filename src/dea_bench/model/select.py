@@ -21,7 +21,7 @@ import numpy as np
 
 from dea_bench.model.fast import ERROR_BOUND, predict_neo_hookean_fast
 from dea_bench.model.membrane import Membrane
-from dea_bench.model.result import OK, Prediction
+from dea_bench.model.result import OK, OUTSIDE_VALIDITY, Prediction
 
 CHEAPER_MODELS = ("paper", "ritz-maxwell", "hencky")
 
@@ -118,13 +118,20 @@ def _predict_auto_water(
             reason = f"{name}: error bound {bound:.3%} <= {tolerance:.3%}; {verdict}" + _tried(tried)
             return _replace(cheap, name, reason, reference)
         tried.append((name, bound))
-    if ERROR_BOUND <= tolerance:
+    # Where the table with the column is outside its validity (next to its limit pressure, a
+    # large drop) its bound is not met: the full solve answers those loads.
+    outside = int(np.count_nonzero(np.asarray(reference.status) == OUTSIDE_VALIDITY))
+    if ERROR_BOUND <= tolerance and not outside:
         reason = f"neo-hookean with the water column: table bound {ERROR_BOUND:.3%}; {verdict}" + _tried(tried)
         return _replace(reference, "neo-hookean", reason)
     from dea_bench.model.full import predict_neo_hookean
 
     full = predict_neo_hookean(membrane, pressure_pa, voltage_v, profile_points=profile_points, water_column=True)
-    reason = f"neo-hookean-full with the water column: tolerance {tolerance:.3%} below the table's bound; {verdict}"
+    if outside:
+        why = f"the table with the column is outside its validity at {outside} of {np.size(reference.status)} points"
+    else:
+        why = f"tolerance {tolerance:.3%} below the table's bound"
+    reason = f"neo-hookean-full with the water column: {why}; {verdict}"
     return _replace(full, "neo-hookean-full", reason + _tried(tried))
 
 

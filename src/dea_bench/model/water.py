@@ -20,7 +20,7 @@ from typing import Any
 # instruments answer (simulators/plant.py), and this is the column's one heavy import.
 from scipy.optimize import brentq
 
-from dea_bench.model.result import BEYOND_LIMIT_PRESSURE, BEYOND_SNAP_THROUGH, OK
+from dea_bench.model.result import BEYOND_LIMIT_PRESSURE, BEYOND_SNAP_THROUGH, OK, OUTSIDE_VALIDITY
 
 # The fast path: an effective pressure on the dry table.
 #
@@ -32,6 +32,12 @@ from dea_bench.model.result import BEYOND_LIMIT_PRESSURE, BEYOND_SNAP_THROUGH, O
 # The fast answer is the dry table at P_eff = P - kappa G d0/a, d0 solved self-consistently.
 
 BETA_MAX = 0.3  # the fast path's range in beta: beyond it, status outside_validity
+# Next to the column's own limit pressure the effective-pressure map fails: the dry table
+# folds at P_eff = P_lim, the wet branch at P_lim,water, and in between the map has no fold
+# (its apex is 2-9 % low at 0.99 P_lim,water). The error grows with the column: measured
+# against the full solve (docs/model-large.md), it stays within ERROR_BOUND (0.1 %) up to
+# P = (1 - LIMIT_MARGIN_PER_BETA beta) P_lim,water; beyond it the status is outside_validity.
+LIMIT_MARGIN_PER_BETA = 1.0
 _SECANT_STEPS = 12  # then the bracketed root (never needed on the table's domain so far)
 _ROOT_RTOL = 1e-13  # on P_eff, relative to P (as the bracketed root's)
 
@@ -117,9 +123,9 @@ def evaluate_water_scalar(
     """Return apex/a, l0, status, Phi^2_c, P_lim and beta with the column (as Table.evaluate_scalar).
 
     Statuses beyond the fold or the limit pressure come from the column's own limit
-    curve; within the thin band where the effective pressure passes the dry fold but
-    the column still holds a state, the apex is the dry fold's (status ok). Without
-    `with_fold` the fold (V_c) is not searched for (NaN unless beyond the limit at 0 V).
+    curve; where the fast path is not within its bound (`water_status`) the status is
+    outside_validity, the apex the map's (flagged, not claimed). Without `with_fold` the
+    fold (V_c) is not searched for (NaN unless beyond the limit at 0 V).
     """
     limit = water_limit(table, phi2, water)
     fold = water_fold(table, pressure, water) if with_fold else math.nan
@@ -128,7 +134,7 @@ def evaluate_water_scalar(
         return apex, l0, status, fold, limit, 0.0
     p_eff, beta = effective_pressure(table, pressure, phi2, water)
     apex, l0, status, _, _ = table.evaluate_scalar(p_eff, phi2)
-    return apex, l0, beyond_status(table, pressure, phi2, water, limit) or band_status(status), fold, limit, beta
+    return apex, l0, water_status(table, pressure, phi2, water, limit, beta, status), fold, limit, beta
 
 
 def beyond_status(table: Any, pressure: float, phi2: float, water: float, limit: float) -> str | None:
@@ -140,8 +146,37 @@ def beyond_status(table: Any, pressure: float, phi2: float, water: float, limit:
     return BEYOND_LIMIT_PRESSURE if above else BEYOND_SNAP_THROUGH
 
 
-def band_status(dry_status: str) -> str:
-    """Return the status of a state within the column's limit from the dry table's at P_eff:
-    "ok" where the dry map says beyond (the second-order band: the column holds a state the
-    dry map cannot reach), else the dry status."""
-    return OK if dry_status in (BEYOND_LIMIT_PRESSURE, BEYOND_SNAP_THROUGH) else dry_status
+def water_status(
+    table: Any, pressure: float, phi2: float, water: float, limit: float, beta: float, dry_status: str
+) -> str:
+    """Return the fast path's status with the column at clamp-plane P (limit: `water_limit`).
+
+    Beyond the column's limit: `beyond_status`. Within it, outside_validity where the map
+    is not within its bound: where the dry table at P_eff is past its own fold (the band
+    the column holds but the dry map cannot reach: the full solve finds these states
+    wrinkled or taut, never the dry fold's), where the drop beta exceeds BETA_MAX, and
+    next to the limit (P > (1 - LIMIT_MARGIN_PER_BETA beta) P_lim,water). Else the dry
+    table's status at P_eff (ok, wrinkled).
+    """
+    beyond = beyond_status(table, pressure, phi2, water, limit)
+    if beyond is not None:
+        return beyond
+    if dry_status in (BEYOND_LIMIT_PRESSURE, BEYOND_SNAP_THROUGH):
+        return OUTSIDE_VALIDITY
+    if dry_status == OK and (beta > BETA_MAX or pressure > (1.0 - LIMIT_MARGIN_PER_BETA * beta) * limit):
+        return OUTSIDE_VALIDITY
+    return dry_status
+
+
+def outside_note(pressure: float, limit: float, beta: float) -> str:
+    """Return why a state with the column is outside the fast path's validity (`water_status`)."""
+    if beta > BETA_MAX:
+        return (
+            f"the water column's pressure drop over the dome reaches {beta:.0%} of p, beyond the "
+            f"fast path's range ({BETA_MAX:.0%}): use model neo-hookean-full"
+        )
+    return (
+        f"p is {pressure / limit:.1%} of the limit pressure with the water column (drop {beta:.1%} of p), "
+        f"above the {1.0 - LIMIT_MARGIN_PER_BETA * beta:.1%} where the fast path stays within its bound "
+        "next to the column's fold: use model neo-hookean-full"
+    )
