@@ -129,6 +129,7 @@ def test_a_full_solve_that_fails_gives_a_status_and_never_an_exception(monkeypat
         raise ValueError("math domain error")
 
     monkeypatch.setattr(stability, "equilibrium", failing)
-    result = predict(PAPER, 1.0, 3000.0, model="neo-hookean-full", water_column=True)
+    # (1 Pa itself is refused before any solve now: p/(rho g) is below the bending bound)
+    result = predict(PAPER, 1370.0, 3000.0, model="neo-hookean-full", water_column=True)
     assert result.status == NOT_CONVERGED
     assert any("math domain error" in w for w in result.warnings)

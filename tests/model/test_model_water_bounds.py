@@ -105,3 +105,35 @@ def test_the_limit_with_the_column_is_the_full_solve_s_for_a_thin_membrane() -> 
     assert water_limit(load_table(), 0.0, water) == pytest.approx(full, rel=1e-4)
     scale_p, _ = group_scales(THIN)
     assert predict(THIN, 1000.0, 0.0, water_column=True).limit_pressure_pa == pytest.approx(full / scale_p, rel=1e-4)
+
+
+def test_a_head_too_low_for_any_valid_membrane_state_is_refused_at_once() -> None:
+    """1 Pa holds at most 0.10 mm of water over the clamp plane (the apex pressure p - rho g d0 must
+    stay positive), below the bending bound 4.28 t = 0.43 mm: the full solve used to search the
+    wrinkling boundary through nearly slack states for ~1 min and fail (math domain error)."""
+    import time
+
+    paper = replace(THIN, thickness_m=100e-6)
+    start = time.perf_counter()
+    r = predict(paper, [1.0, 0.5], 3000.0, model="neo-hookean-full", water_column=True)
+    assert time.perf_counter() - start < 1.0
+    assert list(r.status) == [OUTSIDE_VALIDITY] * 2
+    assert "at most p/(rho g) = 0.102 mm high" in r.warnings[0] and "0.428 mm" in r.warnings[0]
+
+
+def test_a_pole_pressure_without_a_bracket_is_no_state_not_an_exception() -> None:
+    """A large column (t = 10 um, E = 0.1 MPa: G = 7.5) can leave no clamp at R = a even at the
+    dry pressure; the bracket used to go to Brent's method anyway ("f(a) and f(b) must have
+    different signs")."""
+    from dea_bench.model.neo_hookean import _water_bracketed
+
+    assert _water_bracketed(lambda pole: 0.5, 0.9, 1.0, 1e-10) is None
+
+
+def test_a_column_far_beyond_the_measured_ones_is_refused_by_the_full_solve() -> None:
+    """t = 10 um, E = 0.1 MPa: G = 7.5, where the solve failed after ~1 min ("f(a) and f(b)
+    must have different signs", then a math domain error)."""
+    large = Membrane(radius_m=0.016, thickness_m=10e-6, youngs_modulus_pa=0.1e6)
+    assert water_group(large) > 7.0
+    r = predict(large, [20.0, 0.0], 0.0, model="neo-hookean-full", water_column=True)
+    assert list(r.status) == [OUTSIDE_VALIDITY, OK] and "G = rho g a^2/(mu H) = 7.52" in r.warnings[0]

@@ -16,12 +16,18 @@ import numpy as np
 import dea_bench.model.budget as budget
 import dea_bench.model.progress as progress
 import dea_bench.model.stability as stability
+from dea_bench.core.constants import STANDARD_GRAVITY_M_S2, WATER_DENSITY_KG_M3
 from dea_bench.core.errors import ModelInputError
 from dea_bench.model.assemble import assemble
 from dea_bench.model.groups import group_scales, groups, shear_modulus_pa, water_group
 from dea_bench.model.membrane import Membrane
 from dea_bench.model.neo_hookean import RTOL, pole_tension, profile
-from dea_bench.model.result import NOT_CONVERGED, OK, Prediction
+from dea_bench.model.result import NOT_CONVERGED, OK, OUTSIDE_VALIDITY, Prediction
+from dea_bench.model.validity import min_membrane_apex_m
+
+# The largest water column group G = rho g a^2/(mu H) the full solve with the column is measured
+# over (docs/model-large.md: G = 0.047-0.94 solve in 0.3-25 s; G = 7.5 failed after ~1 min).
+WATER_GROUP_MAX = 1.0
 
 
 def predict_neo_hookean(
@@ -63,7 +69,20 @@ def predict_neo_hookean(
     pole_n, hoop_n = np.full(n, math.nan), np.full(n, math.nan)
     last_state = None
     notes: dict[str, str] = {}  # status -> what the first such element said
+    # With the column a taut dome needs a positive pressure at its apex, p - rho g d0 > 0: its
+    # apex is below p / (rho g) = a P/G. Where that is below the membrane models' bending bound
+    # (validity.py) no state of this model is valid, and the solve (a wrinkling search through
+    # nearly slack states, ~1 min before it failed) is not run.
+    # A column far larger than those measured (G > WATER_GROUP_MAX) is refused the same way:
+    # there the pole-pressure searches leave the physical branch and fail after about a minute.
+    shallow_m = min_membrane_apex_m(membrane.thickness_m) / membrane.radius_m  # the bound, / a
     for i, (p, f) in enumerate(zip(group_p.ravel(), group_phi2.ravel())):
+        if water and p > 0.0 and (p < water * shallow_m or water > WATER_GROUP_MAX):
+            status[i] = OUTSIDE_VALIDITY
+            note = _shallow_note(float(p) / scale_p, membrane) if water <= WATER_GROUP_MAX else _large_note(water)
+            notes.setdefault(OUTSIDE_VALIDITY, note)
+            progress.element_done(i + 1, n)
+            continue
         try:
             eq = stability.equilibrium(float(p), float(f), dense=profile_points > 0, water=water, prestretch=prestretch)
         except (ValueError, ArithmeticError, RuntimeError) as exc:  # a root finder or a log outside its domain
@@ -139,3 +158,23 @@ def _water_fold(pressure: float, water: float, notes: dict[str, str]) -> Any:
     except budget.BudgetExceeded as exc:
         notes.setdefault("v_c", f"snap-through voltage with the water column not converged: {exc}")
         return None
+
+
+def _shallow_note(pressure_pa: float, membrane: Membrane) -> str:
+    """Return why a load with the column is outside the membrane model: the head holds too little water."""
+    head_m = pressure_pa / (WATER_DENSITY_KG_M3 * STANDARD_GRAVITY_M_S2)
+    bound_m = min_membrane_apex_m(membrane.thickness_m)
+    return (
+        f"with the water column the head p = {pressure_pa:.4g} Pa holds a dome at most p/(rho g) = "
+        f"{head_m * 1e3:.3g} mm high (the pressure at its apex must stay positive), below the membrane "
+        f"models' bending bound {bound_m * 1e3:.3g} mm ({bound_m / membrane.thickness_m:.2f} t): "
+        "no membrane state is valid here, none solved"
+    )
+
+
+def _large_note(water: float) -> str:
+    """Return why a column this large is outside the full solve with the column."""
+    return (
+        f"the water column group G = rho g a^2/(mu H) = {water:.3g} is beyond the range the full solve "
+        f"with the column is measured over (G <= {WATER_GROUP_MAX:g}): not solved"
+    )

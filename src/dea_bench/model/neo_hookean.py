@@ -411,6 +411,8 @@ def _water_bracketed(
     high, low = min(dry_pressure, ratio * dry_pressure * (1.0 + 1e-3)), ratio * dry_pressure * (1.0 - 1e-3)
     if not residual(high) < 0.0:
         high = dry_pressure
+        if not residual(high) < 0.0:  # even the dry pressure puts no clamp at R = a: no state (a large column)
+            return None
     for _ in range(60):
         if residual(low) > 0.0:
             break
