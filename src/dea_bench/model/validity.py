@@ -95,7 +95,7 @@ def flag_strain(status: np.ndarray, pole_strain: Any, model: str) -> tuple[np.nd
     largest = float(np.max(np.where(np.isnan(strain[mask]), np.inf, strain[mask])))
     text = (
         f"pole strain up to {largest:.3g} exceeds the {model} model's small-strain range "
-        f"({MAX_POLE_STRAIN:g}, where Hooke's law overstates the neo-Hookean stress by 20 %): "
+        f"({MAX_POLE_STRAIN:g}, where the neo-Hookean stress is 20 % below Hooke's): "
         "outside_validity, use a large-strain model"
     )
     return status, [counted(text, int(mask.sum()), mask.size)]
