@@ -136,4 +136,23 @@ def test_a_column_far_beyond_the_measured_ones_is_refused_by_the_full_solve() ->
     large = Membrane(radius_m=0.016, thickness_m=10e-6, youngs_modulus_pa=0.1e6)
     assert water_group(large) > 7.0
     r = predict(large, [20.0, 0.0], 0.0, model="neo-hookean-full", water_column=True)
-    assert list(r.status) == [OUTSIDE_VALIDITY, OK] and "G = rho g a^2/(mu H) = 7.52" in r.warnings[0]
+    # even unloaded: its V_c and p_lim with this column are not solved (the search took 27 s)
+    assert list(r.status) == [OUTSIDE_VALIDITY] * 2 and "G = rho g a^2/(mu H) = 7.52" in r.warnings[0]
+
+
+def test_the_limit_with_the_column_near_the_top_voltage_is_the_full_solve_s() -> None:
+    """Phi^2 = 0.44, t = 200 um: the dry limit apex d_lim changes fast there, and the 10 nodes it
+    was stored on put the column's limit pressure 2.3e-3 high (16 nodes: 2e-5)."""
+    water = water_group(replace(THIN, thickness_m=200e-6))
+    full = stability.limit_pressure_group(0.44, RTOL, water)
+    assert water_limit(load_table(), 0.44, water) == pytest.approx(full, rel=2e-4)
+
+
+def test_a_limit_pressure_beyond_the_column_fit_s_range_says_so() -> None:
+    """kappa_lim is fitted at beta = 0.02 and 0.2: where the drop at the limit point passes 0.3
+    (t = 50 um, Phi^2 = 0.44: 0.7, the limit pressure 0.8 % high) the prediction warns."""
+    voltage_v = math.sqrt(0.44 / group_scales(THIN)[1])
+    warned = predict(THIN, 50.0, voltage_v, water_column=True)
+    assert any("limit pressure with the water column is extrapolated" in w and "70%" in w for w in warned.warnings)
+    paper = predict(replace(THIN, thickness_m=100e-6), 1370.0, 3000.0, water_column=True)
+    assert paper.status == OK and paper.warnings == ()

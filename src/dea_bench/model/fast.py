@@ -408,7 +408,7 @@ def _predict_scalar(
 
 def _predict_water(membrane: Membrane, pressure_pa: Any, voltage_v: Any, profile_points: int) -> Prediction:
     """The table path with the water column, element by element (model/water.py)."""
-    from dea_bench.model.water import BETA_MAX, evaluate_water_scalar, outside_note
+    from dea_bench.model.water import BETA_MAX, evaluate_water_scalar, limit_drop, limit_note, outside_note
 
     scale_p, scale_phi2 = group_scales(membrane)
     pressure, voltage = (a.ravel() for a in np.broadcast_arrays(np.asarray(pressure_pa, float), voltage_v))
@@ -430,6 +430,8 @@ def _predict_water(membrane: Membrane, pressure_pa: Any, voltage_v: Any, profile
     if outside.size:  # what the first such element is outside of
         i = int(outside[0])
         notes[OUTSIDE_VALIDITY] = outside_note(float(pressure[i] * scale_p), float(limit[i]), float(beta[i]))
+    drop_at_limit = max((limit_drop(table, float(v * v * scale_phi2), water, float(g)) for v, g in zip(voltage, limit)))
+    general = [limit_note(drop_at_limit)] if drop_at_limit > BETA_MAX else []
     return assemble(
         "neo-hookean",
         membrane,
@@ -444,6 +446,7 @@ def _predict_water(membrane: Membrane, pressure_pa: Any, voltage_v: Any, profile
         pressure_pa=pressure,
         extra={"water_column_drop": beta},
         notes=notes,
+        general=general,
     )
 
 

@@ -77,7 +77,7 @@ def predict_neo_hookean(
     # there the pole-pressure searches leave the physical branch and fail after about a minute.
     shallow_m = min_membrane_apex_m(membrane.thickness_m) / membrane.radius_m  # the bound, / a
     for i, (p, f) in enumerate(zip(group_p.ravel(), group_phi2.ravel())):
-        if water and p > 0.0 and (p < water * shallow_m or water > WATER_GROUP_MAX):
+        if water > WATER_GROUP_MAX or (water and 0.0 < p < water * shallow_m):  # (p = 0 too: its V_c, p_lim)
             status[i] = OUTSIDE_VALIDITY
             note = _shallow_note(float(p) / scale_p, membrane) if water <= WATER_GROUP_MAX else _large_note(water)
             notes.setdefault(OUTSIDE_VALIDITY, note)

@@ -104,6 +104,26 @@ def water_limit(table: Any, phi2: float, water: float) -> float:
     return estimate
 
 
+def limit_drop(table: Any, phi2: float, water: float, limit: float) -> float:
+    """Return beta at the column's limit point, G d_lim/(a P_lim,water) (0 with no taut state).
+
+    kappa_lim is fitted at beta = 0.02 and 0.2: beyond BETA_MAX the limit pressure is
+    extrapolated (measured 0.1-4 % high at 0.44-0.91, Phi^2 = 0.4-0.44; docs/model-large.md).
+    """
+    if not (limit > 0.0 and phi2 <= table.phi2_cap):
+        return 0.0
+    return water * table.kappa_lim(phi2)[2] / limit
+
+
+def limit_note(drop: float) -> str:
+    """Return the warning for a limit pressure with the column beyond the kappa fit's range."""
+    return (
+        f"the limit pressure with the water column is extrapolated here: the column's drop at the limit "
+        f"point reaches {drop:.0%} of p, beyond the fit's range ({BETA_MAX:.0%}); measured up to a few "
+        "percent high there: use model neo-hookean-full for it"
+    )
+
+
 def water_fold(table: Any, pressure: float, water: float) -> float:
     """Return the fold Phi^2_c at clamp-plane P with the column (NaN above the limit).
 

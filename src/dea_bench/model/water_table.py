@@ -115,7 +115,7 @@ def build_water(p_top: float, p_star: float, start: float) -> dict[str, np.ndarr
     return {"kxa": xa, "kqa": qa, "kappa_a": kappa_a, "kxb": xb, "ksb": sb, "kappa_b": kappa_b}
 
 
-LIMIT_NODES = 10
+LIMIT_NODES = 16
 
 
 def build_water_limit(start: float) -> dict[str, np.ndarray]:
