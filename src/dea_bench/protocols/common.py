@@ -29,6 +29,15 @@ from dea_bench.core.units import Duration, Voltage, VoltageRate
 # 60 V/um leaves a third below the low end of the quoted range.
 DEFAULT_BREAKDOWN_FIELD_V_PER_M = 60e6
 
+# A film's thickness known only nominally: one standard uncertainty of 5 % of t0 (5 um on
+# 100 um). A hand-cast PDMS film whose thickness was not measured carries the applicator's
+# gap (set to a few um), its levelling on the plate and the ~1 % cure shrinkage: the films
+# of one batch scatter by a few percent, and 5 % at one sigma is the customary +-10 % at two
+# that an experimentalist would state for an unmeasured film. A film measured with a
+# micrometer or profilometer states its own, smaller, uncertainty. The uniaxial study's
+# default, and what the prediction band's plausibility check assumes where none is stated.
+UNMEASURED_THICKNESS_TOLERANCE = 0.05
+
 
 class VoltageSpec(BaseModel):
     """`[voltage]`: the steps (a list, or start/stop/step), the sweep shape and the timing."""

@@ -28,7 +28,7 @@ from dea_bench.core.ranges import (
 from dea_bench.core.units import Duration, Fraction, Length, Pressure
 from dea_bench.core.units import Field as ElectricField
 from dea_bench.model.membrane import Membrane
-from dea_bench.protocols.common import DEFAULT_BREAKDOWN_FIELD_V_PER_M
+from dea_bench.protocols.common import DEFAULT_BREAKDOWN_FIELD_V_PER_M, UNMEASURED_THICKNESS_TOLERANCE
 from dea_bench.safety.settings import RunSafety
 
 _STRICT = FILE_MODEL_CONFIG
@@ -256,6 +256,61 @@ def material_thickness_note(
         f"{specimen.thickness * 1e6:g} um, none of them: the modulus and the membrane are likely "
         "different films, and the material's uncertainty does not cover this membrane's own thickness "
         "(give [specimen] thickness_tolerance for that)"
+    )
+
+
+# Every route to a film's modulus passes through the film's thickness, and none more gently
+# than as 1/t: a tensile test's stress is F / (w t), the balloon's inflation measures E t,
+# the electrostatic strip (Eq. 1, the uniaxial study) even 1/t^2. So E is known at best to
+# the relative uncertainty of the thickness it was measured with: a modulus tolerance below
+# that states more than was measured. Below half of it the band is said to be implausibly
+# narrow: the factor 2 leaves room for one of the two tolerances being a +- limit and the
+# other a standard uncertainty (sqrt(3) apart) and for rounding, so only what no reading of
+# the tolerances explains is said (issue 24's 0.013 % on a film known to 5 % is 380 x below).
+IMPLAUSIBLE_MODULUS_SHARE = 0.5
+
+
+def implausible_band_note(
+    modulus_tolerance: float,
+    thickness_tolerance: float,
+    from_material: bool,
+    material_thickness_tolerance: float | None = None,
+) -> str | None:
+    """Return why a prediction band from these relative tolerances is implausibly narrow, or None.
+
+    modulus_tolerance, thickness_tolerance: the band's (relative; 0: none stated; both 0: no
+    band, None). from_material: E came from a material file, whose strips' relative thickness
+    uncertainty is `material_thickness_tolerance` (None: not stated). E rests on the
+    material's strips' thickness, or (a modulus typed in the protocol) on this membrane's; a
+    thickness with no stated tolerance is taken as an unmeasured film's
+    (UNMEASURED_THICKNESS_TOLERANCE).
+    """
+    if not (modulus_tolerance > 0.0 or thickness_tolerance > 0.0):
+        return None
+    if from_material:
+        basis = material_thickness_tolerance
+        why = "its strips' thickness_tolerance in the material file"
+        if basis is None or not basis > 0.0:
+            basis = UNMEASURED_THICKNESS_TOLERANCE
+            why = "the material file states no thickness tolerance for its strips: an unmeasured film's"
+    elif thickness_tolerance > 0.0:
+        basis, why = thickness_tolerance, "[specimen] thickness_tolerance"
+    else:
+        basis, why = UNMEASURED_THICKNESS_TOLERANCE, "no [specimen] thickness_tolerance: an unmeasured film's"
+    if not modulus_tolerance < IMPLAUSIBLE_MODULUS_SHARE * basis:
+        return None
+    stated = (
+        f"a modulus known to {modulus_tolerance * 100:.2g} %"
+        if modulus_tolerance > 0.0
+        else "the modulus as exact (no modulus_tolerance)"
+    )
+    return (
+        f"note: the prediction band is implausibly narrow: it takes {stated}, less than half the "
+        f"{basis * 100:.2g} % uncertainty of the thickness E was measured with ({why}); E is measured "
+        "through the film's thickness (at least as 1/t: a tensile stress F/(w t), the balloon's E t; a strip's "
+        "Eq. 1 as 1/t^2), so it is known no better than that, and an outside_band warning from this band says "
+        f"more about the tolerance than about the membrane: state modulus_tolerance (>= {basis * 100:.2g} %), "
+        "or use a material file whose uncertainty carries its strips' thickness"
     )
 
 

@@ -35,6 +35,7 @@ from dea_bench.protocols.specimen import (
     Tolerances,
     case_gaps,
     cases_of,
+    implausible_band_note,
     known_model,
     material_thickness_note,
     resolve_material,
@@ -120,12 +121,26 @@ class BalloonProtocol:
 
     def notes(self) -> list[str]:
         """Return what `dea-bench check` should say about the protocol beyond its problems:
-        a material file whose E assumed another thickness than the specimen's; a live
-        calibration per case where each case has one step (each point would be its own fit)."""
+        a material file whose E assumed another thickness than the specimen's; a band whose
+        modulus tolerance is below what the thickness E was measured with allows
+        (`implausible_band_note`); a live calibration per case where each case has one step
+        (each point would be its own fit)."""
         note = material_thickness_note(
             self.spec.specimen, self.material_thicknesses_m, self.material_thickness_tolerance
         )
         notes = [note] if note else []
+        specimen = self.spec.specimen
+        modulus_tolerance = specimen.modulus_tolerance
+        if modulus_tolerance is None and self.youngs_modulus_uncertainty_pa:  # the band's, as calibration.Tolerances
+            modulus_tolerance = self.youngs_modulus_uncertainty_pa / self.youngs_modulus_pa
+        narrow = implausible_band_note(
+            float(modulus_tolerance or 0.0),
+            float(specimen.thickness_tolerance or 0.0),
+            specimen.material is not None,
+            self.material_thickness_tolerance,
+        )
+        if narrow:
+            notes.append(narrow)
         if self.spec.calibrate == "first-step" and self.spec.voltage.step_count() == 1 and len(self.cases()) > 1:
             notes.append(
                 f'{self.path}: calibrate = "first-step" fits each case on its one step, so no case tests the '

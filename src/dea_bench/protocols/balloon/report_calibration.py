@@ -7,7 +7,10 @@ lists the fits (`specimen_fit`). A step a fit used is not a test of the calibrat
 error is left out of the statistics and the plots mark it. With stated tolerances every
 row has a band (`apex_predicted_low_m` .. `apex_predicted_high_m`, about the nominal
 prediction); a measured point outside it by more than its own uncertainty allows is the
-`outside_band` warning.
+`outside_band` warning. A band from an uncertainty no measurement of the film's thickness
+justifies is said to be implausibly narrow (`specimen.implausible_band_note`), and a run whose
+modulus came from a material file (a uniaxial study) says how that E and the balloon's live
+fit compare: the two routes to E.
 """
 
 from __future__ import annotations
@@ -21,10 +24,15 @@ import numpy as np
 
 from dea_bench.protocols.balloon.report_plots import Curve
 from dea_bench.protocols.balloon.rundata import RunData
+from dea_bench.protocols.specimen import SAME_THICKNESS_REL, implausible_band_note
 
 log = logging.getLogger(__name__)
 
 OUTSIDE_BAND_STATUS = "warn:outside_band"
+# Two routes to E agree when they differ by at most this many standard uncertainties of their
+# difference: the band rule's 2 sigma (calibration.BAND_SIGMAS, not imported: it brings scipy),
+# which two right answers exceed by chance one time in twenty-two.
+ROUTES_AGREE_SIGMAS = 2.0
 
 
 def good_fits(data: RunData) -> list[dict[str, Any]]:
@@ -129,7 +137,148 @@ def summary_lines(data: RunData) -> list[str]:
         lines.append("live calibration: no fit succeeded; " + str(data.info["specimen_fit"][0].get("error", "")))
     if has_band(data):
         lines.append(_band_line(data))
+        narrow = narrow_band_line(data)
+        if narrow:
+            lines.append(narrow)
+    lines += routes_lines(data)
     return lines
+
+
+def from_material(data: RunData) -> bool:
+    """True when the run's modulus came from a material file (run.json's specimen.modulus_source)."""
+    source = str((data.info.get("specimen") or {}).get("modulus_source") or "")
+    return bool(source) and source != "protocol file"
+
+
+def narrow_band_line(data: RunData) -> str | None:
+    """Return the summary's line on a band built from an implausibly small uncertainty
+    (`specimen.implausible_band_note`, from run.json's band and specimen), or None."""
+    band = data.info.get("prediction_band") or {}
+    specimen = data.info.get("specimen") or {}
+    material_tolerance = _number(specimen.get("material_thickness_tolerance"))
+    note = implausible_band_note(
+        _number(band.get("modulus_tolerance")) or 0.0,
+        _number(band.get("thickness_tolerance")) or 0.0,
+        from_material(data),
+        material_tolerance,
+    )
+    if note is None:
+        return None
+    outside = sum(1 for r in data.rows if r.get("step_status") == OUTSIDE_BAND_STATUS)
+    measured = int(np.isfinite(data.columns["apex_measured_m"]).sum())
+    return f"{note.removeprefix('note: ')} ({outside} of {measured} measured steps warned outside_band)"
+
+
+def routes_lines(data: RunData) -> list[str]:
+    """Return, for a run whose modulus came from a material file (a uniaxial study), how the
+    two routes to E compare, one line per case with a live fit: the balloon's fitted E
+    against the material's, the difference in sigmas of the two uncertainties combined,
+    whether they agree (within ROUTES_AGREE_SIGMAS), and the thickness each assumed."""
+    if not from_material(data):
+        return []
+    specimen = data.info.get("specimen") or {}
+    material_pa = _number(specimen.get("youngs_modulus_pa"))
+    if material_pa is None:
+        return []
+    material_sigma_pa = _number(specimen.get("youngs_modulus_uncertainty_pa"))
+    thickness_m = _number(specimen.get("thickness_m"))
+    strips_m = [float(t) for t in specimen.get("material_thickness_m") or [] if _number(t) is not None]
+    by_case: dict[int, dict[str, Any]] = {}
+    for fit in good_fits(data):
+        by_case[int(fit.get("case", 0))] = fit  # the case's last fit
+    lines = []
+    for case, fit in list(by_case.items())[:4]:
+        lines.append(
+            _route_line(data, case, fit, material_pa, material_sigma_pa, thickness_m, strips_m, len(by_case) > 1)
+        )
+    return lines
+
+
+def _route_line(
+    data: RunData,
+    case: int,
+    fit: dict[str, Any],
+    material_pa: float,
+    material_sigma_pa: float | None,
+    thickness_m: float | None,
+    strips_m: list[float],
+    several: bool,
+) -> str:
+    balloon_pa = float(fit["modulus_pa"])
+    balloon_sigma_pa = _number(fit.get("modulus_sigma_pa"))
+    which = f"case {case}, " if several else ""
+    text = (
+        f"two routes to E: the balloon's live calibration ({which}step {fit['step']}) "
+        f"{_modulus(balloon_pa, balloon_sigma_pa)} against the material file's "
+        f"{_modulus(material_pa, material_sigma_pa)}"
+    )
+    difference_pa = balloon_pa - material_pa
+    sigmas = [s for s in (balloon_sigma_pa, material_sigma_pa) if s is not None and s > 0.0]
+    if sigmas:
+        combined_pa = math.hypot(*sigmas)
+        z = difference_pa / combined_pa
+        verdict = (
+            f"they agree (within {ROUTES_AGREE_SIGMAS:g} sigma)"
+            if abs(z) <= ROUTES_AGREE_SIGMAS
+            else f"they disagree (beyond {ROUTES_AGREE_SIGMAS:g} sigma)"
+        )
+        text += (
+            f": difference {difference_pa / 1e3:+.3g} kPa ({difference_pa / material_pa:+.1%}), "
+            f"{z:+.2f} x the combined sigma {combined_pa / 1e3:.2g} kPa: {verdict}"
+        )
+        if material_sigma_pa is None:
+            text += " (the material file states no uncertainty: the live fit's alone)"
+    else:
+        text += (
+            f": difference {difference_pa / 1e3:+.3g} kPa ({difference_pa / material_pa:+.1%}), "
+            "no uncertainty to judge it by"
+        )
+    text += "; " + _thickness_text(data, fit, balloon_pa, material_pa, thickness_m, strips_m)
+    return text
+
+
+def _thickness_text(
+    data: RunData,
+    fit: dict[str, Any],
+    balloon_pa: float,
+    material_pa: float,
+    thickness_m: float | None,
+    strips_m: list[float],
+) -> str:
+    """Which thickness each route assumed; for one film, what their ratio says of its thickness."""
+    own = "the live fit's sigma is the apex's alone (the balloon measures E t: this membrane's thickness is not in it)"
+    if thickness_m is None or not strips_m:
+        return own
+    same = any(abs(t - thickness_m) <= SAME_THICKNESS_REL * t for t in strips_m)
+    strips = "/".join(f"{t * 1e6:g}" for t in strips_m)
+    if not same:
+        return (
+            f"the live fit assumed this membrane's {thickness_m * 1e6:g} um, the material its strips' {strips} um: "
+            f"two films, whose thickness errors differ; {own}"
+        )
+    text = f"both assumed t = {thickness_m * 1e6:g} um; {own}"
+    voltages = [float(r.get("voltage_set_v") or "nan") for r in data.rows if r.get("step") == str(fit.get("step"))]
+    strip = "uniaxial" in str((data.info.get("specimen") or {}).get("modulus_source") or "")
+    if strip and fit.get("mode") != "running" and voltages and voltages[0] == 0.0:
+        # At 0 V the balloon fits mu H (its groups are p a / (mu H)), the strip E t^2 (Eq. 1): a
+        # film (1 + d) x as thick as stated reads (1 + d) x E on the balloon, (1 + d)^2 x on the strip.
+        text += (
+            "; one film (1 + d) x as thick as stated reads E (1 + d) on the balloon at 0 V and E (1 + d)^2 "
+            f"on the strip, so the ratio strip / balloon {material_pa / balloon_pa:.3f} is 1 + d if both are this film"
+        )
+    return text
+
+
+def _modulus(value_pa: float, sigma_pa: float | None) -> str:
+    if sigma_pa is None or not math.isfinite(sigma_pa):
+        return f"{value_pa / 1e6:.4g} MPa (no uncertainty)"
+    return f"{value_pa / 1e6:.4g} MPa ± {sigma_pa / 1e3:.2g} kPa"
+
+
+def _number(value: Any) -> float | None:
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        return None
+    return float(value) if math.isfinite(value) else None
 
 
 def _error_line(data: RunData) -> str:

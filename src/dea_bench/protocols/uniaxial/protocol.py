@@ -28,7 +28,12 @@ from dea_bench.core.fileio import FILE_MODEL_CONFIG, load_model, read_toml
 from dea_bench.core.pathnames import NAME_MAX, PATH_MAX, path_problem, shown_path
 from dea_bench.core.units import UNITS, Fraction, Length, Mass
 from dea_bench.core.units import Field as ElectricField
-from dea_bench.protocols.common import DEFAULT_BREAKDOWN_FIELD_V_PER_M, MetadataSpec, VoltageSpec
+from dea_bench.protocols.common import (
+    DEFAULT_BREAKDOWN_FIELD_V_PER_M,
+    UNMEASURED_THICKNESS_TOLERANCE,
+    MetadataSpec,
+    VoltageSpec,
+)
 from dea_bench.safety.settings import RunSafety
 
 _STRICT = FILE_MODEL_CONFIG
@@ -36,13 +41,9 @@ _STRICT = FILE_MODEL_CONFIG
 KIND = "uniaxial"
 MODEL_NAME = "uniaxial-eq1"
 
-# The thickness a study assumes when its file states no tolerance: one standard uncertainty
-# of 5 % of t0 (5 um on 100 um). A hand-cast PDMS film whose thickness was not measured
-# carries the applicator's gap (set to a few um), its levelling on the plate and the ~1 %
-# cure shrinkage: the films of one batch scatter by a few percent, and 5 % at one sigma is
-# the customary +-10 % at two that an experimentalist would state for an unmeasured film.
-# A film measured with a micrometer or profilometer states its own, smaller, uncertainty.
-DEFAULT_THICKNESS_TOLERANCE = 0.05
+# The thickness a study assumes when its file states no tolerance: an unmeasured film's
+# (protocols/common.py says why 5 % at one sigma).
+DEFAULT_THICKNESS_TOLERANCE = UNMEASURED_THICKNESS_TOLERANCE
 
 
 def _not_a_length(value: object) -> object:
