@@ -9,7 +9,8 @@ sensor noise (a window of one noise field drawn once: `NoiseBank`) and compressi
 from step to step) and differ by their sensor noise, and a five-frame step costs one
 rendering. A lens (`dea_bench.core.lens`: [simulation.camera]'s, else the bench's
 [camera]'s) distorts the scene as the real camera's would: the scene is drawn whole and
-resampled through the lens (`LensWarp`). Faults: camera_loss ends the frames.
+resampled through the lens (`LensWarp`). Faults: camera_loss ends the frames; camera_bump
+zooms the view about the rim's centre and shifts it (the scene is then drawn anew).
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ from dea_bench.drivers.camera import Frame
 from dea_bench.simulators.config import CameraSceneConfig
 from dea_bench.simulators.plant import Plant
 from dea_bench.simulators.scene import (
+    RIM_ROW_SHARE,
     NoiseBank,
     blur_margin_px,
     cut_line_grey,
@@ -87,12 +89,19 @@ class SimulatedCamera:
         self._work: np.ndarray | None = None  # scratch for each frame's noise
         self._noise: NoiseBank | None = None  # every frame's sensor noise, drawn once
         self.lens = lens if lens is not None and not lens.identity else None
+        self._view = (1.0, 0.0)  # (zoom, shift px): the camera_bump faults' view
         self._warp = LensWarp(self.lens, *self.size_px) if self.lens is not None else None
 
     @property
     def metres_per_pixel(self) -> float:
-        """Return the true image scale, m/px."""
-        return self.scene.metres_per_pixel
+        """Return the true image scale, m/px (a camera_bump's zoom included)."""
+        return self.scene.metres_per_pixel / self._view[0]
+
+    @property
+    def rim_row_px(self) -> float | None:
+        """Return the rim's row where a camera_bump moved it, px (None: the scene's default)."""
+        shift_px = self._view[1]
+        return None if shift_px == 0.0 else RIM_ROW_SHARE * self.size_px[1] + shift_px
 
     @property
     def pipe_radius_m(self) -> float:
@@ -110,6 +119,9 @@ class SimulatedCamera:
         plant.count_command("camera")
         if plant.faults.camera_lost:
             raise InstrumentError("simulated camera: no frame (the camera stopped delivering)")
+        view = plant.faults.camera_view
+        if view != self._view:  # bumped: every row of the scene moves
+            self._view, self._clean, self._clean_key = view, None, None
         with plant.lock:
             rng = np.random.default_rng(plant.rng.integers(0, 2**63 - 1))
         clean = self._clean_scene(plant.profile(), rng)
@@ -153,6 +165,7 @@ class SimulatedCamera:
                 metres_per_pixel=self.metres_per_pixel,
                 size_px=self.size_px,
                 tilt_rad=self.scene.tilt_rad,
+                rim_row_px=self.rim_row_px,
                 blur_px=self.scene.blur_px,
                 lighting=self.scene.lighting,
                 background=self._backdrop if self._backdrop is not None else self.scene.background_grey,
@@ -189,6 +202,7 @@ class SimulatedCamera:
                 height_px=height_px,
                 tilt_rad=self.scene.tilt_rad,
                 cut_line_px=self.scene.cut_line_px,
+                rim_row_px=self.rim_row_px,
             )
             for apex in (apex_px, self._clean_apex_px)
         ]

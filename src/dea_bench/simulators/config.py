@@ -16,7 +16,9 @@ from dea_bench.core.lens import COEFFICIENTS, MAX_RADIAL, MAX_TANGENTIAL, Lens, 
 from dea_bench.core.units import Current, Duration, Length, Pressure, PressureRate, Speed, Voltage, VoltageRate
 from dea_bench.core.units import Field as ElectricField
 
-FaultKind = Literal["breakdown", "leak", "rupture", "timeout", "garbled", "camera_loss", "serial_disconnect", "reset"]
+FaultKind = Literal[
+    "breakdown", "leak", "rupture", "timeout", "garbled", "camera_loss", "camera_bump", "serial_disconnect", "reset"
+]
 InstrumentName = Literal["function_generator", "meter", "interlock", "pressure_head", "transducer", "camera"]
 
 TRIGGERS = ("at_voltage", "after_s", "after_commands")
@@ -30,6 +32,7 @@ _KIND_INSTRUMENTS: dict[str, tuple[str, ...]] = {
     "garbled": ("function_generator", "meter", "interlock", "pressure_head", "transducer"),
     "serial_disconnect": ("pressure_head", "transducer"),
     "camera_loss": ("camera",),
+    "camera_bump": ("camera",),
     "reset": ("function_generator",),
 }
 
@@ -40,7 +43,7 @@ class FaultSpec(BaseModel):
     Triggers: `at_voltage` (V, when the true HV output reaches it), `after_s` (s of bench
     time since the bench started), `after_commands` (after that many commands to
     `instrument`). `instrument` is required with `after_commands` and names the target of
-    timeout, garbled and serial_disconnect faults (camera_loss implies the camera).
+    timeout, garbled and serial_disconnect faults (camera_loss and camera_bump imply the camera).
     """
 
     model_config = FILE_MODEL_CONFIG
@@ -53,6 +56,11 @@ class FaultSpec(BaseModel):
     leak_rate_pa_per_s: PressureRate | None = Field(default=None, le=1e6)
     spike_current_a: Current | None = Field(default=None, le=10.0)
     garbled_replies: int = Field(default=1, ge=1, le=10**6)
+    # camera_bump: the camera is knocked or refocused mid-run; the frames from then on show the
+    # scene `camera_zoom` x as large (1.02: 2 % more pixels per metre) about the rim's centre,
+    # and `camera_shift_px` lower in the frame (px, up when negative).
+    camera_zoom: float | None = Field(default=None, ge=0.5, le=2.0, allow_inf_nan=False)
+    camera_shift_px: float | None = Field(default=None, ge=-200.0, le=200.0, allow_inf_nan=False)
 
     @field_validator("at_voltage", "after_s")
     @classmethod
@@ -91,6 +99,10 @@ class FaultSpec(BaseModel):
             raise ValueError("fault 'leak' needs leak_rate_pa_per_s (Pa/s, > 0)")
         if self.kind != "leak" and self.leak_rate_pa_per_s is not None:
             raise ValueError(f"fault {self.kind!r}: leak_rate_pa_per_s applies only to kind 'leak'")
+        if self.kind == "camera_bump" and self.camera_zoom is None and self.camera_shift_px is None:
+            raise ValueError("fault 'camera_bump' needs camera_zoom (e.g. 1.02) or camera_shift_px (e.g. 3)")
+        if self.kind != "camera_bump" and (self.camera_zoom is not None or self.camera_shift_px is not None):
+            raise ValueError(f"fault {self.kind!r}: camera_zoom and camera_shift_px apply only to kind 'camera_bump'")
         if self.kind != "breakdown" and self.spike_current_a is not None:
             raise ValueError(f"fault {self.kind!r}: spike_current_a applies only to kind 'breakdown'")
         return self
@@ -103,7 +115,7 @@ class FaultSpec(BaseModel):
     @property
     def target(self) -> str | None:
         """Return the instrument this fault acts on (camera for camera_loss), or None."""
-        if self.kind == "camera_loss":
+        if self.kind in ("camera_loss", "camera_bump"):
             return self.instrument or "camera"
         if self.kind == "reset":
             return self.instrument or "function_generator"

@@ -10,6 +10,8 @@ or one camera grab each; the fault acts from the next one on). Effects:
 - timeout: the instrument neither acts on nor answers anything any more;
 - garbled: the next `garbled_replies` replies are corrupted (truncated, junk appended);
 - camera_loss: the camera delivers no more frames;
+- camera_bump: the camera is knocked or refocused: its frames from then on show the scene
+  `camera_zoom` x as large and `camera_shift_px` lower (the vision's scale and rim move);
 - serial_disconnect: the serial server drops the connection and refuses new ones;
 - reset: the function generator reverts to its *RST defaults (50 ohm, 1 MHz sine, output
   off) as after a power glitch: the plant sees the output off at once, the instrument
@@ -60,6 +62,7 @@ class FaultInjector:
         self._disconnected: set[str] = set()
         self._garble_left: dict[str, int] = {}
         self._camera_lost = False
+        self._camera_view = (1.0, 0.0)  # (zoom, shift px) of the camera_bump faults fired so far
         self._reset_pending: set[str] = set()
         self._servers: dict[str, Droppable] = {}
 
@@ -120,6 +123,9 @@ class FaultInjector:
             self._garble_left[key] = self._garble_left.get(key, 0) + spec.garbled_replies
         elif spec.kind == "camera_loss":
             self._camera_lost = True
+        elif spec.kind == "camera_bump":
+            zoom, shift_px = self._camera_view
+            self._camera_view = (zoom * (spec.camera_zoom or 1.0), shift_px + (spec.camera_shift_px or 0.0))
         elif spec.kind == "reset":
             self._reset_pending.add(target or "function_generator")
         elif spec.kind == "serial_disconnect":
@@ -171,6 +177,12 @@ class FaultInjector:
     def camera_lost(self) -> bool:
         with self._lock:
             return self._camera_lost
+
+    @property
+    def camera_view(self) -> tuple[float, float]:
+        """The camera's (zoom, shift px) after the camera_bump faults that fired: (1, 0) unbumped."""
+        with self._lock:
+            return self._camera_view
 
 
 class InstrumentGate:

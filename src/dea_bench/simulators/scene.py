@@ -293,8 +293,11 @@ def _outer_radius_m(pipe_radius_m: float, pipe_outer_radius_m: float | None) -> 
     return pipe_outer_radius_m if pipe_outer_radius_m is not None else 1.2 * pipe_radius_m
 
 
+RIM_ROW_SHARE = 0.72  # the rim's row, as a share of the frame's height, unless one is given
+
+
 def _rim_row_px(height_px: int, rim_row_px: float | None) -> float:
-    return 0.72 * height_px if rim_row_px is None else float(rim_row_px)
+    return RIM_ROW_SHARE * height_px if rim_row_px is None else float(rim_row_px)
 
 
 def dome_rows(

@@ -35,7 +35,7 @@ from dea_bench.vision.profile import (
 )
 from dea_bench.vision.result import NO_DOME_PX, ApexBudget, Geometry, ProfileMeasurement, Track, uncertainty_limit_px
 from dea_bench.vision.rim import Foot, RimLine, find_foot, rim_from_foot
-from dea_bench.vision.walls import wall_bend
+from dea_bench.vision.walls import wall_bend, wall_marks
 
 log = logging.getLogger(__name__)
 
@@ -283,6 +283,9 @@ def _measure_region(gray: np.ndarray, region: locate.Region, setting: Setting, n
     )
     if track is not None and elevation is not None:
         track = replace(track, elevation=elevation)
+    if track is not None and footprint is not None:  # the walls a tracked frame re-measures
+        centre_x, _ = rim.from_rim(footprint.centre_u_px, 0.0)
+        track = replace(track, walls=wall_marks(gray, rim, centre_x, 0.5 * footprint.width_px))
     return replace(result, geometry=_geometry(setting, rim, x_top - 0.5, y_top, apex, footprint), track=track)
 
 
@@ -681,6 +684,7 @@ def _with_scale(
         apex_uncertainty_px=apex_std_px,
         apex_col_px=float(apex_x) + setting.offset_px[0],
         footprint_px=footprint.width_px if footprint is not None else None,
+        footprint_std_px=footprint.width_std_px if footprint is not None else None,
     )
     scale = _scale(footprint, setting)
     if scale is None:
@@ -919,6 +923,7 @@ def _track(
         footprint_px=result.footprint_px,
         feet_u_px=(footprint.left_u_px, footprint.right_u_px) if footprint is not None else None,
         lens=setting.lens,
+        footprint_std_px=result.footprint_std_px,
     )
 
 

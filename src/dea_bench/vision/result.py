@@ -41,6 +41,7 @@ from dea_bench.core.lens import Lens
 from dea_bench.vision.perspective import Elevation
 from dea_bench.vision.profile import ApexFit
 from dea_bench.vision.rim import RimLine
+from dea_bench.vision.walls import WallMarks
 
 NO_DOME_PX = 2.0  # a top that rises less than this above its own ends is a flat membrane
 # The accuracy a measurement is held to (issue 26): its apex within 2 px or 1 % of the truth.
@@ -131,8 +132,9 @@ class Track:
     top_y_px), moved on by the last frame's change of the apex (apex_px, apex_step_px:
     a sweep goes on the way it went). top_step: the edge's step at the top (grey levels):
     much less or more later means something came in front of it. check_x_px / check_y_px:
-    the dome's foot, re-measured to see that the
-    view did not move. image_shape, roi_px and lens must match for the track to be used.
+    the dome's foot, and walls the pipe's walls, re-measured to see that the view did not
+    move (nor zoom about the rim, which leaves the foot where it was). image_shape, roi_px
+    and lens must match for the track to be used.
     """
 
     image_shape: tuple[int, ...]
@@ -155,6 +157,8 @@ class Track:
     feet_u_px: tuple[float, float] | None
     elevation: Elevation | None = None  # the camera's elevation: the apex is corrected for it
     lens: Lens | None = None  # the lens the frames are corrected for
+    footprint_std_px: float | None = None  # the footprint's standard error, px
+    walls: WallMarks | None = None  # the pipe's walls under the clamp: they move only if the view does
 
 
 @dataclass(frozen=True)
@@ -211,7 +215,9 @@ class ProfileMeasurement:
     (None: level, or given).
     tilt_rad: rim angle in the image (y grows with x for tilt > 0). rim_row_px: the rim's
     row at the frame's middle column; apex_col_px: the apex's column; footprint_px: the
-    dome's base width (px). radius_m, deflection_m: the profile delta(r), when asked for.
+    dome's base width (px), footprint_std_px its standard error (each foot's extrapolation
+    and the 0.4 px floor; a tracked frame carries both from the frame it was tracked from).
+    radius_m, deflection_m: the profile delta(r), when asked for.
     frames / rejected: counts for `measure_frames`. tracked: measured from the previous
     frame's track. detail: why the quality is not "ok", or a warning. budget: the apex's
     uncertainty by source (`ApexBudget`, m; apex_uncertainty_m is its total), when the
@@ -230,6 +236,7 @@ class ProfileMeasurement:
     rim_row_px: float | None = None
     apex_col_px: float | None = None
     footprint_px: float | None = None
+    footprint_std_px: float | None = None
     elevation_rad: float | None = None
     elevation_std_rad: float | None = None
     radius_m: np.ndarray | None = None
@@ -263,6 +270,7 @@ class ProfileMeasurement:
             "rim_row_px",
             "apex_col_px",
             "footprint_px",
+            "footprint_std_px",
             "elevation_rad",
             "elevation_std_rad",
             "frames",

@@ -4,7 +4,7 @@ Within a run the camera, the pipe and so the rim and the scale stay put; the dom
 moves by a pixel or two between frames. So a tracked frame re-measures the dome's foot
 at a few columns (to see that the view did not move), finds the top edge in a band
 around where it was, and fits the apex: a few dozen numpy calls, whatever the
-resolution. Anything unexpected (the foot moved, the edge left the band, the top is
+resolution. Anything unexpected (the foot or the pipe's walls moved, the edge left the band, the top is
 near the frame's border, the fit fails) returns None, and the frame is measured from
 scratch instead (detect.py), which also decides its quality flag.
 """
@@ -20,8 +20,15 @@ from dea_bench.vision import edges
 from dea_bench.vision.detect import SYSTEMATIC_PX, Setting, apex_budget, seen_from
 from dea_bench.vision.profile import fit_apex
 from dea_bench.vision.result import NO_DOME_PX, Geometry, ProfileMeasurement, Track, uncertainty_limit_px
+from dea_bench.vision.walls import SEARCH_PX as WALL_SEARCH_PX
+from dea_bench.vision.walls import wall_span
 
 _MAX_FOOT_SHIFT_PX = 0.5  # the foot moved more than this: the camera moved, start again
+# The pipe's walls moved apart or together by more than this: the view zoomed (a camera knocked
+# or refocused about the rim, which leaves the foot in place), start again. The walls' distance
+# repeats to ~0.1 px from frame to frame (a median of 8 row edges each); 0.5 px of some 770 px
+# is a 0.07 % scale, about the scale's own standard uncertainty (docs/runs.md).
+_MAX_WALL_CHANGE_PX = 0.5
 _FOOT_HALF_PX = 8  # the foot is re-measured within this of where it was
 _MIN_VALID_SHARE = 0.7  # of the top columns that must show the edge
 MAX_STEP_PX = 30.0  # a larger change between frames is a new state: measured from scratch
@@ -43,7 +50,7 @@ def usable(track: Track | None, setting: Setting) -> bool:
 
 def measure_tracked(image: np.ndarray, track: Track, setting: Setting) -> ProfileMeasurement | None:
     """Measure from the track; None when the frame must be measured from scratch."""
-    if not _foot_in_place(image, track):
+    if not _foot_in_place(image, track) or not _walls_in_place(image, track):
         return None
     x = track.top_x_px
     contrast = track.contrast
@@ -100,6 +107,7 @@ def measure_tracked(image: np.ndarray, track: Track, setting: Setting) -> Profil
         rim_row_px=float(rim.row_at(setting.frame_width_px / 2.0 - dx)) + dy,
         apex_col_px=float(apex_x) + dx,
         footprint_px=track.footprint_px,
+        footprint_std_px=track.footprint_std_px,
         elevation_rad=track.elevation.elevation_rad if track.elevation is not None else None,
         elevation_std_rad=track.elevation.elevation_std_rad if track.elevation is not None else None,
         tracked=True,
@@ -135,6 +143,12 @@ def read_boxes(track: Track, shape: tuple[int, ...]) -> list[tuple[int, int, int
         c0 = max(0, int(x.min()) - edges.SMOOTH_COLUMNS - 2)
         c1 = min(width, int(x.max()) + edges.SMOOTH_COLUMNS + 3)
         boxes.append((r0, r1, c0, c1))
+    if track.walls is not None:  # each wall's rows, searched along them (edges.find_row_edges)
+        rows = track.walls.rows_px
+        for guess in track.walls.guess_px:
+            c0 = max(0, int(np.rint(guess).min()) - WALL_SEARCH_PX - 3)
+            c1 = min(width, int(np.rint(guess).max()) + WALL_SEARCH_PX + 4)
+            boxes.append((max(0, int(rows.min())), min(height, int(rows.max()) + 1), c0, c1))
     return boxes
 
 
@@ -149,3 +163,12 @@ def _foot_in_place(image: np.ndarray, track: Track) -> bool:
     if np.count_nonzero(good) < 0.6 * track.check_x_px.size:
         return False
     return abs(float(np.median(y[good] - track.check_y_px[good]))) <= _MAX_FOOT_SHIFT_PX
+
+
+def _walls_in_place(image: np.ndarray, track: Track) -> bool:
+    """Re-measure the pipe's walls under the clamp: True when their distance did not change
+    (or the track has none to check)."""
+    if track.walls is None:
+        return True
+    span = wall_span(image, track.walls)
+    return span is not None and abs(span - track.walls.span_px) <= _MAX_WALL_CHANGE_PX

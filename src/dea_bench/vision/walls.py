@@ -12,23 +12,29 @@ bends both walls the same way about the frame's centre (barrel: away from it; pi
 towards it): both walls bowing so, by more than 3 standard errors, the larger by more than
 0.5 px and 5 of its standard errors, say the lens distorts (a wall bowing alone, or the two
 opposite ways, is something else: a tube against it, light falling off).
+
+The walls also say whether the view moved: they stand still whatever the dome does, so a
+tracked frame re-measures them on a few rows under the clamp (`wall_marks`, `wall_span`): a
+camera knocked or refocused about the rim, which leaves the dome's foot where it was, moves
+them apart or together, and the frame is then measured from scratch (track.py), its footprint
+(the scale) with it.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
-from dea_bench.vision.edges import find_row_edges
+from dea_bench.vision.edges import find_row_edges, to_gray
 from dea_bench.vision.perspective import outer_half_width
 from dea_bench.vision.rim import RimLine
 
 MIN_BOW_PX = 0.5  # a bow below this is no lens's worth noting (edge jitter, light falloff)
 _SIGMAS = 5.0
 _MIN_ROWS = 60
-_SEARCH_PX = 6  # each row's edge within this of where the rows above put it
+SEARCH_PX = 6  # each row's edge within this of where the rows above put it (px)
 _BLOCK = 80
 
 
@@ -61,8 +67,8 @@ def _follow(
     for start in range(0, rows.size, _BLOCK):
         block = slice(start, min(start + _BLOCK, rows.size))
         expected = guess[block] + np.polyval(correction, rows[block])
-        found, good = find_row_edges(gray, rows[block], expected, dark_on_right=dark_on_right, half_px=_SEARCH_PX)
-        good &= np.abs(found - expected) < _SEARCH_PX - 1
+        found, good = find_row_edges(gray, rows[block], expected, dark_on_right=dark_on_right, half_px=SEARCH_PX)
+        good &= np.abs(found - expected) < SEARCH_PX - 1
         x_edge[block], ok[block] = found, good
         seen = np.flatnonzero(ok[: block.stop])[-2 * _BLOCK :]
         if seen.size >= 8:
@@ -117,3 +123,69 @@ def wall_bend(gray: np.ndarray, rim: RimLine, centre_x: float, half_px: float, f
         bows.append((bow, bow_std, int(np.count_nonzero(keep))))
     first, second = sorted(bows, key=lambda item: abs(item[0]), reverse=True)
     return Bend(first[0], first[1], first[2], second[0], second[1])
+
+
+_MARK_ROWS = 8  # rows of each wall a tracked frame re-measures (two 17-px row searches each)
+
+
+@dataclass(frozen=True)
+class WallMarks:
+    """Where the pipe's two walls were found just under the clamp line (the searched region's
+    pixels): the rows, each wall's expected column per row (left, right), which side of each
+    edge is dark, and the walls' distance along those rows (px)."""
+
+    rows_px: np.ndarray
+    guess_px: tuple[np.ndarray, np.ndarray]
+    dark_on_right: tuple[bool, bool]
+    span_px: float
+
+
+def wall_marks(gray: np.ndarray, rim: RimLine, centre_x: float, half_px: float) -> WallMarks | None:
+    """The walls' marks for tracking (None: they do not show on both sides). rim: the clamp
+    line; centre_x, half_px: the dome's footprint (its axis and half width), px."""
+    start = float(rim.row_at(centre_x)) + 3.0
+    outer = outer_half_width(gray, centre_x, start, rim.slope, half_px)
+    if outer is None:
+        return None
+    rows = np.arange(int(math.ceil(start)) + 2, int(math.ceil(start)) + 2 + _MARK_ROWS)
+    if rows[-1] >= gray.shape[0] - 2:
+        return None
+    guesses, darks = [], []
+    for side in (-1.0, 1.0):  # as wall_bend finds each wall
+        x0 = outer[2] + side * outer[0] / math.sqrt(1.0 + rim.slope**2)
+        guess = x0 - rim.slope * (rows + 0.5 - float(rim.row_at(x0)))
+        columns = np.rint(guess).astype(np.int64)
+        inner = gray[rows, np.clip(columns - int(side) * 4, 0, gray.shape[1] - 1)].astype(np.float64)
+        beyond = gray[rows, np.clip(columns + int(side) * 4, 0, gray.shape[1] - 1)].astype(np.float64)
+        dark_inside = float(np.mean(inner)) < float(np.mean(beyond))
+        guesses.append(guess)
+        darks.append(dark_inside if side < 0 else not dark_inside)
+    marks = WallMarks(rows, (guesses[0], guesses[1]), (darks[0], darks[1]), math.nan)
+    span = wall_span(gray, marks)
+    return None if span is None else replace(marks, span_px=span)
+
+
+def wall_span(image: np.ndarray, marks: WallMarks) -> float | None:
+    """The walls' distance (px) along the marks' rows in `image` (gray or BGR: only the strips
+    searched are converted): the guesses' distance plus each wall's median offset from its
+    guess; None when either wall is not found within SEARCH_PX on most rows (moved that far,
+    or hidden)."""
+    rows = marks.rows_px
+    r0, r1 = int(rows.min()), int(rows.max()) + 1
+    if r0 < 0 or r1 > image.shape[0]:
+        return None
+    offsets = []
+    for guess, dark in zip(marks.guess_px, marks.dark_on_right, strict=True):
+        c0 = max(0, int(np.rint(guess).min()) - SEARCH_PX - 2)
+        c1 = min(image.shape[1], int(np.rint(guess).max()) + SEARCH_PX + 3)
+        if c1 - c0 < 2 * SEARCH_PX + 1:
+            return None
+        strip = image[r0:r1, c0:c1]
+        if strip.ndim != 2:
+            strip = to_gray(strip)
+        found, ok = find_row_edges(strip, rows - r0, guess - c0, dark_on_right=dark, half_px=SEARCH_PX)
+        ok &= np.abs(found + c0 - guess) < SEARCH_PX - 1
+        if np.count_nonzero(ok) <= rows.size // 2:
+            return None
+        offsets.append(float(np.median(found[ok] + c0 - guess[ok])))
+    return float(np.mean(marks.guess_px[1] - marks.guess_px[0])) + offsets[1] - offsets[0]

@@ -354,6 +354,7 @@ class BalloonLoop:
         # A second reading at once: the pair's difference is the transducer's own noise (the budget's).
         again = guard.poll(fresh_pressure=True).pressure_pa if readings.pressure_pa is not None else None
         measurement = self.measure(images, pipe_radius_m=step.radius_m)
+        self._footprint_check(step)
         quality = str(measurement.quality)
         if quality == "ok" and self.metres_per_pixel is None:
             self.metres_per_pixel = _float_or_none(measurement.metres_per_pixel)
@@ -393,6 +394,22 @@ class BalloonLoop:
             guard.event("step_warning", level="warning", step=step.index, status=verdict.status, detail=verdict.why)
         if measured_m is not None and predicted_m is not None:
             self.previous = (measured_m, predicted_m)
+
+    def _footprint_check(self, step: Step) -> None:
+        """A warning event `footprint_changed` when the vision saw the dome's footprint, the
+        scale's measure, move beyond its uncertainty (vision/tracking.py; a vision without the
+        check, as a test's, has nothing to say)."""
+        take = getattr(self.measure, "take_footprint_change", None)
+        change = take() if callable(take) else None
+        if change is not None:
+            self.guard.event(
+                "footprint_changed",
+                level="warning",
+                step=step.index,
+                case=step.case,
+                **change.to_json(),
+                detail=f"step {step.index}: {change.detail()}",
+            )
 
     # ---- live calibration (dea_bench.protocols.balloon.calibration) -------------------------------------
     def _calibrate(self, step: Step, measured_m: float | None, sigma_m: float | None) -> dict[str, Any]:

@@ -46,6 +46,7 @@ from dea_bench.protocols.balloon.report_plots import (
     plot_monitor,
     plot_profiles,
 )
+from dea_bench.protocols.balloon.report_scale import footprint_lines
 from dea_bench.protocols.balloon.rundata import RunData, load_run
 from dea_bench.protocols.common import Report
 
@@ -261,6 +262,7 @@ def summarize(data: RunData) -> str:
     else:
         lines.append("no step was compared (no valid prediction with a good measurement)")
     lines += summary_lines(data)
+    lines += footprint_lines(data)
     lines.append(_validity_line(data))
     poor = [r for r in rows if r.get("vision_quality", "") not in ("ok", "")]
     if poor:
