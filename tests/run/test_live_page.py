@@ -95,6 +95,10 @@ BROWSERS = ("chromium", "chromium-browser", "google-chrome", "google-chrome-stab
     reason="no headless Chromium here (Debian: apt-get install chromium): the page's screenshot test needs one",
 )
 def test_a_real_browser_draws_the_page(tmp_path: Path, pages: list) -> None:
+    """Headless Chromium loads the page after the run: the DOM it built carries the state, and
+    the screenshot shows the red Stop, the frame's dark dome and the plots."""
+    import cv2
+
     browser = next(shutil.which(b) for b in BROWSERS if shutil.which(b))
     outcome = run_with_page(tmp_path, lambda row: None)
     shot = tmp_path / "page.png"
@@ -103,11 +107,24 @@ def test_a_real_browser_draws_the_page(tmp_path: Path, pages: list) -> None:
         "--headless",
         "--no-sandbox",
         "--disable-gpu",
-        f"--screenshot={shot}",
+        "--disable-background-networking",
+        "--disable-component-update",
+        "--no-first-run",
+        f"--user-data-dir={tmp_path / 'profile'}",
         "--window-size=1400,1000",
     ]
-    subprocess.run([*command, pages[0].url], check=True, timeout=60, capture_output=True)
-    assert shot.read_bytes().startswith(PNG) and shot.stat().st_size > 20_000
+    dom = subprocess.run([*command, "--dump-dom", pages[0].url], check=True, timeout=60, capture_output=True)
+    assert "page: 5 of 5 steps; run completed: all 5 steps measured" in dom.stdout.decode(), dom.stdout.decode()[-900:]
+    subprocess.run([*command, f"--screenshot={shot}", pages[0].url], check=True, timeout=60, capture_output=True)
+    image = cv2.imread(str(shot))
+    assert image is not None and image.shape[:2] == (1000, 1400)
+    blue, green, red = (image[..., i].astype(int) for i in range(3))
+    stop_red = (red > 180) & (green < 40) & (blue < 40)
+    assert stop_red[:150].sum() > 2000, "no Stop button in the page's top"  # the button, ~130 x 60 px
+    dome = image[150:700, :700].max(axis=2) < 60  # the grease, darker than any backdrop
+    assert dome.sum() > 20_000, "no dome in the frame (an image that did not load shows its alt text)"
+    plotted_blue = (blue > 150) & (red < 80) & (green > 80) & (green < 150)  # matplotlib's tab:blue lines
+    assert plotted_blue[:, 700:].sum() > 300 and plotted_blue[650:].sum() > 300, "a plot is missing"
     outcome.window.close()
 
 

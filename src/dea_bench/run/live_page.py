@@ -19,6 +19,7 @@ lives as long as the process (a run's window may stay open after the run ends).
 from __future__ import annotations
 
 import csv
+import html
 import io
 import json
 import logging
@@ -47,13 +48,19 @@ pre{{background:#f4f4f4;padding:.5em}}</style></head>
 <body><h2>{name} <button id="stop" onclick="stopRun()">Stop</button></h2>
 <p>Stop removes the HV through the software (as Ctrl-C does); it is no substitute for the
 amplifier's own HV switch.</p>
-<pre id="state">waiting for the first step</pre>
+<pre id="state">{state}</pre>
 <img id="frame" src="frame.png" alt="latest frame"> <img id="panel" src="panel.png" alt="{panel}">
 <img id="trace" src="trace.png" alt="HV and current">
 <script>
+// Each picture asks for its next copy only once the last has arrived: a server slower than the
+// refresh (a loaded machine draws a panel in over a second) is never asked for two at once.
+function reload(img){{ img.src = img.id + ".png?t=" + Date.now(); }}
+for (const id of ["frame","panel","trace"]) {{
+  const img = document.getElementById(id);
+  img.onload = img.onerror = () => setTimeout(() => reload(img), {refresh});
+  if (img.complete) setTimeout(() => reload(img), {refresh});  // arrived before this ran
+}}
 function refresh(){{
-  const t = Date.now();
-  for (const id of ["frame","panel","trace"]) document.getElementById(id).src = id + ".png?t=" + t;
   fetch("state.json").then(r => r.json()).then(s => {{
     document.getElementById("state").textContent = s.text; }});
 }}
@@ -121,7 +128,8 @@ class LivePage:
 
     def stop(self, status: str, reason: str, detail: str) -> None:
         with self._lock:
-            self.status = f"run {status}: {reason}: {detail}"
+            said = [status] if reason == status else [status, reason]  # "completed: completed" once
+            self.status = ": ".join(["run " + said[0], *said[1:], detail])
 
     closing_note = "the live page stops with this command"
 
@@ -149,6 +157,15 @@ class LivePage:
                 lines.append(self.panel.describe(last))
             lines += list(self.events)
             return {"steps": self.steps, "total": self.total_steps, "status": self.status, "text": "\n".join(lines)}
+
+    def html(self) -> bytes:
+        """The page, with the state as of now (a first paint is not a step behind)."""
+        return PAGE.format(
+            name=html.escape(self.name),
+            refresh=REFRESH_MS,
+            panel=html.escape(self.panel.title),
+            state=html.escape(self.state()["text"]),
+        ).encode()
 
     def frame_png(self) -> bytes:
         import cv2
@@ -198,7 +215,7 @@ def _handler(page: LivePage) -> type[BaseHTTPRequestHandler]:
             path = self.path.split("?", 1)[0]
             routes = {
                 "/": (
-                    lambda: PAGE.format(name=page.name, refresh=REFRESH_MS, panel=page.panel.title).encode(),
+                    page.html,
                     "text/html; charset=utf-8",
                 ),
                 "/state.json": (lambda: json.dumps(page.state()).encode(), "application/json"),
