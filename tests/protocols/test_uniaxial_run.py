@@ -13,6 +13,7 @@ import pytest
 
 from dea_bench.core.clock import VirtualClock
 from dea_bench.core.errors import InstrumentError, LimitError
+from dea_bench.core.units import format_quantity
 from dea_bench.protocols.balloon.protocol import load_protocol
 from dea_bench.protocols.balloon.row import COLUMNS as BALLOON_COLUMNS
 from dea_bench.protocols.uniaxial.loop import COLUMNS, UniaxialRunResult, run_uniaxial
@@ -216,7 +217,7 @@ def test_study_recovers_e_within_its_uncertainty_and_writes_the_material(tmp_pat
 
     report = make_uniaxial_report(run_dir)
     assert report.plots == [run_dir / "fig2_uniaxial.png"] and report.plots[0].stat().st_size > 10_000
-    assert f"E = {fit.youngs_modulus_pa / 1e6:.4f} MPa" in report.summary
+    assert f"E = {format_quantity(fit.youngs_modulus_pa, 'MPa', fit.uncertainty_pa)} +- " in report.summary
 
 
 @pytest.mark.parametrize(

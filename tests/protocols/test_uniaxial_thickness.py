@@ -10,6 +10,7 @@ uncertainty is in the interval. Every run here is a dry run on the virtual clock
 from __future__ import annotations
 
 import math
+import re
 import tomllib
 from pathlib import Path
 from typing import Any
@@ -71,7 +72,12 @@ def test_the_interval_of_e_holds_the_true_modulus_because_of_the_thickness(study
     assert abs(fit.youngs_modulus_pa - true_pa) < fit.uncertainty_pa
     summary = outcome.report().summary
     low, high = (fit.youngs_modulus_pa - fit.uncertainty_pa) / 1e6, (fit.youngs_modulus_pa + fit.uncertainty_pa) / 1e6
-    assert f"({low:.4f} .. {high:.4f} MPa" in summary
+    # Written to the uncertainty's second significant digit (79 kPa: to 1 kPa), read back.
+    shown = re.search(r"E = ([0-9.]+)MPa \+- ([0-9.]+)kPa \(([0-9.]+)MPa \.\. ([0-9.]+)MPa", summary)
+    assert shown is not None, summary
+    e_mpa, sigma_kpa, low_mpa, high_mpa = (float(group) for group in shown.groups())
+    assert (e_mpa, low_mpa, high_mpa) == pytest.approx((fit.youngs_modulus_pa / 1e6, low, high), abs=5e-4)
+    assert sigma_kpa == pytest.approx(fit.uncertainty_pa / 1e3, abs=0.5) and len(shown.group(2)) == 2
     assert "statistical" in summary and "2 x the strips' 5 % thickness uncertainty" in summary
 
 

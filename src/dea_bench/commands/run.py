@@ -21,6 +21,7 @@ import sys
 from dea_bench.commands.about import about
 from dea_bench.commands.check import print_refused
 from dea_bench.commands.paths import existing_file, output_dir
+from dea_bench.core.units import format_quantity, format_uncertainty
 from dea_bench.run.live import make_check_progress
 from dea_bench.safety.hv_off import OPERATOR_ACTION
 from dea_bench.session import Refused, execute_run
@@ -89,7 +90,8 @@ def _run(args: argparse.Namespace) -> int:
     fit = outcome.fit
     if fit is not None:  # a uniaxial study: its modulus and material files
         print(
-            f"E = {fit.youngs_modulus_pa / 1e6:.4f} MPa +- {fit.uncertainty_pa / 1e6:.4f} MPa "
+            f"E = {format_quantity(fit.youngs_modulus_pa, 'MPa', fit.uncertainty_pa)} "
+            f"+- {format_uncertainty(fit.uncertainty_pa, 'Pa')} "
             f"({fit.n_points_used} points, {len(fit.outliers)} outliers flagged, {len(fit.excluded)} excluded)\n"
             f"  {fit.uncertainty_text()}"
         )

@@ -37,6 +37,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from dea_bench.core.errors import ModelInputError
+from dea_bench.core.units import format_uncertainty
 from dea_bench.model.uniaxial import ModulusFit, fit_youngs_modulus, thickness_strain_from_widths
 
 log = logging.getLogger(__name__)
@@ -138,18 +139,20 @@ class StudyFit:
         return math.hypot(self.statistical_uncertainty_pa, self.thickness_uncertainty_pa)
 
     def uncertainty_text(self) -> str:
-        """Return what the 1-sigma interval is made of: the statistics and the thickness, in MPa."""
-        se = self.overall.standard_error_pa / 1e6
+        """Return what the 1-sigma interval is made of: the statistics and the thickness, each to
+        two significant digits."""
+        se = format_uncertainty(self.overall.standard_error_pa, "Pa")
         if self.between_sample_sem_pa:
-            sem = self.between_sample_sem_pa / 1e6
-            statistical = f"the larger of the fit's SE {se:.4f} MPa and the between-sample SEM {sem:.4f} MPa"
+            sem = format_uncertainty(self.between_sample_sem_pa, "Pa")
+            statistical = f"the larger of the fit's SE {se} and the between-sample SEM {sem}"
         else:
-            statistical = f"the fit's SE {se:.4f} MPa"
+            statistical = f"the fit's SE {se}"
         tolerance = f"{self.thickness_tolerance * 100:.3g} %"
         text = (
-            f"1 sigma = sqrt(statistical^2 + thickness^2): statistical {self.statistical_uncertainty_pa / 1e6:.4f} MPa "
-            f"({statistical}), thickness {self.thickness_uncertainty_pa / 1e6:.4f} MPa "
-            f"(2 x the strips' {tolerance} thickness uncertainty: E goes as 1/t^2)"
+            f"1 sigma = sqrt(statistical^2 + thickness^2): statistical"
+            f" {format_uncertainty(self.statistical_uncertainty_pa, 'Pa')} ({statistical}), thickness"
+            f" {format_uncertainty(self.thickness_uncertainty_pa, 'Pa')}"
+            f" (2 x the strips' {tolerance} thickness uncertainty: E goes as 1/t^2)"
         )
         if self.thickness_unstated:
             text += f"; no thickness uncertainty recorded for {', '.join(self.thickness_unstated)}: left out"

@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from dea_bench.core.errors import ModelInputError
+from dea_bench.core.units import format_quantity, format_uncertainty
 from dea_bench.model.uniaxial import ModulusFit
 from dea_bench.protocols.common import Report
 from dea_bench.protocols.uniaxial.analysis import StudyFit, StudyPoint, analyse_study, points_from_rows
@@ -33,24 +34,24 @@ def summary_text(name: str, fit: StudyFit | None, points: list[StudyPoint], prob
     lines = [f"uniaxial study {name}: {len(points)} steps recorded"]
     if fit is None:
         return "\n".join(lines + [f"no fit: {problem}"])
-    e_mpa, sigma_mpa = fit.youngs_modulus_pa / 1e6, fit.uncertainty_pa / 1e6
+    e_pa, sigma_pa = fit.youngs_modulus_pa, fit.uncertainty_pa
+
+    def shown(value_pa: float) -> str:  # to the uncertainty's second significant digit
+        return format_quantity(value_pa, "MPa", sigma_pa if sigma_pa > 0.0 else None)
+
     lines.append(
-        f"E = {e_mpa:.4f} MPa +- {sigma_mpa:.4f} MPa ({e_mpa - sigma_mpa:.4f} .. {e_mpa + sigma_mpa:.4f} MPa; "
-        f"{fit.n_points_used} points)"
+        f"E = {shown(e_pa)} +- {format_uncertainty(sigma_pa, 'Pa')} "
+        f"({shown(e_pa - sigma_pa)} .. {shown(e_pa + sigma_pa)}; {fit.n_points_used} points)"
     )
     lines.append(f"  {fit.uncertainty_text()}")
     for thickness_m, f in fit.per_thickness.items():
+        tolerance = fit.per_thickness_tolerance.get(thickness_m, 0.0)
         lines.append(
-            f"  t = {thickness_m * 1e6:g} um: slope {f.slope_m2_per_v2:.3e} m^2/V^2, "
-            f"E = {f.youngs_modulus_pa / 1e6:.4f} MPa, fit SE {f.standard_error_pa / 1e6:.4f} MPa, "
-            f"+- {_with_thickness(f, fit.per_thickness_tolerance.get(thickness_m, 0.0)) / 1e6:.4f} MPa "
-            f"with the thickness ({f.n_points} points)"
+            f"  t = {thickness_m * 1e6:g} um: slope {f.slope_m2_per_v2:.3e} m^2/V^2, {_part(f, tolerance)} "
+            f"({f.n_points} points)"
         )
     for sample, f in fit.per_sample.items():
-        lines.append(
-            f"  sample {sample}: E = {f.youngs_modulus_pa / 1e6:.4f} MPa, fit SE {f.standard_error_pa / 1e6:.4f} MPa, "
-            f"+- {_with_thickness(f, fit.per_sample_tolerance.get(sample, 0.0)) / 1e6:.4f} MPa with the thickness"
-        )
+        lines.append(f"  sample {sample}: {_part(f, fit.per_sample_tolerance.get(sample, 0.0))}")
     for i in fit.outliers:
         p = points[i]
         lines.append(
@@ -60,6 +61,17 @@ def summary_text(name: str, fit: StudyFit | None, points: list[StudyPoint], prob
     for i, why in fit.excluded.items():
         lines.append(f"  excluded step {points[i].step} (sample {points[i].sample}): {why}")
     return "\n".join(lines)
+
+
+def _part(fit: ModulusFit, thickness_tolerance: float) -> str:
+    """One thickness's or strip's E, fit SE and uncertainty with the thickness, each to the
+    uncertainty's second significant digit."""
+    sigma_pa = _with_thickness(fit, thickness_tolerance)
+    value = format_quantity(fit.youngs_modulus_pa, "MPa", sigma_pa if sigma_pa > 0.0 else None)
+    return (
+        f"E = {value}, fit SE {format_uncertainty(fit.standard_error_pa, 'Pa')}, "
+        f"+- {format_uncertainty(sigma_pa, 'Pa')} with the thickness"
+    )
 
 
 def _with_thickness(fit: ModulusFit, thickness_tolerance: float) -> float:
