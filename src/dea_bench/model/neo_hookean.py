@@ -413,10 +413,15 @@ def _water_bracketed(
         high = dry_pressure
         if not residual(high) < 0.0:  # even the dry pressure puts no clamp at R = a: no state (a large column)
             return None
+    # Widen geometrically (0.1 %, 0.2 %, 0.4 % ... below the guess, then halving): a guess
+    # 30 % off (a fold's search steps Phi^2 past the warm starts) costs nine integrations,
+    # not the thirty of fixed 1 % steps.
+    width = 1e-3
     for _ in range(60):
         if residual(low) > 0.0:
             break
-        high, low = low, low * (0.99 if low > 0.5 * ratio * dry_pressure else 0.5)
+        width *= 2.0
+        high, low = low, (ratio * dry_pressure * (1.0 - width) if width < 0.5 else low * 0.5)
     else:
         return None
     return float(brentq(residual, low, high, xtol=1e-300, rtol=rtol, maxiter=200))
