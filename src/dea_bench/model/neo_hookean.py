@@ -358,8 +358,12 @@ def _integrate_water(
             l0, phi2, water / (pole * pole), rtol, start_fraction, dense, quadrature, prestretch=prestretch
         )
 
+    last: dict[float, BranchState | None] = {}  # the last trial's state, by its pole pressure
+
     def residual(pole: float) -> float:
         state = at(pole)
+        last.clear()
+        last[pole] = state
         return 1.0 if state is None else state.pressure / pole - 1.0  # no clamp: R* beyond reach
 
     # start at the ratio pole/dry of the previous solve at these groups (a warm start:
@@ -374,7 +378,9 @@ def _integrate_water(
         pole = _water_bracketed(residual, ratio, dry.pressure, pole_rtol)
     if pole is None:
         return None
-    state = at(pole, dense, quadrature)
+    # The secant's root is its last trial (the state is in hand); a dense or quadrature state
+    # is integrated again with those.
+    state = last[pole] if pole in last and not (dense or quadrature) else at(pole, dense, quadrature)
     if state is None:
         return None
     if len(_WATER_RATIO) > 1024:
@@ -387,7 +393,8 @@ def _water_secant(residual: Callable[[float], float], start: float, rtol: float)
     """The pole pressure by secant steps from `start` (a warm or dry-apex guess, within ~1e-3),
     or None when a step leaves the branch or it has not converged in a few steps (the
     bracketed search then decides). Superlinear: ~4 integrations where the bracket and
-    Brent's method take ~8; the last step is below rtol, so the root is far inside it."""
+    Brent's method take ~8. Returns the last trial, whose step to the next was below rtol
+    (the root to rtol, and its state already integrated)."""
     x0, x1 = start, start * (1.0 - 1e-4)
     r0 = residual(x0)
     if r0 == 1.0:  # no clamped state at the guess
@@ -400,7 +407,7 @@ def _water_secant(residual: Callable[[float], float], start: float, rtol: float)
         if not (x1 > 0.0):
             return None
         if abs(x1 - x0) <= rtol * x1:
-            return x1
+            return x0
     return None
 
 

@@ -107,7 +107,15 @@ def limit_point(phi2: float, rtol: float = nh.RTOL, water: float = 0.0) -> Limit
         p = pressure_at(l0)
         return -p if math.isfinite(p) else 0.0  # NaN guard: no state is never the peak
 
-    if water:
+    guess = _nearest_peak(phi2, rtol, water)
+    if guess is None and water:
+        dry = limit_point(phi2, rtol)
+        if dry is None:
+            return None
+        guess = dry.l0
+    peak = None if guess is None else _peak_near(negative, guess, low, high)
+    found: Any = None if peak is None else _Peak(peak)
+    if found is None and water:
         dry = limit_point(phi2, rtol)
         if dry is None:
             return None
@@ -116,7 +124,7 @@ def limit_point(phi2: float, rtol: float = nh.RTOL, water: float = 0.0) -> Limit
         edge = 0.01 * (right - left)
         if not (left + edge < found.x < right - edge):  # the peak is not in the window: scan
             found = _scan_peak(negative, low, high)
-    else:
+    elif found is None:
         found = _scan_peak(negative, low, high)
     if found is None:
         return None
@@ -124,7 +132,65 @@ def limit_point(phi2: float, rtol: float = nh.RTOL, water: float = 0.0) -> Limit
     state = nh.integrate_branch(l0, phi2, water=water, rtol=rtol)
     if state is None:
         return None
+    peaks = _PEAKS.setdefault((rtol, water), [])
+    if len(peaks) > 256:
+        peaks.clear()
+    peaks.append((phi2, l0))
     return LimitPoint(l0=l0, phi2=phi2, pressure=state.pressure, apex=state.apex, hoop_clamp=state.hoop_clamp)
+
+
+# The peaks found so far per (rtol, water): (Phi^2, l0). A fold's search asks for P_lim at
+# a run of Phi^2 that close in on the fold; the last peak is the next one's start.
+_PEAKS: dict[tuple[float, float], list[tuple[float, float]]] = {}
+# A peak is a start within this of Phi^2: its l0 moves by about -1 per unit Phi^2 (0.3-0.45),
+# so 0.02 is ~5 % of the gap l0 - low, which the first parabola (2 % wide) walks in two shifts.
+_NEAR_PHI2 = 0.02
+
+
+def _nearest_peak(phi2: float, rtol: float, water: float) -> float | None:
+    """Return the l0 of the peak found nearest `phi2` (within _NEAR_PHI2), or None."""
+    peaks = _PEAKS.get((rtol, water), [])
+    if not peaks:
+        return None
+    near_phi2, l0 = min(peaks, key=lambda peak: abs(peak[0] - phi2))
+    return l0 if abs(near_phi2 - phi2) <= _NEAR_PHI2 else None
+
+
+@dataclass(frozen=True)
+class _Peak:
+    """A peak's l0, spelt as scipy's result (`.x`) so either search can be used."""
+
+    x: float
+
+
+def _peak_near(negative: Any, guess: float, low: float, high: float) -> float | None:
+    """Return the minimiser of `negative` (l0) near `guess` by two parabolas, or None where
+    the points leave (low, high), a value is missing or the parabola is not a minimum.
+
+    The column's peak lies a few per cent of the gap l0 - low from the dry one. A parabola
+    through points 2 % of the gap apart puts the vertex within ~1e-4 of the gap (the cubic
+    term), a second one 0.1 % apart within ~1e-6: P_lim then to ~1e-12, while the second
+    difference (~1e-6 P) stays far above the integration's noise. Seven branch evaluations
+    where a bounded search to L0_XATOL takes ~32 (it chases the noise on the flat top).
+    """
+    x, gap = guess, guess - low
+    for width, shifts in ((0.02 * gap, 4), (1e-3 * gap, 1)):
+        for _ in range(shifts + 1):
+            points = (x - width, x, x + width)
+            if not (low < points[0] and points[2] < high):
+                return None
+            below, centre, above = (float(negative(point)) for point in points)
+            curvature = below + above - 2.0 * centre
+            if not (below < 0.0 and centre < 0.0 and above < 0.0 and curvature > 0.0):
+                return None
+            vertex = x - 0.5 * width * (above - below) / curvature
+            if abs(vertex - x) <= width:  # bracketed: the parabola is to be trusted
+                break
+            x = x + math.copysign(2.0 * width, vertex - x)  # walk downhill and fit again
+        else:
+            return None
+        x = vertex
+    return x
 
 
 def _scan_peak(negative: Any, low: float, high: float) -> Any:
@@ -174,16 +240,14 @@ def fold_point(pressure: float, rtol: float = nh.RTOL, water: float = 0.0) -> Li
     top = unloaded_limit(water).pressure
     if not (0.0 < pressure < top):
         return None
-    # Below P_lim(PHI2_CAP) the fold lies within 0.1 % of MAX_PHI2: report the cap, a
-    # conservative (lower) fold, rather than integrate nearly tension-free branches.
-    if limit_pressure_group(PHI2_CAP, rtol, water) >= pressure:
-        return limit_point(PHI2_CAP, rtol, water)
 
     def residual(f: float) -> float:
         return limit_pressure_group(f, rtol, water) - pressure
 
     # P_lim ~ (MAX_PHI2 - Phi^2)^(5/4) near the top: step the upper bracket in only as far
-    # as needed, since the branch there is slow to integrate.
+    # as needed, since the branch there is slow to integrate (with a column, at the cap:
+    # seconds per state, so the cap is tried only where the steps found no fold below it;
+    # P_lim falls with Phi^2, so a fold below the cap means P_lim(cap) < P).
     lo, hi = 0.0, MAX_PHI2 * (1.0 - 1e-2)
     if water:
         dry = fold_point(pressure, rtol) if pressure < unloaded_limit().pressure else None
@@ -193,6 +257,10 @@ def fold_point(pressure: float, rtol: float = nh.RTOL, water: float = 0.0) -> Li
             lo, step = lo + step, 2.0 * step
         hi = min(lo + step, hi)
     if residual(hi) >= 0.0:
+        # Below P_lim(PHI2_CAP) the fold lies within 0.1 % of MAX_PHI2: report the cap, a
+        # conservative (lower) fold, rather than integrate nearly tension-free branches.
+        if limit_pressure_group(PHI2_CAP, rtol, water) >= pressure:
+            return limit_point(PHI2_CAP, rtol, water)
         hi = PHI2_CAP
     phi2 = brentq(residual, lo, hi, xtol=1e-13)
     return limit_point(phi2, rtol, water)
