@@ -79,3 +79,41 @@ def test_public_functions_are_vectorised_and_exported() -> None:
     p = model.limit_pressure(PAPER, np.array([0.0, 3000.0]))
     assert p[0] > p[1] > 1370.0
     assert math.isnan(model.snap_through_voltage(PAPER, 2.0 * p[0]))
+
+
+@pytest.mark.parametrize("water", [0.0, 0.2])
+def test_a_peak_started_from_a_neighbours_is_the_scans_peak_in_a_few_evaluations(
+    water: float, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The warm start (two parabolas from the nearest peak found) finds the bounded scan's
+    P_lim to the integration's noise, and is cheap: the fold search's P_lim are each a few
+    branch states, not the scan's twenty-odd."""
+    raw = stability.limit_point.__wrapped__
+    key = (nh.RTOL, water)
+    monkeypatch.setattr(stability, "_PEAKS", {})
+    cold = raw(0.3, nh.RTOL, water)
+    assert cold is not None
+    stability._PEAKS[key] = [(0.315, cold.l0 - 0.015)]  # a neighbour's peak, 4 % of the gap off
+    calls = []
+    monkeypatch.setattr(nh, "branch_pressure", lambda *a, **k: calls.append(a) or _branch_pressure(*a, **k))
+    warm = raw(0.3, nh.RTOL, water)
+    assert warm is not None
+    assert warm.pressure == pytest.approx(cold.pressure, rel=1e-11)
+    assert warm.l0 == pytest.approx(cold.l0, abs=1e-5)
+    assert len(calls) <= 12
+
+
+def test_a_peak_with_no_neighbour_falls_back_to_the_scan(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A start too far off (or none) is the scan's job: the same peak, found the long way."""
+    raw = stability.limit_point.__wrapped__
+    monkeypatch.setattr(stability, "_PEAKS", {})
+    cold = raw(0.2)
+    stability._PEAKS[(nh.RTOL, 0.0)] = [(0.2 + 2.0 * stability._NEAR_PHI2, 1.05)]  # too far to be used
+    assert stability._nearest_peak(0.2, nh.RTOL, 0.0) is None
+    stability._PEAKS[(nh.RTOL, 0.0)] = [(0.2, 1.0001)]  # near, but the parabolas leave the branch
+    again = raw(0.2)
+    assert again is not None and cold is not None
+    assert again.pressure == pytest.approx(cold.pressure, rel=1e-11)
+
+
+_branch_pressure = nh.branch_pressure
