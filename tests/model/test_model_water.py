@@ -10,6 +10,7 @@ import pytest
 from dea_bench.core.constants import STANDARD_GRAVITY_M_S2, WATER_DENSITY_KG_M3
 from dea_bench.core.errors import ModelInputError
 from dea_bench.model import Membrane, calibrate_modulus, predict, stability
+from dea_bench.model import neo_hookean as nh
 from dea_bench.model.fast import ERROR_BOUND, load_table
 from dea_bench.model.groups import groups, water_group
 from dea_bench.model.neo_hookean import RTOL
@@ -193,3 +194,11 @@ def test_the_state_at_a_given_pole_pressure_is_the_pole_search_s_state(voltage_v
         nh.water_state_at_pole(1.25, phi2, water, state.pole_pressure, slope, rtol=1e-10, mismatch=1e-8, max_steps=0)
         is None
     )
+
+
+def test_a_pole_pressure_whose_column_crushes_the_meridian_is_no_state_not_an_error() -> None:
+    """A bracket's trial pole pressure far below the root (tiny P: the frame's depth group
+    G / P_pole^2 is ~1e13) drives a stretch through zero: no state, where math.log1p raised
+    ValueError out of the plant's profile (a = 16 mm dome at 150 Pa with the column)."""
+    state = nh._integrate_frame(1.0000846744810148, 2.032e-4, 2.7e13, nh.RTOL, nh.START_FRACTION, False, False)
+    assert state is None

@@ -215,7 +215,9 @@ def _rhs_factory(
             raise budget.BudgetExceeded(limiting)
         count[0] += 1
         e1, e2, psi = y[0], y[1], y[2]
-        if not math.isfinite(psi):  # a trial l0 far off the branch: no state, not an error
+        # A trial far off the branch (an l0, or a pole pressure whose column crushes the
+        # meridian: l <= 0) has no state; it is not an error.
+        if not (math.isfinite(psi) and e1 > -1.0 and e2 > -1.0):
             raise _Diverged
         l1, l2 = 1.0 + e1, 1.0 + e2
         w1, w2, w11, w12, slope = _strain_derivs(e1, e2, phi2)
