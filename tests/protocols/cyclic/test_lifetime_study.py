@@ -23,9 +23,11 @@ from dea_bench.simulators.plant import true_state
 
 pytestmark = [pytest.mark.e2e, pytest.mark.slow]  # ten dry runs
 
-LEVEL_V, PRESSURE_PA, HOLD_S = 2500.0, 1370.0, 300.0
-# The law at 40 V/um; at the hold's true field (~35 V/um) its scale is ~190 s, against a 300 s hold.
-LAW = LifetimeConfig(shape=2.0, scale=60.0, reference_field=40e6, exponent=8.0)
+LEVEL_V, PRESSURE_PA, HOLD_S = 2500.0, 1370.0, 30.0
+# The law at 40 V/um; at the hold's true field (~35 V/um) its scale is ~19 s, against a 30 s
+# hold (short lives keep ten runs' bench time, and the suite, short: the CPU goes with the
+# bench time; the statistics are the ratio's: about nine of ten fail within the hold).
+LAW = LifetimeConfig(shape=2.0, scale=6.0, reference_field=40e6, exponent=8.0)
 PROTOCOL = f"""kind = "cyclic"
 name = "lifetime-hold"
 pressure = "{PRESSURE_PA}Pa"
@@ -37,7 +39,7 @@ modulus = "0.80MPa"
 waveform = "dc"
 level = "{LEVEL_V}V"
 duration = "{HOLD_S}s"
-frame_interval = "60s"
+frame_interval = "6s"
 """
 
 
