@@ -120,10 +120,38 @@ def _edge_model(x: np.ndarray, level: float, slope: float, step: float, edge: fl
     return level + slope * (x + 0.5 - edge) + step * sigma * (_antiderivative_phi(b) - _antiderivative_phi(a))
 
 
+def _edge_jacobian(x: np.ndarray, level: float, slope: float, step: float, edge: float, sigma: float) -> np.ndarray:
+    """The model's derivatives in (level, slope, step, edge, sigma), in closed form.
+
+    With G' = Phi and G(u) - u Phi(u) = phi(u): d/d edge = -slope - step (Phi(b) - Phi(a)),
+    d/d sigma = step sign(sigma) (phi(b) - phi(a)). Levenberg-Marquardt then spends one
+    model and one Jacobian per iteration, not the six models of a difference Jacobian.
+    """
+    scale = abs(sigma) + 1e-3
+    a = (x - edge) / scale
+    b = (x + 1.0 - edge) / scale
+    cdf_a, cdf_b = _cdf(a), _cdf(b)
+    pdf_a, pdf_b = _pdf(a), _pdf(b)
+    columns = (
+        np.ones_like(x),
+        x + 0.5 - edge,
+        scale * (b * cdf_b + pdf_b - a * cdf_a - pdf_a),
+        -slope - step * (cdf_b - cdf_a),
+        step * float(np.sign(sigma)) * (pdf_b - pdf_a),
+    )
+    return np.stack(columns, axis=1)
+
+
+def _cdf(u: np.ndarray) -> np.ndarray:
+    return 0.5 * (1.0 + erf(u / np.sqrt(2.0)))
+
+
+def _pdf(u: np.ndarray) -> np.ndarray:
+    return np.exp(-0.5 * u * u) / np.sqrt(2.0 * np.pi)
+
+
 def _antiderivative_phi(u: np.ndarray) -> np.ndarray:
-    cdf = 0.5 * (1.0 + erf(u / np.sqrt(2.0)))
-    pdf = np.exp(-0.5 * u * u) / np.sqrt(2.0 * np.pi)
-    return u * cdf + pdf
+    return u * _cdf(u) + _pdf(u)
 
 
 def _fit_edge(profile: np.ndarray, coarse: float, half_window: int) -> tuple[float, float, float]:
@@ -171,6 +199,7 @@ def _fit_window(x: np.ndarray, y: np.ndarray, position: float) -> tuple[np.ndarr
                     x,
                     y,
                     p0=[level, 0.0, step, position, sigma_start],
+                    jac=_edge_jacobian,
                     method="lm",
                     maxfev=400,
                     absolute_sigma=True,
