@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from dea_bench.simulators.uniaxial import render_strip
+from dea_bench.vision import electrode
 from dea_bench.vision.electrode import measure_electrode, measure_electrode_frames
 
 SIZE_PX = (400, 340)
@@ -102,3 +103,18 @@ def test_frames_median_and_uncertainty_shrink() -> None:
     assert abs(combined.width_px - (truth[2] - truth[0])) < 4 * combined.width_uncertainty_px + 0.02
     with pytest.raises(ValueError):
         measure_electrode_frames([])
+
+
+@pytest.mark.parametrize("sigma", [1.2, -0.7, 0.05])
+def test_the_edge_models_jacobian_is_its_derivative(sigma: float) -> None:
+    """The closed-form Jacobian the edge fit is given equals central differences of the model."""
+    x = np.arange(0.0, 24.0)
+    params = [100.0, 0.7, -60.0, 11.3, sigma]
+    analytic = electrode._edge_jacobian(x, *params)
+    for k in range(5):
+        h = 1e-6 * max(1.0, abs(params[k]))
+        up, down = list(params), list(params)
+        up[k] += h
+        down[k] -= h
+        numeric = (electrode._edge_model(x, *up) - electrode._edge_model(x, *down)) / (2.0 * h)
+        assert np.allclose(analytic[:, k], numeric, rtol=1e-6, atol=1e-5), k
