@@ -270,7 +270,7 @@ def snap_through_voltage(membrane: Membrane, pressure_pa: Any, *, water_column: 
     """Return the snap-through voltage V_c(p), V (NaN where p >= p_lim(0): no state at all).
 
     Vectorised over `pressure_pa` by a loop: each element is a full fold computation
-    (tens of seconds with the water column: `p` is then the clamp-plane pressure).
+    (seconds with the water column: `p` is then the clamp-plane pressure).
     """
     scale_p, scale_phi2 = group_scales(membrane)
     water = _water_group(membrane, water_column)
