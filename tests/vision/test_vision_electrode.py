@@ -1,11 +1,14 @@
-"""The electrode measurement against frames rendered from a known rectangle."""
+"""The electrode measurement against frames rendered from a known rectangle; and a balloon whose
+electrode stops short of the clamp, against the scene generator's exact truth."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
+from dea_bench.benchmarks.scenegen import Pinhole, make_stage, random_view
 from dea_bench.simulators.uniaxial import render_strip
+from dea_bench.vision import measure_frame
 from dea_bench.vision.electrode import measure_electrode, measure_electrode_frames
 
 SIZE_PX = (400, 340)
@@ -102,3 +105,77 @@ def test_frames_median_and_uncertainty_shrink() -> None:
     assert abs(combined.width_px - (truth[2] - truth[0])) < 4 * combined.width_uncertainty_px + 0.02
     with pytest.raises(ValueError):
         measure_electrode_frames([])
+
+
+# ---- a balloon's electrode short of the clamp (issue 26) --------------------------------------
+# The grease to 70-92 % of the radius, the rest a clear membrane: the rim is the clamp, where the
+# clear outline meets the pipe, and the footprint is the clamp's (vision/clamp.py).
+
+
+def _dome(seed: int, **changes):
+    rng = np.random.default_rng(seed)
+    view = random_view(rng, (1280, 960), camera="pinhole", **changes)
+    image, truth = make_stage(view, rng).frame(rng)
+    return view, image, truth
+
+
+def _error_px(m, truth) -> float:
+    return (m.apex_deflection_m - truth.apex_m) / truth.metres_per_pixel
+
+
+@pytest.mark.parametrize(
+    ("electrode", "shape", "apex_share", "seed"),
+    [
+        (0.7, "cap", 0.6, 1),
+        (0.76, "plate", 0.35, 2),
+        (0.84, "cap", 0.45, 3),
+        (0.92, "plate", 0.55, 4),
+        (0.8, "cap", 0.4, 5),
+    ],
+)
+def test_a_short_electrode_is_measured_on_the_clamp_its_clear_outline_meets(
+    electrode: float, shape: str, apex_share: float, seed: int
+) -> None:
+    radius_m = 12e-3
+    view, image, truth = _dome(
+        seed, electrode=electrode, shape=shape, pipe_radius_m=radius_m, apex_m=apex_share * radius_m
+    )
+    m = measure_frame(image, pipe_radius_m=view.pipe_radius_m)
+    assert m.quality == "ok" and m.rim_source == "clear_margin", m.detail
+    assert abs(_error_px(m, truth)) < 2.0
+    # The clamp line and the footprint are the clamp's, not the grease ring's.
+    assert abs(m.rim_row_px - truth.rim_row_px) < 1.0
+    assert abs(m.footprint_px - truth.footprint_px) < 0.01 * truth.footprint_px
+    # Its uncertainty says so: the error within 3 of its standard uncertainties.
+    assert abs(m.apex_deflection_m - truth.apex_m) < 3.0 * m.apex_uncertainty_m
+
+
+@pytest.mark.parametrize("elevation_deg", [-4.0, -1.0, 0.0, 1.0, 3.0, 6.0])
+@pytest.mark.parametrize("seed", [11, 12])
+def test_a_short_electrode_at_any_elevation_is_right_or_flagged(elevation_deg: float, seed: int) -> None:
+    # Out of the clamp plane the pipe's top beside the foot is its cut face's far edge (from above)
+    # or its near wall's top (from below), not the clamp line: such a frame is flagged, never wrong.
+    view, image, truth = _dome(seed, electrode=0.8, elevation_deg=elevation_deg)
+    m = measure_frame(image, pipe_radius_m=view.pipe_radius_m)
+    if m.apex_deflection_m is not None:
+        assert abs(_error_px(m, truth)) < max(2.0, 0.01 * truth.apex_px), (m.quality, m.detail)
+    if elevation_deg == 0.0:
+        assert m.quality == "ok", m.detail
+    else:
+        assert m.quality != "ok" or m.rim_source != "clear_margin" or abs(_error_px(m, truth)) < 2.0
+
+
+def test_a_short_electrode_whose_outline_is_hidden_near_the_pipe_is_flagged() -> None:
+    view, image, truth = _dome(21, electrode=0.8)
+    m = measure_frame(image, pipe_radius_m=view.pipe_radius_m)
+    assert m.quality == "ok" and m.rim_source == "clear_margin", m.detail
+    # Hide the outline's last 14 px above the pipe on the left (something in front, the backdrop
+    # as it is beside it): the outline no longer reaches the pipe's top there.
+    feet_x, feet_y = Pinhole(view).project(np.array([[-view.pipe_radius_m, 0.0, 0.0]]))
+    foot_x, rim_y = int(feet_x[0]), int(round(float(feet_y[0])))
+    hidden = image.copy()
+    patch = hidden[rim_y - 50 : rim_y - 36, foot_x - 70 : foot_x - 30]
+    hidden[rim_y - 16 : rim_y - 2, foot_x - 10 : foot_x + 30] = patch
+    flagged = measure_frame(hidden, pipe_radius_m=view.pipe_radius_m)
+    assert flagged.quality != "ok" and flagged.apex_deflection_m is None, (flagged.quality, flagged.detail)
+    assert "stops short of the clamp" in flagged.detail

@@ -1,5 +1,6 @@
-"""Never `ok` when wrong (issue 26): an electrode short of the clamp, and a rim hint the frame
-contradicts, are flagged; the same views with the electrode to the clamp, or the right hint, are not."""
+"""Never `ok` when wrong (issue 26): an electrode short of the clamp is measured on the clamp where
+its clear outline meets the pipe (seen level) or flagged, and a rim hint the frame contradicts is
+flagged; the same views with the electrode to the clamp, or the right hint, are not."""
 
 from __future__ import annotations
 
@@ -27,15 +28,23 @@ SHORT_ELECTRODES = {
 }
 
 
+# Seen level, the clear outline's end on the pipe's top is the clamp (vision/clamp.py): measured.
+# Out of the clamp plane the pipe's top beside the foot is not the clamp line: flagged.
+MEASURED_SHORT = {"to 72 %, curving"}
+
+
 @pytest.mark.parametrize("name", sorted(SHORT_ELECTRODES))
 @pytest.mark.parametrize("seed", [1, 2])
-def test_an_electrode_short_of_the_clamp_is_flagged_not_measured(name: str, seed: int) -> None:
+def test_an_electrode_short_of_the_clamp_is_measured_on_the_clamp_or_flagged(name: str, seed: int) -> None:
     view, image, truth = _frame(seed, **SHORT_ELECTRODES[name])
     m = measure_frame(image, pipe_radius_m=view.pipe_radius_m)
-    if m.quality == "ok":  # it must then be right
+    if name in MEASURED_SHORT:
+        assert m.quality == "ok" and m.rim_source == "clear_margin", m.detail
+    if m.quality == "ok":  # it must then be right, and measured on the clamp
         error_px = (m.apex_deflection_m - truth.apex_m) / truth.metres_per_pixel
-        pytest.fail(f"ok, {error_px:+.1f} px off")
-    assert m.apex_deflection_m is None
+        assert abs(error_px) < 2.0 and m.rim_source == "clear_margin", (error_px, m.rim_source)
+    else:
+        assert m.apex_deflection_m is None
 
 
 @pytest.mark.parametrize("name", sorted(SHORT_ELECTRODES))

@@ -23,7 +23,8 @@ from numpy.lib.stride_tricks import sliding_window_view
 
 from dea_bench.core.lens import Lens
 from dea_bench.vision import blur, edges, locate, perspective
-from dea_bench.vision.margin import clear_margin
+from dea_bench.vision.clamp import clamp_from_outlines, in_clamp_plane
+from dea_bench.vision.margin import clear_margin, clear_outlines
 from dea_bench.vision.profile import (
     ApexFit,
     Footprint,
@@ -243,16 +244,41 @@ def _measure_region(gray: np.ndarray, region: locate.Region, setting: Setting, n
     if elevation is not None and footprint is not None and elevation.bow_px > 0 and elevation.elevation_rad > 0:
         # (From below the feet are behind the pipe's near wall: the flanks are fitted higher up.)
         footprint = _footprint_seen_from(footprint, u, v, apex, elevation.elevation_rad)
-    margin = None
+    outlines = None
     if footprint is not None and setting.rim_hint is None:
         slopes = (flank_slope(u, v, apex, True), flank_slope(u, v, apex, False))
-        margin = clear_margin(gray, rim, footprint, slopes, noise, edge_width)
-    if margin is not None:
-        why = (
-            f"the grease stops short of the clamp: a clear membrane's outline goes on {margin:.0f} px below the"
-            " grease's lower edge beside it (an electrode short of the clamp); give rim_row_px and metres_per_pixel"
+        outlines = clear_outlines(gray, rim, footprint, slopes, noise, edge_width)
+    if outlines is not None and footprint is not None:
+        # The grease stops short of the clamp: the clamp is where the clear outline meets the pipe.
+        found = clamp_from_outlines(gray, rim, footprint, outlines, edge_width, noise, top_bias)
+        if isinstance(found, str):
+            why = (
+                "the grease stops short of the clamp: a clear membrane's outline goes on"
+                f" {min(o.depth_reached_px for o in outlines):.0f} px below the grease's lower edge beside it (an"
+                f" electrode short of the clamp), but its end is not measured ({found}); give rim_row_px and"
+                " metres_per_pixel"
+            )
+            return replace(base, quality="no_rim", detail=why)
+        off_plane = in_clamp_plane(gray, found, rim, noise, region.dome_grey + 0.5 * contrast)
+        if not off_plane and elevation is not None and elevation.elevation_rad < 0.0:
+            off_plane = "the camera is below the clamp plane (the grease's underside shows through the pipe)"
+        if off_plane:
+            why = f"the grease stops short of the clamp, and {off_plane}; give rim_row_px and metres_per_pixel"
+            return replace(base, quality="no_rim", detail=why)
+        rim, rim_method, footprint, elevation = found.rim, "clear_margin", found.footprint, None
+        u, v = rim.to_rim(x_top, y_top)
+        apex = fit_apex(u, v)
+        if apex is None:
+            return replace(base, quality="weak_edge", detail="the top of the dome has no clear maximum")
+        rim_row = float(rim.row_at(setting.frame_width_px / 2.0 - setting.offset_px[0])) + setting.offset_px[1]
+        base = replace(
+            base,
+            rim_source=rim_method,
+            tilt_rad=rim.tilt_rad,
+            rim_row_px=rim_row,
+            elevation_rad=None,
+            elevation_std_rad=None,
         )
-        return replace(base, quality="no_rim", detail=why)
     if footprint is not None:
         lopsided = footprint.centre_u_px - apex.u_px
         if abs(lopsided) > max(_LOPSIDED_PX, _LOPSIDED_SHARE * footprint.width_px):

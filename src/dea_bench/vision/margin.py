@@ -68,13 +68,27 @@ def clear_margin(
     None when not beyond both (see the module). slopes: |dv/du| of the left and right flank at
     the foot (inf: vertical); noise_grey: the pixel noise; edge_width_px: the top edge's 10-90 %
     width (the blur)."""
+    outlines = clear_outlines(gray, rim, footprint, slopes, noise_grey, edge_width_px)
+    return None if outlines is None else min(o.depth_reached_px for o in outlines)
+
+
+def clear_outlines(
+    gray: np.ndarray,
+    rim: RimLine,
+    footprint: Footprint,
+    slopes: tuple[float, float],
+    noise_grey: float,
+    edge_width_px: float,
+) -> tuple[Outline, Outline] | None:
+    """The clear membrane's outlines from the left and the right foot (as `clear_margin`), or None
+    when not beyond both."""
     found = []
     for end, side, slope in ((footprint.left_u_px, -1.0, slopes[0]), (footprint.right_u_px, 1.0, slopes[1])):
         outline = follow_outline(gray, rim, end, side, footprint.width_px, slope, noise_grey, edge_width_px)
         if outline is None:
             return None
-        found.append(outline.depth_reached_px)
-    return min(found)
+        found.append(outline)
+    return found[0], found[1]
 
 
 def follow_outline(

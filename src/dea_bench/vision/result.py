@@ -209,7 +209,9 @@ class ProfileMeasurement:
     footprint = 2 pipe_radius_m) or "given". rim_source: how the rim was found ("foot":
     the dome's lower edge; "cut line": the pipe's cut top beside the dome; "bright line":
     that line under the dome; "feet": the clamp ellipse's major axis, the line through the
-    footprint's ends, when the foot bows (a camera above or below the clamp plane); "given":
+    footprint's ends, when the foot bows (a camera above or below the clamp plane);
+    "clear_margin": the pipe's top where an electrode short of the clamp's clear outline meets
+    it, the footprint the outline's ends (clamp.py); "given":
     a hint; "flat": a flat membrane or pipe top). elevation_rad / elevation_std_rad: the
     camera's elevation above the clamp plane (negative: below) from the foot's bow, when seen
     (None: level, or given).
