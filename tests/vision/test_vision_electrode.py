@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from dea_bench.benchmarks.scenegen import Pinhole, make_stage, random_view
+from dea_bench.benchmarks.scenegen import Pinhole, View, make_stage, random_view
 from dea_bench.simulators.uniaxial import render_strip
 from dea_bench.vision import measure_frame
 from dea_bench.vision.electrode import measure_electrode, measure_electrode_frames
@@ -179,3 +179,35 @@ def test_a_short_electrode_whose_outline_is_hidden_near_the_pipe_is_flagged() ->
     flagged = measure_frame(hidden, pipe_radius_m=view.pipe_radius_m)
     assert flagged.quality != "ok" and flagged.apex_deflection_m is None, (flagged.quality, flagged.detail)
     assert "stops short of the clamp" in flagged.detail
+
+
+def test_a_short_electrode_is_measured_where_its_outline_fades_into_the_pipe() -> None:
+    # A small dome (the pipe 30 % of the width) with the grease to 72 %: the clear outline's last
+    # dips, where it meets the pipe's darkening top, jump down into that edge or come back after
+    # the line was lost. The outline's end is where the line itself ends, not there.
+    view = View(
+        width_px=1280,
+        height_px=960,
+        wall_m=2.942734252254816e-3,
+        span=0.3027375325380625,
+        apex_m=5.952697569514735e-3,
+        shape="plate",
+        rim_row=0.6151349564678223,
+        centre_col=0.46583415893083674,
+        tilt_rad=-5.482813447992788e-4,
+        cut_line_px=1.4997874404969997,
+        backdrop_grey=205.14322852016352,
+        exposure=0.9249270044109743,
+        dome_grey=24.615189774166634,
+        noise_std=1.9309611530072464,
+        blur_px=0.9971583763142273,
+        camera="pinhole",
+        camera_distance_m=0.35702379411142027,
+        electrode=0.7168723623264966,
+    )
+    rng = np.random.default_rng(2)
+    image, truth = make_stage(view, rng).frame(rng)
+    m = measure_frame(image, pipe_radius_m=view.pipe_radius_m)
+    assert m.quality == "ok" and m.rim_source == "clear_margin", m.detail
+    assert abs(_error_px(m, truth)) < 2.0
+    assert abs(m.rim_row_px - truth.rim_row_px) < 1.0

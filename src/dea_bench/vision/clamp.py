@@ -197,6 +197,10 @@ def _side(
     typical = float(np.median(np.abs(steps))) if steps.size else 0.0
     while d.size > _FLANK_POINTS and depth[-1] - depth[-2] > max(3.0, 3.0 * typical) * (d[-1] - d[-2]):
         d, depth = d[:-1], depth[:-1]
+    # Nor is a point found again after the line was lost for a column or more (the follower's
+    # last dips where the line meets the pipe are the pipe's darkening edge as much as the line).
+    while d.size > _FLANK_POINTS and d[-1] - d[-2] > 1.5:
+        d, depth = d[:-1], depth[:-1]
     width = gray.shape[1]
     search = int(math.ceil(edge_width_px)) + 4
     # The pipe's top: from beyond the outline's end (its kink's blur) outwards.
@@ -229,9 +233,12 @@ def _side(
     # The level in the grease rim's coordinates, at the outline's end.
     _, lv = rim.to_rim(lx, ly)
     level_depth = -float(np.median(lv))
-    if float(depth[-1]) > level_depth + _BELOW_LEVEL_PX + 0.5 * edge_width_px:
+    # Below it on two columns at least: its last dip, where it meets the pipe's darkening edge,
+    # is pulled down into that edge.
+    below = float(depth[-2]) - level_depth
+    if below > _BELOW_LEVEL_PX + 0.5 * edge_width_px:
         return (
-            f"the clear outline goes on {float(depth[-1]) - level_depth:.1f} px below the pipe's top beside it"
+            f"the clear outline goes on {below:.1f} px below the pipe's top beside it"
             " (the pipe's cut face seen from above)"
         )
     if level_depth - float(depth[-1]) > 3.0 + 2.0 * edge_width_px + 2.0 * gap:

@@ -151,9 +151,15 @@ def follow_outline(
                 best = int(candidates[np.argmax(dip[k, candidates])])
         widest = line_px * math.sqrt(1.0 + rate * rate) + 2.0
         run = _run(deep[k], best) if best is not None else None
+        centre = None
         if run is not None and run[1] - run[0] <= widest:
             weights = dip[k, run[0] : run[1]] - threshold[k, run[0] : run[1]]
             centre = float(np.sum(weights * np.arange(run[0], run[1])) / max(float(np.sum(weights)), 1e-9))
+            # A run whose centre lies outside the band looked in is the line merging into some
+            # darker band beyond it (the pipe's cut face, seen from above), not the line.
+            if not low <= centre <= high:
+                centre = None
+        if centre is not None:
             points_d.append(float(distance[k]))
             points_depth.append(centre - offset[k])
             misses = 0
@@ -166,6 +172,15 @@ def follow_outline(
     if len(points_d) < _MIN_POINTS:
         return None
     d, depth = np.array(points_d), np.array(points_depth)
+    # Up to its first jump: a step down by more than twice the step the last points foretell
+    # (+ 2 px, some 6 times a blurred line's jitter), or up by more than 2 px. Beyond it the dips
+    # found are where the line crosses or merges with something else (the pipe's cut face seen
+    # from above), not the line's own course.
+    jumps = [k for k in range(3, d.size) if _jump(d[: k + 1], depth[: k + 1])]
+    if jumps:
+        d, depth = d[: jumps[0]], depth[: jumps[0]]
+        if d.size < _MIN_POINTS:
+            return None
     deepest = int(np.argmax(depth))
     d, depth = d[: deepest + 1], depth[: deepest + 1]
     if d.size < _MIN_POINTS or float(depth[-1] - depth[0]) < _MIN_DEPTH_PX:
@@ -189,6 +204,14 @@ def follow_outline(
     if wobble > max(1.0, 0.3 * line_px):
         return None
     return Outline(d, depth)
+
+
+def _jump(d: np.ndarray, depth: np.ndarray) -> bool:
+    """True when the last step (px) is a jump from the steps before it (see follow_outline)."""
+    step = float(depth[-1] - depth[-2])
+    before = np.diff(depth[-7:-1]) / np.diff(d[-7:-1])
+    foretold = float(np.median(before)) * float(d[-1] - d[-2])
+    return step > 2.0 * max(foretold, 0.0) + 2.0 or step < -2.0
 
 
 def _running_median(values: np.ndarray, size: int) -> np.ndarray:
