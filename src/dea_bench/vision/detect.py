@@ -255,7 +255,10 @@ def _measure_region(gray: np.ndarray, region: locate.Region, setting: Setting, n
         return replace(base, quality="no_rim", detail=why)
     if footprint is not None:
         lopsided = footprint.centre_u_px - apex.u_px
-        if abs(lopsided) > max(_LOPSIDED_PX, _LOPSIDED_SHARE * footprint.width_px):
+        # (A lens off-centre stretches one flank more than the other: the walls bending say so,
+        # and the frame is then `distorted`, measured again for the lens: lens_estimate.py.)
+        lopsided_ok = abs(lopsided) <= max(_LOPSIDED_PX, _LOPSIDED_SHARE * footprint.width_px)
+        if not lopsided_ok and not _bent_walls(gray, rim, footprint, setting):
             side = "right" if lopsided < 0 else "left"
             why = (
                 f"the footprint's centre is {lopsided:+.1f} px from the apex: its {side} flank is hidden or"

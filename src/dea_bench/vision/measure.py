@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from dea_bench.core.lens import Lens
-from dea_bench.vision import edges, track
+from dea_bench.vision import edges, lens_estimate, track
 from dea_bench.vision.detect import Setting, detect
 from dea_bench.vision.hints import ViewHints, fit_roi, lens_of, resolve_hints
 from dea_bench.vision.lens import correction
@@ -137,6 +137,8 @@ def measure_frame(
         assert last is not None
         setting = replace(setting, known_rim=last.rim)
     result = detect(region_image, setting)
+    if result.quality == "distorted" and setting.lens is None:  # the lens from the pipe's walls
+        result = lens_estimate.measure_with_estimate(image, result, setting)
     if same_view and result.track is not None:
         # Measured afresh (the top moved out of the band): the next frame is predicted from
         # the last two, so that a steady sweep is tracked from the frame after this one.

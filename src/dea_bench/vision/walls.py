@@ -23,7 +23,7 @@ them apart or together, and the frame is then measured from scratch (track.py), 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -41,13 +41,16 @@ _BLOCK = 80
 @dataclass(frozen=True)
 class Bend:
     """The walls' bows (px, sagitta over their rows; > 0 away from the frame's centre column)
-    and standard errors, the larger first."""
+    and standard errors, the larger first; points_px: each wall's edge points kept (x, y in
+    the searched region's continuous pixels; left wall first), for lens_estimate.py."""
 
     bow_px: float
     bow_std_px: float
     rows_px: int
     other_bow_px: float
     other_bow_std_px: float
+    points_px: tuple[tuple[np.ndarray, np.ndarray], ...] = field(default=(), compare=False, repr=False)
+    start_row_px: float = math.nan  # the first row searched (its centre), px
 
     @property
     def distorted(self) -> bool:
@@ -91,6 +94,7 @@ def wall_bend(gray: np.ndarray, rim: RimLine, centre_x: float, half_px: float, f
     if rows.size < _MIN_ROWS:
         return None
     bows = []
+    points = []
     for side in (-1.0, 1.0):
         # The straight wall: perpendicular to the rim, outer[0] from the axis at the clamp line.
         x0 = centre_x + side * outer[0] / math.sqrt(1.0 + rim.slope**2)
@@ -121,8 +125,9 @@ def wall_bend(gray: np.ndarray, rim: RimLine, centre_x: float, half_px: float, f
         bow = -away * float(coef[0]) / 4.0  # > 0: the middle lies away from the frame's centre
         bow_std = math.sqrt(max(float(cov[0, 0]), 0.0)) / 4.0
         bows.append((bow, bow_std, int(np.count_nonzero(keep))))
+        points.append((x[keep], y[keep]))
     first, second = sorted(bows, key=lambda item: abs(item[0]), reverse=True)
-    return Bend(first[0], first[1], first[2], second[0], second[1])
+    return Bend(first[0], first[1], first[2], second[0], second[1], (points[0], points[1]), float(rows[0]) + 0.5)
 
 
 _MARK_ROWS = 8  # rows of each wall a tracked frame re-measures (two 17-px row searches each)
