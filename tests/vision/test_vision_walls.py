@@ -10,6 +10,9 @@ import pytest
 
 from dea_bench.benchmarks.scenegen import make_stage, random_view
 from dea_bench.vision import ViewHints, measure_frame
+from dea_bench.vision.detect import detect
+from dea_bench.vision.measure import _setting
+from dea_bench.vision.result import ProfileMeasurement
 from dea_bench.vision.rim import RimLine
 from dea_bench.vision.walls import wall_bend
 
@@ -46,8 +49,16 @@ def test_a_distorting_lens_is_distorted_until_the_lens_is_given(k1: float) -> No
     rng = np.random.default_rng(202)
     view = random_view(rng, (1280, 960), camera="pinhole", k1=k1, centre_col=0.55)
     image, truth = make_stage(view, rng).frame(rng)
+    # The frame as it is (no lens given, none estimated): its walls bend.
+    setting, region = _setting(image, view.pipe_radius_m, None, None, 0, None, None, None, None)
+    assert not isinstance(setting, ProfileMeasurement)
+    raw = detect(region, setting)
+    assert raw.quality == "distorted" and "calibrate-camera" in raw.detail, raw.detail
+    # measure_frame then measures it again for the lens the walls give (lens_estimate.py).
     m = measure_frame(image, pipe_radius_m=view.pipe_radius_m)
-    assert m.quality == "distorted" and "calibrate-camera" in m.detail, m.detail
+    assert m.quality != "ok" or "estimated from the pipe's walls" in m.detail, m.detail
+    if m.apex_deflection_m is not None:
+        assert abs(m.apex_deflection_m - truth.apex_m) / truth.metres_per_pixel < 2.0
     lens = ViewHints(fx_px=math.hypot(640.0, 480.0), cx_px=639.5, cy_px=479.5, k1=k1)
     corrected = measure_frame(image, pipe_radius_m=view.pipe_radius_m, hints=lens)
     assert corrected.quality == "ok", corrected.detail
