@@ -18,6 +18,7 @@ from dea_bench.vision.lens import corrected
 from dea_bench.vision.lens_estimate import estimate_from_walls, estimate_k1, radial_lens
 from dea_bench.vision.overlay import draw_overlay
 from dea_bench.vision.result import ProfileMeasurement
+from dea_bench.vision.walls import one_wall_bend
 
 RADIUS_M = 16e-3
 # A webcam-like lens on the simulated camera's 1280 x 960 frames: barrel, a little decentred.
@@ -236,3 +237,48 @@ def test_walls_that_begin_well_below_the_rim_found_say_it_is_not_the_clamp() -> 
     raw = _raw(image, view.pipe_radius_m)
     if raw.quality == "distorted":
         assert m.quality != "ok" or "walls" not in m.detail
+
+
+# ---- one wall in the frame (the other beyond its edge) ------------------------------------
+
+
+def test_k1_from_one_straight_wall_bent_by_a_known_radial_lens_is_recovered() -> None:
+    rows = np.arange(600.0, 900.0)
+    for k1 in (-0.09, 0.08):
+        lens = radial_lens(k1, 1280, 960)
+        xd, yd = lens.distort(180.0 - 0.01 * (rows - 600.0) - 0.5, rows - 0.5)
+        noise = np.random.default_rng(2).normal(0.0, 0.05, rows.size)
+        estimate = estimate_k1([(xd + 0.5 + noise, yd + 0.5)], 1280, 960)
+        assert estimate is not None and estimate.walls == 1 and estimate.pinned
+        assert abs(estimate.k1 - k1) <= 2.0 * estimate.k1_std
+
+
+def test_one_wall_is_not_asked_alone_where_both_show() -> None:
+    view, stage, rng, _ = _pinhole(12, -0.09, 0.4)
+    image, _ = stage.frame(rng)
+    raw = _raw(image, view.pipe_radius_m)
+    assert raw.geometry is not None and raw.geometry.feet_u_px is not None
+    left, right = raw.geometry.feet_u_px
+    centre_x, _ = raw.geometry.rim.from_rim(0.5 * (left + right), 0.0)
+    gray = to_gray(image)
+    assert one_wall_bend(gray, raw.geometry.rim, float(centre_x), 0.5 * (right - left), 640.0) is None
+
+
+@pytest.mark.parametrize("seed, k1, centre_col", [(53, 0.1, 0.32), (55, 0.095, 0.66)])
+def test_a_lopsided_dome_whose_one_wall_in_the_frame_bends_is_measured_for_that_walls_lens(
+    seed: int, k1: float, centre_col: float
+) -> None:
+    # The pipe off-centre, one wall beyond the frame's edge: the lens stretches the dome's outer
+    # flank, the footprint is lopsided, and the one wall bends. Without the lens: distorted, not
+    # occluded; measured again for the lens that wall gives, the dome is symmetric and ok.
+    rng = np.random.default_rng(seed)
+    view = random_view(rng, (1280, 960), camera="pinhole", k1=k1, centre_col=centre_col, span=0.58)
+    image, truth = make_stage(view, rng).frame(rng)
+    assert min(truth.pipe_edges_x_px) < 0 or max(truth.pipe_edges_x_px) > 1280  # one wall out
+    raw = _raw(image, view.pipe_radius_m)
+    assert raw.quality == "distorted" and "the only one in the frame" in raw.detail, raw.detail
+    m = measure_frame(image, pipe_radius_m=view.pipe_radius_m)
+    assert m.quality == "ok" and "one wall in the frame" in m.detail, m.detail
+    assert m.apex_deflection_m is not None and m.apex_uncertainty_m is not None
+    error_px = (m.apex_deflection_m - truth.apex_m) / truth.metres_per_pixel
+    assert abs(error_px) <= 2.0 and abs(error_px) <= 3.0 * m.apex_uncertainty_m / truth.metres_per_pixel + 0.3

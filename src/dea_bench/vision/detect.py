@@ -36,7 +36,7 @@ from dea_bench.vision.profile import (
 )
 from dea_bench.vision.result import NO_DOME_PX, ApexBudget, Geometry, ProfileMeasurement, Track, uncertainty_limit_px
 from dea_bench.vision.rim import Foot, RimLine, find_foot, rim_from_foot
-from dea_bench.vision.walls import wall_bend, wall_marks
+from dea_bench.vision.walls import one_wall_bend, wall_bend, wall_marks
 
 log = logging.getLogger(__name__)
 
@@ -279,12 +279,15 @@ def _measure_region(gray: np.ndarray, region: locate.Region, setting: Setting, n
             elevation_rad=None,
             elevation_std_rad=None,
         )
+    lopsided_ok, bent_one = True, ""
     if footprint is not None:
         lopsided = footprint.centre_u_px - apex.u_px
         # (A lens off-centre stretches one flank more than the other: the walls bending say so,
         # and the frame is then `distorted`, measured again for the lens: lens_estimate.py.)
         lopsided_ok = abs(lopsided) <= max(_LOPSIDED_PX, _LOPSIDED_SHARE * footprint.width_px)
-        if not lopsided_ok and not _bent_walls(gray, rim, footprint, setting):
+        if not lopsided_ok:
+            bent_one = _bent_walls(gray, rim, footprint, setting, one_wall=True)
+        if not (lopsided_ok or bent_one):
             side = "right" if lopsided < 0 else "left"
             why = (
                 f"the footprint's centre is {lopsided:+.1f} px from the apex: its {side} flank is hidden or"
@@ -294,7 +297,8 @@ def _measure_region(gray: np.ndarray, region: locate.Region, setting: Setting, n
     footprint_px = footprint.width_px if footprint is not None else None
     apex_seen, view_px = seen_from(apex, elevation, footprint_px, setting)
     result = _with_scale(base, apex_seen, view_px, rim, footprint, setting)
-    bent = _bent_walls(gray, rim, footprint, setting) if footprint is not None else ""
+    # (Lopsided, its walls were asked already, the one in the frame alone if need be.)
+    bent = bent_one or (_bent_walls(gray, rim, footprint, setting) if footprint is not None and lopsided_ok else "")
     if bent:  # the apex in px and the scale stay, for the record; no apex in metres
         result = replace(result, quality="distorted", apex_deflection_m=None, apex_uncertainty_m=None, detail=bent)
     if setting.profile_points > 0 and result.metres_per_pixel is not None:
@@ -444,14 +448,23 @@ def _check_hint(
     )
 
 
-def _bent_walls(gray: np.ndarray, rim: RimLine, footprint: Footprint, setting: Setting) -> str:
-    """Why the pipe's walls say the lens distorts (walls.py), or ""."""
+def _bent_walls(gray: np.ndarray, rim: RimLine, footprint: Footprint, setting: Setting, one_wall: bool = False) -> str:
+    """Why the pipe's walls say the lens distorts (walls.py), or "". one_wall: where the other
+    wall may lie beyond the frame's edge, the one seen is asked alone (a lopsided footprint)."""
     centre_x, _ = rim.from_rim(footprint.centre_u_px, 0.0)
     frame_centre_x = setting.frame_width_px / 2.0 - setting.offset_px[0]
     bend = wall_bend(gray, rim, centre_x, 0.5 * footprint.width_px, frame_centre_x)
+    if bend is None and one_wall:
+        bend = one_wall_bend(gray, rim, centre_x, 0.5 * footprint.width_px, frame_centre_x)
     if bend is None or not bend.distorted:
         return ""
     corrected = "even in the frame corrected for the lens given, " if setting.lens is not None else ""
+    if len(bend.points_px) == 1:
+        return (
+            f"{corrected}the pipe's straight wall (the only one in the frame) bows by {bend.bow_px:+.1f} px (away"
+            f" from the frame's centre; +- {bend.bow_std_px:.2f}) over {bend.rows_px} rows, and the footprint is"
+            " lopsided: the camera's lens distorts; give the [camera] lens (dea-bench calibrate-camera)"
+        )
     return (
         f"{corrected}the pipe's straight walls bow by {bend.bow_px:+.1f} and {bend.other_bow_px:+.1f} px (away"
         f" from the frame's centre; +- {bend.bow_std_px:.2f}) over {bend.rows_px} rows: the camera's lens distorts,"

@@ -18,6 +18,13 @@ JPEG block and texture with the next rows) and a floor for what bows a wall with
 alone gives k1 too: the two must agree (a wall bent by a tube against it, or a shadow,
 bends alone), else k1 is not pinned and the frame stays `distorted`.
 
+Where the pipe stands off-centre with one wall beyond the frame's edge (walls.py
+`one_wall_bend`), that wall alone gives k1 (its offset, slope and k1: three parameters, the
+same floor); nothing checks it against another wall, so the dome's own symmetry is the
+second witness: a lens off-centre stretches one flank more than the other (the footprint
+lopsided is what asked the wall), and corrected for the right lens the footprint's centre is
+back on the apex (ONE_WALL_LOPSIDED_PX), else the frame stays flagged.
+
 A wall near the frame's centre column hardly bends (its sagitta grows with its distance
 from the centre): there k1 is poorly pinned, and its standard error says so.
 """
@@ -37,7 +44,7 @@ from dea_bench.vision import edges
 from dea_bench.vision.detect import Setting, detect, uncertain
 from dea_bench.vision.lens import correction
 from dea_bench.vision.result import Geometry, ProfileMeasurement
-from dea_bench.vision.walls import wall_bend
+from dea_bench.vision.walls import one_wall_bend, wall_bend
 
 # A wall's bow that no lens makes (light falloff, vignetting across its rows), px of sagitta:
 # the smallest bow walls.py takes for a lens's (MIN_BOW_PX = 0.5) is 3 of these.
@@ -54,6 +61,11 @@ _SENSITIVITY_STEP = 1e-3  # ...and of the apex's
 # finds both from its first rows (a chamfer or a blurred corner hides one wall's first few).
 # Both beginning more than this far under those rows: the rim found is above the pipe's top.
 WALL_TOP_PX = 4.0
+# One wall alone (the other beyond the frame's edge) cannot be checked against the other: the
+# dome's symmetry is the second witness. Corrected for the lens, its footprint's centre lies on
+# the apex to the fits' errors (the feet's ~0.3-0.7 px each, the apex's column a few tenths):
+# 2 px is some 3 of their standard errors; a lens 0.1 off at the frame's edge moves it ~15 px.
+ONE_WALL_LOPSIDED_PX = 2.0
 _WALL_START_PX = 5.0  # where walls.py starts under the rim at the dome's axis (3 px + 2 rows)
 
 log = logging.getLogger(__name__)
@@ -74,10 +86,14 @@ class LensEstimate:
     height_px: int
     below_rim_px: float = 0.0  # how far under the first rows searched both walls' edges begin
     k2_alone: float = 0.0  # the k2-only model (r^4) the same walls give: the model's alternative
+    walls: int = 2  # 1: the other wall beyond the frame's edge (walls.one_wall_bend)
 
     @property
     def agree(self) -> bool:
-        """True when the two walls' own k1 agree (both bent by one radial lens)."""
+        """True when the two walls' own k1 agree (both bent by one radial lens); with one wall,
+        True (measure_with_estimate asks the corrected dome's symmetry instead)."""
+        if self.walls == 1:
+            return True
         difference = abs(self.walls_k1[0] - self.walls_k1[1])
         return difference <= _AGREE_SIGMAS * math.hypot(*self.walls_k1_std)
 
@@ -186,15 +202,23 @@ def _correlation_inflation(residual: np.ndarray, lags: int = 12) -> float:
 
 def estimate_k1(walls: Sequence[tuple[np.ndarray, np.ndarray]], width_px: int, height_px: int) -> LensEstimate | None:
     """k1 of the lens from the two walls' edge points (x, y in the frame's continuous pixels,
-    in which pixel (row j, col i) covers [i, i + 1) x [j, j + 1)); None with fewer than
-    _MIN_POINTS on either wall."""
-    if len(walls) != 2 or any(np.asarray(x).size < _MIN_POINTS for x, _ in walls):
+    in which pixel (row j, col i) covers [i, i + 1) x [j, j + 1)), or from one wall's (the
+    other beyond the frame's edge); None with fewer than _MIN_POINTS on either wall."""
+    if len(walls) not in (1, 2) or any(np.asarray(x).size < _MIN_POINTS for x, _ in walls):
         return None
     # OpenCV's coordinates (a pixel's centre is its index) about the frame's centre.
     points = [(np.asarray(x, dtype=np.float64) - 0.5, np.asarray(y, dtype=np.float64) - 0.5) for x, y in walls]
     centre = (width_px / 2.0 - 0.5, height_px / 2.0 - 0.5)
     norm = math.hypot(width_px / 2.0, height_px / 2.0)
     joint = _fit(points, centre, norm)
+    if len(points) == 1:
+        quartic = _fit(points, centre, norm, power=4)
+        if joint is None or quartic is None:
+            return None
+        k1, std, rms, count = joint
+        return LensEstimate(
+            k1, std, (k1, k1), (std, std), count, rms, width_px, height_px, k2_alone=quartic[0], walls=1
+        )
     left = _fit(points[:1], centre, norm)
     right = _fit(points[1:], centre, norm)
     quartic = _fit(points, centre, norm, power=4)
@@ -221,14 +245,24 @@ def estimate_from_walls(gray: np.ndarray, geometry: Geometry, width_px: int, hei
     left_u, right_u = geometry.feet_u_px
     centre_x, _ = geometry.rim.from_rim(0.5 * (left_u + right_u), 0.0)
     x0, y0 = geometry.offset_px
-    bend = wall_bend(gray, geometry.rim, float(centre_x), 0.5 * (right_u - left_u), width_px / 2.0 - x0)
-    if bend is None or len(bend.points_px) != 2:
+    half, frame_centre_x = 0.5 * (right_u - left_u), width_px / 2.0 - x0
+    bend = wall_bend(gray, geometry.rim, float(centre_x), half, frame_centre_x)
+    if bend is None:  # the other wall beyond the frame's edge?
+        bend = one_wall_bend(gray, geometry.rim, float(centre_x), half, frame_centre_x)
+    if bend is None or not bend.points_px:
         return None
     estimate = estimate_k1([(x + x0, y + y0) for x, y in bend.points_px], width_px, height_px)
     if estimate is None:
         return None
     below = min(float(np.min(y)) for _, y in bend.points_px) - bend.start_row_px
     return replace(estimate, below_rim_px=below)
+
+
+def _lopsided_px(geometry: Geometry) -> float:
+    """The footprint's centre against the apex, along the rim (px; nan without feet)."""
+    if geometry.feet_u_px is None:
+        return math.nan
+    return 0.5 * (geometry.feet_u_px[0] + geometry.feet_u_px[1]) - geometry.apex.u_px
 
 
 def _log_ratio(xu: np.ndarray, yu: np.ndarray) -> float:
@@ -315,12 +349,20 @@ def measure_with_estimate(image: np.ndarray, result: ProfileMeasurement, setting
     corrected_setting = replace(setting, lens=lens)
     region = correction(lens, width_px, height_px).frame(gray)[y0:y1, x0:x1]
     again = detect(region, corrected_setting)
-    said = f"the lens estimated from the pipe's walls, k1 = {estimate.k1:+.4f} +- {estimate.k1_std:.4f}"
+    walls = "the pipe's walls" if estimate.walls == 2 else "the pipe's one wall in the frame"
+    said = f"the lens estimated from {walls}, k1 = {estimate.k1:+.4f} +- {estimate.k1_std:.4f}"
     log.debug("%s: %s", said, again.quality)
     if again.quality == "distorted":
         return replace(again, detail=f"{again.detail} ({said}; the walls still bend corrected for it)")
     if again.apex_px is None or again.geometry is None:
         return replace(again, detail="; ".join(p for p in (again.detail, f"measured with {said}") if p))
+    lopsided = _lopsided_px(again.geometry)
+    if estimate.walls == 1 and not abs(lopsided) <= ONE_WALL_LOPSIDED_PX:
+        why = (
+            f"{result.detail} ({said}; corrected for it the footprint's centre is"
+            f" still {lopsided:+.1f} px from the apex: that wall does not pin the lens)"
+        )
+        return replace(result, detail=why)
     # k1's error, and the model's: the k2-only lens straightens the same walls; half the
     # apex's difference between the two is what the walls cannot tell (a real lens has both).
     lens_share = math.hypot(

@@ -135,46 +135,57 @@ def outer_half_width(
     dome's footprint centre may be a few px off the axis seen from below); their midpoint must
     lie within 4 % of it of centre_x.
     """
-    height, width = gray.shape
-    rows = np.arange(0.0, float(np.clip(0.15 * half_px, 10.0, 40.0)))
-    room = min(centre_x - 3.0, width - 4.0 - centre_x) * math.hypot(1.0, slope) - abs(slope) * rows[-1]
-    out = np.arange(0.9 * half_px, min(1.7 * half_px, room), 0.5)  # as far out as the frame goes
-    if out.size < 12:
+    width = gray.shape[1]
+    room = min(centre_x - 3.0, width - 4.0 - centre_x)
+    left = outer_step(gray, centre_x, row_px, slope, half_px, -1.0, room)
+    right = outer_step(gray, centre_x, row_px, slope, half_px, 1.0, room) if left is not None else None
+    if left is None or right is None:  # (distances out from centre_x along the rim)
         return None
-    found = []
-    for side in (-1.0, 1.0):
-        # Along the rim u = side * out, below it by rows (perpendicular to the rim).
-        norm = math.hypot(1.0, slope)
-        cos_t, sin_t = 1.0 / norm, slope / norm
-        u = side * out[None, :]
-        v = rows[:, None]
-        x = centre_x + u * cos_t - v * sin_t
-        y = row_px + u * sin_t + v * cos_t
-        inside = (x >= 1) & (x < width - 2) & (y >= 1) & (y < height - 2)
-        if not np.all(inside):
-            return None
-        x0, y0 = np.floor(x - 0.5).astype(np.int64), np.floor(y - 0.5).astype(np.int64)
-        fx, fy = (x - 0.5) - x0, (y - 0.5) - y0
-        value = (
-            gray[y0, x0] * (1 - fx) * (1 - fy)
-            + gray[y0, x0 + 1] * fx * (1 - fy)
-            + gray[y0 + 1, x0] * (1 - fx) * fy
-            + gray[y0 + 1, x0 + 1] * fx * fy
-        )  # only the pixels sampled are read (a whole frame to float costs ~10 ms at 1280x960)
-        profile = value.mean(axis=0)
-        step = np.abs(np.diff(profile))
-        peak = int(np.argmax(step))
-        if not (2 <= peak < step.size - 2) or step[peak] < 4.0 * float(np.median(step)) + 2.0:
-            return None
-        window = step[peak - 2 : peak + 3]
-        where = float(np.sum(window * np.arange(peak - 2, peak + 3)) / np.sum(window)) + 0.5
-        found.append(float(out[0] + 0.5 * where))
-    left, right = found  # distances out from centre_x along the rim
     half = 0.5 * (left + right)
     shift = 0.5 * (right - left)  # the axis, along the rim from centre_x
     if abs(shift) > 0.04 * half:
         return None
     return half, 0.25, centre_x + shift / math.hypot(1.0, slope)
+
+
+def outer_step(
+    gray: np.ndarray, centre_x: float, row_px: float, slope: float, half_px: float, side: float, room_px: float
+) -> float | None:
+    """One side's pipe outer silhouette (see `outer_half_width`): its distance out from centre_x
+    along the rim (px; side -1: left, +1: right), or None when no clear step shows there.
+    room_px: how far out (px, along the row) the search may go before the frame's edge."""
+    height, width = gray.shape
+    rows = np.arange(0.0, float(np.clip(0.15 * half_px, 10.0, 40.0)))
+    room = room_px * math.hypot(1.0, slope) - abs(slope) * rows[-1]
+    out = np.arange(0.9 * half_px, min(1.7 * half_px, room), 0.5)  # as far out as the frame goes
+    if out.size < 12:
+        return None
+    # Along the rim u = side * out, below it by rows (perpendicular to the rim).
+    norm = math.hypot(1.0, slope)
+    cos_t, sin_t = 1.0 / norm, slope / norm
+    u = side * out[None, :]
+    v = rows[:, None]
+    x = centre_x + u * cos_t - v * sin_t
+    y = row_px + u * sin_t + v * cos_t
+    inside = (x >= 1) & (x < width - 2) & (y >= 1) & (y < height - 2)
+    if not np.all(inside):
+        return None
+    x0, y0 = np.floor(x - 0.5).astype(np.int64), np.floor(y - 0.5).astype(np.int64)
+    fx, fy = (x - 0.5) - x0, (y - 0.5) - y0
+    value = (
+        gray[y0, x0] * (1 - fx) * (1 - fy)
+        + gray[y0, x0 + 1] * fx * (1 - fy)
+        + gray[y0 + 1, x0] * (1 - fx) * fy
+        + gray[y0 + 1, x0 + 1] * fx * fy
+    )  # only the pixels sampled are read (a whole frame to float costs ~10 ms at 1280x960)
+    profile = value.mean(axis=0)
+    step = np.abs(np.diff(profile))
+    peak = int(np.argmax(step))
+    if not (2 <= peak < step.size - 2) or step[peak] < 4.0 * float(np.median(step)) + 2.0:
+        return None
+    window = step[peak - 2 : peak + 3]
+    where = float(np.sum(window * np.arange(peak - 2, peak + 3)) / np.sum(window)) + 0.5
+    return float(out[0] + 0.5 * where)
 
 
 def estimate(

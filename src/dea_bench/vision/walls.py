@@ -11,7 +11,10 @@ fitted by a parabola, and its bow (sagitta) compared with the fit's own error. A
 bends both walls the same way about the frame's centre (barrel: away from it; pincushion:
 towards it): both walls bowing so, by more than 3 standard errors, the larger by more than
 0.5 px and 5 of its standard errors, say the lens distorts (a wall bowing alone, or the two
-opposite ways, is something else: a tube against it, light falling off).
+opposite ways, is something else: a tube against it, light falling off). With the pipe
+off-centre one wall may be beyond the frame's edge: the one in it is then asked alone
+(`one_wall_bend`), only for a footprint already lopsided (what a lens off-centre does to the
+dome: lens_estimate.py then asks the corrected dome's symmetry as the second witness).
 
 The walls also say whether the view moved: they stand still whatever the dome does, so a
 tracked frame re-measures them on a few rows under the clamp (`wall_marks`, `wall_span`): a
@@ -28,7 +31,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from dea_bench.vision.edges import find_row_edges, to_gray
-from dea_bench.vision.perspective import outer_half_width
+from dea_bench.vision.perspective import outer_half_width, outer_step
 from dea_bench.vision.rim import RimLine
 
 MIN_BOW_PX = 0.5  # a bow below this is no lens's worth noting (edge jitter, light falloff)
@@ -54,7 +57,10 @@ class Bend:
 
     @property
     def distorted(self) -> bool:
-        """True when both walls bend as a radial lens bends them (see the module)."""
+        """True when both walls bend as a radial lens bends them (see the module); with one wall
+        seen (`one_wall_bend`), when it bends by as much."""
+        if len(self.points_px) == 1:
+            return abs(self.bow_px) > max(MIN_BOW_PX, _SIGMAS * self.bow_std_px)
         alike = self.bow_px * self.other_bow_px > 0 and abs(self.other_bow_px) > 3.0 * self.other_bow_std_px
         return alike and abs(self.bow_px) > max(MIN_BOW_PX, _SIGMAS * self.bow_std_px)
 
@@ -89,45 +95,91 @@ def wall_bend(gray: np.ndarray, rim: RimLine, centre_x: float, half_px: float, f
     if outer is None:
         return None
     centre_x = outer[2]  # the pipe's axis, between its walls
-    height = gray.shape[0]
-    rows = np.arange(int(math.ceil(start)) + 2, min(height - 2, int(start + 4.0 * half_px)))
-    if rows.size < _MIN_ROWS:
+    rows = _wall_rows(gray, start, half_px)
+    if rows is None:
         return None
     bows = []
     points = []
     for side in (-1.0, 1.0):
         # The straight wall: perpendicular to the rim, outer[0] from the axis at the clamp line.
         x0 = centre_x + side * outer[0] / math.sqrt(1.0 + rim.slope**2)
-        guess = x0 - rim.slope * (rows + 0.5 - float(rim.row_at(x0)))
-        # The wall darker or lighter than what is beside it: the step's sign from a few rows.
-        middle = rows[rows.size // 4 : rows.size // 4 + 20]
-        columns = np.rint(guess[rows.size // 4 : rows.size // 4 + 20]).astype(np.int64)
-        inner = gray[middle, np.clip(columns - int(side) * 4, 0, gray.shape[1] - 1)].astype(np.float64)
-        beyond = gray[middle, np.clip(columns + int(side) * 4, 0, gray.shape[1] - 1)].astype(np.float64)
-        dark_inside = float(np.mean(inner)) < float(np.mean(beyond))
-        dark_on_right = dark_inside if side < 0 else not dark_inside
-        x_edge, ok = _follow(gray, rows, guess, dark_on_right)
-        if np.count_nonzero(ok) < _MIN_ROWS:
+        wall = _wall(gray, rim, rows, x0, side, frame_centre_x)
+        if wall is None:
             return None
-        y, x = rows[ok] + 0.5, x_edge[ok]
-        keep = np.ones(y.size, dtype=bool)
-        for _ in range(3):  # a few rows caught by something else are left out
-            t = (y - y[keep].mean()) / max(float(np.ptp(y[keep])), 1.0)
-            coef, cov = np.polyfit(t[keep], x[keep], 2, cov=True)
-            residual = x - np.polyval(coef, t)
-            spread = 1.4826 * float(np.median(np.abs(residual[keep])))
-            new = np.abs(residual) <= max(3.0 * spread, 0.3)
-            if np.array_equal(new, keep) or np.count_nonzero(new) < _MIN_ROWS:
-                break
-            keep = new
-        # x = c2 t^2 + c1 t + c0 over t in [-1/2, 1/2]: its middle is c2 / 4 inside the chord.
-        away = 1.0 if x0 >= frame_centre_x else -1.0
-        bow = -away * float(coef[0]) / 4.0  # > 0: the middle lies away from the frame's centre
-        bow_std = math.sqrt(max(float(cov[0, 0]), 0.0)) / 4.0
-        bows.append((bow, bow_std, int(np.count_nonzero(keep))))
-        points.append((x[keep], y[keep]))
+        bows.append(wall[:3])
+        points.append(wall[3])
     first, second = sorted(bows, key=lambda item: abs(item[0]), reverse=True)
     return Bend(first[0], first[1], first[2], second[0], second[1], (points[0], points[1]), float(rows[0]) + 0.5)
+
+
+def one_wall_bend(
+    gray: np.ndarray, rim: RimLine, centre_x: float, half_px: float, frame_centre_x: float
+) -> Bend | None:
+    """The bow of the one wall the frame shows, where the other may lie beyond the frame's edge
+    (as `wall_bend`; None when both could show, or the one does not). The other wall's bow is
+    reported as 0 +- inf: `Bend.distorted` then asks the one wall alone for 5 standard errors and
+    MIN_BOW_PX (lens_estimate.py asks the dome's symmetry, corrected, for the second witness)."""
+    start = float(rim.row_at(centre_x)) + 3.0
+    width = gray.shape[1]
+    rooms = {-1.0: centre_x - 3.0, 1.0: width - 4.0 - centre_x}
+    # The outer wall lies 1.1-1.35 radii out (1.5-3 mm walls on 9-16 mm pipes) and the search
+    # goes to 1.7 half widths: a side with less room than that may hide its wall beyond the edge.
+    short = [side for side, room in rooms.items() if room < 1.7 * half_px]
+    if len(short) != 1:
+        return None
+    if outer_step(gray, centre_x, start, rim.slope, half_px, short[0], rooms[short[0]]) is not None:
+        return None  # a step on that side too: both walls may show (wall_bend did not take them)
+    side = -short[0]
+    found = outer_step(gray, centre_x, start, rim.slope, half_px, side, rooms[side])
+    rows = _wall_rows(gray, start, half_px)
+    if found is None or rows is None:
+        return None
+    x0 = centre_x + side * found / math.sqrt(1.0 + rim.slope**2)
+    wall = _wall(gray, rim, rows, x0, side, frame_centre_x)
+    if wall is None:
+        return None
+    bow, bow_std, count, points = wall
+    return Bend(bow, bow_std, count, 0.0, math.inf, (points,), float(rows[0]) + 0.5)
+
+
+def _wall_rows(gray: np.ndarray, start: float, half_px: float) -> np.ndarray | None:
+    """The rows a wall is followed on: from 2 px under `start` down 4 half widths (or the frame)."""
+    rows = np.arange(int(math.ceil(start)) + 2, min(gray.shape[0] - 2, int(start + 4.0 * half_px)))
+    return rows if rows.size >= _MIN_ROWS else None
+
+
+def _wall(
+    gray: np.ndarray, rim: RimLine, rows: np.ndarray, x0: float, side: float, frame_centre_x: float
+) -> tuple[float, float, int, tuple[np.ndarray, np.ndarray]] | None:
+    """One wall (side -1: left, +1: right; x0: its column at the clamp line) followed down `rows`:
+    its bow and standard error (px, > 0 away from the frame's centre), the rows kept, its points."""
+    guess = x0 - rim.slope * (rows + 0.5 - float(rim.row_at(x0)))
+    # The wall darker or lighter than what is beside it: the step's sign from a few rows.
+    middle = rows[rows.size // 4 : rows.size // 4 + 20]
+    columns = np.rint(guess[rows.size // 4 : rows.size // 4 + 20]).astype(np.int64)
+    inner = gray[middle, np.clip(columns - int(side) * 4, 0, gray.shape[1] - 1)].astype(np.float64)
+    beyond = gray[middle, np.clip(columns + int(side) * 4, 0, gray.shape[1] - 1)].astype(np.float64)
+    dark_inside = float(np.mean(inner)) < float(np.mean(beyond))
+    dark_on_right = dark_inside if side < 0 else not dark_inside
+    x_edge, ok = _follow(gray, rows, guess, dark_on_right)
+    if np.count_nonzero(ok) < _MIN_ROWS:
+        return None
+    y, x = rows[ok] + 0.5, x_edge[ok]
+    keep = np.ones(y.size, dtype=bool)
+    for _ in range(3):  # a few rows caught by something else are left out
+        t = (y - y[keep].mean()) / max(float(np.ptp(y[keep])), 1.0)
+        coef, cov = np.polyfit(t[keep], x[keep], 2, cov=True)
+        residual = x - np.polyval(coef, t)
+        spread = 1.4826 * float(np.median(np.abs(residual[keep])))
+        new = np.abs(residual) <= max(3.0 * spread, 0.3)
+        if np.array_equal(new, keep) or np.count_nonzero(new) < _MIN_ROWS:
+            break
+        keep = new
+    # x = c2 t^2 + c1 t + c0 over t in [-1/2, 1/2]: its middle is c2 / 4 inside the chord.
+    away = 1.0 if x0 >= frame_centre_x else -1.0
+    bow = -away * float(coef[0]) / 4.0  # > 0: the middle lies away from the frame's centre
+    bow_std = math.sqrt(max(float(cov[0, 0]), 0.0)) / 4.0
+    return bow, bow_std, int(np.count_nonzero(keep)), (x[keep], y[keep])
 
 
 _MARK_ROWS = 8  # rows of each wall a tracked frame re-measures (two 17-px row searches each)
