@@ -18,7 +18,7 @@ _TOP_FRACTION = 0.15  # the apex fit uses the top 15 % of the dome's height...
 _TOP_MIN_PX = 6.0  # ...but at least 6 px of it
 _FOOT_LOW_PX = 4.0  # the foot fit starts this high: below, blur rounds the kink at the clamp
 _FOOT_FRACTION = 0.35  # and ends at this fraction of the apex height
-_FOOTPRINT_SYSTEMATIC_PX = 0.4  # floor on the footprint width's standard error
+FOOTPRINT_SYSTEMATIC_PX = 0.4  # floor on the footprint width's standard error
 _MIN_FIT_POINTS = 6
 _MAX_TOP_RMS_PX = 2.0  # edge scatter about the fitted top; real edges stay well under 1 px
 
@@ -245,28 +245,38 @@ def fit_footprint(
     rounded over pulls the flank's lowest edges in towards the dome (a defocus disk of radius
     r spreads the kink over r, some 0.7 of that width): the fit starts above 1.25 widths.
     """
-    band_px = foot_band_px(apex)
-    if band_px is None:
+    left_foot = fit_foot(u_px, v_px, apex, True, flanks, blur_px)
+    right_foot = fit_foot(u_px, v_px, apex, False, flanks, blur_px)
+    if left_foot is None or right_foot is None:
         return None
-    flanks = flanks or {}
-    feet = []
-    for name, side in (("left", u_px < apex.u_px), ("right", u_px > apex.u_px)):
-        end = grease_end_px(u_px[side], v_px[side])
-        low, high = max(band_px[0], end + 2.0, 1.25 * blur_px), band_px[1]
-        if not (high - low >= 6.0):
-            return None
-        u, v = flanks.get(name, (u_px[side], v_px[side]))
-        chosen = (v >= low) & (v <= high)
-        foot = _extrapolate_to_rim(v[chosen], u[chosen])
-        if foot is None:
-            return None
-        feet.append(foot)
-    (left, left_std), (right, right_std) = feet
+    (left, left_std), (right, right_std) = left_foot, right_foot
     if not (right > left):
         return None
     # The fits' own errors miss the shared biases (blur at the kink, the u(v) model): a
     # floor measured on rendered frames (footprint errors of 0.3 px typical, 0.7 px p95).
-    return Footprint(left, right, math.hypot(left_std, right_std, _FOOTPRINT_SYSTEMATIC_PX))
+    return Footprint(left, right, math.hypot(left_std, right_std, FOOTPRINT_SYSTEMATIC_PX))
+
+
+def fit_foot(
+    u_px: np.ndarray,
+    v_px: np.ndarray,
+    apex: ApexFit,
+    left: bool,
+    flanks: dict[str, tuple[np.ndarray, np.ndarray]] | None = None,
+    blur_px: float = 0.0,
+) -> tuple[float, float] | None:
+    """One flank of `fit_footprint` extrapolated to the rim: (u px, its standard error), or None."""
+    band_px = foot_band_px(apex)
+    if band_px is None:
+        return None
+    name, side = ("left", u_px < apex.u_px) if left else ("right", u_px > apex.u_px)
+    end = grease_end_px(u_px[side], v_px[side])
+    low, high = max(band_px[0], end + 2.0, 1.25 * blur_px), band_px[1]
+    if not (high - low >= 6.0):
+        return None
+    u, v = (flanks or {}).get(name, (u_px[side], v_px[side]))
+    chosen = (v >= low) & (v <= high)
+    return _extrapolate_to_rim(v[chosen], u[chosen])
 
 
 def _extrapolate_to_rim(v: np.ndarray, u: np.ndarray) -> tuple[float, float] | None:
