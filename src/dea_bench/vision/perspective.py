@@ -183,11 +183,13 @@ def estimate(
     feet_x: tuple[float, float],
     half_band_px: int,
     contrast: float,
+    hidden_x: tuple[float, float] | None = None,
 ) -> Elevation | None:
     """The elevation from the dome's lower edge under _SPAN of its footprint, or None (level, or not seen).
 
     foot: the straight line fitted to the lower edge under the middle of the dome (the
-    search starts there); feet_x: the footprint's ends found with it.
+    search starts there); feet_x: the footprint's ends found with it; hidden_x: columns (px,
+    from, to) where something in front hides the lower edge, left out.
     """
     left, right = feet_x
     centre, half = 0.5 * (left + right), 0.5 * (right - left)
@@ -202,6 +204,8 @@ def estimate(
     # Follow the bow outwards: the middle first (where the straight line is close), then wider.
     for span in (0.6, 0.8, _SPAN):
         use = np.abs(x_c - centre) <= span * half
+        if hidden_x is not None:
+            use &= (x_c < hidden_x[0]) | (x_c > hidden_x[1])
         t = np.clip((x_c[use] - centre) / guess_half, -0.999, 0.999)
         guess = np.asarray(foot.row_at(x_c[use]), dtype=np.float64) + bow * (np.sqrt(1.0 - t * t) - 0.9)
         # The first rise going down: from below, the pipe's near wall ends the dome, and the
