@@ -85,10 +85,11 @@ def test_a_cable_behind_the_top_is_never_a_flat_membrane(seed: int) -> None:
         assert m.apex_deflection_m is None and m.detail
 
 
-def test_a_cable_across_the_top_is_occluded_with_where() -> None:
-    view, image, truth = _frame(0.0, seed=8, cable=True)  # the cable over the dome's top (seen: kink)
+def test_a_cable_across_the_top_is_measured_past_and_said_where() -> None:
+    view, image, truth = _frame(0.0, seed=8, cable=True)  # the cable over the dome's top (occlusion.py)
     m = measure_frame(image, pipe_radius_m=view.pipe_radius_m)
-    assert m.quality == "occluded" and "px" in m.detail and m.apex_deflection_m is None
+    assert m.quality == "ok" and "a cable?" in m.detail and "at row" in m.detail, m.detail
+    assert abs(m.apex_deflection_m - truth.apex_m) / truth.metres_per_pixel <= max(2.0, 0.01 * truth.apex_px)
 
 
 @pytest.mark.parametrize("occluder", ["finger", "tweezers"])

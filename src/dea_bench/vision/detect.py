@@ -22,7 +22,7 @@ import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
 
 from dea_bench.core.lens import Lens
-from dea_bench.vision import blur, edges, locate, perspective
+from dea_bench.vision import blur, edges, locate, occlusion, perspective
 from dea_bench.vision.margin import clear_margin
 from dea_bench.vision.profile import (
     ApexFit,
@@ -71,6 +71,8 @@ _FLAT_ABOVE_RIM_PX = 12.0
 _LOPSIDED_PX = 2.0
 _LOPSIDED_SHARE = 0.01
 _FLAT_ABOVE_RIM_SHARE = 0.05
+# Top edges this close under a cable's band (px, beyond its own blur) are pulled by it: left out.
+_CABLE_MARGIN_PX = 3.0
 
 
 @dataclass(frozen=True)
@@ -122,10 +124,10 @@ def detect(image: np.ndarray, setting: Setting) -> ProfileMeasurement:
         return ProfileMeasurement(
             "dark", detail=f"the frame is too dark to see the dome: its brightest 1 % is grey {brightest:.0f} of 255"
         )
-    region = _locate(gray, small, factor, setting)
+    region, cable = _locate(gray, small, factor, setting)
     if region is None and factor > 1:  # a dome lower than a few coarse pixels: look closer
         factor = max(1, factor // 4)
-        region = _locate(gray, locate.shrink(gray, factor), factor, setting)
+        region, cable = _locate(gray, locate.shrink(gray, factor), factor, setting)
     if region is None:
         return _no_dome(gray, setting)
     if region.touches_top:
@@ -133,17 +135,32 @@ def detect(image: np.ndarray, setting: Setting) -> ProfileMeasurement:
     if region.touches_left or region.touches_right:
         side = "left side" if region.touches_left else "right side"
         return ProfileMeasurement("clipped", detail=f"the dome runs off {setting.border(side)}")
-    return _measure_region(gray, region, setting, noise)
+    return _measure_region(gray, region, setting, noise, cable)
 
 
-def _locate(gray: np.ndarray, small: np.ndarray, factor: int, setting: Setting) -> locate.Region | None:
+def _locate(
+    gray: np.ndarray, small: np.ndarray, factor: int, setting: Setting
+) -> tuple[locate.Region | None, occlusion.Cable | None]:
+    """The dome's coarse region; with a cable crossing its top (occlusion.py), the region
+    without the cable's band, and the cable."""
     reference_small = locate.shrink(setting.reference, factor) if setting.reference is not None else None
     ratio, light, thresholds = locate.dark_ratio(small, reference_small)
-    return locate.find_dome(small, ratio, light, factor, thresholds)
+    found = locate.find_dome(small, ratio, light, factor, thresholds)
+    if found is not None and (found.touches_top or found.touches_left or found.touches_right):
+        found = occlusion.clear_of_what_reaches_in(found, small, ratio, light, factor, thresholds)
+    cable = occlusion.find_cable(ratio, factor, thresholds[0]) if reference_small is None else None
+    if cable is not None:
+        cut = locate.find_dome(small, cable.erased(ratio, factor), light, factor, thresholds)
+        if cut is not None and occlusion.cable_on_top(cable, cut.top_px, cut.columns_px, factor):
+            return cut, cable
+    return found, None
 
 
-def _measure_region(gray: np.ndarray, region: locate.Region, setting: Setting, noise: float) -> ProfileMeasurement:
-    """The sub-pixel stages on a located dome (noise: the pixel noise, grey levels)."""
+def _measure_region(
+    gray: np.ndarray, region: locate.Region, setting: Setting, noise: float, cable: occlusion.Cable | None = None
+) -> ProfileMeasurement:
+    """The sub-pixel stages on a located dome (noise: the pixel noise, grey levels; cable: a band
+    crossing its top, whose columns' edges are left out)."""
     f = region.factor
     half = f + 6
     contrast = max(region.backdrop_grey - region.dome_grey, 10.0)
@@ -157,6 +174,11 @@ def _measure_region(gray: np.ndarray, region: locate.Region, setting: Setting, n
     valid = whole & (strength > 0.3 * contrast) & _continuous(y)
     if np.count_nonzero(valid) < 12:
         return ProfileMeasurement("weak_edge", detail=f"only {np.count_nonzero(valid)} columns show the top edge")
+    if cable is not None:  # the outline there is the cable's edge, or pulled by it
+        valid &= ~cable.hides(x + 0.5, y, _CABLE_MARGIN_PX)
+        if np.count_nonzero(valid) < 12:
+            why = f"{cable.where(setting.offset_px)}: too little outline is left"
+            return ProfileMeasurement("occluded", detail=why)
     x_top, y_top, step_top = x[valid] + 0.5, y[valid], strength[valid]
     # The tone curve and a wide blur pull the edge into the dark (blur.py): measured at the top.
     # With the camera's gamma given, always; else estimated, on a wide edge only (a sharp edge
@@ -172,7 +194,7 @@ def _measure_region(gray: np.ndarray, region: locate.Region, setting: Setting, n
     if foot is None:
         return ProfileMeasurement("no_rim", detail="the dome's foot on the rim is not seen")
     if setting.rim_hint is None:
-        own = _own_rim(gray, region, foot.line, x_top, y_top, step_top, half, contrast)
+        own = _own_rim(gray, region, foot.line, x_top, y_top, step_top, half, contrast, edge_width)
         if isinstance(own, ProfileMeasurement):
             return own
         rim, rim_method, elevation, (x_top, y_top, step_top) = own
@@ -204,7 +226,21 @@ def _measure_region(gray: np.ndarray, region: locate.Region, setting: Setting, n
             )
             return replace(base, quality="occluded", detail=why)
         return _flat_result(base, max(rise, 0.0), setting)
-    apex = fit_apex(u, v)
+    cleaned = None
+    if cable is not None:  # the top is behind it: the apex from the outline's symmetric curve either side
+        top = float(np.max(v))
+        stray = max(occlusion.OFF_MIN_PX, _KINK_PER_WIDTH * edge_width)
+        cleaned = occlusion.clean_outline(u, v, occlusion.gap_middle(u, v), top, stray, max(4.0, 1.25 * edge_width))
+        apex = occlusion.apex_from_outline(u, v, cleaned) if cleaned is not None else None
+        if cleaned is None or apex is None:
+            why = f"{cable.where(setting.offset_px)}: too little of the outline is seen either side of it"
+            return replace(base, quality="occluded", detail=why)
+        keep = cleaned.kept
+        u, v, x_top, y_top, step_top = u[keep], v[keep], x_top[keep], y_top[keep], step_top[keep]
+        note = f"{cable.where(setting.offset_px)}: the apex is the outline's symmetric curve on the axis"
+        base = replace(base, detail=note)
+    else:
+        apex = fit_apex(u, v)
     if apex is None:
         return replace(base, quality="weak_edge", detail="the top of the dome has no clear maximum")
     if elevation is not None:
@@ -222,15 +258,32 @@ def _measure_region(gray: np.ndarray, region: locate.Region, setting: Setting, n
                 f"the camera's elevation given ({math.degrees(hinted):+.2f} deg) disagrees with the frame's"
                 f" ({math.degrees(seen):+.2f} +- {math.degrees(seen_std):.2f} deg): the frame's is used"
             )
-            base = replace(base, detail=warning)
+            base = replace(base, detail="; ".join(p for p in (base.detail, warning) if p))
     band = v >= apex.height_px - max(0.15 * apex.height_px, 6.0)
     left, right = np.count_nonzero(band & (u < apex.u_px)), np.count_nonzero(band & (u > apex.u_px))
-    if min(left, right) < _MIN_SIDE_POINTS:
+    if cable is None and min(left, right) < _MIN_SIDE_POINTS:
         return replace(base, quality="weak_edge", detail="the top of the dome is not seen on both sides of its apex")
+    # Something crossing the outline (a tool, a finger, a streak): its columns left out (occlusion.py).
+    # What strays beyond the noise, the blur and the curve's own misfit is left out.
+    limit = max(_KINK_PX, _KINK_PER_WIDTH * edge_width, _KINK_PER_HEIGHT * apex.height_px)
+    if cable is None:
+        stray = max(occlusion.OFF_MIN_PX, _KINK_PER_WIDTH * edge_width)
+        cleaned = occlusion.clean_outline(u, v, apex.u_px, apex.height_px, stray, max(4.0, 1.25 * edge_width))
+    if cable is None and cleaned is not None and cleaned.runs:
+        keep = cleaned.kept
+        u, v, x_top, y_top, step_top = u[keep], v[keep], x_top[keep], y_top[keep], step_top[keep]
+        refit = fit_apex(u, v)
+        band = v >= apex.height_px - max(0.15 * apex.height_px, 6.0)
+        sides = min(np.count_nonzero(band & (u < apex.u_px)), np.count_nonzero(band & (u > apex.u_px)))
+        if refit is None or sides < _MIN_SIDE_POINTS:
+            why = f"{occlusion.where(cleaned, rim, setting.offset_px)}: too little of the top is left to fit"
+            return replace(base, quality="occluded", detail=why)
+        apex = refit
     hidden = _hidden_top(v, step_top, apex)
     if hidden:
         return replace(base, quality="weak_edge", detail=hidden)
-    crossed = outline_kink(u, v, apex, max(_KINK_PX, _KINK_PER_WIDTH * edge_width, _KINK_PER_HEIGHT * apex.height_px))
+    # (Under a cable the top is the symmetric curve, fitted on the points on it: no quartic to kink.)
+    crossed = outline_kink(u, v, apex, limit) if cable is None else None
     if crossed is not None:
         kink_px, at_u = crossed
         x_at, y_at = rim.from_rim(at_u, float(apex.predict(np.array([at_u]))[0]))
@@ -239,7 +292,16 @@ def _measure_region(gray: np.ndarray, region: locate.Region, setting: Setting, n
             f" {y_at + setting.offset_px[1]:.0f}) px: something crosses it (a cable behind, a tool in front)"
         )
         return replace(base, quality="occluded", detail=why)
-    footprint = fit_footprint(u, v, apex, _steep_flanks(gray, rim, u, v, apex, top_bias), blur_px=edge_width)
+    steep = _steep_flanks(gray, rim, u, v, apex, top_bias)
+    if cleaned is not None and cleaned.runs:  # a hidden flank's foot is the other one's mirrored
+        footprint, mirrored = occlusion.footprint_around(cleaned, u, v, apex, steep, edge_width)
+        why = occlusion.where(cleaned, rim, setting.offset_px)
+        if footprint is None:
+            return replace(base, quality="occluded", detail=f"{why}: the footprint is hidden on both sides")
+        note = f"{why}, left out" + (f"; the {mirrored} foot mirrored about the axis" if mirrored else "")
+        base = replace(base, detail="; ".join(p for p in (base.detail, note) if p))
+    else:
+        footprint = fit_footprint(u, v, apex, steep, blur_px=edge_width)
     if elevation is not None and footprint is not None and elevation.bow_px > 0 and elevation.elevation_rad > 0:
         # (From below the feet are behind the pipe's near wall: the flanks are fitted higher up.)
         footprint = _footprint_seen_from(footprint, u, v, apex, elevation.elevation_rad)
@@ -254,8 +316,8 @@ def _measure_region(gray: np.ndarray, region: locate.Region, setting: Setting, n
         )
         return replace(base, quality="no_rim", detail=why)
     if footprint is not None:
-        lopsided = footprint.centre_u_px - apex.u_px
-        if abs(lopsided) > max(_LOPSIDED_PX, _LOPSIDED_SHARE * footprint.width_px):
+        lopsided = _lopsided(footprint, apex)
+        if lopsided:
             side = "right" if lopsided < 0 else "left"
             why = (
                 f"the footprint's centre is {lopsided:+.1f} px from the apex: its {side} flank is hidden or"
@@ -278,9 +340,11 @@ def _measure_region(gray: np.ndarray, region: locate.Region, setting: Setting, n
         r_px, delta_px = symmetric_profile(pu, pv, axis, setting.pipe_radius_m / mpp, setting.profile_points)
         result = replace(result, radius_m=r_px * mpp, deflection_m=delta_px * mpp)
     check = (foot.check_x_px, foot.check_y_px)
-    track = _track(
-        setting, rim, rim_method, check, x_top - 0.5, y_top, step_top, u, v, apex, half, contrast, result, footprint
-    )
+    track = None  # a tracked frame would search the top's columns whole, those crossed too: from scratch
+    if cable is None and not (cleaned is not None and cleaned.runs):
+        track = _track(
+            setting, rim, rim_method, check, x_top - 0.5, y_top, step_top, u, v, apex, half, contrast, result, footprint
+        )
     if track is not None and elevation is not None:
         track = replace(track, elevation=elevation)
     if track is not None and footprint is not None:  # the walls a tracked frame re-measures
@@ -301,12 +365,13 @@ def _own_rim(
     step_top: np.ndarray,
     half: int,
     contrast: float,
+    edge_width: float = 0.0,
 ) -> tuple[RimLine, str, perspective.Elevation | None, Edge] | ProfileMeasurement:
     """The rim the frame shows by itself: the clamp line through the feet when the foot bows
     (the camera's elevation), else the foot, corrected by a cut line beside the feet; with the
     top edge's points that see a flank. A ProfileMeasurement ("no_rim") when the bowed foot is
     not one ellipse."""
-    elevation = _elevation(gray, foot, x_top, y_top, half, contrast)
+    elevation = _elevation(gray, foot, x_top, y_top, half, contrast, edge_width)
     if elevation is not None and elevation.residual_px > _ELLIPSE_RMS_PX:
         why = (
             f"the dome's lower edge bows by {elevation.bow_px:+.1f} px but is not one ellipse (rms"
@@ -330,7 +395,7 @@ def _own_rim(
     # The foot may be half a cut line off the rim: look for the line beside the feet,
     # found with the foot as the rim (an error of half a line moves them ~1 px).
     rim, method = foot, "foot"
-    feet = _feet_x(rim, x_top, y_top)
+    feet = _feet_x(rim, x_top, y_top, edge_width)
     if feet is not None:
         length = min(max(0.07 * 0.5 * (feet[1] - feet[0]), 6.0), 60.0)
         rim, method = rim_from_foot(gray, foot, feet, length, max(8, 2 * half))
@@ -365,11 +430,11 @@ def _check_hint(
     foot = _foot(gray, region, replace(setting, rim_hint=None), half, contrast)
     if foot is None:
         return None
-    own = _own_rim(gray, region, foot.line, *edge, half, contrast)
+    own = _own_rim(gray, region, foot.line, *edge, half, contrast, edge_width)
     if isinstance(own, ProfileMeasurement):
         return None
     rim, method, elevation, (xt, yt, _) = own
-    feet = _feet_x(rim, xt, yt) or (float(x_top.min()), float(x_top.max()))
+    feet = _feet_x(rim, xt, yt, edge_width) or (float(x_top.min()), float(x_top.max()))
     at = np.array([feet[0], 0.5 * (feet[0] + feet[1]), feet[1]])
     delta = np.asarray(hint.row_at(at), dtype=np.float64) - np.asarray(rim.row_at(at), dtype=np.float64)
     width = feet[1] - feet[0]
@@ -452,7 +517,13 @@ def _foot(gray: np.ndarray, region: locate.Region, setting: Setting, half: int, 
 
 
 def _elevation(
-    gray: np.ndarray, foot: RimLine, x_top: np.ndarray, y_top: np.ndarray, half: int, contrast: float
+    gray: np.ndarray,
+    foot: RimLine,
+    x_top: np.ndarray,
+    y_top: np.ndarray,
+    half: int,
+    contrast: float,
+    edge_width: float = 0.0,
 ) -> perspective.Elevation | None:
     """The camera's elevation and the clamp line from the foot's bow (None: the foot is straight).
 
@@ -462,10 +533,11 @@ def _elevation(
     line = foot
     found = None
     for _ in range(4):
-        feet = _feet_x(line, x_top, y_top)
-        if feet is None:
+        seen = _seen_feet(line, x_top, y_top, edge_width)
+        if seen is None:
             return found
-        estimate = perspective.estimate(gray, foot, feet, max(2 * half, 10), contrast)
+        feet, hidden = seen  # (the lower edge under a flank hidden to its foot is the occluder's)
+        estimate = perspective.estimate(gray, foot, feet, max(2 * half, 10), contrast, hidden)
         if estimate is None:
             return found
         moved = abs(float(estimate.clamp.row_at(estimate.clamp.x0_px)) - float(line.row_at(estimate.clamp.x0_px)))
@@ -561,16 +633,45 @@ def apex_curvature(apex: ApexFit) -> float:
     return float(second) / apex.half_px**2
 
 
-def _feet_x(rim: RimLine, x: np.ndarray, y: np.ndarray) -> tuple[float, float] | None:
+def _feet_x(rim: RimLine, x: np.ndarray, y: np.ndarray, edge_width: float = 0.0) -> tuple[float, float] | None:
     """Where the dome meets `rim` (columns, px), from its footprint; None when it has none."""
+    seen = _seen_feet(rim, x, y, edge_width)
+    return None if seen is None else seen[0]
+
+
+def _seen_feet(
+    rim: RimLine, x: np.ndarray, y: np.ndarray, edge_width: float = 0.0
+) -> tuple[tuple[float, float], tuple[float, float] | None] | None:
+    """`_feet_x`, and the columns (px, an open-ended span) of a flank something hides down to its
+    foot, or None. A footprint off the apex has a flank crossed (a finger over its foot): its
+    feet past what crosses it (occlusion.py; edge_width: the top edge's 10-90 % width, px)."""
     u, v = rim.to_rim(x, y)
     apex = fit_apex(u, v)
     if apex is None:
         return None
     footprint = fit_footprint(u, v, apex)
+    hidden = None
+    if footprint is None or _lopsided(footprint, apex):
+        stray = max(occlusion.OFF_MIN_PX, _KINK_PER_WIDTH * edge_width)
+        past = occlusion.feet_past(u, v, apex, stray, max(4.0, 1.25 * edge_width), edge_width)
+        if past is not None:
+            footprint, span = past
+            if span is not None:
+                hidden = (_column(rim, span[0]), _column(rim, span[1]))
     if footprint is None:  # a low dome: its shallow flanks reach far, no pipe wall to look at is known
         return None
-    return rim.from_rim(footprint.left_u_px, 0.0)[0], rim.from_rim(footprint.right_u_px, 0.0)[0]
+    return (_column(rim, footprint.left_u_px), _column(rim, footprint.right_u_px)), hidden
+
+
+def _column(rim: RimLine, u_px: float) -> float:
+    """The column (px) on the rim at u_px along it (infinite u: the same infinity)."""
+    return u_px if math.isinf(u_px) else float(rim.from_rim(u_px, 0.0)[0])
+
+
+def _lopsided(footprint: Footprint, apex: ApexFit) -> float:
+    """The footprint's centre from the apex (px) when beyond what a symmetric dome allows, else 0."""
+    off = footprint.centre_u_px - apex.u_px
+    return off if abs(off) > max(_LOPSIDED_PX, _LOPSIDED_SHARE * footprint.width_px) else 0.0
 
 
 def _continuous(y_px: np.ndarray) -> np.ndarray:
