@@ -116,6 +116,18 @@ def test_a_dome_nothing_crosses_has_nothing_left_out(seed: int) -> None:
     assert "crosses" not in m.detail, m.detail
 
 
+# A blurred, tone-compressed flank's column edges scatter by a px or two: a lone column off its
+# continuation, or off by less than the edge's own stray, is no crossing (these frames, 4 px of
+# defocus under a 2.2 tone curve, had a flank's lower part left out and its foot mirrored).
+@pytest.mark.parametrize("seed", [12, 13, 15, 18])
+def test_a_blurred_dome_nothing_crosses_has_nothing_left_out(seed: int) -> None:
+    view, image, truth = _frame(seed, gamma=2.2, defocus_px=4.0)
+    m = measure_frame(image, pipe_radius_m=view.pipe_radius_m)
+    assert m.quality == "ok", m.detail
+    assert "crosses" not in m.detail, m.detail
+    assert abs(_error_px(m, truth)) < 2.0, (_error_px(m, truth), m.detail)
+
+
 def _cap(u: np.ndarray, axis: float, sphere: float, apex: float) -> np.ndarray:
     return np.sqrt(sphere**2 - (u - axis) ** 2) - (sphere - apex)
 

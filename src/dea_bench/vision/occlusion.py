@@ -36,10 +36,17 @@ _WIDEN_COLUMNS = 4
 _MIN_RUN_POINTS = 3
 # Fewer kept points than this (or less than this share of the band's) is no outline to fit.
 _MIN_POINTS = 24
-# Below the band a flank ends where it leaves its own continuation by this much (px).
+# Below the band a flank ends where it leaves its own continuation by this much (px), and at
+# least by what a real outline strays by (limit_px: a wider blur spreads a column's edge over a
+# shallower step, and noise moves it further).
 _BREAK_PX = 1.5
+# The continuation is a quadratic through this many columns before (px ~ columns): long enough
+# to average the columns' 0.3 px scatter, short enough that a cap's flank bends little over it.
 _FOLLOW_COLUMNS = 20
+# The flanks are not followed below this height (px): blur rounds the kink at the clamp there.
 _FOOT_LOW_PX = 4.0
+# A crossing hides part of the outline; where it would leave out most of the band, what is
+# "off" is rather the curve's misfit (or no dome's outline): no cleaning.
 _MIN_KEPT_SHARE = 0.5
 
 
@@ -215,7 +222,7 @@ def clean_outline(
     assert fit is not None
     if np.count_nonzero(kept) < max(_MIN_POINTS, _MIN_KEPT_SHARE * np.count_nonzero(band)):
         return None
-    off = (band & ~kept) | flank_breaks(u, v, fit, band, height_px, low_px)
+    off = (band & ~kept) | flank_breaks(u, v, fit, band, height_px, low_px, max(_BREAK_PX, limit_px))
     _, runs = _runs(u, v, off)
     runs = _one_sided(runs, fit.axis_u_px)
     kept_all = np.ones(u.size, dtype=bool)
@@ -247,12 +254,13 @@ def flank_breaks(
     band: np.ndarray,
     height_px: float,
     low_px: float = _FOOT_LOW_PX,
+    break_px: float = _BREAK_PX,
 ) -> np.ndarray:
     """Per point below the band, True from where its flank leaves a smooth continuation on down.
 
     Each flank below the band, followed from the band down (outwards in u), is fitted by a
     quadratic u -> v on the _FOLLOW_COLUMNS points before each; a point off its prediction by more than
-    _BREAK_PX (and half the local slope: a steep flank's column edges scatter along it) ends
+    break_px (and half the local slope: a steep flank's column edges scatter along it) ends
     the flank: it and every point further out below the band are marked. Points below low_px
     are not looked at (blur rounds the kink at the clamp; the foot's fit starts above).
     """
@@ -276,7 +284,14 @@ def flank_breaks(
             continue
         at = order[window:]
         check = below[window:] & (v[at] >= low_px)
-        off = np.abs(v[at] - coef[:, 0]) > _BREAK_PX + 0.5 * np.abs(coef[:, 1])
+        tolerance = break_px + 0.5 * np.abs(coef[:, 1])
+        off = np.abs(v[at] - coef[:, 0]) > tolerance
+        # A lone column off is noise (a blurred flank's column edges scatter by a px or two);
+        # something crossing puts the next column off the same continuation too.
+        step = u[at[1:]] - u[at[:-1]]
+        following = coef[:-1, 0] + coef[:-1, 1] * step + coef[:-1, 2] * step * step
+        off[:-1] &= np.abs(v[at[1:]] - following) > tolerance[:-1]
+        off[-1] = False
         bad = np.flatnonzero(check & off)
         if bad.size:
             start = window + int(bad[0])
