@@ -229,8 +229,7 @@ def _measure_region(
     cleaned = None
     if cable is not None:  # the top is behind it: the apex from the outline's symmetric curve either side
         top = float(np.max(v))
-        stray = max(occlusion.OFF_MIN_PX, _KINK_PER_WIDTH * edge_width)
-        cleaned = occlusion.clean_outline(u, v, occlusion.gap_middle(u, v), top, stray, max(4.0, 1.25 * edge_width))
+        cleaned = occlusion.clean_outline(u, v, occlusion.gap_middle(u, v), top, *_crossing_bounds(edge_width))
         apex = occlusion.apex_from_outline(u, v, cleaned) if cleaned is not None else None
         if cleaned is None or apex is None:
             why = f"{cable.where(setting.offset_px)}: too little of the outline is seen either side of it"
@@ -267,8 +266,7 @@ def _measure_region(
     # What strays beyond the noise, the blur and the curve's own misfit is left out.
     limit = max(_KINK_PX, _KINK_PER_WIDTH * edge_width, _KINK_PER_HEIGHT * apex.height_px)
     if cable is None:
-        stray = max(occlusion.OFF_MIN_PX, _KINK_PER_WIDTH * edge_width)
-        cleaned = occlusion.clean_outline(u, v, apex.u_px, apex.height_px, stray, max(4.0, 1.25 * edge_width))
+        cleaned = occlusion.clean_outline(u, v, apex.u_px, apex.height_px, *_crossing_bounds(edge_width))
     if cable is None and cleaned is not None and cleaned.runs:
         keep = cleaned.kept
         u, v, x_top, y_top, step_top = u[keep], v[keep], x_top[keep], y_top[keep], step_top[keep]
@@ -652,8 +650,7 @@ def _seen_feet(
     footprint = fit_footprint(u, v, apex)
     hidden = None
     if footprint is None or _lopsided(footprint, apex):
-        stray = max(occlusion.OFF_MIN_PX, _KINK_PER_WIDTH * edge_width)
-        past = occlusion.feet_past(u, v, apex, stray, max(4.0, 1.25 * edge_width), edge_width)
+        past = occlusion.feet_past(u, v, apex, *_crossing_bounds(edge_width), edge_width)
         if past is not None:
             footprint, span = past
             if span is not None:
@@ -661,6 +658,14 @@ def _seen_feet(
     if footprint is None:  # a low dome: its shallow flanks reach far, no pipe wall to look at is known
         return None
     return (_column(rim, footprint.left_u_px), _column(rim, footprint.right_u_px)), hidden
+
+
+def _crossing_bounds(edge_width: float) -> tuple[float, float]:
+    """What a real outline strays by off its smooth curve (px: its noise, or 0.35 of the top
+    edge's 10-90 % width edge_width, px, as for the kink test) and the height (px) below which its
+    flanks are not followed (4 px, or 1.25 widths: blur rounds the kink at the clamp over that,
+    as for the footprint's fit), for occlusion.clean_outline."""
+    return max(occlusion.OFF_MIN_PX, _KINK_PER_WIDTH * edge_width), max(4.0, 1.25 * edge_width)
 
 
 def _column(rim: RimLine, u_px: float) -> float:

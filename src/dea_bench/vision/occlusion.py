@@ -333,6 +333,8 @@ def footprint_around(
     hidden: list[bool] = []
     for left in (True, False):
         runs = [run for run in cleaned.runs if (run[1] < axis if left else run[0] > axis)]
+        # (10 px over the band's top: the rows' flank points a steep flank's foot is fitted on reach
+        # that high, detect._steep_flanks; a crossing there moves the foot too.)
         low_runs = any(run[2] < band[1] + 10.0 for run in runs)
         foot = None if low_runs else fit_foot(u, v, apex, left, flanks, blur_px)
         feet.append(foot)
@@ -487,6 +489,8 @@ def cable_on_top(cable: Cable, top_rows_px: np.ndarray, columns_px: np.ndarray, 
     few coarse px under the band (the band took the top away), not far below or in its middle."""
     apex = int(np.argmin(top_rows_px))
     gap = float(top_rows_px[apex]) - float(cable.centre_at(float(columns_px[apex])) + cable.half_px)
+    # (The band as erased reaches a coarse px past half_px, so the cut cap's top starts about a
+    # coarse px under it; two coarse px either side for the mask's rounding of both edges.)
     return -factor <= gap <= 3.0 * factor
 
 
@@ -544,7 +548,7 @@ def gap_middle(u: np.ndarray, v: np.ndarray) -> float:
     top = min(float(np.max(v[left])), float(np.max(v[right])))
     if not top > low:
         return middle
-    heights = np.linspace(low, top, 20)
+    heights = np.linspace(low, top, 20)  # (the median over 20 heights: a crossing at a few is outvoted)
     sides = []
     for side in (left, right):
         order = np.argsort(v[side])
