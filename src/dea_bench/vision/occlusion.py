@@ -260,7 +260,8 @@ def flank_breaks(
 
     Each flank below the band, followed from the band down (outwards in u), is fitted by a
     quadratic u -> v on the _FOLLOW_COLUMNS points before each; a point off its prediction by more than
-    break_px (and half the local slope: a steep flank's column edges scatter along it) ends
+    break_px (and half the local slope: a steep flank's column edges scatter along it; with
+    break_px over _BREAK_PX, a blurred edge, the next point too, off that same prediction) ends
     the flank: it and every point further out below the band are marked. Points below low_px
     are not looked at (blur rounds the kink at the clamp; the foot's fit starts above).
     """
@@ -286,12 +287,15 @@ def flank_breaks(
         check = below[window:] & (v[at] >= low_px)
         tolerance = break_px + 0.5 * np.abs(coef[:, 1])
         off = np.abs(v[at] - coef[:, 0]) > tolerance
-        # A lone column off is noise (a blurred flank's column edges scatter by a px or two);
-        # something crossing puts the next column off the same continuation too.
-        step = u[at[1:]] - u[at[:-1]]
-        following = coef[:-1, 0] + coef[:-1, 1] * step + coef[:-1, 2] * step * step
-        off[:-1] &= np.abs(v[at[1:]] - following) > tolerance[:-1]
-        off[-1] = False
+        if break_px > _BREAK_PX:
+            # A blurred flank's column edges scatter by a px or two, neighbours together over the
+            # blur: a lone column off is noise; something crossing puts the next column off the
+            # same continuation too. (A sharp edge's columns are sure to a few tenths of a px:
+            # one column off is where the crossing, or the foot's curl, begins.)
+            step = u[at[1:]] - u[at[:-1]]
+            following = coef[:-1, 0] + coef[:-1, 1] * step + coef[:-1, 2] * step * step
+            off[:-1] &= np.abs(v[at[1:]] - following) > tolerance[:-1]
+            off[-1] = False
         bad = np.flatnonzero(check & off)
         if bad.size:
             start = window + int(bad[0])
