@@ -292,6 +292,8 @@ def _measure_region(
         )
         return replace(base, quality="occluded", detail=why)
     steep = _steep_flanks(gray, rim, u, v, apex, top_bias)
+    if cleaned is not None and cleaned.runs and _lens_bent(gray, rim, u, v, apex, steep, edge_width, setting):
+        cleaned = None  # a lens, not a crossing: distorted below, and measured again for the lens
     if cleaned is not None and cleaned.runs:  # a hidden flank's foot is the other one's mirrored
         footprint, mirrored = occlusion.footprint_around(cleaned, u, v, apex, steep, edge_width)
         why = occlusion.where(cleaned, rim, setting.offset_px)
@@ -509,6 +511,26 @@ def _check_hint(
         f" (more than the {allowed:.1f} px the frame cannot tell): has the camera moved? Correct or remove"
         " rim_row_px and tilt_rad"
     )
+
+
+def _lens_bent(
+    gray: np.ndarray,
+    rim: RimLine,
+    u: np.ndarray,
+    v: np.ndarray,
+    apex: ApexFit,
+    steep: dict[str, tuple[np.ndarray, np.ndarray]],
+    edge_width: float,
+    setting: Setting,
+) -> bool:
+    """True where a flank that leaves its continuation is a lens's doing: a lens off-centre
+    stretches the outer flank (to a crossing's break) and bends the pipe's wall beside it,
+    while a finger, a tool or a streak in front leaves the wall straight. The footprint
+    fitted over the whole outline is then lopsided and the walls bend (`_bent_walls`)."""
+    if setting.lens is not None:
+        return False
+    plain = fit_footprint(u, v, apex, steep, blur_px=edge_width)
+    return plain is not None and bool(_lopsided(plain, apex)) and bool(_bent_walls(gray, rim, plain, setting, True))
 
 
 def _bent_walls(gray: np.ndarray, rim: RimLine, footprint: Footprint, setting: Setting, one_wall: bool = False) -> str:
