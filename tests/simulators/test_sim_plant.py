@@ -13,6 +13,7 @@ from dea_bench.model import neo_hookean as nh
 from dea_bench.model import predict, stability
 from dea_bench.model.groups import groups, water_group
 from dea_bench.model.membrane import Membrane
+from dea_bench.simulators import membrane_truth
 from dea_bench.simulators import plant as plant_module
 from dea_bench.simulators.config import SimulationConfig
 from dea_bench.simulators.plant import MembraneState, Plant, PlantSettings
@@ -129,7 +130,7 @@ def test_membrane_follows_the_model_with_the_configured_deviation() -> None:
 
 
 def test_no_equilibrium_snaps_then_breaks_down(monkeypatch: pytest.MonkeyPatch) -> None:
-    real = plant_module.true_state
+    real = membrane_truth.true_state
     snap_v = 1500.0
 
     def fake_truth(
@@ -139,7 +140,7 @@ def test_no_equilibrium_snaps_then_breaks_down(monkeypatch: pytest.MonkeyPatch) 
             return real(membrane, pressure_pa, voltage_v, water_column)
         return MembraneState(math.nan, "beyond_snap_through", 1.0)
 
-    monkeypatch.setattr(plant_module, "true_state", fake_truth)
+    monkeypatch.setattr(membrane_truth, "true_state", fake_truth)
     plant = make_plant()
     pressurise(plant, 1000.0)
     apex_before = plant.apex_m
@@ -195,7 +196,7 @@ def test_profile_is_the_model_profile_scaled_to_the_exact_apex(water_column: boo
     plant.settings = dataclasses.replace(plant.settings, water_column=water_column)
     pressurise(plant, 1370.0)
     gain = plant.settings.gain_v_per_v
-    assert voltage_v % plant_module.PROFILE_NODE_V != 0.0  # between nodes
+    assert voltage_v % membrane_truth.PROFILE_NODE_V != 0.0  # between nodes
     plant.set_generator(voltage_v / gain, True, math.inf)
     plant.clock.sleep(1.0)
     radius_m, deflection_m = plant.profile()
@@ -206,7 +207,7 @@ def test_profile_is_the_model_profile_scaled_to_the_exact_apex(water_column: boo
     group_p, group_phi2 = (float(g) for g in groups(membrane, pressure_pa, voltage_v))
     state = stability.equilibrium(group_p, group_phi2, dense=True, water=water_group(membrane) if water_column else 0.0)
     assert state.state is not None
-    full = nh.profile(state.state, plant_module.PROFILE_POINTS)
+    full = nh.profile(state.state, membrane_truth.PROFILE_POINTS)
     grid_m = np.linspace(0.0, SPECIMEN.radius_m, 200)
     ours = np.interp(grid_m, radius_m, deflection_m)
     exact = np.interp(grid_m, full.radius * membrane.radius_m, full.deflection * membrane.radius_m)
@@ -218,14 +219,14 @@ def test_a_sweep_solves_one_shape_per_voltage_node(monkeypatch: pytest.MonkeyPat
     plant = make_plant()
     pressurise(plant, 1370.0)
     solved = []
-    shape = plant_module.profile_shape
-    monkeypatch.setattr(plant_module, "profile_shape", lambda *a, **k: solved.append(a[2]) or shape(*a, **k))
+    shape = membrane_truth.profile_shape
+    monkeypatch.setattr(membrane_truth, "profile_shape", lambda *a, **k: solved.append(a[2]) or shape(*a, **k))
     for voltage_v in range(0, 3001, 100):
         plant.set_generator(voltage_v / plant.settings.gain_v_per_v, True, math.inf)
         plant.clock.sleep(0.5)
         assert plant.profile() is not None
-    nodes = round(3000.0 / plant_module.PROFILE_NODE_V) + 1
-    assert sorted(solved) == [node * plant_module.PROFILE_NODE_V for node in range(nodes)]
+    nodes = round(3000.0 / membrane_truth.PROFILE_NODE_V) + 1
+    assert sorted(solved) == [node * membrane_truth.PROFILE_NODE_V for node in range(nodes)]
 
 
 def test_past_the_models_snap_through_voltage_the_membrane_fails() -> None:

@@ -1,7 +1,8 @@
 """The simulated plant: the physical truth behind every simulated instrument.
 
 One object, one lock. It holds the membrane (the project's most accurate model with the
-configured deviations), the HV amplifier (driven by the generator's channel, slew- and
+configured deviations: its state and shape in `membrane_truth.py`, `plant.truth`; its
+failures and ageing here), the HV amplifier (driven by the generator's channel, slew- and
 current-limited, charging and leakage current: `amplifier.HvStage`, `plant.hv`), the
 reservoir on its stage (finite speed, head -> pressure, leaks: `stage.py`, `water_supply.py`)
 and the faults (`faults.py`). Time comes from the bench clock: a VirtualClock
@@ -29,12 +30,13 @@ from dea_bench.core.constants import STANDARD_GRAVITY_M_S2, WATER_DENSITY_KG_M3
 # The frames' shapes (model/fast.py `profile_shape`) need scipy.integrate: loaded with the
 # plant, not at the first frame under its lock.
 from dea_bench.model import neo_hookean  # noqa: F401
-from dea_bench.model.fast import profile_shape, state_scalar
+from dea_bench.model.fast import profile_shape
 from dea_bench.model.membrane import Membrane
 from dea_bench.simulators.amplifier import MAX_SUBSTEP_S, SHORT_RESISTANCE_OHM, HvStage
 from dea_bench.simulators.config import FaultSpec, SimulationConfig
 from dea_bench.simulators.faults import FaultInjector, InstrumentGate
 from dea_bench.simulators.lifetime import LifetimeLaw, damage_threshold
+from dea_bench.simulators.membrane_truth import PROFILE_POINTS, MembraneState, MembraneTruth, true_state
 from dea_bench.simulators.reservoir import DomeVolume
 from dea_bench.simulators.stage import StageKinematics
 from dea_bench.simulators.water_supply import WaterSupply
@@ -50,41 +52,8 @@ BREAKDOWN_SPIKE_S = 1.0  # how long the monitors show the discharge spike
 # An amplifier in "trip" mode switches its HV off this long after its current reaches the
 # limit (its own protection circuit, far faster than any software watchdog).
 OVERCURRENT_TRIP_S = 1e-4
-PROFILE_POINTS = 96  # profile samples from the axis to the clamp, for the camera
-PROFILE_GRID_PA = 5.0  # the frames' shape: solved once per cell of this pressure ...
-PROFILE_NODE_V = 500.0  # ... at voltage nodes this far apart, interpolated between them
-PROFILE_GRID_V = 25.0  # ... (or once per cell of this voltage where a node has no taut state)
-_NO_EQUILIBRIUM = ("beyond_snap_through", "beyond_limit_pressure")
-
-
 # The lifetime's random stream: (seed, this), apart from the plant's noise stream.
 LIFETIME_STREAM = 23
-
-
-@dataclass(frozen=True)
-class MembraneState:
-    """The true membrane at one (pressure, voltage): apex (m), its status and the pole's area stretch."""
-
-    apex_m: float
-    status: str
-    area_stretch: float  # lambda1 * lambda2 at the pole
-
-    @property
-    def exists(self) -> bool:
-        """False beyond snap-through or the limit pressure: no equilibrium, the membrane fails."""
-        return self.status not in _NO_EQUILIBRIUM
-
-
-def true_state(membrane: Membrane, pressure_pa: float, voltage_v: float, water_column: bool = False) -> MembraneState:
-    """Return the true membrane state from the project's default model's table path (the state
-    only, no V_c or warnings: the plant's hot path); with `water_column` the pressure falls
-    with height inside the dome (a water-filled pipe). The frames' profile: `profile_shape`
-    (model/fast.py: one branch integration at the table's pole stretch)."""
-    apex_m, stretch, status = state_scalar(membrane, pressure_pa, voltage_v, water_column)
-    if status in _NO_EQUILIBRIUM or not math.isfinite(apex_m):
-        # No state exists: the plant makes the membrane fail, the numbers are not used.
-        return MembraneState(math.nan, status if status in _NO_EQUILIBRIUM else "beyond_snap_through", 1.0)
-    return MembraneState(apex_m, status, stretch * stretch)
 
 
 @dataclass(frozen=True)
@@ -180,9 +149,7 @@ class Plant:
         # Membrane: "intact", "snapped" (blown out, about to fail) or "ruptured" (gone).
         self._membrane_state = "intact"
         self._pending: list[tuple[float, str]] = []
-        self._truth_key: tuple[float, float] | None = None
-        self._truth: MembraneState | None = None
-        self._shapes: dict[tuple[int, str, int], tuple[np.ndarray, np.ndarray] | None] = {}
+        self.truth = MembraneTruth()  # the membrane's state and shape, cached
         self._settled_state: tuple[object, ...] | None = None  # after an idle step: what it left
         # Reservoir stage, in microsteps; reported = true - offset until homed.
         sim = settings.sim
@@ -492,65 +459,8 @@ class Plant:
 
     # ---- membrane -------------------------------------------------------------------
     def _truth_now(self) -> MembraneState:
-        key = (round(self.pressure_at_membrane_pa(), 6), round(self.hv.v_out, 6))
-        if key != self._truth_key or self._truth is None:
-            self._truth = true_state(self.settings.membrane, key[0], key[1], water_column=self.settings.water_column)
-            self._truth_key = key
-        return self._truth
-
-    def _profile_shape(self) -> tuple[np.ndarray, np.ndarray] | None:
-        """Return (radius_m, deflection / apex) for the present state, or None.
-
-        A shape is one integration of the membrane equations from the pole at the fast
-        path's pole stretch (a few ms; the full solve would search the fold and the limit
-        pressure too, ~1 s). It is solved at voltage nodes PROFILE_NODE_V apart, once per
-        PROFILE_GRID_PA of pressure, and interpolated by the parabola through the two nodes
-        around the state and the node before them (after them at the first cell): 0.010 px
-        at most, a = 16 mm at 1.37 kPa with the water column, 0-3 kV, at 50 um/px (linear
-        between nodes 250 V apart: 0.013 px). A sweep by 100 V to 3 kV solves 7 shapes,
-        not 31. Where a node has no taut state (past the fold) the parabola falls back to
-        the line through the two nodes, and where one of those has none, the state's own
-        cell of PROFILE_GRID_V is solved instead. Each state scales the shape to its exact apex.
-        """
-        p_pa, v_v = self._truth_key or (0.0, 0.0)
-        p_cell = round(p_pa / PROFILE_GRID_PA)
-        below = math.floor(v_v / PROFILE_NODE_V)
-        x = v_v / PROFILE_NODE_V  # in node units
-        on_node = x - below <= 1e-9
-        low = self._shape_at(p_cell, ("node", below))
-        high = low if on_node else self._shape_at(p_cell, ("node", below + 1))
-        if low is None or high is None:
-            return self._shape_at(p_cell, ("cell", round(v_v / PROFILE_GRID_V)), v_v)
-        if on_node:
-            return low
-        third_node = below - 1 if below >= 1 else below + 2
-        third = self._shape_at(p_cell, ("node", third_node))
-        nodes = [(below, low[1]), (below + 1, high[1])] + ([(third_node, third[1])] if third is not None else [])
-        mixed = np.zeros_like(low[1])
-        for i, (node_i, shape_i) in enumerate(nodes):  # Lagrange weights (all on one radius grid)
-            weight = 1.0
-            for j, (node_j, _) in enumerate(nodes):
-                if j != i:
-                    weight *= (x - node_j) / (node_i - node_j)
-            mixed += weight * shape_i
-        return low[0], mixed
-
-    def _shape_at(
-        self, p_cell: int, where: tuple[str, int], voltage_v: float | None = None
-    ) -> tuple[np.ndarray, np.ndarray] | None:
-        """The shape of one node (or cell), solved once, on a uniform radius grid (so two can be mixed)."""
-        key = (p_cell, *where)
-        if key not in self._shapes:
-            m = self.settings.membrane
-            at_v = where[1] * PROFILE_NODE_V if voltage_v is None else voltage_v
-            shape = profile_shape(m, p_cell * PROFILE_GRID_PA, at_v, PROFILE_POINTS, self.settings.water_column)
-            if shape is not None:
-                radius_m = np.linspace(0.0, m.radius_m, PROFILE_POINTS)
-                shape = radius_m, np.interp(radius_m, shape[0], shape[1])
-            if len(self._shapes) >= 512:  # a long run visits many cells: keep memory bounded
-                self._shapes.clear()
-            self._shapes[key] = shape
-        return self._shapes[key]
+        s = self.settings
+        return self.truth.state(s.membrane, s.water_column, self.pressure_at_membrane_pa(), self.hv.v_out)
 
     def pressure_at_membrane_pa(self) -> float:
         """Gauge pressure the membrane sees, Pa (never below 0: suction is not modelled)."""
@@ -672,7 +582,7 @@ class Plant:
                 return None
             state = self._truth_now()
             if self._membrane_state == "intact" and state.exists:
-                shape = self._profile_shape()
+                shape = self.truth.shape(self.settings.membrane, self.settings.water_column)
                 if shape is not None:
                     return shape[0].copy(), shape[1] * state.apex_m
             # Blown out, flat, or no profile from the model: the paper's plate shape, scaled.
