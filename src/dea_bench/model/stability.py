@@ -90,10 +90,12 @@ def _cached(function: Any) -> Any:
 def limit_point(phi2: float, rtol: float = nh.RTOL, water: float = 0.0) -> LimitPoint | None:
     """Return the limit point of the branch at Phi^2 (max of P over l0), or None.
 
-    A coarse scan over the taut l0 range finds the peak's neighbourhood, then a bounded
-    Brent maximisation refines it. With a water column (group `water`) the peak moves
-    only a little from the dry one (second order in the column), so the search starts
-    in a window around the dry peak. None when no taut state exists at this Phi^2.
+    Started from the nearest peak found so far (within _NEAR_PHI2: a fold's search closes
+    in on its Phi^2), two parabolas find it in seven branch states (`_peak_near`). Else a
+    coarse scan over the taut l0 range finds the peak's neighbourhood and a bounded Brent
+    maximisation refines it; with a water column (group `water`) the peak moves only a
+    little from the dry one (second order in the column), so the start is the dry peak and
+    the fallback a window around it. None when no taut state exists at this Phi^2.
     """
     if not (0.0 <= phi2 <= PHI2_CAP):
         return None
