@@ -8,7 +8,7 @@ import pytest
 
 from dea_bench.benchmarks.scenegen import Pinhole, View, make_stage, random_view
 from dea_bench.simulators.uniaxial import render_strip
-from dea_bench.vision import electrode, measure_frame
+from dea_bench.vision import ViewHints, electrode, measure_frame
 from dea_bench.vision.electrode import measure_electrode, measure_electrode_frames
 
 SIZE_PX = (400, 340)
@@ -226,3 +226,46 @@ def test_a_short_electrode_is_measured_where_its_outline_fades_into_the_pipe() -
     assert m.quality == "ok" and m.rim_source == "clear_margin", m.detail
     assert abs(_error_px(m, truth)) < 2.0
     assert abs(m.rim_row_px - truth.rim_row_px) < 1.0
+
+
+# The 'real camera, all together' row's second frame (benchmarks/vision.py): the grease to 75 % of
+# the radius, seen 4.8 deg from below through a distorting, defocused lens. The grease's flanks end
+# 20-30 px above its ring's lower edge, so no footprint is extrapolated and the clear outline is not
+# looked for: with the scale given, that ring was taken as the rim (the apex 55 px low, "ok").
+_SHORT_AND_UNSEEN = View(
+    width_px=1280,
+    height_px=960,
+    pipe_radius_m=0.016,
+    wall_m=0.002430390203514019,
+    span=0.47211871385844606,
+    apex_m=0.008389524837169237,
+    rim_row=0.6597763112236982,
+    centre_col=0.4857885735762826,
+    tilt_rad=0.007961808308712492,
+    cut_line_px=2.2203685071224784,
+    backdrop_grey=189.83438419880912,
+    exposure=0.9041289916347478,
+    dome_grey=29.5860722572998,
+    noise_std=2.4394209868464696,
+    blur_px=0.9632842177284122,
+    jpeg_quality=85,
+    camera="pinhole",
+    elevation_deg=-4.754472889502756,
+    camera_distance_m=0.1777052182971946,
+    k1=-0.06911816686948656,
+    gamma=2.2,
+    defocus_px=2.9342978618908777,
+    electrode=0.7544270910008959,
+    chamfer=0.018283071207190738,
+    streak=108.69624873882857,
+)
+
+
+@pytest.mark.parametrize("scale_given", [False, True])
+def test_a_short_electrode_without_a_footprint_is_flagged_scale_given_or_not(scale_given: bool) -> None:
+    rng = np.random.default_rng(1)
+    image, truth = make_stage(_SHORT_AND_UNSEEN, rng).frame(rng)
+    hints = ViewHints(metres_per_pixel=truth.metres_per_pixel) if scale_given else None
+    m = measure_frame(image, pipe_radius_m=_SHORT_AND_UNSEEN.pipe_radius_m, hints=hints)
+    assert m.quality == "no_rim" and m.apex_deflection_m is None, (m.quality, m.detail)
+    assert "stop short of the clamp" in m.detail

@@ -184,8 +184,12 @@ OK_SHARE_TARGET = 0.85
 
 
 # Rows of the same frames as a REAL_CAMERA row, measured with what the bench file would say:
-# name -> (the row whose frames, the hints). "lens": the true lens, as [camera] fx_px .. k1.
-GIVEN = {"the distortion row, [camera] lens given": ("distortion |k1| <= 0.1, off-centre", "lens")}
+# name -> (the row whose frames, the hints). "lens": the true lens, as [camera] fx_px .. k1;
+# "scale": the true scale (m/px at the pipe axis' depth), as [camera] metres_per_pixel.
+GIVEN = {
+    "the distortion row, [camera] lens given": ("distortion |k1| <= 0.1, off-centre", "lens"),
+    "all together, [camera] metres_per_pixel given": ("real camera, all together", "scale"),
+}
 
 
 def camera_rows(sizes: tuple = CAMERA_SIZES, names: tuple[str, ...] | None = None) -> list[dict[str, Any]]:
@@ -208,11 +212,14 @@ def camera_rows(sizes: tuple = CAMERA_SIZES, names: tuple[str, ...] | None = Non
     return rows
 
 
-def _given_hints(view: Any, given: str | None) -> ViewHints | None:
-    """What the bench file says of `view`: its lens ("lens"; scenegen's r (1 + k1 (r / half
-    diagonal)^2) about the frame's centre, in OpenCV's model), or nothing (None)."""
+def _given_hints(view: Any, truth: Truth, given: str | None) -> ViewHints | None:
+    """What the bench file says of `view` (its frame's `truth`): its lens ("lens"; scenegen's
+    r (1 + k1 (r / half diagonal)^2) about the frame's centre, in OpenCV's model), its scale
+    ("scale": the true m/px at the pipe axis' depth), or nothing (None)."""
     if given is None:
         return None
+    if given == "scale":
+        return ViewHints(metres_per_pixel=truth.metres_per_pixel)
     if given == "lens":
         half_diagonal = math.hypot(view.width_px / 2.0, view.height_px / 2.0)
         return ViewHints(
@@ -233,7 +240,7 @@ def _camera_row(
     for _ in range(count):
         view = real_camera_view(rng, size, settings)
         image, truth = make_stage(view, rng).frame(rng)
-        hints = _given_hints(view, given)
+        hints = _given_hints(view, truth, given)
         start = time.thread_time()
         m = measure_frame(image, pipe_radius_m=view.pipe_radius_m, hints=hints)
         cpu_s += time.thread_time() - start

@@ -32,6 +32,7 @@ from dea_bench.vision.profile import (
     fit_footprint,
     flank_slope,
     foot_band_px,
+    grease_end_px,
     symmetric_profile,
 )
 from dea_bench.vision.result import NO_DOME_PX, ApexBudget, Geometry, ProfileMeasurement, Track, uncertainty_limit_px
@@ -74,6 +75,12 @@ _LOPSIDED_SHARE = 0.01
 _FLAT_ABOVE_RIM_SHARE = 0.05
 # Top edges this close under a cable's band (px, beyond its own blur) are pulled by it: left out.
 _CABLE_MARGIN_PX = 3.0
+# Where a dome stands on the clamp, its flanks' column edges come down to within this of the
+# rim: the edges within 2.5 px of it are not counted (grease_end_px) and the next ones are a
+# px or two apart (4 px), and a blurred kink at the clamp fades the edge over about two of
+# its 10-90 % widths (2.2 at most on frames of domes reaching the clamp under a defocus).
+_FLANK_END_PX = 4.0
+_FLANK_END_PER_WIDTH = 2.5
 
 
 @dataclass(frozen=True)
@@ -304,6 +311,10 @@ def _measure_region(
     if elevation is not None and footprint is not None and elevation.bow_px > 0 and elevation.elevation_rad > 0:
         # (From below the feet are behind the pipe's near wall: the flanks are fitted higher up.)
         footprint = _footprint_seen_from(footprint, u, v, apex, elevation.elevation_rad)
+    if footprint is None and setting.rim_hint is None:
+        short = _flanks_end_above_rim(u, v, apex, edge_width)
+        if short:
+            return replace(base, quality="no_rim", detail=short)
     outlines = None
     if footprint is not None and setting.rim_hint is None:
         slopes = (flank_slope(u, v, apex, True), flank_slope(u, v, apex, False))
@@ -385,6 +396,30 @@ def _measure_region(
 
 
 Edge = tuple[np.ndarray, np.ndarray, np.ndarray]  # the top edge's columns, rows and steps
+
+
+def _flanks_end_above_rim(u: np.ndarray, v: np.ndarray, apex: ApexFit, edge_width_px: float) -> str:
+    """Why the rim found may not be the clamp when no footprint was extrapolated, or "".
+
+    u, v: the top edge in the rim's coordinates (px); edge_width_px: its 10-90 % width. A flank
+    whose column edge ends well above the rim (more than _FLANK_END_PX + _FLANK_END_PER_WIDTH
+    widths) does not stand on it: the grease stops short of the clamp (its ring's lower edge is
+    then the rim found, and the clear membrane's outline going on below it is looked for from
+    the footprint, which is missing), or the foot is hidden. The apex above that rim would be
+    off by the membrane's height at the grease's end (tens of px), so no apex is reported, with
+    or without a scale given. (From below the clamp plane the pipe's near wall hides the foot
+    too: such a frame is flagged as well; nothing in it tells the two apart.)
+    """
+    allowed = _FLANK_END_PX + _FLANK_END_PER_WIDTH * edge_width_px
+    ends = [grease_end_px(u[side], v[side]) for side in (u < apex.u_px, u > apex.u_px)]
+    if max(ends) <= allowed:
+        return ""
+    return (
+        f"the dome's flanks end {ends[0]:.0f} and {ends[1]:.0f} px above the rim found (left, right; more than"
+        f" the {allowed:.0f} px a blurred foot fades over) and no footprint is extrapolated: the grease may stop"
+        " short of the clamp (an electrode short of it), or the foot is hidden; give rim_row_px and"
+        " metres_per_pixel"
+    )
 
 
 def _own_rim(
