@@ -311,7 +311,8 @@ def _measure_region(
     if elevation is not None and footprint is not None and elevation.bow_px > 0 and elevation.elevation_rad > 0:
         # (From below the feet are behind the pipe's near wall: the flanks are fitted higher up.)
         footprint = _footprint_seen_from(footprint, u, v, apex, elevation.elevation_rad)
-    if footprint is None and setting.rim_hint is None:
+    if footprint is None and setting.rim_hint is None and setting.metres_per_pixel is not None:
+        # (Without a scale such a frame has no apex in metres: bad_scale, below.)
         short = _flanks_end_above_rim(u, v, apex, edge_width)
         if short:
             return replace(base, quality="no_rim", detail=short)
@@ -406,9 +407,11 @@ def _flanks_end_above_rim(u: np.ndarray, v: np.ndarray, apex: ApexFit, edge_widt
     widths) does not stand on it: the grease stops short of the clamp (its ring's lower edge is
     then the rim found, and the clear membrane's outline going on below it is looked for from
     the footprint, which is missing), or the foot is hidden. The apex above that rim would be
-    off by the membrane's height at the grease's end (tens of px), so no apex is reported, with
-    or without a scale given. (From below the clamp plane the pipe's near wall hides the foot
-    too: such a frame is flagged as well; nothing in it tells the two apart.)
+    off by the membrane's height at the grease's end (tens of px): with a scale given, no apex
+    is reported (without one the frame has none anyway: bad_scale; a dome reaching the clamp
+    under a wide defocus may end as high and is not called short). (From below the clamp plane
+    the pipe's near wall hides the foot too: such a frame is flagged as well; nothing in it
+    tells the two apart.)
     """
     allowed = _FLANK_END_PX + _FLANK_END_PER_WIDTH * edge_width_px
     ends = [grease_end_px(u[side], v[side]) for side in (u < apex.u_px, u > apex.u_px)]
