@@ -199,7 +199,9 @@ def test_the_bench_files_lens_corrects_the_frames(tmp_path, capsys) -> None:
     assert corrected["quality"] == "ok", corrected["detail"]
     error_px = abs(corrected["apex_deflection_m"] - truth.apex_m) / truth.metres_per_pixel
     assert error_px < 0.5
-    # Uncorrected, the lens makes the dome lopsided (flagged) or its apex measurably off.
+    # Without the lens, the walls bend: flagged, or measured again for the lens they give
+    # (vision/lens_estimate.py), which the result says, and then right too.
     if plain["quality"] == "ok":
-        assert abs(plain["apex_deflection_m"] - truth.apex_m) / truth.metres_per_pixel > error_px + 0.5
+        assert "lens estimated from the pipe's" in plain["detail"], plain["detail"]
+        assert abs(plain["apex_deflection_m"] - truth.apex_m) / truth.metres_per_pixel < 2.0
     assert cv2.imread(str(tmp_path / "overlay.png")).shape == (960, 1280, 3)
