@@ -115,22 +115,11 @@ def limit_point(phi2: float, rtol: float = nh.RTOL, water: float = 0.0) -> Limit
         if dry is None:
             return None
         guess = dry.l0
-    peak = None if guess is None else _peak_near(negative, guess, low, high)
-    found: Any = None if peak is None else _Peak(peak)
-    if found is None and water:
-        dry = limit_point(phi2, rtol)
-        if dry is None:
-            return None
-        left, right = dry.l0 - 0.2 * (dry.l0 - low), min(dry.l0 + 0.5 * (dry.l0 - low), high)
-        found = minimize_scalar(negative, bounds=(left, right), method="bounded", options={"xatol": L0_XATOL})
-        edge = 0.01 * (right - left)
-        if not (left + edge < found.x < right - edge):  # the peak is not in the window: scan
-            found = _scan_peak(negative, low, high)
-    elif found is None:
-        found = _scan_peak(negative, low, high)
-    if found is None:
+    l0 = None if guess is None else _peak_near(negative, guess, low, high)
+    if l0 is None:
+        l0 = _searched_peak(negative, phi2, rtol, water, low, high)
+    if l0 is None:
         return None
-    l0 = float(found.x)
     state = nh.integrate_branch(l0, phi2, water=water, rtol=rtol)
     if state is None:
         return None
@@ -156,13 +145,6 @@ def _nearest_peak(phi2: float, rtol: float, water: float) -> float | None:
         return None
     near_phi2, l0 = min(peaks, key=lambda peak: abs(peak[0] - phi2))
     return l0 if abs(near_phi2 - phi2) <= _NEAR_PHI2 else None
-
-
-@dataclass(frozen=True)
-class _Peak:
-    """A peak's l0, spelt as scipy's result (`.x`) so either search can be used."""
-
-    x: float
 
 
 def _peak_near(negative: Any, guess: float, low: float, high: float) -> float | None:
@@ -193,6 +175,23 @@ def _peak_near(negative: Any, guess: float, low: float, high: float) -> float | 
             return None
         x = vertex
     return x
+
+
+def _searched_peak(negative: Any, phi2: float, rtol: float, water: float, low: float, high: float) -> float | None:
+    """The peak's l0 the long way, or None: with a column a bounded search in a window about
+    the dry peak (None where the dry branch has none), else, or where the peak is not in
+    that window, a scan of the whole taut range."""
+    if water:
+        dry = limit_point(phi2, rtol)
+        if dry is None:
+            return None
+        left, right = dry.l0 - 0.2 * (dry.l0 - low), min(dry.l0 + 0.5 * (dry.l0 - low), high)
+        found = minimize_scalar(negative, bounds=(left, right), method="bounded", options={"xatol": L0_XATOL})
+        edge = 0.01 * (right - left)
+        if left + edge < found.x < right - edge:
+            return float(found.x)
+    found = _scan_peak(negative, low, high)
+    return None if found is None else float(found.x)
 
 
 def _scan_peak(negative: Any, low: float, high: float) -> Any:
