@@ -104,9 +104,11 @@ def test_a_peak_started_from_a_neighbours_is_the_scans_peak_in_a_few_evaluations
 
 
 def test_a_peak_with_no_neighbour_falls_back_to_the_scan(monkeypatch: pytest.MonkeyPatch) -> None:
-    """A start too far off (or none) is the scan's job: the same peak, found the long way."""
+    """A start too far off (or none, and none from the table) is the scan's job: the same
+    peak, found the long way."""
     raw = stability.limit_point.__wrapped__
     monkeypatch.setattr(stability, "_PEAKS", {})
+    monkeypatch.setattr(stability, "_table_peak", lambda phi2: None)
     cold = raw(0.2)
     stability._PEAKS[(nh.RTOL, 0.0)] = [(0.2 + 2.0 * stability._NEAR_PHI2, 1.05)]  # too far to be used
     assert stability._nearest_peak(0.2, nh.RTOL, 0.0) is None
@@ -117,3 +119,48 @@ def test_a_peak_with_no_neighbour_falls_back_to_the_scan(monkeypatch: pytest.Mon
 
 
 _branch_pressure = nh.branch_pressure
+
+
+def _integrations(monkeypatch: pytest.MonkeyPatch) -> list[float]:
+    calls: list[float] = []
+    integrate = nh.integrate_branch
+    monkeypatch.setattr(nh, "integrate_branch", lambda *a, **k: calls.append(a[1]) or integrate(*a, **k))
+    return calls
+
+
+@pytest.mark.parametrize(
+    ("pressure", "water"),
+    [(0.65, 0.0), (0.44, 0.0), (0.44, 0.0283)],
+    ids=["dry, table's fold state", "dry, past the crossover", "9 mm pipe's water column"],
+)
+def test_the_fold_by_newton_from_the_table_is_the_bracketed_search_s_in_a_fraction_of_the_states(
+    pressure: float, water: float, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Newton's method on P_lim(Phi^2) = P, from the fast table's fold, finds the bracketed
+    root's fold to its tolerance (each searched from scratch), in at most a third of the
+    branch integrations (the dry fold at the paper's pressure: 32 against 127)."""
+    for cache in (stability.limit_point, stability.fold_point):
+        monkeypatch.setattr(stability, cache.__name__, stability._cached(cache.__wrapped__))
+    monkeypatch.setattr(stability, "_PEAKS", {})
+    calls = _integrations(monkeypatch)
+    newton = stability._fold_by_newton(pressure, nh.RTOL, water)
+    used = len(calls)
+    assert newton is not None  # the table's start is good enough: no fallback taken
+    stability.limit_point.cache_clear()
+    stability._PEAKS.clear()
+    monkeypatch.setattr(stability, "_fold_by_newton", lambda *a: None)
+    monkeypatch.setattr(stability, "_table_peak", lambda phi2: None)
+    calls.clear()
+    bracketed = stability.fold_point(pressure, nh.RTOL, water)
+    assert bracketed is not None
+    assert newton.phi2 == pytest.approx(bracketed.phi2, rel=1e-12, abs=2e-13)
+    assert newton.pressure == pytest.approx(pressure, rel=1e-11)
+    assert used <= len(calls) / 3
+
+
+def test_a_fold_the_table_does_not_start_is_the_bracketed_search_s(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Without the table (while it is being built) the fold is found the bracketed way."""
+    monkeypatch.setattr(stability, "_table", lambda: None)
+    assert stability._fold_by_newton(0.44, nh.RTOL, 0.0) is None
+    point = stability.fold_point.__wrapped__(0.44, nh.RTOL, 0.0)
+    assert point is not None and point.pressure == pytest.approx(0.44, rel=1e-11)

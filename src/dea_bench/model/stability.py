@@ -46,6 +46,9 @@ PHI2_CAP = MAX_PHI2 * (1.0 - 1e-3)
 UPPER_L0 = 5.0  # the scan's upper end at Phi^2 = 0 (P(l0) peaks near l0 = 2.3)
 SCAN_POINTS = 14
 L0_XATOL = 1e-7  # the peak value is quadratic in this error: P_lim to ~1e-13
+FOLD_STEPS = 8  # Newton steps on the fold from the table's (`_fold_by_newton`)
+FOLD_XTOL = 1e-13  # on Phi^2_c, as the bracketed root's
+SLOPE_STEP = 1e-6  # of Phi^2, for dP/dPhi^2 at the peak: its error ~1e-6 of the slope
 
 
 @dataclass(frozen=True)
@@ -97,6 +100,11 @@ def limit_point(phi2: float, rtol: float = nh.RTOL, water: float = 0.0) -> Limit
     little from the dry one (second order in the column), so the start is the dry peak and
     the fallback a window around it. None when no taut state exists at this Phi^2.
     """
+    return _limit_point(phi2, rtol, water)
+
+
+def _limit_point(phi2: float, rtol: float, water: float, start: float | None = None) -> LimitPoint | None:
+    """`limit_point`, its parabolas started from `start` (an l0 near the peak) when given."""
     if not (0.0 <= phi2 <= PHI2_CAP):
         return None
     low = nh.tension_free_stretch(phi2)
@@ -109,7 +117,9 @@ def limit_point(phi2: float, rtol: float = nh.RTOL, water: float = 0.0) -> Limit
         p = pressure_at(l0)
         return -p if math.isfinite(p) else 0.0  # NaN guard: no state is never the peak
 
-    guess = _nearest_peak(phi2, rtol, water)
+    guess = start if start is not None else _nearest_peak(phi2, rtol, water)
+    if guess is None:
+        guess = _table_peak(phi2)
     if guess is None and water:
         dry = limit_point(phi2, rtol)
         if dry is None:
@@ -238,6 +248,9 @@ def fold_point(pressure: float, rtol: float = nh.RTOL, water: float = 0.0) -> Li
     maximisation along the branch. With a water column the bracket starts at the dry
     fold (the column raises P_lim, so the fold lies above it) and steps up.
     """
+    point = _fold_by_newton(pressure, rtol, water) if pressure > 0.0 else None
+    if point is not None:
+        return point
     top = unloaded_limit(water).pressure
     if not (0.0 < pressure < top):
         return None
@@ -265,6 +278,84 @@ def fold_point(pressure: float, rtol: float = nh.RTOL, water: float = 0.0) -> Li
         hi = PHI2_CAP
     phi2 = brentq(residual, lo, hi, xtol=1e-13)
     return limit_point(phi2, rtol, water)
+
+
+def _fold_by_newton(pressure: float, rtol: float, water: float) -> LimitPoint | None:
+    """The fold at P by Newton's method on P_lim(Phi^2) = P from the fast table's fold, or None.
+
+    The slope is the branch's dP/dPhi^2 at the peak's l0 (the envelope theorem: dP/dl0 = 0
+    there): one branch state per step besides the peak's seven, and each peak started from
+    the last. None, for the bracketed search instead, without the table, where a step leaves
+    the bracket its residuals have set, a peak is missing or the steps do not settle. (Where
+    P_lim(Phi^2) = P is met, P is below P_lim(0): P_lim falls with Phi^2.)
+    """
+    start = _table_fold(pressure, water)
+    if start is None:
+        return None
+    phi2, l0 = start
+    point = _limit_point(phi2, rtol, water, l0)
+    low, high = 0.0, PHI2_CAP
+    for _ in range(FOLD_STEPS):
+        if point is None:
+            return None
+        residual = point.pressure - pressure
+        low, high = (phi2, high) if residual > 0.0 else (low, phi2)
+        below = nh.branch_pressure(point.l0, phi2 - SLOPE_STEP, water=water, rtol=rtol)
+        slope = (point.pressure - below) / SLOPE_STEP
+        if not slope < 0.0:
+            return None
+        step = -residual / slope
+        if abs(step) <= FOLD_XTOL:
+            return point
+        phi2 += step
+        if not low < phi2 < high:
+            return None
+        point = limit_point(phi2, rtol, water)
+    return None
+
+
+def _table() -> Any:
+    """The fast table (model/fast.py) for the searches' starts, or None (while it is being built)."""
+    from dea_bench.model.fast import load_table
+
+    try:
+        return load_table()
+    except OSError:
+        return None
+
+
+def _table_fold(pressure: float, water: float) -> tuple[float, float | None] | None:
+    """(Phi^2, l0) to start the fold at P from: the fast table's fold (with the column, its
+    fold) and the dry peak's l0 there (`_table_peak`), or None (no table, or no fold in it
+    below the top 1 %, where the branch is slow to integrate and the bracketed search caps it)."""
+    table = _table()
+    if table is None:
+        return None
+    if water:
+        from dea_bench.model.water import water_fold
+
+        phi2 = water_fold(table, pressure, water)
+        dry = table.limit.scalar(phi2) if 0.0 < phi2 < table.phi2_cap else math.nan
+    else:
+        dry = pressure
+        phi2 = table.evaluate_scalar(pressure, 0.0)[3] if 0.0 < pressure < table.p_top else math.nan
+    if not (0.0 < phi2 < MAX_PHI2 * (1.0 - 1e-2) and 0.0 < dry < table.p_top):
+        return None
+    return phi2, _table_peak(phi2)
+
+
+def _table_peak(phi2: float) -> float | None:
+    """The l0 of the dry peak at Phi^2 by the fast table, to start the parabolas from: the
+    table's fold state at P_lim(Phi^2). None without the table, and above the crossover
+    (P_lim < P*), where the table holds taut states up to the wrinkling boundary only (its
+    fold states' line or parabola extrapolated there is 5-100 % of the gap l0 - low off)."""
+    table = _table()
+    if table is None or not 0.0 <= phi2 < table.phi2_cap:
+        return None
+    limit = min(table.limit.scalar(phi2), table.p_top * (1.0 - 1e-12))
+    if not table.p_star <= limit:
+        return None
+    return float(table.evaluate_scalar(limit, phi2)[1])
 
 
 def snap_through_voltage(membrane: Membrane, pressure_pa: Any, *, water_column: bool = False) -> Any:
