@@ -164,3 +164,29 @@ def test_a_fold_the_table_does_not_start_is_the_bracketed_search_s(monkeypatch: 
     assert stability._fold_by_newton(0.44, nh.RTOL, 0.0) is None
     point = stability.fold_point.__wrapped__(0.44, nh.RTOL, 0.0)
     assert point is not None and point.pressure == pytest.approx(0.44, rel=1e-11)
+
+
+@pytest.mark.parametrize(
+    ("pressure", "phi2_max", "water"),
+    [(0.2, 0.3, 0.0), (0.46286, 0.30964, 0.179)],
+    ids=["dry", "16 mm pipe, 50 um, 405 Pa, 3 kV with its column"],
+)
+def test_the_wrinkling_boundary_by_newton_is_the_nested_search_s_in_a_fraction_of_the_states(
+    pressure: float, phi2_max: float, water: float, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Newton's method in (l0, Phi^2) from the table's boundary finds the nested bracketed
+    search's boundary state (P to its tolerance, a zero hoop tension), in at most a fifth of
+    the branch integrations (with the 16 mm pipe's column: 12 against 88)."""
+    calls = _integrations(monkeypatch)
+    newton = stability._wrinkle_by_newton(pressure, phi2_max, nh.RTOL, water)
+    used = len(calls)
+    assert newton is not None
+    monkeypatch.setattr(stability, "_wrinkle_by_newton", lambda *a: None)
+    calls.clear()
+    nested = stability.wrinkle_boundary(pressure, phi2_max, nh.RTOL, water=water)
+    assert nested is not None
+    assert newton.phi2 == pytest.approx(nested.phi2, rel=3e-9)
+    assert newton.l0 == pytest.approx(nested.l0, rel=1e-9)
+    assert newton.pressure == pytest.approx(pressure, rel=1e-9)
+    assert abs(newton.hoop_clamp) < 1e-9
+    assert used <= len(calls) / 5

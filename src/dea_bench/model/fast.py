@@ -220,6 +220,14 @@ class Table:
         s = 1.0 - taut / boundary * (1.0 + q_wr) / (1.0 + q) if boundary > 0.0 else 1.0
         return self.kappa_b.scalar(x, min(max(s, 0.0), 1.0))
 
+    def wrinkle_scalar(self, pressure: float) -> float:
+        """Return the wrinkling boundary Phi^2_wr(P) for 0 < P < P* (NaN elsewhere)."""
+        if not 0.0 < pressure < self.p_star:
+            return math.nan
+        p13 = pressure**_THIRD
+        x = 1.0 - math.sqrt(max(1.0 - p13 / self.p_star**_THIRD, 0.0))
+        return float(self.wrinkle_b.scalar(x)) * p13 * p13
+
     def evaluate_scalar(self, pressure: float, phi2: float) -> tuple[float, float, str, float, float]:
         """Return what `evaluate` does for one (P, Phi^2), in plain floats (the hot path)."""
         limit = self.limit.scalar(phi2) if phi2 <= self.phi2_cap else 0.0

@@ -488,6 +488,7 @@ def wrinkle_pressure_group(phi2: float, rtol: float = nh.RTOL, water: float = 0.
 
 
 BOUNDARY_RTOL = 1e-9  # on Phi^2_wr^(3/2) at fixed P: the ODE tolerance makes P_wr noisy below it
+WRINKLE_STEPS = 8  # Newton steps on the boundary from the table's (`_wrinkle_by_newton`)
 
 
 def wrinkle_boundary(
@@ -506,6 +507,9 @@ def wrinkle_boundary(
     wrinkled, P_wr = NaN, which counts as above). `known`: the boundary state at
     phi2_max if the caller has it (saves one search).
     """
+    found = _wrinkle_by_newton(pressure, phi2_max, rtol, water)
+    if found is not None:
+        return found
     top = phi2_max
     s_top = top**1.5
     nearest: list[Any] = [math.inf, None]  # |P_wr - P| and the state, closest so far
@@ -541,6 +545,70 @@ def wrinkle_boundary(
     # s ~ P: a relative tolerance only, at the ODE's own noise in P_wr (~1e-9)
     brentq(residual, low, high, xtol=1e-300, rtol=BOUNDARY_RTOL, maxiter=200)
     return nearest[1]
+
+
+def _wrinkle_by_newton(pressure: float, phi2_max: float, rtol: float, water: float) -> nh.BranchState | None:
+    """The wrinkling boundary's state at P by Newton's method in (l0, Phi^2) on P(l0, Phi^2) = P
+    and a zero hoop tension at the clamp, from the fast table's boundary; or None (no table
+    or no boundary in it, a step that leaves the taut range or Phi^2 <= phi2_max, a state
+    past the limit point, steps that do not settle), for the nested bracketed search.
+
+    Three branch states a step (forward differences 1e-7 of the gap and of Phi^2: the
+    slopes to ~1e-4, well within what Newton's steps need), where the nested search takes a
+    dozen per trial Phi^2. Settled when a step moves Phi^2 by less than BOUNDARY_RTOL of it
+    and l0 by less than BOUNDARY_RTOL of its gap: the state is the bracketed search's to
+    its own tolerance.
+    """
+    start = _table_wrinkle(pressure, water)
+    if start is None:
+        return None
+    phi2, l0 = start
+    for _ in range(WRINKLE_STEPS):
+        base = nh.tension_free_stretch(phi2) if 0.0 < phi2 <= phi2_max else math.nan
+        if not l0 > base:  # (NaN: Phi^2 left its range)
+            return None
+        d_l0, d_phi2 = 1e-7 * (l0 - base), 1e-7 * phi2
+        states = [
+            nh.integrate_branch(x, f, water=water, rtol=rtol)
+            for x, f in ((l0, phi2), (l0 + d_l0, phi2), (l0, phi2 - d_phi2))
+        ]
+        if any(state is None for state in states):
+            return None
+        state, along, across = states
+        assert state is not None and along is not None and across is not None
+        jacobian = np.array(
+            [
+                [(along.pressure - state.pressure) / d_l0, (state.pressure - across.pressure) / d_phi2],
+                [(along.hoop_clamp - state.hoop_clamp) / d_l0, (state.hoop_clamp - across.hoop_clamp) / d_phi2],
+            ]
+        )
+        if not jacobian[0, 0] > 0.0 or np.linalg.det(jacobian) == 0.0:  # past the limit point (or singular)
+            return None
+        step_l0, step_phi2 = np.linalg.solve(jacobian, [state.pressure - pressure, state.hoop_clamp])
+        if abs(step_phi2) <= BOUNDARY_RTOL * phi2 and abs(step_l0) <= BOUNDARY_RTOL * (l0 - base):
+            return state
+        l0, phi2 = l0 - float(step_l0), phi2 - float(step_phi2)
+    return None
+
+
+def _table_wrinkle(pressure: float, water: float) -> tuple[float, float] | None:
+    """(Phi^2, l0) of the wrinkling boundary at P by the fast table (with the column: the dry
+    table's at the effective pressure, `water.effective_pressure`, a short fixed point), or
+    None (no table, or P not below the crossover P*, where the boundary is)."""
+    table = _table()
+    if table is None or not 0.0 < pressure < table.p_star:
+        return None
+    p_eff = pressure
+    phi2 = table.wrinkle_scalar(p_eff)
+    if water:
+        from dea_bench.model.water import effective_pressure
+
+        for _ in range(4):
+            p_eff = effective_pressure(table, pressure, phi2, water)[0]
+            phi2 = table.wrinkle_scalar(p_eff)
+    if not 0.0 < phi2 < PHI2_CAP:
+        return None
+    return phi2, float(table.evaluate_scalar(p_eff, phi2)[1])
 
 
 @_cached
