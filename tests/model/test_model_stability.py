@@ -190,3 +190,35 @@ def test_the_wrinkling_boundary_by_newton_is_the_nested_search_s_in_a_fraction_o
     assert newton.pressure == pytest.approx(pressure, rel=1e-9)
     assert abs(newton.hoop_clamp) < 1e-9
     assert used <= len(calls) / 5
+
+
+def test_root_near_is_a_root_within_its_range_or_none() -> None:
+    """Secant steps from a start find a rising function's root to the tolerance; a step out
+    of (low, high), or a start outside it, is None: the caller's bracketed search instead."""
+    root = stability._root_near(lambda x: x**3 - 2.0, 1.2, 1e-3, 1.0, 2.0, 1e-13)
+    assert root == pytest.approx(2.0 ** (1.0 / 3.0), abs=1e-12)
+    assert stability._root_near(lambda x: math.atan(x - 5.0), 1.5, 1e-3, 1.0, 2.0, 1e-13) is None
+    assert stability._root_near(lambda x: x - 1.5, 2.5, 1e-3, 1.0, 2.0, 1e-13) is None
+
+
+@pytest.mark.parametrize("phi2", [0.009, 0.2])
+def test_a_water_state_started_from_the_table_is_the_bracketed_roots_in_fewer_states(
+    phi2: float, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The taut state with the 16 mm pipe's column (1370 Pa), its wrinkling boundary and pole
+    stretch each by secant steps from the fast table's states: the bracketed roots' state
+    (to their tolerance) in fewer branch integrations."""
+    pressure, water = 0.822, 0.09397
+    stability.limit_point(phi2, nh.RTOL, water)  # shared by both solves: not counted
+    calls = _integrations(monkeypatch)
+    started = stability.equilibrium(pressure, phi2, water=water)
+    used = len(calls)
+    monkeypatch.setattr(stability, "_root_near", lambda *a: None)
+    stability.taut_boundary.cache_clear()
+    calls.clear()
+    bracketed = stability.equilibrium(pressure, phi2, water=water)
+    assert started.status == bracketed.status == OK
+    assert started.state is not None and bracketed.state is not None
+    assert started.state.l0 == pytest.approx(bracketed.state.l0, rel=1e-12)
+    assert started.state.apex == pytest.approx(bracketed.state.apex, rel=1e-10)
+    assert used <= 0.75 * len(calls)

@@ -430,6 +430,18 @@ def wrinkle_state(
     """
     base = nh.tension_free_stretch(phi2)
     top = _upper_l0(phi2)
+    guess = _table_boundary(phi2) if upper_l0 is not None else None
+    if guess is not None:  # secant steps from the table's boundary state, within (base, upper_l0)
+        found = _root_near(
+            lambda x: _hoop(x, phi2, rtol, water)[0],
+            guess,
+            1e-3 * (guess - base),
+            base,
+            upper_l0,
+            nh.stretch_xtol(base),
+        )
+        if found is not None:
+            return nh.integrate_branch(found, phi2, water=water, rtol=rtol)
     # at small Phi^2 the zero sits at l0 - base ~ 0.23 Phi^2 (the small-strain limit):
     # start one step above it rather than step down from far away
     gap = min(0.25 * (4.0 ** (1.0 / 6.0) - base), phi2)
@@ -463,6 +475,54 @@ def wrinkle_state(
     return state
 
 
+def _root_near(function: Any, guess: float, width: float, low: float, high: float, xtol: float) -> float | None:
+    """The root of the rising `function` in (low, high) by secant steps from `guess` and
+    `guess + width`, finished by a bracketed root on the bracket they found; None where a
+    step leaves (low, high) or no bracket is found (the caller's own search instead).
+
+    From a start ~1e-3 of the gap off (the fast table's state), four or five branch states
+    where the bracketed root over the whole range takes a dozen.
+    """
+    x0, x1 = guess, guess + width
+    if not (low < x0 < high and low < x1 < high):
+        return None
+    f0, f1 = float(function(x0)), float(function(x1))
+    below, above = -math.inf, math.inf  # the largest x seen with f < 0, the smallest with f > 0
+    for _ in range(ROOT_STEPS):
+        for x, f in ((x0, f0), (x1, f1)):
+            if f == 0.0:
+                return x
+            if f < 0.0:
+                below = max(below, x)
+            else:
+                above = min(above, x)
+        if f1 == f0 or not (math.isfinite(f0) and math.isfinite(f1)):
+            break
+        x2 = x1 - f1 * (x1 - x0) / (f1 - f0)
+        if abs(x2 - x1) <= xtol:
+            return x2
+        if not low < x2 < high:
+            return None
+        x0, f0, x1, f1 = x1, f1, x2, float(function(x2))
+    if not (math.isfinite(below) and math.isfinite(above) and below < above):
+        return None
+    return float(brentq(function, below, above, xtol=xtol, maxiter=200))
+
+
+def _table_boundary(phi2: float) -> float | None:
+    """The l0 of the dry wrinkling boundary at Phi^2 by the fast table (with a column, its
+    boundary's l0 is the dry one's at the effective pressure, ~1e-3 off): a start, or None
+    (no table, or no boundary at this Phi^2 below the crossover)."""
+    table = _table()
+    if table is None or not phi2 > 0.0:
+        return None
+    top = table.p_star * (1.0 - 1e-12)
+    if not phi2 < table.wrinkle_scalar(top):
+        return None
+    pressure = brentq(lambda p: table.wrinkle_scalar(p) - phi2, 1e-12 * top, top, xtol=1e-15, rtol=1e-13)
+    return float(table.evaluate_scalar(pressure, phi2)[1])
+
+
 @_cached
 def taut_boundary(phi2: float, rtol: float = nh.RTOL, water: float = 0.0) -> nh.BranchState | None:
     """Return the wrinkling state on the stable branch at Phi^2 > 0 (cached), or None.
@@ -489,6 +549,7 @@ def wrinkle_pressure_group(phi2: float, rtol: float = nh.RTOL, water: float = 0.
 
 BOUNDARY_RTOL = 1e-9  # on Phi^2_wr^(3/2) at fixed P: the ODE tolerance makes P_wr noisy below it
 WRINKLE_STEPS = 8  # Newton steps on the boundary from the table's (`_wrinkle_by_newton`)
+ROOT_STEPS = 8  # secant steps from a table's start (`_root_near`), then the bracket they found
 
 
 def wrinkle_boundary(
@@ -873,8 +934,28 @@ def _solve_water(
         return p - pressure if math.isfinite(p) else -pressure
 
     low = boundary.l0
-    l0 = brentq(progress.bracket(residual), low, limit.l0, xtol=nh.stretch_xtol(low), maxiter=200)
+    guess = _table_water_l0(pressure, phi2, water)
+    near = None
+    if guess is not None:  # secant steps from the fast path's state, within the bracket
+        near = _root_near(residual, guess, 1e-3 * (guess - low), low, limit.l0, nh.stretch_xtol(low))
+    l0 = (
+        near
+        if near is not None
+        else brentq(progress.bracket(residual), low, limit.l0, xtol=nh.stretch_xtol(low), maxiter=200)
+    )
     return _finish(pressure, integrate(l0, phi2), None, limit)
+
+
+def _table_water_l0(pressure: float, phi2: float, water: float) -> float | None:
+    """The fast path's pole stretch with the column at (P, Phi^2) (the dry table's at the
+    effective pressure, ~1e-3 off the column's own): a start, or None (no table)."""
+    table = _table()
+    if table is None:
+        return None
+    from dea_bench.model.water import evaluate_water_scalar
+
+    l0 = evaluate_water_scalar(table, pressure, phi2, water, with_fold=False)[1]
+    return l0 if math.isfinite(l0) and l0 > 1.0 else None
 
 
 _UNRESOLVED = (
