@@ -431,7 +431,9 @@ def wrinkle_state(
     base = nh.tension_free_stretch(phi2)
     top = _upper_l0(phi2)
     guess = _table_boundary(phi2) if upper_l0 is not None else None
-    if guess is not None:  # secant steps from the table's boundary state, within (base, upper_l0)
+    if (
+        guess is not None and upper_l0 is not None
+    ):  # secant steps from the table's boundary state, within (base, upper_l0)
         found = _root_near(
             lambda x: _hoop(x, phi2, rtol, water)[0],
             guess,
