@@ -9,7 +9,9 @@ Times: one scalar call through `dea_bench.model.predict` (median of repeats), an
 vectorised call over 10^5 inputs divided by 10^5 (the full solve loops, so it is timed
 on a few inputs with fresh pressures, none cached). Start-up: `dea-bench predict` on the
 default model in a fresh interpreter, against `python -c "import numpy"` (the floor of
-any answer computed with numpy), medians of interleaved runs.
+any answer computed with numpy), medians of interleaved runs. Last, the full solve with
+the water column from cold caches: V_c and one 3 kV state, CPU s and ODE right-hand-side
+evaluations (the deterministic count, model/budget.py), and the fast path's error there.
 """
 
 from __future__ import annotations
@@ -25,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from dea_bench.model import Membrane, predict
+from dea_bench.model import Membrane, budget, predict, stability
 from dea_bench.model.stability import snap_through_voltage
 
 log = logging.getLogger(__name__)
@@ -224,6 +226,64 @@ def _cases_table(points: list[dict[str, Any]]) -> list[list[str]]:
     return out
 
 
+# The full solve with the water column, from cold caches: the paper's pipes at 1.37 kPa, and
+# a thin membrane at a low head, wrinkled at 3 kV (the issue's hard case).
+WATER_CASES = ((0.009, 100e-6, 1370.0), (0.012, 100e-6, 1370.0), (0.016, 100e-6, 1370.0), (0.016, 50e-6, 405.0))
+WATER_VOLTAGE_V = 3000.0
+
+
+def water_rows() -> list[dict[str, Any]]:
+    """Per WATER_CASES: V_c with the column (CPU s, ODE right-hand-side evaluations) from cold
+    caches, then one state at WATER_VOLTAGE_V (the same), and the fast path's apex against it."""
+    rows = []
+    for radius_m, thickness_m, pressure_pa in WATER_CASES:
+        membrane = Membrane(radius_m=radius_m, thickness_m=thickness_m, youngs_modulus_pa=MODULUS_PA)
+        stability.clear_caches()
+        with budget.limit(10**12) as fold_cost:
+            start = time.process_time()
+            v_c = float(snap_through_voltage(membrane, pressure_pa, water_column=True))
+            fold_s = time.process_time() - start
+        with budget.limit(10**12) as state_cost:
+            start = time.process_time()
+            full = predict(membrane, pressure_pa, WATER_VOLTAGE_V, model="neo-hookean-full", water_column=True)
+            state_s = time.process_time() - start
+        fast = predict(membrane, pressure_pa, WATER_VOLTAGE_V, model="neo-hookean", water_column=True)
+        rows.append(
+            {
+                "radius_m": radius_m,
+                "thickness_m": thickness_m,
+                "pressure_pa": pressure_pa,
+                "snap_through_voltage_v": v_c,
+                "snap_through_cpu_s": fold_s,
+                "snap_through_rhs_evaluations": fold_cost.used,
+                "state_status": str(full.status),
+                "state_cpu_s": state_s,
+                "state_rhs_evaluations": state_cost.used,
+                "fast_status": str(fast.status),
+                "fast_rel_error": float(fast.apex_deflection_m / full.apex_deflection_m - 1.0),
+            }
+        )
+    return rows
+
+
+def _water_table(rows: list[dict[str, Any]]) -> list[list[str]]:
+    return [
+        [
+            f"{r['radius_m'] * 1e3:g}",
+            f"{r['thickness_m'] * 1e6:g}",
+            f"{r['pressure_pa']:g}",
+            f"{r['snap_through_voltage_v'] / 1e3:.4f}",
+            f"{r['snap_through_cpu_s']:.2f}",
+            f"{r['snap_through_rhs_evaluations']:,}",
+            r["state_status"],
+            f"{r['state_cpu_s']:.2f}",
+            f"{r['state_rhs_evaluations']:,}",
+            f"{r['fast_rel_error']:+.2e} ({r['fast_status']})",
+        ]
+        for r in rows
+    ]
+
+
 def startup_seconds(runs: int = STARTUP_RUNS) -> tuple[float, float]:
     """Return the median wall times, s, of `dea-bench predict` and of `python -c "import numpy"`."""
     predict_argv = [sys.executable, "-m", "dea_bench", *PREDICT_ARGV, "--voltage", "3kV"]
@@ -279,6 +339,23 @@ def main(json_output: bool, out_dir: Path) -> int:
         "V_c kV",
     ]
     _print_table("Paper cases: apex deflection (mm)", cases_header, _cases_table(points))
+    water_header = [
+        "a mm",
+        "t um",
+        "p Pa",
+        "V_c kV",
+        "V_c CPU s",
+        "V_c ODE evals",
+        f"{WATER_VOLTAGE_V / 1e3:g} kV state",
+        "CPU s",
+        "ODE evals",
+        "fast path's apex error",
+    ]
+    _print_table(
+        "neo-hookean-full with the water column, cold caches (V_c, then one state)",
+        water_header,
+        _water_table(water_rows()),
+    )
     predict_s, numpy_s = startup_seconds()
     verdict = "met" if predict_s < STARTUP_TARGET_S else "NOT met"
     print(

@@ -386,6 +386,13 @@ def limit_pressure(membrane: Membrane, voltage_v: Any, *, water_column: bool = F
     return float(out[0]) if voltages.ndim == 0 else out.reshape(voltages.shape)
 
 
+def clear_caches() -> None:
+    """Forget every limit point, fold, boundary and peak found so far (a fresh solve, timed)."""
+    for cached in (limit_point, fold_point, taut_boundary, unloaded_stretch, unloaded_limit):
+        cached.cache_clear()
+    _PEAKS.clear()
+
+
 def _water_group(membrane: Membrane, water_column: bool) -> float:
     return water_group(membrane) if water_column else 0.0
 
