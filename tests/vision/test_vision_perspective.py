@@ -168,3 +168,27 @@ def test_an_apex_too_uncertain_for_ok_says_which_hint_would_settle_it() -> None:
     given = measure_frame(image, pipe_radius_m=view.pipe_radius_m, hints=hints)
     assert given.quality == "ok", given.detail
     assert abs(given.apex_deflection_m - truth.apex_m) / truth.metres_per_pixel < 2.0
+
+
+def _error_px(m, truth) -> float:
+    return (m.apex_deflection_m - truth.apex_m) / truth.metres_per_pixel
+
+
+@pytest.mark.parametrize("elevation_deg, seed", [(-2.5, 11), (-2.5, 12), (-2.5, 13), (-4.8, 13)])
+def test_from_below_the_clamp_lines_model_error_is_in_the_apex_budget(elevation_deg: float, seed: int) -> None:
+    """From below, the foot is seen through the bore's water and the clamp line through it
+    comes out ~0.8 px high (perspective.CLAMP_FLOOR_BELOW_PX): with the scale and the camera's
+    distance given, the apex's error is within its stated uncertainty (the fit's statistics
+    alone said 0.1 px), and with the scale alone, a frame that would be 2.6 px off is no ok."""
+    view, image, truth = _frame(elevation_deg, seed, camera_distance_m=0.39)
+    known = ViewHints(metres_per_pixel=truth.metres_per_pixel, distance_m=0.39)
+    m = measure_frame(image, pipe_radius_m=view.pipe_radius_m, hints=known)
+    assert m.quality == "ok" and m.elevation_rad is not None and m.elevation_rad < 0, m.detail
+    assert abs(_error_px(m, truth)) <= 1.5 * m.apex_uncertainty_px
+    scale_only = measure_frame(
+        image, pipe_radius_m=view.pipe_radius_m, hints=ViewHints(metres_per_pixel=truth.metres_per_pixel)
+    )
+    if scale_only.quality == "ok":
+        assert abs(_error_px(scale_only, truth)) <= max(2.0, 0.01 * truth.apex_px)
+    if elevation_deg < -4.0:
+        assert scale_only.quality == "uncertain" and "distance" in scale_only.detail, scale_only.detail

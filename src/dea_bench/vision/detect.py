@@ -510,6 +510,9 @@ def _check_hint(
     delta = np.asarray(hint.row_at(at), dtype=np.float64) - np.asarray(rim.row_at(at), dtype=np.float64)
     width = feet[1] - feet[0]
     sigma = max(rim.std_at(float(x)) for x in at)
+    # The clamp line's model floor is a bias of the frame's own line, not noise: once, not thrice.
+    floor = elevation.clamp_floor_px if elevation is not None and rim is elevation.clamp else 0.0
+    sigma = math.sqrt(max(sigma * sigma - floor * floor, 0.0))
     if method == "foot":
         unknown = max(1.5, 0.003 * width)
     elif elevation is not None:
@@ -519,7 +522,7 @@ def _check_hint(
         )
     else:
         unknown = 0.0
-    allowed = 3.0 * sigma + max(unknown, 1.0)
+    allowed = 3.0 * sigma + floor + max(unknown, 1.0)
     if float(np.max(np.abs(delta))) <= allowed:
         return elevation
     x_mid = float(at[1]) + setting.offset_px[0]

@@ -41,6 +41,17 @@ from dea_bench.vision.rim import RimLine
 _SPAN = 0.9  # the lower edge is measured over this share of the footprint
 _COLUMNS = 160
 _MIN_BOW_PX = 0.5  # a lower edge bowing less than this is straight: a level camera
+# The foot's ellipse's model errors, px, measured on the generator's frames of known elevation
+# (the elevation, chamfer, cut-face and roll rows of `dea-bench benchmark vision`, |e| 0.3-6.4
+# deg; three outliers with a bow 1.5-8 px off left out): the bow's rms error 0.23 px from above
+# (30 frames) and 0.66 px from below (8 frames, where the lower edge is seen through the bore's
+# water: all too deep, mean -0.56 px, which no model here takes off); and the apex's rms error
+# with the scale and the camera's distance given, which is the clamp line's: 0.43 px from
+# above, 0.82 px from below (all too high, mean +0.79 px).
+BOW_FLOOR_PX = 0.23
+BOW_FLOOR_BELOW_PX = 0.66
+CLAMP_FLOOR_PX = 0.43
+CLAMP_FLOOR_BELOW_PX = 0.82
 _DEFAULT_DISTANCE_RANGE_M = (0.12, 0.6)  # a bench camera's distance to the pipe when not given
 
 
@@ -56,6 +67,7 @@ class Elevation:
     residual_px: float
     points: int
     centre_px: float = 0.0  # xc
+    clamp_floor_px: float = 0.0  # the model floor in the clamp line's row std (CLAMP_FLOOR_PX)
 
     def lower_edge(self, x_px: np.ndarray) -> np.ndarray:
         """The fitted lower edge's row at columns x_px (nan beyond its ends)."""
@@ -262,6 +274,12 @@ def estimate(
     c_std = math.sqrt(max(float(cov[2, 2]), 0.0))
     if not (abs(c) > max(_MIN_BOW_PX, 3.0 * c_std)):
         return None
+    # The fit's statistics say the bow to 0.01-0.05 px and the clamp line's row to ~0.1 px,
+    # but the lower edge is no exact ellipse (the perspective, the blur, from below the water's
+    # refraction): each carries its model floor too (measured, see the constants).
+    below = c < 0
+    c_std = math.hypot(c_std, BOW_FLOOR_BELOW_PX if below else BOW_FLOOR_PX)
+    clamp_floor = CLAMP_FLOOR_BELOW_PX if below else CLAMP_FLOOR_PX
     sin_e = max(-0.5, min(0.5, c / a_half))
     elevation = math.asin(sin_e)
     elevation_std = c_std / (a_half * math.cos(elevation))
@@ -269,11 +287,11 @@ def estimate(
         centre,
         y0,
         s,
-        math.sqrt(max(float(cov[0, 0]), 0.0)),
+        math.hypot(math.sqrt(max(float(cov[0, 0]), 0.0)), clamp_floor),
         math.sqrt(max(float(cov[1, 1]), 0.0)),
         int(np.count_nonzero(keep)),
     )
-    return Elevation(elevation, elevation_std, clamp, c, a_half, rms, int(np.count_nonzero(keep)), centre)
+    return Elevation(elevation, elevation_std, clamp, c, a_half, rms, int(np.count_nonzero(keep)), centre, clamp_floor)
 
 
 def apex_from_silhouette(top_px: float, curvature_per_px: float, elevation_rad: float) -> float:
