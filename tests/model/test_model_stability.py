@@ -222,3 +222,21 @@ def test_a_water_state_started_from_the_table_is_the_bracketed_roots_in_fewer_st
     assert started.state.l0 == pytest.approx(bracketed.state.l0, rel=1e-12)
     assert started.state.apex == pytest.approx(bracketed.state.apex, rel=1e-10)
     assert used <= 0.75 * len(calls)
+
+
+@pytest.mark.parametrize("phi2", [0.05, 0.2, 0.3, 0.4, 0.46])
+def test_the_tables_start_for_a_dry_peak_is_one_the_parabolas_take(phi2: float) -> None:
+    """Below the crossover the table's fold state, above it the ratio to sqrt(MAX_PHI2 -
+    Phi^2) carried on: the parabolas walk from either to the scan's peak (a start they refused
+    would cost the 20-odd states of the scan)."""
+    low, high = nh.tension_free_stretch(phi2), stability._upper_l0(phi2)
+    start = stability._table_peak(phi2)
+    assert start is not None
+
+    def negative(l0: float) -> float:
+        return -nh.branch_pressure(l0, phi2)
+
+    walked = stability._peak_near(negative, start, low, high)
+    scanned = stability._scan_peak(negative, low, high)
+    assert walked is not None
+    assert -negative(walked) == pytest.approx(-float(scanned.fun), rel=1e-11)

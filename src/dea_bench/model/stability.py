@@ -118,9 +118,9 @@ def _limit_point(phi2: float, rtol: float, water: float, start: float | None = N
         return -p if math.isfinite(p) else 0.0  # NaN guard: no state is never the peak
 
     guess = start if start is not None else _nearest_peak(phi2, rtol, water)
-    if guess is None:
+    if guess is None and not water:
         guess = _table_peak(phi2)
-    if guess is None and water:
+    if guess is None and water:  # the dry peak (from the table's start), then the column's from it
         dry = limit_point(phi2, rtol)
         if dry is None:
             return None
@@ -326,8 +326,9 @@ def _table() -> Any:
 
 def _table_fold(pressure: float, water: float) -> tuple[float, float | None] | None:
     """(Phi^2, l0) to start the fold at P from: the fast table's fold (with the column, its
-    fold) and the dry peak's l0 there (`_table_peak`), or None (no table, or no fold in it
-    below the top 1 %, where the branch is slow to integrate and the bracketed search caps it)."""
+    fold) and the dry peak's l0 there (`_table_peak`; None with the column), or None (no
+    table, or no fold in it below the top 1 %, where the branch is slow to integrate and the
+    bracketed search caps it)."""
     table = _table()
     if table is None:
         return None
@@ -341,21 +342,33 @@ def _table_fold(pressure: float, water: float) -> tuple[float, float | None] | N
         phi2 = table.evaluate_scalar(pressure, 0.0)[3] if 0.0 < pressure < table.p_top else math.nan
     if not (0.0 < phi2 < MAX_PHI2 * (1.0 - 1e-2) and 0.0 < dry < table.p_top):
         return None
-    return phi2, _table_peak(phi2)
+    # (With the column its first peak starts from the dry one, itself from the table's start.)
+    return phi2, None if water else _table_peak(phi2)
 
 
 def _table_peak(phi2: float) -> float | None:
-    """The l0 of the dry peak at Phi^2 by the fast table, to start the parabolas from: the
-    table's fold state at P_lim(Phi^2). None without the table, and above the crossover
-    (P_lim < P*), where the table holds taut states up to the wrinkling boundary only (its
-    fold states' line or parabola extrapolated there is 5-100 % of the gap l0 - low off)."""
+    """The l0 of the dry peak at Phi^2 by the fast table, to start the parabolas from (None
+    without the table).
+
+    Up to the crossover (P_lim >= P*) the table's fold state at P_lim(Phi^2). Above it the
+    table holds taut states up to the wrinkling boundary only; there the peak's height above
+    the tension-free stretch goes nearly as sqrt(MAX_PHI2 - Phi^2) (its ratio to it is
+    1.05 at Phi^2 = 0.2, 0.90-0.92 at 0.4-0.46), so the ratio at the crossover's fold state
+    carries it on: within ~15 % of the gap l0 - low, which the parabolas walk (or refuse,
+    and the scan takes over).
+    """
     table = _table()
     if table is None or not 0.0 <= phi2 < table.phi2_cap:
         return None
     limit = min(table.limit.scalar(phi2), table.p_top * (1.0 - 1e-12))
-    if not table.p_star <= limit:
+    if not 0.0 < limit:
         return None
-    return float(table.evaluate_scalar(limit, phi2)[1])
+    if limit >= table.p_star:
+        return float(table.evaluate_scalar(limit, phi2)[1])
+    fold = table.evaluate_scalar(table.p_star, 0.0)[3]
+    stretch = table.evaluate_scalar(table.p_star, fold)[1]
+    ratio = (stretch - nh.tension_free_stretch(fold)) / math.sqrt(MAX_PHI2 - fold)
+    return nh.tension_free_stretch(phi2) + ratio * math.sqrt(MAX_PHI2 - phi2)
 
 
 def snap_through_voltage(membrane: Membrane, pressure_pa: Any, *, water_column: bool = False) -> Any:
