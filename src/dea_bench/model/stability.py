@@ -243,7 +243,8 @@ def fold_group(pressure: float, rtol: float = nh.RTOL, water: float = 0.0) -> fl
 def fold_point(pressure: float, rtol: float = nh.RTOL, water: float = 0.0) -> LimitPoint | None:
     """Return the fold state at P: Phi^2_c(P) and its stretch; None at or above P_lim(0).
 
-    Solves P_lim(Phi^2) = P on [0, PHI2_CAP] (the cap itself below P_lim(PHI2_CAP)):
+    First Newton's method from the fast table's fold (`_fold_by_newton`); where it gives
+    up, solves P_lim(Phi^2) = P on [0, PHI2_CAP] (the cap itself below P_lim(PHI2_CAP)):
     P_lim falls monotonically with Phi^2, and each evaluation is an explicit
     maximisation along the branch. With a water column the bracket starts at the dry
     fold (the column raises P_lim, so the fold lies above it) and steps up.
@@ -451,9 +452,8 @@ def wrinkle_state(
     base = nh.tension_free_stretch(phi2)
     top = _upper_l0(phi2)
     guess = _table_boundary(phi2) if upper_l0 is not None else None
-    if (
-        guess is not None and upper_l0 is not None
-    ):  # secant steps from the table's boundary state, within (base, upper_l0)
+    # With an upper bracket: secant steps from the table's boundary state, within (base, upper_l0).
+    if guess is not None and upper_l0 is not None:
         found = _root_near(
             lambda x: _hoop(x, phi2, rtol, water)[0],
             guess,
@@ -583,9 +583,11 @@ def wrinkle_boundary(
 ) -> nh.BranchState | None:
     """Return the taut state at P on the wrinkling boundary, Phi^2_wr(P) <= phi2_max.
 
-    For 0 < P < P* the boundary Phi^2_wr(P) is the root of P_wr(Phi^2) = P, P_wr rising
-    from 0; it is solved in s = Phi^2^(3/2), in which P_wr is nearly linear at small P
-    (Phi^2_wr ~ P^(2/3)); a secant guess from the top end tightens the bracket first.
+    First Newton's method in (l0, Phi^2) from the fast table's boundary
+    (`_wrinkle_by_newton`); where it gives up: for 0 < P < P* the boundary Phi^2_wr(P) is
+    the root of P_wr(Phi^2) = P, P_wr rising from 0; it is solved in s = Phi^2^(3/2), in
+    which P_wr is nearly linear at small P (Phi^2_wr ~ P^(2/3)); a secant guess from the top
+    end tightens the bracket first.
     The caller makes sure P <= P_wr(phi2_max) (or that the whole branch at phi2_max is
     wrinkled, P_wr = NaN, which counts as above). `known`: the boundary state at
     phi2_max if the caller has it (saves one search).
@@ -633,7 +635,7 @@ def wrinkle_boundary(
 def _wrinkle_by_newton(pressure: float, phi2_max: float, rtol: float, water: float) -> nh.BranchState | None:
     """The wrinkling boundary's state at P by Newton's method in (l0, Phi^2) on P(l0, Phi^2) = P
     and a zero hoop tension at the clamp, from the fast table's boundary; or None (no table
-    or no boundary in it, a step that leaves the taut range or Phi^2 <= phi2_max, a state
+    or no boundary in it, a step that leaves the taut range or 0 < Phi^2 <= phi2_max, a state
     past the limit point, steps that do not settle), for the nested bracketed search.
 
     Three branch states a step (forward differences 1e-7 of the gap and of Phi^2: the
@@ -956,15 +958,12 @@ def _solve_water(
         return p - pressure if math.isfinite(p) else -pressure
 
     low = boundary.l0
+    tracked = progress.bracket(residual)
     guess = _table_water_l0(pressure, phi2, water)
     near = None
     if guess is not None:  # secant steps from the fast path's state, within the bracket
-        near = _root_near(residual, guess, 1e-3 * (guess - low), low, limit.l0, nh.stretch_xtol(low))
-    l0 = (
-        near
-        if near is not None
-        else brentq(progress.bracket(residual), low, limit.l0, xtol=nh.stretch_xtol(low), maxiter=200)
-    )
+        near = _root_near(tracked, guess, 1e-3 * (guess - low), low, limit.l0, nh.stretch_xtol(low))
+    l0 = near if near is not None else brentq(tracked, low, limit.l0, xtol=nh.stretch_xtol(low), maxiter=200)
     return _finish(pressure, integrate(l0, phi2), None, limit)
 
 
