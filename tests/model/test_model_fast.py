@@ -9,7 +9,8 @@ import pytest
 
 from dea_bench.model import neo_hookean as nh
 from dea_bench.model import predict, stability
-from dea_bench.model.fast import ERROR_BOUND, TABLE_PATH, group_scales, load_table, predict_neo_hookean_fast
+from dea_bench.model.fast import ERROR_BOUND, group_scales, predict_neo_hookean_fast
+from dea_bench.model.lookup import TABLE_PATH, load_table
 from dea_bench.model.membrane import Membrane
 from dea_bench.model.result import BENDING_DOMINATED, BEYOND_LIMIT_PRESSURE, BEYOND_SNAP_THROUGH, OK, WRINKLED
 

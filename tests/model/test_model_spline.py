@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from scipy.interpolate import PchipInterpolator, RectBivariateSpline, make_interp_spline
 
-from dea_bench.model import fast
+from dea_bench.model import lookup
 from dea_bench.model.spline import BSplineSurface, Pchip, interpolating_spline, not_a_knot_knots
 
 RTOL = 1e-12
@@ -26,14 +26,14 @@ def close(mine: np.ndarray, reference: np.ndarray) -> None:
 
 @pytest.fixture(scope="module")
 def data() -> dict[str, np.ndarray]:
-    with np.load(fast.TABLE_PATH) as npz:
+    with np.load(lookup.TABLE_PATH) as npz:
         return {k: npz[k] for k in npz.files}
 
 
 @pytest.fixture(scope="module")
-def table() -> fast.Table:
-    fast.load_table.cache_clear()
-    return fast.load_table()
+def table() -> lookup.Table:
+    lookup.load_table.cache_clear()
+    return lookup.load_table()
 
 
 def test_random_splines_match_scipy() -> None:
@@ -72,23 +72,23 @@ def test_pchip_matches_scipy_at_extrema_flats_and_ends() -> None:
         close(Pchip.through(x, y)(at), PchipInterpolator(x, y)(at))
 
 
-def test_the_loaded_table_is_the_scipy_table(data: dict[str, np.ndarray], table: fast.Table) -> None:
+def test_the_loaded_table_is_the_scipy_table(data: dict[str, np.ndarray], table: lookup.Table) -> None:
     """Each lookup the table resamples at load, against scipy's spline on the same grid."""
-    axis = np.linspace(0.0, 1.0, fast.FINE_POINTS)
+    axis = np.linspace(0.0, 1.0, lookup.FINE_POINTS)
     for grid, (x, y, f, g) in ((table.region_a, ("xa", "qa", "fa", "ga")), (table.region_b, ("xb", "wb", "fb", "gb"))):
         for k, z in enumerate((f, g)):
             reference = RectBivariateSpline(data[x], data[y], data[z], kx=3, ky=3)(axis, axis)
             close(grid.values[:, k].reshape(axis.size, axis.size), reference)
-    kappa_axis = np.linspace(0.0, 1.0, fast.KAPPA_POINTS)
+    kappa_axis = np.linspace(0.0, 1.0, lookup.KAPPA_POINTS)
     for grid, (x, y, z) in ((table.kappa_a, ("kxa", "kqa", "kappa_a")), (table.kappa_b, ("kxb", "ksb", "kappa_b"))):
         assert grid is not None
         for k in range(2):
             reference = RectBivariateSpline(data[x], data[y], data[z][..., k], kx=3, ky=3)(kappa_axis, kappa_axis)
             close(grid.values[:, k].reshape(kappa_axis.size, kappa_axis.size), reference)
     cap = float(data["phi2_cap"])
-    curve = np.linspace(0.0, 1.0, fast.CURVE_POINTS)
+    curve = np.linspace(0.0, 1.0, lookup.CURVE_POINTS)
     close(table.wrinkle_b.values, make_interp_spline(data["xb"], data["wrinkle_b"], k=3)(curve))
-    phi2 = np.linspace(0.0, cap, fast.CURVE_POINTS)
+    phi2 = np.linspace(0.0, cap, lookup.CURVE_POINTS)
     keep = np.concatenate([np.diff(data["curve_phi2"]) > 0.0, [True]])
     close(table.limit.values, PchipInterpolator(data["curve_phi2"][keep], data["curve_p"][keep])(phi2))
     kappa_lim = make_interp_spline(data["klim_phi2"], data["kappa_lim"], k=3)(phi2)
@@ -102,7 +102,7 @@ def test_the_loaded_table_is_the_scipy_table(data: dict[str, np.ndarray], table:
     close(table.fold_b.values, np.where(curve < xb[first + 1], near, far))
 
 
-def test_the_fold_spline_is_scipy_s_up_to_the_fold(data: dict[str, np.ndarray], table: fast.Table) -> None:
+def test_the_fold_spline_is_scipy_s_up_to_the_fold(data: dict[str, np.ndarray], table: lookup.Table) -> None:
     """Phi^2_c / xA^2 is evaluated at every call: down to xA -> 0 (P -> P_lim(0)), extrapolated."""
     x = data["xa_fold"][1:]
     reference = make_interp_spline(x, data["fold_a_fine"][1:] / x**2, k=3)

@@ -11,8 +11,9 @@ from dea_bench.core.constants import STANDARD_GRAVITY_M_S2, WATER_DENSITY_KG_M3
 from dea_bench.core.errors import ModelInputError
 from dea_bench.model import Membrane, calibrate_modulus, predict, stability
 from dea_bench.model import neo_hookean as nh
-from dea_bench.model.fast import ERROR_BOUND, load_table
+from dea_bench.model.fast import ERROR_BOUND
 from dea_bench.model.groups import groups, water_group
+from dea_bench.model.lookup import load_table
 from dea_bench.model.neo_hookean import RTOL
 from dea_bench.model.water import evaluate_water_scalar, water_limit
 from membrane_energy import Disc, apex_extrapolated_m

@@ -9,8 +9,9 @@ from dataclasses import replace
 import pytest
 
 from dea_bench.model import CalibrationError, Membrane, calibrate_modulus, predict, stability
-from dea_bench.model.fast import ERROR_BOUND, load_table
+from dea_bench.model.fast import ERROR_BOUND
 from dea_bench.model.groups import group_scales, groups, water_group
+from dea_bench.model.lookup import load_table
 from dea_bench.model.neo_hookean import RTOL
 from dea_bench.model.result import OK, OUTSIDE_VALIDITY, Prediction
 from dea_bench.model.water import LIMIT_MARGIN_PER_BETA, effective_pressure, evaluate_water_scalar, water_limit

@@ -136,7 +136,7 @@ def fit_seconds() -> dict[str, float]:
 def water_fast_path() -> dict[str, Any]:
     """Return the fast path's error against the full solve with the column, over a spread of states."""
     from dea_bench.model import stability
-    from dea_bench.model.fast import load_table
+    from dea_bench.model.lookup import load_table
     from dea_bench.model.water import evaluate_water_scalar
 
     rng = np.random.default_rng(2026)

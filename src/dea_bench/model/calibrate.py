@@ -28,9 +28,9 @@ from typing import Any
 from scipy.optimize import brentq
 
 from dea_bench.core.errors import ModelInputError
-from dea_bench.model.fast import load_table
 from dea_bench.model.groups import group_scales, water_group
 from dea_bench.model.inputs import check_membrane, check_nonnegative
+from dea_bench.model.lookup import load_table
 from dea_bench.model.membrane import Membrane
 from dea_bench.model.result import (
     BEYOND_LIMIT_PRESSURE,

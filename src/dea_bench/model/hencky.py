@@ -244,8 +244,8 @@ def _without_large_strain_state(
     """Return (status, warnings) with "ok" elements where the neo-Hookean balloon has no
     equilibrium (beyond its fold or limit pressure, from the table: microseconds) re-flagged
     "outside_validity"."""
-    from dea_bench.model.fast import load_table  # the table's statuses: no solve, no cycle
     from dea_bench.model.groups import groups
+    from dea_bench.model.lookup import load_table  # the table's statuses: no solve, no cycle
 
     pressure, phi2 = (np.ravel(np.broadcast_to(g, status.shape)) for g in groups(membrane, pressure_pa, voltage_v))
     large = load_table().evaluate(pressure.astype(np.float64), phi2.astype(np.float64))[2].reshape(status.shape)

@@ -316,8 +316,8 @@ def _fold_by_newton(pressure: float, rtol: float, water: float) -> LimitPoint | 
 
 
 def _table() -> Any:
-    """The fast table (model/fast.py) for the searches' starts, or None (while it is being built)."""
-    from dea_bench.model.fast import load_table
+    """The fast table (model/lookup.py) for the searches' starts, or None (while it is being built)."""
+    from dea_bench.model.lookup import load_table
 
     try:
         return load_table()
