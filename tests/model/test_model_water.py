@@ -133,6 +133,7 @@ def test_the_secant_finds_the_same_pole_pressure_as_the_bracket_in_fewer_integra
 
     def solve() -> tuple[object, int]:
         nh._WATER_RATIO.clear()  # no warm start from the other solve
+        nh._WATER_SLOPE.clear()
         calls.clear()
         return nh.integrate_branch(l0, phi2, water=water_group(membrane)), len(calls)
 
@@ -143,6 +144,40 @@ def test_the_secant_finds_the_same_pole_pressure_as_the_bracket_in_fewer_integra
     assert secant.pole_pressure == pytest.approx(bracketed.pole_pressure, rel=1e-11)
     assert secant.apex == pytest.approx(bracketed.apex, rel=1e-10)
     assert secant_calls < bracket_calls
+
+
+def test_a_warm_slope_makes_the_first_secant_step_newtons_and_lands_on_the_same_state(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Along a search the residual's slope in ln P_pole changes little: the last solve's makes
+    the first step Newton's, one integration fewer, the same pole pressure to its tolerance."""
+    from dea_bench.model import neo_hookean as nh
+
+    membrane = Membrane(radius_m=16e-3, thickness_m=100e-6, youngs_modulus_pa=0.8e6)
+    pressure, phi2 = (float(g) for g in groups(membrane, 1370.0, 2000.0))
+    water = water_group(membrane)
+    calls = []
+    frame = nh._integrate_frame
+    monkeypatch.setattr(nh, "_integrate_frame", lambda *a, **k: calls.append(1) or frame(*a, **k))
+    monkeypatch.setattr(nh, "_WATER_RATIO", {})
+    monkeypatch.setattr(nh, "_WATER_SLOPE", {})
+    nh.integrate_branch(1.25, phi2, water=water)  # a neighbour's solve: the warm ratio and slope
+    ratio = dict(nh._WATER_RATIO)
+    assert nh._WATER_SLOPE
+
+    def solve(slope: bool) -> tuple[object, int]:
+        nh._WATER_RATIO.clear()
+        nh._WATER_RATIO.update(ratio)
+        if not slope:
+            nh._WATER_SLOPE.clear()
+        calls.clear()
+        return nh.integrate_branch(1.2501, phi2, water=water), len(calls)
+
+    warm, warm_calls = solve(slope=True)
+    cold, cold_calls = solve(slope=False)
+    assert warm is not None and cold is not None
+    assert warm.pole_pressure == pytest.approx(cold.pole_pressure, rel=1e-12)
+    assert warm_calls < cold_calls
 
 
 def test_the_effective_pressure_by_secant_steps_is_the_bracketed_root(monkeypatch: pytest.MonkeyPatch) -> None:

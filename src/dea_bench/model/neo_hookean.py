@@ -375,7 +375,10 @@ def _integrate_water(
     # so the pole pressure is near P_dry / (1 + G d0 / 4 P_dry).
     key = (phi2, water)
     ratio = _WATER_RATIO.get(key, 1.0 / (1.0 + 0.26 * water * dry.apex / dry.pressure))
-    pole = _water_secant(residual, ratio * dry.pressure, pole_rtol)
+    found = _water_secant(residual, ratio * dry.pressure, pole_rtol, _WATER_SLOPE.get(key))
+    pole = None if found is None else found[0]
+    if found is not None and math.isfinite(found[1]):
+        _WATER_SLOPE[key] = found[1]
     if pole is None:
         pole = _water_bracketed(residual, ratio, dry.pressure, pole_rtol)
     if pole is None:
@@ -387,29 +390,40 @@ def _integrate_water(
         return None
     if len(_WATER_RATIO) > 1024:
         _WATER_RATIO.clear()
+        _WATER_SLOPE.clear()
     _WATER_RATIO[key] = pole / dry.pressure
     return replace(state, pressure=pole + water * state.apex, pole_pressure=pole, water=water, frame=state.frame)
 
 
-def _water_secant(residual: Callable[[float], float], start: float, rtol: float) -> float | None:
+def _water_secant(
+    residual: Callable[[float], float], start: float, rtol: float, slope: float | None = None
+) -> tuple[float, float] | None:
     """The pole pressure by secant steps from `start` (a warm or dry-apex guess, within ~1e-3),
-    or None when a step leaves the branch or it has not converged in a few steps (the
-    bracketed search then decides). Superlinear: ~4 integrations where the bracket and
-    Brent's method take ~8. Returns the last trial, whose step to the next was below rtol
-    (the root to rtol, and its state already integrated)."""
-    x0, x1 = start, start * (1.0 - 1e-4)
+    and the residual's slope in ln P_pole there; or None when a step leaves the branch or it
+    has not converged in a few steps (the bracketed search then decides). Superlinear: ~4
+    integrations where the bracket and Brent's method take ~8; with `slope` (the last solve's
+    at these groups: it changes little along a search) the first step is Newton's, one
+    integration fewer. Returns the last trial, whose step to the next was below rtol (the
+    root to rtol, and its state already integrated)."""
+    x0 = start
     r0 = residual(x0)
     if r0 == 1.0:  # no clamped state at the guess
         return None
+    if r0 == 0.0:
+        return x0, math.nan
+    x1 = x0 * (1.0 - r0 / slope) if slope is not None and slope != 0.0 else start * (1.0 - 1e-4)
+    if not (x1 > 0.0) or x1 == x0:
+        x1 = start * (1.0 - 1e-4)
     for _ in range(8):
         r1 = residual(x1)
         if r1 == 1.0 or r1 == r0:
             return None
+        log_slope = (r1 - r0) / math.log(x1 / x0)
         x0, x1, r0 = x1, x1 - r1 * (x1 - x0) / (r1 - r0), r1
         if not (x1 > 0.0):
             return None
         if abs(x1 - x0) <= rtol * x1:
-            return x0
+            return x0, log_slope
     return None
 
 
@@ -437,6 +451,7 @@ def _water_bracketed(
 
 
 _WATER_RATIO: dict[tuple[float, float], float] = {}  # last pole/dry pressure ratio per (Phi^2, G)
+_WATER_SLOPE: dict[tuple[float, float], float] = {}  # last d(R*/P_pole)/d ln P_pole per (Phi^2, G)
 
 
 def water_state_at_pole(
