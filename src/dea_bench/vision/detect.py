@@ -219,7 +219,7 @@ def _measure_region(
         "ok",
         rim_source=rim_method,
         tilt_rad=rim.tilt_rad,
-        rim_row_px=float(rim.row_at(setting.frame_width_px / 2.0 - setting.offset_px[0])) + setting.offset_px[1],
+        rim_row_px=_middle_row(rim, setting),
     )
     u, v = rim.to_rim(x_top, y_top)
     rise = _rise(u, v)
@@ -265,10 +265,8 @@ def _measure_region(
                 f"the camera's elevation given ({math.degrees(hinted):+.2f} deg) disagrees with the frame's"
                 f" ({math.degrees(seen):+.2f} +- {math.degrees(seen_std):.2f} deg): the frame's is used"
             )
-            base = replace(base, detail="; ".join(p for p in (base.detail, warning) if p))
-    band = v >= apex.height_px - max(0.15 * apex.height_px, 6.0)
-    left, right = np.count_nonzero(band & (u < apex.u_px)), np.count_nonzero(band & (u > apex.u_px))
-    if cable is None and min(left, right) < _MIN_SIDE_POINTS:
+            base = base.noted(warning)
+    if cable is None and _top_sides(u, v, apex) < _MIN_SIDE_POINTS:
         return replace(base, quality="weak_edge", detail="the top of the dome is not seen on both sides of its apex")
     # Something crossing the outline (a tool, a finger, a streak): its columns left out (occlusion.py).
     # What strays beyond the noise, the blur and the curve's own misfit is left out.
@@ -279,9 +277,7 @@ def _measure_region(
         keep = cleaned.kept
         u, v, x_top, y_top, step_top = u[keep], v[keep], x_top[keep], y_top[keep], step_top[keep]
         refit = fit_apex(u, v)
-        band = v >= apex.height_px - max(0.15 * apex.height_px, 6.0)
-        sides = min(np.count_nonzero(band & (u < apex.u_px)), np.count_nonzero(band & (u > apex.u_px)))
-        if refit is None or sides < _MIN_SIDE_POINTS:
+        if refit is None or _top_sides(u, v, apex) < _MIN_SIDE_POINTS:
             why = f"{occlusion.where(cleaned, rim, setting.offset_px)}: too little of the top is left to fit"
             return replace(base, quality="occluded", detail=why)
         apex = refit
@@ -307,7 +303,7 @@ def _measure_region(
         if footprint is None:
             return replace(base, quality="occluded", detail=f"{why}: the footprint is hidden on both sides")
         note = f"{why}, left out" + (f"; the {mirrored} foot mirrored about the axis" if mirrored else "")
-        base = replace(base, detail="; ".join(p for p in (base.detail, note) if p))
+        base = base.noted(note)
     else:
         footprint = fit_footprint(u, v, apex, steep, blur_px=edge_width)
     if elevation is not None and footprint is not None and elevation.bow_px > 0 and elevation.elevation_rad > 0:
@@ -344,12 +340,11 @@ def _measure_region(
         apex = fit_apex(u, v)
         if apex is None:
             return replace(base, quality="weak_edge", detail="the top of the dome has no clear maximum")
-        rim_row = float(rim.row_at(setting.frame_width_px / 2.0 - setting.offset_px[0])) + setting.offset_px[1]
         base = replace(
             base,
             rim_source=rim_method,
             tilt_rad=rim.tilt_rad,
-            rim_row_px=rim_row,
+            rim_row_px=_middle_row(rim, setting),
             elevation_rad=None,
             elevation_std_rad=None,
         )
@@ -931,7 +926,7 @@ def _with_scale(
                 f"implies {implied:.4g} m/px, {off:+.1%} off the given {mpp:.4g} m/px (allowed {allowed:.1%}): "
                 "a wrong pipe radius or metres_per_pixel"
             )
-            result = replace(result, quality="scale_mismatch", detail="; ".join(p for p in (result.detail, note) if p))
+            result = result.noted(note, quality="scale_mismatch")
     parts = {  # the budget's terms, px
         "the perspective at this elevation, the camera's distance unknown (give [camera] distance_m)": view_px,
         "the footprint's extrapolation to the rim, the scale (give metres_per_pixel)": budget.scale_m / mpp,
@@ -1036,10 +1031,21 @@ def _no_dome(gray: np.ndarray, setting: Setting) -> ProfileMeasurement:
         "no_dome",
         rim_source=source,
         tilt_rad=rim.tilt_rad,
-        rim_row_px=float(rim.row_at(setting.frame_width_px / 2.0 - setting.offset_px[0])) + setting.offset_px[1],
+        rim_row_px=_middle_row(rim, setting),
     )
     result = _flat_result(base, 0.0, setting)
     return replace(result, detail="no dome: nothing dark stands on the rim")
+
+
+def _middle_row(rim: RimLine, setting: Setting) -> float:
+    """The rim's row at the whole frame's middle column, in the whole frame's pixels."""
+    return float(rim.row_at(setting.frame_width_px / 2.0 - setting.offset_px[0])) + setting.offset_px[1]
+
+
+def _top_sides(u: np.ndarray, v: np.ndarray, apex: ApexFit) -> int:
+    """The fewer of the outline's points left and right of the apex within its top 15 % (6 px at least)."""
+    band = v >= apex.height_px - max(0.15 * apex.height_px, 6.0)
+    return int(min(np.count_nonzero(band & (u < apex.u_px)), np.count_nonzero(band & (u > apex.u_px))))
 
 
 def _steep_flanks(

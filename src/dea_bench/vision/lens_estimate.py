@@ -355,7 +355,7 @@ def measure_with_estimate(image: np.ndarray, result: ProfileMeasurement, setting
     if again.quality == "distorted":
         return replace(again, detail=f"{again.detail} ({said}; the walls still bend corrected for it)")
     if again.apex_px is None or again.geometry is None:
-        return replace(again, detail="; ".join(p for p in (again.detail, f"measured with {said}") if p))
+        return again.noted(f"measured with {said}")
     lopsided = _lopsided_px(again.geometry)
     if estimate.walls == 1 and not abs(lopsided) <= ONE_WALL_LOPSIDED_PX:
         why = (

@@ -32,7 +32,7 @@ Quality flags (only "ok" and "no_dome" carry an apex in metres; never a NaN):
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -255,6 +255,10 @@ class ProfileMeasurement:
     def ok(self) -> bool:
         """True when the apex in metres is a measurement ("ok" or "no_dome")."""
         return self.quality in ("ok", "no_dome")
+
+    def noted(self, note: str, **changes: Any) -> ProfileMeasurement:
+        """This measurement with `note` added to its detail ("; " between the two), and `changes`."""
+        return replace(self, detail="; ".join(p for p in (self.detail, note) if p), **changes)
 
     def to_json(self) -> dict[str, Any]:
         """Return a JSON-ready dict (arrays as lists; None stays None)."""
