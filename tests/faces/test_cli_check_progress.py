@@ -105,19 +105,19 @@ def test_a_slow_check_says_so_first_then_each_step_on_stderr_and_stdout_is_uncha
     lines = err.splitlines()
     assert lines[0] == (
         "pre-flight: model neo-hookean-full solves each of the 9 steps in full with the water column: "
-        "about 22 s; each step is shown as it is solved"  # the cost class: 2 s + 9 x 2.2 s
+        "about 10 s; each step is shown as it is solved"  # the cost class: 1 s + 9 x 1 s
     )
     voltages = ["0", "0.5", "1", "1.5", "2", "1.5", "1", "0.5", "0"]
     assert len(lines) == 11
     for k, line in enumerate(lines[1:10], start=1):
         elapsed_s = FIRST_S + k * EACH_S
-        share = (2.0 + 2.2 * k) / 21.8  # the estimate's part done: the fold with the first step
+        share = (1.0 + 1.0 * k) / 10.0  # the estimate's part done: the fold with the first step
         left = live.duration_text(elapsed_s * (1 - share) / share)
         assert line == (
             f"pre-flight: {k}/9 solved (step {k - 1}: case 0, V = {voltages[k - 1]} kV), "
             f"{live.duration_text(elapsed_s)} so far, about {left} to go"
         )
-    assert lines[1].endswith("26 s so far, about 1 min 49 s to go") and lines[9].endswith("about 0 s to go")
+    assert lines[1].endswith("26 s so far, about 1 min 44 s to go") and lines[9].endswith("about 0 s to go")
     assert lines[10] == "pre-flight: 9 of 9 steps solved in 1 min 14 s"
 
     monkeypatch.setattr(preflight, "SLOW_CHECK_S", math.inf)  # the same check, no progress
@@ -132,22 +132,26 @@ def test_a_fast_check_says_nothing_more(capsys: pytest.CaptureFixture[str], wall
 
 
 def test_a_full_solve_expected_within_a_few_seconds_says_nothing(tmp_path: Path, slow_full: list[int]) -> None:
-    heard = Heard()
-    protocol = _protocol(tmp_path, extra="water_column = false\n")  # 9 x 0.6 s: slow
-    check_protocol(protocol, progress=heard)
-    assert [c[0] for c in heard.calls] == ["begin", *["advance"] * 9, "end"]
-    assert heard.calls[0][1:3] == ("model neo-hookean-full solves each of the 9 steps in full", 9)
-    assert heard.calls[-2][3] == pytest.approx(1.0)
+    protocol = _protocol(tmp_path, extra="water_column = false\n")
     text = protocol.read_text(encoding="utf-8")
     start = text.index("[voltage]")
-    short = text[:start] + '[voltage]\nsteps = ["0kV", "1kV"]\nramp_rate = "1kV/s"\n'  # 2 x 0.6 s: not slow
-    protocol.write_text(short, encoding="utf-8")
+    steps = ", ".join(f'"{0.2 * k:.1f}kV"' for k in range(12))
+    protocol.write_text(text[:start] + f'[voltage]\nsteps = [{steps}]\nramp_rate = "1kV/s"\n', encoding="utf-8")
+    heard = Heard()
+    check_protocol(protocol, progress=heard)  # 12 x 0.3 s: slow
+    assert [c[0] for c in heard.calls] == ["begin", *["advance"] * 12, "end"]
+    assert heard.calls[0][1:3] == ("model neo-hookean-full solves each of the 12 steps in full", 12)
+    assert heard.calls[-2][3] == pytest.approx(1.0)
+    protocol = _protocol(tmp_path, extra="water_column = false\n")  # 9 x 0.3 s: not slow
     heard = Heard()
     assert not check_protocol(protocol, progress=heard).problems
     assert heard.calls == []
 
 
-def test_the_cyclic_kind_shows_its_slow_pre_flight_too(tmp_path: Path, slow_full: list[int]) -> None:
+def test_the_cyclic_kind_shows_its_slow_pre_flight_too(
+    tmp_path: Path, slow_full: list[int], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setattr(preflight, "SLOW_CHECK_S", 1.0)  # its one state with the column: 2 s
     heard = Heard()
     quiet = check_protocol(_protocol(tmp_path, CYCLIC))
     result = check_protocol(_protocol(tmp_path, CYCLIC), progress=heard)
@@ -203,9 +207,9 @@ def test_a_run_says_its_pre_flight_is_slow_on_stderr_and_then_runs(
 def test_the_cost_class_says_which_models_are_slow() -> None:
     for name in ("paper", "ritz-maxwell", "hencky", "neo-hookean", "auto", None):
         assert registry.expected_seconds(name, 1000, water_column=True) == 0.0
-    assert registry.expected_seconds("neo-hookean-full", 9, water_column=True) == pytest.approx(21.8)
-    assert registry.element_seconds("neo-hookean-full", 3, water_column=True) == pytest.approx([4.2, 2.2, 2.2])
-    assert registry.element_seconds("neo-hookean-full", 2) == pytest.approx([0.6, 0.6])
+    assert registry.expected_seconds("neo-hookean-full", 9, water_column=True) == pytest.approx(10.0)
+    assert registry.element_seconds("neo-hookean-full", 3, water_column=True) == pytest.approx([2.0, 1.0, 1.0])
+    assert registry.element_seconds("neo-hookean-full", 2) == pytest.approx([0.3, 0.3])
     assert live.duration_text(0.4) == "0 s" and live.duration_text(59.4) == "59 s"
     assert live.duration_text(60.0) == "1 min" and live.duration_text(125.2) == "2 min 5 s"
 

@@ -32,6 +32,7 @@ from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
 import dea_bench.model.budget as budget
+from dea_bench.model import dop853
 from dea_bench.model.ode_events import TerminalEvent, terminal_event
 
 log = logging.getLogger(__name__)
@@ -528,27 +529,32 @@ def _integrate_frame(
     count = [0]
     allowed = None if active is None else active.remaining()
     limiting = 0 if active is None else active.limiting().limit
+    rhs = _rhs_factory(phi2, quadrature, frame, count, allowed, limiting, water_frame)
+    span = (start_fraction, R_MAX / frame)
+    events = _events(phi2, prestretch - 1.0)
+    sol = None
     try:
         with np.errstate(all="ignore"):  # a diverging trial l0 is caught by the events
-            sol = solve_ivp(
-                _rhs_factory(phi2, quadrature, frame, count, allowed, limiting, water_frame),
-                (start_fraction, R_MAX / frame),
-                y0,
-                method="DOP853",
-                rtol=rtol,
-                atol=atol,
-                events=_events(phi2, prestretch - 1.0),
-                dense_output=dense,
-            )
-    except _Diverged:
+            if dense:  # a profile: the dense solution over the whole meridian
+                sol = solve_ivp(rhs, span, y0, method="DOP853", rtol=rtol, atol=atol, events=events, dense_output=True)
+                if sol.status != 1 or len(sol.t_events[0]) == 0:
+                    return None
+                end, sigma = list(sol.y_events[0][0]), float(sol.t_events[0][0])
+            else:  # a search's state: the same method in floats, 3-4x faster (model/dop853.py)
+                outcome = dop853.integrate(
+                    rhs, span[0], y0.tolist(), span[1], rtol=rtol, atol=atol.tolist(), events=events
+                )
+                if outcome.status != 1 or outcome.event != 0:
+                    return None
+                end, sigma = outcome.y, outcome.t
+    except (_Diverged, ZeroDivisionError, OverflowError):
+        # In floats, a trial off the branch can divide by a vanishing tension or overflow
+        # where numpy scalars gave inf: no state either way.
         return None
     finally:
         if active is not None:
             active.charge(count[0])
-    if sol.status != 1 or len(sol.t_events[0]) == 0:
-        return None
-    end = sol.y_events[0][0]
-    sigma = float(sol.t_events[0][0])  # the clamp in sigma; R* = P = frame * sigma
+    # sigma is the clamp in the frame's abscissa: R* = P = frame * sigma
     l1_end = 1.0 + float(end[0])
     w1c, w2c, _, _, _ = _strain_derivs(float(end[0]), prestretch - 1.0, phi2)
     energy = volume = math.nan
@@ -566,7 +572,7 @@ def _integrate_frame(
         pole_tension=_pole_tension_strain(e0, phi2),
         energy=energy,
         volume=volume,
-        solution=sol if dense else None,
+        solution=sol,
         frame=frame,
         pole_pressure=frame * sigma,
     )

@@ -1,9 +1,10 @@
-"""Typed terminal events for scipy's `solve_ivp`, which reads `terminal` and `direction` off the function."""
+"""Typed terminal events for scipy's `solve_ivp` and model/dop853.py, which read `terminal` and `direction`
+off the function."""
 
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Protocol, cast
+from typing import Any, Protocol, cast
 
 import numpy as np
 
@@ -14,7 +15,9 @@ class TerminalEvent(Protocol):
     terminal: bool
     direction: float
 
-    def __call__(self, t: float, y: np.ndarray, /) -> float: ...
+    def __call__(self, t: float, y: Any, /) -> float:
+        """The event's value at the state y: an array from solve_ivp, a list of floats from model/dop853.py."""
+        ...
 
 
 def terminal_event(condition: Callable[[float, np.ndarray], float], direction: float = 0.0) -> TerminalEvent:

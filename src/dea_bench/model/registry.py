@@ -54,14 +54,14 @@ class Cost:
 
 
 # The models whose calls take seconds, and roughly how many (one core of a 2020s laptop; the
-# default sweep's 9 steps at one pressure with the water column: 15-22 s; ~24 branch
+# default sweep's 9 steps at one pressure with the water column: 3-6 s; ~24 branch
 # integrations with the column a state, ~24 and ~23 dry ones for its fold). The closed forms and
 # the table ("paper", "ritz-maxwell", "hencky", "neo-hookean", "auto" without a tolerance)
 # answer a whole sweep in milliseconds and are not here. A caller that must say up front that
 # a call will be slow (the pre-flight, before a minute without output) reads this cost class
 # before any solve: timing the first element instead would leave that element's 1-20 s
 # silent, and could not tell a slow model from a fast one's first call paying its imports.
-MODEL_COST: dict[str, Cost] = {"neo-hookean-full": Cost(element_s=0.6, element_water_s=2.2, pressure_water_s=2.0)}
+MODEL_COST: dict[str, Cost] = {"neo-hookean-full": Cost(element_s=0.3, element_water_s=1.0, pressure_water_s=1.0)}
 
 
 def expected_seconds(name: str | None, elements: int, *, water_column: bool = False, pressures: int = 1) -> float:
