@@ -8,7 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from dea_bench.benchmarks.scenegen import make_stage, random_view
+from dea_bench.benchmarks import vision as vision_benchmark
+from dea_bench.benchmarks.scenegen import REAL_CAMERA, make_stage, random_view, real_camera_view
 from dea_bench.vision import ViewHints, measure_frame
 from dea_bench.vision.perspective import apex_from_silhouette
 
@@ -45,7 +46,11 @@ def test_without_the_distance_the_perspective_is_in_the_uncertainty() -> None:
     for elevation_deg, seed in ((6.0, 3), (3.0, 4)):
         view, image, truth = _frame(elevation_deg, seed=seed, camera_distance_m=0.3)
         m = measure_frame(image, pipe_radius_m=view.pipe_radius_m)
-        assert m.quality == "ok" and m.elevation_rad is not None
+        assert m.elevation_rad is not None
+        if elevation_deg == 6.0 and m.quality != "ok":  # 1.51 px: just past what an ok apex may be
+            assert m.quality == "uncertain" and "distance" in m.detail, m.detail
+            continue
+        assert m.quality == "ok", m.detail
         error_m = m.apex_deflection_m - truth.apex_m
         assert abs(error_m) <= 3.0 * m.apex_uncertainty_m
 
@@ -192,3 +197,22 @@ def test_from_below_the_clamp_lines_model_error_is_in_the_apex_budget(elevation_
         assert abs(_error_px(scale_only, truth)) <= max(2.0, 0.01 * truth.apex_px)
     if elevation_deg < -4.0:
         assert scale_only.quality == "uncertain" and "distance" in scale_only.detail, scale_only.detail
+
+
+def test_a_lower_edge_that_is_not_one_ellipse_widens_the_clamp_line() -> None:
+    """From just below the clamp plane (-0.53 deg) with a bright chamfer, the lower edge mixes
+    the grease's underside seen through the bore with the chamfer's band: the ellipse fits
+    it with residuals of 0.28 px rms (clean frames 0.02-0.08 px) and puts the clamp line
+    2.4 px high. With the scale given the apex would be ok 2.75 px off; the misfit's term
+    (perspective.MISFIT_GAIN) makes it uncertain. The chamfer row's frame 8 of the benchmark."""
+    names = list(REAL_CAMERA)
+    name = next(n for n in names if "chamfer" in n)
+    rng = np.random.default_rng(vision_benchmark._SEED + 100 + names.index(name))
+    for _ in range(9):
+        view = real_camera_view(rng, (1280, 960), REAL_CAMERA[name])
+        image, truth = make_stage(view, rng).frame(rng)
+    assert view.elevation_deg == pytest.approx(-0.529, abs=1e-3)
+    m = measure_frame(image, pipe_radius_m=view.pipe_radius_m, hints=ViewHints(metres_per_pixel=truth.metres_per_pixel))
+    error_px = (m.apex_deflection_m - truth.apex_m) / truth.metres_per_pixel if m.apex_deflection_m else 0.0
+    assert m.quality != "ok" or abs(error_px) <= 2.0, (m.quality, error_px)
+    assert m.quality == "uncertain" and "rim line" in m.detail, m.detail

@@ -52,6 +52,12 @@ BOW_FLOOR_PX = 0.23
 BOW_FLOOR_BELOW_PX = 0.66
 CLAMP_FLOOR_PX = 0.43
 CLAMP_FLOOR_BELOW_PX = 0.82
+# A lower edge that is not one ellipse (a chamfer's band or the grease's underside through the
+# bore mixed into it) leaves residuals well above an edge's own noise (0.02-0.08 px rms on the
+# rows' clean frames), and the clamp line carried out to the feet is then off by about 8-10
+# times that rms (the three frames of those rows at rms 0.17-0.28 px: 1.35, 1.57 and 2.75 px):
+# the clamp line's floor grows by MISFIT_GAIN x rms (in quadrature).
+MISFIT_GAIN = 8.0
 _DEFAULT_DISTANCE_RANGE_M = (0.12, 0.6)  # a bench camera's distance to the pipe when not given
 
 
@@ -67,7 +73,7 @@ class Elevation:
     residual_px: float
     points: int
     centre_px: float = 0.0  # xc
-    clamp_floor_px: float = 0.0  # the model floor in the clamp line's row std (CLAMP_FLOOR_PX)
+    clamp_floor_px: float = 0.0  # the model floor in the clamp line's row std (CLAMP_FLOOR_PX, the misfit)
 
     def lower_edge(self, x_px: np.ndarray) -> np.ndarray:
         """The fitted lower edge's row at columns x_px (nan beyond its ends)."""
@@ -279,7 +285,7 @@ def estimate(
     # refraction): each carries its model floor too (measured, see the constants).
     below = c < 0
     c_std = math.hypot(c_std, BOW_FLOOR_BELOW_PX if below else BOW_FLOOR_PX)
-    clamp_floor = CLAMP_FLOOR_BELOW_PX if below else CLAMP_FLOOR_PX
+    clamp_floor = math.hypot(CLAMP_FLOOR_BELOW_PX if below else CLAMP_FLOOR_PX, MISFIT_GAIN * rms)
     sin_e = max(-0.5, min(0.5, c / a_half))
     elevation = math.asin(sin_e)
     elevation_std = c_std / (a_half * math.cos(elevation))
