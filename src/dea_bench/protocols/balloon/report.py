@@ -73,11 +73,6 @@ def make_report(run_dir: Path | str, profile_steps: int = 3, reference: Path | s
 
     `reference`: a CSV of reference points (`dea_bench.analysis.reference`) to overlay.
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     data = load_run(run_dir)
     ref = read_reference(reference) if reference is not None else None
     summary = summarize(data)
@@ -93,13 +88,12 @@ def make_report(run_dir: Path | str, profile_steps: int = 3, reference: Path | s
         swept = data.axis.name
         curves = [prediction_curve(data, k) for k in range(len(data.series))]
         view = calibration_view(data)
-        plots.append(plot_apex(plt, data, curves, ref, data.run_dir / f"apex_vs_{swept}.png", view))
-        plots.append(plot_error(plt, data, data.run_dir / f"error_vs_{swept}.png", view))
+        plots.append(plot_apex(data, curves, ref, data.run_dir / f"apex_vs_{swept}.png", view))
+        plots.append(plot_error(data, data.run_dir / f"error_vs_{swept}.png", view))
         chosen = choose_profile_steps(data, profile_steps)
         if chosen:
             plots.append(
                 plot_profiles(
-                    plt,
                     data,
                     chosen,
                     frames.profile,
@@ -109,7 +103,7 @@ def make_report(run_dir: Path | str, profile_steps: int = 3, reference: Path | s
                 )
             )
     if hv_applied and (data.monitor is not None or np.isfinite(data.columns["voltage_monitor_v"]).any()):
-        plots.append(plot_monitor(plt, data, data.run_dir / "monitor.png"))
+        plots.append(plot_monitor(data, data.run_dir / "monitor.png"))
     plots.extend(_overlays(data, frames))
     return Report(summary=summary, plots=plots)
 

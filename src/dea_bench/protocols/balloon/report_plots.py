@@ -15,7 +15,7 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -23,8 +23,18 @@ from dea_bench.analysis.reference import ReferenceData
 from dea_bench.protocols.balloon.row import BUDGET_COLUMNS
 from dea_bench.protocols.balloon.rundata import AXES, RunData
 
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
 FIGSIZE = (8.0, 4.6)
 DPI = 120
+# The canvas beyond a figure's size (`new_figure`), for what `save` crops to: the labels
+# and titles round the axes, and on the right the legend outside them.
+ROOM_IN = 0.6
+LEGEND_ROOM_IN = 6.0
+PAD_IN = 0.15  # blank margin around what a figure draws
+# zlib level 1, not PIL's 6: the same pixels, a tenth larger, written in half the time
+PNG_OPTIONS = {"compress_level": 1}
 FONT = 10
 LEGEND_FONT = 9
 ABORT_COLOUR = "tab:red"
@@ -54,16 +64,38 @@ class CalibrationView:
     calibrated_error_m: np.ndarray  # measured - calibrated per row (NaN at fit steps)
 
 
-def colours(plt: Any, n: int) -> list[Any]:
+def colours(n: int) -> list[Any]:
     """Return `n` distinguishable colours (tab10)."""
-    cmap = plt.get_cmap("tab10")
+    import matplotlib
+
+    cmap = matplotlib.colormaps["tab10"]
     return [cmap(k % 10) for k in range(n)]
 
 
-def new_figure(plt: Any, rows: int = 1, cols: int = 1, size: tuple[float, float] = FIGSIZE) -> tuple[Any, Any]:
-    """Return (figure, axes) at the report's size and font."""
-    plt.rcParams.update({"font.size": FONT})
-    return plt.subplots(rows, cols, figsize=size, squeeze=False)
+def new_figure(rows: int = 1, cols: int = 1, size: tuple[float, float] = FIGSIZE) -> tuple[Figure, Any]:
+    """Return (figure, axes) at the report's size, resolution and font.
+
+    A plain `Figure`, not pyplot's (whose import and figure registry a report does not
+    need; `save` draws it on an Agg canvas). Its canvas is `size` with ROOM_IN more on
+    every side and LEGEND_ROOM_IN more on the right, where the labels and the legend
+    outside the axes reach (`save` crops to what is drawn); the axes keep the inches they
+    have in a figure of `size`.
+    """
+    import matplotlib
+    from matplotlib.figure import Figure
+
+    matplotlib.rcParams.update({"font.size": FONT})
+    width, height = size
+    canvas_w, canvas_h = width + 2.0 * ROOM_IN + LEGEND_ROOM_IN, height + 2.0 * ROOM_IN
+    fig = Figure(figsize=(canvas_w, canvas_h), dpi=DPI)
+    rc = matplotlib.rcParams  # the default margins, as fractions of `size`
+    place = {
+        "left": (ROOM_IN + rc["figure.subplot.left"] * width) / canvas_w,
+        "right": (ROOM_IN + rc["figure.subplot.right"] * width) / canvas_w,
+        "bottom": (ROOM_IN + rc["figure.subplot.bottom"] * height) / canvas_h,
+        "top": (ROOM_IN + rc["figure.subplot.top"] * height) / canvas_h,
+    }
+    return fig, fig.subplots(rows, cols, squeeze=False, gridspec_kw=place)
 
 
 def subtitle(data: RunData) -> str:
@@ -118,17 +150,35 @@ def mark_abort(ax: Any, data: RunData) -> list[Any]:
     return handles
 
 
-def save(fig: Any, path: Path) -> Path:
-    """Save at the report's resolution with the outside legend inside the canvas; close."""
-    import matplotlib.pyplot as plt
+def save(fig: Figure, path: Path) -> Path:
+    """Write the figure (`new_figure`'s) as a PNG cropped to what is drawn, PAD_IN around it.
 
-    # zlib level 1, not PIL's 6: the same pixels, a tenth larger, written in half the time
-    fig.savefig(path, dpi=DPI, bbox_inches="tight", pad_inches=0.15, pil_kwargs={"compress_level": 1})
-    plt.close(fig)
+    One draw: savefig's bbox_inches="tight" draws a figure twice (once to find what it
+    covers, once to write it), a third of a report's time. Here the canvas has room for the
+    outside legend, is drawn once and cropped; a figure that still reaches past its canvas
+    (a legend wider than LEGEND_ROOM_IN) is written the tight way, never cut off.
+    """
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.image import imsave
+
+    canvas = FigureCanvasAgg(fig)
+    canvas.draw()
+    drawn = fig.get_tightbbox(canvas.get_renderer()).padded(PAD_IN)  # inches, from the bottom left
+    width, height = fig.get_size_inches()
+    if drawn.x0 < 0.0 or drawn.y0 < 0.0 or drawn.x1 > width or drawn.y1 > height:
+        fig.savefig(path, dpi=DPI, bbox_inches="tight", pad_inches=PAD_IN, pil_kwargs=PNG_OPTIONS)
+        return path
+    # The pixels savefig's tight crop would write: from the bottom left corner, as it places
+    # them (within half a pixel), its size truncated to whole pixels, as its canvas's is.
+    bottom, left = round((height - drawn.y0) * DPI), round(drawn.x0 * DPI)
+    rows = slice(bottom - int(drawn.height * DPI), bottom)
+    columns = slice(left, left + int(drawn.width * DPI))
+    pixels = np.asarray(canvas.buffer_rgba())  # rows from the top
+    imsave(path, pixels[rows, columns], format="png", dpi=DPI, pil_kwargs=PNG_OPTIONS)
     return path
 
 
-def _style_handles(plt: Any, data: RunData, colour: Any, model: str, has_curve: bool) -> list[Any]:
+def _style_handles(data: RunData, colour: Any, model: str, has_curve: bool) -> list[Any]:
     from matplotlib.lines import Line2D
 
     handles = [
@@ -275,7 +325,6 @@ def _measured(ax: Any, data: RunData, x_scale: float, y: np.ndarray, yerr: np.nd
 
 
 def plot_apex(
-    plt: Any,
     data: RunData,
     curves: list[Curve | None],
     reference: ReferenceData | None,
@@ -287,12 +336,12 @@ def plot_apex(
     from matplotlib.lines import Line2D
 
     axis = data.axis
-    fig, axes = new_figure(plt)
+    fig, axes = new_figure()
     ax = axes[0][0]
     model = str(data.info.get("model") or "model")
     y_all = data.columns["apex_measured_m"]
     span = float(np.nanmax(y_all) - np.nanmin(y_all)) if np.isfinite(y_all).any() else 0.0
-    cols = colours(plt, len(data.series))
+    cols = colours(len(data.series))
     handles: list[Any] = []
     for k, (series, colour, curve) in enumerate(zip(data.series, cols, curves, strict=True)):
         _measured(ax, data, axis.scale, y_all * 1e3, data.columns["apex_uncertainty_m"] * 1e3, series.rows, colour)
@@ -314,9 +363,9 @@ def plot_apex(
         if len(data.series) > 1:
             handles.append(Line2D([], [], color=colour, marker="o", lw=1.6, label=series.label))
     style_colour = cols[0] if len(data.series) == 1 else "0.2"
-    handles = _style_handles(plt, data, style_colour, model, True) + handles
+    handles = _style_handles(data, style_colour, model, True) + handles
     if calibration is not None:  # beside the nominal line, before the series' colours
-        style = len(_style_handles(plt, data, style_colour, model, True))
+        style = len(_style_handles(data, style_colour, model, True))
         handles[style:style] = _calibration_handles(data, calibration, style_colour, error_plot=False)
     handles.append(Line2D([], [], ls="none", label=_uncertainty_note(data, span)))
     if reference is not None and reference.kind == "apex" and reference.axis == axis.name:
@@ -365,7 +414,7 @@ def _reference_points(ax: Any, reference: ReferenceData, x_scale: float) -> list
     return handles
 
 
-def plot_error(plt: Any, data: RunData, path: Path, calibration: CalibrationView | None = None) -> Path:
+def plot_error(data: RunData, path: Path, calibration: CalibrationView | None = None) -> Path:
     """Measured minus predicted apex against the swept variable, with +-1 sigma error bars;
     with a live calibration also measured minus calibrated (fit steps left out), with a
     band its shaded span about the nominal prediction."""
@@ -386,9 +435,9 @@ def plot_error(plt: Any, data: RunData, path: Path, calibration: CalibrationView
     # errors and the band fills them (its reach is in the legend).
     clip_band = band_reach > BAND_CLIP * reach > 0.0
     scale, unit = (1e6, "µm") if max(reach, 0.0 if clip_band else band_reach) < 0.5e-3 else (1e3, "mm")
-    fig, axes = new_figure(plt)
+    fig, axes = new_figure()
     ax = axes[0][0]
-    cols = colours(plt, len(data.series))
+    cols = colours(len(data.series))
     handles: list[Any] = []
     for series, colour in zip(data.series, cols, strict=True):
         _measured(ax, data, axis.scale, error * scale, unc * scale, series.rows, colour)
@@ -402,7 +451,7 @@ def plot_error(plt: Any, data: RunData, path: Path, calibration: CalibrationView
         if len(data.series) > 1:
             handles.append(Line2D([], [], color=colour, marker="o", ls="none", label=series.label))
     style_colour = cols[0] if len(data.series) == 1 else "0.2"
-    style = _style_handles(plt, data, style_colour, "", False)
+    style = _style_handles(data, style_colour, "", False)
     if calibration is not None and np.isfinite(c["apex_calibrated_m"]).any():
         for handle in style:  # the markers are the error against the nominal prediction
             handle.set_label(handle.get_label().replace("measured", "measured - nominal prediction", 1))
@@ -429,7 +478,6 @@ def plot_error(plt: Any, data: RunData, path: Path, calibration: CalibrationView
 
 
 def plot_profiles(
-    plt: Any,
     data: RunData,
     chosen: list[int],
     measured: ProfileFn,
@@ -440,9 +488,9 @@ def plot_profiles(
     """Measured (from the saved frames) and predicted profiles of the chosen rows, both sides."""
     from matplotlib.lines import Line2D
 
-    fig, axes = new_figure(plt)
+    fig, axes = new_figure()
     ax = axes[0][0]
-    cols = colours(plt, len(chosen))
+    cols = colours(len(chosen))
     handles: list[Any] = []
     model = str(data.info.get("model") or "model")
     for i, colour in zip(chosen, cols, strict=True):
@@ -493,7 +541,7 @@ def profile_label(data: RunData, i: int) -> str:
     return f"step {step}: " + ", ".join(parts)
 
 
-def plot_monitor(plt: Any, data: RunData, path: Path, window_s: float = 1.0) -> Path:
+def plot_monitor(data: RunData, path: Path, window_s: float = 1.0) -> Path:
     """The HV setpoint, voltage monitor and current against bench time; zoomed on the last
     `window_s` before an abort (the watchdog samples at 200 Hz: a second shows the fault).
 
@@ -507,7 +555,7 @@ def plot_monitor(plt: Any, data: RunData, path: Path, window_s: float = 1.0) -> 
     abort = data.abort()
     t_abort = abort.time_s if abort is not None else None
     zoom = t_abort is not None and data.monitor is not None
-    fig, axes = new_figure(plt, 2, 2 if zoom else 1, size=(11.0 if zoom else 8.0, 5.6))
+    fig, axes = new_figure(2, 2 if zoom else 1, size=(11.0 if zoom else 8.0, 5.6))
     panels: list[tuple[Any, Any, tuple[float, float] | None]] = [(axes[0][0], axes[1][0], None)]
     if zoom:
         assert t_abort is not None
