@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import csv
 import json
+import subprocess
+import sys
 from pathlib import Path
 
 import cv2
@@ -15,6 +17,7 @@ from dea_bench.cli import main
 from dea_bench.core.errors import ConfigError
 from dea_bench.model import Membrane, predict
 from dea_bench.protocols.balloon.report import choose_profile_steps, make_report, prediction_curve, summarize
+from dea_bench.protocols.balloon.report_plots import DPI, PAD_IN, legend_outside, new_figure, save
 from dea_bench.protocols.balloon.rundata import load_run
 from dea_bench.run.record import Recorder
 from dea_bench.simulators.scene import render_side_view
@@ -341,3 +344,50 @@ def test_an_up_down_sweep_overlays_its_first_and_its_highest_state(tmp_path: Pat
     report = make_report(recorded_run(tmp_path, [0.0] * 7, voltages_v=volts, frames=True), profile_steps=0)
     names = {p.name for p in report.plots}
     assert {"overlay_first.png", "overlay_peak.png"} <= names and "overlay_last.png" not in names
+
+
+REPORT_PROBE = r"""
+import json, sys
+from dea_bench import cli
+code = cli.main(["report", sys.argv[1]])
+loaded = sorted(m for m in ("matplotlib.figure", "matplotlib.pyplot") if m in sys.modules)
+sys.stderr.write("\nPROBE " + json.dumps({"code": code, "loaded": loaded}) + "\n")
+"""
+
+
+def test_the_report_draws_without_pyplot(tmp_path: Path) -> None:
+    """Its figures are plain Figures on an Agg canvas: pyplot's import (~0.1 s) and its global
+    figure registry are not a report's. Checked in a fresh interpreter's sys.modules."""
+    run_dir = recorded_run(tmp_path, [0.01, -0.02, 0.015])
+    done = subprocess.run(
+        [sys.executable, "-c", REPORT_PROBE, str(run_dir)], capture_output=True, text=True, timeout=300
+    )
+    line = next(line for line in done.stderr.splitlines() if line.startswith("PROBE "))
+    probe = json.loads(line.removeprefix("PROBE "))
+    assert probe["code"] == 0 and (run_dir / "profiles.png").is_file()
+    assert probe["loaded"] == ["matplotlib.figure"]  # drawn with matplotlib, not through pyplot
+
+
+def _blank_border(path: Path, inches: float = 0.1) -> bool:
+    """True when the image's outer `inches` are white all round: nothing drawn was cut off."""
+    image = cv2.imread(str(path))
+    edge = round(inches * DPI)
+    border = np.concatenate(
+        [image[:edge].ravel(), image[-edge:].ravel(), image[:, :edge].ravel(), image[:, -edge:].ravel()]
+    )
+    return bool(np.all(border == 255))
+
+
+@pytest.mark.parametrize("label", ["a short legend", "a legend wider than the canvas's room " * 12])
+def test_a_figure_is_saved_whole_and_as_the_tight_savefig_would(tmp_path: Path, label: str) -> None:
+    """`save` draws once and crops: the PNG is the size savefig's bbox_inches="tight" gives, with
+    its blank margin all round; a legend past the canvas's room is saved the tight way, whole."""
+    fig, axes = new_figure()
+    axes[0][0].plot([0.0, 1.0], [0.0, 1.0], label=label)
+    axes[0][0].set(xlabel="x label", ylabel="y label", title="a title\n")
+    legend_outside(axes[0][0])
+    tight = tmp_path / "tight.png"
+    fig.savefig(tight, dpi=DPI, bbox_inches="tight", pad_inches=PAD_IN)
+    saved = save(fig, tmp_path / "saved.png")
+    assert cv2.imread(str(saved)).shape == cv2.imread(str(tight)).shape
+    assert _blank_border(saved)
