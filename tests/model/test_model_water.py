@@ -12,7 +12,7 @@ from dea_bench.core.errors import ModelInputError
 from dea_bench.model import Membrane, calibrate_modulus, predict, stability
 from dea_bench.model import neo_hookean as nh
 from dea_bench.model.fast import ERROR_BOUND
-from dea_bench.model.groups import groups, water_group
+from dea_bench.model.groups import group_scales, groups, water_group
 from dea_bench.model.lookup import load_table
 from dea_bench.model.neo_hookean import RTOL
 from dea_bench.model.water import evaluate_water_scalar, water_limit
@@ -238,3 +238,24 @@ def test_a_pole_pressure_whose_column_crushes_the_meridian_is_no_state_not_an_er
     ValueError out of the plant's profile (a = 16 mm dome at 150 Pa with the column)."""
     state = nh._integrate_frame(1.0000846744810148, 2.032e-4, 2.7e13, nh.RTOL, nh.START_FRACTION, False, False)
     assert state is None
+
+
+def test_a_voltage_sweep_with_the_column_searches_its_fold_once(monkeypatch: pytest.MonkeyPatch) -> None:
+    """V_c depends on the pressure alone: a sweep at one pressure is one fold search (a
+    report's 80-point curve: 80 before), its states each element's own to the last bit."""
+    from dea_bench.model import water
+
+    voltages = np.linspace(0.0, 3000.0, 80)
+    pressures = np.array([1370.0] * 40 + [1170.0] * 40)
+    searched: list[float] = []
+    search = water.water_fold
+    monkeypatch.setattr(water, "water_fold", lambda *args: searched.append(args[1]) or search(*args))
+    sweep = predict(PAPER, pressures, voltages, model="neo-hookean", water_column=True)
+    assert len(searched) == 2  # one a pressure
+    table, g = load_table(), water_group(PAPER)
+    scale_phi2 = group_scales(PAPER)[1]
+    for k in (0, 39, 40, 79):
+        pressure, phi2 = (float(x) for x in groups(PAPER, pressures[k], voltages[k]))
+        apex, _, status, fold, _, _ = evaluate_water_scalar(table, pressure, phi2, g)  # fold searched
+        assert sweep.apex_deflection_m[k] == apex * PAPER.radius_m and sweep.status[k] == status
+        assert sweep.snap_through_voltage_v[k] == math.sqrt(fold / scale_phi2)

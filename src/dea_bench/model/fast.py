@@ -173,13 +173,13 @@ def _predict_scalar(
 
 def _predict_water(membrane: Membrane, pressure_pa: Any, voltage_v: Any, profile_points: int) -> Prediction:
     """The table path with the water column, element by element (model/water.py)."""
-    from dea_bench.model.water import BETA_MAX, evaluate_water_scalar, limit_drop, limit_note, outside_note
+    from dea_bench.model.water import BETA_MAX, limit_drop, limit_note, outside_note
 
     scale_p, scale_phi2 = group_scales(membrane)
     pressure, voltage = (a.ravel() for a in np.broadcast_arrays(np.asarray(pressure_pa, float), voltage_v))
     water = water_group(membrane)
     table = load_table()
-    rows = [evaluate_water_scalar(table, p * scale_p, v * v * scale_phi2, water) for p, v in zip(pressure, voltage)]
+    rows = _water_rows(table, pressure * scale_p, voltage * voltage * scale_phi2, water)
     apex, stretch, status, fold, limit, beta = (np.array(column) for column in zip(*rows))
     status = status.astype("<U24")
     radius_m = deflection_m = None
@@ -213,6 +213,24 @@ def _predict_water(membrane: Membrane, pressure_pa: Any, voltage_v: Any, profile
         notes=notes,
         general=general,
     )
+
+
+def _water_rows(table: Any, pressure: np.ndarray, phi2: np.ndarray, water: float) -> list[tuple[Any, ...]]:
+    """Return `evaluate_water_scalar`'s answer for each (P, Phi^2), its fold searched once a pressure.
+
+    The fold (V_c) depends on the pressure alone: a voltage sweep's 80 points are one
+    bracketed root, not 80 (the same root each time, so the same numbers).
+    """
+    from dea_bench.model.water import evaluate_water_scalar, water_fold
+
+    folds: dict[float, float] = {}
+    rows = []
+    for p, f in zip(pressure.tolist(), phi2.tolist()):
+        if p not in folds:
+            folds[p] = water_fold(table, p, water)
+        apex, stretch, status, _, limit, beta = evaluate_water_scalar(table, p, f, water, with_fold=False)
+        rows.append((apex, stretch, status, folds[p], limit, beta))
+    return rows
 
 
 def profile_shape(
