@@ -199,20 +199,37 @@ def test_from_below_the_clamp_lines_model_error_is_in_the_apex_budget(elevation_
         assert scale_only.quality == "uncertain" and "distance" in scale_only.detail, scale_only.detail
 
 
+def _chamfer_row_frame(index: int):
+    """Frame `index` of `dea-bench benchmark vision`'s chamfer row (elevation +-3 deg, a bright chamfer)."""
+    names = list(REAL_CAMERA)
+    name = next(n for n in names if "chamfer" in n)
+    rng = np.random.default_rng(vision_benchmark._SEED + 100 + names.index(name))
+    for _ in range(index + 1):
+        view = real_camera_view(rng, (1280, 960), REAL_CAMERA[name])
+        image, truth = make_stage(view, rng).frame(rng)
+    return view, image, truth
+
+
 def test_a_lower_edge_that_is_not_one_ellipse_widens_the_clamp_line() -> None:
     """From just below the clamp plane (-0.53 deg) with a bright chamfer, the lower edge mixes
     the grease's underside seen through the bore with the chamfer's band: the ellipse fits
     it with residuals of 0.28 px rms (clean frames 0.02-0.08 px) and puts the clamp line
     2.4 px high. With the scale given the apex would be ok 2.75 px off; the misfit's term
-    (perspective.MISFIT_GAIN) makes it uncertain. The chamfer row's frame 8 of the benchmark."""
-    names = list(REAL_CAMERA)
-    name = next(n for n in names if "chamfer" in n)
-    rng = np.random.default_rng(vision_benchmark._SEED + 100 + names.index(name))
-    for _ in range(9):
-        view = real_camera_view(rng, (1280, 960), REAL_CAMERA[name])
-        image, truth = make_stage(view, rng).frame(rng)
+    (perspective.MISFIT_GAIN) makes it uncertain."""
+    view, image, truth = _chamfer_row_frame(8)
     assert view.elevation_deg == pytest.approx(-0.529, abs=1e-3)
     m = measure_frame(image, pipe_radius_m=view.pipe_radius_m, hints=ViewHints(metres_per_pixel=truth.metres_per_pixel))
     error_px = (m.apex_deflection_m - truth.apex_m) / truth.metres_per_pixel if m.apex_deflection_m else 0.0
     assert m.quality != "ok" or abs(error_px) <= 2.0, (m.quality, error_px)
     assert m.quality == "uncertain" and "rim line" in m.detail, m.detail
+
+
+def test_a_scattered_lower_edge_is_not_taken_for_a_level_one() -> None:
+    """At -0.86 deg the chamfer's band and the underside leave the lower edge 3.4 px rms from
+    any ellipse, so its 2 px bow is within the fit's scatter. That is no evidence of a level
+    camera: the straight foot through it put the apex 3.8 px off, ok with the scale given.
+    It is now no_rim, the lower edge not one ellipse."""
+    view, image, truth = _chamfer_row_frame(5)
+    assert view.elevation_deg == pytest.approx(-0.859, abs=1e-3)
+    m = measure_frame(image, pipe_radius_m=view.pipe_radius_m, hints=ViewHints(metres_per_pixel=truth.metres_per_pixel))
+    assert m.quality == "no_rim" and "not one ellipse" in m.detail, (m.quality, m.detail)

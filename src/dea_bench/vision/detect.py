@@ -65,8 +65,6 @@ _GAMMA_MIN_WIDTH_PX = 4.0
 # ...and taken only when clearly a tone curve (sRGB ~2.2): a linear camera's noisy profile
 # gives 1-1.2, whose small corrections would only add noise.
 _GAMMA_SEEN = 1.5
-# A bowed lower edge must be one ellipse to this rms (px): else features are mixed in it.
-_ELLIPSE_RMS_PX = 1.0
 # A flat dark top this far above the rim (px, or share of its width) is no membrane on it.
 _FLAT_ABOVE_RIM_PX = 12.0
 # A dome is symmetric: a footprint whose centre strays this far from the apex has a hidden flank.
@@ -438,7 +436,7 @@ def _own_rim(
     top edge's points that see a flank. A ProfileMeasurement ("no_rim") when the bowed foot is
     not one ellipse."""
     elevation = _elevation(gray, foot, x_top, y_top, half, contrast, edge_width)
-    if elevation is not None and elevation.residual_px > _ELLIPSE_RMS_PX:
+    if elevation is not None and elevation.residual_px > perspective.ELLIPSE_RMS_PX:
         why = (
             f"the dome's lower edge bows by {elevation.bow_px:+.1f} px but is not one ellipse (rms"
             f" {elevation.residual_px:.1f} px): the pipe's top, a band or the grease's underside mixed in; give"

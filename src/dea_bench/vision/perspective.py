@@ -41,6 +41,7 @@ from dea_bench.vision.rim import RimLine
 _SPAN = 0.9  # the lower edge is measured over this share of the footprint
 _COLUMNS = 160
 _MIN_BOW_PX = 0.5  # a lower edge bowing less than this is straight: a level camera
+ELLIPSE_RMS_PX = 1.0  # a lower edge further than this from its ellipse (rms, px) has features mixed in
 # The foot's ellipse's model errors, px, measured on the generator's frames of known elevation
 # (the elevation, chamfer, cut-face and roll rows of `dea-bench benchmark vision`, |e| 0.3-6.4
 # deg; three outliers with a bow 1.5-8 px off left out): the bow's rms error 0.23 px from above
@@ -278,7 +279,10 @@ def estimate(
                 cov = cov.copy()
                 cov[0, 0] += ((wider[0] - y0) * outer[1]) ** 2  # A's own error, through dy0/dA
     c_std = math.sqrt(max(float(cov[2, 2]), 0.0))
-    if not (abs(c) > max(_MIN_BOW_PX, 3.0 * c_std)):
+    # A straight lower edge is a level camera, but only a clean one: an edge this far from any
+    # ellipse hides its bow in the scatter, and the straight foot through it could be px off
+    # the clamp (the caller reports it as not one ellipse).
+    if not (abs(c) > max(_MIN_BOW_PX, 3.0 * c_std)) and rms <= ELLIPSE_RMS_PX:
         return None
     # The fit's statistics say the bow to 0.01-0.05 px and the clamp line's row to ~0.1 px,
     # but the lower edge is no exact ellipse (the perspective, the blur, from below the water's
