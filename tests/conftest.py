@@ -11,6 +11,7 @@ safe and closes it in a `finally`.
 from __future__ import annotations
 
 import math
+import signal
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -79,6 +80,12 @@ def pytest_addoption(parser: pytest.Parser) -> None:
 def pytest_configure(config: pytest.Config) -> None:
     for name, text in MARKERS.items():
         config.addinivalue_line("markers", f"{name}: {text}")
+    # The Ctrl-C tests send SIGINT to this process and to `sim serve` children, which inherit
+    # its disposition. A suite started in the background by a non-interactive shell (`nohup
+    # ... &`) inherits SIGINT ignored, and those tests would fail for the shell's sake: the
+    # process gets Python's own Ctrl-C handler, as a suite started at a terminal has.
+    if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
     if config.getoption("--bench") is None:
         for flag in ("--energize", "--move-stage"):
             if config.getoption(flag):
