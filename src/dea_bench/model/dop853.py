@@ -170,7 +170,7 @@ def _dense(fun: Rhs, step: _Step) -> Callable[[float], list[float]]:
     h, stages = step.h, list(step.stages)
     for row, c in zip(_A_EXTRA, _C_EXTRA, strict=True):
         dy = _combine(stages, row)
-        stages.append(list(fun(step.t + c * h, [v + d * h for v, d in zip(step.y, dy, strict=True)])))
+        stages.append(fun(step.t + c * h, [v + d * h for v, d in zip(step.y, dy, strict=True)]))
     delta = [b - a for a, b in zip(step.y, step.y_new, strict=True)]
     f_old = stages[0]
     coefficients = [
@@ -224,7 +224,7 @@ def integrate(
     several events cross in one step, the earliest root stops it, as in `solve_ivp`.
     """
     t, y = t0, [float(v) for v in y0]
-    f = list(fun(t, y))
+    f = fun(t, y)
     h_abs = _initial_step(fun, t, y, f, t_bound, rtol, atol)
     values = [event(t, y) for event in events]
     while True:
