@@ -15,7 +15,7 @@ import importlib
 import logging
 import os
 import sys
-from collections.abc import Sequence
+from collections.abc import Mapping, MutableMapping, Sequence
 
 from dea_bench import __version__
 from dea_bench.core.errors import ConfigError, DeaBenchError, UsageError
@@ -96,7 +96,23 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 141  # 128 + SIGPIPE, as a shell reports it
 
 
+def one_blas_thread(environ: MutableMapping[str, str], modules: Mapping[str, object]) -> bool:
+    """Ask OpenBLAS for one thread unless the user chose (OPENBLAS_NUM_THREADS); True when asked.
+
+    The bench's linear algebra is on systems of 2-6 unknowns (a rim's ellipse, a foot's fit,
+    an ODE state), too small for a thread pool to share, but numpy's OpenBLAS starts one per
+    core and its idle threads spin: a frame measured from scratch cost twice its own CPU
+    (0.26 s of process CPU for 0.14 s of work on this 2-core machine) and the import 0.4 s
+    more. OpenBLAS reads the variable once, when numpy is first imported: too late after.
+    """
+    if "numpy" in modules or "OPENBLAS_NUM_THREADS" in environ:
+        return False
+    environ["OPENBLAS_NUM_THREADS"] = "1"
+    return True
+
+
 def _main(argv: Sequence[str] | None) -> int:
+    one_blas_thread(os.environ, sys.modules)
     argv = sys.argv[1:] if argv is None else list(argv)
     parser = build_parser(argv)
     args = parser.parse_args(argv)

@@ -7,10 +7,13 @@ model) without scipy, OpenCV or matplotlib; no command without its own reason pa
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 
 import pytest
+
+from dea_bench.cli import one_blas_thread
 
 PROBE = r"""
 import json, sys
@@ -52,3 +55,32 @@ def test_the_probe_sees_a_heavy_import() -> None:
     """The check above could not fail if the probe saw nothing: measure loads OpenCV."""
     code, loaded = _loaded("measure", "--help")
     assert code == 0 and "cv2" in loaded
+
+
+BLAS_PROBE = r"""
+import os, sys
+from dea_bench import cli
+try:
+    cli.main(["predict", "--help"])
+except SystemExit:
+    pass
+sys.stderr.write("\nBLAS " + os.environ.get("OPENBLAS_NUM_THREADS", "unset") + "\n")
+"""
+
+
+@pytest.mark.parametrize("preset, expected", [(None, "1"), ("2", "2")], ids=["unset", "user's"])
+def test_the_command_asks_openblas_for_one_thread(preset: str | None, expected: str) -> None:
+    """A fresh `dea-bench` sets OPENBLAS_NUM_THREADS=1 before numpy reads it; a user's value stays."""
+    env = {k: v for k, v in os.environ.items() if k != "OPENBLAS_NUM_THREADS"}
+    if preset is not None:
+        env["OPENBLAS_NUM_THREADS"] = preset
+    done = subprocess.run([sys.executable, "-c", BLAS_PROBE], capture_output=True, text=True, env=env, timeout=120)
+    assert f"BLAS {expected}" in done.stderr.splitlines(), done.stderr
+
+
+def test_numpy_already_loaded_is_left_as_it_is() -> None:
+    """After numpy's import the variable does nothing: the Python API's caller keeps their environment."""
+    environ: dict[str, str] = {}
+    assert not one_blas_thread(environ, {"numpy": object()}) and environ == {}
+    assert not one_blas_thread({"OPENBLAS_NUM_THREADS": "4"}, {})
+    assert one_blas_thread(environ, {}) and environ == {"OPENBLAS_NUM_THREADS": "1"}
