@@ -49,3 +49,26 @@ def test_a_stated_gamma_corrects_a_sharp_edge() -> None:
     assert stated.quality == "ok"
     # Not yet the issue's 0.3 px on a sharp edge (2-3 samples across it): the error halves.
     assert abs(stated.apex_px - truth.apex_px) < 0.6 * abs(plain.apex_px - truth.apex_px)
+
+
+@pytest.mark.parametrize("gamma, defocus_px", [(2.2, 3.0), (2.2, 5.0)])
+def test_a_tracked_series_takes_the_first_frames_edge_bias_off_its_own_edges(gamma: float, defocus_px: float) -> None:
+    """A tracked frame finds its top edge with the plain step centroid, which a tone-mapped
+    defocus pulls into the dark by px (2.3 px at 5 px): the first frame's bias is taken off."""
+    rng = np.random.default_rng(4)
+    view = random_view(rng, (1280, 960), camera="pinhole", gamma=gamma, defocus_px=defocus_px)
+    stage = make_stage(view, rng)
+    image, truth = stage.frame(rng)
+    previous = measure_frame(image, pipe_radius_m=view.pipe_radius_m)
+    assert previous.quality == "ok" and previous.track is not None
+    assert abs(previous.track.top_bias_px) > 0.5  # a bias to take off: the test sees the case
+    tracked = 0
+    for rise in (1.005, 1.01, 1.015, 1.02):
+        image, truth = stage.frame(rng, rise * view.apex_m)
+        m = measure_frame(image, pipe_radius_m=view.pipe_radius_m, previous=previous)
+        assert m.quality == "ok", m.detail
+        if m.tracked:  # (a defocused wall's span can scatter past the zoom check: then measured afresh)
+            tracked += 1
+            assert abs(m.apex_deflection_m - truth.apex_m) / truth.metres_per_pixel <= 0.8
+        previous = m if m.track is not None else previous
+    assert tracked >= 3

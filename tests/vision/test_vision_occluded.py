@@ -13,6 +13,7 @@ import pytest
 from dea_bench.benchmarks.scenegen import make_stage, random_view, real_camera_view
 from dea_bench.vision import measure_frame
 from dea_bench.vision.occlusion import clean_outline, fit_symmetric, gap_middle
+from dea_bench.vision.walls import wall_span
 
 
 def _frame(seed: int, **changes):
@@ -159,3 +160,54 @@ def test_a_run_off_the_curve_on_one_flank_is_left_out_and_the_rest_kept() -> Non
     assert first <= 121.0 and last >= 159.0 and last - first < 60.0
     assert np.all(~cleaned.kept[crossed]) and np.count_nonzero(~cleaned.kept) < 60
     assert abs(cleaned.outline.apex_px - apex) < 0.2
+
+
+def _finger_series(seed: int, occluder: str = "finger"):
+    rng = np.random.default_rng(seed)
+    view = random_view(rng, (1280, 960), camera="pinhole", camera_distance_m=0.25, occluder=occluder)
+    return view, make_stage(view, rng), rng
+
+
+@pytest.mark.parametrize("occluder", ["finger", "tweezers"])
+@pytest.mark.parametrize("seed", [11, 12, 13])
+def test_a_series_with_something_over_a_flank_is_tracked_past_it(occluder: str, seed: int) -> None:
+    """The crossed columns are left out of the track's searches: the next frames are tracked,
+    as accurate as measured afresh, and each says what crosses. Where the finger hides a wall
+    under the clamp (seed 12), that wall cannot be re-measured to see that the view did not
+    zoom: those frames are measured afresh, and only for that reason."""
+    view, stage, rng = _finger_series(seed, occluder)
+    first_image, _ = stage.frame(rng)
+    previous = measure_frame(first_image, pipe_radius_m=view.pipe_radius_m)
+    assert previous.quality == "ok" and "crosses the dome's outline" in previous.detail, previous.detail
+    assert previous.track is not None
+    for rise in (1.005, 1.01, 1.015):
+        image, truth = stage.frame(rng, rise * view.apex_m)
+        m = measure_frame(image, pipe_radius_m=view.pipe_radius_m, previous=previous)
+        fresh = measure_frame(image, pipe_radius_m=view.pipe_radius_m)
+        walls = previous.track.walls
+        assert m.tracked or (walls is not None and wall_span(image, walls) is None), m.detail
+        assert m.quality == "ok" and "crosses the dome's outline" in m.detail, m.detail
+        assert abs(_error_px(m, truth)) < 2.0
+        assert abs(m.apex_deflection_m - fresh.apex_deflection_m) / truth.metres_per_pixel < 0.3
+        previous = m if m.track is not None else previous
+
+
+@pytest.mark.parametrize("seed", [11, 12, 13])
+def test_a_finger_moving_onto_the_top_of_a_tracked_series_is_never_ok_with_a_wrong_apex(seed: int) -> None:
+    view, stage, rng = _finger_series(seed)
+    first_image, _ = stage.frame(rng)
+    previous = measure_frame(first_image, pipe_radius_m=view.pipe_radius_m)
+    assert previous.track is not None
+    stage._draw[3], stage._draw[4] = -2.2, 2.4  # the fingertip over the top, beside the axis
+    image, truth = stage.frame(rng, 1.005 * view.apex_m)
+    m = measure_frame(image, pipe_radius_m=view.pipe_radius_m, previous=previous)
+    assert not m.tracked
+    if m.quality == "ok":
+        assert abs(_error_px(m, truth)) < 2.0, (_error_px(m, truth), m.detail)
+
+
+def test_a_cable_behind_the_top_gives_no_track() -> None:
+    """Under a cable the top's own columns are crossed: each frame is measured afresh."""
+    view, image, _ = _frame(11, cable=True)
+    m = measure_frame(image, pipe_radius_m=view.pipe_radius_m)
+    assert m.quality == "ok" and m.track is None

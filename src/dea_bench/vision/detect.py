@@ -73,6 +73,10 @@ _LOPSIDED_SHARE = 0.01
 _FLAT_ABOVE_RIM_SHARE = 0.05
 # Top edges this close under a cable's band (px, beyond its own blur) are pulled by it: left out.
 _CABLE_MARGIN_PX = 3.0
+# Something crossing a flank is left out of a track's searches; the top is tracked when it
+# comes no nearer than this (along the rim, px) to the band the top is searched in.
+CROSSING_GAP_PX = 8.0
+_MIN_TRACK_COLUMNS = 12  # of the top's band, for a track
 # Where a dome stands on the clamp, its flanks' column edges come down to within this of the
 # rim: the edges within 2.5 px of it are not counted (grease_end_px) and the next ones are a
 # px or two apart (4 px), and a blurred kink at the clamp fades the edge over about two of
@@ -295,6 +299,7 @@ def _measure_region(
     steep = _steep_flanks(gray, rim, u, v, apex, top_bias)
     if cleaned is not None and cleaned.runs and _lens_bent(gray, rim, u, v, apex, steep, edge_width, setting):
         cleaned = None  # a lens, not a crossing: distorted below, and measured again for the lens
+    note = ""  # what crosses a flank, left out (said on the frame and on each tracked from it)
     if cleaned is not None and cleaned.runs:  # a hidden flank's foot is the other one's mirrored
         footprint, mirrored = occlusion.footprint_around(cleaned, u, v, apex, steep, edge_width)
         why = occlusion.where(cleaned, rim, setting.offset_px)
@@ -378,11 +383,14 @@ def _measure_region(
         r_px, delta_px = symmetric_profile(pu, pv, axis, setting.pipe_radius_m / mpp, setting.profile_points)
         result = replace(result, radius_m=r_px * mpp, deflection_m=delta_px * mpp)
     check = (foot.check_x_px, foot.check_y_px)
-    track = None  # a tracked frame would search the top's columns whole, those crossed too: from scratch
-    if cable is None and not (cleaned is not None and cleaned.runs):
+    track = None  # under a cable a tracked band would search the top's crossed columns whole: from scratch
+    if cable is None:
+        crossings = cleaned.runs if cleaned is not None else ()
         track = _track(
             setting, rim, rim_method, check, x_top - 0.5, y_top, step_top, u, v, apex, half, contrast, result, footprint
         )
+        track = replace(track, top_bias_px=top_bias) if track is not None else None
+        track = _past_crossing(track, crossings, rim, note) if track is not None and crossings else track
     if track is not None and elevation is not None:
         track = replace(track, elevation=elevation)
     if track is not None and footprint is not None:  # the walls a tracked frame re-measures
@@ -1112,7 +1120,7 @@ def _track(
     if result.quality != "ok":
         return None
     top = v >= apex.height_px - max(0.25 * apex.height_px, 10.0)  # wider than the fit band: room to move
-    if np.count_nonzero(top) < 12:
+    if np.count_nonzero(top) < _MIN_TRACK_COLUMNS:
         return None
     columns = np.arange(int(x[top].min()), int(x[top].max()) + 1)
     rows = np.interp(columns, x[top], y[top])
@@ -1139,6 +1147,33 @@ def _track(
         feet_u_px=(footprint.left_u_px, footprint.right_u_px) if footprint is not None else None,
         lens=setting.lens,
         footprint_std_px=result.footprint_std_px,
+    )
+
+
+def _past_crossing(track: Track, crossed: tuple[occlusion.Run, ...], rim: RimLine, note: str) -> Track | None:
+    """The track of a frame something crosses on a flank: the crossed columns, and
+    CROSSING_GAP_PX along the rim either side, are left out of the top's band and of the
+    foot's check (a tracked band would search them whole); None when too little of the top
+    is left to track."""
+
+    def clear_of(x_px: np.ndarray, y_px: np.ndarray) -> np.ndarray:
+        along, _ = rim.to_rim(x_px + 0.5, y_px)
+        clear = np.ones(along.shape, dtype=bool)
+        for first, last, _ in crossed:
+            clear &= (along < first - CROSSING_GAP_PX) | (along > last + CROSSING_GAP_PX)
+        return clear
+
+    top = clear_of(track.top_x_px, track.top_y_px)
+    if np.count_nonzero(top) < _MIN_TRACK_COLUMNS:
+        return None
+    check = clear_of(track.check_x_px, track.check_y_px)
+    return replace(
+        track,
+        top_x_px=track.top_x_px[top],
+        top_y_px=track.top_y_px[top],
+        check_x_px=track.check_x_px[check],
+        check_y_px=track.check_y_px[check],
+        note=note,
     )
 
 

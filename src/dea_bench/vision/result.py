@@ -134,7 +134,10 @@ class Track:
     much less or more later means something came in front of it. check_x_px / check_y_px:
     the dome's foot, and walls the pipe's walls, re-measured to see that the view did not
     move (nor zoom about the rim, which leaves the foot where it was). image_shape, roi_px
-    and lens must match for the track to be used.
+    and lens must match for the track to be used. note: what the first frame said of
+    something crossing a flank (left out of both searches), repeated on each tracked frame.
+    top_bias_px: the top edge's bias from blur and the tone curve (vision/blur.py), measured
+    on the first frame and taken off each tracked frame's edges as it was off its own.
     """
 
     image_shape: tuple[int, ...]
@@ -159,6 +162,8 @@ class Track:
     lens: Lens | None = None  # the lens the frames are corrected for
     footprint_std_px: float | None = None  # the footprint's standard error, px
     walls: WallMarks | None = None  # the pipe's walls under the clamp: they move only if the view does
+    note: str = ""
+    top_bias_px: float = 0.0
 
 
 @dataclass(frozen=True)

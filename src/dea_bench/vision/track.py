@@ -16,7 +16,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from dea_bench.vision import edges
+from dea_bench.vision import blur, edges
 from dea_bench.vision.detect import SYSTEMATIC_PX, Setting, apex_budget, seen_from
 from dea_bench.vision.profile import fit_apex
 from dea_bench.vision.result import NO_DOME_PX, Geometry, ProfileMeasurement, Track, uncertainty_limit_px
@@ -32,6 +32,7 @@ _MAX_WALL_CHANGE_PX = 0.5
 _FOOT_HALF_PX = 8  # the foot is re-measured within this of where it was
 _MIN_VALID_SHARE = 0.7  # of the top columns that must show the edge
 MAX_STEP_PX = 30.0  # a larger change between frames is a new state: measured from scratch
+NO_SCALE = "no scale: the series started without one"
 _TOP_STEP_CHANGE = (0.75, 1.33)  # the top's edge step against the first frame's (auto exposure: +-10 %)
 
 
@@ -68,7 +69,8 @@ def measure_tracked(image: np.ndarray, track: Track, setting: Setting) -> Profil
     if np.count_nonzero(valid) < _MIN_VALID_SHARE * x.size or float(np.min(y[valid])) < 2.0:
         return None
     rim = track.rim
-    xv, yv = x[valid], y[valid]
+    xv = x[valid]
+    yv = blur.shift_along_normal(xv + 0.5, y[valid], track.top_bias_px)  # as the first frame's edges were
     u, v = rim.to_rim(xv + 0.5, yv)
     apex = fit_apex(u, v)
     if apex is None or apex.height_px < 3.0 * NO_DOME_PX:
@@ -111,7 +113,7 @@ def measure_tracked(image: np.ndarray, track: Track, setting: Setting) -> Profil
         elevation_rad=track.elevation.elevation_rad if track.elevation is not None else None,
         elevation_std_rad=track.elevation.elevation_std_rad if track.elevation is not None else None,
         tracked=True,
-        detail="" if mpp is not None else "no scale: the series started without one",
+        detail=track.note if mpp is not None else "; ".join(p for p in (track.note, NO_SCALE) if p),
         geometry=Geometry(rim, xv + 0.5, yv, raw, track.feet_u_px, setting.offset_px, setting.roi_px, setting.lens),
         track=replace(
             track,
