@@ -181,6 +181,7 @@ CAMERA_SIZES = (((1280, 960), 12),)
 # A frame reported with an apex (in metres) off by more than this is dishonest (issue 26).
 HONEST_PX, HONEST_REL = 2.0, 0.01
 OK_SHARE_TARGET = 0.85
+CAMERA_SERIES_FRAMES = 6  # frames of each row's sweep after its first (`_camera_series`)
 
 
 # Rows of the same frames as a REAL_CAMERA row, measured with what the bench file would say:
@@ -237,6 +238,7 @@ def _camera_row(
     cpu_s = 0.0
     ok = flagged = dishonest = 0
     qualities: dict[str, int] = {}
+    series_view = None  # the first view measured ok: a series of it is tracked (`_camera_series`)
     for _ in range(count):
         view = real_camera_view(rng, size, settings)
         image, truth = make_stage(view, rng).frame(rng)
@@ -249,6 +251,8 @@ def _camera_row(
             error_px = (m.apex_deflection_m - truth.apex_m) / truth.metres_per_pixel
             if abs(error_px) > max(HONEST_PX, HONEST_REL * truth.apex_px):
                 dishonest += 1
+        if series_view is None and m.quality == "ok":
+            series_view = view
         if m.quality == "ok" and m.apex_deflection_m is not None:
             ok += 1
             errors.append(error_px)
@@ -268,6 +272,39 @@ def _camera_row(
         "qualities": qualities,
         "hints": given,
         **_statistics(errors, scale_errors, count, flagged),
+        **_camera_series(series_view, seed, given),
+    }
+
+
+def _camera_series(view: Any, seed: int, given: str | None) -> dict[str, Any]:
+    """A sweep of `view` (a row's first view measured ok; None: no series): the dome rising
+    0.5 % a frame over CAMERA_SERIES_FRAMES frames after the first, each measured from the one
+    before. Returns the share of them tracked, tracked frames per second (thread CPU time)
+    and the frames of the series reported with an apex off by more than the honest bound."""
+    if view is None:
+        return {"tracked_share": None, "tracked_fps": None, "series_wrong": 0}
+    rng = np.random.default_rng(seed + 1000)  # its own draws: the row's single frames stay as they are
+    stage = make_stage(view, rng)
+    image, truth = stage.frame(rng)
+    hints = _given_hints(view, truth, given)
+    previous = measure_frame(image, pipe_radius_m=view.pipe_radius_m, hints=hints)
+    tracked, cpu_s, wrong = 0, 0.0, 0
+    for k in range(1, CAMERA_SERIES_FRAMES + 1):
+        image, truth = stage.frame(rng, (1.0 + 0.005 * k) * view.apex_m)
+        start = time.thread_time()
+        m = measure_frame(image, pipe_radius_m=view.pipe_radius_m, hints=hints, previous=previous)
+        elapsed = time.thread_time() - start
+        if m.tracked:
+            tracked += 1
+            cpu_s += elapsed
+        if m.apex_deflection_m is not None:
+            error_px = (m.apex_deflection_m - truth.apex_m) / truth.metres_per_pixel
+            wrong += int(abs(error_px) > max(HONEST_PX, HONEST_REL * truth.apex_px))
+        previous = m if m.track is not None else previous
+    return {
+        "tracked_share": tracked / CAMERA_SERIES_FRAMES,
+        "tracked_fps": tracked / cpu_s if tracked and cpu_s > 0.0 else None,
+        "series_wrong": wrong,
     }
 
 
@@ -396,6 +433,8 @@ def misses(rows: list[dict[str, Any]]) -> list[str]:
                 out.append(
                     f"{where}: {row['dishonest']} of {row['frames']} frames reported an apex off by > 2 px (1 %)"
                 )
+            if row["series_wrong"]:
+                out.append(f"{where}: {row['series_wrong']} frames of its sweep reported an apex off by > 2 px (1 %)")
             continue
         target = FPS_TARGETS.get(row["resolution"])
         photo = not row["condition"].startswith("sim camera")
@@ -448,6 +487,10 @@ def main(json_output: bool, out_dir: Path) -> int:
     return 0
 
 
+def _share(value: float | None) -> str:
+    return f"{value:4.0%}" if value is not None else f"{'-':>4}"
+
+
 def _number(value: float | None, spec: str, width: int) -> str:
     return f"{value:{spec}}".rjust(width) if value is not None else " " * width
 
@@ -485,7 +528,8 @@ def _table(rows: list[dict[str, Any]]) -> str:
 def _camera_table(camera: list[dict[str, Any]]) -> str:
     header = (
         f"{'resolution':<10} {'real camera (single frames)':<44} {'fps':>6} {'ms':>6} {'ok':>5} {'flagged':>7}"
-        f" {'wrong':>5} {'median px':>9} {'p95 px':>7} {'max px':>7} {'scale p95':>9}  flags"
+        f" {'wrong':>5} {'median px':>9} {'p95 px':>7} {'max px':>7} {'scale p95':>9}"
+        f" {'trk fps':>7} {'trk':>4} {'trk wrong':>9}  flags"
     )
     lines = [header, "-" * len(header)]
     for row in camera:
@@ -494,7 +538,9 @@ def _camera_table(camera: list[dict[str, Any]]) -> str:
             f"{row['resolution']:<10} {row['condition'][len('camera: ') :]:<44} {row['frames_per_second']:6.1f}"
             f" {row['first_frame_ms']:6.1f} {row['ok_share']:5.0%} {row['flagged_share']:7.0%}"
             f" {row['dishonest']:>5} {row['apex_error_px_median']:9.3f} {row['apex_error_px_p95']:7.3f}"
-            f" {row['apex_error_px_max']:7.3f} {row['scale_error_rel_p95']:9.2%}  {flags}"
+            f" {row['apex_error_px_max']:7.3f} {row['scale_error_rel_p95']:9.2%}"
+            f" {_number(row['tracked_fps'], '7.0f', 7)} {_share(row['tracked_share'])}"
+            f" {row['series_wrong']:>9}  {flags}"
         )
     blind = [row for row in camera if row.get("hints") is None]
     summary = camera_summary(blind)
@@ -512,6 +558,8 @@ def _camera_table(camera: list[dict[str, Any]]) -> str:
         )
     lines.append(
         "fps, ms: one frame from scratch on one core (thread CPU time); error: (apex_deflection_m - truth) /"
-        " true m/px, over the frames reported ok; targets: no wrong frame, >= 85 % ok, median <= 0.5 px"
+        " true m/px, over the frames reported ok; targets: no wrong frame, >= 85 % ok, median <= 0.5 px;"
+        f" trk: a sweep of the row's first ok view, {CAMERA_SERIES_FRAMES} frames rising 0.5 % each, measured"
+        " from the one before: tracked frames per second, the share tracked, its frames off by > 2 px or 1 %"
     )
     return "\n".join(lines)
