@@ -56,11 +56,15 @@ _FOOT_FLOOR_PX = 0.5  # the silhouette's edge on a thin, fading line, each foot 
 @dataclass(frozen=True)
 class MarginClamp:
     """The clamp line and the footprint found at the clear outline's ends (rim: the clamp
-    line, image px; footprint: along it)."""
+    line, image px; footprint: along it). level_x_px / level_y_px: the pipe's top beside both
+    feet as found (columns' centres, rows before the edge's bias): a fixed mark a tracked
+    frame re-measures (the grease's own lower edge rises with the dome)."""
 
     rim: RimLine
     footprint: Footprint
     level_rms_px: float
+    level_x_px: np.ndarray
+    level_y_px: np.ndarray
 
 
 def clamp_from_outlines(
@@ -116,7 +120,9 @@ def clamp_from_outlines(
     if not (u_right > u_left):
         return "the feet found cross"
     width_std = math.hypot(*feet_std)
-    return MarginClamp(clamp, Footprint(u_left, u_right, width_std), rms)
+    level_x = np.concatenate((lx, rx))
+    level_y = np.concatenate((ly, ry)) - bias_px
+    return MarginClamp(clamp, Footprint(u_left, u_right, width_std), rms, level_x, level_y)
 
 
 def in_clamp_plane(gray: np.ndarray, clamp: MarginClamp, ring: RimLine, noise_grey: float, dark_grey: float) -> str:

@@ -17,7 +17,7 @@ from dataclasses import replace
 import numpy as np
 
 from dea_bench.vision import blur, edges
-from dea_bench.vision.detect import SYSTEMATIC_PX, Setting, apex_budget, seen_from
+from dea_bench.vision.detect import FOOT_HALF_PX, SYSTEMATIC_PX, Setting, apex_budget, seen_from
 from dea_bench.vision.profile import fit_apex
 from dea_bench.vision.result import NO_DOME_PX, Geometry, ProfileMeasurement, Track, uncertainty_limit_px
 from dea_bench.vision.walls import SEARCH_PX as WALL_SEARCH_PX
@@ -29,7 +29,6 @@ _MAX_FOOT_SHIFT_PX = 0.5  # the foot moved more than this: the camera moved, sta
 # repeats to ~0.1 px from frame to frame (a median of 8 row edges each); 0.5 px of some 770 px
 # is a 0.07 % scale, about the scale's own standard uncertainty (docs/runs.md).
 _MAX_WALL_CHANGE_PX = 0.5
-_FOOT_HALF_PX = 8  # the foot is re-measured within this of where it was
 _MIN_VALID_SHARE = 0.7  # of the top columns that must show the edge
 MAX_STEP_PX = 30.0  # a larger change between frames is a new state: measured from scratch
 NO_SCALE = "no scale: the series started without one"
@@ -133,7 +132,7 @@ def read_boxes(track: Track, shape: tuple[int, ...]) -> list[tuple[int, int, int
     guess = track.top_y_px - step * math.cos(track.rim.tilt_rad)
     searches = [(track.top_x_px, guess, track.half_px + int(math.ceil(abs(step))))]
     if track.check_x_px.size:
-        searches.append((track.check_x_px, track.check_y_px, _FOOT_HALF_PX))
+        searches.append((track.check_x_px, track.check_y_px, FOOT_HALF_PX))
     boxes = []
     for x, guess, half in searches:
         if x.size == 0:
@@ -155,13 +154,16 @@ def read_boxes(track: Track, shape: tuple[int, ...]) -> list[tuple[int, int, int
 
 
 def _foot_in_place(image: np.ndarray, track: Track) -> bool:
-    """Re-measure the dome's foot at the track's check columns: True when it did not move."""
+    """Re-measure the dome's foot (or the pipe's top beside a clear margin's feet) at the track's
+    check columns: True when it did not move."""
     if track.check_x_px.size == 0:
         return True
     y, strength, whole = edges.column_edges(
-        image, track.check_x_px, track.check_y_px, _FOOT_HALF_PX, darker_below=False
+        image, track.check_x_px, track.check_y_px, FOOT_HALF_PX, darker_below=track.check_darker_below
     )
-    good = whole & (strength > 0.25 * track.contrast)
+    # (The pipe's top under a clear margin steps less than the grease: half its own first step.)
+    least = 0.25 * track.contrast if track.check_step is None else 0.5 * track.check_step
+    good = whole & (strength > least)
     if np.count_nonzero(good) < 0.6 * track.check_x_px.size:
         return False
     return abs(float(np.median(y[good] - track.check_y_px[good]))) <= _MAX_FOOT_SHIFT_PX
