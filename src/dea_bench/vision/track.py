@@ -68,8 +68,8 @@ def measure_tracked(image: np.ndarray, track: Track, setting: Setting) -> Profil
     if np.count_nonzero(valid) < _MIN_VALID_SHARE * x.size or float(np.min(y[valid])) < 2.0:
         return None
     rim = track.rim
-    xv = x[valid]
-    yv = blur.shift_along_normal(xv + 0.5, y[valid], track.top_bias_px)  # as the first frame's edges were
+    xv, found = x[valid], y[valid]
+    yv = blur.shift_along_normal(xv + 0.5, found, track.top_bias_px)  # as the first frame's edges were
     u, v = rim.to_rim(xv + 0.5, yv)
     apex = fit_apex(u, v)
     if apex is None or apex.height_px < 3.0 * NO_DOME_PX:
@@ -116,7 +116,7 @@ def measure_tracked(image: np.ndarray, track: Track, setting: Setting) -> Profil
         geometry=Geometry(rim, xv + 0.5, yv, raw, track.feet_u_px, setting.offset_px, setting.roi_px, setting.lens),
         track=replace(
             track,
-            top_y_px=np.interp(x, xv, yv),
+            top_y_px=np.interp(x, xv, found),  # where the next frame's edges are searched, as found
             apex_px=raw.height_px,
             apex_step_px=raw.height_px - track.apex_px,
         ),
