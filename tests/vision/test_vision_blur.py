@@ -54,7 +54,7 @@ def test_a_stated_gamma_corrects_a_sharp_edge() -> None:
 @pytest.mark.parametrize("gamma, defocus_px", [(2.2, 3.0), (2.2, 5.0)])
 def test_a_tracked_series_takes_the_first_frames_edge_bias_off_its_own_edges(gamma: float, defocus_px: float) -> None:
     """A tracked frame finds its top edge with the plain step centroid, which a tone-mapped
-    defocus pulls into the dark by px (2.3 px at 5 px): the first frame's bias is taken off."""
+    defocus pulls into the dark (by 2.3 px at 5 px): the first frame's bias is taken off."""
     rng = np.random.default_rng(4)
     view = random_view(rng, (1280, 960), camera="pinhole", gamma=gamma, defocus_px=defocus_px)
     stage = make_stage(view, rng)
