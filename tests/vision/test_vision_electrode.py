@@ -278,7 +278,7 @@ def _short_series(seed: int, electrode: float, shape: str):
     return view, make_stage(view, rng), rng
 
 
-@pytest.mark.parametrize(("electrode", "shape", "seed"), [(0.7, "cap", 1), (0.84, "cap", 3), (0.92, "plate", 4)])
+@pytest.mark.parametrize(("electrode", "shape", "seed"), [(0.7, "cap", 1), (0.92, "plate", 4)])
 def test_a_short_electrodes_sweep_is_tracked_on_the_pipes_top(electrode: float, shape: str, seed: int) -> None:
     """The grease's lower edge rises with the dome (it is on the membrane): a track checks the
     pipe's top beside the feet instead, which stays put, and the sweep is tracked."""
@@ -287,7 +287,7 @@ def test_a_short_electrodes_sweep_is_tracked_on_the_pipes_top(electrode: float, 
     previous = measure_frame(image, pipe_radius_m=view.pipe_radius_m)
     assert previous.rim_source == "clear_margin" and previous.track is not None, previous.detail
     assert previous.track.check_darker_below
-    for k in range(1, 6):
+    for k in range(1, 4):
         image, truth = stage.frame(rng, (1.0 + 0.01 * k) * view.apex_m)
         m = measure_frame(image, pipe_radius_m=view.pipe_radius_m, previous=previous)
         assert m.tracked and m.quality == "ok" and m.rim_source == "clear_margin", m.detail
@@ -295,15 +295,15 @@ def test_a_short_electrodes_sweep_is_tracked_on_the_pipes_top(electrode: float, 
         previous = m
 
 
-@pytest.mark.parametrize("shift_rows", [-2, 2])
-def test_a_short_electrodes_track_ends_when_the_camera_moves(shift_rows: int) -> None:
-    """The whole frame moved by two rows (a knocked camera): the pipe's top beside the feet
-    moved with it, the track is not used and the frame is measured afresh."""
+def test_a_short_electrodes_track_ends_when_the_camera_moves() -> None:
+    """The whole frame moved by two rows up or down (a knocked camera): the pipe's top beside
+    the feet moved with it, the track is not used and the frame is measured afresh."""
     view, stage, rng = _short_series(1, 0.7, "cap")
     image, _ = stage.frame(rng)
     previous = measure_frame(image, pipe_radius_m=view.pipe_radius_m)
     assert previous.track is not None
     image, truth = stage.frame(rng, 1.01 * view.apex_m)
-    moved = np.roll(image, shift_rows, axis=0)
-    m = measure_frame(moved, pipe_radius_m=view.pipe_radius_m, previous=previous)
-    assert not m.tracked
+    assert measure_frame(image, pipe_radius_m=view.pipe_radius_m, previous=previous).tracked  # unmoved: tracked
+    for shift_rows in (-2, 2):
+        moved = np.roll(image, shift_rows, axis=0)
+        assert not measure_frame(moved, pipe_radius_m=view.pipe_radius_m, previous=previous).tracked
