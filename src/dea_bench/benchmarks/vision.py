@@ -247,15 +247,12 @@ def _camera_row(
         m = measure_frame(image, pipe_radius_m=view.pipe_radius_m, hints=hints)
         cpu_s += time.thread_time() - start
         qualities[m.quality] = qualities.get(m.quality, 0) + 1
-        if m.apex_deflection_m is not None:
-            error_px = (m.apex_deflection_m - truth.apex_m) / truth.metres_per_pixel
-            if abs(error_px) > max(HONEST_PX, HONEST_REL * truth.apex_px):
-                dishonest += 1
+        dishonest += int(_wrong(m, truth))
         if series_view is None and m.quality == "ok":
             series_view = view
         if m.quality == "ok" and m.apex_deflection_m is not None:
             ok += 1
-            errors.append(error_px)
+            errors.append(_metres_error_px(m, truth))
             if m.metres_per_pixel is not None:
                 scale_errors.append(abs(m.metres_per_pixel / truth.metres_per_pixel - 1.0))
         elif m.quality != "ok":
@@ -274,6 +271,19 @@ def _camera_row(
         **_statistics(errors, scale_errors, count, flagged),
         **_camera_series(series_view, seed, given),
     }
+
+
+def _metres_error_px(m: ProfileMeasurement, truth: Truth) -> float:
+    """The apex's error in metres, as px at the pipe axis' depth (the frame has an apex in metres)."""
+    assert m.apex_deflection_m is not None
+    return (m.apex_deflection_m - truth.apex_m) / truth.metres_per_pixel
+
+
+def _wrong(m: ProfileMeasurement, truth: Truth) -> bool:
+    """True for a frame reported with an apex in metres off by more than the honest bound."""
+    if m.apex_deflection_m is None:
+        return False
+    return abs(_metres_error_px(m, truth)) > max(HONEST_PX, HONEST_REL * truth.apex_px)
 
 
 def _camera_series(view: Any, seed: int, given: str | None) -> dict[str, Any]:
@@ -297,9 +307,7 @@ def _camera_series(view: Any, seed: int, given: str | None) -> dict[str, Any]:
         if m.tracked:
             tracked += 1
             cpu_s += elapsed
-        if m.apex_deflection_m is not None:
-            error_px = (m.apex_deflection_m - truth.apex_m) / truth.metres_per_pixel
-            wrong += int(abs(error_px) > max(HONEST_PX, HONEST_REL * truth.apex_px))
+        wrong += int(_wrong(m, truth))
         previous = m if m.track is not None else previous
     return {
         "tracked_share": tracked / CAMERA_SERIES_FRAMES,

@@ -57,14 +57,16 @@ _FOOT_FLOOR_PX = 0.5  # the silhouette's edge on a thin, fading line, each foot 
 class MarginClamp:
     """The clamp line and the footprint found at the clear outline's ends (rim: the clamp
     line, image px; footprint: along it). level_x_px / level_y_px: the pipe's top beside both
-    feet as found (columns' centres, rows before the edge's bias): a fixed mark a tracked
-    frame re-measures (the grease's own lower edge rises with the dome)."""
+    feet as found (columns' centres, rows before the edge's bias), and level_step its median
+    step (grey): a fixed mark a tracked frame re-measures (the grease's own lower edge rises
+    with the dome)."""
 
     rim: RimLine
     footprint: Footprint
     level_rms_px: float
     level_x_px: np.ndarray
     level_y_px: np.ndarray
+    level_step: float
 
 
 def clamp_from_outlines(
@@ -109,7 +111,7 @@ def clamp_from_outlines(
     clamp = RimLine(clamp.x0_px, clamp.y0_px, clamp.slope, line_std, clamp.slope_std, clamp.count)
     # The feet: each side's silhouette line (rim coordinates of the grease's rim) meets the clamp line.
     feet, feet_std = [], []
-    for _, _, flank_u, flank_v, line_width in sides:
+    for _, _, flank_u, flank_v, line_width, _ in sides:
         foot = _meet(clamp, rim, flank_u, flank_v, line_width)
         if foot is None:
             return "the clear outline does not meet the pipe's top"
@@ -122,7 +124,8 @@ def clamp_from_outlines(
     width_std = math.hypot(*feet_std)
     level_x = np.concatenate((lx, rx))
     level_y = np.concatenate((ly, ry)) - bias_px
-    return MarginClamp(clamp, Footprint(u_left, u_right, width_std), rms, level_x, level_y)
+    level_step = float(np.median(np.concatenate([side[5] for side in sides])))
+    return MarginClamp(clamp, Footprint(u_left, u_right, width_std), rms, level_x, level_y, level_step)
 
 
 def in_clamp_plane(gray: np.ndarray, clamp: MarginClamp, ring: RimLine, noise_grey: float, dark_grey: float) -> str:
@@ -194,7 +197,7 @@ def _side(
     edge_width_px: float,
     noise_grey: float,
     bias_px: float,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float] | str:
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float, np.ndarray] | str:
     """One side: the pipe's top beside the outline's end (image x, y) and the silhouette's lower
     part (u, v in the grease rim's coordinates), or why not."""
     d, depth = outline.distance_px, outline.depth_px
@@ -229,11 +232,11 @@ def _side(
     good = whole & (strength > max(6.0 * noise_grey, 8.0))
     if np.count_nonzero(good) < max(_LEVEL_MIN_PX, int(0.7 * columns.size)):
         return "no pipe top beside the foot (no darkening edge below the outline's end)"
-    lx, ly = columns[good] + 0.5, row[good] + bias_px
+    lx, ly, steps = columns[good] + 0.5, row[good] + bias_px, strength[good]
     line = np.polyfit(lx - lx.mean(), ly, 1)
     residual = ly - np.polyval(line, lx - lx.mean())
     keep = np.abs(residual) <= max(3.0 * 1.4826 * float(np.median(np.abs(residual))), 0.3)
-    lx, ly = lx[keep], ly[keep]
+    lx, ly, steps = lx[keep], ly[keep], steps[keep]
     if lx.size < _LEVEL_MIN_PX or float(np.sqrt(np.mean(residual[keep] ** 2))) > _LEVEL_RMS_PX:
         return "the pipe's top beside the foot is not a straight edge"
     # The level in the grease rim's coordinates, at the outline's end.
@@ -261,7 +264,7 @@ def _side(
         return "the clear outline is too faint near the pipe"
     fy = shift_along_normal(fx, fy, bias_px)
     su, sv = rim.to_rim(fx, fy)
-    return lx, ly, np.asarray(su, dtype=np.float64), np.asarray(sv, dtype=np.float64), spread
+    return lx, ly, np.asarray(su, dtype=np.float64), np.asarray(sv, dtype=np.float64), spread, steps
 
 
 def _line_width(gray: np.ndarray, columns: np.ndarray, rows: np.ndarray, reach: int) -> float | None:

@@ -17,7 +17,6 @@ from __future__ import annotations
 import logging
 import math
 from dataclasses import dataclass, replace
-from typing import Any
 
 import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
@@ -77,7 +76,6 @@ _CABLE_MARGIN_PX = 3.0
 # Something crossing a flank is left out of a track's searches; the top is tracked when it
 # comes no nearer than this (along the rim, px) to the band the top is searched in.
 CROSSING_GAP_PX = 8.0
-FOOT_HALF_PX = 8  # a tracked frame re-measures the foot (its check columns) within this of where it was
 _MIN_TRACK_COLUMNS = 12  # of the top's band, for a track
 # Where a dome stands on the clamp, its flanks' column edges come down to within this of the
 # rim: the edges within 2.5 px of it are not counted (grease_end_px) and the next ones are a
@@ -319,7 +317,7 @@ def _measure_region(
         short = _flanks_end_above_rim(u, v, apex, edge_width)
         if short:
             return replace(base, quality="no_rim", detail=short)
-    outlines, pipe_top = None, None
+    outlines, margin_clamp = None, None
     if footprint is not None and setting.rim_hint is None:
         slopes = (flank_slope(u, v, apex, True), flank_slope(u, v, apex, False))
         outlines = clear_outlines(gray, rim, footprint, slopes, noise, edge_width)
@@ -341,8 +339,7 @@ def _measure_region(
             why = f"the grease stops short of the clamp, and {off_plane}; give rim_row_px and metres_per_pixel"
             return replace(base, quality="no_rim", detail=why)
         rim, rim_method, footprint, elevation = found.rim, "clear_margin", found.footprint, None
-        # (The grease's lower edge rises with the dome: a track checks the pipe's top beside the feet.)
-        pipe_top = (np.floor(found.level_x_px).astype(np.int64), found.level_y_px)
+        margin_clamp = found  # (the grease's lower edge rises with the dome: a track checks the pipe's top)
         u, v = rim.to_rim(x_top, y_top)
         apex = fit_apex(u, v)
         if apex is None:
@@ -386,7 +383,9 @@ def _measure_region(
             pv = np.concatenate((v, [0.0, 0.0]))
         r_px, delta_px = symmetric_profile(pu, pv, axis, setting.pipe_radius_m / mpp, setting.profile_points)
         result = replace(result, radius_m=r_px * mpp, deflection_m=delta_px * mpp)
-    check = pipe_top if pipe_top is not None else (foot.check_x_px, foot.check_y_px)
+    check = (foot.check_x_px, foot.check_y_px)
+    if margin_clamp is not None:  # the pipe's top beside the feet, where the clamp was found
+        check = (np.floor(margin_clamp.level_x_px).astype(np.int64), margin_clamp.level_y_px)
     track = None  # under a cable a tracked band would search the top's crossed columns whole: from scratch
     if cable is None:
         crossings = cleaned.runs if cleaned is not None else ()
@@ -394,7 +393,8 @@ def _measure_region(
             setting, rim, rim_method, check, x_top - 0.5, y_top, step_top, u, v, apex, half, contrast, result, footprint
         )
         if track is not None:
-            track = replace(track, top_bias_px=top_bias, **_pipe_top_check(gray, pipe_top))
+            step = margin_clamp.level_step if margin_clamp is not None else None
+            track = replace(track, top_bias_px=top_bias, check_step=step)
         track = _past_crossing(track, crossings, rim, note) if track is not None and crossings else track
     if track is not None and elevation is not None:
         track = replace(track, elevation=elevation)
@@ -1162,11 +1162,7 @@ def _past_crossing(track: Track, crossed: tuple[occlusion.Run, ...], rim: RimLin
     is left to track."""
 
     def clear_of(x_px: np.ndarray, y_px: np.ndarray) -> np.ndarray:
-        along, _ = rim.to_rim(x_px + 0.5, y_px)
-        clear = np.ones(along.shape, dtype=bool)
-        for first, last, _ in crossed:
-            clear &= (along < first - CROSSING_GAP_PX) | (along > last + CROSSING_GAP_PX)
-        return clear
+        return occlusion.outside_runs(rim.to_rim(x_px + 0.5, y_px)[0], crossed, CROSSING_GAP_PX)
 
     top = clear_of(track.top_x_px, track.top_y_px)
     if np.count_nonzero(top) < _MIN_TRACK_COLUMNS:
@@ -1180,15 +1176,6 @@ def _past_crossing(track: Track, crossed: tuple[occlusion.Run, ...], rim: RimLin
         check_y_px=track.check_y_px[check],
         note=note,
     )
-
-
-def _pipe_top_check(gray: np.ndarray, pipe_top: tuple[np.ndarray, np.ndarray] | None) -> dict[str, Any]:
-    """What a track checks of the pipe's top beside a clear margin's feet (none: the grease's foot)."""
-    if pipe_top is None:
-        return {}
-    _, strength, whole = edges.column_edges(gray, *pipe_top, FOOT_HALF_PX, darker_below=True)
-    step = float(np.median(strength[whole])) if np.any(whole) else 0.0
-    return {"check_darker_below": True, "check_step": step}
 
 
 def _scale_std(footprint: Footprint | None, setting: Setting) -> float:

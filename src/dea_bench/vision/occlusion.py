@@ -225,11 +225,17 @@ def clean_outline(
     off = (band & ~kept) | flank_breaks(u, v, fit, band, height_px, low_px, max(_BREAK_PX, limit_px))
     _, runs = _runs(u, v, off)
     runs = _one_sided(runs, fit.axis_u_px)
-    kept_all = np.ones(u.size, dtype=bool)
-    for first, last, _ in runs:
-        kept_all &= ~((u >= first) & (u <= last))
+    kept_all = outside_runs(u, runs)
     fit = fit_symmetric(u[kept_all & band], v[kept_all & band], fit.axis_u_px, half) or fit
     return Cleaned(kept_all, runs, fit, kept_all & band)
+
+
+def outside_runs(u_px: np.ndarray, runs: tuple[Run, ...], margin_px: float = 0.0) -> np.ndarray:
+    """True for each u (along the rim, px) more than margin_px outside every run."""
+    clear = np.ones(np.shape(u_px), dtype=bool)
+    for first, last, _ in runs:
+        clear &= (u_px < first - margin_px) | (u_px > last + margin_px)
+    return clear
 
 
 def _one_sided(runs: tuple[Run, ...], axis_u_px: float) -> tuple[Run, ...]:

@@ -138,10 +138,9 @@ class Track:
     something crossing a flank (left out of both searches), repeated on each tracked frame.
     top_bias_px: the top edge's bias from blur and the tone curve (vision/blur.py), measured
     on the first frame and taken off each tracked frame's edges as it was off its own.
-    check_darker_below: the check's edge darkens going down (the pipe's top under the
-    backdrop, beside a clear margin's feet) rather than brightening (the grease's foot);
-    check_step: that edge's step on the first frame (grey; None: a quarter of `contrast` is
-    asked, the grease's foot against the pipe).
+    check_step: set when the check is the pipe's top beside a clear margin's feet (an edge
+    darkening going down), its step on the first frame (grey); None: the check is the
+    grease's foot against the pipe (a rise), of which a quarter of `contrast` is asked.
     """
 
     image_shape: tuple[int, ...]
@@ -168,8 +167,12 @@ class Track:
     walls: WallMarks | None = None  # the pipe's walls under the clamp: they move only if the view does
     note: str = ""
     top_bias_px: float = 0.0
-    check_darker_below: bool = False
     check_step: float | None = None
+
+    @property
+    def check_darker_below(self) -> bool:
+        """True when the check's edge darkens going down (the pipe's top under a clear margin)."""
+        return self.check_step is not None
 
 
 @dataclass(frozen=True)

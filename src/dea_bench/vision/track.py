@@ -17,7 +17,7 @@ from dataclasses import replace
 import numpy as np
 
 from dea_bench.vision import blur, edges
-from dea_bench.vision.detect import FOOT_HALF_PX, SYSTEMATIC_PX, Setting, apex_budget, seen_from
+from dea_bench.vision.detect import SYSTEMATIC_PX, Setting, apex_budget, seen_from
 from dea_bench.vision.profile import fit_apex
 from dea_bench.vision.result import NO_DOME_PX, Geometry, ProfileMeasurement, Track, uncertainty_limit_px
 from dea_bench.vision.walls import SEARCH_PX as WALL_SEARCH_PX
@@ -29,6 +29,7 @@ _MAX_FOOT_SHIFT_PX = 0.5  # the foot moved more than this: the camera moved, sta
 # repeats to ~0.1 px from frame to frame (a median of 8 row edges each); 0.5 px of some 770 px
 # is a 0.07 % scale, about the scale's own standard uncertainty (docs/runs.md).
 _MAX_WALL_CHANGE_PX = 0.5
+_FOOT_HALF_PX = 8  # the foot is re-measured within this of where it was
 _MIN_VALID_SHARE = 0.7  # of the top columns that must show the edge
 MAX_STEP_PX = 30.0  # a larger change between frames is a new state: measured from scratch
 NO_SCALE = "no scale: the series started without one"
@@ -132,7 +133,7 @@ def read_boxes(track: Track, shape: tuple[int, ...]) -> list[tuple[int, int, int
     guess = track.top_y_px - step * math.cos(track.rim.tilt_rad)
     searches = [(track.top_x_px, guess, track.half_px + int(math.ceil(abs(step))))]
     if track.check_x_px.size:
-        searches.append((track.check_x_px, track.check_y_px, FOOT_HALF_PX))
+        searches.append((track.check_x_px, track.check_y_px, _FOOT_HALF_PX))
     boxes = []
     for x, guess, half in searches:
         if x.size == 0:
@@ -159,7 +160,7 @@ def _foot_in_place(image: np.ndarray, track: Track) -> bool:
     if track.check_x_px.size == 0:
         return True
     y, strength, whole = edges.column_edges(
-        image, track.check_x_px, track.check_y_px, FOOT_HALF_PX, darker_below=track.check_darker_below
+        image, track.check_x_px, track.check_y_px, _FOOT_HALF_PX, darker_below=track.check_darker_below
     )
     # (The pipe's top under a clear margin steps less than the grease: half its own first step.)
     least = 0.25 * track.contrast if track.check_step is None else 0.5 * track.check_step
